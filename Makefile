@@ -1,0 +1,34 @@
+# Two commands on a fresh machine with Python 3.11: `make demo` and `make test`.
+# Each creates .venv with the pinned dependencies when it is missing or out of date.
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+ARGS ?=
+
+.PHONY: venv demo test lint bench experiment-maze clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+	scripts/bootstrap_venv.sh $(PYTHON) $(VENV)
+	touch $(STAMP)
+
+demo: $(STAMP)
+	scripts/with_local_ros.sh $(BIN)/python -m selfstab_ros.cli demo $(ARGS)
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/mypy
+
+test: lint
+	scripts/with_local_ros.sh $(BIN)/python -m pytest $(ARGS)
+
+bench: $(STAMP)
+	scripts/with_local_ros.sh $(BIN)/python -m selfstab_ros.cli bench $(ARGS)
+
+experiment-maze: $(STAMP)
+	$(BIN)/python -m selfstab_ros.cli experiment maze $(ARGS)
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache

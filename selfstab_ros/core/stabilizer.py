@@ -1,0 +1,246 @@
+"""The step-wise stabilizer: one decision per control step, as a supervisor node needs it.
+
+``Stabilizer.step(state)`` returns a ``Decision``:
+
+* ``SAFE``: Z holds (and no recovery is running): pass the nominal command through;
+* ``NUDGE``: Z fails and L holds: publish the stabilizing nudge ``action``;
+* ``HOLD``: recovering, but this is not a nudge step (nudge period nu > 1) or the state is in
+  the exit-hysteresis window at the target: pass the nominal or a hold command;
+* ``STOP``: L fails, or no known action can make progress, or the recovery exceeded its nudge
+  budget: publish the stop command.
+
+The target safe state eta is chosen once, when a recovery starts (the nearest visited safe
+state), and kept for the whole recovery, as in the paper's Algorithm 1.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.strategies import Nudge, RecoveryStrategy, make_strategy
+from selfstab_ros.core.validation import as_state
+from selfstab_ros.core.visited import VisitedStates
+
+FloatArray = NDArray[np.float64]
+
+
+class Mode(enum.Enum):
+    """What the supervisor should publish this control step."""
+
+    SAFE = 'safe'
+    NUDGE = 'nudge'
+    HOLD = 'hold'
+    STOP = 'stop'
+
+
+@dataclass(frozen=True)
+class StabilizerConfig:
+    """Stabilizer parameters.
+
+    Attributes:
+        strategy: ``greedy`` (the paper), ``field`` (grids, never stalls) or ``lookahead``.
+        nudge_period: nu; during a recovery a nudge is issued every nu-th control step.
+        exit_hysteresis: consecutive safe states needed before control is handed back.
+        max_nudges: give up (STOP) after this many nudges in one recovery; 0 means no limit.
+        block_after: for ``field``: no-change outcomes before an edge counts as blocked.
+
+    """
+
+    strategy: str = 'greedy'
+    nudge_period: int = 1
+    exit_hysteresis: int = 1
+    max_nudges: int = 0
+    block_after: int = 1
+
+    def __post_init__(self) -> None:
+        if self.nudge_period < 1:
+            raise ConfigError(f'nudge_period must be >= 1, got {self.nudge_period}')
+        if self.exit_hysteresis < 1:
+            raise ConfigError(f'exit_hysteresis must be >= 1, got {self.exit_hysteresis}')
+        if self.max_nudges < 0:
+            raise ConfigError(f'max_nudges must be >= 0, got {self.max_nudges}')
+        if self.block_after < 1:
+            raise ConfigError(f'block_after must be >= 1, got {self.block_after}')
+
+
+@dataclass(frozen=True)
+class RecoveryEvent:
+    """A recovery started, ended (Z holds again) or was aborted.
+
+    Attributes:
+        kind: ``started``, ``ended`` or ``aborted``.
+        extent: d_Z right when the recovery started (the extent of perturbation).
+        steps: control steps since the start (for ``ended``: the recovery time).
+        nudges: nudges issued in this recovery.
+        reason: why it was aborted (empty otherwise).
+
+    """
+
+    kind: str
+    extent: float
+    steps: int
+    nudges: int
+    reason: str = ''
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The stabilizer's answer for one control step (see the module docstring for modes)."""
+
+    mode: Mode
+    action: int | None
+    legitimate: bool
+    safe: bool
+    distance_to_safety: float
+    target: tuple[float, ...] | None = None
+    distance_to_target: float | None = None
+    sigma: int | None = None
+    probability: float = 0.0
+    confidence: float = 0.0
+    recovering: bool = False
+    steps: int = 0
+    nudges: int = 0
+    event: RecoveryEvent | None = None
+    reason: str = ''
+
+
+class Stabilizer:
+    """Step-wise self-stabilization over a SafetyModel."""
+
+    def __init__(self, model: SafetyModel, config: StabilizerConfig | None = None,
+                 strategy: RecoveryStrategy | None = None) -> None:
+        """Prepare the target index (safe visited states) and the recovery strategy."""
+        self.model = model
+        self.config = config or StabilizerConfig()
+        options: dict[str, Any] = {}
+        if self.config.strategy == 'field':
+            options['block_after'] = self.config.block_after
+        self.strategy = strategy or make_strategy(self.config.strategy, model, **options)
+        self._targets = self._build_targets()
+        self._reset_recovery()
+        self.recoveries_started = 0
+        self.recoveries_ended = 0
+        self.recoveries_aborted = 0
+        self.total_nudges = 0
+        self.last_recovery_time: int | None = None
+
+    def _build_targets(self) -> VisitedStates:
+        targets = self.model.safe_visited()
+        targets.rebuild()
+        return targets
+
+    def refresh_targets(self) -> None:
+        """Re-read the safe visited states (after the model learned more)."""
+        self._targets = self._build_targets()
+
+    @property
+    def target_count(self) -> int:
+        """Number of safe visited states available as targets."""
+        return len(self._targets)
+
+    def _reset_recovery(self) -> None:
+        self.recovering = False
+        self._target: FloatArray | None = None
+        self._extent = 0.0
+        self._steps = 0
+        self._nudges = 0
+        self._safe_run = 0
+        self._last: tuple[FloatArray, Nudge] | None = None
+
+    def reset(self) -> None:
+        """Forget the current recovery (e.g. at a new episode); learned knowledge stays."""
+        self._reset_recovery()
+
+    def target_for(self, state: FloatArray) -> tuple[FloatArray, float]:
+        """Return eta for a state: the nearest safe visited state, else the nearest safe point."""
+        if len(self._targets):
+            return self._targets.nearest(state)
+        point = self.model.safe.nearest(state, self.model.metric)
+        return point, self.model.metric.distance(state, point)
+
+    def step(self, state: Any) -> Decision:
+        """Decide this control step for ``state``.
+
+        Raises:
+            InvalidInputError: for a malformed state (NaN, inf, wrong length); the caller
+                publishes its stop command.
+
+        """
+        s = as_state(state, self.model.dim)
+        legit = self.model.legitimate.contains(s)
+        safe = legit and self.model.safe.contains(s)
+        d_z = 0.0 if safe else self.model.safe.distance(s, self.model.metric)
+        event: RecoveryEvent | None = None
+        if not legit:
+            event = self._abort('illegitimate state') if self.recovering else None
+            return Decision(Mode.STOP, None, False, False, d_z, event=event,
+                            reason='illegitimate: L fails')
+        if not self.recovering:
+            if safe:
+                return Decision(Mode.SAFE, None, True, True, 0.0)
+            self._begin(s, d_z)
+            event = RecoveryEvent('started', self._extent, 0, 0)
+        else:
+            self._steps += 1
+            if self._last is not None:
+                prev, nudge = self._last
+                self.strategy.observe(prev, nudge, s)
+                self._last = None
+        assert self._target is not None  # set by _begin  # noqa: S101
+        target = self._target
+        if safe:
+            self._safe_run += 1
+            if self._safe_run == 1:
+                self.last_recovery_time = self._steps
+            if self._safe_run >= self.config.exit_hysteresis:
+                ended = RecoveryEvent('ended', self._extent, self.last_recovery_time or 0,
+                                      self._nudges)
+                self.recoveries_ended += 1
+                self._reset_recovery()
+                return Decision(Mode.SAFE, None, True, True, 0.0, event=ended)
+        else:
+            self._safe_run = 0
+        d_target = self.model.metric.distance(s, target)
+        common = dict(legitimate=True, safe=safe, distance_to_safety=d_z,
+                      target=tuple(float(v) for v in target), distance_to_target=d_target,
+                      recovering=True, event=event)
+        if (safe and d_target == 0.0) or self._steps % self.config.nudge_period != 0:
+            return Decision(Mode.HOLD, None, steps=self._steps, nudges=self._nudges,
+                            reason='between nudges' if not safe else 'exit hysteresis',
+                            **common)  # type: ignore[arg-type]
+        if self.config.max_nudges and self._nudges >= self.config.max_nudges:
+            aborted = self._abort(f'no recovery after {self._nudges} nudges')
+            return Decision(Mode.STOP, None, True, safe, d_z, event=aborted,
+                            reason=aborted.reason)
+        chosen = self.strategy.choose(s, target)
+        if chosen is None:
+            aborted = self._abort('no known action makes progress')
+            return Decision(Mode.STOP, None, True, safe, d_z, event=event or aborted,
+                            reason=aborted.reason)
+        self._nudges += 1
+        self.total_nudges += 1
+        self._last = (s, chosen)
+        return Decision(Mode.NUDGE, chosen.action, sigma=chosen.sigma,
+                        probability=chosen.probability, confidence=chosen.confidence,
+                        steps=self._steps, nudges=self._nudges,
+                        **common)  # type: ignore[arg-type]
+
+    def _begin(self, s: FloatArray, d_z: float) -> None:
+        self._reset_recovery()
+        self.recovering = True
+        self._target, _ = self.target_for(s)
+        self._extent = d_z
+        self.recoveries_started += 1
+        self.strategy.begin(s, self._target)
+
+    def _abort(self, reason: str) -> RecoveryEvent:
+        event = RecoveryEvent('aborted', self._extent, self._steps, self._nudges, reason)
+        self.recoveries_aborted += 1
+        self._reset_recovery()
+        return event

@@ -1,0 +1,68 @@
+"""Validation of states and actions at the core's boundary: reject, never propagate NaN."""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.errors import InvalidInputError
+
+FloatArray = NDArray[np.float64]
+
+
+def as_state(value: Any, dim: int, *, what: str = 'state') -> FloatArray:
+    """Return ``value`` as a finite float64 vector of length ``dim``.
+
+    Raises:
+        InvalidInputError: when the value is not numeric, has another length, or holds NaN/inf.
+
+    """
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'{what} {value!r} is not numeric') from None
+    if arr.ndim != 1 or arr.shape[0] != dim:
+        raise InvalidInputError(
+            f'{what} has shape {arr.shape}, expected a vector of {dim} values') from None
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f'{what} {arr.tolist()} holds a NaN or infinite value')
+    return arr
+
+
+def as_states(value: Any, dim: int, *, what: str = 'states') -> FloatArray:
+    """Return ``value`` as a finite float64 array of shape (n, dim) (n may be 0)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f'{what} are not numeric') from None
+    if arr.ndim == 1 and arr.shape[0] == 0:
+        arr = arr.reshape(0, dim)
+    if arr.ndim != 2 or arr.shape[1] != dim:
+        raise InvalidInputError(f'{what} have shape {arr.shape}, expected (n, {dim})')
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(f'{what} hold a NaN or infinite value')
+    return arr
+
+
+def action_index(action: int | str | np.integer[Any], names: Sequence[str]) -> int:
+    """Resolve an action given by index or by name to its index in ``names``.
+
+    Raises:
+        InvalidInputError: for an unknown name or an index out of range.
+
+    """
+    if isinstance(action, str):
+        try:
+            return list(names).index(action)
+        except ValueError:
+            raise InvalidInputError(
+                f'unknown action {action!r}; known actions: {list(names)}') from None
+    if isinstance(action, bool) or not isinstance(action, (int, np.integer)):
+        raise InvalidInputError(f'action {action!r} is neither an index nor a name')
+    index = int(action)
+    if not 0 <= index < len(names):
+        raise InvalidInputError(
+            f'unknown action index {index}; valid indices are 0..{len(names) - 1}')
+    return index
