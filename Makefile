@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 ARGS ?=
 
-.PHONY: venv demo test lint bench experiment-maze clean
+.PHONY: venv demo test lint bench experiment-maze experiment-lander clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,9 @@ bench: $(STAMP)
 
 experiment-maze: $(STAMP)
 	$(BIN)/python -m selfstab_ros.cli experiment maze $(ARGS)
+
+experiment-lander: $(STAMP)
+	$(BIN)/python -m selfstab_ros.cli experiment lander $(ARGS)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache

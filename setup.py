@@ -13,7 +13,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.txt')),
-        ('share/' + package_name + '/models', glob('models/*')),
+        ('share/' + package_name + '/config/models', glob('config/models/*')),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],
     package_data={'': ['*.yaml', '*.txt']},
@@ -26,6 +26,9 @@ setup(
     entry_points={
         'console_scripts': [
             'supervisor = selfstab_ros.supervisor_node:main',
+            'recorder = selfstab_ros.recorder_node:main',
+            'sim_bridge = sim_bridge.bridge_node:main',
+            'policy = sim_bridge.policy_node:main',
             'selfstab = selfstab_ros.cli:main',
         ],
     },

@@ -1,0 +1,1 @@
+"""benchmarks of selfstab_ros."""

@@ -1,0 +1,75 @@
+"""The ``selfstab`` command line: one entry point for experiments, benchmarks, tools and the demo.
+
+Each subcommand lives in its own module with a ``main(argv) -> int``; this file only dispatches,
+so ``selfstab --help`` stays fast and a subcommand's dependencies load only when it runs.
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+
+#: subcommand -> (module, one-line help). Two-word commands are written "experiment maze".
+COMMANDS: dict[str, tuple[str, str]] = {
+    'demo': ('sim_bridge.demo', 'end-to-end demo: sim bridge, policy, supervisor, recorder'),
+    'experiment maze': ('selfstab_ros.experiments.maze',
+                        "reproduce the paper's maze experiment (Table 3, Fig. 1)"),
+    'experiment lander': ('selfstab_ros.experiments.lander',
+                          "reproduce the paper's lunar lander experiment (Fig. 2)"),
+    'train maze': ('selfstab_ros.learning.train_maze', 'train the maze Q-table, Omega and Psi'),
+    'train lander': ('selfstab_ros.learning.train_lander', 'train the lander policy'),
+    'check': ('selfstab_ros.tools.check',
+              'recoverability check (paper eq. 3) of a model over its state space'),
+    'replay': ('selfstab_ros.recording.replay', 'replay an MCAP log, or a what-if analysis'),
+    'bench core': ('selfstab_ros.benchmarks.core_decision',
+                   'stabilizer decision time vs |Psi|: KD-tree against linear scan'),
+    'bench supervisor': ('selfstab_ros.benchmarks.supervisor_latency',
+                         'supervisor latency against a bare rclpy relay'),
+    'bench recorder': ('selfstab_ros.benchmarks.recorder', 'recorder throughput and drops'),
+    'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
+}
+
+
+def _usage() -> str:
+    width = max(len(k) for k in COMMANDS)
+    lines = ['usage: selfstab COMMAND [ARGS...]', '', 'commands:']
+    lines += [f'  {name.ljust(width)}  {text}' for name, (_, text) in COMMANDS.items()]
+    lines += ['', "'selfstab COMMAND --help' shows a command's options.",
+              "'selfstab bench' runs every benchmark."]
+    return '\n'.join(lines)
+
+
+def _run(name: str, argv: list[str]) -> int:
+    module_name, _ = COMMANDS[name]
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name and module_name.startswith(exc.name):
+            print(f'selfstab: {name!r} is not available in this build ({exc})', file=sys.stderr)
+            return 2
+        raise
+    return int(module.main(argv) or 0)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch ``selfstab`` subcommands; return the process exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ('-h', '--help', 'help'):
+        print(_usage())
+        return 0
+    if len(args) >= 2 and f'{args[0]} {args[1]}' in COMMANDS:
+        return _run(f'{args[0]} {args[1]}', args[2:])
+    if args[0] in COMMANDS:
+        return _run(args[0], args[1:])
+    if args[0] == 'bench':
+        code = 0
+        for name in [k for k in COMMANDS if k.startswith('bench ')]:
+            print(f'== selfstab {name}', flush=True)
+            code = max(code, _run(name, args[1:]))
+        return code
+    print(f'selfstab: unknown command {" ".join(args[:2])!r}\n\n{_usage()}', file=sys.stderr)
+    return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

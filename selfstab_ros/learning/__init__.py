@@ -1,0 +1,1 @@
+"""learning of selfstab_ros."""

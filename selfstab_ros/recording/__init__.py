@@ -1,0 +1,1 @@
+"""recording of selfstab_ros."""

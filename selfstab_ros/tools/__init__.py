@@ -1,0 +1,1 @@
+"""tools of selfstab_ros."""

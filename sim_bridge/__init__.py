@@ -1,0 +1,1 @@
+"""PyBullet sim bridge: grid robot and lander worlds, Gymnasium envs, bridge and policy nodes."""
