@@ -139,7 +139,7 @@ class CellSet:
     @classmethod
     def from_cells(cls, cells: Iterable[Iterable[int]]) -> CellSet:
         """Build a cell set from any iterable of integer tuples."""
-        return cls(tuple(tuple(int(v) for v in c) for c in cells))
+        return cls(tuple(tuple(c) for c in cells))
 
     @property
     def dim(self) -> int:

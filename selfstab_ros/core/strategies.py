@@ -197,7 +197,11 @@ class FieldStrategy:
         self.field()
 
     def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
-        """Descend the field; ties go to the move nearer eta, then the lower class index."""
+        """Descend the field; ties go to the move nearer eta, then the lower class index.
+
+        Moves that would leave L are never chosen. Where the field knows no path (inf), the
+        move nearest to eta among the unblocked ones is tried, which explores and learns.
+        """
         field = self.field()
         cell = self._cell(state)
         if cell is None:
@@ -208,9 +212,11 @@ class FieldStrategy:
             if self._blocked[j][cell]:
                 continue
             nxt = base + self._vectors[j]
-            value = np.inf
-            if np.all(nxt >= 0) and np.all(nxt < np.asarray(field.shape)):
-                value = float(field[tuple(nxt)])
+            if np.any(nxt < 0) or np.any(nxt >= np.asarray(field.shape)):
+                continue  # never leave L on purpose
+            if not self._inside[tuple(nxt)]:
+                continue
+            value = float(field[tuple(nxt)])
             dist = self.model.metric.distance(state + self._vectors[j], target)
             key = (value, dist, j)
             if best is None or key < best:
