@@ -1,0 +1,357 @@
+"""The lander: a planar PyBullet rigid body with three engines, two legs and a pad.
+
+The hull and the legs are one multibody constrained to the x-z plane by two prismatic joints
+(x, height) and a revolute joint (angle, counter-clockwise positive, axis -y), so the planar
+state is read straight from the joint states. The engines are external forces applied over the
+control step (``engine_impulse`` / step period, at the engine's point in the body frame), so
+their impulse per step equals Gymnasium's. Gravity -10 m/s^2, 50 control steps per second,
+each integrated in ``substeps`` physics steps. The ground is flat, its top at z = 0; the pad is
+a static slab at the origin, |x| <= ``pad_half_width``, flush with the ground.
+
+Episode end: ``crash`` when the hull touches the ground, ``illegitimate`` when |x_state| >= 1
+(Gymnasium's "left the screen"), ``landed`` when the lander has come to rest (Gymnasium: the
+Box2D body falls asleep; here speed below ``rest_speed`` and turn rate below ``rest_turn``
+for ``rest_steps`` steps without firing). Truncation at a step limit belongs to the env.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from sim_bridge.worlds import lander_model as lm
+from sim_bridge.worlds.base import FloatArray, Perturbation, StepResult
+
+_SLIDER_X, _SLIDER_Z, _HULL, _LEG1, _LEG2 = range(5)
+_LEGS = [_LEG1, _LEG2]
+
+
+@dataclass(frozen=True)
+class LanderParams:
+    """Physical parameters of the lander world (defaults: Gymnasium LunarLander-v3's).
+
+    Attributes:
+        gravity: m/s^2, negative is down.
+        substeps: physics steps per control step (1/50 s).
+        start_height: metres of the centre of mass above the pad at the start (Gymnasium
+            starts at the top of the screen, 10 m above the pad).
+        initial_random: the random initial push, N for one step (Gymnasium's 1000).
+        pad_half_width: metres; Gymnasium's pad spans 4 m.
+        leg_tilt: radians each leg splays outward.
+        leg_clearance: metres the feet reach below the hull, legs extended.
+        leg_travel: metres each telescopic leg can compress (more than the clearance, so a
+            hard landing bottoms out the legs and the hull hits the ground: a crash).
+        leg_preload, leg_stiffness, leg_damping: the leg spring, N + N/m x + N s/m v, like
+            Gymnasium's spring-loaded leg joints.
+        friction: lateral friction of the lander's parts against the ground.
+        rest_speed: m/s, below which the lander counts as at rest.
+        rest_turn: rad/s, below which the lander counts as at rest.
+        rest_steps: control steps at rest, both legs down, no engine, to count as ``landed``.
+        shove_impulse: (low, high) N s magnitude of a random shove's lateral impulse.
+        gust_force: (low, high) N magnitude of a random gust's lateral force.
+        gust_steps: (low, high) control steps a random gust blows.
+        gust_probability: share of random perturbations that are gusts rather than shoves.
+
+    """
+
+    gravity: float = -10.0
+    substeps: int = 4
+    start_height: float = 9.4
+    initial_random: float = lm.INITIAL_RANDOM
+    pad_half_width: float = 2.0
+    leg_tilt: float = 0.4
+    leg_clearance: float = 0.25
+    leg_travel: float = 0.35
+    leg_preload: float = 30.0
+    leg_stiffness: float = 600.0
+    leg_damping: float = 10.0
+    friction: float = 0.5
+    rest_speed: float = 0.02
+    rest_turn: float = 0.035
+    rest_steps: int = 25
+    shove_impulse: tuple[float, float] = (3.0, 8.0)
+    gust_force: tuple[float, float] = (15.0, 40.0)
+    gust_steps: tuple[int, int] = (10, 30)
+    gust_probability: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.substeps < 1:
+            raise ConfigError(f'substeps must be >= 1, got {self.substeps}')
+        if self.rest_steps < 1:
+            raise ConfigError(f'rest_steps must be >= 1, got {self.rest_steps}')
+        for name in ('shove_impulse', 'gust_force', 'gust_steps'):
+            lo, hi = getattr(self, name)
+            if not 0 <= lo <= hi:
+                raise ConfigError(f'{name} must be 0 <= low <= high, got {(lo, hi)}')
+        if not 0.0 <= self.gust_probability <= 1.0:
+            raise ConfigError(f'gust_probability must be in [0, 1], got {self.gust_probability}')
+
+
+class PyBulletLander:
+    """The lander world on a caller-owned PyBullet client (``World`` protocol).
+
+    The world owns the client's contents: ``reset`` rebuilds the scene
+    (``resetSimulation``), so the same seed gives the same trajectory whatever ran before.
+    """
+
+    state_dim = 8
+    n_actions = 4
+    stop_action = lm.NOOP
+    actions = lm.ACTIONS
+
+    def __init__(self, client: Any, params: LanderParams | None = None) -> None:
+        """Bind to a physics client (see ``sim_bridge.worlds.bullet.direct_client``)."""
+        self.p = client
+        self.params = params or LanderParams()
+        self.dt = 1.0 / lm.FPS
+        hull = lm.polygon_mass(tuple((x / lm.SCALE, y / lm.SCALE) for x, y in lm.LANDER_POLY))
+        self._hull = hull
+        self.hull_mass = hull.area * lm.LANDER_DENSITY
+        self.leg_half = (lm.LEG_W / lm.SCALE, lm.LEG_H / lm.SCALE)
+        self.leg_mass = 4.0 * self.leg_half[0] * self.leg_half[1] * lm.LEG_DENSITY
+        self.mass = self.hull_mass + 2.0 * self.leg_mass
+        self._hull_bottom = min(y / lm.SCALE for _, y in lm.LANDER_POLY) - hull.centroid[1]
+        tilt = self.params.leg_tilt
+        #: the feet's lowest corner below the centre of mass, with the lander upright
+        self.rest_height = -self._hull_bottom + self.params.leg_clearance
+        reach = self.leg_half[1] * math.cos(tilt) + self.leg_half[0] * math.sin(tilt)
+        self._leg_center_z = -self.rest_height + reach
+        hull_half_w = max(abs(x) for x, _ in lm.LANDER_POLY) / lm.SCALE
+        self._leg_center_x = hull_half_w - self.leg_half[1] * math.sin(tilt)
+        self.inertia = hull.inertia * lm.LANDER_DENSITY + 2.0 * self.leg_mass * (
+            (4.0 * (self.leg_half[0] ** 2 + self.leg_half[1] ** 2)) / 12.0
+            + self._leg_center_x ** 2 + self._leg_center_z ** 2)
+        self.rng = np.random.default_rng()
+        self.body = -1
+        self.ground = -1
+        self.pad = -1
+        self.steps = 0
+        self._prev_shaping: float | None = None
+        self._rest_count = 0
+        self._gust: tuple[float, int] = (0.0, 0)
+        self._state = np.zeros(8)
+
+    # --- scene ---------------------------------------------------------------------------
+
+    def _build(self) -> None:
+        p = self.p
+        p.resetSimulation()
+        p.setGravity(0.0, 0.0, self.params.gravity)
+        p.setTimeStep(self.dt / self.params.substeps)
+        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        ground_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[100.0, 2.0, 1.0])
+        self.ground = p.createMultiBody(0.0, ground_shape, -1, [0.0, 0.0, -1.0])
+        pad_shape = p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=[self.params.pad_half_width, 2.0, 0.05])
+        self.pad = p.createMultiBody(0.0, pad_shape, -1, [0.0, 0.0, -0.05])
+        cx, cy = self._hull.centroid
+        hull_vertices = [[x / lm.SCALE - cx, s, y / lm.SCALE - cy]
+                         for x, y in lm.LANDER_POLY for s in (-0.5, 0.5)]
+        hull_shape = p.createCollisionShape(p.GEOM_MESH, vertices=hull_vertices)
+        leg_shape = p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=[self.leg_half[0], 0.5, self.leg_half[1]])
+        tilt = self.params.leg_tilt
+        zero, ident = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
+        self.body = p.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
+            basePosition=zero,
+            linkMasses=[1e-3, 1e-3, self.hull_mass, self.leg_mass, self.leg_mass],
+            linkCollisionShapeIndices=[-1, -1, hull_shape, leg_shape, leg_shape],
+            linkVisualShapeIndices=[-1] * 5,
+            linkPositions=[zero, zero, zero, [-self._leg_center_x, 0.0, self._leg_center_z],
+                           [self._leg_center_x, 0.0, self._leg_center_z]],
+            linkOrientations=[ident, ident, ident,
+                              p.getQuaternionFromEuler([0.0, tilt, 0.0]),
+                              p.getQuaternionFromEuler([0.0, -tilt, 0.0])],
+            linkInertialFramePositions=[zero] * 5,
+            linkInertialFrameOrientations=[ident] * 5,
+            linkParentIndices=[0, 1, 2, 3, 3],
+            linkJointTypes=[p.JOINT_PRISMATIC] * 2 + [p.JOINT_REVOLUTE]
+            + [p.JOINT_PRISMATIC] * 2,
+            linkJointAxis=[[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0],
+                           [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+        p.setJointMotorControlArray(self.body, list(range(5)), p.VELOCITY_CONTROL,
+                                    forces=[0.0] * 5)
+        for leg in _LEGS:
+            p.changeDynamics(self.body, leg, jointLowerLimit=0.0,
+                             jointUpperLimit=self.params.leg_travel)
+        tiny = 1e-6
+        for link in (-1, _SLIDER_X, _SLIDER_Z, _HULL, _LEG1, _LEG2):
+            p.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0,
+                             jointDamping=0.0, lateralFriction=self.params.friction,
+                             restitution=0.0)
+        for link in (_SLIDER_X, _SLIDER_Z):
+            p.changeDynamics(self.body, link, localInertiaDiagonal=[tiny, tiny, tiny])
+        hull_i = self._hull.inertia * lm.LANDER_DENSITY
+        p.changeDynamics(self.body, _HULL, localInertiaDiagonal=[hull_i, hull_i, hull_i])
+        for body in (self.ground, self.pad):
+            p.changeDynamics(body, -1, lateralFriction=1.0, restitution=0.0)
+
+    # --- World protocol ------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> FloatArray:
+        """Start an episode at the top of the screen with Gymnasium's random initial push.
+
+        ``options`` may override the start: ``x`` and ``height`` (metres, of the centre of mass
+        above the pad), ``vx``, ``vy`` (m/s), ``angle`` (rad), ``angular_velocity`` (rad/s); any
+        velocity given replaces the random push. Like Gymnasium, reset takes one noop step.
+        """
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        opts = dict(options or {})
+        unknown = set(opts) - {'x', 'height', 'vx', 'vy', 'angle', 'angular_velocity'}
+        if unknown:
+            raise InvalidInputError(f'unknown lander reset options {sorted(unknown)}')
+        self._build()
+        push = self.params.initial_random * self.dt / self.mass
+        vx0, vy0 = (float(v) for v in self.rng.uniform(-push, push, size=2))
+        x = float(opts.get('x', 0.0))
+        z = self.rest_height + float(opts.get('height', self.params.start_height))
+        vx = float(opts.get('vx', vx0))
+        vy = float(opts.get('vy', vy0))
+        angle = float(opts.get('angle', 0.0))
+        omega = float(opts.get('angular_velocity', 0.0))
+        for joint, q, qd in ((_SLIDER_X, x, vx), (_SLIDER_Z, z, vy), (_HULL, angle, omega)):
+            if not (math.isfinite(q) and math.isfinite(qd)):
+                raise InvalidInputError(f'non-finite lander reset option: {opts!r}')
+            self.p.resetJointState(self.body, joint, q, qd)
+        self.steps = 0
+        self._rest_count = 0
+        self._gust = (0.0, 0)
+        self._prev_shaping = None
+        self._state = self._read_state()
+        self._physics_step(lm.NOOP)
+        self._prev_shaping = lm.shaping(self._state)
+        self.steps = 0
+        return self._state.copy()
+
+    def step(self, action: int) -> StepResult:
+        """Fire the chosen engine for one control step (1/50 s) under physics."""
+        try:
+            a = int(action)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f'lander action must be 0..3, got {action!r}') from None
+        if a != action or not 0 <= a < self.n_actions:
+            raise InvalidInputError(f'lander action must be 0..3, got {action!r}')
+        engine = self._physics_step(a)
+        self.steps += 1
+        outcome = self._outcome(engine)
+        main = engine.main_power if engine else 0.0
+        side = engine.side_power if engine else 0.0
+        reward, self._prev_shaping = lm.step_reward(self._prev_shaping, self._state, main, side,
+                                                    outcome)
+        return StepResult(self._state.copy(), reward, outcome is not None, outcome)
+
+    def state(self) -> FloatArray:
+        """Return the 8-tuple ``[x, y, vx, vy, angle, angular_velocity, leg1, leg2]``."""
+        return self._state.copy()
+
+    def perturb(self, rng: np.random.Generator) -> Perturbation:
+        """A random shove (lateral impulse) or, with ``gust_probability``, a lateral gust."""
+        sign = 1.0 if rng.random() < 0.5 else -1.0
+        if rng.random() < self.params.gust_probability:
+            force = sign * float(rng.uniform(*self.params.gust_force))
+            lo, hi = self.params.gust_steps
+            return self.gust(force, int(rng.integers(lo, hi + 1)))
+        return self.shove((sign * float(rng.uniform(*self.params.shove_impulse)), 0.0))
+
+    def close(self) -> None:
+        """Remove the bodies; the client stays open for its owner."""
+        if self.body >= 0:
+            self.p.resetSimulation()
+            self.body = self.ground = self.pad = -1
+
+    # --- perturbations -------------------------------------------------------------------
+
+    def shove(self, impulse: tuple[float, float], angular: float = 0.0) -> Perturbation:
+        """Apply an instantaneous impulse (N s, world x and up) and angular impulse (N m s).
+
+        A rigid body's response to an impulse J is a jump of J / m in velocity and L / I in
+        turn rate; the joint velocities are set accordingly.
+        """
+        jx, jz = (float(v) for v in impulse)
+        if not all(math.isfinite(v) for v in (jx, jz, angular)):
+            raise InvalidInputError(f'non-finite shove {impulse!r}, {angular!r}')
+        before = self._state.copy()
+        p = self.p
+        for joint, delta in ((_SLIDER_X, jx / self.mass), (_SLIDER_Z, jz / self.mass),
+                             (_HULL, float(angular) / self.inertia)):
+            q, qd = p.getJointState(self.body, joint)[:2]
+            p.resetJointState(self.body, joint, q, qd + delta)
+        self._rest_count = 0
+        self._state = self._read_state()
+        return Perturbation('shove', before, self._state.copy(), (jx, jz, float(angular)))
+
+    def gust(self, force: float, steps: int) -> Perturbation:
+        """Blow a lateral force (N, world x) on the centre of mass for the next ``steps`` steps."""
+        if not math.isfinite(force) or steps < 0:
+            raise InvalidInputError(f'bad gust: force {force!r}, steps {steps!r}')
+        self._gust = (float(force), int(steps))
+        before = self._state.copy()
+        return Perturbation('gust', before, before.copy(), (float(force), float(steps)))
+
+    # --- internals -----------------------------------------------------------------------
+
+    def _physics_step(self, action: int) -> lm.EngineImpulse | None:
+        p = self.p
+        engine = None
+        if action != lm.NOOP:
+            dispersion = tuple(float(v) for v in self.rng.uniform(-1.0, 1.0, 2) / lm.SCALE)
+            engine = lm.engine_impulse(action, (dispersion[0], dispersion[1]))
+        gust, left = self._gust
+        angle = float(self._state[4])
+        for _ in range(self.params.substeps):
+            if engine is not None:
+                je, ju = engine.impulse
+                re, ru = engine.point
+                p.applyExternalForce(self.body, _HULL, [je / self.dt, 0.0, ju / self.dt],
+                                     [re, 0.0, ru], p.LINK_FRAME)
+            if left > 0:
+                p.applyExternalForce(
+                    self.body, _HULL, [gust * math.cos(angle), 0.0, -gust * math.sin(angle)],
+                    [0.0, 0.0, 0.0], p.LINK_FRAME)
+            self._leg_springs()
+            p.stepSimulation()
+        if left > 0:
+            self._gust = (gust, left - 1)
+        self._state = self._read_state()
+        return engine
+
+    def _leg_springs(self) -> None:
+        pr = self.params
+        forces = [-(pr.leg_preload + pr.leg_stiffness * q + pr.leg_damping * qd)
+                  for q, qd, *_ in self.p.getJointStates(self.body, _LEGS)]
+        self.p.setJointMotorControlArray(self.body, _LEGS, self.p.TORQUE_CONTROL, forces=forces)
+
+    def _contacts(self) -> set[int]:
+        links: set[int] = set()
+        for other in (self.ground, self.pad):
+            for c in self.p.getContactPoints(bodyA=self.body, bodyB=other):
+                links.add(int(c[3]))
+        return links
+
+    def _read_state(self) -> FloatArray:
+        (x, vx), (z, vz), (angle, omega) = (
+            s[:2] for s in self.p.getJointStates(self.body, [_SLIDER_X, _SLIDER_Z, _HULL]))
+        touching = self._contacts()
+        self._hull_contact = _HULL in touching
+        return lm.scale_state(x, z - self.rest_height, vx, vz, angle, omega,
+                              _LEG1 in touching, _LEG2 in touching)
+
+    def _outcome(self, engine: lm.EngineImpulse | None) -> str | None:
+        s = self._state
+        if self._hull_contact:
+            return 'crash'
+        if abs(s[0]) >= 1.0:
+            return 'illegitimate'
+        (_, vx), (_, vz), (_, omega) = (
+            st[:2] for st in self.p.getJointStates(self.body, [_SLIDER_X, _SLIDER_Z, _HULL]))
+        resting = (engine is None and s[6] > 0 and s[7] > 0 and math.hypot(vx, vz)
+                   < self.params.rest_speed and abs(omega) < self.params.rest_turn)
+        self._rest_count = self._rest_count + 1 if resting else 0
+        if self._rest_count >= self.params.rest_steps:
+            return 'landed'
+        return None
