@@ -64,10 +64,10 @@ class Metric:
         """Return the weighted norm of each vector along the last axis."""
         scaled = self.scale(np.asarray(vectors, dtype=np.float64))
         if self.p == 1.0:
-            return np.sum(np.abs(scaled), axis=-1)
+            return np.abs(scaled).sum(axis=-1)
         if self.p == 2.0:
-            return np.sqrt(np.sum(scaled * scaled, axis=-1))
-        return np.max(np.abs(scaled), axis=-1)
+            return np.sqrt((scaled * scaled).sum(axis=-1))
+        return np.abs(scaled).max(axis=-1)
 
     def distance(self, a: FloatArray, b: FloatArray) -> float:
         """Return the distance between two states."""

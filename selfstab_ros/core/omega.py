@@ -72,6 +72,19 @@ class Omega:
         self.transitions: IntArray = np.zeros(n_a, dtype=np.int64)
         self.delta_sum: FloatArray = np.zeros((n_a, changes.dim), dtype=np.float64)
         self.unclassified = 0
+        self._cache: dict[Any, Any] = {}
+        self._cache_key: tuple[int, int] = (0, 0)
+
+    def invalidate(self) -> None:
+        """Drop cached lookups; call after editing ``counts`` or ``transitions`` in place."""
+        self._cache.clear()
+
+    def _cached(self) -> dict[Any, Any]:
+        key = (id(self.counts), id(self.transitions))
+        if key != self._cache_key:  # arrays were replaced (e.g. by a loader)
+            self._cache.clear()
+            self._cache_key = key
+        return self._cache
 
     @property
     def n_actions(self) -> int:
@@ -102,6 +115,7 @@ class Omega:
         np.add.at(self.transitions, acts, 1)
         np.add.at(self.delta_sum, acts, d)
         self.unclassified += int(np.sum(~np.any(labels, axis=1)))
+        self._cache.clear()
         return [tuple(int(i) for i in np.flatnonzero(row)) for row in labels]
 
     def probabilities(self) -> FloatArray:
@@ -129,7 +143,12 @@ class Omega:
 
     def achievable(self) -> NDArray[np.bool_]:
         """Return, per class, whether some action has produced it at least once."""
-        achieved: NDArray[np.bool_] = np.any(self.counts > 0, axis=0)
+        cache = self._cached()
+        achieved = cache.get('achievable')
+        if achieved is None:
+            achieved = np.any(self.counts > 0, axis=0)
+            achieved.flags.writeable = False
+            cache['achievable'] = achieved
         return achieved
 
     def find_action(self, sigma: int, exclude: Sequence[int] = ()) -> ActionChoice | None:
@@ -139,6 +158,15 @@ class Omega:
         action index. Actions in ``exclude`` are not considered.
         """
         s = self._sigma(sigma)
+        cache = self._cached()
+        key = ('find', s, tuple(exclude))
+        if key in cache:
+            return cache[key]  # type: ignore[no-any-return]
+        choice = self._find_action(s, exclude)
+        cache[key] = choice
+        return choice
+
+    def _find_action(self, s: int, exclude: Sequence[int]) -> ActionChoice | None:
         best: tuple[float, int, int] | None = None
         for a in range(self.n_actions):
             if a in exclude:

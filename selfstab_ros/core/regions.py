@@ -91,7 +91,7 @@ class Box:
     def contains(self, state: FloatArray) -> bool:
         """Return whether ``low <= state <= high`` holds in every dimension."""
         s = as_state(state, self.dim)
-        return bool(np.all(s >= self._low) and np.all(s <= self._high))
+        return bool((s >= self._low).all() and (s <= self._high).all())
 
     def contains_many(self, states: FloatArray) -> BoolArray:
         """Return membership for each row of an (n, dim) array."""

@@ -49,6 +49,8 @@ class StabilizerConfig:
         exit_hysteresis: consecutive safe states needed before control is handed back.
         max_nudges: give up (STOP) after this many nudges in one recovery; 0 means no limit.
         block_after: for ``field``: no-change outcomes before an edge counts as blocked.
+        target_search: how eta is found: ``kdtree`` (sub-linear) or ``linear`` (the paper's
+            scan of Psi, kept as a baseline).
 
     """
 
@@ -57,6 +59,7 @@ class StabilizerConfig:
     exit_hysteresis: int = 1
     max_nudges: int = 0
     block_after: int = 1
+    target_search: str = 'kdtree'
 
     def __post_init__(self) -> None:
         if self.nudge_period < 1:
@@ -67,6 +70,9 @@ class StabilizerConfig:
             raise ConfigError(f'max_nudges must be >= 0, got {self.max_nudges}')
         if self.block_after < 1:
             raise ConfigError(f'block_after must be >= 1, got {self.block_after}')
+        if self.target_search not in ('kdtree', 'linear'):
+            raise ConfigError(
+                f'target_search must be "kdtree" or "linear", got {self.target_search!r}')
 
 
 @dataclass(frozen=True)
@@ -160,6 +166,8 @@ class Stabilizer:
     def target_for(self, state: FloatArray) -> tuple[FloatArray, float]:
         """Return eta for a state: the nearest safe visited state, else the nearest safe point."""
         if len(self._targets):
+            if self.config.target_search == 'linear':
+                return self._targets.nearest_linear(state)
             return self._targets.nearest(state)
         point = self.model.safe.nearest(state, self.model.metric)
         return point, self.model.metric.distance(state, point)

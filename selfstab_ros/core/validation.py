@@ -19,6 +19,11 @@ def as_state(value: Any, dim: int, *, what: str = 'state') -> FloatArray:
         InvalidInputError: when the value is not numeric, has another length, or holds NaN/inf.
 
     """
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (dim,):
+        # Fast path for the control loop: already a float vector of the right size.
+        if not np.isfinite(value).all():
+            raise InvalidInputError(f'{what} {value.tolist()} holds a NaN or infinite value')
+        return value
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
@@ -26,7 +31,7 @@ def as_state(value: Any, dim: int, *, what: str = 'state') -> FloatArray:
     if arr.ndim != 1 or arr.shape[0] != dim:
         raise InvalidInputError(
             f'{what} has shape {arr.shape}, expected a vector of {dim} values') from None
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InvalidInputError(f'{what} {arr.tolist()} holds a NaN or infinite value')
     return arr
 

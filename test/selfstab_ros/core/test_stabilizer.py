@@ -207,6 +207,7 @@ def test_no_known_action_stops():
     model = trained_model(20, (6, 6), (15, 15))
     model.omega.counts[:] = 0
     model.omega.transitions[:] = 0
+    model.omega.invalidate()
     decision = Stabilizer(model).step([2, 12])
     assert decision.mode is Mode.STOP and 'no known action' in decision.reason
 

@@ -1,0 +1,175 @@
+"""Benchmark: one stabilizer decision against |Psi|, KD-tree index vs the paper's linear scan.
+
+The decision timed is the first of a recovery (the one that looks up eta), on 8-dimensional
+continuous states and on 2-D grid states, for |Psi| = 10^3 .. 10^6. Both searches run in the same
+process on the same model and queries; the table reports medians, p99 and the speed-up ratio.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from selfstab_ros.core import (
+    MANHATTAN,
+    Box,
+    GridStateChanges,
+    SafetyModel,
+    SignStateChanges,
+    Stabilizer,
+    StabilizerConfig,
+)
+
+
+def random_walks(n: int, rng: np.random.Generator, length: int = 1000) -> np.ndarray:
+    """Return n states on random-walk trajectories (step 0.02) reflected into [-1, 1]^8.
+
+    Visited states of a real robot lie along trajectories, a low-dimensional set; this is that
+    case, beside the uniform cloud that is the index's worst case.
+    """
+    walks = max(1, n // length)
+    starts = rng.uniform(-1, 1, size=(walks, 1, 8))
+    steps = rng.normal(scale=0.02, size=(walks, length, 8))
+    paths = starts + np.cumsum(steps, axis=1)
+    paths = np.abs((paths + 1) % 4 - 2) - 1  # reflect into [-1, 1]
+    return paths.reshape(-1, 8)[:n]
+
+
+def continuous_model(n: int, rng: np.random.Generator, psi: str = 'uniform') -> SafetyModel:
+    """An 8-D model: Psi of n states in the safe box [-1, 1]^8 (uniform or on trajectories).
+
+    L is [-2, 2]^8: like the maze, the legitimate region is twice the safe one per dimension.
+    """
+    names = [f'x{i}' for i in range(8)]
+    model = SafetyModel.empty(['a0', 'a1', 'a2', 'a3'], Box.from_bounds([-2] * 8, [2] * 8),
+                              Box.from_bounds([-1] * 8, [1] * 8), MANHATTAN,
+                              SignStateChanges.for_attributes(names, 1e-3))
+    actions = rng.integers(0, 4, size=4000)
+    model.omega.record_many(actions, rng.normal(size=(4000, 8)))
+    if psi == 'uniform':
+        model.visited.add_many(rng.uniform(-1, 1, size=(n, 8)))
+    else:
+        model.visited.add_many(random_walks(n, rng))
+    return model
+
+
+def grid_model(n: int, rng: np.random.Generator) -> SafetyModel:
+    """A 2-D grid model whose Psi holds n distinct cells of a square safe region."""
+    side = int(np.ceil(np.sqrt(n)))
+    model = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (side + 200, side + 200)),
+                              Box.from_bounds((101, 101), (side + 100, side + 100)), MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    moves = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
+    actions = rng.integers(0, 4, size=4000)
+    model.omega.record_many(actions, moves[actions])
+    flat = rng.permutation(side * side)[:n]
+    cells = np.stack([flat // side, flat % side], axis=1).astype(float) + 101
+    model.visited.add_many(cells)
+    return model
+
+
+def queries(model: SafetyModel, count: int, rng: np.random.Generator) -> np.ndarray:
+    """Legitimate states outside Z, where a decision must look up eta."""
+    low = np.asarray(model.legitimate.low)  # type: ignore[attr-defined]
+    high = np.asarray(model.legitimate.high)  # type: ignore[attr-defined]
+    out = []
+    while len(out) < count:
+        s = rng.uniform(low, high)
+        if model.changes.to_dict()['type'] == 'grid':
+            s = np.round(s)
+        if not model.is_safe(s):
+            out.append(s)
+    return np.asarray(out)
+
+
+def time_decisions(stabilizer: Stabilizer, states: np.ndarray) -> np.ndarray:
+    """Return the time in microseconds of the first decision of a recovery from each state."""
+    times = np.empty(len(states))
+    for i, s in enumerate(states):
+        stabilizer.reset()
+        t0 = time.perf_counter()
+        stabilizer.step(s)
+        times[i] = (time.perf_counter() - t0) * 1e6
+    return times
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark, print the table and whether the targets are met; write CSV and PNG."""
+    parser = argparse.ArgumentParser(prog='selfstab bench core', description=__doc__)
+    parser.add_argument('--sizes', type=int, nargs='+', default=[10**3, 10**4, 10**5, 10**6])
+    parser.add_argument('--queries', type=int, default=300, help='decisions timed per cell')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--out', type=Path, default=Path('out/bench'))
+    parser.add_argument('--quick', action='store_true', help='sizes 10^3..10^5, fewer queries')
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.sizes, args.queries = [10**3, 10**4, 10**5], 100
+    rng = np.random.default_rng(args.seed)
+    rows = []
+    print('| states | |Psi| | KD-tree median us | KD-tree p99 us | linear median us | '
+          'linear p99 us | speed-up (median) |')
+    print('|---|---|---|---|---|---|---|')
+    builds = (('8-D, Psi on trajectories', lambda n, r: continuous_model(n, r, 'walks')),
+              ('8-D, Psi uniform (worst case)', continuous_model), ('2-D grid', grid_model))
+    for kind, build in builds:
+        for n in args.sizes:
+            model = build(n, rng)
+            t0 = time.perf_counter()
+            kd = Stabilizer(model, StabilizerConfig(target_search='kdtree'))
+            build_s = time.perf_counter() - t0
+            linear = Stabilizer(model, StabilizerConfig(target_search='linear'))
+            qs = queries(model, args.queries, rng)
+            for s in qs[:5]:  # agree on the distance to eta before timing anything
+                d_kd = kd.target_for(s)[1]
+                d_lin = linear.target_for(s)[1]
+                if not np.isclose(d_kd, d_lin):
+                    raise RuntimeError(f'KD-tree and linear scan disagree at {s}')
+            t_kd = time_decisions(kd, qs)
+            n_lin = max(10, min(args.queries, int(2e7 // max(n, 1))))
+            t_lin = time_decisions(linear, qs[:n_lin])
+            row = dict(states=kind, psi=n, kd_median_us=np.median(t_kd),
+                       kd_p99_us=np.percentile(t_kd, 99), linear_median_us=np.median(t_lin),
+                       linear_p99_us=np.percentile(t_lin, 99), index_build_s=build_s)
+            row['speedup'] = row['linear_median_us'] / row['kd_median_us']
+            rows.append(row)
+            print(f"| {kind} | {n:.0e} | {row['kd_median_us']:.1f} | {row['kd_p99_us']:.1f} | "
+                  f"{row['linear_median_us']:.1f} | {row['linear_p99_us']:.1f} | "
+                  f"{row['speedup']:.0f}x |", flush=True)
+    args.out.mkdir(parents=True, exist_ok=True)
+    with open(args.out / 'core_decision.csv', 'w', newline='') as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    _plot(rows, args.out / 'core_decision.png')
+    print(f'wrote {args.out / "core_decision.csv"} and {args.out / "core_decision.png"}')
+    big = [r for r in rows if r['psi'] >= 10**6]
+    for r in big:
+        ok = r['kd_median_us'] < 100 and r['speedup'] >= 100
+        print(f"target at |Psi| = 10^6 (median < 100 us, >= 100x linear) for {r['states']}: "
+              f"{'met' if ok else 'NOT met'}")
+    return 0
+
+
+def _plot(rows: list[dict[str, float | str]], path: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for kind in dict.fromkeys(r['states'] for r in rows):
+        sel = [r for r in rows if r['states'] == kind]
+        ax.loglog([r['psi'] for r in sel], [r['kd_median_us'] for r in sel], 'o-',
+                  label=f'{kind}: KD-tree')
+        ax.loglog([r['psi'] for r in sel], [r['linear_median_us'] for r in sel], 's--',
+                  label=f'{kind}: linear scan (paper)')
+    ax.set_xlabel('|Psi| (visited states)')
+    ax.set_ylabel('decision time, median (us)')
+    ax.set_title('Stabilizer decision time vs |Psi|')
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
