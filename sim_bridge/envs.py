@@ -18,7 +18,9 @@ from gymnasium import spaces
 
 from selfstab_ros.core.errors import ConfigError
 from sim_bridge.worlds import lander_model as lm
+from sim_bridge.worlds import maze
 from sim_bridge.worlds.bullet import direct_client
+from sim_bridge.worlds.pybullet_grid import GridParams, PyBulletGrid
 from sim_bridge.worlds.pybullet_lander import LanderParams, PyBulletLander
 
 LANDER_ID = 'selfstab/PyBulletLander-v0'
@@ -84,10 +86,83 @@ class PyBulletLanderEnv(gymnasium.Env[np.ndarray, np.int64]):
             self._client = None
 
 
+class PyBulletGridEnv(gymnasium.Env[np.ndarray, np.int64]):
+    """The grid robot on a maze layout, with the maze experiment's rules and perturbations.
+
+    Observation ``[row, col]`` (int64; after leaving the grid, the off-grid cell, so the space
+    is the grid widened by ``perturb_max``), actions N S E W = 0..3. After each step that does
+    not end the episode the robot is perturbed with probability ``rules.perturb_prob``
+    (physically, see ``PyBulletGrid.push``); ``info['perturbation']`` describes it. Rewards and
+    the step limit are ``rules``' (``maze.MazeParams``).
+    """
+
+    metadata = {'render_modes': [], 'render_fps': 4}
+
+    def __init__(self, layout: maze.MazeLayout | str = 'open', params: GridParams | None = None,
+                 rules: maze.MazeParams | None = None, render_mode: str | None = None) -> None:
+        """Create the env with its own headless physics client."""
+        if render_mode is not None:
+            raise ConfigError(f'PyBulletGridEnv does not render (render_mode={render_mode!r})')
+        self.render_mode = render_mode
+        self.rules = rules or maze.MazeParams()
+        self._client = direct_client()
+        self.world = PyBulletGrid(self._client, layout, params, self.rules)
+        reach = self.world.params.perturb_max
+        lay = self.world.layout
+        self.observation_space = spaces.Box(
+            np.array([1 - reach, 1 - reach], dtype=np.int64),
+            np.array([lay.rows + reach, lay.cols + reach], dtype=np.int64), dtype=np.int64)
+        self.action_space = spaces.Discrete(4)
+        self._steps = 0
+
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start in a uniformly drawn safe cell; ``options={'cell': (row, col)}`` overrides."""
+        super().reset(seed=seed)
+        state = self.world.reset(seed=_world_seed(self.np_random), options=options)
+        self._steps = 0
+        return state.astype(np.int64), {'outcome': None, 'perturbation': None, 'steps': 0}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Drive one cell, then maybe perturb; return obs, reward, terminated, truncated, info."""
+        result = self.world.step(int(action))
+        self._steps += 1
+        state, reward, terminated, outcome = (result.state, result.reward, result.terminated,
+                                              result.outcome)
+        push = None
+        if not terminated and self.np_random.random() < self.rules.perturb_prob:
+            pert = self.world.perturb(self.np_random)
+            state = pert.after
+            cell = (int(state[0]), int(state[1]))
+            push = {'kind': pert.kind, 'before': pert.before.tolist(), 'after': state.tolist(),
+                    'extent': self.world.layout.distance_to_safety(cell),
+                    'legitimate': self.world.layout.in_grid(cell)}
+            if not push['legitimate']:
+                terminated, outcome = True, maze.OUTCOME_ILLEGITIMATE
+                reward = self.rules.illegitimate_reward
+            elif cell == self.world.layout.goal:
+                terminated, outcome = True, maze.OUTCOME_GOAL
+                reward = self.rules.goal_reward
+        truncated = not terminated and self._steps >= self.rules.step_limit
+        if truncated:
+            outcome = maze.OUTCOME_TIMEOUT
+        info = {'outcome': outcome, 'perturbation': push, 'steps': self._steps}
+        return state.astype(np.int64), float(reward), terminated, truncated, info
+
+    def close(self) -> None:
+        """Release the physics client."""
+        if self._client is not None:
+            self.world.close()
+            self._client.disconnect()
+            self._client = None
+
+
 def _register() -> None:
     registry = gymnasium.envs.registration.registry
     if LANDER_ID not in registry:
         gymnasium.register(LANDER_ID, entry_point='sim_bridge.envs:PyBulletLanderEnv')
+    if GRID_ID not in registry:
+        gymnasium.register(GRID_ID, entry_point='sim_bridge.envs:PyBulletGridEnv')
 
 
 _register()
