@@ -145,6 +145,30 @@ class FieldStrategy:
         self._field: NDArray[np.float64] | None = None
         self._known_moves: tuple[int, ...] = ()
 
+    def block(self, state: FloatArray, sigma: int) -> None:
+        """Mark the move ``sigma`` from ``state`` as blocked (e.g. a wall known in advance)."""
+        cell = self._cell(np.asarray(state, dtype=np.float64))
+        if cell is None or sigma not in self._blocked:
+            raise ConfigError(f'cannot block move {sigma} from {state}: not a move inside L')
+        if not self._blocked[sigma][cell]:
+            self._blocked[sigma][cell] = True
+            self._field = None
+
+    def value(self, state: FloatArray) -> float:
+        """Return the field at a state: steps to a visited safe cell (inf: none known)."""
+        cell = self._cell(np.asarray(state, dtype=np.float64))
+        return np.inf if cell is None else float(self.field()[cell])
+
+    @property
+    def origin(self) -> NDArray[np.int64]:
+        """The state of field index (0, ..., 0)."""
+        return self._origin.copy()
+
+    @property
+    def inside(self) -> NDArray[np.bool_]:
+        """Mask of the field cells that belong to L."""
+        return self._inside.copy()
+
     @property
     def blocked_edges(self) -> int:
         """Number of (cell, move) edges learned to be blocked."""

@@ -1,0 +1,36 @@
+"""``selfstab check``: report the legitimate unsafe states a model cannot recover from (eq. 3)."""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.recoverability import action_to_sigma, check_grid
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the check; exit 0 when the condition holds, 1 when it fails, 2 on bad input."""
+    parser = argparse.ArgumentParser(prog='selfstab check', description=__doc__)
+    parser.add_argument('model', help='SafetyModel file (.npz)')
+    parser.add_argument('--layout', help='maze layout (name like "walls" or a file) whose walls '
+                                         'are known in advance; without it no walls are assumed')
+    args = parser.parse_args(argv)
+    try:
+        model = SafetyModel.load(args.model)
+        blocked: list[tuple[tuple[int, ...], int]] = []
+        if args.layout:
+            from sim_bridge.worlds.maze import load_layout
+            layout = load_layout(args.layout)
+            sigma_of = action_to_sigma(model)
+            for cell in layout.cells:
+                for action, sigma in sigma_of.items():
+                    if layout.blocked(cell, action):
+                        blocked.append((cell, sigma))
+        report = check_grid(model, blocked)
+    except SelfStabError as exc:
+        print(f'selfstab check: {exc}', file=sys.stderr)
+        return 2
+    print(report.to_text())
+    return 0 if report.holds else 1
