@@ -10,7 +10,7 @@ ARGS ?=
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt constraints.txt setup.py setup.cfg package.xml
+$(STAMP): requirements.txt requirements-base.txt constraints.txt scripts/bootstrap_venv.sh
 	scripts/bootstrap_venv.sh $(PYTHON) $(VENV)
 	touch $(STAMP)
 
