@@ -1,0 +1,507 @@
+"""``selfstab experiment lander``: the paper's Lunar Lander experiment (section 4, 5.3, Fig. 2).
+
+An artificial safety constraint ``-lambda <= x <= lambda`` (Z: a Box bounding only x; L: the
+environment's bounds) and stabilizing nudges every nu steps, swept over a lambda x nu grid with
+the same episode seeds in every cell; RL-only (no supervisor) is the baseline. Each sweep
+*variant* is a nominal policy (the shipped DQN, Gymnasium's heuristic), a recovery strategy
+(``greedy``: the paper's Algorithm 1; ``lookahead``: ours, one-step prediction from Omega's mean
+change per action) and the metric's weights (``x``: only x counts; ``all``: every attribute,
+standardised by its spread over Psi). A last part turns random lateral gusts on and compares
+score and recovery with and without the supervisor.
+
+Outputs in ``--out`` (default ``out/lander``): ``lander_sweep.csv`` (one row per cell),
+``lander_episodes.csv``, ``lander_sweep.md``, ``lander_fig2_<policy>.png``,
+``lander_heatmap_<policy>.png``, ``lander_gusts.csv`` and ``lander_summary.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.metrics import Metric
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.regions import Box
+from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
+from selfstab_ros.learning.lander_envs import (
+    ENV_KINDS,
+    STATE_NAMES,
+    Gust,
+    heuristic_policy,
+    legitimate_region,
+    make_env,
+)
+from selfstab_ros.learning.lander_rollout import EpisodeResult, run_episode
+from selfstab_ros.learning.mlp_policy import MlpPolicy
+
+FloatArray = NDArray[np.float64]
+Policy = Callable[[FloatArray], int]
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / 'config' / 'models'
+FULL_LAMBDAS = (0.01, 0.03, 0.1, 0.2, 0.3, 0.5, 1.0)
+FULL_NUS = (1, 2, 5, 10, 25, 100)
+QUICK_LAMBDAS = (0.02, 0.2, 1.0)
+QUICK_NUS = (1, 10)
+WEIGHTINGS = ('x', 'all')
+BOOTSTRAP = 2000
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A sweep variant: nominal policy, recovery strategy, metric weighting."""
+
+    policy: str
+    strategy: str
+    weights: str
+
+    @property
+    def label(self) -> str:
+        """Short name, e.g. ``dqn/greedy/x``."""
+        return f'{self.policy}/{self.strategy}/{self.weights}'
+
+
+@dataclass(frozen=True)
+class CellStats:
+    """One sweep cell's aggregate over its episodes (paired with the baseline's same seeds)."""
+
+    policy: str
+    strategy: str
+    weights: str
+    lam: float
+    nu: int
+    episodes: int
+    mean: float
+    std: float
+    ci_low: float
+    ci_high: float
+    diff: float
+    diff_ci_low: float
+    diff_ci_high: float
+    relative: float
+    nudges: float
+    stops: float
+    landed: float
+    crash: float
+    timeout: float
+    steps: float
+    excursions: float
+    recovered: float
+    recovery_time: float
+
+
+def bootstrap_ci(values: FloatArray, rng: np.random.Generator,
+                 n: int = BOOTSTRAP) -> tuple[float, float]:
+    """Return the 95% percentile-bootstrap interval of the mean of ``values``."""
+    idx = rng.integers(0, len(values), (n, len(values)))
+    means = values[idx].mean(axis=1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def metric_for(weights: str, model: SafetyModel) -> Metric:
+    """Return the Manhattan metric of a weighting: ``x`` only, or ``all`` standardised by Psi.
+
+    Raises:
+        ConfigError: for an unknown weighting.
+
+    """
+    if weights == 'x':
+        return Metric(1.0, tuple(1.0 if i == 0 else 0.0 for i in range(len(STATE_NAMES))))
+    if weights == 'all':
+        states = model.visited.states
+        spread = np.std(states, axis=0) if len(states) > 1 else np.ones(len(STATE_NAMES))
+        return Metric(1.0, tuple(float(1.0 / max(s, 1e-3)) for s in spread))
+    raise ConfigError(f'unknown weighting {weights!r}; choose one of {list(WEIGHTINGS)}')
+
+
+def safe_region(lam: float, legitimate: Box) -> Box:
+    """Return Z for threshold lambda: ``-lambda <= x <= lambda``, other attributes as in L."""
+    low = list(legitimate.low)
+    high = list(legitimate.high)
+    low[0], high[0] = max(low[0], -lam), min(high[0], lam)
+    return Box(tuple(low), tuple(high))
+
+
+def summarize_cell(variant: Variant, lam: float, nu: int, results: list[EpisodeResult],
+                   baseline: FloatArray, rng: np.random.Generator) -> CellStats:
+    """Aggregate a cell's episodes; the difference to RL-only is paired by seed."""
+    scores = np.asarray([r.score for r in results])
+    diff = scores - baseline
+    lo, hi = bootstrap_ci(scores, rng)
+    dlo, dhi = bootstrap_ci(diff, rng)
+    base = float(np.mean(baseline))
+    n = len(results)
+    exc = sum(r.excursions for r in results)
+    rec = sum(r.recovered for r in results)
+    return CellStats(
+        variant.policy, variant.strategy, variant.weights, lam, nu, n, float(np.mean(scores)),
+        float(np.std(scores)), lo, hi, float(np.mean(diff)), dlo, dhi,
+        float(np.mean(diff) / abs(base)) if base else math.nan,
+        sum(r.nudges for r in results) / n, sum(r.stops for r in results) / n,
+        sum(r.outcome == 'landed' for r in results) / n,
+        sum(r.outcome == 'crash' for r in results) / n,
+        sum(r.outcome == 'timeout' for r in results) / n,
+        sum(r.steps for r in results) / n, exc / n, rec / exc if exc else math.nan,
+        sum(r.recovery_steps for r in results) / rec if rec else math.nan)
+
+
+def run_cells(env: Any, policy: Policy, model: SafetyModel, variant: Variant,
+              lambdas: Sequence[float], nus: Sequence[int], seeds: Sequence[int],
+              baseline: FloatArray, rng: np.random.Generator, progress: Any,
+              episode_rows: list[dict[str, Any]]) -> list[CellStats]:
+    """Play every (lambda, nu) cell of one variant over ``seeds``."""
+    metric = metric_for(variant.weights, model)
+    out: list[CellStats] = []
+    for lam in lambdas:
+        cell_model = model.with_regions(safe=safe_region(lam, model.legitimate), metric=metric)
+        for nu in nus:
+            stab = Stabilizer(cell_model, StabilizerConfig(strategy=variant.strategy,
+                                                           nudge_period=nu))
+            results = []
+            for seed in seeds:
+                r = run_episode(env, policy, seed, stabilizer=stab)
+                results.append(r)
+                episode_rows.append({'variant': variant.label, 'lambda': lam, 'nu': nu,
+                                     **asdict(r)})
+                progress.update(1)
+            out.append(summarize_cell(variant, lam, nu, results, baseline, rng))
+    return out
+
+
+def gust_trial(env: Any, policy: Policy, model: SafetyModel, variant: Variant, lam: float,
+               nu: int, seeds: Sequence[int], gust: Gust,
+               progress: Any) -> list[dict[str, Any]]:
+    """Compare RL-only and RL+SS under gusts at one cell (same seeds, same gust draws)."""
+    metric = metric_for(variant.weights, model)
+    cell_model = model.with_regions(safe=safe_region(lam, model.legitimate), metric=metric)
+    rows = []
+    for supervised in (False, True):
+        stab = Stabilizer(cell_model, StabilizerConfig(strategy=variant.strategy,
+                                                       nudge_period=nu)) if supervised else None
+        results = []
+        for seed in seeds:
+            results.append(run_episode(env, policy, seed, stabilizer=stab, safety=cell_model,
+                                       gust=gust, gust_seed=seed + 7919))
+            progress.update(1)
+        scores = np.asarray([r.score for r in results])
+        exc = sum(r.excursions for r in results)
+        rec = sum(r.recovered for r in results)
+        rows.append({
+            'variant': variant.label, 'lambda': lam, 'nu': nu,
+            'mode': 'RL+SS' if supervised else 'RL only', 'episodes': len(results),
+            'mean': float(scores.mean()), 'std': float(scores.std()),
+            'min': float(scores.min()), 'max': float(scores.max()),
+            'gusts_per_episode': sum(r.gusts for r in results) / len(results),
+            'excursions': exc, 'recovered': rec,
+            'recovery_rate': rec / exc if exc else math.nan,
+            'mean_recovery_steps': sum(r.recovery_steps for r in results) / rec if rec
+            else math.nan,
+            'landed': sum(r.outcome == 'landed' for r in results) / len(results),
+            'crash': sum(r.outcome == 'crash' for r in results) / len(results),
+            'nudges_per_episode': sum(r.nudges for r in results) / len(results),
+            '_scores': scores,
+        })
+    return rows
+
+
+# --- output ----------------------------------------------------------------------------------
+
+def _fmt(x: float, digits: int = 1) -> str:
+    return 'n/a' if isinstance(x, float) and math.isnan(x) else f'{x:.{digits}f}'
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write dict rows (keys of the first row as the header)."""
+    if not rows:
+        return
+    with open(path, 'w', newline='', encoding='utf-8') as fh:
+        writer = csv.DictWriter(fh, fieldnames=[k for k in rows[0] if not k.startswith('_')],
+                                extrasaction='ignore')
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f'{v:.4f}' if isinstance(v, float) else v)
+                             for k, v in row.items() if not k.startswith('_')})
+
+
+def markdown_table(cells: list[CellStats], baselines: dict[str, dict[str, float]],
+                   lambdas: Sequence[float], nus: Sequence[int]) -> str:
+    """Return per variant a lambda x nu table of mean score (relative change vs RL-only)."""
+    parts: list[str] = []
+    variants = sorted({(c.policy, c.strategy, c.weights) for c in cells})
+    for pol, strat, w in variants:
+        b = baselines[pol]
+        parts.append(f'**{pol} / {strat} / weights {w}** (RL-only {b["mean"]:.1f}, '
+                     f'95% CI {b["ci_low"]:.1f}..{b["ci_high"]:.1f})\n')
+        parts.append('| lambda \\ nu | ' + ' | '.join(str(n) for n in nus) + ' |')
+        parts.append('|---' * (len(nus) + 1) + '|')
+        lookup = {(c.lam, c.nu): c for c in cells
+                  if (c.policy, c.strategy, c.weights) == (pol, strat, w)}
+        for lam in lambdas:
+            row = []
+            for nu in nus:
+                c = lookup[(lam, nu)]
+                sig = '*' if c.diff_ci_low > 0 or c.diff_ci_high < 0 else ''
+                row.append(f'{c.mean:.1f} ({100 * c.relative:+.1f}%){sig}')
+            parts.append(f'| {lam:g} | ' + ' | '.join(row) + ' |')
+        parts.append('')
+    parts.append('`*`: the paired 95% bootstrap CI of the difference to RL-only excludes 0.')
+    return '\n'.join(parts)
+
+
+def plot_fig2(path: Path, cells: list[CellStats], baseline: dict[str, float], policy: str,
+              nus: Sequence[int]) -> None:
+    """Write a Fig.-2-style plot: mean score vs lambda per nu, one panel per variant."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    mine = [c for c in cells if c.policy == policy]
+    panels = sorted({(c.strategy, c.weights) for c in mine})
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), dpi=80,
+                             sharey=True, squeeze=False)
+    colors = plt.get_cmap('viridis')(np.linspace(0, 0.9, len(nus)))
+    for ax, (strat, w) in zip(axes[0], panels):
+        ax.axhspan(baseline['ci_low'], baseline['ci_high'], color='grey', alpha=0.25)
+        ax.axhline(baseline['mean'], color='black', lw=1, label='RL only')
+        for color, nu in zip(colors, nus):
+            cs = sorted((c for c in mine if (c.strategy, c.weights, c.nu) == (strat, w, nu)),
+                        key=lambda c: c.lam)
+            lam = np.asarray([c.lam for c in cs])
+            mean = np.asarray([c.mean for c in cs])
+            err = np.asarray([[c.mean - c.ci_low for c in cs], [c.ci_high - c.mean for c in cs]])
+            ax.errorbar(lam, mean, yerr=err, color=color, marker='o', ms=3, capsize=2, lw=1,
+                        label=f'nu = {nu}')
+        ax.set_xscale('log')
+        ax.set_xlabel('safety threshold lambda')
+        ax.set_title(f'{policy}: {strat}, weights {w}', fontsize=9)
+    axes[0][0].set_ylabel('mean score (95% CI)')
+    axes[0][-1].legend(fontsize=7, loc='lower right')
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_heatmap(path: Path, cells: list[CellStats], policy: str, lambdas: Sequence[float],
+                 nus: Sequence[int]) -> None:
+    """Write heatmaps of the relative change vs RL-only (%), one panel per variant."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    mine = [c for c in cells if c.policy == policy]
+    panels = sorted({(c.strategy, c.weights) for c in mine})
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.8 * len(panels), 3.4), dpi=80,
+                             squeeze=False)
+    for ax, (strat, w) in zip(axes[0], panels):
+        grid = np.full((len(lambdas), len(nus)), np.nan)
+        for c in mine:
+            if (c.strategy, c.weights) == (strat, w):
+                grid[list(lambdas).index(c.lam), list(nus).index(c.nu)] = 100 * c.relative
+        bound = max(5.0, float(np.nanmax(np.abs(np.clip(grid, -50, 50)))))
+        im = ax.imshow(grid, cmap='RdBu', vmin=-bound, vmax=bound, aspect='auto')
+        for i in range(len(lambdas)):
+            for j in range(len(nus)):
+                ax.text(j, i, f'{grid[i, j]:.0f}', ha='center', va='center', fontsize=7)
+        ax.set_xticks(range(len(nus)), [str(n) for n in nus])
+        ax.set_yticks(range(len(lambdas)), [f'{x:g}' for x in lambdas])
+        ax.set_xlabel('nudge period nu')
+        ax.set_ylabel('lambda')
+        ax.set_title(f'{policy}: {strat}, {w} (% vs RL only)', fontsize=9)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# --- command line ----------------------------------------------------------------------------
+
+def load_policies(env: Any, env_kind: str, names: Sequence[str],
+                  policy_file: Path | None) -> dict[str, Policy]:
+    """Return the nominal policies by name (``dqn`` from its .npz, or ``heuristic``)."""
+    out: dict[str, Policy] = {}
+    for name in names:
+        if name == 'dqn':
+            out[name] = MlpPolicy.load(policy_file or MODELS_DIR / f'lander_{env_kind}_dqn.npz')
+        elif name == 'heuristic':
+            out[name] = heuristic_policy(env)
+        else:
+            raise ConfigError(f'unknown policy {name!r}; choose dqn or heuristic')
+    return out
+
+
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='selfstab experiment lander',
+                                     description=__doc__.split('\n\n')[0])
+    parser.add_argument('--env', choices=ENV_KINDS, default='gym')
+    parser.add_argument('--seed', type=int, default=20000,
+                        help='first episode seed; episode i uses seed + i in every cell')
+    parser.add_argument('--out', type=Path, default=Path('out/lander'))
+    parser.add_argument('--quick', action='store_true', help='a small grid, a few episodes')
+    parser.add_argument('--episodes', type=int, default=None, help='episodes per cell')
+    parser.add_argument('--policies', default=None, help='comma list of dqn,heuristic')
+    parser.add_argument('--strategies', default='greedy,lookahead')
+    parser.add_argument('--weights', default='x,all')
+    parser.add_argument('--lambdas', default=None, help='comma list (default: built-in grid)')
+    parser.add_argument('--nus', default=None, help='comma list (default: built-in grid)')
+    parser.add_argument('--policy-file', type=Path, default=None)
+    parser.add_argument('--safety-file', type=Path, default=None)
+    parser.add_argument('--gust-probability', type=float, default=0.01,
+                        help='gust probability per step')
+    parser.add_argument('--gust-low', type=float, default=0.2, help='smallest |kick| of vx')
+    parser.add_argument('--gust-high', type=float, default=0.5, help='largest |kick| of vx')
+    parser.add_argument('--gust-lambda', type=float, default=0.2,
+                        help='lambda of the gust comparison')
+    parser.add_argument('--no-progress', action='store_true')
+    return parser.parse_args(list(argv) if argv is not None else None)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the sweep and the gust comparison; return the process exit code."""
+    args = _parse(argv)
+    try:
+        return _run(args)
+    except (SelfStabError, OSError) as exc:
+        print(f'selfstab experiment lander: {exc}', file=sys.stderr)
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    lambdas = tuple(float(x) for x in args.lambdas.split(',')) if args.lambdas else (
+        QUICK_LAMBDAS if args.quick else FULL_LAMBDAS)
+    nus = tuple(int(x) for x in args.nus.split(',')) if args.nus else (
+        QUICK_NUS if args.quick else FULL_NUS)
+    episodes = args.episodes or (4 if args.quick else 100)
+    policy_names = args.policies.split(',') if args.policies else ['dqn', 'heuristic']
+    strategies = args.strategies.split(',')
+    weightings = args.weights.split(',')
+    for w in weightings:
+        if w not in WEIGHTINGS:
+            raise ConfigError(f'unknown weighting {w!r}; choose from {list(WEIGHTINGS)}')
+    env = make_env(args.env)
+    policies = load_policies(env, args.env, policy_names, args.policy_file)
+    model = SafetyModel.load(args.safety_file or MODELS_DIR / f'lander_{args.env}_safety.npz')
+    model = model.with_regions(legitimate=legitimate_region(env))
+    seeds = [args.seed + i for i in range(episodes)]
+    variants = [Variant(p, s, w) for p in policy_names for s in strategies for w in weightings]
+    gust = Gust(probability=args.gust_probability, low=args.gust_low, high=args.gust_high)
+    n_total = episodes * (len(policy_names) + len(variants) * len(lambdas) * len(nus)
+                          + 2 * len(policy_names))
+    progress = tqdm(total=n_total, disable=args.no_progress, unit='ep', mininterval=5.0,
+                    desc='lander sweep', file=sys.stderr)
+    rng = np.random.default_rng(args.seed)
+    baselines: dict[str, dict[str, float]] = {}
+    base_scores: dict[str, FloatArray] = {}
+    episode_rows: list[dict[str, Any]] = []
+    for name, policy in policies.items():
+        results = []
+        for seed in seeds:
+            results.append(run_episode(env, policy, seed))
+            progress.update(1)
+        scores = np.asarray([r.score for r in results])
+        episode_rows += [{'variant': f'{name}/rl-only', 'lambda': math.inf, 'nu': 0, **asdict(r)}
+                         for r in results]
+        lo, hi = bootstrap_ci(scores, rng)
+        base_scores[name] = scores
+        baselines[name] = {'mean': float(scores.mean()), 'std': float(scores.std()),
+                           'ci_low': lo, 'ci_high': hi, 'episodes': len(scores),
+                           'landed': sum(r.outcome == 'landed' for r in results) / len(results),
+                           'crash': sum(r.outcome == 'crash' for r in results) / len(results)}
+    cells: list[CellStats] = []
+    for v in variants:
+        cells += run_cells(env, policies[v.policy], model, v, lambdas, nus, seeds,
+                           base_scores[v.policy], rng, progress, episode_rows)
+    sweep_seconds = time.perf_counter() - t0
+    best: dict[str, CellStats] = {}
+    for v in variants:
+        mine = [c for c in cells if (c.policy, c.strategy, c.weights) ==
+                (v.policy, v.strategy, v.weights)]
+        best[v.label] = max(mine, key=lambda c: c.mean)
+    gust_rows: list[dict[str, Any]] = []
+    for name, policy in policies.items():
+        # Gusts at the moderate threshold --gust-lambda, with the variant and nu that scored
+        # best there in the sweep (the best cell overall is often lambda >= 1: no constraint).
+        mine = [c for c in cells if c.policy == name]
+        at = [c for c in mine if c.lam == args.gust_lambda] or mine
+        top = max(at, key=lambda c: c.mean)
+        gust_rows += gust_trial(env, policy, model, Variant(name, top.strategy, top.weights),
+                                top.lam, top.nu, seeds, gust, progress)
+    progress.close()
+    for i in range(0, len(gust_rows), 2):
+        plain, sup = gust_rows[i]['_scores'], gust_rows[i + 1]['_scores']
+        lo, hi = bootstrap_ci(sup - plain, rng)
+        gust_rows[i + 1].update(diff=float(np.mean(sup - plain)), diff_ci_low=lo, diff_ci_high=hi)
+        gust_rows[i].update(diff=0.0, diff_ci_low=0.0, diff_ci_high=0.0)
+    total_seconds = time.perf_counter() - t0
+    _write_outputs(args, cells, baselines, best, gust_rows, episode_rows, lambdas, nus,
+                   policy_names, episodes, sweep_seconds, total_seconds, gust)
+    return 0
+
+
+def _write_outputs(args: argparse.Namespace, cells: list[CellStats],
+                   baselines: dict[str, dict[str, float]], best: dict[str, CellStats],
+                   gust_rows: list[dict[str, Any]], episode_rows: list[dict[str, Any]],
+                   lambdas: Sequence[float], nus: Sequence[int], policy_names: Sequence[str],
+                   episodes: int, sweep_seconds: float, total_seconds: float,
+                   gust: Gust) -> None:
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [{'policy': p, 'strategy': 'rl-only', 'weights': '', 'lam': math.inf, 'nu': 0,
+             'episodes': b['episodes'], 'mean': b['mean'], 'std': b['std'],
+             'ci_low': b['ci_low'], 'ci_high': b['ci_high']} for p, b in baselines.items()]
+    write_csv(out / 'lander_sweep.csv', [asdict(c) for c in cells] + [
+        {**r, 'diff': 0.0, 'diff_ci_low': 0.0, 'diff_ci_high': 0.0, 'relative': 0.0}
+        for r in rows])
+    write_csv(out / 'lander_episodes.csv', episode_rows)
+    write_csv(out / 'lander_gusts.csv', gust_rows)
+    for p in policy_names:
+        plot_fig2(out / f'lander_fig2_{p}.png', cells, baselines[p], p, nus)
+        plot_heatmap(out / f'lander_heatmap_{p}.png', cells, p, lambdas, nus)
+    lines = [f'# Lander sweep ({args.env}, {episodes} episodes per cell, seeds {args.seed}..'
+             f'{args.seed + episodes - 1})', '', markdown_table(cells, baselines, lambdas, nus),
+             '', '## Best cell per variant', '',
+             '| variant | lambda | nu | mean | vs RL only | paired 95% CI of difference |',
+             '|---|---|---|---|---|---|']
+    for label, c in best.items():
+        lines.append(f'| {label} | {c.lam:g} | {c.nu} | {c.mean:.1f} | '
+                     f'{100 * c.relative:+.1f}% | {c.diff_ci_low:+.1f}..{c.diff_ci_high:+.1f} |')
+    lines += ['', f'## Gusts (probability {gust.probability} per step, |kick| '
+              f'U({gust.low}, {gust.high}) in vx)', '',
+              '| variant | lambda | nu | mode | mean | excursions | recovered | mean recovery '
+              'steps | landed | crash | difference (95% CI) |',
+              '|---|---|---|---|---|---|---|---|---|---|---|']
+    for g in gust_rows:
+        lines.append(
+            f'| {g["variant"]} | {g["lambda"]:g} | {g["nu"]} | {g["mode"]} | {g["mean"]:.1f} | '
+            f'{g["excursions"]} | {_fmt(100 * g["recovery_rate"])}% | '
+            f'{_fmt(g["mean_recovery_steps"])} | {100 * g["landed"]:.0f}% | '
+            f'{100 * g["crash"]:.0f}% | {g["diff"]:+.1f} ({g["diff_ci_low"]:+.1f}..'
+            f'{g["diff_ci_high"]:+.1f}) |')
+    lines += ['', f'Sweep run time {sweep_seconds:.0f} s, total {total_seconds:.0f} s.', '']
+    (out / 'lander_sweep.md').write_text('\n'.join(lines), encoding='utf-8')
+    summary = {
+        'env': args.env, 'episodes_per_cell': episodes, 'first_seed': args.seed,
+        'lambdas': list(lambdas), 'nus': list(nus), 'baselines': baselines,
+        'best': {k: asdict(v) for k, v in best.items()},
+        'gusts': [{k: v for k, v in g.items() if not k.startswith('_')} for g in gust_rows],
+        'sweep_seconds': round(sweep_seconds, 1), 'total_seconds': round(total_seconds, 1),
+    }
+    (out / 'lander_summary.json').write_text(
+        json.dumps(summary, indent=2, allow_nan=True) + '\n', encoding='utf-8')
+    print('\n'.join(lines))
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""The lander environments the lander trainer and experiment run on, behind one small seam.
+
+``gym``: Gymnasium's LunarLander-v3 (Box2D), the paper's environment. ``bullet``: our PyBullet
+lander (``sim_bridge.envs``), loaded lazily so the Gymnasium path needs no PyBullet. Both give
+the 8-tuple state ``x, y, vx, vy, angle, angular_velocity, leg1, leg2`` and the actions
+``0 noop, 1 left, 2 main, 3 right``. :class:`Gust` is the random perturbation: a lateral kick of
+the lander's velocity.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.regions import Box
+
+FloatArray = NDArray[np.float64]
+
+STATE_NAMES = ('x', 'y', 'vx', 'vy', 'angle', 'angular_velocity', 'leg1', 'leg2')
+ACTIONS = ('noop', 'left', 'main', 'right')
+ENV_KINDS = ('gym', 'bullet')
+#: Gymnasium's observation-space bounds of LunarLander-v3: our legitimate region L.
+GYM_LOW = (-2.5, -2.5, -10.0, -10.0, -2 * np.pi, -10.0, 0.0, 0.0)
+GYM_HIGH = (2.5, 2.5, 10.0, 10.0, 2 * np.pi, 10.0, 1.0, 1.0)
+
+
+def make_env(kind: str, **options: Any) -> Any:
+    """Return a fresh Gymnasium-API lander environment of the given kind.
+
+    Raises:
+        ConfigError: for an unknown kind, or when its simulator is not installed.
+
+    """
+    if kind == 'gym':
+        import gymnasium as gym
+        try:
+            return gym.make('LunarLander-v3', **options)
+        except gym.error.DependencyNotInstalled as exc:
+            raise ConfigError(f'LunarLander-v3 needs Box2D: {exc}') from None
+    if kind == 'bullet':
+        try:
+            from sim_bridge.envs import PyBulletLanderEnv
+        except ImportError as exc:
+            raise ConfigError(f'the PyBullet lander env is not available: {exc}') from None
+        return PyBulletLanderEnv(**options)
+    raise ConfigError(f'unknown lander env {kind!r}; choose one of {list(ENV_KINDS)}')
+
+
+def legitimate_region(env: Any) -> Box:
+    """Return L: the environment's observation bounds (Gymnasium's for LunarLander-v3)."""
+    space = getattr(env, 'observation_space', None)
+    low = getattr(space, 'low', None)
+    high = getattr(space, 'high', None)
+    if low is None or high is None or np.shape(low) != (len(STATE_NAMES),):
+        return Box(GYM_LOW, GYM_HIGH)
+    low = np.asarray(low, dtype=np.float64)
+    high = np.asarray(high, dtype=np.float64)
+    # float32 bounds (e.g. -6.2831855) are widened to float64 so a float32 state never fails L.
+    return Box.from_bounds(np.nextafter(low, -np.inf), np.nextafter(high, np.inf))
+
+
+def heuristic_policy(env: Any) -> Callable[[FloatArray], int]:
+    """Return the heuristic controller as ``state -> action``.
+
+    Gymnasium's shipped one for LunarLander-v3; for the PyBullet lander its port in
+    ``sim_bridge.heuristic_lander``.
+    """
+    inner = env.unwrapped
+    if hasattr(inner, 'world'):
+        from sim_bridge.heuristic_lander import heuristic_action
+        return lambda state: int(heuristic_action(np.asarray(state, dtype=np.float64)))
+    from gymnasium.envs.box2d.lunar_lander import heuristic
+    return lambda state: int(heuristic(inner, np.asarray(state)))
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A random lateral gust: with ``probability`` per step, add +-U(low, high) to vx.
+
+    Speeds are in the observation's units of vx (Gymnasium scales world m/s by 0.2).
+    """
+
+    probability: float = 0.0
+    low: float = 0.3
+    high: float = 0.8
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.probability <= 1.0:
+            raise ConfigError(f'gust probability must be in [0, 1], got {self.probability}')
+        if not 0.0 <= self.low <= self.high:
+            raise ConfigError(f'gust speeds need 0 <= low <= high: {self.low}, {self.high}')
+
+    def maybe_apply(self, env: Any, rng: np.random.Generator) -> float:
+        """Kick the lander with ``probability``; return the kick in vx units (0.0 if none)."""
+        if self.probability <= 0.0 or rng.random() >= self.probability:
+            return 0.0
+        kick = float(rng.uniform(self.low, self.high) * rng.choice((-1.0, 1.0)))
+        apply_velocity_kick(env, kick)
+        return kick
+
+
+def apply_velocity_kick(env: Any, dvx: float) -> None:
+    """Add ``dvx`` (observation units) to the lander's horizontal velocity.
+
+    Raises:
+        ConfigError: when the environment offers no way to push its lander.
+
+    """
+    inner = env.unwrapped
+    world = getattr(inner, 'world', None)
+    if world is not None and hasattr(world, 'shove'):
+        from sim_bridge.worlds import lander_model as lm
+        # an impulse J changes the velocity by J / m; observation vx is world m/s * HALF_W / FPS
+        world.shove((world.mass * dvx / (lm.HALF_W / lm.FPS), 0.0))
+        return
+    lander = getattr(inner, 'lander', None)
+    if lander is None or not hasattr(lander, 'linearVelocity'):
+        raise ConfigError(f'cannot push the lander of {type(inner).__name__}')
+    from gymnasium.envs.box2d import lunar_lander as ll
+    vel = lander.linearVelocity
+    scale = (ll.VIEWPORT_W / ll.SCALE / 2) / ll.FPS
+    lander.linearVelocity = (float(vel.x) + dvx / scale, float(vel.y))
+    lander.awake = True

@@ -1,0 +1,117 @@
+"""One lander episode under a nominal policy, optionally supervised and perturbed.
+
+The supervisor is the core's :class:`Stabilizer`: SAFE and HOLD pass the nominal action through,
+NUDGE replaces it with the stabilizing nudge, STOP publishes the stop command (noop). Each time
+the state leaves Z an *excursion* starts; it is recovered when Z holds again before the episode
+ends, and its recovery time is the number of steps that took.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.stabilizer import Mode, Stabilizer
+from selfstab_ros.learning.lander_envs import Gust
+
+FloatArray = NDArray[np.float64]
+Policy = Callable[[FloatArray], int]
+
+#: The lander's stop command (interfaces.md): noop.
+STOP_ACTION = 0
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """What one episode scored and how its excursions out of Z went.
+
+    Attributes:
+        seed: the environment seed.
+        score: undiscounted return.
+        steps: environment steps.
+        outcome: ``landed`` (came to rest), ``crash`` (terminated otherwise) or ``timeout``.
+        nudges: stabilizing nudges issued.
+        stops: stop commands issued (L failed or no nudge found).
+        gusts: gusts applied.
+        excursions: times the state left Z.
+        recovered: excursions that ended with Z holding again.
+        recovery_steps: summed recovery time of the recovered excursions.
+
+    """
+
+    seed: int
+    score: float
+    steps: int
+    outcome: str
+    nudges: int = 0
+    stops: int = 0
+    gusts: int = 0
+    excursions: int = 0
+    recovered: int = 0
+    recovery_steps: int = 0
+
+
+def run_episode(env: object, policy: Policy, seed: int, *,
+                stabilizer: Stabilizer | None = None, safety: SafetyModel | None = None,
+                gust: Gust | None = None, gust_seed: int | None = None) -> EpisodeResult:
+    """Play one episode from ``env.reset(seed=seed)``.
+
+    Args:
+        env: a Gymnasium-API lander.
+        policy: the nominal policy.
+        seed: environment seed (same seeds across sweep cells make them comparable).
+        stabilizer: the supervisor; None plays RL-only.
+        safety: the model whose Z defines excursions (defaults to the stabilizer's); without
+            either, no excursions are counted.
+        gust: random perturbation; None for none.
+        gust_seed: seed of the gust draws (defaults to ``seed``).
+
+    """
+    model = safety if safety is not None else (stabilizer.model if stabilizer else None)
+    rng = np.random.default_rng(seed if gust_seed is None else gust_seed)
+    state, _ = env.reset(seed=seed)  # type: ignore[attr-defined]
+    if stabilizer is not None:
+        stabilizer.reset()
+    score, steps = 0.0, 0
+    nudges = stops = gusts = excursions = recovered = recovery_steps = 0
+    out_since: int | None = None
+    outcome = 'timeout'
+    while True:
+        s = np.asarray(state, dtype=np.float64)
+        if model is not None:
+            safe = model.is_safe(s)
+            if not safe and out_since is None:
+                excursions += 1
+                out_since = steps
+            elif safe and out_since is not None:
+                recovered += 1
+                recovery_steps += steps - out_since
+                out_since = None
+        action = policy(s)
+        if stabilizer is not None:
+            decision = stabilizer.step(s)
+            if decision.mode is Mode.NUDGE and decision.action is not None:
+                action = decision.action
+                nudges += 1
+            elif decision.mode is Mode.STOP:
+                action = STOP_ACTION
+                stops += 1
+        if gust is not None and gust.maybe_apply(env, rng) != 0.0:
+            gusts += 1
+        state, reward, terminated, truncated, _ = env.step(action)  # type: ignore[attr-defined]
+        score += float(reward)
+        steps += 1
+        if terminated or truncated:
+            if terminated:
+                outcome = 'landed' if float(reward) > 0 else 'crash'
+            break
+    return EpisodeResult(seed, score, steps, outcome, nudges, stops, gusts, excursions,
+                         recovered, recovery_steps)
+
+
+def evaluate(env: object, policy: Policy, seeds: list[int] | range) -> FloatArray:
+    """Return the scores of RL-only episodes over ``seeds``."""
+    return np.asarray([run_episode(env, policy, int(s)).score for s in seeds])

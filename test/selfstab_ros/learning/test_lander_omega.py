@@ -1,0 +1,113 @@
+import json
+
+import numpy as np
+import pytest
+
+from selfstab_ros.core import Box, ConfigError, SafetyModel
+from selfstab_ros.learning import train_lander
+from selfstab_ros.learning.lander_envs import (
+    STATE_NAMES,
+    Gust,
+    apply_velocity_kick,
+    legitimate_region,
+    make_env,
+)
+from selfstab_ros.learning.lander_safety import LanderRecorder, physics_checks, table2
+
+
+def _collect(steps=3000, seed=0):
+    env = make_env('gym')
+    rng = np.random.default_rng(seed)
+    rec = LanderRecorder(psi_every=2, psi_max=500, seed=seed)
+    state, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        a = int(rng.integers(4))
+        nxt, _, term, trunc, _ = env.step(a)
+        rec.add(state, a, nxt)
+        state = nxt
+        if term or trunc:
+            rec.flush()
+            state, _ = env.reset()
+    rec.flush()
+    return env, rec
+
+
+def test_omega_encodes_the_lander_physics():
+    env, rec = _collect()
+    checks = physics_checks(rec.omega)
+    assert [c.claim for c in checks] == ['left engine decreases vx', 'right engine increases vx',
+                                         'main engine increases vy']
+    assert all(c.holds for c in checks), checks
+    probs = rec.omega.probabilities()
+    labels = rec.omega.changes.labels
+    # the paper's readings are strong, not marginal: > 0.8 each on random-action data
+    assert probs[1, labels.index('-vx')] > 0.8
+    assert probs[3, labels.index('+vx')] > 0.8
+    assert probs[2, labels.index('+vy')] > 0.8
+    # and without an engine gravity wins: noop decreases vy
+    assert probs[0, labels.index('-vy')] > 0.8
+    assert len(labels) == 2 * 8 + 1
+
+
+def test_table2_has_the_papers_shape():
+    _, rec = _collect(steps=800)
+    text = table2(rec.omega)
+    lines = text.splitlines()
+    assert lines[0] == ('| action | X + | X - | Y + | Y - | V_x + | V_x - | V_y + | V_y - '
+                        '| transitions |')
+    assert [line.split('|')[1].strip() for line in lines[2:]] == [
+        'N (noop)', 'L (left)', 'M (main)', 'R (right)']
+    assert len(table2(rec.omega, STATE_NAMES).splitlines()[0].split('|')) == 2 * 8 + 4
+    with pytest.raises(ConfigError):
+        table2(rec.omega, ('z',))
+
+
+def test_recorder_builds_a_model_with_a_bounded_psi(tmp_path):
+    env, rec = _collect(steps=3000)
+    model = rec.model(legitimate_region(env))
+    assert 0 < len(model.visited) <= 500
+    assert model.omega.transitions.sum() == 3000
+    assert np.all(np.asarray(model.changes.step) > 0)
+    loaded = SafetyModel.load(model.save(tmp_path / 'm.npz'))
+    assert loaded.omega == model.omega and len(loaded.visited) == len(model.visited)
+
+
+def test_gust_kicks_the_lander_sideways():
+    env = make_env('gym')
+    state, _ = env.reset(seed=3)
+    apply_velocity_kick(env, 0.5)
+    kicked, *_ = env.step(0)
+    env.reset(seed=3)
+    plain, *_ = env.step(0)
+    assert kicked[2] - plain[2] == pytest.approx(0.5, abs=0.02)
+    assert Gust(0.0).maybe_apply(env, np.random.default_rng(0)) == 0.0
+    assert abs(Gust(1.0).maybe_apply(env, np.random.default_rng(0))) >= 0.3
+    with pytest.raises(ConfigError):
+        Gust(1.5)
+
+
+def test_legitimate_region_holds_every_observation():
+    env = make_env('gym')
+    legit = legitimate_region(env)
+    assert isinstance(legit, Box)
+    assert legit.contains(env.observation_space.high.astype(np.float64))
+
+
+def test_quick_training_writes_its_artifacts(tmp_path, capsys):
+    assert train_lander.main(['--quick', '--out', str(tmp_path), '--no-progress',
+                              '--seed', '3']) == 0
+    for suffix in ('dqn.npz', 'safety.npz', 'curve.png', 'episodes.csv', 'omega.md',
+                   'summary.json'):
+        assert (tmp_path / f'lander_gym_{suffix}').stat().st_size > 0
+    summary = json.loads((tmp_path / 'lander_gym_summary.json').read_text())
+    assert summary['seed'] == 3 and summary['dqn_eval']['n'] == 3
+    assert summary['heuristic_eval']['mean'] > 100
+    assert (tmp_path / 'lander_gym_curve.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'X +' in capsys.readouterr().out
+
+
+def test_bad_config_is_reported(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('gym: [1, 2]\n')
+    assert train_lander.main(['--config', str(bad), '--out', str(tmp_path)]) == 1
+    assert 'no section' in capsys.readouterr().err
