@@ -1,0 +1,408 @@
+"""Message <-> vector adapters of the supervisor: ROS messages in, plain numbers out, and back.
+
+State adapters turn a state message (``Float64MultiArray``, ``Odometry``, ``PoseStamped``,
+``Pose2D`` or any message through field paths) into the model's state vector, optionally
+quantized to grid cells. Nominal adapters turn the policy's command (``Int32`` action index,
+``Twist``/``TwistStamped`` matched to the nearest configured action) into an action index.
+Command encoders hold one preallocated output message per configured command. Every malformed
+input raises :class:`AdapterError` (an ``InvalidInputError``) naming what was wrong; nothing here
+logs or touches a node, so the functions are tested without spinning anything.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from operator import attrgetter
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.errors import ConfigError, InvalidInputError
+
+FloatArray = NDArray[np.float64]
+
+#: state types by parameter value: (module, class, default field paths; None = the array data)
+STATE_TYPES: dict[str, tuple[str, str, tuple[str, ...] | None]] = {
+    'float64_multi_array': ('std_msgs.msg', 'Float64MultiArray', None),
+    'odometry': ('nav_msgs.msg', 'Odometry',
+                 ('pose.pose.position.x', 'pose.pose.position.y', 'yaw')),
+    'pose_stamped': ('geometry_msgs.msg', 'PoseStamped',
+                     ('pose.position.x', 'pose.position.y', 'yaw')),
+    'pose2d': ('geometry_msgs.msg', 'Pose2D', ('x', 'y', 'theta')),
+}
+#: where the bare field ``yaw`` reads its quaternion, per state type
+_ORIENTATION = {'odometry': 'pose.pose.orientation', 'pose_stamped': 'pose.orientation'}
+#: command types (nominal input and cmd output) by parameter value
+COMMAND_TYPES: dict[str, tuple[str, str]] = {
+    'int32': ('std_msgs.msg', 'Int32'),
+    'twist': ('geometry_msgs.msg', 'Twist'),
+    'twist_stamped': ('geometry_msgs.msg', 'TwistStamped'),
+}
+#: the six twist components, in the order of a twist vector
+TWIST_FIELDS = ('linear.x', 'linear.y', 'linear.z', 'angular.x', 'angular.y', 'angular.z')
+
+
+class AdapterError(InvalidInputError):
+    """A message could not be turned into a valid state or command; the text says why."""
+
+
+def message_class(module: str, name: str) -> Any:
+    """Import and return a ROS message class (kept lazy so this module imports without ROS)."""
+    import importlib
+    return getattr(importlib.import_module(module), name)
+
+
+def state_message_class(state_type: str) -> Any:
+    """Return the message class of a ``state_type`` parameter value."""
+    try:
+        module, name, _ = STATE_TYPES[state_type]
+    except KeyError:
+        raise ConfigError(
+            f'unknown state_type {state_type!r}; choose one of {sorted(STATE_TYPES)}') from None
+    return message_class(module, name)
+
+
+def command_message_class(command_type: str) -> Any:
+    """Return the message class of a ``nominal_type``/``cmd_type`` parameter value."""
+    try:
+        module, name = COMMAND_TYPES[command_type]
+    except KeyError:
+        raise ConfigError(
+            f'unknown command type {command_type!r}; choose one of {sorted(COMMAND_TYPES)}'
+        ) from None
+    return message_class(module, name)
+
+
+def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Return the yaw (rotation about z, radians in [-pi, pi]) of a quaternion."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def stamp_ns(msg: Any) -> int | None:
+    """Return the header stamp of a stamped message in nanoseconds, None without a header."""
+    header = getattr(msg, 'header', None)
+    if header is None:
+        return None
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+class StateAdapter(Protocol):
+    """Turns a state message into the model's state vector."""
+
+    dim: int
+
+    def convert(self, msg: Any) -> FloatArray:
+        """Return the state vector of ``msg``; raise AdapterError when malformed."""
+        ...
+
+
+@dataclass(frozen=True)
+class Quantizer:
+    """Map continuous values to grid cells: ``cell = floor((x - origin) / size + 0.5)``."""
+
+    cell_size: tuple[float, ...]
+    origin: tuple[float, ...]
+
+    @classmethod
+    def build(cls, cell_size: Sequence[float], origin: Sequence[float],
+              dim: int) -> Quantizer | None:
+        """Return a quantizer for ``dim`` values, or None when ``cell_size`` is empty.
+
+        A single cell size or origin applies to every dimension.
+
+        Raises:
+            ConfigError: for lengths that fit neither 1 nor ``dim``, or sizes that are not > 0.
+
+        """
+        if len(cell_size) == 0:
+            return None
+        size = _broadcast('state_cell_size', cell_size, dim)
+        org = _broadcast('state_origin', origin or (0.0,), dim)
+        if not all(math.isfinite(s) and s > 0 for s in size):
+            raise ConfigError(f'state_cell_size must be finite and > 0, got {list(cell_size)}')
+        if not all(math.isfinite(o) for o in org):
+            raise ConfigError(f'state_origin must be finite, got {list(origin)}')
+        return cls(size, org)
+
+    def __call__(self, values: FloatArray) -> FloatArray:
+        """Return the cell of each value."""
+        cells: FloatArray = np.floor((values - np.asarray(self.origin))
+                                     / np.asarray(self.cell_size) + 0.5)
+        return cells
+
+
+def _broadcast(name: str, values: Sequence[float], dim: int) -> tuple[float, ...]:
+    vals = tuple(float(v) for v in values)
+    if len(vals) == 1:
+        return vals * dim
+    if len(vals) != dim:
+        raise ConfigError(f'{name} has {len(vals)} values; the state has {dim}')
+    return vals
+
+
+def _finite_state(values: FloatArray, dim: int, what: str) -> FloatArray:
+    if values.shape[0] != dim:
+        raise AdapterError(f'{what} has {values.shape[0]} values, expected {dim}')
+    if not np.all(np.isfinite(values)):
+        raise AdapterError(f'{what} {values.tolist()} holds a NaN or infinite value')
+    return values
+
+
+class ArrayStateAdapter:
+    """``std_msgs/Float64MultiArray``: the data is the state vector (optionally quantized)."""
+
+    def __init__(self, dim: int, quantizer: Quantizer | None = None) -> None:
+        """Expect states of ``dim`` values."""
+        if dim <= 0:
+            raise ConfigError(f'state dimension must be positive, got {dim}')
+        self.dim = dim
+        self.quantizer = quantizer
+
+    def convert(self, msg: Any) -> FloatArray:
+        """Return the data as a float vector; AdapterError for a wrong length or NaN/inf."""
+        values = _finite_state(np.array(msg.data, dtype=np.float64), self.dim, 'state')
+        return values if self.quantizer is None else self.quantizer(values)
+
+
+def _getter(path: str, orientation: str | None) -> Callable[[Any], float]:
+    """Compile a field path to a function; a path ending in ``yaw`` reads a quaternion's yaw."""
+    parts = path.split('.')
+    if not path or any(not p.isidentifier() for p in parts):
+        raise ConfigError(f'state field {path!r} is not a dotted field path')
+    if parts[-1] != 'yaw':
+        get = attrgetter(path)
+        return lambda msg: float(get(msg))
+    if len(parts) == 1:
+        if orientation is None:
+            raise ConfigError('state field "yaw" needs a path to a quaternion for this type, '
+                              'e.g. "pose.orientation.yaw"')
+        quaternion = attrgetter(orientation)
+    else:
+        quaternion = attrgetter('.'.join(parts[:-1]))
+
+    def yaw(msg: Any) -> float:
+        q = quaternion(msg)
+        return yaw_from_quaternion(q.x, q.y, q.z, q.w)
+    return yaw
+
+
+class FieldStateAdapter:
+    """Any message type: the state is read through dotted field paths (``pose.pose.position.x``).
+
+    A path ending in ``yaw`` reads the yaw of the quaternion at its parent path; a bare ``yaw``
+    uses the orientation of the state type (``odometry``, ``pose_stamped``).
+    """
+
+    def __init__(self, fields: Sequence[str], *, orientation: str | None = None,
+                 quantizer: Quantizer | None = None, sample: Any = None) -> None:
+        """Compile the field paths; check them on ``sample`` (an instance of the type) if given.
+
+        Raises:
+            ConfigError: for an empty field list or a path the message type does not have.
+
+        """
+        if len(fields) == 0:
+            raise ConfigError('state_fields is empty')
+        self.fields = tuple(fields)
+        self.dim = len(self.fields)
+        self.quantizer = quantizer
+        self._getters = tuple(_getter(f, orientation) for f in self.fields)
+        if sample is not None:
+            for path, get in zip(self.fields, self._getters):
+                try:
+                    get(sample)
+                except (AttributeError, TypeError, ValueError) as exc:
+                    raise ConfigError(
+                        f'state field {path!r} is not a numeric field of '
+                        f'{type(sample).__name__}: {exc}') from None
+        self._buffer = np.empty(self.dim, dtype=np.float64)
+
+    def convert(self, msg: Any) -> FloatArray:
+        """Return the state read through the field paths; AdapterError for NaN/inf."""
+        values = np.fromiter((get(msg) for get in self._getters), dtype=np.float64,
+                             count=self.dim)
+        values = _finite_state(values, self.dim, 'state')
+        return values if self.quantizer is None else self.quantizer(values)
+
+
+def make_state_adapter(state_type: str, dim: int, fields: Sequence[str] = (),
+                       quantizer: Quantizer | None = None) -> StateAdapter:
+    """Build the state adapter for a ``state_type`` parameter and the model dimension ``dim``.
+
+    Raises:
+        ConfigError: for an unknown type, bad field paths, or fields that do not give ``dim``
+            values.
+
+    """
+    cls = state_message_class(state_type)
+    _, _, default_fields = STATE_TYPES[state_type]
+    if state_type == 'float64_multi_array' and not fields:
+        return ArrayStateAdapter(dim, quantizer)
+    if state_type == 'float64_multi_array':
+        raise ConfigError('state_fields are not used with float64_multi_array (its data is '
+                          'the state); leave them empty')
+    chosen = tuple(fields) or default_fields or ()
+    adapter = FieldStateAdapter(chosen, orientation=_ORIENTATION.get(state_type),
+                                quantizer=quantizer, sample=cls())
+    if adapter.dim != dim:
+        raise ConfigError(f'state_fields give {adapter.dim} values {list(chosen)}, but the '
+                          f'model state has {dim}')
+    return adapter
+
+
+def twist_vector(spec: Mapping[str, float]) -> FloatArray:
+    """Return a 6-vector from ``{'linear.x': 0.5, ...}`` (missing components are 0).
+
+    Raises:
+        ConfigError: for an unknown component or a non-finite value.
+
+    """
+    out = np.zeros(6, dtype=np.float64)
+    for key, value in spec.items():
+        if key not in TWIST_FIELDS:
+            raise ConfigError(f'unknown twist component {key!r}; use {list(TWIST_FIELDS)}')
+        v = float(value)
+        if not math.isfinite(v):
+            raise ConfigError(f'twist component {key} = {value!r} is not finite')
+        out[TWIST_FIELDS.index(key)] = v
+    return out
+
+
+def read_twist(twist: Any) -> FloatArray:
+    """Return the 6-vector (linear xyz, angular xyz) of a ``geometry_msgs/Twist``."""
+    lin, ang = twist.linear, twist.angular
+    return np.array((lin.x, lin.y, lin.z, ang.x, ang.y, ang.z), dtype=np.float64)
+
+
+class NominalAdapter(Protocol):
+    """Turns the policy's command message into an action index."""
+
+    def convert(self, msg: Any) -> int:
+        """Return the action index; raise AdapterError when malformed or unknown."""
+        ...
+
+
+class IndexNominalAdapter:
+    """``std_msgs/Int32``: the value is the action index."""
+
+    def __init__(self, n_actions: int) -> None:
+        """Accept indices ``0 .. n_actions - 1``."""
+        self.n_actions = n_actions
+
+    def convert(self, msg: Any) -> int:
+        """Return the index; AdapterError for an unknown one."""
+        index = int(msg.data)
+        if not 0 <= index < self.n_actions:
+            raise AdapterError(f'unknown action index {index}; valid 0..{self.n_actions - 1}')
+        return index
+
+
+class TwistNominalAdapter:
+    """``Twist``/``TwistStamped``: the nearest configured action (Euclidean in the 6-vector).
+
+    Args:
+        actions: (n_actions, 6) twist of each action.
+        tolerance: reject a twist farther than this from every action (0: accept any).
+        stamped: read ``msg.twist`` (TwistStamped) instead of ``msg``.
+
+    """
+
+    def __init__(self, actions: FloatArray, tolerance: float = 0.0,
+                 stamped: bool = False) -> None:
+        """Keep the action twists."""
+        self.actions = np.asarray(actions, dtype=np.float64)
+        if self.actions.ndim != 2 or self.actions.shape[1] != 6 or self.actions.shape[0] == 0:
+            raise ConfigError('action twists must be an (n, 6) array')
+        self.tolerance = float(tolerance)
+        self.stamped = stamped
+        self.last_vector = np.zeros(6)
+
+    def convert(self, msg: Any) -> int:
+        """Return the nearest action's index; AdapterError for NaN/inf or beyond tolerance."""
+        v = read_twist(msg.twist if self.stamped else msg)
+        if not np.all(np.isfinite(v)):
+            raise AdapterError(f'nominal twist {v.tolist()} holds a NaN or infinite value')
+        dists = np.sqrt(np.sum((self.actions - v) ** 2, axis=1))
+        index = int(np.argmin(dists))
+        if self.tolerance > 0 and dists[index] > self.tolerance:
+            raise AdapterError(f'nominal twist {v.tolist()} is {dists[index]:.3g} from the '
+                               f'nearest action (tolerance {self.tolerance:g})')
+        self.last_vector = v
+        return index
+
+
+class CommandEncoder:
+    """Preallocated output messages: one per action, plus the stop and hold commands.
+
+    ``values`` holds, per action name and for ``stop``/``hold``, an int (``int32`` output) or a
+    twist 6-vector (``twist``/``twist_stamped``). ``message(key)`` returns the message to
+    publish; stamped messages get their stamp set by the caller (``stamp_into``).
+    """
+
+    def __init__(self, cmd_type: str, actions: Sequence[str],
+                 values: Mapping[str, int | FloatArray], frame_id: str = '') -> None:
+        """Build the messages.
+
+        Raises:
+            ConfigError: for a missing value, an int32 value out of range or a non-finite twist.
+
+        """
+        self.cmd_type = cmd_type
+        self.stamped = cmd_type == 'twist_stamped'
+        self.cls = command_message_class(cmd_type)
+        self.actions = tuple(actions)
+        keys = self.actions + ('stop', 'hold')
+        missing = [k for k in keys if k not in values]
+        if missing:
+            raise ConfigError(f'no command value for {missing}')
+        self._messages = [self._build(k, values[k], frame_id) for k in self.actions]
+        self.stop = self._build('stop', values['stop'], frame_id)
+        self.hold = self._build('hold', values['hold'], frame_id)
+        self.vectors = np.array([np.asarray(values[k], dtype=np.float64).reshape(-1)
+                                 for k in self.actions]) if cmd_type != 'int32' else None
+        #: the action index the stop / hold command amounts to (None: no action's command)
+        self.stop_action = self._matching_action(values, 'stop')
+        self.hold_action = self._matching_action(values, 'hold')
+        self._raw = self.cls()
+        if self.stamped:
+            self._raw.header.frame_id = frame_id
+
+    def _matching_action(self, values: Mapping[str, int | FloatArray], key: str) -> int | None:
+        target = np.asarray(values[key])
+        return next((i for i, k in enumerate(self.actions)
+                     if np.array_equal(np.asarray(values[k]), target)), None)
+
+    def _build(self, key: str, value: int | FloatArray, frame_id: str) -> Any:
+        msg = self.cls()
+        if self.cmd_type == 'int32':
+            if isinstance(value, np.ndarray) or not isinstance(value, (int, np.integer)):
+                raise ConfigError(f'command {key!r} for int32 output must be an integer, '
+                                  f'got {value!r}')
+            if not -2 ** 31 <= int(value) < 2 ** 31:
+                raise ConfigError(f'command {key!r} = {value} does not fit an Int32')
+            msg.data = int(value)
+            return msg
+        v = np.asarray(value, dtype=np.float64).reshape(-1)
+        if v.shape != (6,) or not np.all(np.isfinite(v)):
+            raise ConfigError(f'command {key!r} must be a finite twist, got {value!r}')
+        twist = msg.twist if self.stamped else msg
+        _write_twist(twist, v)
+        if self.stamped:
+            msg.header.frame_id = frame_id
+        return msg
+
+    def action(self, index: int) -> Any:
+        """Return the message commanding action ``index``."""
+        return self._messages[index]
+
+    def raw(self, vector: FloatArray) -> Any:
+        """Return the (reused) message carrying a finite twist 6-vector as given."""
+        _write_twist(self._raw.twist if self.stamped else self._raw, vector)
+        return self._raw
+
+
+def _write_twist(twist: Any, v: FloatArray) -> None:
+    twist.linear.x, twist.linear.y, twist.linear.z = float(v[0]), float(v[1]), float(v[2])
+    twist.angular.x, twist.angular.y, twist.angular.z = float(v[3]), float(v[4]), float(v[5])

@@ -1,0 +1,524 @@
+"""The supervisor node in one process: real rclpy, a private Context, real DDS on loopback."""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, Int32, String
+from std_srvs.srv import SetBool, Trigger
+
+from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+from selfstab_ros.supervisor_node import SupervisorNode
+
+ROOT = Path(__file__).resolve().parents[2]
+GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
+LANDER_YAML = ROOT / 'config' / 'supervisor_lander.yaml'
+MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}  # N S E W; N decreases the row
+STOP = -1
+TIMEOUT = 20.0
+
+
+def grid_model(path: Path, *, learned: bool = True) -> Path:
+    """Save a maze-like model: L = (1,1)-(20,20), Z = (6,6)-(15,15), Omega from every safe cell."""
+    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    if learned:
+        for r in range(6, 16):
+            for c in range(6, 16):
+                for a, (dr, dc) in MOVES.items():
+                    model.observe((r, c), a, (r + dr, c + dc))
+    return model.save(path)
+
+
+def step(cell: tuple[int, int], action: int) -> tuple[int, int]:
+    """Move the simulated point robot; the stop command (-1) keeps it in place."""
+    dr, dc = MOVES.get(action, (0, 0))
+    return cell[0] + dr, cell[1] + dc
+
+
+class Harness:
+    """The robot side: publishes state and nominal, records cmd, events and diagnostics."""
+
+    def __init__(self, ros: Ros, namespace: str = '', *, state_type=Float64MultiArray,
+                 nominal_type=Int32, cmd_type=Int32, state_topic: str = 'state') -> None:
+        self.node = Node('harness', namespace=namespace, context=ros.context)
+        ros.add(self.node)
+        self.state_pub = self.node.create_publisher(state_type, state_topic, 10)
+        self.nominal_pub = self.node.create_publisher(nominal_type, 'nominal_cmd', 10)
+        self.supervisor: SupervisorNode | None = None
+        self.cmds: list = []
+        self.events: list[dict] = []
+        self.diagnostics: list[DiagnosticStatus] = []
+        self.node.create_subscription(cmd_type, 'cmd', self.cmds.append, 100)
+        self.node.create_subscription(
+            String, 'supervisor_events', lambda m: self.events.append(json.loads(m.data)), 100)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        self.diagnostics.extend(s for s in msg.status if self.node.get_namespace() in s.name)
+
+    def state(self, values) -> None:
+        self.state_pub.publish(Float64MultiArray(data=[float(v) for v in values]))
+
+    def nominal(self, action: int) -> None:
+        self.nominal_pub.publish(Int32(data=action))
+
+    def values(self) -> list:
+        return [c.data for c in self.cmds]
+
+
+class Ros:
+    """A private context and executor; nodes added here are destroyed at teardown."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Node] = []
+
+    def add(self, node: Node) -> Node:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def supervisor(self, params: dict, *, namespace: str = '', yaml: Path | None = GRID_YAML,
+                   extra_args: tuple[str, ...] = ()) -> SupervisorNode:
+        args = ['--ros-args']
+        if yaml is not None:
+            args += ['--params-file', str(yaml)]
+        args += list(extra_args)
+        # Generous timeouts: a loaded test machine must not make inputs stale by accident.
+        params = {'state_timeout': 5.0, 'nominal_timeout': 5.0, **params}
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        node = SupervisorNode(namespace=namespace, context=self.context, cli_args=args,
+                              parameter_overrides=overrides)
+        return self.add(node)
+
+    def spin_until(self, predicate, timeout: float = TIMEOUT, what: str = 'condition') -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def connect(self, sup: SupervisorNode, h: Harness) -> None:
+        """Wait until discovery matched every topic between harness and supervisor."""
+        h.supervisor = sup
+        self.spin_until(lambda: h.state_pub.get_subscription_count() > 0
+                        and h.nominal_pub.get_subscription_count() > 0
+                        and sup._cmd_pub.get_subscription_count() > 0
+                        and sup._events_pub.get_subscription_count() > 0, what='discovery')
+
+    def prime(self, h: Harness, nominal: int = 2, state=(8, 8)) -> None:
+        """Send a safe pair until its passthrough arrives; from then on inputs are fresh, so
+        the watchdog is silent and every cmd answers the pair just sent."""
+        self.spin_until(lambda: self._resend(h, nominal, state), what='first passthrough')
+
+    def _resend(self, h: Harness, nominal: int, state) -> bool:
+        n = len(h.cmds)
+        self.nominal(h, nominal)
+        h.state(state)
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+            if len(h.cmds) > n and h.cmds[-1].data == nominal:
+                return True
+        return False
+
+    def send(self, h: Harness, nominal: int, state) -> object:
+        """Publish a nominal and a state, return the next cmd value."""
+        n = len(h.cmds)
+        self.nominal(h, nominal)
+        h.state(state)
+        self.spin_until(lambda: len(h.cmds) > n, what='a cmd')
+        return h.cmds[n].data
+
+    def nominal(self, h: Harness, nominal: int) -> None:
+        """Publish a nominal and wait until the supervisor holds it (the state trigger pairs
+        a state with the latest nominal, and two topics do not keep a common order)."""
+        sup = h.supervisor
+        before = sup._nominal_ns if sup is not None else None
+        h.nominal(nominal)
+        if sup is not None and sup.params.trigger == 'state':
+            self.spin_until(lambda: sup._nominal_ns != before, what='the nominal')
+
+    def close(self) -> None:
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros():
+    r = Ros()
+    try:
+        yield r
+    finally:
+        r.close()
+
+
+@pytest.fixture
+def model_path(tmp_path):
+    return str(grid_model(tmp_path / 'grid.npz'))
+
+
+def test_grid_yaml_loads_and_passes_nominal_through_while_safe(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'state',
+                          'diagnostics_period': 0.1})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    assert sup.params.strategy == 'field' and sup.params.actions == ('N', 'S', 'E', 'W')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 2, (8, 8)) == 2
+    assert ros.send(h, 0, (8, 9)) == 0
+    assert ros.send(h, 3, (15, 15)) == 3
+    ros.spin_until(lambda: any(d.level == DiagnosticStatus.OK for d in h.diagnostics),
+                   what='OK diagnostics')
+    ok = next(d for d in h.diagnostics if d.level == DiagnosticStatus.OK)
+    keys = {kv.key for kv in ok.values}
+    assert {'d_Z', 'target', 'sigma', 'P(sigma|a)', 'confidence', 'nudges', 'recoveries ended',
+            'last recovery time', 'rejected inputs'} <= keys
+
+
+def test_nudges_lead_the_point_robot_back_to_safety(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired', 'strategy': 'greedy',
+                          'exit_hysteresis': 2, 'diagnostics_period': 0.1})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    cell = (2, 3)  # d_Z = 4 + 3 = 7 to the safe square (6,6)-(15,15)
+    cmds = []
+    for _ in range(30):
+        cmds.append(ros.send(h, 0, cell))  # the policy keeps saying N, away from safety
+        if cmds[-1] == 0:
+            break
+        cell = step(cell, cmds[-1])
+    # Recovery time equals the extent of perturbation (paper, Fig. 1b): 7 nudges, S then E
+    # (greedy ties go to the lower class), one hold of the exit hysteresis, then the nominal.
+    assert cmds == [1, 1, 1, 1, 2, 2, 2, STOP, 0] and cell == (6, 6)
+    ros.spin_until(lambda: any(e['kind'] == 'ended' for e in h.events), what='ended event')
+    started = next(e for e in h.events if e['kind'] == 'started')
+    ended = next(e for e in h.events if e['kind'] == 'ended')
+    assert started['extent'] == 7.0 and ended['steps'] == 7 and ended['nudges'] == 7
+    assert [e['seq'] for e in h.events] == list(range(len(h.events)))
+    assert sup.nudges == 7 and sup.recoveries['ended'] == 1
+
+
+def test_recovering_diagnostics_warn_with_sigma_and_probability(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired',
+                          'diagnostics_period': 0.05})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    cmd = ros.send(h, 0, (3, 8))
+    assert cmd == 1  # S: towards the safe square
+    ros.spin_until(lambda: any(d.level == DiagnosticStatus.WARN for d in h.diagnostics),
+                   what='WARN diagnostics')
+    warn = {kv.key: kv.value for kv in
+            next(d for d in h.diagnostics if d.level == DiagnosticStatus.WARN).values}
+    assert warn['mode'] == 'nudge' and warn['sigma'] == '(1,0)'
+    assert float(warn['P(sigma|a)']) == 1.0 and float(warn['d_Z']) == 3.0
+    assert json.loads(warn['target']) == [6.0, 8.0]
+
+
+def test_stop_on_illegitimate_state(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'state'})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 2, (0, 5)) == STOP
+    ros.spin_until(lambda: any(e['kind'] == 'stop' and 'illegitimate' in e['reason']
+                               for e in h.events), what='stop event')
+    assert sup.status()[0] == DiagnosticStatus.ERROR
+    assert ros.send(h, 2, (8, 8)) == 2
+
+
+def test_timer_trigger_passthrough_then_stop_on_stale_state(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'timer', 'rate_hz': 50.0,
+                          'state_timeout': 0.3, 'nominal_timeout': 5.0,
+                          'diagnostics_period': 0.1})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    # Before any input the timer already publishes the stop command.
+    ros.spin_until(lambda: STOP in h.values(), what='stop before input')
+    ros.prime(h)
+    n = len(h.cmds)
+    # Silence: the state goes stale and the timer keeps the robot stopped.
+    ros.spin_until(lambda: h.values()[-3:] == [STOP] * 3 and len(h.cmds) > n + 10,
+                   what='stop on stale state')
+    ros.spin_until(lambda: any(e['kind'] == 'stop' and 'stale state' in e['reason']
+                               for e in h.events), what='stale event')
+    ros.spin_until(lambda: any(d.level == DiagnosticStatus.ERROR and 'stale state' in d.message
+                               for d in h.diagnostics), what='ERROR diagnostics')
+
+
+def test_watchdog_of_paired_trigger_publishes_stop_on_silence(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired', 'rate_hz': 50.0,
+                          'state_timeout': 0.2})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 1, (9, 9)) == 1
+    n = len(h.cmds)
+    ros.spin_until(lambda: h.values()[n:].count(STOP) >= 3, what='watchdog stops')
+
+
+@pytest.mark.parametrize('bad, reason', [
+    ((8.0, math.nan), 'NaN'), ((8.0, math.inf), 'NaN or infinite'), ((8.0, 8.0, 1.0), '3 values'),
+    ((), '0 values')])
+def test_malformed_state_gives_stop_and_a_rejection(ros, model_path, bad, reason):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'state'})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 2, (8, 8)) == 2
+    assert ros.send(h, 2, bad) == STOP
+    ros.spin_until(lambda: any(e['kind'] == 'rejected' for e in h.events), what='rejection')
+    rejected = next(e for e in h.events if e['kind'] == 'rejected')
+    assert reason in rejected['reason'] and rejected['reason'].startswith('state rejected')
+    assert sup.rejected == 1 and sup.status()[0] == DiagnosticStatus.ERROR
+    assert ros.send(h, 2, (8, 8)) == 2  # the next good state restores passthrough
+
+
+def test_unknown_action_index_gives_stop(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired'})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 3, (8, 8)) == 3
+    n = len(h.cmds)
+    h.nominal(7)
+    ros.spin_until(lambda: len(h.cmds) > n, what='stop')
+    assert h.cmds[n].data == STOP
+    ros.spin_until(lambda: any('unknown action index 7' in e['reason'] for e in h.events),
+                   what='rejection event')
+    assert ros.send(h, 3, (8, 8)) == 3
+
+
+def _pose(x: float, y: float, frame: str, sec: int) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec = sec
+    msg.pose.position.x, msg.pose.position.y = x, y
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+def test_stamped_state_wrong_frame_and_out_of_order_and_twist_nominal(ros, model_path):
+    """PoseStamped state quantized to cells, TwistStamped nominal matched to the nearest action."""
+    twist_params = {f'commands.{name}.linear.x': vx for name, vx in
+                    (('N', 1.0), ('S', -1.0), ('E', 0.0), ('W', 0.0))}
+    twist_params.update({'commands.E.angular.z': -1.0, 'commands.W.angular.z': 1.0})
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired',
+                          'state_type': 'pose_stamped', 'state_frame_id': 'map',
+                          'state_fields': ['pose.position.x', 'pose.position.y'],
+                          'state_cell_size': [0.5], 'state_origin': [0.0],
+                          'nominal_type': 'twist_stamped', 'cmd_type': 'twist',
+                          **twist_params}, yaml=None)
+    h = Harness(ros, state_type=PoseStamped, nominal_type=TwistStamped, cmd_type=Twist)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+
+    def send(pose: PoseStamped, vx: float, wz: float = 0.0):
+        nominal = TwistStamped()
+        nominal.header.frame_id = 'base_link'
+        nominal.twist.linear.x, nominal.twist.angular.z = vx, wz
+        n = len(h.cmds)
+        h.nominal_pub.publish(nominal)
+        h.state_pub.publish(pose)
+        ros.spin_until(lambda: len(h.cmds) > n, what='a cmd')
+        c = h.cmds[n]
+        return (c.linear.x, c.angular.z)
+
+    # (4.0, 4.1) m -> cell (8, 8): safe; the nominal twist itself goes through.
+    assert send(_pose(4.0, 4.1, 'map', 10), 0.3, 0.1) == (0.3, 0.1)
+    # The wrong frame: stop (zero twist) and a rejection naming the frame.
+    assert send(_pose(4.0, 4.0, 'odom', 11), 0.3) == (0.0, 0.0)
+    ros.spin_until(lambda: any("frame_id 'odom'" in e['reason'] for e in h.events
+                               if e['kind'] == 'rejected'), what='frame rejection')
+    # Out of order: older than the last accepted stamp (10 s).
+    assert send(_pose(4.0, 4.0, 'map', 9), 0.3) == (0.0, 0.0)
+    ros.spin_until(lambda: any('out of order' in e['reason'] for e in h.events
+                               if e['kind'] == 'rejected'), what='order rejection')
+    # Unsafe cell (1.5 m -> row 3): the nudge is action S, published as its twist.
+    assert send(_pose(1.5, 4.0, 'map', 12), 1.0) == (-1.0, 0.0)
+    # NaN in the nominal twist: stop, never a non-finite command.
+    out = send(_pose(4.0, 4.0, 'map', 13), math.nan)
+    assert out == (0.0, 0.0) and all(math.isfinite(v) for v in out)
+    assert sup.rejected == 3
+
+
+def test_learning_builds_omega_and_psi_and_saves_a_model_that_loads(ros, tmp_path):
+    empty = grid_model(tmp_path / 'empty.npz', learned=False)
+    saved = tmp_path / 'learned.npz'
+    sup = ros.supervisor({'model_path': str(empty), 'save_path': str(saved),
+                          'trigger': 'paired', 'learning': False})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    enable = h.node.create_client(SetBool, 'supervisor/enable')
+    learn = h.node.create_client(SetBool, 'supervisor/learn')
+    save = h.node.create_client(Trigger, 'supervisor/save_model')
+
+    def call(client, request):
+        ros.spin_until(client.service_is_ready, what='service')
+        future = client.call_async(request)
+        ros.spin_until(future.done, what='service reply')
+        return future.result()
+
+    assert call(learn, SetBool.Request(data=True)).success
+    assert call(enable, SetBool.Request(data=True)).success
+    rng = np.random.default_rng(0)
+    cell = (8, 8)
+    for _ in range(40):
+        action = int(rng.integers(0, 4))
+        cmd = ros.send(h, action, cell)
+        assert cmd == action  # safe: passthrough (the empty model still knows L and Z)
+        nxt = step(cell, cmd)
+        cell = nxt if 6 <= nxt[0] <= 15 and 6 <= nxt[1] <= 15 else cell
+    ros.send(h, 0, cell)  # the last transition is observed when its next state arrives
+    assert sup.learned == 40
+    reply = call(save, Trigger.Request())
+    assert reply.success, reply.message
+    model = SafetyModel.load(saved)
+    assert int(model.omega.transitions.sum()) == 40
+    assert len(model.visited) > 5
+    probs = model.omega.probabilities()
+    # N moves the row by -1 (class 1 of unit_moves) whenever it was not blocked at the edge.
+    assert probs[0, 1] > 0 or model.omega.transitions[0] == 0
+    assert call(learn, SetBool.Request(data=False)).success and not sup.params.learning
+
+
+def test_two_namespaced_supervisors_side_by_side_one_remapped(ros, tmp_path):
+    path = str(grid_model(tmp_path / 'grid.npz'))
+    sup1 = ros.supervisor({'model_path': path, 'trigger': 'state'}, namespace='robot1')
+    sup2 = ros.supervisor({'model_path': path, 'trigger': 'state'}, namespace='robot2',
+                          extra_args=('-r', 'state:=pose_cells'))
+    h1 = Harness(ros, 'robot1')
+    h2 = Harness(ros, 'robot2', state_topic='pose_cells')
+    ros.spin_until(lambda: sup1.active and sup2.active, what='autostart')
+    ros.connect(sup1, h1)
+    ros.connect(sup2, h2)
+    ros.prime(h1)
+    ros.prime(h2)
+    assert ros.send(h1, 2, (8, 8)) == 2
+    assert ros.send(h2, 0, (3, 8)) == 1  # robot2 is unsafe: nudged S
+    assert ros.send(h1, 3, (8, 8)) == 3
+    assert 1 not in h1.values() and set(h2.values()) <= {1, 2, STOP}
+    assert sup1.nudges == 0 and sup2.nudges == 1
+
+
+def test_parameters_out_of_range_or_read_only_are_rejected(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path})
+    ros.spin_until(lambda: sup.active, what='autostart')
+    for name, value in [('nudge_period', 0), ('exit_hysteresis', 5000), ('rate_hz', 1e6),
+                        ('state_timeout', -1.0), ('strategy', 'bogus'),
+                        ('between_nudges', 'dance'), ('trigger', 'state'),
+                        ('cmd_type', 'twist'), ('nudge_period', 'two')]:
+        result = sup.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, (name, value)
+        assert result.reason
+    assert sup.params.nudge_period == 1 and sup.params.trigger == 'timer'
+    assert sup.set_parameters([Parameter('rate_hz', value=40.0)])[0].successful
+    assert sup._timer.timer_period_ns == 25_000_000
+    assert sup.set_parameters([Parameter('nudge_period', value=3)])[0].successful
+    assert sup.stabilizer.config.nudge_period == 3
+
+
+def test_out_of_range_override_at_start_raises_a_clear_error(ros, model_path):
+    from rclpy.exceptions import InvalidParameterValueException
+
+    from selfstab_ros.core.errors import ConfigError
+    with pytest.raises(InvalidParameterValueException, match='nudge_period'):
+        ros.supervisor({'model_path': model_path, 'nudge_period': 0})
+    with pytest.raises(ConfigError, match='strategy'):
+        ros.supervisor({'model_path': model_path, 'strategy': 'bogus'})
+
+
+@pytest.mark.parametrize('content, words', [
+    (None, 'does not exist'), (b'not a zip file at all', 'corrupt'),
+    (b'PK\x03\x04truncated', 'corrupt')])
+def test_missing_or_corrupt_model_refuses_to_activate_and_keeps_stopping(
+        ros, tmp_path, content, words):
+    path = tmp_path / 'model.npz'
+    if content is not None:
+        path.write_bytes(content)
+    sup = ros.supervisor({'model_path': str(path), 'trigger': 'state', 'rate_hz': 50.0,
+                          'diagnostics_period': 0.1})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup._autostart_timer is None, what='autostart attempt')
+    assert not sup.active and words in sup.status()[1]
+    ros.spin_until(lambda: h.values().count(STOP) >= 5, what='stop commands')
+    h.nominal(2)
+    h.state((8, 8))
+    ros.spin_until(lambda: any(d.level == DiagnosticStatus.ERROR and words in d.message
+                               for d in h.diagnostics), what='ERROR diagnostics')
+    assert set(h.values()) == {STOP}
+
+
+def test_a_configuration_that_does_not_fit_the_model_refuses_to_activate(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path}, yaml=LANDER_YAML)
+    ros.spin_until(lambda: sup._autostart_timer is None, what='autostart attempt')
+    assert not sup.active
+    assert 'differ' in sup.status()[1]
+
+
+def test_disabled_passes_nominal_through_even_when_unsafe(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'state', 'enabled': False})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 0, (3, 8)) == 0
+    assert sup.status()[0] == DiagnosticStatus.WARN
+    assert sup.set_parameters([Parameter('enabled', value=True)])[0].successful
+    assert ros.send(h, 0, (3, 8)) == 1
+
+
+def test_lander_yaml_box_override_and_lookahead(ros, tmp_path):
+    from selfstab_ros.core import SignStateChanges
+    names = ('x', 'y', 'vx', 'vy', 'angle', 'angular_velocity', 'leg1', 'leg2')
+    inf = math.inf
+    model = SafetyModel.empty(('noop', 'left', 'main', 'right'),
+                              Box((-1.5,) + (-inf,) * 7, (1.5,) + (inf,) * 7),
+                              Box((-1.5,) + (-inf,) * 7, (1.5,) + (inf,) * 7), MANHATTAN,
+                              SignStateChanges.for_attributes(names, 1e-4), state_names=names)
+    zero = np.zeros(8)
+    for a, dx in ((0, 0.0), (1, -0.05), (2, 0.0), (3, 0.05)):
+        for _ in range(5):
+            model.observe(zero, a, zero + np.eye(8)[0] * dx + np.eye(8)[3] * 0.01)
+    path = model.save(tmp_path / 'lander.npz')
+    sup = ros.supervisor({'model_path': str(path), 'trigger': 'state'}, yaml=LANDER_YAML)
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    assert sup.params.strategy == 'lookahead' and sup.params.nudge_period == 2
+    ros.connect(sup, h)
+    ros.prime(h, 2, [0.1, 1.0, 0, 0, 0, 0, 0, 0])
+    assert ros.send(h, 2, [0.1, 1.0, 0, 0, 0, 0, 0, 0]) == 2  # |x| <= 0.4: the nominal
+    unsafe = [0.6, 1.0, 0, 0, 0, 0, 0, 0]
+    assert ros.send(h, 2, unsafe) == 1  # recovery step 0, a nudge: left moves x towards 0
+    assert ros.send(h, 2, unsafe) == 2  # step 1, between nudges (nu = 2): the nominal
+    assert ros.send(h, 2, unsafe) == 1  # step 2: the next nudge
