@@ -1,1 +1,1 @@
-"""recording of selfstab_ros."""
+"""Recording to MCAP (rosbag2-compatible) and replay: writer, reader, replay and what-if."""

@@ -188,6 +188,7 @@ class McapWriter:
         self._writer = Writer(self._fh, chunk_size=self.config.chunk_size,
                               compression=_COMPRESSION[self.config.compression])
         self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._add_message = self._writer.add_message
         start = {'flush_interval': repr(self.config.flush_interval),
                  'chunk_size': str(self.config.chunk_size),
                  'compression': self.config.compression, 'file_index': str(self._file_index)}
@@ -274,6 +275,18 @@ class McapWriter:
         """The file being written now."""
         return self._path
 
+    @property
+    def paths(self) -> tuple[Path, ...]:
+        """Every file written so far, the open one last."""
+        done = tuple(f.path for f in self._files)
+        return done if self._closed else (*done, self._path)
+
+    def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Add a metadata record (string keys and values) to the current file."""
+        if self._closed:
+            raise RecordingError('writer is closed')
+        self._writer.add_metadata(name, dict(data))
+
     def add_topic(self, name: str, type_name: str | MessageSchema, *,
                   offered_qos_profiles: str = '', type_hash: str = '') -> int:
         """Add a topic; return its id for ``write``.
@@ -297,9 +310,11 @@ class McapWriter:
     def write(self, topic_id: int, data: bytes, log_time: int, publish_time: int,
               sequence: int = 0) -> None:
         """Write one message: CDR bytes, receive time and send time in ns since the epoch."""
+        # The hot path: one comparison, the mcap call, one count; the rest runs at boundaries
+        # (first message, flush interval, split) or every 64 KiB when splitting by size.
         if log_time >= self._next_flush:
             self._on_boundary(log_time)
-        self._writer.add_message(topic_id, log_time, data, publish_time, sequence)
+        self._add_message(topic_id, log_time, data, publish_time, sequence)
         self._file_counts[topic_id - 1] += 1
         self._file_end = log_time
         if self._split_size:
