@@ -92,8 +92,22 @@ class World(Protocol):
         """Return the current state, read from the simulated body."""
         ...
 
-    def perturb(self, rng: np.random.Generator) -> Perturbation:
-        """Apply a random physical perturbation drawn from ``rng``."""
+    @property
+    def sim_time(self) -> float:
+        """Simulated seconds since the world was created (monotonic across episodes)."""
+        ...
+
+    def status(self) -> tuple[str | None, float]:
+        """Return (outcome, reward) of the current state without stepping.
+
+        The outcome the state ends the episode with, None if it does not, and that outcome's
+        reward; e.g. after a perturbation pushed the robot off the grid.
+        """
+        ...
+
+    def perturb(self, rng: np.random.Generator,
+                spec: dict[str, Any] | None = None) -> Perturbation:
+        """Apply a physical perturbation; what ``spec`` leaves open is drawn from ``rng``."""
         ...
 
     def close(self) -> None:

@@ -216,11 +216,35 @@ class PyBulletGrid:
         """Return ``[row, col]`` of the cell the block is in, read from its pose."""
         return np.array(self.cell(), dtype=np.float64)
 
-    def perturb(self, rng: np.random.Generator) -> Perturbation:
-        """Push k cells (1..perturb_max) in a uniformly chosen direction, as ``perturb_kind``."""
+    @property
+    def sim_time(self) -> float:
+        """Simulated seconds (physics steps times their period) since the world was created."""
+        return self.physics_steps * self.dt
+
+    def status(self) -> tuple[str | None, float]:
+        """``goal`` (+1000) or ``illegitimate`` (-1000) for the current cell, else (None, 0)."""
+        outcome = self._outcome()
+        if outcome == maze.OUTCOME_GOAL:
+            return outcome, self.rules.goal_reward
+        if outcome == maze.OUTCOME_ILLEGITIMATE:
+            return outcome, self.rules.illegitimate_reward
+        return None, 0.0
+
+    def perturb(self, rng: np.random.Generator,
+                spec: dict[str, Any] | None = None) -> Perturbation:
+        """Push k cells (1..perturb_max) in a uniformly chosen direction, as ``perturb_kind``.
+
+        ``spec`` may fix ``direction`` (0..3), ``cells`` (>= 1) and ``kind``; the rest is drawn.
+        """
+        spec = dict(spec or {})
+        unknown = set(spec) - {'direction', 'cells', 'kind'}
+        if unknown:
+            raise InvalidInputError(f'unknown grid perturbation fields {sorted(unknown)}')
         direction = int(rng.integers(0, 4))
         cells = int(rng.integers(1, self.params.perturb_max + 1))
-        return self.push(direction, cells, self.params.perturb_kind)
+        direction = int(spec.get('direction', direction))
+        cells = int(spec.get('cells', cells))
+        return self.push(direction, cells, str(spec.get('kind', self.params.perturb_kind)))
 
     def close(self) -> None:
         """Remove the bodies; the client stays open for its owner."""

@@ -129,6 +129,8 @@ class PyBulletLander:
         self.ground = -1
         self.pad = -1
         self.steps = 0
+        self.physics_steps = 0
+        self._hull_contact = False
         self._prev_shaping: float | None = None
         self._rest_count = 0
         self._gust: tuple[float, int] = (0.0, 0)
@@ -249,14 +251,42 @@ class PyBulletLander:
         """Return the 8-tuple ``[x, y, vx, vy, angle, angular_velocity, leg1, leg2]``."""
         return self._state.copy()
 
-    def perturb(self, rng: np.random.Generator) -> Perturbation:
-        """A random shove (lateral impulse) or, with ``gust_probability``, a lateral gust."""
+    @property
+    def sim_time(self) -> float:
+        """Simulated seconds since the world was created."""
+        return self.physics_steps * self.dt / self.params.substeps
+
+    def status(self) -> tuple[str | None, float]:
+        """``crash`` or ``illegitimate`` (-100 each) for the current state, else (None, 0)."""
+        if self._hull_contact:
+            return 'crash', -100.0
+        if abs(self._state[0]) >= 1.0:
+            return 'illegitimate', -100.0
+        return None, 0.0
+
+    def perturb(self, rng: np.random.Generator,
+                spec: dict[str, Any] | None = None) -> Perturbation:
+        """A random shove (lateral impulse) or, with ``gust_probability``, a lateral gust.
+
+        ``spec`` may fix the kind (``shove`` or ``gust``), a shove's ``impulse`` (N s, lateral,
+        signed) and ``angular`` impulse, a gust's ``force`` (N, signed) and ``steps``.
+        """
+        spec = dict(spec or {})
+        unknown = set(spec) - {'kind', 'impulse', 'angular', 'force', 'steps'}
+        if unknown:
+            raise InvalidInputError(f'unknown lander perturbation fields {sorted(unknown)}')
         sign = 1.0 if rng.random() < 0.5 else -1.0
-        if rng.random() < self.params.gust_probability:
-            force = sign * float(rng.uniform(*self.params.gust_force))
+        gust = rng.random() < self.params.gust_probability
+        kind = str(spec.get('kind', 'gust' if gust else 'shove'))
+        if kind == 'gust':
             lo, hi = self.params.gust_steps
-            return self.gust(force, int(rng.integers(lo, hi + 1)))
-        return self.shove((sign * float(rng.uniform(*self.params.shove_impulse)), 0.0))
+            force = float(spec.get('force', sign * float(rng.uniform(*self.params.gust_force))))
+            return self.gust(force, int(spec.get('steps', int(rng.integers(lo, hi + 1)))))
+        if kind != 'shove':
+            raise InvalidInputError(f'lander perturbation kind must be shove or gust: {kind!r}')
+        impulse = float(spec.get('impulse',
+                                 sign * float(rng.uniform(*self.params.shove_impulse))))
+        return self.shove((impulse, 0.0), float(spec.get('angular', 0.0)))
 
     def close(self) -> None:
         """Remove the bodies; the client stays open for its owner."""
@@ -315,6 +345,7 @@ class PyBulletLander:
                     [0.0, 0.0, 0.0], p.LINK_FRAME)
             self._leg_springs()
             p.stepSimulation()
+            self.physics_steps += 1
         if left > 0:
             self._gust = (gust, left - 1)
         self._state = self._read_state()
