@@ -1,0 +1,145 @@
+"""The supervisor across processes: ``python -m selfstab_ros.supervisor_node --ros-args ...``."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, Int32
+
+from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+
+ROOT = Path(__file__).resolve().parents[2]
+GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
+MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
+STOP = -1
+TIMEOUT = 30.0
+
+
+def grid_model(path: Path) -> Path:
+    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    for r in range(6, 16):
+        for c in range(6, 16):
+            for a, (dr, dc) in MOVES.items():
+                model.observe((r, c), a, (r + dr, c + dc))
+    return model.save(path)
+
+
+def start(args: list[str], tmp_path: Path) -> subprocess.Popen:
+    """Start the supervisor process; its output goes to files (a full pipe would block it)."""
+    out = open(tmp_path / 'supervisor.log', 'wb')  # noqa: SIM115 (closed by the finalizer)
+    proc = subprocess.Popen([sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
+                             *args], cwd=ROOT, env=dict(os.environ), stdout=out,
+                            stderr=subprocess.STDOUT)
+    proc.log = tmp_path / 'supervisor.log'  # type: ignore[attr-defined]
+    out.close()
+    return proc
+
+
+def stop(proc: subprocess.Popen) -> int:
+    """Interrupt the process like Ctrl-C; kill it if it does not exit."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+@pytest.fixture
+def ros():
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    node = Node('process_harness', namespace='proc_robot', context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+        executor.spin_once(timeout_sec=0.05)
+
+
+def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_path):
+    node, executor = ros
+    model = grid_model(tmp_path / 'grid.npz')
+    proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
+                  '-p', 'trigger:=paired', '-p', 'state_timeout:=1.0',
+                  '-p', 'nominal_timeout:=1.0', '-p', 'rate_hz:=20.0',
+                  '-r', '__ns:=/proc_robot'], tmp_path)
+    try:
+        state_pub = node.create_publisher(Float64MultiArray, 'state', 10)
+        nominal_pub = node.create_publisher(Int32, 'nominal_cmd', 10)
+        cmds: list[int] = []
+        node.create_subscription(Int32, 'cmd', lambda m: cmds.append(m.data), 100)
+        spin_until(executor, lambda: state_pub.get_subscription_count() > 0
+                   and nominal_pub.get_subscription_count() > 0
+                   and node.count_publishers('/proc_robot/cmd') > 0, what='discovery')
+        # Before any input (or before activation) the watchdog publishes the stop command.
+        spin_until(executor, lambda: STOP in cmds, what='stop before input')
+
+        def send(nominal: int, cell) -> int:
+            n = len(cmds)
+            nominal_pub.publish(Int32(data=nominal))
+            state_pub.publish(Float64MultiArray(data=[float(v) for v in cell]))
+            spin_until(executor, lambda: len(cmds) > n, what='a cmd')
+            return cmds[n]
+
+        # Pair up: a watchdog stop may still be in flight for the first pair.
+        spin_until(executor, lambda: send(2, (8, 8)) == 2, what='first passthrough')
+        assert send(3, (9, 9)) == 3
+        cell = (2, 3)
+        out = []
+        for _ in range(20):
+            out.append(send(0, cell))
+            if out[-1] == 0:
+                break
+            dr, dc = MOVES.get(out[-1], (0, 0))
+            cell = (cell[0] + dr, cell[1] + dc)
+        assert 6 <= cell[0] <= 15 and 6 <= cell[1] <= 15, (cell, out)
+        assert len(out) == 8 and out[-1] == 0  # 7 nudges for an extent of 7, then the nominal
+        assert send(1, (0, 4)) == STOP  # illegitimate
+        # Silence: the watchdog keeps the robot stopped.
+        n = len(cmds)
+        spin_until(executor, lambda: cmds[n:].count(STOP) >= 3, what='watchdog stops')
+    finally:
+        code = stop(proc)
+    log = proc.log.read_text()  # type: ignore[attr-defined]
+    assert code == 0, log
+    assert 'Traceback' not in log, log
+    assert 'stop: stale state' in log or 'stale' in log, log
+
+
+def test_supervisor_process_refuses_an_out_of_range_parameter(tmp_path):
+    model = grid_model(tmp_path / 'grid.npz')
+    proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
+                  '-p', 'nudge_period:=0'], tmp_path)
+    try:
+        code = proc.wait(timeout=TIMEOUT)
+    finally:
+        stop(proc)
+    log = proc.log.read_text()  # type: ignore[attr-defined]
+    assert code == 2, log
+    assert 'nudge_period' in log and 'Traceback' not in log, log
