@@ -1,0 +1,152 @@
+"""A synthetic recorded run for tests and benchmarks: the paper's 20x20 grid, supervised.
+
+``write_grid_run`` simulates a grid robot (cells (1,1)-(20,20), safe square (6,6)-(15,15),
+actions N S E W), a wandering nominal policy, random pushes out of the safe square, and a
+supervisor (the core Stabilizer over ``grid_model``) choosing each ``cmd``; it writes the topics
+of docs/interfaces.md (state, nominal_cmd, cmd, supervisor_events, perturbations, episodes) to an
+MCAP file with our writer, serialized by rclpy exactly as the nodes publish them. Seeded.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from selfstab_ros.core import (
+    MANHATTAN,
+    Box,
+    GridStateChanges,
+    Mode,
+    SafetyModel,
+    Stabilizer,
+    StabilizerConfig,
+)
+from selfstab_ros.recording.writer import McapWriter, WriterConfig
+
+MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}  # N S E W (N decreases the row)
+STOP = -1
+
+
+def build_grid_model() -> SafetyModel:
+    """Return a grid SafetyModel whose Omega saw every move from every cell, Psi every cell."""
+    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box.from_bounds((1, 1), (20, 20)),
+                              Box.from_bounds((6, 6), (15, 15)), MANHATTAN,
+                              GridStateChanges.unit_moves(2), state_names=('row', 'col'))
+    for r in range(1, 21):
+        for c in range(1, 21):
+            for a, (dr, dc) in MOVES.items():
+                nxt = (min(max(r + dr, 1), 20), min(max(c + dc, 1), 20))
+                model.observe((r, c), a, nxt)
+    return model
+
+
+def grid_model(path: str | os.PathLike[str]) -> Path:
+    """Write ``build_grid_model()`` to ``path`` (.npz) and return the path."""
+    return build_grid_model().save(path)
+
+
+@dataclass(frozen=True)
+class GridRun:
+    """What ``write_grid_run`` wrote: the file and the supervisor's ground truth."""
+
+    path: Path
+    steps: int
+    overrides: int
+    recoveries_started: int
+    recoveries_ended: int
+    perturbations: int
+
+
+def _step(state: tuple[int, int], action: int) -> tuple[int, int]:
+    if action == STOP:
+        return state
+    dr, dc = MOVES[action]
+    return (min(max(state[0] + dr, 1), 20), min(max(state[1] + dc, 1), 20))
+
+
+def write_grid_run(path: str | os.PathLike[str], *, seconds: float = 60.0, rate: float = 50.0,
+                   seed: int = 0, perturb_probability: float = 0.03, episode_steps: int = 250,
+                   start_ns: int = 1_700_000_000_000_000_000,
+                   config: WriterConfig | None = None) -> Path:
+    """Simulate and record a supervised grid run; return the path (see :func:`run_truth`)."""
+    return _simulate(Path(path), seconds, rate, seed, perturb_probability, episode_steps,
+                     start_ns, config).path
+
+
+def run_truth(path: str | os.PathLike[str], **kwargs: float | int) -> GridRun:
+    """Like :func:`write_grid_run`, returning the ground truth with the path."""
+    return _simulate(Path(path), float(kwargs.get('seconds', 60.0)),
+                     float(kwargs.get('rate', 50.0)), int(kwargs.get('seed', 0)),
+                     float(kwargs.get('perturb_probability', 0.03)),
+                     int(kwargs.get('episode_steps', 250)),
+                     int(kwargs.get('start_ns', 1_700_000_000_000_000_000)), None)
+
+
+def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
+              episode_steps: int, start_ns: int, config: WriterConfig | None) -> GridRun:
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray, Int32, String
+
+    rng = np.random.default_rng(seed)
+    stab = Stabilizer(build_grid_model(), StabilizerConfig(strategy='greedy'))
+    w = McapWriter(path, config or WriterConfig(flush_interval=0.0))
+    t_state = w.add_topic('/state', 'std_msgs/msg/Float64MultiArray')
+    t_nom = w.add_topic('/nominal_cmd', 'std_msgs/msg/Int32')
+    t_cmd = w.add_topic('/cmd', 'std_msgs/msg/Int32')
+    t_ev = w.add_topic('/supervisor_events', 'std_msgs/msg/String')
+    t_pert = w.add_topic('/perturbations', 'std_msgs/msg/String')
+    t_epi = w.add_topic('/episodes', 'std_msgs/msg/String')
+    seq = {'ev': 0, 'pert': 0, 'epi': 0}
+
+    def emit_json(tid: int, key: str, t: int, body: dict[str, object]) -> None:
+        body = {'seq': seq[key], 'stamp': t / 1e9, **body}
+        seq[key] += 1
+        w.write(tid, serialize_message(String(data=json.dumps(body))), t, t)
+
+    period = int(1e9 / rate)
+    n = int(seconds * rate)
+    state = (int(rng.integers(6, 16)), int(rng.integers(6, 16)))
+    episode, overrides, pushes = 0, 0, 0
+    for k in range(n):
+        t = start_ns + k * period
+        if k and k % episode_steps == 0:
+            emit_json(t_epi, 'epi', t - 1000, {'episode': episode, 'score': 0, 'outcome':
+                                               'timeout', 'steps': episode_steps})
+            episode += 1
+            state = (int(rng.integers(6, 16)), int(rng.integers(6, 16)))
+            stab.reset()
+        if rng.random() < p_push:
+            before = state
+            extent = int(rng.integers(1, 6))
+            dr, dc = MOVES[int(rng.integers(0, 4))]
+            state = (min(max(state[0] + dr * extent, 1), 20),
+                     min(max(state[1] + dc * extent, 1), 20))
+            pushes += 1
+            emit_json(t_pert, 'pert', t - 500, {'episode': episode, 'step': k,
+                                                'before': list(before), 'after': list(state),
+                                                'extent': extent, 'legitimate': True})
+        s = Float64MultiArray()
+        s.data = [float(state[0]), float(state[1])]
+        w.write(t_state, serialize_message(s), t, t)
+        nominal = int(rng.integers(0, 4))
+        w.write(t_nom, serialize_message(Int32(data=nominal)), t + 1_000_000, t + 1_000_000)
+        d = stab.step(state)
+        if d.mode is Mode.NUDGE and d.action is not None:
+            cmd = int(d.action)
+        elif d.mode is Mode.STOP:
+            cmd = STOP
+        else:
+            cmd = nominal
+        overrides += cmd != nominal
+        if d.event is not None:
+            emit_json(t_ev, 'ev', t + 1_500_000, {
+                'kind': d.event.kind, 'extent': d.event.extent, 'steps': d.event.steps,
+                'nudges': d.event.nudges, 'reason': d.event.reason,
+                'target': list(d.target) if d.target else None})
+        w.write(t_cmd, serialize_message(Int32(data=cmd)), t + 2_000_000, t + 2_000_000)
+        state = _step(state, cmd)
+    w.close()
+    return GridRun(path, n, overrides, stab.recoveries_started, stab.recoveries_ended, pushes)
