@@ -188,6 +188,22 @@ def summarize(scores: np.ndarray) -> dict[str, float]:
             'n': int(len(scores)), 'solved_fraction': float(np.mean(scores >= 200))}
 
 
+def _evaluate_only(args: argparse.Namespace) -> int:
+    """Print the scores of a saved policy and of the heuristic over the evaluation seeds."""
+    try:
+        policy = MlpPolicy.load(args.evaluate)
+        env = make_env(args.env)
+        seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
+        result = {'env': args.env, 'seeds': [seeds.start, seeds.stop - 1],
+                  'dqn': summarize(evaluate(env, policy, seeds)),
+                  'heuristic': summarize(evaluate(env, heuristic_policy(env), seeds))}
+    except (SelfStabError, OSError) as exc:
+        print(f'selfstab train lander: {exc}', file=sys.stderr)
+        return 1
+    print(json.dumps(result, indent=2))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the trainer; return the process exit code."""
     parser = argparse.ArgumentParser(prog='selfstab train lander', description=__doc__)
@@ -198,7 +214,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--quick', action='store_true', help='a few thousand steps (tests)')
     parser.add_argument('--total-steps', type=int, default=None)
     parser.add_argument('--no-progress', action='store_true')
+    parser.add_argument('--evaluate', type=Path, default=None, metavar='POLICY.npz',
+                        help='only evaluate a saved policy (and the heuristic), no training')
+    parser.add_argument('--eval-episodes', type=int, default=100)
+    parser.add_argument('--eval-seed', type=int, default=10000)
     args = parser.parse_args(list(argv) if argv is not None else None)
+    if args.evaluate is not None:
+        return _evaluate_only(args)
     try:
         section = load_config(args.config or config_path(), args.env, quick=args.quick)
         if args.total_steps is not None:
