@@ -219,9 +219,9 @@ class QLearningConfig:
 
     def epsilon(self, episode: int) -> float:
         """Exploration rate of a 0-based episode."""
-        if self.epsilon_decay_episodes == 0:
+        if episode >= self.epsilon_decay_episodes:
             return self.epsilon_end
-        frac = min(1.0, episode / self.epsilon_decay_episodes)
+        frac = episode / self.epsilon_decay_episodes
         return self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
 
 
