@@ -1,0 +1,213 @@
+"""The recorder node in one process: real rclpy, private Context, real DDS on loopback."""
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
+from rosbags.highlevel import AnyReader
+from std_msgs.msg import Float64MultiArray, Int32, String
+
+from selfstab_ros.recorder_node import DEFAULT_TOPICS, RecorderNode
+from selfstab_ros.recording.errors import ConfigurationError
+from selfstab_ros.recording.reader import Recording
+
+TIMEOUT = 15.0
+
+
+class Ros:
+    """A private context and a SingleThreadedExecutor spun in this thread."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Node] = []
+
+    def add(self, node: Node) -> Node:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, done: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if done():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return done()
+
+    def close(self) -> None:
+        for n in self.nodes:
+            n.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros() -> Iterator[Ros]:
+    r = Ros()
+    yield r
+    r.close()
+
+
+def recorder(ros: Ros, path: Path, **params: object) -> RecorderNode:
+    overrides = [Parameter('output', value=str(path)), Parameter('status_period', value=0.0)]
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    return ros.add(RecorderNode(context=ros.context, parameter_overrides=overrides))
+
+
+def wait_matched(ros: Ros, pubs: list, timeout: float = TIMEOUT) -> None:
+    assert ros.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs), timeout)
+
+
+def sample_messages(n: int) -> dict[str, list]:
+    msgs: dict[str, list] = {t: [] for t in DEFAULT_TOPICS}
+    for i in range(n):
+        msgs['state'].append(Float64MultiArray(data=[float(i), i * 0.25 - 3.0]))
+        msgs['nominal_cmd'].append(Int32(data=i % 4))
+        msgs['cmd'].append(Int32(data=-1 if i % 7 == 0 else i % 4))
+        arr = DiagnosticArray()
+        arr.header.stamp.sec = i
+        arr.status = [DiagnosticStatus(level=bytes([i % 3]), name='supervisor',
+                                       message=f'step {i}',
+                                       values=[KeyValue(key='d_z', value=str(i / 3))])]
+        msgs['/diagnostics'].append(arr)
+        for topic in ('supervisor_events', 'perturbations', 'episodes'):
+            msgs[topic].append(String(data=json.dumps({'seq': i, 'stamp': i * 0.1,
+                                                       'kind': topic, 'extent': i})))
+    return msgs
+
+
+def test_round_trip_default_topics(ros: Ros, tmp_path: Path) -> None:
+    """Record every default topic, read back with two decoders: every message equal."""
+    n = 40
+    talker = ros.add(Node('talker', context=ros.context))
+    types = {'state': Float64MultiArray, 'nominal_cmd': Int32, 'cmd': Int32,
+             '/diagnostics': DiagnosticArray, 'supervisor_events': String,
+             'perturbations': String, 'episodes': String}
+    pubs = {t: talker.create_publisher(c, t, QoSProfile(depth=100)) for t, c in types.items()}
+    # state, nominal_cmd and cmd have no configured type: found in the graph
+    rec = recorder(ros, tmp_path / 'run.mcap', discovery_period=0.1)
+    wait_matched(ros, list(pubs.values()))
+    sent = sample_messages(n)
+    before = time.time_ns()
+    for i in range(n):
+        for topic, pub in pubs.items():
+            pub.publish(sent[topic][i])
+        ros.executor.spin_once(timeout_sec=0)
+    assert ros.spin_until(lambda: rec.status().received == n * len(pubs))
+    summary = rec.close()
+    after = time.time_ns()
+    assert summary.received == summary.written == n * len(pubs) and summary.dropped == 0
+    by_topic = {s.topic: s for s in summary.topics}
+    assert by_topic['/supervisor_events'].sent == n and by_topic['/state'].sent is None
+    assert by_topic['/state'].type == 'std_msgs/msg/Float64MultiArray'
+
+    path = Path(summary.files[0])
+    expected = {('/' + t).replace('//', '/'): ms for t, ms in sent.items()}
+    with open(path, 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        got: dict[str, list] = {}
+        for _, ch, msg, dec in reader.iter_decoded_messages(log_time_order=False):
+            got.setdefault(ch.topic, []).append((msg, dec))
+            assert before <= msg.publish_time <= msg.log_time <= after
+        stats = reader.get_summary().statistics
+        metas = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert stats.message_count == n * len(pubs)
+    for topic, msgs in expected.items():
+        # rclpy's own deserializer on the recorded bytes gives back every message sent
+        cls = type(msgs[0])
+        assert [deserialize_message(m.data, cls) for m, _ in got[topic]] == msgs, topic
+    assert [list(d.data) for _, d in got['/state']] == [list(m.data) for m in sent['state']]
+    assert [d.status[0].message for _, d in got['/diagnostics']] == [
+        m.status[0].message for m in sent['/diagnostics']]
+    assert [d.data for _, d in got['/cmd']] == [m.data for m in sent['cmd']]
+    status = json.loads(metas['selfstab_recorder_status']['summary'])
+    assert status['dropped'] == 0 and status['received'] == n * len(pubs)
+
+    with AnyReader([path]) as r:  # rosbags: independent schema parser and CDR decoder
+        decoded: dict[str, list] = {}
+        for conn, _, raw in r.messages():
+            decoded.setdefault(conn.topic, []).append(r.deserialize(raw, conn.msgtype))
+    assert [m.data.tolist() for m in decoded['/state']] == [list(m.data) for m in sent['state']]
+    assert [m.data for m in decoded['/episodes']] == [m.data for m in sent['episodes']]
+    assert [m.status[0].values[0].value for m in decoded['/diagnostics']] == [
+        m.status[0].values[0].value for m in sent['/diagnostics']]
+
+
+def test_sequence_gaps_are_reported(ros: Ros, tmp_path: Path) -> None:
+    talker = ros.add(Node('gappy', context=ros.context))
+    pub = talker.create_publisher(String, 'supervisor_events', QoSProfile(depth=100))
+    rec = recorder(ros, tmp_path / 'gaps.mcap', topics=['supervisor_events'])
+    wait_matched(ros, [pub])
+    for seq in (0, 1, 2, 5, 6, 0, 1):  # 3 and 4 never arrive; then the publisher restarts
+        pub.publish(String(data=json.dumps({'seq': seq, 'kind': 'started'})))
+    assert ros.spin_until(lambda: rec.status().received == 7)
+    s = rec.close()
+    assert s.written == 7 and s.missing == 2 and s.dropped == 2
+    (topic,) = s.topics
+    assert topic.sent == 9 and topic.received == 7
+
+
+def test_in_process_timer_publisher_on_same_executor(ros: Ros, tmp_path: Path) -> None:
+    """The demo's pattern: a timer-driven publisher and the recorder on one executor."""
+    talker = ros.add(Node('timed', context=ros.context))
+    pub = talker.create_publisher(Twist, 'cmd_vel', QoSProfile(depth=1000))
+    rec = recorder(ros, tmp_path / 'timed.mcap', topics=['cmd_vel'],
+                   types=['cmd_vel=geometry_msgs/msg/Twist'], split_duration=0.25)
+    wait_matched(ros, [pub])
+    count = [0]
+
+    def tick() -> None:
+        for _ in range(5):
+            m = Twist()
+            m.linear.x = float(count[0])
+            pub.publish(m)
+            count[0] += 1
+
+    timer = talker.create_timer(0.002, tick)
+    ros.spin_until(lambda: count[0] >= 1000, timeout=TIMEOUT)
+    timer.cancel()
+    assert ros.spin_until(lambda: rec.status().received >= count[0])
+    s = rec.close()
+    assert s.written == count[0] >= 1000 and s.dropped == 0
+    assert len(s.files) >= 2  # split by duration
+    xs = []
+    for f in s.files:
+        r = Recording(f)
+        assert r.report.complete
+        decode = r.decoder('/cmd_vel')
+        xs += [decode(m.data).linear.x for m in r.messages()]
+    assert xs == [float(i) for i in range(count[0])]
+
+
+def test_bad_parameters_are_clear(ros: Ros, tmp_path: Path) -> None:
+    with pytest.raises(ConfigurationError, match='topic=pkg/msg/Type'):
+        RecorderNode(context=ros.context, parameter_overrides=[
+            Parameter('output', value=str(tmp_path / 'a.mcap')),
+            Parameter('types', value=['state:std_msgs/msg/Int32'])])
+    with pytest.raises(ConfigurationError, match='compression'):
+        RecorderNode(context=ros.context, parameter_overrides=[
+            Parameter('output', value=str(tmp_path / 'b.mcap')),
+            Parameter('compression', value='gzip')])
+
+
+def test_unknown_type_is_logged_not_fatal(ros: Ros, tmp_path: Path) -> None:
+    rec = recorder(ros, tmp_path / 'u.mcap', topics=['weird', 'ok'],
+                   types=['weird=no_such_pkg/msg/Thing', 'ok=std_msgs/msg/Int32'])
+    s = rec.close()
+    assert '/weird' in s.unsubscribed and Recording(s.files[0]).report.complete
