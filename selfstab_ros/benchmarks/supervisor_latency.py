@@ -1,0 +1,401 @@
+"""``selfstab bench supervisor``: end-to-end latency, state in to command out.
+
+Measures the supervisor (``trigger: state``, one cmd per state) against a bare rclpy relay
+(subscribe state, publish a preallocated Int32) in the same run, at several state rates, with
+both nodes in the benchmark's process (one SingleThreadedExecutor) and in a separate process.
+States are published from a thread on an absolute schedule; the i-th cmd answers the i-th state
+(the nodes publish exactly one cmd per state while inputs are fresh). Reports median and p99
+latency, the supervisor/relay ratios, and missed control periods (a cmd that arrived after the
+next state was due, or never). Discovery stays on loopback in a private ROS domain.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
+NOMINAL = 2
+SCENARIOS = {'safe': (8.0, 8.0), 'recovering': (3.0, 8.0)}
+#: queue depth of state and cmd for both nodes: deep enough that a stall on a loaded machine
+#: delays messages instead of dropping them (the i-th cmd must answer the i-th state)
+DEPTH = 1000
+
+
+@dataclass(frozen=True)
+class Result:
+    """One measured run."""
+
+    node: str
+    scenario: str
+    placement: str
+    rate_hz: float
+    sent: int
+    received: int
+    median_us: float
+    p99_us: float
+    max_us: float
+    missed: int
+    late_publishes: int
+
+
+def _isolate_network() -> None:
+    """Keep DDS discovery on loopback in a domain of our own (before rclpy.init)."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if 'SELFSTAB_BENCH_DOMAIN_ID' in os.environ:
+        os.environ['ROS_DOMAIN_ID'] = os.environ['SELFSTAB_BENCH_DOMAIN_ID']
+    else:
+        os.environ['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 100)
+
+
+def build_grid_model(path: Path) -> Path:
+    """Save the maze-like benchmark model: L (1,1)-(20,20), Z (6,6)-(15,15), full Omega."""
+    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    for r in range(6, 16):
+        for c in range(6, 16):
+            for a, (dr, dc) in MOVES.items():
+                model.observe((r, c), a, (r + dr, c + dc))
+    return model.save(path)
+
+
+def supervisor_params(model_path: Path) -> dict[str, Any]:
+    """Return the supervisor parameters of the benchmark."""
+    return {'model_path': str(model_path), 'trigger': 'state', 'rate_hz': 2.0,
+            'state_timeout': 5.0, 'nominal_timeout': 3600.0, 'strategy': 'greedy',
+            'diagnostics_period': 1.0, 'qos.state.depth': DEPTH, 'qos.cmd.depth': DEPTH}
+
+
+def make_relay(context: Any = None, namespace: str = '') -> Any:
+    """Return a bare relay node: every state is answered by one preallocated Int32 cmd."""
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray, Int32
+
+    class Relay(Node):
+        def __init__(self) -> None:
+            super().__init__('relay', namespace=namespace, context=context)
+            self._msg = Int32(data=NOMINAL)
+            self._pub = self.create_publisher(Int32, 'cmd', DEPTH)
+            self.create_subscription(Float64MultiArray, 'state', self._on_state, DEPTH)
+
+        def _on_state(self, msg: Any) -> None:
+            self._pub.publish(self._msg)
+
+    return Relay()
+
+
+class Probe:
+    """The benchmark's node: publishes states on a schedule, timestamps the cmds."""
+
+    def __init__(self, context: Any, namespace: str) -> None:
+        """Create the publishers and the cmd subscription."""
+        from rclpy.node import Node
+        from std_msgs.msg import Float64MultiArray, Int32
+        self.node = Node('bench_probe', namespace=namespace, context=context)
+        self.state_pub = self.node.create_publisher(Float64MultiArray, 'state', DEPTH)
+        self.nominal_pub = self.node.create_publisher(Int32, 'nominal_cmd', 10)
+        self.node.create_subscription(Int32, 'cmd', self._on_cmd, DEPTH)
+        self.received: list[int] = []
+        self.values: list[int] = []
+        self._state_msg = Float64MultiArray()
+        self._nominal_msg = Int32(data=NOMINAL)
+
+    def _on_cmd(self, msg: Any) -> None:
+        self.received.append(time.perf_counter_ns())
+        self.values.append(msg.data)
+
+    def publish(self, state: Sequence[float], nominal: bool = False) -> int:
+        """Publish one state (and first the nominal); return the publish time."""
+        if nominal:
+            self.nominal_pub.publish(self._nominal_msg)
+        self._state_msg.data = [float(v) for v in state]
+        t = time.perf_counter_ns()
+        self.state_pub.publish(self._state_msg)
+        return t
+
+
+def _spin_until(executor: Any, predicate: Any, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'timed out after {timeout} s waiting for {what}')
+        executor.spin_once(timeout_sec=0.01)
+
+
+def _spin_for(executor: Any, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def measure(executor: Any, probe: Probe, state: Sequence[float], rate_hz: float, count: int,
+            expected: int) -> tuple[list[int], list[int], int]:
+    """Warm up until the node answers with ``expected``, then send ``count`` states."""
+    _spin_until(executor, lambda: probe.state_pub.get_subscription_count() > 0
+                and probe.node.count_publishers(probe.node.resolve_topic_name('cmd')) > 0,
+                30.0, 'discovery')
+    deadline = time.monotonic() + 60.0
+    while not (probe.values and probe.values[-1] == expected):
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'no cmd {expected} from the node under test')
+        probe.publish(state, nominal=True)
+        _spin_for(executor, 0.05)
+    for _ in range(20):  # a short warm-up at the measured rate
+        probe.publish(state, nominal=True)
+        _spin_for(executor, 1.0 / rate_hz)
+    # Quiet before measuring: no cmd of the warm-up may be counted as an answer.
+    quiet_since, deadline = time.monotonic(), time.monotonic() + 10.0
+    seen = len(probe.received)
+    while time.monotonic() - quiet_since < 0.5 and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+        if len(probe.received) != seen:
+            seen, quiet_since = len(probe.received), time.monotonic()
+    probe.received.clear()
+    probe.values.clear()
+    period_ns = int(1e9 / rate_hz)
+    sent: list[int] = []
+    late = [0]
+    done = threading.Event()
+
+    def publisher() -> None:
+        start = time.perf_counter_ns() + 20_000_000
+        for i in range(count):
+            due = start + i * period_ns
+            while True:
+                wait = due - time.perf_counter_ns()
+                if wait <= 0:
+                    break
+                time.sleep(wait / 1e9 if wait > 200_000 else 0)
+            if time.perf_counter_ns() - due > period_ns // 2:
+                late[0] += 1
+            sent.append(probe.publish(state))
+        done.set()
+
+    thread = threading.Thread(target=publisher, daemon=True)
+    thread.start()
+    while not done.is_set():
+        executor.spin_once(timeout_sec=0.01)
+    thread.join()
+    end = time.monotonic() + 2.0
+    while len(probe.received) < count and time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    return sent, list(probe.received), late[0]
+
+
+@dataclass
+class Run:
+    """The raw timings of one run: publish times, cmd arrival times, late publishes."""
+
+    sent: list[int]
+    received: list[int]
+    late: int
+
+
+def summarize(node: str, scenario: str, placement: str, rate_hz: float,
+              runs: list[Run]) -> Result:
+    """Match the i-th cmd to the i-th state of each run and pool the statistics of the runs."""
+    lat_parts, missed, sent, received, late = [], 0, 0, 0, 0
+    period_us = 1e6 / rate_hz
+    for run in runs:
+        n = min(len(run.sent), len(run.received))
+        lat = (np.asarray(run.received[:n], dtype=np.int64)
+               - np.asarray(run.sent[:n], dtype=np.int64)) / 1e3
+        lat_parts.append(lat)
+        missed += int(np.sum(lat > period_us)) + (len(run.sent) - n)
+        sent, received, late = sent + len(run.sent), received + len(run.received), late + run.late
+    lat = np.concatenate(lat_parts) if lat_parts else np.empty(0)
+    if lat.size == 0:
+        return Result(node, scenario, placement, rate_hz, sent, received, math.nan, math.nan,
+                      math.nan, missed, late)
+    return Result(node, scenario, placement, rate_hz, sent, received, float(np.median(lat)),
+                  float(np.percentile(lat, 99)), float(np.max(lat)), missed, late)
+
+
+def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
+                     model_path: Path) -> Run:
+    """Node under test and probe on one SingleThreadedExecutor in this process."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from selfstab_ros.supervisor_node import SupervisorNode
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    ns = f'/bench_same_{kind}'
+    nodes = []
+    try:
+        if kind == 'relay':
+            target = make_relay(context, ns)
+        else:
+            params = supervisor_params(model_path)
+            target = SupervisorNode(namespace=ns, context=context, parameter_overrides=[
+                Parameter(k, value=v) for k, v in params.items()])
+        nodes.append(target)
+        probe = Probe(context, ns)
+        nodes.append(probe.node)
+        for node in nodes:
+            executor.add_node(node)
+        expected = NOMINAL if kind == 'relay' or scenario == 'safe' else 1
+        sent, received, late = measure(executor, probe, SCENARIOS[scenario], rate_hz, count,
+                                       expected)
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.shutdown(context=context)
+    return Run(sent, received, late)
+
+
+def run_cross_process(kind: str, scenario: str, rate_hz: float, count: int,
+                      model_path: Path) -> Run:
+    """Node under test in a child process (``python -m ...``), the probe here."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    ns = f'/bench_cross_{kind}'
+    if kind == 'relay':
+        cmd = [sys.executable, '-m', 'selfstab_ros.benchmarks.supervisor_latency', '--relay',
+               '--ros-args', '-r', f'__ns:={ns}']
+    else:
+        cmd = [sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
+               '-r', f'__ns:={ns}']
+        for k, v in supervisor_params(model_path).items():
+            cmd += ['-p', f'{k}:={v}']
+    child = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    probe = None
+    try:
+        probe = Probe(context, ns)
+        executor.add_node(probe.node)
+        expected = NOMINAL if kind == 'relay' or scenario == 'safe' else 1
+        sent, received, late = measure(executor, probe, SCENARIOS[scenario], rate_hz, count,
+                                       expected)
+    finally:
+        if probe is not None:
+            executor.remove_node(probe.node)
+            probe.node.destroy_node()
+        executor.shutdown()
+        rclpy.shutdown(context=context)
+        child.terminate()
+        try:
+            child.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+    return Run(sent, received, late)
+
+
+def relay_main(argv: Sequence[str]) -> int:
+    """Run the bare relay node until interrupted (the cross-process baseline)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    rclpy.init(args=['relay', *argv])
+    node = None
+    try:
+        node = make_relay()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def table(results: list[Result]) -> str:
+    """Return the markdown table, with supervisor/relay ratios per placement and rate."""
+    relay = {(r.placement, r.rate_hz): r for r in results if r.node == 'relay'}
+    lines = ['| node | scenario | placement | rate Hz | median us | p99 us | max us | '
+             'median ratio | p99 ratio | missed | sent/recv |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    for r in results:
+        base = relay.get((r.placement, r.rate_hz))
+        ratio_m = f'{r.median_us / base.median_us:.2f}' if base and r.node != 'relay' else ''
+        ratio_p = f'{r.p99_us / base.p99_us:.2f}' if base and r.node != 'relay' else ''
+        lines.append(f'| {r.node} | {r.scenario} | {r.placement} | {r.rate_hz:g} | '
+                     f'{r.median_us:.0f} | {r.p99_us:.0f} | {r.max_us:.0f} | {ratio_m} | '
+                     f'{ratio_p} | {r.missed} | {r.sent}/{r.received} |')
+    return '\n'.join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; print the table (and write JSON with ``--json``)."""
+    args_in = list(sys.argv[1:] if argv is None else argv)
+    if args_in and args_in[0] == '--relay':
+        return relay_main(args_in[1:])
+    parser = argparse.ArgumentParser(prog='selfstab bench supervisor', description=__doc__)
+    parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0])
+    parser.add_argument('--seconds', type=float, default=2.0,
+                        help='measured seconds per run (at least 300 states)')
+    parser.add_argument('--rounds', type=int, default=2,
+                        help='runs per node, alternating relay and supervisor')
+    parser.add_argument('--placements', nargs='+', default=['same', 'cross'],
+                        choices=['same', 'cross'])
+    parser.add_argument('--scenarios', nargs='+', default=['safe', 'recovering'],
+                        choices=sorted(SCENARIOS))
+    parser.add_argument('--json', type=Path, help='also write the results here')
+    args = parser.parse_args(args_in)
+    _isolate_network()
+    results: list[Result] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        model_path = build_grid_model(Path(tmp) / 'bench_grid.npz')
+        for placement in args.placements:
+            run = run_same_process if placement == 'same' else run_cross_process
+            name = 'same process' if placement == 'same' else 'cross process'
+            for rate in args.rates:
+                count = max(300, int(args.seconds * rate))
+                kinds = [('relay', 'safe')] + [('supervisor', s) for s in args.scenarios]
+                raw: dict[tuple[str, str], list[Run]] = {k: [] for k in kinds}
+                # Alternate the nodes round by round so a change in machine load hits all.
+                for _ in range(args.rounds):
+                    for kind, scenario in kinds:
+                        for _attempt in range(3):
+                            result_run = run(kind, scenario, rate, count, model_path)
+                            if len(result_run.received) == len(result_run.sent):
+                                break
+                            # A lost or extra cmd would shift the matching: measure again.
+                            print(f'  {kind} {scenario} {name} {rate:g} Hz: '
+                                  f'{len(result_run.sent)} sent, {len(result_run.received)} '
+                                  'received; repeating the run', flush=True)
+                        raw[(kind, scenario)].append(result_run)
+                for (kind, scenario), runs in raw.items():
+                    result = summarize(kind, scenario, name, rate, runs)
+                    print(f'  {kind} {scenario} {name} {rate:g} Hz: median '
+                          f'{result.median_us:.0f} us, p99 {result.p99_us:.0f} us, missed '
+                          f'{result.missed}', flush=True)
+                    results.append(result)
+    from rclpy.utilities import get_rmw_implementation_identifier
+    print(f'\nrmw: {get_rmw_implementation_identifier()}, executor: SingleThreadedExecutor, '
+          f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, discovery LOCALHOST')
+    load = os.getloadavg()
+    print(f'load average at the end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on '
+          f'{os.cpu_count()} cores')
+    print(table(results))
+    if args.json:
+        args.json.write_text(json.dumps([asdict(r) for r in results], indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
