@@ -68,6 +68,8 @@ _PARAMS: tuple[tuple[str, Any, str, dict[str, Any]], ...] = (
      {'low': 0.01, 'high': 3600.0}),
     ('wait_for_subscribers', 1, 'publish the first state once state has this many subscribers '
      'and cmd a publisher', {'int_low': 0, 'int_high': 100, 'read_only': True}),
+    ('perturb_at_step', 0, 'also perturb every episode after this step, as the demand_* '
+     'parameters say; 0: never', {'int_low': 0, 'int_high': 10**9}),
     ('demand_direction', -1, 'maze ~/perturb: direction N S E W = 0..3; -1 random',
      {'int_low': -1, 'int_high': 3}),
     ('demand_cells', 0, 'maze ~/perturb: cells to push; 0 random', {'int_low': 0,
@@ -95,6 +97,7 @@ class BridgeParams:
     safe_x: float
     cmd_timeout: float
     wait_for_subscribers: int
+    perturb_at_step: int
     demand_direction: int
     demand_cells: int
     demand_impulse: float
@@ -159,6 +162,7 @@ class SimBridgeNode(Node):
         self.create_subscription(Int32, 'cmd', self._on_cmd, reliable)
         self.create_service(Trigger, '~/perturb', self._on_perturb)
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self.session.schedule(p.perturb_at_step, self._demand_spec())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pert_seq = 0
         self._episode_seq = 0
@@ -191,6 +195,7 @@ class SimBridgeNode(Node):
         current = {k: getattr(self.params, k) for k in known}
         current.update({k: v for k, v in updates.items() if k in known})
         self.params = BridgeParams(**current)
+        self.session.schedule(self.params.perturb_at_step, self._demand_spec())
         return SetParametersResult(successful=True)
 
     # --- publishing ------------------------------------------------------------------------
@@ -275,7 +280,7 @@ class SimBridgeNode(Node):
         self._awaiting = False
         self._step(int(msg.data))
 
-    def _on_perturb(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+    def _demand_spec(self) -> dict[str, Any]:
         p = self.params
         spec: dict[str, Any] = {}
         if p.world == 'maze':
@@ -285,6 +290,10 @@ class SimBridgeNode(Node):
                 spec['cells'] = p.demand_cells
         elif p.demand_impulse:
             spec = {'kind': 'shove', 'impulse': p.demand_impulse}
+        return spec
+
+    def _on_perturb(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        spec = self._demand_spec()
         self.session.request_perturbation(spec)
         response.success = True
         response.message = f'perturbation queued for the next step: {spec or "random"}'

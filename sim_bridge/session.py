@@ -153,6 +153,7 @@ class Session:
         self._episode_seeds = np.random.default_rng(self.params.seed)
         self._perturb_rng = np.random.default_rng([self.params.seed, 1])
         self._demands: list[dict[str, Any] | None] = []
+        self._schedule: tuple[int, dict[str, Any] | None] = (0, None)
         self._episode: _Episode | None = None
         self._state: FloatArray | None = None
         self.episodes_done = 0
@@ -171,6 +172,12 @@ class Session:
     def request_perturbation(self, spec: dict[str, Any] | None = None) -> None:
         """Queue a perturbation for the next step (``spec``: see the world's ``perturb``)."""
         self._demands.append(dict(spec) if spec else None)
+
+    def schedule(self, step: int, spec: dict[str, Any] | None = None) -> None:
+        """Perturb every episode after its ``step``-th step (0: never), as ``spec`` says."""
+        if step < 0:
+            raise ConfigError(f'scheduled perturbation step must be >= 0, got {step}')
+        self._schedule = (int(step), dict(spec) if spec else None)
 
     def start(self) -> Tick:
         """Start the first episode; return its first state."""
@@ -203,6 +210,9 @@ class Session:
         ep.score += result.reward
         state, outcome = result.state, result.outcome
         report = None
+        scheduled = self._schedule[0] > 0 and ep.steps == self._schedule[0]
+        if scheduled:
+            self._demands.insert(0, self._schedule[1])
         if outcome is None and (self._demands or (
                 self.params.perturb_prob > 0.0
                 and self._perturb_rng.random() < self.params.perturb_prob)):
@@ -267,11 +277,10 @@ class Session:
             ep.excursions.append(ep.open.as_dict('episode_end'))
             ep.open = None
         self.episodes_done += 1
-        pushed = [e for e in ep.excursions if e['perturbed']]
         return {
             'episode': ep.index, 'score': ep.score, 'steps': ep.steps, 'outcome': ep.outcome,
             'perturbations': ep.perturbations,
-            'recoveries': sum(1 for e in pushed if e['recovered']),
+            'recoveries': sum(1 for e in ep.excursions if e['recovered']),
             'excursions': ep.excursions, 'final_cmd': int(cmd),
         }
 
