@@ -14,6 +14,7 @@ import os
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import NamedTuple, Protocol
 
@@ -123,15 +124,20 @@ class MazeLayout:
             return cell
         return nxt
 
-    @property
+    @cached_property
     def cells(self) -> tuple[Cell, ...]:
         """Every legitimate cell, row by row."""
         return tuple((r, c) for r in range(1, self.rows + 1) for c in range(1, self.cols + 1))
 
-    @property
+    @cached_property
     def safe_cells(self) -> tuple[Cell, ...]:
         """Every safe cell, row by row."""
         return tuple(c for c in self.cells if self.is_safe(c))
+
+    @cached_property
+    def start_cells(self) -> tuple[Cell, ...]:
+        """The cells an episode may start in: the safe cells but the goal."""
+        return tuple(c for c in self.safe_cells if c != self.goal)
 
     def wall_segments(self) -> tuple[tuple[Cell, Cell], ...]:
         """The walls as sorted ``(a, b)`` neighbour pairs (for renderers and physics)."""
@@ -372,7 +378,7 @@ class StepResult(NamedTuple):
 
 def start_state(layout: MazeLayout, rng: Uniform) -> Cell:
     """Draw a start cell uniformly from the safe square, the goal excluded."""
-    cells = [c for c in layout.safe_cells if c != layout.goal]
+    cells = layout.start_cells
     return cells[int(rng.random() * len(cells))]
 
 
