@@ -359,7 +359,10 @@ class RecorderNode(Node):
                 timer.cancel()
         for sub in self._subs.values():
             if sub is not None:
-                self.destroy_subscription(sub)
+                try:
+                    self.destroy_subscription(sub)
+                except Exception:  # noqa: BLE001, S110 - context already shut down: nothing to do
+                    pass
         self._subs = {t: None for t in self._subs}
         before = self.status()
         try:
@@ -371,9 +374,13 @@ class RecorderNode(Node):
                                 before.received, result.messages, before.missing,
                                 before.unsubscribed)
         self._summary = final
-        level = self.get_logger().info if final.dropped == 0 else self.get_logger().warning
-        level(f'closed {", ".join(final.files)}: received {final.received}, written '
-              f'{final.written}, dropped {final.dropped} (seq gaps {final.missing})')
+        text = (f'closed {", ".join(final.files)}: received {final.received}, written '
+                f'{final.written}, dropped {final.dropped} (seq gaps {final.missing})')
+        if self.context.ok():
+            logger = self.get_logger()
+            (logger.info if final.dropped == 0 else logger.warning)(text)
+        else:  # after SIGINT/SIGTERM rclpy logging can no longer reach /rosout
+            print(f'[recorder] {text}', file=sys.stderr, flush=True)
         return final
 
     def destroy_node(self) -> None:

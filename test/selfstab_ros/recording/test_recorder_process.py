@@ -1,0 +1,105 @@
+"""The recorder as its own process: SIGINT/SIGTERM finish the file, SIGKILL loses one chunk."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from std_msgs.msg import String
+
+from selfstab_ros.recording.reader import Recording
+
+TIMEOUT = 20.0
+
+
+def start_recorder(path: Path, topic: str, flush: float = 0.2) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, '-c', 'from selfstab_ros.recorder_node import main; main()',
+         '--ros-args', '-p', f'output:={path}', '-p', f'topics:=[{topic}]',
+         '-p', f"types:=['{topic}=std_msgs/msg/String']", '-p', f'flush_interval:={flush}',
+         '-p', 'status_period:=0.0'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+
+
+@pytest.fixture
+def talker() -> Iterator[Node]:
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = Node('process_talker', context=ctx)
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def publish(node: Node, topic: str, n: int, rate: float) -> tuple[object, int]:
+    pub = node.create_publisher(String, topic, QoSProfile(depth=1000))
+    end = time.monotonic() + TIMEOUT
+    while pub.get_subscription_count() < 1:
+        assert time.monotonic() < end, 'recorder never subscribed'
+        time.sleep(0.02)
+    time.sleep(0.2)
+    for i in range(n):
+        pub.publish(String(data=json.dumps({'seq': i, 'kind': 'x'})))
+        time.sleep(1.0 / rate)
+    return pub, n
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_finishes_file(tmp_path: Path, talker: Node, sig: signal.Signals) -> None:
+    path = tmp_path / 'run.mcap'
+    proc = start_recorder(path, f'sig_{sig.value}')
+    try:
+        publish(talker, f'sig_{sig.value}', 200, 1000.0)
+        time.sleep(0.5)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary['written'] == 200 and summary['dropped'] == 0, err
+    rec = Recording(path)
+    assert rec.report.complete and rec.report.messages == 200
+    assert rec.report.statistics_messages == 200
+
+
+def test_sigkill_keeps_complete_chunks_and_reports_loss(tmp_path: Path, talker: Node) -> None:
+    path = tmp_path / 'killed.mcap'
+    proc = start_recorder(path, 'killme', flush=0.2)
+    try:
+        _, sent = publish(talker, 'killme', 300, 500.0)  # ~0.6 s
+        time.sleep(0.6)  # > flush interval: every message is in a written chunk
+        pub2 = talker.create_publisher(String, 'killme', QoSProfile(depth=1000))
+        for i in range(300, 320):  # these sit in the open chunk when the recorder dies
+            pub2.publish(String(data=json.dumps({'seq': i})))
+        time.sleep(0.05)
+        proc.kill()
+        proc.wait(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    rec = Recording(path)
+    report = rec.report
+    assert not report.complete and report.chunks >= 1
+    assert report.messages >= sent  # everything older than the flush interval survived
+    text = report.describe()
+    assert 'INCOMPLETE' in text and 'flushed at least every 0.2 s' in text
+    decode = rec.decoder('/killme')
+    seqs = [json.loads(decode(m.data).data)['seq'] for m in rec.messages()]
+    assert seqs == list(range(len(seqs)))
+    # the replay tool reads it too, and says so
+    out = subprocess.run([sys.executable, '-m', 'selfstab_ros.cli', 'replay', str(path),
+                          '--info'], capture_output=True, text=True, timeout=TIMEOUT)
+    assert out.returncode == 0 and 'INCOMPLETE' in out.stdout

@@ -1,0 +1,97 @@
+"""``selfstab replay``: republishing with the recorded timing, rate, topic selection, /clock."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Int32, String
+
+from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
+from selfstab_ros.recording.replay import main as replay_main
+from selfstab_ros.recording.writer import McapWriter
+
+T0 = 1_700_000_000_000_000_000
+PERIOD = 0.05  # recorded at 20 Hz
+N = 30
+
+
+def recorded_file(path: Path) -> Path:
+    w = McapWriter(path)
+    qos = dump_offered_qos([QosProfile('keep_last', 10)])
+    a = w.add_topic('/replay_int', 'std_msgs/msg/Int32', offered_qos_profiles=qos)
+    b = w.add_topic('/replay_other', 'std_msgs/msg/String', offered_qos_profiles=qos)
+    for k in range(N):
+        t = T0 + int(k * PERIOD * 1e9)
+        w.write(a, serialize_message(Int32(data=k)), t, t)
+        w.write(b, serialize_message(String(data=f'{{"seq": {k}}}')), t + 1000, t + 1000)
+    w.close()
+    return path
+
+
+def test_replay_timing_rate_selection_and_clock(tmp_path: Path) -> None:
+    path = recorded_file(tmp_path / 'play.mcap')
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = Node('replay_listener', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    got: list[tuple[float, int]] = []
+    other: list[str] = []
+    clock: list[int] = []
+    node.create_subscription(Int32, 'replay_int', lambda m: got.append(
+        (time.perf_counter(), m.data)), QoSProfile(depth=100))
+    node.create_subscription(String, 'replay_other', lambda m: other.append(m.data), 10)
+    node.create_subscription(Clock, '/clock', lambda m: clock.append(
+        m.clock.sec * 10**9 + m.clock.nanosec), 100)
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'selfstab_ros.cli', 'replay', str(path), '--rate', '2',
+         '--topics', '/replay_int', '--clock', '50', '--wait-for-subscribers', '15'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        end = time.monotonic() + 30
+        while proc.poll() is None and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.005)
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.01)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        node.destroy_node()
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
+    assert proc.returncode == 0, err
+    assert 'published 30 messages' in out
+    assert [d for _, d in got] == list(range(N))
+    assert other == []  # not selected
+    t = np.array([x for x, _ in got])
+    offsets = (t - t[0]) - np.arange(N) * PERIOD / 2  # rate 2: half the recorded spacing
+    assert np.abs(offsets).max() < 0.03, offsets
+    assert abs(float(np.median(offsets))) < 0.005
+    assert len(clock) >= 15 and clock == sorted(clock)
+    assert T0 <= clock[0] and clock[-1] <= T0 + int(N * PERIOD * 1e9) + 50_000_000
+
+
+def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(b'garbage')
+    assert replay_main([str(bad), '--info']) == 1
+    assert replay_main([str(tmp_path / 'none.mcap')]) == 1
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert 'not an MCAP file' in err and 'does not exist' in err
+    path = recorded_file(tmp_path / 'ok.mcap')
+    assert replay_main([str(path), '--info']) == 0
+    out = capsys.readouterr().out  # type: ignore[attr-defined]
+    assert 'complete' in out and '/replay_int: 30' in out and 'RIHS01_' in out

@@ -1,0 +1,134 @@
+"""Offline what-if over recorded runs: ours (synthetic, supervised) and rosbag2-written files."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from selfstab_ros.core import ModelFormatError
+from selfstab_ros.recording.errors import ConfigurationError
+from selfstab_ros.recording.replay import main as replay_main
+from selfstab_ros.recording.synthetic import grid_model, run_truth
+from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+
+T0 = 1_700_000_000_000_000_000
+
+
+@pytest.fixture(scope='module')
+def grid(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, object]:
+    d = tmp_path_factory.mktemp('grid')
+    truth = run_truth(d / 'grid.mcap', seconds=40, rate=50, seed=3)
+    return truth.path, grid_model(d / 'model.npz'), truth
+
+
+def test_what_if_reproduces_the_recorded_supervisor(grid: tuple, tmp_path: Path) -> None:
+    path, model, truth = grid
+    png = tmp_path / 'timeline.png'
+    r = run_what_if(path, model, png=png)
+    assert r.steps == truth.steps == 2000
+    assert math.isclose(r.duration, (2000 - 1) / 50)
+    # same model, same config: the supervisor's every command is reproduced
+    cmp_ = r.comparison()
+    assert cmp_['steps_with_recorded_commands'] == 2000
+    assert cmp_['command_agreement'] == 1.0
+    assert cmp_['only_recorded'] == 0 and cmp_['both_override'] == truth.overrides
+    assert r.recoveries['started'] == truth.recoveries_started > 0
+    assert r.recoveries['ended'] == truth.recoveries_ended
+    assert r.recorded_events['kinds']['started'] == truth.recoveries_started
+    assert r.recoveries['mean_time'] == pytest.approx(r.recorded_events['mean_time'])
+    assert r.interventions() and r.interventions()[0][2] >= 1
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    text = r.to_text()
+    assert 'command agreement 100.0%' in text and 'recoveries:' in text
+
+
+def test_what_if_other_settings_differ_and_cli_json(grid: tuple, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    path, model, _ = grid
+    code = replay_main([str(path), '--what-if', str(model), '--nudge-period', '3', '--json',
+                        '--png', str(tmp_path / 'p.png')])
+    assert code == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report['states'] == 2000
+    assert report['comparison']['command_agreement'] < 1.0  # nu = 3 is not what was recorded
+    assert (tmp_path / 'p.png').is_file()
+
+
+def test_what_if_on_truncated_recording(grid: tuple, tmp_path: Path) -> None:
+    path, model, _ = grid
+    data = path.read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[: len(data) // 2])
+    r = run_what_if(cut, model)
+    # the one data chunk is complete (the cut falls in the indexes after it): all states read
+    assert r.steps == 2000 and r.comparison()['command_agreement'] == 1.0
+    assert any('truncated' in w for w in r.warnings)
+
+
+def test_what_if_on_rosbag2_file_with_configured_topics(tmp_path: Path) -> None:
+    """A file written by rosbags' rosbag2 writer: Odometry on another topic, no supervisor."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    Odometry = store.types['nav_msgs/msg/Odometry']
+    Header = store.types['std_msgs/msg/Header']
+    Time = store.types['builtin_interfaces/msg/Time']
+    PoseWC = store.types['geometry_msgs/msg/PoseWithCovariance']
+    TwistWC = store.types['geometry_msgs/msg/TwistWithCovariance']
+    Pose = store.types['geometry_msgs/msg/Pose']
+    Point = store.types['geometry_msgs/msg/Point']
+    Quat = store.types['geometry_msgs/msg/Quaternion']
+    Twist = store.types['geometry_msgs/msg/Twist']
+    Vector3 = store.types['geometry_msgs/msg/Vector3']
+    import numpy as np
+    bag = tmp_path / 'bag'
+    cells = [(10, 10)] * 5 + [(3, 10), (4, 10), (5, 10), (6, 10), (7, 10)] + [(25, 25)]
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = w.add_connection('/robot/odom', 'nav_msgs/msg/Odometry', typestore=store)
+        for k, (r, c) in enumerate(cells):
+            msg = Odometry(
+                header=Header(stamp=Time(sec=k, nanosec=0), frame_id='map'),
+                child_frame_id='base',
+                pose=PoseWC(pose=Pose(position=Point(x=float(r), y=float(c), z=0.0),
+                                      orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0)),
+                            covariance=np.zeros(36)),
+                twist=TwistWC(twist=Twist(linear=Vector3(x=0.0, y=0.0, z=0.0),
+                                          angular=Vector3(x=0.0, y=0.0, z=0.0)),
+                              covariance=np.zeros(36)))
+            w.write(conn, T0 + k * 20_000_000, store.serialize_cdr(msg, 'nav_msgs/msg/Odometry'))
+    (mcap_file,) = bag.glob('*.mcap')
+    model = grid_model(tmp_path / 'model.npz')
+    r = run_what_if(mcap_file, model, WhatIfConfig(state_topic='odom'))  # unique suffix match
+    assert r.steps == len(cells)
+    assert list(r.mode[:5]) == ['safe'] * 5
+    assert r.mode[5] == 'nudge' and r.mode[-1] == 'stop'  # (25, 25) is outside L
+    assert r.recoveries['started'] == 1 and r.recoveries['ended'] == 1  # (6, 10) is safe
+    assert r.comparison()['steps_with_recorded_commands'] == 0
+    assert any('not recorded' in w for w in r.warnings)
+
+
+def test_what_if_configuration_errors(grid: tuple, tmp_path: Path) -> None:
+    path, model, _ = grid
+    with pytest.raises(ConfigurationError, match='not in'):
+        run_what_if(path, model, WhatIfConfig(state_topic='/nope'))
+    with pytest.raises(ConfigurationError, match='model expects 2'):
+        run_what_if(path, model, WhatIfConfig(state_fields=('data', 'data')))
+    with pytest.raises(ConfigurationError, match='do not fit'):
+        run_what_if(path, model, WhatIfConfig(state_fields=('pose.position.x',)))
+    with pytest.raises(ModelFormatError):
+        run_what_if(path, tmp_path / 'missing.npz')
+    assert replay_main([str(path), '--what-if', str(tmp_path / 'missing.npz')]) == 1
+
+
+def test_what_if_does_not_import_rclpy(grid: tuple) -> None:
+    import subprocess
+    path, model, _ = grid
+    code = ('import sys; from selfstab_ros.recording.whatif import run_what_if; '
+            f'run_what_if({str(path)!r}, {str(model)!r}); '
+            'assert "rclpy" not in sys.modules, "rclpy imported"')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0, out.stderr
