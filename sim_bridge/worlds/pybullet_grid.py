@@ -43,8 +43,11 @@ class GridParams:
         max_speed: m/s.
         max_force: N, the drive's force limit.
         friction_force: N, the sliding friction after an impulse.
+        control_period: s of simulated time one action takes; the robot rests in its cell
+            for what the motion leaves of it (so the clock advances evenly, also for stop).
         move_time: s, the most one action may take to reach the next cell.
-        settle_time: s, the most settling on a cell centre may take.
+        settle_time: s, the most settling on a cell centre may take (move_time + settle_time
+            <= control_period).
         tolerance: m, how close to a centre counts as arrived.
         perturb_kind: ``impulse`` or ``displacement``.
         perturb_max: a perturbation pushes k cells, k uniform in 1..perturb_max.
@@ -59,8 +62,9 @@ class GridParams:
     max_speed: float = 6.0
     max_force: float = 200.0
     friction_force: float = 10.0
+    control_period: float = 1.0
     move_time: float = 0.6
-    settle_time: float = 0.5
+    settle_time: float = 0.4
     tolerance: float = 0.03
     perturb_kind: str = 'impulse'
     perturb_max: int = 6
@@ -74,6 +78,9 @@ class GridParams:
         if not 0.0 < self.half_size < 0.5 - self.wall_thickness / 2:
             raise ConfigError(f'half_size must be in (0, {0.5 - self.wall_thickness / 2}), got '
                               f'{self.half_size}')
+        if self.move_time + self.settle_time > self.control_period + 1e-9:
+            raise ConfigError(f'move_time + settle_time must be <= control_period, got '
+                              f'{self.move_time} + {self.settle_time} > {self.control_period}')
         for name in ('physics_hz', 'mass', 'gain', 'max_speed', 'max_force', 'friction_force',
                      'move_time', 'settle_time', 'tolerance'):
             if not getattr(self, name) > 0:
@@ -117,6 +124,7 @@ class PyBulletGrid:
         self.walls: list[int] = []
         self.steps = 0
         self.physics_steps = 0
+        self._time = 0.0
         self._built = False
 
     # --- scene ---------------------------------------------------------------------------
@@ -195,6 +203,7 @@ class PyBulletGrid:
         if a != action or not -1 <= a < 4:
             raise InvalidInputError(f'grid action must be 0..3 or -1, got {action!r}')
         start = self.cell()
+        used = self.physics_steps
         reward = (self.rules.safe_step_reward if self.layout.is_safe(start)
                   else self.rules.unsafe_step_reward)
         if a != maze.STAY:
@@ -204,6 +213,7 @@ class PyBulletGrid:
         else:
             self._drive(cell_to_xy(start), self.params.settle_time)
         self.steps += 1
+        self._time += max(self.params.control_period, (self.physics_steps - used) * self.dt)
         state = self.state()
         outcome = self._outcome()
         if outcome == maze.OUTCOME_GOAL:
@@ -218,8 +228,8 @@ class PyBulletGrid:
 
     @property
     def sim_time(self) -> float:
-        """Simulated seconds (physics steps times their period) since the world was created."""
-        return self.physics_steps * self.dt
+        """Simulated seconds since creation: a control period per action, plus pushes."""
+        return self._time
 
     def status(self) -> tuple[str | None, float]:
         """``goal`` (+1000) or ``illegitimate`` (-1000) for the current cell, else (None, 0)."""
@@ -266,6 +276,7 @@ class PyBulletGrid:
             raise InvalidInputError(
                 f'bad push: direction {direction!r}, cells {cells!r}, kind {kind!r}')
         before = self.state()
+        used = self.physics_steps
         dr, dc = maze.MOVES[direction]
         ux, uy = float(dc), -float(dr)
         if kind == 'displacement':
@@ -282,6 +293,7 @@ class PyBulletGrid:
             self._slide(cells / max(speed, 1e-9) * 2.0 + 0.5)
             self._drive(cell_to_xy(self.cell()), self.params.settle_time)
             magnitude = (self.params.mass * speed * ux, self.params.mass * speed * uy)
+        self._time += (self.physics_steps - used) * self.dt
         return Perturbation(kind, before, self.state(), magnitude)
 
     # --- internals -----------------------------------------------------------------------

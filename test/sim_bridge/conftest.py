@@ -1,0 +1,156 @@
+"""Fixtures of the sim bridge tests: a private rclpy context and executor, a recorder of every
+topic of the graph, and node processes that are always stopped.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, Int32, String
+
+ROOT = Path(__file__).resolve().parents[2]
+GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
+LANDER_YAML = ROOT / 'config' / 'supervisor_lander.yaml'
+TIMEOUT = 40.0
+#: Generous supervisor timeouts: a loaded machine must not make inputs stale by accident.
+SUPERVISOR_TIMEOUTS = {'state_timeout': 10.0, 'nominal_timeout': 10.0}
+
+
+def overrides(params: dict[str, Any]) -> list[Parameter]:
+    """Return parameter overrides for a node."""
+    return [Parameter(k, value=v) for k, v in params.items()]
+
+
+class Ros:
+    """A private context and executor; nodes added here are destroyed by ``close``."""
+
+    def __init__(self) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes: list[Node] = []
+
+    def add(self, node: Node) -> Any:
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, predicate, timeout: float = TIMEOUT, what: str = 'condition') -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        for node in reversed(self.nodes):
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.shutdown(context=self.context)
+
+
+class Watcher:
+    """Subscribes to every topic of the graph and keeps what arrives."""
+
+    def __init__(self, ros: Ros, name: str = 'watcher') -> None:
+        self.node = ros.add(Node(name, context=ros.context))
+        self.states: list[list[float]] = []
+        self.cmds: list[int] = []
+        self.nominals: list[int] = []
+        self.episodes: list[dict] = []
+        self.perturbations: list[dict] = []
+        self.events: list[dict] = []
+        n = self.node
+        n.create_subscription(Float64MultiArray, 'state',
+                              lambda m: self.states.append(list(m.data)), 1000)
+        n.create_subscription(Int32, 'cmd', lambda m: self.cmds.append(m.data), 1000)
+        n.create_subscription(Int32, 'nominal_cmd', lambda m: self.nominals.append(m.data), 1000)
+        n.create_subscription(String, 'episodes',
+                              lambda m: self.episodes.append(json.loads(m.data)), 1000)
+        n.create_subscription(String, 'perturbations',
+                              lambda m: self.perturbations.append(json.loads(m.data)), 1000)
+        n.create_subscription(String, 'supervisor_events',
+                              lambda m: self.events.append(json.loads(m.data)), 1000)
+
+    def excursions(self, perturbed_only: bool = True) -> list[dict]:
+        return [x for e in self.episodes for x in e['excursions']
+                if x['perturbed'] or not perturbed_only]
+
+
+def start_process(module: str, args: list[str], log: Path) -> subprocess.Popen:
+    """Start ``python -m module --ros-args ...``; output to a file (a full pipe would block)."""
+    out = open(log, 'wb')  # noqa: SIM115 -- handed to the child, closed right after
+    proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args], cwd=ROOT,
+                            env=dict(os.environ), stdout=out, stderr=subprocess.STDOUT)
+    out.close()
+    proc.log = log  # type: ignore[attr-defined]
+    return proc
+
+
+def stop_process(proc: subprocess.Popen) -> int:
+    """Interrupt like Ctrl-C; kill if it does not exit."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+class Graph:
+    """What a test gets from the ``graph`` fixture: the executor side and the helpers."""
+
+    ROOT = ROOT
+    GRID_YAML = GRID_YAML
+    LANDER_YAML = LANDER_YAML
+    SUPERVISOR_TIMEOUTS = SUPERVISOR_TIMEOUTS
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.ros = Ros()
+        self.tmp_path = tmp_path
+        self.procs: list[subprocess.Popen] = []
+        self.overrides = overrides
+
+    def watcher(self, name: str = 'watcher') -> Watcher:
+        return Watcher(self.ros, name)
+
+    def spin_until(self, predicate, timeout: float = TIMEOUT, what: str = 'condition') -> None:
+        self.ros.spin_until(predicate, timeout, what)
+
+    def start(self, module: str, args: list[str], name: str) -> subprocess.Popen:
+        proc = start_process(module, args, self.tmp_path / f'{name}.log')
+        self.procs.append(proc)
+        return proc
+
+    def logs(self) -> str:
+        return '\n'.join(f'--- {p.log.name}\n' + p.log.read_text(errors='replace')[-3000:]
+                         for p in self.procs)
+
+    def close(self) -> list[int]:
+        codes = [stop_process(p) for p in self.procs]
+        self.ros.close()
+        return codes
+
+
+@pytest.fixture
+def graph(tmp_path):
+    g = Graph(tmp_path)
+    try:
+        yield g
+    finally:
+        g.close()
