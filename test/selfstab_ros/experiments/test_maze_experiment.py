@@ -15,7 +15,7 @@ from selfstab_ros.experiments.maze import (
     self_stabilize,
 )
 from selfstab_ros.learning.train_maze import DEFAULT_OUT as MODELS
-from sim_bridge.worlds.maze import MazeParams, load_layout
+from sim_bridge.worlds.maze import MazeParams, bfs_distances, load_layout
 
 EPISODES = 400
 
@@ -116,3 +116,26 @@ def test_open_table_sits_beside_the_papers_table_3(tmp_path, capsys):
     mean_row = next(line for line in table.splitlines() if line.startswith('| mean |'))
     assert mean_row.endswith('| 946 | -80 | 973 |')
     assert np.all(np.isfinite([float(x) for x in mean_row.split('|')[2:6]]))
+
+
+@pytest.mark.parametrize('name', ['open', 'walls'])
+def test_from_every_ring_cell_field_recovers_and_greedy_only_without_walls(name):
+    layout = load_layout(name)
+    qtable, model = load_artifacts(MODELS, name)
+    params, bfs = MazeParams(), bfs_distances(layout)
+    ring = [c for c in layout.cells if not layout.is_safe(c)]
+    outcomes = {}
+    for strategy in ('greedy', 'field'):
+        stabilizer = Stabilizer(model, StabilizerConfig(strategy=strategy))
+        outcomes[strategy] = [self_stabilize(layout, params, stabilizer, qtable.action, cell, 0,
+                                             random.Random(0)) for cell in ring]
+    field_times = [steps for outcome, steps in outcomes['field']]
+    assert all(outcome == 'recovered' for outcome, _ in outcomes['field'])
+    assert all(steps >= bfs[cell] for steps, cell in zip(field_times, ring))
+    greedy_ok = [outcome == 'recovered' for outcome, _ in outcomes['greedy']]
+    if name == 'open':
+        assert all(greedy_ok)
+        assert field_times == [layout.distance_to_safety(c) for c in ring]
+        assert [s for _, s in outcomes['greedy']] == field_times
+    else:
+        assert 0 < sum(greedy_ok) < 0.8 * len(ring)
