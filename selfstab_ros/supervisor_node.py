@@ -108,7 +108,7 @@ class SupervisorNode(LifecycleNode):
         self._event_seq = 0
         self._stamped_out = p.cmd_type == 'twist_stamped'
         self._twist_passthrough = p.nominal_type != 'int32' and p.cmd_type != 'int32'
-        self._declare_commands(p.actions)
+        self.output = 'stop'
         self.encoder = self._make_encoder(p.actions)
         self._nominal_msg = self.encoder.stop
         self._last_msg = self.encoder.stop
@@ -248,7 +248,7 @@ class SupervisorNode(LifecycleNode):
             self._status = f'unconfigured: {reason}'
             self.get_logger().error(f'refusing to configure: {reason}; publishing the stop '
                                     'command until a model loads')
-            self._publish_event('stop', reason=self._status)
+            self._stop_kind = ''  # the next stop command reports the new reason
             return TransitionCallbackReturn.FAILURE
         self._lifecycle = 'inactive'
         self._status = 'inactive: configured, not supervising'
@@ -392,6 +392,7 @@ class SupervisorNode(LifecycleNode):
             if self.active:
                 self.get_logger().warning(f'stop: {reason}')
         self.stop_reason = reason
+        self.output = 'stop'
         self._last_mode = Mode.STOP
         if input_problem:
             self._prev_state = None
@@ -430,6 +431,7 @@ class SupervisorNode(LifecycleNode):
         self._prev_state = state
         if not self._enabled:
             self._clear_stop()
+            self.output = 'nominal'
             self._last_mode = Mode.SAFE
             self._last_action = self._nominal_action
             return self._nominal_msg
@@ -445,17 +447,21 @@ class SupervisorNode(LifecycleNode):
         self._clear_stop()
         self._last_mode = mode
         if mode is Mode.SAFE:
+            self.output = 'nominal'
             self._last_action = self._nominal_action
             if self._rebuild_pending:
                 self._rebuild()
             return self._nominal_msg
         if mode is Mode.NUDGE:
+            self.output = 'nudge'
             self.nudges += 1
             self._last_action = decision.action
             return self.encoder.action(decision.action)  # type: ignore[arg-type]
         if self._nominal_between:
+            self.output = 'nominal (between nudges)'
             self._last_action = self._nominal_action
             return self._nominal_msg
+        self.output = 'hold'
         self._last_action = self.encoder.hold_action
         return self.encoder.hold
 
@@ -537,6 +543,7 @@ class SupervisorNode(LifecycleNode):
         values = {
             'lifecycle': self._lifecycle, 'trigger': self.params.trigger,
             'enabled': self._enabled, 'learning': self._learning,
+            'output': self.output,
             'mode': d.mode.value if d is not None else '',
             'd_Z': f'{d.distance_to_safety:.6g}' if d is not None else '',
             'target': json.dumps(list(d.target)) if d is not None and d.target else '',

@@ -27,8 +27,14 @@ from typing import Any
 import numpy as np
 
 MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
-NOMINAL = 2
-SCENARIOS = {'safe': (8.0, 8.0), 'recovering': (3.0, 8.0)}
+#: scenario -> (warm-up state, warm-up nominal, its cmd), (measured state, nominal, its cmd).
+#: Warm-up and measurement answer with different cmds, so a late warm-up cmd is never
+#: mistaken for an answer to a measured state.
+SCENARIOS = {
+    'safe': (((8.0, 8.0), 3, 3), ((8.0, 8.0), 2, 2)),
+    # (8,3) starts a recovery towards (8,6): nudge E (2); from (3,8) it is S (1).
+    'recovering': (((8.0, 3.0), 3, 2), ((3.0, 8.0), 2, 1)),
+}
 #: queue depth of state and cmd for both nodes: deep enough that a stall on a loaded machine
 #: delays messages instead of dropping them (the i-th cmd must answer the i-th state)
 DEPTH = 1000
@@ -81,16 +87,23 @@ def supervisor_params(model_path: Path) -> dict[str, Any]:
 
 
 def make_relay(context: Any = None, namespace: str = '') -> Any:
-    """Return a bare relay node: every state is answered by one preallocated Int32 cmd."""
+    """Return a bare relay node: one preallocated Int32 cmd per state.
+
+    The cmd holds the latest nominal: the supervisor's passthrough without the supervision.
+    """
     from rclpy.node import Node
     from std_msgs.msg import Float64MultiArray, Int32
 
     class Relay(Node):
         def __init__(self) -> None:
             super().__init__('relay', namespace=namespace, context=context)
-            self._msg = Int32(data=NOMINAL)
+            self._msg = Int32(data=-1)
             self._pub = self.create_publisher(Int32, 'cmd', DEPTH)
+            self.create_subscription(Int32, 'nominal_cmd', self._on_nominal, 10)
             self.create_subscription(Float64MultiArray, 'state', self._on_state, DEPTH)
+
+        def _on_nominal(self, msg: Any) -> None:
+            self._msg.data = msg.data
 
         def _on_state(self, msg: Any) -> None:
             self._pub.publish(self._msg)
@@ -112,15 +125,16 @@ class Probe:
         self.received: list[int] = []
         self.values: list[int] = []
         self._state_msg = Float64MultiArray()
-        self._nominal_msg = Int32(data=NOMINAL)
+        self._nominal_msg = Int32()
 
     def _on_cmd(self, msg: Any) -> None:
         self.received.append(time.perf_counter_ns())
         self.values.append(msg.data)
 
-    def publish(self, state: Sequence[float], nominal: bool = False) -> int:
-        """Publish one state (and first the nominal); return the publish time."""
-        if nominal:
+    def publish(self, state: Sequence[float], nominal: int | None = None) -> int:
+        """Publish one state (and first the nominal, if given); return the publish time."""
+        if nominal is not None:
+            self._nominal_msg.data = nominal
             self.nominal_pub.publish(self._nominal_msg)
         self._state_msg.data = [float(v) for v in state]
         t = time.perf_counter_ns()
@@ -142,21 +156,23 @@ def _spin_for(executor: Any, seconds: float) -> None:
         executor.spin_once(timeout_sec=0.01)
 
 
-def measure(executor: Any, probe: Probe, state: Sequence[float], rate_hz: float, count: int,
-            expected: int) -> tuple[list[int], list[int], int]:
-    """Warm up until the node answers with ``expected``, then send ``count`` states."""
+def measure(executor: Any, probe: Probe, scenario: str, rate_hz: float,
+            count: int) -> Run:
+    """Warm up until the node answers, then send ``count`` states on a fixed schedule."""
+    (warm_state, warm_nominal, warm_cmd), (state, nominal, expected) = SCENARIOS[scenario]
     _spin_until(executor, lambda: probe.state_pub.get_subscription_count() > 0
                 and probe.node.count_publishers(probe.node.resolve_topic_name('cmd')) > 0,
                 30.0, 'discovery')
     deadline = time.monotonic() + 60.0
-    while not (probe.values and probe.values[-1] == expected):
+    while not (probe.values and probe.values[-1] == warm_cmd):
         if time.monotonic() > deadline:
-            raise RuntimeError(f'no cmd {expected} from the node under test')
-        probe.publish(state, nominal=True)
+            raise RuntimeError(f'no cmd {warm_cmd} from the node under test')
+        probe.publish(warm_state, warm_nominal)
         _spin_for(executor, 0.05)
     for _ in range(20):  # a short warm-up at the measured rate
-        probe.publish(state, nominal=True)
+        probe.publish(warm_state, warm_nominal)
         _spin_for(executor, 1.0 / rate_hz)
+    probe.nominal_pub.publish(type(probe._nominal_msg)(data=nominal))
     # Quiet before measuring: no cmd of the warm-up may be counted as an answer.
     quiet_since, deadline = time.monotonic(), time.monotonic() + 10.0
     seen = len(probe.received)
@@ -191,9 +207,10 @@ def measure(executor: Any, probe: Probe, state: Sequence[float], rate_hz: float,
         executor.spin_once(timeout_sec=0.01)
     thread.join()
     end = time.monotonic() + 2.0
-    while len(probe.received) < count and time.monotonic() < end:
+    while probe.values.count(expected) < count and time.monotonic() < end:
         executor.spin_once(timeout_sec=0.01)
-    return sent, list(probe.received), late[0]
+    answers = [t for t, v in zip(probe.received, probe.values) if v == expected]
+    return Run(sent, answers, late[0], len(probe.received) - len(answers))
 
 
 @dataclass
@@ -203,6 +220,7 @@ class Run:
     sent: list[int]
     received: list[int]
     late: int
+    stray: int = 0
 
 
 def summarize(node: str, scenario: str, placement: str, rate_hz: float,
@@ -251,16 +269,14 @@ def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
         nodes.append(probe.node)
         for node in nodes:
             executor.add_node(node)
-        expected = NOMINAL if kind == 'relay' or scenario == 'safe' else 1
-        sent, received, late = measure(executor, probe, SCENARIOS[scenario], rate_hz, count,
-                                       expected)
+        result = measure(executor, probe, scenario, rate_hz, count)
     finally:
         for node in nodes:
             executor.remove_node(node)
             node.destroy_node()
         executor.shutdown()
         rclpy.shutdown(context=context)
-    return Run(sent, received, late)
+    return result
 
 
 def run_cross_process(kind: str, scenario: str, rate_hz: float, count: int,
@@ -287,9 +303,7 @@ def run_cross_process(kind: str, scenario: str, rate_hz: float, count: int,
     try:
         probe = Probe(context, ns)
         executor.add_node(probe.node)
-        expected = NOMINAL if kind == 'relay' or scenario == 'safe' else 1
-        sent, received, late = measure(executor, probe, SCENARIOS[scenario], rate_hz, count,
-                                       expected)
+        result = measure(executor, probe, scenario, rate_hz, count)
     finally:
         if probe is not None:
             executor.remove_node(probe.node)
@@ -302,7 +316,53 @@ def run_cross_process(kind: str, scenario: str, rate_hz: float, count: int,
         except subprocess.TimeoutExpired:
             child.kill()
             child.wait()
-    return Run(sent, received, late)
+    return result
+
+
+def handler_cost(model_path: Path, calls: int = 5000) -> list[tuple[str, str, float, float]]:
+    """Time the state callbacks themselves, publish included, without DDS delivery.
+
+    Calls each node's state callback directly with a state message; the result is the work
+    each node adds per state, which load on the machine disturbs far less than a DDS hop.
+    Returns (node, scenario, median us, p99 us) rows.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray, Int32
+
+    from selfstab_ros.supervisor_node import SupervisorNode
+    context = Context()
+    rclpy.init(context=context)
+    rows = []
+    try:
+        for kind, scenario in (('relay', 'safe'), ('supervisor', 'safe'),
+                               ('supervisor', 'recovering')):
+            _, (state, nominal, _) = SCENARIOS[scenario]
+            if kind == 'relay':
+                node = make_relay(context, '/bench_handler')
+            else:
+                node = SupervisorNode(f'supervisor_{scenario}', namespace='/bench_handler',
+                                      context=context,
+                                      parameter_overrides=[Parameter(k, value=v) for k, v in
+                                                           supervisor_params(model_path).items()])
+                node.trigger_configure()
+                node.trigger_activate()
+            node._on_nominal(Int32(data=nominal))
+            msg = Float64MultiArray(data=list(state))
+            times = np.empty(calls)
+            for i in range(calls):
+                t = time.perf_counter_ns()
+                node._on_state(msg)
+                times[i] = (time.perf_counter_ns() - t) / 1e3
+                if kind == 'supervisor':
+                    node._on_nominal(Int32(data=nominal))  # keep the nominal fresh
+            rows.append((kind, scenario, float(np.median(times)),
+                         float(np.percentile(times, 99))))
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    return rows
 
 
 def relay_main(argv: Sequence[str]) -> int:
@@ -355,6 +415,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--scenarios', nargs='+', default=['safe', 'recovering'],
                         choices=sorted(SCENARIOS))
     parser.add_argument('--json', type=Path, help='also write the results here')
+    parser.add_argument('--no-handler', dest='handler', action='store_false',
+                        help='skip the callback-cost table')
     args = parser.parse_args(args_in)
     _isolate_network()
     results: list[Result] = []
@@ -385,6 +447,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                           f'{result.median_us:.0f} us, p99 {result.p99_us:.0f} us, missed '
                           f'{result.missed}', flush=True)
                     results.append(result)
+        costs = handler_cost(model_path) if args.handler else []
     from rclpy.utilities import get_rmw_implementation_identifier
     print(f'\nrmw: {get_rmw_implementation_identifier()}, executor: SingleThreadedExecutor, '
           f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, discovery LOCALHOST')
@@ -392,8 +455,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'load average at the end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on '
           f'{os.cpu_count()} cores')
     print(table(results))
+    if costs:
+        print('\nstate callback cost, publish included, no DDS delivery (5000 calls):')
+        print('| node | scenario | median us | p99 us |\n|---|---|---|---|')
+        for kind, scenario, med, p99 in costs:
+            print(f'| {kind} | {scenario} | {med:.1f} | {p99:.1f} |')
     if args.json:
-        args.json.write_text(json.dumps([asdict(r) for r in results], indent=2))
+        args.json.write_text(json.dumps({'latency': [asdict(r) for r in results],
+                                         'handler': costs}, indent=2))
     return 0
 
 
