@@ -48,7 +48,9 @@ class StabilizerConfig:
         nudge_period: nu; during a recovery a nudge is issued every nu-th control step.
         exit_hysteresis: consecutive safe states needed before control is handed back.
         max_nudges: give up (STOP) after this many nudges in one recovery; 0 means no limit.
-        block_after: for ``field``: no-change outcomes before an edge counts as blocked.
+        block_after: for ``field``: consecutive no-change outcomes of a nudge before its edge
+            counts as blocked. 1 learns a wall in one bump; the default 2 also tolerates a push
+            that exactly cancels a nudge (or an action slip), which would fake a wall.
         target_search: how eta is found: ``kdtree`` (sub-linear) or ``linear`` (the paper's
             scan of Psi, kept as a baseline).
 
@@ -58,7 +60,7 @@ class StabilizerConfig:
     nudge_period: int = 1
     exit_hysteresis: int = 1
     max_nudges: int = 0
-    block_after: int = 1
+    block_after: int = 2
     target_search: str = 'kdtree'
 
     def __post_init__(self) -> None:
@@ -133,6 +135,7 @@ class Stabilizer:
         self.recoveries_started = 0
         self.recoveries_ended = 0
         self.recoveries_aborted = 0
+        self.retargets = 0
         self.total_nudges = 0
         self.last_recovery_time: int | None = None
 
@@ -158,6 +161,7 @@ class Stabilizer:
         self._nudges = 0
         self._safe_run = 0
         self._last: tuple[FloatArray, Nudge] | None = None
+        self._prev: FloatArray | None = None
 
     def reset(self) -> None:
         """Forget the current recovery (e.g. at a new episode); learned knowledge stays."""
@@ -196,12 +200,20 @@ class Stabilizer:
             event = RecoveryEvent('started', self._extent, 0, 0)
         else:
             self._steps += 1
+            if self._jumped(s):
+                # Pushed again mid-recovery: the old eta may no longer be the nearest, and the
+                # last nudge's outcome says nothing about the world.
+                self._target = self.target_for(s)[0]
+                self.retargets += 1
+                self._last = None
             if self._last is not None:
                 prev, nudge = self._last
                 self.strategy.observe(prev, nudge, s)
                 self._last = None
-        assert self._target is not None  # set by _begin  # noqa: S101
+        self._prev = s
         target = self._target
+        if target is None:  # cannot happen: _begin sets it; kept for the type checker
+            raise RuntimeError('stabilizer is recovering without a target')
         if safe:
             self._safe_run += 1
             if self._safe_run == 1:
@@ -238,6 +250,15 @@ class Stabilizer:
                         probability=chosen.probability, confidence=chosen.confidence,
                         steps=self._steps, nudges=self._nudges,
                         **common)  # type: ignore[arg-type]
+
+    def _jumped(self, s: FloatArray) -> bool:
+        """Whether the state changed since the last step by a change no action produces.
+
+        Only single-label (grid) state changes can tell: there a change outside Sigma is a push.
+        """
+        if self._prev is None or self.model.changes.multi_label:
+            return False
+        return self.model.changes.classify(s - self._prev) == ()
 
     def _begin(self, s: FloatArray, d_z: float) -> None:
         self._reset_recovery()

@@ -106,13 +106,14 @@ class FieldStrategy:
     Args:
         model: a grid model (integer Sigma) whose L is a bounded box or a cell set.
         block_after: consecutive no-change outcomes of the same (cell, move) before it is
-            considered blocked (1 for deterministic worlds; more under action slip).
+            considered blocked (1 for a deterministic world without pushes; the default 2
+            tolerates a push that cancels a nudge; more under action slip).
 
     """
 
     name = 'field'
 
-    def __init__(self, model: SafetyModel, *, block_after: int = 1) -> None:
+    def __init__(self, model: SafetyModel, *, block_after: int = 2) -> None:
         """Lay out the grid of L and compute the initial field."""
         if model.changes.to_dict().get('type') != 'grid':
             raise ConfigError('the field strategy needs a grid state-change set')
@@ -253,12 +254,20 @@ class FieldStrategy:
         return Nudge(choice.action, best[2], choice.probability, choice.confidence)
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
-        """A nudge that changed nothing counts against its edge; enough of them block it."""
+        """A nudge that changed nothing counts against its edge; enough of them block it.
+
+        A move seen to succeed opens its edge again, so a wall faked by a push heals.
+        """
         cell = self._cell(state)
         if cell is None or nudge.sigma not in self._blocked:
             return
+        delta = np.round(next_state) - np.round(state)
+        for j in self._moves:
+            if np.array_equal(delta, self._vectors[j]) and self._blocked[j][cell]:
+                self._blocked[j][cell] = False
+                self._field = None
         key = (cell, nudge.sigma)
-        if np.array_equal(np.round(next_state), np.round(state)):
+        if not np.any(delta):
             count = self._no_progress.get(key, 0) + 1
             self._no_progress[key] = count
             if count >= self.block_after and not self._blocked[nudge.sigma][cell]:

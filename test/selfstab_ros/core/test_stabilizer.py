@@ -9,6 +9,7 @@ from selfstab_ros.core import (
     MANHATTAN,
     Box,
     ConfigError,
+    FieldStrategy,
     GridStateChanges,
     InvalidInputError,
     Mode,
@@ -227,3 +228,36 @@ def test_empty_psi_falls_back_to_the_safe_region():
                         type(model.visited)(2, MANHATTAN))
     decision = Stabilizer(model).step([2, 12])
     assert decision.target == (6.0, 12.0) and decision.mode is Mode.NUDGE
+
+
+def test_a_push_mid_recovery_picks_a_new_target():
+    stabilizer = Stabilizer(trained_model(20, (6, 6), (15, 15)))
+    assert stabilizer.step([2, 12]).target == (6.0, 12.0)
+    pushed = stabilizer.step([12, 18])  # a change no action makes: a push
+    assert pushed.target == (12.0, 15.0) and stabilizer.retargets == 1
+    assert model_action(stabilizer, pushed) == 'W'
+
+
+def model_action(stabilizer, decision):
+    return stabilizer.model.actions[decision.action]
+
+
+def test_a_push_that_cancels_a_nudge_does_not_fake_a_wall():
+    model = trained_model(20, (6, 6), (15, 15))
+    for block_after, faked in ((1, 1), (2, 0)):
+        stabilizer = Stabilizer(model, StabilizerConfig(strategy='field',
+                                                        block_after=block_after))
+        assert stabilizer.step([3, 12]).mode is Mode.NUDGE  # S towards (6, 12)
+        stabilizer.step([3, 12])  # ... but a push put it right back
+        assert stabilizer.strategy.blocked_edges == faked
+    # A faked wall heals when the move is seen to succeed (here after a slip took it).
+    strategy = FieldStrategy(model, block_after=1)
+    here, target = np.array([3.0, 12.0]), np.array([6.0, 12.0])
+    south = strategy.choose(here, target)
+    assert model.changes.labels[south.sigma] == '(1,0)'
+    strategy.observe(here, south, here)
+    assert strategy.blocked_edges == 1
+    around = strategy.choose(here, target)
+    assert around.sigma != south.sigma
+    strategy.observe(here, around, here + np.array([1.0, 0.0]))
+    assert strategy.blocked_edges == 0
