@@ -355,6 +355,9 @@ class SupervisorNode(LifecycleNode):
         self._publish_event('rejected', reason=reason)
         self.get_logger().warning(reason, throttle_duration_sec=1.0)
         if self._trigger != _TIMER:
+            # The stop command answers the broken pair: neither half may pair with later input.
+            self._state_new = False
+            self._nominal_new = False
             self._control(now)
 
     # --- control ---------------------------------------------------------------------------
@@ -378,8 +381,6 @@ class SupervisorNode(LifecycleNode):
             self.get_logger().error(f'internal error, stopping: {exc!r}',
                                     throttle_duration_sec=1.0)
             msg = self._stop('error', f'internal error: {exc!r}')
-        self._state_new = False
-        self._nominal_new = False
         self._last_msg = msg
         if self._stamped_out:
             msg.header.stamp = self.get_clock().now().to_msg()
@@ -425,6 +426,10 @@ class SupervisorNode(LifecycleNode):
                                                 and self._nominal_between):
                 return self._nominal_msg
             return self._last_msg
+        # This step consumes the fresh state (and, for the paired trigger, its nominal); a
+        # watchdog stop before this point leaves a pending pair intact.
+        self._state_new = False
+        self._nominal_new = False
         state = self._state
         if self._learning and self._prev_state is not None and self._last_action is not None:
             self._learn(self._prev_state, self._last_action, state)

@@ -145,6 +145,14 @@ class Ros:
         self.spin_until(lambda: len(h.cmds) > n, what='a cmd')
         return h.cmds[n].data
 
+    def expect(self, h: Harness, nominal: int, state, expected) -> None:
+        """Publish a nominal and a state, and wait for the cmd ``expected`` (watchdog stops
+        published meanwhile, e.g. while an earlier input was bad, are skipped)."""
+        n = len(h.cmds)
+        self.nominal(h, nominal)
+        h.state(state)
+        self.spin_until(lambda: expected in h.values()[n:], what=f'cmd {expected}')
+
     def nominal(self, h: Harness, nominal: int) -> None:
         """Publish a nominal and wait until the supervisor holds it (the state trigger pairs
         a state with the latest nominal, and two topics do not keep a common order)."""
@@ -273,7 +281,7 @@ def test_timer_trigger_passthrough_then_stop_on_stale_state(ros, model_path):
 
 def test_watchdog_of_paired_trigger_publishes_stop_on_silence(ros, model_path):
     sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired', 'rate_hz': 50.0,
-                          'state_timeout': 0.2})
+                          'state_timeout': 1.0})
     h = Harness(ros)
     ros.spin_until(lambda: sup.active, what='autostart')
     ros.connect(sup, h)
@@ -298,7 +306,8 @@ def test_malformed_state_gives_stop_and_a_rejection(ros, model_path, bad, reason
     rejected = next(e for e in h.events if e['kind'] == 'rejected')
     assert reason in rejected['reason'] and rejected['reason'].startswith('state rejected')
     assert sup.rejected == 1 and sup.status()[0] == DiagnosticStatus.ERROR
-    assert ros.send(h, 2, (8, 8)) == 2  # the next good state restores passthrough
+    ros.expect(h, 2, (8, 8), 2)  # the next good state restores passthrough
+    assert sup.status()[0] == DiagnosticStatus.OK
 
 
 def test_unknown_action_index_gives_stop(ros, model_path):
@@ -314,7 +323,7 @@ def test_unknown_action_index_gives_stop(ros, model_path):
     assert h.cmds[n].data == STOP
     ros.spin_until(lambda: any('unknown action index 7' in e['reason'] for e in h.events),
                    what='rejection event')
-    assert ros.send(h, 3, (8, 8)) == 3
+    ros.expect(h, 3, (8, 8), 3)
 
 
 def _pose(x: float, y: float, frame: str, sec: int) -> PoseStamped:
@@ -341,32 +350,37 @@ def test_stamped_state_wrong_frame_and_out_of_order_and_twist_nominal(ros, model
     ros.spin_until(lambda: sup.active, what='autostart')
     ros.connect(sup, h)
 
-    def send(pose: PoseStamped, vx: float, wz: float = 0.0):
+    def send(pose: PoseStamped, vx: float, wz: float = 0.0, expected=(0.0, 0.0)):
+        """Publish a pair; wait for the expected cmd (watchdog stops may come between)."""
         nominal = TwistStamped()
         nominal.header.frame_id = 'base_link'
         nominal.twist.linear.x, nominal.twist.angular.z = vx, wz
         n = len(h.cmds)
         h.nominal_pub.publish(nominal)
         h.state_pub.publish(pose)
-        ros.spin_until(lambda: len(h.cmds) > n, what='a cmd')
-        c = h.cmds[n]
-        return (c.linear.x, c.angular.z)
+        ros.spin_until(lambda: expected in [(c.linear.x, c.angular.z) for c in h.cmds[n:]],
+                       what=f'cmd {expected}')
+        assert all(math.isfinite(v) for c in h.cmds for v in (c.linear.x, c.linear.y,
+                                                               c.linear.z, c.angular.x,
+                                                               c.angular.y, c.angular.z))
+        return expected
 
     # (4.0, 4.1) m -> cell (8, 8): safe; the nominal twist itself goes through.
-    assert send(_pose(4.0, 4.1, 'map', 10), 0.3, 0.1) == (0.3, 0.1)
+    send(_pose(4.0, 4.1, 'map', 10), 0.3, 0.1, expected=(0.3, 0.1))
     # The wrong frame: stop (zero twist) and a rejection naming the frame.
-    assert send(_pose(4.0, 4.0, 'odom', 11), 0.3) == (0.0, 0.0)
+    send(_pose(4.0, 4.0, 'odom', 11), 0.3)
     ros.spin_until(lambda: any("frame_id 'odom'" in e['reason'] for e in h.events
                                if e['kind'] == 'rejected'), what='frame rejection')
     # Out of order: older than the last accepted stamp (10 s).
-    assert send(_pose(4.0, 4.0, 'map', 9), 0.3) == (0.0, 0.0)
+    send(_pose(4.0, 4.0, 'map', 9), 0.3)
     ros.spin_until(lambda: any('out of order' in e['reason'] for e in h.events
                                if e['kind'] == 'rejected'), what='order rejection')
     # Unsafe cell (1.5 m -> row 3): the nudge is action S, published as its twist.
-    assert send(_pose(1.5, 4.0, 'map', 12), 1.0) == (-1.0, 0.0)
+    send(_pose(1.5, 4.0, 'map', 12), 1.0, expected=(-1.0, 0.0))
     # NaN in the nominal twist: stop, never a non-finite command.
-    out = send(_pose(4.0, 4.0, 'map', 13), math.nan)
-    assert out == (0.0, 0.0) and all(math.isfinite(v) for v in out)
+    send(_pose(4.0, 4.0, 'map', 13), math.nan)
+    ros.spin_until(lambda: any('NaN' in e['reason'] for e in h.events
+                               if e['kind'] == 'rejected'), what='NaN rejection')
     assert sup.rejected == 3
 
 
