@@ -64,10 +64,12 @@ _PARAMS: tuple[tuple[str, Any, str, dict[str, Any]], ...] = (
      {'int_low': 0, 'int_high': 2**31 - 1, 'read_only': True}),
     ('safe_x', 0.4, 'lander: lambda of the safety constraint |x| <= lambda, for extents and '
      'recoveries', {'low': 1e-6, 'high': 0.999999, 'read_only': True}),
-    ('cmd_timeout', 2.0, 'lockstep: republish the state when no command came for this long (s)',
+    ('cmd_timeout', 5.0, 'lockstep: republish the state when no command came for this long (s)',
      {'low': 0.01, 'high': 3600.0}),
     ('wait_for_subscribers', 1, 'publish the first state once state has this many subscribers '
      'and cmd a publisher', {'int_low': 0, 'int_high': 100, 'read_only': True}),
+    ('start_delay', 0.5, 'then wait this long (s) more, so every node has matched every topic',
+     {'low': 0.0, 'high': 60.0, 'read_only': True}),
     ('perturb_at_step', 0, 'also perturb every episode after this step, as the demand_* '
      'parameters say; 0: never', {'int_low': 0, 'int_high': 10**9}),
     ('demand_direction', -1, 'maze ~/perturb: direction N S E W = 0..3; -1 random',
@@ -97,6 +99,7 @@ class BridgeParams:
     safe_x: float
     cmd_timeout: float
     wait_for_subscribers: int
+    start_delay: float
     perturb_at_step: int
     demand_direction: int
     demand_cells: int
@@ -167,6 +170,7 @@ class SimBridgeNode(Node):
         self._pert_seq = 0
         self._episode_seq = 0
         self._started = False
+        self._ready_since: float | None = None
         self.finished = False
         self._awaiting = False
         self._published_ns = 0
@@ -247,10 +251,14 @@ class SimBridgeNode(Node):
     # --- callbacks -------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
+        p = self.params
         if self.finished:
             return
         if not self._started:
-            if self._ready():
+            now = time.monotonic()
+            if self._ready_since is None and self._ready():
+                self._ready_since = now
+            if self._ready_since is not None and now - self._ready_since >= p.start_delay:
                 self._started = True
                 self._publish(self.session.start())
             return
