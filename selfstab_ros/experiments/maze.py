@@ -177,7 +177,7 @@ class ExperimentConfig:
     layouts: tuple[str, ...] = ('open', 'walls')
     params: MazeParams = MazeParams()
     models: Path = MODELS_DIR
-    block_after: int = 1
+    block_after: int = StabilizerConfig.block_after
 
 
 def _episode_seeds(seed: int, episode: int) -> tuple[int, int]:
@@ -343,8 +343,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='directory of the trained artifacts (default config/models)')
     parser.add_argument('--quick', action='store_true',
                         help=f'{QUICK_EPISODES} episodes unless --episodes says otherwise')
-    parser.add_argument('--block-after', type=int, default=1,
-                        help='field strategy: no-change nudges before an edge is blocked')
+    parser.add_argument('--block-after', type=int, default=StabilizerConfig.block_after,
+                        help='field strategy: no-change nudges before an edge is blocked '
+                             '(default: the core default, %(default)s)')
     parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     episodes = args.episodes if args.episodes is not None else (
