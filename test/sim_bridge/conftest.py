@@ -121,7 +121,7 @@ class Graph:
     SUPERVISOR_TIMEOUTS = SUPERVISOR_TIMEOUTS
 
     def __init__(self, tmp_path: Path) -> None:
-        self.ros = Ros()
+        self.ros: Ros | None = Ros()
         self.tmp_path = tmp_path
         self.procs: list[subprocess.Popen] = []
         self.overrides = overrides
@@ -141,10 +141,16 @@ class Graph:
         return '\n'.join(f'--- {p.log.name}\n' + p.log.read_text(errors='replace')[-3000:]
                          for p in self.procs)
 
-    def close(self) -> list[int]:
+    def stop_processes(self) -> list[int]:
         codes = [stop_process(p) for p in self.procs]
-        self.ros.close()
+        self.procs = []
         return codes
+
+    def close(self) -> None:
+        self.stop_processes()
+        if self.ros is not None:
+            self.ros.close()
+            self.ros = None
 
 
 @pytest.fixture
