@@ -264,24 +264,38 @@ class RecorderNode(Node):
         # subscription (up to ``drain``): the executor's per-callback overhead, not the
         # writing, limits ingest, so a burst costs one executor round instead of one each.
         # No lock: close() must run on the spinning thread or after spinning stopped.
-        def callback(data: bytes, info: dict[str, Any]) -> None:
-            if self._closed:
-                return
-            tid = slot[0] or self._add_channel(name)
-            n = 0
-            while True:
-                if json_topic:
+        if json_topic:
+            def callback(data: bytes, info: dict[str, Any]) -> None:
+                if self._closed:
+                    return
+                tid = slot[0] or self._add_channel(name)
+                left = drain
+                while True:
                     counter.add(sequence_number(data))
-                else:
+                    write(tid, data, info['received_timestamp'], info['source_timestamp'])
+                    if not left:
+                        return
+                    left -= 1
+                    got = take[0](msg_class, True)
+                    if got is None:
+                        return
+                    data, info = got
+        else:
+            def callback(data: bytes, info: dict[str, Any]) -> None:
+                if self._closed:
+                    return
+                tid = slot[0] or self._add_channel(name)
+                left = drain
+                while True:
                     counter.received += 1
-                write(tid, data, info['received_timestamp'], info['source_timestamp'])
-                n += 1
-                if n > drain:
-                    return
-                got = take[0](msg_class, True)
-                if got is None:
-                    return
-                data, info = got
+                    write(tid, data, info['received_timestamp'], info['source_timestamp'])
+                    if not left:
+                        return
+                    left -= 1
+                    got = take[0](msg_class, True)
+                    if got is None:
+                        return
+                    data, info = got
 
         sub = self.create_subscription(msg_class, name, callback, self._request_qos(name),
                                        raw=True)

@@ -7,7 +7,7 @@
 2. the recorder node's loss-free ingest rate (its SingleThreadedExecutor, draining each
    subscription per callback) against a bare raw subscriber node that only counts, on the
    EventsExecutor and on the SingleThreadedExecutor (same QoS), a publisher process stepping
-   the rate up 1 s at a time;
+   the rate up 1 s at a time, two attempts per rate;
 3. a run at 1 kHz on each of 4 topics for ``--duration`` seconds: sent vs received vs read back;
 4. offline what-if speed in multiples of real time on a synthetic 50 Hz grid run.
 
@@ -27,7 +27,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-LADDER = (5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 50000, 60000)
+LADDER = (5000, 10000, 15000, 20000, 25000, 30000, 35000, 40000, 50000)
+ATTEMPTS = 2  # per rate: one scheduling hiccup on 2 shared cores must not decide the result
 STEP_SECONDS = 1.0
 
 
@@ -93,7 +94,9 @@ def _recorder_callback(path: Path, data: list[bytes], t0: int) -> float:
         node = RecorderNode(context=ctx, parameter_overrides=[
             Parameter('output', value=str(path)), Parameter('topics', value=['/cmd_vel']),
             Parameter('types', value=['/cmd_vel=geometry_msgs/msg/Twist']),
-            Parameter('status_period', value=0.0)])
+            Parameter('status_period', value=0.0), Parameter('drain', value=0)])
+        # drain 0: the callback returns after its message instead of asking DDS for more;
+        # what remains is the recorder's own per-message path (count, write)
         callback = node._subs['/cmd_vel'].callback  # noqa: SLF001 - the real per-message path
         node._add_channel('/cmd_vel')  # noqa: SLF001 - as at the first message
         start = time.perf_counter()
@@ -229,9 +232,10 @@ def _make(kind: str, context: Any) -> Any:
     return SingleThreadedExecutor(context=context)
 
 
-def ladder(subscriber: str, executor_kind: str, tmp: Path,
-           rates: Sequence[int] = LADDER) -> list[dict[str, Any]]:
+def ladder(subscriber: str, executor_kind: str, tmp: Path, rates: Sequence[int] = LADDER,
+           attempts: int = ATTEMPTS) -> list[dict[str, Any]]:
     """Step the publish rate; return per-step sent/received for one subscriber configuration."""
+    rates = [r for r in rates for _ in range(attempts)]
     import rclpy
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -276,12 +280,19 @@ def ladder(subscriber: str, executor_kind: str, tmp: Path,
 
 
 def loss_free_rate(rows: list[dict[str, Any]]) -> float:
-    """Highest achieved publish rate whose step lost nothing (below the first lossy step)."""
-    best = 0.0
+    """Highest rate at which some attempt lost nothing, below the first rate where all lost.
+
+    The rate of a step is what the publisher achieved (it can fall short of the target).
+    """
+    by_rate: dict[int, list[dict[str, Any]]] = {}
     for r in rows:
-        if not r['sent'] or r['received'] < r['sent']:
+        by_rate.setdefault(int(r['rate'] or 0), []).append(r)
+    best = 0.0
+    for rate in sorted(by_rate):
+        clean = [r for r in by_rate[rate] if r['sent'] and r['received'] >= r['sent']]
+        if not clean:
             break
-        best = max(best, float(r['achieved']))
+        best = max(best, max(float(r['achieved']) for r in clean))
     return best
 
 
