@@ -1,0 +1,413 @@
+"""The end-to-end demo: ``selfstab demo [--quick]`` (``make demo``, ``make demo ARGS=--quick``).
+
+Starts the graph of a robot stack on loopback, as separate processes (what ``ros2 run`` would
+start): sim bridge (PyBullet, lock-step) -> ``state`` -> policy -> ``nominal_cmd`` ->
+supervisor (``trigger: paired``) -> ``cmd`` -> sim bridge, plus the MCAP recorder on the
+supervised maze run. Each world runs twice at once, in two namespaces and with the same seed:
+``ss`` with the supervisor on (RL + SS) and ``rl`` with it disabled (``enabled: false``, pure
+passthrough: RL only). The summary is computed from the topics alone (``episodes``,
+``perturbations``, ``supervisor_events``): perturbations, recoveries, recovery time against the
+extent, episode scores, side by side. It sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+ROS domain of its own before anything touches DDS.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter, defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'config'
+
+
+@dataclass
+class Run:
+    """One graph (bridge, policy, supervisor) in its own namespace, and what it published."""
+
+    world: str
+    namespace: str
+    supervised: bool
+    episodes: int
+    procs: list[subprocess.Popen] = field(default_factory=list)
+    results: list[dict[str, Any]] = field(default_factory=list)
+    perturbations: list[dict[str, Any]] = field(default_factory=list)
+    events: list[dict[str, Any]] = field(default_factory=list)
+    states: int = 0
+    started: float = 0.0
+    finished: float = 0.0
+    reported: int = 0
+
+    @property
+    def label(self) -> str:
+        """E.g. ``maze RL + SS``."""
+        return f'{self.world} {"RL + SS" if self.supervised else "RL only"}'
+
+    @property
+    def done(self) -> bool:
+        """All episodes reported."""
+        return len(self.results) >= self.episodes
+
+
+# --- processes ----------------------------------------------------------------------------
+
+
+def _start(module: str, args: list[str], log: Path) -> subprocess.Popen:
+    # Like the console script ``ros2 run`` starts: import the module, call its main().
+    out = open(log, 'wb')  # noqa: SIM115 -- the child owns it; closed right after
+    proc = subprocess.Popen([sys.executable, '-c', f'from {module} import main; main()',
+                             '--ros-args', *args], cwd=ROOT, env=dict(os.environ), stdout=out,
+                            stderr=subprocess.STDOUT)
+    out.close()
+    proc.log = log  # type: ignore[attr-defined]
+    return proc
+
+
+def _stop(proc: subprocess.Popen) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+def _params(values: dict[str, Any]) -> list[str]:
+    out: list[str] = []
+    for key, value in values.items():
+        text = str(value).lower() if isinstance(value, bool) else str(value)
+        out += ['-p', f'{key}:={text}']
+    return out
+
+
+def start_run(run: Run, *, seed: int, layout: str, model: Path | None, logs: Path,
+              record: Path | None, extra: dict[str, Any]) -> None:
+    """Start the processes of one run."""
+    ns = ['-r', f'__ns:=/{run.namespace}']
+    subscribers = 3 + (1 if record else 0)  # policy, supervisor, this demo (+ recorder)
+    bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
+              'wait_for_subscribers': subscribers, **extra}
+    tag = f'{run.world}_{run.namespace}'
+    run.procs.append(_start('sim_bridge.bridge_node', ns + _params(bridge),
+                            logs / f'{tag}_bridge.log'))
+    run.procs.append(_start('sim_bridge.policy_node', ns + _params(
+        {'world': run.world, 'layout': layout, 'seed': seed}), logs / f'{tag}_policy.log'))
+    yaml = CONFIG / ('supervisor_grid.yaml' if run.world == 'maze' else 'supervisor_lander.yaml')
+    sup: dict[str, Any] = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
+                           'enabled': run.supervised}
+    if run.world == 'maze':
+        sup['model_path'] = str(CONFIG / 'models' / f'maze_{layout}_model.npz')
+    else:
+        sup.update({'model_path': str(model), 'nudge_period': 8})
+    run.procs.append(_start('selfstab_ros.supervisor_node',
+                            ['--params-file', str(yaml)] + ns + _params(sup),
+                            logs / f'{tag}_supervisor.log'))
+    if record is not None:
+        run.procs.append(_start('selfstab_ros.recorder_node', ns + _params(
+            {'output': str(record)}), logs / f'{tag}_recorder.log'))
+    run.started = time.monotonic()
+
+
+# --- watching -----------------------------------------------------------------------------
+
+
+class Watch:
+    """The demo's own node: subscribes to every run's reports."""
+
+    def __init__(self, runs: Sequence[Run]) -> None:
+        """Create the node and its subscriptions (before the runs start)."""
+        import json
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64MultiArray, String
+
+        rclpy.init()
+        self.node = Node('selfstab_demo')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        def add(target: list[dict[str, Any]], topic: str) -> None:
+            self.node.create_subscription(
+                String, topic, lambda m, t=target: t.append(json.loads(m.data)), qos)
+
+        for run in runs:
+            add(run.results, f'/{run.namespace}/episodes')
+            add(run.perturbations, f'/{run.namespace}/perturbations')
+            add(run.events, f'/{run.namespace}/supervisor_events')
+
+            def count(_msg: Any, r: Run = run) -> None:
+                r.states += 1
+            self.node.create_subscription(Float64MultiArray, f'/{run.namespace}/state', count,
+                                          qos)
+
+    def spin(self, seconds: float) -> None:
+        """Process callbacks for a while."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        """Destroy the node."""
+        import rclpy
+
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown()
+
+
+def run_world(runs: list[Run], watch: Watch, timeout: float) -> bool:
+    """Wait for every run's episodes, printing progress; return whether all finished."""
+    deadline = time.monotonic() + timeout
+    while not all(r.done for r in runs):
+        watch.spin(0.2)
+        for run in runs:
+            if run.done and not run.finished:
+                run.finished = time.monotonic()
+            step = max(1, run.episodes // 5)
+            if len(run.results) >= run.reported + step or (run.done and run.reported <
+                                                          run.episodes):
+                run.reported = len(run.results)
+                scores = [r['score'] for r in run.results]
+                print(f'  [{run.label:16}] {len(run.results):4d}/{run.episodes} episodes, '
+                      f'{run.states:6d} states, mean score {statistics.fmean(scores):8.1f}, '
+                      f'{time.monotonic() - run.started:5.1f} s', flush=True)
+            dead = [p for p in run.procs if p.poll() is not None]
+            if dead:
+                print(f'  [{run.label}] a process exited early (code {dead[0].returncode}); '
+                      f'its log {dead[0].log}:', flush=True)  # type: ignore[attr-defined]
+                print(Path(dead[0].log).read_text(errors='replace')[-2000:])  # type: ignore
+                return False
+        if time.monotonic() > deadline:
+            print(f'  timed out after {timeout:.0f} s', flush=True)
+            return False
+    watch.spin(0.5)  # the last perturbation and supervisor reports
+    return True
+
+
+# --- summary ------------------------------------------------------------------------------
+
+
+def _pushed(run: Run) -> list[dict[str, Any]]:
+    return [x for r in run.results for x in r['excursions'] if x['perturbed'] and x['extent'] > 0]
+
+
+def _all_excursions(run: Run) -> list[dict[str, Any]]:
+    return [x for r in run.results for x in r['excursions']]
+
+
+def _rate(xs: list[dict[str, Any]]) -> str:
+    judged = [x for x in xs if x['ended'] != 'superseded']
+    if not judged:
+        return 'n/a'
+    ok = sum(1 for x in judged if x['recovered'])
+    return f'{ok}/{len(judged)} ({100.0 * ok / len(judged):.0f}%)'
+
+
+def _scores(run: Run) -> str:
+    s = [r['score'] for r in run.results]
+    if not s:
+        return 'n/a'
+    std = statistics.pstdev(s) if len(s) > 1 else 0.0
+    return f'{statistics.fmean(s):.1f} +- {std:.1f} [{min(s):.0f}, {max(s):.0f}]'
+
+
+def summarize(world: str, ss: Run, rl: Run, describe: str) -> str:
+    """Return the side-by-side summary of one world, from the reports the runs received."""
+    lines = [f'== {world}: {describe}', f'{"":34}{"RL + SS":>31}{"RL only":>31}']
+
+    def row(name: str, a: Any, b: Any) -> None:
+        lines.append(f'{name:34}{str(a):>31}{str(b):>31}')
+
+    row('episodes', len(ss.results), len(rl.results))
+    row('score mean +- std [min, max]', _scores(ss), _scores(rl))
+    outcomes = sorted(set(Counter(r['outcome'] for r in ss.results + rl.results)))
+    for o in outcomes:
+        row(f'  outcome {o}', sum(r['outcome'] == o for r in ss.results),
+            sum(r['outcome'] == o for r in rl.results))
+    row('perturbations', len(ss.perturbations), len(rl.perturbations))
+    if world == 'maze':
+        row('  into the unsafe ring', sum(p['legitimate'] and p['extent'] > 0
+                                          for p in ss.perturbations),
+            sum(p['legitimate'] and p['extent'] > 0 for p in rl.perturbations))
+        row('  off the grid', sum(not p['legitimate'] for p in ss.perturbations),
+            sum(not p['legitimate'] for p in rl.perturbations))
+        row('recovered (pushed into the ring)', _rate(_pushed(ss)), _rate(_pushed(rl)))
+        for run in (ss, rl):
+            equal = [x for x in _pushed(run) if x['recovered']]
+            if run is ss:
+                same = sum(x['steps'] == x['extent'] for x in equal)
+                ss_equal = f'{same}/{len(equal)}'
+            else:
+                rl_equal = f'{sum(x["steps"] == x["extent"] for x in equal)}/{len(equal)}'
+        row('recovery time == extent', ss_equal, rl_equal)
+        lines.append('recovery time (steps) by extent, mean over recoveries (count):')
+        by: dict[str, dict[int, list[int]]] = {'ss': defaultdict(list), 'rl': defaultdict(list)}
+        for key, run in (('ss', ss), ('rl', rl)):
+            for x in _pushed(run):
+                if x['recovered']:
+                    by[key][int(x['extent'])].append(x['steps'])
+        for extent in sorted(set(by['ss']) | set(by['rl'])):
+            cells = []
+            for key in ('ss', 'rl'):
+                t = by[key].get(extent, [])
+                cells.append(f'{statistics.fmean(t):.1f} ({len(t)})' if t else '-')
+            row(f'  extent {extent}', *cells)
+    else:
+        row('excursions outside |x| <= lambda', len(_all_excursions(ss)),
+            len(_all_excursions(rl)))
+        row('  back inside (excl. re-pushed)', _rate(_all_excursions(ss)),
+            _rate(_all_excursions(rl)))
+        for key, run in (('ss', ss), ('rl', rl)):
+            t = [x['steps'] for x in _all_excursions(run) if x['recovered']]
+            if key == 'ss':
+                a = f'{statistics.fmean(t):.1f}' if t else '-'
+            else:
+                b = f'{statistics.fmean(t):.1f}' if t else '-'
+        row('  mean steps outside, when back', a, b)
+    ended = [e for e in ss.events if e['kind'] == 'ended']
+    stops = [e for e in ss.events if e['kind'] == 'stop']
+    row('supervisor: recoveries ended', len(ended), '(disabled)')
+    row('supervisor: nudges', sum(int(e.get('nudges') or 0) for e in ended), '(disabled)')
+    row('supervisor: stop events', len(stops), '(disabled)')
+    for run in (ss, rl):
+        took = (run.finished or time.monotonic()) - run.started
+        lines.append(f'{run.label}: {run.states} states in {took:.1f} s '
+                     f'({run.states / max(took, 1e-9):.0f} steps/s over DDS, lock-step)')
+    return '\n'.join(lines)
+
+
+def recording_summary(path: Path) -> str:
+    """Describe the MCAP file the recorder wrote."""
+    try:
+        from selfstab_ros.recording.reader import open_recording
+
+        rec = open_recording(path)
+        list(rec.messages())
+        report = rec.report
+        topics = ', '.join(f'{t} {n}' for t, n in sorted(report.per_topic.items()))
+        return (f'recorded {report.messages} messages to {path} '
+                f'({"complete" if report.complete else "incomplete"}): {topics}')
+    except Exception as exc:  # noqa: BLE001 -- a report, never a crash of the demo
+        return f'recording {path}: not readable ({exc})'
+
+
+# --- main ---------------------------------------------------------------------------------
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog='selfstab demo', description=__doc__.split('\n\n')[0])
+    p.add_argument('--quick', action='store_true', help='a short run (about 30 s)')
+    p.add_argument('--episodes', type=int, help='maze episodes per run (default 50 quick, 300)')
+    p.add_argument('--lander-episodes', type=int,
+                   help='lander episodes per run (default 2 quick, 8; 0 skips the lander)')
+    p.add_argument('--layout', default='open', help='maze layout: open or walls')
+    p.add_argument('--perturb-prob', type=float, default=0.05,
+                   help='maze perturbation probability per step (paper: 0.05)')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--domain-id', type=int, help='ROS domain (default: one from the pid)')
+    p.add_argument('--out', type=Path, help='directory for logs and the MCAP recording')
+    p.add_argument('--no-record', action='store_true', help='do not start the recorder')
+    p.add_argument('--timeout', type=float, default=600.0, help='seconds per world at most')
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the demo; return the exit code (0 when every run finished)."""
+    args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    domain = args.domain_id if args.domain_id is not None else 40 + os.getpid() % 50
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    episodes = args.episodes or (50 if args.quick else 300)
+    lander_episodes = (args.lander_episodes if args.lander_episodes is not None
+                       else (2 if args.quick else 8))
+    out = args.out or Path(tempfile.mkdtemp(prefix='selfstab_demo_'))
+    out.mkdir(parents=True, exist_ok=True)
+    begin = time.monotonic()
+    print(f'selfstab demo: loopback only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), '
+          f'ROS_DOMAIN_ID={domain}; logs in {out}', flush=True)
+    record = None if args.no_record else out / f'demo_maze_{args.layout}_ss.mcap'
+    summaries: list[str] = []
+    ok = True
+
+    maze_runs = [Run('maze', 'maze_ss', True, episodes), Run('maze', 'maze_rl', False, episodes)]
+    lander_runs = ([Run('lander', 'lander_ss', True, lander_episodes),
+                    Run('lander', 'lander_rl', False, lander_episodes)]
+                   if lander_episodes > 0 else [])
+    model = None
+    if lander_runs:
+        from sim_bridge.lander_recording import record_lander_model
+
+        print('recording the lander model (Omega, Psi) with the heuristic on the PyBullet '
+              'lander:', flush=True)
+
+        tty = sys.stdout.isatty()
+
+        def progress(done: int, total: int) -> None:
+            bar = '#' * (20 * done // total)
+            if tty:
+                print(f'\r  [{bar:20}] {done}/{total} episodes', end='', flush=True)
+            elif done == total or done % max(1, total // 4) == 0:
+                print(f'  [{bar:20}] {done}/{total} episodes', flush=True)
+        safety = record_lander_model(10, seed=args.seed, progress=progress)
+        model = safety.save(out / 'lander_pybullet_model.npz')
+        print(f'{chr(10) if tty else ""}  {int(safety.omega.transitions.sum())} transitions, '
+              f'|Psi| {len(safety.visited)} -> {model}', flush=True)
+
+    watch = Watch(maze_runs + lander_runs)
+    try:
+        describe = (f'layout {args.layout}, p = {args.perturb_prob} per step, pushes of 1-6 '
+                    f'cells (physical impulses), {episodes} episodes per run, seed {args.seed}')
+        print(f'maze: {describe}', flush=True)
+        for run in maze_runs:
+            start_run(run, seed=args.seed, layout=args.layout, model=None, logs=out,
+                      record=record if run.supervised else None,
+                      extra={'perturb_prob': args.perturb_prob, 'perturb_max': 6})
+        ok &= run_world(maze_runs, watch, args.timeout)
+        codes = [_stop(p) for r in maze_runs for p in r.procs]
+        summaries.append(summarize('maze', *maze_runs, describe))
+        if lander_runs:
+            describe = (f'lambda = 0.4, nu = 8, lookahead nudges; a 20 N s shove at step 20 '
+                        f'of every episode, random shoves and gusts (p = 0.02 per step); '
+                        f'{lander_episodes} episodes per run, heuristic policy')
+            print(f'lander: {describe}', flush=True)
+            for run in lander_runs:
+                start_run(run, seed=args.seed, layout=args.layout, model=model, logs=out,
+                          record=None, extra={'perturb_prob': 0.02, 'safe_x': 0.4,
+                                              'perturb_at_step': 20, 'demand_impulse': 20.0})
+            ok &= run_world(lander_runs, watch, args.timeout)
+            codes += [_stop(p) for r in lander_runs for p in r.procs]
+            summaries.append(summarize('lander', *lander_runs, describe))
+    finally:
+        for run in maze_runs + lander_runs:
+            for proc in run.procs:
+                _stop(proc)
+        watch.close()
+    print()
+    print('\n\n'.join(summaries))
+    if record is not None:
+        print(recording_summary(record))
+    bad = [c for c in codes if c not in (0, -signal.SIGINT)]
+    if bad:
+        print(f'note: {len(bad)} node process(es) exited with codes {bad}; logs in {out}')
+    took = time.monotonic() - begin
+    print(f'demo {"finished" if ok else "FAILED"} in {took:.1f} s')
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
