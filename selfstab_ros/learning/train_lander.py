@@ -253,9 +253,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             'eval_seeds': [eval_seeds.start, eval_seeds.stop - 1],
             'dqn_eval': summarize(evaluate(env, policy, eval_seeds)),
         }
-        if args.env == 'gym':
-            summary['heuristic_eval'] = summarize(evaluate(env, heuristic_policy(env),
-                                                           eval_seeds))
+        summary['heuristic_eval'] = summarize(evaluate(env, heuristic_policy(env), eval_seeds))
         summary['eval_seconds'] = round(time.perf_counter() - t1, 1)
         checks = physics_checks(model.omega)
         summary['physics_checks'] = {c.claim: {'holds': c.holds, 'p_expected': c.p_expected,

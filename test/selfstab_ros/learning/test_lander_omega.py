@@ -111,3 +111,31 @@ def test_bad_config_is_reported(tmp_path, capsys):
     bad.write_text('gym: [1, 2]\n')
     assert train_lander.main(['--config', str(bad), '--out', str(tmp_path)]) == 1
     assert 'no section' in capsys.readouterr().err
+
+
+def test_omega_on_the_pybullet_lander_encodes_the_same_physics():
+    env = make_env('bullet')
+    rng = np.random.default_rng(1)
+    rec = LanderRecorder(psi_every=2, psi_max=200)
+    state, _ = env.reset(seed=1)
+    for _ in range(1500):
+        a = int(rng.integers(4))
+        nxt, _, term, trunc, _ = env.step(a)
+        rec.add(state, a, nxt)
+        state = nxt
+        if term or trunc:
+            state, _ = env.reset()
+    rec.flush()
+    assert all(c.holds for c in physics_checks(rec.omega))
+    env.close()
+
+
+def test_bullet_gust_kicks_the_lander_sideways():
+    env = make_env('bullet')
+    env.reset(seed=3)
+    apply_velocity_kick(env, 0.5)
+    kicked, *_ = env.step(0)
+    env.reset(seed=3)
+    plain, *_ = env.step(0)
+    assert kicked[2] - plain[2] == pytest.approx(0.5, abs=0.02)
+    env.close()

@@ -99,3 +99,12 @@ def test_shipped_gym_policy_and_model_load_and_land():
     assert model.omega.transitions.sum() > 100_000
     scores = evaluate(make_env('gym'), policy, range(10000, 10005))
     assert np.mean(scores) > 100
+
+
+def test_shipped_bullet_policy_and_model_load_and_land():
+    policy = MlpPolicy.load(MODELS / 'lander_bullet_dqn.npz')
+    model = SafetyModel.load(MODELS / 'lander_bullet_safety.npz')
+    assert policy.metadata['env'] == 'bullet' and len(model.visited) > 1000
+    env = make_env('bullet')
+    assert np.mean(evaluate(env, policy, range(10000, 10003))) > 100
+    env.close()
