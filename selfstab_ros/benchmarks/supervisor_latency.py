@@ -2,9 +2,11 @@
 
 Measures the supervisor (``trigger: state``, one cmd per state) against a bare rclpy relay
 (subscribe state, publish a preallocated Int32) in the same run, at several state rates, with
-both nodes in the benchmark's process (one SingleThreadedExecutor) and in a separate process.
-States are published from a thread on an absolute schedule; the i-th cmd answers the i-th state
-(the nodes publish exactly one cmd per state while inputs are fresh). Reports median and p99
+the node in the benchmark's process (one SingleThreadedExecutor), in a child process, and with
+relay and supervisors in child processes measured simultaneously (so a stall of a loaded
+machine hits all of them alike). States are published from a thread on an absolute schedule;
+the i-th cmd answers the i-th state (the nodes publish exactly one cmd per state while inputs
+are fresh; warm-up cmds differ in value and are discarded). Reports median and p99
 latency, the supervisor/relay ratios, and missed control periods (a cmd that arrived after the
 next state was due, or never). Discovery stays on loopback in a private ROS domain.
 """
@@ -156,10 +158,8 @@ def _spin_for(executor: Any, seconds: float) -> None:
         executor.spin_once(timeout_sec=0.01)
 
 
-def measure(executor: Any, probe: Probe, scenario: str, rate_hz: float,
-            count: int) -> Run:
-    """Warm up until the node answers, then send ``count`` states on a fixed schedule."""
-    (warm_state, warm_nominal, warm_cmd), (state, nominal, expected) = SCENARIOS[scenario]
+def _warm_up(executor: Any, probe: Probe, scenario: str, rate_hz: float) -> None:
+    (warm_state, warm_nominal, warm_cmd), (_, nominal, _) = SCENARIOS[scenario]
     _spin_until(executor, lambda: probe.state_pub.get_subscription_count() > 0
                 and probe.node.count_publishers(probe.node.resolve_topic_name('cmd')) > 0,
                 30.0, 'discovery')
@@ -173,19 +173,34 @@ def measure(executor: Any, probe: Probe, scenario: str, rate_hz: float,
         probe.publish(warm_state, warm_nominal)
         _spin_for(executor, 1.0 / rate_hz)
     probe.nominal_pub.publish(type(probe._nominal_msg)(data=nominal))
+
+
+def measure(executor: Any, probes: Sequence[tuple[Probe, str]], rate_hz: float,
+            count: int) -> list[Run]:
+    """Warm up until each node answers, then send ``count`` states to each on one schedule.
+
+    With several probes, each period publishes to all of them back to back, the order
+    alternating period by period, so a stall of the machine hits every node under test alike.
+    """
+    for probe, scenario in probes:
+        _warm_up(executor, probe, scenario, rate_hz)
     # Quiet before measuring: no cmd of the warm-up may be counted as an answer.
     quiet_since, deadline = time.monotonic(), time.monotonic() + 10.0
-    seen = len(probe.received)
+    seen = sum(len(p.received) for p, _ in probes)
     while time.monotonic() - quiet_since < 0.5 and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.01)
-        if len(probe.received) != seen:
-            seen, quiet_since = len(probe.received), time.monotonic()
-    probe.received.clear()
-    probe.values.clear()
+        now_seen = sum(len(p.received) for p, _ in probes)
+        if now_seen != seen:
+            seen, quiet_since = now_seen, time.monotonic()
+    for probe, _ in probes:
+        probe.received.clear()
+        probe.values.clear()
     period_ns = int(1e9 / rate_hz)
-    sent: list[int] = []
+    sent: list[list[int]] = [[] for _ in probes]
+    states = [SCENARIOS[scenario][1][0] for _, scenario in probes]
     late = [0]
     done = threading.Event()
+    order = list(range(len(probes)))
 
     def publisher() -> None:
         start = time.perf_counter_ns() + 20_000_000
@@ -198,7 +213,8 @@ def measure(executor: Any, probe: Probe, scenario: str, rate_hz: float,
                 time.sleep(wait / 1e9 if wait > 200_000 else 0)
             if time.perf_counter_ns() - due > period_ns // 2:
                 late[0] += 1
-            sent.append(probe.publish(state))
+            for k in (order if i % 2 == 0 else order[::-1]):
+                sent[k].append(probes[k][0].publish(states[k]))
         done.set()
 
     thread = threading.Thread(target=publisher, daemon=True)
@@ -206,11 +222,16 @@ def measure(executor: Any, probe: Probe, scenario: str, rate_hz: float,
     while not done.is_set():
         executor.spin_once(timeout_sec=0.01)
     thread.join()
+    expected = [SCENARIOS[scenario][1][2] for _, scenario in probes]
     end = time.monotonic() + 2.0
-    while probe.values.count(expected) < count and time.monotonic() < end:
+    while (any(p.values.count(e) < count for (p, _), e in zip(probes, expected))
+           and time.monotonic() < end):
         executor.spin_once(timeout_sec=0.01)
-    answers = [t for t, v in zip(probe.received, probe.values) if v == expected]
-    return Run(sent, answers, late[0], len(probe.received) - len(answers))
+    runs = []
+    for k, (probe, _) in enumerate(probes):
+        answers = [t for t, v in zip(probe.received, probe.values) if v == expected[k]]
+        runs.append(Run(sent[k], answers, late[0], len(probe.received) - len(answers)))
+    return runs
 
 
 @dataclass
@@ -269,7 +290,7 @@ def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
         nodes.append(probe.node)
         for node in nodes:
             executor.add_node(node)
-        result = measure(executor, probe, scenario, rate_hz, count)
+        result = measure(executor, [(probe, scenario)], rate_hz, count)[0]
     finally:
         for node in nodes:
             executor.remove_node(node)
@@ -279,44 +300,64 @@ def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
     return result
 
 
-def run_cross_process(kind: str, scenario: str, rate_hz: float, count: int,
-                      model_path: Path) -> Run:
-    """Node under test in a child process (``python -m ...``), the probe here."""
+def _start_child(kind: str, namespace: str, model_path: Path) -> subprocess.Popen[bytes]:
+    if kind == 'relay':
+        cmd = [sys.executable, '-m', 'selfstab_ros.benchmarks.supervisor_latency', '--relay',
+               '--ros-args', '-r', f'__ns:={namespace}']
+    else:
+        cmd = [sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
+               '-r', f'__ns:={namespace}']
+        for k, v in supervisor_params(model_path).items():
+            cmd += ['-p', f'{k}:={v}']
+    return subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _stop_child(child: subprocess.Popen[bytes]) -> None:
+    child.terminate()
+    try:
+        child.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        child.wait()
+
+
+def run_cross_processes(nodes: Sequence[tuple[str, str]], rate_hz: float, count: int,
+                        model_path: Path) -> list[Run]:
+    """Each node under test in its own child process (``python -m ...``), the probes here.
+
+    With several nodes they are measured simultaneously (see :func:`measure`).
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    ns = f'/bench_cross_{kind}'
-    if kind == 'relay':
-        cmd = [sys.executable, '-m', 'selfstab_ros.benchmarks.supervisor_latency', '--relay',
-               '--ros-args', '-r', f'__ns:={ns}']
-    else:
-        cmd = [sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
-               '-r', f'__ns:={ns}']
-        for k, v in supervisor_params(model_path).items():
-            cmd += ['-p', f'{k}:={v}']
-    child = subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL)
+    namespaces = [f'/bench_cross_{kind}_{scenario}' for kind, scenario in nodes]
+    children = [_start_child(kind, ns, model_path) for (kind, _), ns in zip(nodes, namespaces)]
     context = Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
-    probe = None
+    probes: list[Probe] = []
     try:
-        probe = Probe(context, ns)
-        executor.add_node(probe.node)
-        result = measure(executor, probe, scenario, rate_hz, count)
+        for ns in namespaces:
+            probes.append(Probe(context, ns))
+            executor.add_node(probes[-1].node)
+        runs = measure(executor, [(p, scenario) for p, (_, scenario) in zip(probes, nodes)],
+                       rate_hz, count)
     finally:
-        if probe is not None:
+        for probe in probes:
             executor.remove_node(probe.node)
             probe.node.destroy_node()
         executor.shutdown()
         rclpy.shutdown(context=context)
-        child.terminate()
-        try:
-            child.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            child.kill()
-            child.wait()
-    return result
+        for child in children:
+            _stop_child(child)
+    return runs
+
+
+def run_cross_process(kind: str, scenario: str, rate_hz: float, count: int,
+                      model_path: Path) -> Run:
+    """Node under test in a child process (``python -m ...``), the probe here."""
+    return run_cross_processes([(kind, scenario)], rate_hz, count, model_path)[0]
 
 
 def handler_cost(model_path: Path, calls: int = 5000) -> list[tuple[str, str, float, float]]:
@@ -399,6 +440,25 @@ def table(results: list[Result]) -> str:
     return '\n'.join(lines)
 
 
+PLACEMENTS = {'same': 'same process', 'cross': 'cross process',
+              'parallel': 'cross process, simultaneous'}
+
+
+def _single(run: Any, *args: Any) -> list[Run]:
+    return [run(*args)]
+
+
+def _complete(name: str, rate: float, measure_runs: Any, *args: Any) -> list[Run]:
+    """Measure; repeat (up to twice) when a cmd went missing, which would shift the matching."""
+    for _attempt in range(3):
+        runs: list[Run] = measure_runs(*args)
+        if all(len(r.received) == len(r.sent) for r in runs):
+            break
+        print(f'  {name} {rate:g} Hz: sent {[len(r.sent) for r in runs]}, answered '
+              f'{[len(r.received) for r in runs]}; repeating', flush=True)
+    return runs
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; print the table (and write JSON with ``--json``)."""
     args_in = list(sys.argv[1:] if argv is None else argv)
@@ -410,8 +470,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='measured seconds per run (at least 300 states)')
     parser.add_argument('--rounds', type=int, default=2,
                         help='runs per node, alternating relay and supervisor')
-    parser.add_argument('--placements', nargs='+', default=['same', 'cross'],
-                        choices=['same', 'cross'])
+    parser.add_argument('--placements', nargs='+', default=list(PLACEMENTS),
+                        choices=list(PLACEMENTS),
+                        help='same: one executor in this process; cross: the node in a child '
+                        'process; parallel: relay and supervisors in child processes at once')
     parser.add_argument('--scenarios', nargs='+', default=['safe', 'recovering'],
                         choices=sorted(SCENARIOS))
     parser.add_argument('--json', type=Path, help='also write the results here')
@@ -423,25 +485,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         model_path = build_grid_model(Path(tmp) / 'bench_grid.npz')
         for placement in args.placements:
-            run = run_same_process if placement == 'same' else run_cross_process
-            name = 'same process' if placement == 'same' else 'cross process'
+            name = PLACEMENTS[placement]
             for rate in args.rates:
                 count = max(300, int(args.seconds * rate))
                 kinds = [('relay', 'safe')] + [('supervisor', s) for s in args.scenarios]
                 raw: dict[tuple[str, str], list[Run]] = {k: [] for k in kinds}
                 # Alternate the nodes round by round so a change in machine load hits all.
                 for _ in range(args.rounds):
+                    if placement == 'parallel':
+                        # Two nodes at a time: relay and the supervisor passing through. (Three
+                        # processes at 1 kHz plus the probe saturate two cores by themselves.)
+                        pair = kinds[:2]
+                        runs = _complete(name, rate, run_cross_processes, pair, rate, count,
+                                         model_path)
+                        for k, r in zip(pair, runs):
+                            raw[k].append(r)
+                        continue
+                    run = run_same_process if placement == 'same' else run_cross_process
                     for kind, scenario in kinds:
-                        for _attempt in range(3):
-                            result_run = run(kind, scenario, rate, count, model_path)
-                            if len(result_run.received) == len(result_run.sent):
-                                break
-                            # A lost or extra cmd would shift the matching: measure again.
-                            print(f'  {kind} {scenario} {name} {rate:g} Hz: '
-                                  f'{len(result_run.sent)} sent, {len(result_run.received)} '
-                                  'received; repeating the run', flush=True)
-                        raw[(kind, scenario)].append(result_run)
+                        raw[(kind, scenario)].append(_complete(
+                            name, rate, _single, run, kind, scenario, rate, count,
+                            model_path)[0])
                 for (kind, scenario), runs in raw.items():
+                    if not runs:
+                        continue
                     result = summarize(kind, scenario, name, rate, runs)
                     print(f'  {kind} {scenario} {name} {rate:g} Hz: median '
                           f'{result.median_us:.0f} us, p99 {result.p99_us:.0f} us, missed '

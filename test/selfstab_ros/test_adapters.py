@@ -184,3 +184,11 @@ def test_parameter_schema_checks_choices_and_ranges():
     names = [s.name for s in supervisor_params.PARAMETERS]
     assert len(names) == len(set(names))
     assert all(s.description for s in supervisor_params.PARAMETERS)
+
+
+def test_adapters_and_parameter_schema_import_without_rclpy():
+    import subprocess
+    import sys
+    code = ('import sys, selfstab_ros.adapters, selfstab_ros.supervisor_params; '
+            'sys.exit(int("rclpy" in sys.modules))')
+    assert subprocess.run([sys.executable, '-c', code], timeout=60).returncode == 0
