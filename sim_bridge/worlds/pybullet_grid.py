@@ -3,7 +3,7 @@
 Cell (row, col) has its centre at x = col, y = -row (metres; N, which decreases the row, is +y).
 The robot is a square block on two prismatic joints (x, y) of a fixed base, so it slides in the
 plane without turning; each wall of the layout (``sim_bridge.worlds.maze``) is a static box on
-the edge between its two cells. The layout's outer frame blocks nothing, as in the maze: moving
+the edge between its two cells (grouped 16 to a static body, which keeps the broadphase small). The layout's outer frame blocks nothing, as in the maze: moving
 across it leaves the grid (L fails).
 
 One action = velocity control of both joints towards the next cell's centre (a P law with a
@@ -27,6 +27,7 @@ from sim_bridge.worlds import maze
 from sim_bridge.worlds.base import FloatArray, Perturbation, StepResult, WorldError
 
 _X, _Y = 0, 1
+_COMPOUND_MAX = 16
 PERTURB_KINDS = ('impulse', 'displacement')
 
 
@@ -115,6 +116,11 @@ class PyBulletGrid:
                  rules: maze.MazeParams | None = None) -> None:
         """Bind to a physics client and a layout (a ``MazeLayout``, a name or a path)."""
         self.p = client
+        # BulletClient binds a function on every attribute access; bind the hot ones once.
+        self._joint_states = client.getJointStates
+        self._motors = client.setJointMotorControlArray
+        self._step_sim = client.stepSimulation
+        self._velocity_control = client.VELOCITY_CONTROL
         self.layout = layout if isinstance(layout, maze.MazeLayout) else maze.load_layout(layout)
         self.params = params or GridParams()
         self.rules = rules or maze.MazeParams()
@@ -137,16 +143,20 @@ class PyBulletGrid:
         p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         half_t = pr.wall_thickness / 2.0
         self.walls = []
-        shapes: dict[str, int] = {
-            'v': p.createCollisionShape(p.GEOM_BOX, halfExtents=[half_t, 0.5 + half_t, 0.5]),
-            'h': p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.5 + half_t, half_t, 0.5]),
-        }
+        extents, centres = [], []
         for a, b in self.layout.wall_segments():
             (xa, ya), (xb, yb) = cell_to_xy(a), cell_to_xy(b)
-            shape = shapes['v'] if a[0] == b[0] else shapes['h']
-            # Maximal coordinates: a plain static rigid body, which the broadphase never moves.
-            self.walls.append(p.createMultiBody(0.0, shape, -1,
-                                                [(xa + xb) / 2, (ya + yb) / 2, 0.5],
+            extents.append([half_t, 0.5 + half_t, 0.5] if a[0] == b[0]
+                           else [0.5 + half_t, half_t, 0.5])
+            centres.append([(xa + xb) / 2, (ya + yb) / 2, 0.0])
+        # Static bodies of up to 16 wall boxes each (PyBullet's compound limit): the broadphase
+        # sees a few objects and each compound's own tree finds the boxes near the robot.
+        for i in range(0, len(extents), _COMPOUND_MAX):
+            part = slice(i, i + _COMPOUND_MAX)
+            shape = p.createCollisionShapeArray([p.GEOM_BOX] * len(extents[part]),
+                                                halfExtents=extents[part],
+                                                collisionFramePositions=centres[part])
+            self.walls.append(p.createMultiBody(0.0, shape, -1, [0.0, 0.0, 0.5],
                                                 useMaximalCoordinates=True))
         block = p.createCollisionShape(p.GEOM_BOX,
                                        halfExtents=[pr.half_size, pr.half_size, 0.25])
@@ -300,7 +310,7 @@ class PyBulletGrid:
 
     def cell(self) -> tuple[int, int]:
         """Return the (row, col) the block is in."""
-        (x, _), (y, _) = (s[:2] for s in self.p.getJointStates(self.body, [_X, _Y]))
+        (x, _), (y, _) = (s[:2] for s in self._joint_states(self.body, [_X, _Y]))
         if not (math.isfinite(x) and math.isfinite(y)):
             raise WorldError(f'grid robot pose became non-finite: {(x, y)}')
         return xy_to_cell(x, y)
@@ -312,31 +322,30 @@ class PyBulletGrid:
 
     def _drive(self, target: tuple[float, float], budget: float) -> bool:
         """P-drive to ``target``; return whether it arrived (within tolerance, at rest)."""
-        p, pr = self.p, self.params
+        pr = self.params
         tx, ty = target
         for _ in range(max(1, int(round(budget / self.dt)))):
-            (x, vx), (y, vy) = (s[:2] for s in p.getJointStates(self.body, [_X, _Y]))
+            (x, vx), (y, vy) = (s[:2] for s in self._joint_states(self.body, [_X, _Y]))
             ex, ey = tx - x, ty - y
             if max(abs(ex), abs(ey)) < pr.tolerance and max(abs(vx), abs(vy)) < 0.02:
                 break
             cmd = [max(-pr.max_speed, min(pr.max_speed, pr.gain * e)) for e in (ex, ey)]
-            p.setJointMotorControlArray(self.body, [_X, _Y], p.VELOCITY_CONTROL,
+            self._motors(self.body, [_X, _Y], self._velocity_control,
                                         targetVelocities=cmd, forces=[pr.max_force] * 2)
-            p.stepSimulation()
+            self._step_sim()
             self.physics_steps += 1
-        (x, vx), (y, vy) = (s[:2] for s in p.getJointStates(self.body, [_X, _Y]))
+        (x, vx), (y, vy) = (s[:2] for s in self._joint_states(self.body, [_X, _Y]))
         return max(abs(tx - x), abs(ty - y)) < pr.tolerance * 2
 
     def _slide(self, budget: float) -> None:
         """Let the block coast under friction (a zero-velocity motor) until it stops."""
-        p = self.p
         for _ in range(max(1, int(round(budget / self.dt)))):
-            p.setJointMotorControlArray(self.body, [_X, _Y], p.VELOCITY_CONTROL,
+            self._motors(self.body, [_X, _Y], self._velocity_control,
                                         targetVelocities=[0.0, 0.0],
                                         forces=[self.params.friction_force] * 2)
-            p.stepSimulation()
+            self._step_sim()
             self.physics_steps += 1
-            (_, vx), (_, vy) = (s[:2] for s in p.getJointStates(self.body, [_X, _Y]))
+            (_, vx), (_, vy) = (s[:2] for s in self._joint_states(self.body, [_X, _Y]))
             if abs(vx) < 1e-3 and abs(vy) < 1e-3:
                 break
 

@@ -105,6 +105,13 @@ class PyBulletLander:
     def __init__(self, client: Any, params: LanderParams | None = None) -> None:
         """Bind to a physics client (see ``sim_bridge.worlds.bullet.direct_client``)."""
         self.p = client
+        # BulletClient binds a function on every attribute access; bind the hot ones once.
+        self._joint_states = client.getJointStates
+        self._motors = client.setJointMotorControlArray
+        self._step_sim = client.stepSimulation
+        self._force = client.applyExternalForce
+        self._contact_points = client.getContactPoints
+        self._torque_control, self._link_frame = client.TORQUE_CONTROL, client.LINK_FRAME
         self.params = params or LanderParams()
         self.dt = 1.0 / lm.FPS
         hull = lm.polygon_mass(tuple((x / lm.SCALE, y / lm.SCALE) for x, y in lm.LANDER_POLY))
@@ -326,7 +333,6 @@ class PyBulletLander:
     # --- internals -----------------------------------------------------------------------
 
     def _physics_step(self, action: int) -> lm.EngineImpulse | None:
-        p = self.p
         engine = None
         if action != lm.NOOP:
             dispersion = tuple(float(v) for v in self.rng.uniform(-1.0, 1.0, 2) / lm.SCALE)
@@ -337,14 +343,14 @@ class PyBulletLander:
             if engine is not None:
                 je, ju = engine.impulse
                 re, ru = engine.point
-                p.applyExternalForce(self.body, _HULL, [je / self.dt, 0.0, ju / self.dt],
-                                     [re, 0.0, ru], p.LINK_FRAME)
+                self._force(self.body, _HULL, [je / self.dt, 0.0, ju / self.dt],
+                            [re, 0.0, ru], self._link_frame)
             if left > 0:
-                p.applyExternalForce(
+                self._force(
                     self.body, _HULL, [gust * math.cos(angle), 0.0, -gust * math.sin(angle)],
-                    [0.0, 0.0, 0.0], p.LINK_FRAME)
+                    [0.0, 0.0, 0.0], self._link_frame)
             self._leg_springs()
-            p.stepSimulation()
+            self._step_sim()
             self.physics_steps += 1
         if left > 0:
             self._gust = (gust, left - 1)
@@ -354,19 +360,19 @@ class PyBulletLander:
     def _leg_springs(self) -> None:
         pr = self.params
         forces = [-(pr.leg_preload + pr.leg_stiffness * q + pr.leg_damping * qd)
-                  for q, qd, *_ in self.p.getJointStates(self.body, _LEGS)]
-        self.p.setJointMotorControlArray(self.body, _LEGS, self.p.TORQUE_CONTROL, forces=forces)
+                  for q, qd, *_ in self._joint_states(self.body, _LEGS)]
+        self._motors(self.body, _LEGS, self._torque_control, forces=forces)
 
     def _contacts(self) -> set[int]:
         links: set[int] = set()
         for other in (self.ground, self.pad):
-            for c in self.p.getContactPoints(bodyA=self.body, bodyB=other):
+            for c in self._contact_points(bodyA=self.body, bodyB=other):
                 links.add(int(c[3]))
         return links
 
     def _read_state(self) -> FloatArray:
         (x, vx), (z, vz), (angle, omega) = (
-            s[:2] for s in self.p.getJointStates(self.body, [_SLIDER_X, _SLIDER_Z, _HULL]))
+            s[:2] for s in self._joint_states(self.body, [_SLIDER_X, _SLIDER_Z, _HULL]))
         touching = self._contacts()
         self._hull_contact = _HULL in touching
         return lm.scale_state(x, z - self.rest_height, vx, vz, angle, omega,
@@ -379,7 +385,7 @@ class PyBulletLander:
         if abs(s[0]) >= 1.0:
             return 'illegitimate'
         (_, vx), (_, vz), (_, omega) = (
-            st[:2] for st in self.p.getJointStates(self.body, [_SLIDER_X, _SLIDER_Z, _HULL]))
+            st[:2] for st in self._joint_states(self.body, [_SLIDER_X, _SLIDER_Z, _HULL]))
         resting = (engine is None and s[6] > 0 and s[7] > 0 and math.hypot(vx, vz)
                    < self.params.rest_speed and abs(omega) < self.params.rest_turn)
         self._rest_count = self._rest_count + 1 if resting else 0
