@@ -3,8 +3,9 @@
 Cell (row, col) has its centre at x = col, y = -row (metres; N, which decreases the row, is +y).
 The robot is a square block on two prismatic joints (x, y) of a fixed base, so it slides in the
 plane without turning; each wall of the layout (``sim_bridge.worlds.maze``) is a static box on
-the edge between its two cells (grouped 16 to a static body, which keeps the broadphase small). The layout's outer frame blocks nothing, as in the maze: moving
-across it leaves the grid (L fails).
+the edge between its two cells (grouped 16 to a static body, which keeps the broadphase
+small). The layout's outer frame blocks nothing, as in the maze: moving across it leaves the
+grid (L fails).
 
 One action = velocity control of both joints towards the next cell's centre (a P law with a
 speed and force limit) for at most ``move_time``; a wall in the way stops the block, which then
