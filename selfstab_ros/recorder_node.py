@@ -33,7 +33,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from selfstab_ros.recording.counting import SequenceCounter, sequence_number
 from selfstab_ros.recording.errors import ConfigurationError, RecordingError
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos, profile_from_policies
-from selfstab_ros.recording.schemas import normalize_type_name
+from selfstab_ros.recording.schemas import message_schema, normalize_type_name
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
 
 #: docs/interfaces.md: the topics recorded by default.
@@ -44,6 +44,9 @@ DEFAULT_TYPES = ('/diagnostics=diagnostic_msgs/msg/DiagnosticArray',
                  'supervisor_events=std_msgs/msg/String', 'perturbations=std_msgs/msg/String',
                  'episodes=std_msgs/msg/String')
 _JSON_TYPE = 'std_msgs/msg/String'
+#: Deep reader queues: DDS keeps receiving in its own threads while Python is descheduled or
+#: busy compressing a chunk; 10000 messages is half a second at 20k msg/s.
+DEFAULT_QOS_DEPTH = 10000
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,7 @@ class RecorderConfig:
     topics: tuple[str, ...]
     types: dict[str, str]
     writer: WriterConfig
-    qos_depth: int = 1000
+    qos_depth: int = DEFAULT_QOS_DEPTH
     discovery_period: float = 0.5
     status_period: float = 5.0
     drain: int = 256
@@ -170,7 +173,8 @@ class RecorderNode(Node):
             ('split_size', d.split_size, 'bytes per file before splitting; 0 never'),
             ('split_duration', d.split_duration, 'seconds per file before splitting; 0 never'),
             ('rosbag2_metadata', d.rosbag2_metadata, 'write the rosbag2 metadata record'),
-            ('qos_depth', 1000, 'subscription history depth (keep_last)'),
+            ('qos_depth', DEFAULT_QOS_DEPTH,
+             'subscription history depth (keep_last); absorbs executor stalls'),
             ('discovery_period', 0.5, 'seconds between graph polls for topic types'),
             ('status_period', 5.0, 'seconds between status log lines; 0 off'),
             ('drain', 256, 'messages taken per callback beyond the first (0: one per callback)'),
@@ -244,7 +248,8 @@ class RecorderNode(Node):
     def _subscribe(self, topic: str, typ: str) -> None:
         try:
             msg_class = get_message(typ)
-        except (AttributeError, ModuleNotFoundError, ValueError) as exc:
+            message_schema(typ)  # fail here, not in a callback, when the .msg is missing
+        except (AttributeError, ModuleNotFoundError, ValueError, RecordingError) as exc:
             self.get_logger().error(f'cannot record {topic}: type {typ} not available ({exc})')
             self._subs[topic] = None
             return

@@ -242,7 +242,7 @@ def ladder(subscriber: str, executor_kind: str, tmp: Path, rates: Sequence[int] 
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from selfstab_ros.recorder_node import RecorderNode
+    from selfstab_ros.recorder_node import DEFAULT_QOS_DEPTH, RecorderNode
     topics = [f'bench_{k}' for k in range(len(rates))]
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -259,7 +259,8 @@ def ladder(subscriber: str, executor_kind: str, tmp: Path, rates: Sequence[int] 
             for t in topics:
                 def cb(data: bytes, t: str = t) -> None:
                     counts[t] += 1
-                node.create_subscription(String, t, cb, QoSProfile(depth=1000), raw=True)
+                node.create_subscription(String, t, cb, QoSProfile(depth=DEFAULT_QOS_DEPTH),
+                                         raw=True)
         executor = _make(executor_kind, ctx)
         executor.add_node(node)
         proc = _spawn_publisher(['ladder', '--rates', ','.join(str(r) for r in rates)])
