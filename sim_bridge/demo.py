@@ -246,7 +246,7 @@ def summarize(world: str, ss: Run, rl: Run, describe: str) -> str:
             sum(p['legitimate'] and p['extent'] > 0 for p in rl.perturbations))
         row('  off the grid', sum(not p['legitimate'] for p in ss.perturbations),
             sum(not p['legitimate'] for p in rl.perturbations))
-        row('recovered (pushed into the ring)', _rate(_pushed(ss)), _rate(_pushed(rl)))
+        row('recovered (excl. re-pushed)', _rate(_pushed(ss)), _rate(_pushed(rl)))
         for run in (ss, rl):
             equal = [x for x in _pushed(run) if x['recovered']]
             if run is ss:
@@ -312,9 +312,9 @@ def recording_summary(path: Path) -> str:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='selfstab demo', description=__doc__.split('\n\n')[0])
     p.add_argument('--quick', action='store_true', help='a short run (about 30 s)')
-    p.add_argument('--episodes', type=int, help='maze episodes per run (default 50 quick, 300)')
+    p.add_argument('--episodes', type=int, help='maze episodes per run (default 50 quick, 1000)')
     p.add_argument('--lander-episodes', type=int,
-                   help='lander episodes per run (default 2 quick, 8; 0 skips the lander)')
+                   help='lander episodes per run (default 2 quick, 20; 0 skips the lander)')
     p.add_argument('--layout', default='open', help='maze layout: open or walls')
     p.add_argument('--perturb-prob', type=float, default=0.05,
                    help='maze perturbation probability per step (paper: 0.05)')
@@ -332,9 +332,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     domain = args.domain_id if args.domain_id is not None else 40 + os.getpid() % 50
     os.environ['ROS_DOMAIN_ID'] = str(domain)
-    episodes = args.episodes or (50 if args.quick else 300)
+    episodes = args.episodes or (50 if args.quick else 1000)
     lander_episodes = (args.lander_episodes if args.lander_episodes is not None
-                       else (2 if args.quick else 8))
+                       else (2 if args.quick else 20))
     out = args.out or Path(tempfile.mkdtemp(prefix='selfstab_demo_'))
     out.mkdir(parents=True, exist_ok=True)
     begin = time.monotonic()
