@@ -10,6 +10,7 @@ logs or touches a node, so the functions are tested without spinning anything.
 """
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -162,7 +163,18 @@ class ArrayStateAdapter:
 
     def convert(self, msg: Any) -> FloatArray:
         """Return the data as a float vector; AdapterError for a wrong length or NaN/inf."""
-        values = _finite_state(np.array(msg.data, dtype=np.float64), self.dim, 'state')
+        data = msg.data
+        if len(data) != self.dim:
+            raise AdapterError(f'state has {len(data)} values, expected {self.dim}')
+        # The hot path: a sum of finite values is finite unless it overflows; only then, or
+        # for a NaN/inf, look closer. Cheaper than numpy's isfinite on a few values.
+        total = sum(data)
+        if total - total != 0.0:
+            _finite_state(np.array(data, dtype=np.float64), self.dim, 'state')
+        if isinstance(data, array.array) and data.typecode == 'd':
+            values: FloatArray = np.frombuffer(data, dtype=np.float64).copy()
+        else:
+            values = np.array(data, dtype=np.float64)
         return values if self.quantizer is None else self.quantizer(values)
 
 
