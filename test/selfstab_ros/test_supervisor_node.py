@@ -536,3 +536,40 @@ def test_lander_yaml_box_override_and_lookahead(ros, tmp_path):
     assert ros.send(h, 2, unsafe) == 1  # recovery step 0, a nudge: left moves x towards 0
     assert ros.send(h, 2, unsafe) == 2  # step 1, between nudges (nu = 2): the nominal
     assert ros.send(h, 2, unsafe) == 1  # step 2: the next nudge
+
+
+def test_nudge_period_with_hold_commands_in_between(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired', 'nudge_period': 2,
+                          'exit_hysteresis': 1, 'strategy': 'greedy'})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    cell, cmds = (3, 8), []
+    for _ in range(10):
+        cmds.append(ros.send(h, 3, cell))
+        if cmds[-1] == 3:
+            break
+        cell = step(cell, cmds[-1])
+    # nu = 2: nudge, hold, nudge, hold, nudge; then Z holds (k = 1) and W (3) passes through.
+    assert cmds == [1, STOP, 1, STOP, 1, 3] and cell == (6, 8)
+
+
+def test_stop_on_stale_nominal_while_states_keep_coming(ros, model_path):
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'state', 'rate_hz': 20.0,
+                          'nominal_timeout': 0.4})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+
+    def states_only() -> bool:
+        h.state((8, 8))
+        ros.executor.spin_once(timeout_sec=0.05)
+        return any(e['kind'] == 'stop' and 'stale nominal' in e['reason'] for e in h.events)
+
+    ros.spin_until(states_only, what='stale nominal stop')
+    n = len(h.cmds)
+    ros.spin_until(lambda: h.values()[n:].count(STOP) >= 2, what='stop commands')
+    assert 'stale nominal' in sup.status()[1]
+    ros.expect(h, 1, (8, 8), 1)  # a fresh nominal hands control back
