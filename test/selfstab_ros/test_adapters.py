@@ -192,3 +192,29 @@ def test_adapters_and_parameter_schema_import_without_rclpy():
     code = ('import sys, selfstab_ros.adapters, selfstab_ros.supervisor_params; '
             'sys.exit(int("rclpy" in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code], timeout=60).returncode == 0
+
+
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=5),
+       st.integers(1, 4))
+def test_array_state_returns_a_finite_vector_of_the_dimension_or_rejects(values, dim):
+    try:
+        out = ArrayStateAdapter(dim).convert(Float64MultiArray(data=values))
+    except AdapterError:
+        assert len(values) != dim or not all(math.isfinite(v) for v in values)
+    else:
+        assert out.shape == (dim,) and np.all(np.isfinite(out))
+        assert out.tolist() == values
+
+
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=6, max_size=6))
+def test_twist_nominal_gives_a_known_action_or_rejects(components):
+    actions = np.array([twist_vector({'linear.x': 0.5}), twist_vector({'angular.z': 1.0})])
+    msg = Twist()
+    (msg.linear.x, msg.linear.y, msg.linear.z,
+     msg.angular.x, msg.angular.y, msg.angular.z) = components
+    try:
+        index = TwistNominalAdapter(actions).convert(msg)
+    except AdapterError:
+        assert not all(math.isfinite(v) for v in components)
+    else:
+        assert index in (0, 1)
