@@ -14,7 +14,7 @@
     nudge_period: 1
     exit_hysteresis: 1
     max_nudges: 200
-    block_after: 1
+    block_after: 2            # bumps into a wall before the field strategy routes around it
     between_nudges: hold
     actions: ['N', 'S', 'E', 'W']   # quoted: YAML reads a bare N as a boolean
     state_type: float64_multi_array

@@ -100,6 +100,7 @@ class SupervisorNode(LifecycleNode):
         self.recoveries = {'started': 0, 'ended': 0, 'aborted': 0}
         self.last_recovery_time: int | None = None
         self.learned = 0
+        self._retargets_before = 0
         self.stop_reason = ''
         self._stop_kind = ''
         self.decision: Decision | None = None
@@ -490,7 +491,9 @@ class SupervisorNode(LifecycleNode):
         if self.model is None or (self.stabilizer is not None and self.stabilizer.recovering):
             return
         try:
+            old = self.stabilizer
             self.stabilizer = self._make_stabilizer()
+            self._retargets_before += getattr(old, 'retargets', 0)
         except SelfStabError as exc:
             self.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
         self._rebuild_pending = False
@@ -559,6 +562,7 @@ class SupervisorNode(LifecycleNode):
             'recoveries started': self.recoveries['started'],
             'recoveries ended': self.recoveries['ended'],
             'recoveries aborted': self.recoveries['aborted'],
+            'retargets': self._retargets_before + getattr(self.stabilizer, 'retargets', 0),
             'last recovery time': '' if self.last_recovery_time is None
             else self.last_recovery_time,
             'rejected inputs': self.rejected, 'last rejection': self.last_rejection,

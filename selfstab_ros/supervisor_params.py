@@ -16,9 +16,11 @@ import numpy as np
 
 from selfstab_ros.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
 
 _BIG = 1e9
+_CORE = StabilizerConfig()
 RELIABILITIES = ('reliable', 'best_effort')
 QOS_TOPICS = ('state', 'nominal', 'cmd', 'events', 'diagnostics')
 
@@ -65,15 +67,16 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('enabled', True, 'false: pass the nominal command through always (~/enable)'),
     ParamSpec('learning', False, 'observe (state, action, next state) and update Omega and '
               'Psi online (~/learn)'),
-    ParamSpec('strategy', 'greedy', 'recovery strategy', choices=STRATEGIES),
-    ParamSpec('nudge_period', 1, 'nu: a nudge every nu-th control step of a recovery', low=1,
-              high=1000),
-    ParamSpec('exit_hysteresis', 1, 'k: consecutive safe states before control is handed '
-              'back', low=1, high=1000),
-    ParamSpec('max_nudges', 0, 'abort a recovery (stop) after this many nudges; 0: no limit',
-              low=0, high=1000000),
-    ParamSpec('block_after', 1, 'field strategy: no-change outcomes before an edge counts as '
-              'blocked', low=1, high=1000),
+    # The stabilizer's defaults are the core's (StabilizerConfig), so the two never disagree.
+    ParamSpec('strategy', _CORE.strategy, 'recovery strategy', choices=STRATEGIES),
+    ParamSpec('nudge_period', _CORE.nudge_period, 'nu: a nudge every nu-th control step of a '
+              'recovery', low=1, high=1000),
+    ParamSpec('exit_hysteresis', _CORE.exit_hysteresis, 'k: consecutive safe states before '
+              'control is handed back', low=1, high=1000),
+    ParamSpec('max_nudges', _CORE.max_nudges, 'abort a recovery (stop) after this many nudges; '
+              '0: no limit', low=0, high=1000000),
+    ParamSpec('block_after', _CORE.block_after, 'field strategy: no-change outcomes before an '
+              'edge counts as blocked', low=1, high=1000),
     ParamSpec('between_nudges', 'hold', 'what to publish on recovery steps between nudges: '
               'the hold command or the nominal', choices=('hold', 'nominal')),
     ParamSpec('actions', [], 'action names in index order; must match the model; empty: '
