@@ -13,6 +13,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32, String
@@ -152,6 +153,17 @@ class Ros:
         self.nominal(h, nominal)
         h.state(state)
         self.spin_until(lambda: expected in h.values()[n:], what=f'cmd {expected}')
+
+    def _resend_twist(self, h: Harness, nominal: int, state, linear_x: float) -> bool:
+        n = len(h.cmds)
+        self.nominal(h, nominal)
+        h.state(state)
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+            if any(c.twist.linear.x == linear_x for c in h.cmds[n:]):
+                return True
+        return False
 
     def nominal(self, h: Harness, nominal: int) -> None:
         """Publish a nominal and wait until the supervisor holds it (the state trigger pairs
@@ -573,3 +585,56 @@ def test_stop_on_stale_nominal_while_states_keep_coming(ros, model_path):
     ros.spin_until(lambda: h.values()[n:].count(STOP) >= 2, what='stop commands')
     assert 'stale nominal' in sup.status()[1]
     ros.expect(h, 1, (8, 8), 1)  # a fresh nominal hands control back
+
+
+def test_lifecycle_without_autostart_and_reconfigure_after_fixing_the_model(ros, tmp_path):
+    path = tmp_path / 'later.npz'
+    sup = ros.supervisor({'model_path': str(path), 'trigger': 'state', 'autostart': False,
+                          'rate_hz': 50.0})
+    h = Harness(ros)
+    ros.connect(sup, h)
+    ros.spin_until(lambda: h.values().count(STOP) >= 3, what='stop while unconfigured')
+    assert sup.trigger_configure() != TransitionCallbackReturn.SUCCESS  # no file yet
+    assert 'does not exist' in sup.status()[1]
+    grid_model(path)
+    assert sup.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    assert sup.status() == (DiagnosticStatus.ERROR, 'inactive: configured, not supervising')
+    n = len(h.cmds)
+    h.nominal(2)
+    h.state((8, 8))
+    ros.spin_until(lambda: h.values()[n:].count(STOP) >= 3, what='stop while inactive')
+    assert 2 not in h.values()
+    assert sup.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    ros.prime(h)
+    assert sup.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+    n = len(h.cmds)
+    ros.spin_until(lambda: h.values()[n:].count(STOP) >= 3, what='stop after deactivate')
+
+
+def test_twist_commands_from_a_nested_params_file(ros, tmp_path, model_path):
+    yaml = tmp_path / 'twist.yaml'
+    yaml.write_text("""/**:
+  ros__parameters:
+    trigger: state
+    actions: ['N', 'S', 'E', 'W']
+    nominal_type: int32
+    cmd_type: twist_stamped
+    cmd_frame_id: base_link
+    commands:
+      N: {linear: {x: 0.5}}
+      S: {linear: {x: -0.5}}
+      E: {angular: {z: -1.0}}
+      W: {angular: {z: 1.0}}
+      stop: {linear: {x: 0.0}}
+""")
+    sup = ros.supervisor({'model_path': model_path}, yaml=yaml)
+    h = Harness(ros, cmd_type=TwistStamped)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.spin_until(lambda: ros._resend_twist(h, 0, (8, 8), 0.5), what='N as a twist')
+    n = len(h.cmds)
+    ros.nominal(h, 3)
+    h.state((3, 8))  # unsafe: nudge S
+    ros.spin_until(lambda: any(c.twist.linear.x == -0.5 for c in h.cmds[n:]), what='S twist')
+    assert all(c.header.frame_id == 'base_link' for c in h.cmds)
+    assert sup.params.cmd_type == 'twist_stamped'
