@@ -46,6 +46,7 @@ class Run:
     started: float = 0.0
     finished: float = 0.0
     reported: int = 0
+    recorded: bool = False
 
     @property
     def label(self) -> str:
@@ -91,21 +92,18 @@ def _params(values: dict[str, Any]) -> list[str]:
     return out
 
 
-def start_run(run: Run, *, seed: int, layout: str, model: Path | None, logs: Path,
-              record: Path | None, extra: dict[str, Any]) -> None:
-    """Start the processes of one run."""
+def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: Path,
+                record: Path | None) -> None:
+    """Start the policy, the supervisor (and the recorder) of one run; the bridge comes later."""
     ns = ['-r', f'__ns:=/{run.namespace}']
-    subscribers = 3 + (1 if record else 0)  # policy, supervisor, this demo (+ recorder)
-    bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
-              'wait_for_subscribers': subscribers, **extra}
     tag = f'{run.world}_{run.namespace}'
-    run.procs.append(_start('sim_bridge.bridge_node', ns + _params(bridge),
-                            logs / f'{tag}_bridge.log'))
     run.procs.append(_start('sim_bridge.policy_node', ns + _params(
         {'world': run.world, 'layout': layout, 'seed': seed}), logs / f'{tag}_policy.log'))
     yaml = CONFIG / ('supervisor_grid.yaml' if run.world == 'maze' else 'supervisor_lander.yaml')
+    # A slow watchdog: in paired mode it stops at once when state 0 has come but its nominal not
+    # yet, and that stop would answer state 0 in place of the paired command.
     sup: dict[str, Any] = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
-                           'enabled': run.supervised}
+                           'rate_hz': 1.0, 'enabled': run.supervised}
     if run.world == 'maze':
         sup['model_path'] = str(CONFIG / 'models' / f'maze_{layout}_model.npz')
     else:
@@ -116,6 +114,16 @@ def start_run(run: Run, *, seed: int, layout: str, model: Path | None, logs: Pat
     if record is not None:
         run.procs.append(_start('selfstab_ros.recorder_node', ns + _params(
             {'output': str(record)}), logs / f'{tag}_recorder.log'))
+        run.recorded = True
+
+
+def start_bridge(run: Run, *, seed: int, layout: str, logs: Path, extra: dict[str, Any]) -> None:
+    """Start the sim bridge of one run (once its supervisor is active)."""
+    subscribers = 3 + (1 if run.recorded else 0)  # policy, supervisor, this demo (+ recorder)
+    bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
+              'wait_for_subscribers': subscribers, **extra}
+    run.procs.append(_start('sim_bridge.bridge_node', ['-r', f'__ns:=/{run.namespace}']
+                            + _params(bridge), logs / f'{run.world}_{run.namespace}_bridge.log'))
     run.started = time.monotonic()
 
 
@@ -153,6 +161,35 @@ class Watch:
                 r.states += 1
             self.node.create_subscription(Float64MultiArray, f'/{run.namespace}/state', count,
                                           qos)
+
+    def wait_active(self, runs: Sequence[Run], timeout: float) -> list[Run]:
+        """Wait until every run's supervisor is in the lifecycle state active.
+
+        Returns the runs whose supervisor did not get there in time. Starting the bridges only
+        then keeps a run deterministic: no early state meets an unconfigured supervisor.
+        """
+        from lifecycle_msgs.srv import GetState
+
+        clients = {r.namespace: self.node.create_client(
+            GetState, f'/{r.namespace}/supervisor/get_state') for r in runs}
+        pending: dict[str, Any] = {}
+        waiting = {r.namespace for r in runs}
+        deadline = time.monotonic() + timeout
+        while waiting and time.monotonic() < deadline:
+            for ns in list(waiting):
+                future = pending.get(ns)
+                if future is None:
+                    if clients[ns].service_is_ready():
+                        pending[ns] = clients[ns].call_async(GetState.Request())
+                elif future.done():
+                    pending.pop(ns)
+                    result = future.result()
+                    if result is not None and result.current_state.label == 'active':
+                        waiting.discard(ns)
+            self.spin(0.1)
+        for client in clients.values():
+            self.node.destroy_client(client)
+        return [r for r in runs if r.namespace in waiting]
 
     def spin(self, seconds: float) -> None:
         """Process callbacks for a while."""
@@ -322,7 +359,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--domain-id', type=int, help='ROS domain (default: one from the pid)')
     p.add_argument('--out', type=Path, help='directory for logs and the MCAP recording')
     p.add_argument('--no-record', action='store_true', help='do not start the recorder')
-    p.add_argument('--timeout', type=float, default=600.0, help='seconds per world at most')
+    p.add_argument('--timeout', type=float, default=900.0, help='seconds at most')
     return p
 
 
@@ -369,29 +406,38 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'|Psi| {len(safety.visited)} -> {model}', flush=True)
 
     watch = Watch(maze_runs + lander_runs)
+    codes: list[int] = []
     try:
-        describe = (f'layout {args.layout}, p = {args.perturb_prob} per step, pushes of 1-6 '
-                    f'cells (physical impulses), {episodes} episodes per run, seed {args.seed}')
-        print(f'maze: {describe}', flush=True)
-        for run in maze_runs:
-            start_run(run, seed=args.seed, layout=args.layout, model=None, logs=out,
-                      record=record if run.supervised else None,
-                      extra={'perturb_prob': args.perturb_prob, 'perturb_max': 6})
-        ok &= run_world(maze_runs, watch, args.timeout)
-        codes = [_stop(p) for r in maze_runs for p in r.procs]
-        summaries.append(summarize('maze', *maze_runs, describe))
+        maze_text = (f'layout {args.layout}, p = {args.perturb_prob} per step, pushes of 1-6 '
+                     f'cells (physical impulses), {episodes} episodes per run, seed {args.seed}')
+        lander_text = (f'lambda = 0.4, nu = 8, lookahead nudges; a 20 N s shove at step 20 of '
+                       f'every episode, random shoves and gusts (p = 0.02 per step); '
+                       f'{lander_episodes} episodes per run, heuristic policy')
+        print(f'maze: {maze_text}', flush=True)
         if lander_runs:
-            describe = (f'lambda = 0.4, nu = 8, lookahead nudges; a 20 N s shove at step 20 '
-                        f'of every episode, random shoves and gusts (p = 0.02 per step); '
-                        f'{lander_episodes} episodes per run, heuristic policy')
-            print(f'lander: {describe}', flush=True)
-            for run in lander_runs:
-                start_run(run, seed=args.seed, layout=args.layout, model=model, logs=out,
-                          record=None, extra={'perturb_prob': 0.02, 'safe_x': 0.4,
-                                              'perturb_at_step': 20, 'demand_impulse': 20.0})
-            ok &= run_world(lander_runs, watch, args.timeout)
-            codes += [_stop(p) for r in lander_runs for p in r.procs]
-            summaries.append(summarize('lander', *lander_runs, describe))
+            print(f'lander: {lander_text}', flush=True)
+        runs = maze_runs + lander_runs
+        for run in runs:
+            start_graph(run, seed=args.seed, layout=args.layout, model=model, logs=out,
+                        record=record if run is maze_runs[0] else None)
+        print(f'started policy and supervisor{" and recorder" if record else ""} of '
+              f'{len(runs)} runs; waiting for the supervisors to be active', flush=True)
+        late = watch.wait_active(runs, 90.0)
+        if late:
+            print(f'  supervisors not active after 90 s: {[r.namespace for r in late]}; '
+                  f'starting anyway', flush=True)
+        for run in runs:
+            extra: dict[str, Any] = (
+                {'perturb_prob': args.perturb_prob, 'perturb_max': 6} if run.world == 'maze'
+                else {'perturb_prob': 0.02, 'safe_x': 0.4, 'perturb_at_step': 20,
+                      'demand_impulse': 20.0})
+            start_bridge(run, seed=args.seed, layout=args.layout, logs=out, extra=extra)
+        print(f'started the {len(runs)} sim bridges; episodes:', flush=True)
+        ok &= run_world(maze_runs + lander_runs, watch, args.timeout)
+        codes = [_stop(p) for r in maze_runs + lander_runs for p in r.procs]
+        summaries.append(summarize('maze', *maze_runs, maze_text))
+        if lander_runs:
+            summaries.append(summarize('lander', *lander_runs, lander_text))
     finally:
         for run in maze_runs + lander_runs:
             for proc in run.procs:

@@ -24,8 +24,10 @@ ROOT = Path(__file__).resolve().parents[2]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
 LANDER_YAML = ROOT / 'config' / 'supervisor_lander.yaml'
 TIMEOUT = 40.0
-#: Generous supervisor timeouts: a loaded machine must not make inputs stale by accident.
-SUPERVISOR_TIMEOUTS = {'state_timeout': 10.0, 'nominal_timeout': 10.0}
+#: Generous supervisor timeouts: a loaded machine must not make inputs stale by accident. A slow
+#: watchdog (rate_hz) too: in paired mode it stops at once when a state has come but its nominal
+#: not yet, and that stop would answer the first state in place of the paired command.
+SUPERVISOR_TIMEOUTS = {'state_timeout': 10.0, 'nominal_timeout': 10.0, 'rate_hz': 1.0}
 
 
 def overrides(params: dict[str, Any]) -> list[Parameter]:
