@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
-from mcap.writer import CompressionType, Writer
 
 from selfstab_ros.recording.errors import ConfigurationError, RecordingError
+from selfstab_ros.recording.mcapfile import McapFile
 from selfstab_ros.recording.qos import parse_offered_qos
 from selfstab_ros.recording.schemas import MESSAGE_ENCODING, MessageSchema, message_schema
 
@@ -31,8 +31,7 @@ PROFILE = 'ros2'
 LIBRARY = 'selfstab_ros recorder'
 START_METADATA = 'selfstab_recorder'
 ROSBAG2_METADATA_VERSION = 9
-_COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                'none': CompressionType.NONE}
+_COMPRESSION = ('zstd', 'lz4', 'none')
 
 
 @dataclass(frozen=True)
@@ -166,7 +165,6 @@ class McapWriter:
         self._topics: list[Topic] = []
         self._schema_ids: dict[str, int] = {}
         self._files: list[FileSummary] = []
-        self._file_counts: list[int] = []
         self._file_index = 0
         self._closed = False
         self._flush_ns = int(self.config.flush_interval * 1e9)
@@ -185,9 +183,9 @@ class McapWriter:
         except OSError as exc:
             raise RecordingError(f'cannot create recording {path}: {exc}') from None
         self._path = path
-        self._writer = Writer(self._fh, chunk_size=self.config.chunk_size,
-                              compression=_COMPRESSION[self.config.compression])
-        self._writer.start(profile=PROFILE, library=LIBRARY)
+        self._writer = McapFile(self._fh, profile=PROFILE, library=LIBRARY,
+                                chunk_size=self.config.chunk_size,
+                                compression=self.config.compression)
         self._add_message = self._writer.add_message
         start = {'flush_interval': repr(self.config.flush_interval),
                  'chunk_size': str(self.config.chunk_size),
@@ -195,9 +193,7 @@ class McapWriter:
         start.update(self._description)
         self._writer.add_metadata(START_METADATA, start)
         self._schema_ids = {}
-        self._file_counts = [0] * len(self._topics)
         self._file_start = -1
-        self._file_end = 0
         self._next_flush = -1
         self._split_at = -1
         self._since_size_check = 0
@@ -215,24 +211,29 @@ class McapWriter:
             {'offered_qos_profiles': topic.offered_qos_profiles,
              'topic_type_hash': topic.type_hash or topic.schema.type_hash})
 
+    def _file_counts(self) -> list[int]:
+        counts = self._writer.message_counts()
+        return [counts.get(i + 1, 0) for i in range(len(self._topics))]
+
     def _finish_file(self) -> None:
         if self.config.rosbag2_metadata:
             self._writer.add_metadata('rosbag2', {
                 'serialized_metadata': self._rosbag2_metadata(),
                 'ROS_DISTRO': self.config.ros_distro})
+        counts = self._file_counts()
+        start, end = self._writer.time_range() or (0, 0)
         self._writer.finish()
         size = self._fh.tell()
         self._fh.close()
-        start = max(self._file_start, 0)
         self._files.append(FileSummary(
-            self._path, sum(self._file_counts),
-            {t.name: c for t, c in zip(self._topics, self._file_counts)},
-            start, max(self._file_end, start), size))
+            self._path, sum(counts), {t.name: c for t, c in zip(self._topics, counts)},
+            start, end, size))
 
     def _rosbag2_metadata(self) -> str:
-        start = max(self._file_start, 0)
-        duration = max(self._file_end - start, 0)
-        count = sum(self._file_counts)
+        start, end = self._writer.time_range() or (0, 0)
+        duration = end - start
+        counts = self._file_counts()
+        count = sum(counts)
         info = {
             'version': ROSBAG2_METADATA_VERSION,
             'storage_identifier': 'mcap',
@@ -246,7 +247,7 @@ class McapWriter:
                         p.to_dict() for p in parse_offered_qos(t.offered_qos_profiles)],
                     'type_description_hash': t.type_hash or t.schema.type_hash},
                  'message_count': c}
-                for t, c in zip(self._topics, self._file_counts)],
+                for t, c in zip(self._topics, counts)],
             'compression_format': '',
             'compression_mode': '',
             'relative_file_paths': [self._path.name],
@@ -303,20 +304,17 @@ class McapWriter:
         schema = type_name if isinstance(type_name, MessageSchema) else message_schema(type_name)
         topic = Topic(name, schema, offered_qos_profiles, type_hash)
         self._topics.append(topic)
-        self._file_counts.append(0)
         channel_id = self._register(topic)
         return channel_id
 
     def write(self, topic_id: int, data: bytes, log_time: int, publish_time: int,
               sequence: int = 0) -> None:
         """Write one message: CDR bytes, receive time and send time in ns since the epoch."""
-        # The hot path: one comparison, the mcap call, one count; the rest runs at boundaries
+        # The hot path: one comparison and the packing; the rest runs at boundaries
         # (first message, flush interval, split) or every 64 KiB when splitting by size.
         if log_time >= self._next_flush:
             self._on_boundary(log_time)
         self._add_message(topic_id, log_time, data, publish_time, sequence)
-        self._file_counts[topic_id - 1] += 1
-        self._file_end = log_time
         if self._split_size:
             self._since_size_check += len(data) + 40
             if self._since_size_check > 65536:
@@ -366,7 +364,7 @@ class McapWriter:
             for k, v in f.per_topic.items():
                 done[k] = done.get(k, 0) + v
         if not self._closed:
-            for t, c in zip(self._topics, self._file_counts):
+            for t, c in zip(self._topics, self._file_counts()):
                 done[t.name] += c
         return done
 
