@@ -211,3 +211,29 @@ def test_file_written_by_rosbags_rosbag2_writer_is_read(tmp_path: Path) -> None:
     decode = rec.decoder('/cmd')
     assert [decode(m.data).data for m in rec.messages()] == list(range(50))
     assert 'int32 data' in rec.topics['/cmd'].schema_text
+
+
+def test_file_layer_validates_with_crcs_indexes_and_late_topics(tmp_path: Path) -> None:
+    from mcap.stream_reader import StreamReader
+    path = tmp_path / 'late.mcap'
+    w = _write(path, n=300, config=WriterConfig(flush_interval=0.05))
+    late = w.add_topic('/late', 'std_msgs/msg/String')  # a channel added between chunks
+    for i in range(20):
+        t = T0 + (300 + i) * 1_000_000
+        w.write(late, serialize_message(String(data=str(i))), t, t)
+    w.close()
+    with open(path, 'rb') as fh:
+        records = list(StreamReader(fh, validate_crcs=True).records)  # chunk and summary CRCs
+    assert sum(type(r).__name__ == 'Message' for r in records) == 920
+    with open(path, 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=True)]
+        late_msgs = [d.data for _, _, _, d in reader.iter_decoded_messages(topics=['/late'])]
+        chunks = reader.get_summary().chunk_indexes
+    assert times == sorted(times) and len(times) == 920
+    assert late_msgs == [str(i) for i in range(20)] and len(chunks) >= 3
+    # schemas and channels are at top level: a file cut before its first chunk ends still
+    # names its topics
+    head = tmp_path / 'head.mcap'
+    head.write_bytes(path.read_bytes()[:chunks[0].chunk_start_offset + 20])
+    assert set(Recording(head).topics) == {'/cmd', '/cmd_vel', '/state'}
