@@ -19,7 +19,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -185,21 +190,22 @@ class SimBridgeNode(Node):
 
     # --- parameters ------------------------------------------------------------------------
 
-    def _on_set_parameters(self, params: list[Any]) -> Any:
-        from rcl_interfaces.msg import SetParametersResult
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        """Apply run-time changes (perturb_prob, max_episodes, demand_*, cmd_timeout, ...).
 
-        updates = {}
-        for param in params:
-            if param.name == 'perturb_prob':
-                self.session.params = SessionParams(float(param.value),
-                                                    self.session.params.max_steps,
-                                                    self.session.params.seed)
-            updates[param.name] = param.value
-        known = {f for f in BridgeParams.__dataclass_fields__}
-        current = {k: getattr(self.params, k) for k in known}
-        current.update({k: v for k, v in updates.items() if k in known})
-        self.params = BridgeParams(**current)
-        self.session.schedule(self.params.perturb_at_step, self._demand_spec())
+        rclpy has already checked types, ranges and read-only from the descriptors.
+        """
+        current = {k: getattr(self.params, k) for k in BridgeParams.__dataclass_fields__}
+        current.update({p.name: p.value for p in params if p.name in current})
+        try:
+            new = BridgeParams(**current)
+            session = SessionParams(float(new.perturb_prob), self.session.params.max_steps,
+                                    self.session.params.seed)
+        except SelfStabError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.params = new
+        self.session.params = session
+        self.session.schedule(new.perturb_at_step, self._demand_spec())
         return SetParametersResult(successful=True)
 
     # --- publishing ------------------------------------------------------------------------

@@ -133,3 +133,17 @@ def test_policy_answers_each_state(graph, world, dim):
     assert pol.count == 4 and pol.rejected == 1
     assert w.nominals[-1] == (-1 if world == 'maze' else 0)
     assert len(set(w.nominals[:3])) == 1 and 0 <= w.nominals[0] < 4
+
+
+def test_run_time_parameters(graph):
+    from rclpy.parameter import Parameter
+
+    b = bridge(graph, world='maze', perturb_prob=0.0)
+    ok = b.set_parameters([Parameter('perturb_prob', value=1.0),
+                           Parameter('perturb_at_step', value=3)])
+    assert all(r.successful for r in ok)
+    assert b.session.params.perturb_prob == 1.0 and b.params.perturb_at_step == 3
+    refused = b.set_parameters([Parameter('world', value='lander')])
+    assert not refused[0].successful and b.params.world == 'maze'
+    refused = b.set_parameters([Parameter('perturb_prob', value=2.0)])
+    assert not refused[0].successful and b.session.params.perturb_prob == 1.0
