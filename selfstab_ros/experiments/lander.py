@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -179,28 +180,36 @@ def run_cells(env: Any, policy: Policy, model: SafetyModel, variant: Variant,
 
 
 def gust_trial(env: Any, policy: Policy, model: SafetyModel, variant: Variant, lam: float,
-               nu: int, seeds: Sequence[int], gust: Gust,
+               nus: Sequence[int], seeds: Sequence[int], gust: Gust, rng: np.random.Generator,
                progress: Any) -> list[dict[str, Any]]:
-    """Compare RL-only and RL+SS under gusts at one cell (same seeds, same gust draws)."""
+    """Compare RL-only and RL+SS (one row per nu) under gusts: same seeds, same gust draws.
+
+    Excursions (Z fails) and their recovery are counted for RL-only too, with the same Z.
+    """
     metric = metric_for(variant.weights, model)
     cell_model = model.with_regions(safe=safe_region(lam, model.legitimate), metric=metric)
     rows = []
-    for supervised in (False, True):
-        stab = Stabilizer(cell_model, StabilizerConfig(strategy=variant.strategy,
-                                                       nudge_period=nu)) if supervised else None
+    plain: FloatArray | None = None
+    for nu in (0, *nus):
+        stab = None if nu == 0 else Stabilizer(cell_model, StabilizerConfig(
+            strategy=variant.strategy, nudge_period=nu))
         results = []
         for seed in seeds:
             results.append(run_episode(env, policy, seed, stabilizer=stab, safety=cell_model,
                                        gust=gust, gust_seed=seed + 7919))
             progress.update(1)
         scores = np.asarray([r.score for r in results])
+        if plain is None:
+            plain = scores
+        lo, hi = bootstrap_ci(scores - plain, rng) if nu else (0.0, 0.0)
         exc = sum(r.excursions for r in results)
         rec = sum(r.recovered for r in results)
         rows.append({
             'variant': variant.label, 'lambda': lam, 'nu': nu,
-            'mode': 'RL+SS' if supervised else 'RL only', 'episodes': len(results),
+            'mode': 'RL+SS' if nu else 'RL only', 'episodes': len(results),
             'mean': float(scores.mean()), 'std': float(scores.std()),
             'min': float(scores.min()), 'max': float(scores.max()),
+            'diff': float(np.mean(scores - plain)), 'diff_ci_low': lo, 'diff_ci_high': hi,
             'gusts_per_episode': sum(r.gusts for r in results) / len(results),
             'excursions': exc, 'recovered': rec,
             'recovery_rate': rec / exc if exc else math.nan,
@@ -209,7 +218,6 @@ def gust_trial(env: Any, policy: Policy, model: SafetyModel, variant: Variant, l
             'landed': sum(r.outcome == 'landed' for r in results) / len(results),
             'crash': sum(r.outcome == 'crash' for r in results) / len(results),
             'nudges_per_episode': sum(r.nudges for r in results) / len(results),
-            '_scores': scores,
         })
     return rows
 
@@ -260,32 +268,46 @@ def markdown_table(cells: list[CellStats], baselines: dict[str, dict[str, float]
 
 def plot_fig2(path: Path, cells: list[CellStats], baseline: dict[str, float], policy: str,
               nus: Sequence[int]) -> None:
-    """Write a Fig.-2-style plot: mean score vs lambda per nu, one panel per variant."""
+    """Write a Fig.-2-style plot: mean score vs lambda per nu, one column per variant.
+
+    The top row shows the whole range; the bottom row zooms in around RL-only, where the
+    paper's effect (+5%) would show.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
     mine = [c for c in cells if c.policy == policy]
     panels = sorted({(c.strategy, c.weights) for c in mine})
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.6), dpi=80,
-                             sharey=True, squeeze=False)
+    fig, axes = plt.subplots(2, len(panels), figsize=(3.6 * len(panels), 5.6), dpi=72,
+                             sharey='row', squeeze=False)
     colors = plt.get_cmap('viridis')(np.linspace(0, 0.9, len(nus)))
-    for ax, (strat, w) in zip(axes[0], panels):
-        ax.axhspan(baseline['ci_low'], baseline['ci_high'], color='grey', alpha=0.25)
-        ax.axhline(baseline['mean'], color='black', lw=1, label='RL only')
-        for color, nu in zip(colors, nus):
-            cs = sorted((c for c in mine if (c.strategy, c.weights, c.nu) == (strat, w, nu)),
-                        key=lambda c: c.lam)
-            lam = np.asarray([c.lam for c in cs])
-            mean = np.asarray([c.mean for c in cs])
-            err = np.asarray([[c.mean - c.ci_low for c in cs], [c.ci_high - c.mean for c in cs]])
-            ax.errorbar(lam, mean, yerr=err, color=color, marker='o', ms=3, capsize=2, lw=1,
-                        label=f'nu = {nu}')
-        ax.set_xscale('log')
-        ax.set_xlabel('safety threshold lambda')
-        ax.set_title(f'{policy}: {strat}, weights {w}', fontsize=9)
+    base = baseline['mean']
+    for col, (strat, w) in enumerate(panels):
+        for row in (0, 1):
+            ax = axes[row][col]
+            ax.axhspan(baseline['ci_low'], baseline['ci_high'], color='grey', alpha=0.25)
+            ax.axhline(base, color='black', lw=1, label='RL only (95% CI)')
+            for color, nu in zip(colors, nus):
+                cs = sorted((c for c in mine if (c.strategy, c.weights, c.nu) == (strat, w, nu)),
+                            key=lambda c: c.lam)
+                lam = np.asarray([c.lam for c in cs])
+                mean = np.asarray([c.mean for c in cs])
+                err = np.asarray([[c.mean - c.ci_low for c in cs],
+                                  [c.ci_high - c.mean for c in cs]])
+                ax.errorbar(lam, mean, yerr=err, color=color, marker='o', ms=3, capsize=2,
+                            lw=1, label=f'nu = {nu}')
+            ax.set_xscale('log')
+            if row == 0:
+                ax.set_title(f'{policy}: {strat}, weights {w}', fontsize=9)
+            else:
+                ax.set_ylim(base - 0.25 * abs(base), base + 0.12 * abs(base))
+                ax.axhline(1.05 * base, color='tab:red', lw=0.8, ls='--',
+                           label='RL only + 5% (paper)')
+                ax.set_xlabel('safety threshold lambda')
     axes[0][0].set_ylabel('mean score (95% CI)')
-    axes[0][-1].legend(fontsize=7, loc='lower right')
+    axes[1][0].set_ylabel('zoom around RL only')
+    axes[1][-1].legend(fontsize=6, loc='lower right')
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
@@ -307,8 +329,8 @@ def plot_heatmap(path: Path, cells: list[CellStats], policy: str, lambdas: Seque
         for c in mine:
             if (c.strategy, c.weights) == (strat, w):
                 grid[list(lambdas).index(c.lam), list(nus).index(c.nu)] = 100 * c.relative
-        bound = max(5.0, float(np.nanmax(np.abs(np.clip(grid, -50, 50)))))
-        im = ax.imshow(grid, cmap='RdBu', vmin=-bound, vmax=bound, aspect='auto')
+        # +-10% saturates the colours: the interesting cells are the moderate ones.
+        im = ax.imshow(grid, cmap='RdBu', vmin=-10, vmax=10, aspect='auto')
         for i in range(len(lambdas)):
             for j in range(len(nus)):
                 ax.text(j, i, f'{grid[i, j]:.0f}', ha='center', va='center', fontsize=7)
@@ -324,6 +346,36 @@ def plot_heatmap(path: Path, cells: list[CellStats], policy: str, lambdas: Seque
 
 
 # --- command line ----------------------------------------------------------------------------
+
+def load_cells(path: Path) -> tuple[list[CellStats], dict[str, dict[str, float]]]:
+    """Read the cells and RL-only baselines back from a ``lander_sweep.csv``."""
+    cells: list[CellStats] = []
+    baselines: dict[str, dict[str, float]] = {}
+    names = [f.name for f in dataclasses.fields(CellStats)]
+    with open(path, newline='', encoding='utf-8') as fh:
+        for row in csv.DictReader(fh):
+            if row['strategy'] == 'rl-only':
+                baselines[row['policy']] = {k: float(row[k]) for k in
+                                            ('mean', 'std', 'ci_low', 'ci_high', 'episodes')}
+                continue
+            values: dict[str, Any] = {}
+            for name in names:
+                raw = row[name]
+                values[name] = raw if name in ('policy', 'strategy', 'weights') else (
+                    int(raw) if name in ('nu', 'episodes') else float(raw))
+            cells.append(CellStats(**values))
+    return cells, baselines
+
+
+def replot(out: Path) -> None:
+    """Redraw the figures of ``out`` from its ``lander_sweep.csv``."""
+    cells, baselines = load_cells(out / 'lander_sweep.csv')
+    lambdas = sorted({c.lam for c in cells})
+    nus = sorted({c.nu for c in cells})
+    for p in sorted(baselines):
+        plot_fig2(out / f'lander_fig2_{p}.png', cells, baselines[p], p, nus)
+        plot_heatmap(out / f'lander_heatmap_{p}.png', cells, p, lambdas, nus)
+
 
 def load_policies(env: Any, env_kind: str, names: Sequence[str],
                   policy_file: Path | None) -> dict[str, Policy]:
@@ -361,6 +413,15 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument('--gust-high', type=float, default=0.5, help='largest |kick| of vx')
     parser.add_argument('--gust-lambda', type=float, default=0.2,
                         help='lambda of the gust comparison')
+    parser.add_argument('--gust-nus', default=None,
+                        help='comma list of nu for the gust comparison (default: --nus)')
+    parser.add_argument('--gust-variant', default=None, metavar='STRATEGY/WEIGHTS',
+                        help='variant of the gust comparison (default: best at --gust-lambda)')
+    parser.add_argument('--no-gusts', action='store_true', help='skip the gust comparison')
+    parser.add_argument('--gusts-only', action='store_true',
+                        help='skip the lambda x nu sweep (needs --gust-variant)')
+    parser.add_argument('--replot', action='store_true',
+                        help="only redraw the figures from --out's lander_sweep.csv")
     parser.add_argument('--no-progress', action='store_true')
     return parser.parse_args(list(argv) if argv is not None else None)
 
@@ -369,6 +430,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the sweep and the gust comparison; return the process exit code."""
     args = _parse(argv)
     try:
+        if args.replot:
+            replot(args.out)
+            return 0
         return _run(args)
     except (SelfStabError, OSError) as exc:
         print(f'selfstab experiment lander: {exc}', file=sys.stderr)
@@ -397,8 +461,12 @@ def _run(args: argparse.Namespace) -> int:
     seeds = [args.seed + i for i in range(episodes)]
     variants = [Variant(p, s, w) for p in policy_names for s in strategies for w in weightings]
     gust = Gust(probability=args.gust_probability, low=args.gust_low, high=args.gust_high)
-    n_total = episodes * (len(policy_names) + len(variants) * len(lambdas) * len(nus)
-                          + 2 * len(policy_names))
+    if args.gusts_only and not args.gust_variant:
+        raise ConfigError('--gusts-only needs --gust-variant STRATEGY/WEIGHTS')
+    gust_nus = tuple(int(x) for x in args.gust_nus.split(',')) if args.gust_nus else nus
+    n_cells = 0 if args.gusts_only else len(variants) * len(lambdas) * len(nus)
+    n_gust = 0 if args.no_gusts else 1 + len(gust_nus)
+    n_total = episodes * len(policy_names) * (1 + n_cells // len(policy_names) + n_gust)
     progress = tqdm(total=n_total, disable=args.no_progress, unit='ep', mininterval=5.0,
                     desc='lander sweep', file=sys.stderr)
     rng = np.random.default_rng(args.seed)
@@ -420,7 +488,7 @@ def _run(args: argparse.Namespace) -> int:
                            'landed': sum(r.outcome == 'landed' for r in results) / len(results),
                            'crash': sum(r.outcome == 'crash' for r in results) / len(results)}
     cells: list[CellStats] = []
-    for v in variants:
+    for v in ([] if args.gusts_only else variants):
         cells += run_cells(env, policies[v.policy], model, v, lambdas, nus, seeds,
                            base_scores[v.policy], rng, progress, episode_rows)
     sweep_seconds = time.perf_counter() - t0
@@ -428,22 +496,26 @@ def _run(args: argparse.Namespace) -> int:
     for v in variants:
         mine = [c for c in cells if (c.policy, c.strategy, c.weights) ==
                 (v.policy, v.strategy, v.weights)]
-        best[v.label] = max(mine, key=lambda c: c.mean)
+        if mine:
+            best[v.label] = max(mine, key=lambda c: c.mean)
     gust_rows: list[dict[str, Any]] = []
-    for name, policy in policies.items():
-        # Gusts at the moderate threshold --gust-lambda, with the variant and nu that scored
-        # best there in the sweep (the best cell overall is often lambda >= 1: no constraint).
-        mine = [c for c in cells if c.policy == name]
-        at = [c for c in mine if c.lam == args.gust_lambda] or mine
-        top = max(at, key=lambda c: c.mean)
-        gust_rows += gust_trial(env, policy, model, Variant(name, top.strategy, top.weights),
-                                top.lam, top.nu, seeds, gust, progress)
+    for name, policy in () if args.no_gusts else policies.items():
+        # Gusts at the moderate threshold --gust-lambda, with --gust-variant, or else the
+        # variant that scored best there in the sweep (the best cell overall is often
+        # lambda >= 1, where Z never fails).
+        if args.gust_variant:
+            strategy, _, weights = args.gust_variant.partition('/')
+            if weights not in WEIGHTINGS:
+                raise ConfigError(f'--gust-variant {args.gust_variant!r}: expected e.g. '
+                                  "'lookahead/all'")
+        else:
+            mine = [c for c in cells if c.policy == name]
+            at = [c for c in mine if c.lam == args.gust_lambda] or mine
+            top = max(at, key=lambda c: c.mean)
+            strategy, weights = top.strategy, top.weights
+        gust_rows += gust_trial(env, policy, model, Variant(name, strategy, weights),
+                                args.gust_lambda, gust_nus, seeds, gust, rng, progress)
     progress.close()
-    for i in range(0, len(gust_rows), 2):
-        plain, sup = gust_rows[i]['_scores'], gust_rows[i + 1]['_scores']
-        lo, hi = bootstrap_ci(sup - plain, rng)
-        gust_rows[i + 1].update(diff=float(np.mean(sup - plain)), diff_ci_low=lo, diff_ci_high=hi)
-        gust_rows[i].update(diff=0.0, diff_ci_low=0.0, diff_ci_high=0.0)
     total_seconds = time.perf_counter() - t0
     _write_outputs(args, cells, baselines, best, gust_rows, episode_rows, lambdas, nus,
                    policy_names, episodes, sweep_seconds, total_seconds, gust)
@@ -466,11 +538,12 @@ def _write_outputs(args: argparse.Namespace, cells: list[CellStats],
         for r in rows])
     write_csv(out / 'lander_episodes.csv', episode_rows)
     write_csv(out / 'lander_gusts.csv', gust_rows)
-    for p in policy_names:
+    for p in policy_names if cells else ():
         plot_fig2(out / f'lander_fig2_{p}.png', cells, baselines[p], p, nus)
         plot_heatmap(out / f'lander_heatmap_{p}.png', cells, p, lambdas, nus)
     lines = [f'# Lander sweep ({args.env}, {episodes} episodes per cell, seeds {args.seed}..'
-             f'{args.seed + episodes - 1})', '', markdown_table(cells, baselines, lambdas, nus),
+             f'{args.seed + episodes - 1})', '',
+             markdown_table(cells, baselines, lambdas, nus) if cells else '(sweep skipped)',
              '', '## Best cell per variant', '',
              '| variant | lambda | nu | mean | vs RL only | paired 95% CI of difference |',
              '|---|---|---|---|---|---|']
@@ -479,13 +552,14 @@ def _write_outputs(args: argparse.Namespace, cells: list[CellStats],
                      f'{100 * c.relative:+.1f}% | {c.diff_ci_low:+.1f}..{c.diff_ci_high:+.1f} |')
     lines += ['', f'## Gusts (probability {gust.probability} per step, |kick| '
               f'U({gust.low}, {gust.high}) in vx)', '',
-              '| variant | lambda | nu | mode | mean | excursions | recovered | mean recovery '
-              'steps | landed | crash | difference (95% CI) |',
-              '|---|---|---|---|---|---|---|---|---|---|---|']
+              '| variant | lambda | nu | mode | mean | nudges/episode | excursions | recovered '
+              '| mean recovery steps | landed | crash | difference (paired 95% CI) |',
+              '|---|---|---|---|---|---|---|---|---|---|---|---|']
     for g in gust_rows:
         lines.append(
             f'| {g["variant"]} | {g["lambda"]:g} | {g["nu"]} | {g["mode"]} | {g["mean"]:.1f} | '
-            f'{g["excursions"]} | {_fmt(100 * g["recovery_rate"])}% | '
+            f'{g["nudges_per_episode"]:.1f} | {g["excursions"]} | '
+            f'{_fmt(100 * g["recovery_rate"])}% | '
             f'{_fmt(g["mean_recovery_steps"])} | {100 * g["landed"]:.0f}% | '
             f'{100 * g["crash"]:.0f}% | {g["diff"]:+.1f} ({g["diff_ci_low"]:+.1f}..'
             f'{g["diff_ci_high"]:+.1f}) |')

@@ -46,8 +46,12 @@ def test_quick_sweep_writes_sane_outputs(tmp_path):
     summary = json.loads((out / 'lander_summary.json').read_text())
     assert summary['episodes_per_cell'] == 3 and len(summary['best']) == 8
     gusts = _rows(out / 'lander_gusts.csv')
-    assert [g['mode'] for g in gusts] == ['RL only', 'RL+SS', 'RL only', 'RL+SS']
+    assert [(g['mode'], g['nu']) for g in gusts] == [
+        ('RL only', '0'), ('RL+SS', '1'), ('RL+SS', '10')] * 2
+    # same seeds, same gust draws: RL-only and RL+SS see the same gusts until they diverge
     assert all(float(g['gusts_per_episode']) > 0 for g in gusts)
+    assert all(float(g['nudges_per_episode']) > 0 for g in gusts if g['mode'] == 'RL+SS')
+    assert all(int(g['recovered']) <= int(g['excursions']) for g in gusts)
     assert '| lambda \\ nu |' in (out / 'lander_sweep.md').read_text()
 
 
@@ -79,3 +83,23 @@ def test_nudges_come_every_nu_steps_on_the_lander_model():
     assert abs(counts[5][0] - counts[5][1] / 5) <= 0.1 * counts[5][1] / 5 + 2
     assert np.isfinite(lander.metric_for('all', model).weights).all()
     assert isinstance(Metric(1.0), Metric)
+
+
+def test_replot_redraws_the_figures_from_the_csv(tmp_path):
+    out = tmp_path / 'sweep'
+    assert lander.main(['--quick', '--out', str(out), '--no-progress', '--episodes', '2',
+                        '--policies', 'heuristic', '--strategies', 'greedy', '--weights', 'x',
+                        '--no-gusts']) == 0
+    cells, baselines = lander.load_cells(out / 'lander_sweep.csv')
+    assert len(cells) == len(lander.QUICK_LAMBDAS) * len(lander.QUICK_NUS)
+    assert set(baselines) == {'heuristic'}
+    (out / 'lander_fig2_heuristic.png').unlink()
+    assert lander.main(['--replot', '--out', str(out)]) == 0
+    assert (out / 'lander_fig2_heuristic.png').read_bytes()[:4] == b'\x89PNG'
+
+
+def test_bad_arguments_are_reported(tmp_path, capsys):
+    assert lander.main(['--quick', '--out', str(tmp_path), '--weights', 'z']) == 1
+    assert 'unknown weighting' in capsys.readouterr().err
+    assert lander.main(['--quick', '--out', str(tmp_path), '--gusts-only']) == 1
+    assert '--gust-variant' in capsys.readouterr().err
