@@ -435,9 +435,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'started the {len(runs)} sim bridges; episodes:', flush=True)
         ok &= run_world(maze_runs + lander_runs, watch, args.timeout)
         codes = [_stop(p) for r in maze_runs + lander_runs for p in r.procs]
-        summaries.append(summarize('maze', *maze_runs, maze_text))
+        summaries.append(summarize('maze', maze_runs[0], maze_runs[1], maze_text))
         if lander_runs:
-            summaries.append(summarize('lander', *lander_runs, lander_text))
+            summaries.append(summarize('lander', lander_runs[0], lander_runs[1], lander_text))
     finally:
         for run in maze_runs + lander_runs:
             for proc in run.procs:

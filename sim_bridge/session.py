@@ -200,9 +200,9 @@ class Session:
         if ep is None:
             raise InvalidInputError('command before start()')
         if ep.outcome is not None:
-            result = self._finish(ep, cmd)
+            finished = self._finish(ep, cmd)
             tick = self._new_episode(ep.index + 1)
-            tick.episode_result = result
+            tick.episode_result = finished
             return tick
         action = self._valid(cmd)
         result = self.world.step(action)
@@ -210,8 +210,7 @@ class Session:
         ep.score += result.reward
         state, outcome = result.state, result.outcome
         report = None
-        scheduled = self._schedule[0] > 0 and ep.steps == self._schedule[0]
-        if scheduled:
+        if outcome is None and self._schedule[0] > 0 and ep.steps == self._schedule[0]:
             self._demands.insert(0, self._schedule[1])
         if outcome is None and (self._demands or (
                 self.params.perturb_prob > 0.0
