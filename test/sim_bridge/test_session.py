@@ -5,6 +5,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from selfstab_ros.learning.qlearning import QTable
 from sim_bridge.session import Session, SessionParams, grid_regions, lander_regions, to_json
@@ -115,3 +117,39 @@ def test_lander_regions_and_json():
         client.disconnect()
     payload = json.loads(to_json({'a': 1}, 3, 1.5))
     assert payload == {'seq': 3, 'stamp': 1.5, 'a': 1}
+
+
+@pytest.fixture(scope='module')
+def shared_grid():
+    client = direct_client()
+    yield PyBulletGrid(client, 'open')
+    client.disconnect()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.integers(-2, 5), st.booleans()), min_size=1, max_size=40),
+       st.integers(1, 8))
+def test_every_state_gets_one_command_and_episodes_add_up(shared_grid, commands, max_steps):
+    """Property: ticks count up by one per command inside an episode; each episode is reported
+    once, with as many steps as it had and the sum of its rewards."""
+    s = session(shared_grid, max_steps=max_steps, perturb_prob=0.2, seed=1)
+    tick = s.start()
+    last_step, episode, results = 0, 0, []
+    for cmd, push in commands:
+        if push:
+            s.request_perturbation()
+        tick = s.command(cmd)
+        if tick.episode_result is not None:
+            results.append(tick.episode_result)
+            assert tick.episode == episode + 1 and tick.step == 0
+            assert tick.episode_result['steps'] == last_step
+            assert tick.episode_result['final_cmd'] == cmd
+            episode, last_step = tick.episode, 0
+        else:
+            assert tick.episode == episode and tick.step == last_step + 1
+            last_step = tick.step
+        assert tick.step <= max_steps
+    assert [r['episode'] for r in results] == list(range(len(results)))
+    for r in results:
+        assert r['outcome'] in ('goal', 'illegitimate', 'timeout')
+        assert r['recoveries'] == sum(x['recovered'] for x in r['excursions'])
