@@ -211,3 +211,36 @@ def test_unknown_type_is_logged_not_fatal(ros: Ros, tmp_path: Path) -> None:
                    types=['weird=no_such_pkg/msg/Thing', 'ok=std_msgs/msg/Int32'])
     s = rec.close()
     assert '/weird' in s.unsubscribed and Recording(s.files[0]).report.complete
+
+
+def test_multithreaded_executor_records_everything(tmp_path: Path) -> None:
+    """The recorder also runs on a MultiThreadedExecutor (its callbacks stay serialized)."""
+    from rclpy.executors import MultiThreadedExecutor
+    ctx = Context()
+    rclpy.init(context=ctx)
+    ex = MultiThreadedExecutor(num_threads=2, context=ctx)
+    try:
+        talker = Node('mt_talker', context=ctx)
+        pub = talker.create_publisher(String, 'episodes', QoSProfile(depth=1000))
+        rec = RecorderNode(context=ctx, parameter_overrides=[
+            Parameter('output', value=str(tmp_path / 'mt.mcap')),
+            Parameter('topics', value=['episodes']), Parameter('status_period', value=0.0)])
+        ex.add_node(talker)
+        ex.add_node(rec)
+        end = time.monotonic() + TIMEOUT
+        while pub.get_subscription_count() < 1 and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        for i in range(500):
+            pub.publish(String(data=json.dumps({'seq': i})))
+        while rec.status().received < 500 and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.02)
+        summary = rec.close()
+        assert summary.written == 500 and summary.dropped == 0
+        r = Recording(summary.files[0])
+        decode = r.decoder('/episodes')
+        assert [json.loads(decode(m.data).data)['seq'] for m in r.messages()] == list(range(500))
+        rec.destroy_node()
+        talker.destroy_node()
+    finally:
+        ex.shutdown()
+        rclpy.try_shutdown(context=ctx)
