@@ -373,6 +373,7 @@ class RecorderNode(Node):
         if self._summary is not None:
             return self._summary
         self._closed = True
+        before = self.status()
         for timer in (self._discovery_timer, self._flush_timer, self._status_timer):
             if timer is not None:
                 timer.cancel()
@@ -383,7 +384,6 @@ class RecorderNode(Node):
                 except Exception:  # noqa: BLE001, S110 - context already shut down: nothing to do
                     pass
         self._subs = {t: None for t in self._subs}
-        before = self.status()
         try:
             self._writer.add_metadata('selfstab_recorder_status', {'summary': before.to_json()})
         except Exception as exc:  # noqa: BLE001 - never lose the file over the status record

@@ -113,6 +113,7 @@ def test_round_trip_default_topics(ros: Ros, tmp_path: Path) -> None:
     summary = rec.close()
     after = time.time_ns()
     assert summary.received == summary.written == n * len(pubs) and summary.dropped == 0
+    assert summary.unsubscribed == ()
     by_topic = {s.topic: s for s in summary.topics}
     assert by_topic['/supervisor_events'].sent == n and by_topic['/state'].sent is None
     assert by_topic['/state'].type == 'std_msgs/msg/Float64MultiArray'
