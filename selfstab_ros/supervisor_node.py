@@ -22,7 +22,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -633,13 +633,33 @@ class SupervisorNode(LifecycleNode):
             self._last_action = None
 
 
+def make_executor(kind: str, context: Any = None) -> Any:
+    """Return the executor named by the ``executor`` parameter."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor: Any, context: Any) -> None:
+    """Spin until the context shuts down (SIGINT/SIGTERM, or rclpy.shutdown).
+
+    ``spin_once`` in a loop: in this rclpy, ``EventsExecutor.spin()`` neither fires timers
+    nor returns on SIGINT, while ``spin_once`` does both.
+    """
+    while context.ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the supervisor until shutdown (``ros2 run selfstab_ros supervisor``)."""
     rclpy.init(args=args)
     node = None
     try:
         node = SupervisorNode()
-        rclpy.spin(node)
+        executor = make_executor(node.params.executor)
+        executor.add_node(node)
+        spin(executor, node.context)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (SelfStabError, ParameterException) as exc:

@@ -104,6 +104,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('cmd_type', 'int32', 'output command message type', True,
               choices=tuple(COMMAND_TYPES)),
     ParamSpec('cmd_frame_id', '', 'header.frame_id of TwistStamped output', True),
+    ParamSpec('executor', 'single_threaded', 'executor of main(): single_threaded (rclpy '
+              'SingleThreadedExecutor) or events (rclpy.experimental.EventsExecutor, about '
+              'ten times less overhead per callback)', True,
+              choices=('single_threaded', 'events')),
     ParamSpec('diagnostics_period', 1.0, 'seconds between /diagnostics messages', low=0.05,
               high=3600.0),
     *_qos_specs(),
@@ -151,6 +155,7 @@ class SupervisorParams:
     twist_tolerance: float
     cmd_type: str
     cmd_frame_id: str
+    executor: str
     diagnostics_period: float
     qos: dict[str, QosParams]
 

@@ -59,6 +59,14 @@ class Result:
     late_publishes: int
 
 
+EXECUTORS = {'single_threaded': 'SingleThreadedExecutor', 'events': 'EventsExecutor'}
+
+
+def executor_kind() -> str:
+    """Return the executor of this pass (children inherit it through the environment)."""
+    return os.environ.get('SELFSTAB_BENCH_EXECUTOR', 'single_threaded')
+
+
 def _isolate_network() -> None:
     """Keep DDS discovery on loopback in a domain of our own (before rclpy.init)."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -266,16 +274,15 @@ def summarize(node: str, scenario: str, placement: str, rate_hz: float,
 
 def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
                      model_path: Path) -> Run:
-    """Node under test and probe on one SingleThreadedExecutor in this process."""
+    """Node under test and probe on one executor in this process."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.supervisor_node import SupervisorNode
+    from selfstab_ros.supervisor_node import SupervisorNode, make_executor
     context = Context()
     rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(executor_kind(), context)
     ns = f'/bench_same_{kind}'
     nodes = []
     try:
@@ -307,7 +314,7 @@ def _start_child(kind: str, namespace: str, model_path: Path) -> subprocess.Pope
     else:
         cmd = [sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
                '-r', f'__ns:={namespace}']
-        for k, v in supervisor_params(model_path).items():
+        for k, v in {**supervisor_params(model_path), 'executor': executor_kind()}.items():
             cmd += ['-p', f'{k}:={v}']
     return subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
@@ -330,12 +337,13 @@ def run_cross_processes(nodes: Sequence[tuple[str, str]], rate_hz: float, count:
     """
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+
+    from selfstab_ros.supervisor_node import make_executor
     namespaces = [f'/bench_cross_{kind}_{scenario}' for kind, scenario in nodes]
     children = [_start_child(kind, ns, model_path) for (kind, _), ns in zip(nodes, namespaces)]
     context = Context()
     rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(executor_kind(), context)
     probes: list[Probe] = []
     try:
         for ns in namespaces:
@@ -410,11 +418,15 @@ def relay_main(argv: Sequence[str]) -> int:
     """Run the bare relay node until interrupted (the cross-process baseline)."""
     import rclpy
     from rclpy.executors import ExternalShutdownException
+
+    from selfstab_ros.supervisor_node import make_executor, spin
     rclpy.init(args=['relay', *argv])
     node = None
     try:
         node = make_relay()
-        rclpy.spin(node)
+        executor = make_executor(executor_kind())
+        executor.add_node(node)
+        spin(executor, node.context)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -476,6 +488,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         'process; parallel: relay and supervisors in child processes at once')
     parser.add_argument('--scenarios', nargs='+', default=['safe', 'recovering'],
                         choices=sorted(SCENARIOS))
+    parser.add_argument('--executors', nargs='+', default=list(EXECUTORS),
+                        choices=list(EXECUTORS),
+                        help='executor of every node in a pass (relay, supervisor, probe)')
     parser.add_argument('--json', type=Path, help='also write the results here')
     parser.add_argument('--no-handler', dest='handler', action='store_false',
                         help='skip the callback-cost table')
@@ -484,39 +499,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     results: list[Result] = []
     with tempfile.TemporaryDirectory() as tmp:
         model_path = build_grid_model(Path(tmp) / 'bench_grid.npz')
-        for placement in args.placements:
-            name = PLACEMENTS[placement]
-            for rate in args.rates:
-                count = max(300, int(args.seconds * rate))
-                kinds = [('relay', 'safe')] + [('supervisor', s) for s in args.scenarios]
-                raw: dict[tuple[str, str], list[Run]] = {k: [] for k in kinds}
-                # Alternate the nodes round by round so a change in machine load hits all.
-                for _ in range(args.rounds):
-                    if placement == 'parallel':
-                        # Two nodes at a time: relay and the supervisor passing through. (Three
-                        # processes at 1 kHz plus the probe saturate two cores by themselves.)
-                        pair = kinds[:2]
-                        runs = _complete(name, rate, run_cross_processes, pair, rate, count,
-                                         model_path)
-                        for k, r in zip(pair, runs):
-                            raw[k].append(r)
-                        continue
-                    run = run_same_process if placement == 'same' else run_cross_process
-                    for kind, scenario in kinds:
-                        raw[(kind, scenario)].append(_complete(
-                            name, rate, _single, run, kind, scenario, rate, count,
-                            model_path)[0])
-                for (kind, scenario), runs in raw.items():
-                    if not runs:
-                        continue
-                    result = summarize(kind, scenario, name, rate, runs)
-                    print(f'  {kind} {scenario} {name} {rate:g} Hz: median '
-                          f'{result.median_us:.0f} us, p99 {result.p99_us:.0f} us, missed '
-                          f'{result.missed}', flush=True)
-                    results.append(result)
+        for kind_of_executor in args.executors:
+            os.environ['SELFSTAB_BENCH_EXECUTOR'] = kind_of_executor
+            for placement in args.placements:
+                name = f'{PLACEMENTS[placement]}, {EXECUTORS[kind_of_executor]}'
+                for rate in args.rates:
+                    count = max(300, int(args.seconds * rate))
+                    kinds = [('relay', 'safe')] + [('supervisor', s) for s in args.scenarios]
+                    raw: dict[tuple[str, str], list[Run]] = {k: [] for k in kinds}
+                    # Alternate the nodes round by round so a change in machine load hits all.
+                    for _ in range(args.rounds):
+                        if placement == 'parallel':
+                            # Two nodes at a time: relay and the supervisor passing through. (Three
+                            # processes at 1 kHz plus the probe saturate two cores by themselves.)
+                            pair = kinds[:2]
+                            runs = _complete(name, rate, run_cross_processes, pair, rate, count,
+                                             model_path)
+                            for k, r in zip(pair, runs):
+                                raw[k].append(r)
+                            continue
+                        run = run_same_process if placement == 'same' else run_cross_process
+                        for kind, scenario in kinds:
+                            raw[(kind, scenario)].append(_complete(
+                                name, rate, _single, run, kind, scenario, rate, count,
+                                model_path)[0])
+                    for (kind, scenario), runs in raw.items():
+                        if not runs:
+                            continue
+                        result = summarize(kind, scenario, name, rate, runs)
+                        print(f'  {kind} {scenario} {name} {rate:g} Hz: median '
+                              f'{result.median_us:.0f} us, p99 {result.p99_us:.0f} us, missed '
+                              f'{result.missed}', flush=True)
+                        results.append(result)
         costs = handler_cost(model_path) if args.handler else []
     from rclpy.utilities import get_rmw_implementation_identifier
-    print(f'\nrmw: {get_rmw_implementation_identifier()}, executor: SingleThreadedExecutor, '
+    print(f'\nrmw: {get_rmw_implementation_identifier()}, '
           f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, discovery LOCALHOST')
     load = os.getloadavg()
     print(f'load average at the end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on '

@@ -82,10 +82,13 @@ def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
         executor.spin_once(timeout_sec=0.05)
 
 
-def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_path):
+@pytest.mark.parametrize('executor_kind', ['single_threaded', 'events'])
+def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_path,
+                                                                     executor_kind):
     node, executor = ros
     model = grid_model(tmp_path / 'grid.npz')
     proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
+                  '-p', f'executor:={executor_kind}',
                   '-p', 'trigger:=paired', '-p', 'state_timeout:=1.0',
                   '-p', 'nominal_timeout:=1.0', '-p', 'rate_hz:=20.0',
                   '-r', '__ns:=/proc_robot'], tmp_path)
