@@ -302,8 +302,9 @@ class RecorderNode(Node):
                         return
                     data, info = got
 
-        sub = self.create_subscription(msg_class, name, callback, self._request_qos(name),
-                                       raw=True)
+        # rclpy passes MessageInfo to two-argument callbacks; its annotations omit that form
+        sub = self.create_subscription(msg_class, name, callback,  # type: ignore[arg-type]
+                                       self._request_qos(name), raw=True)
         take.append(sub.handle.take_message)
         self._subs[topic] = sub
         self.get_logger().info(f'recording {name} [{typ}]')

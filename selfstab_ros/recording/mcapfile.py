@@ -85,7 +85,7 @@ class McapFile:
     def _record(self, rec: McapRecord) -> tuple[int, int]:
         builder = RecordBuilder()
         rec.write(builder)
-        data = builder.end()
+        data = builder.end()  # type: ignore[no-untyped-call]
         offset = self._sink.tell()
         self._sink.write(data)
         return offset, len(data)
@@ -222,7 +222,7 @@ class McapFile:
         for opcode, begin, length in groups:
             SummaryOffset(group_opcode=opcode, group_start=begin,
                           group_length=length).write(builder)
-        body = builder.end()
+        body = builder.end()  # type: ignore[no-untyped-call]
         # the footer's CRC covers the summary through the footer's summary_offset_start field
         head = _RECORD.pack(Opcode.FOOTER, 8 + 8 + 4) + struct.pack(
             '<QQ', summary_start, summary_offset_start)
@@ -231,5 +231,5 @@ class McapFile:
         footer = RecordBuilder()
         Footer(summary_start=summary_start, summary_offset_start=summary_offset_start,
                summary_crc=crc).write(footer)
-        self._sink.write(footer.end())
+        self._sink.write(footer.end())  # type: ignore[no-untyped-call]
         self._sink.write(MAGIC)
