@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.regions import Box
+from selfstab_ros.core.regions import Box, Region
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.learning.lander_envs import (
     ENV_KINDS,
@@ -125,8 +125,17 @@ def metric_for(weights: str, model: SafetyModel) -> Metric:
     raise ConfigError(f'unknown weighting {weights!r}; choose one of {list(WEIGHTINGS)}')
 
 
-def safe_region(lam: float, legitimate: Box) -> Box:
-    """Return Z for threshold lambda: ``-lambda <= x <= lambda``, other attributes as in L."""
+def safe_region(lam: float, legitimate: Region) -> Box:
+    """Return Z for threshold lambda: ``-lambda <= x <= lambda``, other attributes as in L.
+
+    Raises:
+        ConfigError: when L is not a Box, or lambda is not positive.
+
+    """
+    if not isinstance(legitimate, Box):
+        raise ConfigError(f'the lander sweep needs L as a Box, got {type(legitimate).__name__}')
+    if not lam > 0:
+        raise ConfigError(f'lambda must be > 0, got {lam!r}')
     low = list(legitimate.low)
     high = list(legitimate.high)
     low[0], high[0] = max(low[0], -lam), min(high[0], lam)

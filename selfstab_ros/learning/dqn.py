@@ -137,7 +137,8 @@ class ReplayBuffer:
         self._next = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, rng: np.random.Generator, n: int) -> tuple[FloatArray, ...]:
+    def sample(self, rng: np.random.Generator, n: int) -> tuple[
+            FloatArray, NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
         """Return ``n`` transitions drawn uniformly with replacement."""
         idx = rng.integers(0, self.size, n)
         return (self.states[idx], self.actions[idx], self.rewards[idx], self.next_states[idx],

@@ -74,7 +74,7 @@ def heuristic_policy(env: Any) -> Callable[[FloatArray], int]:
         from sim_bridge.heuristic_lander import heuristic_action
         return lambda state: int(heuristic_action(np.asarray(state, dtype=np.float64)))
     from gymnasium.envs.box2d.lunar_lander import heuristic
-    return lambda state: int(heuristic(inner, np.asarray(state)))
+    return lambda state: int(heuristic(inner, np.asarray(state)))  # type: ignore[no-untyped-call]
 
 
 @dataclass(frozen=True)

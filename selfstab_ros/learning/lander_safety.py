@@ -45,6 +45,7 @@ class LanderRecorder:
         """Start empty; Psi keeps a uniform reservoir sample of at most ``psi_max`` states."""
         if psi_every < 1 or psi_max < 1 or psi_start_step < 0:
             raise ConfigError('psi_every and psi_max must be >= 1, psi_start_step >= 0')
+        self.dead_band = float(dead_band)
         self.omega = Omega(ACTIONS, sign_changes(dead_band))
         self.psi_every = psi_every
         self.psi_max = psi_max
@@ -106,7 +107,7 @@ class LanderRecorder:
         """
         self.flush()
         step = np.maximum(self.mean_abs_change(), 1e-6)
-        changes = sign_changes(self.omega.changes.dead_band, tuple(step.tolist()))
+        changes = sign_changes(self.dead_band, tuple(step.tolist()))
         omega = Omega(ACTIONS, changes)
         omega.counts = self.omega.counts.copy()
         omega.transitions = self.omega.transitions.copy()

@@ -178,7 +178,7 @@ def plot_curve(path: Path, episodes: list[tuple[int, int, float]],
     plt.close(fig)
 
 
-def summarize(scores: np.ndarray) -> dict[str, float]:
+def summarize(scores: np.ndarray) -> dict[str, Any]:
     """Return mean, std, min, max and the 95% bootstrap CI of the mean of ``scores``."""
     rng = np.random.default_rng(0)
     boots = rng.choice(scores, (2000, len(scores)), replace=True).mean(axis=1)
