@@ -143,7 +143,9 @@ def publisher_main(argv: Sequence[str]) -> int:
 
     rclpy.init()
     node = Node('recorder_bench_publisher')
-    qos = QoSProfile(depth=1000)
+    # deep writer history too: a sample dropped in transport under load is retransmitted
+    # from it instead of being overwritten, so only the subscriber side is measured
+    qos = QoSProfile(depth=10000)
     result: dict[str, Any] = {}
     try:
         if a.mode == 'ladder':
