@@ -288,6 +288,23 @@ class Recording:
             yield RecordedMessage(ch.topic, rec.log_time, rec.publish_time, rec.data,
                                   rec.channel_id, rec.sequence)
 
+    def sequence_summary(self) -> dict[str, tuple[int, int, int]]:
+        """For topics carrying our JSON ``seq``: ``(first seq, last seq, messages)`` each.
+
+        ``last - first + 1 - messages`` messages are missing inside the recovered range (one
+        publisher per topic assumed); what a crash lost comes after ``last``.
+        """
+        from selfstab_ros.recording.counting import sequence_number
+        json_ids = {c.id for c in self.channels.values() if c.type == 'std_msgs/msg/String'}
+        found: dict[int, list[int]] = {}
+        for rec in self._scan(want_messages=True, channel_ids=json_ids):
+            seq = sequence_number(rec.data)
+            if seq is not None:
+                entry = found.setdefault(rec.channel_id, [seq, seq, 0])
+                entry[0], entry[1] = min(entry[0], seq), max(entry[1], seq)
+                entry[2] += 1
+        return {self.channels[c].topic: (v[0], v[1], v[2]) for c, v in found.items()}
+
     def decoder(self, topic: str) -> Callable[[bytes], Any] | None:
         """Return a function decoding one message of ``topic`` from the file's own schema.
 

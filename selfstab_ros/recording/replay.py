@@ -192,6 +192,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             for ch in sorted(rec.channels.values(), key=lambda c: c.topic):
                 print(f'  topic {ch.topic} [{ch.type or "?"}] {ch.message_encoding} '
                       f'hash={ch.metadata.get("topic_type_hash", "") or "-"}')
+            for topic, (first, last, n) in sorted(rec.sequence_summary().items()):
+                inside = last - first + 1 - n
+                print(f'  seq on {topic}: {first}..{last}, {n} messages, {inside} missing '
+                      'inside that range')
             return 0
         return _republish(a, rec)
     except (RecordingError, SelfStabError) as exc:
