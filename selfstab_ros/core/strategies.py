@@ -64,14 +64,25 @@ class RecoveryStrategy(Protocol):
 
 def _greedy_sigma(model: SafetyModel, state: FloatArray, target: FloatArray,
                   allowed: NDArray[np.bool_]) -> int | None:
-    """Return argmin_{j in Sigma, allowed} d(state + j, target), ties to the lower index."""
+    """Return argmin_{j in Sigma, allowed} d(state + j, target) among the changes that help.
+
+    A change helps when it brings the state strictly closer to eta. When every full step
+    overshoots (continuous states, representative steps larger than what is left), the
+    direction decides: the change whose infinitesimal step reduces the distance most. When
+    nothing helps, None: a change that keeps the distance (e.g. of an attribute the metric does
+    not weigh) is not a nudge. Ties go to the lower index.
+    """
     if not np.any(allowed):
         return None
     vectors = model.changes.vectors
-    dists = model.metric.distances(state[None, :] + vectors, target)
-    dists = np.where(allowed, dists, np.inf)
-    best = int(np.argmin(dists))
-    return best if np.isfinite(dists[best]) else None
+    here = model.metric.distance(state, target)
+    for scale in (1.0, 1e-6):
+        dists = model.metric.distances(state[None, :] + scale * vectors, target)
+        gain = np.where(allowed, here - dists, -np.inf)
+        best = int(np.argmax(gain))
+        if gain[best] > 1e-12 * max(1.0, here) * scale:
+            return best
+    return None
 
 
 class GreedyStrategy:

@@ -261,3 +261,37 @@ def test_a_push_that_cancels_a_nudge_does_not_fake_a_wall():
     assert around.sigma != south.sigma
     strategy.observe(here, around, here + np.array([1.0, 0.0]))
     assert strategy.blocked_edges == 0
+
+
+def lander_like_model(weights):
+    from selfstab_ros.core import Metric, SignStateChanges
+    names = ('x', 'y')
+    model = SafetyModel.empty(['noop', 'left', 'main', 'right'],
+                              Box.from_bounds((-1.5, -1.5), (1.5, 1.5)),
+                              Box.from_bounds((-0.2, -1.5), (0.2, 1.5)),
+                              Metric(1.0, weights), SignStateChanges.for_attributes(names, 1e-3))
+    rng = np.random.default_rng(0)
+    effects = {0: (0.0, -0.01), 1: (-0.01, 0.0), 2: (0.0, 0.02), 3: (0.01, 0.0)}
+    for a, (dx, dy) in effects.items():
+        model.omega.record_many(np.full(100, a), rng.normal((dx, dy), 0.001, size=(100, 2)))
+    model.visited.add_many(np.column_stack([rng.uniform(-0.2, 0.2, 500),
+                                            rng.uniform(-1, 1, 500)]))
+    return model
+
+
+def test_greedy_moves_along_the_direction_when_full_steps_overshoot():
+    # Sign classes have unit steps: from x = 0.3 a step of -1 overshoots eta (x ~ 0.2), yet
+    # decreasing x is the way back; the main engine (+y) must not win a tie on an unweighted y.
+    model = lander_like_model((1.0, 0.0))
+    decision = Stabilizer(model).step([0.3, 0.5])
+    assert decision.mode is Mode.NUDGE
+    assert model.changes.labels[decision.sigma] == '-x'
+    assert model.actions[decision.action] == 'left'
+
+
+def test_greedy_stops_when_no_change_helps():
+    model = lander_like_model((1.0, 0.0))
+    model.omega.counts[:, 1] = 0  # nothing ever decreased x
+    model.omega.invalidate()
+    decision = Stabilizer(model).step([0.3, 0.5])
+    assert decision.mode is Mode.STOP and 'no known action' in decision.reason
