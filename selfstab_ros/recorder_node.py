@@ -441,3 +441,7 @@ def main(args: list[str] | None = None) -> None:
 
 __all__ = ['DEFAULT_TOPICS', 'DEFAULT_TYPES', 'Parameter', 'RecorderConfig', 'RecorderNode',
            'RecorderSummary', 'TopicStatus', 'main']
+
+
+if __name__ == '__main__':
+    main()
