@@ -7,6 +7,7 @@
     model_path: config/models/maze_open_model.npz
     save_path: ''
     trigger: timer            # paired for the lock-step bridge (demo, tests)
+    executor: single_threaded # events: rclpy.experimental.EventsExecutor, lower latency
     rate_hz: 10.0
     state_timeout: 0.5
     nominal_timeout: 0.5

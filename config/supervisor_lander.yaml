@@ -7,6 +7,7 @@
   ros__parameters:
     model_path: config/models/lander_gym_safety.npz
     trigger: timer            # paired for the lock-step bridge (demo, tests)
+    executor: single_threaded # events: rclpy.experimental.EventsExecutor, lower latency
     rate_hz: 50.0             # the lander's frame rate
     state_timeout: 0.2
     nominal_timeout: 0.2
