@@ -368,10 +368,15 @@ class SupervisorNode(LifecycleNode):
         if self._trigger == _TIMER:
             self._control(now)
             return
-        # Watchdog of the event-driven triggers: silence or bad input still yields stop.
+        # Watchdog of the event-driven triggers: silence or bad input still yields stop. A
+        # state still waiting for its first nominal gets nominal_timeout to be paired: a stop
+        # at once would answer it in a lock-step simulation before the policy could.
+        no_nominal = self._nominal_ns is None and (
+            self._state_ns is None or now - self._state_ns > self._nominal_timeout_ns)
         if (not self.active or self._state_bad or self._nominal_bad or self._state_ns is None
-                or now - self._state_ns > self._state_timeout_ns or self._nominal_ns is None
-                or now - self._nominal_ns > self._nominal_timeout_ns):
+                or now - self._state_ns > self._state_timeout_ns or no_nominal
+                or (self._nominal_ns is not None
+                    and now - self._nominal_ns > self._nominal_timeout_ns)):
             self._control(now)
 
     def _control(self, now: int) -> None:

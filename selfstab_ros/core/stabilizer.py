@@ -15,6 +15,7 @@ state), and kept for the whole recovery, as in the paper's Algorithm 1.
 from __future__ import annotations
 
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,12 +23,30 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.regions import Box, Region
 from selfstab_ros.core.strategies import Nudge, RecoveryStrategy, make_strategy
 from selfstab_ros.core.validation import as_state
 from selfstab_ros.core.visited import VisitedStates
 
 FloatArray = NDArray[np.float64]
+
+
+def _membership(region: Region) -> Callable[[FloatArray], bool]:
+    """A membership test for states already validated (the control loop's fast path)."""
+    if isinstance(region, Box):
+        low, high = np.asarray(region.low), np.asarray(region.high)
+        return lambda s: bool((s >= low).all() and (s <= high).all())
+    return region.contains
+
+
+def _distance(region: Region, metric: Metric) -> Callable[[FloatArray], float]:
+    """The distance to a region for states already validated."""
+    if isinstance(region, Box):
+        low, high = np.asarray(region.low), np.asarray(region.high)
+        return lambda s: float(metric.norm(s - np.clip(s, low, high)))
+    return lambda s: region.distance(s, metric)
 
 
 class Mode(enum.Enum):
@@ -131,6 +150,9 @@ class Stabilizer:
             options['block_after'] = self.config.block_after
         self.strategy = strategy or make_strategy(self.config.strategy, model, **options)
         self._targets = self._build_targets()
+        self._in_legitimate = _membership(model.legitimate)
+        self._in_safe = _membership(model.safe)
+        self._distance_to_safety = _distance(model.safe, model.metric)
         self._reset_recovery()
         self.recoveries_started = 0
         self.recoveries_ended = 0
@@ -145,8 +167,9 @@ class Stabilizer:
         return targets
 
     def refresh_targets(self) -> None:
-        """Re-read the safe visited states (after the model learned more)."""
+        """Re-read the safe visited states and let the strategy re-derive (model learned more)."""
         self._targets = self._build_targets()
+        self.strategy.refresh()
 
     @property
     def target_count(self) -> int:
@@ -185,9 +208,9 @@ class Stabilizer:
 
         """
         s = as_state(state, self.model.dim)
-        legit = self.model.legitimate.contains(s)
-        safe = legit and self.model.safe.contains(s)
-        d_z = 0.0 if safe else self.model.safe.distance(s, self.model.metric)
+        legit = self._in_legitimate(s)
+        safe = legit and self._in_safe(s)
+        d_z = 0.0 if safe else self._distance_to_safety(s)
         event: RecoveryEvent | None = None
         if not legit:
             event = self._abort('illegitimate state') if self.recovering else None
@@ -200,7 +223,14 @@ class Stabilizer:
             event = RecoveryEvent('started', self._extent, 0, 0)
         else:
             self._steps += 1
-            if self._jumped(s):
+            jumped = self._jumped(s)
+            if jumped and safe:
+                # Carried into Z by a push or an episode reset, not by nudges: that is no
+                # self-stabilization, and its step count would be no recovery time.
+                aborted = self._abort('state jumped into Z (a push or a reset, not a nudge)')
+                return Decision(Mode.SAFE, None, True, True, 0.0, event=aborted,
+                                reason=aborted.reason)
+            if jumped:
                 # Pushed again mid-recovery: the old eta may no longer be the nearest, and the
                 # last nudge's outcome says nothing about the world.
                 self._target = self.target_for(s)[0]

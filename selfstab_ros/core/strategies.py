@@ -61,6 +61,10 @@ class RecoveryStrategy(Protocol):
         """Learn from the outcome of a nudge taken at ``state``."""
         ...
 
+    def refresh(self) -> None:
+        """Drop what was derived from the model, after Omega or Psi learned more."""
+        ...
+
 
 def _greedy_sigma(model: SafetyModel, state: FloatArray, target: FloatArray,
                   allowed: NDArray[np.bool_]) -> int | None:
@@ -109,6 +113,9 @@ class GreedyStrategy:
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
         """The paper's method does not learn from outcomes."""
+
+    def refresh(self) -> None:
+        """Nothing is cached: Omega is read at every choice."""
 
 
 class FieldStrategy:
@@ -232,6 +239,10 @@ class FieldStrategy:
         """Make sure the field reflects everything learned so far."""
         self.field()
 
+    def refresh(self) -> None:
+        """Recompute the field at the next use (Psi may hold new safe states)."""
+        self._field = None
+
     def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
         """Descend the field; ties go to the move nearer eta, then the lower class index.
 
@@ -336,6 +347,9 @@ class LookaheadStrategy:
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
         """The look-ahead uses Omega as learned; it does not adapt within a recovery."""
+
+    def refresh(self) -> None:
+        """Nothing is cached: Omega is read at every choice."""
 
 
 STRATEGIES = ('greedy', 'field', 'lookahead')

@@ -295,3 +295,24 @@ def test_greedy_stops_when_no_change_helps():
     model.omega.invalidate()
     decision = Stabilizer(model).step([0.3, 0.5])
     assert decision.mode is Mode.STOP and 'no known action' in decision.reason
+
+
+def test_a_jump_into_safety_is_no_recovery():
+    stabilizer = Stabilizer(trained_model(20, (6, 6), (15, 15)))
+    stabilizer.step([2, 12])
+    decision = stabilizer.step([10, 10])  # an episode reset (or a push) lands it in Z
+    assert decision.mode is Mode.SAFE and decision.event.kind == 'aborted'
+    assert 'jumped into Z' in decision.event.reason
+    assert stabilizer.recoveries_ended == 0 and stabilizer.recoveries_aborted == 1
+    assert stabilizer.last_recovery_time is None
+
+
+def test_refresh_targets_reaches_the_field():
+    model = trained_model(20, (6, 6), (15, 15))
+    model.visited = type(model.visited)(2, MANHATTAN, deduplicate=True)
+    model.visited.add([15, 15])
+    stabilizer = Stabilizer(model, StabilizerConfig(strategy='field'))
+    assert stabilizer.strategy.value(np.array([5.0, 6.0])) == 10 + 9
+    model.visited.add([6, 6])
+    stabilizer.refresh_targets()
+    assert stabilizer.strategy.value(np.array([5.0, 6.0])) == 1
