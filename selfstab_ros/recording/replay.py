@@ -135,7 +135,21 @@ def replay(recording: Recording, node: Any, *, rate: float = 1.0, loops: int = 1
         gap_end = start + (last - first) / 1e9 / rate
         while time.perf_counter() < gap_end:
             time.sleep(0.001)
+    _wait_for_acks(pubs.values())
     return ReplayStats(n, counts, loop, late_max, late_sum / n if n else 0.0, tuple(skipped))
+
+
+def _wait_for_acks(pubs: Iterable[Any], timeout_s: float = 2.0) -> None:
+    """Let reliable subscribers acknowledge the last messages before the caller exits.
+
+    A process that destroys its publishers right after the last publish can lose messages
+    still in flight, even on a reliable topic.
+    """
+    from rclpy.duration import Duration
+    from rclpy.qos import ReliabilityPolicy
+    for pub in pubs:
+        if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
+            pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
 
 
 def _publish_clock(pub: Any, t_ns: int) -> None:
