@@ -14,15 +14,12 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -45,6 +42,7 @@ from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import Decision, Mode, Stabilizer, StabilizerConfig
+from selfstab_ros.node_main import run_node
 from selfstab_ros.supervisor_params import SupervisorParams
 
 _TIMER, _STATE, _PAIRED = 0, 1, 2
@@ -658,23 +656,13 @@ def spin(executor: Any, context: Any) -> None:
 
 def main(args: list[str] | None = None) -> None:
     """Run the supervisor until shutdown (``ros2 run selfstab_ros supervisor``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SupervisorNode()
+
+    def spin_on_its_executor(node: SupervisorNode) -> None:
         executor = make_executor(node.params.executor)
         executor.add_node(node)
         spin(executor, node.context)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (SelfStabError, ParameterException) as exc:
-        # A bad parameter file: say which value, exit non-zero, no traceback.
-        print(f'supervisor: {exc}', file=sys.stderr)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+
+    run_node('supervisor', SupervisorNode, args, spin_on_its_executor)
 
 
 if __name__ == '__main__':

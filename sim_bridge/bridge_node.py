@@ -13,20 +13,16 @@ latest command, or the stop command when none arrived since the last step.
 """
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -34,6 +30,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.node_main import run_node
 from sim_bridge.session import (
     Session,
     SessionParams,
@@ -336,20 +333,7 @@ class SimBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the bridge until shutdown (``ros2 run selfstab_ros sim_bridge``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimBridgeNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (SelfStabError, ParameterException) as exc:
-        print(f'sim_bridge: {exc}', file=sys.stderr)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('sim_bridge', SimBridgeNode, args)
 
 
 if __name__ == '__main__':

@@ -15,21 +15,18 @@ A malformed state gets the stop command, so lock-step pacing never stalls on it.
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.node_main import run_node
 
 _CONFIG = Path(__file__).resolve().parents[1] / 'config'
 POLICIES = ('qtable', 'heuristic', 'mlp')
@@ -133,20 +130,7 @@ class PolicyNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the policy until shutdown (``ros2 run selfstab_ros policy``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PolicyNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (SelfStabError, ParameterException) as exc:
-        print(f'policy: {exc}', file=sys.stderr)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('policy', PolicyNode, args)
 
 
 if __name__ == '__main__':
