@@ -47,7 +47,8 @@ from selfstab_ros.supervisor_params import SupervisorParams
 
 _TIMER, _STATE, _PAIRED = 0, 1, 2
 _TRIGGERS = {'timer': _TIMER, 'state': _STATE, 'paired': _PAIRED}
-_STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after')
+_STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
+                      'target_tolerance')
 
 
 def qos_profile(q: supervisor_params.QosParams) -> QoSProfile:
@@ -180,9 +181,9 @@ class SupervisorNode(LifecycleNode):
     def _make_stabilizer(self) -> Stabilizer:
         assert self.model is not None  # noqa: S101 (callers check)
         p = self.params
-        return Stabilizer(self.model, StabilizerConfig(p.strategy, p.nudge_period,
-                                                       p.exit_hysteresis, p.max_nudges,
-                                                       p.block_after))
+        return Stabilizer(self.model, StabilizerConfig(
+            p.strategy, p.nudge_period, p.exit_hysteresis, p.max_nudges, p.block_after,
+            target_tolerance=p.target_tolerance))
 
     def _configure(self) -> str:
         """Load the model and build adapters and the stabilizer; return '' or why not."""

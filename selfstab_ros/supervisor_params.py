@@ -77,6 +77,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               '0: no limit', low=0, high=1000000),
     ParamSpec('block_after', _CORE.block_after, 'field strategy: no-change outcomes before an '
               'edge counts as blocked', low=1, high=1000),
+    ParamSpec('target_tolerance', _CORE.target_tolerance, 'eps: eta may be up to (1 + eps) '
+              'times farther than the nearest safe visited state (faster lookups in a large '
+              'continuous Psi); 0: exact', low=0.0, high=100.0),
     ParamSpec('between_nudges', 'hold', 'what to publish on recovery steps between nudges: '
               'the hold command or the nominal', choices=('hold', 'nominal')),
     ParamSpec('actions', [], 'action names in index order; must match the model; empty: '
@@ -141,6 +144,7 @@ class SupervisorParams:
     exit_hysteresis: int
     max_nudges: int
     block_after: int
+    target_tolerance: float
     between_nudges: str
     actions: tuple[str, ...]
     safe_low: tuple[float, ...]

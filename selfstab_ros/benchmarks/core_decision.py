@@ -2,7 +2,8 @@
 
 The decision timed is the first of a recovery (the one that looks up eta), on 8-dimensional
 continuous states and on 2-D grid states, for |Psi| = 10^3 .. 10^6. Both searches run in the same
-process on the same model and queries; the table reports medians, p99 and the speed-up ratio.
+process on the same model and queries; the table reports medians, p99 and the speed-up ratio,
+and the KD-tree with ``target_tolerance`` eps = 0.5 (eta within 1.5x of the nearest distance).
 """
 from __future__ import annotations
 
@@ -111,8 +112,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     rng = np.random.default_rng(args.seed)
     rows = []
     print('| states | |Psi| | KD-tree median us | KD-tree p99 us | linear median us | '
-          'linear p99 us | speed-up (median) |')
-    print('|---|---|---|---|---|---|---|')
+          'linear p99 us | speed-up (median) | KD-tree eps=0.5 median us | its speed-up |')
+    print('|---|---|---|---|---|---|---|---|---|')
     builds = (('8-D, Psi on trajectories', lambda n, r: continuous_model(n, r, 'walks')),
               ('8-D, Psi uniform (worst case)', continuous_model), ('2-D grid', grid_model))
     for kind, build in builds:
@@ -129,16 +130,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if not np.isclose(d_kd, d_lin):
                     raise RuntimeError(f'KD-tree and linear scan disagree at {s}')
             t_kd = time_decisions(kd, qs)
+            approx = Stabilizer(model, StabilizerConfig(target_tolerance=0.5))
+            t_approx = time_decisions(approx, qs)
             n_lin = max(10, min(args.queries, int(2e7 // max(n, 1))))
             t_lin = time_decisions(linear, qs[:n_lin])
             row = dict(states=kind, psi=n, kd_median_us=np.median(t_kd),
                        kd_p99_us=np.percentile(t_kd, 99), linear_median_us=np.median(t_lin),
                        linear_p99_us=np.percentile(t_lin, 99), index_build_s=build_s)
             row['speedup'] = row['linear_median_us'] / row['kd_median_us']
+            row['approx_median_us'] = float(np.median(t_approx))
+            row['approx_speedup'] = row['linear_median_us'] / row['approx_median_us']
             rows.append(row)
             print(f"| {kind} | {n:.0e} | {row['kd_median_us']:.1f} | {row['kd_p99_us']:.1f} | "
                   f"{row['linear_median_us']:.1f} | {row['linear_p99_us']:.1f} | "
-                  f"{row['speedup']:.0f}x |", flush=True)
+                  f"{row['speedup']:.0f}x | {row['approx_median_us']:.1f} | "
+                  f"{row['approx_speedup']:.0f}x |", flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     with open(args.out / 'core_decision.csv', 'w', newline='') as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -148,9 +154,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'wrote {args.out / "core_decision.csv"} and {args.out / "core_decision.png"}')
     big = [r for r in rows if r['psi'] >= 10**6]
     for r in big:
-        ok = r['kd_median_us'] < 100 and r['speedup'] >= 100
-        print(f"target at |Psi| = 10^6 (median < 100 us, >= 100x linear) for {r['states']}: "
-              f"{'met' if ok else 'NOT met'}")
+        for label, median, speedup in (('exact', r['kd_median_us'], r['speedup']),
+                                       ('eps=0.5', r['approx_median_us'], r['approx_speedup'])):
+            ok = median < 100 and speedup >= 100
+            print(f"target at |Psi| = 10^6 (median < 100 us, >= 100x linear), {label}, "
+                  f"{r['states']}: {'met' if ok else 'NOT met'}")
     return 0
 
 

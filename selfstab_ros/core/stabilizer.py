@@ -72,6 +72,9 @@ class StabilizerConfig:
             that exactly cancels a nudge (or an action slip), which would fake a wall.
         target_search: how eta is found: ``kdtree`` (sub-linear) or ``linear`` (the paper's
             scan of Psi, kept as a baseline).
+        target_tolerance: eps >= 0: with the KD-tree, eta may be a safe visited state up to
+            (1 + eps) times farther than the nearest one. 0 (exact) keeps recovery time ==
+            extent on grids; about 0.5 makes 8-D lookups in a large Psi several times faster.
 
     """
 
@@ -81,6 +84,7 @@ class StabilizerConfig:
     max_nudges: int = 0
     block_after: int = 2
     target_search: str = 'kdtree'
+    target_tolerance: float = 0.0
 
     def __post_init__(self) -> None:
         if self.nudge_period < 1:
@@ -91,6 +95,9 @@ class StabilizerConfig:
             raise ConfigError(f'max_nudges must be >= 0, got {self.max_nudges}')
         if self.block_after < 1:
             raise ConfigError(f'block_after must be >= 1, got {self.block_after}')
+        if not 0.0 <= self.target_tolerance < float('inf'):
+            raise ConfigError(
+                f'target_tolerance must be finite and >= 0, got {self.target_tolerance}')
         if self.target_search not in ('kdtree', 'linear'):
             raise ConfigError(
                 f'target_search must be "kdtree" or "linear", got {self.target_search!r}')
@@ -195,7 +202,7 @@ class Stabilizer:
         if len(self._targets):
             if self.config.target_search == 'linear':
                 return self._targets.nearest_linear(state)
-            return self._targets.nearest(state)
+            return self._targets.nearest(state, self.config.target_tolerance)
         point = self.model.safe.nearest(state, self.model.metric)
         return point, self.model.metric.distance(state, point)
 

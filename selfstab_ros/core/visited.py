@@ -99,11 +99,13 @@ class VisitedStates:
         if tail > max(_MIN_TAIL, self._indexed // 4):
             self.rebuild()
 
-    def nearest(self, state: Any) -> tuple[FloatArray, float]:
+    def nearest(self, state: Any, tolerance: float = 0.0) -> tuple[FloatArray, float]:
         """Return the visited state nearest to ``state`` and its distance.
 
-        Ties go to the earliest added state among equals in the tail scan; within the tree the
-        choice among exact ties is the tree's.
+        ``tolerance`` eps > 0 allows an approximate answer, at most (1 + eps) times the true
+        nearest distance (scipy's ``eps``): in many dimensions it makes a lookup several times
+        faster. Ties go to the earliest added state among equals in the tail scan; within the
+        tree the choice among exact ties is the tree's.
 
         Raises:
             InvalidInputError: for a malformed state or when the set is empty.
@@ -115,7 +117,7 @@ class VisitedStates:
         self._maybe_rebuild()
         best_index, best_dist = -1, np.inf
         if self._tree is not None:
-            dist, index = self._tree.query(self.metric.scale(s), p=self.metric.p)
+            dist, index = self._tree.query(self.metric.scale(s), p=self.metric.p, eps=tolerance)
             best_index, best_dist = int(index), float(dist)
         if self._indexed < self._n:
             tail = self._data[self._indexed:self._n]

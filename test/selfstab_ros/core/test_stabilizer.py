@@ -316,3 +316,10 @@ def test_refresh_targets_reaches_the_field():
     model.visited.add([6, 6])
     stabilizer.refresh_targets()
     assert stabilizer.strategy.value(np.array([5.0, 6.0])) == 1
+
+
+def test_target_tolerance_is_validated():
+    with pytest.raises(ConfigError):
+        StabilizerConfig(target_tolerance=-0.1)
+    with pytest.raises(ConfigError):
+        StabilizerConfig(target_tolerance=float('inf'))

@@ -52,3 +52,14 @@ def test_errors():
         visited.add([0, np.inf])
     with pytest.raises(InvalidInputError):
         visited.add([0, 1, 2])
+
+
+def test_tolerance_bounds_the_approximate_nearest_distance():
+    rng = np.random.default_rng(3)
+    visited = VisitedStates(8, MANHATTAN)
+    visited.add_many(rng.uniform(-1, 1, size=(20000, 8)))
+    visited.rebuild()
+    for q in rng.uniform(-2, 2, size=(50, 8)):
+        exact = visited.nearest(q)[1]
+        approx = visited.nearest(q, tolerance=0.5)[1]
+        assert exact <= approx <= 1.5 * exact + 1e-12
