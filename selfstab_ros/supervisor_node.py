@@ -179,7 +179,8 @@ class SupervisorNode(LifecycleNode):
         return CommandEncoder(self.params.cmd_type, actions, values, self.params.cmd_frame_id)
 
     def _make_stabilizer(self) -> Stabilizer:
-        assert self.model is not None  # noqa: S101 (callers check)
+        if self.model is None:  # callers check
+            raise RuntimeError('self.model is unset: callers check')
         p = self.params
         return Stabilizer(self.model, StabilizerConfig(
             p.strategy, p.nudge_period, p.exit_hysteresis, p.max_nudges, p.block_after,
@@ -252,7 +253,8 @@ class SupervisorNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self._lifecycle = 'inactive'
         self._status = 'inactive: configured, not supervising'
-        assert self.model is not None  # noqa: S101
+        if self.model is None:  # configure loads it first
+            raise RuntimeError('self.model is unset: configure loads it first')
         self.get_logger().info(
             f'loaded {self.params.model_path}: actions {list(self.model.actions)}, '
             f'|Psi| {len(self.model.visited)}, {int(self.model.omega.transitions.sum())} '
@@ -445,7 +447,8 @@ class SupervisorNode(LifecycleNode):
             self._last_mode = Mode.SAFE
             self._last_action = self._nominal_action
             return self._nominal_msg
-        assert self.stabilizer is not None  # noqa: S101 (active implies configured)
+        if self.stabilizer is None:  # active implies configured
+            raise RuntimeError('self.stabilizer is unset: active implies configured')
         decision = self.stabilizer.step(state)
         self.decision = decision
         if decision.event is not None:
@@ -481,7 +484,8 @@ class SupervisorNode(LifecycleNode):
             self.stop_reason = ''
 
     def _learn(self, state: Any, action: int, next_state: Any) -> None:
-        assert self.model is not None  # noqa: S101
+        if self.model is None:  # learning needs a configured model
+            raise RuntimeError('self.model is unset: learning needs a configured model')
         try:
             self.model.observe(state, action, next_state)
         except SelfStabError as exc:
@@ -505,7 +509,8 @@ class SupervisorNode(LifecycleNode):
 
     def _on_recovery_event(self, decision: Decision) -> None:
         event = decision.event
-        assert event is not None  # noqa: S101
+        if event is None:  # only called for decisions with an event
+            raise RuntimeError('event is unset: only called for decisions with an event')
         self.recoveries[event.kind] = self.recoveries.get(event.kind, 0) + 1
         if event.kind == 'ended':
             self.last_recovery_time = event.steps

@@ -268,7 +268,8 @@ class SimBridgeNode(Node):
         if self.params.lockstep:
             waited = time.monotonic() - self._published_mono
             if self._awaiting and waited > self.params.cmd_timeout:
-                assert self._tick is not None  # noqa: S101 -- set when started
+                if self._tick is None:  # set when started
+                    raise RuntimeError('self._tick is unset: set when started')
                 self.republished += 1
                 self.get_logger().warning(
                     f'no cmd for {self.params.cmd_timeout:.2f} s: republishing the state',

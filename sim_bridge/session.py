@@ -255,7 +255,8 @@ class Session:
 
     def _track(self, state: FloatArray, report: dict[str, Any] | None) -> None:
         ep = self._episode
-        assert ep is not None  # noqa: S101 -- set by the callers
+        if ep is None:  # set by the callers
+            raise RuntimeError('ep is unset: set by the callers')
         legit = self.regions.is_legitimate(state)
         safe = legit and self.regions.is_safe(state)
         if ep.open is not None:

@@ -142,7 +142,8 @@ def train(env_kind: str, section: dict[str, Any], seed: int, *,
         bar.update(1)
     bar.close()
     recorder.flush()
-    assert best is not None  # the last step always validates  # noqa: S101
+    if best is None:  # the last step always validates
+        raise RuntimeError('best is unset: the last step always validates')
     return {'best_layers': best[1], 'best_validation': best[0], 'episodes': episodes,
             'validation': validation, 'recorder': recorder, 'legitimate': legit,
             'config': cfg}
