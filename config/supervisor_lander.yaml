@@ -12,7 +12,8 @@
     state_timeout: 0.2
     nominal_timeout: 0.2
     strategy: lookahead       # one-step prediction with Omega's mean change; greedy: the paper
-    nudge_period: 2           # nu
+    nudge_period: 10          # nu: every step (1-2) crashes the lander more often than no
+                              # supervisor at all; 10-25 keep the score (docs/lander.md)
     exit_hysteresis: 3        # k
     max_nudges: 0
     between_nudges: nominal

@@ -540,14 +540,15 @@ def test_lander_yaml_box_override_and_lookahead(ros, tmp_path):
     sup = ros.supervisor({'model_path': str(path), 'trigger': 'state'}, yaml=LANDER_YAML)
     h = Harness(ros)
     ros.spin_until(lambda: sup.active, what='autostart')
-    assert sup.params.strategy == 'lookahead' and sup.params.nudge_period == 2
+    assert sup.params.strategy == 'lookahead' and sup.params.nudge_period == 10
     ros.connect(sup, h)
     ros.prime(h, 2, [0.1, 1.0, 0, 0, 0, 0, 0, 0])
     assert ros.send(h, 2, [0.1, 1.0, 0, 0, 0, 0, 0, 0]) == 2  # |x| <= 0.4: the nominal
     unsafe = [0.6, 1.0, 0, 0, 0, 0, 0, 0]
     assert ros.send(h, 2, unsafe) == 1  # recovery step 0, a nudge: left moves x towards 0
-    assert ros.send(h, 2, unsafe) == 2  # step 1, between nudges (nu = 2): the nominal
-    assert ros.send(h, 2, unsafe) == 1  # step 2: the next nudge
+    for _ in range(9):
+        assert ros.send(h, 2, unsafe) == 2  # steps 1..9, between nudges (nu = 10): nominal
+    assert ros.send(h, 2, unsafe) == 1  # step 10: the next nudge
 
 
 def test_nudge_period_with_hold_commands_in_between(ros, model_path):
