@@ -8,11 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -21,6 +18,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
 from selfstab_ros.supervisor_node import SupervisorNode
+from selfstab_ros.testing import RosHarness
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
@@ -80,19 +78,10 @@ class Harness:
         return [c.data for c in self.cmds]
 
 
-class Ros:
+class Ros(RosHarness):
     """A private context and executor; nodes added here are destroyed at teardown."""
 
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes: list[Node] = []
-
-    def add(self, node: Node) -> Node:
-        self.nodes.append(node)
-        self.executor.add_node(node)
-        return node
+    timeout = TIMEOUT
 
     def supervisor(self, params: dict, *, namespace: str = '', yaml: Path | None = GRID_YAML,
                    extra_args: tuple[str, ...] = ()) -> SupervisorNode:
@@ -106,13 +95,6 @@ class Ros:
         node = SupervisorNode(namespace=namespace, context=self.context, cli_args=args,
                               parameter_overrides=overrides)
         return self.add(node)
-
-    def spin_until(self, predicate, timeout: float = TIMEOUT, what: str = 'condition') -> None:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
-            self.executor.spin_once(timeout_sec=0.05)
 
     def connect(self, sup: SupervisorNode, h: Harness) -> None:
         """Wait until discovery matched every topic between harness and supervisor."""
@@ -173,13 +155,6 @@ class Ros:
         h.nominal(nominal)
         if sup is not None and sup.params.trigger == 'state':
             self.spin_until(lambda: sup._nominal_ns != before, what='the nominal')
-
-    def close(self) -> None:
-        for node in self.nodes:
-            self.executor.remove_node(node)
-            node.destroy_node()
-        self.executor.shutdown()
-        rclpy.shutdown(context=self.context)
 
 
 @pytest.fixture

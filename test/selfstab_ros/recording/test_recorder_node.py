@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -13,7 +13,6 @@ from geometry_msgs.msg import Twist
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -24,37 +23,13 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from selfstab_ros.recorder_node import DEFAULT_TOPICS, RecorderNode
 from selfstab_ros.recording.errors import ConfigurationError
 from selfstab_ros.recording.reader import Recording
+from selfstab_ros.testing import RosHarness
 
 TIMEOUT = 15.0
 
 
-class Ros:
+class Ros(RosHarness):
     """A private context and a SingleThreadedExecutor spun in this thread."""
-
-    def __init__(self) -> None:
-        self.context = Context()
-        rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes: list[Node] = []
-
-    def add(self, node: Node) -> Node:
-        self.nodes.append(node)
-        self.executor.add_node(node)
-        return node
-
-    def spin_until(self, done: Callable[[], bool], timeout: float = TIMEOUT) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if done():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return done()
-
-    def close(self) -> None:
-        for n in self.nodes:
-            n.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture
