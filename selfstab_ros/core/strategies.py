@@ -4,9 +4,10 @@
   the action argmax_a P(sigma | a) from Omega. It stalls when a wall blocks the chosen move:
   Omega is per action, so the blocked move (Delta = 0) is chosen again and again.
 * ``field``: for grids. A distance-to-safety field by multi-source BFS from the visited safe
-  states over the moves Omega knows, inside L; a nudge that produced no change marks that edge
-  blocked and the field is replanned (D*-Lite in spirit, recomputed since grids are small). It
-  recovers wherever a path to a visited safe state exists.
+  states over the moves Omega knows, inside L; ``block_after`` nudges in a row that changed
+  nothing mark that edge blocked, a move seen to succeed opens it again, and the field is
+  replanned (D*-Lite in spirit, recomputed since grids are small). In a maze (walls block both
+  ways) it recovers wherever a path to a visited safe state exists.
 * ``lookahead``: for continuous states. One-step prediction ``s + mean Delta(a)`` from Omega's
   per-action mean change; the action whose prediction is nearest to eta.
 """

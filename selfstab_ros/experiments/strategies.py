@@ -82,6 +82,8 @@ def run(mazes: int, slips: Sequence[float], braid: float, seed: int) -> list[dic
         budget = 100  # 10x the longest optimal recovery here; greedy stalls for ever
         for slip in slips:
             for strategy in ('greedy', 'field'):
+                # No pushes here, so without slip one bump proves a wall; with slip a slipped
+                # action that went nowhere is not a wall, so ask for more evidence.
                 config = StabilizerConfig(strategy=strategy, block_after=1 if slip == 0 else 3)
                 stabilizer = Stabilizer(model, config)  # one robot per maze: it keeps learning
                 order = rng.permutation(len(starts))
