@@ -41,7 +41,13 @@ from selfstab_ros.adapters import (
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box
-from selfstab_ros.core.stabilizer import Decision, Mode, Stabilizer, StabilizerConfig
+from selfstab_ros.core.stabilizer import (
+    Decision,
+    Mode,
+    RecoveryEvent,
+    Stabilizer,
+    StabilizerConfig,
+)
 from selfstab_ros.node_main import run_node
 from selfstab_ros.supervisor_params import SupervisorParams
 
@@ -451,8 +457,8 @@ class SupervisorNode(LifecycleNode):
             raise RuntimeError('self.stabilizer is unset: active implies configured')
         decision = self.stabilizer.step(state)
         self.decision = decision
-        if decision.event is not None:
-            self._on_recovery_event(decision)
+        for event in decision.events:
+            self._on_recovery_event(decision, event)
         mode = decision.mode
         if mode is Mode.STOP:
             return self._stop('illegitimate' if not decision.legitimate else 'no recovery',
@@ -507,10 +513,7 @@ class SupervisorNode(LifecycleNode):
         self._rebuild_pending = False
         self._dirty_model = False
 
-    def _on_recovery_event(self, decision: Decision) -> None:
-        event = decision.event
-        if event is None:  # only called for decisions with an event
-            raise RuntimeError('event is unset: only called for decisions with an event')
+    def _on_recovery_event(self, decision: Decision, event: RecoveryEvent) -> None:
         self.recoveries[event.kind] = self.recoveries.get(event.kind, 0) + 1
         if event.kind == 'ended':
             self.last_recovery_time = event.steps

@@ -125,7 +125,11 @@ class RecoveryEvent:
 
 @dataclass(frozen=True)
 class Decision:
-    """The stabilizer's answer for one control step (see the module docstring for modes)."""
+    """The stabilizer's answer for one control step (see the module docstring for modes).
+
+    ``event`` is the step's last recovery event; ``events`` all of them in order (a recovery
+    that starts and is aborted in the same step has two).
+    """
 
     mode: Mode
     action: int | None
@@ -142,6 +146,11 @@ class Decision:
     nudges: int = 0
     event: RecoveryEvent | None = None
     reason: str = ''
+    events: tuple[RecoveryEvent, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.events and self.event is not None:
+            object.__setattr__(self, 'events', (self.event,))
 
 
 class Stabilizer:
@@ -278,7 +287,8 @@ class Stabilizer:
         chosen = self.strategy.choose(s, target)
         if chosen is None:
             aborted = self._abort('no known action makes progress')
-            return Decision(Mode.STOP, None, True, safe, d_z, event=event or aborted,
+            return Decision(Mode.STOP, None, True, safe, d_z, event=aborted,
+                            events=(event, aborted) if event else (aborted,),
                             reason=aborted.reason)
         self._nudges += 1
         self.total_nudges += 1

@@ -141,10 +141,10 @@ def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
         else:
             cmd = nominal
         overrides += cmd != nominal
-        if d.event is not None:
+        for ev in d.events:
             emit_json(t_ev, 'ev', t + 1_500_000, {
-                'kind': d.event.kind, 'extent': d.event.extent, 'steps': d.event.steps,
-                'nudges': d.event.nudges, 'reason': d.event.reason,
+                'kind': ev.kind, 'extent': ev.extent, 'steps': ev.steps,
+                'nudges': ev.nudges, 'reason': ev.reason,
                 'target': list(d.target) if d.target else None})
         w.write(t_cmd, serialize_message(Int32(data=cmd)), t + 2_000_000, t + 2_000_000)
         state = _step(state, cmd)

@@ -309,11 +309,11 @@ def run_what_if(path: str | os.PathLike[str], model: str | os.PathLike[str] | Sa
                             cfg.stop_command if d.mode is Mode.STOP else None)
             nominal.append(None)
             cmd.append(None)
-            if d.event is not None:
-                if d.event.kind == 'ended':
-                    rec_times.append(d.event.steps)
-                if d.event.kind == 'started':
-                    extents.append(d.event.extent)
+            for ev in d.events:
+                if ev.kind == 'ended':
+                    rec_times.append(ev.steps)
+                if ev.kind == 'started':
+                    extents.append(ev.extent)
             continue
         role, dec = others[m.topic]
         try:

@@ -211,6 +211,9 @@ def test_no_known_action_stops():
     model.omega.invalidate()
     decision = Stabilizer(model).step([2, 12])
     assert decision.mode is Mode.STOP and 'no known action' in decision.reason
+    # Started and aborted in the same step: both events are reported, in order.
+    assert [e.kind for e in decision.events] == ['started', 'aborted']
+    assert decision.event.kind == 'aborted'
 
 
 def test_config_validation():
