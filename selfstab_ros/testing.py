@@ -1,12 +1,17 @@
-"""Test support for rclpy nodes: a private context with an executor spun in the calling thread.
+"""Test support: a private rclpy context and executor, node processes, a maze-like model.
 
-Used by this package's tests and usable by a robot stack's own: nodes built with
-``context=harness.context`` never meet another test's nodes in the same process.
+Used by this package's tests and benchmarks and usable by a robot stack's own: nodes built
+with ``context=harness.context`` never meet another test's nodes in the same process.
 """
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -58,3 +63,52 @@ class RosHarness:
         self.nodes.clear()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+
+
+#: N S E W as (row, column) changes; N decreases the row.
+GRID_MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
+
+
+def maze_like_model(path: str | os.PathLike[str], *, learned: bool = True) -> Path:
+    """Save the maze's model shape: L (1,1)-(20,20), Z (6,6)-(15,15), Manhattan, unit moves.
+
+    ``learned``: Omega holds every move from every safe cell and Psi every safe cell (else both
+    are empty, a model to learn into). Returns the path written.
+    """
+    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    if learned:
+        for r in range(6, 16):
+            for c in range(6, 16):
+                for a, (dr, dc) in GRID_MOVES.items():
+                    model.observe((r, c), a, (r + dr, c + dc))
+    return model.save(path)
+
+
+def start_node_process(module: str, args: list[str], log: Path,
+                       cwd: str | os.PathLike[str] | None = None) -> subprocess.Popen[bytes]:
+    """Start ``python -m module --ros-args *args`` with output to ``log`` (a full pipe blocks).
+
+    The child inherits the environment (so the test's ROS_DOMAIN_ID and discovery range);
+    ``proc.log`` is the log path.
+    """
+    out = open(log, 'wb')  # noqa: SIM115 -- handed to the child, closed right after
+    proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args], cwd=cwd,
+                            env=dict(os.environ), stdout=out, stderr=subprocess.STDOUT)
+    out.close()
+    proc.log = log  # type: ignore[attr-defined]
+    return proc
+
+
+def stop_process(proc: subprocess.Popen[Any], timeout: float = 15.0) -> int:
+    """Interrupt like Ctrl-C; kill if it does not exit in ``timeout`` s; return its exit code."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            return proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode

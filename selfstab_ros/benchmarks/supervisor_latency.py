@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 
-MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
 #: scenario -> (warm-up state, warm-up nominal, its cmd), (measured state, nominal, its cmd).
 #: Warm-up and measurement answer with different cmds, so a late warm-up cmd is never
 #: mistaken for an answer to a measured state.
@@ -74,19 +73,6 @@ def _isolate_network() -> None:
         os.environ['ROS_DOMAIN_ID'] = os.environ['SELFSTAB_BENCH_DOMAIN_ID']
     else:
         os.environ['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 100)
-
-
-def build_grid_model(path: Path) -> Path:
-    """Save the maze-like benchmark model: L (1,1)-(20,20), Z (6,6)-(15,15), full Omega."""
-    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
-    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
-    for r in range(6, 16):
-        for c in range(6, 16):
-            for a, (dr, dc) in MOVES.items():
-                model.observe((r, c), a, (r + dr, c + dc))
-    return model.save(path)
 
 
 def supervisor_params(model_path: Path) -> dict[str, Any]:
@@ -497,8 +483,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(args_in)
     _isolate_network()
     results: list[Result] = []
+    from selfstab_ros.testing import maze_like_model
     with tempfile.TemporaryDirectory() as tmp:
-        model_path = build_grid_model(Path(tmp) / 'bench_grid.npz')
+        model_path = maze_like_model(Path(tmp) / 'bench_grid.npz')
         for kind_of_executor in args.executors:
             os.environ['SELFSTAB_BENCH_EXECUTOR'] = kind_of_executor
             for placement in args.placements:

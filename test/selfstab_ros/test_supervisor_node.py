@@ -16,29 +16,16 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool, Trigger
 
-from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+from selfstab_ros.core import MANHATTAN, Box, SafetyModel
 from selfstab_ros.supervisor_node import SupervisorNode
-from selfstab_ros.testing import RosHarness
+from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
 LANDER_YAML = ROOT / 'config' / 'supervisor_lander.yaml'
-MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}  # N S E W; N decreases the row
+MOVES = GRID_MOVES  # N S E W; N decreases the row
 STOP = -1
 TIMEOUT = 20.0
-
-
-def grid_model(path: Path, *, learned: bool = True) -> Path:
-    """Save a maze-like model: L = (1,1)-(20,20), Z = (6,6)-(15,15), Omega from every safe cell."""
-    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
-    if learned:
-        for r in range(6, 16):
-            for c in range(6, 16):
-                for a, (dr, dc) in MOVES.items():
-                    model.observe((r, c), a, (r + dr, c + dc))
-    return model.save(path)
 
 
 def step(cell: tuple[int, int], action: int) -> tuple[int, int]:
@@ -168,7 +155,7 @@ def ros():
 
 @pytest.fixture
 def model_path(tmp_path):
-    return str(grid_model(tmp_path / 'grid.npz'))
+    return str(maze_like_model(tmp_path / 'grid.npz'))
 
 
 def test_grid_yaml_loads_and_passes_nominal_through_while_safe(ros, model_path):
@@ -372,7 +359,7 @@ def test_stamped_state_wrong_frame_and_out_of_order_and_twist_nominal(ros, model
 
 
 def test_learning_builds_omega_and_psi_and_saves_a_model_that_loads(ros, tmp_path):
-    empty = grid_model(tmp_path / 'empty.npz', learned=False)
+    empty = maze_like_model(tmp_path / 'empty.npz', learned=False)
     saved = tmp_path / 'learned.npz'
     sup = ros.supervisor({'model_path': str(empty), 'save_path': str(saved),
                           'trigger': 'paired', 'learning': False})
@@ -414,7 +401,7 @@ def test_learning_builds_omega_and_psi_and_saves_a_model_that_loads(ros, tmp_pat
 
 
 def test_two_namespaced_supervisors_side_by_side_one_remapped(ros, tmp_path):
-    path = str(grid_model(tmp_path / 'grid.npz'))
+    path = str(maze_like_model(tmp_path / 'grid.npz'))
     sup1 = ros.supervisor({'model_path': path, 'trigger': 'state'}, namespace='robot1')
     sup2 = ros.supervisor({'model_path': path, 'trigger': 'state'}, namespace='robot2',
                           extra_args=('-r', 'state:=pose_cells'))
@@ -572,7 +559,7 @@ def test_lifecycle_without_autostart_and_reconfigure_after_fixing_the_model(ros,
     ros.spin_until(lambda: h.values().count(STOP) >= 3, what='stop while unconfigured')
     assert sup.trigger_configure() != TransitionCallbackReturn.SUCCESS  # no file yet
     assert 'does not exist' in sup.status()[1]
-    grid_model(path)
+    maze_like_model(path)
     assert sup.trigger_configure() == TransitionCallbackReturn.SUCCESS
     assert sup.status() == (DiagnosticStatus.ERROR, 'inactive: configured, not supervising')
     n = len(h.cmds)

@@ -1,10 +1,7 @@
 """The supervisor across processes: ``python -m selfstab_ros.supervisor_node --ros-args ...``."""
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -15,47 +12,19 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32
 
-from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+from selfstab_ros.testing import GRID_MOVES, maze_like_model, start_node_process, stop_process
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
-MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
+MOVES = GRID_MOVES  # N S E W; N decreases the row
 STOP = -1
 TIMEOUT = 30.0
 
 
-def grid_model(path: Path) -> Path:
-    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
-    for r in range(6, 16):
-        for c in range(6, 16):
-            for a, (dr, dc) in MOVES.items():
-                model.observe((r, c), a, (r + dr, c + dc))
-    return model.save(path)
-
-
 def start(args: list[str], tmp_path: Path) -> subprocess.Popen:
-    """Start the supervisor process; its output goes to files (a full pipe would block it)."""
-    out = open(tmp_path / 'supervisor.log', 'wb')  # noqa: SIM115 (closed by the finalizer)
-    proc = subprocess.Popen([sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
-                             *args], cwd=ROOT, env=dict(os.environ), stdout=out,
-                            stderr=subprocess.STDOUT)
-    proc.log = tmp_path / 'supervisor.log'  # type: ignore[attr-defined]
-    out.close()
-    return proc
-
-
-def stop(proc: subprocess.Popen) -> int:
-    """Interrupt the process like Ctrl-C; kill it if it does not exit."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            return proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
+    """Start the supervisor process; its output goes to a file (a full pipe would block it)."""
+    return start_node_process('selfstab_ros.supervisor_node', args, tmp_path / 'supervisor.log',
+                              cwd=ROOT)
 
 
 @pytest.fixture
@@ -86,7 +55,7 @@ def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
 def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_path,
                                                                      executor_kind):
     node, executor = ros
-    model = grid_model(tmp_path / 'grid.npz')
+    model = maze_like_model(tmp_path / 'grid.npz')
     proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
                   '-p', f'executor:={executor_kind}',
                   '-p', 'trigger:=paired', '-p', 'state_timeout:=1.0',
@@ -128,7 +97,7 @@ def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_pa
         n = len(cmds)
         spin_until(executor, lambda: cmds[n:].count(STOP) >= 3, what='watchdog stops')
     finally:
-        code = stop(proc)
+        code = stop_process(proc)
     log = proc.log.read_text()  # type: ignore[attr-defined]
     assert code == 0, log
     assert 'Traceback' not in log, log
@@ -136,13 +105,13 @@ def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_pa
 
 
 def test_supervisor_process_refuses_an_out_of_range_parameter(tmp_path):
-    model = grid_model(tmp_path / 'grid.npz')
+    model = maze_like_model(tmp_path / 'grid.npz')
     proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
                   '-p', 'nudge_period:=0'], tmp_path)
     try:
         code = proc.wait(timeout=TIMEOUT)
     finally:
-        stop(proc)
+        stop_process(proc)
     log = proc.log.read_text()  # type: ignore[attr-defined]
     assert code == 2, log
     assert 'nudge_period' in log and 'Traceback' not in log, log

@@ -4,10 +4,7 @@ topic of the graph, and node processes that are always stopped.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +13,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from selfstab_ros.testing import RosHarness
+from selfstab_ros.testing import RosHarness, start_node_process, stop_process
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
@@ -68,25 +65,8 @@ class Watcher:
 
 
 def start_process(module: str, args: list[str], log: Path) -> subprocess.Popen:
-    """Start ``python -m module --ros-args ...``; output to a file (a full pipe would block)."""
-    out = open(log, 'wb')  # noqa: SIM115 -- handed to the child, closed right after
-    proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args], cwd=ROOT,
-                            env=dict(os.environ), stdout=out, stderr=subprocess.STDOUT)
-    out.close()
-    proc.log = log  # type: ignore[attr-defined]
-    return proc
-
-
-def stop_process(proc: subprocess.Popen) -> int:
-    """Interrupt like Ctrl-C; kill if it does not exit."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            return proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
+    """Start ``python -m module --ros-args ...`` in the checkout; output to ``log``."""
+    return start_node_process(module, args, log, cwd=ROOT)
 
 
 class Graph:
