@@ -6,7 +6,9 @@ index kept as flat lists, which makes the per-message path several times cheaper
 ``mcap`` package's (the benchmark measures it); every other record is built by
 ``mcap.records``, so the layout is the reference library's. Differences from ``mcap.Writer``,
 all valid MCAP: schemas, channels and metadata are written at top level as soon as they are
-registered (so a file cut short still has them before its chunks), and no attachments.
+registered (so a file cut short still has them before its chunks), and no attachments. The
+DataEnd record carries the CRC of the data section, so any damaged byte of a finished file is
+detected (``reader.py`` checks it).
 """
 from __future__ import annotations
 
@@ -79,15 +81,20 @@ class McapFile:
         self.message_start = -1
         self.message_end = 0
         self._finished = False
-        sink.write(MAGIC)
+        self._data_crc = 0  # CRC-32 of the data section, written in DataEnd
+        self._write(MAGIC)
         self._record(Header(profile=profile, library=library))
+
+    def _write(self, data: bytes | bytearray | memoryview) -> None:
+        self._data_crc = zlib.crc32(data, self._data_crc)
+        self._sink.write(data)
 
     def _record(self, rec: McapRecord) -> tuple[int, int]:
         builder = RecordBuilder()
         rec.write(builder)
         data = builder.end()  # type: ignore[no-untyped-call]
         offset = self._sink.tell()
-        self._sink.write(data)
+        self._write(data)
         return offset, len(data)
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -160,7 +167,7 @@ class McapFile:
             pos += len(record)
             parts.append(record)
             index.clear()
-        self._sink.write(b''.join(parts))
+        self._write(b''.join(parts))
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=start, message_end_time=end, chunk_start_offset=chunk_offset,
             chunk_length=chunk_length, message_index_offsets=offsets,
@@ -195,7 +202,9 @@ class McapFile:
             return
         self._finished = True
         self.flush()
-        self._record(DataEnd(data_section_crc=0))
+        end = RecordBuilder()
+        DataEnd(data_section_crc=self._data_crc).write(end)
+        self._sink.write(end.end())  # type: ignore[no-untyped-call]
         summary_start = self._sink.tell()
         builder = RecordBuilder()
         groups: list[tuple[int, int, int]] = []

@@ -1,16 +1,30 @@
-"""Reading MCAP recordings, ours or other tools' (rosbag2, Foxglove), including damaged ones.
+"""Reading one MCAP file, ours or other tools' (rosbag2, Foxglove), including damaged ones.
 
-A linear scan of the records, chunk by chunk: it needs no summary, so a file whose writer was
-SIGKILLed still yields every complete chunk, and the ``ReadReport`` says what was lost. Problems
-never crash the reader: a file that is not MCAP raises ``CorruptRecordingError``; a truncated
-tail, a chunk that fails its CRC or decompression, a channel whose schema is unknown or not
-``ros2msg``, a requested topic that is not in the file: a warning in the report, and the rest
-is read. Pure: no rclpy (decoding uses ``mcap-ros2-support``'s decoder on the file's schemas).
+A linear scan of the records: it needs no summary, so a file whose writer was SIGKILLed still
+yields every complete chunk, and the ``ReadReport`` says what was lost. Every record, at top
+level or inside a chunk, is parsed behind the same guard: a record that cannot be parsed is
+skipped and reported as a *problem* naming the file, the byte offset and the record, and the
+scan goes on. Problems make the report ``damaged`` (status ``DAMAGED``, never "complete"):
+
+* an unreadable, truncated or unknown record, a chunk failing its CRC or decompression;
+* a data-section or summary CRC mismatch, a Statistics record that disagrees with the data;
+* a chunk whose messages lie outside the log-time range it claims (an unordered log: indexed
+  readers would return messages out of order);
+* a channel without its schema, messages on a channel never defined, a channel or schema
+  redefined differently, a missing or malformed ``topic_type_hash``.
+
+Only a file that is not MCAP at all raises ``CorruptRecordingError``. Other notes (a schema that
+is not ``ros2msg``, a requested topic not in the file) are warnings that do not damage. For split
+sets and rosbag2 bag folders, and log-time order across them, see ``bag.py`` (``open_log``).
+Pure: no rclpy (decoding uses ``mcap-ros2-support``'s decoder on the file's schemas).
 """
 from __future__ import annotations
 
+import heapq
 import os
+import re
 import struct
+import zlib
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
@@ -19,14 +33,38 @@ from typing import Any, BinaryIO, NamedTuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, Message, Metadata, Schema, Statistics
-from mcap.stream_reader import breakup_chunk
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    Schema,
+    Statistics,
+)
+from mcap.stream_reader import get_chunk_data_stream
 
 from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
-from selfstab_ros.recording.writer import START_METADATA
+from selfstab_ros.recording.writer import LIBRARY, START_METADATA
 
 MAGIC = b'\x89MCAP0\r\n'
 _HEADER = struct.Struct('<BQ')
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+_OPCODE_NAMES = {int(o): o.name.title().replace('_', '') for o in Opcode}
+#: channel metadata keys rosbag2 and this package write
+KNOWN_CHANNEL_KEYS = ('offered_qos_profiles', 'topic_type_hash')
+_TYPE_HASH = re.compile(r'^RIHS01_[0-9a-f]{64}$')
+_INDEX_OPCODES = (Opcode.MESSAGE_INDEX,)
+#: problems kept in the report (the rest are counted)
+MAX_PROBLEMS = 100
+
+
+def opcode_name(opcode: int) -> str:
+    """Return the MCAP record name of ``opcode`` (``Chunk``), or ``opcode 0x..`` if unknown."""
+    return _OPCODE_NAMES.get(opcode, f'opcode 0x{opcode:02x}')
 
 
 class RecordedMessage(NamedTuple):
@@ -53,9 +91,24 @@ class ChannelInfo:
     metadata: dict[str, str]
 
 
+class Segment(NamedTuple):
+    """Where messages are: a chunk (``count`` 0) or ``count`` top-level message records."""
+
+    start: int
+    end: int
+    offset: int
+    count: int
+
+
 @dataclass
 class ReadReport:
-    """What a scan found: completeness, chunks, messages, and every problem met."""
+    """What a scan found: completeness, chunks, messages, and every problem met.
+
+    ``complete``: the file has its summary, footer and closing magic (the writer finished).
+    ``problems``: damage (see the module docstring); each is also in ``warnings``, which holds
+    every note. ``damaged`` is true when there is any problem; ``status`` is ``DAMAGED``,
+    ``complete`` or ``INCOMPLETE`` (a killed writer: every complete chunk recovered, no damage).
+    """
 
     path: Path
     size: int = 0
@@ -71,22 +124,51 @@ class ReadReport:
     last_log_time: int | None = None
     flush_interval: float | None = None
     warnings: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    more_problems: int = 0
+    recorder_status: str = ''
 
     def warn(self, text: str) -> None:
         """Add a warning once."""
         if text not in self.warnings:
             self.warnings.append(text)
 
+    def problem(self, text: str) -> None:
+        """Add a problem (damage) once; it is a warning too."""
+        if text in self.problems:
+            return
+        if len(self.problems) >= MAX_PROBLEMS:
+            self.more_problems += 1
+            return
+        self.problems.append(text)
+        self.warn(text)
+
+    @property
+    def damaged(self) -> bool:
+        """Whether any problem was found (the data read may be wrong or incomplete)."""
+        return bool(self.problems) or self.more_problems > 0
+
+    @property
+    def status(self) -> str:
+        """``DAMAGED``, ``complete`` or ``INCOMPLETE``."""
+        if self.damaged:
+            return 'DAMAGED'
+        return 'complete' if self.complete else 'INCOMPLETE'
+
     def describe(self) -> str:
         """Return a human-readable account, saying how much was lost if anything was."""
+        status = {'complete': 'complete (summary and footer present)'}.get(
+            self.status, self.status)
         lines = [f'{self.path}: {self.messages} messages in {self.chunks} chunks, '
-                 f'{self.size} bytes, ' + ('complete (summary and footer present)'
-                                           if self.complete else 'INCOMPLETE')]
+                 f'{self.size} bytes, {status}']
         if self.first_log_time is not None and self.last_log_time is not None:
             lines.append(f'  log time {self.first_log_time} .. {self.last_log_time} ns '
                          f'({(self.last_log_time - self.first_log_time) / 1e9:.3f} s)')
         for topic, n in sorted(self.per_topic.items()):
             lines.append(f'  {topic}: {n}')
+        if self.damaged:
+            lines.append(f'  {len(self.problems) + self.more_problems} problem(s): what is read '
+                         'may be incomplete or wrong (the problems are listed below)')
         if not self.complete:
             lost = (f'  recovered every complete chunk; {self.lost_bytes} trailing bytes '
                     'unreadable (an unfinished record)' if self.lost_bytes else
@@ -100,7 +182,10 @@ class ReadReport:
                 lines.append("  messages still in the writer's open chunk are lost")
         if self.statistics_messages is not None and self.statistics_messages != self.messages:
             lines.append(f'  Statistics record says {self.statistics_messages} messages')
-        lines += [f'  warning: {w}' for w in self.warnings]
+        lines += [f'  {"DAMAGE" if w in self.problems else "warning"}: {w}'
+                  for w in self.warnings]
+        if self.more_problems:
+            lines.append(f'  DAMAGE: {self.more_problems} more problems not listed')
         return '\n'.join(lines)
 
 
@@ -108,15 +193,30 @@ def _stream(data: bytes) -> ReadDataStream:
     return ReadDataStream(BytesIO(data))
 
 
+def _close_to(key: str, known: str) -> bool:
+    """Whether ``key`` looks like a damaged ``known`` (same length, at most 2 bytes differ)."""
+    return len(key) == len(known) and sum(a != b for a, b in zip(key, known)) <= 2
+
+
+class _Summary:
+    """What the summary section says, compared with the data section at the end of a scan."""
+
+    def __init__(self) -> None:
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.statistics: Statistics | None = None
+        self.chunk_indexes: list[ChunkIndex] = []
+
+
 class Recording:
-    """An MCAP file opened for reading; scanning is lazy and repeatable."""
+    """An MCAP file opened for reading: scanned once for channels, counts and damage."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
-        """Open ``path`` and scan it once for channels, schemas and counts.
+        """Open ``path`` and scan it once for channels, schemas, counts and damage.
 
         Raises:
             RecordingError: the file does not exist or cannot be read.
-            CorruptRecordingError: the file is not MCAP (wrong magic).
+            CorruptRecordingError: the file is not MCAP (wrong magic, or empty).
 
         """
         self.path = Path(path)
@@ -124,8 +224,15 @@ class Recording:
             raise RecordingError(f'recording {self.path} does not exist')
         self.channels: dict[int, ChannelInfo] = {}
         self.report = ReadReport(self.path)
-        for _ in self._scan(want_messages=False, report=self.report):
-            pass
+        self.library = ''
+        self.profile = ''
+        self.segments: list[Segment] = []
+        self.metadata: list[tuple[str, dict[str, str]]] = []
+        self._schemas: dict[int, Schema] = {}
+        self._raw_channels: dict[int, Channel] = {}
+        self._channel_counts: dict[int, int] = {}
+        self._unknown_channels: set[int] = set()
+        self._scan()
 
     # --- scanning ----------------------------------------------------------------------------
 
@@ -135,129 +242,423 @@ class Recording:
         except OSError as exc:
             raise RecordingError(f'cannot read recording {self.path}: {exc}') from None
 
-    def _scan(self, *, want_messages: bool, report: ReadReport | None = None,
-              channel_ids: set[int] | None = None) -> Iterator[Message]:
-        schemas: dict[int, Schema] = {}
+    def _where(self, offset: int, opcode: int) -> str:
+        return f'{self.path.name}: byte {offset}: {opcode_name(opcode)} record'
+
+    def _scan(self) -> None:
+        r = self.report
+        summary = _Summary()
+        chunk_offsets: set[int] = set()
         with self._open() as fh:
             size = os.fstat(fh.fileno()).st_size
-            if report is not None:
-                report.size = size
+            r.size = size
             magic = fh.read(len(MAGIC))
             if magic != MAGIC:
                 raise CorruptRecordingError(
-                    f'{self.path} is not an MCAP file (starts with {magic[:8]!r}, expected '
-                    f'{MAGIC!r})' if magic else f'{self.path} is empty, not an MCAP file')
+                    f'{self.path}: byte 0: not an MCAP file (starts with {magic[:8]!r}, '
+                    f'expected {MAGIC!r})' if magic else
+                    f'{self.path}: byte 0: the file is empty, not an MCAP file')
+            data_crc = zlib.crc32(magic)
+            summary_crc = 0
             pos = len(MAGIC)
+            in_summary = False
+            summary_start = 0
+            first = True
+            group: list[int] | None = None  # [offset, count, min time, max time]
+            footer_seen = False
             while True:
                 head = fh.read(_HEADER.size)
                 if len(head) < _HEADER.size:
-                    if report is not None and head:
-                        report.lost_bytes = size - pos
-                        report.warn(f'file ends inside a record header at byte {pos}')
+                    if head:
+                        r.lost_bytes = size - pos
+                        r.problem(f'{self.path.name}: byte {pos}: file ends inside a record '
+                                  'header')
+                    elif in_summary:
+                        r.problem(f'{self.path.name}: byte {pos}: the summary section ends '
+                                  'without a Footer')
                     break
                 opcode, length = _HEADER.unpack(head)
                 if pos + _HEADER.size + length > size:
-                    if report is not None:
-                        report.lost_bytes = size - pos
-                        report.warn(
-                            f'truncated: record (opcode 0x{opcode:02x}) at byte {pos} claims '
-                            f'{length} bytes, only {size - pos - _HEADER.size} remain')
+                    r.lost_bytes = size - pos
+                    text = (f'{self._where(pos, opcode)}: truncated, claims {length} bytes, '
+                            f'only {size - pos - _HEADER.size} remain')
+                    # a cut index loses nothing (a killed writer); a cut chunk loses messages
+                    if opcode in _INDEX_OPCODES and not in_summary:
+                        r.warn(text)
+                    else:
+                        r.problem(text)
                     break
-                if opcode in (Opcode.CHUNK, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE,
-                              Opcode.METADATA, Opcode.STATISTICS):
-                    body = fh.read(length)
-                else:
-                    fh.seek(length, 1)
-                    body = b''
+                body = fh.read(length)
+                start = pos
                 pos += _HEADER.size + length
+                if group is not None and opcode != Opcode.MESSAGE:
+                    self.segments.append(Segment(group[2], group[3], group[0], group[1]))
+                    group = None
+                if first and opcode != Opcode.HEADER:
+                    r.problem(f'{self._where(start, opcode)}: the first record is not a '
+                              'Header')
                 if opcode == Opcode.FOOTER:
-                    if report is not None:
-                        tail = fh.read(len(MAGIC))
-                        report.complete = tail == MAGIC
-                        if not report.complete:
-                            report.warn('footer present but the closing magic is missing')
+                    footer_seen = True
+                    self._footer(body, head, summary_crc if in_summary else None,
+                                 summary_start if in_summary else 0, start, fh)
                     break
-                records: Iterable[Any]
-                if opcode == Opcode.CHUNK:
-                    try:
-                        chunk = Chunk.read(_stream(body))
-                        if not want_messages and report is None:
-                            continue
-                        records = breakup_chunk(chunk, validate_crc=True)
-                    except Exception as exc:  # noqa: BLE001 - any decoder failure is a bad chunk
-                        if report is not None:
-                            report.bad_chunks += 1
-                            report.warn(f'chunk at byte {pos - length - _HEADER.size} '
-                                        f'skipped: {type(exc).__name__}: {exc}')
-                        continue
-                    if report is not None:
-                        report.chunks += 1
-                elif opcode == Opcode.SCHEMA:
-                    records = [Schema.read(_stream(body))]
-                elif opcode == Opcode.CHANNEL:
-                    records = [Channel.read(_stream(body))]
-                elif opcode == Opcode.MESSAGE:
-                    records = [Message.read(_stream(body), length)]
-                elif opcode == Opcode.METADATA:
-                    if report is not None:
-                        self._note_metadata(Metadata.read(_stream(body)), report)
+                if opcode == Opcode.DATA_END:
+                    self._data_end(body, start, data_crc)
+                    in_summary = True
+                    summary_start = pos
                     continue
-                elif opcode == Opcode.STATISTICS:
-                    if report is not None:
-                        report.statistics_messages = Statistics.read(_stream(body)).message_count
-                    continue
+                if in_summary:
+                    summary_crc = zlib.crc32(body, zlib.crc32(head, summary_crc))
                 else:
-                    continue
-                if report is not None:
-                    report.readable_bytes = pos
-                for rec in records:
-                    if isinstance(rec, Message):
-                        if report is not None:
-                            self._count(rec, report)
-                        if want_messages and (channel_ids is None
-                                              or rec.channel_id in channel_ids):
-                            yield rec
-                    elif isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                    elif isinstance(rec, Channel) and rec.id not in self.channels:
-                        self._add_channel(rec, schemas, report)
+                    data_crc = zlib.crc32(body, zlib.crc32(head, data_crc))
+                try:
+                    if opcode == Opcode.MESSAGE and not in_summary:
+                        t = self._top_level_message(body, start)
+                        if t is not None:
+                            if group is None:
+                                group = [start, 0, t, t]
+                            group[1] += 1
+                            group[2], group[3] = min(group[2], t), max(group[3], t)
+                    else:
+                        self._record(opcode, body, start, first, in_summary, summary,
+                                     chunk_offsets)
+                except Exception as exc:  # noqa: BLE001 - any parse failure is one problem line
+                    r.problem(f'{self._where(start, opcode)} unreadable, skipped: '
+                              f'{type(exc).__name__}: {exc}')
+                first = False
+                if not in_summary:
+                    r.readable_bytes = pos
+            if group is not None:
+                self.segments.append(Segment(group[2], group[3], group[0], group[1]))
+            if not footer_seen:
+                r.complete = False
+        self._check_summary(summary, chunk_offsets)
+        self._check_type_hashes()
 
-    def _note_metadata(self, meta: Metadata, report: ReadReport) -> None:
+    def _footer(self, body: bytes, head: bytes, summary_crc: int | None, summary_start: int,
+                offset: int, fh: BinaryIO) -> None:
+        r = self.report
+        try:
+            footer = Footer.read(_stream(body))
+        except Exception as exc:  # noqa: BLE001 - a short footer is damage, not a crash
+            r.problem(f'{self._where(offset, Opcode.FOOTER)} unreadable: '
+                      f'{type(exc).__name__}: {exc}')
+            return
+        tail = fh.read(len(MAGIC) + 1)
+        r.complete = tail == MAGIC
+        if tail[:len(MAGIC)] != MAGIC:
+            r.problem(f'{self.path.name}: byte {offset + _HEADER.size + len(body)}: the closing '
+                      'magic after the Footer is missing or wrong')
+        elif len(tail) > len(MAGIC):
+            r.problem(f'{self.path.name}: byte {offset + _HEADER.size + len(body)}: bytes '
+                      'after the closing magic')
+        if footer.summary_start and footer.summary_start != summary_start:
+            r.problem(f'{self._where(offset, Opcode.FOOTER)}: summary_start '
+                      f'{footer.summary_start} but the summary starts at byte {summary_start}')
+        if footer.summary_crc and summary_crc is not None:
+            crc = zlib.crc32(body[:16], zlib.crc32(head, summary_crc))
+            if crc != footer.summary_crc:
+                r.problem(f'{self._where(offset, Opcode.FOOTER)}: summary CRC mismatch '
+                          f'(computed {crc:#010x}, footer says {footer.summary_crc:#010x})')
+
+    def _data_end(self, body: bytes, offset: int, crc: int) -> None:
+        try:
+            expected = DataEnd.read(_stream(body)).data_section_crc
+        except Exception as exc:  # noqa: BLE001 - a short DataEnd is damage, not a crash
+            self.report.problem(f'{self._where(offset, Opcode.DATA_END)} unreadable: '
+                                f'{type(exc).__name__}: {exc}')
+            return
+        if expected and expected != crc:
+            self.report.problem(f'{self._where(offset, Opcode.DATA_END)}: data section CRC '
+                                f'mismatch (computed {crc:#010x}, file says {expected:#010x}): '
+                                'some record before it is damaged')
+
+    def _top_level_message(self, body: bytes, offset: int) -> int | None:
+        if len(body) < _MESSAGE_FIXED:
+            self.report.problem(f'{self._where(offset, Opcode.MESSAGE)}: {len(body)} bytes, '
+                                f'shorter than the {_MESSAGE_FIXED} of its fields')
+            return None
+        msg = Message.read(_stream(body), len(body))
+        self._count(msg, offset)
+        return int(msg.log_time)
+
+    def _record(self, opcode: int, body: bytes, offset: int, first: bool, in_summary: bool,
+                summary: _Summary, chunk_offsets: set[int]) -> None:
+        r = self.report
+        if opcode == Opcode.HEADER:
+            header = Header.read(_stream(body))
+            if not first:
+                r.problem(f'{self._where(offset, opcode)}: a second Header')
+            self.profile, self.library = header.profile, header.library
+        elif opcode == Opcode.CHUNK:
+            if in_summary:
+                r.problem(f'{self._where(offset, opcode)}: a Chunk in the summary section')
+                return
+            self._chunk(body, offset)
+            chunk_offsets.add(offset)
+        elif opcode == Opcode.SCHEMA:
+            schema = Schema.read(_stream(body))
+            if in_summary:
+                summary.schemas[schema.id] = schema
+            else:
+                self._add_schema(schema, offset)
+        elif opcode == Opcode.CHANNEL:
+            channel = Channel.read(_stream(body))
+            if in_summary:
+                summary.channels[channel.id] = channel
+            else:
+                self._add_channel(channel, offset)
+        elif opcode == Opcode.METADATA:
+            meta = Metadata.read(_stream(body))
+            self.metadata.append((meta.name, dict(meta.metadata)))
+            self._note_metadata(meta)
+        elif opcode == Opcode.STATISTICS:
+            summary.statistics = Statistics.read(_stream(body))
+            r.statistics_messages = summary.statistics.message_count
+        elif opcode == Opcode.CHUNK_INDEX:
+            summary.chunk_indexes.append(ChunkIndex.read(_stream(body)))
+        elif opcode in (Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT, Opcode.ATTACHMENT_INDEX,
+                        Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET):
+            return
+        elif opcode == Opcode.MESSAGE:  # in the summary section
+            r.problem(f'{self._where(offset, opcode)}: a Message in the summary section')
+        else:
+            r.problem(f'{self._where(offset, opcode)}: unknown record type '
+                      f'({len(body)} bytes) skipped')
+
+    def _chunk(self, body: bytes, offset: int) -> None:
+        r = self.report
+        try:
+            chunk = Chunk.read(_stream(body))
+            records = list(self._chunk_records(chunk, offset))
+        except Exception as exc:  # noqa: BLE001 - any decoder failure is a bad chunk
+            r.bad_chunks += 1
+            r.problem(f'{self._where(offset, Opcode.CHUNK)} skipped: '
+                      f'{type(exc).__name__}: {exc}')
+            return
+        r.chunks += 1
+        lo = hi = -1
+        for _, rec in records:
+            if isinstance(rec, Message):
+                self._count(rec, offset)
+                t = rec.log_time
+                lo = t if lo < 0 else min(lo, t)
+                hi = max(hi, t)
+            elif isinstance(rec, Schema):
+                self._add_schema(rec, offset)
+            elif isinstance(rec, Channel):
+                self._add_channel(rec, offset)
+        if lo >= 0:
+            if lo < chunk.message_start_time or hi > chunk.message_end_time:
+                r.problem(f'{self._where(offset, Opcode.CHUNK)}: unordered log: its messages '
+                          f'span log times {lo}..{hi} ns, outside the '
+                          f'{chunk.message_start_time}..{chunk.message_end_time} it claims')
+            self.segments.append(Segment(lo, hi, offset, 0))
+
+    def _chunk_records(self, chunk: Chunk, offset: int) -> Iterator[tuple[int, Any]]:
+        """Yield ``(offset in chunk, record)``; raise on any damage inside the chunk."""
+        stream, length = get_chunk_data_stream(chunk, validate_crc=True)
+        if length != chunk.uncompressed_size:
+            raise CorruptRecordingError(
+                f'uncompressed {length} bytes, the chunk says {chunk.uncompressed_size}')
+        while stream.count < length:
+            at = stream.count
+            if length - at < _HEADER.size:
+                raise CorruptRecordingError(f'{length - at} stray bytes at chunk offset {at}')
+            opcode = stream.read1()
+            rec_len = stream.read8()
+            if rec_len > length - stream.count:
+                raise CorruptRecordingError(
+                    f'{opcode_name(opcode)} at chunk offset {at} claims {rec_len} bytes, '
+                    f'{length - stream.count} remain')
+            body = stream.read(rec_len)
+            if opcode == Opcode.MESSAGE:
+                if rec_len < _MESSAGE_FIXED:
+                    raise CorruptRecordingError(f'Message at chunk offset {at} too short')
+                yield at, Message.read(_stream(body), rec_len)
+            elif opcode == Opcode.SCHEMA:
+                yield at, Schema.read(_stream(body))
+            elif opcode == Opcode.CHANNEL:
+                yield at, Channel.read(_stream(body))
+            else:
+                raise CorruptRecordingError(
+                    f'{opcode_name(opcode)} at chunk offset {at}: not a chunk record')
+
+    def _note_metadata(self, meta: Metadata) -> None:
         if meta.name == START_METADATA:
             try:
-                report.flush_interval = float(meta.metadata.get('flush_interval', ''))
+                self.report.flush_interval = float(meta.metadata.get('flush_interval', ''))
             except ValueError:
-                report.warn(f'unreadable {START_METADATA} metadata: {meta.metadata!r}')
+                self.report.warn(f'unreadable {START_METADATA} metadata: {meta.metadata!r}')
+        elif meta.name == 'selfstab_recorder_status':
+            self.report.recorder_status = meta.metadata.get('summary', '')
 
-    def _count(self, rec: Message, report: ReadReport) -> None:
+    def _count(self, rec: Message, offset: int) -> None:
+        report = self.report
         report.messages += 1
         ch = self.channels.get(rec.channel_id)
         topic = ch.topic if ch else f'<channel {rec.channel_id}>'
         report.per_topic[topic] = report.per_topic.get(topic, 0) + 1
-        if ch is None:
-            report.warn(f'messages on channel {rec.channel_id}, which has no channel record')
+        self._channel_counts[rec.channel_id] = self._channel_counts.get(rec.channel_id, 0) + 1
+        if ch is None and rec.channel_id not in self._unknown_channels:
+            self._unknown_channels.add(rec.channel_id)
+            report.problem(f'{self._where(offset, Opcode.MESSAGE)}: messages on channel '
+                           f'{rec.channel_id}, which has no Channel record before them')
         t = rec.log_time
         if report.first_log_time is None or t < report.first_log_time:
             report.first_log_time = t
         if report.last_log_time is None or t > report.last_log_time:
             report.last_log_time = t
 
-    def _add_channel(self, ch: Channel, schemas: dict[int, Schema],
-                     report: ReadReport | None) -> None:
-        schema = schemas.get(ch.schema_id)
-        if schema is None and report is not None:
-            report.warn(f'topic {ch.topic!r}: schema {ch.schema_id} is missing; its messages '
+    def _add_schema(self, schema: Schema, offset: int) -> None:
+        old = self._schemas.get(schema.id)
+        if old is not None:
+            if (old.name, old.encoding, old.data) != (schema.name, schema.encoding, schema.data):
+                self.report.problem(f'{self._where(offset, Opcode.SCHEMA)}: schema {schema.id} '
+                                    f'redefined differently ({old.name!r}, {schema.name!r})')
+            return
+        if schema.id == 0:
+            self.report.problem(f'{self._where(offset, Opcode.SCHEMA)}: schema id 0 is '
+                                'reserved for "no schema"')
+            return
+        self._schemas[schema.id] = schema
+
+    def _add_channel(self, ch: Channel, offset: int) -> None:
+        report = self.report
+        old = self._raw_channels.get(ch.id)
+        if old is not None:
+            if (old.topic, old.schema_id, old.message_encoding, old.metadata) != (
+                    ch.topic, ch.schema_id, ch.message_encoding, ch.metadata):
+                report.problem(f'{self._where(offset, Opcode.CHANNEL)}: channel {ch.id} '
+                               f'redefined differently ({old.topic!r}, {ch.topic!r})')
+            return
+        self._raw_channels[ch.id] = ch
+        where = self._where(offset, Opcode.CHANNEL)
+        schema = self._schemas.get(ch.schema_id)
+        if schema is None and ch.schema_id != 0:
+            report.problem(f'{where}: topic {ch.topic!r}: schema {ch.schema_id} is missing; '
+                           'its messages can be republished but not decoded')
+        elif schema is None:
+            report.warn(f'topic {ch.topic!r}: schema 0 is missing (none given); its messages '
                         'can be republished but not decoded')
-        elif schema is not None and schema.encoding != 'ros2msg' and report is not None:
+        elif schema.encoding != 'ros2msg':
             report.warn(f'topic {ch.topic!r}: schema encoding {schema.encoding!r} is not '
                         'ros2msg; its messages are not decoded')
-        if ch.message_encoding != 'cdr' and report is not None:
+        if ch.message_encoding != 'cdr':
             report.warn(f'topic {ch.topic!r}: message encoding {ch.message_encoding!r} is not '
                         'cdr; skipped for replay and what-if')
+        for key in ch.metadata:
+            if key in KNOWN_CHANNEL_KEYS:
+                continue
+            near = [k for k in KNOWN_CHANNEL_KEYS if _close_to(key, k)]
+            if near:
+                report.problem(f'{where}: topic {ch.topic!r}: metadata key {key!r} is a '
+                               f'damaged {near[0]!r}')
+        type_hash = ch.metadata.get('topic_type_hash')
+        if type_hash and not _TYPE_HASH.match(type_hash):
+            report.problem(f'{where}: topic {ch.topic!r}: topic_type_hash {type_hash!r} is not '
+                           'an RIHS01 hash')
         self.channels[ch.id] = ChannelInfo(
             ch.id, ch.topic, schema.name if schema else '', ch.message_encoding,
             schema.encoding if schema else '',
             schema.data.decode('utf-8', 'replace') if schema else '', dict(ch.metadata))
+
+    def _check_type_hashes(self) -> None:
+        ros2 = [c for c in self._raw_channels.values() if c.message_encoding == 'cdr']
+        hashed = [c for c in ros2 if c.metadata.get('topic_type_hash')]
+        # rosbag2 (Jazzy) and this package write a hash on every channel; rosbags writes none.
+        # Missing on some channels only, or on a file of ours: a key was lost (damage).
+        if hashed or self.library == LIBRARY:
+            for c in ros2:
+                if not c.metadata.get('topic_type_hash'):
+                    self.report.problem(f'{self.path.name}: channel {c.id} ({c.topic!r}) has '
+                                        'no topic_type_hash while the writer records them')
+
+    def _check_summary(self, summary: _Summary, chunk_offsets: set[int]) -> None:
+        r = self.report
+        name = self.path.name
+        for sid, schema in summary.schemas.items():
+            old = self._schemas.get(sid)
+            if old is None:
+                self._schemas[sid] = schema
+            elif (old.name, old.encoding, old.data) != (schema.name, schema.encoding,
+                                                        schema.data):
+                r.problem(f"{name}: summary Schema {sid} differs from the data section's")
+        for cid, ch in summary.channels.items():
+            old = self._raw_channels.get(cid)
+            if old is None:
+                self._add_channel(ch, -1)
+            elif (old.topic, old.schema_id, old.message_encoding, old.metadata) != (
+                    ch.topic, ch.schema_id, ch.message_encoding, ch.metadata):
+                r.problem(f'{name}: summary Channel {cid} ({ch.topic!r}) differs from the data '
+                          "section's")
+        stats = summary.statistics
+        if stats is not None:
+            if stats.message_count != r.messages:
+                r.problem(f'{name}: Statistics says {stats.message_count} messages, '
+                          f'{r.messages} were read')
+            for cid, n in stats.channel_message_counts.items():
+                got = self._channel_counts.get(cid, 0)
+                if got != n:
+                    r.problem(f'{name}: Statistics says {n} messages on channel {cid}, '
+                              f'{got} were read')
+            if stats.chunk_count != r.chunks + r.bad_chunks:
+                r.problem(f'{name}: Statistics says {stats.chunk_count} chunks, '
+                          f'{r.chunks + r.bad_chunks} were found')
+        if summary.chunk_indexes:
+            missing = [c.chunk_start_offset for c in summary.chunk_indexes
+                       if c.chunk_start_offset not in chunk_offsets]
+            if missing or len(summary.chunk_indexes) != len(chunk_offsets) + r.bad_chunks:
+                r.problem(f'{name}: {len(summary.chunk_indexes)} ChunkIndex records for '
+                          f'{len(chunk_offsets)} readable chunks'
+                          + (f'; none at byte {missing[0]}' if missing else ''))
+
+    # --- reading messages --------------------------------------------------------------------
+
+    def read_segment(self, fh: BinaryIO, segment: Segment) -> list[Message]:
+        """Return the messages of one segment (a chunk or a run of top-level messages).
+
+        Raises:
+            CorruptRecordingError: the bytes no longer parse (the file changed after the scan).
+
+        """
+        fh.seek(segment.offset)
+        out: list[Message] = []
+        try:
+            for _ in range(segment.count or 1):
+                opcode, length = _HEADER.unpack(fh.read(_HEADER.size))
+                body = fh.read(length)
+                if opcode == Opcode.MESSAGE:
+                    out.append(Message.read(_stream(body), length))
+                else:
+                    chunk = Chunk.read(_stream(body))
+                    out.extend(r for _, r in self._chunk_records(chunk, segment.offset)
+                               if isinstance(r, Message))
+        except Exception as exc:  # noqa: BLE001 - the scan read it; a change since is an error
+            raise CorruptRecordingError(
+                f'{self._where(segment.offset, Opcode.CHUNK)}: no longer readable '
+                f'({type(exc).__name__}: {exc}); was the file changed?') from None
+        return out
+
+    def _iter(self, channel_ids: set[int] | None, ordered: bool) -> Iterator[Message]:
+        with self._open() as fh:
+            if not ordered:
+                for seg in sorted(self.segments, key=lambda s: s.offset):
+                    for m in self.read_segment(fh, seg):
+                        if channel_ids is None or m.channel_id in channel_ids:
+                            yield m
+                return
+            heap: list[tuple[int, int, Message]] = []
+            k = 0
+            for seg in sorted(self.segments, key=lambda s: (s.start, s.offset)):
+                while heap and heap[0][0] < seg.start:
+                    yield heapq.heappop(heap)[2]
+                for m in self.read_segment(fh, seg):
+                    if channel_ids is None or m.channel_id in channel_ids:
+                        heapq.heappush(heap, (m.log_time, k, m))
+                        k += 1
+            while heap:
+                yield heapq.heappop(heap)[2]
 
     # --- public ------------------------------------------------------------------------------
 
@@ -278,10 +679,15 @@ class Recording:
                              f'(recorded: {", ".join(sorted(by_name)) or "none"})')
         return {by_name[t].id for t in wanted if t in by_name}
 
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[RecordedMessage]:
-        """Yield the messages of ``topics`` (all when None) in file order."""
+    def messages(self, topics: Iterable[str] | None = None, *,
+                 log_time_order: bool = False) -> Iterator[RecordedMessage]:
+        """Yield the messages of ``topics`` (all when None), in file or log-time order.
+
+        Log-time order is across all channels, ties in file order; memory holds the chunks
+        whose time ranges overlap.
+        """
         ids = self.select(topics)
-        for rec in self._scan(want_messages=True, channel_ids=ids):
+        for rec in self._iter(ids, log_time_order):
             ch = self.channels.get(rec.channel_id)
             if ch is None:
                 continue
@@ -294,41 +700,54 @@ class Recording:
         ``last - first + 1 - messages`` messages are missing inside the recovered range (one
         publisher per topic assumed); what a crash lost comes after ``last``.
         """
-        from selfstab_ros.recording.counting import sequence_number
-        json_ids = {c.id for c in self.channels.values() if c.type == 'std_msgs/msg/String'}
-        found: dict[int, list[int]] = {}
-        for rec in self._scan(want_messages=True, channel_ids=json_ids):
-            seq = sequence_number(rec.data)
-            if seq is not None:
-                entry = found.setdefault(rec.channel_id, [seq, seq, 0])
-                entry[0], entry[1] = min(entry[0], seq), max(entry[1], seq)
-                entry[2] += 1
-        return {self.channels[c].topic: (v[0], v[1], v[2]) for c, v in found.items()}
+        return sequence_summary(self.channels, self._iter(
+            {c.id for c in self.channels.values() if c.type == 'std_msgs/msg/String'}, False))
 
     def decoder(self, topic: str) -> Callable[[bytes], Any] | None:
         """Return a function decoding one message of ``topic`` from the file's own schema.
 
         Returns None (and warns in the report) when the topic cannot be decoded.
         """
-        from mcap.records import Schema as McapSchema
-        from mcap_ros2.decoder import DecoderFactory
+        return make_decoder(self.topics.get(topic), topic, self.path.name, self.report)
 
-        ch = self.topics.get(topic)
-        if ch is None:
-            self.report.warn(f'topic {topic!r} is not in {self.path.name}')
-            return None
-        if ch.schema_encoding != 'ros2msg' or ch.message_encoding != 'cdr':
-            self.report.warn(f'topic {topic!r} ({ch.schema_encoding or "no schema"}, '
-                             f'{ch.message_encoding}) cannot be decoded as ROS 2 CDR')
-            return None
-        schema = McapSchema(id=1, name=ch.type, encoding='ros2msg',
-                            data=ch.schema_text.encode('utf-8'))
-        try:
-            fn = DecoderFactory().decoder_for('cdr', schema)
-        except Exception as exc:  # noqa: BLE001 - a bad schema text must not crash a replay
-            self.report.warn(f'topic {topic!r}: schema of {ch.type} unusable: {exc}')
-            return None
-        return fn
+
+def sequence_summary(channels: dict[int, ChannelInfo],
+                     messages: Iterable[Any]) -> dict[str, tuple[int, int, int]]:
+    """``(first seq, last seq, count)`` per topic of the JSON messages in ``messages``."""
+    from selfstab_ros.recording.counting import sequence_number
+    found: dict[int, list[int]] = {}
+    for rec in messages:
+        if rec.channel_id not in channels:
+            continue
+        seq = sequence_number(rec.data)
+        if seq is not None:
+            entry = found.setdefault(rec.channel_id, [seq, seq, 0])
+            entry[0], entry[1] = min(entry[0], seq), max(entry[1], seq)
+            entry[2] += 1
+    return {channels[c].topic: (v[0], v[1], v[2]) for c, v in found.items()}
+
+
+def make_decoder(ch: ChannelInfo | None, topic: str, where: str,
+                 report: Any) -> Callable[[bytes], Any] | None:
+    """Return a CDR decoder for ``ch`` from its schema text, or None with a warning."""
+    from mcap.records import Schema as McapSchema
+    from mcap_ros2.decoder import DecoderFactory
+
+    if ch is None:
+        report.warn(f'topic {topic!r} is not in {where}')
+        return None
+    if ch.schema_encoding != 'ros2msg' or ch.message_encoding != 'cdr':
+        report.warn(f'topic {topic!r} ({ch.schema_encoding or "no schema"}, '
+                    f'{ch.message_encoding}) cannot be decoded as ROS 2 CDR')
+        return None
+    schema = McapSchema(id=1, name=ch.type, encoding='ros2msg',
+                        data=ch.schema_text.encode('utf-8'))
+    try:
+        fn: Callable[[bytes], Any] = DecoderFactory().decoder_for('cdr', schema)
+    except Exception as exc:  # noqa: BLE001 - a bad schema text must not crash a replay
+        report.warn(f'topic {topic!r}: schema of {ch.type} unusable: {exc}')
+        return None
+    return fn
 
 
 def open_recording(path: str | os.PathLike[str]) -> Recording:

@@ -129,7 +129,8 @@ def test_truncated_file_recovers_complete_chunks(tmp_path: Path) -> None:
     r = rec.report
     assert not r.complete and r.lost_bytes > 0 and 0 < r.messages < 6000
     assert any('truncated' in w for w in r.warnings)
-    assert 'INCOMPLETE' in r.describe() and 'flushed at least every 0.1 s' in r.describe()
+    assert r.status != 'complete'  # INCOMPLETE, or DAMAGED when the cut is inside a chunk
+    assert r.status in r.describe() and 'flushed at least every 0.1 s' in r.describe()
     cmds = [m for m in rec.messages(['/cmd'])]
     decode = rec.decoder('/cmd')
     assert [decode(m.data).data for m in cmds] == list(range(len(cmds)))
