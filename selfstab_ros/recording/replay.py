@@ -22,7 +22,12 @@ from pathlib import Path
 from typing import Any
 
 from selfstab_ros.core import SelfStabError, StabilizerConfig
-from selfstab_ros.recording.errors import ConfigurationError, RecordingError
+from selfstab_ros.recording.bag import Log, open_log
+from selfstab_ros.recording.errors import (
+    ConfigurationError,
+    CorruptRecordingError,
+    RecordingError,
+)
 from selfstab_ros.recording.qos import parse_offered_qos
 from selfstab_ros.recording.reader import ChannelInfo, Recording
 from selfstab_ros.recording.schemas import normalize_type_name
@@ -60,7 +65,7 @@ def _qos_for(channel: ChannelInfo, depth: int = 1000) -> Any:
     return qos
 
 
-def replay(recording: Recording, node: Any, *, rate: float = 1.0, loops: int = 1,
+def replay(recording: Recording | Log, node: Any, *, rate: float = 1.0, loops: int = 1,
            topics: Iterable[str] | None = None, clock_hz: float = 0.0,
            wait_for_subscribers: float = 0.0, log: Any = print) -> ReplayStats:
     """Republish ``recording`` through ``node``'s publishers with the recorded timing.
@@ -160,8 +165,11 @@ def _publish_clock(pub: Any, t_ns: int) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='selfstab replay', description=__doc__.split('\n')[0])
-    p.add_argument('file', help='MCAP file (ours, rosbag2 or any ros2-profile MCAP)')
+    p.add_argument('file', help='MCAP file (with its split files), rosbag2 bag folder or its '
+                   'metadata.yaml')
     p.add_argument('--info', action='store_true', help='print what the file holds and exit')
+    p.add_argument('--allow-damaged', action='store_true',
+                   help='use a damaged log anyway (what is readable); exit 0')
     g = p.add_argument_group('republishing')
     g.add_argument('--rate', type=float, default=1.0, help='playback rate factor (default 1)')
     g.add_argument('--loop', action='store_true', help='repeat until interrupted')
@@ -194,24 +202,55 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _damage_gate(log: Log, allow: bool) -> bool:
+    """Print a damaged log's problems; return whether to go on (not damaged, or allowed)."""
+    if not log.report.damaged:
+        return True
+    problems = log.report.problems
+    print(f'selfstab replay: warning: {log.path} is DAMAGED ({len(problems)} problem(s)); '
+          + ('reading what is readable (--allow-damaged)' if allow else
+             'pass --allow-damaged to use it anyway'), file=sys.stderr)
+    for p in problems[:20]:
+        print(f'selfstab replay: damage: {p}', file=sys.stderr)
+    return allow
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``selfstab replay``; return the exit code (0 ok, 1 error, 2 usage)."""
-    a = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    """Entry point of ``selfstab replay``; return the exit code.
+
+    0 ok; 1 an error (a missing file, a bad option); 2 corrupt input: a file that is not MCAP
+    or a damaged log (unless ``--allow-damaged``), each problem one line naming the file, the
+    byte offset and the record.
+    """
+    raw = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if '--ros-args' in raw:
+        at = raw.index('--ros-args')
+        raw, ros_args = raw[:at], raw[at:]
+    a = _parser().parse_args(raw)
     try:
-        if a.what_if:
-            return _what_if(a)
-        rec = Recording(a.file)
+        log = open_log(a.file)
         if a.info:
-            print(rec.report.describe())
-            for ch in sorted(rec.channels.values(), key=lambda c: c.topic):
+            print(log.report.describe())
+            for ch in sorted(log.channels.values(), key=lambda c: c.topic):
                 print(f'  topic {ch.topic} [{ch.type or "?"}] {ch.message_encoding} '
                       f'hash={ch.metadata.get("topic_type_hash", "") or "-"}')
-            for topic, (first, last, n) in sorted(rec.sequence_summary().items()):
+            for topic, (first, last, n) in sorted(log.sequence_summary().items()):
                 inside = last - first + 1 - n
                 print(f'  seq on {topic}: {first}..{last}, {n} messages, {inside} missing '
                       'inside that range')
-            return 0
-        return _republish(a, rec)
+            for rec in log.recordings:
+                if rec.report.recorder_status:
+                    print(f'  recorder status ({rec.path.name}): {rec.report.recorder_status}')
+            return 0 if _damage_gate(log, a.allow_damaged) else 2
+        if not _damage_gate(log, a.allow_damaged):
+            return 2
+        if a.what_if:
+            return _what_if(a)
+        return _republish(a, log, ros_args)
+    except CorruptRecordingError as exc:
+        print(f'selfstab replay: error: {exc}', file=sys.stderr)
+        return 2
     except (RecordingError, SelfStabError) as exc:
         print(f'selfstab replay: {exc}', file=sys.stderr)
         return 1
@@ -238,14 +277,14 @@ def _what_if(a: argparse.Namespace) -> int:
     return 0
 
 
-def _republish(a: argparse.Namespace, rec: Recording) -> int:
+def _republish(a: argparse.Namespace, rec: Log, ros_args: list[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
 
     for w in rec.report.warnings:
         print(f'selfstab replay: warning: {w}', file=sys.stderr)
-    rclpy.init()
+    rclpy.init(args=ros_args or None)
     node = Node('selfstab_replay')
     try:
         if a.delay > 0:

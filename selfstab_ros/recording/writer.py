@@ -9,6 +9,8 @@ Pure (no rclpy): the recorder node and the benchmark hand it bytes and nanosecon
   closed at least every ``flush_interval`` seconds of log time so that after a SIGKILL at most
   that much is lost (the complete chunks stay readable, see ``reader.py``);
 * files split by size or duration; Statistics, chunk and message indexes in the summary;
+* an output path without ``.mcap`` is a rosbag2 bag folder: ``<name>/<name>_0.mcap``,
+  ``<name>_1.mcap``, ... and, at close, ``metadata.yaml`` listing them (``bagmeta.py``);
 * an optional ``rosbag2`` metadata record (``serialized_metadata``), as ``ros2 bag record``
   writes, and a ``selfstab_recorder`` metadata record at the start naming the flush interval.
 """
@@ -16,12 +18,17 @@ from __future__ import annotations
 
 import io
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
+from selfstab_ros.recording.bagmeta import (
+    BagFile,
+    BagTopic,
+    bag_information,
+    dump_information,
+    write_metadata_yaml,
+)
 from selfstab_ros.recording.errors import ConfigurationError, RecordingError
 from selfstab_ros.recording.mcapfile import McapFile
 from selfstab_ros.recording.qos import parse_offered_qos
@@ -144,6 +151,16 @@ def split_path(path: Path, index: int) -> Path:
     return path if index == 0 else path.with_name(f'{path.stem}_{index}{path.suffix}')
 
 
+def is_bag_folder_path(path: str | os.PathLike[str]) -> bool:
+    """Whether a recorder output names a bag folder (no ``.mcap`` suffix) rather than a file."""
+    return Path(path).suffix != '.mcap'
+
+
+def bag_file_path(folder: Path, index: int) -> Path:
+    """Return the name of file ``index`` in a bag folder, as rosbag2 names them."""
+    return folder / f'{folder.name}_{index}.mcap'
+
+
 class McapWriter:
     """Write pre-serialized ROS 2 messages to MCAP files rosbag2 and Foxglove read.
 
@@ -170,7 +187,13 @@ class McapWriter:
         self._flush_ns = int(self.config.flush_interval * 1e9)
         self._split_ns = int(self.config.split_duration * 1e9)
         self._split_size = int(self.config.split_size)
-        self._open_file(self.base_path)
+        self.bag_folder = is_bag_folder_path(self.base_path)
+        self._open_file(self._file_path(0))
+
+    def _file_path(self, index: int) -> Path:
+        if self.bag_folder:
+            return bag_file_path(self.base_path, index)
+        return split_path(self.base_path, index)
 
     # --- files -------------------------------------------------------------------------------
 
@@ -229,40 +252,31 @@ class McapWriter:
             self._path, sum(counts), {t.name: c for t, c in zip(self._topics, counts)},
             start, end, size))
 
+    def _bag_topics(self, counts: Sequence[int]) -> list[BagTopic]:
+        return [BagTopic(t.name, t.type, c,
+                         [p.to_dict() for p in parse_offered_qos(t.offered_qos_profiles)],
+                         t.type_hash or t.schema.type_hash, MESSAGE_ENCODING)
+                for t, c in zip(self._topics, counts)]
+
     def _rosbag2_metadata(self) -> str:
         start, end = self._writer.time_range() or (0, 0)
-        duration = end - start
         counts = self._file_counts()
-        count = sum(counts)
-        info = {
-            'version': ROSBAG2_METADATA_VERSION,
-            'storage_identifier': 'mcap',
-            'duration': {'nanoseconds': duration},
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'message_count': count,
-            'topics_with_message_count': [
-                {'topic_metadata': {
-                    'name': t.name, 'type': t.type, 'serialization_format': MESSAGE_ENCODING,
-                    'offered_qos_profiles': [
-                        p.to_dict() for p in parse_offered_qos(t.offered_qos_profiles)],
-                    'type_description_hash': t.type_hash or t.schema.type_hash},
-                 'message_count': c}
-                for t, c in zip(self._topics, counts)],
-            'compression_format': '',
-            'compression_mode': '',
-            'relative_file_paths': [self._path.name],
-            'files': [{'path': self._path.name,
-                       'starting_time': {'nanoseconds_since_epoch': start},
-                       'duration': {'nanoseconds': duration}, 'message_count': count}],
-            'custom_data': {},
-            'ros_distro': self.config.ros_distro,
-        }
-        return yaml.safe_dump(info, sort_keys=False, default_flow_style=False)
+        info = bag_information([BagFile(self._path.name, start, end, sum(counts))],
+                               self._bag_topics(counts), ros_distro=self.config.ros_distro)
+        return dump_information(info)
+
+    def _write_bag_metadata(self) -> None:
+        totals = self.counts()
+        info = bag_information(
+            [BagFile(f.path.name, f.start_ns, f.end_ns, f.messages) for f in self._files],
+            self._bag_topics([totals.get(t.name, 0) for t in self._topics]),
+            ros_distro=self.config.ros_distro)
+        write_metadata_yaml(self.base_path, info)
 
     def _roll(self, log_time: int) -> None:
         self._finish_file()
         self._file_index += 1
-        self._open_file(split_path(self.base_path, self._file_index))
+        self._open_file(self._file_path(self._file_index))
 
     # --- public ------------------------------------------------------------------------------
 
@@ -373,6 +387,8 @@ class McapWriter:
         if not self._closed:
             self._closed = True
             self._finish_file()
+            if self.bag_folder:
+                self._write_bag_metadata()
         counts = self.counts()
         return WriteSummary(tuple(self._files), sum(counts.values()), counts)
 

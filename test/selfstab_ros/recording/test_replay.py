@@ -89,7 +89,7 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path) -> None:
 def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(b'garbage')
-    assert replay_main([str(bad), '--info']) == 1
+    assert replay_main([str(bad), '--info']) == 2
     assert replay_main([str(tmp_path / 'none.mcap')]) == 1
     err = capsys.readouterr().err  # type: ignore[attr-defined]
     assert 'not an MCAP file' in err and 'does not exist' in err
