@@ -58,6 +58,8 @@ _OPCODE_NAMES = {int(o): o.name.title().replace('_', '') for o in Opcode}
 KNOWN_CHANNEL_KEYS = ('offered_qos_profiles', 'topic_type_hash')
 _TYPE_HASH = re.compile(r'^RIHS01_[0-9a-f]{64}$')
 _INDEX_OPCODES = (Opcode.MESSAGE_INDEX,)
+#: a chunk claiming more is damaged (rosbag2 and this package write a few MiB)
+MAX_CHUNK_BYTES = 1 << 30
 #: problems kept in the report (the rest are counted)
 MAX_PROBLEMS = 100
 
@@ -258,6 +260,10 @@ class Recording:
                     f'{self.path}: byte 0: not an MCAP file (starts with {magic[:8]!r}, '
                     f'expected {MAGIC!r})' if magic else
                     f'{self.path}: byte 0: the file is empty, not an MCAP file')
+            # a file that ends with the closing magic was finished: nothing in it is "cut"
+            fh.seek(max(size - len(MAGIC), len(MAGIC)))
+            finished = size >= 2 * len(MAGIC) and fh.read(len(MAGIC)) == MAGIC
+            fh.seek(len(MAGIC))
             data_crc = zlib.crc32(magic)
             summary_crc = 0
             pos = len(MAGIC)
@@ -282,8 +288,9 @@ class Recording:
                     r.lost_bytes = size - pos
                     text = (f'{self._where(pos, opcode)}: truncated, claims {length} bytes, '
                             f'only {size - pos - _HEADER.size} remain')
-                    # a cut index loses nothing (a killed writer); a cut chunk loses messages
-                    if opcode in _INDEX_OPCODES and not in_summary:
+                    # a cut index loses nothing (a killed writer); a cut chunk loses messages;
+                    # in a finished file the length itself is damaged
+                    if opcode in _INDEX_OPCODES and not in_summary and not finished:
                         r.warn(text)
                     else:
                         r.problem(text)
@@ -457,6 +464,11 @@ class Recording:
 
     def _chunk_records(self, chunk: Chunk, offset: int) -> Iterator[tuple[int, Any]]:
         """Yield ``(offset in chunk, record)``; raise on any damage inside the chunk."""
+        if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+            raise CorruptRecordingError(
+                f'uncompressed_size {chunk.uncompressed_size} is beyond {MAX_CHUNK_BYTES}')
+        if chunk.compression not in ('', 'zstd', 'lz4'):
+            raise CorruptRecordingError(f'unknown compression {chunk.compression!r}')
         stream, length = get_chunk_data_stream(chunk, validate_crc=True)
         if length != chunk.uncompressed_size:
             raise CorruptRecordingError(
