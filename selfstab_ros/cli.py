@@ -23,6 +23,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'check': ('selfstab_ros.tools.check',
               'recoverability check (paper eq. 3) of a model over its state space'),
     'replay': ('selfstab_ros.recording.replay', 'replay an MCAP log, or a what-if analysis'),
+    'reindex': ('selfstab_ros.recording.reindex',
+                'rebuild summary, indexes and metadata.yaml of a killed recording'),
     'bench core': ('selfstab_ros.benchmarks.core_decision',
                    'stabilizer decision time vs |Psi|: KD-tree against linear scan'),
     'bench supervisor': ('selfstab_ros.benchmarks.supervisor_latency',

@@ -152,7 +152,8 @@ def _file_index(rec: Recording) -> int | None:
     return None
 
 
-def _natural_key(path: Path) -> tuple[str, int, str]:
+def file_order(path: Path) -> tuple[str, int, str]:
+    """Sort key of bag files: ``run_2.mcap`` before ``run_10.mcap``."""
     m = _INDEX.search(path.stem)
     return (path.stem[:m.start()] if m else path.stem, int(m.group(1)) if m else -1, path.name)
 
@@ -189,7 +190,7 @@ def resolve_files(source: str | os.PathLike[str] | Sequence[str | os.PathLike[st
                 raise RecordingError(f'{meta}: none of the listed files exist: '
                                      f'{", ".join(info["relative_file_paths"])}')
             return files
-        found = sorted(path.glob('*.mcap'), key=_natural_key)
+        found = sorted(path.glob('*.mcap'), key=file_order)
         if not found:
             raise RecordingError(f'{path} is a folder with neither {METADATA_FILE} nor .mcap '
                                  'files: not a bag')

@@ -9,7 +9,7 @@ scan goes on. Problems make the report ``damaged`` (status ``DAMAGED``, never "c
 * an unreadable, truncated or unknown record, a chunk failing its CRC or decompression;
 * a data-section or summary CRC mismatch, a Statistics record that disagrees with the data;
 * a chunk whose messages lie outside the log-time range it claims (an unordered log: indexed
-  readers would return messages out of order);
+  readers would return messages out of order), a MessageIndex that disagrees with its chunk;
 * a channel without its schema, messages on a channel never defined, a channel or schema
   redefined differently, a missing or malformed ``topic_type_hash``.
 
@@ -234,6 +234,7 @@ class Recording:
         self._raw_channels: dict[int, Channel] = {}
         self._channel_counts: dict[int, int] = {}
         self._unknown_channels: set[int] = set()
+        self._last_index: dict[int, list[tuple[int, int]]] | None = None
         self._scan()
 
     # --- scanning ----------------------------------------------------------------------------
@@ -301,6 +302,8 @@ class Recording:
                 if group is not None and opcode != Opcode.MESSAGE:
                     self.segments.append(Segment(group[2], group[3], group[0], group[1]))
                     group = None
+                if opcode not in (Opcode.MESSAGE_INDEX, Opcode.CHUNK):
+                    self._last_index = None
                 if first and opcode != Opcode.HEADER:
                     r.problem(f'{self._where(start, opcode)}: the first record is not a '
                               'Header')
@@ -424,6 +427,8 @@ class Recording:
             r.statistics_messages = summary.statistics.message_count
         elif opcode == Opcode.CHUNK_INDEX:
             summary.chunk_indexes.append(ChunkIndex.read(_stream(body)))
+        elif opcode == Opcode.MESSAGE_INDEX and not in_summary:
+            self._message_index(body, offset)
         elif opcode in (Opcode.MESSAGE_INDEX, Opcode.ATTACHMENT, Opcode.ATTACHMENT_INDEX,
                         Opcode.METADATA_INDEX, Opcode.SUMMARY_OFFSET):
             return
@@ -433,8 +438,24 @@ class Recording:
             r.problem(f'{self._where(offset, opcode)}: unknown record type '
                       f'({len(body)} bytes) skipped')
 
+    def _message_index(self, body: bytes, offset: int) -> None:
+        """Check a MessageIndex against the chunk before it (it is not under any CRC)."""
+        expected = self._last_index
+        if expected is None:
+            return
+        channel_id, size = struct.unpack_from('<HI', body)
+        if size % 16 or 6 + size != len(body):
+            raise CorruptRecordingError(f'records length {size} for a {len(body)}-byte record')
+        flat = struct.unpack_from(f'<{size // 8}Q', body, 6)
+        got = list(zip(flat[0::2], flat[1::2]))
+        if sorted(got) != sorted(expected.get(channel_id, [])):
+            self.report.problem(f'{self._where(offset, Opcode.MESSAGE_INDEX)}: channel '
+                                f'{channel_id}: {len(got)} entries disagree with the chunk '
+                                'before it')
+
     def _chunk(self, body: bytes, offset: int) -> None:
         r = self.report
+        self._last_index = None
         try:
             chunk = Chunk.read(_stream(body))
             records = list(self._chunk_records(chunk, offset))
@@ -445,8 +466,10 @@ class Recording:
             return
         r.chunks += 1
         lo = hi = -1
-        for _, rec in records:
+        index: dict[int, list[tuple[int, int]]] = {}
+        for at, rec in records:
             if isinstance(rec, Message):
+                index.setdefault(rec.channel_id, []).append((rec.log_time, at))
                 self._count(rec, offset)
                 t = rec.log_time
                 lo = t if lo < 0 else min(lo, t)
@@ -455,6 +478,7 @@ class Recording:
                 self._add_schema(rec, offset)
             elif isinstance(rec, Channel):
                 self._add_channel(rec, offset)
+        self._last_index = index
         if lo >= 0:
             if lo < chunk.message_start_time or hi > chunk.message_end_time:
                 r.problem(f'{self._where(offset, Opcode.CHUNK)}: unordered log: its messages '
