@@ -1,8 +1,11 @@
 """``selfstab replay``: republish an MCAP log like ``ros2 bag play``, or run a what-if offline.
 
-``selfstab replay run.mcap [--rate 2] [--loop] [--topics /state /cmd] [--clock 100]``
-publishes each recorded message (raw CDR, no re-serialization) at its recorded log time scaled
-by the rate, with the recorded QoS where it is known, and optionally ``/clock``.
+``selfstab replay LOG [--rate 2] [--loop] [--topics /state /cmd] [--clock 100]
+[--start-offset S] [--duration S] [--start-paused] [--ros-args -r /from:=/to]`` publishes each
+recorded message (raw CDR, no re-serialization) in log-time order across all topics and files,
+at its log time scaled by the rate, with the recorded QoS where it is known, flow-controlled
+against reliable subscribers, and optionally ``/clock`` (``player.py``). LOG is a ``.mcap``
+(with its split files), a rosbag2 bag folder or its ``metadata.yaml``.
 
 ``selfstab replay run.mcap --what-if model.npz [--png timeline.png] [--json]`` runs the model's
 Stabilizer over the recorded states without ROS (``whatif.py``) and prints the report.
@@ -12,155 +15,18 @@ Stabilizer over the recorded states without ROS (``whatif.py``) and prints the r
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 import time
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 from selfstab_ros.core import SelfStabError, StabilizerConfig
 from selfstab_ros.recording.bag import Log, open_log
-from selfstab_ros.recording.errors import (
-    ConfigurationError,
-    CorruptRecordingError,
-    RecordingError,
-)
-from selfstab_ros.recording.qos import parse_offered_qos
-from selfstab_ros.recording.reader import ChannelInfo, Recording
-from selfstab_ros.recording.schemas import normalize_type_name
+from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
+from selfstab_ros.recording.player import Player, PlayOptions, ReplayStats, replay
 
-
-@dataclass(frozen=True)
-class ReplayStats:
-    """What a replay published and how punctual it was."""
-
-    published: int
-    per_topic: dict[str, int]
-    loops: int
-    max_lateness: float
-    mean_lateness: float
-    skipped_topics: tuple[str, ...]
-
-
-def _message_class(type_name: str) -> Any:
-    pkg, ns, typ = normalize_type_name(type_name).split('/')
-    return getattr(importlib.import_module(f'{pkg}.{ns}'), typ)
-
-
-def _qos_for(channel: ChannelInfo, depth: int = 1000) -> Any:
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    qos = QoSProfile(depth=depth)
-    try:
-        offered = parse_offered_qos(channel.metadata.get('offered_qos_profiles', ''))
-    except ConfigurationError:
-        offered = []
-    if offered:
-        if all(p.reliability == 'best_effort' for p in offered):
-            qos.reliability = ReliabilityPolicy.BEST_EFFORT
-        if all(p.durability == 'transient_local' for p in offered):
-            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
-    return qos
-
-
-def replay(recording: Recording | Log, node: Any, *, rate: float = 1.0, loops: int = 1,
-           topics: Iterable[str] | None = None, clock_hz: float = 0.0,
-           wait_for_subscribers: float = 0.0, log: Any = print) -> ReplayStats:
-    """Republish ``recording`` through ``node``'s publishers with the recorded timing.
-
-    ``loops`` <= 0 repeats until interrupted. The caller owns ``node`` and rclpy's lifetime.
-
-    Raises:
-        ConfigurationError: rate not positive, or nothing to publish.
-
-    """
-    if not rate > 0:
-        raise ConfigurationError(f'rate must be > 0, got {rate}')
-    ids = recording.select(list(topics) if topics is not None else None)
-    pubs: dict[int, Any] = {}
-    skipped = []
-    for cid, ch in recording.channels.items():
-        if ids is not None and cid not in ids:
-            continue
-        if ch.message_encoding != 'cdr' or not ch.type:
-            skipped.append(ch.topic)
-            continue
-        try:
-            cls = _message_class(ch.type)
-        except (ImportError, AttributeError, SelfStabError) as exc:
-            recording.report.warn(f'{ch.topic}: type {ch.type!r} not installed, skipped ({exc})')
-            skipped.append(ch.topic)
-            continue
-        pubs[cid] = node.create_publisher(cls, ch.topic, _qos_for(ch))
-    if not pubs:
-        raise ConfigurationError(f'nothing to replay from {recording.path}')
-    clock_pub = None
-    if clock_hz > 0:
-        from rosgraph_msgs.msg import Clock
-        clock_pub = node.create_publisher(Clock, '/clock', 10)
-    if wait_for_subscribers > 0:
-        end = time.monotonic() + wait_for_subscribers
-        while (any(p.get_subscription_count() == 0 for p in pubs.values())
-               and time.monotonic() < end):
-            time.sleep(0.02)
-    counts = {recording.channels[c].topic: 0 for c in pubs}
-    late_max, late_sum, n, loop = 0.0, 0.0, 0, 0
-    first = recording.report.first_log_time or 0
-    last = recording.report.last_log_time or first
-    clock_period = 1.0 / clock_hz if clock_hz > 0 else 0.0
-    while loops <= 0 or loop < loops:
-        start = time.perf_counter()
-        next_clock = start
-        for m in recording.messages(None if ids is None else
-                                    [recording.channels[c].topic for c in pubs]):
-            pub = pubs.get(m.channel_id)
-            if pub is None:
-                continue
-            due = start + (m.log_time - first) / 1e9 / rate
-            while True:
-                now = time.perf_counter()
-                if clock_pub is not None and now >= next_clock:
-                    _publish_clock(clock_pub, first + int((now - start) * rate * 1e9))
-                    next_clock += clock_period
-                    continue
-                if now >= due:
-                    break
-                wake = min(due, next_clock) if clock_pub is not None else due
-                time.sleep(max(0.0, min(wake - now, 0.05)))
-            pub.publish(m.data)
-            late = time.perf_counter() - due
-            late_max = max(late_max, late)
-            late_sum += late
-            n += 1
-            counts[recording.channels[m.channel_id].topic] += 1
-        loop += 1
-        # keep the recorded gap structure across loops: wait out the last message's slot
-        gap_end = start + (last - first) / 1e9 / rate
-        while time.perf_counter() < gap_end:
-            time.sleep(0.001)
-    _wait_for_acks(pubs.values())
-    return ReplayStats(n, counts, loop, late_max, late_sum / n if n else 0.0, tuple(skipped))
-
-
-def _wait_for_acks(pubs: Iterable[Any], timeout_s: float = 2.0) -> None:
-    """Let reliable subscribers acknowledge the last messages before the caller exits.
-
-    A process that destroys its publishers right after the last publish can lose messages
-    still in flight, even on a reliable topic.
-    """
-    from rclpy.duration import Duration
-    from rclpy.qos import ReliabilityPolicy
-    for pub in pubs:
-        if pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE:
-            pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * 1e9)))
-
-
-def _publish_clock(pub: Any, t_ns: int) -> None:
-    from builtin_interfaces.msg import Time
-    from rosgraph_msgs.msg import Clock
-    pub.publish(Clock(clock=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)))
+__all__ = ['ReplayStats', 'main', 'replay']
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -177,10 +43,20 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument('--topics', nargs='+', help='only these recorded topics')
     g.add_argument('--clock', type=float, nargs='?', const=100.0, default=0.0, metavar='HZ',
                    help='publish /clock from the recorded time at HZ (default 100 if given)')
+    g.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                   help='start S seconds (of log time) after the first message')
+    g.add_argument('--duration', type=float, default=0.0, metavar='S',
+                   help='play only S seconds of log time (0: to the end)')
+    g.add_argument('--start-paused', action='store_true',
+                   help='start paused; ~/resume, ~/toggle_paused or ~/play_next go on')
     g.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                    help='wait up to S seconds until every topic has a subscriber')
     g.add_argument('--delay', type=float, default=0.0, metavar='S',
                    help='sleep S seconds after creating publishers')
+    g.add_argument('--ack-every', type=int, default=0, metavar='N',
+                   help='also wait for reliable subscribers to acknowledge every N messages '
+                   '(bounds memory for a stalled subscriber; 0 off)')
+    g.epilog = 'ROS arguments (remapping, node name) follow --ros-args, as for ros2 run.'
     w = p.add_argument_group('what-if (offline, no ROS)')
     w.add_argument('--what-if', metavar='MODEL', help='SafetyModel .npz to run over the states')
     w.add_argument('--state-topic', default='state')
@@ -279,25 +155,40 @@ def _what_if(a: argparse.Namespace) -> int:
 
 def _republish(a: argparse.Namespace, rec: Log, ros_args: list[str]) -> int:
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node
 
     for w in rec.report.warnings:
         print(f'selfstab replay: warning: {w}', file=sys.stderr)
     rclpy.init(args=ros_args or None)
     node = Node('selfstab_replay')
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     try:
+        options = PlayOptions(
+            rate=a.rate, loops=0 if a.loop else a.loops,
+            topics=tuple(a.topics) if a.topics else None, start_offset=a.start_offset,
+            duration=a.duration, start_paused=a.start_paused, clock_hz=a.clock,
+            wait_for_subscribers=a.wait_for_subscribers, ack_every=a.ack_every)
+        player = Player(rec, node, options, executor)
         if a.delay > 0:
             time.sleep(a.delay)
-        stats = replay(rec, node, rate=a.rate, loops=0 if a.loop else a.loops, topics=a.topics,
-                       clock_hz=a.clock, wait_for_subscribers=a.wait_for_subscribers)
+        if a.start_paused:
+            print(f'paused; call {node.get_fully_qualified_name()}/resume or /play_next',
+                  flush=True)
+        stats = player.play()
         print(f'published {stats.published} messages in {stats.loops} loop(s); lateness mean '
-              f'{stats.mean_lateness * 1e3:.2f} ms, max {stats.max_lateness * 1e3:.2f} ms'
+              f'{stats.mean_lateness * 1e3:.2f} ms, max {stats.max_lateness * 1e3:.2f} ms; '
+              f'{stats.ack_waits} acknowledgement waits, {stats.ack_timeouts} timed out'
               + (f'; skipped {", ".join(stats.skipped_topics)}' if stats.skipped_topics else ''),
               flush=True)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # after SIGINT/SIGTERM rclpy's calls fail with RCLError: stop quietly
+        if node.context.ok():
+            raise
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

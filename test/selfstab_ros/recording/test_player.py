@@ -1,0 +1,168 @@
+"""``selfstab replay`` end to end with real rclpy subscribers in this process.
+
+Log-time order across topics of a file written topic by topic, a loss-free burst, remapping,
+start paused with the play_next / resume services, start offset, duration, loops and /clock.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Int32
+from std_srvs.srv import Trigger
+
+from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
+from selfstab_ros.recording.writer import McapWriter, WriterConfig
+
+T0 = 1_700_000_000_000_000_000
+MS = 1_000_000
+RELIABLE = dump_offered_qos([QosProfile('keep_last', 1000)])
+N = 400  # per topic, 2 ms apart
+BURST = 3000
+
+
+def _foreign_order_file(path: Path) -> Path:
+    """Topic by topic, like the foreign file of the issue, plus a burst at one log time."""
+    w = McapWriter(path, WriterConfig(chunk_size=8192, flush_interval=0))
+    a = w.add_topic('/pa', 'std_msgs/msg/Int32', offered_qos_profiles=RELIABLE)
+    b = w.add_topic('/pb', 'std_msgs/msg/Int32', offered_qos_profiles=RELIABLE)
+    burst = w.add_topic('/pburst', 'std_msgs/msg/Int32', offered_qos_profiles=RELIABLE)
+    for i in range(N):
+        w.write(a, serialize_message(Int32(data=2 * i)), T0 + 2 * i * MS, T0)
+    for i in range(N):
+        w.write(b, serialize_message(Int32(data=2 * i + 1)), T0 + (2 * i + 1) * MS, T0)
+    for i in range(BURST):
+        w.write(burst, serialize_message(Int32(data=i)), T0 + 400 * MS, T0)
+    w.close()
+    return path
+
+
+class Listener:
+    """Subscribers and service clients on a private context."""
+
+    def __init__(self, name: str) -> None:
+        self.ctx = Context()
+        rclpy.init(context=self.ctx)
+        self.node = Node(name, context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.got: dict[str, list[tuple[float, int]]] = {}
+
+    def listen(self, topic: str, depth: int = 1000) -> None:
+        store = self.got.setdefault(topic, [])
+        self.node.create_subscription(Int32, topic, lambda m: store.append(
+            (time.perf_counter(), m.data)), QoSProfile(depth=depth))
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while not cond() and time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.005)
+        return cond()
+
+    def call(self, service: str, timeout: float = 10.0) -> Any:
+        client = self.node.create_client(Trigger, service)
+        assert self.spin_until(client.service_is_ready, timeout), service
+        future = client.call_async(Trigger.Request())
+        assert self.spin_until(future.done, timeout), service
+        return future.result()
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.ex.shutdown()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def _replay(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, '-m', 'selfstab_ros.cli', 'replay', *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+
+
+def _finish(proc: subprocess.Popen[str], listener: Listener) -> tuple[str, str]:
+    listener.spin_until(lambda: proc.poll() is not None, 60)
+    for _ in range(30):
+        listener.ex.spin_once(timeout_sec=0.01)
+    try:
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    return out, err
+
+
+def test_log_time_order_burst_remap_pause_step_resume(tmp_path: Path) -> None:
+    path = _foreign_order_file(tmp_path / 'foreign.mcap')
+    lis = Listener('player_listener')
+    try:
+        lis.listen('/pa')
+        lis.listen('/remapped_b')
+        lis.listen('/pburst', depth=5000)  # its own queue holds a burst it cannot keep up with
+        proc = _replay(str(path), '--start-paused', '--wait-for-subscribers', '20',
+                       '--ros-args', '-r', '/pb:=/remapped_b', '-r', '__node:=player24')
+        try:
+            # paused: nothing flows until play_next releases exactly the first message
+            assert lis.call('/player24/is_paused').success
+            assert lis.call('/player24/play_next').success
+            assert lis.spin_until(lambda: len(lis.got['/pa']) == 1, 10)
+            lis.spin_until(lambda: False, 0.3)
+            assert [d for _, d in lis.got['/pa']] == [0] and lis.got['/remapped_b'] == []
+            assert lis.call('/player24/resume').success
+            assert not lis.call('/player24/resume').success  # already playing
+            out, _ = _finish(proc, lis)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    finally:
+        lis.close()
+    assert f'published {2 * N + BURST} messages' in out
+    a, b = lis.got['/pa'], lis.got['/remapped_b']
+    assert [d for _, d in a] == [2 * i for i in range(N)]
+    assert [d for _, d in b] == [2 * i + 1 for i in range(N)]
+    # interleaved in log time: /pb is not a burst after /pa (the issue: 3.8 s late on average)
+    t0 = a[1][0] - 2 * 2 * MS / 1e9  # the first /pa message was stepped; anchor on the second
+    late_b = [t - t0 - d * MS / 1e9 for t, d in b]
+    assert max(abs(x) for x in late_b) < 0.25, max(late_b)
+    # the burst of 3000 at one log time: the publisher (recorded depth 1000) drops none
+    assert [d for _, d in lis.got['/pburst']] == list(range(BURST))
+
+
+def test_offset_duration_loops_rate_and_clock(tmp_path: Path) -> None:
+    path = tmp_path / 'ticks.mcap'
+    w = McapWriter(path)
+    tid = w.add_topic('/ticks', 'std_msgs/msg/Int32', offered_qos_profiles=RELIABLE)
+    for i in range(100):
+        w.write(tid, serialize_message(Int32(data=i)), T0 + i * 10 * MS, T0)
+    w.close()
+    lis = Listener('clock_listener')
+    clock: list[int] = []
+    try:
+        lis.listen('/ticks')
+        lis.node.create_subscription(Clock, '/clock', lambda m: clock.append(
+            m.clock.sec * 10**9 + m.clock.nanosec), 100)
+        # log seconds 0.2 .. 0.5 (messages 20..50), twice, at rate 2, /clock at 50 Hz
+        proc = _replay(str(path), '--start-offset', '0.2', '--duration', '0.3', '--loops', '2',
+                       '--rate', '2', '--clock', '50', '--wait-for-subscribers', '20')
+        out, _ = _finish(proc, lis)
+    finally:
+        lis.close()
+    window = list(range(20, 51))
+    assert [d for _, d in lis.got['/ticks']] == window + window
+    assert 'in 2 loop(s)' in out
+    times = [t for t, _ in lis.got['/ticks']]
+    assert 0.1 < times[30] - times[0] < 0.3  # 0.3 log s at rate 2: 0.15 s
+    assert clock and all(T0 + 200 * MS <= c <= T0 + 500 * MS + 20 * MS for c in clock)
