@@ -24,7 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -61,6 +63,7 @@ class RecorderConfig:
     discovery_period: float = 0.5
     status_period: float = 5.0
     drain: int = 256
+    diagnostics: bool = True
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,9 @@ class TopicStatus:
     sent: int | None
     missing: int
     before_first: int
+    incompatible_qos: int = 0
+    qos: str = ''
+    resubscribed: int = 0
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,11 @@ class RecorderSummary:
     unsubscribed: tuple[str, ...] = field(default_factory=tuple)
 
     @property
+    def incompatible_qos(self) -> int:
+        """Incompatible-QoS events over all topics (a publisher this recorder could not match)."""
+        return sum(t.incompatible_qos for t in self.topics)
+
+    @property
     def dropped(self) -> int:
         """Messages lost between publishers and file (seq gaps plus received-not-written)."""
         return self.missing + max(self.received - self.written, 0)
@@ -96,6 +107,7 @@ class RecorderSummary:
         """Return the summary as one JSON line."""
         d = asdict(self)
         d['dropped'] = self.dropped
+        d['incompatible_qos'] = self.incompatible_qos
         return json.dumps(d, sort_keys=True)
 
 
@@ -103,6 +115,13 @@ def get_message(type_name: str) -> Any:
     """Return the Python class of ``pkg/msg/Type`` (what rosidl_runtime_py would give)."""
     pkg, ns, typ = normalize_type_name(type_name).split('/')
     return getattr(importlib.import_module(f'{pkg}.{ns}'), typ)
+
+
+def _qos_text(qos: QoSProfile) -> str:
+    reliable = 'reliable' if qos.reliability == ReliabilityPolicy.RELIABLE else 'best_effort'
+    durable = ('transient_local' if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+               else 'volatile')
+    return f'{reliable}/{durable}'
 
 
 def _parse_types(entries: Sequence[str]) -> dict[str, str]:
@@ -142,6 +161,10 @@ class RecorderNode(Node):
         self._types: dict[str, str] = {}
         self._counters: dict[str, SequenceCounter] = {}
         self._subs: dict[str, Any] = {}
+        self._sub_specs: dict[str, tuple[Any, Any, list[Any]]] = {}
+        self._incompatible: dict[str, int] = {}
+        self._resubscribed: dict[str, int] = {}
+        self._adapt_timer: Any = None
         self._closed = False
         self._summary: RecorderSummary | None = None
         for topic in self.config.topics:
@@ -152,6 +175,8 @@ class RecorderNode(Node):
         self._flush_timer = self.create_timer(flush, self._flush) if flush > 0 else None
         self._status_timer = (self.create_timer(self.config.status_period, self._log_status)
                               if self.config.status_period > 0 else None)
+        self._diagnostics = (self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+                             if self.config.diagnostics else None)
         self.get_logger().info(
             f'recording {len(self.config.topics)} topics to {self.config.output} '
             f'({self.config.writer.compression}, chunk {self.config.writer.chunk_size} B)')
@@ -178,6 +203,9 @@ class RecorderNode(Node):
             ('discovery_period', 0.5, 'seconds between graph polls for topic types'),
             ('status_period', 5.0, 'seconds between status log lines; 0 off'),
             ('drain', 256, 'messages taken per callback beyond the first (0: one per callback)'),
+            ('diagnostics', True,
+             'publish the recorder status on /diagnostics (with each status line and on an '
+             'incompatible-QoS event)'),
         ]
         for name, default, text in spec:
             self.declare_parameter(name, default, ParameterDescriptor(
@@ -201,7 +229,8 @@ class RecorderNode(Node):
                 f'discovery_period must be > 0, got {p["discovery_period"]}')
         return RecorderConfig(str(p['output']), topics, _parse_types(p['types']), writer,
                               int(p['qos_depth']), float(p['discovery_period']),
-                              float(p['status_period']), int(p['drain']))
+                              float(p['status_period']), int(p['drain']),
+                              bool(p['diagnostics']))
 
     # --- subscriptions -----------------------------------------------------------------------
 
@@ -210,10 +239,12 @@ class RecorderNode(Node):
         return self.config.types.get(topic) or self.config.types.get(resolved)
 
     def _discover(self) -> None:
+        if self._closed:
+            self._discovery_timer_cancel()
+            return
+        self._adapt_qos()
         pending = [t for t in self.config.topics if t not in self._subs]
-        if not pending or self._closed:
-            if self._closed or not pending:
-                self._discovery_timer_cancel()
+        if not pending:
             return
         graph = dict(self.get_topic_names_and_types())
         for topic in pending:
@@ -234,7 +265,8 @@ class RecorderNode(Node):
             timer.cancel()
 
     def _request_qos(self, name: str) -> QoSProfile:
-        # Like rosbag2: reliable / transient_local only when every publisher offers it.
+        # Like rosbag2: reliable only if every publisher is, transient_local only if every
+        # publisher is; with no publisher yet, reliable and volatile (adapted when one appears).
         qos = QoSProfile(depth=self.config.qos_depth)
         infos = self.get_publishers_info_by_topic(name)
         if infos and any(i.qos_profile.reliability != ReliabilityPolicy.RELIABLE
@@ -244,6 +276,59 @@ class RecorderNode(Node):
                          for i in infos):
             qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
         return qos
+
+    def _adapt_qos(self) -> None:
+        """Re-subscribe a topic whose subscription cannot match one of its publishers.
+
+        A reliable subscription does not match a best-effort publisher, a transient-local one
+        does not match a volatile publisher: when such a publisher appears (polled with the
+        discovery period, and at once on an incompatible-QoS event) the subscription is made
+        again with the QoS the publishers now call for, as ``ros2 bag record`` does.
+        """
+        if self._adapt_timer is not None:
+            self.destroy_timer(self._adapt_timer)
+            self._adapt_timer = None
+        if self._closed:
+            return
+        for topic, sub in list(self._subs.items()):
+            if sub is None:
+                continue
+            name = self._resolved[topic]
+            want = self._request_qos(name)
+            have = sub.qos_profile
+            if (want.reliability, want.durability) == (have.reliability, have.durability):
+                continue
+            incompatible = (
+                (have.reliability == ReliabilityPolicy.RELIABLE
+                 and want.reliability != ReliabilityPolicy.RELIABLE)
+                or (have.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                    and want.durability != DurabilityPolicy.TRANSIENT_LOCAL))
+            if not incompatible:
+                continue  # rosbag2 does not upgrade a working subscription either
+            msg_class, callback, take = self._sub_specs[name]
+            self.destroy_subscription(sub)
+            self._subs[topic] = self._create_subscription(name, msg_class, callback, take, want)
+            self._resubscribed[name] = self._resubscribed.get(name, 0) + 1
+            self.get_logger().info(
+                f're-subscribed {name} {_qos_text(want)} to match its publishers')
+
+    def _on_incompatible(self, name: str, event: Any) -> None:
+        self._incompatible[name] = (self._incompatible.get(name, 0)
+                                    + max(int(getattr(event, 'total_count_change', 1)), 1))
+        if self._adapt_timer is None and not self._closed:
+            # not from inside the subscription's own event callback: on the next spin
+            self._adapt_timer = self.create_timer(0.0, self._adapt_qos)
+        self._publish_diagnostics()
+
+    def _create_subscription(self, name: str, msg_class: Any, callback: Any, take: list[Any],
+                             qos: QoSProfile) -> Any:
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda event: self._on_incompatible(name, event))
+        # rclpy passes MessageInfo to two-argument callbacks; its annotations omit that form
+        sub = self.create_subscription(msg_class, name, callback,  # type: ignore[arg-type]
+                                       qos, raw=True, event_callbacks=events)
+        take[:] = [sub.handle.take_message]
+        return sub
 
     def _subscribe(self, topic: str, typ: str) -> None:
         try:
@@ -302,12 +387,10 @@ class RecorderNode(Node):
                         return
                     data, info = got
 
-        # rclpy passes MessageInfo to two-argument callbacks; its annotations omit that form
-        sub = self.create_subscription(msg_class, name, callback,  # type: ignore[arg-type]
-                                       self._request_qos(name), raw=True)
-        take.append(sub.handle.take_message)
-        self._subs[topic] = sub
-        self.get_logger().info(f'recording {name} [{typ}]')
+        qos = self._request_qos(name)
+        self._sub_specs[name] = (msg_class, callback, take)
+        self._subs[topic] = self._create_subscription(name, msg_class, callback, take, qos)
+        self.get_logger().info(f'recording {name} [{typ}] {_qos_text(qos)}')
 
     def _add_channel(self, name: str) -> int:
         # At the first message the publishers are known: record their offered QoS and type
@@ -342,10 +425,14 @@ class RecorderNode(Node):
             return self._summary
         written = self._writer.counts()
         topics = []
+        qos_of = {self._resolved[t]: _qos_text(sub.qos_profile)
+                  for t, sub in self._subs.items() if sub is not None}
         for name, typ in self._types.items():
             c = self._counters[name]
             topics.append(TopicStatus(name, typ, c.received, written.get(name, 0), c.sent,
-                                      c.missing, c.before_first))
+                                      c.missing, c.before_first,
+                                      self._incompatible.get(name, 0), qos_of.get(name, ''),
+                                      self._resubscribed.get(name, 0)))
         unsubscribed = tuple(self._resolved[t] for t in self.config.topics
                              if self._subs.get(t) is None)
         return RecorderSummary(
@@ -360,7 +447,31 @@ class RecorderNode(Node):
         s = self.status()
         self.get_logger().info(
             f'received {s.received}, written {s.written}, missing (seq gaps) {s.missing}'
+            + (f', incompatible QoS events {s.incompatible_qos}' if s.incompatible_qos else '')
             + (f', not yet subscribed: {", ".join(s.unsubscribed)}' if s.unsubscribed else ''))
+        self._publish_diagnostics(s)
+
+    def _publish_diagnostics(self, s: RecorderSummary | None = None) -> None:
+        """Publish the accounting on /diagnostics: WARN on drops or incompatible QoS."""
+        if self._diagnostics is None or self._closed or not self.context.ok():
+            return
+        s = s or self.status()
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: recorder',
+                                  hardware_id=self.get_fully_qualified_name())
+        problems = s.dropped or s.incompatible_qos
+        status.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+        status.message = (f'dropped {s.dropped}, incompatible QoS events {s.incompatible_qos}'
+                          if problems else 'recording')
+        values = [('received', s.received), ('written', s.written), ('dropped', s.dropped),
+                  ('incompatible_qos', s.incompatible_qos)]
+        for t in s.topics:
+            values += [(f'{t.topic} received', t.received), (f'{t.topic} qos', t.qos)]
+            if t.incompatible_qos:
+                values.append((f'{t.topic} incompatible_qos', t.incompatible_qos))
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(msg)
 
     def close(self) -> RecorderSummary:
         """Stop recording and finish the file (summary, footer); idempotent.
@@ -375,7 +486,8 @@ class RecorderNode(Node):
             return self._summary
         self._closed = True
         before = self.status()
-        for timer in (self._discovery_timer, self._flush_timer, self._status_timer):
+        for timer in (self._discovery_timer, self._flush_timer, self._status_timer,
+                      self._adapt_timer):
             if timer is not None:
                 timer.cancel()
         for sub in self._subs.values():
@@ -395,7 +507,9 @@ class RecorderNode(Node):
                                 before.unsubscribed)
         self._summary = final
         text = (f'closed {", ".join(final.files)}: received {final.received}, written '
-                f'{final.written}, dropped {final.dropped} (seq gaps {final.missing})')
+                f'{final.written}, dropped {final.dropped} (seq gaps {final.missing})'
+                + (f', incompatible QoS events {final.incompatible_qos}'
+                   if final.incompatible_qos else ''))
         if self.context.ok():
             logger = self.get_logger()
             (logger.info if final.dropped == 0 else logger.warning)(text)

@@ -78,6 +78,21 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _recorder_line(status: str) -> str:
+    """One line from the recorder's stored summary: drops and incompatible-QoS events."""
+    try:
+        s = json.loads(status)
+        incompatible = {t['topic']: t.get('incompatible_qos', 0) for t in s.get('topics', [])
+                        if t.get('incompatible_qos')}
+        line = (f'received {s["received"]}, written {s["written"]}, dropped {s["dropped"]}, '
+                f'incompatible QoS events {s.get("incompatible_qos", 0)}')
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return f'unreadable status record {status[:80]!r}'
+    if incompatible:
+        line += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(incompatible.items())) + ')'
+    return line
+
+
 def _damage_gate(log: Log, allow: bool) -> bool:
     """Print a damaged log's problems; return whether to go on (not damaged, or allowed)."""
     if not log.report.damaged:
@@ -117,7 +132,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                       'inside that range')
             for rec in log.recordings:
                 if rec.report.recorder_status:
-                    print(f'  recorder status ({rec.path.name}): {rec.report.recorder_status}')
+                    print(f'  recorder ({rec.path.name}): '
+                          + _recorder_line(rec.report.recorder_status))
             return 0 if _damage_gate(log, a.allow_damaged) else 2
         if not _damage_gate(log, a.allow_damaged):
             return 2

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -220,3 +221,54 @@ def test_multithreaded_executor_records_everything(tmp_path: Path) -> None:
     finally:
         ex.shutdown()
         rclpy.try_shutdown(context=ctx)
+
+
+def test_best_effort_publisher_with_configured_type_is_recorded(ros: Ros, tmp_path: Path,
+                                                                capsys: object) -> None:
+    """The issue's failing case: types configured, a best-effort sensor publisher appears later.
+
+    The recorder subscribed reliable before any publisher existed; it now re-subscribes best
+    effort (as rosbag2 adapts), counts the incompatible-QoS event, and says so in the summary,
+    the file and /diagnostics. Before: 0 of 251 recorded, "dropped 0".
+    """
+    from nav_msgs.msg import Odometry
+    from rclpy.qos import qos_profile_sensor_data
+    path = tmp_path / 'odom.mcap'
+    rec = recorder(ros, path, topics=['odom', 'plain'], discovery_period=0.2,
+                   types=['odom=nav_msgs/msg/Odometry', 'plain=std_msgs/msg/Int32'])
+    assert rec.status().topics[0].qos == 'reliable/volatile'
+    diags: list[DiagnosticArray] = []
+    sensor = ros.add(Node('sensor', context=ros.context))
+    sensor.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    odom = sensor.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
+    plain = sensor.create_publisher(Int32, 'plain', QoSProfile(depth=10))  # stays reliable
+    wait_matched(ros, [odom, plain])
+    assert ros.spin_until(lambda: any(
+        kv.key == 'incompatible_qos' and int(kv.value) >= 1
+        for d in diags for s in d.status for kv in s.values), what='/diagnostics')
+    sent = 251
+    for i in range(sent):
+        msg = Odometry()
+        msg.pose.pose.position.x = float(i)
+        odom.publish(msg)
+        plain.publish(Int32(data=i))
+        ros.executor.spin_once(timeout_sec=0.002)
+    ros.spin_until(lambda: rec.status().received >= 2 * sent, timeout=5.0)
+    s = rec.close()
+    by_topic = {t.topic: t for t in s.topics}
+    assert by_topic['/odom'].written == sent and by_topic['/plain'].written == sent
+    assert by_topic['/odom'].qos == 'best_effort/volatile' and by_topic['/odom'].resubscribed == 1
+    assert by_topic['/odom'].incompatible_qos >= 1 and s.incompatible_qos >= 1
+    assert by_topic['/plain'].qos == 'reliable/volatile' and by_topic['/plain'].resubscribed == 0
+    assert 'incompatible_qos' in s.to_json()
+    diag = diags[-1].status[0]
+    assert diag.level == DiagnosticStatus.WARN and 'incompatible QoS' in diag.message
+    r = Recording(path)
+    ch = r.topics['/odom']
+    assert 'best_effort' in ch.metadata['offered_qos_profiles']
+    assert r.report.per_topic['/odom'] == sent
+    assert json.loads(r.report.recorder_status)['incompatible_qos'] >= 1
+    from selfstab_ros.recording.replay import main as replay_main
+    assert replay_main([str(path), '--info']) == 0
+    out = capsys.readouterr().out  # type: ignore[attr-defined]
+    assert re.search(r'incompatible QoS events [1-9]\d* \(/odom: [1-9]', out), out
