@@ -45,48 +45,43 @@ _INDEX = re.compile(r'_(\d+)$')
 class LogReport:
     """What was read from every file of a log, and every problem (damage) met.
 
-    ``problems`` holds the log's own problems (a listed file missing, counts that disagree
-    with ``metadata.yaml``) and every file's; ``damaged`` is true when there is any.
+    ``problems`` holds every file's problems and the log's own (a listed file missing, counts
+    that disagree with ``metadata.yaml``); ``warnings`` every note, problems included (live
+    lists, as in ``ReadReport``); ``damaged`` is true when there is any problem.
     """
 
     path: Path
     files: list[ReadReport] = field(default_factory=list)
-    own_problems: list[str] = field(default_factory=list)
-    own_warnings: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
     metadata_file: Path | None = None
 
     def warn(self, text: str) -> None:
         """Add a warning once."""
-        if text not in self.own_warnings:
-            self.own_warnings.append(text)
+        if text not in self.warnings:
+            self.warnings.append(text)
 
     def problem(self, text: str) -> None:
-        """Add a problem (damage) once."""
-        if text not in self.own_problems:
-            self.own_problems.append(text)
+        """Add a problem (damage) once; it is a warning too."""
+        if text not in self.problems:
+            self.problems.append(text)
+        self.warn(text)
 
-    @property
-    def problems(self) -> list[str]:
-        """Every problem: the log's own, then each file's."""
-        out = list(self.own_problems)
-        for f in self.files:
-            out += f.problems
-            if f.more_problems:
-                out.append(f'{f.path.name}: {f.more_problems} more problems not listed')
-        return out
-
-    @property
-    def warnings(self) -> list[str]:
-        """Every warning and problem."""
-        out = self.own_problems + self.own_warnings
-        for f in self.files:
-            out += [w for w in f.warnings if w not in out]
-        return out
+    def add_file(self, report: ReadReport) -> None:
+        """Take in one file's report: its problems and warnings become the log's."""
+        self.files.append(report)
+        for w in report.warnings:
+            if w in report.problems:
+                self.problem(w)
+            else:
+                self.warn(w)
+        if report.more_problems:
+            self.problem(f'{report.path.name}: {report.more_problems} more problems not listed')
 
     @property
     def damaged(self) -> bool:
         """Whether any problem was found (what is read may be incomplete or wrong)."""
-        return bool(self.own_problems) or any(f.damaged for f in self.files)
+        return bool(self.problems)
 
     @property
     def complete(self) -> bool:
@@ -135,8 +130,10 @@ class LogReport:
         first, last = self.first_log_time, self.last_log_time
         if first is not None and last is not None:
             lines.append(f'  log time {first} .. {last} ns ({(last - first) / 1e9:.3f} s)')
-        lines += [f'  DAMAGE: {p}' for p in self.own_problems]
-        lines += [f'  warning: {w}' for w in self.own_warnings]
+        file_notes = {w for f in self.files for w in f.warnings}
+        lines += [f'  DAMAGE: {p}' for p in self.problems if p not in file_notes]
+        lines += [f'  warning: {w}' for w in self.warnings
+                  if w not in file_notes and w not in self.problems]
         for f in self.files:
             lines += ['  ' + line for line in f.describe().splitlines()]
         return '\n'.join(lines)
@@ -239,7 +236,8 @@ class Log:
                 k += 1
         self.recordings: tuple[Recording, ...] = tuple(recordings)
         self.paths: tuple[Path, ...] = tuple(r.path for r in recordings)
-        self.report.files = [r.report for r in recordings]
+        for r in recordings:
+            self.report.add_file(r.report)
         self.channels: dict[int, ChannelInfo] = {}
         self._sources: list[_Source] = []
         by_topic: dict[str, ChannelInfo] = {}

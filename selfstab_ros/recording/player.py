@@ -83,7 +83,7 @@ def message_class(type_name: str) -> Any:
 def qos_for(channel: ChannelInfo, depth: int = 1000) -> Any:
     """The publisher QoS of a recorded channel: its recorded reliability and durability."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    qos = QoSProfile(depth=depth)
+    qos = QoSProfile(depth=depth)  # type: ignore[no-untyped-call]
     try:
         offered = parse_offered_qos(channel.metadata.get('offered_qos_profiles', ''))
     except ConfigurationError:

@@ -94,12 +94,12 @@ class ChannelInfo:
 
 
 class Segment(NamedTuple):
-    """Where messages are: a chunk (``count`` 0) or ``count`` top-level message records."""
+    """Where messages are: a chunk (``records`` 0) or ``records`` top-level Message records."""
 
     start: int
     end: int
     offset: int
-    count: int
+    records: int
 
 
 @dataclass
@@ -621,10 +621,10 @@ class Recording:
                                                         schema.data):
                 r.problem(f"{name}: summary Schema {sid} differs from the data section's")
         for cid, ch in summary.channels.items():
-            old = self._raw_channels.get(cid)
-            if old is None:
+            known = self._raw_channels.get(cid)
+            if known is None:
                 self._add_channel(ch, -1)
-            elif (old.topic, old.schema_id, old.message_encoding, old.metadata) != (
+            elif (known.topic, known.schema_id, known.message_encoding, known.metadata) != (
                     ch.topic, ch.schema_id, ch.message_encoding, ch.metadata):
                 r.problem(f'{name}: summary Channel {cid} ({ch.topic!r}) differs from the data '
                           "section's")
@@ -661,7 +661,7 @@ class Recording:
         fh.seek(segment.offset)
         out: list[Message] = []
         try:
-            for _ in range(segment.count or 1):
+            for _ in range(segment.records or 1):
                 opcode, length = _HEADER.unpack(fh.read(_HEADER.size))
                 body = fh.read(length)
                 if opcode == Opcode.MESSAGE:
@@ -779,10 +779,12 @@ def make_decoder(ch: ChannelInfo | None, topic: str, where: str,
     schema = McapSchema(id=1, name=ch.type, encoding='ros2msg',
                         data=ch.schema_text.encode('utf-8'))
     try:
-        fn: Callable[[bytes], Any] = DecoderFactory().decoder_for('cdr', schema)
+        fn: Callable[[bytes], Any] | None = DecoderFactory().decoder_for('cdr', schema)
     except Exception as exc:  # noqa: BLE001 - a bad schema text must not crash a replay
         report.warn(f'topic {topic!r}: schema of {ch.type} unusable: {exc}')
         return None
+    if fn is None:
+        report.warn(f'topic {topic!r}: no CDR decoder for {ch.type}')
     return fn
 
 

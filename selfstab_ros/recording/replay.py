@@ -56,7 +56,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument('--ack-every', type=int, default=0, metavar='N',
                    help='also wait for reliable subscribers to acknowledge every N messages '
                    '(bounds memory for a stalled subscriber; 0 off)')
-    g.epilog = 'ROS arguments (remapping, node name) follow --ros-args, as for ros2 run.'
+    p.epilog = 'ROS arguments (remapping, node name) follow --ros-args, as for ros2 run.'
     w = p.add_argument_group('what-if (offline, no ROS)')
     w.add_argument('--what-if', metavar='MODEL', help='SafetyModel .npz to run over the states')
     w.add_argument('--state-topic', default='state')

@@ -142,3 +142,29 @@ def test_bag_folder_problems_are_damage_or_clean_errors(tmp_path: Path) -> None:
     empty.mkdir()
     with pytest.raises(RecordingError, match='not a bag'):
         open_log(empty)
+
+
+def test_log_is_a_drop_in_for_the_what_if_over_a_split_bag(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The what-if reads a split bag folder through ``open_log`` as it reads one file."""
+    from selfstab_ros.recording import whatif
+    from selfstab_ros.recording.schemas import MessageSchema
+    from selfstab_ros.recording.synthetic import grid_model, run_truth
+    truth = run_truth(tmp_path / 'grid.mcap', seconds=10, rate=50, seed=3)
+    model = grid_model(tmp_path / 'model.npz')
+    single = open_log(truth.path)
+    bag = tmp_path / 'gridbag'
+    w = McapWriter(bag, WriterConfig(split_duration=3.0))
+    ids = {ch.topic: w.add_topic(ch.topic, MessageSchema(ch.type, ch.schema_text,
+                                                         ch.metadata['topic_type_hash']),
+                                 offered_qos_profiles=ch.metadata['offered_qos_profiles'],
+                                 type_hash=ch.metadata['topic_type_hash'])
+           for ch in single.channels.values()}
+    for m in single.messages():
+        w.write(ids[m.topic], m.data, m.log_time, m.publish_time)
+    assert len(w.close().files) >= 3
+    expected = whatif.run_what_if(truth.path, model, png=None)
+    monkeypatch.setattr(whatif, 'Recording', open_log)
+    got = whatif.run_what_if(bag, model, png=None)
+    assert got.steps == expected.steps == truth.steps
+    assert got.comparison() == expected.comparison()
