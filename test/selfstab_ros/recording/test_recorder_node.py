@@ -272,3 +272,19 @@ def test_best_effort_publisher_with_configured_type_is_recorded(ros: Ros, tmp_pa
     assert replay_main([str(path), '--info']) == 0
     out = capsys.readouterr().out  # type: ignore[attr-defined]
     assert re.search(r'incompatible QoS events [1-9]\d* \(/odom: [1-9]', out), out
+
+
+def test_output_without_mcap_suffix_is_a_bag_folder(ros: Ros, tmp_path: Path) -> None:
+    from selfstab_ros.recording.bag import open_log
+    bag = tmp_path / 'runbag'
+    rec = recorder(ros, bag, topics=['bagged'], types=['bagged=std_msgs/msg/Int32'])
+    talker = ros.add(Node('bag_talker', context=ros.context))
+    pub = talker.create_publisher(Int32, 'bagged', QoSProfile(depth=100))
+    wait_matched(ros, [pub])
+    for i in range(20):
+        pub.publish(Int32(data=i))
+    assert ros.spin_until(lambda: rec.status().received == 20)
+    s = rec.close()
+    assert s.files == (str(bag / 'runbag_0.mcap'),) and (bag / 'metadata.yaml').is_file()
+    log = open_log(bag)
+    assert log.report.status == 'complete' and log.report.per_topic == {'/bagged': 20}

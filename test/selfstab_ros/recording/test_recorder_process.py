@@ -104,3 +104,37 @@ def test_sigkill_keeps_complete_chunks_and_reports_loss(tmp_path: Path, talker: 
                           '--info'], capture_output=True, text=True, timeout=TIMEOUT)
     assert out.returncode == 0 and 'INCOMPLETE' in out.stdout
     assert f'seq on /killme: 0..{len(seqs) - 1}, {len(seqs)} messages, 0 missing' in out.stdout
+
+
+def test_sigkilled_bag_folder_reindexed_opens_in_mcap_ros2_and_rosbags(
+        tmp_path: Path, talker: Node) -> None:
+    """A recorder writing a bag folder is SIGKILLed; ``selfstab reindex`` makes it whole."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+
+    from selfstab_ros.recording.bag import open_log
+    bag = tmp_path / 'killedbag'  # no .mcap suffix: a rosbag2 bag folder
+    proc = start_recorder(bag, 'killbag', flush=0.1)
+    try:
+        publish(talker, 'killbag', 200, 500.0)
+        time.sleep(0.5)  # > flush interval: every message is in a written chunk
+        proc.kill()
+        proc.wait(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert not (bag / 'metadata.yaml').exists()
+    assert open_log(bag).report.status == 'INCOMPLETE'
+    out = subprocess.run([sys.executable, '-m', 'selfstab_ros.cli', 'reindex', str(bag)],
+                         capture_output=True, text=True, timeout=TIMEOUT)
+    assert out.returncode == 0, out.stderr
+    (mcap_file,) = bag.glob('*.mcap')
+    with open(mcap_file, 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        seqs = [json.loads(d.data)['seq'] for _, _, _, d in reader.iter_decoded_messages()]
+    assert seqs == list(range(200))
+    with AnyReader([bag]) as r:
+        assert r.message_count == 200
+    assert open_log(bag).report.status == 'complete'
