@@ -1,0 +1,137 @@
+"""A corrupt-input campaign: ``python -m selfstab_ros.recording.fuzz [--count N] [--seed S]``.
+
+Writes a small recording per compression (zstd, lz4, none), makes N mutated copies of each
+(bit flips, zero-filled runs, truncations, changed record opcodes, in turn) and runs
+``selfstab replay FILE --info`` on every copy in this process. It prints how each kind ended
+(``DAMAGED`` exit 2, ``INCOMPLETE`` exit 0, a clean ``error`` exit 2) and fails (exit 1) on a
+traceback or on a copy reported ``complete``. The suite runs a bounded version
+(``test/selfstab_ros/recording/test_damage.py``). Pure: no rclpy (the CDR is packed by hand).
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import random
+import struct
+import sys
+import tempfile
+import time
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+
+from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
+from selfstab_ros.recording.writer import McapWriter, WriterConfig
+
+T0 = 1_700_000_000_000_000_000
+KINDS = ('flip', 'zero', 'truncate', 'opcode')
+_CDR_LE = b'\x00\x01\x00\x00'
+
+
+def _int32(value: int) -> bytes:
+    return _CDR_LE + struct.pack('<i', value)
+
+
+def _string(text: str) -> bytes:
+    data = text.encode('utf-8') + b'\x00'
+    return _CDR_LE + struct.pack('<I', len(data)) + data
+
+
+def base_recording(path: Path, compression: str, n: int = 206) -> bytes:
+    """Write the recording the copies are made from (2 topics, several chunks); its bytes."""
+    qos = dump_offered_qos([QosProfile('keep_last', 10)])
+    w = McapWriter(path, WriterConfig(flush_interval=0.05, compression=compression))
+    a = w.add_topic('/cmd', 'std_msgs/msg/Int32', offered_qos_profiles=qos)
+    e = w.add_topic('/events', 'std_msgs/msg/String', offered_qos_profiles=qos)
+    for i in range(n):
+        t = T0 + i * 2_000_000
+        w.write(a, _int32(i), t, t)
+        w.write(e, _string(f'{{"seq": {i}, "kind": "x"}}'), t + 1, t)
+    w.close()
+    return path.read_bytes()
+
+
+def record_starts(data: bytes) -> list[int]:
+    """Byte offsets of the top-level records (from the magic to before the closing one)."""
+    starts, pos = [], 8
+    while pos + 9 <= len(data) - 8:
+        starts.append(pos)
+        pos += 9 + int.from_bytes(data[pos + 1:pos + 9], 'little')
+    return starts
+
+
+def mutations(data: bytes, n: int, seed: int) -> list[tuple[str, bytes]]:
+    """``n`` seeded copies of ``data``, each different from it, the kinds in turn."""
+    rng = random.Random(seed)
+    starts = record_starts(data)
+    out: list[tuple[str, bytes]] = []
+    while len(out) < n:
+        kind = KINDS[len(out) % len(KINDS)]
+        b = bytearray(data)
+        if kind == 'flip':
+            at = rng.randrange(len(b))
+            b[at] ^= 1 << rng.randrange(8)
+        elif kind == 'zero':
+            at = rng.randrange(len(b))
+            size = len(b[at:at + rng.randint(1, 64)])
+            b[at:at + size] = bytes(size)
+        elif kind == 'truncate':
+            b = b[:rng.randrange(len(b))]
+        else:
+            b[rng.choice(starts)] = rng.choice([0x00, 0x06 ^ 0x80, rng.randrange(256)])
+        if bytes(b) != data:
+            out.append((kind, bytes(b)))
+    return out
+
+
+def classify(path: Path) -> tuple[str, int]:
+    """Run ``replay --info`` on ``path``; return (status, exit code); raise on a traceback."""
+    from selfstab_ros.recording.replay import main as replay_main
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = replay_main([str(path), '--info'])
+    if 'selfstab replay: error:' in err.getvalue():
+        return 'error', code
+    first = out.getvalue().splitlines()[0] if out.getvalue() else ''
+    return first.rsplit(', ', 1)[-1], code
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the campaign; 0 when no copy crashed or passed as complete."""
+    p = argparse.ArgumentParser(prog='python -m selfstab_ros.recording.fuzz',
+                                description=__doc__.split('\n')[0])
+    p.add_argument('--count', type=int, default=1000, help='copies per compression')
+    p.add_argument('--seed', type=int, default=1)
+    a = p.parse_args(list(sys.argv[1:] if argv is None else argv))
+    tally: Counter[tuple[str, str, int]] = Counter()
+    bad: list[str] = []
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix='selfstab_fuzz_') as tmp:
+        d = Path(tmp)
+        for compression in ('zstd', 'lz4', 'none'):
+            data = base_recording(d / f'base_{compression}.mcap', compression)
+            for k, (kind, copy) in enumerate(mutations(data, a.count, a.seed)):
+                path = d / 'copy.mcap'
+                path.write_bytes(copy)
+                try:
+                    status, code = classify(path)
+                except Exception as exc:  # noqa: BLE001 - what the campaign looks for
+                    bad.append(f'{compression} {kind} #{k}: {type(exc).__name__}: {exc}')
+                    continue
+                tally[(kind, status, code)] += 1
+                if status == 'complete' or (status == 'INCOMPLETE' and kind != 'truncate'):
+                    bad.append(f'{compression} {kind} #{k}: reported {status}')
+    total = sum(tally.values()) + len(bad)
+    print(f'{total} mutated copies ({a.count} per compression, seed {a.seed}) in '
+          f'{time.perf_counter() - start:.1f} s')
+    for (kind, status, code), n in sorted(tally.items()):
+        print(f'  {kind:9s} {status:10s} exit {code}: {n}')
+    for line in bad:
+        print(f'  FAILED {line}')
+    print('no traceback, no copy passed as complete' if not bad else f'{len(bad)} FAILURES')
+    return 1 if bad else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
