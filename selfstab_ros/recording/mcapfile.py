@@ -6,7 +6,8 @@ index kept as flat lists, which makes the per-message path several times cheaper
 ``mcap`` package's (the benchmark measures it); every other record is built by
 ``mcap.records``, so the layout is the reference library's. Differences from ``mcap.Writer``,
 all valid MCAP: schemas, channels and metadata are written at top level as soon as they are
-registered (so a file cut short still has them before its chunks), and no attachments. The
+registered (so a file cut short still has them before its chunks), schemas and channels again
+in the next chunk (as ``mcap.Writer`` puts them, under the chunk's CRC), and no attachments. The
 DataEnd record carries the CRC of the data section, so any damaged byte of a finished file is
 detected (``reader.py`` checks it).
 """
@@ -103,7 +104,15 @@ class McapFile:
         schema = Schema(id=sid, name=name, encoding=encoding, data=data)
         self.schemas[sid] = schema
         self._record(schema)
+        self._copy_into_chunk(schema)
         return sid
+
+    def _copy_into_chunk(self, rec: McapRecord) -> None:
+        # A second copy in the next chunk, under its CRC: a damaged top-level copy in a file
+        # without DataEnd (a killed writer) then differs from it, and the reader says so.
+        builder = RecordBuilder()
+        rec.write(builder)
+        self._buf += builder.end()  # type: ignore[no-untyped-call]
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
                          metadata: dict[str, str]) -> int:
@@ -115,6 +124,7 @@ class McapFile:
         self.counts[cid] = 0
         self._index[cid] = []
         self._record(channel)
+        self._copy_into_chunk(channel)
         return cid
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
@@ -138,8 +148,8 @@ class McapFile:
     def flush(self) -> None:
         """Write the open chunk (if it holds messages) and its message indexes."""
         buf = self._buf
-        if not buf:
-            return
+        if not any(self._index.values()):
+            return  # no message yet: schema and channel copies wait for the next chunk
         times: list[int] = []
         for cid, index in self._index.items():
             if index:

@@ -48,7 +48,12 @@ from mcap.records import (
 from mcap.stream_reader import get_chunk_data_stream
 
 from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
-from selfstab_ros.recording.writer import LIBRARY, START_METADATA
+from selfstab_ros.recording.writer import (
+    LIBRARY,
+    METADATA_CRC_KEY,
+    START_METADATA,
+    metadata_crc,
+)
 
 MAGIC = b'\x89MCAP0\r\n'
 _HEADER = struct.Struct('<BQ')
@@ -420,7 +425,9 @@ class Recording:
                 self._add_channel(channel, offset)
         elif opcode == Opcode.METADATA:
             meta = Metadata.read(_stream(body))
-            self.metadata.append((meta.name, dict(meta.metadata)))
+            self._check_metadata_crc(meta, offset, body)
+            data = {k: v for k, v in meta.metadata.items() if k != METADATA_CRC_KEY}
+            self.metadata.append((meta.name, data))
             self._note_metadata(meta)
         elif opcode == Opcode.STATISTICS:
             summary.statistics = Statistics.read(_stream(body))
@@ -519,6 +526,22 @@ class Recording:
             else:
                 raise CorruptRecordingError(
                     f'{opcode_name(opcode)} at chunk offset {at}: not a chunk record')
+
+    def _check_metadata_crc(self, meta: Metadata, offset: int, body: bytes) -> None:
+        where = self._where(offset, Opcode.METADATA)
+        stated = meta.metadata.get(METADATA_CRC_KEY)
+        if stated is None:
+            near = [k for k in meta.metadata if _close_to(k, METADATA_CRC_KEY)]
+            if near:
+                self.report.problem(f'{where} {meta.name!r}: key {near[0]!r} is a damaged '
+                                    f'{METADATA_CRC_KEY!r}')
+            elif METADATA_CRC_KEY.encode() in body:
+                self.report.problem(f'{where} {meta.name!r}: its entries do not parse as '
+                                    'written (a damaged length)')
+            return
+        if stated != metadata_crc(meta.name, meta.metadata):
+            self.report.problem(f'{where} {meta.name!r}: its {METADATA_CRC_KEY} does not match '
+                                'its contents')
 
     def _note_metadata(self, meta: Metadata) -> None:
         if meta.name == START_METADATA:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import io
 import os
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -146,6 +147,28 @@ class _WriteThrough:
         self._raw.close()
 
 
+#: the key of this package's metadata records holding a CRC of the record (name and entries)
+METADATA_CRC_KEY = 'selfstab_crc32'
+
+
+def metadata_crc(name: str, data: Mapping[str, str]) -> str:
+    """CRC-32 (8 hex digits) of a metadata record's name and entries, the CRC key left out.
+
+    Top-level metadata records are under no CRC in a file whose writer was killed (no DataEnd);
+    this one lets the reader tell a damaged record of ours from an intact one.
+    """
+    text = name + ''.join(f'\n{k}={v}' for k, v in sorted(data.items())
+                          if k != METADATA_CRC_KEY)
+    return f'{zlib.crc32(text.encode("utf-8")):08x}'
+
+
+def with_crc(name: str, data: Mapping[str, str]) -> dict[str, str]:
+    """``data`` with its ``selfstab_crc32`` entry (see ``metadata_crc``)."""
+    out = {k: v for k, v in data.items() if k != METADATA_CRC_KEY}
+    out[METADATA_CRC_KEY] = metadata_crc(name, out)
+    return out
+
+
 def split_path(path: Path, index: int) -> Path:
     """Return the name of split file ``index`` (0 is ``path`` itself)."""
     return path if index == 0 else path.with_name(f'{path.stem}_{index}{path.suffix}')
@@ -214,7 +237,7 @@ class McapWriter:
                  'chunk_size': str(self.config.chunk_size),
                  'compression': self.config.compression, 'file_index': str(self._file_index)}
         start.update(self._description)
-        self._writer.add_metadata(START_METADATA, start)
+        self._writer.add_metadata(START_METADATA, with_crc(START_METADATA, start))
         self._schema_ids = {}
         self._file_start = -1
         self._next_flush = -1
@@ -300,7 +323,8 @@ class McapWriter:
         """Add a metadata record (string keys and values) to the current file."""
         if self._closed:
             raise RecordingError('writer is closed')
-        self._writer.add_metadata(name, dict(data))
+        self._writer.add_metadata(name, with_crc(name, data) if name.startswith('selfstab')
+                                  else dict(data))
 
     def add_topic(self, name: str, type_name: str | MessageSchema, *,
                   offered_qos_profiles: str = '', type_hash: str = '') -> int:

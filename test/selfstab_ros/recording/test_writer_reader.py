@@ -140,8 +140,10 @@ def test_corrupt_chunk_is_skipped_with_warning(tmp_path: Path) -> None:
     path = tmp_path / 'run.mcap'
     _write(path, n=2000, config=WriterConfig(flush_interval=0.1, compression='none')).close()
     data = bytearray(path.read_bytes())
-    first = Recording(path).report
-    data[len(data) // 2] ^= 0xFF
+    first_rec = Recording(path)
+    first = first_rec.report
+    chunk = sorted(first_rec.segments)[len(first_rec.segments) // 2].offset
+    data[chunk + 200] ^= 0xFF  # inside a chunk's records
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(bytes(data))
     r = Recording(bad).report
