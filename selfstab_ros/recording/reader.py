@@ -227,6 +227,9 @@ class Recording:
 
         """
         self.path = Path(path)
+        if self.path.is_dir():
+            raise RecordingError(f'{self.path} is a folder, not one .mcap file: open a bag '
+                                 'folder or a split set with bag.open_log')
         if not self.path.is_file():
             raise RecordingError(f'recording {self.path} does not exist')
         self.channels: dict[int, ChannelInfo] = {}
