@@ -197,6 +197,8 @@ class Player:
         from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
         t = self.clock.log_time(now)
+        if self.end is not None:
+            t = min(t, self.end)  # a late wake-up does not run /clock past the window
         self.clock_pub.publish(Clock(clock=Time(sec=t // 10**9, nanosec=t % 10**9)))
         return max(next_clock + 1.0 / self.options.clock_hz, now)
 

@@ -164,6 +164,7 @@ def test_offset_duration_loops_rate_and_clock(tmp_path: Path) -> None:
     window = list(range(20, 51))
     assert [d for _, d in lis.got['/ticks']] == window + window
     assert 'in 2 loop(s)' in out
-    times = [t for t, _ in lis.got['/ticks']]
-    assert 0.1 < times[30] - times[0] < 0.3  # 0.3 log s at rate 2: 0.15 s
-    assert clock and all(T0 + 200 * MS <= c <= T0 + 500 * MS + 20 * MS for c in clock)
+    times = sorted(t for t, _ in lis.got['/ticks'][:31])
+    gaps = sorted(b - a for a, b in zip(times, times[1:]))
+    assert 0.0035 < gaps[len(gaps) // 2] < 0.0075, gaps  # 10 ms recorded, rate 2: 5 ms
+    assert clock and all(T0 + 200 * MS <= c <= T0 + 500 * MS for c in clock)
