@@ -315,7 +315,7 @@ class Log:
         heap: list[tuple[int, int, int, RecordedMessage]] = []
         n = 0
         with ExitStack() as stack:
-            handles = [stack.enter_context(src.recording._open()) for src in self._sources]
+            handles = [stack.enter_context(src.recording.open_file()) for src in self._sources]
             for seg_start, k, _, seg in segments:
                 while heap and heap[0][0] < seg_start:
                     yield heapq.heappop(heap)[3]

@@ -725,6 +725,25 @@ class Recording:
     # --- public ------------------------------------------------------------------------------
 
     @property
+    def schemas(self) -> dict[int, Schema]:
+        """The file's Schema records by id, as stored (first definition of each id)."""
+        return dict(self._schemas)
+
+    @property
+    def raw_channels(self) -> dict[int, Channel]:
+        """The file's Channel records by id, as stored (first definition of each id)."""
+        return dict(self._raw_channels)
+
+    def open_file(self) -> BinaryIO:
+        """Open the file for ``read_segment``.
+
+        Raises:
+            RecordingError: the file cannot be read.
+
+        """
+        return self._open()
+
+    @property
     def topics(self) -> dict[str, ChannelInfo]:
         """Recorded topics by name."""
         return {c.topic: c for c in self.channels.values()}

@@ -88,9 +88,9 @@ def rewrite(rec: Recording, out: Path, *, ros_distro: str = 'jazzy') -> int:
                      compression=compression)
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
-        for sid, schema in sorted(rec._schemas.items()):
+        for sid, schema in sorted(rec.schemas.items()):
             schema_ids[sid] = f.register_schema(schema.name, schema.encoding, schema.data)
-        for cid, ch in sorted(rec._raw_channels.items()):
+        for cid, ch in sorted(rec.raw_channels.items()):
             channel_ids[cid] = f.register_channel(ch.topic, ch.message_encoding,
                                                   schema_ids.get(ch.schema_id, 0),
                                                   dict(ch.metadata))
