@@ -147,3 +147,20 @@ def test_allow_damaged_reads_what_is_readable(tmp_path: Path, capsys: object) ->
     assert replay_main([str(path), '--info', '--allow-damaged']) == 0
     out, err = capsys.readouterr()  # type: ignore[attr-defined]
     assert 'DAMAGED' in out and 'DAMAGE: key.mcap: byte' in out and 'allow-damaged' in err
+
+
+def test_what_if_refuses_a_damaged_log_unless_allowed(tmp_path: Path, capsys: object) -> None:
+    """The issue: a zeroed Chunk opcode, and the what-if analysed 56 of 59 states, exit 0."""
+    from selfstab_ros.recording.synthetic import grid_model, run_truth
+    truth = run_truth(tmp_path / 'grid.mcap', seconds=4, rate=50, seed=3)
+    model = grid_model(tmp_path / 'model.npz')
+    data = bytearray(truth.path.read_bytes())
+    chunk = next(s for s in _record_starts(bytes(data)) if data[s] == Opcode.CHUNK)
+    data[chunk] = 0
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(bytes(data))
+    assert replay_main([str(bad), '--what-if', str(model), '--no-png']) == 2
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert 'DAMAGED' in err and f'bad.mcap: byte {chunk}: opcode 0x00 record' in err
+    assert replay_main([str(bad), '--what-if', str(model), '--no-png', '--allow-damaged']) == 0
+    assert replay_main([str(truth.path), '--what-if', str(model), '--no-png']) == 0
