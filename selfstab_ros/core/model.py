@@ -1,19 +1,29 @@
 """The SafetyModel: everything a robot learned in training that the supervisor needs.
 
 It bundles the regions behind L and Z, the metric, the state-change set Sigma, the action-state
-change table Omega and the visited states Psi, and saves to one ``.npz`` file without pickle:
-a JSON header (format name and version, actions, regions, metric, Sigma, metadata) stored as a
-byte array beside plain numeric arrays, read back with ``allow_pickle=False``.
+change table Omega, the visited states Psi and a bounded store of recorded transitions, and
+saves to one ``.npz`` file without pickle: a JSON header (format name and version, actions,
+regions, metric, Sigma, Psi and store parameters, the optional model spec, metadata) stored as a
+byte array beside plain numeric arrays.
+
+Loading trusts nothing in the file: every ``.npy`` member's header (dtype, shape) is read and
+checked against the JSON header and a size budget before a byte of data is allocated, and any
+problem, whatever the file holds, is a :class:`ModelFormatError` naming the file (or the
+``OSError`` of opening it). Format version 1 files (no transitions, no spec) still load.
 """
 from __future__ import annotations
 
+import errno
 import json
+import math
 import os
+import tempfile
 import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,14 +33,37 @@ from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.omega import Omega
 from selfstab_ros.core.regions import Region, region_from_dict
 from selfstab_ros.core.state_changes import StateChanges, state_changes_from_dict
+from selfstab_ros.core.transitions import DEFAULT_CAPACITY, TransitionStore
 from selfstab_ros.core.validation import action_index, as_state
 from selfstab_ros.core.visited import VisitedStates
 
 FloatArray = NDArray[np.float64]
 
 FORMAT_NAME = 'selfstab-model'
-FORMAT_VERSION = 1
-_ARRAYS = ('header', 'omega_counts', 'omega_transitions', 'omega_delta_sum', 'visited')
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)
+_V1_ARRAYS = ('header', 'omega_counts', 'omega_transitions', 'omega_delta_sum', 'visited')
+_V2_ARRAYS = _V1_ARRAYS + ('transition_states', 'transition_actions', 'transition_next')
+
+#: Limits on what a model file may declare; checked before anything is allocated.
+MAX_DIM = 1024
+MAX_HEADER_BYTES = 16 * 2**20
+MAX_OMEGA_CELLS = 10**7
+#: Default budget for all arrays of one file, in bytes (``load(..., max_bytes=)`` changes it).
+DEFAULT_MAX_BYTES = 4 * 2**30
+
+
+class LearnStep(NamedTuple):
+    """What one transition taught a model.
+
+    Attributes:
+        labels: the state-change classes it was counted under in Omega.
+        new_states: the safe states it added to Psi (each already validated).
+
+    """
+
+    labels: tuple[int, ...]
+    new_states: tuple[FloatArray, ...]
 
 
 @dataclass
@@ -47,6 +80,9 @@ class SafetyModel:
             stabilization targets (paper: S_F is a subset of S_Z).
         state_names: a name per state attribute.
         metadata: free-form JSON-serialisable facts (how it was trained, seeds, ...).
+        transitions: a bounded, seeded reservoir of recorded (s, a, s'); an empty store of
+            the default capacity when not given.
+        spec: the model spec the model was made from (JSON-ready mapping), if any.
 
     """
 
@@ -58,6 +94,9 @@ class SafetyModel:
     visited: VisitedStates
     state_names: tuple[str, ...] = ()
     metadata: dict[str, Any] = field(default_factory=dict)
+    transitions: TransitionStore = None  # type: ignore[assignment]
+    spec: dict[str, Any] | None = None
+    _last_next: FloatArray | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         dim = self.legitimate.dim
@@ -71,17 +110,40 @@ class SafetyModel:
             self.state_names = tuple(f'x{i}' for i in range(dim))
         if len(self.state_names) != dim:
             raise ConfigError(f'{len(self.state_names)} state names for dimension {dim}')
+        if self.transitions is None:
+            self.transitions = TransitionStore(dim, len(self.actions))
+        if self.transitions.dim != dim or self.transitions.n_actions != len(self.actions):
+            raise ConfigError(
+                f'the transition store has dimension {self.transitions.dim} and '
+                f'{self.transitions.n_actions} actions; the model {dim} and {len(self.actions)}')
+        if self.spec is not None and not isinstance(self.spec, dict):
+            raise ConfigError(f'the model spec must be a mapping, got {type(self.spec).__name__}')
 
     @classmethod
     def empty(cls, actions: Sequence[str], legitimate: Region, safe: Region, metric: Metric,
               changes: StateChanges, *, state_names: Sequence[str] = (),
-              deduplicate: bool | None = None) -> SafetyModel:
-        """Create a model with an empty Omega and Psi, ready to learn."""
+              deduplicate: bool | None = None,
+              visited_cell_size: float | Sequence[float] | None = None,
+              visited_capacity: int = 0, visited_seed: int = 0,
+              transition_capacity: int = DEFAULT_CAPACITY, transition_seed: int = 0,
+              spec: dict[str, Any] | None = None) -> SafetyModel:
+        """Create a model with an empty Omega, Psi and transition store, ready to learn.
+
+        ``deduplicate`` defaults to exact de-duplication of Psi for grid Sigma. For
+        continuous states bound Psi with ``visited_cell_size`` and/or ``visited_capacity``.
+        """
         if deduplicate is None:
             deduplicate = changes.to_dict().get('type') == 'grid'
+        dim = legitimate.dim
         return cls(tuple(actions), legitimate, safe, metric, Omega(actions, changes),
-                   VisitedStates(legitimate.dim, metric, deduplicate=deduplicate),
-                   tuple(state_names))
+                   VisitedStates(dim, metric, deduplicate=deduplicate,
+                                 cell_size=visited_cell_size, capacity=visited_capacity,
+                                 seed=visited_seed),
+                   tuple(state_names),
+                   transitions=TransitionStore(dim, len(tuple(actions)),
+                                               capacity=transition_capacity,
+                                               seed=transition_seed),
+                   spec=spec)
 
     @property
     def dim(self) -> int:
@@ -106,119 +168,410 @@ class SafetyModel:
         return self.safe.distance(as_state(state, self.dim), self.metric)
 
     def observe(self, state: Any, action: int | str, next_state: Any) -> tuple[int, ...]:
-        """Learn from one transition: count it in Omega and add safe states to Psi.
+        """Learn from one transition (see :meth:`learn_step`); return its Omega classes."""
+        return self.learn_step(state, action, next_state).labels
 
-        Returns the state-change classes the transition was counted under.
+    def learn_step(self, state: Any, action: int | str, next_state: Any) -> LearnStep:
+        """Learn from one transition: Omega, the transition store and Psi.
+
+        Psi receives the next state s' when it is safe, and s too when it is safe and does not
+        continue the previous transition (s is not the previous s'): a stream of transitions
+        adds each state once, not twice. Psi's own rules (de-duplication, cell, capacity)
+        decide what is kept.
         """
         s = as_state(state, self.dim)
         s2 = as_state(next_state, self.dim, what='next state')
-        labels = self.omega.record(action_index(action, self.actions), s2 - s)
-        for x in (s, s2):
-            if self.safe.contains(x):
-                self.visited.add(x)
-        return labels
+        a = action_index(action, self.actions)
+        labels = self.omega.record(a, s2 - s)
+        self.transitions.add(s, a, s2)
+        chain = self._last_next is not None and np.array_equal(self._last_next, s)
+        new: list[FloatArray] = []
+        for x in ((s2,) if chain else (s, s2)):
+            if self.safe.contains(x) and self.visited.add(x):
+                new.append(x.copy())
+        self._last_next = s2.copy()
+        return LearnStep(labels, tuple(new))
 
     def safe_visited(self) -> VisitedStates:
         """Return the visited states that satisfy Z (the stabilization targets)."""
         states = self.visited.states
         if len(states) == 0:
-            return VisitedStates(self.dim, self.metric, deduplicate=self.visited.deduplicate)
+            return self.visited.empty_like()
         return self.visited.subset(self.safe.contains_many(states))
 
     def with_regions(self, *, legitimate: Region | None = None, safe: Region | None = None,
                      metric: Metric | None = None) -> SafetyModel:
-        """Return a model sharing Omega and Psi under other regions or metric (lambda sweeps)."""
+        """Return a model sharing Omega, Psi and transitions under other regions or metric."""
         m = metric or self.metric
         visited = self.visited if m == self.metric else self.visited.with_metric(m)
         return SafetyModel(self.actions, legitimate or self.legitimate, safe or self.safe, m,
-                           self.omega, visited, self.state_names, dict(self.metadata))
+                           self.omega, visited, self.state_names, dict(self.metadata),
+                           transitions=self.transitions, spec=self.spec)
+
+    def merge(self, other: SafetyModel) -> SafetyModel:
+        """Fold a partial model learned from another stream into this one, in place.
+
+        Omega counts add up, ``other``'s Psi states are offered after ours and the transition
+        stores merge. Whenever no capacity is reached the result equals learning this model's
+        stream and then ``other``'s in one model (Omega's float sums up to rounding). Returns
+        ``self``, so partial models reduce with ``functools.reduce``.
+
+        Raises:
+            ConfigError: when the models differ in actions, regions, metric, Sigma or spec.
+
+        """
+        for what, mine, theirs in (
+                ('actions', list(self.actions), list(other.actions)),
+                ('legitimate region', self.legitimate.to_dict(), other.legitimate.to_dict()),
+                ('safe region', self.safe.to_dict(), other.safe.to_dict()),
+                ('metric', self.metric.to_dict(), other.metric.to_dict()),
+                ('state changes (Sigma)', self.changes.to_dict(), other.changes.to_dict())):
+            if mine != theirs:
+                raise ConfigError(f'cannot merge models with different {what}: '
+                                  f'{_short(mine)} and {_short(theirs)}')
+        if self.spec is not None and other.spec is not None and self.spec != other.spec:
+            raise ConfigError('cannot merge models made from different model specs')
+        self.omega.absorb(other.omega)
+        self.visited.merge(other.visited)
+        try:
+            self.transitions.merge(other.transitions)
+        except InvalidInputError as exc:
+            raise ConfigError(f'cannot merge the transition stores: {exc}') from None
+        if self.spec is None:
+            self.spec = other.spec
+        if other._last_next is not None:
+            self._last_next = other._last_next.copy()
+        return self
 
     # --- persistence -----------------------------------------------------------------------
 
     def header(self) -> dict[str, Any]:
         """Return the JSON header written to the model file."""
+        visited = self.visited.params()
+        visited['seen'] = self.visited.seen
         return {
             'format': FORMAT_NAME, 'version': FORMAT_VERSION, 'dim': self.dim,
             'actions': list(self.actions), 'state_names': list(self.state_names),
             'legitimate': self.legitimate.to_dict(), 'safe': self.safe.to_dict(),
             'metric': self.metric.to_dict(), 'changes': self.changes.to_dict(),
             'omega_unclassified': self.omega.unclassified,
-            'visited_deduplicate': self.visited.deduplicate, 'metadata': self.metadata,
+            'visited': visited, 'transitions': self.transitions.header(),
+            'spec': self.spec, 'metadata': self.metadata,
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the model to ``path`` (``.npz``), atomically; return the path written."""
-        target = Path(path)
-        header = json.dumps(self.header(), sort_keys=True).encode('utf-8')
-        tmp = target.with_name(target.name + '.tmp')
-        with open(tmp, 'wb') as fh:
-            np.savez_compressed(
-                fh, header=np.frombuffer(header, dtype=np.uint8),
-                omega_counts=self.omega.counts, omega_transitions=self.omega.transitions,
-                omega_delta_sum=self.omega.delta_sum,
-                visited=np.ascontiguousarray(self.visited.states))
-        os.replace(tmp, target)
+        """Write the model to ``path`` (``.npz``), atomically; return the path written.
+
+        Raises:
+            ConfigError: ``path`` names no file (empty, ``/``, ``.``, ending in a separator).
+            OSError: ``path`` is a directory, or cannot be written; the message names it.
+
+        """
+        text = os.fspath(path)
+        target = Path(text)
+        if not text or text.endswith(('/', os.sep)) or target.name in ('', '.', '..'):
+            raise ConfigError(f'cannot save the model to {text!r}: not a file name')
+        if target.is_dir():
+            raise IsADirectoryError(errno.EISDIR, f'cannot save the model to {target}: it is a '
+                                    'directory', str(target))
+        try:
+            header = json.dumps(self.header(), sort_keys=True, allow_nan=False).encode('utf-8')
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f'cannot save the model to {target}: metadata or spec is not '
+                              f'plain JSON: {exc}') from None
+        arrays: dict[str, NDArray[Any]] = {
+            'header': np.frombuffer(header, dtype=np.uint8),
+            'omega_counts': self.omega.counts, 'omega_transitions': self.omega.transitions,
+            'omega_delta_sum': self.omega.delta_sum,
+            'visited': np.ascontiguousarray(self.visited.states),
+        }
+        arrays.update(self.transitions.to_arrays())
+        tmp: str | None = None
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f'.{target.name}.', suffix='.tmp',
+                                       dir=target.parent if str(target.parent) else '.')
+            with os.fdopen(fd, 'wb') as fh:
+                _write_npz(fh, arrays)
+            os.replace(tmp, target)
+            tmp = None
+        except OSError as exc:
+            raise type(exc)(exc.errno, f'cannot save the model to {target}: '
+                            f'{exc.strerror or exc}', str(target)) from None
+        finally:
+            if tmp is not None:
+                try:
+                    os.unlink(tmp)
+                except OSError:
+                    pass
         return target
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> SafetyModel:
-        """Read a model written by :meth:`save`.
+    def load(cls, path: str | os.PathLike[str], *,
+             max_bytes: int = DEFAULT_MAX_BYTES) -> SafetyModel:
+        """Read a model written by :meth:`save` (format version 1 or 2).
+
+        ``max_bytes`` bounds the memory all arrays of the file may take; sizes are read from
+        the members' headers and checked before anything is allocated.
 
         Raises:
-            ModelFormatError: the file is missing, not a model, corrupt, truncated, or of another
-                format version; the message names the file and the problem.
+            ModelFormatError: the file is missing, not a model, corrupt, truncated, too large,
+                or of another format version; the one-line message names the file.
+            OSError: the file exists but cannot be opened (e.g. permission denied).
 
         """
         p = Path(path)
         if not p.is_file():
-            raise ModelFormatError(f'model file {p} does not exist')
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                missing = [k for k in _ARRAYS if k not in data.files]
-                if missing:
-                    raise ModelFormatError(f'model file {p} lacks arrays {missing}')
-                arrays = {k: data[k] for k in _ARRAYS}
-        except ModelFormatError:
-            raise
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-            raise ModelFormatError(f'model file {p} is corrupt or truncated: {exc}') from None
-        try:
-            header = json.loads(arrays['header'].astype(np.uint8).tobytes().decode('utf-8'))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ModelFormatError(f'model file {p} has an unreadable header: {exc}') from None
-        return cls._from_parts(p, header, arrays)
+            raise ModelFormatError(f'model file {p} does not exist or is not a file')
+        with open(p, 'rb') as fh:
+            try:
+                return _Loader(p, fh, max_bytes).load()
+            except ModelFormatError as exc:
+                if str(p) in str(exc):
+                    raise
+                raise ModelFormatError(f'model file {p}: {exc}') from None
+            except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError,
+                    ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError,
+                    MemoryError, RecursionError, NotImplementedError, UnicodeError) as exc:
+                raise ModelFormatError(
+                    f'model file {p} is corrupt or truncated: {_short(exc)}') from None
 
-    @classmethod
-    def _from_parts(cls, p: Path, header: Any, arrays: dict[str, Any]) -> SafetyModel:
-        if not isinstance(header, dict) or header.get('format') != FORMAT_NAME:
-            raise ModelFormatError(f'{p} is not a {FORMAT_NAME} file')
-        if header.get('version') != FORMAT_VERSION:
-            raise ModelFormatError(
-                f'{p} has format version {header.get("version")!r}; this build reads version '
-                f'{FORMAT_VERSION}')
+
+def _short(value: Any, limit: int = 160) -> str:
+    """A one-line, bounded rendering of a value or an exception for error messages."""
+    text = str(value) if isinstance(value, BaseException) else repr(value)
+    if isinstance(value, BaseException) and not text:
+        text = type(value).__name__
+    text = ' '.join(text.split())
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def _write_npz(fh: IO[bytes], arrays: dict[str, NDArray[Any]]) -> None:
+    with zipfile.ZipFile(fh, 'w', compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+        for name, array in arrays.items():
+            with zf.open(name + '.npy', 'w', force_zip64=True) as member:
+                np.lib.format.write_array(member, np.ascontiguousarray(array),
+                                          allow_pickle=False)
+
+
+def _skip_npy_header(member: IO[bytes]) -> None:
+    version = np.lib.format.read_magic(member)
+    if version == (1, 0):
+        np.lib.format.read_array_header_1_0(member)
+    else:
+        np.lib.format.read_array_header_2_0(member)
+
+
+def _reject_constant(name: str) -> Any:
+    raise ModelFormatError(f'non-finite number {name} in the JSON header')
+
+
+def _int(header: dict[str, Any], key: str, default: int | None, low: int, high: int) -> int:
+    value = header.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ModelFormatError(f'header key {key!r} must be an integer in {low}..{high}, '
+                               f'got {_short(value, 60)}')
+    return value
+
+
+class _Loader:
+    """Reads one model file, checking every size against the header and a byte budget."""
+
+    def __init__(self, path: Path, fh: IO[bytes], max_bytes: int) -> None:
+        self.path = path
+        self.fh = fh
+        self.budget = int(max_bytes)
+
+    def fail(self, message: str) -> ModelFormatError:
+        return ModelFormatError(f'model file {self.path}: {message}')
+
+    def load(self) -> SafetyModel:
+        if not zipfile.is_zipfile(self.fh):
+            self.fh.seek(0)
+            magic = self.fh.read(6)
+            if magic == b'\x93NUMPY':
+                raise self.fail(f'a plain .npy array, not a {FORMAT_NAME} .npz file')
+            raise self.fail('corrupt or truncated: not a zip archive')
+        self.fh.seek(0)
+        with zipfile.ZipFile(self.fh) as zf:
+            members = {name for name in zf.namelist() if name.endswith('.npy')}
+            if not members:
+                raise self.fail(f'a zip archive without .npy members, not a {FORMAT_NAME} file')
+            missing = [k for k in _V1_ARRAYS if k + '.npy' not in members]
+            if missing:
+                raise self.fail(f'lacks arrays {missing}')
+            header = self.read_header(zf)
+            return self.build(zf, header)
+
+    def npy_header(self, zf: zipfile.ZipFile, name: str) -> tuple[tuple[int, ...], np.dtype[Any],
+                                                                  bool, int]:
+        """Shape, dtype, Fortran order and data size of a member, from its .npy header only."""
+        info = zf.getinfo(name + '.npy')
+        with zf.open(info) as member:
+            version = np.lib.format.read_magic(member)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(member)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(member)
+            else:
+                raise self.fail(f'array {name} has unsupported .npy version {version}')
+            offset = member.tell()
+        if dtype.hasobject or dtype.kind not in 'biuf' or dtype.subdtype is not None:
+            raise self.fail(f'array {name} has dtype {dtype}, not a plain numeric type')
+        if not all(isinstance(n, int) and n >= 0 for n in shape):
+            raise self.fail(f'array {name} has a malformed shape {_short(shape, 60)}')
+        nbytes = math.prod(shape) * dtype.itemsize
+        if nbytes != info.file_size - offset:
+            raise self.fail(f'array {name} declares shape {shape} ({nbytes} bytes) but its '
+                            f'member holds {info.file_size - offset} bytes of data')
+        if nbytes > self.budget:
+            raise self.fail(f'array {name} of shape {shape} ({nbytes} bytes) exceeds the '
+                            f'remaining budget of {self.budget} bytes')
+        return shape, dtype, fortran, nbytes
+
+    def read(self, zf: zipfile.ZipFile, name: str, kinds: str,
+             shape_ok: Any) -> NDArray[Any]:
+        """Read a member after checking its declared shape with ``shape_ok(shape)``."""
+        shape, dtype, fortran, nbytes = self.npy_header(zf, name)
+        if dtype.kind not in kinds:
+            raise self.fail(f'array {name} has dtype {dtype}; expected kind {kinds!r}')
+        problem = shape_ok(shape)
+        if problem:
+            raise self.fail(f'array {name} has shape {shape}: {problem}')
+        with zf.open(name + '.npy') as member:
+            _skip_npy_header(member)
+            data = member.read(nbytes)
+            if len(data) != nbytes or member.read(1):
+                raise self.fail(f'array {name} is truncated or has trailing bytes')
+        self.budget -= nbytes
+        array = np.frombuffer(data, dtype=dtype)
+        return array.reshape(shape, order='F' if fortran else 'C')
+
+    def read_header(self, zf: zipfile.ZipFile) -> dict[str, Any]:
+        raw = self.read(zf, 'header', 'iu', lambda shape: (
+            'expected a byte vector' if len(shape) != 1 else
+            f'longer than {MAX_HEADER_BYTES} bytes' if shape[0] > MAX_HEADER_BYTES else ''))
         try:
-            actions = tuple(str(a) for a in header['actions'])
+            text = raw.astype(np.uint8).tobytes().decode('utf-8')
+            header = json.loads(text, parse_constant=_reject_constant)
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            raise self.fail(f'unreadable header: {_short(exc)}') from None
+        except ModelFormatError as exc:
+            raise self.fail(str(exc)) from None
+        if not isinstance(header, dict) or header.get('format') != FORMAT_NAME:
+            raise ModelFormatError(f'{self.path} is not a {FORMAT_NAME} file')
+        if header.get('version') not in READABLE_VERSIONS:
+            raise ModelFormatError(
+                f'{self.path} has format version {_short(header.get("version"), 40)}; this '
+                f'build reads versions {list(READABLE_VERSIONS)}')
+        return header
+
+    def build(self, zf: zipfile.ZipFile, header: dict[str, Any]) -> SafetyModel:
+        version = header['version']
+        dim = _int(header, 'dim', None, 1, MAX_DIM)
+        try:
+            actions = tuple(str(a) for a in _list(header, 'actions'))
             changes = state_changes_from_dict(header['changes'])
             metric = Metric.from_dict(header['metric'])
-            omega = Omega(actions, changes)
-            counts = np.asarray(arrays['omega_counts'], dtype=np.int64)
-            transitions = np.asarray(arrays['omega_transitions'], dtype=np.int64)
-            delta_sum = np.asarray(arrays['omega_delta_sum'], dtype=np.float64)
-            if (counts.shape != omega.counts.shape or transitions.shape != omega.transitions.shape
-                    or delta_sum.shape != omega.delta_sum.shape):
-                raise ModelFormatError(f'{p}: Omega arrays do not match the header')
-            if np.any(counts < 0) or np.any(transitions < 0) or not np.all(np.isfinite(delta_sum)):
-                raise ModelFormatError(f'{p}: Omega holds negative or non-finite values')
-            omega.counts, omega.transitions, omega.delta_sum = counts, transitions, delta_sum
-            omega.unclassified = int(header.get('omega_unclassified', 0))
-            visited = VisitedStates(int(header['dim']), metric,
-                                    deduplicate=bool(header.get('visited_deduplicate', False)))
-            visited.add_many(arrays['visited'])
-            return cls(actions, region_from_dict(header['legitimate']),
-                       region_from_dict(header['safe']), metric, omega, visited,
-                       tuple(str(n) for n in header.get('state_names', ())),
-                       dict(header.get('metadata') or {}))
-        except ModelFormatError:
-            raise
+            legitimate = region_from_dict(header['legitimate'])
+            safe = region_from_dict(header['safe'])
         except (ConfigError, InvalidInputError, KeyError, TypeError, ValueError) as exc:
-            raise ModelFormatError(f'{p}: inconsistent model contents: {exc}') from None
+            raise self.fail(f'inconsistent model contents: {_short(exc)}') from None
+        if metric.weights is not None and len(metric.weights) != dim:
+            raise self.fail(f'the metric has {len(metric.weights)} weights for dimension {dim}')
+        if changes.dim != dim or legitimate.dim != dim or safe.dim != dim:
+            raise self.fail(f'header dim {dim} disagrees with Sigma ({changes.dim}), L '
+                            f'({legitimate.dim}) or Z ({safe.dim})')
+        n_a, n_s = len(actions), len(changes.labels)
+        if n_a == 0 or n_a * n_s > MAX_OMEGA_CELLS:
+            raise self.fail(f'{n_a} actions x {n_s} state changes is outside 1..'
+                            f'{MAX_OMEGA_CELLS} Omega cells')
+        try:
+            omega = Omega(actions, changes)
+        except ConfigError as exc:
+            raise self.fail(f'inconsistent model contents: {_short(exc)}') from None
+
+        def exactly(expected: tuple[int, ...]) -> Any:
+            return lambda shape: '' if tuple(shape) == expected else (
+                f'Omega arrays do not match the header (expected {expected})')
+
+        counts = self.read(zf, 'omega_counts', 'iu', exactly((n_a, n_s))).astype(np.int64)
+        transitions = self.read(zf, 'omega_transitions', 'iu', exactly((n_a,))).astype(np.int64)
+        delta_sum = self.read(zf, 'omega_delta_sum', 'fiu',
+                              exactly((n_a, dim))).astype(np.float64)
+        if np.any(counts < 0) or np.any(transitions < 0) or not np.all(np.isfinite(delta_sum)):
+            raise self.fail('Omega holds negative or non-finite values')
+        omega.counts, omega.transitions, omega.delta_sum = counts, transitions, delta_sum
+        omega.unclassified = _int(header, 'omega_unclassified', 0, 0, 2**62)
+
+        if version == 1:
+            vparams: dict[str, Any] = {'deduplicate': bool(header.get('visited_deduplicate'))}
+            vseen = None
+        else:
+            raw_params = header.get('visited')
+            if not isinstance(raw_params, dict):
+                raise self.fail('header key "visited" must be a mapping')
+            vparams = raw_params
+            vseen = _int(vparams, 'seen', 0, 0, 2**62)
+            _int(vparams, 'capacity', 0, 0, 2**40)
+            _int(vparams, 'seed', 0, 0, 2**63 - 1)
+        vcap = int(vparams.get('capacity', 0))
+
+        def rows(limit: int) -> Any:
+            def check(shape: tuple[int, ...]) -> str:
+                if len(shape) != 2 or shape[1] != dim:
+                    return f'expected (n, {dim})'
+                return f'more than capacity {limit} rows' if limit and shape[0] > limit else ''
+            return check
+
+        states = self.read(zf, 'visited', 'fiu', rows(vcap)).astype(np.float64)
+        try:
+            visited = VisitedStates.restore(dim, metric, vparams, states,
+                                            len(states) if vseen is None else vseen)
+        except (ConfigError, InvalidInputError) as exc:
+            raise self.fail(f'bad visited states: {_short(exc)}') from None
+
+        store = self.read_store(zf, header, version, dim, n_a, rows)
+        spec = header.get('spec')
+        if spec is not None and not isinstance(spec, dict):
+            raise self.fail('header key "spec" must be a mapping or null')
+        metadata = header.get('metadata') or {}
+        if not isinstance(metadata, dict):
+            raise self.fail('header key "metadata" must be a mapping')
+        try:
+            return SafetyModel(actions, legitimate, safe, metric, omega, visited,
+                               tuple(str(n) for n in _list(header, 'state_names', [])),
+                               dict(metadata), transitions=store, spec=spec)
+        except (ConfigError, InvalidInputError) as exc:
+            raise self.fail(f'inconsistent model contents: {_short(exc)}') from None
+
+    def read_store(self, zf: zipfile.ZipFile, header: dict[str, Any], version: int, dim: int,
+                   n_a: int, rows: Any) -> TransitionStore:
+        if version == 1:
+            return TransitionStore(dim, n_a)
+        theader = header.get('transitions')
+        if not isinstance(theader, dict):
+            raise self.fail('header key "transitions" must be a mapping')
+        capacity = _int(theader, 'capacity', DEFAULT_CAPACITY, 0, 2**40)
+        _int(theader, 'seen', 0, 0, 2**62)
+        _int(theader, 'seed', 0, 0, 2**63 - 1)
+        missing = [k for k in _V2_ARRAYS if k + '.npy' not in zf.namelist()]
+        if missing:
+            raise self.fail(f'lacks arrays {missing}')
+        arrays = {
+            'transition_states': self.read(zf, 'transition_states', 'fiu', rows(capacity)),
+            'transition_next': self.read(zf, 'transition_next', 'fiu', rows(capacity)),
+            'transition_actions': self.read(zf, 'transition_actions', 'iu', lambda shape: (
+                'expected a vector' if len(shape) != 1 else
+                f'more than capacity {capacity}' if shape[0] > capacity else '')),
+        }
+        try:
+            return TransitionStore.from_arrays(dim, n_a, theader, arrays)
+        except (ConfigError, InvalidInputError) as exc:
+            raise self.fail(f'bad transition store: {_short(exc)}') from None
+
+
+def _list(header: dict[str, Any], key: str, default: Any = None) -> list[Any]:
+    value = header.get(key, default)
+    if not isinstance(value, list):
+        raise ModelFormatError(f'header key {key!r} must be a list, got {_short(value, 60)}')
+    return value

@@ -195,6 +195,16 @@ class Omega:
         out.unclassified = self.unclassified + other.unclassified
         return out
 
+    def absorb(self, other: Omega) -> None:
+        """Add ``other``'s counts to this table in place (partial tables of one robot)."""
+        if other.actions != self.actions or other.changes.to_dict() != self.changes.to_dict():
+            raise ConfigError('cannot merge tables with different actions or state changes')
+        self.counts = self.counts + other.counts
+        self.transitions = self.transitions + other.transitions
+        self.delta_sum = self.delta_sum + other.delta_sum
+        self.unclassified += other.unclassified
+        self._cache.clear()
+
     def copy(self) -> Omega:
         """Return an independent copy."""
         out = Omega(self.actions, self.changes)

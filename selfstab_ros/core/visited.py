@@ -1,21 +1,32 @@
-"""The visited-state set Psi, with nearest-state lookup in sub-linear time.
+"""The visited-state set Psi, bounded, with nearest-state lookup in sub-linear time.
 
 States live in one growable array. A ``scipy.spatial.cKDTree`` (Minkowski p of the metric, on
-coordinates scaled by the metric's weights) indexes all but the most recent additions, which are
+coordinates scaled by the metric's weights) indexes all but the most recent changes, which are
 scanned linearly until they are folded into a rebuilt tree; rebuilds happen when the unindexed
-tail outgrows a fraction of the indexed part, so insertion stays amortised O(log n) per state and
-a lookup never scans more than a small tail. ``nearest_linear`` is the paper's linear scan, kept
+part outgrows a fraction of the indexed part, so insertion stays amortised O(log n) per state and
+a lookup never scans more than a small part. ``nearest_linear`` is the paper's linear scan, kept
 as the baseline for benchmarks and tests.
+
+Bounding Psi for continuous states (a robot idling for hours must not grow it without end):
+
+* ``deduplicate``: drop a state equal to one already kept (exact; grids);
+* ``cell_size``: keep one state per cell ``floor(s / cell_size)`` (continuous states; the first
+  state seen in a cell stands for it, so eta is at most one cell diagonal from any visited
+  state of that cell);
+* ``capacity``: at most this many states, a uniform sample of all distinct states offered
+  (reservoir sampling, Algorithm R) drawn with a generator seeded by ``seed``: the same
+  stream always gives the same set.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from selfstab_ros.core.errors import InvalidInputError
+from selfstab_ros.core.errors import ConfigError, InvalidInputError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.validation import as_state, as_states
 
@@ -25,31 +36,59 @@ _MIN_TAIL = 512
 
 
 class VisitedStates:
-    """A growing set of visited states with nearest-neighbour queries under a metric.
+    """A bounded set of visited states with nearest-neighbour queries under a metric.
 
     Args:
         dim: state dimension.
         metric: distance used for nearest-state queries.
-        deduplicate: drop states already present (exact equality). Sensible for grids; for
-            continuous states it only costs memory and time, so it defaults to off there.
+        deduplicate: drop states already present (exact equality). Sensible for grids.
+        cell_size: keep one state per cell of this size (one value, or one per attribute);
+            None keeps every distinct state.
+        capacity: the most states kept (0: no limit); past it a seeded reservoir sample.
+        seed: seed of the reservoir's generator.
+
+    Attributes:
+        seen: how many distinct states were offered in all (kept or not).
 
     """
 
-    def __init__(self, dim: int, metric: Metric, *, deduplicate: bool = False) -> None:
+    def __init__(self, dim: int, metric: Metric, *, deduplicate: bool = False,
+                 cell_size: float | Sequence[float] | None = None, capacity: int = 0,
+                 seed: int = 0) -> None:
         """Create an empty set."""
-        if dim <= 0:
-            raise InvalidInputError(f'state dimension must be positive, got {dim}')
-        self.dim = dim
+        if isinstance(dim, bool) or not isinstance(dim, (int, np.integer)) or dim <= 0:
+            raise InvalidInputError(f'state dimension must be a positive integer, got {dim!r}')
+        self.dim = int(dim)
         self.metric = metric
-        self.deduplicate = deduplicate
-        self._data: FloatArray = np.empty((1024, dim), dtype=np.float64)
+        self.deduplicate = bool(deduplicate)
+        self.cell_size: tuple[float, ...] | None = _cell_size(cell_size, self.dim)
+        if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) \
+                or capacity < 0:
+            raise ConfigError(f'visited capacity must be an integer >= 0, got {capacity!r}')
+        self.capacity = int(capacity)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ConfigError(f'visited seed must be an integer >= 0, got {seed!r}')
+        self.seed = int(seed)
+        self.seen = 0
+        self._rng = np.random.default_rng(self.seed)
+        self._cells = None if self.cell_size is None else np.asarray(self.cell_size)
+        size = 1024 if self.capacity == 0 else min(1024, self.capacity)
+        self._data: FloatArray = np.empty((max(size, 1), self.dim), dtype=np.float64)
         self._n = 0
-        self._seen: set[bytes] = set()
+        self._seen: dict[bytes, int] = {}  # key -> slot, when keys are kept
+        self._keys: list[bytes | None] = []  # slot -> key
         self._tree: Any = None
         self._indexed = 0
+        self._stale: set[int] = set()  # indexed slots overwritten since the last rebuild
+        self._stale_list: list[int] = []
 
     def __len__(self) -> int:
         return self._n
+
+    @property
+    def keyed(self) -> bool:
+        """Whether states are de-duplicated (exactly or by cell)."""
+        return self.deduplicate or self.cell_size is not None
 
     @property
     def states(self) -> FloatArray:
@@ -58,35 +97,137 @@ class VisitedStates:
         view.flags.writeable = False
         return view
 
+    def params(self) -> dict[str, Any]:
+        """The bounding parameters (JSON-ready; a model file stores them with ``seen``)."""
+        return {'deduplicate': self.deduplicate,
+                'cell_size': None if self.cell_size is None else list(self.cell_size),
+                'capacity': self.capacity, 'seed': self.seed}
+
+    def empty_like(self, metric: Metric | None = None) -> VisitedStates:
+        """Return an empty set with the same parameters (and ``metric`` if given)."""
+        return VisitedStates(self.dim, metric or self.metric, deduplicate=self.deduplicate,
+                             cell_size=self.cell_size, capacity=self.capacity, seed=self.seed)
+
+    def _key(self, row: FloatArray) -> bytes:
+        if self._cells is not None:
+            return np.floor(row / self._cells).astype(np.int64).tobytes()
+        return row.tobytes()
+
     def add(self, state: Any) -> bool:
-        """Add one state; return whether it was new (always True without deduplication)."""
+        """Add one state; return whether it was kept (new, and drawn when at capacity)."""
         return self.add_many(as_state(state, self.dim)[None, :]) == 1
 
     def add_many(self, states: Any) -> int:
-        """Add an (n, dim) batch of states; return how many were added."""
+        """Add an (n, dim) batch of states in order; return how many were kept."""
         batch = as_states(states, self.dim)
-        if self.deduplicate:
-            keep = []
-            for i, row in enumerate(batch):
-                key = row.tobytes()
-                if key not in self._seen:
-                    self._seen.add(key)
-                    keep.append(i)
-            batch = batch[keep]
+        keyed = self.keyed
+        kept = 0
+        if not keyed and self.capacity == 0:
+            self._append(batch, [None] * batch.shape[0])
+            self.seen += batch.shape[0]
+            return batch.shape[0]
+        pending: list[int] = []
+        pending_keys: list[bytes | None] = []
+        pending_set: set[bytes] = set()
+        for i, row in enumerate(batch):
+            key = self._key(row) if keyed else None
+            if key is not None:
+                if key in self._seen or key in pending_set:
+                    continue
+                pending_set.add(key)
+            self.seen += 1
+            if self.capacity == 0 or self._n + len(pending) < self.capacity:
+                pending.append(i)
+                pending_keys.append(key)
+                continue
+            # Full: flush what is pending first so slots are real, then draw.
+            if pending:
+                self._append(batch[pending], pending_keys)
+                kept += len(pending)
+                pending, pending_keys = [], []
+            j = int(self._rng.integers(0, self.seen))
+            if j < self.capacity:
+                self._replace(j, row, key)
+                kept += 1
+        if pending:
+            self._append(batch[pending], pending_keys)
+            kept += len(pending)
+        return kept
+
+    def _append(self, batch: FloatArray, keys: list[bytes | None]) -> None:
         n = batch.shape[0]
         if n == 0:
-            return 0
+            return
         need = self._n + n
         if need > self._data.shape[0]:
-            grown = np.empty((max(need, 2 * self._data.shape[0]), self.dim), dtype=np.float64)
+            size = max(need, 2 * self._data.shape[0])
+            if self.capacity:
+                size = min(size, self.capacity)
+            grown = np.empty((size, self.dim), dtype=np.float64)
             grown[:self._n] = self._data[:self._n]
             self._data = grown
         self._data[self._n:need] = batch
+        for slot, key in enumerate(keys, start=self._n):
+            self._keys.append(key)
+            if key is not None:
+                self._seen[key] = slot
         self._n = need
-        return n
+
+    def _replace(self, slot: int, row: FloatArray, key: bytes | None) -> None:
+        old = self._keys[slot]
+        if old is not None:
+            self._seen.pop(old, None)
+        self._data[slot] = row
+        self._keys[slot] = key
+        if key is not None:
+            self._seen[key] = slot
+        if slot < self._indexed and slot not in self._stale:
+            self._stale.add(slot)
+            self._stale_list.append(slot)
+
+    @classmethod
+    def restore(cls, dim: int, metric: Metric, params: dict[str, Any], states: Any,
+                seen: int) -> VisitedStates:
+        """Rebuild a set from :meth:`params`, its states and ``seen`` (a model file's parts).
+
+        The reservoir's generator continues from a seed derived from ``(seed, seen)``, so
+        learning on after a load is deterministic too.
+
+        Raises:
+            ConfigError: for parameters or states that do not fit each other.
+
+        """
+        if not isinstance(params, dict):
+            raise ConfigError(f'visited parameters must be a mapping, got {params!r}')
+        out = cls(dim, metric, deduplicate=bool(params.get('deduplicate', False)),
+                  cell_size=params.get('cell_size'), capacity=params.get('capacity', 0),
+                  seed=params.get('seed', 0))
+        batch = as_states(states, dim, what='visited states')
+        if out.capacity and batch.shape[0] > out.capacity:
+            raise ConfigError(f'{batch.shape[0]} visited states exceed capacity {out.capacity}')
+        out.add_many(batch)
+        if isinstance(seen, bool) or not isinstance(seen, (int, np.integer)) or seen < out.seen:
+            raise ConfigError(f'visited seen count {seen!r} is below the {out.seen} states kept')
+        out.seen = int(seen)
+        out._rng = np.random.default_rng([out.seed, out.seen])
+        return out
+
+    def merge(self, other: VisitedStates) -> int:
+        """Offer ``other``'s states, in their order, as if learned after ours.
+
+        While no capacity is reached the result is exactly what learning both streams one
+        after the other keeps. Past a capacity it is a sample, biased towards ``self`` when
+        ``other`` was already sampled. Returns how many were kept.
+        """
+        if other.dim != self.dim:
+            raise ConfigError(f'cannot merge visited states of dimension {other.dim} into '
+                              f'{self.dim}')
+        return self.add_many(other.states)
 
     def rebuild(self) -> None:
-        """Index every state now (otherwise done lazily when the tail grows)."""
+        """Index every state now (otherwise done lazily when the unindexed part grows)."""
+        self._stale.clear()
+        self._stale_list.clear()
         if self._n == 0:
             self._tree, self._indexed = None, 0
             return
@@ -95,8 +236,8 @@ class VisitedStates:
         self._indexed = self._n
 
     def _maybe_rebuild(self) -> None:
-        tail = self._n - self._indexed
-        if tail > max(_MIN_TAIL, self._indexed // 4):
+        unindexed = self._n - self._indexed + len(self._stale)
+        if unindexed > max(_MIN_TAIL, self._indexed // 4):
             self.rebuild()
 
     def nearest(self, state: Any, tolerance: float = 0.0) -> tuple[FloatArray, float]:
@@ -116,16 +257,38 @@ class VisitedStates:
             raise InvalidInputError('the visited-state set is empty: nothing to stabilize to')
         self._maybe_rebuild()
         best_index, best_dist = -1, np.inf
-        if self._tree is not None:
-            dist, index = self._tree.query(self.metric.scale(s), p=self.metric.p, eps=tolerance)
-            best_index, best_dist = int(index), float(dist)
+        if self._tree is not None and len(self._stale) < self._indexed:
+            best_index, best_dist = self._tree_nearest(self.metric.scale(s), tolerance)
         if self._indexed < self._n:
             tail = self._data[self._indexed:self._n]
             dists = self.metric.distances(tail, s)
             i = int(np.argmin(dists))
             if dists[i] < best_dist:
                 best_index, best_dist = self._indexed + i, float(dists[i])
+        if self._stale_list:
+            slots = np.asarray(self._stale_list)
+            dists = self.metric.distances(self._data[slots], s)
+            i = int(np.argmin(dists))
+            if dists[i] < best_dist:
+                best_index, best_dist = int(slots[i]), float(dists[i])
         return self._data[best_index].copy(), best_dist
+
+    def _tree_nearest(self, query: FloatArray, tolerance: float) -> tuple[int, float]:
+        """The nearest indexed state whose slot was not overwritten since the rebuild."""
+        p = self.metric.p
+        if not self._stale:
+            dist, index = self._tree.query(query, p=p, eps=tolerance)
+            return int(index), float(dist)
+        k = 4
+        while True:
+            k = min(k, self._indexed)
+            dists, indexes = self._tree.query(query, k=k, p=p, eps=tolerance)
+            for d, i in zip(np.atleast_1d(dists), np.atleast_1d(indexes)):
+                if int(i) not in self._stale:
+                    return int(i), float(d)
+            if k >= self._indexed:
+                return -1, np.inf
+            k *= 4
 
     def nearest_linear(self, state: Any) -> tuple[FloatArray, float]:
         """Return the nearest visited state by scanning all of them (the paper's method)."""
@@ -137,13 +300,27 @@ class VisitedStates:
         return self._data[i].copy(), float(dists[i])
 
     def subset(self, mask: NDArray[np.bool_]) -> VisitedStates:
-        """Return a new set holding the states where ``mask`` is True."""
-        out = VisitedStates(self.dim, self.metric, deduplicate=self.deduplicate)
+        """Return a new set, with the same parameters, holding the states where ``mask``."""
+        out = self.empty_like()
         out.add_many(self._data[:self._n][mask])
         return out
 
     def with_metric(self, metric: Metric) -> VisitedStates:
         """Return a copy indexed under another metric."""
-        out = VisitedStates(self.dim, metric, deduplicate=self.deduplicate)
+        out = self.empty_like(metric)
         out.add_many(self._data[:self._n])
+        out.seen = max(out.seen, self.seen)
         return out
+
+
+def _cell_size(value: float | Sequence[float] | None, dim: int) -> tuple[float, ...] | None:
+    if value is None:
+        return None
+    try:
+        cells = np.broadcast_to(np.asarray(value, dtype=np.float64), (dim,))
+    except (TypeError, ValueError):
+        raise ConfigError(
+            f'visited cell_size must be one number or {dim} numbers, got {value!r}') from None
+    if not np.all(np.isfinite(cells)) or np.any(cells <= 0):
+        raise ConfigError(f'visited cell_size must be finite and > 0, got {value!r}')
+    return tuple(float(c) for c in cells)

@@ -29,8 +29,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     if layout.blocked(cell, action):
                         blocked.append((cell, sigma))
         report = check_grid(model, blocked)
-    except SelfStabError as exc:
-        print(f'selfstab check: {exc}', file=sys.stderr)
+    except (SelfStabError, OSError) as exc:
+        # One line, whatever the file held: the message names the file and the problem.
+        print('selfstab check: ' + ' '.join(str(exc).split()), file=sys.stderr)
         return 2
     print(report.to_text())
     return 0 if report.holds else 1

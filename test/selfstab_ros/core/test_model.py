@@ -132,3 +132,121 @@ def test_bad_input_and_config():
     with pytest.raises(ConfigError, match='dimensions disagree'):
         SafetyModel.empty('NSEW', Box.from_bounds((1,), (20,)), Box.from_bounds((6, 6), (9, 9)),
                           MANHATTAN, GridStateChanges.unit_moves(2))
+
+
+def write_v1(model, path):
+    """Write ``model`` as this package wrote format version 1 (no transitions, no spec)."""
+    header = model.header()
+    header.update(version=1, visited_deduplicate=model.visited.deduplicate)
+    for key in ('visited', 'transitions', 'spec'):
+        header.pop(key)
+    np.savez_compressed(path, header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8),
+                        omega_counts=model.omega.counts,
+                        omega_transitions=model.omega.transitions,
+                        omega_delta_sum=model.omega.delta_sum, visited=model.visited.states)
+    return path
+
+
+def continuous_model(**kwargs):
+    names = ('x', 'v')
+    return SafetyModel.empty(['push', 'pull'], Box.from_bounds((-5, -5), (5, 5)),
+                             Box.from_bounds((-1, -1), (1, 1)), Metric.named('euclidean'),
+                             SignStateChanges.for_attributes(names, 0.01), state_names=names,
+                             **kwargs)
+
+
+def stream(seed, n):
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(-1, 1, 2)
+    out = []
+    for _ in range(n):
+        a = int(rng.integers(2))
+        s2 = np.clip(s + rng.normal((0.05 if a else -0.05, 0.0), 0.02), -1.2, 1.2)
+        out.append((s, a, s2))
+        s = s2
+    return out
+
+
+def test_format_2_round_trips_transitions_spec_and_psi_parameters(tmp_path):
+    spec = {'robot': 'cart', 'attributes': [{'name': 'x', 'low': -5}], 'version': 1}
+    model = continuous_model(visited_cell_size=(0.1, 0.2), visited_capacity=50,
+                             visited_seed=3, transition_capacity=40, transition_seed=7,
+                             spec=spec)
+    for s, a, s2 in stream(0, 200):
+        model.observe(s, a, s2)
+    assert len(model.transitions) == 40 and model.transitions.seen == 200
+    loaded = SafetyModel.load(model.save(tmp_path / 'm.npz'))
+    assert loaded.header() == model.header() and loaded.spec == spec
+    assert loaded.header()['version'] == 2
+    np.testing.assert_array_equal(loaded.transitions.states, model.transitions.states)
+    np.testing.assert_array_equal(loaded.transitions.actions, model.transitions.actions)
+    np.testing.assert_array_equal(loaded.visited.states, model.visited.states)
+    assert loaded.visited.cell_size == (0.1, 0.2) and loaded.visited.capacity == 50
+
+
+def test_version_1_files_still_load_with_an_empty_store(tmp_path):
+    model = grid_model()
+    loaded = SafetyModel.load(write_v1(model, tmp_path / 'v1.npz'))
+    assert loaded.omega == model.omega and len(loaded.transitions) == 0
+    assert loaded.spec is None and loaded.visited.deduplicate
+    np.testing.assert_array_equal(loaded.visited.states, model.visited.states)
+    loaded.observe([6, 6], 'S', [7, 6])  # and it learns on, into the store
+    assert len(loaded.transitions) == 1
+
+
+def test_psi_gets_each_state_of_a_stream_once():
+    model = continuous_model()
+    trajectory = stream(1, 100)
+    for s, a, s2 in trajectory:
+        model.observe(s, a, s2)
+    states = [trajectory[0][0]] + [s2 for _, _, s2 in trajectory]
+    expected = np.array([x for x in states if np.all(np.abs(x) <= 1)])
+    np.testing.assert_array_equal(model.visited.states, expected)
+    idle = continuous_model(visited_cell_size=0.05)
+    for _ in range(1000):  # an idle robot does not grow Psi
+        idle.observe([0.5, 0.5], 0, [0.5, 0.5])
+    assert len(idle.visited) == 1 and len(idle.transitions) == 1000
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.integers(0, 40), min_size=1, max_size=4), st.integers(0, 2**16),
+       st.sampled_from([None, 0.1]))
+def test_merging_partial_models_equals_learning_serially(lengths, seed, cell):
+    streams = [stream(seed + i, n) for i, n in enumerate(lengths)]
+    serial = continuous_model(visited_cell_size=cell)
+    parts = []
+    for trajectory in streams:
+        part = continuous_model(visited_cell_size=cell)
+        for s, a, s2 in trajectory:
+            serial.observe(s, a, s2)
+            part.observe(s, a, s2)
+        parts.append(part)
+    merged = parts[0]
+    for part in parts[1:]:
+        assert merged.merge(part) is merged
+    np.testing.assert_array_equal(merged.omega.counts, serial.omega.counts)
+    np.testing.assert_array_equal(merged.omega.transitions, serial.omega.transitions)
+    np.testing.assert_allclose(merged.omega.delta_sum, serial.omega.delta_sum, atol=1e-12)
+    np.testing.assert_array_equal(merged.visited.states, serial.visited.states)
+    for name in ('states', 'actions', 'next_states'):
+        np.testing.assert_array_equal(getattr(merged.transitions, name),
+                                      getattr(serial.transitions, name))
+    assert merged.transitions.seen == serial.transitions.seen
+
+
+def test_merge_refuses_models_of_different_robots():
+    model = continuous_model()
+    with pytest.raises(ConfigError, match='actions'):
+        model.merge(grid_model())
+    other = continuous_model()
+    with pytest.raises(ConfigError, match='safe region'):
+        model.merge(other.with_regions(safe=Box.from_bounds((-2, -2), (2, 2))))
+    with pytest.raises(ConfigError, match='metric'):
+        model.merge(other.with_regions(metric=Metric.named('manhattan')))
+    sigma = SafetyModel.empty(['push', 'pull'], other.legitimate, other.safe, other.metric,
+                              SignStateChanges.for_attributes(('x', 'v'), 0.5))
+    with pytest.raises(ConfigError, match='Sigma'):
+        model.merge(sigma)
+    a, b = continuous_model(spec={'robot': 'a'}), continuous_model(spec={'robot': 'b'})
+    with pytest.raises(ConfigError, match='spec'):
+        a.merge(b)

@@ -4,7 +4,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from selfstab_ros.core import EUCLIDEAN, MANHATTAN, InvalidInputError, Metric, VisitedStates
+from selfstab_ros.core import (
+    EUCLIDEAN,
+    MANHATTAN,
+    ConfigError,
+    InvalidInputError,
+    Metric,
+    VisitedStates,
+)
 
 coords = st.floats(-100, 100, allow_nan=False, width=32)
 
@@ -63,3 +70,49 @@ def test_tolerance_bounds_the_approximate_nearest_distance():
         exact = visited.nearest(q)[1]
         approx = visited.nearest(q, tolerance=0.5)[1]
         assert exact <= approx <= 1.5 * exact + 1e-12
+
+
+def test_cell_size_keeps_one_state_per_cell():
+    visited = VisitedStates(2, EUCLIDEAN, cell_size=(0.5, 1.0))
+    assert visited.add([0.1, 0.1]) and not visited.add([0.4, 0.9])
+    assert visited.add([0.6, 0.1]) and visited.add([0.1, -0.1])
+    assert len(visited) == 3 and visited.seen == 3
+    with pytest.raises(ConfigError):
+        VisitedStates(2, EUCLIDEAN, cell_size=0.0)
+    with pytest.raises(ConfigError):
+        VisitedStates(2, EUCLIDEAN, cell_size=(1.0, 2.0, 3.0))
+    with pytest.raises(ConfigError):
+        VisitedStates(2, EUCLIDEAN, capacity=-1)
+
+
+def test_capacity_is_a_seeded_uniform_reservoir():
+    rng = np.random.default_rng(5)
+    points = rng.normal(size=(5000, 3))
+    runs = []
+    for _ in range(2):
+        visited = VisitedStates(3, MANHATTAN, capacity=300, seed=9)
+        for chunk in np.array_split(points, 37):
+            visited.add_many(chunk)
+        runs.append(visited.states.copy())
+        assert len(visited) == 300 and visited.seen == 5000
+    np.testing.assert_array_equal(*runs)  # same seed, same stream: same set
+    kept = {row.tobytes() for row in runs[0]}
+    index = np.array([i for i, row in enumerate(points) if row.tobytes() in kept])
+    # Uniform over the stream: the kept indices spread over all of it (mean ~2500).
+    assert 2000 < index.mean() < 3000 and index.min() < 500 and index.max() > 4500
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 200), st.integers(0, 2**16), st.sampled_from([None, 0.3]))
+def test_bounded_sets_answer_exactly_after_overwrites(capacity, seed, cell):
+    rng = np.random.default_rng(seed)
+    visited = VisitedStates(2, MANHATTAN, capacity=capacity, cell_size=cell, seed=seed)
+    for _ in range(8):
+        visited.add_many(rng.uniform(-5, 5, size=(int(rng.integers(1, 400)), 2)))
+        visited.rebuild() if rng.random() < 0.3 else None
+        q = rng.uniform(-6, 6, 2)
+        assert visited.nearest(q)[1] == pytest.approx(visited.nearest_linear(q)[1])
+        assert len(visited) <= capacity
+        if cell is not None:
+            cells = np.floor(visited.states / cell)
+            assert len(np.unique(cells, axis=0)) == len(visited)
