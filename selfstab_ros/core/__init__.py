@@ -34,6 +34,8 @@ from selfstab_ros.core.strategies import (
     Nudge,
     RecoveryStrategy,
     make_strategy,
+    strategies_for,
+    strategy_problem,
 )
 from selfstab_ros.core.visited import VisitedStates
 
@@ -43,5 +45,6 @@ __all__ = [
     'LookaheadStrategy', 'Metric', 'Mode', 'ModelFormatError', 'Nudge', 'Omega',
     'RecoveryEvent', 'RecoveryStrategy', 'Region', 'SafetyModel', 'SelfStabError',
     'SignStateChanges', 'Stabilizer', 'StabilizerConfig', 'StateChanges', 'VisitedStates',
-    'make_strategy', 'region_from_dict', 'state_changes_from_dict',
+    'make_strategy', 'region_from_dict', 'state_changes_from_dict', 'strategies_for',
+    'strategy_problem',
 ]

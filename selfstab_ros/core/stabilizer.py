@@ -26,7 +26,7 @@ from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, Region
-from selfstab_ros.core.strategies import Nudge, RecoveryStrategy, make_strategy
+from selfstab_ros.core.strategies import STRATEGIES, Nudge, RecoveryStrategy, make_strategy
 from selfstab_ros.core.validation import as_state
 from selfstab_ros.core.visited import VisitedStates
 
@@ -60,12 +60,16 @@ class Mode(enum.Enum):
 
 @dataclass(frozen=True)
 class StabilizerConfig:
-    """Stabilizer parameters.
+    """Stabilizer parameters, all checked at construction (a bad value raises ConfigError).
 
     Attributes:
-        strategy: ``greedy`` (the paper), ``field`` (grids, never stalls) or ``lookahead``.
+        strategy: a name in ``STRATEGIES``: ``greedy`` (the paper), ``field`` (grids, never
+            stalls) or ``lookahead``; whether it can serve a given model is checked by
+            :class:`Stabilizer` (see ``strategies_for``).
         nudge_period: nu; during a recovery a nudge is issued every nu-th control step.
-        exit_hysteresis: consecutive safe states needed before control is handed back.
+        exit_hysteresis: consecutive safe states needed before the recovery is declared ended.
+            Inside Z the nominal passes (mode SAFE, ``recovering`` still True); a re-exit within
+            the window continues the same recovery.
         max_nudges: give up (STOP) after this many nudges in one recovery; 0 means no limit.
         block_after: for ``field``: consecutive no-change outcomes of a nudge before its edge
             counts as blocked. 1 learns a wall in one bump; the default 2 also tolerates a push
@@ -75,6 +79,11 @@ class StabilizerConfig:
         target_tolerance: eps >= 0: with the KD-tree, eta may be a safe visited state up to
             (1 + eps) times farther than the nearest one. 0 (exact) keeps recovery time ==
             extent on grids; about 0.5 makes 8-D lookups in a large Psi several times faster.
+        jump_factor: continuous (multi-label) state changes: a step's change counts as a push
+            (eta is re-aimed) when it is farther than ``jump_factor`` times the RMS spread of
+            the recorded changes of the action taken (of every action, between nudges) from
+            that action's mean change. 0 turns this test off. Needs recorded transitions.
+        jump_distance: also a push when d_Z rises by more than this in one step (0: off).
 
     """
 
@@ -85,19 +94,26 @@ class StabilizerConfig:
     block_after: int = 2
     target_search: str = 'kdtree'
     target_tolerance: float = 0.0
+    jump_factor: float = 8.0
+    jump_distance: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.nudge_period < 1:
-            raise ConfigError(f'nudge_period must be >= 1, got {self.nudge_period}')
-        if self.exit_hysteresis < 1:
-            raise ConfigError(f'exit_hysteresis must be >= 1, got {self.exit_hysteresis}')
-        if self.max_nudges < 0:
-            raise ConfigError(f'max_nudges must be >= 0, got {self.max_nudges}')
-        if self.block_after < 1:
-            raise ConfigError(f'block_after must be >= 1, got {self.block_after}')
-        if not 0.0 <= self.target_tolerance < float('inf'):
+        if not isinstance(self.strategy, str) or self.strategy not in STRATEGIES:
             raise ConfigError(
-                f'target_tolerance must be finite and >= 0, got {self.target_tolerance}')
+                f'unknown strategy {self.strategy!r}; choose one of {list(STRATEGIES)}')
+        for name, low in (('nudge_period', 1), ('exit_hysteresis', 1), ('max_nudges', 0),
+                          ('block_after', 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ConfigError(f'{name} must be an integer, got {value!r}')
+            if value < low:
+                raise ConfigError(f'{name} must be >= {low}, got {value}')
+        for name in ('target_tolerance', 'jump_factor', 'jump_distance'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise ConfigError(f'{name} must be a number, got {value!r}')
+            if not 0.0 <= float(value) < float('inf'):
+                raise ConfigError(f'{name} must be finite and >= 0, got {value}')
         if self.target_search not in ('kdtree', 'linear'):
             raise ConfigError(
                 f'target_search must be "kdtree" or "linear", got {self.target_search!r}')

@@ -356,13 +356,41 @@ class LookaheadStrategy:
 STRATEGIES = ('greedy', 'field', 'lookahead')
 
 
+def strategy_problem(name: str, model: SafetyModel) -> str | None:
+    """Return why strategy ``name`` cannot serve ``model``, or None when it can.
+
+    An unknown name is a problem too. The check is cheap (no field or index is built).
+    """
+    if name not in STRATEGIES:
+        return f'unknown strategy {name!r}; choose one of {list(STRATEGIES)}'
+    if name == 'field':
+        if model.changes.to_dict().get('type') != 'grid':
+            return 'the field strategy needs a grid state-change set (Sigma of integer moves)'
+        legit = model.legitimate
+        if isinstance(legit, Box):
+            if not legit.bounded:
+                return 'the field strategy needs a bounded legitimate box'
+        elif not isinstance(legit, CellSet):
+            return 'the field strategy needs L as a Box or a CellSet'
+    return None
+
+
+def strategies_for(model: SafetyModel) -> tuple[str, ...]:
+    """Return the names in :data:`STRATEGIES` that can serve ``model``, in that order."""
+    return tuple(name for name in STRATEGIES if strategy_problem(name, model) is None)
+
+
 def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStrategy:
     """Build a strategy by name: ``greedy``, ``field`` or ``lookahead``.
 
     Raises:
-        ConfigError: for an unknown name or options the strategy does not take.
+        ConfigError: for an unknown name, a strategy that cannot serve ``model`` (see
+            :func:`strategy_problem`) or options the strategy does not take.
 
     """
+    problem = strategy_problem(name, model)
+    if problem is not None:
+        raise ConfigError(problem)
     try:
         if name == 'greedy':
             return GreedyStrategy(model, **options)

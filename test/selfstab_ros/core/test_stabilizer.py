@@ -326,3 +326,25 @@ def test_target_tolerance_is_validated():
         StabilizerConfig(target_tolerance=-0.1)
     with pytest.raises(ConfigError):
         StabilizerConfig(target_tolerance=float('inf'))
+
+
+def test_config_checks_every_field_at_construction():
+    with pytest.raises(ConfigError, match='unknown strategy'):
+        StabilizerConfig(strategy='nonsense')
+    for bad in (dict(nudge_period=1.5), dict(exit_hysteresis=True), dict(max_nudges='3'),
+                dict(jump_factor=-1.0), dict(jump_distance=float('nan')),
+                dict(target_tolerance='0.1'), dict(target_search='scan'), dict(strategy=3)):
+        with pytest.raises(ConfigError):
+            StabilizerConfig(**bad)
+
+
+def test_strategies_for_lists_only_what_can_serve_the_model():
+    from selfstab_ros.core import make_strategy, strategies_for
+    grid = trained_model(20, (6, 6), (15, 15))
+    assert strategies_for(grid) == ('greedy', 'field', 'lookahead')
+    lander = lander_like_model((1.0, 0.0))
+    assert 'field' not in strategies_for(lander)
+    with pytest.raises(ConfigError, match='grid state-change set'):
+        Stabilizer(lander, StabilizerConfig(strategy='field'))
+    with pytest.raises(ConfigError, match='grid state-change set'):
+        make_strategy('field', lander)
