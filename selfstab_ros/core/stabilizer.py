@@ -32,6 +32,9 @@ from selfstab_ros.core.visited import VisitedStates
 
 FloatArray = NDArray[np.float64]
 
+#: Recorded transitions of an action needed before its changes' spread flags pushes.
+_MIN_SPREAD_EVIDENCE = 10
+
 
 def _membership(region: Region) -> Callable[[FloatArray], bool]:
     """A membership test for states already validated (the control loop's fast path)."""
@@ -192,6 +195,7 @@ class Stabilizer:
         self.retargets = 0
         self.total_nudges = 0
         self.last_recovery_time: int | None = None
+        self._spread: tuple[int, FloatArray, FloatArray] | None = None
 
     def _build_targets(self) -> VisitedStates:
         targets = self.model.safe_visited()
@@ -199,9 +203,29 @@ class Stabilizer:
         return targets
 
     def refresh_targets(self) -> None:
-        """Re-read the safe visited states and let the strategy re-derive (model learned more)."""
+        """Re-read the safe visited states and let the strategy re-derive (model learned more).
+
+        Prefer :meth:`learn`, which keeps the targets up to date incrementally.
+        """
         self._targets = self._build_targets()
         self.strategy.refresh()
+
+    def learn(self, state: Any, action: int, next_state: Any) -> None:
+        """Learn one control step's transition: the model's Omega, Psi and transitions.
+
+        The safe states it adds to Psi become targets at once (appended to the target index,
+        which folds them into its KD-tree amortised, never rebuilt per call); the strategy
+        re-derives only when targets changed, keeping what it learned itself (the field
+        strategy's walls). Safe during a recovery: its target eta stays.
+
+        Raises:
+            InvalidInputError: for a malformed state or an unknown action (nothing is learned).
+
+        """
+        learned = self.model.learn_step(state, action, next_state)
+        if learned.new_states:
+            self._targets.add_many(np.asarray(learned.new_states))
+            self.strategy.refresh()
 
     @property
     def target_count(self) -> int:
@@ -217,6 +241,7 @@ class Stabilizer:
         self._safe_run = 0
         self._last: tuple[FloatArray, Nudge] | None = None
         self._prev: FloatArray | None = None
+        self._prev_d_z = 0.0
 
     def reset(self) -> None:
         """Forget the current recovery (e.g. at a new episode); learned knowledge stays."""
@@ -255,7 +280,7 @@ class Stabilizer:
             event = RecoveryEvent('started', self._extent, 0, 0)
         else:
             self._steps += 1
-            jumped = self._jumped(s)
+            jumped = self._jumped(s, d_z)
             if jumped and safe:
                 # Carried into Z by a push or an episode reset, not by nudges: that is no
                 # self-stabilization, and its step count would be no recovery time.
@@ -268,15 +293,19 @@ class Stabilizer:
                 self._target = self.target_for(s)[0]
                 self.retargets += 1
                 self._last = None
+                self.strategy.begin(s, self._target)
             if self._last is not None:
                 prev, nudge = self._last
                 self.strategy.observe(prev, nudge, s)
                 self._last = None
         self._prev = s
+        self._prev_d_z = d_z
         target = self._target
         if target is None:  # cannot happen: _begin sets it; kept for the type checker
             raise RuntimeError('stabilizer is recovering without a target')
         if safe:
+            # Inside Z nothing is overridden: the nominal passes. The hysteresis only delays
+            # declaring the recovery ended; leaving Z again within it continues this recovery.
             self._safe_run += 1
             if self._safe_run == 1:
                 self.last_recovery_time = self._steps
@@ -286,24 +315,27 @@ class Stabilizer:
                 self.recoveries_ended += 1
                 self._reset_recovery()
                 return Decision(Mode.SAFE, None, True, True, 0.0, event=ended)
-        else:
-            self._safe_run = 0
+            return Decision(Mode.SAFE, None, True, True, 0.0,
+                            target=tuple(float(v) for v in target),
+                            distance_to_target=self.model.metric.distance(s, target),
+                            recovering=True, steps=self._steps, nudges=self._nudges,
+                            reason='exit hysteresis')
+        self._safe_run = 0
         d_target = self.model.metric.distance(s, target)
-        common = dict(legitimate=True, safe=safe, distance_to_safety=d_z,
+        common = dict(legitimate=True, safe=False, distance_to_safety=d_z,
                       target=tuple(float(v) for v in target), distance_to_target=d_target,
                       recovering=True, event=event)
-        if (safe and d_target == 0.0) or self._steps % self.config.nudge_period != 0:
+        if self._steps % self.config.nudge_period != 0:
             return Decision(Mode.HOLD, None, steps=self._steps, nudges=self._nudges,
-                            reason='between nudges' if not safe else 'exit hysteresis',
-                            **common)  # type: ignore[arg-type]
+                            reason='between nudges', **common)  # type: ignore[arg-type]
         if self.config.max_nudges and self._nudges >= self.config.max_nudges:
             aborted = self._abort(f'no recovery after {self._nudges} nudges')
-            return Decision(Mode.STOP, None, True, safe, d_z, event=aborted,
+            return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
                             reason=aborted.reason)
         chosen = self.strategy.choose(s, target)
         if chosen is None:
             aborted = self._abort('no known action makes progress')
-            return Decision(Mode.STOP, None, True, safe, d_z, event=aborted,
+            return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
                             events=(event, aborted) if event else (aborted,),
                             reason=aborted.reason)
         self._nudges += 1
@@ -314,14 +346,67 @@ class Stabilizer:
                         steps=self._steps, nudges=self._nudges,
                         **common)  # type: ignore[arg-type]
 
-    def _jumped(self, s: FloatArray) -> bool:
-        """Whether the state changed since the last step by a change no action produces.
+    def _jumped(self, s: FloatArray, d_z: float) -> bool:
+        """Whether the state changed since the last step by a change no action explains.
 
-        Only single-label (grid) state changes can tell: there a change outside Sigma is a push.
+        Single-label (grid) state changes: a change outside Sigma is a push. Multi-label
+        (continuous) ones: d_Z rising by more than ``jump_distance``, or a change farther from
+        the mean change of the action taken (of every action, when the last step was no nudge)
+        than ``jump_factor`` times that action's RMS spread in the recorded transitions.
         """
-        if self._prev is None or self.model.changes.multi_label:
+        prev = self._prev
+        if prev is None:
             return False
-        return self.model.changes.classify(s - self._prev) == ()
+        changes = self.model.changes
+        if not changes.multi_label:
+            return changes.classify(s - prev) == ()
+        config = self.config
+        if config.jump_distance > 0 and d_z - self._prev_d_z > config.jump_distance:
+            return True
+        if config.jump_factor <= 0:
+            return False
+        spread = self._change_spread()
+        if spread is None:
+            return False
+        means, limits = spread
+        delta = s - prev
+        if self._last is not None:
+            a = self._last[1].action
+            if not np.isfinite(limits[a]):
+                return False
+            return bool(self.model.metric.norm(delta - means[a]) > limits[a])
+        known = np.isfinite(limits)
+        if not np.all(known):
+            return False  # an action without evidence might explain it
+        return bool(np.all(self.model.metric.norm(delta[None, :] - means) > limits))
+
+    def _change_spread(self) -> tuple[FloatArray, FloatArray] | None:
+        """Per action: mean recorded change and the jump limit (inf: too little evidence).
+
+        Derived from the transition store and cached; refreshed when the store changed by an
+        eighth of its size (at least 64 changes), so learning online stays amortised.
+        """
+        store = self.model.transitions
+        if len(store) == 0:
+            return None
+        cached = self._spread
+        if cached is not None and store.version - cached[0] <= max(64, len(store) // 8):
+            return cached[1], cached[2]
+        n_a = self.model.omega.n_actions
+        deltas, actions = store.deltas, store.actions
+        means = np.zeros((n_a, self.model.dim))
+        limits = np.full(n_a, np.inf)
+        for a in range(n_a):
+            mine = deltas[actions == a]
+            if len(mine) < _MIN_SPREAD_EVIDENCE:
+                continue
+            means[a] = mine.mean(axis=0)
+            residual = self.model.metric.norm(mine - means[a])
+            rms = float(np.sqrt(np.mean(residual * residual)))
+            scale = float(self.model.metric.norm(means[a]))
+            limits[a] = self.config.jump_factor * rms + 1e-9 * (1.0 + scale)
+        self._spread = (store.version, means, limits)
+        return means, limits
 
     def _begin(self, s: FloatArray, d_z: float) -> None:
         self._reset_recovery()

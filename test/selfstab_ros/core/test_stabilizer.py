@@ -197,8 +197,10 @@ def test_exit_hysteresis_keeps_control_for_k_safe_states():
     stabilizer = Stabilizer(model, StabilizerConfig(exit_hysteresis=3))
     assert stabilizer.step([5, 12]).mode is Mode.NUDGE
     first = stabilizer.step([6, 12])
-    assert first.mode is Mode.HOLD and first.recovering and first.safe
-    assert stabilizer.step([6, 12]).mode is Mode.HOLD
+    # Inside Z the nominal passes (SAFE) while the recovery is not yet declared ended.
+    assert first.mode is Mode.SAFE and first.recovering and first.safe
+    assert first.event is None and first.reason == 'exit hysteresis'
+    assert stabilizer.step([6, 12]).mode is Mode.SAFE and stabilizer.recovering
     ended = stabilizer.step([6, 12])
     assert ended.mode is Mode.SAFE and ended.event.kind == 'ended' and ended.event.steps == 1
     assert stabilizer.last_recovery_time == 1 and stabilizer.recoveries_ended == 1
