@@ -192,8 +192,10 @@ def test_nudges_lead_the_point_robot_back_to_safety(ros, model_path):
             break
         cell = step(cell, cmds[-1])
     # Recovery time equals the extent of perturbation (paper, Fig. 1b): 7 nudges, S then E
-    # (greedy ties go to the lower class), one hold of the exit hysteresis, then the nominal.
-    assert cmds == [1, 1, 1, 1, 2, 2, 2, STOP, 0] and cell == (6, 6)
+    # (greedy ties go to the lower class), then the nominal: inside Z nothing is overridden,
+    # the exit hysteresis (2) only delays the 'ended' event to the second safe state.
+    assert cmds == [1, 1, 1, 1, 2, 2, 2, 0] and cell == (6, 6)
+    assert ros.send(h, 0, cell) == 0
     ros.spin_until(lambda: any(e['kind'] == 'ended' for e in h.events), what='ended event')
     started = next(e for e in h.events if e['kind'] == 'started')
     ended = next(e for e in h.events if e['kind'] == 'ended')
