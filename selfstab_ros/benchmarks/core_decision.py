@@ -98,6 +98,42 @@ def time_decisions(stabilizer: Stabilizer, states: np.ndarray) -> np.ndarray:
     return times
 
 
+def steady_step_us(stabilizer: Stabilizer, state: np.ndarray, count: int) -> float:
+    """Median time in microseconds of ``stabilizer.step(state)``, over batches of 100 calls."""
+    batches = []
+    for _ in range(max(1, count // 100)):
+        t0 = time.perf_counter()
+        for _ in range(100):
+            stabilizer.step(state)
+        batches.append((time.perf_counter() - t0) * 1e4)
+    return float(np.median(batches))
+
+
+def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float | str]]:
+    """Return the fixed per-decision cost: a safe step, and a recovering step that nudges.
+
+    The state is held outside Z, so every step is a nudge of one recovery (no target lookup).
+    """
+    grid = grid_model(10**4, rng)
+    cont = continuous_model(10**4, rng, 'walks')
+    store = getattr(cont, 'transitions', None)
+    if store is not None:  # recorded transitions: the continuous push test runs every step
+        s = rng.uniform(-1, 1, size=(4000, 8))
+        store.add_many(s, rng.integers(0, 4, size=4000), s + rng.normal(size=(4000, 8)) * 0.01)
+    rows: list[dict[str, float | str]] = []
+    for kind, model, safe, outside in (
+            ('2-D grid', grid, np.array([150.0, 150.0]), np.array([50.0, 150.0])),
+            ('8-D', cont, np.zeros(8), np.full(8, 1.5))):
+        for strategy in ('greedy', 'lookahead'):
+            stabilizer = Stabilizer(model, StabilizerConfig(strategy=strategy))
+            safe_us = steady_step_us(stabilizer, safe, count)
+            stabilizer.step(outside)
+            recovering_us = steady_step_us(stabilizer, outside, count)
+            rows.append(dict(states=kind, strategy=strategy, safe_us=safe_us,
+                             recovering_us=recovering_us))
+    return rows
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark, print the table and whether the targets are met; write CSV and PNG."""
     parser = argparse.ArgumentParser(prog='selfstab bench core', description=__doc__)
@@ -106,10 +142,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--out', type=Path, default=Path('out/bench'))
     parser.add_argument('--quick', action='store_true', help='sizes 10^3..10^5, fewer queries')
+    parser.add_argument('--overhead-only', action='store_true',
+                        help='only the fixed per-decision cost (safe and recovering steps)')
     args = parser.parse_args(argv)
     if args.quick:
         args.sizes, args.queries = [10**3, 10**4, 10**5], 100
     rng = np.random.default_rng(args.seed)
+    print('| states | strategy | safe step median us | recovering (nudge) step median us |')
+    print('|---|---|---|---|')
+    for r in fixed_overhead(20 * args.queries, rng):
+        print(f"| {r['states']} | {r['strategy']} | {r['safe_us']:.1f} | "
+              f"{r['recovering_us']:.1f} |", flush=True)
+    if args.overhead_only:
+        return 0
     rows = []
     print('| states | |Psi| | KD-tree median us | KD-tree p99 us | linear median us | '
           'linear p99 us | speed-up (median) | KD-tree eps=0.5 median us | its speed-up |')

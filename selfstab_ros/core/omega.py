@@ -76,7 +76,7 @@ class Omega:
         self._cache_key: tuple[int, int] = (0, 0)
 
     def invalidate(self) -> None:
-        """Drop cached lookups; call after editing ``counts`` or ``transitions`` in place."""
+        """Drop cached lookups; call after editing the count or sum arrays in place."""
         self._cache.clear()
 
     def _cached(self) -> dict[Any, Any]:
@@ -150,6 +150,18 @@ class Omega:
             achieved.flags.writeable = False
             cache['achievable'] = achieved
         return achieved
+
+    def mean_changes(self) -> tuple[IntArray, FloatArray]:
+        """Return the actions seen at least once and their mean raw change (cached)."""
+        cache = self._cached()
+        means = cache.get('means')
+        if means is None:
+            seen = self.transitions > 0
+            means = (np.flatnonzero(seen), self.delta_sum[seen] / self.transitions[seen][:, None])
+            for array in means:
+                array.flags.writeable = False
+            cache['means'] = means
+        return means  # type: ignore[no-any-return]
 
     def find_action(self, sigma: int, exclude: Sequence[int] = ()) -> ActionChoice | None:
         """Return ``argmax_a P(sigma | a)`` (paper eq. 6), or None if no action produced sigma.

@@ -15,6 +15,7 @@ state), and kept for the whole recovery, as in the paper's Algorithm 1.
 from __future__ import annotations
 
 import enum
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -26,6 +27,7 @@ from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, Region
+from selfstab_ros.core.state_changes import GridStateChanges
 from selfstab_ros.core.strategies import STRATEGIES, Nudge, RecoveryStrategy, make_strategy
 from selfstab_ros.core.validation import as_state
 from selfstab_ros.core.visited import VisitedStates
@@ -36,20 +38,53 @@ FloatArray = NDArray[np.float64]
 _MIN_SPREAD_EVIDENCE = 10
 
 
-def _membership(region: Region) -> Callable[[FloatArray], bool]:
-    """A membership test for states already validated (the control loop's fast path)."""
+def _membership(region: Region) -> Callable[[list[float], FloatArray], bool]:
+    """A membership test for states already validated (the control loop's fast path).
+
+    It takes the state twice, as a list and as an array: on the 2-8 values of a state, plain
+    Python comparisons cost a fraction of numpy's per-call overhead.
+    """
     if isinstance(region, Box):
-        low, high = np.asarray(region.low), np.asarray(region.high)
-        return lambda s: bool((s >= low).all() and (s <= high).all())
-    return region.contains
+        bounds = tuple(zip(np.asarray(region.low, dtype=np.float64).tolist(),
+                           np.asarray(region.high, dtype=np.float64).tolist()))
+
+        def inside(v: list[float], s: FloatArray) -> bool:
+            for x, (low, high) in zip(v, bounds):
+                if x < low or x > high:
+                    return False
+            return True
+        return inside
+    return lambda v, s: region.contains(s)
 
 
-def _distance(region: Region, metric: Metric) -> Callable[[FloatArray], float]:
+def _norm(metric: Metric) -> Callable[[list[float]], float]:
+    """The metric's weighted norm of a short vector given as a list."""
+    p = metric.p
+    weights = None if metric.weights is None else [float(w) for w in metric.weights]
+
+    def norm(d: list[float]) -> float:
+        if weights is not None:
+            d = [w * x for w, x in zip(weights, d)]
+        if p == 1.0:
+            return sum([abs(x) for x in d])
+        if p == 2.0:
+            return math.sqrt(sum([x * x for x in d]))
+        return max([abs(x) for x in d])
+    return norm
+
+
+def _distance(region: Region, metric: Metric) -> Callable[[list[float], FloatArray], float]:
     """The distance to a region for states already validated."""
     if isinstance(region, Box):
-        low, high = np.asarray(region.low), np.asarray(region.high)
-        return lambda s: float(metric.norm(s - np.clip(s, low, high)))
-    return lambda s: region.distance(s, metric)
+        bounds = tuple(zip(np.asarray(region.low, dtype=np.float64).tolist(),
+                           np.asarray(region.high, dtype=np.float64).tolist()))
+        norm = _norm(metric)
+
+        def distance(v: list[float], s: FloatArray) -> float:
+            return norm([low - x if x < low else (x - high if x > high else 0.0)
+                         for x, (low, high) in zip(v, bounds)])
+        return distance
+    return lambda v, s: region.distance(s, metric)
 
 
 class Mode(enum.Enum):
@@ -172,6 +207,10 @@ class Decision:
             object.__setattr__(self, 'events', (self.event,))
 
 
+#: The decision of every step that is safe outside a recovery (immutable, so shared).
+_SAFE = Decision(Mode.SAFE, None, True, True, 0.0)
+
+
 class Stabilizer:
     """Step-wise self-stabilization over a SafetyModel."""
 
@@ -195,7 +234,12 @@ class Stabilizer:
         self.retargets = 0
         self.total_nudges = 0
         self.last_recovery_time: int | None = None
-        self._spread: tuple[int, FloatArray, FloatArray] | None = None
+        self._spread: tuple[int, list[list[float]], list[float]] | None = None
+        self._norm = _norm(model.metric)
+        changes = model.changes
+        self._grid_moves: set[tuple[int, ...]] | None = None
+        if isinstance(changes, GridStateChanges):
+            self._grid_moves = set(changes.changes)
 
     def _build_targets(self) -> VisitedStates:
         targets = self.model.safe_visited()
@@ -240,7 +284,9 @@ class Stabilizer:
         self._nudges = 0
         self._safe_run = 0
         self._last: tuple[FloatArray, Nudge] | None = None
-        self._prev: FloatArray | None = None
+        self._prev: list[float] | None = None
+        self._target_list: list[float] = []
+        self._target_tuple: tuple[float, ...] | None = None
         self._prev_d_z = 0.0
 
     def reset(self) -> None:
@@ -264,23 +310,32 @@ class Stabilizer:
                 publishes its stop command.
 
         """
-        s = as_state(state, self.model.dim)
-        legit = self._in_legitimate(s)
-        safe = legit and self._in_safe(s)
-        d_z = 0.0 if safe else self._distance_to_safety(s)
+        s = state
+        if type(s) is np.ndarray and s.dtype == np.float64 and s.shape == (self.model.dim,):
+            v = s.tolist()
+            if not math.isfinite(sum(v)):  # NaN or inf (or an overflowing sum: check exactly)
+                as_state(s, self.model.dim)
+        else:
+            s = as_state(state, self.model.dim)
+            v = s.tolist()
+        legit = self._in_legitimate(v, s)
+        safe = legit and self._in_safe(v, s)
+        if safe and not self.recovering:
+            return _SAFE
+        d_z = 0.0 if safe else self._distance_to_safety(v, s)
         event: RecoveryEvent | None = None
         if not legit:
             event = self._abort('illegitimate state') if self.recovering else None
             return Decision(Mode.STOP, None, False, False, d_z, event=event,
                             reason='illegitimate: L fails')
+        if s is state:
+            s = s.copy()  # kept across steps: never alias the caller's buffer
         if not self.recovering:
-            if safe:
-                return Decision(Mode.SAFE, None, True, True, 0.0)
             self._begin(s, d_z)
             event = RecoveryEvent('started', self._extent, 0, 0)
         else:
             self._steps += 1
-            jumped = self._jumped(s, d_z)
+            jumped = self._jumped(v, d_z)
             if jumped and safe:
                 # Carried into Z by a push or an episode reset, not by nudges: that is no
                 # self-stabilization, and its step count would be no recovery time.
@@ -290,19 +345,21 @@ class Stabilizer:
             if jumped:
                 # Pushed again mid-recovery: the old eta may no longer be the nearest, and the
                 # last nudge's outcome says nothing about the world.
-                self._target = self.target_for(s)[0]
+                new_target = self.target_for(s)[0]
+                self._set_target(new_target)
                 self.retargets += 1
                 self._last = None
-                self.strategy.begin(s, self._target)
+                self.strategy.begin(s, new_target)
             if self._last is not None:
                 prev, nudge = self._last
                 self.strategy.observe(prev, nudge, s)
                 self._last = None
-        self._prev = s
+        self._prev = v
         self._prev_d_z = d_z
         target = self._target
         if target is None:  # cannot happen: _begin sets it; kept for the type checker
             raise RuntimeError('stabilizer is recovering without a target')
+        d_target = self._norm([x - t for x, t in zip(v, self._target_list)])
         if safe:
             # Inside Z nothing is overridden: the nominal passes. The hysteresis only delays
             # declaring the recovery ended; leaving Z again within it continues this recovery.
@@ -315,19 +372,14 @@ class Stabilizer:
                 self.recoveries_ended += 1
                 self._reset_recovery()
                 return Decision(Mode.SAFE, None, True, True, 0.0, event=ended)
-            return Decision(Mode.SAFE, None, True, True, 0.0,
-                            target=tuple(float(v) for v in target),
-                            distance_to_target=self.model.metric.distance(s, target),
-                            recovering=True, steps=self._steps, nudges=self._nudges,
-                            reason='exit hysteresis')
+            return Decision(Mode.SAFE, None, True, True, 0.0, target=self._target_tuple,
+                            distance_to_target=d_target, recovering=True, steps=self._steps,
+                            nudges=self._nudges, reason='exit hysteresis')
         self._safe_run = 0
-        d_target = self.model.metric.distance(s, target)
-        common = dict(legitimate=True, safe=False, distance_to_safety=d_z,
-                      target=tuple(float(v) for v in target), distance_to_target=d_target,
-                      recovering=True, event=event)
         if self._steps % self.config.nudge_period != 0:
-            return Decision(Mode.HOLD, None, steps=self._steps, nudges=self._nudges,
-                            reason='between nudges', **common)  # type: ignore[arg-type]
+            return Decision(Mode.HOLD, None, True, False, d_z, self._target_tuple, d_target,
+                            recovering=True, steps=self._steps, nudges=self._nudges,
+                            event=event, reason='between nudges')
         if self.config.max_nudges and self._nudges >= self.config.max_nudges:
             aborted = self._abort(f'no recovery after {self._nudges} nudges')
             return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
@@ -341,12 +393,16 @@ class Stabilizer:
         self._nudges += 1
         self.total_nudges += 1
         self._last = (s, chosen)
-        return Decision(Mode.NUDGE, chosen.action, sigma=chosen.sigma,
-                        probability=chosen.probability, confidence=chosen.confidence,
-                        steps=self._steps, nudges=self._nudges,
-                        **common)  # type: ignore[arg-type]
+        return Decision(Mode.NUDGE, chosen.action, True, False, d_z, self._target_tuple,
+                        d_target, chosen.sigma, chosen.probability, chosen.confidence,
+                        recovering=True, steps=self._steps, nudges=self._nudges, event=event)
 
-    def _jumped(self, s: FloatArray, d_z: float) -> bool:
+    def _set_target(self, target: FloatArray) -> None:
+        self._target = target
+        self._target_list = target.tolist()
+        self._target_tuple = tuple(self._target_list)
+
+    def _jumped(self, v: list[float], d_z: float) -> bool:
         """Whether the state changed since the last step by a change no action explains.
 
         Single-label (grid) state changes: a change outside Sigma is a push. Multi-label
@@ -358,8 +414,17 @@ class Stabilizer:
         if prev is None:
             return False
         changes = self.model.changes
+        if self._grid_moves is not None:
+            rounded = []
+            for x, y in zip(v, prev):
+                d = x - y
+                r = round(d)
+                if abs(d - r) > 1e-9:
+                    return True
+                rounded.append(r)
+            return tuple(rounded) not in self._grid_moves
         if not changes.multi_label:
-            return changes.classify(s - prev) == ()
+            return changes.classify(np.asarray(v) - np.asarray(prev)) == ()
         config = self.config
         if config.jump_distance > 0 and d_z - self._prev_d_z > config.jump_distance:
             return True
@@ -369,18 +434,17 @@ class Stabilizer:
         if spread is None:
             return False
         means, limits = spread
-        delta = s - prev
+        delta = [x - y for x, y in zip(v, prev)]
+        norm = self._norm
         if self._last is not None:
             a = self._last[1].action
-            if not np.isfinite(limits[a]):
-                return False
-            return bool(self.model.metric.norm(delta - means[a]) > limits[a])
-        known = np.isfinite(limits)
-        if not np.all(known):
+            return norm([d - m for d, m in zip(delta, means[a])]) > limits[a]
+        if math.inf in limits:
             return False  # an action without evidence might explain it
-        return bool(np.all(self.model.metric.norm(delta[None, :] - means) > limits))
+        return all(norm([d - m for d, m in zip(delta, mean)]) > limit
+                   for mean, limit in zip(means, limits))
 
-    def _change_spread(self) -> tuple[FloatArray, FloatArray] | None:
+    def _change_spread(self) -> tuple[list[list[float]], list[float]] | None:
         """Per action: mean recorded change and the jump limit (inf: too little evidence).
 
         Derived from the transition store and cached; refreshed when the store changed by an
@@ -405,16 +469,17 @@ class Stabilizer:
             rms = float(np.sqrt(np.mean(residual * residual)))
             scale = float(self.model.metric.norm(means[a]))
             limits[a] = self.config.jump_factor * rms + 1e-9 * (1.0 + scale)
-        self._spread = (store.version, means, limits)
-        return means, limits
+        self._spread = (store.version, means.tolist(), limits.tolist())
+        return self._spread[1], self._spread[2]
 
     def _begin(self, s: FloatArray, d_z: float) -> None:
         self._reset_recovery()
         self.recovering = True
-        self._target, _ = self.target_for(s)
+        target = self.target_for(s)[0]
+        self._set_target(target)
         self._extent = d_z
         self.recoveries_started += 1
-        self.strategy.begin(s, self._target)
+        self.strategy.begin(s, target)
 
     def _abort(self, reason: str) -> RecoveryEvent:
         event = RecoveryEvent('aborted', self._extent, self._steps, self._nudges, reason)

@@ -67,6 +67,43 @@ class RecoveryStrategy(Protocol):
         ...
 
 
+class _Geometry:
+    """The metric and Sigma's vectors of a model, for fast repeated distance computations.
+
+    The same operations in the same order as :class:`Metric` (bit-identical results) without
+    its per-call conversions and checks: nudges are chosen on arrays of 2-20 values, where
+    numpy's fixed per-call cost dominates.
+    """
+
+    def __init__(self, model: SafetyModel) -> None:
+        self.p = model.metric.p
+        self.w = None if model.metric.weights is None else np.asarray(model.metric.weights,
+                                                                      dtype=np.float64)
+        self.vectors = model.changes.vectors
+        self.small = 1e-6 * self.vectors
+
+    def norms(self, diffs: FloatArray) -> FloatArray:
+        scaled = diffs if self.w is None else diffs * self.w
+        if self.p == 1.0:
+            return np.abs(scaled).sum(axis=-1)
+        if self.p == 2.0:
+            return np.sqrt((scaled * scaled).sum(axis=-1))
+        return np.abs(scaled).max(axis=-1)
+
+    def greedy_sigma(self, state: FloatArray, target: FloatArray,
+                     allowed: NDArray[np.bool_]) -> int | None:
+        if not allowed.any():
+            return None
+        here = float(self.norms(state - target))
+        for scale, vectors in ((1.0, self.vectors), (1e-6, self.small)):
+            gain = here - self.norms(state + vectors - target)
+            gain[~allowed] = -np.inf
+            best = int(gain.argmax())
+            if gain[best] > 1e-12 * max(1.0, here) * scale:
+                return best
+        return None
+
+
 def _greedy_sigma(model: SafetyModel, state: FloatArray, target: FloatArray,
                   allowed: NDArray[np.bool_]) -> int | None:
     """Return argmin_{j in Sigma, allowed} d(state + j, target) among the changes that help.
@@ -77,17 +114,7 @@ def _greedy_sigma(model: SafetyModel, state: FloatArray, target: FloatArray,
     nothing helps, None: a change that keeps the distance (e.g. of an attribute the metric does
     not weigh) is not a nudge. Ties go to the lower index.
     """
-    if not np.any(allowed):
-        return None
-    vectors = model.changes.vectors
-    here = model.metric.distance(state, target)
-    for scale in (1.0, 1e-6):
-        dists = model.metric.distances(state[None, :] + scale * vectors, target)
-        gain = np.where(allowed, here - dists, -np.inf)
-        best = int(np.argmax(gain))
-        if gain[best] > 1e-12 * max(1.0, here) * scale:
-            return best
-    return None
+    return _Geometry(model).greedy_sigma(state, target, allowed)
 
 
 class GreedyStrategy:
@@ -98,13 +125,14 @@ class GreedyStrategy:
     def __init__(self, model: SafetyModel) -> None:
         """Bind to the model's Omega and Sigma."""
         self.model = model
+        self._geometry = _Geometry(model)
 
     def begin(self, state: FloatArray, target: FloatArray) -> None:
         """Nothing to prepare: the paper's method keeps no state."""
 
     def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
         """Return the paper's nudge: best sigma toward eta, then its most likely action."""
-        sigma = _greedy_sigma(self.model, state, target, self.model.omega.achievable())
+        sigma = self._geometry.greedy_sigma(state, target, self.model.omega.achievable())
         if sigma is None:
             return None
         choice = self.model.omega.find_action(sigma)
@@ -326,6 +354,7 @@ class LookaheadStrategy:
     def __init__(self, model: SafetyModel) -> None:
         """Bind to the model's Omega."""
         self.model = model
+        self._geometry = _Geometry(model)
 
     def begin(self, state: FloatArray, target: FloatArray) -> None:
         """Nothing to prepare."""
@@ -333,13 +362,12 @@ class LookaheadStrategy:
     def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
         """Return the action whose expected next state is nearest to eta."""
         omega = self.model.omega
-        seen = omega.transitions > 0
-        if not np.any(seen):
+        actions, means = omega.mean_changes()
+        if len(actions) == 0:
             return None
-        means = omega.delta_sum[seen] / omega.transitions[seen][:, None]
-        dists = self.model.metric.distances(state[None, :] + means, target)
-        action = int(np.flatnonzero(seen)[int(np.argmin(dists))])
-        sigma = _greedy_sigma(self.model, state, target, omega.achievable())
+        dists = self._geometry.norms(state + means - target)
+        action = int(actions[int(dists.argmin())])
+        sigma = self._geometry.greedy_sigma(state, target, omega.achievable())
         if sigma is None:
             return Nudge(action, len(self.model.changes.labels) - 1, 0.0, 0.0)
         n = int(omega.transitions[action])

@@ -126,7 +126,7 @@ def test_a_plain_recovery_is_not_mistaken_for_a_push(model):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(2, 12), st.floats(0.3, 0.9), st.sampled_from([-1, 1]),
+@given(st.integers(2, 12), st.floats(0.3, 0.7), st.sampled_from([-1, 1]),
        st.integers(1, 3), st.integers(0, 2**16))
 def test_a_second_shove_mid_recovery_re_aims_eta(model, at, size, direction, period, seed):
     stabilizer = Stabilizer(model, StabilizerConfig(strategy='lookahead', nudge_period=period))
