@@ -213,16 +213,53 @@ class VisitedStates:
         return out
 
     def merge(self, other: VisitedStates) -> int:
-        """Offer ``other``'s states, in their order, as if learned after ours.
+        """Fold in ``other``'s states, as if learned after ours; return how many were kept.
 
         While no capacity is reached the result is exactly what learning both streams one
-        after the other keeps. Past a capacity it is a sample, biased towards ``self`` when
-        ``other`` was already sampled. Returns how many were kept.
+        after the other keeps (``other``'s states offered in their order). Past the capacity
+        the kept states are a weighted sample of the union (seeded), each state standing for
+        ``seen / len`` offered ones of its set, so partial sets merge into a sample of all.
         """
         if other.dim != self.dim:
             raise ConfigError(f'cannot merge visited states of dimension {other.dim} into '
                               f'{self.dim}')
-        return self.add_many(other.states)
+        theirs = other.states
+        if self.keyed:
+            fresh, keys = [], set()
+            for i, row in enumerate(theirs):
+                key = self._key(row)
+                if key not in self._seen and key not in keys:
+                    keys.add(key)
+                    fresh.append(i)
+            theirs = theirs[fresh]
+        # Distinct states of other's stream new to ours: exact when other kept all it saw,
+        # else estimated from the share of its kept states that are new to us.
+        offered = len(theirs)
+        if len(other) and other.seen > len(other):
+            offered = max(offered, round(other.seen * len(theirs) / len(other)))
+        total = self.seen + offered
+        if not self.capacity or self._n + len(theirs) <= self.capacity:
+            kept = self.add_many(theirs)
+            self.seen = total
+            return kept
+        both = np.concatenate([self._data[:self._n], theirs])
+        w_mine = self.seen / self._n if self._n else 0.0
+        weights = np.concatenate([np.full(self._n, w_mine),
+                                  np.full(len(theirs), offered / len(theirs))])
+        keep = np.sort(self._rng.choice(len(both), size=self.capacity, replace=False,
+                                        p=weights / weights.sum()))
+        kept_theirs = int(np.sum(keep >= self._n))
+        self._data = np.empty((self.capacity, self.dim), dtype=np.float64)
+        self._n = 0
+        self._seen.clear()
+        self._keys.clear()
+        self._tree, self._indexed = None, 0
+        self._stale.clear()
+        self._stale_list.clear()
+        rows = both[keep]
+        self._append(rows, [self._key(r) for r in rows] if self.keyed else [None] * len(rows))
+        self.seen = total
+        return kept_theirs
 
     def rebuild(self) -> None:
         """Index every state now (otherwise done lazily when the unindexed part grows)."""

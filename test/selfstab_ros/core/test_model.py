@@ -228,6 +228,7 @@ def test_merging_partial_models_equals_learning_serially(lengths, seed, cell):
     np.testing.assert_array_equal(merged.omega.transitions, serial.omega.transitions)
     np.testing.assert_allclose(merged.omega.delta_sum, serial.omega.delta_sum, atol=1e-12)
     np.testing.assert_array_equal(merged.visited.states, serial.visited.states)
+    assert merged.visited.seen == serial.visited.seen
     for name in ('states', 'actions', 'next_states'):
         np.testing.assert_array_equal(getattr(merged.transitions, name),
                                       getattr(serial.transitions, name))

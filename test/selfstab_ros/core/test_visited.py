@@ -116,3 +116,28 @@ def test_bounded_sets_answer_exactly_after_overwrites(capacity, seed, cell):
         if cell is not None:
             cells = np.floor(visited.states / cell)
             assert len(np.unique(cells, axis=0)) == len(visited)
+
+
+def test_merging_capped_sets_samples_the_union_by_weight():
+    rng = np.random.default_rng(2)
+    a = VisitedStates(1, MANHATTAN, capacity=200, seed=1)
+    b = VisitedStates(1, MANHATTAN, capacity=200, seed=2)
+    a.add_many(rng.uniform(0, 1, size=(1000, 1)))  # stream A: 1000 states in [0, 1)
+    b.add_many(rng.uniform(2, 3, size=(3000, 1)))  # stream B: 3000 states in [2, 3)
+    kept = a.merge(b)
+    assert len(a) == 200 and a.seen == 4000
+    share_b = float(np.mean(a.states[:, 0] >= 2))
+    assert kept == int(np.sum(a.states[:, 0] >= 2))
+    assert 0.65 < share_b < 0.85  # B offered 3/4 of all states
+    q = np.array([2.5])
+    assert a.nearest(q)[1] == pytest.approx(a.nearest_linear(q)[1])
+
+
+def test_merging_keyed_sets_counts_only_new_cells():
+    a = VisitedStates(2, MANHATTAN, cell_size=1.0)
+    b = VisitedStates(2, MANHATTAN, cell_size=1.0)
+    a.add_many([[0.1, 0.1], [1.5, 0.2]])
+    b.add_many([[0.7, 0.4], [3.2, 3.3], [3.9, 3.1]])
+    assert a.merge(b) == 1 and len(a) == 3 and a.seen == 3
+    with pytest.raises(ConfigError):
+        a.merge(VisitedStates(3, MANHATTAN))
