@@ -207,6 +207,14 @@ class Decision:
             object.__setattr__(self, 'events', (self.event,))
 
 
+def _beyond(delta: list[float], mean: list[float], limit: list[float]) -> bool:
+    """Whether some attribute's change deviates from ``mean`` by more than its ``limit``."""
+    for d, m, lim in zip(delta, mean, limit):
+        if abs(d - m) > lim:
+            return True
+    return False
+
+
 #: The decision of every step that is safe outside a recovery (immutable, so shared).
 _SAFE = Decision(Mode.SAFE, None, True, True, 0.0)
 
@@ -234,7 +242,7 @@ class Stabilizer:
         self.retargets = 0
         self.total_nudges = 0
         self.last_recovery_time: int | None = None
-        self._spread: tuple[int, list[list[float]], list[float]] | None = None
+        self._spread: tuple[int, list[list[float]], list[list[float]]] | None = None
         self._norm = _norm(model.metric)
         changes = model.changes
         self._grid_moves: set[tuple[int, ...]] | None = None
@@ -408,7 +416,7 @@ class Stabilizer:
         Single-label (grid) state changes: a change outside Sigma is a push. Multi-label
         (continuous) ones: d_Z rising by more than ``jump_distance``, or a change farther from
         the mean change of the action taken (of every action, when the last step was no nudge)
-        than ``jump_factor`` times that action's RMS spread in the recorded transitions.
+        than the recorded transitions of that action allow (see _change_spread).
         """
         prev = self._prev
         if prev is None:
@@ -430,45 +438,40 @@ class Stabilizer:
             return True
         if config.jump_factor <= 0:
             return False
-        spread = self._change_spread()
-        if spread is None:
-            return False
-        means, limits = spread
+        means, limits = self._change_spread()
         delta = [x - y for x, y in zip(v, prev)]
-        norm = self._norm
         if self._last is not None:
-            a = self._last[1].action
-            return norm([d - m for d, m in zip(delta, means[a])]) > limits[a]
-        if math.inf in limits:
-            return False  # an action without evidence might explain it
-        return all(norm([d - m for d, m in zip(delta, mean)]) > limit
-                   for mean, limit in zip(means, limits))
+            return _beyond(delta, means[self._last[1].action], limits[self._last[1].action])
+        # Between nudges the action is not known: a push is a change no action explains.
+        return all(_beyond(delta, mean, limit) for mean, limit in zip(means, limits))
 
-    def _change_spread(self) -> tuple[list[list[float]], list[float]] | None:
-        """Per action: mean recorded change and the jump limit (inf: too little evidence).
+    def _change_spread(self) -> tuple[list[list[float]], list[list[float]]]:
+        """Per action and attribute: the mean recorded change and the push limit.
 
-        Derived from the transition store and cached; refreshed when the store changed by an
-        eighth of its size (at least 64 changes), so learning online stays amortised.
+        From the transition store: an action's change of attribute i counts as a push when it
+        deviates from the action's mean change of i by more than ``jump_factor`` RMS
+        deviations *and* by more than any recorded transition of that action did (so rare
+        but normal jumps seen in training, like a lander's leg touching down, are no push).
+        Actions with too few recorded transitions get no limit (inf). Cached; refreshed when
+        the store changed by an eighth of its size (at least 64 changes).
         """
         store = self.model.transitions
-        if len(store) == 0:
-            return None
         cached = self._spread
         if cached is not None and store.version - cached[0] <= max(64, len(store) // 8):
             return cached[1], cached[2]
-        n_a = self.model.omega.n_actions
+        n_a, dim = self.model.omega.n_actions, self.model.dim
+        means = np.zeros((n_a, dim))
+        limits = np.full((n_a, dim), np.inf)
         deltas, actions = store.deltas, store.actions
-        means = np.zeros((n_a, self.model.dim))
-        limits = np.full(n_a, np.inf)
         for a in range(n_a):
             mine = deltas[actions == a]
             if len(mine) < _MIN_SPREAD_EVIDENCE:
                 continue
             means[a] = mine.mean(axis=0)
-            residual = self.model.metric.norm(mine - means[a])
-            rms = float(np.sqrt(np.mean(residual * residual)))
-            scale = float(self.model.metric.norm(means[a]))
-            limits[a] = self.config.jump_factor * rms + 1e-9 * (1.0 + scale)
+            residual = np.abs(mine - means[a])
+            rms = np.sqrt(np.mean(residual * residual, axis=0))
+            limits[a] = np.maximum(self.config.jump_factor * rms, residual.max(axis=0))
+            limits[a] += 1e-9 * (1.0 + np.abs(means[a]))
         self._spread = (store.version, means.tolist(), limits.tolist())
         return self._spread[1], self._spread[2]
 

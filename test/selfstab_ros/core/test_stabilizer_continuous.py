@@ -204,3 +204,34 @@ def test_learning_online_keeps_lookups_exact(model):
             exact = learner.safe_visited().nearest_linear(q)[1]
             assert stabilizer.target_for(q)[1] == pytest.approx(exact)
     assert stabilizer.target_count == len(learner.safe_visited())
+
+
+def test_rare_jumps_seen_in_training_are_no_push():
+    # A 'contact' attribute that flips 0 <-> 1 now and then in training (a lander's leg
+    # touching down): far beyond the RMS of its changes, but recorded, so no push.
+    model = SafetyModel.empty(['noop', 'left'], Box.from_bounds((-2, -1), (2, 2)),
+                              Box.from_bounds((-0.2, -1), (0.2, 2)), Metric(1.0, (1.0, 1.0)),
+                              SignStateChanges.for_attributes(('x', 'leg'), 1e-3))
+    rng = np.random.default_rng(0)
+    for i in range(500):
+        s = np.array([rng.uniform(-1, 1), float(i % 50 == 0)])
+        leg = 1.0 - s[1] if i % 50 in (0, 1) else s[1]
+        model.observe(s, i % 2, [s[0] + (-0.01 if i % 2 else 0.0) + rng.normal(0, 0.001), leg])
+    stabilizer = Stabilizer(model, StabilizerConfig(strategy='lookahead', jump_factor=8))
+    stabilizer.step([0.5, 0.0])
+    stabilizer.step([0.49, 1.0])  # touchdown: the leg flips
+    assert stabilizer.retargets == 0
+    stabilizer.step([0.9, 1.0])  # x jumps by 0.4: nothing recorded did that
+    assert stabilizer.retargets == 1
+
+
+def test_without_recorded_transitions_only_jump_distance_detects_pushes():
+    model = slider_model(n=0)
+    model.omega.record_many(np.arange(4).repeat(50), np.repeat(EFFECTS, 50, axis=0))
+    model.visited.add_many([[0.1 * k, 0.0] for k in range(-2, 3)])
+    quiet = Stabilizer(model, StabilizerConfig(strategy='lookahead'))
+    recover(quiet, Slider(0), (0.6, 0.0), shove=(3, np.array([-1.2, 0.0])))
+    assert quiet.retargets == 0  # nothing recorded to tell a push from a nudge
+    told = Stabilizer(model, StabilizerConfig(strategy='lookahead', jump_distance=0.3))
+    recover(told, Slider(0), (0.6, 0.0), shove=(3, np.array([0.6, 0.0])))
+    assert told.retargets == 1
