@@ -18,6 +18,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                           "reproduce the paper's lunar lander experiment (Fig. 2)"),
     'experiment strategies': ('selfstab_ros.experiments.strategies',
                               'greedy vs field recovery on random walled mazes, with slip'),
+    'experiment pushes': ('selfstab_ros.experiments.pushes',
+                          'lander: gusts mid-recovery detected (eta re-aimed), false alarms'),
     'train maze': ('selfstab_ros.learning.train_maze', 'train the maze Q-table, Omega and Psi'),
     'train lander': ('selfstab_ros.learning.train_lander', 'train the lander policy'),
     'check': ('selfstab_ros.tools.check',

@@ -36,6 +36,9 @@ FloatArray = NDArray[np.float64]
 
 #: Recorded transitions of an action needed before its changes' spread flags pushes.
 _MIN_SPREAD_EVIDENCE = 10
+#: A push deviates by more than _USUAL_MARGIN times this quantile of the recorded deviations.
+_USUAL_QUANTILE = 0.999
+_USUAL_MARGIN = 2.0
 
 
 def _membership(region: Region) -> Callable[[list[float], FloatArray], bool]:
@@ -450,8 +453,9 @@ class Stabilizer:
 
         From the transition store: an action's change of attribute i counts as a push when it
         deviates from the action's mean change of i by more than ``jump_factor`` RMS
-        deviations *and* by more than any recorded transition of that action did (so rare
-        but normal jumps seen in training, like a lander's leg touching down, are no push).
+        deviations *and* by more than twice what 99.9% of its recorded transitions did (so
+        rare but normal jumps seen in training, like a lander's leg touching down, are no
+        push, and one extreme recorded outlier does not blind the test).
         Actions with too few recorded transitions get no limit (inf). Cached; refreshed when
         the store changed by an eighth of its size (at least 64 changes).
         """
@@ -470,7 +474,8 @@ class Stabilizer:
             means[a] = mine.mean(axis=0)
             residual = np.abs(mine - means[a])
             rms = np.sqrt(np.mean(residual * residual, axis=0))
-            limits[a] = np.maximum(self.config.jump_factor * rms, residual.max(axis=0))
+            usual = np.quantile(residual, _USUAL_QUANTILE, axis=0)
+            limits[a] = np.maximum(self.config.jump_factor * rms, _USUAL_MARGIN * usual)
             limits[a] += 1e-9 * (1.0 + np.abs(means[a]))
         self._spread = (store.version, means.tolist(), limits.tolist())
         return self._spread[1], self._spread[2]
