@@ -2,15 +2,18 @@
 
 ``Stabilizer.step(state)`` returns a ``Decision``:
 
-* ``SAFE``: Z holds (and no recovery is running): pass the nominal command through;
+* ``SAFE``: Z holds: pass the nominal command through. Nothing is overridden inside Z: during
+  the exit-hysteresis window of a recovery the decision is SAFE with ``recovering`` True;
 * ``NUDGE``: Z fails and L holds: publish the stabilizing nudge ``action``;
-* ``HOLD``: recovering, but this is not a nudge step (nudge period nu > 1) or the state is in
-  the exit-hysteresis window at the target: pass the nominal or a hold command;
+* ``HOLD``: recovering outside Z, but this is not a nudge step (nudge period nu > 1): pass the
+  nominal or a hold command;
 * ``STOP``: L fails, or no known action can make progress, or the recovery exceeded its nudge
   budget: publish the stop command.
 
-The target safe state eta is chosen once, when a recovery starts (the nearest visited safe
-state), and kept for the whole recovery, as in the paper's Algorithm 1.
+The target safe state eta is chosen when a recovery starts (the nearest visited safe state) and
+kept, as in the paper's Algorithm 1, unless a push mid-recovery moves the state by a change no
+action explains: then eta is re-aimed (``retargets``). ``learn`` adds a control step's
+transition to the model and the new safe states to the targets, incrementally.
 """
 from __future__ import annotations
 
@@ -121,9 +124,10 @@ class StabilizerConfig:
             (1 + eps) times farther than the nearest one. 0 (exact) keeps recovery time ==
             extent on grids; about 0.5 makes 8-D lookups in a large Psi several times faster.
         jump_factor: continuous (multi-label) state changes: a step's change counts as a push
-            (eta is re-aimed) when it is farther than ``jump_factor`` times the RMS spread of
-            the recorded changes of the action taken (of every action, between nudges) from
-            that action's mean change. 0 turns this test off. Needs recorded transitions.
+            (eta is re-aimed) when some attribute deviates from the action's mean recorded
+            change by more than ``jump_factor`` RMS deviations and by more than twice the 99.9%
+            quantile of its recorded deviations (between nudges: for every action). 0 turns
+            this test off. Needs recorded transitions (the model's transition store).
         jump_distance: also a push when d_Z rises by more than this in one step (0: off).
 
     """
