@@ -49,6 +49,8 @@ _V2_ARRAYS = _V1_ARRAYS + ('transition_states', 'transition_actions', 'transitio
 MAX_DIM = 1024
 MAX_HEADER_BYTES = 16 * 2**20
 MAX_OMEGA_CELLS = 10**7
+#: Psi's default capacity for continuous Sigma in :meth:`SafetyModel.empty` (64 MB at 8-D).
+DEFAULT_VISITED_CAPACITY = 10**6
 #: Default budget for all arrays of one file, in bytes (``load(..., max_bytes=)`` changes it).
 DEFAULT_MAX_BYTES = 4 * 2**30
 
@@ -124,16 +126,21 @@ class SafetyModel:
               changes: StateChanges, *, state_names: Sequence[str] = (),
               deduplicate: bool | None = None,
               visited_cell_size: float | Sequence[float] | None = None,
-              visited_capacity: int = 0, visited_seed: int = 0,
+              visited_capacity: int | None = None, visited_seed: int = 0,
               transition_capacity: int = DEFAULT_CAPACITY, transition_seed: int = 0,
               spec: dict[str, Any] | None = None) -> SafetyModel:
         """Create a model with an empty Omega, Psi and transition store, ready to learn.
 
         ``deduplicate`` defaults to exact de-duplication of Psi for grid Sigma. For
-        continuous states bound Psi with ``visited_cell_size`` and/or ``visited_capacity``.
+        continuous states bound Psi with ``visited_cell_size`` and ``visited_capacity``; the
+        capacity defaults to :data:`DEFAULT_VISITED_CAPACITY` for continuous Sigma and to no
+        limit for grids (their cells bound Psi already).
         """
+        grid = changes.to_dict().get('type') == 'grid'
         if deduplicate is None:
-            deduplicate = changes.to_dict().get('type') == 'grid'
+            deduplicate = grid
+        if visited_capacity is None:
+            visited_capacity = 0 if grid else DEFAULT_VISITED_CAPACITY
         dim = legitimate.dim
         return cls(tuple(actions), legitimate, safe, metric, Omega(actions, changes),
                    VisitedStates(dim, metric, deduplicate=deduplicate,
@@ -174,10 +181,11 @@ class SafetyModel:
     def learn_step(self, state: Any, action: int | str, next_state: Any) -> LearnStep:
         """Learn from one transition: Omega, the transition store and Psi.
 
-        Psi receives the next state s' when it is safe, and s too when it is safe and does not
-        continue the previous transition (s is not the previous s'): a stream of transitions
-        adds each state once, not twice. Psi's own rules (de-duplication, cell, capacity)
-        decide what is kept.
+        Psi receives the next state s' when it is safe and differs from s, and s too when it
+        is safe and does not continue the previous transition (s is not the previous s'): a
+        stream of transitions adds each state once, not twice, and an idle robot (s' == s)
+        adds nothing more. Psi's own rules (de-duplication, cell, capacity) decide what is
+        kept.
         """
         s = as_state(state, self.dim)
         s2 = as_state(next_state, self.dim, what='next state')
@@ -186,7 +194,10 @@ class SafetyModel:
         self.transitions.add(s, a, s2)
         chain = self._last_next is not None and np.array_equal(self._last_next, s)
         new: list[FloatArray] = []
-        for x in ((s2,) if chain else (s, s2)):
+        offered: list[FloatArray] = [] if chain else [s]
+        if not np.array_equal(s2, s):  # an idle step adds nothing: s is in already
+            offered.append(s2)
+        for x in offered:
             if self.safe.contains(x) and self.visited.add(x):
                 new.append(x.copy())
         self._last_next = s2.copy()

@@ -251,3 +251,12 @@ def test_merge_refuses_models_of_different_robots():
     a, b = continuous_model(spec={'robot': 'a'}), continuous_model(spec={'robot': 'b'})
     with pytest.raises(ConfigError, match='spec'):
         a.merge(b)
+
+
+def test_an_idle_robot_does_not_grow_psi_even_without_cells():
+    model = continuous_model()
+    for _ in range(500):
+        model.observe([0.5, 0.5], 0, [0.5, 0.5])
+    assert len(model.visited) == 1
+    assert model.visited.capacity == 10**6  # continuous Psi is bounded by default
+    assert grid_model().visited.capacity == 0  # grid cells bound it already
