@@ -259,7 +259,22 @@ class Stabilizer:
     def _build_targets(self) -> VisitedStates:
         targets = self.model.safe_visited()
         targets.rebuild()
+        targets.lazy_rebuild = False  # maintain() folds learned targets in, not a decision
         return targets
+
+    def maintain(self) -> bool:
+        """Fold targets learned since the last call into the KD-tree; return whether it did.
+
+        :meth:`learn` only appends new targets (a decision scans them linearly); this rebuild
+        costs O(n log n) in the targets, so call it where a pause does not matter: between
+        recoveries, from a low-rate timer, or from a worker thread that holds the same lock as
+        the decisions. Without calls a lookup rebuilds once the unindexed targets outnumber
+        the indexed ones (and 50 000).
+        """
+        if self._targets.needs_rebuild():
+            self._targets.rebuild()
+            return True
+        return False
 
     def refresh_targets(self) -> None:
         """Re-read the safe visited states and let the strategy re-derive (model learned more).

@@ -33,6 +33,7 @@ from selfstab_ros.core.validation import as_state, as_states
 FloatArray = NDArray[np.float64]
 
 _MIN_TAIL = 512
+_HARD_TAIL = 50_000
 
 
 class VisitedStates:
@@ -81,6 +82,9 @@ class VisitedStates:
         self._indexed = 0
         self._stale: set[int] = set()  # indexed slots overwritten since the last rebuild
         self._stale_list: list[int] = []
+        #: Rebuild the index inside a lookup as soon as :meth:`needs_rebuild` (True), or only
+        #: when the owner calls :meth:`rebuild` and past a hard limit (False).
+        self.lazy_rebuild = True
 
     def __len__(self) -> int:
         return self._n
@@ -272,9 +276,21 @@ class VisitedStates:
                              compact_nodes=False)
         self._indexed = self._n
 
+    @property
+    def unindexed(self) -> int:
+        """States a lookup scans linearly: added or overwritten since the last rebuild."""
+        return self._n - self._indexed + len(self._stale)
+
+    def needs_rebuild(self) -> bool:
+        """Whether the unindexed part outgrew a quarter of the indexed one (and 512 states)."""
+        return self.unindexed > max(_MIN_TAIL, self._indexed // 4)
+
     def _maybe_rebuild(self) -> None:
-        unindexed = self._n - self._indexed + len(self._stale)
-        if unindexed > max(_MIN_TAIL, self._indexed // 4):
+        # With lazy_rebuild off the owner calls rebuild() when it suits it (between
+        # recoveries); a lookup still rebuilds once the scan would pass the indexed size.
+        limit = max(_MIN_TAIL, self._indexed // 4) if self.lazy_rebuild else max(
+            _HARD_TAIL, self._indexed)
+        if self.unindexed > limit:
             self.rebuild()
 
     def nearest(self, state: Any, tolerance: float = 0.0) -> tuple[FloatArray, float]:

@@ -235,3 +235,21 @@ def test_without_recorded_transitions_only_jump_distance_detects_pushes():
     told = Stabilizer(model, StabilizerConfig(strategy='lookahead', jump_distance=0.3))
     recover(told, Slider(0), (0.6, 0.0), shove=(3, np.array([0.6, 0.0])))
     assert told.retargets == 1
+
+
+def test_learned_targets_wait_for_maintain_not_for_a_decision():
+    model = slider_model(seed=3, n=100)
+    stabilizer = Stabilizer(model, StabilizerConfig(strategy='lookahead'))
+    tree = stabilizer._targets._tree
+    rng = np.random.default_rng(4)
+    for s in rng.uniform((-0.2, -1.0), (0.2, 1.0), size=(3000, 2)):  # ~2000 new cells
+        stabilizer.learn(s, 0, s + np.array([0.001, 0.0]))
+    assert stabilizer._targets.needs_rebuild()
+    q = np.array([0.9, 0.3])
+    d = stabilizer.step(q)  # a decision scans the new targets but does not rebuild
+    assert d.recovering and stabilizer._targets._tree is tree
+    exact = model.safe_visited().nearest_linear(q)
+    assert stabilizer.target_for(q)[1] == pytest.approx(exact[1])
+    assert stabilizer.maintain() and stabilizer._targets._tree is not tree
+    assert not stabilizer.maintain() and not stabilizer._targets.needs_rebuild()
+    assert stabilizer.target_for(q)[1] == pytest.approx(exact[1])
