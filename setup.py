@@ -25,7 +25,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'supervisor = selfstab_ros.supervisor_node:main',
+            'supervisor = selfstab_ros.supervisor.node:main',
             'recorder = selfstab_ros.recorder_node:main',
             'sim_bridge = sim_bridge.bridge_node:main',
             'policy = sim_bridge.policy_node:main',

@@ -108,7 +108,7 @@ def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: P
         sup['model_path'] = str(CONFIG / 'models' / f'maze_{layout}_model.npz')
     else:
         sup.update({'model_path': str(model), 'nudge_period': 8})
-    run.procs.append(_start('selfstab_ros.supervisor_node',
+    run.procs.append(_start('selfstab_ros.supervisor.node',
                             ['--params-file', str(yaml)] + ns + _params(sup),
                             logs / f'{tag}_supervisor.log'))
     if record is not None:

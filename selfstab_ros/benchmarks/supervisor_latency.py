@@ -265,7 +265,7 @@ def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.supervisor_node import SupervisorNode, make_executor
+    from selfstab_ros.supervisor.node import SupervisorNode, make_executor
     context = Context()
     rclpy.init(context=context)
     executor = make_executor(executor_kind(), context)
@@ -298,7 +298,7 @@ def _start_child(kind: str, namespace: str, model_path: Path) -> subprocess.Pope
         cmd = [sys.executable, '-m', 'selfstab_ros.benchmarks.supervisor_latency', '--relay',
                '--ros-args', '-r', f'__ns:={namespace}']
     else:
-        cmd = [sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
+        cmd = [sys.executable, '-m', 'selfstab_ros.supervisor.node', '--ros-args',
                '-r', f'__ns:={namespace}']
         for k, v in {**supervisor_params(model_path), 'executor': executor_kind()}.items():
             cmd += ['-p', f'{k}:={v}']
@@ -324,7 +324,7 @@ def run_cross_processes(nodes: Sequence[tuple[str, str]], rate_hz: float, count:
     import rclpy
     from rclpy.context import Context
 
-    from selfstab_ros.supervisor_node import make_executor
+    from selfstab_ros.supervisor.node import make_executor
     namespaces = [f'/bench_cross_{kind}_{scenario}' for kind, scenario in nodes]
     children = [_start_child(kind, ns, model_path) for (kind, _), ns in zip(nodes, namespaces)]
     context = Context()
@@ -366,7 +366,7 @@ def handler_cost(model_path: Path, calls: int = 5000) -> list[tuple[str, str, fl
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray, Int32
 
-    from selfstab_ros.supervisor_node import SupervisorNode
+    from selfstab_ros.supervisor.node import SupervisorNode
     context = Context()
     rclpy.init(context=context)
     rows = []
@@ -405,7 +405,7 @@ def relay_main(argv: Sequence[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from selfstab_ros.supervisor_node import make_executor, spin
+    from selfstab_ros.supervisor.node import make_executor, spin
     rclpy.init(args=['relay', *argv])
     node = None
     try:

@@ -35,7 +35,7 @@ def test_grid_robot_graph_in_separate_processes(graph):
         '-p', 'perturb_at_step:=2', '-p', 'seed:=11', '-p', 'wait_for_subscribers:=3'],
         'bridge')
     graph.start('sim_bridge.policy_node', ['-p', 'world:=maze'], 'policy')
-    graph.start('selfstab_ros.supervisor_node', [
+    graph.start('selfstab_ros.supervisor.node', [
         '--params-file', str(graph.GRID_YAML), '-p', 'trigger:=paired',
         *[a for t in timeouts for a in ('-p', t)]], 'supervisor')
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from selfstab_ros import supervisor_params
+from selfstab_ros.supervisor import params as supervisor_params
 from sim_bridge import bridge_node
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -103,7 +103,7 @@ def test_every_topic_is_in_the_interface_contract(path):
     assert {'state', 'cmd', 'nominal_cmd', 'episodes', 'perturbations', '/clock'} <= topics
     sources = {'sim_bridge': ROOT / 'sim_bridge' / 'bridge_node.py',
                'policy': ROOT / 'sim_bridge' / 'policy_node.py',
-               'supervisor': ROOT / 'selfstab_ros' / 'supervisor_node.py'}
+               'supervisor': ROOT / 'selfstab_ros' / 'supervisor' / 'node.py'}
     for call in nodes(ast.parse(path.read_text())):
         exe = ast.literal_eval(keyword(call, 'executable'))
         remaps = keyword(call, 'remappings')

@@ -11,8 +11,9 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray, Int32
 
-from selfstab_ros import supervisor_params
-from selfstab_ros.adapters import (
+from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.supervisor import params as supervisor_params
+from selfstab_ros.supervisor.adapters import (
     AdapterError,
     ArrayStateAdapter,
     CommandEncoder,
@@ -24,7 +25,6 @@ from selfstab_ros.adapters import (
     twist_vector,
     yaw_from_quaternion,
 )
-from selfstab_ros.core.errors import ConfigError, InvalidInputError
 
 
 def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
@@ -189,7 +189,7 @@ def test_parameter_schema_checks_choices_and_ranges():
 def test_adapters_and_parameter_schema_import_without_rclpy():
     import subprocess
     import sys
-    code = ('import sys, selfstab_ros.adapters, selfstab_ros.supervisor_params; '
+    code = ('import sys, selfstab_ros.supervisor.adapters, selfstab_ros.supervisor.params; '
             'sys.exit(int("rclpy" in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code], timeout=60).returncode == 0
 

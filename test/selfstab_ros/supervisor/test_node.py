@@ -17,10 +17,10 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core import MANHATTAN, Box, SafetyModel
-from selfstab_ros.supervisor_node import SupervisorNode
+from selfstab_ros.supervisor.node import SupervisorNode
 from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
 LANDER_YAML = ROOT / 'config' / 'supervisor_lander.yaml'
 MOVES = GRID_MOVES  # N S E W; N decreases the row
@@ -138,10 +138,10 @@ class Ros(RosHarness):
         """Publish a nominal and wait until the supervisor holds it (the state trigger pairs
         a state with the latest nominal, and two topics do not keep a common order)."""
         sup = h.supervisor
-        before = sup._nominal_ns if sup is not None else None
+        before = sup.arbiter._nominal_ns if sup is not None else None
         h.nominal(nominal)
         if sup is not None and sup.params.trigger == 'state':
-            self.spin_until(lambda: sup._nominal_ns != before, what='the nominal')
+            self.spin_until(lambda: sup.arbiter._nominal_ns != before, what='the nominal')
 
 
 @pytest.fixture
@@ -319,7 +319,7 @@ def test_stamped_state_wrong_frame_and_out_of_order_and_twist_nominal(ros, model
                           'state_fields': ['pose.position.x', 'pose.position.y'],
                           'state_cell_size': [0.5], 'state_origin': [0.0],
                           'nominal_type': 'twist_stamped', 'cmd_type': 'twist',
-                          **twist_params}, yaml=None)
+                          'stamp_jump': 5.0, **twist_params}, yaml=None)
     h = Harness(ros, state_type=PoseStamped, nominal_type=TwistStamped, cmd_type=Twist)
     ros.spin_until(lambda: sup.active, what='autostart')
     ros.connect(sup, h)

@@ -8,16 +8,17 @@ the action names and the output type, so ``declare_commands`` declares them sepa
 """
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import os
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
-from selfstab_ros.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
+from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
 
 _BIG = 1e9
 _CORE = StabilizerConfig()
@@ -102,6 +103,18 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               choices=tuple(COMMAND_TYPES)),
     ParamSpec('nominal_frame_id', '', 'reject TwistStamped nominals of another frame; empty: '
               'no check'),
+    ParamSpec('max_stamp_ahead', 1.0, 'reject a stamped state or nominal whose header stamp is '
+              'more than this many seconds ahead of the node clock', low=0.001, high=3600.0),
+    ParamSpec('stamp_jump', 1.0, 'a stamp this many seconds older than the last accepted one '
+              '(or the node clock going back as much) is a clock jump: re-anchor with a WARN; '
+              'smaller steps back are rejected as out of order', low=0.001, high=3600.0),
+    ParamSpec('max_linear', 0.0, "limit on the norm of a nominal twist's linear part; 0: 1.5 "
+              "times the largest configured command's", True, 0.0, _BIG),
+    ParamSpec('max_angular', 0.0, "limit on the norm of a nominal twist's angular part; 0: "
+              "1.5 times the largest configured command's", True, 0.0, _BIG),
+    ParamSpec('twist_limits', 'reject', 'a nominal twist beyond max_linear/max_angular: reject '
+              '(stop command) or clamp (scaled down to the limit)', True,
+              choices=('reject', 'clamp')),
     ParamSpec('twist_tolerance', 0.0, 'reject a nominal twist farther than this from every '
               'action; 0: accept any', True, 0.0, _BIG),
     ParamSpec('cmd_type', 'int32', 'output command message type', True,
@@ -156,6 +169,11 @@ class SupervisorParams:
     state_origin: tuple[float, ...]
     nominal_type: str
     nominal_frame_id: str
+    max_stamp_ahead: float
+    stamp_jump: float
+    max_linear: float
+    max_angular: float
+    twist_limits: str
     twist_tolerance: float
     cmd_type: str
     cmd_frame_id: str
@@ -276,18 +294,21 @@ def command_names(actions: Sequence[str]) -> tuple[str, ...]:
     return tuple(actions) + ('stop', 'hold')
 
 
-def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[str, Any]:
-    """Declare ``commands.<name>`` for each action and stop/hold; return name -> value.
+def resolve_commands(lookup: Callable[[str, Any, str], Any], actions: Sequence[str],
+                     cmd_type: str) -> dict[str, Any]:
+    """Return name -> command value for each action and stop/hold; the node and offline share it.
 
-    ``int32`` output: ``commands.<name>`` is the published integer (default: the action index;
-    stop: -1; hold: the stop value). Twist output: ``commands.<name>.linear.x`` ... ``angular.z``
-    (default 0; hold: the stop twist).
+    ``lookup(parameter name, default, description)`` returns the parameter's value (the node
+    declares it; a parameter file gives it or the default). ``int32`` output: ``commands.<name>``
+    is the published integer (default: the action index; stop: -1; hold: the stop value).
+    Twist output: ``commands.<name>.linear.x`` ... ``angular.z`` (default 0; hold: the stop
+    twist).
 
     Raises:
-        ConfigError: for twist actions that coincide (the nominal could not be matched).
+        ConfigError: for a non-numeric or non-finite value, or twist actions that coincide (the
+            nominal could not be matched).
 
     """
-    from rcl_interfaces.msg import ParameterDescriptor
     out: dict[str, Any] = {}
     for i, name in enumerate(command_names(actions)):
         role = 'the stop command' if name == 'stop' else (
@@ -295,19 +316,19 @@ def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[s
         if cmd_type == 'int32':
             default = i if i < len(actions) else (-1 if name == 'stop' else out['stop'])
             pname = f'commands.{name}'
-            if not node.has_parameter(pname):
-                node.declare_parameter(pname, int(default), ParameterDescriptor(
-                    description=f'Int32 value published for {role}', read_only=True))
-            out[name] = int(node.get_parameter(pname).value)
+            value = lookup(pname, int(default), f'Int32 value published for {role}')
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ConfigError(f'{pname} must be an integer, got {value!r}')
+            out[name] = int(value)
             continue
         vec = np.zeros(6)
         for j, comp in enumerate(TWIST_FIELDS):
             pname = f'commands.{name}.{comp}'
             default = float(out['stop'][j]) if name == 'hold' else 0.0
-            if not node.has_parameter(pname):
-                node.declare_parameter(pname, default, ParameterDescriptor(
-                    description=f'twist {comp} published for {role}', read_only=True))
-            vec[j] = float(node.get_parameter(pname).value)
+            value = lookup(pname, default, f'twist {comp} published for {role}')
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise ConfigError(f'{pname} must be a number, got {value!r}')
+            vec[j] = float(value)
         if not np.all(np.isfinite(vec)):
             raise ConfigError(f'commands.{name} holds a non-finite value {vec.tolist()}')
         out[name] = vec
@@ -317,3 +338,100 @@ def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[s
             raise ConfigError('two actions have the same twist command; set commands.<name>.'
                               'linear.x etc. so each action is distinct')
     return out
+
+
+def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[str, Any]:
+    """Declare ``commands.<name>`` for each action and stop/hold on ``node``; return the values.
+
+    See :func:`resolve_commands` for the names, defaults and errors.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    def lookup(pname: str, default: Any, description: str) -> Any:
+        if not node.has_parameter(pname):
+            node.declare_parameter(pname, default, ParameterDescriptor(
+                description=description, read_only=True))
+        return node.get_parameter(pname).value
+
+    return resolve_commands(lookup, actions, cmd_type)
+
+
+def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            _flatten(f'{prefix}.{key}' if prefix else str(key), value, out)
+    else:
+        out[prefix] = tree
+
+
+def read_params_file(path: str | os.PathLike[str],
+                     node_name: str = 'supervisor') -> dict[str, Any]:
+    """Return the flat ``{name: value}`` a ROS ``--params-file`` gives a node, without ROS.
+
+    Sections ``/**``, ``<node_name>`` and ``/<node_name>`` apply in that order; nested keys are
+    joined with dots (``commands: {N: 0}`` -> ``commands.N``), as rclpy does.
+
+    Raises:
+        ConfigError: the file cannot be read or is not a parameter file (names the file).
+
+    """
+    import yaml
+    try:
+        with open(path, encoding='utf-8') as f:
+            doc = yaml.safe_load(f)
+    except OSError as exc:
+        raise ConfigError(f'cannot read the parameter file {path}: {exc}') from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{path} is not YAML: {exc}') from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f'{path}: not a ROS parameter file (no mapping at the top)')
+    flat: dict[str, Any] = {}
+    for key in ('/**', node_name, f'/{node_name}'):
+        section = doc.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'),
+                                                           dict):
+            raise ConfigError(f'{path}: section {key!r} has no ros__parameters mapping')
+        _flatten('', section['ros__parameters'], flat)
+    return flat
+
+
+def params_from_values(flat: dict[str, Any], source: str = 'parameters') -> SupervisorParams:
+    """Return the :class:`SupervisorParams` of flat values (missing names: their defaults).
+
+    Raises:
+        ConfigError: for a value of the wrong type, out of range or not one of the choices.
+
+    """
+    values: dict[str, Any] = {}
+    for spec in PARAMETERS:
+        value = flat.get(spec.name, spec.default)
+        default = spec.default
+        ok = (isinstance(value, list) if isinstance(default, list) else
+              isinstance(value, bool) if isinstance(default, bool) else
+              isinstance(value, int) and not isinstance(value, bool) if isinstance(default, int)
+              else isinstance(value, (int, float)) and not isinstance(value, bool)
+              if isinstance(default, float) else isinstance(value, str))
+        if not ok:
+            raise ConfigError(f'{source}: {spec.name} = {value!r} is not of the type of its '
+                              f'default {default!r}')
+        if isinstance(default, float):
+            value = float(value)
+        reason = check(spec.name, value)
+        if reason:
+            raise ConfigError(f'{source}: {reason}')
+        values[spec.name] = value
+    return SupervisorParams.from_values(values)
+
+
+def load_params_file(path: str | os.PathLike[str], node_name: str = 'supervisor'
+                     ) -> tuple[SupervisorParams, dict[str, Any]]:
+    """Return the parameters and the flat values (``commands.*`` too) of a parameter file."""
+    flat = read_params_file(path, node_name)
+    return params_from_values(flat, str(path)), flat
+
+
+def file_commands(flat: dict[str, Any], actions: Sequence[str], cmd_type: str) -> dict[str, Any]:
+    """Return the command values a parameter file's flat values give (see resolve_commands)."""
+    return resolve_commands(lambda name, default, _: flat.get(name, default), actions, cmd_type)

@@ -1,4 +1,4 @@
-"""The supervisor across processes: ``python -m selfstab_ros.supervisor_node --ros-args ...``."""
+"""The supervisor across processes: ``python -m selfstab_ros.supervisor.node --ros-args ...``."""
 from __future__ import annotations
 
 import subprocess
@@ -14,7 +14,7 @@ from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.testing import GRID_MOVES, maze_like_model, start_node_process, stop_process
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
 MOVES = GRID_MOVES  # N S E W; N decreases the row
 STOP = -1
@@ -23,7 +23,7 @@ TIMEOUT = 30.0
 
 def start(args: list[str], tmp_path: Path) -> subprocess.Popen:
     """Start the supervisor process; its output goes to a file (a full pipe would block it)."""
-    return start_node_process('selfstab_ros.supervisor_node', args, tmp_path / 'supervisor.log',
+    return start_node_process('selfstab_ros.supervisor.node', args, tmp_path / 'supervisor.log',
                               cwd=ROOT)
 
 

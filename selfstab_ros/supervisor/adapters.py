@@ -318,31 +318,73 @@ class TwistNominalAdapter:
         actions: (n_actions, 6) twist of each action.
         tolerance: reject a twist farther than this from every action (0: accept any).
         stamped: read ``msg.twist`` (TwistStamped) instead of ``msg``.
+        max_linear, max_angular: limits on the norms of the linear and angular parts; a twist
+            beyond them is rejected, or with ``clamp`` scaled down onto them (per part).
+            ``inf`` means no limit.
 
+    After ``convert``, ``last_vector`` is the accepted (possibly clamped) twist and
+    ``last_exact`` the index of the action whose twist it equals (None: no action's).
     """
 
     def __init__(self, actions: FloatArray, tolerance: float = 0.0,
-                 stamped: bool = False) -> None:
-        """Keep the action twists."""
+                 stamped: bool = False, *, max_linear: float = math.inf,
+                 max_angular: float = math.inf, clamp: bool = False) -> None:
+        """Keep the action twists and the limits."""
         self.actions = np.asarray(actions, dtype=np.float64)
         if self.actions.ndim != 2 or self.actions.shape[1] != 6 or self.actions.shape[0] == 0:
             raise ConfigError('action twists must be an (n, 6) array')
+        if not (max_linear >= 0 and max_angular >= 0):
+            raise ConfigError(f'twist limits must be >= 0, got {max_linear}, {max_angular}')
         self.tolerance = float(tolerance)
         self.stamped = stamped
+        self.max_linear = float(max_linear)
+        self.max_angular = float(max_angular)
+        self.clamp = clamp
         self.last_vector = np.zeros(6)
+        self.last_exact: int | None = None
+
+    def _limit(self, v: FloatArray) -> FloatArray:
+        out = v.copy()
+        for part, limit, name in ((slice(0, 3), self.max_linear, 'linear'),
+                                  (slice(3, 6), self.max_angular, 'angular')):
+            # max-abs scaling first: the norm of a vector of 1e308 values would overflow
+            peak = float(np.max(np.abs(v[part])))
+            norm = 0.0 if peak == 0.0 else peak * float(np.linalg.norm(v[part] / peak))
+            if norm <= limit:
+                continue
+            if not self.clamp:
+                raise AdapterError(f'nominal twist {v.tolist()}: {name} norm {norm:.6g} is '
+                                   f'beyond max_{name} {limit:g}')
+            out[part] = v[part] / peak * (limit / (norm / peak))
+        return out
 
     def convert(self, msg: Any) -> int:
-        """Return the nearest action's index; AdapterError for NaN/inf or beyond tolerance."""
+        """Return the nearest action's index; AdapterError for NaN/inf, limits or tolerance."""
         v = read_twist(msg.twist if self.stamped else msg)
         if not np.all(np.isfinite(v)):
             raise AdapterError(f'nominal twist {v.tolist()} holds a NaN or infinite value')
-        dists = np.sqrt(np.sum((self.actions - v) ** 2, axis=1))
+        v = self._limit(v)
+        with np.errstate(over='ignore'):  # without limits, huge twists give inf distances
+            dists = np.sqrt(np.sum((self.actions - v) ** 2, axis=1))
         index = int(np.argmin(dists))
         if self.tolerance > 0 and dists[index] > self.tolerance:
             raise AdapterError(f'nominal twist {v.tolist()} is {dists[index]:.3g} from the '
                                f'nearest action (tolerance {self.tolerance:g})')
         self.last_vector = v
+        self.last_exact = index if dists[index] <= 1e-9 else None
         return index
+
+
+def twist_limits(commands: FloatArray, max_linear: float,
+                 max_angular: float) -> tuple[float, float]:
+    """Return the effective (linear, angular) limits: a parameter, or 0 for 1.5x the commands'.
+
+    ``commands`` is an (n, 6) array of every configured twist (actions, stop, hold).
+    """
+    cmds = np.asarray(commands, dtype=np.float64).reshape(-1, 6)
+    lin = max_linear or 1.5 * float(np.max(np.linalg.norm(cmds[:, :3], axis=1), initial=0.0))
+    ang = max_angular or 1.5 * float(np.max(np.linalg.norm(cmds[:, 3:], axis=1), initial=0.0))
+    return lin, ang
 
 
 class CommandEncoder:

@@ -1,0 +1,557 @@
+"""The supervisor node: the rclpy wiring around the pure :class:`Arbiter`.
+
+It passes the learned policy's command through while Z holds, nudges the robot back to safety
+while Z fails and L holds, and publishes the stop command otherwise. Every decision is the
+arbiter's (:mod:`selfstab_ros.supervisor.arbiter`); setup from parameters and the model is
+:mod:`selfstab_ros.supervisor.prepare`, shared with the offline tools; message conversion is
+:mod:`selfstab_ros.supervisor.adapters`, parameters :mod:`selfstab_ros.supervisor.params`.
+It is a lifecycle node (configure loads the model, activate starts supervising) that by default
+configures and activates itself (``autostart``). The ``cmd`` publisher is a plain publisher, so
+the stop command goes out in every lifecycle state. No request from the graph (a service call,
+a parameter request of any type, a lifecycle transition that is not valid now) gets an
+exception out of spin: each gets an answer, failure with a reason where it must. See
+docs/supervisor.md and docs/arbiter.md.
+"""
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
+
+from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.node_main import run_node
+from selfstab_ros.supervisor import params as supervisor_params
+from selfstab_ros.supervisor import prepare
+from selfstab_ros.supervisor.adapters import (
+    AdapterError,
+    CommandEncoder,
+    command_message_class,
+    stamp_ns,
+    state_message_class,
+)
+from selfstab_ros.supervisor.arbiter import Arbiter, Command, Kind
+from selfstab_ros.supervisor.params import SupervisorParams
+from selfstab_ros.supervisor.prepare import Supervision, resolve_model_path
+
+_STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
+                      'target_tolerance')
+_ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
+                   'stamp_jump')
+_BAD_INPUT = (AdapterError, AttributeError, TypeError, ValueError, OverflowError)
+
+__all__ = ['SupervisorNode', 'main', 'make_executor', 'qos_profile', 'resolve_model_path', 'spin']
+
+
+def qos_profile(q: supervisor_params.QosParams) -> QoSProfile:
+    """Return the QoS profile of one topic's parameters."""
+    reliability = (ReliabilityPolicy.RELIABLE if q.reliability == 'reliable'
+                   else ReliabilityPolicy.BEST_EFFORT)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q.depth, reliability=reliability)
+
+
+class SupervisorNode(LifecycleNode):
+    """Runtime safety supervision by self-stabilization (see the module docstring)."""
+
+    def __init__(self, node_name: str = 'supervisor', **kwargs: Any) -> None:
+        """Declare parameters, create topics, services and timers; block on nothing."""
+        super().__init__(node_name, **kwargs)
+        self.params: SupervisorParams = supervisor_params.declare(self)
+        p = self.params
+        self.supervision: Supervision | None = None
+        self.arbiter = Arbiter(prepare.arbiter_config(p))
+        self.arbiter.set_enabled(p.enabled)
+        self.arbiter.set_learning(p.learning)
+        self._lifecycle = 'unconfigured'
+        self._event_seq = 0
+        self.errors = 0
+        self.encoder = self._make_encoder(tuple(p.actions))
+        self._cmd_pub = self.create_publisher(command_message_class(p.cmd_type), 'cmd',
+                                              qos_profile(p.qos['cmd']))
+        self._events_pub = self.create_publisher(String, 'supervisor_events',
+                                                 qos_profile(p.qos['events']))
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics',
+                                               qos_profile(p.qos['diagnostics']))
+        self._state_stamped = p.state_type in ('odometry', 'pose_stamped')
+        self._nominal_stamped = p.nominal_type == 'twist_stamped'
+        # Nominal first: when both are ready in one wait, the executor takes them in creation
+        # order, so a state is paired with the nominal that was sent with it.
+        self.create_subscription(command_message_class(p.nominal_type), 'nominal_cmd',
+                                 self._on_nominal, qos_profile(p.qos['nominal']))
+        self.create_subscription(state_message_class(p.state_type), 'state', self._on_state,
+                                 qos_profile(p.qos['state']))
+        self.create_service(Trigger, '~/save_model', self._on_save_model)
+        self.create_service(SetBool, '~/enable', self._on_enable)
+        self.create_service(SetBool, '~/learn', self._on_learn)
+        self._timer = self.create_timer(1.0 / p.rate_hz, self._on_timer)
+        self._diag_timer = self.create_timer(p.diagnostics_period, self._on_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
+        self._guard_services()
+        self._autostart_timer = (self.create_timer(0.001, self._autostart) if p.autostart
+                                 else None)
+
+    # --- configuration ---------------------------------------------------------------------
+
+    @property
+    def model(self) -> SafetyModel | None:
+        """The prepared model (None until configured)."""
+        return self.supervision.model if self.supervision is not None else None
+
+    @property
+    def stabilizer(self) -> Any:
+        """The arbiter's stabilizer (None until configured)."""
+        return self.arbiter.stabilizer
+
+    def _lookup(self, name: str, default: Any, description: str) -> Any:
+        from rcl_interfaces.msg import ParameterDescriptor
+        if not self.has_parameter(name):
+            self.declare_parameter(name, default, ParameterDescriptor(
+                description=description, read_only=True))
+        return self.get_parameter(name).value
+
+    def _make_encoder(self, actions: tuple[str, ...]) -> CommandEncoder:
+        values = supervisor_params.resolve_commands(self._lookup, actions, self.params.cmd_type)
+        return CommandEncoder(self.params.cmd_type, actions, values, self.params.cmd_frame_id)
+
+    def _configure(self) -> str:
+        """Load the model and build the supervision; return '' or why not."""
+        p = self.params
+        if not p.model_path:
+            return 'model_path is empty: nothing to supervise with'
+        try:
+            model = SafetyModel.load(resolve_model_path(p.model_path))
+        except SelfStabError as exc:
+            return f'cannot load the model: {exc}'
+        try:
+            supervision = prepare.build(p, model, self._lookup)
+            encoder = CommandEncoder(p.cmd_type, supervision.actions, supervision.commands,
+                                     p.cmd_frame_id)
+            stabilizer = supervision.new_stabilizer()
+        except SelfStabError as exc:
+            return f'configuration does not fit the model {p.model_path}: {exc}'
+        self.supervision = supervision
+        self.encoder = encoder
+        self.arbiter.set_config(supervision.arbiter_config())
+        self.arbiter.set_stabilizer(stabilizer)
+        self.arbiter.reset_inputs()
+        return ''
+
+    # --- lifecycle -------------------------------------------------------------------------
+
+    def _autostart(self) -> None:
+        if self._autostart_timer is not None:
+            self._autostart_timer.cancel()
+            self.destroy_timer(self._autostart_timer)
+            self._autostart_timer = None
+        self.trigger_configure()
+        if self._lifecycle == 'inactive':
+            self.trigger_activate()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load the model; refuse (stay unconfigured, keep publishing stop) when it fails."""
+        try:
+            reason = self._configure()
+        except Exception as exc:  # noqa: BLE001 -- refuse with a reason rather than error out
+            reason = f'unexpected error: {exc!r}'
+        if reason:
+            self.arbiter.set_active(False, f'unconfigured: {reason}')
+            self.get_logger().error(f'refusing to configure: {reason}; publishing the stop '
+                                    'command until a model loads')
+            return TransitionCallbackReturn.FAILURE
+        self._lifecycle = 'inactive'
+        self.arbiter.set_active(False, 'inactive: configured, not supervising')
+        model = self.model
+        if model is not None:
+            self.get_logger().info(
+                f'loaded {self.params.model_path}: actions {list(model.actions)}, '
+                f'|Psi| {len(model.visited)}, {int(model.omega.transitions.sum())} '
+                f'transitions in Omega')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start supervising."""
+        self._lifecycle = 'active'
+        self.arbiter.set_active(True, 'active')
+        self.get_logger().info(f'supervising (trigger {self.params.trigger})')
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop supervising: publish the stop command until activated again."""
+        self._lifecycle = 'inactive'
+        self.arbiter.set_active(False, 'inactive: deactivated')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the model."""
+        self._lifecycle = 'unconfigured'
+        self.arbiter.set_active(False, 'unconfigured: cleaned up')
+        self.arbiter.set_stabilizer(None)
+        self.supervision = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop supervising for good."""
+        self._lifecycle = 'finalized'
+        self.arbiter.set_active(False, 'shut down')
+        return TransitionCallbackReturn.SUCCESS
+
+    @property
+    def active(self) -> bool:
+        """Whether the node is supervising (lifecycle state active)."""
+        return self._lifecycle == 'active'
+
+    # --- inputs and output -----------------------------------------------------------------
+
+    def _clock_ns(self) -> int:
+        return int(self.get_clock().now().nanoseconds)
+
+    def _on_state(self, msg: Any) -> None:
+        now = time.monotonic_ns()
+        sup = self.supervision
+        if sup is None:
+            return
+        state, error, stamp = None, '', None
+        try:
+            if self._state_stamped:
+                stamp = self._header(msg, self.params.state_frame_id, 'state')
+            state = sup.state_adapter.convert(msg)
+        except _BAD_INPUT as exc:
+            error = str(exc)
+        self._publish(self.arbiter.on_state(now, state, error=error, stamp_ns=stamp,
+                                            clock_ns=self._clock_ns()))
+
+    def _on_nominal(self, msg: Any) -> None:
+        now = time.monotonic_ns()
+        sup = self.supervision
+        if sup is None:
+            return
+        action, payload, error, stamp = None, None, '', None
+        try:
+            if self._nominal_stamped:
+                stamp = self._header(msg, self.params.nominal_frame_id, 'nominal')
+            action, payload = sup.read_nominal(msg)
+        except _BAD_INPUT as exc:
+            error = str(exc)
+        self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload,
+                                              stamp_ns=stamp, clock_ns=self._clock_ns()))
+
+    @staticmethod
+    def _header(msg: Any, frame: str, what: str) -> int | None:
+        if frame and msg.header.frame_id != frame:
+            raise AdapterError(f'{what} frame_id {msg.header.frame_id!r}, expected {frame!r}')
+        return stamp_ns(msg)
+
+    def _on_timer(self) -> None:
+        self._publish(self.arbiter.tick(time.monotonic_ns()))
+
+    def _message(self, command: Command) -> Any:
+        kind = command.kind
+        if kind is Kind.NOMINAL and command.payload is not None:
+            payload = command.payload
+            return (self.encoder.action(payload) if isinstance(payload, int)
+                    else self.encoder.raw(payload))
+        if kind is Kind.ACTION and command.action is not None:
+            return self.encoder.action(command.action)
+        if kind is Kind.HOLD:
+            return self.encoder.hold
+        return self.encoder.stop
+
+    def _publish(self, command: Command | None) -> None:
+        """Publish a command and its events; never raise, never leave the robot uncommanded."""
+        if command is None:
+            return
+        try:
+            msg = self._message(command)
+        except Exception as exc:  # noqa: BLE001 -- a bug must still end in the stop command
+            self.report_error('cmd', exc)
+            msg = self.encoder.stop
+        self.publish_cmd(msg)
+        for event in command.events:
+            if event.kind == 'stop' and self.active:
+                self.get_logger().warning(f'stop: {event.reason}')
+            elif event.kind == 'clock_jump':
+                self.get_logger().warning(event.reason)
+            elif event.kind == 'rejected':
+                self.get_logger().warning(event.reason, throttle_duration_sec=1.0)
+            self._publish_event(event.to_dict())
+
+    def publish_cmd(self, msg: Any) -> None:
+        """Publish one command message (stamped output gets the node clock's time)."""
+        if self.encoder.stamped:
+            msg.header.stamp = self.get_clock().now().to_msg()
+        self._cmd_pub.publish(msg)
+
+    def publish_stop(self) -> None:
+        """Publish the stop command (the spin loop's answer to an escaped exception)."""
+        self.publish_cmd(self.encoder.stop)
+
+    def report_error(self, where: str, exc: BaseException) -> None:
+        """Log an unexpected exception (throttled) and count it."""
+        self.errors += 1
+        self.get_logger().error(f'internal error in {where}, answered: {exc!r}',
+                                throttle_duration_sec=1.0)
+
+    def _publish_event(self, body: dict[str, Any]) -> None:
+        stamp = self.get_clock().now().nanoseconds / 1e9
+        msg = String()
+        msg.data = json.dumps({'seq': self._event_seq, 'stamp': stamp, **body})
+        self._event_seq += 1
+        self._events_pub.publish(msg)
+
+    # --- status ----------------------------------------------------------------------------
+
+    def status(self) -> tuple[int, str]:
+        """Return the diagnostic level and message describing the current situation."""
+        a = self.arbiter
+        if not self.active:
+            return DiagnosticStatus.ERROR, a.status
+        if a.last.kind is Kind.STOP:
+            return DiagnosticStatus.ERROR, f'stopping: {a.last.reason}'
+        if not a.enabled:
+            return DiagnosticStatus.WARN, 'disabled: passing the nominal command through'
+        if a.recovering:
+            return DiagnosticStatus.WARN, 'recovering: stabilizing nudges'
+        return DiagnosticStatus.OK, 'safe: nominal command passed through'
+
+    # Old attribute names the tests and tools read: the arbiter's counters.
+    @property
+    def rejected(self) -> int:
+        """Inputs rejected so far."""
+        return self.arbiter.rejected
+
+    @property
+    def nudges(self) -> int:
+        """Stabilizing nudges published so far."""
+        return self.arbiter.nudges
+
+    @property
+    def recoveries(self) -> dict[str, int]:
+        """Recovery events so far, by kind."""
+        return self.arbiter.recoveries
+
+    @property
+    def learned(self) -> int:
+        """Transitions learned so far."""
+        return self.arbiter.learned
+
+    @property
+    def decision(self) -> Any:
+        """The stabilizer's decision behind the current output (None while input is bad)."""
+        return self.arbiter.decision
+
+    @property
+    def output(self) -> str:
+        """What the last command published (nominal, nudge, hold, stop)."""
+        kind = self.arbiter.last.kind
+        return 'nudge' if kind is Kind.ACTION else kind.value
+
+    def _on_diagnostics(self) -> None:
+        try:
+            self._diag_pub.publish(self._diagnostics())
+        except Exception as exc:  # noqa: BLE001 -- diagnostics must not take the node down
+            self.report_error('diagnostics', exc)
+
+    def _diagnostics(self) -> DiagnosticArray:
+        level, message = self.status()
+        a = self.arbiter
+        d = a.decision
+        sigma = ''
+        model = self.model
+        if d is not None and d.sigma is not None and model is not None:
+            sigma = model.changes.labels[d.sigma]
+        stopped = a.last.kind is Kind.STOP
+        values = {
+            'lifecycle': self._lifecycle, 'trigger': self.params.trigger,
+            'enabled': a.enabled, 'learning': a.learning,
+            'output': self.output,
+            'mode': 'stop' if stopped and d is None else (d.mode.value if d is not None else ''),
+            'd_Z': f'{d.distance_to_safety:.6g}' if d is not None else '',
+            'target': json.dumps(list(d.target)) if d is not None and d.target else '',
+            'sigma': sigma,
+            'P(sigma|a)': f'{d.probability:.4f}' if d is not None and d.sigma is not None else '',
+            'confidence': f'{d.confidence:.4f}' if d is not None and d.sigma is not None else '',
+            'nudges': a.nudges,
+            'recoveries started': a.recoveries['started'],
+            'recoveries ended': a.recoveries['ended'],
+            'recoveries aborted': a.recoveries['aborted'],
+            'retargets': getattr(a.stabilizer, 'retargets', 0),
+            'last recovery time': '' if a.last_recovery_time is None else a.last_recovery_time,
+            'rejected inputs': a.rejected, 'last rejection': a.last_rejection,
+            'stop reason': a.last.reason if stopped else '',
+            'learned transitions': a.learned, 'clock jumps': a.clock_jumps,
+            'internal errors': self.errors,
+            'visited states': len(model.visited) if model is not None else 0,
+            'model': self.params.model_path,
+        }
+        status = DiagnosticStatus(level=level, name=f'{self.get_fully_qualified_name()}: '
+                                  'self-stabilization', message=message,
+                                  hardware_id=self.get_fully_qualified_name())
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        return array
+
+    # --- services and parameters -----------------------------------------------------------
+
+    def _guard_services(self) -> None:
+        """Wrap every service callback (ours, parameters, lifecycle) so each request is answered.
+
+        An exception becomes a failure answer with the reason; ``set_parameters`` converts
+        each parameter on its own, so one bad ``ParameterValue.type`` fails only that one.
+        """
+        for service in list(self.services):
+            if service.srv_type.__name__ == 'SetParameters':
+                service.callback = self._set_parameters_service
+            else:
+                service.callback = self._guarded(service.callback, service.srv_name)
+
+    def _guarded(self, callback: Callable[[Any, Any], Any], name: str
+                 ) -> Callable[[Any, Any], Any]:
+        def answer(request: Any, response: Any) -> Any:
+            try:
+                return callback(request, response)
+            except Exception as exc:  # noqa: BLE001 -- every request gets an answer
+                self.report_error(name, exc)
+                return _failure(response, f'{type(exc).__name__}: {exc}')
+        return answer
+
+    def _set_parameters_service(self, request: Any, response: Any) -> Any:
+        for msg in request.parameters:
+            try:
+                param = Parameter.from_parameter_msg(msg)
+                result = self.set_parameters_atomically([param])
+            except Exception as exc:  # noqa: BLE001 -- every request gets an answer
+                result = SetParametersResult(successful=False, reason=(
+                    f'parameter {msg.name!r} refused: {type(exc).__name__}: {exc}'))
+            response.results.append(result)
+        return response
+
+    def _on_save_model(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        path = self.params.save_path or self.params.model_path
+        model = self.model
+        if model is None or not path:
+            response.success = False
+            response.message = 'no model loaded' if model is None else 'no save_path'
+            return response
+        try:
+            self.arbiter.flush_refresh()
+            written = model.save(path)
+        except (OSError, ValueError) as exc:
+            response.success, response.message = False, f'cannot write {path!r}: {exc}'
+            return response
+        response.success = True
+        response.message = (f'saved {written}: |Psi| {len(model.visited)}, '
+                            f'{int(model.omega.transitions.sum())} transitions')
+        return response
+
+    def _set_bool(self, name: str, value: bool, response: Any) -> Any:
+        result = self.set_parameters([Parameter(name, value=bool(value))])[0]
+        response.success = result.successful
+        response.message = f'{name} = {bool(value)}' if result.successful else result.reason
+        return response
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> Any:
+        return self._set_bool('enabled', request.data, response)
+
+    def _on_learn(self, request: SetBool.Request, response: SetBool.Response) -> Any:
+        return self._set_bool('learning', request.data, response)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        try:
+            reason = supervisor_params.check_all((p.name, p.value) for p in params)
+        except Exception as exc:  # noqa: BLE001 -- refuse what cannot be checked
+            reason = f'cannot check the parameters: {exc!r}'
+        return SetParametersResult(successful=not reason, reason=reason)
+
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        changes = {p.name: p.value for p in params if p.name in supervisor_params.SPECS}
+        if not changes:
+            return
+        self.params = self.params.replace(changes)
+        p = self.params
+        if 'rate_hz' in changes:
+            self._timer.timer_period_ns = int(1e9 / p.rate_hz)
+        if 'diagnostics_period' in changes:
+            self._diag_timer.timer_period_ns = int(1e9 * p.diagnostics_period)
+        if 'enabled' in changes:
+            self.arbiter.set_enabled(p.enabled)
+        if 'learning' in changes:
+            self.arbiter.set_learning(p.learning)
+        sup = self.supervision
+        if any(name in changes for name in _ARBITER_PARAMS):
+            self.arbiter.set_config(prepare.arbiter_config(
+                p, sup.stop_action if sup else None, sup.hold_action if sup else None))
+        if sup is not None:
+            sup.params = p
+            if any(name in changes for name in _STABILIZER_PARAMS):
+                try:
+                    self.arbiter.set_stabilizer(sup.new_stabilizer())
+                except SelfStabError as exc:
+                    self.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
+
+
+def _failure(response: Any, reason: str) -> Any:
+    """Fill a service response with a failure (the fields its type has)."""
+    if hasattr(response, 'success'):
+        response.success = False
+    if hasattr(response, 'message'):
+        response.message = reason
+    if hasattr(response, 'result') and isinstance(response.result, SetParametersResult):
+        response.result = SetParametersResult(successful=False, reason=reason)
+    return response
+
+
+def make_executor(kind: str, context: Any = None) -> Any:
+    """Return the executor named by the ``executor`` parameter."""
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def spin(executor: Any, context: Any, node: Any = None) -> None:
+    """Spin until the context shuts down (SIGINT/SIGTERM, or rclpy.shutdown).
+
+    ``spin_once`` in a loop: in this rclpy, ``EventsExecutor.spin()`` neither fires timers
+    nor returns on SIGINT, while ``spin_once`` does both. An exception out of a callback is
+    logged (throttled) and answered with the stop command on ``node``, and spinning goes on.
+    """
+    while context.ok():
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            raise
+        except Exception as exc:  # noqa: BLE001 -- nothing on the graph may kill the node
+            if node is None or not context.ok():
+                raise
+            try:
+                node.report_error('spin', exc)
+                node.publish_stop()
+            except Exception:  # noqa: BLE001, S110 -- the context is going down
+                pass
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the supervisor until shutdown (``ros2 run selfstab_ros supervisor``)."""
+
+    def spin_on_its_executor(node: SupervisorNode) -> None:
+        executor = make_executor(node.params.executor)
+        executor.add_node(node)
+        spin(executor, node.context, node)
+
+    run_node('supervisor', SupervisorNode, args, spin_on_its_executor)
+
+
+if __name__ == '__main__':
+    main()

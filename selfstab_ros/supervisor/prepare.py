@@ -1,0 +1,206 @@
+"""From parameters and a model to a ready supervision: the one setup the node and offline share.
+
+:func:`build` turns :class:`SupervisorParams`, a loaded :class:`SafetyModel` and the command
+values (``commands.*``) into a :class:`Supervision`: the prepared model (``safe_low`` /
+``safe_high`` applied), the state and nominal adapters (quantization, twist limits), the command
+values and what the stop and hold commands amount to, and factories for the stabilizer and the
+:class:`Arbiter`. The node calls it with its declared parameters; the what-if and learning from
+logs call it with the same ``--params-file`` (:func:`from_params_file`), so they decide alike.
+No rclpy here (message classes are imported only to check field paths).
+"""
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.regions import Box
+from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
+from selfstab_ros.supervisor import params as supervisor_params
+from selfstab_ros.supervisor.adapters import (
+    IndexNominalAdapter,
+    Quantizer,
+    StateAdapter,
+    TwistNominalAdapter,
+    make_state_adapter,
+    twist_limits,
+)
+from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Command, Kind
+from selfstab_ros.supervisor.params import SupervisorParams
+
+Lookup = Callable[[str, Any, str], Any]
+
+
+def prepare_model(model: SafetyModel, safe_low: tuple[float, ...],
+                  safe_high: tuple[float, ...]) -> SafetyModel:
+    """Return the model with its Z replaced by the box ``safe_low..safe_high`` (when given).
+
+    Raises:
+        ConfigError: for bounds of the wrong length.
+
+    """
+    if not safe_low and not safe_high:
+        return model
+    if len(safe_low) != model.dim or len(safe_high) != model.dim:
+        raise ConfigError(f'safe_low and safe_high need {model.dim} values each, got '
+                          f'{len(safe_low)} and {len(safe_high)}')
+    return model.with_regions(safe=Box.from_bounds(safe_low, safe_high))
+
+
+def stabilizer_config(p: SupervisorParams) -> StabilizerConfig:
+    """Return the stabilizer's parameters."""
+    return StabilizerConfig(p.strategy, p.nudge_period, p.exit_hysteresis, p.max_nudges,
+                            p.block_after, target_tolerance=p.target_tolerance)
+
+
+def arbiter_config(p: SupervisorParams, stop_action: int | None = None,
+                   hold_action: int | None = None) -> ArbiterConfig:
+    """Return the arbiter's parameters."""
+    return ArbiterConfig(
+        trigger=p.trigger, state_timeout_ns=int(p.state_timeout * 1e9),
+        nominal_timeout_ns=int(p.nominal_timeout * 1e9), between_nudges=p.between_nudges,
+        max_stamp_ahead_ns=int(p.max_stamp_ahead * 1e9), stamp_jump_ns=int(p.stamp_jump * 1e9),
+        stop_action=stop_action, hold_action=hold_action)
+
+
+def _matching(commands: dict[str, Any], actions: tuple[str, ...], key: str) -> int | None:
+    target = np.asarray(commands[key])
+    return next((i for i, a in enumerate(actions)
+                 if np.array_equal(np.asarray(commands[a]), target)), None)
+
+
+@dataclass
+class Supervision:
+    """Everything built from parameters and a model (see the module docstring)."""
+
+    params: SupervisorParams
+    model: SafetyModel
+    actions: tuple[str, ...]
+    commands: dict[str, Any]
+    state_adapter: StateAdapter
+    nominal_adapter: Any
+    stop_action: int | None
+    hold_action: int | None
+
+    def new_stabilizer(self) -> Stabilizer:
+        """Return a fresh stabilizer over the prepared model."""
+        return Stabilizer(self.model, stabilizer_config(self.params))
+
+    def arbiter_config(self) -> ArbiterConfig:
+        """Return the arbiter's parameters."""
+        return arbiter_config(self.params, self.stop_action, self.hold_action)
+
+    def new_arbiter(self, *, active: bool = True) -> Arbiter:
+        """Return an arbiter with a fresh stabilizer (active: supervising, as after autostart)."""
+        arbiter = Arbiter(self.arbiter_config(), self.new_stabilizer())
+        arbiter.set_enabled(self.params.enabled)
+        arbiter.set_learning(self.params.learning)
+        arbiter.set_active(active, 'active' if active else 'inactive: configured')
+        return arbiter
+
+    def read_nominal(self, msg: Any) -> tuple[int | None, Any]:
+        """Return ``(action, payload)`` of a nominal message for :meth:`Arbiter.on_nominal`.
+
+        ``action`` is the action the published command amounts to (None: no action's, e.g. an
+        idle twist passed through); ``payload`` is an action index to publish, or a twist
+        6-vector passed through as given.
+
+        Raises:
+            AdapterError: for a malformed, unknown or out-of-limits command.
+
+        """
+        adapter = self.nominal_adapter
+        index = adapter.convert(msg)
+        if self.params.nominal_type == 'int32' or self.params.cmd_type == 'int32':
+            return index, index
+        return adapter.last_exact, adapter.last_vector.copy()
+
+    def command_value(self, command: Command) -> Any:
+        """Return what a command publishes: the Int32 value or the twist 6-tuple."""
+        if command.kind is Kind.NOMINAL:
+            payload = command.payload
+            if isinstance(payload, np.ndarray):
+                return tuple(float(v) for v in payload)
+            value = self.commands['stop'] if payload is None else self.commands[
+                self.actions[int(payload)]]
+        elif command.kind is Kind.ACTION and command.action is not None:
+            value = self.commands[self.actions[command.action]]
+        elif command.kind is Kind.HOLD:
+            value = self.commands['hold']
+        else:
+            value = self.commands['stop']
+        return tuple(float(v) for v in value) if isinstance(value, np.ndarray) else int(value)
+
+
+def build(p: SupervisorParams, model: SafetyModel, lookup: Lookup) -> Supervision:
+    """Build the supervision of parameters ``p`` over ``model``.
+
+    ``lookup(name, default, description)`` gives a ``commands.*`` value (the node declares
+    them; :func:`from_params_file` reads them from the file).
+
+    Raises:
+        ConfigError: for parameters that do not fit the model (actions, bounds, fields, ...).
+
+    """
+    actions = tuple(model.actions)
+    if p.actions and tuple(p.actions) != actions:
+        raise ConfigError(f"parameter actions {list(p.actions)} differ from the model's "
+                          f'{list(actions)}')
+    prepared = prepare_model(model, p.safe_low, p.safe_high)
+    quantizer = Quantizer.build(p.state_cell_size, p.state_origin, prepared.dim)
+    state_adapter = make_state_adapter(p.state_type, prepared.dim, p.state_fields, quantizer)
+    commands = supervisor_params.resolve_commands(lookup, actions, p.cmd_type)
+    if p.nominal_type == 'int32':
+        nominal: Any = IndexNominalAdapter(len(actions))
+    else:
+        twists = (commands if p.cmd_type != 'int32'
+                  else supervisor_params.resolve_commands(lookup, actions, 'twist'))
+        action_twists = np.array([twists[a] for a in actions])
+        everything = np.array([twists[k] for k in supervisor_params.command_names(actions)])
+        lin, ang = twist_limits(everything, p.max_linear, p.max_angular)
+        nominal = TwistNominalAdapter(action_twists, p.twist_tolerance,
+                                      stamped=p.nominal_type == 'twist_stamped',
+                                      max_linear=lin, max_angular=ang,
+                                      clamp=p.twist_limits == 'clamp')
+    return Supervision(p, prepared, actions, commands, state_adapter, nominal,
+                       _matching(commands, actions, 'stop'), _matching(commands, actions, 'hold'))
+
+
+def from_params_file(path: str | os.PathLike[str], model: SafetyModel | None = None, *,
+                     node_name: str = 'supervisor') -> Supervision:
+    """Build the supervision a node started with ``--params-file path`` would have.
+
+    ``model`` defaults to the file's ``model_path`` (resolved as the node does).
+
+    Raises:
+        ConfigError: for a bad parameter file; ModelFormatError: for a bad model file.
+
+    """
+    p, flat = supervisor_params.load_params_file(path, node_name)
+    if model is None:
+        if not p.model_path:
+            raise ConfigError(f'{path}: model_path is empty; give the model')
+        model = SafetyModel.load(resolve_model_path(p.model_path))
+    return build(p, model, lambda name, default, _: flat.get(name, default))
+
+
+def resolve_model_path(path: str) -> str:
+    """Return the model file to load for ``path``.
+
+    A relative path missing from the working directory is looked up in the installed package
+    share (``share/selfstab_ros/...``) when ament_index is available.
+    """
+    if os.path.isabs(path) or os.path.exists(path):
+        return path
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = get_package_share_directory('selfstab_ros')
+    except Exception:  # noqa: BLE001 -- not installed with ament: keep the path as given
+        return path
+    candidate = os.path.join(share, path)
+    return candidate if os.path.exists(candidate) else path
