@@ -411,18 +411,25 @@ class SupervisorNode(LifecycleNode):
         each parameter on its own, so one bad ``ParameterValue.type`` fails only that one.
         """
         for service in list(self.services):
-            if service.srv_type.__name__ == 'SetParameters':
+            kind = service.srv_type.__name__
+            if kind == 'SetParameters':
                 service.callback = self._set_parameters_service
             else:
-                service.callback = self._guarded(service.callback, service.srv_name)
+                service.callback = self._guarded(service.callback, service.srv_name,
+                                                 refusal=kind == 'ChangeState')
 
-    def _guarded(self, callback: Callable[[Any, Any], Any], name: str
-                 ) -> Callable[[Any, Any], Any]:
+    def _guarded(self, callback: Callable[[Any, Any], Any], name: str, *,
+                 refusal: bool = False) -> Callable[[Any, Any], Any]:
+        """Answer a failure for an exception (``refusal``: an expected one, a warning)."""
         def answer(request: Any, response: Any) -> Any:
             try:
                 return callback(request, response)
             except Exception as exc:  # noqa: BLE001 -- every request gets an answer
-                self.report_error(name, exc)
+                if refusal:
+                    self.get_logger().warning(f'{name}: request refused: {exc}',
+                                              throttle_duration_sec=1.0)
+                else:
+                    self.report_error(name, exc)
                 return _failure(response, f'{type(exc).__name__}: {exc}')
         return answer
 

@@ -1,0 +1,334 @@
+"""Nothing on the graph kills the supervisor: kill paths, stamps, huge twists, a fuzz run.
+
+Each test starts the node as its own process (``python -m selfstab_ros.supervisor.node``) and
+talks to it over DDS like any other participant; after every hostile request the node must
+still answer and still publish commands, and exit 0 on Ctrl-C without a traceback.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import Twist
+from lifecycle_msgs.srv import ChangeState
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray, Int32, String
+from std_srvs.srv import SetBool, Trigger
+
+from selfstab_ros.testing import maze_like_model, start_node_process, stop_process
+
+ROOT = Path(__file__).resolve().parents[3]
+GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
+NS = '/hostile'
+TIMEOUT = 30.0
+
+
+class Peer:
+    """A participant on the graph: publishers, a cmd and events subscription, service calls."""
+
+    def __init__(self, cmd_type=Int32, state_type=Float64MultiArray, nominal_type=Int32):
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.node = Node('hostile_peer', namespace=NS, context=self.context)
+        self.executor.add_node(self.node)
+        self.state = self.node.create_publisher(state_type, 'state', 10)
+        self.nominal = self.node.create_publisher(nominal_type, 'nominal_cmd', 10)
+        self.cmds: list = []
+        self.events: list[dict] = []
+        self.node.create_subscription(cmd_type, 'cmd', self.cmds.append, 1000)
+        self.node.create_subscription(String, 'supervisor_events',
+                                      lambda m: self.events.append(json.loads(m.data)), 1000)
+
+    def spin_until(self, predicate, timeout=TIMEOUT, what='condition'):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def call(self, srv_type, name: str, request, timeout=TIMEOUT):
+        client = self.node.create_client(srv_type, name)
+        try:
+            self.spin_until(lambda: client.service_is_ready(), timeout, f'service {name}')
+            future = client.call_async(request)
+            self.spin_until(future.done, timeout, f'answer of {name}')
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def still_publishing(self, n: int = 3) -> None:
+        start = len(self.cmds)
+        self.spin_until(lambda: len(self.cmds) >= start + n, what='cmd still published')
+
+    def close(self):
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        rclpy.shutdown(context=self.context)
+
+
+def start(tmp_path: Path, *params: str):
+    model = maze_like_model(tmp_path / 'grid.npz')
+    args = ['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
+            '-p', 'rate_hz:=20.0', '-r', f'__ns:={NS}']
+    for p in params:
+        args += ['-p', p]
+    return start_node_process('selfstab_ros.supervisor.node', args, tmp_path / 'sup.log',
+                              cwd=ROOT)
+
+
+def finish(proc) -> str:
+    code = stop_process(proc)
+    log = proc.log.read_text()
+    assert code == 0, log
+    assert 'Traceback' not in log, log
+    return log
+
+
+@pytest.fixture
+def peer():
+    p = Peer()
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def _param(name: str, type_: int, **value) -> ParameterMsg:
+    return ParameterMsg(name=name, value=ParameterValue(type=type_, **value))
+
+
+def test_no_service_parameter_or_lifecycle_request_kills_the_node(peer, tmp_path):
+    proc = start(tmp_path)
+    try:
+        peer.spin_until(lambda: -1 in [c.data for c in peer.cmds], what='first stop')
+        for path in ('/', '.'):
+            req = SetParameters.Request(parameters=[_param(
+                'save_path', ParameterType.PARAMETER_STRING, string_value=path)])
+            assert peer.call(SetParameters, f'{NS}/supervisor/set_parameters',
+                             req).results[0].successful
+            answer = peer.call(Trigger, f'{NS}/supervisor/save_model', Trigger.Request())
+            assert not answer.success and path in answer.message, answer
+            peer.still_publishing()
+        # ParameterValue.type = 99: refused with a reason; a good one beside it still applies
+        bad = _param('rate_hz', 99, double_value=5.0)
+        good = _param('state_timeout', ParameterType.PARAMETER_DOUBLE, double_value=0.4)
+        res = peer.call(SetParameters, f'{NS}/supervisor/set_parameters',
+                        SetParameters.Request(parameters=[bad, good])).results
+        assert [r.successful for r in res] == [False, True] and res[0].reason, res
+        res = peer.call(SetParametersAtomically,
+                        f'{NS}/supervisor/set_parameters_atomically',
+                        SetParametersAtomically.Request(parameters=[good, bad])).result
+        assert not res.successful and res.reason, res
+        peer.still_publishing()
+        # lifecycle transitions that are not valid now: 3 (activate) while active, 99
+        for tid in (3, 99):
+            req = ChangeState.Request()
+            req.transition.id = tid
+            answer = peer.call(ChangeState, f'{NS}/supervisor/change_state', req)
+            assert answer.success is False
+            peer.still_publishing()
+        req = ChangeState.Request()
+        req.transition.label = 'no_such_transition'
+        assert peer.call(ChangeState, f'{NS}/supervisor/change_state', req).success is False
+        # still supervising: a safe pair passes the nominal through
+        ok = peer.call(SetBool, f'{NS}/supervisor/enable', SetBool.Request(data=True))
+        assert ok.success
+
+        def passes() -> bool:
+            n = len(peer.cmds)
+            peer.nominal.publish(Int32(data=2))
+            peer.state.publish(Float64MultiArray(data=[8.0, 8.0]))
+            peer.spin_for(0.2)
+            return 2 in [c.data for c in peer.cmds[n:]]
+        peer.spin_until(passes, what='passthrough after the hostile requests')
+        assert proc.poll() is None
+    finally:
+        log = finish(proc)
+    assert 'internal error' not in log or 'answered' in log
+
+
+def test_stamps_and_twists_of_an_odometry_robot(tmp_path):
+    peer = Peer(cmd_type=Twist, state_type=Odometry, nominal_type=Twist)
+    twists = []
+    for name, (vx, wz) in {'N': (0.5, 0.0), 'S': (-0.5, 0.0), 'E': (0.0, -1.0),
+                           'W': (0.0, 1.0)}.items():
+        twists += [f'commands.{name}.linear.x:={vx}', f'commands.{name}.angular.z:={wz}']
+    proc = start(tmp_path, 'state_type:=odometry',
+                 'state_fields:=[pose.pose.position.x, pose.pose.position.y]',
+                 'state_cell_size:=[0.5]', 'nominal_type:=twist', 'cmd_type:=twist',
+                 'trigger:=state', *twists)
+    try:
+        clock = peer.node.get_clock()
+
+        def odom(x, y, stamp_ns=None):
+            m = Odometry()
+            m.header.frame_id = 'odom'
+            t = clock.now().nanoseconds if stamp_ns is None else stamp_ns
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(t), 1_000_000_000)
+            m.pose.pose.position.x, m.pose.pose.position.y = x, y
+            m.pose.pose.orientation.w = 1.0
+            return m
+
+        def twist(vx, wz=0.0):
+            t = Twist()
+            t.linear.x, t.angular.z = vx, wz
+            return t
+
+        def send(nominal, state):
+            n = len(peer.cmds)
+            peer.nominal.publish(nominal)
+            peer.spin_for(0.05)
+            peer.state.publish(state)
+            peer.spin_until(lambda: len(peer.cmds) > n, what='a cmd')
+            peer.spin_for(0.05)
+            return [(c.linear.x, c.angular.z) for c in peer.cmds[n:]]
+
+        def rejected(words):
+            return any(words in e['reason'] for e in peer.events if e['kind'] == 'rejected')
+
+        peer.spin_until(lambda: peer.state.get_subscription_count() > 0, what='discovery')
+        peer.spin_until(lambda: (0.3, 0.0) in send(twist(0.3), odom(4.0, 4.0)),
+                        what='passthrough of an idle-free twist')
+        # 1e308 never passes: rejected (beyond max_linear), stop
+        out = send(twist(1e308), odom(4.0, 4.0))
+        assert all(math.isfinite(a) and math.isfinite(b) for a, b in out)
+        peer.spin_until(lambda: rejected('max_linear'), what='1e308 rejection')
+        assert (1e308, 0.0) not in [(c.linear.x, c.angular.z) for c in peer.cmds]
+        # a NaN state stamped 100 s ahead does not advance the stamp; the next state is taken
+        nan = odom(math.nan, 4.0, clock.now().nanoseconds + 100 * 10**9)
+        send(twist(0.3), nan)
+        peer.spin_until(lambda: rejected('NaN'), what='NaN rejection')
+        assert (0.3, 0.0) in send(twist(0.3), odom(4.0, 4.0))
+        # a valid state stamped sec = 2**31 - 1: rejected, and later states still pass
+        send(twist(0.3), odom(4.0, 4.0, (2**31 - 1) * 10**9))
+        peer.spin_until(lambda: rejected('ahead of the node clock'), what='future rejection')
+        assert (0.3, 0.0) in send(twist(0.3), odom(4.0, 4.0))
+        # the sender's clock jumps back a minute (bag loop): re-anchored with a warning
+        assert (0.3, 0.0) in send(twist(0.3), odom(4.0, 4.0, clock.now().nanoseconds
+                                                    - 60 * 10**9))
+        peer.spin_until(lambda: any(e['kind'] == 'clock_jump' for e in peer.events),
+                        what='clock jump event')
+        # and a slightly older stamp than the last one is out of order
+        send(twist(0.3), odom(4.0, 4.0, clock.now().nanoseconds - 61 * 10**9))
+        peer.spin_until(lambda: rejected('out of order'), what='order rejection')
+    finally:
+        peer.close()
+        log = finish(proc)
+    assert 'jumped back' in log
+
+
+def test_fuzz_ten_thousand_mixed_messages_and_requests(peer, tmp_path):
+    """About 10^4 random states, nominals and requests: 0 crashes, only configured commands."""
+    proc = start(tmp_path, 'trigger:=timer', 'rate_hz:=50.0')
+    rng = np.random.default_rng(10)
+    specials = [math.nan, math.inf, -math.inf, 1e308, -1e308, 0.0, 8.0, 2**53, 5e-324]
+    sent = 0
+    try:
+        peer.spin_until(lambda: len(peer.cmds) > 0, what='first cmd')
+        param_client = peer.node.create_client(SetParameters, f'{NS}/supervisor/set_parameters')
+        life_client = peer.node.create_client(ChangeState, f'{NS}/supervisor/change_state')
+        save_client = peer.node.create_client(Trigger, f'{NS}/supervisor/save_model')
+        peer.spin_until(lambda: param_client.service_is_ready() and life_client.service_is_ready()
+                        and save_client.service_is_ready(), what='services')
+        answered = 0
+
+        def ask(client, request):
+            # one request at a time: a burst beyond the service queue depth is dropped by DDS
+            nonlocal answered
+            future = client.call_async(request)
+            peer.spin_until(future.done, timeout=10, what=f'answer {answered}')
+            answered += 1
+
+        names = ['rate_hz', 'state_timeout', 'strategy', 'nudge_period', 'learning', 'enabled',
+                 'save_path', 'no_such', 'trigger', 'between_nudges']
+        for i in range(10_000):
+            r = rng.random()
+            if r < 0.55:
+                n = int(rng.choice([2, 2, 2, 0, 1, 3, 50]))
+                data = [float(rng.choice(specials)) if rng.random() < 0.3
+                        else float(rng.integers(-3, 25)) for _ in range(n)]
+                peer.state.publish(Float64MultiArray(data=data))
+            elif r < 0.97:
+                v = int(rng.choice([0, 1, 2, 3, -1, 4, 2**31 - 1, -2**31]))
+                peer.nominal.publish(Int32(data=v))
+            elif r < 0.985:
+                t = int(rng.choice([1, 2, 3, 4, 9, 99, 0, -1 % 256]))
+                p = ParameterMsg(name=str(rng.choice(names)),
+                                 value=ParameterValue(type=t, double_value=float(
+                                     rng.choice(specials)), integer_value=int(
+                                     rng.integers(-5, 5)), string_value='/'))
+                ask(param_client, SetParameters.Request(parameters=[p]))
+            elif r < 0.995:
+                req = ChangeState.Request()
+                req.transition.id = int(rng.choice([0, 1, 2, 3, 4, 99, 255]))
+                ask(life_client, req)
+            else:
+                ask(save_client, Trigger.Request())
+            sent += 1
+            if i % 10 == 0:
+                peer.spin_for(0.005)  # a pace the node can follow, so it decides on most
+        # put it back in a known state and check it still supervises
+        for tid in (1, 3):  # configure, activate (each refused unless valid now)
+            req = ChangeState.Request()
+            req.transition.id = tid
+            peer.call(ChangeState, f'{NS}/supervisor/change_state', req)
+        peer.still_publishing(10)
+        assert proc.poll() is None
+    finally:
+        log = finish(proc)
+    values = {c.data for c in peer.cmds}
+    assert values <= {-1, 0, 1, 2, 3}, values
+    assert len(values) > 2  # it did supervise between the hostile inputs
+    assert 'internal error' not in log, log
+    print(f'fuzz: {sent} messages and requests, {answered} requests all answered, '
+          f'{len(peer.cmds)} cmds, values {sorted(values)}, '
+          f'{sum(e["kind"] == "rejected" for e in peer.events)} rejections, '
+          f'{log.count("internal error")} internal errors logged')
+
+
+def test_the_spin_loop_survives_a_callback_exception_and_keeps_the_stop_going(tmp_path):
+    from rclpy.parameter import Parameter
+
+    from selfstab_ros.supervisor.node import SupervisorNode, spin
+    from selfstab_ros.testing import RosHarness
+
+    model = maze_like_model(tmp_path / 'grid.npz')
+    ros = RosHarness()
+    try:
+        sup = ros.add(SupervisorNode(context=ros.context, parameter_overrides=[
+            Parameter('model_path', value=str(model))]))
+        stops = []
+        listener = ros.add(Node('listener', context=ros.context))
+        listener.create_subscription(Int32, 'cmd', lambda m: stops.append(m.data), 100)
+        raised = []
+
+        def broken() -> None:
+            raised.append(1)
+            if len(raised) >= 5:
+                rclpy.shutdown(context=ros.context)
+                return
+            raise RuntimeError('a bug in some callback')
+        sup.create_timer(0.05, broken)
+        spin(ros.executor, ros.context, sup)  # returns when the context shuts down
+        assert len(raised) == 5 and sup.errors == 4
+        assert -1 in stops
+    finally:
+        ros.close()
