@@ -174,7 +174,10 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument('--delay', type=float, default=0.0, metavar='S',
                    help='sleep S seconds after creating publishers')
     w = p.add_argument_group('what-if (offline, no ROS)')
-    w.add_argument('--what-if', metavar='MODEL', help='SafetyModel .npz to run over the states')
+    w.add_argument('--what-if', metavar='MODEL', nargs='?', const='',
+                   help='SafetyModel .npz to run over the states (none: --params-file model_path)')
+    w.add_argument('--params-file', help="the supervisor node's --params-file: decide as it did")
+    w.add_argument('--node-name', default='supervisor', help='node name in the parameter file')
     w.add_argument('--state-topic', default='state')
     w.add_argument('--nominal-topic', default='nominal_cmd')
     w.add_argument('--cmd-topic', default='cmd')
@@ -198,7 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``selfstab replay``; return the exit code (0 ok, 1 error, 2 usage)."""
     a = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
-        if a.what_if:
+        if a.what_if is not None:
             return _what_if(a)
         rec = Recording(a.file)
         if a.info:
@@ -226,9 +229,9 @@ def _what_if(a: argparse.Namespace) -> int:
         stabilizer=StabilizerConfig(strategy=a.strategy, nudge_period=a.nudge_period,
                                     exit_hysteresis=a.exit_hysteresis,
                                     max_nudges=a.max_nudges),
-        stop_command=a.stop_command)
+        stop_command=a.stop_command, params_file=a.params_file, node_name=a.node_name)
     png = None if a.no_png else (a.png or str(Path(a.file).with_suffix('.whatif.png')))
-    result = run_what_if(a.file, a.what_if, cfg, png=png)
+    result = run_what_if(a.file, a.what_if or None, cfg, png=png)
     if a.json:
         print(json.dumps(result.to_dict(), indent=1, sort_keys=True))
     else:

@@ -2,7 +2,8 @@
 
 ``write_grid_run`` simulates a grid robot (cells (1,1)-(20,20), safe square (6,6)-(15,15),
 actions N S E W), a wandering nominal policy, random pushes out of the safe square, and a
-supervisor (the core Stabilizer over ``grid_model``) choosing each ``cmd``; it writes the topics
+supervisor (the node's :class:`~selfstab_ros.supervisor.arbiter.Arbiter`, paired trigger, over
+``grid_model``) choosing each ``cmd``; it writes the topics
 of docs/interfaces.md (state, nominal_cmd, cmd, supervisor_events, perturbations, episodes) to an
 MCAP file with our writer, serialized by rclpy exactly as the nodes publish them. Seeded.
 """
@@ -19,12 +20,12 @@ from selfstab_ros.core import (
     MANHATTAN,
     Box,
     GridStateChanges,
-    Mode,
     SafetyModel,
     Stabilizer,
     StabilizerConfig,
 )
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
+from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 
 MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}  # N S E W (N decreases the row)
 STOP = -1
@@ -92,6 +93,10 @@ def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
 
     rng = np.random.default_rng(seed)
     stab = Stabilizer(build_grid_model(), StabilizerConfig(strategy='greedy'))
+    # The node's rule, paired trigger (one cmd per state + nominal); like the node, it knows
+    # nothing of episodes.
+    arbiter = Arbiter(ArbiterConfig(trigger='paired'), stab)
+    arbiter.set_active(True, 'active')
     w = McapWriter(path, config or WriterConfig(flush_interval=0.0))
     t_state = w.add_topic('/state', 'std_msgs/msg/Float64MultiArray')
     t_nom = w.add_topic('/nominal_cmd', 'std_msgs/msg/Int32')
@@ -117,7 +122,6 @@ def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
                                                'timeout', 'steps': episode_steps})
             episode += 1
             state = (int(rng.integers(6, 16)), int(rng.integers(6, 16)))
-            stab.reset()
         if rng.random() < p_push:
             before = state
             extent = int(rng.integers(1, 6))
@@ -133,19 +137,20 @@ def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
         w.write(t_state, serialize_message(s), t, t)
         nominal = int(rng.integers(0, 4))
         w.write(t_nom, serialize_message(Int32(data=nominal)), t + 1_000_000, t + 1_000_000)
-        d = stab.step(state)
-        if d.mode is Mode.NUDGE and d.action is not None:
-            cmd = int(d.action)
-        elif d.mode is Mode.STOP:
-            cmd = STOP
-        else:
+        arbiter.on_state(t, np.array(state, dtype=np.float64))
+        command = arbiter.on_nominal(t + 1_000_000, nominal, payload=nominal)
+        if command is None:  # cannot happen: the pair is complete
+            raise RuntimeError('the paired arbiter gave no command for a state + nominal')
+        if command.kind is Kind.NOMINAL:
             cmd = nominal
+        elif command.kind is Kind.ACTION and command.action is not None:
+            cmd = int(command.action)
+        else:
+            cmd = STOP
         overrides += cmd != nominal
-        for ev in d.events:
-            emit_json(t_ev, 'ev', t + 1_500_000, {
-                'kind': ev.kind, 'extent': ev.extent, 'steps': ev.steps,
-                'nudges': ev.nudges, 'reason': ev.reason,
-                'target': list(d.target) if d.target else None})
+        for ev in command.events:
+            if ev.kind in ('started', 'ended', 'aborted'):
+                emit_json(t_ev, 'ev', t + 1_500_000, ev.to_dict())
         w.write(t_cmd, serialize_message(Int32(data=cmd)), t + 2_000_000, t + 2_000_000)
         state = _step(state, cmd)
     w.close()

@@ -101,7 +101,8 @@ def test_what_if_on_rosbag2_file_with_configured_topics(tmp_path: Path) -> None:
             w.write(conn, T0 + k * 20_000_000, store.serialize_cdr(msg, 'nav_msgs/msg/Odometry'))
     (mcap_file,) = bag.glob('*.mcap')
     model = grid_model(tmp_path / 'model.npz')
-    r = run_what_if(mcap_file, model, WhatIfConfig(state_topic='odom'))  # unique suffix match
+    r = run_what_if(mcap_file, model, WhatIfConfig(state_topic='odom', state_fields=(
+        'pose.pose.position.x', 'pose.pose.position.y')))  # unique suffix match
     assert r.steps == len(cells)
     assert list(r.mode[:5]) == ['safe'] * 5
     assert r.mode[5] == 'nudge' and r.mode[-1] == 'stop'  # (25, 25) is outside L
@@ -114,10 +115,9 @@ def test_what_if_configuration_errors(grid: tuple, tmp_path: Path) -> None:
     path, model, _ = grid
     with pytest.raises(ConfigurationError, match='not in'):
         run_what_if(path, model, WhatIfConfig(state_topic='/nope'))
-    with pytest.raises(ConfigurationError, match='model expects 2'):
+    # the node's rule: a Float64MultiArray's data is the state, fields are not used
+    with pytest.raises(ConfigurationError, match='state_fields are not used'):
         run_what_if(path, model, WhatIfConfig(state_fields=('data', 'data')))
-    with pytest.raises(ConfigurationError, match='do not fit'):
-        run_what_if(path, model, WhatIfConfig(state_fields=('pose.position.x',)))
     with pytest.raises(ModelFormatError):
         run_what_if(path, tmp_path / 'missing.npz')
     assert replay_main([str(path), '--what-if', str(tmp_path / 'missing.npz')]) == 1
