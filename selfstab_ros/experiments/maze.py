@@ -26,7 +26,7 @@ import numpy as np
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.stabilizer import Mode, Stabilizer, StabilizerConfig
+from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.visited import VisitedStates
 from selfstab_ros.experiments.maze_report import (
     SCENARIOS,
@@ -37,6 +37,7 @@ from selfstab_ros.experiments.maze_report import (
 from selfstab_ros.learning.qlearning import QTable
 from selfstab_ros.learning.train_maze import DEFAULT_OUT as MODELS_DIR
 from selfstab_ros.learning.train_maze import artifact_paths
+from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 from sim_bridge.worlds.maze import (
     OUTCOME_ILLEGITIMATE,
     STAY,
@@ -185,39 +186,45 @@ def _episode_seeds(seed: int, episode: int) -> tuple[int, int]:
     return int(state[0]), int(state[1])
 
 
-def _act(stabilizer: Stabilizer | None, policy: Any, cell: tuple[int, int],
+def supervisor(stabilizer: Stabilizer) -> Arbiter:
+    """The node's rule in lock step: the grid's stop and hold command is to stay in place."""
+    arbiter = Arbiter(ArbiterConfig(trigger='paired'), stabilizer)
+    arbiter.set_active(True, 'active')
+    return arbiter
+
+
+def _act(arbiter: Arbiter | None, policy: Any, cell: tuple[int, int],
          agent_rng: random.Random) -> int:
-    """One control step: the Q-policy, overridden by the stabilizer; random without a Q-row."""
-    action = None
-    if stabilizer is None:
-        action = policy(cell)
-    else:
-        decision = stabilizer.step(cell)
-        if decision.mode is Mode.NUDGE:
-            action = decision.action
-        elif decision.mode is Mode.STOP:
-            action = STAY
-        else:
-            action = policy(cell)
-    return int(agent_rng.random() * 4) if action is None else action
+    """One control step: the Q-policy, overridden by the arbiter; random without a Q-row."""
+    nominal = policy(cell)
+    if arbiter is not None:
+        command = arbiter.step(cell, nominal)
+        if command.kind is not Kind.NOMINAL:
+            return STAY if command.action is None else command.action
+    return int(agent_rng.random() * 4) if nominal is None else nominal
 
 
-def self_stabilize(layout: MazeLayout, params: MazeParams, stabilizer: Stabilizer | None,
+def self_stabilize(layout: MazeLayout, params: MazeParams,
+                   arbiter: Arbiter | Stabilizer | None,
                    policy: Any, cell: tuple[int, int], t: int,
                    agent_rng: random.Random) -> tuple[str, int | None]:
     """Continue a copy of the robot from an unsafe ``cell`` at step ``t`` with no further push.
 
     The paper's self-stabilization "provided there are no further perturbations", measured
-    counterfactually: copies of the stabilizer (with what it has learned so far) and of the
-    random stream run until Z holds, the robot leaves the grid or the step limit is reached.
+    counterfactually: copies of the arbiter (a Stabilizer is wrapped in one), with what it
+    has learned so far, and of the random stream run until Z holds, the robot leaves the grid
+    or the step limit is reached.
     Returns the outcome (``recovered``, ``left_grid``, ``timeout``) and the recovery time.
     """
     calm = MazeParams(**{**asdict(params), 'perturb_prob': 0.0})
     copy_ = None
-    if stabilizer is not None:
+    if isinstance(arbiter, Stabilizer):
+        arbiter = supervisor(arbiter)
+    if arbiter is not None and arbiter.stabilizer is not None:
+        stabilizer = arbiter.stabilizer
         shared = [stabilizer.model, *(v for v in vars(stabilizer).values()
                                       if isinstance(v, (SafetyModel, VisitedStates)))]
-        copy_ = copy.deepcopy(stabilizer, {id(v): v for v in shared})
+        copy_ = copy.deepcopy(arbiter, {id(v): v for v in shared})
     rng = random.Random()
     rng.setstate(agent_rng.getstate())
     start = t
@@ -247,11 +254,12 @@ def run_scenario(layout: MazeLayout, qtable: QTable, model: SafetyModel, scenari
     params = config.params
     if scenario == 'no_perturbations':
         params = MazeParams(**{**asdict(params), 'perturb_prob': 0.0})
-    stabilizer = None
+    stabilizer = arbiter = None
     if scenario.startswith('rl_ss_'):
         strategy = scenario[len('rl_ss_'):]
         stabilizer = Stabilizer(model, StabilizerConfig(
             strategy=strategy, block_after=config.block_after if strategy == 'field' else 1))
+        arbiter = supervisor(stabilizer)
     bfs = bfs_distances(layout)
     result = ScenarioResult(layout.name, scenario)
     began = time.perf_counter()
@@ -260,13 +268,13 @@ def run_scenario(layout: MazeLayout, qtable: QTable, model: SafetyModel, scenari
         env_seed, agent_seed = _episode_seeds(config.seed, episode)
         env_rng, agent_rng = random.Random(env_seed), random.Random(agent_seed)
         cell = start_state(layout, env_rng)
-        if stabilizer is not None:
-            stabilizer.reset()
+        if arbiter is not None:
+            arbiter.reset()
         pending: list[PerturbationRecord] = []
         score, pushes, ring, recovered = 0.0, 0, 0, 0
         t = 0
         while True:
-            action = _act(stabilizer, policy, cell, agent_rng)
+            action = _act(arbiter, policy, cell, agent_rng)
             res = step(layout, params, cell, action, t, env_rng)
             t += 1
             score += res.reward
@@ -290,7 +298,7 @@ def run_scenario(layout: MazeLayout, qtable: QTable, model: SafetyModel, scenari
                     ring += 1
                     pending.append(rec)
                     rec.self_stabilized, rec.stabilization_time = self_stabilize(
-                        layout, params, stabilizer, policy, push.after, t, agent_rng)
+                        layout, params, arbiter, policy, push.after, t, agent_rng)
             cell = res.state
             if pending and push is not None and in_grid(cell) and is_safe(cell):
                 # Pushed back into Z: Z holds again (the paper's criterion), by luck.

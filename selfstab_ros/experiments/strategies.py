@@ -21,11 +21,11 @@ from selfstab_ros.core import (
     MANHATTAN,
     Box,
     GridStateChanges,
-    Mode,
     SafetyModel,
     Stabilizer,
     StabilizerConfig,
 )
+from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 from sim_bridge.worlds.maze import MazeLayout, bfs_distances, generate_layout
 
 
@@ -50,20 +50,26 @@ def learned_model(layout: MazeLayout, rng: np.random.Generator, steps: int = 400
 
 def recover(stabilizer: Stabilizer, layout: MazeLayout, start: tuple[int, int], slip: float,
             rng: np.random.Generator, budget: int) -> tuple[str, int]:
-    """Run one recovery; return (outcome, nudges) with outcome recovered/left_grid/stalled."""
-    stabilizer.reset()
+    """Run one recovery; return (outcome, nudges) with outcome recovered/left_grid/stalled.
+
+    The node's rule decides (the arbiter in lock step); the nominal plays no part: the
+    recovery ends when the nominal would be passed through again.
+    """
+    arbiter = Arbiter(ArbiterConfig(trigger='paired'), stabilizer)
+    arbiter.set_active(True, 'active')
+    arbiter.reset()
     cell, nudges = start, 0
     while True:
-        decision = stabilizer.step(np.asarray(cell, dtype=float))
-        if decision.mode is Mode.SAFE:
+        command = arbiter.step(np.asarray(cell, dtype=float))
+        if command.kind is Kind.NOMINAL:
             return 'recovered', nudges
-        if decision.mode is Mode.STOP:
-            return ('left_grid' if not decision.legitimate else 'stalled'), nudges
-        if decision.mode is not Mode.NUDGE:
-            continue
+        if command.kind is Kind.STOP:
+            return ('left_grid' if command.stop_kind == 'illegitimate' else 'stalled'), nudges
+        if command.kind is not Kind.ACTION:
+            continue  # the hold command: the robot stays
         if nudges >= budget:
             return 'stalled', nudges
-        action = decision.action if rng.random() >= slip else int(rng.integers(4))
+        action = command.action if rng.random() >= slip else int(rng.integers(4))
         nudges += 1
         cell = layout.move(cell, int(action))
         if not layout.in_grid(cell):

@@ -1,7 +1,9 @@
 """One lander episode under a nominal policy, optionally supervised and perturbed.
 
-The supervisor is the core's :class:`Stabilizer`: SAFE and HOLD pass the nominal action through,
-NUDGE replaces it with the stabilizing nudge, STOP publishes the stop command (noop). Each time
+The supervisor is the node's rule, the :class:`~selfstab_ros.supervisor.arbiter.Arbiter` in lock
+step over the given :class:`Stabilizer`: the nominal action while Z holds, the stabilizing nudge,
+between nudges the nominal (``between_nudges='nominal'``, the lander's configuration) or the
+hold command, and the stop command (noop) when L fails or no nudge is found. Each time
 the state leaves Z an *excursion* starts; it is recovered when Z holds again before the episode
 ends, and its recovery time is the number of steps that took.
 """
@@ -14,14 +16,24 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.stabilizer import Mode, Stabilizer
+from selfstab_ros.core.stabilizer import Stabilizer
 from selfstab_ros.learning.lander_envs import Gust
+from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
 
 #: The lander's stop command (interfaces.md): noop.
 STOP_ACTION = 0
+
+
+def supervisor(stabilizer: Stabilizer, between_nudges: str = 'nominal') -> Arbiter:
+    """The node's rule in lock step, with the lander's stop and hold command (noop)."""
+    arbiter = Arbiter(ArbiterConfig(trigger='paired', between_nudges=between_nudges,
+                                    stop_action=STOP_ACTION, hold_action=STOP_ACTION),
+                      stabilizer)
+    arbiter.set_active(True, 'active')
+    return arbiter
 
 
 @dataclass(frozen=True)
@@ -56,7 +68,9 @@ class EpisodeResult:
 
 def run_episode(env: object, policy: Policy, seed: int, *,
                 stabilizer: Stabilizer | None = None, safety: SafetyModel | None = None,
-                gust: Gust | None = None, gust_seed: int | None = None) -> EpisodeResult:
+                gust: Gust | None = None, gust_seed: int | None = None,
+                between_nudges: str = 'nominal', arbiter: Arbiter | None = None
+                ) -> EpisodeResult:
     """Play one episode from ``env.reset(seed=seed)``.
 
     Args:
@@ -68,13 +82,21 @@ def run_episode(env: object, policy: Policy, seed: int, *,
             either, no excursions are counted.
         gust: random perturbation; None for none.
         gust_seed: seed of the gust draws (defaults to ``seed``).
+        between_nudges: what recovery steps between nudges play: the ``nominal`` action or
+            the ``hold`` command (noop), as the node's parameter.
+        arbiter: a configured arbiter to decide with instead (its stabilizer is used; e.g.
+            built from the node's parameter file with ``selfstab_ros.supervisor.prepare``).
 
     """
+    if arbiter is None and stabilizer is not None:
+        arbiter = supervisor(stabilizer, between_nudges)
+    if arbiter is not None and arbiter.stabilizer is not None and stabilizer is None:
+        stabilizer = arbiter.stabilizer
     model = safety if safety is not None else (stabilizer.model if stabilizer else None)
     rng = np.random.default_rng(seed if gust_seed is None else gust_seed)
     state, _ = env.reset(seed=seed)  # type: ignore[attr-defined]
-    if stabilizer is not None:
-        stabilizer.reset()
+    if arbiter is not None:
+        arbiter.reset()
     score, steps = 0.0, 0
     nudges = stops = gusts = excursions = recovered = recovery_steps = 0
     out_since: int | None = None
@@ -91,14 +113,14 @@ def run_episode(env: object, policy: Policy, seed: int, *,
                 recovery_steps += steps - out_since
                 out_since = None
         action = policy(s)
-        if stabilizer is not None:
-            decision = stabilizer.step(s)
-            if decision.mode is Mode.NUDGE and decision.action is not None:
-                action = decision.action
+        if arbiter is not None:
+            command = arbiter.step(s, action)
+            if command.kind is Kind.ACTION:
                 nudges += 1
-            elif decision.mode is Mode.STOP:
-                action = STOP_ACTION
+            elif command.kind is Kind.STOP:
                 stops += 1
+            if command.kind is not Kind.NOMINAL:
+                action = STOP_ACTION if command.action is None else command.action
         if gust is not None and gust.maybe_apply(env, rng) != 0.0:
             gusts += 1
         state, reward, terminated, truncated, _ = env.step(action)  # type: ignore[attr-defined]

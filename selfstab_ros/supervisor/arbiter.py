@@ -221,6 +221,7 @@ class Arbiter:
         self._stop_kind = ''
         self._last_clock: int | None = None
         self._carry: tuple[Event, ...] = ()  # events waiting for the next published command
+        self._lockstep_ns = 0
         self._state_stamps = _StampGuard('state')
         self._nominal_stamps = _StampGuard('nominal')
         self.reset_inputs()
@@ -243,6 +244,35 @@ class Arbiter:
         self._last_step: Command | None = None
         self._state_stamps.last = None
         self._nominal_stamps.last = None
+
+    def reset(self) -> None:
+        """A new episode: forget the inputs and the running recovery; learned knowledge stays."""
+        self.reset_inputs()
+        if self.stabilizer is not None:
+            self.stabilizer.reset()
+
+    def step(self, state: Any, nominal: int | None = None, payload: Any = None) -> Command:
+        """One lock-step control step (simulations, experiments): a nominal and a state arrive.
+
+        Time advances 1 ms per step, so input is never stale; needs the ``paired`` or
+        ``state`` trigger. ``nominal`` is the nominal's action (None: no action's command),
+        ``payload`` what passing it through publishes (default: ``nominal``). The returned
+        command's ``action`` is the action the robot executes (None: the stop or hold
+        command is no action's, e.g. stay in place).
+
+        Raises:
+            ConfigError: with the ``timer`` trigger.
+
+        """
+        if self.config.trigger == 'timer':
+            raise ConfigError('Arbiter.step needs the paired or state trigger')
+        self._lockstep_ns += 1_000_000
+        now = self._lockstep_ns
+        self.on_nominal(now, nominal, payload=nominal if payload is None else payload)
+        command = self.on_state(now, np.asarray(state, dtype=np.float64))
+        if command is None:  # the pair is complete: cannot happen
+            raise RuntimeError('a lock-step control step without a command')
+        return command
 
     def set_config(self, config: ArbiterConfig) -> None:
         """Apply new parameters (timeouts, between_nudges, ...); the trigger may change too."""
