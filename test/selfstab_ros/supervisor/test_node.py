@@ -601,3 +601,70 @@ def test_twist_commands_from_a_nested_params_file(ros, tmp_path, model_path):
     ros.spin_until(lambda: any(c.twist.linear.x == -0.5 for c in h.cmds[n:]), what='S twist')
     assert all(c.header.frame_id == 'base_link' for c in h.cmds)
     assert sup.params.cmd_type == 'twist_stamped'
+
+
+def test_diagnostics_tell_the_truth_after_a_silence(ros, model_path):
+    """Mid-recovery, the input goes silent: diagnostics say stop, not nudge and an old d_Z."""
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired', 'state_timeout': 0.3,
+                          'nominal_timeout': 0.3, 'diagnostics_period': 0.1})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 2, (3, 8)) == 1  # a nudge S: recovering
+
+    def latest() -> dict:
+        return {kv.key: kv.value for kv in h.diagnostics[-1].values} if h.diagnostics else {}
+    ros.spin_until(lambda: latest().get('output') == 'nudge', what='diagnostics of the nudge')
+    assert latest()['mode'] == 'nudge' and float(latest()['d_Z']) == 3.0
+    ros.spin_until(lambda: latest().get('output') == 'stop', what='diagnostics after silence')
+    d = latest()
+    assert d['mode'] == 'stop' and d['d_Z'] == '' and 'stale' in d['stop reason'], d
+    assert h.diagnostics[-1].level == DiagnosticStatus.ERROR
+
+
+def test_learning_records_only_steps_whose_command_was_an_action(ros, tmp_path):
+    """Twist robot: an idle nominal twist (no action's) passes through and is never learned."""
+    empty = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN, _unit_moves())
+    path = str(empty.save(tmp_path / 'empty.npz'))
+    twists = {'N': 0.5, 'S': -0.5, 'E': 0.25, 'W': -0.25}
+    sup = ros.supervisor({'model_path': path, 'trigger': 'paired', 'learning': True,
+                          'nominal_type': 'twist', 'cmd_type': 'twist',
+                          **{f'commands.{k}.linear.x': v for k, v in twists.items()}},
+                         yaml=None)
+    h = Harness(ros, nominal_type=Twist, cmd_type=Twist)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+
+    def send(vx: float, cell) -> float:
+        n = len(h.cmds)
+        h.nominal_pub.publish(Twist(linear=_vec(vx)))
+        h.state(cell)
+        ros.spin_until(lambda: len(h.cmds) > n, what='a cmd')
+        return h.cmds[-1].linear.x
+
+    ros.spin_until(lambda: send(0.25, (8, 8)) == 0.25, what='first passthrough')
+    base = sup.learned
+    plan = [0.25, 0.0, 0.25, 0.1, 0.25, 0.25]  # E, idle, E, not an action, E, E
+    cell = [8, 9]
+    for vx in plan:
+        assert send(vx, tuple(cell)) == vx  # all passed through (safe)
+        if vx == 0.25:
+            cell[1] += 1
+    send(0.25, tuple(cell))
+    # a transition is learned at a step whose previous command was an action: after the
+    # priming E and after each of the plan's 4 E, never after the idle twist or the 0.1
+    assert sup.learned - base == 5, sup.learned - base
+    assert int(sup.model.omega.transitions[2]) == sup.learned
+    assert int(sup.model.omega.transitions[[0, 1, 3]].sum()) == 0
+
+
+def _vec(x: float):
+    from geometry_msgs.msg import Vector3
+    return Vector3(x=float(x))
+
+
+def _unit_moves():
+    from selfstab_ros.core import GridStateChanges
+    return GridStateChanges.unit_moves(2)
