@@ -66,6 +66,7 @@ class WhatIfConfig:
         order_window: inputs logged less than this many seconds before a recorded cmd may
             have reached the node after it (another process, another queue): both orders
             are tried, and the one reproducing the cmd is kept.
+        allow_damaged: analyse a log the reader reports damaged (else ConfigurationError).
 
     """
 
@@ -81,6 +82,7 @@ class WhatIfConfig:
     params_file: str | None = None
     node_name: str = 'supervisor'
     order_window: float = 0.01
+    allow_damaged: bool = False
 
 
 @dataclass(frozen=True)
@@ -221,6 +223,19 @@ def _pct(x: float | None) -> str:
     return '-' if x is None else f'{100 * x:.1f}%'
 
 
+def _open_log(path: str | os.PathLike[str]) -> Any:
+    """Open the log: the recording reader's ``open_log`` (files, splits, bag folders) if present.
+
+    INTEGRATION: the recording branch adds ``recording.bag.open_log`` (a drop-in for
+    ``Recording`` with a damage report); until it is merged, one MCAP file.
+    """
+    try:
+        from selfstab_ros.recording.bag import open_log  # type: ignore[import-not-found]
+    except ImportError:
+        return Recording(path)
+    return open_log(path)
+
+
 def _match_topic(rec: Recording, name: str) -> str | None:
     topics = rec.topics
     if name in topics:
@@ -338,8 +353,10 @@ def run_what_if(path: str | os.PathLike[str],
 
     """
     cfg = config or WhatIfConfig()
-    rec = Recording(path)
-    # TODO(recording): refuse a damaged file unless --allow-damaged once the reader says so.
+    rec = _open_log(path)
+    if getattr(rec.report, 'damaged', False) and not cfg.allow_damaged:
+        raise ConfigurationError(f'{path} is damaged ({"; ".join(rec.report.warnings[:3])}); '
+                                 'allow_damaged (--allow-damaged) analyses what is readable')
     warnings = rec.report.warnings
     state_topic = _match_topic(rec, cfg.state_topic)
     if state_topic is None:

@@ -62,7 +62,7 @@ def test_what_if_on_truncated_recording(grid: tuple, tmp_path: Path) -> None:
     data = path.read_bytes()
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[: len(data) // 2])
-    r = run_what_if(cut, model)
+    r = run_what_if(cut, model, WhatIfConfig(allow_damaged=True))
     # the one data chunk is complete (the cut falls in the indexes after it): all states read
     assert r.steps == 2000 and r.comparison()['command_agreement'] == 1.0
     assert any('truncated' in w for w in r.warnings)
