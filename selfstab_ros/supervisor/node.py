@@ -228,8 +228,9 @@ class SupervisorNode(LifecycleNode):
             state = sup.state_adapter.convert(msg)
         except _BAD_INPUT as exc:
             error = str(exc)
+        # the node clock matters only to validate stamps: read it for stamped types only
         self._publish(self.arbiter.on_state(now, state, error=error, stamp_ns=stamp,
-                                            clock_ns=self._clock_ns()))
+                                            clock_ns=self._clock_ns() if stamp else None))
 
     def _on_nominal(self, msg: Any) -> None:
         now = time.monotonic_ns()
@@ -244,7 +245,8 @@ class SupervisorNode(LifecycleNode):
         except _BAD_INPUT as exc:
             error = str(exc)
         self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload,
-                                              stamp_ns=stamp, clock_ns=self._clock_ns()))
+                                              stamp_ns=stamp,
+                                              clock_ns=self._clock_ns() if stamp else None))
 
     @staticmethod
     def _header(msg: Any, frame: str, what: str) -> int | None:
