@@ -63,9 +63,10 @@ class WhatIfConfig:
             not, so a what-if reproducing it does not either).
         params_file: the node's ``--params-file``: every setting from it, as the node had it.
         node_name: the node name whose sections of the parameter file apply.
-        order_window: inputs logged less than this many seconds before a recorded cmd may
-            have reached the node after it (another process, another queue): both orders
-            are tried, and the one reproducing the cmd is kept.
+        order_window: inputs logged less than this many seconds before or after a recorded
+            cmd may have reached the node in another order than the recorder logged them
+            (other processes, other queues): those orders are tried, and the first one
+            reproducing the cmd is kept.
         allow_damaged: analyse a log the reader reports damaged (else ConfigurationError).
 
     """
@@ -448,17 +449,21 @@ def run_what_if(path: str | os.PathLike[str],
     def settle(t: int, recorded: Any) -> None:
         """Match one recorded cmd.
 
-        The inputs logged within the order window before it may have reached the node after
-        it decided, or in another order: try the orders (most inputs first; as logged, states
-        first, nominals first) and keep the first that reproduces the cmd.
+        The inputs logged within the order window of it (the recorder's order across topics
+        is not the node's) may have reached the node after it decided, before it although
+        logged after, or in another order: try the orders (those logged before it, then fewer,
+        then some logged after; each as logged, states first, nominals first) and keep the
+        first that reproduces the cmd.
         """
         nonlocal arbiter, matched, reordered
         certain = [x for x in pending if x[0] < t - window]
         ambiguous = pending[len(certain):]
+        before = sum(1 for x in ambiguous if x[0] <= t)
         for item in certain:
             took(give(arbiter, item))
         options: list[list[int]] = []
-        for j in range(len(ambiguous), -1, -1):
+        counts = [*range(before, -1, -1), *range(before + 1, len(ambiguous) + 1)]
+        for j in counts:
             natural = list(range(j))
             for order in (natural,
                           sorted(natural, key=lambda i: ambiguous[i][1] != 'state'),
@@ -502,10 +507,13 @@ def run_what_if(path: str | os.PathLike[str],
             disagreements.append(Disagreement((t - (t0 or t)) / 1e9, recorded, expected,
                                               mine.reason))
 
+    waiting_cmds: list[tuple[int, Any]] = []  # settled once the window after them was read
     for m in rec.messages(topics):
         t = m.log_time
         if t0 is None:
             t0 = t
+        while waiting_cmds and waiting_cmds[0][0] + window < t:
+            settle(*waiting_cmds.pop(0))
         if m.topic == state_topic:
             msg = decode_state(m.data)
             vec, error, stamp = None, '', None
@@ -571,7 +579,7 @@ def run_what_if(path: str | os.PathLike[str],
             recorded_value = command_value(msg)
             if times and cmd[-1] is None:
                 cmd[-1] = recorded_value
-            settle(t, recorded_value)
+            waiting_cmds.append((t, recorded_value))
         elif role == 'episodes':
             if cfg.reset_on_episode and arbiter.stabilizer is not None:
                 arbiter.stabilizer.reset()
@@ -586,6 +594,8 @@ def run_what_if(path: str | os.PathLike[str],
             kinds[kind] = kinds.get(kind, 0) + 1
             if kind == 'ended' and isinstance(body.get('steps'), (int, float)):
                 recorded_times.append(float(body['steps']))
+    while waiting_cmds:
+        settle(*waiting_cmds.pop(0))
     for item in pending:
         took(give(arbiter, item))
     for mine in produced:

@@ -132,3 +132,40 @@ def test_what_if_does_not_import_rclpy(grid: tuple) -> None:
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          timeout=60)
     assert out.returncode == 0, out.stderr
+
+
+def test_what_if_matches_a_cmd_logged_before_its_inputs(tmp_path: Path) -> None:
+    """The recorder's order across topics is not the node's: a cmd may be logged before the
+    nominal it answered. Within order_window the what-if tries that order, and says so."""
+    import yaml
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray, Int32
+
+    from selfstab_ros.recording.writer import McapWriter, WriterConfig
+    model = grid_model(tmp_path / 'model.npz')
+    params = tmp_path / 'params.yaml'
+    params.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'model_path': str(model), 'trigger': 'paired', 'strategy': 'greedy'}}}))
+    w = McapWriter(tmp_path / 'inverted.mcap', WriterConfig(flush_interval=0.0))
+    t_state = w.add_topic('/state', 'std_msgs/msg/Float64MultiArray')
+    t_nom = w.add_topic('/nominal_cmd', 'std_msgs/msg/Int32')
+    t_cmd = w.add_topic('/cmd', 'std_msgs/msg/Int32')
+    cells = [(8, 8), (8, 9), (3, 9), (4, 9), (5, 9), (6, 9), (6, 10)]
+    expected = [2, 2, 1, 1, 1, 2, 2]  # nominal E while safe; the nudges S from row 3
+    for k, (cell, cmd) in enumerate(zip(cells, expected)):
+        t = T0 + k * 20_000_000
+        w.write(t_state, serialize_message(Float64MultiArray(data=[float(v) for v in cell])),
+                t, t)
+        if k % 2:  # every other cmd is logged 1 ms before its nominal
+            w.write(t_cmd, serialize_message(Int32(data=cmd)), t + 1_000_000, t + 1_000_000)
+            w.write(t_nom, serialize_message(Int32(data=2)), t + 2_000_000, t + 2_000_000)
+        else:
+            w.write(t_nom, serialize_message(Int32(data=2)), t + 1_000_000, t + 1_000_000)
+            w.write(t_cmd, serialize_message(Int32(data=cmd)), t + 2_000_000, t + 2_000_000)
+    w.close()
+    r = run_what_if(tmp_path / 'inverted.mcap', None, WhatIfConfig(params_file=str(params)))
+    assert (r.matched_cmds, r.recorded_cmds, r.disagreements) == (7, 7, [])
+    assert r.reordered_cmds == 3
+    strict = run_what_if(tmp_path / 'inverted.mcap', None,
+                         WhatIfConfig(params_file=str(params), order_window=0.0))
+    assert strict.disagreements and all(d.reason for d in strict.disagreements)
