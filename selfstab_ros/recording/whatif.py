@@ -204,9 +204,9 @@ class WhatIfResult:
                          f'reproduced ({_pct(cmp_["cmd_stream_agreement"])}); '
                          f'{len(self.disagreements)} disagreements; {self.reordered_cmds} '
                          'matched with inputs taken in another order than logged')
-            for d in self.disagreements[:20]:
-                lines.append(f'    t={d.time:.3f} s: recorded {d.recorded!r}, what-if '
-                             f'{d.what_if!r} ({d.reason})')
+            for x in self.disagreements[:20]:
+                lines.append(f'    t={x.time:.3f} s: recorded {x.recorded!r}, what-if '
+                             f'{x.what_if!r} ({x.reason})')
             if len(self.disagreements) > 20:
                 lines.append(f'    ... {len(self.disagreements) - 20} more (--json lists them)')
         if ev['messages']:
@@ -231,7 +231,7 @@ def _open_log(path: str | os.PathLike[str]) -> Any:
     ``Recording`` with a damage report); until it is merged, one MCAP file.
     """
     try:
-        from selfstab_ros.recording.bag import open_log  # type: ignore[import-not-found]
+        from selfstab_ros.recording.bag import open_log
     except ImportError:
         return Recording(path)
     return open_log(path)
