@@ -124,6 +124,8 @@ class WhatIfResult:
     matched_cmds: int = 0
     disagreements: list[Disagreement] = field(default_factory=list)
     reordered_cmds: int = 0  # cmds reproduced only with inputs in another order than logged
+    learned_model: SafetyModel | None = None  # with learning on: the model as learned here
+    learned: int = 0
 
     def interventions(self) -> list[tuple[float, float, int]]:
         """Return ``(start s, end s, steps)`` of each run of consecutive would-override steps."""
@@ -627,7 +629,9 @@ def run_what_if(path: str | os.PathLike[str],
         recorded_events={'messages': events_seen, 'kinds': kinds,
                          'mean_time': _summary(recorded_times)},
         invalid_states=invalid, warnings=list(warnings), recorded_cmds=recorded_cmds,
-        matched_cmds=matched, disagreements=disagreements, reordered_cmds=reordered)
+        matched_cmds=matched, disagreements=disagreements, reordered_cmds=reordered,
+        learned_model=arbiter.stabilizer.model if arbiter.learning and arbiter.stabilizer
+        else None, learned=arbiter.learned)
     if png is not None:
         write_timeline(result, png, state_names=safety.state_names)
     return result

@@ -41,7 +41,8 @@ def params_file(tmp_path: Path, base: str | None, **overrides) -> Path:
     return path
 
 
-def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, step) -> Path:
+def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, step,
+               on_end=None) -> Path:
     """Run the node from ``params`` with a recorder; ``step(k, last_cmd)`` gives (nominal,
     state) messages for control step k. Returns the recording."""
     ros = RosHarness()
@@ -80,6 +81,8 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
         n = len(cmds)
         ros.spin_until(lambda: len(cmds) >= n + 3, what='the last cmds')
         rec.close()
+        if on_end is not None:
+            on_end(sup)
     finally:
         ros.close()
     return out
@@ -188,3 +191,41 @@ def test_params_file_alone_builds_what_the_node_builds(tmp_path, seed):
     assert lander.params.between_nudges == 'nominal' and lander.params.nudge_period == 10
     assert lander.model.safe.high[0] == 0.4  # safe_high applied
     assert lander.stop_action == 0 and lander.commands['stop'] == 0
+
+
+def test_learned_offline_equals_learned_online_from_the_same_stream(tmp_path):
+    """A node learning online (grid, paired) and the what-if over its recording, learning
+    through the same arbiter from the same --params-file: the same Omega and Psi."""
+    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+    empty = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    start = empty.save(tmp_path / 'empty.npz')
+    online = tmp_path / 'online.npz'
+    params = params_file(tmp_path, 'supervisor_grid.yaml', model_path=str(start),
+                         save_path=str(online), trigger='paired', learning=True,
+                         state_timeout=1.0, nominal_timeout=1.0)
+    rng = np.random.default_rng(4)
+    cell = [8, 8]
+
+    def step(k, last):
+        if last is not None and last.data in GRID_MOVES:
+            dr, dc = GRID_MOVES[last.data]
+            cell[0], cell[1] = min(max(cell[0] + dr, 6), 15), min(max(cell[1] + dc, 6), 15)
+        return (Int32(data=int(rng.integers(0, 4))),
+                Float64MultiArray(data=[float(cell[0]), float(cell[1])]))
+    saved = {}
+
+    def keep(sup):
+        saved['model'] = sup.model
+    run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step, on_end=keep)
+    result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    live, offline = saved['model'], result.learned_model
+    assert offline is not None and result.learned > 200
+    print(f'learned online {int(live.omega.transitions.sum())} transitions, offline '
+          f'{result.learned}; |Psi| {len(live.visited)} / {len(offline.visited)}; cmds '
+          f'{result.matched_cmds}/{result.recorded_cmds}')
+    assert np.array_equal(live.omega.counts, offline.omega.counts)
+    assert np.array_equal(live.omega.transitions, offline.omega.transitions)
+    assert sorted(map(tuple, live.visited.states.tolist())) == sorted(
+        map(tuple, offline.visited.states.tolist()))
