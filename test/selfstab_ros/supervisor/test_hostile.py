@@ -332,3 +332,52 @@ def test_the_spin_loop_survives_a_callback_exception_and_keeps_the_stop_going(tm
         assert -1 in stops
     finally:
         ros.close()
+
+
+def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
+    """Learning from an empty model in a node process: steps answered with the stop command
+    (-1, no action's) or across a rejected input are not learned; the saved model says so."""
+    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+    empty = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    start_model = empty.save(tmp_path / 'empty.npz')
+    saved = tmp_path / 'learned.npz'
+    proc = start(tmp_path, f'model_path:={start_model}', f'save_path:={saved}',
+                 'trigger:=paired', 'learning:=true', 'state_timeout:=5.0',
+                 'nominal_timeout:=5.0')
+    try:
+        peer.spin_until(lambda: peer.state.get_subscription_count() > 0
+                        and peer.nominal.get_subscription_count() > 0, what='discovery')
+
+        def send(nominal: int, cell) -> int:
+            n = len(peer.cmds)
+            peer.nominal.publish(Int32(data=nominal))
+            peer.state.publish(Float64MultiArray(data=[float(v) for v in cell]))
+            peer.spin_until(lambda: len(peer.cmds) > n, what='a cmd')
+            peer.spin_for(0.02)
+            return peer.cmds[-1].data
+
+        attempts = []
+
+        def prime() -> bool:
+            attempts.append(send(2, (8, 8)))
+            return attempts[-1] == 2
+        peer.spin_until(prime, what='first passthrough')
+        cells = [(8, 9), (8, 10), (0, 10), (8, 10), (8, 11)]  # (0, 10) is outside L: stop
+        for cell in cells:
+            send(2, cell)
+        peer.state.publish(Float64MultiArray(data=[math.nan, 1.0]))  # rejected: stop
+        peer.spin_for(0.2)
+        send(2, (8, 12))
+        send(2, (8, 13))
+        answer = peer.call(Trigger, f'{NS}/supervisor/save_model', Trigger.Request())
+        assert answer.success, answer.message
+    finally:
+        finish(proc)
+    model = SafetyModel.load(saved)
+    # learned: (8,8)->(8,9), (8,9)->(8,10), (8,10)->(0,10) (E, then pushed), (8,10)->(8,11),
+    # (8,12)->(8,13); not: the step after the stop at (0,10), the one across the NaN, nor a
+    # priming pass answered with the stop command (only the last pass passed E through)
+    learned = int(model.omega.transitions.sum())
+    assert learned == int(model.omega.transitions[2]) == 5, (attempts, model.omega.transitions)
