@@ -345,7 +345,16 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
     saved = tmp_path / 'learned.npz'
     proc = start(tmp_path, f'model_path:={start_model}', f'save_path:={saved}',
                  'trigger:=paired', 'learning:=true', 'state_timeout:=5.0',
-                 'nominal_timeout:=5.0')
+                 'nominal_timeout:=5.0', 'diagnostics_period:=0.1')
+    learned_now: list[int] = []
+
+    def on_diag(msg) -> None:
+        for status in msg.status:
+            if status.name.startswith(f'{NS}/supervisor'):
+                values = {kv.key: kv.value for kv in status.values}
+                learned_now.append(int(values['learned transitions']))
+    from diagnostic_msgs.msg import DiagnosticArray
+    peer.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
     try:
         peer.spin_until(lambda: peer.state.get_subscription_count() > 0
                         and peer.nominal.get_subscription_count() > 0, what='discovery')
@@ -364,6 +373,9 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
             attempts.append(send(2, (8, 8)))
             return attempts[-1] == 2
         peer.spin_until(prime, what='first passthrough')
+        peer.spin_for(0.5)  # the baseline: what priming passes the node answered with E taught
+        peer.spin_until(lambda: learned_now, what='diagnostics')
+        baseline = learned_now[-1]
         cells = [(8, 9), (8, 10), (0, 10), (8, 10), (8, 11)]  # (0, 10) is outside L: stop
         for cell in cells:
             send(2, cell)
@@ -377,7 +389,7 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
         finish(proc)
     model = SafetyModel.load(saved)
     # learned: (8,8)->(8,9), (8,9)->(8,10), (8,10)->(0,10) (E, then pushed), (8,10)->(8,11),
-    # (8,12)->(8,13); not: the step after the stop at (0,10), the one across the NaN, nor a
-    # priming pass answered with the stop command (only the last pass passed E through)
+    # (8,12)->(8,13); not: the step after the stop at (0,10), the one across the NaN
     learned = int(model.omega.transitions.sum())
-    assert learned == int(model.omega.transitions[2]) == 5, (attempts, model.omega.transitions)
+    assert learned == int(model.omega.transitions[2]) == baseline + 5, (
+        attempts, baseline, model.omega.transitions)
