@@ -342,3 +342,15 @@ class ArbiterMachine(RuleBasedStateMachine):
 
 TestArbiterMachine = ArbiterMachine.TestCase
 TestArbiterMachine.settings = settings(max_examples=300, stateful_step_count=50, deadline=None)
+
+
+def test_the_arbiter_and_its_setup_load_no_rclpy():
+    import subprocess
+    import sys
+    code = ('import sys, selfstab_ros.supervisor.arbiter, selfstab_ros.supervisor.prepare; '
+            'from selfstab_ros.supervisor import prepare; '
+            'prepare.from_params_file("config/supervisor_lander.yaml").new_arbiter(); '
+            'sys.exit(int("rclpy" in sys.modules))')
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[3]
+    assert subprocess.run([sys.executable, '-c', code], cwd=root, timeout=60).returncode == 0
