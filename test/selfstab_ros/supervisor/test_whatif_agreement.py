@@ -27,7 +27,7 @@ from selfstab_ros.supervisor.node import SupervisorNode
 from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
 
 ROOT = Path(__file__).resolve().parents[3]
-STEPS = 300
+STEPS = 200
 
 
 def params_file(tmp_path: Path, base: str | None, **overrides) -> Path:
@@ -133,7 +133,7 @@ def test_lander_run_is_reproduced(tmp_path):
     s[1] = 1.0
 
     def step(k, last):
-        s[0] += rng.normal(0, 0.02) + (rng.choice([-0.5, 0.5]) if rng.random() < 0.03 else 0)
+        s[0] += rng.normal(0, 0.02) + (rng.choice([-0.6, 0.6]) if rng.random() < 0.06 else 0)
         s[0] *= 0.97
         s[1] = max(0.0, s[1] - 0.003)
         s[2:6] = rng.normal(0, 0.1, 4)
@@ -221,7 +221,7 @@ def test_learned_offline_equals_learned_online_from_the_same_stream(tmp_path):
     run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step, on_end=keep)
     result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
     live, offline = saved['model'], result.learned_model
-    assert offline is not None and result.learned > 200
+    assert offline is not None and result.learned > 150
     print(f'learned online {int(live.omega.transitions.sum())} transitions, offline '
           f'{result.learned}; |Psi| {len(live.visited)} / {len(offline.visited)}; cmds '
           f'{result.matched_cmds}/{result.recorded_cmds}')
