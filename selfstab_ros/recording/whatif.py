@@ -458,8 +458,9 @@ def run_what_if(path: str | os.PathLike[str],
         first that reproduces the cmd.
         """
         nonlocal arbiter, matched, reordered
-        certain = [x for x in pending if x[0] < t - window]
-        ambiguous = pending[len(certain):]
+        # a file's messages are close to, not exactly in, log-time order: sort what is open
+        certain = sorted((x for x in pending if x[0] < t - window), key=lambda x: x[0])
+        ambiguous = sorted((x for x in pending if x[0] >= t - window), key=lambda x: x[0])
         before = sum(1 for x in ambiguous if x[0] <= t)
         for item in certain:
             took(give(arbiter, item))
