@@ -42,9 +42,10 @@ def params_file(tmp_path: Path, base: str | None, **overrides) -> Path:
 
 
 def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, step,
-               on_end=None) -> Path:
+               on_end=None, follow_cmd: bool = False) -> Path:
     """Run the node from ``params`` with a recorder; ``step(k, last_cmd)`` gives (nominal,
-    state) messages for control step k. Returns the recording."""
+    state) messages for control step k, every 20 ms, or (``follow_cmd``, a simulator stepped
+    by the supervisor's timer) right after each cmd. Returns the recording."""
     ros = RosHarness()
     out = tmp_path / 'run.mcap'
     try:
@@ -63,7 +64,13 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
         state_pub = driver.create_publisher(state_cls, 'state', 10)
         nominal_pub = driver.create_publisher(nominal_cls, 'nominal_cmd', 10)
         cmds: list = []
-        driver.create_subscription(cmd_cls, 'cmd', cmds.append, 100)
+        started = [False]
+
+        def on_cmd(msg) -> None:
+            cmds.append(msg)
+            if follow_cmd and started[0]:
+                tick()
+        driver.create_subscription(cmd_cls, 'cmd', on_cmd, 100)
         ros.spin_until(lambda: state_pub.get_subscription_count() >= 2
                        and nominal_pub.get_subscription_count() >= 2
                        and len(cmds) > 2, what='discovery')
@@ -76,7 +83,10 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
             nominal_pub.publish(nominal)
             state_pub.publish(state)
             ticker['k'] += 1
-        driver.create_timer(0.02, tick)
+        if follow_cmd:
+            started[0] = True
+        else:
+            driver.create_timer(0.02, tick)
         ros.spin_until(lambda: ticker['k'] >= STEPS, timeout=60, what='the run')
         n = len(cmds)
         ros.spin_until(lambda: len(cmds) >= n + 3, what='the last cmds')
@@ -138,7 +148,7 @@ def test_lander_run_is_reproduced(tmp_path):
         s[1] = max(0.0, s[1] - 0.003)
         s[2:6] = rng.normal(0, 0.1, 4)
         return Int32(data=int(rng.integers(0, 4))), Float64MultiArray(data=s.tolist())
-    run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step)
+    run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step, follow_cmd=True)
     result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
     check(result, 'lander (timer)')
     assert result.recoveries['started'] > 0
