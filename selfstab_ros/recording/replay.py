@@ -229,7 +229,8 @@ def _what_if(a: argparse.Namespace) -> int:
         stabilizer=StabilizerConfig(strategy=a.strategy, nudge_period=a.nudge_period,
                                     exit_hysteresis=a.exit_hysteresis,
                                     max_nudges=a.max_nudges),
-        stop_command=a.stop_command, params_file=a.params_file, node_name=a.node_name)
+        stop_command=a.stop_command, params_file=a.params_file, node_name=a.node_name,
+        allow_damaged=getattr(a, 'allow_damaged', False))
     png = None if a.no_png else (a.png or str(Path(a.file).with_suffix('.whatif.png')))
     result = run_what_if(a.file, a.what_if or None, cfg, png=png)
     if a.json:
