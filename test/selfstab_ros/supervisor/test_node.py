@@ -645,6 +645,9 @@ def test_learning_records_only_steps_whose_command_was_an_action(ros, tmp_path):
         return h.cmds[-1].linear.x
 
     ros.spin_until(lambda: send(0.25, (8, 8)) == 0.25, what='first passthrough')
+    deadline = time.monotonic() + 0.3  # late answers to the priming pairs drain first
+    while time.monotonic() < deadline:
+        ros.executor.spin_once(timeout_sec=0.02)
     base = sup.learned
     plan = [0.25, 0.0, 0.25, 0.1, 0.25, 0.25]  # E, idle, E, not an action, E, E
     cell = [8, 9]
