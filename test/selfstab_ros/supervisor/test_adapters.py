@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +26,8 @@ from selfstab_ros.supervisor.adapters import (
     twist_vector,
     yaw_from_quaternion,
 )
+
+ROOT = Path(__file__).resolve().parents[3]
 
 
 def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
@@ -218,3 +221,40 @@ def test_twist_nominal_gives_a_known_action_or_rejects(components):
         assert not all(math.isfinite(v) for v in components)
     else:
         assert index in (0, 1)
+
+
+def test_twist_limits_reject_by_default_and_clamp_when_asked():
+    from selfstab_ros.supervisor.adapters import twist_limits
+    actions = np.array([[0.5, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1.0]])
+    lin, ang = twist_limits(actions, 0.0, 0.0)
+    assert (lin, ang) == (0.75, 1.5)  # 1.5 x the longest configured command
+    huge = Twist()
+    huge.linear.x = 1e308
+    huge.linear.y = -1e308
+    with pytest.raises(AdapterError, match='max_linear'):
+        TwistNominalAdapter(actions, max_linear=lin, max_angular=ang).convert(huge)
+    clamp = TwistNominalAdapter(actions, max_linear=lin, max_angular=ang, clamp=True)
+    assert clamp.convert(huge) == 0
+    assert np.all(np.isfinite(clamp.last_vector))
+    assert np.linalg.norm(clamp.last_vector[:3]) == pytest.approx(0.75)
+    assert clamp.last_exact is None  # a clamped twist is no action's
+    ok = Twist()
+    ok.angular.z = 1.0
+    assert clamp.convert(ok) == 1 and clamp.last_exact == 1
+
+
+def test_parameter_files_are_read_without_ros_and_checked(tmp_path):
+    from selfstab_ros.supervisor.params import load_params_file, params_from_values
+    p, flat = load_params_file(ROOT / 'config' / 'supervisor_grid.yaml')
+    assert p.strategy == 'field' and p.actions == ('N', 'S', 'E', 'W')
+    assert flat['commands.stop'] == -1 and flat['qos.cmd.depth'] == 10
+    with pytest.raises(ConfigError, match='nudge_period'):
+        params_from_values({'nudge_period': 0})
+    with pytest.raises(ConfigError, match='rate_hz'):
+        params_from_values({'rate_hz': 'fast'})
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('just a string')
+    with pytest.raises(ConfigError, match='bad.yaml'):
+        load_params_file(bad)
+    with pytest.raises(ConfigError, match='missing.yaml'):
+        load_params_file(tmp_path / 'missing.yaml')
