@@ -570,6 +570,10 @@ def run_what_if(path: str | os.PathLike[str],
             error, stamp = '', None
             try:
                 if nominal_stamped:
+                    frame = sup.params.nominal_frame_id
+                    if frame and msg.header.frame_id != frame:
+                        raise ValueError(f'nominal frame_id {msg.header.frame_id!r}, expected '
+                                         f'{frame!r}')
                     stamp = stamp_ns(msg)
                 value = sup.read_nominal(msg)
             except _BAD_INPUT as exc:
