@@ -513,6 +513,8 @@ class Arbiter:
 
     def _between_recoveries(self) -> None:
         """Apply a pending stabilizer, or refresh learned targets, while no recovery runs."""
+        if self.stabilizer is not None and self.stabilizer.recovering:
+            return  # inside Z during the exit hysteresis: the recovery still runs
         if self._pending_stabilizer is not None:
             self.stabilizer = self._pending_stabilizer
             self._pending_stabilizer = None
