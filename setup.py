@@ -26,6 +26,7 @@ setup(
     entry_points={
         'console_scripts': [
             'supervisor = selfstab_ros.supervisor.node:main',
+            'fleet = selfstab_ros.supervisor.fleet:main',
             'recorder = selfstab_ros.recorder_node:main',
             'sim_bridge = sim_bridge.bridge_node:main',
             'policy = sim_bridge.policy_node:main',

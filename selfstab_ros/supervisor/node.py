@@ -50,7 +50,17 @@ _ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_st
                    'stamp_jump')
 _BAD_INPUT = (AdapterError, AttributeError, TypeError, ValueError, OverflowError)
 
-__all__ = ['SupervisorNode', 'main', 'make_executor', 'qos_profile', 'resolve_model_path', 'spin']
+__all__ = ['ModelLoader', 'SupervisorNode', 'load_model', 'main', 'make_executor', 'qos_profile',
+           'resolve_model_path', 'spin']
+
+#: ``loader(path, private=...)`` returns the model at ``path``; ``private``: the node will
+#: learn into it, so it must be the node's own (a fleet shares one read-only model otherwise).
+ModelLoader = Callable[..., SafetyModel]
+
+
+def load_model(path: str, *, private: bool = True) -> SafetyModel:
+    """Load the model file (each call its own copy): a single supervisor's loader."""
+    return SafetyModel.load(path)
 
 
 def qos_profile(q: supervisor_params.QosParams) -> QoSProfile:
@@ -63,9 +73,16 @@ def qos_profile(q: supervisor_params.QosParams) -> QoSProfile:
 class SupervisorNode(LifecycleNode):
     """Runtime safety supervision by self-stabilization (see the module docstring)."""
 
-    def __init__(self, node_name: str = 'supervisor', **kwargs: Any) -> None:
-        """Declare parameters, create topics, services and timers; block on nothing."""
+    def __init__(self, node_name: str = 'supervisor', *, models: ModelLoader | None = None,
+                 **kwargs: Any) -> None:
+        """Declare parameters, create topics, services and timers; block on nothing.
+
+        ``models`` loads the model on configure (default: :func:`load_model`); a fleet passes
+        one that shares a read-only model among its robots.
+        """
         super().__init__(node_name, **kwargs)
+        self._load_model = models or load_model
+        self._model_private = True
         self.params: SupervisorParams = supervisor_params.declare(self)
         p = self.params
         self.supervision: Supervision | None = None
@@ -124,13 +141,13 @@ class SupervisorNode(LifecycleNode):
         values = supervisor_params.resolve_commands(self._lookup, actions, self.params.cmd_type)
         return CommandEncoder(self.params.cmd_type, actions, values, self.params.cmd_frame_id)
 
-    def _configure(self) -> str:
+    def _configure(self, *, keep_inputs: bool = False) -> str:
         """Load the model and build the supervision; return '' or why not."""
         p = self.params
         if not p.model_path:
             return 'model_path is empty: nothing to supervise with'
         try:
-            model = SafetyModel.load(resolve_model_path(p.model_path))
+            model = self._load_model(resolve_model_path(p.model_path), private=p.learning)
         except SelfStabError as exc:
             return f'cannot load the model: {exc}'
         try:
@@ -141,10 +158,12 @@ class SupervisorNode(LifecycleNode):
         except SelfStabError as exc:
             return f'configuration does not fit the model {p.model_path}: {exc}'
         self.supervision = supervision
+        self._model_private = p.learning or self._load_model is load_model
         self.encoder = encoder
         self.arbiter.set_config(supervision.arbiter_config())
         self.arbiter.set_stabilizer(stabilizer)
-        self.arbiter.reset_inputs()
+        if not keep_inputs:
+            self.arbiter.reset_inputs()
         return ''
 
     # --- lifecycle -------------------------------------------------------------------------
@@ -494,7 +513,12 @@ class SupervisorNode(LifecycleNode):
         if 'enabled' in changes:
             self.arbiter.set_enabled(p.enabled)
         if 'learning' in changes:
-            self.arbiter.set_learning(p.learning)
+            if p.learning and not self._model_private and self.supervision is not None:
+                # Learning writes into the model: leave the shared one, learn into a copy.
+                reason = self._configure(keep_inputs=True)
+                if reason:
+                    self.get_logger().error(f'not learning: no copy of the model: {reason}')
+            self.arbiter.set_learning(p.learning and self._model_private)
         sup = self.supervision
         if any(name in changes for name in _ARBITER_PARAMS):
             self.arbiter.set_config(prepare.arbiter_config(

@@ -1,0 +1,156 @@
+"""The fleet host in this process: namespaces, shared models, the executor under fleet load."""
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, Int32
+
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.supervisor.fleet import EXECUTORS, Fleet, SharedModels, robot_namespaces
+from selfstab_ros.testing import maze_like_model
+
+STOP = -1
+
+
+@pytest.fixture
+def context():
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def robot_params(model: Path, **extra) -> list[Parameter]:
+    values = {'model_path': str(model), 'trigger': 'state', 'rate_hz': 10.0,
+              'state_timeout': 0.5, 'nominal_timeout': 3600.0, 'strategy': 'greedy',
+              'qos.state.depth': 1000, 'qos.cmd.depth': 1000, **extra}
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def spin_until(executor, predicate, timeout=30.0, what='condition'):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+        executor.spin_once(timeout_sec=0.05)
+
+
+def test_robot_namespaces_are_absolute_and_checked():
+    assert robot_namespaces(['r0', '/r1', 'site_a/r2/']) == ['/r0', '/r1', '/site_a/r2']
+    for bad, why in (([], 'empty'), (['r0', '/r0'], 'twice'), (['0r'], 'namespace'),
+                     (['r-1'], 'namespace'), (['/'], 'namespace')):
+        with pytest.raises(ConfigError, match=why):
+            robot_namespaces(bad)
+
+
+def test_shared_models_load_once_and_learning_gets_a_copy(tmp_path):
+    path = str(maze_like_model(tmp_path / 'grid.npz'))
+    models = SharedModels()
+    a, b = models(path), models(path)
+    assert a is b and models.loads == 1 and models.files == 1
+    private = models(path, private=True)
+    assert private is not a and models.loads == 2
+
+
+def test_fleet_shares_a_read_only_model_and_copies_it_for_a_learner(context, tmp_path):
+    model = maze_like_model(tmp_path / 'grid.npz')
+    names = ['r0', 'r1', 'r2']
+    fleet = Fleet(context, robots=names, robot_overrides={
+        f'/{n}': robot_params(model, learning=(n == 'r2')) for n in names})
+    executor = fleet.make_executor()
+    try:
+        r0, r1, r2 = (fleet.robots[f'/{n}'] for n in names)
+        spin_until(executor, lambda: all(r.active for r in fleet.robots.values()),
+                   what='autostart')
+        assert r0.get_fully_qualified_name() == '/r0/supervisor'
+        assert r0.model.omega is r1.model.omega  # one model, read by both
+        assert r2.model.omega is not r0.model.omega  # the learner's own copy
+        assert fleet.models.loads == 2
+        # ~/learn later on a sharing robot: it leaves the shared model for a copy.
+        r1.set_parameters([Parameter('learning', value=True)])
+        assert r1.arbiter.learning
+        assert r1.model.omega is not r0.model.omega
+        before = int(r0.model.omega.transitions.sum())
+        r1.model.observe((8, 8), 0, (7, 8))
+        assert int(r0.model.omega.transitions.sum()) == before
+    finally:
+        executor.shutdown()
+        fleet.destroy_node()
+
+
+@pytest.mark.parametrize('kind', EXECUTORS)
+def test_executor_under_fleet_load_answers_every_state_then_watchdogs_stop(context, tmp_path,
+                                                                          kind):
+    """20 robots at 50 Hz for 2 s from a publisher thread, spun by ``spin_once`` as main does.
+
+    Every state of every robot gets its cmd (the i-th answers the i-th, in order), and when the
+    states stop every robot's watchdog timer publishes the stop command: the executor fires
+    subscriptions and timers of many nodes while another thread publishes.
+    """
+    model = maze_like_model(tmp_path / 'grid.npz')
+    names = [f'r{i}' for i in range(20)]
+    fleet = Fleet(context, robots=names, executor=kind,
+                  robot_overrides={f'/{n}': robot_params(model, state_timeout=1.0)
+                                   for n in names})
+    harness = Node('load', context=context)
+    states = {n: harness.create_publisher(Float64MultiArray, f'/{n}/state', 1000) for n in names}
+    nominals = {n: harness.create_publisher(Int32, f'/{n}/nominal_cmd', 10) for n in names}
+    cmds: dict[str, list[int]] = {n: [] for n in names}
+    for n in names:
+        harness.create_subscription(Int32, f'/{n}/cmd',
+                                    lambda m, n=n: cmds[n].append(m.data), 1000)
+    executor = fleet.make_executor()
+    executor.add_node(harness)
+    try:
+        spin_until(executor, lambda: all(
+            states[n].get_subscription_count() and harness.count_publishers(f'/{n}/cmd')
+            for n in names) and all(r.active for r in fleet.robots.values()), what='discovery')
+        for i, n in enumerate(names):
+            nominals[n].publish(Int32(data=i % 4))
+        prime = Float64MultiArray(data=[8.0, 8.0])
+
+        def primed() -> bool:
+            for i, n in enumerate(names):
+                if not cmds[n] or cmds[n][-1] != i % 4:
+                    states[n].publish(prime)
+            return all(cmds[n] and cmds[n][-1] == i % 4 for i, n in enumerate(names))
+
+        spin_until(executor, primed, what='every robot passing its nominal through')
+        for n in names:
+            cmds[n].clear()
+        count, done = 100, threading.Event()
+
+        def publish() -> None:
+            msg = Float64MultiArray(data=[8.0, 8.0])
+            start = time.monotonic()
+            for k in range(count):
+                time.sleep(max(0.0, start + k * 0.02 - time.monotonic()))
+                for n in names:
+                    states[n].publish(msg)
+            done.set()
+
+        thread = threading.Thread(target=publish)
+        thread.start()
+        while not done.is_set():
+            executor.spin_once(timeout_sec=0.05)
+        thread.join()
+        spin_until(executor, lambda: all(len(c) >= count for c in cmds.values()),
+                   what=f'{count} cmds per robot')
+        for i, n in enumerate(names):
+            assert cmds[n][:count] == [i % 4] * count, (n, cmds[n][:count])
+        spin_until(executor, lambda: all(STOP in c[count:] for c in cmds.values()),
+                   what='a watchdog stop on every robot')
+    finally:
+        executor.remove_node(harness)
+        harness.destroy_node()
+        executor.shutdown()
+        fleet.destroy_node()
