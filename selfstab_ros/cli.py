@@ -29,6 +29,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                          'supervisor latency against a bare rclpy relay'),
     'bench recorder': ('selfstab_ros.benchmarks.recorder', 'recorder throughput and drops'),
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
+    'bench fleet': ('selfstab_ros.benchmarks.fleet',
+                    'N robots at 50 Hz: one fleet process vs one process per robot'),
 }
 
 

@@ -1,0 +1,447 @@
+"""``selfstab bench fleet``: N robots at 50 Hz, one fleet process against one process per robot.
+
+For each N the same run measures, one after the other on the same machine:
+
+* ``fleet``: one ``fleet`` process hosting N supervisors (``fleet_executor``, default events);
+* ``processes``: N supervisor processes (``python -m selfstab_ros.supervisor.node``), up to
+  ``--max-processes``;
+* ``relay``: one process of N bare relays (subscribe state, publish a preallocated Int32) on
+  the EventsExecutor: what DDS and the load generator alone cost, the floor of the others.
+
+Every robot runs ``trigger: state`` on the grid model (one cmd per state). The load generator
+is sharded over processes (``--robots-per-shard``); each shard publishes its robots' states
+on an absolute 50 Hz schedule (shards phase-shifted), in one thread with its own EventsExecutor,
+and times each cmd against its state (the i-th cmd of a robot answers its i-th state; warm-up
+cmds carry another value). It reports its own capacity: the share of states it published
+more than 2 ms behind schedule, and its CPU. Latency is state publish to cmd arrival; a period
+is missed when the cmd came more than 20 ms after its state, or never. CPU per robot is the
+process CPU time of the processes under test over the measured window, per robot, in % of a
+core (from /proc). Results: a table, ``--csv`` and ``--png`` (the cost curve against N).
+DDS stays on loopback in a ROS domain of its own.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+DEPTH = 1000  # state and cmd queues: a stall delays messages rather than dropping them
+PERIOD_LIMIT_MS = 20.0
+LATE_PUBLISH_NS = 2_000_000
+MODES = ('fleet', 'processes', 'relay')
+STATE = (8.0, 8.0)  # safe: the supervisor passes the nominal through
+
+
+def _isolate_network() -> None:
+    """Keep DDS discovery on loopback in a domain of our own (before rclpy.init)."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_DOMAIN_ID'] = os.environ.get('SELFSTAB_BENCH_DOMAIN_ID',
+                                                 str(100 + os.getpid() % 100))
+
+
+def supervisor_yaml(model: Path, executor: str) -> str:
+    """Return the parameters every supervisor under test gets (the ``/**`` section)."""
+    return (f'/**:\n  ros__parameters:\n    model_path: {model}\n    trigger: state\n'
+            '    rate_hz: 2.0\n    state_timeout: 5.0\n    nominal_timeout: 3600.0\n'
+            '    strategy: greedy\n    diagnostics_period: 1.0\n'
+            f'    executor: {executor}\n'
+            f'    qos: {{state: {{depth: {DEPTH}}}, cmd: {{depth: {DEPTH}}}}}\n')
+
+
+def fleet_yaml(model: Path, robots: Sequence[str], executor: str) -> str:
+    """Return the fleet params file: the supervisors' section, then the fleet's."""
+    names = ', '.join(f"'{r}'" for r in robots)
+    return (supervisor_yaml(model, 'events') + 'fleet:\n  ros__parameters:\n'
+            f'    robots: [{names}]\n    fleet_executor: {executor}\n')
+
+
+# --- the processes under test --------------------------------------------------------------
+
+
+def relay_fleet_main(robots: Sequence[str]) -> int:
+    """Run one bare relay per robot namespace on one EventsExecutor until interrupted."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from selfstab_ros.benchmarks.supervisor_latency import make_relay
+    from selfstab_ros.supervisor.node import make_executor, spin
+    rclpy.init()
+    nodes = []
+    try:
+        executor = make_executor('events')
+        for ns in robots:
+            nodes.append(make_relay(namespace=f'/{ns}'))
+            executor.add_node(nodes[-1])
+        spin(executor, nodes[0].context)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _popen(cmd: list[str]) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
+                  executor: str) -> list[subprocess.Popen[bytes]]:
+    """Start the processes under test for ``mode``."""
+    py = sys.executable
+    if mode == 'fleet':
+        path = tmp / 'fleet.yaml'
+        path.write_text(fleet_yaml(model, robots, executor))
+        return [_popen([py, '-m', 'selfstab_ros.supervisor.fleet', '--ros-args',
+                        '--params-file', str(path)])]
+    if mode == 'relay':
+        return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet', '--relay-fleet',
+                        ','.join(robots)])]
+    path = tmp / 'supervisor.yaml'
+    path.write_text(supervisor_yaml(model, executor))
+    return [_popen([py, '-m', 'selfstab_ros.supervisor.node', '--ros-args', '--params-file',
+                    str(path), '-r', f'__ns:=/{ns}']) for ns in robots]
+
+
+def stop_all(procs: Sequence[subprocess.Popen[Any]]) -> None:
+    """Interrupt every process, then kill what is still running after 10 s."""
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    deadline = time.monotonic() + 10.0
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def cpu_seconds(pids: Sequence[int]) -> float:
+    """Return the user + system CPU seconds the processes used so far (Linux /proc)."""
+    tick = os.sysconf('SC_CLK_TCK')
+    total = 0.0
+    for pid in pids:
+        try:
+            with open(f'/proc/{pid}/stat', encoding='ascii') as f:
+                parts = f.read().rsplit(')', 1)[1].split()
+        except OSError:
+            continue
+        total += (int(parts[11]) + int(parts[12])) / tick
+    return total
+
+
+# --- the load generator (one shard) --------------------------------------------------------
+
+
+def shard_main(robots: Sequence[str], first_index: int, rate_hz: float, seconds: float,
+               phase: float) -> int:
+    """Drive ``robots`` at ``rate_hz``: discovery and warm-up, 'ready', wait for 'go', measure.
+
+    Prints one JSON line: per robot the publish and cmd arrival times, and the late publishes.
+    """
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from std_msgs.msg import Float64MultiArray, Int32
+    rclpy.init()
+    node = Node(f'bench_shard_{first_index}')
+    executor = EventsExecutor()
+    executor.add_node(node)
+    n = len(robots)
+    measured = [(first_index + k) % 4 for k in range(n)]
+    warm = [(v + 1) % 4 for v in measured]
+    states = [node.create_publisher(Float64MultiArray, f'/{ns}/state', DEPTH) for ns in robots]
+    nominals = [node.create_publisher(Int32, f'/{ns}/nominal_cmd', 10) for ns in robots]
+    arrivals: list[list[int]] = [[] for _ in robots]
+    values: list[list[int]] = [[] for _ in robots]
+
+    def on_cmd(k: int) -> Any:
+        def callback(msg: Any) -> None:
+            arrivals[k].append(time.perf_counter_ns())
+            values[k].append(msg.data)
+        return callback
+
+    for k, ns in enumerate(robots):
+        node.create_subscription(Int32, f'/{ns}/cmd', on_cmd(k), DEPTH)
+    msg = Float64MultiArray(data=list(STATE))
+
+    def spin_for(sec: float) -> None:
+        end = time.monotonic() + sec
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+
+    try:
+        deadline = time.monotonic() + 120.0 + n
+        while not all(states[k].get_subscription_count() > 0 and nominals[k]
+                      .get_subscription_count() > 0 and node.count_publishers(f'/{ns}/cmd') > 0
+                      for k, ns in enumerate(robots)):
+            if time.monotonic() > deadline:
+                raise RuntimeError('discovery timed out')
+            spin_for(0.1)
+        for k in range(n):
+            nominals[k].publish(Int32(data=warm[k]))
+        while not all(v and v[-1] == warm[k] for k, v in enumerate(values)):
+            if time.monotonic() > deadline:
+                raise RuntimeError('warm-up timed out')
+            for k in range(n):
+                nominals[k].publish(Int32(data=warm[k]))
+                states[k].publish(msg)
+            spin_for(0.1)
+        for k in range(n):
+            nominals[k].publish(Int32(data=measured[k]))
+        spin_for(1.0)
+        print('ready', flush=True)
+        sys.stdin.readline()  # 'go'
+        spin_for(0.5)  # the parent's CPU sample and the other shards' go
+        for k in range(n):
+            arrivals[k].clear()
+            values[k].clear()
+        period = int(1e9 / rate_hz)
+        count = int(seconds * rate_hz)
+        start = time.perf_counter_ns() + int(phase * period) + 10_000_000
+        sent: list[list[int]] = [[] for _ in robots]
+        late = 0
+        for i in range(count):
+            due = start + i * period
+            while True:
+                wait = due - time.perf_counter_ns()
+                if wait <= 0:
+                    break
+                executor.spin_once(timeout_sec=wait / 1e9)
+            if time.perf_counter_ns() - due > LATE_PUBLISH_NS:
+                late += 1
+            for k in range(n):
+                sent[k].append(time.perf_counter_ns())
+                states[k].publish(msg)
+        spin_for(1.0)
+        out = {'robots': list(robots), 'late': late, 'periods': count,
+               'sent': sent, 'arrivals': [[t for t, v in zip(arrivals[k], values[k])
+                                           if v == measured[k]] for k in range(n)],
+               'stray': [sum(v != measured[k] for v in values[k]) for k in range(n)]}
+        print(json.dumps(out), flush=True)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+# --- one point -----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Point:
+    """One measured (mode, N)."""
+
+    mode: str
+    robots: int
+    rate_hz: float
+    seconds: float
+    sent: int
+    answered: int
+    p50_ms: float
+    p99_ms: float
+    max_ms: float
+    missed_share: float
+    cpu_per_robot_pct: float
+    cpu_total_pct: float
+    generator_shards: int
+    generator_cpu_pct: float
+    generator_late_share: float
+    load_1min: float
+
+
+def measure_point(mode: str, n: int, args: argparse.Namespace, model: Path,
+                  tmp: Path) -> Point:
+    """Start the processes under test and the shards, measure, stop everything."""
+    robots = [f'{mode[0]}{n}_{i}' for i in range(n)]
+    targets = start_targets(mode, robots, model, tmp, args.executor)
+    shards: list[subprocess.Popen[str]] = []
+    per = args.robots_per_shard
+    groups = [robots[i:i + per] for i in range(0, n, per)]
+    try:
+        for s, group in enumerate(groups):
+            shards.append(subprocess.Popen(
+                [sys.executable, '-m', 'selfstab_ros.benchmarks.fleet', '--shard', ','.join(group),
+                 '--first-index', str(s * per), '--rate', str(args.rate), '--seconds',
+                 str(args.seconds), '--phase', str(s / len(groups))],
+                env=dict(os.environ), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL, text=True))
+        for shard in shards:
+            line = shard.stdout.readline() if shard.stdout else ''
+            if line.strip() != 'ready':
+                raise RuntimeError(f'{mode} N={n}: a load shard did not get ready')
+        target_pids = [p.pid for p in targets]
+        shard_pids = [p.pid for p in shards]
+        cpu0, gen0, t0 = cpu_seconds(target_pids), cpu_seconds(shard_pids), time.monotonic()
+        for shard in shards:
+            if shard.stdin is None:
+                raise RuntimeError('a load shard has no stdin')
+            shard.stdin.write('go\n')
+            shard.stdin.flush()
+        time.sleep(0.5 + args.seconds)
+        cpu1, gen1, t1 = cpu_seconds(target_pids), cpu_seconds(shard_pids), time.monotonic()
+        results = []
+        for shard in shards:
+            out, _ = shard.communicate(timeout=60 + args.seconds)
+            results.append(json.loads(out.strip().splitlines()[-1]))
+    finally:
+        stop_all(shards)
+        stop_all(targets)
+    lat, missed, sent, answered, late, periods = [], 0, 0, 0, 0, 0
+    for r in results:
+        late, periods = late + r['late'], periods + r['periods']
+        for s, a in zip(r['sent'], r['arrivals']):
+            m = min(len(s), len(a))
+            d = (np.asarray(a[:m], dtype=np.int64) - np.asarray(s[:m], dtype=np.int64)) / 1e6
+            lat.append(d)
+            missed += int(np.sum(d > PERIOD_LIMIT_MS)) + len(s) - m
+            sent, answered = sent + len(s), answered + len(a)
+    all_lat = np.concatenate(lat) if lat else np.empty(0)
+    wall = t1 - t0
+    cpu_total = 100.0 * (cpu1 - cpu0) / wall
+    pct = (lambda q: float(np.percentile(all_lat, q))) if all_lat.size else (lambda q: math.nan)
+    return Point(mode, n, args.rate, args.seconds, sent, answered, pct(50), pct(99),
+                 float(all_lat.max()) if all_lat.size else math.nan,
+                 missed / sent if sent else math.nan, cpu_total / n, cpu_total, len(shards),
+                 100.0 * (gen1 - gen0) / wall, late / periods if periods else math.nan,
+                 os.getloadavg()[0])
+
+
+# --- report --------------------------------------------------------------------------------
+
+
+def table(points: Sequence[Point]) -> str:
+    """Return the markdown table of the points."""
+    lines = ['| mode | N | p50 ms | p99 ms | max ms | missed | CPU/robot % | CPU total % | '
+             'shards | generator CPU % | generator late | sent/answered | load |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+    for p in points:
+        lines.append(f'| {p.mode} | {p.robots} | {p.p50_ms:.2f} | {p.p99_ms:.2f} | '
+                     f'{p.max_ms:.1f} | {100 * p.missed_share:.2f}% | {p.cpu_per_robot_pct:.2f} | '
+                     f'{p.cpu_total_pct:.0f} | {p.generator_shards} | {p.generator_cpu_pct:.0f} | '
+                     f'{100 * p.generator_late_share:.2f}% | {p.sent}/{p.answered} | '
+                     f'{p.load_1min:.1f} |')
+    return '\n'.join(lines)
+
+
+def write_csv(points: Sequence[Point], path: Path) -> None:
+    """Write the points as CSV (one row per mode and N)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, 'w', newline='', encoding='utf-8') as f:
+        writer = csv.writer(f)
+        writer.writerow([fl.name for fl in fields(Point)])
+        for p in points:
+            writer.writerow(list(asdict(p).values()))
+
+
+def plot(points: Sequence[Point], path: Path) -> None:
+    """Draw p99 latency, missed periods and CPU per robot against N for each mode."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    panels = (('p99_ms', 'p99 state-to-cmd latency (ms)', PERIOD_LIMIT_MS),
+              ('missed_share', 'missed periods (share)', 0.001),
+              ('cpu_per_robot_pct', 'CPU per robot (% of a core)', 0.5))
+    for ax, (key, label, goal) in zip(axes, panels):
+        for mode in MODES:
+            rows = sorted((p for p in points if p.mode == mode), key=lambda p: p.robots)
+            if rows:
+                ax.plot([p.robots for p in rows], [max(getattr(p, key), 1e-5) for p in rows],
+                        marker='o', label=mode)
+        ax.axhline(goal, color='grey', linestyle='--', linewidth=1, label='goal')
+        ax.set_xscale('log')
+        ax.set_yscale('log')
+        ax.set_xlabel('robots (N)')
+        ax.set_title(label, fontsize=10)
+        ax.grid(True, which='both', alpha=0.3)
+    axes[0].legend(fontsize=8)
+    rate = points[0].rate_hz if points else 50.0
+    fig.suptitle(f'supervisors at {rate:g} Hz each on {os.cpu_count()} cores: one fleet process '
+                 'vs one process per robot', fontsize=11)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark (or, with ``--shard`` / ``--relay-fleet``, one of its children)."""
+    parser = argparse.ArgumentParser(prog='selfstab bench fleet', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--robots', type=int, nargs='+', default=[1, 10, 50, 100, 200],
+                        help='fleet sizes N')
+    parser.add_argument('--modes', nargs='+', default=list(MODES), choices=MODES)
+    parser.add_argument('--rate', type=float, default=50.0, help='states per second per robot')
+    parser.add_argument('--seconds', type=float, default=10.0, help='measured seconds per point')
+    parser.add_argument('--max-processes', type=int, default=10,
+                        help='largest N run as one process per robot (each costs a Python '
+                        'interpreter and an executor)')
+    parser.add_argument('--robots-per-shard', type=int, default=25,
+                        help='robots per load-generator process')
+    parser.add_argument('--executor', default='events', choices=('events', 'single_threaded'),
+                        help='executor of the processes under test')
+    parser.add_argument('--csv', type=Path, help='write the points here')
+    parser.add_argument('--png', type=Path, help='draw the cost curve here')
+    parser.add_argument('--shard', help=argparse.SUPPRESS)
+    parser.add_argument('--first-index', type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument('--phase', type=float, default=0.0, help=argparse.SUPPRESS)
+    parser.add_argument('--relay-fleet', help=argparse.SUPPRESS)
+    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.shard:
+        return shard_main(args.shard.split(','), args.first_index, args.rate, args.seconds,
+                          args.phase)
+    if args.relay_fleet:
+        return relay_fleet_main(args.relay_fleet.split(','))
+    _isolate_network()
+    from selfstab_ros.testing import maze_like_model
+    points: list[Point] = []
+    with tempfile.TemporaryDirectory() as tmp_name:
+        tmp = Path(tmp_name)
+        model = maze_like_model(tmp / 'grid.npz')
+        for n in args.robots:
+            for mode in args.modes:
+                if mode == 'processes' and n > args.max_processes:
+                    print(f'  processes N={n}: skipped (over --max-processes '
+                          f'{args.max_processes})', flush=True)
+                    continue
+                try:
+                    point = measure_point(mode, n, args, model, tmp)
+                except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
+                    print(f'  {mode} N={n}: failed: {exc}', flush=True)
+                    continue
+                points.append(point)
+                print(f'  {mode} N={n}: p50 {point.p50_ms:.2f} ms, p99 {point.p99_ms:.2f} ms, '
+                      f'missed {100 * point.missed_share:.2f}%, CPU/robot '
+                      f'{point.cpu_per_robot_pct:.2f}%, generator late '
+                      f'{100 * point.generator_late_share:.2f}%', flush=True)
+    load = os.getloadavg()
+    print(f'\n{args.rate:g} Hz per robot, {args.seconds:g} s per point, ROS_DOMAIN_ID '
+          f'{os.environ["ROS_DOMAIN_ID"]}, discovery LOCALHOST; load average at the end '
+          f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores')
+    print(table(points))
+    if args.csv:
+        write_csv(points, args.csv)
+    if args.png and points:
+        plot(points, args.png)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
