@@ -3,6 +3,8 @@
 For each N the same run measures, one after the other on the same machine:
 
 * ``fleet``: one ``fleet`` process hosting N supervisors (``fleet_executor``, default events);
+* ``fleets``: the N robots split over ``--fleet-processes`` fleet processes (default: one per
+  core), so the supervision of many robots can use every core;
 * ``processes``: N supervisor processes (``python -m selfstab_ros.supervisor.node``), up to
   ``--max-processes``;
 * ``relay``: one process of N bare relays (subscribe state, publish a preallocated Int32) on
@@ -40,7 +42,7 @@ import numpy as np
 DEPTH = 1000  # state and cmd queues: a stall delays messages rather than dropping them
 PERIOD_LIMIT_MS = 20.0
 LATE_PUBLISH_NS = 2_000_000
-MODES = ('fleet', 'processes', 'relay')
+MODES = ('fleet', 'fleets', 'processes', 'relay')
 STATE = (8.0, 8.0)  # safe: the supervisor passes the nominal through
 
 
@@ -100,14 +102,18 @@ def _popen(cmd: list[str]) -> subprocess.Popen[bytes]:
 
 
 def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
-                  executor: str) -> list[subprocess.Popen[bytes]]:
+                  executor: str, fleet_processes: int = 1) -> list[subprocess.Popen[bytes]]:
     """Start the processes under test for ``mode``."""
     py = sys.executable
-    if mode == 'fleet':
-        path = tmp / 'fleet.yaml'
-        path.write_text(fleet_yaml(model, robots, executor))
-        return [_popen([py, '-m', 'selfstab_ros.supervisor.fleet', '--ros-args',
-                        '--params-file', str(path)])]
+    if mode in ('fleet', 'fleets'):
+        k = 1 if mode == 'fleet' else max(1, min(fleet_processes, len(robots)))
+        procs = []
+        for j in range(k):
+            path = tmp / f'fleet_{j}.yaml'
+            path.write_text(fleet_yaml(model, robots[j::k], executor))
+            procs.append(_popen([py, '-m', 'selfstab_ros.supervisor.fleet', '--ros-args',
+                                 '--params-file', str(path)]))
+        return procs
     if mode == 'relay':
         return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet', '--relay-fleet',
                         ','.join(robots)])]
@@ -222,7 +228,11 @@ def shard_main(robots: Sequence[str], first_index: int, rate_hz: float, seconds:
                 wait = due - time.perf_counter_ns()
                 if wait <= 0:
                     break
-                executor.spin_once(timeout_sec=wait / 1e9)
+                # spin_once's timeout overshoots by a millisecond or more: sleep the last 2 ms
+                if wait > 3_000_000:
+                    executor.spin_once(timeout_sec=(wait - 2_000_000) / 1e9)
+                else:
+                    time.sleep(wait / 1e9)
             if time.perf_counter_ns() - due > LATE_PUBLISH_NS:
                 late += 1
             for k in range(n):
@@ -269,8 +279,9 @@ class Point:
 def measure_point(mode: str, n: int, args: argparse.Namespace, model: Path,
                   tmp: Path) -> Point:
     """Start the processes under test and the shards, measure, stop everything."""
-    robots = [f'{mode[0]}{n}_{i}' for i in range(n)]
-    targets = start_targets(mode, robots, model, tmp, args.executor)
+    robots = [f'{mode}{n}_{i}' for i in range(n)]
+    targets = start_targets(mode, robots, model, tmp, args.executor,
+                            getattr(args, 'fleet_processes', 1))
     shards: list[subprocess.Popen[str]] = []
     per = args.robots_per_shard
     groups = [robots[i:i + per] for i in range(0, n, per)]
@@ -393,6 +404,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--max-processes', type=int, default=10,
                         help='largest N run as one process per robot (each costs a Python '
                         'interpreter and an executor)')
+    parser.add_argument('--fleet-processes', type=int, default=os.cpu_count() or 1,
+                        help='fleet processes of the fleets mode (default: one per core)')
     parser.add_argument('--robots-per-shard', type=int, default=25,
                         help='robots per load-generator process')
     parser.add_argument('--executor', default='events', choices=('events', 'single_threaded'),

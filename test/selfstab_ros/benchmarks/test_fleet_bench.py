@@ -1,0 +1,41 @@
+"""The fleet benchmark: its params files, a short real point, and its CSV and figure."""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+
+import yaml
+
+from selfstab_ros.benchmarks import fleet as bench
+from selfstab_ros.supervisor import params as supervisor_params
+from selfstab_ros.testing import maze_like_model
+
+
+def test_generated_params_file_is_a_fleet_of_bench_supervisors(tmp_path):
+    text = bench.fleet_yaml(tmp_path / 'grid.npz', ['f2_0', 'f2_1'], 'events')
+    doc = yaml.safe_load(text)
+    assert doc['fleet']['ros__parameters'] == {'robots': ['f2_0', 'f2_1'],
+                                               'fleet_executor': 'events'}
+    path = tmp_path / 'fleet.yaml'
+    path.write_text(text)
+    p, _ = supervisor_params.load_params_file(path)
+    assert p.trigger == 'state' and p.qos['state'].depth == bench.DEPTH
+
+
+def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path):
+    """Two robots in a fleet process, 1 s at 50 Hz: every state answered, the files written."""
+    model = maze_like_model(tmp_path / 'grid.npz')
+    args = argparse.Namespace(executor='events', robots_per_shard=1, rate=50.0, seconds=1.0)
+    point = bench.measure_point('fleet', 2, args, model, tmp_path)
+    assert point.sent == 100 and point.answered == 100, point
+    assert point.generator_shards == 2
+    assert 0 < point.p50_ms <= point.p99_ms <= point.max_ms
+    assert point.cpu_total_pct > 0 and point.cpu_per_robot_pct == point.cpu_total_pct / 2
+    bench.write_csv([point], tmp_path / 'fleet.csv')
+    with open(tmp_path / 'fleet.csv', encoding='utf-8') as f:
+        rows = list(csv.DictReader(f))
+    assert rows[0]['mode'] == 'fleet' and rows[0]['robots'] == '2'
+    bench.plot([point], tmp_path / 'fleet.png')
+    assert os.path.getsize(tmp_path / 'fleet.png') > 1000
+    assert '| fleet | 2 |' in bench.table([point])
