@@ -361,8 +361,21 @@ def write_csv(points: Sequence[Point], path: Path) -> None:
             writer.writerow(list(asdict(p).values()))
 
 
+def read_csv(path: Path) -> list[Point]:
+    """Read points back from :func:`write_csv`'s file."""
+    kinds = {fl.name: fl.type for fl in fields(Point)}
+    with open(path, newline='', encoding='utf-8') as f:
+        return [Point(**{k: (v if kinds[k] == 'str' else int(v) if kinds[k] == 'int'
+                             else float(v)) for k, v in row.items()})
+                for row in csv.DictReader(f)]
+
+
 def plot(points: Sequence[Point], path: Path) -> None:
-    """Draw p99 latency, missed periods and CPU per robot against N for each mode."""
+    """Draw p99 latency, missed periods and CPU per robot against N for each mode.
+
+    A point where most periods were missed is drawn as an x: the processes under test could
+    not keep up, so their CPU is what the machine gave them, not what the load needed.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -373,9 +386,15 @@ def plot(points: Sequence[Point], path: Path) -> None:
     for ax, (key, label, goal) in zip(axes, panels):
         for mode in MODES:
             rows = sorted((p for p in points if p.mode == mode), key=lambda p: p.robots)
-            if rows:
-                ax.plot([p.robots for p in rows], [max(getattr(p, key), 1e-5) for p in rows],
-                        marker='o', label=mode)
+            if not rows:
+                continue
+            xs = [p.robots for p in rows]
+            ys = [max(getattr(p, key), 1e-5) for p in rows]
+            line, = ax.plot(xs, ys, marker='o', label=mode)
+            over = [(x, y) for x, y, p in zip(xs, ys, rows) if p.missed_share > 0.5]
+            if over:
+                ax.plot(*zip(*over), linestyle='none', marker='x', markersize=11,
+                        color='black')
         ax.axhline(goal, color='grey', linestyle='--', linewidth=1, label='goal')
         ax.set_xscale('log')
         ax.set_yscale('log')
@@ -384,8 +403,9 @@ def plot(points: Sequence[Point], path: Path) -> None:
         ax.grid(True, which='both', alpha=0.3)
     axes[0].legend(fontsize=8)
     rate = points[0].rate_hz if points else 50.0
-    fig.suptitle(f'supervisors at {rate:g} Hz each on {os.cpu_count()} cores: one fleet process '
-                 'vs one process per robot', fontsize=11)
+    fig.suptitle(f'supervisors at {rate:g} Hz each on {os.cpu_count()} shared cores: fleet '
+                 'process(es) vs one process per robot (x: overloaded; 0 drawn at 1e-5)',
+                 fontsize=11)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -412,6 +432,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='executor of the processes under test')
     parser.add_argument('--csv', type=Path, help='write the points here')
     parser.add_argument('--png', type=Path, help='draw the cost curve here')
+    parser.add_argument('--from-csv', type=Path,
+                        help='measure nothing: print and draw the points of this CSV')
     parser.add_argument('--shard', help=argparse.SUPPRESS)
     parser.add_argument('--first-index', type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument('--phase', type=float, default=0.0, help=argparse.SUPPRESS)
@@ -422,6 +444,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                           args.phase)
     if args.relay_fleet:
         return relay_fleet_main(args.relay_fleet.split(','))
+    if args.from_csv:
+        points = read_csv(args.from_csv)
+        print(table(points))
+        if args.png:
+            plot(points, args.png)
+        return 0
     _isolate_network()
     from selfstab_ros.testing import maze_like_model
     points: list[Point] = []
