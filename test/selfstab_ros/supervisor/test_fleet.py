@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -152,5 +153,22 @@ def test_executor_under_fleet_load_answers_every_state_then_watchdogs_stop(conte
     finally:
         executor.remove_node(harness)
         harness.destroy_node()
+        executor.shutdown()
+        fleet.destroy_node()
+
+
+def test_a_robot_whose_model_does_not_load_stays_stopped_alone(context, tmp_path):
+    model = maze_like_model(tmp_path / 'grid.npz')
+    fleet = Fleet(context, robots=['r0', 'r1'], robot_overrides={
+        '/r0': robot_params(model), '/r1': robot_params(tmp_path / 'missing.npz')})
+    executor = fleet.make_executor()
+    try:
+        r0, r1 = fleet.robots['/r0'], fleet.robots['/r1']
+        spin_until(executor, lambda: r0.active, what='r0 autostart')
+        executor.spin_once(timeout_sec=0.2)
+        assert not r1.active and r1.model is None
+        assert 'cannot load the model' in r1.arbiter.status
+        assert r1.status()[0] == DiagnosticStatus.ERROR
+    finally:
         executor.shutdown()
         fleet.destroy_node()
