@@ -520,6 +520,11 @@ class SupervisorNode(LifecycleNode):
                 reason = self._configure(keep_inputs=True)
                 if reason:
                     self.get_logger().error(f'not learning: no copy of the model: {reason}')
+                elif self.arbiter.recovering and self.supervision is not None:
+                    # The running recovery's stabilizer reads the shared model, and learning
+                    # would write into it: restart the recovery on the copy now.
+                    self.arbiter.set_stabilizer(None)
+                    self.arbiter.set_stabilizer(self.supervision.new_stabilizer())
             self.arbiter.set_learning(p.learning and self._model_private)
         sup = self.supervision
         if any(name in changes for name in _ARBITER_PARAMS):

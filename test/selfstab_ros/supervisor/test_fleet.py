@@ -76,12 +76,21 @@ def test_fleet_shares_a_read_only_model_and_copies_it_for_a_learner(context, tmp
         assert r0.model.omega is r1.model.omega  # one model, read by both
         assert r2.model.omega is not r0.model.omega  # the learner's own copy
         assert fleet.models.loads == 2
-        # ~/learn later on a sharing robot: it leaves the shared model for a copy.
+        # ~/learn later on a sharing robot, in the middle of a recovery: it leaves the shared
+        # model for a copy at once, and what it learns never reaches the others.
+        before = int(r0.model.omega.transitions.sum())
+        r1._on_nominal(Int32(data=3))
+        r1._on_state(Float64MultiArray(data=[8.0, 3.0]))
+        assert r1.arbiter.recovering
         r1.set_parameters([Parameter('learning', value=True)])
         assert r1.arbiter.learning
         assert r1.model.omega is not r0.model.omega
-        before = int(r0.model.omega.transitions.sum())
-        r1.model.observe((8, 8), 0, (7, 8))
+        assert r1.arbiter.stabilizer.model is r1.model
+        for col in (4.0, 5.0, 6.0, 7.0):
+            r1._on_nominal(Int32(data=2))
+            r1._on_state(Float64MultiArray(data=[8.0, col]))
+        assert r1.arbiter.learned > 0
+        assert int(r1.model.omega.transitions.sum()) > before
         assert int(r0.model.omega.transitions.sum()) == before
     finally:
         executor.shutdown()
