@@ -9,7 +9,7 @@ import pytest
 from catkin_pkg.package import parse_package
 
 ROOT = Path(__file__).resolve().parents[1]
-EXECUTABLES = ('supervisor', 'recorder', 'sim_bridge', 'policy', 'selfstab')
+EXECUTABLES = ('supervisor', 'fleet', 'recorder', 'sim_bridge', 'policy', 'selfstab')
 
 
 def test_package_xml_is_format_3_ament_python():
