@@ -353,11 +353,11 @@ class LookaheadStrategy:
         """Nothing is cached: Omega is read at every choice."""
 
 
-STRATEGIES = ('greedy', 'field', 'lookahead')
+STRATEGIES = ('greedy', 'field', 'lookahead', 'plan')
 
 
 def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStrategy:
-    """Build a strategy by name: ``greedy``, ``field`` or ``lookahead``.
+    """Build a strategy by name: ``greedy``, ``field``, ``lookahead`` or ``plan``.
 
     Raises:
         ConfigError: for an unknown name or options the strategy does not take.
@@ -370,6 +370,9 @@ def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStra
             return FieldStrategy(model, **options)
         if name == 'lookahead':
             return LookaheadStrategy(model, **options)
+        if name == 'plan':  # state-conditioned planning on recorded transitions
+            from selfstab_ros.core.planner import PlanStrategy
+            return PlanStrategy(model, **options)
     except TypeError as exc:
         raise ConfigError(f'bad options for strategy {name!r}: {exc}') from None
     raise ConfigError(f'unknown strategy {name!r}; choose one of {list(STRATEGIES)}')

@@ -1,0 +1,488 @@
+"""State-conditioned recovery planning on recorded transitions (no neural network).
+
+Omega's mean change per action is the same everywhere in the state space, so ``lookahead`` cannot
+steer a robot whose action effects depend on where it is (a lander's engines push along its tilt).
+Two pieces here use the recorded transitions (s, a, s') of a :class:`TransitionStore` instead:
+
+* :class:`LocalModel`: the effect of each action near a state, from its ``k`` nearest recorded
+  transitions of that action (in a state space normalised per attribute by the spread of the
+  recorded states, within ``radius``), as a ridge-regularised local linear fit
+  ``s' - s = c_a + J_a (s - s0) / scale`` (``fit='linear'``) or their mean change
+  (``fit='mean'``). ``around(state)`` fits once around one state (the planner's fast path);
+  ``predict(states, actions)`` fits around every row (for checks over many states).
+* :class:`PlanStrategy` (``'plan'`` in ``make_strategy``): a short-horizon search over every
+  sequence of ``horizon`` actions, each held for ``hold`` control steps (the nudge period nu),
+  rolled out on the local fit around the current state with numpy over all sequences at once;
+  cost = predicted d_Z at the horizon, plus ``path_weight`` times the mean d_Z along the way,
+  a penalty for leaving L, and optional per-attribute safety terms (for the lander: angle and
+  vertical speed bands). It returns the first action of the cheapest sequence (model predictive
+  control: it replans at every nudge) and falls back to ``lookahead`` where there is no local
+  data.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.omega import wilson_lower_bound
+from selfstab_ros.core.regions import Box, Region
+from selfstab_ros.core.strategies import LookaheadStrategy, Nudge, _greedy_sigma
+from selfstab_ros.core.transitions import TransitionStore
+from selfstab_ros.core.validation import as_state, as_states
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+FITS = ('linear', 'mean')
+#: The most action sequences one decision may enumerate (n_actions ** horizon).
+MAX_SEQUENCES = 65_536
+_CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class LocalFit:
+    """Action effects linearised around one state ``center``.
+
+    ``predict(s, a) = clip(s + offset[a] + ((s - center) / scale) @ jacobian[a], low, high)``,
+    where ``low``/``high`` are the range of the recorded next states (no extrapolation past
+    what was ever seen).
+
+    Attributes:
+        center: the state the fit is around.
+        scale: the per-attribute normalisation.
+        offset: (n_actions, dim) predicted change at ``center``.
+        jacobian: (n_actions, dim, dim) change of the change per normalised offset.
+        support: (n_actions,) recorded transitions behind each action's fit (0: Omega's mean).
+        local: (n_actions,) whether the action's fit is local (enough neighbours).
+
+    """
+
+    center: FloatArray
+    scale: FloatArray
+    offset: FloatArray
+    jacobian: FloatArray
+    support: IntArray
+    local: NDArray[np.bool_]
+    low: FloatArray
+    high: FloatArray
+
+    def predict(self, states: FloatArray, actions: IntArray) -> FloatArray:
+        """Return the predicted next state of each (state row, action) pair."""
+        z = (states - self.center) / self.scale
+        delta = self.offset[actions] + np.einsum('nd,nde->ne', z, self.jacobian[actions])
+        out: FloatArray = np.clip(states + delta, self.low, self.high)
+        return out
+
+
+class LocalModel:
+    """Action effects near a state from the nearest recorded transitions of each action.
+
+    Args:
+        store: the recorded transitions (copied at construction: rebuild to see new ones).
+        k: nearest transitions per action and fit.
+        radius: only neighbours within this normalised Euclidean distance count.
+        min_neighbors: fewer neighbours than this and the action falls back to its global
+            mean change (Omega's view, what ``lookahead`` uses).
+        ridge: L2 penalty on the slopes of the linear fit, per neighbour.
+        fit: ``linear`` (local linear fit) or ``mean`` (mean change of the neighbours).
+        scale: per-attribute normalisation; default the spread (std) of the recorded states.
+
+    """
+
+    def __init__(self, store: TransitionStore, *, k: int = 32, radius: float = math.inf,
+                 min_neighbors: int = 8, ridge: float = 1e-3, fit: str = 'linear',
+                 scale: Sequence[float] | None = None) -> None:
+        """Index the store's transitions per action in the normalised state space."""
+        if k < 1:
+            raise ConfigError(f'local model k must be >= 1, got {k}')
+        if not radius > 0:
+            raise ConfigError(f'local model radius must be > 0, got {radius}')
+        if not 1 <= min_neighbors <= k:
+            raise ConfigError(f'min_neighbors must be in 1..k={k}, got {min_neighbors}')
+        if not (ridge >= 0 and math.isfinite(ridge)):
+            raise ConfigError(f'ridge must be finite and >= 0, got {ridge}')
+        if fit not in FITS:
+            raise ConfigError(f'local model fit must be one of {list(FITS)}, got {fit!r}')
+        self.k, self.radius, self.min_neighbors = int(k), float(radius), int(min_neighbors)
+        self.ridge, self.fit_kind = float(ridge), fit
+        self.dim, self.n_actions = store.dim, store.n_actions
+        self.size = len(store)
+        self.version = store.version
+        states = np.array(store.states, dtype=np.float64)
+        next_states = np.array(store.next_states, dtype=np.float64)
+        actions = np.array(store.actions, dtype=np.int64)
+        if scale is None:
+            spread = states.std(axis=0) if len(states) > 1 else np.ones(self.dim)
+            self.scale: FloatArray = np.where(spread > 1e-9, spread, 1.0)
+        else:
+            s = np.asarray(scale, dtype=np.float64)
+            if s.shape != (self.dim,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+                raise ConfigError(f'local model scale must be {self.dim} positive values, '
+                                  f'got {list(scale)}')
+            self.scale = s
+        if len(states):
+            self.low: FloatArray = np.minimum(states.min(axis=0), next_states.min(axis=0))
+            self.high: FloatArray = np.maximum(states.max(axis=0), next_states.max(axis=0))
+        else:
+            self.low, self.high = np.full(self.dim, -np.inf), np.full(self.dim, np.inf)
+        deltas = next_states - states
+        self._states: list[FloatArray] = []
+        self._deltas: list[FloatArray] = []
+        self._trees: list[Any] = []
+        self.mean_delta: FloatArray = np.zeros((self.n_actions, self.dim))
+        self.counts: IntArray = np.zeros(self.n_actions, dtype=np.int64)
+        for a in range(self.n_actions):
+            mine = actions == a
+            s_a = states[mine]
+            self._states.append(s_a)
+            self._deltas.append(deltas[mine])
+            self.counts[a] = len(s_a)
+            if len(s_a):
+                self.mean_delta[a] = deltas[mine].mean(axis=0)
+            self._trees.append(cKDTree(s_a / self.scale) if len(s_a) else None)
+
+    def _neighbors(self, action: int, points: FloatArray) -> IntArray:
+        """Indices (n, k) of each point's nearest transitions of ``action``; -1 for none."""
+        n = len(points)
+        tree = self._trees[action]
+        if tree is None:
+            return np.full((n, self.k), -1, dtype=np.int64)
+        k = min(self.k, int(self.counts[action]))
+        dist, idx = tree.query(points / self.scale, k=k,
+                               distance_upper_bound=self.radius)
+        idx = np.asarray(idx, dtype=np.int64).reshape(n, k)
+        dist = np.asarray(dist).reshape(n, k)
+        idx[~np.isfinite(dist)] = -1
+        if k < self.k:
+            idx = np.concatenate([idx, np.full((n, self.k - k), -1, dtype=np.int64)], axis=1)
+        return idx
+
+    def _fit(self, action: int, centers: FloatArray,
+             idx: IntArray) -> tuple[FloatArray, FloatArray, IntArray]:
+        """Fit offsets (n, dim) and jacobians (n, dim, dim) of one action around ``centers``."""
+        n, d = len(centers), self.dim
+        valid = idx >= 0
+        support = valid.sum(axis=1).astype(np.int64)
+        offset = np.broadcast_to(self.mean_delta[action], (n, d)).copy()
+        jac = np.zeros((n, d, d))
+        ok = support >= self.min_neighbors
+        if not np.any(ok):
+            return offset, jac, support
+        safe_idx = np.where(valid, idx, 0)
+        s_a, dl_a = self._states[action], self._deltas[action]
+        w = valid[ok].astype(np.float64)                       # (m, k)
+        y = dl_a[safe_idx[ok]] * w[..., None]                  # (m, k, d)
+        if self.fit_kind == 'mean':
+            offset[ok] = y.sum(axis=1) / support[ok][:, None]
+            return offset, jac, support
+        z = (s_a[safe_idx[ok]] - centers[ok][:, None, :]) / self.scale  # (m, k, d)
+        phi = np.concatenate([np.ones(z.shape[:2] + (1,)), z], axis=2) * w[..., None]
+        gram = np.einsum('mki,mkj->mij', phi, phi)
+        reg = np.full(d + 1, self.ridge)
+        reg[0] = 1e-9
+        gram += (reg[None, :] * support[ok][:, None, None].astype(np.float64)
+                 * np.eye(d + 1)[None])
+        rhs = np.einsum('mki,mkj->mij', phi, y)
+        coef = np.linalg.solve(gram, rhs)                      # (m, d+1, d)
+        offset[ok] = coef[:, 0, :]
+        jac[ok] = coef[:, 1:, :]
+        return offset, jac, support
+
+    def around(self, state: Any) -> LocalFit:
+        """Fit every action's effect once around ``state``."""
+        s = as_state(state, self.dim)
+        offsets = np.zeros((self.n_actions, self.dim))
+        jacs = np.zeros((self.n_actions, self.dim, self.dim))
+        support = np.zeros(self.n_actions, dtype=np.int64)
+        for a in range(self.n_actions):
+            o, j, sup = self._fit(a, s[None, :], self._neighbors(a, s[None, :]))
+            offsets[a], jacs[a], support[a] = o[0], j[0], sup[0]
+        return LocalFit(s.copy(), self.scale, offsets, jacs, support,
+                        support >= self.min_neighbors, self.low, self.high)
+
+    def predict(self, states: Any, actions: Any) -> FloatArray:
+        """Return the predicted next state of each (state, action) row, fitted at each row.
+
+        A row whose action has fewer than ``min_neighbors`` recorded transitions nearby
+        gets that action's global mean change (see :meth:`support`).
+        """
+        s = as_states(states, self.dim)
+        a = self._actions(actions, len(s))
+        out = np.empty_like(s)
+        for start in range(0, len(s), _CHUNK):
+            sl = slice(start, start + _CHUNK)
+            for act in np.unique(a[sl]):
+                rows = np.flatnonzero(a[sl] == act) + start
+                offset, _, _ = self._fit(int(act), s[rows], self._neighbors(int(act), s[rows]))
+                out[rows] = s[rows] + offset
+        clipped: FloatArray = np.clip(out, self.low, self.high)
+        return clipped
+
+    def support(self, states: Any, actions: Any) -> IntArray:
+        """Return how many recorded transitions lie behind each row's prediction."""
+        s = as_states(states, self.dim)
+        a = self._actions(actions, len(s))
+        out = np.zeros(len(s), dtype=np.int64)
+        for act in np.unique(a):
+            rows = np.flatnonzero(a == act)
+            out[rows] = (self._neighbors(int(act), s[rows]) >= 0).sum(axis=1)
+        return out
+
+    def _actions(self, actions: Any, n: int) -> IntArray:
+        a = np.asarray(actions)
+        if a.ndim == 0:
+            a = np.full(n, int(a))
+        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
+            raise InvalidInputError(f'actions must be {n} integers, got shape {a.shape}')
+        a = a.astype(np.int64)
+        if n and (a.min() < 0 or a.max() >= self.n_actions):
+            raise InvalidInputError(f'action indices outside 0..{self.n_actions - 1}')
+        return a
+
+
+@dataclass(frozen=True)
+class SafetyTerm:
+    """An extra cost: ``weight`` times how far an attribute leaves ``[low, high]``, per step.
+
+    For the lander e.g. ``SafetyTerm('angle', -0.3, 0.3, 5.0)`` keeps the planned sequences
+    from tilting it over while they push it back into ``|x| <= lambda``.
+    """
+
+    attribute: str
+    low: float = -math.inf
+    high: float = math.inf
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.low <= self.high:
+            raise ConfigError(f'safety term {self.attribute!r} needs low <= high, '
+                              f'got {self.low}, {self.high}')
+        if not (self.weight >= 0 and math.isfinite(self.weight)):
+            raise ConfigError(f'safety term {self.attribute!r} weight must be finite and >= 0')
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SafetyTerm:
+        """Build a term from ``{attribute, low, high, weight}`` (a config file's entry)."""
+        try:
+            return cls(str(data['attribute']), float(data.get('low', -math.inf)),
+                       float(data.get('high', math.inf)), float(data.get('weight', 1.0)))
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f'malformed safety term {dict(data)!r}: {exc}') from None
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Parameters of :class:`PlanStrategy`.
+
+    Attributes:
+        horizon: planned decisions; every sequence of that many actions is tried.
+        hold: control steps each planned action is held (set it to the nudge period nu).
+        k, radius, min_neighbors, ridge, fit: of the :class:`LocalModel`.
+        path_weight: weight of the mean predicted d_Z along the sequence; > 0 makes the
+            planner prefer getting back sooner (with 0 it may put the recovery off forever).
+        illegitimate_penalty: cost of a predicted state outside L (plus this times how far).
+        safety_terms: extra per-attribute costs, summed over the predicted steps.
+        rebuild_growth: rebuild the local model when the store grew by this factor.
+
+    """
+
+    horizon: int = 5
+    hold: int = 1
+    k: int = 32
+    radius: float = math.inf
+    min_neighbors: int = 8
+    ridge: float = 1e-3
+    fit: str = 'linear'
+    path_weight: float = 0.5
+    illegitimate_penalty: float = 1000.0
+    safety_terms: tuple[SafetyTerm, ...] = field(default=())
+    rebuild_growth: float = 1.1
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1 or self.hold < 1:
+            raise ConfigError(f'planner horizon and hold must be >= 1, got {self.horizon}, '
+                              f'{self.hold}')
+        for name in ('path_weight', 'illegitimate_penalty'):
+            value = getattr(self, name)
+            if not (value >= 0 and math.isfinite(value)):
+                raise ConfigError(f'planner {name} must be finite and >= 0, got {value}')
+        if not self.rebuild_growth >= 1.0:
+            raise ConfigError(f'rebuild_growth must be >= 1, got {self.rebuild_growth}')
+        terms = tuple(t if isinstance(t, SafetyTerm) else SafetyTerm.from_dict(t)
+                      for t in self.safety_terms)
+        object.__setattr__(self, 'safety_terms', terms)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The last decision's search result (diagnostics and tests).
+
+    Attributes:
+        actions: the cheapest sequence.
+        cost: its cost.
+        terminal_distance: its predicted d_Z at the horizon.
+        local: whether every action's fit was local (False: some used Omega's mean).
+
+    """
+
+    actions: tuple[int, ...]
+    cost: float
+    terminal_distance: float
+    local: bool
+
+
+class PlanStrategy:
+    """Short-horizon recovery planning on a local model of the recorded transitions.
+
+    Args:
+        model: the safety model (Z, L, metric, Omega for the fallback and diagnostics).
+        transitions: the recorded transitions; default ``model.transitions`` when the model
+            carries them. Without any, every choice is ``lookahead``'s.
+        config: planner parameters; keyword ``options`` override its fields (``horizon=3``),
+            ``safety_terms`` may be given as mappings.
+
+    """
+
+    name = 'plan'
+
+    def __init__(self, model: SafetyModel, *, transitions: TransitionStore | None = None,
+                 config: PlannerConfig | None = None, **options: Any) -> None:
+        """Bind to the model and the store; the local model is built at the first decision."""
+        cfg = config or PlannerConfig()
+        if options:
+            cfg = replace(cfg, **options)
+        self.config = cfg
+        self.model = model
+        self._store = transitions
+        self._fallback = LookaheadStrategy(model)
+        n_actions = len(model.actions)
+        if n_actions ** cfg.horizon > MAX_SEQUENCES:
+            raise ConfigError(f'{n_actions} actions over horizon {cfg.horizon} are '
+                              f'{n_actions ** cfg.horizon} sequences; at most {MAX_SEQUENCES}')
+        names = list(model.state_names)
+        self._terms: list[tuple[int, float, float, float]] = []
+        for term in cfg.safety_terms:
+            if term.attribute not in names:
+                raise ConfigError(f'safety term attribute {term.attribute!r} is not one of '
+                                  f'{names}')
+            self._terms.append((names.index(term.attribute), term.low, term.high, term.weight))
+        self._local: LocalModel | None = None
+        self.last_plan: Plan | None = None
+        self.fallbacks = 0
+        self.decisions = 0
+
+    @property
+    def transitions(self) -> TransitionStore | None:
+        """The store planned on (the explicit one, else the model's, else None)."""
+        if self._store is not None:
+            return self._store
+        store = getattr(self.model, 'transitions', None)
+        return store if isinstance(store, TransitionStore) else None
+
+    def local_model(self) -> LocalModel | None:
+        """Return the local model, (re)built when the store is new or grew enough."""
+        store = self.transitions
+        if store is None or len(store) == 0:
+            self._local = None
+            return None
+        local = self._local
+        if (local is None or len(store) > local.size * self.config.rebuild_growth
+                or (len(store) < local.size)):
+            c = self.config
+            local = LocalModel(store, k=c.k, radius=c.radius, min_neighbors=c.min_neighbors,
+                               ridge=c.ridge, fit=c.fit)
+            self._local = local
+        return local
+
+    def begin(self, state: FloatArray, target: FloatArray) -> None:
+        """Build the local model now rather than at the first nudge."""
+        self.local_model()
+
+    def refresh(self) -> None:
+        """Rebuild the local model at the next use (the store learned more)."""
+        self._local = None
+
+    def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
+        """Planning replans from the observed state at every nudge; nothing to learn here."""
+
+    def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
+        """Return the first action of the cheapest planned sequence (lookahead without data)."""
+        self.decisions += 1
+        local = self.local_model()
+        fit = local.around(state) if local is not None else None
+        if fit is None or not np.any(fit.local):
+            self.fallbacks += 1
+            self.last_plan = None
+            return self._fallback.choose(state, target)
+        costs, terminal = self._rollout(fit, np.asarray(state, dtype=np.float64))
+        best = int(np.argmin(costs))
+        n_actions, horizon = len(self.model.actions), self.config.horizon
+        digits = tuple(int(best // n_actions ** (horizon - 1 - h)) % n_actions
+                       for h in range(horizon))
+        self.last_plan = Plan(digits, float(costs[best]), float(terminal[best]),
+                              bool(np.all(fit.local)))
+        return self._nudge(digits[0], state, target)
+
+    def _rollout(self, fit: LocalFit, state: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Roll every sequence out as a tree (shared prefixes computed once); return costs."""
+        n_actions, cfg = len(self.model.actions), self.config
+        states = state[None, :]
+        running = np.zeros(1)
+        path = np.zeros(1)
+        steps = 0
+        for _ in range(cfg.horizon):
+            states = np.repeat(states, n_actions, axis=0)
+            running = np.repeat(running, n_actions)
+            path = np.repeat(path, n_actions)
+            actions = np.tile(np.arange(n_actions, dtype=np.int64), len(states) // n_actions)
+            for _ in range(cfg.hold):
+                states = fit.predict(states, actions)
+                steps += 1
+                d_z = self._distance(self.model.safe, states)
+                path += d_z
+                running += self._penalties(states)
+        terminal = self._distance(self.model.safe, states)
+        costs: FloatArray = terminal + cfg.path_weight * path / steps + running
+        return costs, terminal
+
+    def _distance(self, region: Region, states: FloatArray) -> FloatArray:
+        metric = self.model.metric
+        if isinstance(region, Box):
+            low, high = np.asarray(region.low), np.asarray(region.high)
+            out: FloatArray = metric.norm(states - np.clip(states, low, high))
+            return out
+        return np.fromiter((region.distance(s, metric) for s in states), dtype=np.float64,
+                           count=len(states))
+
+    def _penalties(self, states: FloatArray) -> FloatArray:
+        cost = np.zeros(len(states))
+        legit = self.model.legitimate
+        if isinstance(legit, Box):
+            low, high = np.asarray(legit.low), np.asarray(legit.high)
+            excess = (np.maximum(low - states, 0) + np.maximum(states - high, 0)).sum(axis=1)
+        else:
+            excess = (~legit.contains_many(states)).astype(np.float64)
+        cost += np.where(excess > 0, self.config.illegitimate_penalty * (1.0 + excess), 0.0)
+        for i, low_i, high_i, weight in self._terms:
+            v = states[:, i]
+            cost += weight * (np.maximum(low_i - v, 0) + np.maximum(v - high_i, 0))
+        return cost
+
+    def _nudge(self, action: int, state: FloatArray, target: FloatArray) -> Nudge:
+        omega = self.model.omega
+        sigma = _greedy_sigma(self.model, state, target, omega.achievable())
+        n = int(omega.transitions[action])
+        if sigma is None or n == 0:
+            return Nudge(action, len(self.model.changes.labels) - 1, 0.0, 0.0)
+        c = int(omega.counts[action, sigma])
+        return Nudge(action, sigma, c / n, wilson_lower_bound(c, n))
