@@ -29,6 +29,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
                          'supervisor latency against a bare rclpy relay'),
     'bench recorder': ('selfstab_ros.benchmarks.recorder', 'recorder throughput and drops'),
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
+    'bench planner': ('selfstab_ros.benchmarks.planner',
+                      'plan decision time with 10^6 recorded transitions, beside lookahead'),
+    'experiment lander-eval': ('selfstab_ros.experiments.lander_eval',
+                               'plan vs lookahead vs greedy vs RL-only on the shoved lander'),
 }
 
 

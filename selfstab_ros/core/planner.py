@@ -45,6 +45,8 @@ FITS = ('linear', 'mean')
 #: The most action sequences one decision may enumerate (n_actions ** horizon).
 MAX_SEQUENCES = 65_536
 _CHUNK = 4096
+#: Distance between the actions' copies of the state space in the shared KD-tree.
+_ACTION_GAP = 1e6
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,17 @@ class LocalFit:
         """Return the predicted next state of each (state row, action) pair."""
         z = (states - self.center) / self.scale
         delta = self.offset[actions] + np.einsum('nd,nde->ne', z, self.jacobian[actions])
+        out: FloatArray = np.clip(states + delta, self.low, self.high)
+        return out
+
+    def step_each(self, states: FloatArray) -> FloatArray:
+        """Step states of shape (p, n_actions, dim): column a under action a.
+
+        The planner's vectorised step: one batched product for every sequence and action.
+        """
+        z = (states - self.center) / self.scale
+        # batched matmul over actions: (a, p, d) @ (a, d, d), far faster than an einsum
+        delta = self.offset + np.matmul(z.transpose(1, 0, 2), self.jacobian).transpose(1, 0, 2)
         out: FloatArray = np.clip(states + delta, self.low, self.high)
         return out
 
@@ -133,31 +146,33 @@ class LocalModel:
             self.high: FloatArray = np.maximum(states.max(axis=0), next_states.max(axis=0))
         else:
             self.low, self.high = np.full(self.dim, -np.inf), np.full(self.dim, np.inf)
-        deltas = next_states - states
-        self._states: list[FloatArray] = []
-        self._deltas: list[FloatArray] = []
-        self._trees: list[Any] = []
+        self._states = states
+        self._deltas = next_states - states
+        self._actions_of = actions
         self.mean_delta: FloatArray = np.zeros((self.n_actions, self.dim))
-        self.counts: IntArray = np.zeros(self.n_actions, dtype=np.int64)
+        self.counts: IntArray = np.bincount(actions, minlength=self.n_actions).astype(np.int64)
         for a in range(self.n_actions):
-            mine = actions == a
-            s_a = states[mine]
-            self._states.append(s_a)
-            self._deltas.append(deltas[mine])
-            self.counts[a] = len(s_a)
-            if len(s_a):
-                self.mean_delta[a] = deltas[mine].mean(axis=0)
-            self._trees.append(cKDTree(s_a / self.scale) if len(s_a) else None)
+            if self.counts[a]:
+                self.mean_delta[a] = self._deltas[actions == a].mean(axis=0)
+        # One tree for all actions: the action is an extra coordinate _ACTION_GAP apart, so a
+        # query at (state, a) finds only transitions of action a (one query for every action).
+        self._tree: Any = (cKDTree(self._embed(states, actions)) if len(states) else None)
+        self._bound = min(self.radius, _ACTION_GAP / 2)
 
-    def _neighbors(self, action: int, points: FloatArray) -> IntArray:
-        """Indices (n, k) of each point's nearest transitions of ``action``; -1 for none."""
+    def _embed(self, states: FloatArray, actions: IntArray) -> FloatArray:
+        z = states / self.scale
+        out: FloatArray = np.concatenate([z, _ACTION_GAP * actions[:, None].astype(np.float64)],
+                                         axis=1)
+        return out
+
+    def _neighbors(self, points: FloatArray, actions: IntArray) -> IntArray:
+        """Indices (n, k) of each point's nearest transitions of its action; -1 for none."""
         n = len(points)
-        tree = self._trees[action]
-        if tree is None:
+        if self._tree is None or n == 0:
             return np.full((n, self.k), -1, dtype=np.int64)
-        k = min(self.k, int(self.counts[action]))
-        dist, idx = tree.query(points / self.scale, k=k,
-                               distance_upper_bound=self.radius)
+        k = min(self.k, len(self._states))
+        dist, idx = self._tree.query(self._embed(points, actions), k=k,
+                                     distance_upper_bound=self._bound)
         idx = np.asarray(idx, dtype=np.int64).reshape(n, k)
         dist = np.asarray(dist).reshape(n, k)
         idx[~np.isfinite(dist)] = -1
@@ -165,31 +180,29 @@ class LocalModel:
             idx = np.concatenate([idx, np.full((n, self.k - k), -1, dtype=np.int64)], axis=1)
         return idx
 
-    def _fit(self, action: int, centers: FloatArray,
+    def _fit(self, centers: FloatArray, actions: IntArray,
              idx: IntArray) -> tuple[FloatArray, FloatArray, IntArray]:
-        """Fit offsets (n, dim) and jacobians (n, dim, dim) of one action around ``centers``."""
+        """Fit offsets (n, dim) and jacobians (n, dim, dim) of each row's action at its center."""
         n, d = len(centers), self.dim
         valid = idx >= 0
         support = valid.sum(axis=1).astype(np.int64)
-        offset = np.broadcast_to(self.mean_delta[action], (n, d)).copy()
+        offset = self.mean_delta[actions].copy()
         jac = np.zeros((n, d, d))
         ok = support >= self.min_neighbors
         if not np.any(ok):
             return offset, jac, support
-        safe_idx = np.where(valid, idx, 0)
-        s_a, dl_a = self._states[action], self._deltas[action]
+        safe_idx = np.where(valid, idx, 0)[ok]
         w = valid[ok].astype(np.float64)                       # (m, k)
-        y = dl_a[safe_idx[ok]] * w[..., None]                  # (m, k, d)
+        y = self._deltas[safe_idx] * w[..., None]              # (m, k, d)
         if self.fit_kind == 'mean':
             offset[ok] = y.sum(axis=1) / support[ok][:, None]
             return offset, jac, support
-        z = (s_a[safe_idx[ok]] - centers[ok][:, None, :]) / self.scale  # (m, k, d)
-        phi = np.concatenate([np.ones(z.shape[:2] + (1,)), z], axis=2) * w[..., None]
+        z = (self._states[safe_idx] - centers[ok][:, None, :]) / self.scale  # (m, k, d)
+        phi = np.concatenate([w[..., None], z * w[..., None]], axis=2)
         gram = np.einsum('mki,mkj->mij', phi, phi)
         reg = np.full(d + 1, self.ridge)
         reg[0] = 1e-9
-        gram += (reg[None, :] * support[ok][:, None, None].astype(np.float64)
-                 * np.eye(d + 1)[None])
+        gram += reg * support[ok][:, None, None].astype(np.float64) * np.eye(d + 1)
         rhs = np.einsum('mki,mkj->mij', phi, y)
         coef = np.linalg.solve(gram, rhs)                      # (m, d+1, d)
         offset[ok] = coef[:, 0, :]
@@ -199,12 +212,9 @@ class LocalModel:
     def around(self, state: Any) -> LocalFit:
         """Fit every action's effect once around ``state``."""
         s = as_state(state, self.dim)
-        offsets = np.zeros((self.n_actions, self.dim))
-        jacs = np.zeros((self.n_actions, self.dim, self.dim))
-        support = np.zeros(self.n_actions, dtype=np.int64)
-        for a in range(self.n_actions):
-            o, j, sup = self._fit(a, s[None, :], self._neighbors(a, s[None, :]))
-            offsets[a], jacs[a], support[a] = o[0], j[0], sup[0]
+        centers = np.broadcast_to(s, (self.n_actions, self.dim))
+        acts = np.arange(self.n_actions, dtype=np.int64)
+        offsets, jacs, support = self._fit(centers, acts, self._neighbors(centers, acts))
         return LocalFit(s.copy(), self.scale, offsets, jacs, support,
                         support >= self.min_neighbors, self.low, self.high)
 
@@ -219,10 +229,8 @@ class LocalModel:
         out = np.empty_like(s)
         for start in range(0, len(s), _CHUNK):
             sl = slice(start, start + _CHUNK)
-            for act in np.unique(a[sl]):
-                rows = np.flatnonzero(a[sl] == act) + start
-                offset, _, _ = self._fit(int(act), s[rows], self._neighbors(int(act), s[rows]))
-                out[rows] = s[rows] + offset
+            offset, _, _ = self._fit(s[sl], a[sl], self._neighbors(s[sl], a[sl]))
+            out[sl] = s[sl] + offset
         clipped: FloatArray = np.clip(out, self.low, self.high)
         return clipped
 
@@ -230,10 +238,7 @@ class LocalModel:
         """Return how many recorded transitions lie behind each row's prediction."""
         s = as_states(states, self.dim)
         a = self._actions(actions, len(s))
-        out = np.zeros(len(s), dtype=np.int64)
-        for act in np.unique(a):
-            rows = np.flatnonzero(a == act)
-            out[rows] = (self._neighbors(int(act), s[rows]) >= 0).sum(axis=1)
+        out: IntArray = (self._neighbors(s, a) >= 0).sum(axis=1).astype(np.int64)
         return out
 
     def _actions(self, actions: Any, n: int) -> IntArray:
@@ -376,6 +381,8 @@ class PlanStrategy:
                 raise ConfigError(f'safety term attribute {term.attribute!r} is not one of '
                                   f'{names}')
             self._terms.append((names.index(term.attribute), term.low, term.high, term.weight))
+        self._safe_box = _bounds(model.safe)
+        self._legit_box = _bounds(model.legitimate)
         self._local: LocalModel | None = None
         self.last_plan: Plan | None = None
         self.fallbacks = 0
@@ -434,45 +441,51 @@ class PlanStrategy:
         return self._nudge(digits[0], state, target)
 
     def _rollout(self, fit: LocalFit, state: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Roll every sequence out as a tree (shared prefixes computed once); return costs."""
+        """Roll every sequence out as a tree (shared prefixes computed once); return costs.
+
+        Level h holds n_actions ** h states; each is expanded into one child per action, and
+        the child is stepped ``hold`` times under its action. Sequence index i has first
+        action i // n_actions ** (horizon - 1).
+        """
         n_actions, cfg = len(self.model.actions), self.config
+        dim = len(state)
         states = state[None, :]
         running = np.zeros(1)
         path = np.zeros(1)
-        steps = 0
         for _ in range(cfg.horizon):
-            states = np.repeat(states, n_actions, axis=0)
+            children = np.broadcast_to(states[:, None, :], (len(states), n_actions, dim))
             running = np.repeat(running, n_actions)
             path = np.repeat(path, n_actions)
-            actions = np.tile(np.arange(n_actions, dtype=np.int64), len(states) // n_actions)
             for _ in range(cfg.hold):
-                states = fit.predict(states, actions)
-                steps += 1
-                d_z = self._distance(self.model.safe, states)
-                path += d_z
-                running += self._penalties(states)
-        terminal = self._distance(self.model.safe, states)
-        costs: FloatArray = terminal + cfg.path_weight * path / steps + running
+                children = fit.step_each(children)
+                flat = children.reshape(-1, dim)
+                path += self._distance_to_safety(flat)
+                running += self._penalties(flat)
+            states = children.reshape(-1, dim)
+        terminal = self._distance_to_safety(states)
+        costs: FloatArray = (terminal + cfg.path_weight * path / (cfg.horizon * cfg.hold)
+                             + running)
         return costs, terminal
 
-    def _distance(self, region: Region, states: FloatArray) -> FloatArray:
-        metric = self.model.metric
-        if isinstance(region, Box):
-            low, high = np.asarray(region.low), np.asarray(region.high)
-            out: FloatArray = metric.norm(states - np.clip(states, low, high))
+    def _distance_to_safety(self, states: FloatArray) -> FloatArray:
+        """d_Z of each row (vectorised for a Box Z)."""
+        if self._safe_box is not None:
+            low, high = self._safe_box
+            out: FloatArray = self.model.metric.norm(states - np.clip(states, low, high))
             return out
-        return np.fromiter((region.distance(s, metric) for s in states), dtype=np.float64,
+        safe, metric = self.model.safe, self.model.metric
+        return np.fromiter((safe.distance(s, metric) for s in states), dtype=np.float64,
                            count=len(states))
 
     def _penalties(self, states: FloatArray) -> FloatArray:
-        cost = np.zeros(len(states))
-        legit = self.model.legitimate
-        if isinstance(legit, Box):
-            low, high = np.asarray(legit.low), np.asarray(legit.high)
+        """Cost of leaving L plus the safety terms, for each row."""
+        if self._legit_box is not None:
+            low, high = self._legit_box
             excess = (np.maximum(low - states, 0) + np.maximum(states - high, 0)).sum(axis=1)
         else:
-            excess = (~legit.contains_many(states)).astype(np.float64)
-        cost += np.where(excess > 0, self.config.illegitimate_penalty * (1.0 + excess), 0.0)
+            excess = (~self.model.legitimate.contains_many(states)).astype(np.float64)
+        cost: FloatArray = np.where(excess > 0,
+                                    self.config.illegitimate_penalty * (1.0 + excess), 0.0)
         for i, low_i, high_i, weight in self._terms:
             v = states[:, i]
             cost += weight * (np.maximum(low_i - v, 0) + np.maximum(v - high_i, 0))
@@ -486,3 +499,10 @@ class PlanStrategy:
             return Nudge(action, len(self.model.changes.labels) - 1, 0.0, 0.0)
         c = int(omega.counts[action, sigma])
         return Nudge(action, sigma, c / n, wilson_lower_bound(c, n))
+
+
+def _bounds(region: Region) -> tuple[FloatArray, FloatArray] | None:
+    """A Box's bounds as arrays (the planner's vectorised path), else None."""
+    if isinstance(region, Box):
+        return np.asarray(region.low), np.asarray(region.high)
+    return None

@@ -1,0 +1,114 @@
+"""Benchmark: one ``plan`` decision with 10^6 recorded transitions, beside ``lookahead``'s.
+
+An 8-D lander-shaped model (4 actions; Z bounds only x, as in the lander experiment), a store of
+recorded transitions (s, a, s') along random-walk trajectories through [-1, 1]^8 with a
+state-dependent linear effect per action, and queries outside Z near recorded states. Both
+strategies answer the same queries in the same process; the table gives the median and p99 of
+one ``choose`` call, and the one-off cost of building the local model's KD-tree.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from selfstab_ros.benchmarks.core_decision import random_walks
+from selfstab_ros.core import Box, Metric, SafetyModel, SignStateChanges
+from selfstab_ros.core.planner import PlanStrategy
+from selfstab_ros.core.strategies import LookaheadStrategy
+from selfstab_ros.core.transitions import TransitionStore
+
+DIM, N_ACTIONS = 8, 4
+
+
+def lander_like(n: int, seed: int = 0) -> tuple[SafetyModel, TransitionStore]:
+    """Return an 8-D model (Z: |x0| <= 0.2) and a store of n state-dependent transitions."""
+    rng = np.random.default_rng(seed)
+    names = [f'x{i}' for i in range(DIM)]
+    legit = Box.from_bounds([-2.0] * DIM, [2.0] * DIM)
+    safe = Box.from_bounds([-0.2] + [-2.0] * (DIM - 1), [0.2] + [2.0] * (DIM - 1))
+    metric = Metric(1.0, tuple(1.0 if i == 0 else 0.0 for i in range(DIM)))
+    model = SafetyModel.empty([f'a{i}' for i in range(N_ACTIONS)], legit, safe, metric,
+                              SignStateChanges.for_attributes(names, 1e-3))
+    states = random_walks(n, rng)
+    actions = rng.integers(0, N_ACTIONS, n)
+    jac = 0.02 * rng.normal(size=(N_ACTIONS, DIM, DIM))
+    bias = 0.02 * rng.normal(size=(N_ACTIONS, DIM))
+    deltas = bias[actions] + np.einsum('nd,nde->ne', states, jac[actions])
+    deltas += 0.002 * rng.normal(size=deltas.shape)
+    header = {'capacity': n, 'seen': n, 'seed': seed}
+    store = TransitionStore.from_arrays(DIM, N_ACTIONS, header, {
+        'transition_states': states, 'transition_actions': actions,
+        'transition_next': states + deltas})
+    model.omega.record_many(actions[:20_000], deltas[:20_000])
+    return model, store
+
+
+def _time(fn: object, queries: np.ndarray, target: np.ndarray) -> np.ndarray:
+    out = np.empty(len(queries))
+    for i, q in enumerate(queries):
+        t0 = time.perf_counter()
+        fn(q, target)  # type: ignore[operator]
+        out[i] = time.perf_counter() - t0
+    return out * 1e3
+
+
+def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, float | str]]:
+    """Time both strategies on the same queries; return one row per strategy."""
+    model, store = lander_like(n, seed)
+    rng = np.random.default_rng(seed + 1)
+    plan = PlanStrategy(model, transitions=store, horizon=horizon)
+    t0 = time.perf_counter()
+    plan.local_model()
+    build = time.perf_counter() - t0
+    look = LookaheadStrategy(model)
+    # A robot pushed out of Z is still near where it (or training) has been: queries are
+    # recorded states outside Z, moved a little (0.01 per attribute).
+    outside = np.flatnonzero(np.abs(store.states[:, 0]) > 0.3)
+    qs = store.states[rng.choice(outside, queries)] + rng.normal(0, 0.01, (queries, DIM))
+    target = np.zeros(DIM)
+    for q in qs[:20]:  # warm-up: caches, lazy imports
+        plan.choose(q, target)
+        look.choose(q, target)
+    rows: list[dict[str, float | str]] = []
+    for name, strategy in (('lookahead', look), ('plan', plan)):
+        ms = _time(strategy.choose, qs, target)
+        rows.append({'strategy': name, 'transitions': n, 'horizon': horizon if name == 'plan'
+                     else 1, 'sequences': N_ACTIONS ** horizon if name == 'plan' else N_ACTIONS,
+                     'p50_ms': float(np.percentile(ms, 50)),
+                     'p99_ms': float(np.percentile(ms, 99)),
+                     'build_s': build if name == 'plan' else 0.0})
+    if plan.fallbacks:
+        print(f'warning: {plan.fallbacks} plan decisions fell back to lookahead',
+              file=sys.stderr)
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the decision-time table; return the exit code."""
+    parser = argparse.ArgumentParser(prog='selfstab bench planner',
+                                     description=__doc__.split('\n\n')[0])
+    parser.add_argument('--transitions', type=int, default=1_000_000)
+    parser.add_argument('--queries', type=int, default=1000)
+    parser.add_argument('--horizon', type=int, default=5)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--quick', action='store_true', help='10^4 transitions, 100 queries')
+    args = parser.parse_args(list(argv) if argv is not None else None)
+    n = 10_000 if args.quick else args.transitions
+    queries = 100 if args.quick else args.queries
+    rows = run(n, queries, args.horizon, args.seed)
+    print(f'# plan vs lookahead: one decision, {n} recorded transitions, {DIM}-D, '
+          f'{N_ACTIONS} actions, {queries} queries outside Z')
+    print('| strategy | horizon | sequences | p50 (ms) | p99 (ms) | index build (s) |')
+    print('|---|---|---|---|---|---|')
+    for r in rows:
+        print(f'| {r["strategy"]} | {r["horizon"]} | {r["sequences"]} | {r["p50_ms"]:.3f} | '
+              f'{r["p99_ms"]:.3f} | {r["build_s"]:.2f} |')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
