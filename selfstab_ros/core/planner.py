@@ -42,6 +42,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 FITS = ('linear', 'mean')
+BETWEEN = ('hold', 'behaviour')
 #: The most action sequences one decision may enumerate (n_actions ** horizon).
 MAX_SEQUENCES = 65_536
 _CHUNK = 4096
@@ -83,6 +84,13 @@ class LocalFit:
         out: FloatArray = np.clip(states + delta, self.low, self.high)
         return out
 
+    def step_action(self, states: FloatArray, action: int) -> FloatArray:
+        """Step states of shape (n, dim) all under one action (or the behaviour)."""
+        z = (states - self.center) / self.scale
+        out: FloatArray = np.clip(states + self.offset[action] + z @ self.jacobian[action],
+                                  self.low, self.high)
+        return out
+
     def step_each(self, states: FloatArray) -> FloatArray:
         """Step states of shape (p, n_actions, dim): column a under action a.
 
@@ -90,7 +98,9 @@ class LocalFit:
         """
         z = (states - self.center) / self.scale
         # batched matmul over actions: (a, p, d) @ (a, d, d), far faster than an einsum
-        delta = self.offset + np.matmul(z.transpose(1, 0, 2), self.jacobian).transpose(1, 0, 2)
+        n = states.shape[1]
+        delta = self.offset[:n] + np.matmul(z.transpose(1, 0, 2),
+                                            self.jacobian[:n]).transpose(1, 0, 2)
         out: FloatArray = np.clip(states + delta, self.low, self.high)
         return out
 
@@ -111,7 +121,7 @@ class LocalModel:
     """
 
     def __init__(self, store: TransitionStore, *, k: int = 32, radius: float = math.inf,
-                 min_neighbors: int = 8, ridge: float = 1e-3, fit: str = 'linear',
+                 min_neighbors: int = 8, ridge: float = 1e-2, fit: str = 'linear',
                  scale: Sequence[float] | None = None) -> None:
         """Index the store's transitions per action in the normalised state space."""
         if k < 1:
@@ -149,11 +159,17 @@ class LocalModel:
         self._states = states
         self._deltas = next_states - states
         self._actions_of = actions
-        self.mean_delta: FloatArray = np.zeros((self.n_actions, self.dim))
+        #: index of the pseudo-action "whatever the recorded behaviour did here" (its fit
+        #: uses the nearest transitions of any action: between nudges the nominal policy acts)
+        self.behaviour = self.n_actions
+        self.mean_delta: FloatArray = np.zeros((self.n_actions + 1, self.dim))
         self.counts: IntArray = np.bincount(actions, minlength=self.n_actions).astype(np.int64)
         for a in range(self.n_actions):
             if self.counts[a]:
                 self.mean_delta[a] = self._deltas[actions == a].mean(axis=0)
+        if len(states):
+            self.mean_delta[self.behaviour] = self._deltas.mean(axis=0)
+        self._any_tree: Any = None
         # One tree for all actions: the action is an extra coordinate _ACTION_GAP apart, so a
         # query at (state, a) finds only transitions of action a (one query for every action).
         self._tree: Any = (cKDTree(self._embed(states, actions)) if len(states) else None)
@@ -168,17 +184,25 @@ class LocalModel:
     def _neighbors(self, points: FloatArray, actions: IntArray) -> IntArray:
         """Indices (n, k) of each point's nearest transitions of its action; -1 for none."""
         n = len(points)
+        out = np.full((n, self.k), -1, dtype=np.int64)
         if self._tree is None or n == 0:
-            return np.full((n, self.k), -1, dtype=np.int64)
+            return out
         k = min(self.k, len(self._states))
-        dist, idx = self._tree.query(self._embed(points, actions), k=k,
-                                     distance_upper_bound=self._bound)
-        idx = np.asarray(idx, dtype=np.int64).reshape(n, k)
-        dist = np.asarray(dist).reshape(n, k)
-        idx[~np.isfinite(dist)] = -1
-        if k < self.k:
-            idx = np.concatenate([idx, np.full((n, self.k - k), -1, dtype=np.int64)], axis=1)
-        return idx
+        mine = actions < self.behaviour
+        for rows in (mine, ~mine):
+            if not np.any(rows):
+                continue
+            if rows is mine:
+                tree, query = self._tree, self._embed(points[rows], actions[rows])
+            else:
+                if self._any_tree is None:
+                    self._any_tree = cKDTree(self._states / self.scale)
+                tree, query = self._any_tree, points[rows] / self.scale
+            dist, idx = tree.query(query, k=k, distance_upper_bound=self._bound)
+            idx = np.asarray(idx, dtype=np.int64).reshape(-1, k)
+            idx[~np.isfinite(np.asarray(dist).reshape(-1, k))] = -1
+            out[rows, :k] = idx
+        return out
 
     def _fit(self, centers: FloatArray, actions: IntArray,
              idx: IntArray) -> tuple[FloatArray, FloatArray, IntArray]:
@@ -209,11 +233,12 @@ class LocalModel:
         jac[ok] = coef[:, 1:, :]
         return offset, jac, support
 
-    def around(self, state: Any) -> LocalFit:
-        """Fit every action's effect once around ``state``."""
+    def around(self, state: Any, *, behaviour: bool = False) -> LocalFit:
+        """Fit every action's effect once around ``state`` (and the behaviour's, if asked)."""
         s = as_state(state, self.dim)
-        centers = np.broadcast_to(s, (self.n_actions, self.dim))
-        acts = np.arange(self.n_actions, dtype=np.int64)
+        n = self.n_actions + (1 if behaviour else 0)
+        centers = np.broadcast_to(s, (n, self.dim))
+        acts = np.arange(n, dtype=np.int64)
         offsets, jacs, support = self._fit(centers, acts, self._neighbors(centers, acts))
         return LocalFit(s.copy(), self.scale, offsets, jacs, support,
                         support >= self.min_neighbors, self.low, self.high)
@@ -248,8 +273,9 @@ class LocalModel:
         if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
             raise InvalidInputError(f'actions must be {n} integers, got shape {a.shape}')
         a = a.astype(np.int64)
-        if n and (a.min() < 0 or a.max() >= self.n_actions):
-            raise InvalidInputError(f'action indices outside 0..{self.n_actions - 1}')
+        if n and (a.min() < 0 or a.max() > self.behaviour):
+            raise InvalidInputError(f'action indices outside 0..{self.n_actions - 1} (and '
+                                    f'{self.behaviour}: the recorded behaviour)')
         return a
 
 
@@ -298,6 +324,12 @@ class PlannerConfig:
         illegitimate_penalty: cost of a predicted state outside L (plus this times how far).
         safety_terms: extra per-attribute costs, summed over the predicted steps.
         rebuild_growth: rebuild the local model when the store grew by this factor.
+        between: what the model predicts for the ``hold - 1`` steps after each nudge:
+            ``hold`` (the nudge is held, a hold command) or ``behaviour`` (what the recorded
+            transitions near the state did, whatever their action: the nominal policy acting
+            between nudges, as the supervisor's ``between_nudges: nominal`` does).
+        tail: after the horizon, this many more steps of ``behaviour`` before d_Z is read
+            (where the sequence leaves the robot heading, not only where it is).
 
     """
 
@@ -306,12 +338,14 @@ class PlannerConfig:
     k: int = 32
     radius: float = math.inf
     min_neighbors: int = 8
-    ridge: float = 1e-3
+    ridge: float = 1e-2
     fit: str = 'linear'
     path_weight: float = 0.5
     illegitimate_penalty: float = 1000.0
     safety_terms: tuple[SafetyTerm, ...] = field(default=())
     rebuild_growth: float = 1.1
+    between: str = 'hold'
+    tail: int = 0
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.hold < 1:
@@ -321,6 +355,11 @@ class PlannerConfig:
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
                 raise ConfigError(f'planner {name} must be finite and >= 0, got {value}')
+        if self.between not in BETWEEN:
+            raise ConfigError(f'planner between must be one of {list(BETWEEN)}, '
+                              f'got {self.between!r}')
+        if self.tail < 0:
+            raise ConfigError(f'planner tail must be >= 0, got {self.tail}')
         if not self.rebuild_growth >= 1.0:
             raise ConfigError(f'rebuild_growth must be >= 1, got {self.rebuild_growth}')
         terms = tuple(t if isinstance(t, SafetyTerm) else SafetyTerm.from_dict(t)
@@ -426,8 +465,11 @@ class PlanStrategy:
         """Return the first action of the cheapest planned sequence (lookahead without data)."""
         self.decisions += 1
         local = self.local_model()
-        fit = local.around(state) if local is not None else None
-        if fit is None or not np.any(fit.local):
+        cfg = self.config
+        behaviour = cfg.between == 'behaviour' or cfg.tail > 0
+        fit = local.around(state, behaviour=behaviour) if local is not None else None
+        n_actions = len(self.model.actions)
+        if fit is None or not np.any(fit.local[:n_actions]):
             self.fallbacks += 1
             self.last_plan = None
             return self._fallback.choose(state, target)
@@ -444,27 +486,41 @@ class PlanStrategy:
         """Roll every sequence out as a tree (shared prefixes computed once); return costs.
 
         Level h holds n_actions ** h states; each is expanded into one child per action, and
-        the child is stepped ``hold`` times under its action. Sequence index i has first
-        action i // n_actions ** (horizon - 1).
+        the child is stepped ``hold`` times (its action, then ``between``). Sequence index i
+        has first action i // n_actions ** (horizon - 1).
         """
         n_actions, cfg = len(self.model.actions), self.config
         dim = len(state)
+        behaviour = n_actions  # the fit's extra row, when asked for
         states = state[None, :]
         running = np.zeros(1)
         path = np.zeros(1)
+
+        def account(flat: FloatArray) -> None:
+            nonlocal path, running
+            path = path + self._distance_to_safety(flat)
+            running = running + self._penalties(flat)
+
         for _ in range(cfg.horizon):
             children = np.broadcast_to(states[:, None, :], (len(states), n_actions, dim))
             running = np.repeat(running, n_actions)
             path = np.repeat(path, n_actions)
-            for _ in range(cfg.hold):
-                children = fit.step_each(children)
-                flat = children.reshape(-1, dim)
-                path += self._distance_to_safety(flat)
-                running += self._penalties(flat)
+            children = fit.step_each(children)
+            account(children.reshape(-1, dim))
+            for _ in range(cfg.hold - 1):
+                if cfg.between == 'hold':
+                    children = fit.step_each(children)
+                else:
+                    children = fit.step_action(children.reshape(-1, dim), behaviour).reshape(
+                        children.shape)
+                account(children.reshape(-1, dim))
             states = children.reshape(-1, dim)
+        for _ in range(cfg.tail):
+            states = fit.step_action(states, behaviour)
+            account(states)
         terminal = self._distance_to_safety(states)
-        costs: FloatArray = (terminal + cfg.path_weight * path / (cfg.horizon * cfg.hold)
-                             + running)
+        steps = cfg.horizon * cfg.hold + cfg.tail
+        costs: FloatArray = terminal + cfg.path_weight * path / steps + running
         return costs, terminal
 
     def _distance_to_safety(self, states: FloatArray) -> FloatArray:

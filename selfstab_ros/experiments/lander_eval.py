@@ -1,0 +1,530 @@
+"""``selfstab experiment lander-eval``: is the shoved lander brought back into |x| <= lambda.
+
+For each lander (Gymnasium LunarLander-v3, our PyBullet lander), perturbation scenario (the
+demo's shoves; the sweep's gusts) and nominal policy (the shipped DQN, an early checkpoint of
+it, the heuristic), the same episode seeds and perturbation draws are played RL-only and under
+the supervisor with ``greedy``, ``lookahead`` and ``plan``. Per cell: share of excursions out of
+Z brought back inside, mean and p95 steps outside per excursion, crash %, landed %, score; and
+the paired (same seeds) 95% bootstrap CIs of each supervised cell's difference to RL-only.
+
+``plan`` plans on recorded transitions: a store filled by ε-greedy episodes of the nominal
+policies under the same kind of perturbations, on seeds disjoint from the evaluation's
+(standing in for the training logs a deployed model carries).
+
+Outputs in ``--out`` (default ``out/lander_eval``): ``lander_eval.csv`` (one row per cell),
+``lander_eval_episodes.csv``, ``lander_eval.md`` (the printed table) and ``lander_eval.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.metrics import Metric
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
+from selfstab_ros.core.regions import Box
+from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
+from selfstab_ros.core.transitions import TransitionStore
+from selfstab_ros.learning.lander_envs import (
+    ACTIONS,
+    ENV_KINDS,
+    STATE_NAMES,
+    apply_velocity_kick,
+    heuristic_policy,
+    legitimate_region,
+    make_env,
+)
+from selfstab_ros.learning.lander_rollout import run_episode
+from selfstab_ros.learning.mlp_policy import MlpPolicy
+
+FloatArray = NDArray[np.float64]
+Policy = Callable[[FloatArray], int]
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / 'config' / 'models'
+POLICIES = ('dqn', 'early', 'heuristic')
+STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan')
+BOOTSTRAP = 2000
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A perturbation schedule of lateral velocity kicks (observation units of vx).
+
+    Attributes:
+        name: ``shoves`` or ``gusts``.
+        first_step: the step of a first, fixed-size kick (0: none).
+        first_kick: its magnitude; the sign is drawn per episode.
+        probability: then, per step, the chance of a random kick...
+        low, high: ...of magnitude U(low, high), random sign.
+
+    """
+
+    name: str
+    first_step: int
+    first_kick: float
+    probability: float
+    low: float
+    high: float
+
+
+#: The demo's: a 20 N s shove at step 20 (0.8 in vx units on both landers), then random shoves
+#: of 3-8 N s (0.12-0.32) with probability 0.02 per step. The sweep's gusts: 0.01 per step,
+#: |kick| U(0.2, 0.5).
+SCENARIOS = {
+    'shoves': Scenario('shoves', 20, 0.8, 0.02, 0.12, 0.32),
+    'gusts': Scenario('gusts', 0, 0.0, 0.01, 0.2, 0.5),
+}
+
+
+class Perturber:
+    """One episode's kicks, drawn from its own seeded generator (same seed, same kicks).
+
+    Duck-types ``Gust.maybe_apply(env, rng)`` for :func:`run_episode`; the ``rng`` it is given
+    is ignored so that the schedule does not depend on anything else drawing from it.
+    """
+
+    def __init__(self, scenario: Scenario, seed: int) -> None:
+        """Start the schedule at step 0."""
+        self.scenario = scenario
+        self.rng = np.random.default_rng(seed)
+        self.step = 0
+
+    def maybe_apply(self, env: Any, rng: np.random.Generator | None = None) -> float:
+        """Kick the lander if the schedule says so this step; return the kick (0.0: none)."""
+        sc = self.scenario
+        self.step += 1
+        sign = float(self.rng.choice((-1.0, 1.0)))
+        draw = self.rng.random()
+        size = float(self.rng.uniform(sc.low, sc.high))
+        if sc.first_step and self.step == sc.first_step:
+            kick = sign * sc.first_kick
+        elif draw < sc.probability:
+            kick = sign * size
+        else:
+            return 0.0
+        apply_velocity_kick(env, kick)
+        return kick
+
+
+class StateLog:
+    """An environment wrapper that keeps every observation of the episode (for excursions)."""
+
+    def __init__(self, env: Any) -> None:
+        """Wrap ``env``; ``unwrapped`` still reaches the simulator (for the kicks)."""
+        self.env = env
+        self.states: list[FloatArray] = []
+
+    @property
+    def unwrapped(self) -> Any:
+        """The simulator under the wrapper."""
+        return self.env.unwrapped
+
+    def reset(self, **kwargs: Any) -> Any:
+        """Reset and start a new log."""
+        obs, info = self.env.reset(**kwargs)
+        self.states = [np.asarray(obs, dtype=np.float64)]
+        return obs, info
+
+    def step(self, action: int) -> Any:
+        """Step and log the observation."""
+        out = self.env.step(action)
+        self.states.append(np.asarray(out[0], dtype=np.float64))
+        return out
+
+
+def excursions(states: Sequence[FloatArray], lam: float) -> list[tuple[int, bool]]:
+    """Return (steps outside, back inside before the end) per excursion out of |x| <= lam."""
+    out: list[tuple[int, bool]] = []
+    run = 0
+    for s in states:
+        if abs(float(s[0])) > lam:
+            run += 1
+        elif run:
+            out.append((run, True))
+            run = 0
+    if run:
+        out.append((run, False))
+    return out
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """The supervisor settings per strategy (documented in docs/lander.md).
+
+    Attributes:
+        lam: lambda of Z: |x| <= lambda.
+        nu_baseline: nudge period of ``greedy`` and ``lookahead`` (the shipped 10).
+        hysteresis_baseline: their exit hysteresis (the shipped 3).
+        nu_plan: nudge period of ``plan`` (it replans at every nudge; the nominal acts in
+            between); ``LANDER_PLANNER.hold`` matches it.
+        hysteresis_plan: its exit hysteresis.
+        planner: the planner's parameters.
+
+    """
+
+    lam: float = 0.2
+    nu_baseline: int = 10
+    hysteresis_baseline: int = 3
+    nu_plan: int = 4
+    hysteresis_plan: int = 1
+    planner: PlannerConfig = field(default_factory=lambda: LANDER_PLANNER)
+
+
+#: The lander's planner: 3 decisions of 4 steps each (0.24 s of flight) on a local linear fit
+#: of 32 neighbours; the safety terms keep the planned sequences from tilting the lander over,
+#: diving, climbing away, or reaching the episode's |x| >= 1 end. Chosen by small runs
+#: (30 episodes, gym, seeds 30000..) before the full run (docs/lander.md).
+LANDER_PLANNER = PlannerConfig(
+    horizon=3, hold=4, k=32, path_weight=0.5,
+    safety_terms=(SafetyTerm('angle', -0.4, 0.4, 5.0), SafetyTerm('vy', -0.6, math.inf, 5.0),
+                  SafetyTerm('x', -0.9, 0.9, 50.0), SafetyTerm('y', -math.inf, 1.2, 10.0)))
+
+
+def lander_model(env: Any, env_kind: str, lam: float) -> SafetyModel:
+    """Return the shipped safety model with L from the env and Z = |x| <= lam, metric on x."""
+    model = SafetyModel.load(MODELS_DIR / f'lander_{env_kind}_safety.npz')
+    legit = legitimate_region(env)
+    low, high = list(legit.low), list(legit.high)
+    low[0], high[0] = -lam, lam
+    metric = Metric(1.0, tuple(1.0 if i == 0 else 0.0 for i in range(len(STATE_NAMES))))
+    return model.with_regions(legitimate=legit, safe=Box(tuple(low), tuple(high)), metric=metric)
+
+
+def load_policy(env: Any, env_kind: str, name: str) -> Policy:
+    """Return a nominal policy: ``dqn`` (shipped), ``early`` (120k-step checkpoint), heuristic."""
+    if name == 'dqn':
+        return MlpPolicy.load(MODELS_DIR / f'lander_{env_kind}_dqn.npz')
+    if name == 'early':
+        return MlpPolicy.load(MODELS_DIR / f'lander_{env_kind}_dqn_early.npz')
+    if name == 'heuristic':
+        return heuristic_policy(env)
+    raise ConfigError(f'unknown policy {name!r}; choose from {list(POLICIES)}')
+
+
+def record_transitions(env: Any, policies: Sequence[Policy], scenario: Scenario, *,
+                       episodes: int, seed: int, epsilon: float = 0.3,
+                       capacity: int = 200_000) -> TransitionStore:
+    """Fill a store from ε-greedy episodes of the policies (in turn) under the scenario."""
+    store = TransitionStore(len(STATE_NAMES), len(ACTIONS), capacity=capacity, seed=seed)
+    rng = np.random.default_rng(seed)
+    for ep in range(episodes):
+        policy = policies[ep % len(policies)]
+        kicks = Perturber(scenario, seed + 100_000 + ep)
+        obs, _ = env.reset(seed=seed + ep)
+        s = np.asarray(obs, dtype=np.float64)
+        states, actions, nexts = [], [], []
+        for _ in range(1000):
+            kicked = kicks.maybe_apply(env) != 0.0
+            a = int(rng.integers(0, len(ACTIONS))) if rng.random() < epsilon else policy(s)
+            obs, _, terminated, truncated, _ = env.step(a)
+            s2 = np.asarray(obs, dtype=np.float64)
+            if not kicked:  # a kicked step says nothing about the action (cf. robust fits)
+                states.append(s)
+                actions.append(a)
+                nexts.append(s2)
+            s = s2
+            if terminated or truncated:
+                break
+        store.add_many(np.asarray(states), np.asarray(actions), np.asarray(nexts))
+    return store
+
+
+def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | None,
+                    cfg: EvalConfig) -> Stabilizer | None:
+    """Return the supervisor of a strategy (None for RL-only)."""
+    if strategy == 'rl-only':
+        return None
+    if strategy == 'plan':
+        plan = PlanStrategy(model, transitions=store, config=cfg.planner)
+        return Stabilizer(model, StabilizerConfig(strategy='lookahead', nudge_period=cfg.nu_plan,
+                                                  exit_hysteresis=cfg.hysteresis_plan),
+                          strategy=plan)
+    return Stabilizer(model, StabilizerConfig(strategy=strategy, nudge_period=cfg.nu_baseline,
+                                              exit_hysteresis=cfg.hysteresis_baseline))
+
+
+def play(env: StateLog, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
+         seed: int, lam: float) -> dict[str, Any]:
+    """Play one episode; return its row (score, outcome, excursions)."""
+    r = run_episode(env, policy, seed, stabilizer=stabilizer, gust=Perturber(  # type: ignore[arg-type]
+        scenario, seed + 7919))
+    exc = excursions(env.states, lam)
+    return {'seed': seed, 'score': r.score, 'steps': r.steps, 'outcome': r.outcome,
+            'nudges': r.nudges, 'stops': r.stops, 'kicks': r.gusts,
+            'excursions': len(exc), 'back_inside': sum(ok for _, ok in exc),
+            'steps_outside': [n for n, _ in exc]}
+
+
+def _boot_diff(a: FloatArray, b: FloatArray, rng: np.random.Generator) -> tuple[float, float]:
+    """95% bootstrap CI of mean(a - b), resampling episodes (paired)."""
+    d = a - b
+    idx = rng.integers(0, len(d), (BOOTSTRAP, len(d)))
+    means = d[idx].mean(axis=1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def _boot_ratio_diff(num_a: FloatArray, den_a: FloatArray, num_b: FloatArray, den_b: FloatArray,
+                     rng: np.random.Generator) -> tuple[float, float]:
+    """95% paired bootstrap CI of sum(num_a)/sum(den_a) - sum(num_b)/sum(den_b)."""
+    idx = rng.integers(0, len(num_a), (BOOTSTRAP, len(num_a)))
+    with np.errstate(invalid='ignore', divide='ignore'):
+        diff = (num_a[idx].sum(1) / den_a[idx].sum(1)) - (num_b[idx].sum(1) / den_b[idx].sum(1))
+    diff = diff[np.isfinite(diff)]
+    if not len(diff):
+        return math.nan, math.nan
+    return float(np.percentile(diff, 2.5)), float(np.percentile(diff, 97.5))
+
+
+def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
+              rng: np.random.Generator) -> dict[str, Any]:
+    """Aggregate one cell's episodes and its paired differences to RL-only (same seeds)."""
+    score = np.asarray([r['score'] for r in rows])
+    b_score = np.asarray([r['score'] for r in base])
+    crash = np.asarray([r['outcome'] == 'crash' for r in rows], dtype=np.float64)
+    b_crash = np.asarray([r['outcome'] == 'crash' for r in base], dtype=np.float64)
+    exc = np.asarray([r['excursions'] for r in rows], dtype=np.float64)
+    back = np.asarray([r['back_inside'] for r in rows], dtype=np.float64)
+    b_exc = np.asarray([r['excursions'] for r in base], dtype=np.float64)
+    b_back = np.asarray([r['back_inside'] for r in base], dtype=np.float64)
+    outside = np.asarray([n for r in rows for n in r['steps_outside']], dtype=np.float64)
+    n = len(rows)
+    s_lo, s_hi = _boot_diff(score, b_score, rng)
+    c_lo, c_hi = _boot_diff(crash, b_crash, rng)
+    i_lo, i_hi = _boot_ratio_diff(back, exc, b_back, b_exc, rng)
+    return {
+        'episodes': n, 'excursions': int(exc.sum()), 'back_inside': int(back.sum()),
+        'back_inside_share': float(back.sum() / exc.sum()) if exc.sum() else math.nan,
+        'back_inside_diff_ci_low': i_lo, 'back_inside_diff_ci_high': i_hi,
+        'mean_steps_outside': float(outside.mean()) if len(outside) else math.nan,
+        'p95_steps_outside': float(np.percentile(outside, 95)) if len(outside) else math.nan,
+        'crash': float(crash.mean()), 'crash_diff_ci_low': c_lo, 'crash_diff_ci_high': c_hi,
+        'landed': sum(r['outcome'] == 'landed' for r in rows) / n,
+        'score': float(score.mean()), 'score_diff': float((score - b_score).mean()),
+        'score_diff_ci_low': s_lo, 'score_diff_ci_high': s_hi,
+        'nudges': sum(r['nudges'] for r in rows) / n,
+    }
+
+
+def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str],
+             strategies: Sequence[str], seeds: Sequence[int], cfg: EvalConfig, *,
+             record_episodes: int, record_seed: int, progress: Any = None,
+             episode_rows: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
+    """Run every cell of one environment; return one summary row per cell."""
+    env = StateLog(make_env(env_kind))
+    model = lander_model(env.env, env_kind, cfg.lam)
+    policies = {name: load_policy(env.env, env_kind, name) for name in policy_names}
+    rng = np.random.default_rng(record_seed)
+    out: list[dict[str, Any]] = []
+    for sc_name in scenarios:
+        scenario = SCENARIOS[sc_name]
+        store = None
+        if 'plan' in strategies:
+            store = record_transitions(env.env, list(policies.values()), scenario,
+                                       episodes=record_episodes, seed=record_seed)
+        for pol_name, policy in policies.items():
+            cells: dict[str, list[dict[str, Any]]] = {}
+            for strategy in ('rl-only', *[s for s in strategies if s != 'rl-only']):
+                stab = make_stabilizer(strategy, model, store, cfg)
+                rows = []
+                for seed in seeds:
+                    rows.append(play(env, policy, stab, scenario, seed, cfg.lam))
+                    if progress is not None:
+                        progress.update(1)
+                cells[strategy] = rows
+                if episode_rows is not None:
+                    episode_rows += [{'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
+                                      'strategy': strategy, **r,
+                                      'steps_outside': ' '.join(map(str, r['steps_outside']))}
+                                     for r in rows]
+                out.append({'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
+                            'strategy': strategy, 'transitions': len(store) if store else 0,
+                            **summarize(rows, cells['rl-only'], rng)})
+    return out
+
+
+def goals(row: dict[str, Any], base: dict[str, Any]) -> tuple[bool, bool, bool]:
+    """Return the issue's three goals for a cell, each met or not.
+
+    At least 95% of excursions back inside; a crash rate not above RL-only's (point
+    estimates); the paired 95% CI of the score difference not below 0.
+    """
+    return (row['back_inside_share'] >= 0.95, row['crash'] <= base['crash'],
+            row['score_diff_ci_low'] >= 0.0)
+
+
+def _f(x: float, digits: int = 1, pct: bool = False) -> str:
+    if isinstance(x, float) and math.isnan(x):
+        return 'n/a'
+    return f'{100 * x:.{digits}f}%' if pct else f'{x:.{digits}f}'
+
+
+def markdown(rows: list[dict[str, Any]]) -> str:
+    """Return the results table (one line per cell)."""
+    lines = ['| env | scenario | policy | strategy | back inside | mean / p95 steps outside '
+             '| crash | landed | score | score vs RL-only (95% CI) | goals |',
+             '|---|---|---|---|---|---|---|---|---|---|---|']
+    base = {(r['env'], r['scenario'], r['policy']): r for r in rows if r['strategy'] == 'rl-only'}
+    for r in rows:
+        b = base[(r['env'], r['scenario'], r['policy'])]
+        met = '' if r['strategy'] == 'rl-only' else ''.join(
+            'Y' if g else 'n' for g in goals(r, b))
+        diff = '' if r['strategy'] == 'rl-only' else (
+            f'{r["score_diff"]:+.1f} ({r["score_diff_ci_low"]:+.1f}..'
+            f'{r["score_diff_ci_high"]:+.1f})')
+        lines.append(
+            f'| {r["env"]} | {r["scenario"]} | {r["policy"]} | {r["strategy"]} | '
+            f'{r["back_inside"]}/{r["excursions"]} ({_f(r["back_inside_share"], 0, True)}) | '
+            f'{_f(r["mean_steps_outside"])} / {_f(r["p95_steps_outside"], 0)} | '
+            f'{_f(r["crash"], 1, True)} | {_f(r["landed"], 0, True)} | {r["score"]:.1f} | '
+            f'{diff} | {met} |')
+    lines.append('')
+    lines.append('goals (Y/n): >= 95% of excursions back inside; crash rate not above '
+                 "RL-only's; the paired 95% CI of the score difference not below 0.")
+    return '\n'.join(lines)
+
+
+def plot(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Two panels per cell group: share back inside, and the score difference with its CI."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    groups = sorted({(r['env'], r['scenario'], r['policy']) for r in rows})
+    strategies = [s for s in STRATEGIES if any(r['strategy'] == s for r in rows)]
+    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green')))
+    fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
+    width = 0.8 / len(strategies)
+    x = np.arange(len(groups))
+    for j, strat in enumerate(strategies):
+        share, diff, lo, hi = [], [], [], []
+        for g in groups:
+            r = next(r for r in rows if (r['env'], r['scenario'], r['policy']) == g
+                     and r['strategy'] == strat)
+            share.append(r['back_inside_share'])
+            diff.append(r['score_diff'])
+            lo.append(r['score_diff'] - r['score_diff_ci_low'] if strat != 'rl-only' else 0.0)
+            hi.append(r['score_diff_ci_high'] - r['score_diff'] if strat != 'rl-only' else 0.0)
+        pos = x + (j - (len(strategies) - 1) / 2) * width
+        axes[0].bar(pos, share, width, color=colors[strat], label=strat)
+        axes[1].bar(pos, diff, width, yerr=[lo, hi], color=colors[strat], capsize=2,
+                    label=strat)
+    axes[0].axhline(0.95, color='tab:red', ls='--', lw=0.8, label='goal 95%')
+    axes[0].set_ylabel('excursions back inside')
+    axes[0].set_ylim(0, 1.05)
+    axes[1].axhline(0, color='black', lw=0.8)
+    axes[1].set_ylabel('score - RL-only (paired 95% CI)')
+    labels = [f'{e}\n{s}\n{p}' for e, s, p in groups]
+    for ax in axes:
+        ax.set_xticks(x, labels, fontsize=7)
+    axes[0].legend(fontsize=7, ncol=5, loc='lower right')
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write dict rows, the first row's keys as the header."""
+    if not rows:
+        return
+    with open(path, 'w', newline='', encoding='utf-8') as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (f'{v:.4f}' if isinstance(v, float) else v)
+                             for k, v in row.items()})
+
+
+def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog='selfstab experiment lander-eval',
+                                description=__doc__.split('\n\n')[0])
+    p.add_argument('--envs', default='gym,bullet', help=f'comma list of {list(ENV_KINDS)}')
+    p.add_argument('--scenarios', default='shoves,gusts', help=f'of {list(SCENARIOS)}')
+    p.add_argument('--policies', default=','.join(POLICIES))
+    p.add_argument('--strategies', default=','.join(STRATEGIES[1:]),
+                   help='supervised strategies (RL-only always runs)')
+    p.add_argument('--episodes', type=int, default=None, help='episodes per cell (default 100)')
+    p.add_argument('--seed', type=int, default=30000, help='episode i has seed + i everywhere')
+    p.add_argument('--lam', type=float, default=0.2, help='lambda of Z: |x| <= lambda')
+    p.add_argument('--nu-baseline', type=int, default=10)
+    p.add_argument('--record-episodes', type=int, default=None,
+                   help='episodes recorded for the planner (default 200)')
+    p.add_argument('--out', type=Path, default=Path('out/lander_eval'))
+    p.add_argument('--quick', action='store_true',
+                   help='gym only, shoves, 3 episodes per cell, 20 recorded episodes')
+    p.add_argument('--no-progress', action='store_true')
+    return p.parse_args(list(argv) if argv is not None else None)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the evaluation; print the table; return the exit code."""
+    args = _parse(argv)
+    try:
+        return _run(args)
+    except (SelfStabError, OSError) as exc:
+        print(f'selfstab experiment lander-eval: {exc}', file=sys.stderr)
+        return 1
+
+
+def _run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    t0 = time.perf_counter()
+    envs = ['gym'] if args.quick else args.envs.split(',')
+    scenarios = ['shoves'] if args.quick else args.scenarios.split(',')
+    policies = args.policies.split(',')
+    strategies = ['rl-only'] + [s for s in args.strategies.split(',') if s != 'rl-only']
+    for name, given, allowed in (('env', envs, ENV_KINDS), ('scenario', scenarios, SCENARIOS),
+                                 ('policy', policies, POLICIES),
+                                 ('strategy', strategies, STRATEGIES)):
+        for g in given:
+            if g not in allowed:
+                raise ConfigError(f'unknown {name} {g!r}; choose from {list(allowed)}')
+    episodes = args.episodes or (3 if args.quick else 100)
+    record = args.record_episodes or (20 if args.quick else 200)
+    seeds = [args.seed + i for i in range(episodes)]
+    cfg = EvalConfig(lam=args.lam, nu_baseline=args.nu_baseline)
+    total = len(envs) * len(scenarios) * len(policies) * len(strategies) * episodes
+    progress = tqdm(total=total, disable=args.no_progress, unit='ep', mininterval=10.0,
+                    desc='lander-eval', file=sys.stderr)
+    rows: list[dict[str, Any]] = []
+    episode_rows: list[dict[str, Any]] = []
+    for env_kind in envs:
+        rows += evaluate(env_kind, scenarios, policies, strategies, seeds, cfg,
+                         record_episodes=record, record_seed=args.seed + 500_000,
+                         progress=progress, episode_rows=episode_rows)
+    progress.close()
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / 'lander_eval.csv', rows)
+    write_csv(out / 'lander_eval_episodes.csv', episode_rows)
+    plot(out / 'lander_eval.png', rows)
+    seconds = time.perf_counter() - t0
+    text = (f'# Lander evaluation: lambda {cfg.lam}, {episodes} episodes per cell (seeds '
+            f'{seeds[0]}..{seeds[-1]}), {record} recorded episodes for plan\n\n'
+            f'{markdown(rows)}\n\nrun time {seconds:.0f} s\n')
+    (out / 'lander_eval.md').write_text(text, encoding='utf-8')
+    (out / 'lander_eval_config.json').write_text(json.dumps(
+        {'lam': cfg.lam, 'nu_baseline': cfg.nu_baseline, 'nu_plan': cfg.nu_plan,
+         'hysteresis_baseline': cfg.hysteresis_baseline,
+         'hysteresis_plan': cfg.hysteresis_plan, 'planner': asdict(cfg.planner),
+         'scenarios': {k: asdict(v) for k, v in SCENARIOS.items()}, 'episodes': episodes,
+         'first_seed': args.seed, 'record_episodes': record}, indent=2, default=str) + '\n',
+        encoding='utf-8')
+    print(text)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

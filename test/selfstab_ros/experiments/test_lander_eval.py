@@ -1,0 +1,79 @@
+import csv
+
+import numpy as np
+import pytest
+
+from selfstab_ros.experiments import lander_eval as le
+
+
+def test_excursions_count_steps_outside_and_returns():
+    xs = [0.0, 0.3, 0.4, 0.1, 0.0, -0.5, -0.6]
+    states = [np.array([x, 0.0]) for x in xs]
+    assert le.excursions(states, 0.2) == [(2, True), (2, False)]
+    assert le.excursions(states[:2], 1.0) == []
+
+
+class FakeWorld:
+    """Just enough of the PyBullet lander for apply_velocity_kick: records the impulses."""
+
+    mass = 5.0
+
+    def __init__(self):
+        self.impulses = []
+        self.unwrapped = self
+        self.world = self
+
+    def shove(self, impulse):
+        self.impulses.append(impulse[0])
+
+
+def test_perturber_schedule_is_seeded_and_has_the_first_shove():
+    sc = le.SCENARIOS['shoves']
+    runs = []
+    for _ in range(2):
+        env, p = FakeWorld(), le.Perturber(sc, 11)
+        kicks = [p.maybe_apply(env) for _ in range(300)]
+        assert len(env.impulses) == sum(k != 0.0 for k in kicks)
+        runs.append(kicks)
+    assert runs[0] == runs[1]
+    assert abs(runs[0][sc.first_step - 1]) == sc.first_kick
+    random = [abs(k) for i, k in enumerate(runs[0]) if k and i != sc.first_step - 1]
+    assert random and all(sc.low <= k <= sc.high for k in random)
+    assert runs[0] != [le.Perturber(sc, 12).maybe_apply(FakeWorld()) for _ in range(300)]
+
+
+def test_summary_pairs_by_seed():
+    base = [{'score': 10.0, 'outcome': 'landed', 'excursions': 1, 'back_inside': 0,
+             'steps_outside': [5], 'nudges': 0} for _ in range(4)]
+    better = [dict(r, score=r['score'] + 5.0, back_inside=1) for r in base]
+    rng = np.random.default_rng(0)
+    s = le.summarize(better, base, rng)
+    assert s['score_diff'] == pytest.approx(5.0)
+    assert s['score_diff_ci_low'] == pytest.approx(5.0)
+    assert s['back_inside_share'] == 1.0 and s['crash'] == 0.0
+    assert le.goals(s, le.summarize(base, base, rng)) == (True, True, True)
+
+
+def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys):
+    out = tmp_path / 'eval'
+    assert le.main(['--quick', '--episodes', '2', '--record-episodes', '6', '--out', str(out),
+                    '--no-progress']) == 0
+    text = capsys.readouterr().out
+    assert '| gym | shoves | heuristic | plan |' in text
+    rows = list(csv.DictReader(open(out / 'lander_eval.csv', encoding='utf-8')))
+    cells = {(r['policy'], r['strategy']) for r in rows}
+    assert cells == {(p, s) for p in le.POLICIES for s in le.STRATEGIES}
+    assert all(int(r['transitions']) > 0 for r in rows)
+    assert (out / 'lander_eval.png').stat().st_size > 0
+    episodes = list(csv.DictReader(open(out / 'lander_eval_episodes.csv', encoding='utf-8')))
+    assert len(episodes) == 2 * len(cells)
+    # same seeds in every cell: RL-only and each strategy see the same episode seeds
+    by_cell = {}
+    for r in episodes:
+        by_cell.setdefault((r['policy'], r['strategy']), []).append(r['seed'])
+    assert len({tuple(v) for v in by_cell.values()}) == 1
+
+
+def test_bad_names_are_config_errors(tmp_path, capsys):
+    assert le.main(['--policies', 'oracle', '--out', str(tmp_path)]) == 1
+    assert 'unknown policy' in capsys.readouterr().err
