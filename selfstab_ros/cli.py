@@ -33,6 +33,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                       'plan decision time with 10^6 recorded transitions, beside lookahead'),
     'experiment lander-eval': ('selfstab_ros.experiments.lander_eval',
                                'plan vs lookahead vs greedy vs RL-only on the shoved lander'),
+    'experiment holonomic': ('selfstab_ros.experiments.holonomic',
+                             'plan vs lookahead on the shoved holonomic (Twist) robot'),
 }
 
 
