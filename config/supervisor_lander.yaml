@@ -11,7 +11,19 @@
     rate_hz: 50.0             # the lander's frame rate
     state_timeout: 0.2
     nominal_timeout: 0.2
-    strategy: lookahead       # one-step prediction with Omega's mean change; greedy: the paper
+    # greedy (the paper's Algorithm 1): the best strategy this node can run on the lander today.
+    # Measured by `selfstab experiment lander-eval` (docs/lander.md, "Recovery planning"): PyBullet
+    # lander, heuristic, the demo's shoves, 100 episodes: at lambda 0.4, nu 8: greedy +3.9 points
+    # vs RL-only (95% CI -9.8..+18.0), crashes 9% vs 10%; lookahead -83.4 (-118.4..-49.2), 31%.
+    # `plan` (state-conditioned planning on recorded transitions) is the best strategy over all
+    # 12 evaluated cells (mean +5.1 points vs RL-only, greedy -11.8, lookahead -24.0), but needs
+    # the model's recorded transitions (model format v2) and its parameters below, which this
+    # node does not read yet; without transitions it falls back to lookahead. Its lander settings
+    # (selfstab_ros/experiments/lander_eval.py LANDER_PLANNER), for when it does:
+    #   nudge_period: 4, exit_hysteresis: 1, plan horizon 3, hold 4 (= nu), k 32, ridge 0.01,
+    #   path_weight 0.5, safety terms: angle in [-0.4, 0.4] weight 5, vy >= -0.6 weight 5,
+    #   x in [-0.9, 0.9] weight 50, y <= 1.2 weight 10.
+    strategy: greedy
     nudge_period: 10          # nu: every step (1-2) crashes the lander more often than no
                               # supervisor at all; 10-25 keep the score (docs/lander.md)
     exit_hysteresis: 3        # k

@@ -346,6 +346,24 @@ def recording_summary(path: Path) -> str:
 # --- main ---------------------------------------------------------------------------------
 
 
+def lander_comparison(episodes: int, seed: int) -> str:
+    """Return RL-only vs greedy vs lookahead vs plan on the demo's lander setting, in process.
+
+    The PyBullet lander, the heuristic, lambda 0.4, nu 8 (plan: its own nu 4), the demo's
+    shoves; the same seeds for every strategy (``selfstab experiment lander-eval``'s code).
+    """
+    from selfstab_ros.experiments import lander_eval as le
+
+    started = time.monotonic()
+    cfg = le.EvalConfig(lam=0.4, nu_baseline=8)
+    seeds = [seed + 30_000 + i for i in range(episodes)]
+    rows = le.evaluate('bullet', ['shoves'], ['heuristic'], le.STRATEGIES, seeds, cfg,
+                       record_episodes=max(10, 2 * episodes), record_seed=seed + 530_000)
+    return (f'== lander, in process: the recovery strategies side by side ({episodes} episodes '
+            f'each, same seeds and shoves; {time.monotonic() - started:.0f} s)\n'
+            + le.markdown(rows))
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog='selfstab demo', description=__doc__.split('\n\n')[0])
     p.add_argument('--quick', action='store_true', help='a short run (about 30 s)')
@@ -410,7 +428,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         maze_text = (f'layout {args.layout}, p = {args.perturb_prob} per step, pushes of 1-6 '
                      f'cells (physical impulses), {episodes} episodes per run, seed {args.seed}')
-        lander_text = (f'lambda = 0.4, nu = 8, lookahead nudges; a 20 N s shove at step 20 of '
+        lander_text = (f'lambda = 0.4, nu = 8, greedy nudges; a 20 N s shove at step 20 of '
                        f'every episode, random shoves and gusts (p = 0.02 per step); '
                        f'{lander_episodes} episodes per run, heuristic policy')
         print(f'maze: {maze_text}', flush=True)
@@ -443,6 +461,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             for proc in run.procs:
                 _stop(proc)
         watch.close()
+    if lander_runs:
+        summaries.append(lander_comparison(lander_episodes, args.seed))
     print()
     print('\n\n'.join(summaries))
     if record is not None:

@@ -357,10 +357,11 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
 def goals(row: dict[str, Any], base: dict[str, Any]) -> tuple[bool, bool, bool]:
     """Return the issue's three goals for a cell, each met or not.
 
-    At least 95% of excursions back inside; a crash rate not above RL-only's (point
-    estimates); the paired 95% CI of the score difference not below 0.
+    At least 95% of excursions back inside (met when there was none); a crash rate not above
+    RL-only's (point estimates); the paired 95% CI of the score difference not below 0.
     """
-    return (row['back_inside_share'] >= 0.95, row['crash'] <= base['crash'],
+    share = row['back_inside_share']
+    return (math.isnan(share) or share >= 0.95, row['crash'] <= base['crash'],
             row['score_diff_ci_low'] >= 0.0)
 
 

@@ -502,7 +502,7 @@ def test_lander_yaml_box_override_and_lookahead(ros, tmp_path):
     sup = ros.supervisor({'model_path': str(path), 'trigger': 'state'}, yaml=LANDER_YAML)
     h = Harness(ros)
     ros.spin_until(lambda: sup.active, what='autostart')
-    assert sup.params.strategy == 'lookahead' and sup.params.nudge_period == 10
+    assert sup.params.strategy == 'greedy' and sup.params.nudge_period == 10
     ros.connect(sup, h)
     ros.prime(h, 2, [0.1, 1.0, 0, 0, 0, 0, 0, 0])
     assert ros.send(h, 2, [0.1, 1.0, 0, 0, 0, 0, 0, 0]) == 2  # |x| <= 0.4: the nominal
