@@ -95,6 +95,10 @@ def holonomic_model_and_store(episodes=60, seed=0):
     return world, model, store
 
 
+#: one small recorded world for the Hypothesis tests (function-scoped fixtures do not mix)
+HOLONOMIC = holonomic_model_and_store(episodes=30, seed=1)
+
+
 @pytest.fixture(scope='module')
 def holonomic():
     return holonomic_model_and_store()
@@ -157,3 +161,55 @@ def test_make_strategy_builds_plan_and_checks_options(holonomic):
         PlannerConfig(safety_terms=({'low': 0.0},))
     with pytest.raises(ConfigError):
         SafetyTerm('x', 1.0, 0.0)
+
+
+def brute_force_costs(plan, fit, state):
+    """Each sequence simulated on its own with LocalFit.predict: the rollout's specification."""
+    cfg, n = plan.config, len(plan.model.actions)
+    costs = []
+    for index in range(n ** cfg.horizon):
+        seq = [(index // n ** (cfg.horizon - 1 - h)) % n for h in range(cfg.horizon)]
+        s, path, running = state[None, :], 0.0, 0.0
+        for a in seq:
+            for step in range(cfg.hold):
+                act = a if step == 0 or cfg.between == 'hold' else n
+                s = fit.predict(s, np.array([act]))
+                path += plan._distance_to_safety(s)[0]
+                running += plan._penalties(s)[0]
+        for _ in range(cfg.tail):
+            s = fit.predict(s, np.array([n]))
+            path += plan._distance_to_safety(s)[0]
+            running += plan._penalties(s)[0]
+        steps = cfg.horizon * cfg.hold + cfg.tail
+        costs.append(plan._distance_to_safety(s)[0] + cfg.path_weight * path / steps + running)
+    return np.array(costs)
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(1, 3), st.integers(1, 3), st.sampled_from(['hold', 'behaviour']),
+       st.integers(0, 3), st.integers(0, 1000))
+def test_vectorised_rollout_equals_simulating_each_sequence(horizon, hold, between, tail, seed):
+    _, model, store = HOLONOMIC
+    rng = np.random.default_rng(seed)
+    plan = PlanStrategy(model, transitions=store, horizon=horizon, hold=hold, between=between,
+                        tail=tail, safety_terms=({'attribute': 'vy', 'low': -0.2,
+                                                  'weight': 3.0},))
+    state = np.concatenate([rng.uniform(-2.5, 2.5, 2), rng.uniform(-1, 1, 2)])
+    fit = plan.local_model().around(state, behaviour=True)
+    costs, _ = plan._rollout(fit, state)
+    np.testing.assert_allclose(costs, brute_force_costs(plan, fit, state), rtol=1e-9,
+                               atol=1e-12)
+    nudge = plan.choose(state, np.zeros(4))
+    assert nudge.action == plan.last_plan.actions[0]
+    assert plan.last_plan.cost == pytest.approx(costs.min())
+
+
+def test_behaviour_pseudo_action_is_the_mean_of_all_actions_nearby():
+    store = linear_store(np.eye(2), [[1.0, 0.0], [-1.0, 0.0]], n=4000)
+    local = LocalModel(store, k=200, fit='mean')
+    # half the nearby transitions moved +1, half -1 in x: the behaviour moved about 0
+    out = local.predict([[0.0, 0.0]], [local.behaviour])[0]
+    assert abs(out[0]) < 0.3 and local.support([[0.0, 0.0]], [2]).tolist() == [200]
+    with pytest.raises(InvalidInputError):
+        local.predict([[0.0, 0.0]], [3])
+
