@@ -12,6 +12,7 @@ import argparse
 import sys
 import time
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -47,22 +48,26 @@ def lander_like(n: int, seed: int = 0) -> tuple[SafetyModel, TransitionStore]:
     return model, store
 
 
-def _time(fn: object, queries: np.ndarray, target: np.ndarray) -> np.ndarray:
-    out = np.empty(len(queries))
+def _time(fn: Any, queries: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Wall and process-CPU milliseconds of each call.
+
+    CPU time leaves out preemption by the other jobs of a shared machine; wall time includes it.
+    """
+    wall, cpu = np.empty(len(queries)), np.empty(len(queries))
     for i, q in enumerate(queries):
-        t0 = time.perf_counter()
-        fn(q, target)  # type: ignore[operator]
-        out[i] = time.perf_counter() - t0
-    return out * 1e3
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn(q, target)
+        wall[i], cpu[i] = time.perf_counter() - t0, time.process_time() - c0
+    return wall * 1e3, cpu * 1e3
 
 
-def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, float | str]]:
-    """Time both strategies on the same queries; return one row per strategy."""
+def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
+    """Time lookahead and plan (exact and eps = 1 neighbours) on the same queries."""
     model, store = lander_like(n, seed)
     rng = np.random.default_rng(seed + 1)
     plan = PlanStrategy(model, transitions=store, horizon=horizon)
     t0 = time.perf_counter()
-    plan.local_model()
+    local = plan.local_model()
     build = time.perf_counter() - t0
     look = LookaheadStrategy(model)
     # A robot pushed out of Z is still near where it (or training) has been: queries are
@@ -73,14 +78,20 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, float |
     for q in qs[:20]:  # warm-up: caches, lazy imports
         plan.choose(q, target)
         look.choose(q, target)
-    rows: list[dict[str, float | str]] = []
-    for name, strategy in (('lookahead', look), ('plan', plan)):
-        ms = _time(strategy.choose, qs, target)
-        rows.append({'strategy': name, 'transitions': n, 'horizon': horizon if name == 'plan'
-                     else 1, 'sequences': N_ACTIONS ** horizon if name == 'plan' else N_ACTIONS,
-                     'p50_ms': float(np.percentile(ms, 50)),
-                     'p99_ms': float(np.percentile(ms, 99)),
-                     'build_s': build if name == 'plan' else 0.0})
+    rows: list[dict[str, Any]] = []
+    for name, strategy, eps in (('lookahead', look, 0.0), ('plan', plan, 0.0),
+                                ('plan', plan, 1.0)):
+        if local is not None:
+            local.eps = eps  # the same index; eps only changes the queries
+        wall, cpu = _time(strategy.choose, qs, target)
+        rows.append({'strategy': name if name == 'lookahead' else f'{name} (eps {eps:g})',
+                     'transitions': n, 'horizon': 1 if name == 'lookahead' else horizon,
+                     'sequences': N_ACTIONS if name == 'lookahead' else N_ACTIONS ** horizon,
+                     'p50_ms': float(np.percentile(wall, 50)),
+                     'p99_ms': float(np.percentile(wall, 99)),
+                     'cpu_p50_ms': float(np.percentile(cpu, 50)),
+                     'cpu_p99_ms': float(np.percentile(cpu, 99)),
+                     'build_s': 0.0 if name == 'lookahead' else build})
     if plan.fallbacks:
         print(f'warning: {plan.fallbacks} plan decisions fell back to lookahead',
               file=sys.stderr)
@@ -102,11 +113,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows = run(n, queries, args.horizon, args.seed)
     print(f'# plan vs lookahead: one decision, {n} recorded transitions, {DIM}-D, '
           f'{N_ACTIONS} actions, {queries} queries outside Z')
-    print('| strategy | horizon | sequences | p50 (ms) | p99 (ms) | index build (s) |')
-    print('|---|---|---|---|---|---|')
+    print('| strategy | horizon | sequences | p50 (ms) | p99 (ms) | CPU p50 (ms) | CPU p99 (ms) '
+          '| index build (s) |')
+    print('|---|---|---|---|---|---|---|---|')
     for r in rows:
         print(f'| {r["strategy"]} | {r["horizon"]} | {r["sequences"]} | {r["p50_ms"]:.3f} | '
-              f'{r["p99_ms"]:.3f} | {r["build_s"]:.2f} |')
+              f'{r["p99_ms"]:.3f} | {r["cpu_p50_ms"]:.3f} | {r["cpu_p99_ms"]:.3f} | '
+              f'{r["build_s"]:.2f} |')
     return 0
 
 

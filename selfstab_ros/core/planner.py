@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.omega import wilson_lower_bound
 from selfstab_ros.core.regions import Box, Region
@@ -76,6 +77,15 @@ class LocalFit:
     local: NDArray[np.bool_]
     low: FloatArray
     high: FloatArray
+    _gain: FloatArray = field(init=False, repr=False, compare=False)
+    _bias: FloatArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # s + c + ((s - s0) / scale) @ J  ==  s @ (I + J / scale) + (c - (s0 / scale) @ J)
+        gain = np.eye(len(self.center))[None] + self.jacobian / self.scale[None, :, None]
+        bias = self.offset - np.einsum('d,ade->ae', self.center / self.scale, self.jacobian)
+        object.__setattr__(self, '_gain', gain)
+        object.__setattr__(self, '_bias', bias)
 
     def predict(self, states: FloatArray, actions: IntArray) -> FloatArray:
         """Return the predicted next state of each (state row, action) pair."""
@@ -86,8 +96,7 @@ class LocalFit:
 
     def step_action(self, states: FloatArray, action: int) -> FloatArray:
         """Step states of shape (n, dim) all under one action (or the behaviour)."""
-        z = (states - self.center) / self.scale
-        out: FloatArray = np.clip(states + self.offset[action] + z @ self.jacobian[action],
+        out: FloatArray = np.clip(states @ self._gain[action] + self._bias[action],
                                   self.low, self.high)
         return out
 
@@ -96,12 +105,10 @@ class LocalFit:
 
         The planner's vectorised step: one batched product for every sequence and action.
         """
-        z = (states - self.center) / self.scale
-        # batched matmul over actions: (a, p, d) @ (a, d, d), far faster than an einsum
         n = states.shape[1]
-        delta = self.offset[:n] + np.matmul(z.transpose(1, 0, 2),
-                                            self.jacobian[:n]).transpose(1, 0, 2)
-        out: FloatArray = np.clip(states + delta, self.low, self.high)
+        # batched matmul over actions: (a, p, d) @ (a, d, d), far faster than an einsum
+        nxt = np.matmul(states.transpose(1, 0, 2), self._gain[:n]).transpose(1, 0, 2)
+        out: FloatArray = np.clip(nxt + self._bias[:n], self.low, self.high)
         return out
 
 
@@ -117,12 +124,14 @@ class LocalModel:
         ridge: L2 penalty on the slopes of the linear fit, per neighbour.
         fit: ``linear`` (local linear fit) or ``mean`` (mean change of the neighbours).
         scale: per-attribute normalisation; default the spread (std) of the recorded states.
+        eps: approximate neighbours: each within (1 + eps) times the true k-th distance
+            (0: exact; 1 makes a query at 10^6 transitions about 3x faster).
 
     """
 
     def __init__(self, store: TransitionStore, *, k: int = 32, radius: float = math.inf,
                  min_neighbors: int = 8, ridge: float = 1e-2, fit: str = 'linear',
-                 scale: Sequence[float] | None = None) -> None:
+                 scale: Sequence[float] | None = None, eps: float = 0.0) -> None:
         """Index the store's transitions per action in the normalised state space."""
         if k < 1:
             raise ConfigError(f'local model k must be >= 1, got {k}')
@@ -132,6 +141,9 @@ class LocalModel:
             raise ConfigError(f'min_neighbors must be in 1..k={k}, got {min_neighbors}')
         if not (ridge >= 0 and math.isfinite(ridge)):
             raise ConfigError(f'ridge must be finite and >= 0, got {ridge}')
+        if not (eps >= 0 and math.isfinite(eps)):
+            raise ConfigError(f'local model eps must be finite and >= 0, got {eps}')
+        self.eps = float(eps)
         if fit not in FITS:
             raise ConfigError(f'local model fit must be one of {list(FITS)}, got {fit!r}')
         self.k, self.radius, self.min_neighbors = int(k), float(radius), int(min_neighbors)
@@ -198,7 +210,7 @@ class LocalModel:
                 if self._any_tree is None:
                     self._any_tree = cKDTree(self._states / self.scale)
                 tree, query = self._any_tree, points[rows] / self.scale
-            dist, idx = tree.query(query, k=k, distance_upper_bound=self._bound)
+            dist, idx = tree.query(query, k=k, eps=self.eps, distance_upper_bound=self._bound)
             idx = np.asarray(idx, dtype=np.int64).reshape(-1, k)
             idx[~np.isfinite(np.asarray(dist).reshape(-1, k))] = -1
             out[rows, :k] = idx
@@ -318,7 +330,7 @@ class PlannerConfig:
     Attributes:
         horizon: planned decisions; every sequence of that many actions is tried.
         hold: control steps each planned action is held (set it to the nudge period nu).
-        k, radius, min_neighbors, ridge, fit: of the :class:`LocalModel`.
+        k, radius, min_neighbors, ridge, fit, eps: of the :class:`LocalModel`.
         path_weight: weight of the mean predicted d_Z along the sequence; > 0 makes the
             planner prefer getting back sooner (with 0 it may put the recovery off forever).
         illegitimate_penalty: cost of a predicted state outside L (plus this times how far).
@@ -340,6 +352,7 @@ class PlannerConfig:
     min_neighbors: int = 8
     ridge: float = 1e-2
     fit: str = 'linear'
+    eps: float = 0.0
     path_weight: float = 0.5
     illegitimate_penalty: float = 1000.0
     safety_terms: tuple[SafetyTerm, ...] = field(default=())
@@ -414,14 +427,17 @@ class PlanStrategy:
             raise ConfigError(f'{n_actions} actions over horizon {cfg.horizon} are '
                               f'{n_actions ** cfg.horizon} sequences; at most {MAX_SEQUENCES}')
         names = list(model.state_names)
-        self._terms: list[tuple[int, float, float, float]] = []
         for term in cfg.safety_terms:
             if term.attribute not in names:
                 raise ConfigError(f'safety term attribute {term.attribute!r} is not one of '
                                   f'{names}')
-            self._terms.append((names.index(term.attribute), term.low, term.high, term.weight))
-        self._safe_box = _bounds(model.safe)
-        self._legit_box = _bounds(model.legitimate)
+        # Regions and terms as (dims, low, high, weights) arrays: the vectorised cost path.
+        self._terms = _columns([names.index(t.attribute) for t in cfg.safety_terms],
+                               [t.low for t in cfg.safety_terms],
+                               [t.high for t in cfg.safety_terms],
+                               [t.weight for t in cfg.safety_terms])
+        self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
+        self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
         self._local: LocalModel | None = None
         self.last_plan: Plan | None = None
         self.fallbacks = 0
@@ -446,7 +462,7 @@ class PlanStrategy:
                 or (len(store) < local.size)):
             c = self.config
             local = LocalModel(store, k=c.k, radius=c.radius, min_neighbors=c.min_neighbors,
-                               ridge=c.ridge, fit=c.fit)
+                               ridge=c.ridge, fit=c.fit, eps=c.eps)
             self._local = local
         return local
 
@@ -524,10 +540,18 @@ class PlanStrategy:
         return costs, terminal
 
     def _distance_to_safety(self, states: FloatArray) -> FloatArray:
-        """d_Z of each row (vectorised for a Box Z)."""
+        """d_Z of each row (vectorised for a Box Z, over the dimensions the metric weighs)."""
         if self._safe_box is not None:
-            low, high = self._safe_box
-            out: FloatArray = self.model.metric.norm(states - np.clip(states, low, high))
+            dims, low, high, weights = self._safe_box
+            v = states[:, dims]
+            excess = np.maximum(np.maximum(low - v, v - high), 0.0) * weights
+            p = self.model.metric.p
+            if p == 1.0:
+                out: FloatArray = excess.sum(axis=1)
+            elif p == 2.0:
+                out = np.sqrt((excess * excess).sum(axis=1))
+            else:
+                out = excess.max(axis=1, initial=0.0)
             return out
         safe, metric = self.model.safe, self.model.metric
         return np.fromiter((safe.distance(s, metric) for s in states), dtype=np.float64,
@@ -536,15 +560,17 @@ class PlanStrategy:
     def _penalties(self, states: FloatArray) -> FloatArray:
         """Cost of leaving L plus the safety terms, for each row."""
         if self._legit_box is not None:
-            low, high = self._legit_box
-            excess = (np.maximum(low - states, 0) + np.maximum(states - high, 0)).sum(axis=1)
+            dims, low, high, _ = self._legit_box
+            v = states[:, dims]
+            excess = np.maximum(np.maximum(low - v, v - high), 0.0).sum(axis=1)
         else:
             excess = (~self.model.legitimate.contains_many(states)).astype(np.float64)
         cost: FloatArray = np.where(excess > 0,
                                     self.config.illegitimate_penalty * (1.0 + excess), 0.0)
-        for i, low_i, high_i, weight in self._terms:
-            v = states[:, i]
-            cost += weight * (np.maximum(low_i - v, 0) + np.maximum(v - high_i, 0))
+        if self._terms is not None:
+            dims, low, high, weights = self._terms
+            v = states[:, dims]
+            cost += np.maximum(np.maximum(low - v, v - high), 0.0) @ weights
         return cost
 
     def _nudge(self, action: int, state: FloatArray, target: FloatArray) -> Nudge:
@@ -557,8 +583,28 @@ class PlanStrategy:
         return Nudge(action, sigma, c / n, wilson_lower_bound(c, n))
 
 
-def _bounds(region: Region) -> tuple[FloatArray, FloatArray] | None:
-    """A Box's bounds as arrays (the planner's vectorised path), else None."""
-    if isinstance(region, Box):
-        return np.asarray(region.low), np.asarray(region.high)
-    return None
+Columns = tuple[IntArray, FloatArray, FloatArray, FloatArray]
+
+
+def _columns(dims: Sequence[int], low: Sequence[float], high: Sequence[float],
+             weights: Sequence[float]) -> Columns | None:
+    if not len(dims):
+        return None
+    return (np.asarray(dims, dtype=np.int64), np.asarray(low, dtype=np.float64),
+            np.asarray(high, dtype=np.float64), np.asarray(weights, dtype=np.float64))
+
+
+def _box_columns(region: Region, metric: Metric, *, weighted: bool) -> Columns | None:
+    """A Box's bounded dimensions (with nonzero metric weight, if ``weighted``), else None.
+
+    A Box with no such dimension gives empty columns (distance 0 everywhere); another region
+    gives None (the slow per-state path).
+    """
+    if not isinstance(region, Box):
+        return None
+    low, high = np.asarray(region.low), np.asarray(region.high)
+    w = np.ones(len(low)) if not weighted or metric.weights is None else np.asarray(
+        metric.weights, dtype=np.float64)
+    keep = (np.isfinite(low) | np.isfinite(high)) & (w > 0)
+    dims = np.flatnonzero(keep).astype(np.int64)
+    return dims, low[dims], high[dims], w[dims]
