@@ -439,6 +439,7 @@ class PlanStrategy:
         self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
         self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
         self._local: LocalModel | None = None
+        self._stale = False
         self.last_plan: Plan | None = None
         self.fallbacks = 0
         self.decisions = 0
@@ -458,12 +459,14 @@ class PlanStrategy:
             self._local = None
             return None
         local = self._local
-        if (local is None or len(store) > local.size * self.config.rebuild_growth
-                or (len(store) < local.size)):
+        stale = self._stale and local is not None and store.version != local.version
+        if (local is None or stale or len(store) > local.size * self.config.rebuild_growth
+                or len(store) < local.size):
             c = self.config
             local = LocalModel(store, k=c.k, radius=c.radius, min_neighbors=c.min_neighbors,
                                ridge=c.ridge, fit=c.fit, eps=c.eps)
             self._local = local
+        self._stale = False
         return local
 
     def begin(self, state: FloatArray, target: FloatArray) -> None:
@@ -471,8 +474,11 @@ class PlanStrategy:
         self.local_model()
 
     def refresh(self) -> None:
-        """Rebuild the local model at the next use (the store learned more)."""
-        self._local = None
+        """Rebuild the local model at the next use if the store changed since it was built.
+
+        (Building it over 10^6 transitions takes seconds, so an unchanged store is kept.)
+        """
+        self._stale = True
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
         """Planning replans from the observed state at every nudge; nothing to learn here."""

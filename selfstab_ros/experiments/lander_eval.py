@@ -81,10 +81,12 @@ class Scenario:
 
 #: The demo's: a 20 N s shove at step 20 (0.8 in vx units on both landers), then random shoves
 #: of 3-8 N s (0.12-0.32) with probability 0.02 per step. The sweep's gusts: 0.01 per step,
-#: |kick| U(0.2, 0.5).
+#: |kick| U(0.2, 0.5). ``none``: no perturbation (the paper's Fig. 2); not in the default run.
 SCENARIOS = {
     'shoves': Scenario('shoves', 20, 0.8, 0.02, 0.12, 0.32),
     'gusts': Scenario('gusts', 0, 0.0, 0.01, 0.2, 0.5),
+    # the paper's Fig. 2 setting: the constraint alone, no perturbation
+    'none': Scenario('none', 0, 0.0, 0.0, 0.0, 0.0),
 }
 
 

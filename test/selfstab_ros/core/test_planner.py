@@ -213,3 +213,22 @@ def test_behaviour_pseudo_action_is_the_mean_of_all_actions_nearby():
     with pytest.raises(InvalidInputError):
         local.predict([[0.0, 0.0]], [3])
 
+
+
+def test_local_model_is_rebuilt_only_when_the_store_changed(holonomic):
+    _, model, _ = holonomic
+    store = linear_store(np.eye(4), np.eye(4)[[0, 1, 2, 3, 0]], n=500)
+    plan = PlanStrategy(model, transitions=store, horizon=1)
+    first = plan.local_model()
+    plan.refresh()
+    assert plan.local_model() is first  # unchanged store: kept
+    store.add(np.zeros(4), 0, np.ones(4))  # full store: a reservoir swap or a rejection
+    plan.refresh()
+    rebuilt = plan.local_model()
+    assert (rebuilt is first) == (store.version == first.version)
+    growing = TransitionStore(4, 5, capacity=1000)
+    growing.merge(linear_store(np.eye(4), np.eye(4)[[0, 1, 2, 3, 0]], n=200))
+    plan = PlanStrategy(model, transitions=growing, horizon=1)
+    small = plan.local_model()
+    growing.merge(linear_store(np.eye(4), np.eye(4)[[0, 1, 2, 3, 0]], n=400, seed=1))
+    assert plan.local_model() is not small and plan.local_model().size == len(growing) == 600
