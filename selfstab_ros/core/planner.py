@@ -126,12 +126,16 @@ class LocalModel:
         scale: per-attribute normalisation; default the spread (std) of the recorded states.
         eps: approximate neighbours: each within (1 + eps) times the true k-th distance
             (0: exact; 1 makes a query at 10^6 transitions about 3x faster).
+        trim: robust fits: drop neighbours whose change lies more than ``trim`` robust
+            standard deviations (1.4826 MAD) from the neighbours' median in any attribute,
+            e.g. pushes inside logged transitions (0: keep all).
 
     """
 
     def __init__(self, store: TransitionStore, *, k: int = 32, radius: float = math.inf,
                  min_neighbors: int = 8, ridge: float = 1e-2, fit: str = 'linear',
-                 scale: Sequence[float] | None = None, eps: float = 0.0) -> None:
+                 scale: Sequence[float] | None = None, eps: float = 0.0,
+                 trim: float = 0.0) -> None:
         """Index the store's transitions per action in the normalised state space."""
         if k < 1:
             raise ConfigError(f'local model k must be >= 1, got {k}')
@@ -144,6 +148,9 @@ class LocalModel:
         if not (eps >= 0 and math.isfinite(eps)):
             raise ConfigError(f'local model eps must be finite and >= 0, got {eps}')
         self.eps = float(eps)
+        if not (trim >= 0 and math.isfinite(trim)):
+            raise ConfigError(f'local model trim must be finite and >= 0, got {trim}')
+        self.trim = float(trim)
         if fit not in FITS:
             raise ConfigError(f'local model fit must be one of {list(FITS)}, got {fit!r}')
         self.k, self.radius, self.min_neighbors = int(k), float(radius), int(min_neighbors)
@@ -182,6 +189,8 @@ class LocalModel:
         if len(states):
             self.mean_delta[self.behaviour] = self._deltas.mean(axis=0)
         self._any_tree: Any = None
+        spread = self._deltas.std(axis=0) if len(states) > 1 else np.ones(self.dim)
+        self._delta_floor = np.maximum(1e-3 * spread, 1e-12)
         # One tree for all actions: the action is an extra coordinate _ACTION_GAP apart, so a
         # query at (state, a) finds only transitions of action a (one query for every action).
         self._tree: Any = (cKDTree(self._embed(states, actions)) if len(states) else None)
@@ -228,8 +237,21 @@ class LocalModel:
         if not np.any(ok):
             return offset, jac, support
         safe_idx = np.where(valid, idx, 0)[ok]
-        w = valid[ok].astype(np.float64)                       # (m, k)
-        y = self._deltas[safe_idx] * w[..., None]              # (m, k, d)
+        raw = self._deltas[safe_idx]                           # (m, k, d)
+        if self.trim > 0:
+            keep = valid[ok] & self._inliers(raw, valid[ok])
+            trimmed = keep.sum(axis=1)
+            enough = trimmed >= self.min_neighbors
+            rows = np.flatnonzero(ok)
+            ok[rows[~enough]] = False
+            support[rows] = trimmed
+            safe_idx, raw, keep = safe_idx[enough], raw[enough], keep[enough]
+            if not np.any(ok):
+                return offset, jac, support
+            w = keep.astype(np.float64)
+        else:
+            w = valid[ok].astype(np.float64)                   # (m, k)
+        y = raw * w[..., None]
         if self.fit_kind == 'mean':
             offset[ok] = y.sum(axis=1) / support[ok][:, None]
             return offset, jac, support
@@ -244,6 +266,21 @@ class LocalModel:
         offset[ok] = coef[:, 0, :]
         jac[ok] = coef[:, 1:, :]
         return offset, jac, support
+
+    def _inliers(self, raw: FloatArray, valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Neighbours whose change is within ``trim`` robust deviations of their median.
+
+        A push recorded inside a transition (a change no action made) is far out in some
+        attribute; the median and the median absolute deviation (MAD) over the neighbours are
+        not moved by a few of them.
+        """
+        masked = np.where(valid[..., None], raw, np.nan)
+        med = np.nanmedian(masked, axis=1, keepdims=True)
+        dev = np.abs(raw - med)
+        mad = np.nanmedian(np.where(valid[..., None], dev, np.nan), axis=1, keepdims=True)
+        bound = self.trim * np.maximum(1.4826 * mad, self._delta_floor)
+        inside: NDArray[np.bool_] = np.all(dev <= bound, axis=2)
+        return inside
 
     def around(self, state: Any, *, behaviour: bool = False) -> LocalFit:
         """Fit every action's effect once around ``state`` (and the behaviour's, if asked)."""
@@ -330,7 +367,7 @@ class PlannerConfig:
     Attributes:
         horizon: planned decisions; every sequence of that many actions is tried.
         hold: control steps each planned action is held (set it to the nudge period nu).
-        k, radius, min_neighbors, ridge, fit, eps: of the :class:`LocalModel`.
+        k, radius, min_neighbors, ridge, fit, eps, trim: of the :class:`LocalModel`.
         path_weight: weight of the mean predicted d_Z along the sequence; > 0 makes the
             planner prefer getting back sooner (with 0 it may put the recovery off forever).
         illegitimate_penalty: cost of a predicted state outside L (plus this times how far).
@@ -353,6 +390,7 @@ class PlannerConfig:
     ridge: float = 1e-2
     fit: str = 'linear'
     eps: float = 0.0
+    trim: float = 0.0
     path_weight: float = 0.5
     illegitimate_penalty: float = 1000.0
     safety_terms: tuple[SafetyTerm, ...] = field(default=())
@@ -464,7 +502,7 @@ class PlanStrategy:
                 or len(store) < local.size):
             c = self.config
             local = LocalModel(store, k=c.k, radius=c.radius, min_neighbors=c.min_neighbors,
-                               ridge=c.ridge, fit=c.fit, eps=c.eps)
+                               ridge=c.ridge, fit=c.fit, eps=c.eps, trim=c.trim)
             self._local = local
         self._stale = False
         return local

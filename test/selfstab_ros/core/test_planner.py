@@ -232,3 +232,26 @@ def test_local_model_is_rebuilt_only_when_the_store_changed(holonomic):
     small = plan.local_model()
     growing.merge(linear_store(np.eye(4), np.eye(4)[[0, 1, 2, 3, 0]], n=400, seed=1))
     assert plan.local_model() is not small and plan.local_model().size == len(growing) == 600
+
+
+def test_trimmed_fit_ignores_pushes_inside_recorded_transitions():
+    rng = np.random.default_rng(4)
+    a_mat = np.eye(3) + 0.05 * rng.normal(size=(3, 3))
+    b_vecs = 0.1 * rng.normal(size=(2, 3))
+    n = 4000
+    s = rng.uniform(-2, 2, (n, 3))
+    acts = rng.integers(0, 2, n)
+    s2 = s @ a_mat.T + b_vecs[acts]
+    pushed = rng.random(n) < 0.1
+    s2[pushed, 0] += rng.choice([-1.0, 1.0], pushed.sum()) * rng.uniform(0.5, 1.0, pushed.sum())
+    store = TransitionStore(3, 2, capacity=n)
+    store.add_many(s, acts, s2)
+    probe = rng.uniform(-1, 1, (50, 3))
+    pa = rng.integers(0, 2, 50)
+    expect = probe @ a_mat.T + b_vecs[pa]
+    plain = np.abs(LocalModel(store, k=32, ridge=0.0).predict(probe, pa) - expect).max()
+    robust = np.abs(LocalModel(store, k=32, ridge=0.0, trim=3.0).predict(probe, pa)
+                    - expect).max()
+    assert robust < 1e-6 < 0.05 < plain
+    with pytest.raises(ConfigError):
+        LocalModel(store, trim=-1.0)
