@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -460,7 +461,11 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument('--episodes', type=int, default=None, help='episodes per cell (default 100)')
     p.add_argument('--seed', type=int, default=30000, help='episode i has seed + i everywhere')
     p.add_argument('--lam', type=float, default=0.2, help='lambda of Z: |x| <= lambda')
-    p.add_argument('--nu-baseline', type=int, default=10)
+    p.add_argument('--nu-baseline', type=int, default=10,
+                   help='nudge period of greedy and lookahead')
+    p.add_argument('--nu-plan', type=int, default=None,
+                   help="plan's nudge period; its hold follows (default 4)")
+    p.add_argument('--plan-horizon', type=int, default=None, help="plan's horizon (default 3)")
     p.add_argument('--record-episodes', type=int, default=None,
                    help='episodes recorded for the planner (default 200)')
     p.add_argument('--out', type=Path, default=Path('out/lander_eval'))
@@ -498,6 +503,10 @@ def _run(args: argparse.Namespace) -> int:
     record = args.record_episodes or (20 if args.quick else 200)
     seeds = [args.seed + i for i in range(episodes)]
     cfg = EvalConfig(lam=args.lam, nu_baseline=args.nu_baseline)
+    if args.nu_plan is not None or args.plan_horizon is not None:
+        nu = args.nu_plan or cfg.nu_plan
+        cfg = dataclasses.replace(cfg, nu_plan=nu, planner=dataclasses.replace(
+            cfg.planner, hold=nu, horizon=args.plan_horizon or cfg.planner.horizon))
     total = len(envs) * len(scenarios) * len(policies) * len(strategies) * episodes
     progress = tqdm(total=total, disable=args.no_progress, unit='ep', mininterval=10.0,
                     desc='lander-eval', file=sys.stderr)
@@ -515,7 +524,9 @@ def _run(args: argparse.Namespace) -> int:
     plot(out / 'lander_eval.png', rows)
     seconds = time.perf_counter() - t0
     text = (f'# Lander evaluation: lambda {cfg.lam}, {episodes} episodes per cell (seeds '
-            f'{seeds[0]}..{seeds[-1]}), {record} recorded episodes for plan\n\n'
+            f'{seeds[0]}..{seeds[-1]}), {record} recorded episodes for plan; nu '
+            f'{cfg.nu_baseline} (greedy, lookahead), {cfg.nu_plan} (plan, horizon '
+            f'{cfg.planner.horizon})\n\n'
             f'{markdown(rows)}\n\nrun time {seconds:.0f} s\n')
     (out / 'lander_eval.md').write_text(text, encoding='utf-8')
     (out / 'lander_eval_config.json').write_text(json.dumps(
