@@ -76,7 +76,7 @@ class Omega:
         self._cache_key: tuple[int, int] = (0, 0)
 
     def invalidate(self) -> None:
-        """Drop cached lookups; call after editing ``counts`` or ``transitions`` in place."""
+        """Drop cached lookups; call after editing the count or sum arrays in place."""
         self._cache.clear()
 
     def _cached(self) -> dict[Any, Any]:
@@ -151,6 +151,18 @@ class Omega:
             cache['achievable'] = achieved
         return achieved
 
+    def mean_changes(self) -> tuple[IntArray, FloatArray]:
+        """Return the actions seen at least once and their mean raw change (cached)."""
+        cache = self._cached()
+        means = cache.get('means')
+        if means is None:
+            seen = self.transitions > 0
+            means = (np.flatnonzero(seen), self.delta_sum[seen] / self.transitions[seen][:, None])
+            for array in means:
+                array.flags.writeable = False
+            cache['means'] = means
+        return means  # type: ignore[no-any-return]
+
     def find_action(self, sigma: int, exclude: Sequence[int] = ()) -> ActionChoice | None:
         """Return ``argmax_a P(sigma | a)`` (paper eq. 6), or None if no action produced sigma.
 
@@ -194,6 +206,16 @@ class Omega:
         out.delta_sum = self.delta_sum + other.delta_sum
         out.unclassified = self.unclassified + other.unclassified
         return out
+
+    def absorb(self, other: Omega) -> None:
+        """Add ``other``'s counts to this table in place (partial tables of one robot)."""
+        if other.actions != self.actions or other.changes.to_dict() != self.changes.to_dict():
+            raise ConfigError('cannot merge tables with different actions or state changes')
+        self.counts = self.counts + other.counts
+        self.transitions = self.transitions + other.transitions
+        self.delta_sum = self.delta_sum + other.delta_sum
+        self.unclassified += other.unclassified
+        self._cache.clear()
 
     def copy(self) -> Omega:
         """Return an independent copy."""

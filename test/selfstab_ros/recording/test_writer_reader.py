@@ -129,7 +129,8 @@ def test_truncated_file_recovers_complete_chunks(tmp_path: Path) -> None:
     r = rec.report
     assert not r.complete and r.lost_bytes > 0 and 0 < r.messages < 6000
     assert any('truncated' in w for w in r.warnings)
-    assert 'INCOMPLETE' in r.describe() and 'flushed at least every 0.1 s' in r.describe()
+    assert r.status != 'complete'  # INCOMPLETE, or DAMAGED when the cut is inside a chunk
+    assert r.status in r.describe() and 'flushed at least every 0.1 s' in r.describe()
     cmds = [m for m in rec.messages(['/cmd'])]
     decode = rec.decoder('/cmd')
     assert [decode(m.data).data for m in cmds] == list(range(len(cmds)))
@@ -139,8 +140,10 @@ def test_corrupt_chunk_is_skipped_with_warning(tmp_path: Path) -> None:
     path = tmp_path / 'run.mcap'
     _write(path, n=2000, config=WriterConfig(flush_interval=0.1, compression='none')).close()
     data = bytearray(path.read_bytes())
-    first = Recording(path).report
-    data[len(data) // 2] ^= 0xFF
+    first_rec = Recording(path)
+    first = first_rec.report
+    chunk = sorted(first_rec.segments)[len(first_rec.segments) // 2].offset
+    data[chunk + 200] ^= 0xFF  # inside a chunk's records
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(bytes(data))
     r = Recording(bad).report

@@ -17,10 +17,10 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core import MANHATTAN, Box, SafetyModel
-from selfstab_ros.supervisor_node import SupervisorNode
+from selfstab_ros.supervisor.node import SupervisorNode
 from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
 LANDER_YAML = ROOT / 'config' / 'supervisor_lander.yaml'
 MOVES = GRID_MOVES  # N S E W; N decreases the row
@@ -138,10 +138,10 @@ class Ros(RosHarness):
         """Publish a nominal and wait until the supervisor holds it (the state trigger pairs
         a state with the latest nominal, and two topics do not keep a common order)."""
         sup = h.supervisor
-        before = sup._nominal_ns if sup is not None else None
+        before = sup.arbiter._nominal_ns if sup is not None else None
         h.nominal(nominal)
         if sup is not None and sup.params.trigger == 'state':
-            self.spin_until(lambda: sup._nominal_ns != before, what='the nominal')
+            self.spin_until(lambda: sup.arbiter._nominal_ns != before, what='the nominal')
 
 
 @pytest.fixture
@@ -192,8 +192,10 @@ def test_nudges_lead_the_point_robot_back_to_safety(ros, model_path):
             break
         cell = step(cell, cmds[-1])
     # Recovery time equals the extent of perturbation (paper, Fig. 1b): 7 nudges, S then E
-    # (greedy ties go to the lower class), one hold of the exit hysteresis, then the nominal.
-    assert cmds == [1, 1, 1, 1, 2, 2, 2, STOP, 0] and cell == (6, 6)
+    # (greedy ties go to the lower class), then the nominal: inside Z nothing is overridden,
+    # the exit hysteresis (2) only delays the 'ended' event to the second safe state.
+    assert cmds == [1, 1, 1, 1, 2, 2, 2, 0] and cell == (6, 6)
+    assert ros.send(h, 0, cell) == 0
     ros.spin_until(lambda: any(e['kind'] == 'ended' for e in h.events), what='ended event')
     started = next(e for e in h.events if e['kind'] == 'started')
     ended = next(e for e in h.events if e['kind'] == 'ended')
@@ -319,7 +321,7 @@ def test_stamped_state_wrong_frame_and_out_of_order_and_twist_nominal(ros, model
                           'state_fields': ['pose.position.x', 'pose.position.y'],
                           'state_cell_size': [0.5], 'state_origin': [0.0],
                           'nominal_type': 'twist_stamped', 'cmd_type': 'twist',
-                          **twist_params}, yaml=None)
+                          'stamp_jump': 5.0, **twist_params}, yaml=None)
     h = Harness(ros, state_type=PoseStamped, nominal_type=TwistStamped, cmd_type=Twist)
     ros.spin_until(lambda: sup.active, what='autostart')
     ros.connect(sup, h)
@@ -601,3 +603,73 @@ def test_twist_commands_from_a_nested_params_file(ros, tmp_path, model_path):
     ros.spin_until(lambda: any(c.twist.linear.x == -0.5 for c in h.cmds[n:]), what='S twist')
     assert all(c.header.frame_id == 'base_link' for c in h.cmds)
     assert sup.params.cmd_type == 'twist_stamped'
+
+
+def test_diagnostics_tell_the_truth_after_a_silence(ros, model_path):
+    """Mid-recovery, the input goes silent: diagnostics say stop, not nudge and an old d_Z."""
+    sup = ros.supervisor({'model_path': model_path, 'trigger': 'paired', 'state_timeout': 0.3,
+                          'nominal_timeout': 0.3, 'diagnostics_period': 0.1})
+    h = Harness(ros)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+    ros.prime(h)
+    assert ros.send(h, 2, (3, 8)) == 1  # a nudge S: recovering
+
+    def latest() -> dict:
+        return {kv.key: kv.value for kv in h.diagnostics[-1].values} if h.diagnostics else {}
+    ros.spin_until(lambda: latest().get('output') == 'nudge', what='diagnostics of the nudge')
+    assert latest()['mode'] == 'nudge' and float(latest()['d_Z']) == 3.0
+    ros.spin_until(lambda: latest().get('output') == 'stop', what='diagnostics after silence')
+    d = latest()
+    assert d['mode'] == 'stop' and d['d_Z'] == '' and 'stale' in d['stop reason'], d
+    assert h.diagnostics[-1].level == DiagnosticStatus.ERROR
+
+
+def test_learning_records_only_steps_whose_command_was_an_action(ros, tmp_path):
+    """Twist robot: an idle nominal twist (no action's) passes through and is never learned."""
+    empty = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
+                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN, _unit_moves())
+    path = str(empty.save(tmp_path / 'empty.npz'))
+    twists = {'N': 0.5, 'S': -0.5, 'E': 0.25, 'W': -0.25}
+    sup = ros.supervisor({'model_path': path, 'trigger': 'paired', 'learning': True,
+                          'nominal_type': 'twist', 'cmd_type': 'twist',
+                          **{f'commands.{k}.linear.x': v for k, v in twists.items()}},
+                         yaml=None)
+    h = Harness(ros, nominal_type=Twist, cmd_type=Twist)
+    ros.spin_until(lambda: sup.active, what='autostart')
+    ros.connect(sup, h)
+
+    def send(vx: float, cell) -> float:
+        n = len(h.cmds)
+        h.nominal_pub.publish(Twist(linear=_vec(vx)))
+        h.state(cell)
+        ros.spin_until(lambda: len(h.cmds) > n, what='a cmd')
+        return h.cmds[-1].linear.x
+
+    ros.spin_until(lambda: send(0.25, (8, 8)) == 0.25, what='first passthrough')
+    deadline = time.monotonic() + 0.3  # late answers to the priming pairs drain first
+    while time.monotonic() < deadline:
+        ros.executor.spin_once(timeout_sec=0.02)
+    base = sup.learned
+    plan = [0.25, 0.0, 0.25, 0.1, 0.25, 0.25]  # E, idle, E, not an action, E, E
+    cell = [8, 9]
+    for vx in plan:
+        assert send(vx, tuple(cell)) == vx  # all passed through (safe)
+        if vx == 0.25:
+            cell[1] += 1
+    send(0.25, tuple(cell))
+    # a transition is learned at a step whose previous command was an action: after the
+    # priming E and after each of the plan's 4 E, never after the idle twist or the 0.1
+    assert sup.learned - base == 5, sup.learned - base
+    assert int(sup.model.omega.transitions[2]) == sup.learned
+    assert int(sup.model.omega.transitions[[0, 1, 3]].sum()) == 0
+
+
+def _vec(x: float):
+    from geometry_msgs.msg import Vector3
+    return Vector3(x=float(x))
+
+
+def _unit_moves():
+    from selfstab_ros.core import GridStateChanges
+    return GridStateChanges.unit_moves(2)
