@@ -16,9 +16,10 @@
     # lander, heuristic, the demo's shoves, 100 episodes: at lambda 0.4, nu 8: greedy +3.9 points
     # vs RL-only (95% CI -9.8..+18.0), crashes 9% vs 10%; lookahead -83.4 (-118.4..-49.2), 31%.
     # `plan` (state-conditioned planning on recorded transitions) is the best strategy over all
-    # 12 evaluated cells (mean +5.1 points vs RL-only, greedy -11.8, lookahead -24.0), but needs
-    # the model's recorded transitions (model format v2) and its parameters below, which this
-    # node does not read yet; without transitions it falls back to lookahead. Its lander settings
+    # 12 evaluated cells (mean +5.1 points vs RL-only, greedy -11.8, lookahead -24.0), but this
+    # node builds it with the planner's defaults (horizon 5, hold 1, no safety terms) on the
+    # model's transitions (model format v2; none: it is lookahead), not with the lander's
+    # parameters below, which it does not declare yet. The lander settings
     # (selfstab_ros/experiments/lander_eval.py LANDER_PLANNER), for when it does:
     #   nudge_period: 4, exit_hysteresis: 1, plan horizon 3, hold 4 (= nu), k 32, ridge 0.01,
     #   path_weight 0.5, safety terms: angle in [-0.4, 0.4] weight 5, vy >= -0.6 weight 5,
