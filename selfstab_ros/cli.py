@@ -35,6 +35,12 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
     'bench fleet': ('selfstab_ros.benchmarks.fleet',
                     'N robots at 50 Hz: one fleet process vs one process per robot'),
+    'bench planner': ('selfstab_ros.benchmarks.planner',
+                      'plan decision time with 10^6 recorded transitions, beside lookahead'),
+    'experiment lander-eval': ('selfstab_ros.experiments.lander_eval',
+                               'plan vs lookahead vs greedy vs RL-only on the shoved lander'),
+    'experiment holonomic': ('selfstab_ros.experiments.holonomic',
+                             'plan vs lookahead on the shoved holonomic (Twist) robot'),
 }
 
 

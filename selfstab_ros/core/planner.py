@@ -1,0 +1,654 @@
+"""State-conditioned recovery planning on recorded transitions (no neural network).
+
+Omega's mean change per action is the same everywhere in the state space, so ``lookahead`` cannot
+steer a robot whose action effects depend on where it is (a lander's engines push along its tilt).
+Two pieces here use the recorded transitions (s, a, s') of a :class:`TransitionStore` instead:
+
+* :class:`LocalModel`: the effect of each action near a state, from its ``k`` nearest recorded
+  transitions of that action (in a state space normalised per attribute by the spread of the
+  recorded states, within ``radius``), as a ridge-regularised local linear fit
+  ``s' - s = c_a + J_a (s - s0) / scale`` (``fit='linear'``) or their mean change
+  (``fit='mean'``). ``around(state)`` fits once around one state (the planner's fast path);
+  ``predict(states, actions)`` fits around every row (for checks over many states).
+* :class:`PlanStrategy` (``'plan'`` in ``make_strategy``): a short-horizon search over every
+  sequence of ``horizon`` actions, each held for ``hold`` control steps (the nudge period nu),
+  rolled out on the local fit around the current state with numpy over all sequences at once;
+  cost = predicted d_Z at the horizon, plus ``path_weight`` times the mean d_Z along the way,
+  a penalty for leaving L, and optional per-attribute safety terms (for the lander: angle and
+  vertical speed bands). It returns the first action of the cheapest sequence (model predictive
+  control: it replans at every nudge) and falls back to ``lookahead`` where there is no local
+  data.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.core.metrics import Metric
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.omega import wilson_lower_bound
+from selfstab_ros.core.regions import Box, Region
+from selfstab_ros.core.strategies import LookaheadStrategy, Nudge, _greedy_sigma
+from selfstab_ros.core.transitions import TransitionStore
+from selfstab_ros.core.validation import as_state, as_states
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+FITS = ('linear', 'mean')
+BETWEEN = ('hold', 'behaviour')
+#: The most action sequences one decision may enumerate (n_actions ** horizon).
+MAX_SEQUENCES = 65_536
+_CHUNK = 4096
+#: Distance between the actions' copies of the state space in the shared KD-tree.
+_ACTION_GAP = 1e6
+
+
+@dataclass(frozen=True)
+class LocalFit:
+    """Action effects linearised around one state ``center``.
+
+    ``predict(s, a) = clip(s + offset[a] + ((s - center) / scale) @ jacobian[a], low, high)``,
+    where ``low``/``high`` are the range of the recorded next states (no extrapolation past
+    what was ever seen).
+
+    Attributes:
+        center: the state the fit is around.
+        scale: the per-attribute normalisation.
+        offset: (n_actions, dim) predicted change at ``center``.
+        jacobian: (n_actions, dim, dim) change of the change per normalised offset.
+        support: (n_actions,) recorded transitions behind each action's fit (0: Omega's mean).
+        local: (n_actions,) whether the action's fit is local (enough neighbours).
+
+    """
+
+    center: FloatArray
+    scale: FloatArray
+    offset: FloatArray
+    jacobian: FloatArray
+    support: IntArray
+    local: NDArray[np.bool_]
+    low: FloatArray
+    high: FloatArray
+    _gain: FloatArray = field(init=False, repr=False, compare=False)
+    _bias: FloatArray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # s + c + ((s - s0) / scale) @ J  ==  s @ (I + J / scale) + (c - (s0 / scale) @ J)
+        gain = np.eye(len(self.center))[None] + self.jacobian / self.scale[None, :, None]
+        bias = self.offset - np.einsum('d,ade->ae', self.center / self.scale, self.jacobian)
+        object.__setattr__(self, '_gain', gain)
+        object.__setattr__(self, '_bias', bias)
+
+    def predict(self, states: FloatArray, actions: IntArray) -> FloatArray:
+        """Return the predicted next state of each (state row, action) pair."""
+        z = (states - self.center) / self.scale
+        delta = self.offset[actions] + np.einsum('nd,nde->ne', z, self.jacobian[actions])
+        out: FloatArray = np.clip(states + delta, self.low, self.high)
+        return out
+
+    def step_action(self, states: FloatArray, action: int) -> FloatArray:
+        """Step states of shape (n, dim) all under one action (or the behaviour)."""
+        out: FloatArray = np.clip(states @ self._gain[action] + self._bias[action],
+                                  self.low, self.high)
+        return out
+
+    def step_each(self, states: FloatArray) -> FloatArray:
+        """Step states of shape (p, n_actions, dim): column a under action a.
+
+        The planner's vectorised step: one batched product for every sequence and action.
+        """
+        n = states.shape[1]
+        # batched matmul over actions: (a, p, d) @ (a, d, d), far faster than an einsum
+        nxt = np.matmul(states.transpose(1, 0, 2), self._gain[:n]).transpose(1, 0, 2)
+        out: FloatArray = np.clip(nxt + self._bias[:n], self.low, self.high)
+        return out
+
+
+class LocalModel:
+    """Action effects near a state from the nearest recorded transitions of each action.
+
+    Args:
+        store: the recorded transitions (copied at construction: rebuild to see new ones).
+        k: nearest transitions per action and fit.
+        radius: only neighbours within this normalised Euclidean distance count.
+        min_neighbors: fewer neighbours than this and the action falls back to its global
+            mean change (Omega's view, what ``lookahead`` uses).
+        ridge: L2 penalty on the slopes of the linear fit, per neighbour.
+        fit: ``linear`` (local linear fit) or ``mean`` (mean change of the neighbours).
+        scale: per-attribute normalisation; default the spread (std) of the recorded states.
+        eps: approximate neighbours: each within (1 + eps) times the true k-th distance
+            (0: exact; 1 makes a query at 10^6 transitions about 3x faster).
+        trim: robust fits: drop neighbours whose change lies more than ``trim`` robust
+            standard deviations (1.4826 MAD) from the neighbours' median in any attribute,
+            e.g. pushes inside logged transitions (0: keep all).
+
+    """
+
+    def __init__(self, store: TransitionStore, *, k: int = 32, radius: float = math.inf,
+                 min_neighbors: int = 8, ridge: float = 1e-2, fit: str = 'linear',
+                 scale: Sequence[float] | None = None, eps: float = 0.0,
+                 trim: float = 0.0) -> None:
+        """Index the store's transitions per action in the normalised state space."""
+        if k < 1:
+            raise ConfigError(f'local model k must be >= 1, got {k}')
+        if not radius > 0:
+            raise ConfigError(f'local model radius must be > 0, got {radius}')
+        if not 1 <= min_neighbors <= k:
+            raise ConfigError(f'min_neighbors must be in 1..k={k}, got {min_neighbors}')
+        if not (ridge >= 0 and math.isfinite(ridge)):
+            raise ConfigError(f'ridge must be finite and >= 0, got {ridge}')
+        if not (eps >= 0 and math.isfinite(eps)):
+            raise ConfigError(f'local model eps must be finite and >= 0, got {eps}')
+        self.eps = float(eps)
+        if not (trim >= 0 and math.isfinite(trim)):
+            raise ConfigError(f'local model trim must be finite and >= 0, got {trim}')
+        self.trim = float(trim)
+        if fit not in FITS:
+            raise ConfigError(f'local model fit must be one of {list(FITS)}, got {fit!r}')
+        self.k, self.radius, self.min_neighbors = int(k), float(radius), int(min_neighbors)
+        self.ridge, self.fit_kind = float(ridge), fit
+        self.dim, self.n_actions = store.dim, store.n_actions
+        self.size = len(store)
+        self.version = store.version
+        states = np.array(store.states, dtype=np.float64)
+        next_states = np.array(store.next_states, dtype=np.float64)
+        actions = np.array(store.actions, dtype=np.int64)
+        if scale is None:
+            spread = states.std(axis=0) if len(states) > 1 else np.ones(self.dim)
+            self.scale: FloatArray = np.where(spread > 1e-9, spread, 1.0)
+        else:
+            s = np.asarray(scale, dtype=np.float64)
+            if s.shape != (self.dim,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+                raise ConfigError(f'local model scale must be {self.dim} positive values, '
+                                  f'got {list(scale)}')
+            self.scale = s
+        if len(states):
+            self.low: FloatArray = np.minimum(states.min(axis=0), next_states.min(axis=0))
+            self.high: FloatArray = np.maximum(states.max(axis=0), next_states.max(axis=0))
+        else:
+            self.low, self.high = np.full(self.dim, -np.inf), np.full(self.dim, np.inf)
+        self._states = states
+        self._deltas = next_states - states
+        self._actions_of = actions
+        #: index of the pseudo-action "whatever the recorded behaviour did here" (its fit
+        #: uses the nearest transitions of any action: between nudges the nominal policy acts)
+        self.behaviour = self.n_actions
+        self.mean_delta: FloatArray = np.zeros((self.n_actions + 1, self.dim))
+        self.counts: IntArray = np.bincount(actions, minlength=self.n_actions).astype(np.int64)
+        for a in range(self.n_actions):
+            if self.counts[a]:
+                self.mean_delta[a] = self._deltas[actions == a].mean(axis=0)
+        if len(states):
+            self.mean_delta[self.behaviour] = self._deltas.mean(axis=0)
+        self._any_tree: Any = None
+        spread = self._deltas.std(axis=0) if len(states) > 1 else np.ones(self.dim)
+        self._delta_floor = np.maximum(1e-3 * spread, 1e-12)
+        # One tree for all actions: the action is an extra coordinate _ACTION_GAP apart, so a
+        # query at (state, a) finds only transitions of action a (one query for every action).
+        self._tree: Any = (cKDTree(self._embed(states, actions)) if len(states) else None)
+        self._bound = min(self.radius, _ACTION_GAP / 2)
+
+    def _embed(self, states: FloatArray, actions: IntArray) -> FloatArray:
+        z = states / self.scale
+        out: FloatArray = np.concatenate([z, _ACTION_GAP * actions[:, None].astype(np.float64)],
+                                         axis=1)
+        return out
+
+    def _neighbors(self, points: FloatArray, actions: IntArray) -> IntArray:
+        """Indices (n, k) of each point's nearest transitions of its action; -1 for none."""
+        n = len(points)
+        out = np.full((n, self.k), -1, dtype=np.int64)
+        if self._tree is None or n == 0:
+            return out
+        k = min(self.k, len(self._states))
+        mine = actions < self.behaviour
+        for rows in (mine, ~mine):
+            if not np.any(rows):
+                continue
+            if rows is mine:
+                tree, query = self._tree, self._embed(points[rows], actions[rows])
+            else:
+                if self._any_tree is None:
+                    self._any_tree = cKDTree(self._states / self.scale)
+                tree, query = self._any_tree, points[rows] / self.scale
+            dist, idx = tree.query(query, k=k, eps=self.eps, distance_upper_bound=self._bound)
+            idx = np.asarray(idx, dtype=np.int64).reshape(-1, k)
+            idx[~np.isfinite(np.asarray(dist).reshape(-1, k))] = -1
+            out[rows, :k] = idx
+        return out
+
+    def _fit(self, centers: FloatArray, actions: IntArray,
+             idx: IntArray) -> tuple[FloatArray, FloatArray, IntArray]:
+        """Fit offsets (n, dim) and jacobians (n, dim, dim) of each row's action at its center."""
+        n, d = len(centers), self.dim
+        valid = idx >= 0
+        support = valid.sum(axis=1).astype(np.int64)
+        offset = self.mean_delta[actions].copy()
+        jac = np.zeros((n, d, d))
+        ok = support >= self.min_neighbors
+        if not np.any(ok):
+            return offset, jac, support
+        safe_idx = np.where(valid, idx, 0)[ok]
+        raw = self._deltas[safe_idx]                           # (m, k, d)
+        if self.trim > 0:
+            keep = valid[ok] & self._inliers(raw, valid[ok])
+            trimmed = keep.sum(axis=1)
+            enough = trimmed >= self.min_neighbors
+            rows = np.flatnonzero(ok)
+            ok[rows[~enough]] = False
+            support[rows] = trimmed
+            safe_idx, raw, keep = safe_idx[enough], raw[enough], keep[enough]
+            if not np.any(ok):
+                return offset, jac, support
+            w = keep.astype(np.float64)
+        else:
+            w = valid[ok].astype(np.float64)                   # (m, k)
+        y = raw * w[..., None]
+        if self.fit_kind == 'mean':
+            offset[ok] = y.sum(axis=1) / support[ok][:, None]
+            return offset, jac, support
+        z = (self._states[safe_idx] - centers[ok][:, None, :]) / self.scale  # (m, k, d)
+        phi = np.concatenate([w[..., None], z * w[..., None]], axis=2)
+        gram = np.einsum('mki,mkj->mij', phi, phi)
+        reg = np.full(d + 1, self.ridge)
+        reg[0] = 1e-9
+        gram += reg * support[ok][:, None, None].astype(np.float64) * np.eye(d + 1)
+        rhs = np.einsum('mki,mkj->mij', phi, y)
+        coef = np.linalg.solve(gram, rhs)                      # (m, d+1, d)
+        offset[ok] = coef[:, 0, :]
+        jac[ok] = coef[:, 1:, :]
+        return offset, jac, support
+
+    def _inliers(self, raw: FloatArray, valid: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Neighbours whose change is within ``trim`` robust deviations of their median.
+
+        A push recorded inside a transition (a change no action made) is far out in some
+        attribute; the median and the median absolute deviation (MAD) over the neighbours are
+        not moved by a few of them.
+        """
+        masked = np.where(valid[..., None], raw, np.nan)
+        med = np.nanmedian(masked, axis=1, keepdims=True)
+        dev = np.abs(raw - med)
+        mad = np.nanmedian(np.where(valid[..., None], dev, np.nan), axis=1, keepdims=True)
+        bound = self.trim * np.maximum(1.4826 * mad, self._delta_floor)
+        inside: NDArray[np.bool_] = np.all(dev <= bound, axis=2)
+        return inside
+
+    def around(self, state: Any, *, behaviour: bool = False) -> LocalFit:
+        """Fit every action's effect once around ``state`` (and the behaviour's, if asked)."""
+        s = as_state(state, self.dim)
+        n = self.n_actions + (1 if behaviour else 0)
+        centers = np.broadcast_to(s, (n, self.dim))
+        acts = np.arange(n, dtype=np.int64)
+        offsets, jacs, support = self._fit(centers, acts, self._neighbors(centers, acts))
+        return LocalFit(s.copy(), self.scale, offsets, jacs, support,
+                        support >= self.min_neighbors, self.low, self.high)
+
+    def predict(self, states: Any, actions: Any) -> FloatArray:
+        """Return the predicted next state of each (state, action) row, fitted at each row.
+
+        A row whose action has fewer than ``min_neighbors`` recorded transitions nearby
+        gets that action's global mean change (see :meth:`support`).
+        """
+        s = as_states(states, self.dim)
+        a = self._actions(actions, len(s))
+        out = np.empty_like(s)
+        for start in range(0, len(s), _CHUNK):
+            sl = slice(start, start + _CHUNK)
+            offset, _, _ = self._fit(s[sl], a[sl], self._neighbors(s[sl], a[sl]))
+            out[sl] = s[sl] + offset
+        clipped: FloatArray = np.clip(out, self.low, self.high)
+        return clipped
+
+    def support(self, states: Any, actions: Any) -> IntArray:
+        """Return how many recorded transitions lie behind each row's prediction."""
+        s = as_states(states, self.dim)
+        a = self._actions(actions, len(s))
+        out: IntArray = (self._neighbors(s, a) >= 0).sum(axis=1).astype(np.int64)
+        return out
+
+    def _actions(self, actions: Any, n: int) -> IntArray:
+        a = np.asarray(actions)
+        if a.ndim == 0:
+            a = np.full(n, int(a))
+        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
+            raise InvalidInputError(f'actions must be {n} integers, got shape {a.shape}')
+        a = a.astype(np.int64)
+        if n and (a.min() < 0 or a.max() > self.behaviour):
+            raise InvalidInputError(f'action indices outside 0..{self.n_actions - 1} (and '
+                                    f'{self.behaviour}: the recorded behaviour)')
+        return a
+
+
+@dataclass(frozen=True)
+class SafetyTerm:
+    """An extra cost: ``weight`` times how far an attribute leaves ``[low, high]``, per step.
+
+    For the lander e.g. ``SafetyTerm('angle', -0.3, 0.3, 5.0)`` keeps the planned sequences
+    from tilting it over while they push it back into ``|x| <= lambda``.
+    """
+
+    attribute: str
+    low: float = -math.inf
+    high: float = math.inf
+    weight: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.low <= self.high:
+            raise ConfigError(f'safety term {self.attribute!r} needs low <= high, '
+                              f'got {self.low}, {self.high}')
+        if not (self.weight >= 0 and math.isfinite(self.weight)):
+            raise ConfigError(f'safety term {self.attribute!r} weight must be finite and >= 0')
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SafetyTerm:
+        """Build a term from ``{attribute, low, high, weight}`` (a config file's entry)."""
+        try:
+            return cls(str(data['attribute']), float(data.get('low', -math.inf)),
+                       float(data.get('high', math.inf)), float(data.get('weight', 1.0)))
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(f'malformed safety term {dict(data)!r}: {exc}') from None
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Parameters of :class:`PlanStrategy`.
+
+    Attributes:
+        horizon: planned decisions; every sequence of that many actions is tried.
+        hold: control steps each planned action is held (set it to the nudge period nu).
+        k, radius, min_neighbors, ridge, fit, eps, trim: of the :class:`LocalModel`.
+        path_weight: weight of the mean predicted d_Z along the sequence; > 0 makes the
+            planner prefer getting back sooner (with 0 it may put the recovery off forever).
+        illegitimate_penalty: cost of a predicted state outside L (plus this times how far).
+        safety_terms: extra per-attribute costs, summed over the predicted steps.
+        rebuild_growth: rebuild the local model when the store grew by this factor.
+        between: what the model predicts for the ``hold - 1`` steps after each nudge:
+            ``hold`` (the nudge is held, a hold command) or ``behaviour`` (what the recorded
+            transitions near the state did, whatever their action: the nominal policy acting
+            between nudges, as the supervisor's ``between_nudges: nominal`` does).
+        tail: after the horizon, this many more steps of ``behaviour`` before d_Z is read
+            (where the sequence leaves the robot heading, not only where it is).
+
+    """
+
+    horizon: int = 5
+    hold: int = 1
+    k: int = 32
+    radius: float = math.inf
+    min_neighbors: int = 8
+    ridge: float = 1e-2
+    fit: str = 'linear'
+    eps: float = 0.0
+    trim: float = 0.0
+    path_weight: float = 0.5
+    illegitimate_penalty: float = 1000.0
+    safety_terms: tuple[SafetyTerm, ...] = field(default=())
+    rebuild_growth: float = 1.1
+    between: str = 'hold'
+    tail: int = 0
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1 or self.hold < 1:
+            raise ConfigError(f'planner horizon and hold must be >= 1, got {self.horizon}, '
+                              f'{self.hold}')
+        for name in ('path_weight', 'illegitimate_penalty'):
+            value = getattr(self, name)
+            if not (value >= 0 and math.isfinite(value)):
+                raise ConfigError(f'planner {name} must be finite and >= 0, got {value}')
+        if self.between not in BETWEEN:
+            raise ConfigError(f'planner between must be one of {list(BETWEEN)}, '
+                              f'got {self.between!r}')
+        if self.tail < 0:
+            raise ConfigError(f'planner tail must be >= 0, got {self.tail}')
+        if not self.rebuild_growth >= 1.0:
+            raise ConfigError(f'rebuild_growth must be >= 1, got {self.rebuild_growth}')
+        terms = tuple(t if isinstance(t, SafetyTerm) else SafetyTerm.from_dict(t)
+                      for t in self.safety_terms)
+        object.__setattr__(self, 'safety_terms', terms)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The last decision's search result (diagnostics and tests).
+
+    Attributes:
+        actions: the cheapest sequence.
+        cost: its cost.
+        terminal_distance: its predicted d_Z at the horizon.
+        local: whether every action's fit was local (False: some used Omega's mean).
+
+    """
+
+    actions: tuple[int, ...]
+    cost: float
+    terminal_distance: float
+    local: bool
+
+
+class PlanStrategy:
+    """Short-horizon recovery planning on a local model of the recorded transitions.
+
+    Args:
+        model: the safety model (Z, L, metric, Omega for the fallback and diagnostics).
+        transitions: the recorded transitions; default ``model.transitions`` when the model
+            carries them. Without any, every choice is ``lookahead``'s.
+        config: planner parameters; keyword ``options`` override its fields (``horizon=3``),
+            ``safety_terms`` may be given as mappings.
+
+    """
+
+    name = 'plan'
+
+    def __init__(self, model: SafetyModel, *, transitions: TransitionStore | None = None,
+                 config: PlannerConfig | None = None, **options: Any) -> None:
+        """Bind to the model and the store; the local model is built at the first decision."""
+        cfg = config or PlannerConfig()
+        if options:
+            cfg = replace(cfg, **options)
+        self.config = cfg
+        self.model = model
+        self._store = transitions
+        self._fallback = LookaheadStrategy(model)
+        n_actions = len(model.actions)
+        if n_actions ** cfg.horizon > MAX_SEQUENCES:
+            raise ConfigError(f'{n_actions} actions over horizon {cfg.horizon} are '
+                              f'{n_actions ** cfg.horizon} sequences; at most {MAX_SEQUENCES}')
+        names = list(model.state_names)
+        for term in cfg.safety_terms:
+            if term.attribute not in names:
+                raise ConfigError(f'safety term attribute {term.attribute!r} is not one of '
+                                  f'{names}')
+        # Regions and terms as (dims, low, high, weights) arrays: the vectorised cost path.
+        self._terms = _columns([names.index(t.attribute) for t in cfg.safety_terms],
+                               [t.low for t in cfg.safety_terms],
+                               [t.high for t in cfg.safety_terms],
+                               [t.weight for t in cfg.safety_terms])
+        self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
+        self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
+        self._local: LocalModel | None = None
+        self._stale = False
+        self.last_plan: Plan | None = None
+        self.fallbacks = 0
+        self.decisions = 0
+
+    @property
+    def transitions(self) -> TransitionStore | None:
+        """The store planned on (the explicit one, else the model's, else None)."""
+        if self._store is not None:
+            return self._store
+        store = getattr(self.model, 'transitions', None)
+        return store if isinstance(store, TransitionStore) else None
+
+    def local_model(self) -> LocalModel | None:
+        """Return the local model, (re)built when the store is new or grew enough."""
+        store = self.transitions
+        if store is None or len(store) == 0:
+            self._local = None
+            return None
+        local = self._local
+        stale = self._stale and local is not None and store.version != local.version
+        if (local is None or stale or len(store) > local.size * self.config.rebuild_growth
+                or len(store) < local.size):
+            c = self.config
+            local = LocalModel(store, k=c.k, radius=c.radius, min_neighbors=c.min_neighbors,
+                               ridge=c.ridge, fit=c.fit, eps=c.eps, trim=c.trim)
+            self._local = local
+        self._stale = False
+        return local
+
+    def begin(self, state: FloatArray, target: FloatArray) -> None:
+        """Build the local model now rather than at the first nudge."""
+        self.local_model()
+
+    def refresh(self) -> None:
+        """Rebuild the local model at the next use if the store changed since it was built.
+
+        (Building it over 10^6 transitions takes seconds, so an unchanged store is kept.)
+        """
+        self._stale = True
+
+    def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
+        """Planning replans from the observed state at every nudge; nothing to learn here."""
+
+    def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
+        """Return the first action of the cheapest planned sequence (lookahead without data)."""
+        self.decisions += 1
+        local = self.local_model()
+        cfg = self.config
+        behaviour = cfg.between == 'behaviour' or cfg.tail > 0
+        fit = local.around(state, behaviour=behaviour) if local is not None else None
+        n_actions = len(self.model.actions)
+        if fit is None or not np.any(fit.local[:n_actions]):
+            self.fallbacks += 1
+            self.last_plan = None
+            return self._fallback.choose(state, target)
+        costs, terminal = self._rollout(fit, np.asarray(state, dtype=np.float64))
+        best = int(np.argmin(costs))
+        n_actions, horizon = len(self.model.actions), self.config.horizon
+        digits = tuple(int(best // n_actions ** (horizon - 1 - h)) % n_actions
+                       for h in range(horizon))
+        self.last_plan = Plan(digits, float(costs[best]), float(terminal[best]),
+                              bool(np.all(fit.local)))
+        return self._nudge(digits[0], state, target)
+
+    def _rollout(self, fit: LocalFit, state: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Roll every sequence out as a tree (shared prefixes computed once); return costs.
+
+        Level h holds n_actions ** h states; each is expanded into one child per action, and
+        the child is stepped ``hold`` times (its action, then ``between``). Sequence index i
+        has first action i // n_actions ** (horizon - 1).
+        """
+        n_actions, cfg = len(self.model.actions), self.config
+        dim = len(state)
+        behaviour = n_actions  # the fit's extra row, when asked for
+        states = state[None, :]
+        running = np.zeros(1)
+        path = np.zeros(1)
+
+        def account(flat: FloatArray) -> None:
+            nonlocal path, running
+            path = path + self._distance_to_safety(flat)
+            running = running + self._penalties(flat)
+
+        for _ in range(cfg.horizon):
+            children = np.broadcast_to(states[:, None, :], (len(states), n_actions, dim))
+            running = np.repeat(running, n_actions)
+            path = np.repeat(path, n_actions)
+            children = fit.step_each(children)
+            account(children.reshape(-1, dim))
+            for _ in range(cfg.hold - 1):
+                if cfg.between == 'hold':
+                    children = fit.step_each(children)
+                else:
+                    children = fit.step_action(children.reshape(-1, dim), behaviour).reshape(
+                        children.shape)
+                account(children.reshape(-1, dim))
+            states = children.reshape(-1, dim)
+        for _ in range(cfg.tail):
+            states = fit.step_action(states, behaviour)
+            account(states)
+        terminal = self._distance_to_safety(states)
+        steps = cfg.horizon * cfg.hold + cfg.tail
+        costs: FloatArray = terminal + cfg.path_weight * path / steps + running
+        return costs, terminal
+
+    def _distance_to_safety(self, states: FloatArray) -> FloatArray:
+        """d_Z of each row (vectorised for a Box Z, over the dimensions the metric weighs)."""
+        if self._safe_box is not None:
+            dims, low, high, weights = self._safe_box
+            v = states[:, dims]
+            excess = np.maximum(np.maximum(low - v, v - high), 0.0) * weights
+            p = self.model.metric.p
+            if p == 1.0:
+                out: FloatArray = excess.sum(axis=1)
+            elif p == 2.0:
+                out = np.sqrt((excess * excess).sum(axis=1))
+            else:
+                out = excess.max(axis=1, initial=0.0)
+            return out
+        safe, metric = self.model.safe, self.model.metric
+        return np.fromiter((safe.distance(s, metric) for s in states), dtype=np.float64,
+                           count=len(states))
+
+    def _penalties(self, states: FloatArray) -> FloatArray:
+        """Cost of leaving L plus the safety terms, for each row."""
+        if self._legit_box is not None:
+            dims, low, high, _ = self._legit_box
+            v = states[:, dims]
+            excess = np.maximum(np.maximum(low - v, v - high), 0.0).sum(axis=1)
+        else:
+            excess = (~self.model.legitimate.contains_many(states)).astype(np.float64)
+        cost: FloatArray = np.where(excess > 0,
+                                    self.config.illegitimate_penalty * (1.0 + excess), 0.0)
+        if self._terms is not None:
+            dims, low, high, weights = self._terms
+            v = states[:, dims]
+            cost += np.maximum(np.maximum(low - v, v - high), 0.0) @ weights
+        return cost
+
+    def _nudge(self, action: int, state: FloatArray, target: FloatArray) -> Nudge:
+        omega = self.model.omega
+        sigma = _greedy_sigma(self.model, state, target, omega.achievable())
+        n = int(omega.transitions[action])
+        if sigma is None or n == 0:
+            return Nudge(action, len(self.model.changes.labels) - 1, 0.0, 0.0)
+        c = int(omega.counts[action, sigma])
+        return Nudge(action, sigma, c / n, wilson_lower_bound(c, n))
+
+
+Columns = tuple[IntArray, FloatArray, FloatArray, FloatArray]
+
+
+def _columns(dims: Sequence[int], low: Sequence[float], high: Sequence[float],
+             weights: Sequence[float]) -> Columns | None:
+    if not len(dims):
+        return None
+    return (np.asarray(dims, dtype=np.int64), np.asarray(low, dtype=np.float64),
+            np.asarray(high, dtype=np.float64), np.asarray(weights, dtype=np.float64))
+
+
+def _box_columns(region: Region, metric: Metric, *, weighted: bool) -> Columns | None:
+    """A Box's bounded dimensions (with nonzero metric weight, if ``weighted``), else None.
+
+    A Box with no such dimension gives empty columns (distance 0 everywhere); another region
+    gives None (the slow per-state path).
+    """
+    if not isinstance(region, Box):
+        return None
+    low, high = np.asarray(region.low), np.asarray(region.high)
+    w = np.ones(len(low)) if not weighted or metric.weights is None else np.asarray(
+        metric.weights, dtype=np.float64)
+    keep = (np.isfinite(low) | np.isfinite(high)) & (w > 0)
+    dims = np.flatnonzero(keep).astype(np.int64)
+    return dims, low[dims], high[dims], w[dims]
