@@ -1,0 +1,179 @@
+"""``selfstab model``: create a model from a spec file, describe a model, merge learned models.
+
+    selfstab model init SPEC.yaml -o model.npz     an empty model (Omega and Psi empty)
+    selfstab model info MODEL.npz                  regions, Omega (paper Table 1), |Psi|, coverage
+    selfstab model merge A.npz B.npz ... -o C.npz  the models' Omega and Psi together
+
+Exit 0 on success, 2 with one line on stderr for a bad spec, model or argument.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.regions import Box, CellSet, Region
+from selfstab_ros.core.spec import load_spec
+from selfstab_ros.learning.from_logs import merge_models
+
+#: bins per bounded dimension when measuring how much of a continuous Z Psi covers
+COVERAGE_BINS = 10
+
+
+def describe_region(region: Region, names: Sequence[str]) -> str:
+    """Return a one-line description of a region in the state's names."""
+    if isinstance(region, Box):
+        parts = [f'{_num(lo)} <= {n} <= {_num(hi)}' for n, lo, hi in
+                 zip(names, region.low, region.high) if not (lo == -math.inf and hi == math.inf)]
+        return 'box ' + (', '.join(parts) if parts else '(everything)')
+    if isinstance(region, CellSet):
+        arr = region.array
+        return (f'{len(arr)} cells, ' + ', '.join(
+            f'{n} {int(arr[:, i].min())}..{int(arr[:, i].max())}' for i, n in enumerate(names)))
+    return repr(region)
+
+
+def _num(x: float) -> str:
+    return 'inf' if x == math.inf else '-inf' if x == -math.inf else f'{x:g}'
+
+
+def coverage(model: SafetyModel) -> tuple[float | None, str]:
+    """Return the share of Z that Psi covers, and how it was measured.
+
+    Grid Z (cells): the share of safe cells visited. A box Z: the share of a
+    ``COVERAGE_BINS``-per-dimension grid over Z (unbounded sides: Psi's own range) whose bins
+    hold a safe visited state. None when Psi holds no safe state.
+    """
+    safe_states = model.safe_visited().states
+    if len(safe_states) == 0:
+        return None, 'no safe visited state'
+    if isinstance(model.safe, CellSet):
+        cells = {tuple(int(v) for v in row) for row in np.round(safe_states)}
+        return len(cells & set(model.safe.cells)) / len(model.safe.cells), 'safe cells visited'
+    if isinstance(model.safe, Box):
+        low = np.where(np.isfinite(model.safe.low), model.safe.low, safe_states.min(axis=0))
+        high = np.where(np.isfinite(model.safe.high), model.safe.high, safe_states.max(axis=0))
+        width = np.where(high > low, high - low, 1.0)
+        bins = np.clip(((safe_states - low) / width * COVERAGE_BINS).astype(np.int64), 0,
+                       COVERAGE_BINS - 1)
+        occupied = len({tuple(row) for row in bins.tolist()})
+        total = COVERAGE_BINS ** model.dim
+        return occupied / total, f'bins of a {COVERAGE_BINS}^{model.dim} grid over Z'
+    return None, 'not measured for this region type'
+
+
+def info_text(model: SafetyModel, path: str = '') -> str:
+    """Return the ``selfstab model info`` report."""
+    names = model.state_names
+    omega = model.omega
+    lines = [f'model {path}' if path else 'model',
+             f'  state ({model.dim}): {", ".join(names)}',
+             f'  actions ({len(model.actions)}): {", ".join(model.actions)}',
+             f'  L (legitimate): {describe_region(model.legitimate, names)}',
+             f'  Z (safe): {describe_region(model.safe, names)}',
+             f'  metric: {model.metric.name}'
+             + (f', weights {list(model.metric.weights)}' if model.metric.weights else ''),
+             f'  Sigma: {model.changes.to_dict().get("type")} ({len(model.changes.labels)} '
+             f'classes)' + _sigma_detail(model)]
+    total = int(omega.transitions.sum())
+    lines.append(f'  Omega: {total} transitions ('
+                 + ', '.join(f'{a} {int(n)}' for a, n in zip(model.actions, omega.transitions))
+                 + f'); unclassified {omega.unclassified}')
+    lines.append('')
+    lines.append(omega.table())
+    lines.append('')
+    if total:
+        lines.append('most likely change per action, P(sigma | a):')
+        probs = omega.probabilities()
+        for a, name in enumerate(model.actions):
+            if omega.transitions[a] == 0:
+                lines.append(f'  {name}: never seen')
+                continue
+            j = int(np.argmax(probs[a]))
+            lines.append(f'  {name}: {model.changes.labels[j]} ({probs[a, j]:.3f})')
+    safe_n = len(model.safe_visited())
+    lines.append(f'|Psi|: {len(model.visited)} visited states, {safe_n} of them safe '
+                 '(stabilization targets)')
+    share, how = coverage(model)
+    lines.append('coverage of Z by Psi: ' + ('-' if share is None else f'{100 * share:.1f}%')
+                 + f' ({how})')
+    achievable = omega.achievable()
+    missing = [lab for lab, ok in zip(model.changes.labels, achievable) if not ok]
+    lines.append(f'state changes Omega can induce: {int(achievable.sum())} of '
+                 f'{len(achievable)}' + (f' (never seen: {", ".join(missing)})' if missing
+                                         else ''))
+    spec = model.metadata.get('spec')
+    if isinstance(spec, dict) and spec.get('quantization'):
+        q = spec['quantization']
+        lines.append(f'quantization (set state_cell_size/state_origin to match): {q}')
+    return '\n'.join(lines)
+
+
+def _sigma_detail(model: SafetyModel) -> str:
+    d = model.changes.to_dict()
+    if d.get('type') == 'sign':
+        return f', dead band {d["dead_band"]}'
+    return ''
+
+
+def _init(args: Any) -> int:
+    spec = load_spec(args.spec)
+    model = spec.build_model()
+    written = model.save(args.output)
+    print(f'wrote {written}: empty model of {spec.dim} states ({", ".join(spec.state_names)}),'
+          f' actions {", ".join(spec.actions)}; learn into it with selfstab learn')
+    if spec.quantization is not None:
+        print(f'  the supervisor quantizes: state_cell_size {list(spec.quantization.cell_size)},'
+              f' state_origin {list(spec.quantization.origin)}')
+    return 0
+
+
+def _info(args: Any) -> int:
+    print(info_text(SafetyModel.load(args.model), args.model))
+    return 0
+
+
+def _merge(args: Any) -> int:
+    models = [SafetyModel.load(p) for p in args.models]
+    merged = merge_models(models)
+    written = merged.save(args.output)
+    print(f'wrote {written}: {len(models)} models, '
+          f'{int(merged.omega.transitions.sum())} transitions, |Psi| {len(merged.visited)}')
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``selfstab model init|info|merge``; exit 2 with one line for bad input."""
+    parser = argparse.ArgumentParser(prog='selfstab model', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest='command', required=True)
+    p = sub.add_parser('init', help='create an empty model from a spec file')
+    p.add_argument('spec', help='model spec (YAML; docs/onboarding.md)')
+    p.add_argument('-o', '--output', required=True, help='model file to write (.npz)')
+    p.set_defaults(run=_init)
+    p = sub.add_parser('info', help='describe a model')
+    p.add_argument('model', help='model file (.npz)')
+    p.set_defaults(run=_info)
+    p = sub.add_parser('merge', help='merge learned models (same spec)')
+    p.add_argument('models', nargs='+', help='model files (.npz), merged in this order')
+    p.add_argument('-o', '--output', required=True, help='model file to write (.npz)')
+    p.set_defaults(run=_merge)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args))
+    except SelfStabError as exc:
+        print(f'selfstab model {args.command}: {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f'selfstab model {args.command}: {exc}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())
