@@ -20,6 +20,11 @@ from selfstab_ros.core.errors import SelfStabError
 def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = None,
              spin: Callable[[Any], None] | None = None) -> None:
     """Build the node with ``make_node`` and spin it (``rclpy.spin`` unless ``spin`` is given)."""
+    from selfstab_ros.tools.paramsfile import check_command_line
+    problem = check_command_line(sys.argv if args is None else args, name)
+    if problem:  # one line naming the file and key, where rcl would print a traceback
+        print(f'{name}: {problem}', file=sys.stderr)
+        raise SystemExit(2)
     rclpy.init(args=args)
     node = None
     try:

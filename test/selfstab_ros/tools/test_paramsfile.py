@@ -1,0 +1,91 @@
+import subprocess
+import sys
+
+import pytest
+
+from selfstab_ros.tools.paramsfile import (
+    ParamsFileError,
+    check_command_line,
+    read_params,
+    scalar,
+    supervisor_kinds,
+)
+
+
+def write(tmp_path, body, name='p.yaml'):
+    path = tmp_path / name
+    path.write_text('/**:\n  ros__parameters:\n' + ''.join(f'    {line}\n' for line in body))
+    return path
+
+
+@pytest.mark.parametrize('text, plain, value', [
+    ('N', True, False), ('y', True, True), ('on', True, True), ('Off', True, False),
+    ('N', False, 'N'), ('10', True, 10), ('10.0', True, 10.0), ('-3', True, -3),
+    ('1e-3', True, 0.001), ('E', True, 'E'), ('.inf', True, float('inf')), ('', True, ''),
+])
+def test_scalars_are_typed_like_rcl(text, plain, value):
+    assert scalar(text, plain) == value and type(scalar(text, plain)) is type(value)
+
+
+def test_reads_nested_parameters_flat(tmp_path):
+    path = tmp_path / 'p.yaml'
+    path.write_text('/**:\n  ros__parameters:\n    rate_hz: 10.0\n    actions: [\'N\', "S"]\n'
+                    '    commands:\n      E: {linear: {x: 0.5}}\n'
+                    'other:\n  ros__parameters:\n    rate_hz: 1.0\n'
+                    '/robot/supervisor:\n  ros__parameters:\n    strategy: field\n')
+    params = read_params(path, 'supervisor', supervisor_kinds())
+    assert params == {'rate_hz': 10.0, 'actions': ['N', 'S'], 'commands.E.linear.x': 0.5,
+                      'strategy': 'field'}
+    assert read_params(path)['rate_hz'] == 1.0
+
+
+@pytest.mark.parametrize('body, message', [
+    (['actions: [E, W, N, S]'], 'actions[2] (line 3): unquoted N is read by ROS as the '
+                                'boolean false'),
+    (['actions: [yes, no]'], 'actions[0] (line 3): unquoted yes'),
+    (['strategy: on'], 'strategy (line 3): unquoted on is read by ROS as the boolean true'),
+    (['rate_hz: 10'], 'rate_hz (line 3): 10 is an integer; the parameter is a double: write '
+                      '10.0'),
+    (['learning: "true"'], "learning (line 3): 'true' is a string; the parameter is a bool"),
+    (['safe_low: [0, 1.5]'], 'safe_low (line 3): a list of doubles needs a decimal point'),
+    (['state_fields: [a, 1]'], 'state_fields (line 3): a list must hold one type'),
+    (['commands:', '  E:', '    linear: {x: 1}'], 'commands.E.linear.x (line 5): 1 is an '
+                                                  'integer'),
+])
+def test_mistyped_values_name_file_key_and_line(tmp_path, body, message):
+    path = write(tmp_path, body)
+    with pytest.raises(ParamsFileError) as err:
+        read_params(path, 'supervisor', supervisor_kinds())
+    assert str(err.value).startswith(f'{path}: ') and message in str(err.value)
+    assert '\n' not in str(err.value)
+
+
+@pytest.mark.parametrize('text, message', [
+    ('a: [1\n', 'line 2, column 1: not valid YAML'),
+    ('- 1\n- 2\n', 'a params file is a mapping of node names'),
+    ('', 'the params file is empty'),
+    ('/**:\n  rate_hz: 1.0\n', '/** (line 1): has no ros__parameters key'),
+    ('/**: 3\n', '/** (line 1): must be a mapping holding ros__parameters'),
+])
+def test_malformed_files(tmp_path, text, message):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text)
+    with pytest.raises(ParamsFileError, match='bad.yaml: .*' + message.replace('*', r'\*')
+                       .replace('(', r'\(').replace(')', r'\)').replace('[', r'\[')):
+        read_params(path, 'supervisor')
+
+
+def test_shipped_params_files_pass():
+    for path in ('config/supervisor_grid.yaml', 'config/supervisor_lander.yaml'):
+        assert check_command_line(['--ros-args', '--params-file', path], 'supervisor') == ''
+
+
+def test_supervisor_executable_exits_2_with_one_line(tmp_path):
+    path = write(tmp_path, ['actions: [E, W, N, S]'])
+    proc = subprocess.run([sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
+                           '--params-file', str(path)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (f'supervisor: {path}: actions[2] (line 3): unquoted N is '
+                                   'read by ROS as the boolean false (rcl reads '
+                                   "y/n/yes/no/on/off/true/false as booleans); quote it: 'N'")
