@@ -22,6 +22,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'train lander': ('selfstab_ros.learning.train_lander', 'train the lander policy'),
     'check': ('selfstab_ros.tools.check',
               'recoverability check (paper eq. 3) of a model over its state space'),
+    'call': ('selfstab_ros.tools.call',
+             "the supervisor's services: save-model, enable, learn, lifecycle get/set"),
     'model': ('selfstab_ros.tools.model', 'model spec files: model init | info | merge'),
     'replay': ('selfstab_ros.recording.replay', 'replay an MCAP log, or a what-if analysis'),
     'bench core': ('selfstab_ros.benchmarks.core_decision',

@@ -1,0 +1,152 @@
+"""``selfstab call``: the supervisor's services from a wheel install (no ``ros2`` CLI there).
+
+    selfstab call save-model                 Trigger   <node>/save_model
+    selfstab call enable true|false          SetBool   <node>/enable
+    selfstab call learn true|false           SetBool   <node>/learn
+    selfstab call lifecycle get              GetState  <node>/get_state
+    selfstab call lifecycle set TRANSITION   ChangeState <node>/change_state
+                                             (configure, activate, deactivate, cleanup, shutdown)
+
+``--node`` is the supervisor's fully qualified node name: ``/supervisor`` unless it was renamed
+(``__node:=``) or namespaced (``__ns:=/robot1`` gives ``/robot1/supervisor``). The call uses the
+environment's ROS_DOMAIN_ID and discovery range, like any node of the robot's stack. Exit 0 when
+the service answered success, 1 when it answered failure, 2 when it did not answer (no such node,
+timeout) or for a bad argument.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+TRANSITIONS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
+_BOOLS = {'true': True, 'on': True, '1': True, 'false': False, 'off': False, '0': False}
+
+
+class CallError(Exception):
+    """The service did not answer (missing, or too slow)."""
+
+
+def service_name(node: str, service: str) -> str:
+    """Return ``<node>/<service>`` with the node name made absolute."""
+    base = node if node.startswith('/') else '/' + node
+    return base.rstrip('/') + '/' + service
+
+
+def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0) -> Any:
+    """Call one service in a private rclpy context and return its response.
+
+    Raises:
+        CallError: when no server appears or no answer comes within ``timeout`` seconds.
+
+    """
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('selfstab_call', context=context,
+                             start_parameter_services=False, enable_rosout=False)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        client = node.create_client(srv_type, name)
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                raise CallError(f'no service {name} after {timeout:g} s: is the node running, '
+                                'under that name, in this ROS_DOMAIN_ID?')
+            executor.spin_once(timeout_sec=0.05)
+        future = client.call_async(request)
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise CallError(f'{name} did not answer within {timeout:g} s')
+            executor.spin_once(timeout_sec=0.05)
+        return future.result()
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+
+
+def _parse_bool(text: str) -> bool:
+    try:
+        return _BOOLS[text.lower()]
+    except KeyError:
+        raise argparse.ArgumentTypeError(f'expected true or false, got {text!r}') from None
+
+
+def _trigger(args: Any) -> tuple[bool, str]:
+    from std_srvs.srv import Trigger
+    res = call_service(Trigger, service_name(args.node, 'save_model'), Trigger.Request(),
+                       args.timeout)
+    return bool(res.success), str(res.message)
+
+
+def _set_bool(service: str) -> Any:
+    def run(args: Any) -> tuple[bool, str]:
+        from std_srvs.srv import SetBool
+        res = call_service(SetBool, service_name(args.node, service),
+                           SetBool.Request(data=args.value), args.timeout)
+        return bool(res.success), str(res.message)
+    return run
+
+
+def _get_state(args: Any) -> tuple[bool, str]:
+    from lifecycle_msgs.srv import GetState
+    res = call_service(GetState, service_name(args.node, 'get_state'), GetState.Request(),
+                       args.timeout)
+    return True, f'state: {res.current_state.label} (id {res.current_state.id})'
+
+
+def _change_state(args: Any) -> tuple[bool, str]:
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    request = ChangeState.Request(transition=Transition(label=args.transition))
+    res = call_service(ChangeState, service_name(args.node, 'change_state'), request,
+                       args.timeout)
+    _, now = _get_state(args)
+    if res.success:
+        return True, f'{args.transition}: done; {now}'
+    return False, f'{args.transition}: refused (not allowed from this state, or the node ' \
+                  f'failed it); {now}'
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one service call; exit 0 success, 1 refused, 2 no answer or bad argument."""
+    parser = argparse.ArgumentParser(prog='selfstab call', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--node', default='/supervisor',
+                        help='fully qualified supervisor node name (default /supervisor)')
+    parser.add_argument('--timeout', type=float, default=5.0,
+                        help='seconds to wait for the service (default 5)')
+    sub = parser.add_subparsers(dest='command', required=True)
+    sub.add_parser('save-model', help='write the model (save_path, else model_path)') \
+        .set_defaults(run=_trigger)
+    for name, text in (('enable', 'supervise (true) or pass the nominal through (false)'),
+                       ('learn', 'learn Omega and Psi online (true) or not (false)')):
+        p = sub.add_parser(name, help=text)
+        p.add_argument('value', type=_parse_bool, help='true or false')
+        p.set_defaults(run=_set_bool(name))
+    life = sub.add_parser('lifecycle', help='get or change the lifecycle state')
+    life_sub = life.add_subparsers(dest='action', required=True)
+    life_sub.add_parser('get', help='print the current state').set_defaults(run=_get_state)
+    p = life_sub.add_parser('set', help='trigger a transition')
+    p.add_argument('transition', choices=TRANSITIONS)
+    p.set_defaults(run=_change_state)
+    args = parser.parse_args(argv)
+    try:
+        ok, message = args.run(args)
+    except CallError as exc:
+        print(f'selfstab call: {exc}', file=sys.stderr)
+        return 2
+    print(message)
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

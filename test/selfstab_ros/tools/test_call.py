@@ -1,0 +1,50 @@
+"""``selfstab call`` against a real supervisor process over DDS (loopback, the test's domain)."""
+import importlib.util
+
+import pytest
+
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.testing import maze_like_model, start_node_process, stop_process
+from selfstab_ros.tools.call import main, service_name
+
+SUPERVISOR = ('selfstab_ros.supervisor.node' if importlib.util.find_spec('selfstab_ros.supervisor')
+              else 'selfstab_ros.supervisor_node')
+
+
+def test_service_names():
+    assert service_name('supervisor', 'enable') == '/supervisor/enable'
+    assert service_name('/robot1/supervisor/', 'get_state') == '/robot1/supervisor/get_state'
+
+
+@pytest.fixture
+def supervisor(tmp_path):
+    model = maze_like_model(tmp_path / 'model.npz')
+    proc = start_node_process(SUPERVISOR, [
+        '-r', '__ns:=/robot1', '-p', f'model_path:={model}',
+        '-p', f'save_path:={tmp_path / "saved.npz"}'], tmp_path / 'supervisor.log')
+    yield tmp_path
+    assert stop_process(proc) in (0, -2), (tmp_path / 'supervisor.log').read_text()
+
+
+def test_calls_against_a_running_supervisor(supervisor, capsys):
+    node = ['--node', '/robot1/supervisor', '--timeout', '20']
+    assert main([*node, 'lifecycle', 'get']) == 0
+    assert 'state: active' in capsys.readouterr().out
+    assert main([*node, 'enable', 'false']) == 0
+    assert capsys.readouterr().out.strip() == 'enabled = False'
+    assert main([*node, 'learn', 'true']) == 0
+    assert capsys.readouterr().out.strip() == 'learning = True'
+    assert main([*node, 'save-model']) == 0
+    assert 'saved' in capsys.readouterr().out
+    assert len(SafetyModel.load(supervisor / 'saved.npz').visited) == 100
+    assert main([*node, 'lifecycle', 'set', 'deactivate']) == 0
+    assert 'state: inactive' in capsys.readouterr().out
+    assert main([*node, 'lifecycle', 'set', 'deactivate']) == 1  # not allowed when inactive
+    assert 'refused' in capsys.readouterr().out
+    assert main([*node, 'lifecycle', 'set', 'activate']) == 0
+    assert 'state: active' in capsys.readouterr().out
+
+
+def test_no_such_node_exits_2(capsys):
+    assert main(['--node', '/nobody', '--timeout', '0.5', 'enable', 'true']) == 2
+    assert 'no service /nobody/enable after 0.5 s' in capsys.readouterr().err
