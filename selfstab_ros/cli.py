@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'call': ('selfstab_ros.tools.call',
              "the supervisor's services: save-model, enable, learn, lifecycle get/set"),
     'model': ('selfstab_ros.tools.model', 'model spec files: model init | info | merge'),
+    'check continuous': ('selfstab_ros.tools.check_continuous',
+                         'recoverability check (eq. 3) of a continuous model, on samples'),
     'replay': ('selfstab_ros.recording.replay', 'replay an MCAP log, or a what-if analysis'),
     'bench core': ('selfstab_ros.benchmarks.core_decision',
                    'stabilizer decision time vs |Psi|: KD-tree against linear scan'),

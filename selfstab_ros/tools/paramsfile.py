@@ -63,6 +63,10 @@ def scalar(text: str, plain: bool) -> Any:
         return text
 
 
+def _article(kind: str) -> str:
+    return ('an ' if kind[0] in 'aeiou' else 'a ') + kind
+
+
 def _hint(text: str, value: Any) -> str:
     return (f"unquoted {text} is read by ROS as the boolean {str(value).lower()} (rcl reads "
             "y/n/yes/no/on/off/true/false as booleans); quote it: '" + text + "'")
@@ -127,8 +131,9 @@ def _convert(node: Any, key: str, source: Path, out: dict[str, Any],
         if want == 'double' and got == 'integer':
             raise ParamsFileError(f'{source}: {key}{line}: {node.value} is an integer; the '
                                   f'parameter is a double: write {node.value}.0')
-        raise ParamsFileError(f'{source}: {key}{line}: {node.value!r} is a {got}; the '
-                              f'parameter is a {want}')
+        shown = node.value if got != 'string' else repr(node.value)
+        raise ParamsFileError(f'{source}: {key}{line}: {shown} is {_article(got)}; the '
+                              f'parameter is {_article(want)}')
     out[key] = value
 
 

@@ -1,0 +1,145 @@
+"""``selfstab check continuous``: the recoverability check (paper eq. 3) for continuous models.
+
+Draws legitimate unsafe states, runs the configured strategy (the supervisor's Stabilizer, with
+the strategy, nudge period and hysteresis of ``--params-file``) on a one-step model learned
+from the data, and reports the share that reaches Z, the worst regions and example failures.
+Exit 0 when every sample recovers, 1 when some do not (eq. 3 fails on the samples), 2 for bad
+input. The grid check (``selfstab check``) searches the grid exhaustively instead.
+
+Predictors (``--predictor``): ``nearest`` (the change of the nearest recorded transition under
+the same action; needs the model's recorded transitions), ``local`` (the planner's local linear
+model over those transitions), ``omega`` (Omega's mean change per action, the same everywhere).
+``auto``: ``nearest`` when the model holds transitions, else ``omega``.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.recoverability import (
+    ContinuousReport,
+    NearestTransitionPredictor,
+    OmegaMeanPredictor,
+    Predictor,
+    check_continuous,
+)
+from selfstab_ros.core.regions import Box
+from selfstab_ros.core.stabilizer import StabilizerConfig
+
+PREDICTORS = ('auto', 'nearest', 'local', 'omega')
+_STABILIZER_KEYS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
+                    'target_tolerance')
+
+
+class _LocalPredictor:
+    """The planner's LocalModel behind the Predictor protocol."""
+
+    name = 'local'
+
+    def __init__(self, local: Any) -> None:
+        self.local = local
+
+    def predict(self, states: Any, actions: Any) -> Any:
+        return np.asarray(self.local.predict(states, actions), dtype=np.float64)
+
+
+def recorded_transitions(model: SafetyModel) -> Any:
+    """Return the model's TransitionStore (model format v2), or None."""
+    store = getattr(model, 'transitions', None)
+    return store if store is not None and len(store) else None
+
+
+def make_predictor(model: SafetyModel, name: str) -> Predictor:
+    """Return the named one-step predictor for ``model``.
+
+    Raises:
+        ConfigError: ``nearest``/``local`` without recorded transitions, or ``local`` without
+            the planner.
+
+    """
+    store = recorded_transitions(model)
+    if name == 'auto':
+        name = 'nearest' if store is not None else 'omega'
+    if name == 'omega':
+        if int(model.omega.transitions.sum()) == 0:
+            raise ConfigError('Omega is empty: the model has learned nothing yet')
+        return OmegaMeanPredictor(model)
+    if store is None:
+        raise ConfigError(f'predictor {name!r} needs the recorded transitions of a model '
+                          'learned with this version (selfstab learn); use --predictor omega')
+    if name == 'nearest':
+        return NearestTransitionPredictor(store.states, store.actions, store.next_states,
+                                          model.metric, len(model.actions))
+    try:
+        from selfstab_ros.core.planner import LocalModel
+    except ImportError:
+        raise ConfigError('predictor local needs selfstab_ros.core.planner (the planner), '
+                          'which this build lacks') from None
+    return _LocalPredictor(LocalModel(store))
+
+
+def config_from_params(path: str | None, overrides: dict[str, Any]) -> tuple[
+        StabilizerConfig, tuple[tuple[float, ...], tuple[float, ...]] | None]:
+    """Return the stabilizer parameters (and a ``safe_low/high`` Z override) of a params file."""
+    values: dict[str, Any] = {}
+    if path:
+        from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
+        values = read_params(path, 'supervisor', supervisor_kinds())
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    base = StabilizerConfig()
+    kwargs = {k: values.get(k, getattr(base, k)) for k in _STABILIZER_KEYS}
+    safe = None
+    if values.get('safe_low') or values.get('safe_high'):
+        safe = (tuple(values.get('safe_low', ())), tuple(values.get('safe_high', ())))
+    return StabilizerConfig(**kwargs), safe
+
+
+def run(model_path: str, *, params_file: str | None = None, predictor: str = 'auto',
+        samples: int = 500, max_steps: int = 200, seed: int = 0,
+        overrides: dict[str, Any] | None = None) -> ContinuousReport:
+    """Load the model and run the check as the command does."""
+    model = SafetyModel.load(model_path)
+    config, safe = config_from_params(params_file, overrides or {})
+    if safe is not None:
+        low, high = safe
+        if len(low) != model.dim or len(high) != model.dim:
+            raise ConfigError(f'safe_low and safe_high need {model.dim} values each')
+        model = model.with_regions(safe=Box.from_bounds(low, high))
+    return check_continuous(model, make_predictor(model, predictor), config, samples=samples,
+                            max_steps=max_steps, seed=seed)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the check; exit 0 when eq. 3 holds on the samples, 1 when not, 2 on bad input."""
+    parser = argparse.ArgumentParser(prog='selfstab check continuous', description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('model', help='SafetyModel file (.npz)')
+    parser.add_argument('--params-file', help="the supervisor's params file (strategy, "
+                        'nudge_period, exit_hysteresis, max_nudges, safe_low/high)')
+    parser.add_argument('--predictor', choices=PREDICTORS, default='auto')
+    parser.add_argument('--samples', type=int, default=500)
+    parser.add_argument('--max-steps', type=int, default=200,
+                        help='control steps a recovery may take (default 200)')
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--strategy', help='override the params file strategy')
+    parser.add_argument('--nudge-period', type=int, help='override nudge_period')
+    args = parser.parse_args(argv)
+    try:
+        report = run(args.model, params_file=args.params_file, predictor=args.predictor,
+                     samples=args.samples, max_steps=args.max_steps, seed=args.seed,
+                     overrides={'strategy': args.strategy, 'nudge_period': args.nudge_period})
+    except SelfStabError as exc:
+        print(f'selfstab check continuous: {exc}', file=sys.stderr)
+        return 2
+    print(report.to_text())
+    return 0 if report.holds else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,24 @@
+import sys
+
+from selfstab_ros.tools.check_continuous import main
+
+sys.path.insert(0, 'test/selfstab_ros/core')
+from test_recoverability_continuous import trained  # noqa: E402
+
+
+def test_exit_codes(tmp_path, capsys):
+    good = trained().save(tmp_path / 'good.npz')
+    bad = trained(actions_seen=(0, 2, 3)).save(tmp_path / 'bad.npz')
+    params = tmp_path / 'p.yaml'
+    params.write_text("/**:\n  ros__parameters:\n    strategy: 'greedy'\n    nudge_period: 1\n")
+    assert main([str(good), '--params-file', str(params), '--samples', '60']) == 0
+    out = capsys.readouterr().out
+    assert "strategy 'greedy'" in out and "model 'omega'" in out and 'HOLDS' in out
+    assert main([str(bad), '--samples', '60']) == 1
+    assert 'x above Z' in capsys.readouterr().out
+    assert main([str(good), '--predictor', 'nearest']) == 2
+    assert 'needs the recorded transitions' in capsys.readouterr().err
+    params.write_text('/**:\n  ros__parameters:\n    nudge_period: 1.5\n')
+    assert main([str(good), '--params-file', str(params)]) == 2
+    err = capsys.readouterr().err
+    assert 'nudge_period (line 3): 1.5 is a double; the parameter is an integer' in err
