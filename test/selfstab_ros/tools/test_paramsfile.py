@@ -1,3 +1,4 @@
+import importlib.util
 import subprocess
 import sys
 
@@ -10,6 +11,9 @@ from selfstab_ros.tools.paramsfile import (
     scalar,
     supervisor_kinds,
 )
+
+SUPERVISOR = ('selfstab_ros.supervisor.node' if importlib.util.find_spec('selfstab_ros.supervisor')
+              else 'selfstab_ros.supervisor_node')
 
 
 def write(tmp_path, body, name='p.yaml'):
@@ -82,7 +86,7 @@ def test_shipped_params_files_pass():
 
 def test_supervisor_executable_exits_2_with_one_line(tmp_path):
     path = write(tmp_path, ['actions: [E, W, N, S]'])
-    proc = subprocess.run([sys.executable, '-m', 'selfstab_ros.supervisor_node', '--ros-args',
+    proc = subprocess.run([sys.executable, '-m', SUPERVISOR, '--ros-args',
                            '--params-file', str(path)], capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 2

@@ -1,0 +1,228 @@
+"""The onboarding example's robot stack: a holonomic base on Odometry + Twist, and its driver.
+
+``HolonomicBridgeNode`` wraps the pure :class:`selfstab_ros.worlds.holonomic.HolonomicWorld`
+as a robot base would look to ROS: it publishes ``odom`` (``nav_msgs/Odometry``: pose x, y and
+velocity) and drives by ``cmd_vel`` (``geometry_msgs/Twist``, ``linear.x`` and ``linear.y`` in
+m/s). Shoves (a sudden change of velocity, the perturbation) come every ``shove_every`` steps
+or on ``~/shove``, each reported on ``perturbations`` (JSON with ``seq``). Leaving the yard
+(``|x|`` or ``|y|`` beyond ``yard``) ends an episode: reported on ``episodes``, the robot starts
+again. With ``lockstep`` it steps when the command answering the last odometry arrives (fast,
+deterministic tests), else at ``rate_hz`` with the latest command, stopping when commands go
+silent for ``cmd_timeout``.
+
+``WanderNode`` is the learned policy's stand-in: on each odometry it drives one of four
+directions (E, W, N, S at ``cruise`` m/s) towards seeded random waypoints inside the safe
+square, publishing ``cmd_vel``. docs/onboarding.md puts the supervisor between the two.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any
+
+import numpy as np
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from selfstab_ros.node_main import run_node
+from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
+
+#: the four driving directions of the example, (vx, vy) per unit of cruise speed
+DIRECTIONS = {'E': (1.0, 0.0), 'W': (-1.0, 0.0), 'N': (0.0, 1.0), 'S': (0.0, -1.0)}
+_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE)
+_REPORTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _declare(node: Node, values: dict[str, tuple[Any, str]]) -> dict[str, Any]:
+    return {name: node.declare_parameter(name, default, ParameterDescriptor(
+        description=text, read_only=True)).value for name, (default, text) in values.items()}
+
+
+class HolonomicBridgeNode(Node):
+    """The simulated base (see the module docstring)."""
+
+    def __init__(self, node_name: str = 'holonomic_base', **kwargs: Any) -> None:
+        """Declare parameters, build the world, create topics, the service and the timer."""
+        super().__init__(node_name, **kwargs)
+        p = _declare(self, {
+            'lockstep': (True, 'step when the command answering the last odometry arrives'),
+            'rate_hz': (10.0, 'stepping rate without lockstep'),
+            'dt': (0.1, 'simulated seconds per step (the control period)'),
+            'cmd_timeout': (0.5, 'lockstep: republish odometry after this long without a '
+                            'command; else: stop when commands are this old (s)'),
+            'seed': (0, 'seeds start positions and shoves'),
+            'shove_every': (0, 'shove the robot every this many steps; 0: only on ~/shove'),
+            'shove_low': (1.0, 'smallest shove, m/s of velocity change'),
+            'shove_high': (2.0, 'largest shove, m/s of velocity change'),
+            'yard': (3.0, 'beyond |x| or |y| = yard the episode ends and the robot restarts'),
+            'wait_for_subscribers': (1, 'start once odom has this many subscribers and '
+                                     'cmd_vel a publisher'),
+            'start_delay': (0.3, 'then wait this long (s) so every node matched every topic'),
+        })
+        self.p = p
+        self.world = HolonomicWorld(HolonomicParams(
+            dt=float(p['dt']), shove_speed=(float(p['shove_low']), float(p['shove_high']))))
+        self.world.reset(seed=int(p['seed']))
+        self._odom_pub = self.create_publisher(Odometry, 'odom', _RELIABLE)
+        self._pert_pub = self.create_publisher(String, 'perturbations', _REPORTS)
+        self._episode_pub = self.create_publisher(String, 'episodes', _REPORTS)
+        self.create_subscription(Twist, 'cmd_vel', self._on_cmd, _RELIABLE)
+        self.create_service(Trigger, '~/shove', self._on_shove)
+        self.steps = 0
+        self.episode = 0
+        self.shoves = 0
+        self._shove_requested = False
+        self._episode_seq = 0
+        self._started = False
+        self._ready_since: float | None = None
+        self._awaiting = False
+        self._published_ns = 0
+        self._published_mono = 0.0
+        self._cmd = np.zeros(2)
+        self._cmd_mono = -math.inf
+        period = 0.01 if p['lockstep'] else 1.0 / float(p['rate_hz'])
+        self._timer = self.create_timer(period, self._on_timer)
+
+    def _publish(self) -> None:
+        s = self.world.state
+        msg = Odometry()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = 'odom'
+        msg.child_frame_id = 'base_link'
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(s[0]), float(s[1])
+        msg.pose.pose.orientation.w = 1.0
+        msg.twist.twist.linear.x, msg.twist.twist.linear.y = float(s[2]), float(s[3])
+        self._published_ns = time.time_ns()
+        self._published_mono = time.monotonic()
+        self._odom_pub.publish(msg)
+        self._awaiting = bool(self.p['lockstep'])
+
+    def _report(self, pub: Any, body: dict[str, Any], seq: int) -> None:
+        body = {'seq': seq, 'stamp': self.get_clock().now().nanoseconds / 1e9, **body}
+        pub.publish(String(data=json.dumps(body)))
+
+    def _step(self, cmd: np.ndarray) -> None:
+        state = self.world.step(cmd)
+        self.steps += 1
+        every = int(self.p['shove_every'])
+        if self._shove_requested or (every and self.steps % every == 0):
+            self._shove_requested = False
+            kick = self.world.shove()
+            self._report(self._pert_pub, {'step': self.steps, 'episode': self.episode,
+                                          'delta_v': [float(v) for v in kick],
+                                          'state': [float(v) for v in self.world.state]},
+                         self.shoves)
+            self.shoves += 1
+        yard = float(self.p['yard'])
+        if np.any(np.abs(state[:2]) > yard):
+            self._report(self._episode_pub, {'episode': self.episode, 'outcome': 'left the '
+                                             'yard', 'steps': self.steps,
+                                             'state': [float(v) for v in state]},
+                         self._episode_seq)
+            self._episode_seq += 1
+            self.episode += 1
+            self.world.reset()
+        self._publish()
+
+    def _on_timer(self) -> None:
+        if not self._started:
+            n = int(self.p['wait_for_subscribers'])
+            ready = n == 0 or (self.count_subscribers('odom') >= n
+                               and self.count_publishers('cmd_vel') >= 1)
+            now = time.monotonic()
+            if ready and self._ready_since is None:
+                self._ready_since = now
+            if self._ready_since is not None and now - self._ready_since >= self.p['start_delay']:
+                self._started = True
+                self._publish()
+            return
+        if self.p['lockstep']:
+            if self._awaiting and time.monotonic() - self._published_mono > self.p['cmd_timeout']:
+                self._publish()  # nobody answered: say where we are again
+            return
+        silent = time.monotonic() - self._cmd_mono > float(self.p['cmd_timeout'])
+        self._step(np.zeros(2) if silent else self._cmd)
+
+    def _on_cmd(self, msg: Twist, info: Any) -> None:
+        cmd = np.array([msg.linear.x, msg.linear.y], dtype=np.float64)
+        if not np.all(np.isfinite(cmd)):
+            self.get_logger().warning(f'ignoring a non-finite cmd_vel {cmd.tolist()}',
+                                      throttle_duration_sec=1.0)
+            return
+        if not self.p['lockstep']:
+            self._cmd, self._cmd_mono = cmd, time.monotonic()
+            return
+        source = info.get('source_timestamp', 0) if isinstance(info, dict) else 0
+        if not self._awaiting or (source and source < self._published_ns):
+            return  # not the answer to the odometry just published
+        self._awaiting = False
+        self._step(cmd)
+
+    def _on_shove(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        self._shove_requested = True
+        response.success = True
+        response.message = 'a shove comes with the next step'
+        return response
+
+
+class WanderNode(Node):
+    """Drives E/W/N/S towards seeded random waypoints inside the safe square (the policy)."""
+
+    def __init__(self, node_name: str = 'wander', **kwargs: Any) -> None:
+        """Declare parameters and create the odometry subscription and the command publisher."""
+        super().__init__(node_name, **kwargs)
+        p = _declare(self, {
+            'seed': (0, 'seeds the waypoints'),
+            'cruise': (0.5, 'driving speed (m/s)'),
+            'area': (0.8, 'waypoints are drawn in |x|, |y| <= area'),
+            'reach': (0.1, 'a waypoint this close counts as reached'),
+        })
+        self.p = p
+        self._rng = np.random.default_rng(int(p['seed']))
+        self._waypoint = self._draw()
+        self._pub = self.create_publisher(Twist, 'cmd_vel', _RELIABLE)
+        self.create_subscription(Odometry, 'odom', self._on_odom, _RELIABLE)
+        self.commands = 0
+
+    def _draw(self) -> np.ndarray:
+        area = float(self.p['area'])
+        return self._rng.uniform(-area, area, 2)
+
+    def choose(self, x: float, y: float) -> str:
+        """Return the direction that closes the larger of the two gaps to the waypoint."""
+        if math.hypot(self._waypoint[0] - x, self._waypoint[1] - y) < self.p['reach']:
+            self._waypoint = self._draw()
+        dx, dy = self._waypoint[0] - x, self._waypoint[1] - y
+        if abs(dx) >= abs(dy):
+            return 'E' if dx > 0 else 'W'
+        return 'N' if dy > 0 else 'S'
+
+    def _on_odom(self, msg: Odometry) -> None:
+        pos = msg.pose.pose.position
+        vx, vy = DIRECTIONS[self.choose(pos.x, pos.y)]
+        out = Twist()
+        out.linear.x, out.linear.y = vx * self.p['cruise'], vy * self.p['cruise']
+        self._pub.publish(out)
+        self.commands += 1
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the simulated base until shutdown."""
+    run_node('holonomic_base', HolonomicBridgeNode, args)
+
+
+def wander_main(args: list[str] | None = None) -> None:
+    """Run the wandering driver until shutdown."""
+    run_node('wander', WanderNode, args)
+
+
+if __name__ == '__main__':
+    main()
