@@ -24,6 +24,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
               'recoverability check (paper eq. 3) of a model over its state space'),
     'call': ('selfstab_ros.tools.call',
              "the supervisor's services: save-model, enable, learn, lifecycle get/set"),
+    'learn': ('selfstab_ros.tools.learn',
+              "learn Omega and Psi from logs through the supervisor's arbiter"),
     'model': ('selfstab_ros.tools.model', 'model spec files: model init | info | merge'),
     'check continuous': ('selfstab_ros.tools.check_continuous',
                          'recoverability check (eq. 3) of a continuous model, on samples'),

@@ -30,11 +30,10 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from selfstab_ros.distributed.synthetic import DIRECTIONS, Wanderer
 from selfstab_ros.node_main import run_node
 from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
 
-#: the four driving directions of the example, (vx, vy) per unit of cruise speed
-DIRECTIONS = {'E': (1.0, 0.0), 'W': (-1.0, 0.0), 'N': (0.0, 1.0), 'S': (0.0, -1.0)}
 _RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE)
 _REPORTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -186,28 +185,14 @@ class WanderNode(Node):
             'reach': (0.1, 'a waypoint this close counts as reached'),
         })
         self.p = p
-        self._rng = np.random.default_rng(int(p['seed']))
-        self._waypoint = self._draw()
+        self.wanderer = Wanderer(int(p['seed']), float(p['area']), float(p['reach']))
         self._pub = self.create_publisher(Twist, 'cmd_vel', _RELIABLE)
         self.create_subscription(Odometry, 'odom', self._on_odom, _RELIABLE)
         self.commands = 0
 
-    def _draw(self) -> np.ndarray:
-        area = float(self.p['area'])
-        return self._rng.uniform(-area, area, 2)
-
-    def choose(self, x: float, y: float) -> str:
-        """Return the direction that closes the larger of the two gaps to the waypoint."""
-        if math.hypot(self._waypoint[0] - x, self._waypoint[1] - y) < self.p['reach']:
-            self._waypoint = self._draw()
-        dx, dy = self._waypoint[0] - x, self._waypoint[1] - y
-        if abs(dx) >= abs(dy):
-            return 'E' if dx > 0 else 'W'
-        return 'N' if dy > 0 else 'S'
-
     def _on_odom(self, msg: Odometry) -> None:
         pos = msg.pose.pose.position
-        vx, vy = DIRECTIONS[self.choose(pos.x, pos.y)]
+        vx, vy = DIRECTIONS[self.wanderer.choose(pos.x, pos.y)]
         out = Twist()
         out.linear.x, out.linear.y = vx * self.p['cruise'], vy * self.p['cruise']
         self._pub.publish(out)
@@ -226,3 +211,44 @@ def wander_main(args: list[str] | None = None) -> None:
 
 if __name__ == '__main__':
     main()
+
+
+#: the topics the example records
+STACK_TOPICS = ('odom', 'cmd_vel_policy', 'cmd_vel', 'supervisor_events', 'perturbations',
+                'episodes')
+
+
+def holonomic_stack(harness: Any, params_file: str, *, base: dict[str, Any] | None = None,
+                    supervisor: dict[str, Any] | None = None, record: str | None = None,
+                    seed: int = 0) -> dict[str, Any]:
+    """Compose the example's stack on a harness executor (in-process, one context).
+
+    base -> ``odom`` -> wander -> ``cmd_vel_policy`` -> supervisor (``--params-file``,
+    remapped ``state:=odom nominal_cmd:=cmd_vel_policy cmd:=cmd_vel``) -> ``cmd_vel`` -> base;
+    a recorder writes ``STACK_TOPICS`` to ``record`` when given. ``base`` and ``supervisor``
+    are parameter overrides. Returns the nodes by role.
+    """
+    from rclpy.parameter import Parameter
+
+    from selfstab_ros.recorder_node import RecorderNode
+    from selfstab_ros.supervisor.node import SupervisorNode
+
+    def overrides(values: dict[str, Any]) -> list[Any]:
+        return [Parameter(k, value=v) for k, v in values.items()]
+
+    ctx = harness.context
+    nodes: dict[str, Any] = {}
+    if record:
+        nodes['recorder'] = harness.add(RecorderNode(context=ctx, parameter_overrides=overrides(
+            {'output': record, 'topics': list(STACK_TOPICS)})))
+    waiting = 3 if record else 2
+    nodes['base'] = harness.add(HolonomicBridgeNode(context=ctx, parameter_overrides=overrides(
+        {'seed': seed, 'wait_for_subscribers': waiting, **(base or {})})))
+    nodes['wander'] = harness.add(WanderNode(
+        context=ctx, cli_args=['--ros-args', '-r', 'cmd_vel:=cmd_vel_policy'],
+        parameter_overrides=overrides({'seed': seed})))
+    nodes['supervisor'] = harness.add(SupervisorNode(
+        context=ctx, cli_args=['--ros-args', '--params-file', params_file, '-r', 'state:=odom',
+                               '-r', 'nominal_cmd:=cmd_vel_policy', '-r', 'cmd:=cmd_vel'],
+        parameter_overrides=overrides(supervisor or {})))
+    return nodes

@@ -1,14 +1,287 @@
 """Learning a SafetyModel from recorded logs, exactly as the supervisor learns online.
 
-Placeholder: filled in by the next commit. ``merge_models`` folds learned models together.
+``learn_log`` replays one log's state and command messages, at their log times, into the
+supervisor's own :class:`~selfstab_ros.supervisor.arbiter.Arbiter`, built by
+:func:`selfstab_ros.supervisor.prepare.from_params_file` from the same ``--params-file`` the
+node runs with: the same adapters (field paths, quantization, twist matching), the same
+freshness rule (a gap longer than ``state_timeout`` or ``nominal_timeout`` is stale and starts
+afresh), the same control-step pairing (``trigger``), and learning on. A transition (s, a, s')
+is learned when a fresh state is consumed and every command published since the previous fresh
+state was the same configured action, which is what the node's learning mode records; so a
+model learned offline equals one the node learns online from the same stream. Watchdog ticks
+are replayed at ``rate_hz`` from the first message; with ``trigger: timer`` the control steps
+themselves are those ticks, so an offline run matches an online one only up to the phase of
+the node's timer (``state`` and ``paired`` are exact).
+
+The robot's executed command is the arbiter's nominal input: the policy's command when no
+supervisor ran (``--nominal-topic cmd_vel``), the supervisor's ``cmd`` when one did. By default
+supervision is off (``enabled: false``) so the command passes through as the robot executed it;
+``enabled`` from the params file (``as_deployed``) reproduces a supervised online run.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
-from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.visited import VisitedStates
+
+#: stop kinds that mean the input went stale or missing (a gap in the log)
+_GAP_STOPS = ('stale state', 'stale nominal', 'no state', 'no nominal')
+#: stop kinds of an input problem: the arbiter forgets the learning step
+_INPUT_STOPS = _GAP_STOPS + ('inactive', 'bad state', 'bad nominal', 'error')
+_BAD_INPUT = (SelfStabError, AttributeError, TypeError, ValueError, OverflowError)
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """Which recorded topics feed the arbiter.
+
+    Attributes:
+        state_topic: the state topic (the node's ``state`` after remapping, e.g. ``odom``); a
+            relative name matches ``/name`` or a unique ``.../name``.
+        nominal_topic: the command the robot executed (``nominal_cmd``, ``cmd_vel``, ...).
+        node_name: the params file section to read (``/**`` always applies).
+        as_deployed: keep ``enabled`` from the params file (default: supervision off).
+
+    """
+
+    state_topic: str = 'state'
+    nominal_topic: str = 'nominal_cmd'
+    node_name: str = 'supervisor'
+    as_deployed: bool = False
+
+
+@dataclass
+class LearnReport:
+    """What learning from one or more logs did; ``merge`` adds reports up (Dask's reduce).
+
+    Attributes:
+        logs: the logs read.
+        states, nominals: messages of each topic read.
+        steps: control steps (fresh states consumed).
+        learned: transitions learned into Omega and Psi.
+        stale_gaps: times the input went stale or missing (each starts the pairing afresh).
+        non_action: control steps whose command was no single configured action (an idle or
+            unknown twist, a stop command that is no action, commands that changed within
+            the step): their transition is not learned.
+        rejected: messages the arbiter rejected (malformed, wrong frame, out-of-order stamp).
+        invalid: transitions refused by the model (e.g. a non-finite change).
+        reasons: rejection reason -> count (the first words of each).
+        warnings: log problems (damage, missing topics).
+
+    """
+
+    logs: list[str] = field(default_factory=list)
+    states: int = 0
+    nominals: int = 0
+    steps: int = 0
+    learned: int = 0
+    stale_gaps: int = 0
+    non_action: int = 0
+    rejected: int = 0
+    invalid: int = 0
+    reasons: dict[str, int] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def merge(self, other: LearnReport) -> LearnReport:
+        """Return the sum of two reports."""
+        reasons = dict(self.reasons)
+        for k, v in other.reasons.items():
+            reasons[k] = reasons.get(k, 0) + v
+        return LearnReport(
+            self.logs + other.logs, self.states + other.states,
+            self.nominals + other.nominals, self.steps + other.steps,
+            self.learned + other.learned, self.stale_gaps + other.stale_gaps,
+            self.non_action + other.non_action, self.rejected + other.rejected,
+            self.invalid + other.invalid, reasons, self.warnings + other.warnings)
+
+    def to_text(self) -> str:
+        """Return a human-readable summary."""
+        lines = [f'learned {self.learned} transitions from {len(self.logs)} log(s): '
+                 f'{self.states} states, {self.nominals} commands, {self.steps} control steps',
+                 f'  skipped: {self.stale_gaps} stale gaps (input older than its timeout, '
+                 f'pairing restarted), {self.non_action} steps whose command was no single '
+                 f'action, {self.rejected} rejected messages, {self.invalid} invalid transitions']
+        for reason, n in sorted(self.reasons.items(), key=lambda kv: -kv[1])[:5]:
+            lines.append(f'    rejected {n}x: {reason}')
+        lines += [f'  warning: {w}' for w in self.warnings]
+        return '\n'.join(lines)
+
+
+def open_log(path: str | os.PathLike[str]) -> Any:
+    """Open a log for reading: the one place learning touches the log format.
+
+    Uses the recording package's ``open_log`` (a ``.mcap``, a split set or a rosbag2 bag
+    folder, messages in log-time order) where this build has it, else ``Recording`` (one
+    ``.mcap``). Either has ``topics``, ``decoder(topic)``, ``messages(topics)``, ``report``.
+    """
+    try:
+        from selfstab_ros.recording.bag import open_log as open_any
+    except ImportError:
+        from selfstab_ros.recording.reader import Recording
+        return Recording(path)
+    return open_any(path)
+
+
+def _log_problems(log: Any) -> list[str]:
+    report = log.report
+    out = list(getattr(report, 'problems', []) or [])
+    out += [w for w in getattr(report, 'warnings', []) if w not in out]
+    return out
+
+
+def match_topic(topics: Sequence[str], name: str) -> str | None:
+    """Return the recorded topic for ``name``: exact, ``/name``, or a unique ``.../name``."""
+    if name in topics:
+        return name
+    if f'/{name}' in topics:
+        return f'/{name}'
+    found = [t for t in topics if t.endswith('/' + name.lstrip('/'))]
+    return found[0] if len(found) == 1 else None
+
+
+def _frame_and_stamp(msg: Any, frame: str, what: str) -> int:
+    header = msg.header
+    if frame and header.frame_id != frame:
+        raise ConfigError(f'{what} frame_id {header.frame_id!r}, expected {frame!r}')
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _events(path: Path, supervision: Any, config: LearnConfig, report: LearnReport,
+            progress: Callable[[int], None] | None) -> Iterator[tuple[int, str, Any]]:
+    """Yield ``(log time, role, decoded message)`` of the state and nominal topics, in order."""
+    log = open_log(path)
+    report.warnings += [f'{path}: {w}' for w in _log_problems(log)]
+    topics = sorted(log.topics)
+    chosen: dict[str, str] = {}
+    for role, name in (('state', config.state_topic), ('nominal', config.nominal_topic)):
+        topic = match_topic(topics, name)
+        if topic is None:
+            raise ConfigError(f'{path}: no {role} topic {name!r} (recorded: '
+                              f'{", ".join(topics) or "none"}); set --{role}-topic')
+        chosen[topic] = role
+    decoders = {t: log.decoder(t) for t in chosen}
+    for topic, dec in decoders.items():
+        if dec is None:
+            raise ConfigError(f'{path}: topic {topic} cannot be decoded: '
+                              + '; '.join(_log_problems(log)[-1:]))
+    for m in log.messages(list(chosen)):
+        if progress is not None:
+            progress(1)
+        yield m.log_time, chosen[m.topic], decoders[m.topic](m.data)
+
+
+def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfig,
+              progress: Callable[[int], None] | None = None) -> LearnReport:
+    """Learn one log into ``supervision.model`` through a fresh arbiter; return the report.
+
+    The pairing restarts at the start of each log (no transition spans two logs).
+
+    Raises:
+        ConfigError: a topic is missing or cannot be decoded; RecordingError: unreadable log.
+
+    """
+    p = supervision.params
+    arbiter = supervision.new_arbiter()
+    arbiter.set_enabled(p.enabled if config.as_deployed else False)
+    arbiter.set_learning(True)
+    report = LearnReport(logs=[str(path)])
+    state_stamped = p.state_type in ('odometry', 'pose_stamped')
+    nominal_stamped = p.nominal_type == 'twist_stamped'
+    period = int(1e9 / p.rate_hz)
+    next_tick: int | None = None
+    prev_stop = ''
+    seen_step = False
+
+    def account(command: Any) -> None:
+        nonlocal prev_stop, seen_step
+        if command is None:
+            return
+        if command.kind.value == 'stop' and command.stop_kind in _INPUT_STOPS:
+            if command.stop_kind in _GAP_STOPS and command.stop_kind != prev_stop and seen_step:
+                report.stale_gaps += 1
+            seen_step = False  # the arbiter forgot the step: the next one starts afresh
+        prev_stop = command.stop_kind if command.kind.value == 'stop' else ''
+
+    for t, role, msg in _events(Path(path), supervision, config, report, progress):
+        while next_tick is not None and next_tick <= t:
+            account(arbiter.tick(next_tick))
+            next_tick += period
+        if next_tick is None:
+            next_tick = t + period
+        learned, invalid, rejected = arbiter.learned, arbiter.not_learned, arbiter.rejected
+        error, stamp = '', None
+        if role == 'state':
+            report.states += 1
+            value = None
+            try:
+                if state_stamped:
+                    stamp = _frame_and_stamp(msg, p.state_frame_id, 'state')
+                value = supervision.state_adapter.convert(msg)
+            except _BAD_INPUT as exc:
+                error = str(exc)
+            command = arbiter.on_state(t, value, error=error, stamp_ns=stamp, clock_ns=t)
+        else:
+            report.nominals += 1
+            action, payload = None, None
+            try:
+                if nominal_stamped:
+                    stamp = _frame_and_stamp(msg, p.nominal_frame_id, 'nominal')
+                action, payload = supervision.read_nominal(msg)
+            except _BAD_INPUT as exc:
+                error = str(exc)
+            command = arbiter.on_nominal(t, action, error=error, payload=payload,
+                                         stamp_ns=stamp, clock_ns=t)
+        if arbiter.rejected > rejected:
+            key = arbiter.last_rejection.split(':')[0] + ': ' + ' '.join(
+                arbiter.last_rejection.split(':', 1)[-1].split()[:6])
+            report.reasons[key] = report.reasons.get(key, 0) + 1
+        if command is not None and command.step:
+            report.steps += 1
+            if seen_step:
+                if arbiter.learned > learned:
+                    report.learned += 1
+                elif arbiter.not_learned > invalid:
+                    report.invalid += 1
+                else:
+                    report.non_action += 1
+            seen_step = True
+        account(command)
+    report.rejected = arbiter.rejected
+    arbiter.flush_refresh()
+    return report
+
+
+def supervision_for(params_file: str | os.PathLike[str], model: SafetyModel,
+                    node_name: str = 'supervisor') -> Any:
+    """Build the node's supervision from its params file over ``model`` (checked as rcl would).
+
+    Raises:
+        ConfigError: the params file is malformed or does not fit the model.
+
+    """
+    from selfstab_ros.supervisor.prepare import from_params_file
+    from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
+
+    read_params(params_file, node_name, supervisor_kinds())  # what rcl would refuse, refused
+    return from_params_file(params_file, model, node_name=node_name)
+
+
+def learn_logs(logs: Sequence[str | os.PathLike[str]], params_file: str | os.PathLike[str],
+               model: SafetyModel, config: LearnConfig | None = None,
+               progress: Callable[[int], None] | None = None) -> tuple[SafetyModel, LearnReport]:
+    """Learn every log, in order, into ``model`` (changed in place); return it and the report."""
+    cfg = config or LearnConfig()
+    supervision = supervision_for(params_file, model, cfg.node_name)
+    report = LearnReport()
+    for path in logs:
+        report = report.merge(learn_log(path, supervision, cfg, progress))
+    return model, report
 
 
 def _same_shape(a: SafetyModel, b: SafetyModel) -> str:
@@ -49,4 +322,3 @@ def merge_models(models: Sequence[SafetyModel]) -> SafetyModel:
         merged.visited.add_many(other.visited.states)
     merged.metadata['merged_from'] = len(models)
     return merged
-

@@ -1,0 +1,1 @@
+"""Fan-out past one process or machine on Dask: learning and what-if over many logs."""
