@@ -275,13 +275,38 @@ def supervision_for(params_file: str | os.PathLike[str], model: SafetyModel,
 def learn_logs(logs: Sequence[str | os.PathLike[str]], params_file: str | os.PathLike[str],
                model: SafetyModel, config: LearnConfig | None = None,
                progress: Callable[[int], None] | None = None) -> tuple[SafetyModel, LearnReport]:
-    """Learn every log, in order, into ``model`` (changed in place); return it and the report."""
+    """Learn every log, in order, onto ``model``; return the learned model and the report.
+
+    Each log is learned into an empty copy of ``model`` and the copies merge onto it in log
+    order: the same arithmetic as the Dask fan-out, so both give identical models. With
+    ``as_deployed`` the decisions depend on what was learned so far, so the logs are learned
+    one after the other into ``model`` itself.
+    """
     cfg = config or LearnConfig()
-    supervision = supervision_for(params_file, model, cfg.node_name)
     report = LearnReport()
+    if cfg.as_deployed:
+        supervision = supervision_for(params_file, model, cfg.node_name)
+        for path in logs:
+            report = report.merge(learn_log(path, supervision, cfg, progress))
+        return model, report
+    partials = []
     for path in logs:
-        report = report.merge(learn_log(path, supervision, cfg, progress))
-    return model, report
+        partial = empty_like(model)
+        report = report.merge(learn_log(path, supervision_for(params_file, partial,
+                                                               cfg.node_name), cfg, progress))
+        partials.append(partial)
+    merged = merge_models([model, *partials])
+    merged.metadata.pop('merged_from', None)
+    return merged, report
+
+
+def empty_like(model: SafetyModel) -> SafetyModel:
+    """Return a model of the same spec (and metadata) with an empty Omega and Psi."""
+    out = SafetyModel.empty(model.actions, model.legitimate, model.safe, model.metric,
+                            model.changes, state_names=model.state_names,
+                            deduplicate=model.visited.deduplicate)
+    out.metadata = dict(model.metadata)
+    return out
 
 
 def _same_shape(a: SafetyModel, b: SafetyModel) -> str:

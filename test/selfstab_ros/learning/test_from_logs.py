@@ -47,7 +47,7 @@ def test_report_says_what_was_skipped(tmp_path):
     log = write_drive_log(tmp_path / 'faults.mcap', steps=100, seed=2, gap_after=(30, 60),
                           slow_at=(10, 11), bad_frame_at=(80,))
     model = load_spec('config/holonomic_spec.yaml').build_model()
-    _, report = learn_logs([log], PARAMS, model, LearnConfig('odom', 'cmd_vel_policy'))
+    model, report = learn_logs([log], PARAMS, model, LearnConfig('odom', 'cmd_vel_policy'))
     assert report.states == report.nominals == 100
     assert report.stale_gaps == 2
     assert report.non_action == 2  # the two slow twists: near E/W/N/S, but none

@@ -1,0 +1,172 @@
+"""Learning and what-if over many logs on Dask: map one log to a result, reduce by merging.
+
+Learning: each log is learned into an empty copy of the start model (its own arbiter, the
+pairing restarting at the log's start, as in the serial run), and the partial models merge in
+log order onto the start model. Serial learning (``selfstab_ros.learning.from_logs.learn_logs``,
+and ``learn_logs_serial`` here, through the same map function in-process) does the same
+arithmetic one log after the other, so they give identical models, bit for bit (Omega's counts
+and mean-change sums, Psi in the same order). What-if: one summary per log.
+
+The scheduler is a ``distributed.LocalCluster`` of worker processes bound to 127.0.0.1 (no
+dashboard) unless ``scheduler`` names an existing cluster (``tcp://host:8786``), whose workers
+must reach the log and params files by the same paths. Models travel as ``.npz`` bytes (the
+package's own format, read with ``allow_pickle=False``) and reports as plain mappings.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.learning.from_logs import (
+    LearnConfig,
+    LearnReport,
+    empty_like,
+    learn_log,
+    merge_models,
+    supervision_for,
+)
+
+
+def model_to_bytes(model: SafetyModel) -> bytes:
+    """Return the model file's bytes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        return model.save(Path(tmp) / 'model.npz').read_bytes()
+
+
+def model_from_bytes(data: bytes) -> SafetyModel:
+    """Load a model from its file's bytes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / 'model.npz'
+        path.write_bytes(data)
+        return SafetyModel.load(path)
+
+
+def learn_partial(log: str, params_file: str, start: bytes,
+                  config: dict[str, Any]) -> tuple[bytes, dict[str, Any]]:
+    """Map: learn one log into an empty copy of the start model; return (model bytes, report)."""
+    model = empty_like(model_from_bytes(start))
+    cfg = LearnConfig(**config)
+    report = learn_log(log, supervision_for(params_file, model, cfg.node_name), cfg)
+    return model_to_bytes(model), asdict(report)
+
+
+def reduce_partials(start: SafetyModel, partials: Sequence[SafetyModel],
+                    reports: Sequence[LearnReport]) -> tuple[SafetyModel, LearnReport]:
+    """Reduce: merge the partial models onto the start model, in log order; add the reports."""
+    merged = merge_models([start, *partials])
+    merged.metadata.pop('merged_from', None)
+    total = LearnReport()
+    for r in reports:
+        total = total.merge(r)
+    return merged, total
+
+
+def learn_logs_serial(logs: Sequence[str | os.PathLike[str]], params_file: str,
+                      model: SafetyModel, config: LearnConfig) -> tuple[SafetyModel, LearnReport]:
+    """The serial baseline: every log through :func:`learn_partial` in-process, then reduce."""
+    start = model_to_bytes(model)
+    results = [learn_partial(str(log), str(params_file), start, asdict(config))
+               for log in logs]
+    return reduce_partials(model, [model_from_bytes(b) for b, _ in results],
+                           [LearnReport(**r) for _, r in results])
+
+
+@contextmanager
+def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]:
+    """Yield a Dask client: of an existing cluster, or of local worker processes on 127.0.0.1.
+
+    Raises:
+        ConfigError: Dask is not installed, or the scheduler cannot be reached.
+
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError('dask and distributed are not installed (requirements-base.txt '
+                          'pins them)') from None
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout='10s')
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(f'cannot reach the Dask scheduler {scheduler}: {exc}') from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    if workers < 1:
+        raise ConfigError(f'workers must be >= 1, got {workers}')
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           host='127.0.0.1', dashboard_address=None, silence_logs=40)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def learn_on(client: Any, logs: Sequence[str | os.PathLike[str]], params_file: str,
+             model: SafetyModel, config: LearnConfig) -> tuple[SafetyModel, LearnReport]:
+    """Fan the logs out on ``client`` (one task per log); reduce in log order."""
+    if config.as_deployed:
+        raise ConfigError('--as-deployed learning decides with what was learned so far, so it '
+                          'runs serially; drop --workers/--scheduler')
+    start = model_to_bytes(model)
+    futures = client.map(learn_partial, [str(p) for p in logs],
+                         params_file=str(params_file), start=start, config=asdict(config),
+                         pure=False)
+    results = client.gather(futures)
+    return reduce_partials(model, [model_from_bytes(b) for b, _ in results],
+                           [LearnReport(**r) for _, r in results])
+
+
+def learn_distributed(logs: Sequence[str | os.PathLike[str]], params_file: str,
+                      model: SafetyModel, config: LearnConfig, *, workers: int = 2,
+                      scheduler: str | None = None) -> tuple[SafetyModel, LearnReport]:
+    """Learn the logs on Dask (local processes, or ``scheduler``); see the module docstring."""
+    with dask_client(workers, scheduler) as client:
+        return learn_on(client, logs, params_file, model, config)
+
+
+def whatif_one(log: str, model: bytes, config: dict[str, Any]) -> dict[str, Any]:
+    """Map: the what-if summary of one log (``WhatIfResult.to_dict``)."""
+    from selfstab_ros.core.stabilizer import StabilizerConfig
+    from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+
+    options = dict(config)
+    options['stabilizer'] = StabilizerConfig(**options.get('stabilizer', {}))
+    options['state_fields'] = tuple(options.get('state_fields', ()))
+    return dict(run_what_if(log, model_from_bytes(model), WhatIfConfig(**options)).to_dict())
+
+
+def whatif_on(client: Any, logs: Sequence[str | os.PathLike[str]], model: SafetyModel,
+              config: dict[str, Any]) -> dict[str, Any]:
+    """Fan what-if runs out on ``client``; reduce to totals and the per-log summaries."""
+    futures = client.map(whatif_one, [str(p) for p in logs], model=model_to_bytes(model),
+                         config=config, pure=False)
+    return reduce_whatif(client.gather(futures))
+
+
+def reduce_whatif(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Reduce: totals over the logs' what-if summaries, with each summary kept."""
+    totals = {'logs': len(results), 'states': 0, 'would_override_steps': 0,
+              'interventions': 0, 'started': 0, 'ended': 0, 'aborted': 0}
+    for r in results:
+        totals['states'] += int(r['states'])
+        totals['would_override_steps'] += int(r['would_override_steps'])
+        totals['interventions'] += int(r['interventions'])
+        for k in ('started', 'ended', 'aborted'):
+            totals[k] += int(r['recoveries'][k])
+    return {'totals': totals, 'logs': list(results)}
+
+
+__all__ = ['dask_client', 'empty_like', 'learn_distributed', 'learn_logs_serial', 'learn_on',
+           'learn_partial', 'reduce_partials', 'reduce_whatif', 'whatif_on', 'whatif_one']
