@@ -35,6 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bench supervisor': ('selfstab_ros.benchmarks.supervisor_latency',
                          'supervisor latency against a bare rclpy relay'),
     'bench recorder': ('selfstab_ros.benchmarks.recorder', 'recorder throughput and drops'),
+    'bench learn': ('selfstab_ros.distributed.bench',
+                    'learning from 24 logs: serial against 1 and 2 Dask workers'),
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
 }
 
