@@ -12,6 +12,8 @@ from collections.abc import Sequence
 #: subcommand -> (module, one-line help). Two-word commands are written "experiment maze".
 COMMANDS: dict[str, tuple[str, str]] = {
     'demo': ('sim_bridge.demo', 'end-to-end demo: sim bridge, policy, supervisor, recorder'),
+    'example holonomic': ('sim_bridge.holonomic_example',
+                          'the onboarding example end to end: spec, drive, learn, check, deploy'),
     'experiment maze': ('selfstab_ros.experiments.maze',
                         "reproduce the paper's maze experiment (Table 3, Fig. 1)"),
     'experiment lander': ('selfstab_ros.experiments.lander',

@@ -12,7 +12,8 @@ silent for ``cmd_timeout``.
 
 ``WanderNode`` is the learned policy's stand-in: on each odometry it drives one of four
 directions (E, W, N, S at ``cruise`` m/s) towards seeded random waypoints inside the safe
-square, publishing ``cmd_vel``. docs/onboarding.md puts the supervisor between the two.
+square, and at random outside it (where it was never trained), publishing ``cmd_vel``.
+docs/onboarding.md puts the supervisor between the two.
 """
 from __future__ import annotations
 

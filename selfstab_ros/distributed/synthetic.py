@@ -1,11 +1,12 @@
 """Recorded drives of the onboarding example's holonomic robot, written without ROS running.
 
 ``Wanderer`` is the example's policy (pure): one of four directions towards seeded random
-waypoints inside the safe square. ``write_drive_log`` simulates it on the holonomic world and
-writes what a recorder would have seen (``/odom`` Odometry, ``/cmd_vel_policy`` Twist, and
-``/perturbations`` for shoves) to an MCAP file, serialized by rclpy as the nodes publish; a few
-faults can be planted (a silent gap, commands that are no action, odometry in another frame)
-to test what learning skips. Seeded: the same arguments write the same messages.
+waypoints inside the safe square, at random outside it. ``write_drive_log`` simulates it on
+the holonomic world and writes what a recorder would have seen (``/odom`` Odometry,
+``/cmd_vel_policy`` Twist, and ``/perturbations`` for shoves) to an MCAP file, serialized by
+rclpy as the nodes publish; a few faults can be planted (a silent gap, commands that are no
+action, odometry in another frame) to test what learning skips. Seeded: the same arguments
+write the same messages.
 """
 from __future__ import annotations
 
@@ -27,13 +28,20 @@ DIRECTIONS = {'E': (1.0, 0.0), 'W': (-1.0, 0.0), 'N': (0.0, 1.0), 'S': (0.0, -1.
 
 
 class Wanderer:
-    """Drives towards seeded random waypoints in ``|x|, |y| <= area``, one axis at a time."""
+    """Drives towards seeded random waypoints in ``|x|, |y| <= area``, one axis at a time.
 
-    def __init__(self, seed: int = 0, area: float = 0.8, reach: float = 0.1) -> None:
+    Like a policy trained only inside the safe square, it knows nothing beyond ``trained``
+    (``|x|`` or ``|y|`` larger): there it picks a direction at random, as the paper's RL-only
+    robot does where its Q-table has no row.
+    """
+
+    def __init__(self, seed: int = 0, area: float = 0.8, reach: float = 0.1,
+                 trained: float = 1.0) -> None:
         """Draw the first waypoint."""
         self._rng = np.random.default_rng(seed)
         self.area = area
         self.reach = reach
+        self.trained = trained
         self.waypoint = self._draw()
 
     def _draw(self) -> FloatArray:
@@ -42,6 +50,8 @@ class Wanderer:
 
     def choose(self, x: float, y: float) -> str:
         """Return the direction that closes the larger gap to the waypoint (a new one if near)."""
+        if max(abs(x), abs(y)) > self.trained:
+            return str(self._rng.choice(list(DIRECTIONS)))
         if math.hypot(self.waypoint[0] - x, self.waypoint[1] - y) < self.reach:
             self.waypoint = self._draw()
         dx, dy = self.waypoint[0] - x, self.waypoint[1] - y

@@ -1,0 +1,21 @@
+"""The onboarding example end to end: spec -> drive log -> learn -> check -> deploy -> what-if."""
+from sim_bridge.holonomic_example import run_example
+
+
+def test_worked_example_from_spec_to_deployment(tmp_path):
+    f = run_example(tmp_path, drive_steps=400, deploy_steps=720, seed=1)
+    assert f['drive']['dropped'] == 0 and f['learn_exit'] == 0
+    assert f['check']['holds'] and f['check']['share'] == 1.0
+    sup, unsup = f['supervised'], f['unsupervised']
+    assert sup['shoves']['shoves'] == unsup['shoves']['shoves'] == 11
+    # every shove out of Z is nudged back; without the supervisor most are not
+    assert sup['shoves']['out_of_z'] >= 5
+    assert sup['shoves']['recovered'] == sup['shoves']['out_of_z']
+    assert sup['shoves']['left_yard'] == 0
+    assert sup['recoveries']['ended'] == sup['recoveries']['started'] >= 5
+    assert unsup['shoves']['recovered'] < unsup['shoves']['out_of_z']
+    # the what-if on the deploy log replays the same recoveries
+    w = f['whatif']
+    assert w['recoveries']['started'] == sup['recoveries']['started']
+    assert w['recoveries']['ended'] == sup['recoveries']['ended']
+    assert w['comparison']['override_agreement'] > 0.9
