@@ -46,26 +46,36 @@ def _num(x: float) -> str:
 def coverage(model: SafetyModel) -> tuple[float | None, str]:
     """Return the share of Z that Psi covers, and how it was measured.
 
-    Grid Z (cells): the share of safe cells visited. A box Z: the share of a
-    ``COVERAGE_BINS``-per-dimension grid over Z (unbounded sides: Psi's own range) whose bins
-    hold a safe visited state. None when Psi holds no safe state.
+    Cells (a grid model: a cell set, or a bounded box with grid Sigma): the share of safe cells
+    visited. A continuous box Z: the share of a ``COVERAGE_BINS``-per-dimension grid over Z
+    (unbounded sides: Psi's own range) whose bins hold a safe visited state, jointly up to 3
+    dimensions and per attribute beyond. None when Psi holds no safe state.
     """
     safe_states = model.safe_visited().states
     if len(safe_states) == 0:
         return None, 'no safe visited state'
+    visited_cells = {tuple(int(v) for v in row) for row in np.round(safe_states)}
     if isinstance(model.safe, CellSet):
-        cells = {tuple(int(v) for v in row) for row in np.round(safe_states)}
-        return len(cells & set(model.safe.cells)) / len(model.safe.cells), 'safe cells visited'
-    if isinstance(model.safe, Box):
-        low = np.where(np.isfinite(model.safe.low), model.safe.low, safe_states.min(axis=0))
-        high = np.where(np.isfinite(model.safe.high), model.safe.high, safe_states.max(axis=0))
-        width = np.where(high > low, high - low, 1.0)
-        bins = np.clip(((safe_states - low) / width * COVERAGE_BINS).astype(np.int64), 0,
-                       COVERAGE_BINS - 1)
+        return len(visited_cells & set(model.safe.cells)) / len(model.safe.cells), \
+            'safe cells visited'
+    if not isinstance(model.safe, Box):
+        return None, 'not measured for this region type'
+    if model.changes.to_dict().get('type') == 'grid' and model.safe.bounded:
+        sizes = [math.floor(hi) - math.ceil(lo) + 1 for lo, hi in
+                 zip(model.safe.low, model.safe.high)]
+        return len(visited_cells) / float(np.prod(sizes)), 'safe cells visited'
+    low = np.where(np.isfinite(model.safe.low), model.safe.low, safe_states.min(axis=0))
+    high = np.where(np.isfinite(model.safe.high), model.safe.high, safe_states.max(axis=0))
+    width = np.where(high > low, high - low, 1.0)
+    bins = np.clip(((safe_states - low) / width * COVERAGE_BINS).astype(np.int64), 0,
+                   COVERAGE_BINS - 1)
+    if model.dim <= 3:
         occupied = len({tuple(row) for row in bins.tolist()})
-        total = COVERAGE_BINS ** model.dim
-        return occupied / total, f'bins of a {COVERAGE_BINS}^{model.dim} grid over Z'
-    return None, 'not measured for this region type'
+        return occupied / COVERAGE_BINS ** model.dim, \
+            f'bins of a {COVERAGE_BINS}^{model.dim} grid over Z'
+    per = [len(set(bins[:, i].tolist())) / COVERAGE_BINS for i in range(model.dim)]
+    detail = ', '.join(f'{n} {100 * v:.0f}%' for n, v in zip(model.state_names, per))
+    return float(np.mean(per)), f'mean over attributes of {COVERAGE_BINS} bins each: {detail}'
 
 
 def info_text(model: SafetyModel, path: str = '') -> str:

@@ -51,3 +51,25 @@ def test_errors_are_one_line_exit_2(tmp_path, capsys):
     capsys.readouterr()
     assert main(['merge', str(a), str(grid), '-o', str(tmp_path / 'c.npz')]) == 2
     assert 'cannot merge model 2 into model 1' in capsys.readouterr().err
+
+
+def test_coverage_of_grid_and_continuous_models(tmp_path):
+    from selfstab_ros.testing import maze_like_model
+    from selfstab_ros.tools.model import coverage
+    grid = SafetyModel.load(maze_like_model(tmp_path / 'g.npz'))
+    assert coverage(grid) == (1.0, 'safe cells visited')
+    half = SafetyModel.load(maze_like_model(tmp_path / 'e.npz', learned=False))
+    for r in range(6, 11):
+        for c in range(6, 16):
+            half.observe((r, c), 'E', (r, c))
+    assert coverage(half)[0] == 0.5
+    m = SafetyModel.load(main_init(tmp_path))
+    assert coverage(m) == (None, 'no safe visited state')
+    m.observe((-0.95, -0.95), 'E', (0.95, 0.95))  # two opposite corners: 2 of 100 bins
+    assert coverage(m)[0] == 0.02
+
+
+def main_init(tmp_path):
+    out = tmp_path / 'h.npz'
+    assert main(['init', 'config/holonomic_spec.yaml', '-o', str(out)]) == 0
+    return out
