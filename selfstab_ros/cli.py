@@ -32,6 +32,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'check continuous': ('selfstab_ros.tools.check_continuous',
                          'recoverability check (eq. 3) of a continuous model, on samples'),
     'replay': ('selfstab_ros.recording.replay', 'replay an MCAP log, or a what-if analysis'),
+    'whatif': ('selfstab_ros.tools.whatif_many',
+               'what-if over many logs (Dask fan-out with --workers), with totals'),
     'bench core': ('selfstab_ros.benchmarks.core_decision',
                    'stabilizer decision time vs |Psi|: KD-tree against linear scan'),
     'bench supervisor': ('selfstab_ros.benchmarks.supervisor_latency',

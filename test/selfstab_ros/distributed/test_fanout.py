@@ -29,3 +29,22 @@ def test_fanout_learns_the_serial_model_and_fans_out_what_if(tmp_path):
     assert report.logs == [str(p) for p in logs]
     assert whatif['totals']['logs'] == 4 and whatif['totals']['states'] == 4 * 120
     assert whatif['totals']['started'] >= 1  # the shoved logs leave Z
+
+
+def test_learn_and_whatif_commands_with_workers(tmp_path, capsys):
+    from selfstab_ros.core.model import SafetyModel
+    from selfstab_ros.tools.learn import main as learn
+    from selfstab_ros.tools.whatif_many import main as whatif
+    logs = [str(write_drive_log(tmp_path / f'd{k}.mcap', steps=80, seed=k, shove_every=10))
+            for k in range(3)]
+    common = ['--params-file', PARAMS, '--spec', 'config/holonomic_spec.yaml',
+              '--state-topic', 'odom', '--nominal-topic', 'cmd_vel_policy', '--no-progress']
+    assert learn([*logs, *common, '-o', str(tmp_path / 'serial.npz')]) == 0
+    assert learn([*logs, *common, '-o', str(tmp_path / 'dask.npz'), '--workers', '2']) == 0
+    a, b = SafetyModel.load(tmp_path / 'serial.npz'), SafetyModel.load(tmp_path / 'dask.npz')
+    assert a.omega == b.omega and np.array_equal(a.visited.states, b.visited.states)
+    capsys.readouterr()
+    assert whatif([*logs, '--model', str(tmp_path / 'serial.npz'), '--params-file', PARAMS,
+                   '--state-topic', 'odom', '--nominal-topic', 'cmd_vel_policy']) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 4 and out[-1].startswith('total over 3 logs: 240 states')
