@@ -32,10 +32,11 @@ from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, CellSet, Region
 from selfstab_ros.core.state_changes import GridStateChanges, SignStateChanges, StateChanges
+from selfstab_ros.core.transitions import DEFAULT_CAPACITY
 
 SPEC_VERSION = 1
 _TOP_KEYS = ('version', 'name', 'description', 'state', 'actions', 'legitimate', 'safe',
-             'metric', 'changes', 'quantization', 'visited', 'metadata')
+             'metric', 'changes', 'quantization', 'visited', 'transitions', 'metadata')
 _REQUIRED = ('state', 'actions', 'legitimate', 'safe', 'changes')
 #: layout characters: outside L, legitimate but unsafe, safe (in Z and L)
 LAYOUT_OUTSIDE = '#'
@@ -66,8 +67,13 @@ class ModelSpec:
         metric: the distance.
         changes: Sigma.
         quantization: the quantization the supervisor's params must use, or None.
-        visited_capacity: the most states Psi may hold (0: unbounded).
+        visited_capacity: the most states Psi may hold (0: unbounded; past it a seeded
+            reservoir sample).
         visited_deduplicate: drop repeated states from Psi.
+        visited_cell_size: keep one state of Psi per cell of this size (None: off).
+        visited_seed: seed of Psi's reservoir.
+        transition_capacity, transition_seed: the bounded store of recorded transitions
+            (s, a, s') that the planner and the continuous check's ``nearest`` model use.
         data: the spec as a plain JSON-ready mapping (stored in the model's metadata).
 
     """
@@ -82,6 +88,10 @@ class ModelSpec:
     quantization: Quantization | None = None
     visited_capacity: int = 0
     visited_deduplicate: bool = False
+    visited_cell_size: tuple[float, ...] | None = None
+    visited_seed: int = 0
+    transition_capacity: int = DEFAULT_CAPACITY
+    transition_seed: int = 0
     name: str = ''
     data: dict[str, Any] = field(default_factory=dict)
 
@@ -94,8 +104,12 @@ class ModelSpec:
         """Return an empty SafetyModel (Omega and Psi empty) ready to learn into."""
         model = SafetyModel.empty(self.actions, self.legitimate, self.safe, self.metric,
                                   self.changes, state_names=self.state_names,
-                                  deduplicate=self.visited_deduplicate)
-        model.metadata['spec'] = dict(self.data)
+                                  deduplicate=self.visited_deduplicate,
+                                  visited_cell_size=self.visited_cell_size,
+                                  visited_capacity=self.visited_capacity,
+                                  visited_seed=self.visited_seed,
+                                  transition_capacity=self.transition_capacity,
+                                  transition_seed=self.transition_seed, spec=dict(self.data))
         if self.name:
             model.metadata['robot'] = self.name
         return model
@@ -374,20 +388,37 @@ def spec_from_dict(data: Any, source: str = '<spec>',
         origin = ctx.vector(q.get('origin', 0.0), 'quantization.origin', dim, broadcast=True)
         quantization = Quantization(size, origin)
     capacity, dedup = 0, isinstance(changes, GridStateChanges)
+    cell_size: tuple[float, ...] | None = None
+    seed = 0
     if data.get('visited') is not None:
-        v = ctx.mapping(data['visited'], 'visited', ('capacity', 'deduplicate'))
-        cap = v.get('capacity', 0)
-        if isinstance(cap, bool) or not isinstance(cap, int) or cap < 0:
-            raise ctx.fail('visited.capacity', f'must be an integer >= 0, got {_show(cap)}')
-        capacity = cap
+        v = ctx.mapping(data['visited'], 'visited', ('capacity', 'deduplicate', 'cell_size',
+                                                     'seed'))
+        capacity = _count(ctx, v.get('capacity', 0), 'visited.capacity')
+        seed = _count(ctx, v.get('seed', 0), 'visited.seed')
         d = v.get('deduplicate', dedup)
         if not isinstance(d, bool):
             raise ctx.fail('visited.deduplicate', f'must be true or false, got {_show(d)}')
         dedup = d
+        if v.get('cell_size') is not None:
+            cell_size = ctx.vector(v['cell_size'], 'visited.cell_size', dim, broadcast=True)
+            if any(c <= 0 for c in cell_size):
+                raise ctx.fail('visited.cell_size', f'must be > 0, got {list(cell_size)}')
+    t_capacity, t_seed = DEFAULT_CAPACITY, 0
+    if data.get('transitions') is not None:
+        t = ctx.mapping(data['transitions'], 'transitions', ('capacity', 'seed'))
+        t_capacity = _count(ctx, t.get('capacity', DEFAULT_CAPACITY), 'transitions.capacity')
+        t_seed = _count(ctx, t.get('seed', 0), 'transitions.seed')
     if data.get('metadata') is not None and not isinstance(data['metadata'], dict):
         raise ctx.fail('metadata', f'must be a mapping, got {_show(data["metadata"])}')
     return ModelSpec(source, names, actions, legitimate, safe, metric, changes, quantization,
-                     capacity, dedup, name, _json_ready(data))
+                     capacity, dedup, cell_size, seed, t_capacity, t_seed, name,
+                     _json_ready(data))
+
+
+def _count(ctx: _Ctx, value: Any, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ctx.fail(key, f'must be an integer >= 0, got {_show(value)}')
+    return value
 
 
 def load_spec(path: str | os.PathLike[str]) -> ModelSpec:

@@ -61,7 +61,6 @@ def reduce_partials(start: SafetyModel, partials: Sequence[SafetyModel],
                     reports: Sequence[LearnReport]) -> tuple[SafetyModel, LearnReport]:
     """Reduce: merge the partial models onto the start model, in log order; add the reports."""
     merged = merge_models([start, *partials])
-    merged.metadata.pop('merged_from', None)
     total = LearnReport()
     for r in reports:
         total = total.merge(r)

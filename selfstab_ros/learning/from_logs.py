@@ -28,7 +28,7 @@ from typing import Any
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.visited import VisitedStates
+from selfstab_ros.core.omega import Omega
 
 #: stop kinds that mean the input went stale or missing (a gap in the log)
 _GAP_STOPS = ('stale state', 'stale nominal', 'no state', 'no nominal')
@@ -295,37 +295,32 @@ def learn_logs(logs: Sequence[str | os.PathLike[str]], params_file: str | os.Pat
         report = report.merge(learn_log(path, supervision_for(params_file, partial,
                                                                cfg.node_name), cfg, progress))
         partials.append(partial)
-    merged = merge_models([model, *partials])
-    merged.metadata.pop('merged_from', None)
-    return merged, report
+    return merge_models([model, *partials]), report
 
 
 def empty_like(model: SafetyModel) -> SafetyModel:
-    """Return a model of the same spec (and metadata) with an empty Omega and Psi."""
-    out = SafetyModel.empty(model.actions, model.legitimate, model.safe, model.metric,
-                            model.changes, state_names=model.state_names,
-                            deduplicate=model.visited.deduplicate)
-    out.metadata = dict(model.metadata)
+    """Return a model of the same spec with an empty Omega, Psi and transition store.
+
+    Psi's bounds (de-duplication, cell size, capacity, seed), the store's capacity and seed,
+    the spec and the metadata are kept, so merging it with partial models bounds them alike.
+    """
+    from selfstab_ros.core.transitions import TransitionStore
+    out = SafetyModel(model.actions, model.legitimate, model.safe, model.metric,
+                      Omega(model.actions, model.changes), model.visited.empty_like(),
+                      model.state_names, dict(model.metadata),
+                      transitions=TransitionStore(model.dim, len(model.actions),
+                                                  capacity=model.transitions.capacity,
+                                                  seed=model.transitions.seed),
+                      spec=model.spec)
     return out
 
 
-def _same_shape(a: SafetyModel, b: SafetyModel) -> str:
-    if a.actions != b.actions:
-        return f'actions differ: {list(a.actions)} vs {list(b.actions)}'
-    if a.state_names != b.state_names:
-        return f'state names differ: {list(a.state_names)} vs {list(b.state_names)}'
-    for what, x, y in (('L', a.legitimate, b.legitimate), ('Z', a.safe, b.safe),
-                       ('metric', a.metric, b.metric), ('Sigma', a.changes, b.changes)):
-        if x.to_dict() != y.to_dict():
-            return f'{what} differs'
-    return ''
-
-
 def merge_models(models: Sequence[SafetyModel]) -> SafetyModel:
-    """Return one model holding the Omega counts and Psi states of all, in order.
+    """Return a new model holding all of them, merged in order (:meth:`SafetyModel.merge`).
 
-    Learning log A then log B (the pairing restarts at each log) gives the same model as
-    learning A and B apart and merging the two in that order.
+    Learning log A then log B (the pairing restarting at each log) gives the same model as
+    learning A and B apart and merging the two in that order, while no capacity is reached;
+    the inputs are left unchanged.
 
     Raises:
         ConfigError: for no model, or models of different specs (actions, regions, Sigma).
@@ -333,17 +328,10 @@ def merge_models(models: Sequence[SafetyModel]) -> SafetyModel:
     """
     if not models:
         raise ConfigError('nothing to merge: no model given')
-    first = models[0]
-    for i, other in enumerate(models[1:], start=2):
-        why = _same_shape(first, other)
-        if why:
-            raise ConfigError(f'cannot merge model {i} into model 1: {why}')
-    visited = VisitedStates(first.dim, first.metric, deduplicate=first.visited.deduplicate)
-    visited.add_many(first.visited.states)
-    merged = SafetyModel(first.actions, first.legitimate, first.safe, first.metric,
-                         first.omega.copy(), visited, first.state_names, dict(first.metadata))
-    for other in models[1:]:
-        merged.omega = merged.omega.merge(other.omega)
-        merged.visited.add_many(other.visited.states)
-    merged.metadata['merged_from'] = len(models)
+    merged = empty_like(models[0])
+    for i, other in enumerate(models, start=1):
+        try:
+            merged.merge(other)
+        except ConfigError as exc:
+            raise ConfigError(f'cannot merge model {i} into model 1: {exc}') from None
     return merged

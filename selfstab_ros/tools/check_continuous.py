@@ -9,11 +9,16 @@ input. The grid check (``selfstab check``) searches the grid exhaustively instea
 Predictors (``--predictor``): ``nearest`` (the change of the nearest recorded transition under
 the same action; needs the model's recorded transitions), ``local`` (the planner's local linear
 model over those transitions), ``omega`` (Omega's mean change per action, the same everywhere).
-``auto``: ``nearest`` when the model holds transitions, else ``omega``.
+``auto``: what the strategy itself believes: ``omega`` for the Omega-based ``greedy`` and
+``lookahead``; for ``plan``, ``local`` (or ``nearest`` without the planner). On the onboarding
+example (hidden velocity, data only inside Z) ``nearest`` extrapolates the sideways changes
+recorded at Z's edge to states far outside and predicts 71% recovery where the deployed robot
+recovered from every shove, and ``omega`` predicts 100% (docs/onboarding.md).
 """
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -55,8 +60,8 @@ def recorded_transitions(model: SafetyModel) -> Any:
     return store if store is not None and len(store) else None
 
 
-def make_predictor(model: SafetyModel, name: str) -> Predictor:
-    """Return the named one-step predictor for ``model``.
+def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy') -> Predictor:
+    """Return the named one-step predictor for ``model`` (``auto``: see the module docstring).
 
     Raises:
         ConfigError: ``nearest``/``local`` without recorded transitions, or ``local`` without
@@ -65,7 +70,9 @@ def make_predictor(model: SafetyModel, name: str) -> Predictor:
     """
     store = recorded_transitions(model)
     if name == 'auto':
-        name = 'nearest' if store is not None else 'omega'
+        name = 'omega'
+        if strategy == 'plan' and store is not None:
+            name = 'local' if importlib.util.find_spec('selfstab_ros.core.planner') else 'nearest'
     if name == 'omega':
         if int(model.omega.transitions.sum()) == 0:
             raise ConfigError('Omega is empty: the model has learned nothing yet')
@@ -111,7 +118,8 @@ def run(model_path: str, *, params_file: str | None = None, predictor: str = 'au
         if len(low) != model.dim or len(high) != model.dim:
             raise ConfigError(f'safe_low and safe_high need {model.dim} values each')
         model = model.with_regions(safe=Box.from_bounds(low, high))
-    return check_continuous(model, make_predictor(model, predictor), config, samples=samples,
+    return check_continuous(model, make_predictor(model, predictor, config.strategy), config,
+                            samples=samples,
                             max_steps=max_steps, seed=seed)
 
 

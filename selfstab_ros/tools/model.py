@@ -118,7 +118,13 @@ def info_text(model: SafetyModel, path: str = '') -> str:
     lines.append(f'state changes Omega can induce: {int(achievable.sum())} of '
                  f'{len(achievable)}' + (f' (never seen: {", ".join(missing)})' if missing
                                          else ''))
-    spec = model.metadata.get('spec')
+    store = model.transitions
+    lines.append(f'recorded transitions: {len(store)} kept of {store.seen} seen (capacity '
+                 f'{store.capacity})')
+    bounds = model.visited.params()
+    lines.append(f'Psi bounds: capacity {bounds["capacity"] or "none"}, cell size '
+                 f'{bounds["cell_size"] or "none"}, deduplicate {bounds["deduplicate"]}')
+    spec = model.spec
     if isinstance(spec, dict) and spec.get('quantization'):
         q = spec['quantization']
         lines.append(f'quantization (set state_cell_size/state_origin to match): {q}')

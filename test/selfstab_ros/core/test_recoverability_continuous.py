@@ -16,11 +16,11 @@ from selfstab_ros.core.state_changes import SignStateChanges
 STEPS = np.array([(0.05, 0.0), (-0.05, 0.0), (0.0, 0.05), (0.0, -0.05)])  # E W N S
 
 
-def trained(actions_seen=(0, 1, 2, 3), n=3000, seed=1):
+def trained(actions_seen=(0, 1, 2, 3), n=3000, seed=1, transition_capacity=100_000):
     model = SafetyModel.empty(('E', 'W', 'N', 'S'), Box((-3.0, -3.0), (3.0, 3.0)),
                               Box((-1.0, -1.0), (1.0, 1.0)), EUCLIDEAN,
                               SignStateChanges.for_attributes(('x', 'y'), 0.01, 0.05),
-                              state_names=('x', 'y'))
+                              state_names=('x', 'y'), transition_capacity=transition_capacity)
     rng = np.random.default_rng(seed)
     s = np.zeros(2)
     for _ in range(n):

@@ -30,7 +30,21 @@ def test_box_spec_builds_an_empty_model():
     assert model.metric.weights == (1.0, 2.0)
     assert len(model.visited) == 0 and model.omega.transitions.sum() == 0
     # the spec travels in the model's JSON header, infinities as strings
-    assert model.metadata['spec']['legitimate']['box']['low'][0] == '-inf'
+    assert model.spec['legitimate']['box']['low'][0] == '-inf'
+
+
+def test_psi_and_transition_bounds():
+    s = spec(visited={'capacity': 50, 'cell_size': 0.1, 'seed': 3},
+             transitions={'capacity': 20, 'seed': 1})
+    model = s.build_model()
+    assert model.visited.params() == {'deduplicate': False, 'cell_size': [0.1, 0.1],
+                                      'capacity': 50, 'seed': 3}
+    assert model.transitions.capacity == 20 and model.transitions.seed == 1
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        x = rng.uniform(-1, 1, 2)
+        model.observe(x, 'E', x)
+    assert len(model.visited) == 50 and len(model.transitions) == 20
 
 
 def test_model_from_spec_round_trips(tmp_path):
@@ -39,6 +53,7 @@ def test_model_from_spec_round_trips(tmp_path):
     model.observe((0.0, 0.0), 'E', (0.05, 0.0))
     loaded = SafetyModel.load(model.save(tmp_path / 'm.npz'))
     assert loaded.omega == model.omega and loaded.metadata == model.metadata
+    assert loaded.spec == model.spec
 
 
 def test_grid_spec_with_cells_and_unit_moves():
@@ -78,6 +93,8 @@ def test_layout_file(tmp_path):
     ({'changes': None}, 'changes: missing'),
     ({'speed': 3}, 'speed: unknown key'),
     ({'visited': {'capacity': -1}}, 'visited.capacity: must be an integer >= 0'),
+    ({'visited': {'cell_size': [0.1, 0]}}, 'visited.cell_size: must be > 0'),
+    ({'transitions': {'capacity': 1.5}}, 'transitions.capacity: must be an integer >= 0'),
     ({'quantization': {'cell_size': [0, 1]}}, 'quantization.cell_size: must be > 0'),
     ({'version': 7}, 'version: 7'),
 ])

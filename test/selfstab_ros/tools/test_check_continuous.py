@@ -14,9 +14,11 @@ def test_exit_codes(tmp_path, capsys):
     assert main([str(good), '--params-file', str(params), '--samples', '60']) == 0
     out = capsys.readouterr().out
     assert "strategy 'greedy'" in out and "model 'omega'" in out and 'HOLDS' in out
-    assert main([str(bad), '--samples', '60']) == 1
-    assert 'x above Z' in capsys.readouterr().out
-    assert main([str(good), '--predictor', 'nearest']) == 2
+    for predictor in ('omega', 'nearest'):
+        assert main([str(bad), '--samples', '60', '--predictor', predictor]) == 1
+        assert 'x above Z' in capsys.readouterr().out
+    no_store = trained(transition_capacity=0).save(tmp_path / 'v.npz')
+    assert main([str(no_store), '--predictor', 'nearest']) == 2
     assert 'needs the recorded transitions' in capsys.readouterr().err
     params.write_text('/**:\n  ros__parameters:\n    nudge_period: 1.5\n')
     assert main([str(good), '--params-file', str(params)]) == 2
