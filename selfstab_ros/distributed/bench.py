@@ -26,11 +26,12 @@ SPEC = 'config/holonomic_spec.yaml'
 PARAMS = 'config/supervisor_holonomic.yaml'
 
 
-def _warm_up() -> None:
-    import selfstab_ros.learning.from_logs  # noqa: F401
-    import selfstab_ros.supervisor.prepare  # noqa: F401
-    from selfstab_ros.supervisor.adapters import make_state_adapter
-    make_state_adapter('odometry', 2, ('pose.pose.position.x', 'pose.pose.position.y'))
+def _warm_up(params_file: str, spec: str) -> None:
+    """Learn a 5-step log in the worker: every import and decoder factory is then loaded."""
+    with tempfile.TemporaryDirectory() as tmp:
+        log = write_drive_log(Path(tmp) / 'warm.mcap', steps=5)
+        learn_logs([log], params_file, load_spec(spec).build_model(),
+                   LearnConfig('odom', 'cmd_vel_policy'))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -52,6 +53,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'{args.logs} logs x {args.steps} steps ({2 * args.steps} messages each, '
               f'{size / 1e6:.1f} MB) written in {time.perf_counter() - t0:.1f} s')
         start = load_spec(args.spec).build_model()
+        _warm_up(args.params_file, args.spec)  # this process too: imports outside the timing
         t0 = time.perf_counter()
         serial, report = learn_logs(logs, args.params_file, start, config)
         serial_s = time.perf_counter() - t0
@@ -62,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for n in args.workers:
             t0 = time.perf_counter()
             with dask_client(workers=n) as client:
-                client.run(_warm_up)  # imports (rclpy message types, mcap) outside the timing
+                client.run(_warm_up, args.params_file, args.spec)  # imports: outside the timing
                 startup = time.perf_counter() - t0
                 t1 = time.perf_counter()
                 model, _ = learn_on(client, logs, args.params_file, start, config)
