@@ -152,7 +152,7 @@ def _frame_and_stamp(msg: Any, frame: str, what: str) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def _events(path: Path, supervision: Any, config: LearnConfig, report: LearnReport,
+def _events(path: Path, config: LearnConfig, report: LearnReport,
             progress: Callable[[int], None] | None) -> Iterator[tuple[int, str, Any]]:
     """Yield ``(log time, role, decoded message)`` of the state and nominal topics, in order."""
     log = open_log(path)
@@ -208,7 +208,7 @@ def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfi
             seen_step = False  # the arbiter forgot the step: the next one starts afresh
         prev_stop = command.stop_kind if command.kind.value == 'stop' else ''
 
-    for t, role, msg in _events(Path(path), supervision, config, report, progress):
+    for t, role, msg in _events(Path(path), config, report, progress):
         while next_tick is not None and next_tick <= t:
             account(arbiter.tick(next_tick))
             next_tick += period

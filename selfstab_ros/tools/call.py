@@ -22,6 +22,8 @@ from collections.abc import Sequence
 from typing import Any
 
 TRANSITIONS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
+_SETTLE = 0.3  # s after discovery before the first request
+_RESEND = 1.0  # s between requests to an idempotent service that has not answered
 _BOOLS = {'true': True, 'on': True, '1': True, 'false': False, 'off': False, '0': False}
 
 
@@ -35,8 +37,14 @@ def service_name(node: str, service: str) -> str:
     return base.rstrip('/') + '/' + service
 
 
-def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0) -> Any:
+def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0, *,
+                 retry: bool = True) -> Any:
     """Call one service in a private rclpy context and return its response.
+
+    Right after discovery a response can be lost (the server's response writer has not yet
+    matched this client's reader), so the call waits a moment once the service is ready and,
+    when ``retry`` (idempotent services), sends the request again every second until an answer
+    comes or ``timeout`` passes.
 
     Raises:
         CallError: when no server appears or no answer comes within ``timeout`` seconds.
@@ -60,12 +68,20 @@ def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0) -
                 raise CallError(f'no service {name} after {timeout:g} s: is the node running, '
                                 'under that name, in this ROS_DOMAIN_ID?')
             executor.spin_once(timeout_sec=0.05)
-        future = client.call_async(request)
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise CallError(f'{name} did not answer within {timeout:g} s')
+        settle = time.monotonic() + min(_SETTLE, max(0.0, deadline - time.monotonic()))
+        while time.monotonic() < settle:
             executor.spin_once(timeout_sec=0.05)
-        return future.result()
+        futures = [client.call_async(request)]
+        sent = time.monotonic()
+        while not any(f.done() for f in futures):
+            now = time.monotonic()
+            if now > deadline:
+                raise CallError(f'{name} did not answer within {timeout:g} s')
+            if retry and now - sent > _RESEND:
+                futures.append(client.call_async(request))
+                sent = now
+            executor.spin_once(timeout_sec=0.05)
+        return next(f for f in futures if f.done()).result()
     finally:
         executor.remove_node(node)
         node.destroy_node()
@@ -107,8 +123,9 @@ def _change_state(args: Any) -> tuple[bool, str]:
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
     request = ChangeState.Request(transition=Transition(label=args.transition))
+    # not idempotent: one request (a second 'activate' would be refused after the first)
     res = call_service(ChangeState, service_name(args.node, 'change_state'), request,
-                       args.timeout)
+                       args.timeout, retry=False)
     _, now = _get_state(args)
     if res.success:
         return True, f'{args.transition}: done; {now}'

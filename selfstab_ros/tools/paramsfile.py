@@ -192,8 +192,10 @@ def read_params(path: str | os.PathLike[str], node_name: str | None = None,
             raise ParamsFileError(f'{source}: {section}.{PARAMETERS_KEY}: must be a mapping of '
                                   'parameter names to values')
         values: dict[str, Any] = {}
-        _convert(inner, '', source, values, expected or {})
-        if node_name is None or _matches(section, node_name):
+        mine = node_name is None or _matches(section, node_name)
+        # Every section must parse as rcl parses it; only this node's are typed by its schema.
+        _convert(inner, '', source, values, (expected or {}) if mine else {})
+        if mine:
             params.update(values)
     return params
 

@@ -79,6 +79,16 @@ def test_malformed_files(tmp_path, text, message):
         read_params(path, 'supervisor')
 
 
+def test_other_nodes_sections_are_not_typed_by_the_supervisor_schema(tmp_path):
+    path = tmp_path / 'stack.yaml'
+    path.write_text('sim_bridge:\n  ros__parameters:\n    rate_hz: 10\n'
+                    'supervisor:\n  ros__parameters:\n    rate_hz: 10.0\n')
+    assert read_params(path, 'supervisor', supervisor_kinds()) == {'rate_hz': 10.0}
+    path.write_text('sim_bridge:\n  ros__parameters:\n    actions: [E, N]\n')
+    with pytest.raises(ParamsFileError, match=r'actions\[1\] \(line 3\): unquoted N'):
+        read_params(path, 'supervisor', supervisor_kinds())  # rcl refuses the whole file
+
+
 def test_shipped_params_files_pass():
     for path in ('config/supervisor_grid.yaml', 'config/supervisor_lander.yaml'):
         assert check_command_line(['--ros-args', '--params-file', path], 'supervisor') == ''
