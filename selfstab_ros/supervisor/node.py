@@ -228,8 +228,9 @@ class SupervisorNode(LifecycleNode):
             state = sup.state_adapter.convert(msg)
         except _BAD_INPUT as exc:
             error = str(exc)
+        # the node clock matters only to validate stamps: read it for stamped types only
         self._publish(self.arbiter.on_state(now, state, error=error, stamp_ns=stamp,
-                                            clock_ns=self._clock_ns()))
+                                            clock_ns=self._clock_ns() if stamp else None))
 
     def _on_nominal(self, msg: Any) -> None:
         now = time.monotonic_ns()
@@ -244,7 +245,8 @@ class SupervisorNode(LifecycleNode):
         except _BAD_INPUT as exc:
             error = str(exc)
         self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload,
-                                              stamp_ns=stamp, clock_ns=self._clock_ns()))
+                                              stamp_ns=stamp,
+                                              clock_ns=self._clock_ns() if stamp else None))
 
     @staticmethod
     def _header(msg: Any, frame: str, what: str) -> int | None:
@@ -411,18 +413,25 @@ class SupervisorNode(LifecycleNode):
         each parameter on its own, so one bad ``ParameterValue.type`` fails only that one.
         """
         for service in list(self.services):
-            if service.srv_type.__name__ == 'SetParameters':
+            kind = service.srv_type.__name__
+            if kind == 'SetParameters':
                 service.callback = self._set_parameters_service
             else:
-                service.callback = self._guarded(service.callback, service.srv_name)
+                service.callback = self._guarded(service.callback, service.srv_name,
+                                                 refusal=kind == 'ChangeState')
 
-    def _guarded(self, callback: Callable[[Any, Any], Any], name: str
-                 ) -> Callable[[Any, Any], Any]:
+    def _guarded(self, callback: Callable[[Any, Any], Any], name: str, *,
+                 refusal: bool = False) -> Callable[[Any, Any], Any]:
+        """Answer a failure for an exception (``refusal``: an expected one, a warning)."""
         def answer(request: Any, response: Any) -> Any:
             try:
                 return callback(request, response)
             except Exception as exc:  # noqa: BLE001 -- every request gets an answer
-                self.report_error(name, exc)
+                if refusal:
+                    self.get_logger().warning(f'{name}: request refused: {exc}',
+                                              throttle_duration_sec=1.0)
+                else:
+                    self.report_error(name, exc)
                 return _failure(response, f'{type(exc).__name__}: {exc}')
         return answer
 
