@@ -99,7 +99,6 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
                 params: str = PARAMS, spec: str = SPEC, seed: int = 1,
                 out: Any = None) -> dict[str, Any]:
     """Run every step of the worked example in ``workdir``; return (and print) the figures."""
-    from selfstab_ros.core.stabilizer import StabilizerConfig
     from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
     from selfstab_ros.tools.check_continuous import run as check
     from selfstab_ros.tools.learn import main as learn
@@ -136,11 +135,11 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
         run['shoves'] = shove_outcomes(path).__dict__
         figures[name] = run
         say(json.dumps(run))
-    say(f'$ selfstab replay --what-if {deploy} (library call: run_what_if)')
+    say(f'$ selfstab whatif {deploy} --model {learned} --params-file {params} '
+        '--state-topic odom --nominal-topic cmd_vel_policy --cmd-topic cmd_vel')
     whatif = run_what_if(deploy, learned, WhatIfConfig(
         state_topic='odom', nominal_topic='cmd_vel_policy', cmd_topic='cmd_vel',
-        state_fields=('pose.pose.position.x', 'pose.pose.position.y'),
-        stabilizer=StabilizerConfig('greedy', max_nudges=300), stop_command=0.0))
+        params_file=params))
     say(whatif.to_text())
     figures['whatif'] = whatif.to_dict()
     return figures

@@ -141,8 +141,10 @@ def whatif_one(log: str, model: bytes, config: dict[str, Any]) -> dict[str, Any]
     from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
 
     options = dict(config)
-    options['stabilizer'] = StabilizerConfig(**options.get('stabilizer', {}))
-    options['state_fields'] = tuple(options.get('state_fields', ()))
+    if 'stabilizer' in options:
+        options['stabilizer'] = StabilizerConfig(**options['stabilizer'])
+    if 'state_fields' in options:
+        options['state_fields'] = tuple(options['state_fields'])
     return dict(run_what_if(log, model_from_bytes(model), WhatIfConfig(**options)).to_dict())
 
 

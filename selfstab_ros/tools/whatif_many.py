@@ -6,8 +6,8 @@
 
 Each log runs :func:`selfstab_ros.recording.whatif.run_what_if` (one per task), and the
 summaries reduce to totals: states, steps the supervisor would override, interventions,
-recoveries. The params file gives the stabilizer (strategy, nudge period, hysteresis, nudge
-budget) and the state fields. Exit 0, or 2 for bad input.
+recoveries. With the params file the what-if decides as the node does (its arbiter, adapters
+and stabilizer from that file). Exit 0, or 2 for bad input.
 """
 from __future__ import annotations
 
@@ -20,22 +20,21 @@ from typing import Any
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 
-_STABILIZER = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
-               'target_tolerance')
-
 
 def whatif_config(args: Any) -> dict[str, Any]:
-    """Return the what-if options (plain values, as sent to workers) of the arguments."""
-    values: dict[str, Any] = {}
+    """Return the what-if options (plain values, as sent to workers) of the arguments.
+
+    With a params file the what-if runs the node's own setup from it (arbiter, adapters,
+    stabilizer); its problems are reported first, one line each, as the node would meet them.
+    """
+    config: dict[str, Any] = {'state_topic': args.state_topic,
+                              'nominal_topic': args.nominal_topic, 'cmd_topic': args.cmd_topic}
     if args.params_file:
         from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
-        values = read_params(args.params_file, 'supervisor', supervisor_kinds())
-    config: dict[str, Any] = {
-        'state_topic': args.state_topic, 'nominal_topic': args.nominal_topic,
-        'cmd_topic': args.cmd_topic,
-        'stabilizer': {k: values[k] for k in _STABILIZER if k in values},
-        'state_fields': list(args.state_fields or values.get('state_fields', [])),
-    }
+        read_params(args.params_file, 'supervisor', supervisor_kinds())
+        config['params_file'] = str(args.params_file)
+    if args.state_fields:
+        config['state_fields'] = list(args.state_fields)
     return config
 
 

@@ -18,4 +18,6 @@ def test_worked_example_from_spec_to_deployment(tmp_path):
     w = f['whatif']
     assert w['recoveries']['started'] == sup['recoveries']['started']
     assert w['recoveries']['ended'] == sup['recoveries']['ended']
-    assert w['comparison']['override_agreement'] > 0.9
+    # the node's own rule, from the same params file: every recorded command reproduced
+    assert w['comparison']['cmd_stream_agreement'] == 1.0
+    assert w['comparison']['disagreements'] == 0

@@ -20,8 +20,7 @@ def test_fanout_learns_the_serial_model_and_fans_out_what_if(tmp_path):
         assert all(a.startswith('tcp://127.0.0.1:') for a in addresses), addresses
         fanned, report = learn_on(client, logs, PARAMS, start, config)
         whatif = whatif_on(client, logs, serial, {
-            'state_topic': 'odom', 'nominal_topic': 'cmd_vel_policy',
-            'state_fields': ['pose.pose.position.x', 'pose.pose.position.y']})
+            'state_topic': 'odom', 'nominal_topic': 'cmd_vel_policy', 'params_file': PARAMS})
     assert fanned.omega == serial.omega
     assert np.array_equal(fanned.visited.states, serial.visited.states)
     assert fanned.header() == serial.header()
