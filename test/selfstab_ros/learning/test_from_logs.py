@@ -68,3 +68,45 @@ def test_missing_topic_and_bad_params_exit_2(tmp_path, capsys):
     bad.write_text(open(PARAMS).read().replace("['E', 'W', 'N', 'S']", '[E, W, N, S]'))
     assert learn_main([*args, '--params-file', str(bad), '--state-topic', 'odom']) == 2
     assert 'actions[2] (line' in capsys.readouterr().err
+
+
+
+def _as_dict(msg):
+    """A ROS message as the nested dict mcap-ros2-support's writer takes."""
+    if not hasattr(msg, 'get_fields_and_field_types'):
+        return list(msg) if hasattr(msg, '__len__') and not isinstance(msg, str) else msg
+    return {name: _as_dict(getattr(msg, name)) for name in msg.get_fields_and_field_types()}
+
+
+def test_learns_from_mcap_written_by_another_tool(tmp_path):
+    """mcap-ros2-support's own writer (its schemas, chunking, dict messages): the same model."""
+    from geometry_msgs.msg import Twist
+    from mcap_ros2.writer import Writer
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+
+    from selfstab_ros.core.spec import load_spec
+    from selfstab_ros.distributed.synthetic import write_drive_log
+    from selfstab_ros.learning.from_logs import LearnConfig, learn_logs, open_log
+    from selfstab_ros.recording.schemas import schema_text
+
+    ours = write_drive_log(tmp_path / 'ours.mcap', steps=60, seed=5)
+    other = tmp_path / 'other.mcap'
+    with open(other, 'wb') as fh:
+        writer = Writer(fh)
+        schemas = {t: writer.register_msgdef(t, schema_text(t))
+                   for t in ('nav_msgs/msg/Odometry', 'geometry_msgs/msg/Twist')}
+        log = open_log(ours)
+        for m in log.messages(['/odom', '/cmd_vel_policy']):
+            cls, name = ((Odometry, 'nav_msgs/msg/Odometry') if m.topic == '/odom'
+                         else (Twist, 'geometry_msgs/msg/Twist'))
+            body = _as_dict(deserialize_message(m.data, cls))
+            writer.write_message(m.topic, schemas[name], body, log_time=m.log_time,
+                                 publish_time=m.publish_time)
+        writer.finish()
+    config = LearnConfig('odom', 'cmd_vel_policy')
+    spec = load_spec('config/holonomic_spec.yaml')
+    a, ra = learn_logs([ours], PARAMS, spec.build_model(), config)
+    b, rb = learn_logs([other], PARAMS, spec.build_model(), config)
+    assert ra.learned == rb.learned == 59 and rb.rejected == 0
+    assert a.omega == b.omega and np.array_equal(a.visited.states, b.visited.states)
