@@ -47,8 +47,11 @@ def test_report_says_what_was_skipped(tmp_path):
     log = write_drive_log(tmp_path / 'faults.mcap', steps=100, seed=2, gap_after=(30, 60),
                           slow_at=(10, 11), bad_frame_at=(80,))
     model = load_spec('config/holonomic_spec.yaml').build_model()
-    model, report = learn_logs([log], PARAMS, model, LearnConfig('odom', 'cmd_vel_policy'))
+    ticks = []
+    model, report = learn_logs([log], PARAMS, model, LearnConfig('odom', 'cmd_vel_policy'),
+                               progress=ticks.append)
     assert report.states == report.nominals == 100
+    assert sum(ticks) == 200  # the progress bar advances once per message read
     assert report.stale_gaps == 2
     assert report.non_action == 2  # the two slow twists: near E/W/N/S, but none
     assert report.rejected == 1 and "frame_id 'map'" in next(iter(report.reasons))
