@@ -7,12 +7,13 @@ stack, shadowing: ``enabled: false``) -> ``selfstab learn`` -> ``selfstab check 
 -> deploy with shoves, supervised and (same seed) unsupervised, both recorded -> what-if on the
 supervised deploy log. Each step calls the same function its command runs; the figures printed
 are counted from the recorded logs (``shove_outcomes``). Every node is in this process on one
-executor, DDS on loopback (``ROS_DOMAIN_ID`` as the environment says).
+executor; the command keeps DDS on loopback in a domain of its own (``--domain-id``).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -153,7 +154,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--drive-steps', type=int, default=600)
     parser.add_argument('--deploy-steps', type=int, default=1200)
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: from the pid)')
     args = parser.parse_args(argv)
+    # A simulation: its DDS traffic stays on this machine, in a domain of its own.
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    domain = args.domain_id if args.domain_id is not None else 40 + os.getpid() % 50
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    print(f'selfstab example holonomic: loopback only, ROS_DOMAIN_ID={domain}', flush=True)
     with tempfile.TemporaryDirectory(prefix='selfstab_onboarding_') as tmp:
         run_example(args.dir or tmp, drive_steps=args.drive_steps,
                     deploy_steps=args.deploy_steps, seed=args.seed, out=sys.stdout)
