@@ -77,14 +77,14 @@ def shove_outcomes(log: str | Path, safe_half: float = 1.0) -> ShoveOutcomes:
 def _run(steps: int, params: str, record: Path | None, supervisor: dict[str, Any],
          base: dict[str, Any], seed: int) -> dict[str, Any]:
     from selfstab_ros.testing import RosHarness
-    from sim_bridge.holonomic_node import holonomic_stack
+    from sim_bridge.holonomic_node import holonomic_stack, run_until_finished
 
     ros = RosHarness()
     try:
         nodes = holonomic_stack(ros, params, record=str(record) if record else None,
-                                supervisor=supervisor, base=base, seed=seed)
-        ros.spin_until(lambda: nodes['base'].steps >= steps, timeout=max(60.0, steps / 20),
-                       what=f'{steps} steps')
+                                supervisor=supervisor, base={**base, 'max_steps': steps},
+                                seed=seed)
+        run_until_finished(ros, nodes['base'], timeout=max(60.0, steps / 20))
         arbiter = nodes['supervisor'].arbiter
         result = {'steps': nodes['base'].steps, 'recoveries': dict(arbiter.recoveries),
                   'nudges': arbiter.nudges}

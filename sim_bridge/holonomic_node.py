@@ -63,6 +63,8 @@ class HolonomicBridgeNode(Node):
             'shove_low': (1.0, 'smallest shove, m/s of velocity change'),
             'shove_high': (2.0, 'largest shove, m/s of velocity change'),
             'yard': (3.0, 'beyond |x| or |y| = yard the episode ends and the robot restarts'),
+            'max_steps': (0, 'stop stepping after this many steps (the last odometry stays '
+                          'published); 0: never'),
             'wait_for_subscribers': (1, 'start once odom has this many subscribers and '
                                      'cmd_vel a publisher'),
             'start_delay': (0.3, 'then wait this long (s) so every node matched every topic'),
@@ -77,6 +79,7 @@ class HolonomicBridgeNode(Node):
         self.create_subscription(Twist, 'cmd_vel', self._on_cmd, _RELIABLE)
         self.create_service(Trigger, '~/shove', self._on_shove)
         self.steps = 0
+        self.finished = False
         self.episode = 0
         self.shoves = 0
         self._shove_requested = False
@@ -130,9 +133,15 @@ class HolonomicBridgeNode(Node):
             self._episode_seq += 1
             self.episode += 1
             self.world.reset()
+        if self.p['max_steps'] and self.steps >= self.p['max_steps']:
+            self.finished = True
         self._publish()
+        if self.finished:
+            self._awaiting = False
 
     def _on_timer(self) -> None:
+        if self.finished:
+            return
         if not self._started:
             n = int(self.p['wait_for_subscribers'])
             ready = n == 0 or (self.count_subscribers('odom') >= n
@@ -152,6 +161,8 @@ class HolonomicBridgeNode(Node):
         self._step(np.zeros(2) if silent else self._cmd)
 
     def _on_cmd(self, msg: Twist, info: Any) -> None:
+        if self.finished:
+            return
         cmd = np.array([msg.linear.x, msg.linear.y], dtype=np.float64)
         if not np.all(np.isfinite(cmd)):
             self.get_logger().warning(f'ignoring a non-finite cmd_vel {cmd.tolist()}',
@@ -212,6 +223,18 @@ def wander_main(args: list[str] | None = None) -> None:
 
 if __name__ == '__main__':
     main()
+
+
+def run_until_finished(harness: Any, base: HolonomicBridgeNode, *, drain: float = 0.5,
+                       timeout: float = 120.0) -> None:
+    """Spin until ``base`` did its ``max_steps``, then ``drain`` seconds more.
+
+    Every node then has taken every message of the run (the last odometry, its command), so a
+    recording and the nodes' own counts describe the same run.
+    """
+    harness.spin_until(lambda: base.finished, timeout=timeout, what='the run to finish')
+    end = time.monotonic() + drain
+    harness.spin_until(lambda: time.monotonic() > end, timeout=drain + 5.0, what='draining')
 
 
 #: the topics the example records

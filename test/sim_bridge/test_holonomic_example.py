@@ -7,8 +7,7 @@ def test_worked_example_from_spec_to_deployment(tmp_path):
     assert f['drive']['dropped'] == 0 and f['learn_exit'] == 0
     assert f['check']['holds'] and f['check']['share'] == 1.0
     sup, unsup = f['supervised'], f['unsupervised']
-    # a shove every 60 steps: 11, or 12 when the recorder also got the one of the last step
-    assert sup['shoves']['shoves'] in (11, 12) and unsup['shoves']['shoves'] in (11, 12)
+    assert sup['shoves']['shoves'] == unsup['shoves']['shoves'] == 12  # one every 60 steps
     # every shove out of Z is nudged back; without the supervisor most are not
     assert sup['shoves']['out_of_z'] >= 5
     assert sup['shoves']['recovered'] == sup['shoves']['out_of_z']

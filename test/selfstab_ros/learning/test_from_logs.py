@@ -5,7 +5,7 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.testing import RosHarness
 from selfstab_ros.tools.learn import main as learn_main
 from selfstab_ros.tools.model import main as model_main
-from sim_bridge.holonomic_node import holonomic_stack
+from sim_bridge.holonomic_node import holonomic_stack, run_until_finished
 
 PARAMS = 'config/supervisor_holonomic.yaml'
 
@@ -16,9 +16,10 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
     log = tmp_path / 'drive.mcap'
     ros = RosHarness()
     try:
-        nodes = holonomic_stack(ros, PARAMS, record=str(log), supervisor={
-            'model_path': str(empty), 'learning': True, 'enabled': False})
-        ros.spin_until(lambda: nodes['base'].steps >= 250, timeout=60, what='250 steps')
+        nodes = holonomic_stack(ros, PARAMS, record=str(log), base={'max_steps': 250},
+                                supervisor={'model_path': str(empty), 'learning': True,
+                                            'enabled': False})
+        run_until_finished(ros, nodes['base'])
         online = nodes['supervisor'].arbiter
         summary = nodes['recorder'].close()
         assert summary.dropped == 0
@@ -34,7 +35,7 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
                        '--no-progress']) == 0
     text = capsys.readouterr().out
     a, b = SafetyModel.load(tmp_path / 'online.npz'), SafetyModel.load(out)
-    assert learned_online >= 240 and a.omega.transitions.sum() == learned_online
+    assert learned_online == 250 and a.omega.transitions.sum() == learned_online
     assert a.omega == b.omega
     assert np.array_equal(a.visited.states, b.visited.states)
     assert f'learned {learned_online} transitions from 1 log(s)' in text
