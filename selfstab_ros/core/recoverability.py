@@ -349,7 +349,7 @@ def check_continuous(model: SafetyModel, predictor: Predictor, config: Stabilize
     stabilizer = Stabilizer(model, config)
     outcomes: list[SampleOutcome] = []
     for start in starts:
-        outcomes.append(_simulate(stabilizer, predictor, start, model, max_steps))
+        outcomes.append(simulate_recovery(stabilizer, predictor, start, max_steps))
     regions: dict[str, list[int]] = {}
     for out in outcomes:
         label = _region_label(np.asarray(out.start), model.safe, model.state_names)
@@ -371,8 +371,9 @@ def check_continuous(model: SafetyModel, predictor: Predictor, config: Stabilize
         sampled_box=(tuple(float(v) for v in low), tuple(float(v) for v in high)))
 
 
-def _simulate(stabilizer: Stabilizer, predictor: Predictor, start: FloatArray,
-              model: SafetyModel, max_steps: int) -> SampleOutcome:
+def simulate_recovery(stabilizer: Stabilizer, predictor: Predictor, start: FloatArray,
+                      max_steps: int = 200) -> SampleOutcome:
+    """Run one recovery from ``start`` on the predictor (see :func:`check_continuous`)."""
     stabilizer.reset()
     s = start.copy()
     begin = tuple(float(v) for v in start)

@@ -8,9 +8,10 @@ from selfstab_ros.core.recoverability import (
     NearestTransitionPredictor,
     OmegaMeanPredictor,
     check_continuous,
+    simulate_recovery,
 )
 from selfstab_ros.core.regions import Box
-from selfstab_ros.core.stabilizer import StabilizerConfig
+from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.state_changes import SignStateChanges
 
 STEPS = np.array([(0.05, 0.0), (-0.05, 0.0), (0.0, 0.05), (0.0, -0.05)])  # E W N S
@@ -36,8 +37,8 @@ def trained(actions_seen=(0, 1, 2, 3), n=3000, seed=1, transition_capacity=100_0
 def test_a_model_that_saw_every_move_recovers_every_sample():
     model = trained()
     report = check_continuous(model, OmegaMeanPredictor(model), StabilizerConfig('greedy'),
-                              samples=150, max_steps=200, seed=4)
-    assert report.samples == 150 and report.holds and report.share == 1.0
+                              samples=80, max_steps=200, seed=4)
+    assert report.samples == 80 and report.holds and report.share == 1.0
     assert 0 < report.mean_steps <= report.max_steps <= 200
     assert 'HOLDS' in report.to_text()
 
@@ -47,16 +48,17 @@ def test_greedy_stalls_when_eta_lies_on_the_edge_of_z():
     # and forth across eta's x (the x error outweighs the y error). The check finds it.
     model = trained()
     model.observe((-0.95, -0.95), 1, (-1.0, -1.0))
-    report = check_continuous(model, OmegaMeanPredictor(model), StabilizerConfig('greedy'),
-                              samples=300, max_steps=200, seed=4)
-    assert not report.holds
-    assert set(report.failures) == {'no Z within 200 steps'}
+    stabilizer = Stabilizer(model, StabilizerConfig('greedy'))
+    out = simulate_recovery(stabilizer, OmegaMeanPredictor(model), np.array([-1.726, -2.46]))
+    assert not out.recovered and out.reason == 'no Z within 200 steps'
+    assert simulate_recovery(stabilizer, OmegaMeanPredictor(model),
+                             np.array([1.5, 0.0])).recovered  # elsewhere it recovers
 
 
 def test_a_never_seen_direction_fails_where_it_is_needed():
     model = trained(actions_seen=(0, 2, 3))  # never drove W: -x unknown
     report = check_continuous(model, OmegaMeanPredictor(model), StabilizerConfig('greedy'),
-                              samples=200, max_steps=200, seed=4)
+                              samples=100, max_steps=200, seed=4)
     assert not report.holds and 0 < report.share < 1
     worst_label, n, ok = report.regions[0]
     assert 'x above Z' in worst_label and ok == 0

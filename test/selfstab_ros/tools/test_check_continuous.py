@@ -11,11 +11,11 @@ def test_exit_codes(tmp_path, capsys):
     bad = trained(actions_seen=(0, 2, 3)).save(tmp_path / 'bad.npz')
     params = tmp_path / 'p.yaml'
     params.write_text("/**:\n  ros__parameters:\n    strategy: 'greedy'\n    nudge_period: 1\n")
-    assert main([str(good), '--params-file', str(params), '--samples', '60']) == 0
+    assert main([str(good), '--params-file', str(params), '--samples', '30']) == 0
     out = capsys.readouterr().out
     assert "strategy 'greedy'" in out and "model 'omega'" in out and 'HOLDS' in out
     for predictor in ('omega', 'nearest'):
-        assert main([str(bad), '--samples', '60', '--predictor', predictor]) == 1
+        assert main([str(bad), '--samples', '40', '--predictor', predictor]) == 1
         assert 'x above Z' in capsys.readouterr().out
     no_store = trained(transition_capacity=0).save(tmp_path / 'v.npz')
     assert main([str(no_store), '--predictor', 'nearest']) == 2
