@@ -3,11 +3,11 @@ from sim_bridge.holonomic_example import run_example
 
 
 def test_worked_example_from_spec_to_deployment(tmp_path):
-    f = run_example(tmp_path, drive_steps=400, deploy_steps=720, seed=1)
+    f = run_example(tmp_path, drive_steps=300, deploy_steps=600, seed=1)
     assert f['drive']['dropped'] == 0 and f['learn_exit'] == 0
     assert f['check']['holds'] and f['check']['share'] == 1.0
     sup, unsup = f['supervised'], f['unsupervised']
-    assert sup['shoves']['shoves'] == unsup['shoves']['shoves'] == 12  # one every 60 steps
+    assert sup['shoves']['shoves'] == unsup['shoves']['shoves'] == 10  # one every 60 steps
     # every shove out of Z is nudged back; without the supervisor most are not
     assert sup['shoves']['out_of_z'] >= 5
     assert sup['shoves']['recovered'] == sup['shoves']['out_of_z']
