@@ -64,7 +64,7 @@ def write_drive_log(path: str | os.PathLike[str], *, steps: int = 300, seed: int
                     rate_hz: float = 10.0, cruise: float = 0.5, shove_every: int = 0,
                     start_ns: int = 1_700_000_000_000_000_000, gap_after: Collection[int] = (),
                     gap_s: float = 2.0, slow_at: Collection[int] = (),
-                    bad_frame_at: Collection[int] = ()) -> Path:
+                    bad_frame_at: Collection[int] = (), executed: bool = False) -> Path:
     """Simulate ``steps`` control steps of normal driving and write them as a recorder would.
 
     Faults: after each step in ``gap_after`` the log is silent for ``gap_s`` seconds; at the
@@ -85,6 +85,7 @@ def write_drive_log(path: str | os.PathLike[str], *, steps: int = 300, seed: int
     t_odom = writer.add_topic('/odom', 'nav_msgs/msg/Odometry')
     t_cmd = writer.add_topic('/cmd_vel_policy', 'geometry_msgs/msg/Twist')
     t_pert = writer.add_topic('/perturbations', 'std_msgs/msg/String')
+    t_exec = writer.add_topic('/cmd_vel', 'geometry_msgs/msg/Twist') if executed else None
     period = int(1e9 / rate_hz)
     t = start_ns
     shoves = 0
@@ -103,6 +104,8 @@ def write_drive_log(path: str | os.PathLike[str], *, steps: int = 300, seed: int
         twist = Twist()
         twist.linear.x, twist.linear.y = float(cmd[0]), float(cmd[1])
         writer.write(t_cmd, serialize_message(twist), t + 1_000_000, t + 1_000_000)
+        if t_exec is not None:
+            writer.write(t_exec, serialize_message(twist), t + 1_500_000, t + 1_500_000)
         world.step(cmd)
         if shove_every and (k + 1) % shove_every == 0:
             kick = world.shove()
