@@ -198,10 +198,21 @@ def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfi
     prev_stop = ''
     seen_step = False
 
-    def account(command: Any) -> None:
+    def account(command: Any, learned: int, invalid: int) -> None:
+        """Tally one published command: a control step learned or skipped, or a gap."""
         nonlocal prev_stop, seen_step
         if command is None:
             return
+        if command.step:
+            report.steps += 1
+            if seen_step:
+                if arbiter.learned > learned:
+                    report.learned += 1
+                elif arbiter.not_learned > invalid:
+                    report.invalid += 1
+                else:
+                    report.non_action += 1
+            seen_step = True
         if command.kind.value == 'stop' and command.stop_kind in _INPUT_STOPS:
             if command.stop_kind in _GAP_STOPS and command.stop_kind != prev_stop and seen_step:
                 report.stale_gaps += 1
@@ -210,7 +221,8 @@ def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfi
 
     for t, role, msg in _events(Path(path), config, report, progress):
         while next_tick is not None and next_tick <= t:
-            account(arbiter.tick(next_tick))
+            before = arbiter.learned, arbiter.not_learned
+            account(arbiter.tick(next_tick), *before)
             next_tick += period
         if next_tick is None:
             next_tick = t + period
@@ -241,17 +253,7 @@ def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfi
             key = arbiter.last_rejection.split(':')[0] + ': ' + ' '.join(
                 arbiter.last_rejection.split(':', 1)[-1].split()[:6])
             report.reasons[key] = report.reasons.get(key, 0) + 1
-        if command is not None and command.step:
-            report.steps += 1
-            if seen_step:
-                if arbiter.learned > learned:
-                    report.learned += 1
-                elif arbiter.not_learned > invalid:
-                    report.invalid += 1
-                else:
-                    report.non_action += 1
-            seen_step = True
-        account(command)
+        account(command, learned, invalid)
     report.rejected = arbiter.rejected
     arbiter.flush_refresh()
     return report

@@ -61,6 +61,20 @@ def test_report_says_what_was_skipped(tmp_path):
     assert 'skipped: 2 stale gaps' in report.to_text()
 
 
+def test_timer_trigger_learns_at_the_replayed_ticks(tmp_path):
+    from selfstab_ros.core.spec import load_spec
+    from selfstab_ros.distributed.synthetic import write_drive_log
+    from selfstab_ros.learning.from_logs import LearnConfig, learn_logs
+    log = write_drive_log(tmp_path / 'd.mcap', steps=100, seed=3)
+    params = tmp_path / 'timer.yaml'
+    params.write_text(open(PARAMS).read().replace('trigger: paired', 'trigger: timer'))
+    model, report = learn_logs([log], params, load_spec('config/holonomic_spec.yaml')
+                               .build_model(), LearnConfig('odom', 'cmd_vel_policy'))
+    # one state per 0.1 s and ticks at rate_hz 10 from the first message: about one each
+    assert 90 <= report.steps <= 101 and report.learned == int(model.omega.transitions.sum())
+    assert report.learned >= 95  # measured 98 of 99 steps
+
+
 def test_missing_topic_and_bad_params_exit_2(tmp_path, capsys):
     from selfstab_ros.distributed.synthetic import write_drive_log
     log = write_drive_log(tmp_path / 'd.mcap', steps=5)
