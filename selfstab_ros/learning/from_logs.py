@@ -271,7 +271,38 @@ def supervision_for(params_file: str | os.PathLike[str], model: SafetyModel,
     from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
 
     read_params(params_file, node_name, supervisor_kinds())  # what rcl would refuse, refused
-    return from_params_file(params_file, model, node_name=node_name)
+    supervision = from_params_file(params_file, model, node_name=node_name)
+    check_quantization(model, supervision.params, str(params_file))
+    return supervision
+
+
+def check_quantization(model: SafetyModel, params: Any, source: str) -> None:
+    """Refuse a params file whose quantization differs from the one the model's spec names.
+
+    Raises:
+        ConfigError: naming both, when the spec has ``quantization`` and the params disagree.
+
+    """
+    spec = model.spec if isinstance(getattr(model, 'spec', None), dict) else {}
+    wanted = spec.get('quantization') if spec else None
+    if not wanted:
+        return
+    dim = model.dim
+
+    def full(values: Any, default: float) -> list[float]:
+        vals = [float(v) for v in (values if isinstance(values, (list, tuple)) else [values])]
+        vals = vals or [default]
+        return vals * dim if len(vals) == 1 else vals
+
+    size = full(wanted.get('cell_size', []), 0.0)
+    origin = full(wanted.get('origin', 0.0), 0.0)
+    have_size = full(list(params.state_cell_size), 0.0) if params.state_cell_size else []
+    have_origin = full(list(params.state_origin), 0.0)
+    if have_size != size or have_origin != origin:
+        raise ConfigError(
+            f'{source}: state_cell_size {list(params.state_cell_size)} / state_origin '
+            f"{list(params.state_origin)} differ from the model spec's quantization "
+            f'(cell_size {size}, origin {origin}): the supervisor would see other states')
 
 
 def learn_logs(logs: Sequence[str | os.PathLike[str]], params_file: str | os.PathLike[str],

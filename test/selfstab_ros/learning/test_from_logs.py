@@ -128,3 +128,22 @@ def test_learns_from_mcap_written_by_another_tool(tmp_path):
     b, rb = learn_logs([other], PARAMS, spec.build_model(), config)
     assert ra.learned == rb.learned == 59 and rb.rejected == 0
     assert a.omega == b.omega and np.array_equal(a.visited.states, b.visited.states)
+
+
+def test_params_must_quantize_as_the_spec_says(tmp_path):
+    import pytest
+    import yaml
+
+    from selfstab_ros.core.errors import ConfigError
+    from selfstab_ros.core.spec import load_spec
+    from selfstab_ros.learning.from_logs import supervision_for
+    data = yaml.safe_load(open('config/holonomic_spec.yaml'))
+    data['quantization'] = {'cell_size': 0.25}
+    (tmp_path / 'q.yaml').write_text(yaml.safe_dump(data))
+    model = load_spec(tmp_path / 'q.yaml').build_model()
+    with pytest.raises(ConfigError, match=r'state_cell_size \[\] / state_origin \[\] differ'):
+        supervision_for(PARAMS, model)
+    good = tmp_path / 'p.yaml'
+    good.write_text(open(PARAMS).read().replace(
+        'state_type: odometry', 'state_type: odometry\n    state_cell_size: [0.25]'))
+    assert supervision_for(good, model).params.state_cell_size == (0.25,)
