@@ -68,7 +68,7 @@ class ModelSpec:
         changes: Sigma.
         quantization: the quantization the supervisor's params must use, or None.
         visited_capacity: the most states Psi may hold (0: unbounded; past it a seeded
-            reservoir sample).
+            reservoir sample; None: the core's default, bounded for continuous Sigma).
         visited_deduplicate: drop repeated states from Psi.
         visited_cell_size: keep one state of Psi per cell of this size (None: off).
         visited_seed: seed of Psi's reservoir.
@@ -86,7 +86,7 @@ class ModelSpec:
     metric: Metric
     changes: StateChanges
     quantization: Quantization | None = None
-    visited_capacity: int = 0
+    visited_capacity: int | None = None
     visited_deduplicate: bool = False
     visited_cell_size: tuple[float, ...] | None = None
     visited_seed: int = 0
@@ -387,13 +387,15 @@ def spec_from_dict(data: Any, source: str = '<spec>',
             raise ctx.fail('quantization.cell_size', f'must be > 0, got {list(size)}')
         origin = ctx.vector(q.get('origin', 0.0), 'quantization.origin', dim, broadcast=True)
         quantization = Quantization(size, origin)
-    capacity, dedup = 0, isinstance(changes, GridStateChanges)
+    capacity: int | None = None
+    dedup = isinstance(changes, GridStateChanges)
     cell_size: tuple[float, ...] | None = None
     seed = 0
     if data.get('visited') is not None:
         v = ctx.mapping(data['visited'], 'visited', ('capacity', 'deduplicate', 'cell_size',
                                                      'seed'))
-        capacity = _count(ctx, v.get('capacity', 0), 'visited.capacity')
+        if v.get('capacity') is not None:
+            capacity = _count(ctx, v['capacity'], 'visited.capacity')
         seed = _count(ctx, v.get('seed', 0), 'visited.seed')
         d = v.get('deduplicate', dedup)
         if not isinstance(d, bool):
