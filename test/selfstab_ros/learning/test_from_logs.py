@@ -38,6 +38,8 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
     assert learned_online == 250 and a.omega.transitions.sum() == learned_online
     assert a.omega == b.omega
     assert np.array_equal(a.visited.states, b.visited.states)
+    for name in ('states', 'actions', 'next_states'):
+        assert np.array_equal(getattr(a.transitions, name), getattr(b.transitions, name))
     assert f'learned {learned_online} transitions from 1 log(s)' in text
 
 
