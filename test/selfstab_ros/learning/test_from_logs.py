@@ -14,9 +14,15 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
     empty = tmp_path / 'empty.npz'
     assert model_main(['init', 'config/holonomic_spec.yaml', '-o', str(empty)]) == 0
     log = tmp_path / 'drive.mcap'
+    # Stale gaps are judged on the node's receive times online and on the recorder's log times
+    # offline: equal unless a gap comes within a tick of a timeout (on a loaded machine it
+    # can). Long timeouts keep gaps out, so this compares pairing, adapters and learning.
+    params = tmp_path / 'params.yaml'
+    params.write_text(open(PARAMS).read().replace('state_timeout: 0.5', 'state_timeout: 5.0')
+                      .replace('nominal_timeout: 0.5', 'nominal_timeout: 5.0'))
     ros = RosHarness()
     try:
-        nodes = holonomic_stack(ros, PARAMS, record=str(log), base={'max_steps': 250},
+        nodes = holonomic_stack(ros, str(params), record=str(log), base={'max_steps': 250},
                                 supervisor={'model_path': str(empty), 'learning': True,
                                             'enabled': False})
         run_until_finished(ros, nodes['base'])
@@ -30,9 +36,9 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
         ros.close()
     out = tmp_path / 'offline.npz'
     capsys.readouterr()
-    assert learn_main([str(log), '--params-file', PARAMS, '--model', str(empty), '-o', str(out),
-                       '--state-topic', 'odom', '--nominal-topic', 'cmd_vel_policy',
-                       '--no-progress']) == 0
+    assert learn_main([str(log), '--params-file', str(params), '--model', str(empty),
+                       '-o', str(out), '--state-topic', 'odom', '--nominal-topic',
+                       'cmd_vel_policy', '--no-progress']) == 0
     text = capsys.readouterr().out
     a, b = SafetyModel.load(tmp_path / 'online.npz'), SafetyModel.load(out)
     assert learned_online == 250 and a.omega.transitions.sum() == learned_online
