@@ -24,6 +24,7 @@ from typing import Any
 TRANSITIONS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
 _SETTLE = 0.3  # s after discovery before the first request
 _RESEND = 1.0  # s between requests to an idempotent service that has not answered
+_CHANGE_WAIT = 2.0  # s to wait for a transition's answer before reading the state instead
 _BOOLS = {'true': True, 'on': True, '1': True, 'false': False, 'off': False, '0': False}
 
 
@@ -119,18 +120,49 @@ def _get_state(args: Any) -> tuple[bool, str]:
     return True, f'state: {res.current_state.label} (id {res.current_state.id})'
 
 
+#: the state each transition leads to (lifecycle_msgs' primary states)
+TARGETS = {'configure': 'inactive', 'activate': 'active', 'deactivate': 'inactive',
+           'cleanup': 'unconfigured', 'shutdown': 'finalized'}
+
+
+def _state(args: Any, timeout: float) -> str:
+    from lifecycle_msgs.srv import GetState
+    res = call_service(GetState, service_name(args.node, 'get_state'), GetState.Request(),
+                       timeout)
+    return str(res.current_state.label)
+
+
 def _change_state(args: Any) -> tuple[bool, str]:
+    """Trigger a transition; a lost answer is recovered by reading the state, never resent blindly.
+
+    A second ``activate`` after a first that worked would be refused, so the request is sent
+    again only while the node is still in the state it was in before.
+    """
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
+    deadline = time.monotonic() + args.timeout
+    before = _state(args, args.timeout)
     request = ChangeState.Request(transition=Transition(label=args.transition))
-    # not idempotent: one request (a second 'activate' would be refused after the first)
-    res = call_service(ChangeState, service_name(args.node, 'change_state'), request,
-                       args.timeout, retry=False)
-    _, now = _get_state(args)
-    if res.success:
-        return True, f'{args.transition}: done; {now}'
-    return False, f'{args.transition}: refused (not allowed from this state, or the node ' \
-                  f'failed it); {now}'
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise CallError(f'{service_name(args.node, "change_state")} did not answer within '
+                            f'{args.timeout:g} s')
+        try:
+            res = call_service(ChangeState, service_name(args.node, 'change_state'), request,
+                               min(left, _CHANGE_WAIT), retry=False)
+            ok = bool(res.success)
+            break
+        except CallError:
+            now = _state(args, max(0.5, deadline - time.monotonic()))
+            if now != before:  # the transition ran; its answer was lost
+                ok = now == TARGETS[args.transition]
+                break
+    now = _state(args, max(0.5, deadline - time.monotonic()))
+    if ok:
+        return True, f'{args.transition}: done; state: {now}'
+    return False, (f'{args.transition}: refused (not allowed from {before}, or the node failed '
+                   f'it); state: {now}')
 
 
 def main(argv: Sequence[str] | None = None) -> int:

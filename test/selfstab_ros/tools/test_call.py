@@ -38,9 +38,9 @@ def test_calls_against_a_running_supervisor(supervisor, capsys):
     assert 'saved' in capsys.readouterr().out
     assert len(SafetyModel.load(supervisor / 'saved.npz').visited) == 100
     assert main([*node, 'lifecycle', 'set', 'deactivate']) == 0
-    assert 'state: inactive' in capsys.readouterr().out
+    assert capsys.readouterr().out.strip() == 'deactivate: done; state: inactive'
     assert main([*node, 'lifecycle', 'set', 'deactivate']) == 1  # not allowed when inactive
-    assert 'refused' in capsys.readouterr().out
+    assert 'refused (not allowed from inactive' in capsys.readouterr().out
     assert main([*node, 'lifecycle', 'set', 'activate']) == 0
     assert 'state: active' in capsys.readouterr().out
 
