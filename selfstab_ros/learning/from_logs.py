@@ -170,10 +170,24 @@ def _events(path: Path, config: LearnConfig, report: LearnReport,
         if dec is None:
             raise ConfigError(f'{path}: topic {topic} cannot be decoded: '
                               + '; '.join(_log_problems(log)[-1:]))
-    for m in log.messages(list(chosen)):
+    for m in _in_log_time_order(log, list(chosen)):
         if progress is not None:
             progress(1)
         yield m.log_time, chosen[m.topic], decoders[m.topic](m.data)
+
+
+def _in_log_time_order(log: Any, topics: list[str]) -> Iterator[Any]:
+    """Yield the messages of ``topics`` by log time (ties: file order).
+
+    A recorder writes in callback order, which may differ from the receive times it logs (an
+    executor serves one subscription before another), and the arbiter must see the receive
+    order. The recording package's ``open_log`` yields log-time order itself; a bare
+    ``Recording`` yields file order, so its messages are sorted here (held in memory).
+    """
+    if getattr(log, 'yields_log_time_order', False) or type(log).__name__ == 'Log':
+        yield from log.messages(topics)
+        return
+    yield from sorted(log.messages(topics), key=lambda m: m.log_time)
 
 
 def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfig,
