@@ -15,8 +15,8 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
     assert model_main(['init', 'config/holonomic_spec.yaml', '-o', str(empty)]) == 0
     log = tmp_path / 'drive.mcap'
     # Stale gaps are judged on the node's receive times online and on the recorder's log times
-    # offline: equal unless a gap comes within a tick of a timeout (on a loaded machine it
-    # can). Long timeouts keep gaps out, so this compares pairing, adapters and learning.
+    # offline: a gap within a tick of a timeout could be judged differently. Long timeouts
+    # keep gaps out, so this compares pairing, adapters and learning.
     params = tmp_path / 'params.yaml'
     params.write_text(open(PARAMS).read().replace('state_timeout: 0.5', 'state_timeout: 5.0')
                       .replace('nominal_timeout: 0.5', 'nominal_timeout: 5.0'))
