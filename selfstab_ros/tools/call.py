@@ -38,40 +38,65 @@ def service_name(node: str, service: str) -> str:
     return base.rstrip('/') + '/' + service
 
 
-def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0, *,
-                 retry: bool = True) -> Any:
-    """Call one service in a private rclpy context and return its response.
+class ServiceCaller:
+    """One private rclpy context and node for all the calls of one command.
 
     Right after discovery a response can be lost (the server's response writer has not yet
-    matched this client's reader), so the call waits a moment once the service is ready and,
-    when ``retry`` (idempotent services), sends the request again every second until an answer
-    comes or ``timeout`` passes.
-
-    Raises:
-        CallError: when no server appears or no answer comes within ``timeout`` seconds.
-
+    matched this client's reader), so each client waits a moment once its service is ready
+    and, for idempotent services (``retry``), sends the request again every second until an
+    answer comes. Clients are kept, so a second call to a service needs no discovery.
     """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
-    context = Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('selfstab_call', context=context,
-                             start_parameter_services=False, enable_rosout=False)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    try:
-        client = node.create_client(srv_type, name)
-        deadline = time.monotonic() + timeout
+    def __init__(self) -> None:
+        """Initialise rclpy in a fresh context with one node."""
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('selfstab_call', context=self.context,
+                                      start_parameter_services=False, enable_rosout=False)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._clients: dict[str, Any] = {}
+
+    def _client(self, srv_type: Any, name: str, deadline: float, timeout: float) -> Any:
+        client = self._clients.get(name)
+        if client is not None:
+            return client
+        client = self.node.create_client(srv_type, name)
         while not client.service_is_ready():
             if time.monotonic() > deadline:
                 raise CallError(f'no service {name} after {timeout:g} s: is the node running, '
                                 'under that name, in this ROS_DOMAIN_ID?')
-            executor.spin_once(timeout_sec=0.05)
-        settle = time.monotonic() + min(_SETTLE, max(0.0, deadline - time.monotonic()))
+            self.executor.spin_once(timeout_sec=0.05)
+        settle = time.monotonic() + _SETTLE
         while time.monotonic() < settle:
-            executor.spin_once(timeout_sec=0.05)
+            self.executor.spin_once(timeout_sec=0.05)
+        self._clients[name] = client
+        return client
+
+    def prepare(self, srv_type: Any, name: str, timeout: float = 5.0) -> None:
+        """Discover a service now, so later calls to it spend their time on the answer.
+
+        Raises:
+            CallError: when no server appears within ``timeout`` seconds.
+
+        """
+        self._client(srv_type, name, time.monotonic() + timeout, timeout)
+
+    def call(self, srv_type: Any, name: str, request: Any, timeout: float = 5.0, *,
+             retry: bool = True) -> Any:
+        """Return the service's response.
+
+        Raises:
+            CallError: when no server appears or no answer comes within ``timeout`` seconds.
+
+        """
+        deadline = time.monotonic() + timeout
+        client = self._client(srv_type, name, deadline, timeout)
         futures = [client.call_async(request)]
         sent = time.monotonic()
         while not any(f.done() for f in futures):
@@ -81,13 +106,25 @@ def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0, *
             if retry and now - sent > _RESEND:
                 futures.append(client.call_async(request))
                 sent = now
-            executor.spin_once(timeout_sec=0.05)
+            self.executor.spin_once(timeout_sec=0.05)
         return next(f for f in futures if f.done()).result()
+
+    def close(self) -> None:
+        """Destroy the node and the context."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0, *,
+                 retry: bool = True) -> Any:
+    """Call one service in a private rclpy context (see :class:`ServiceCaller`)."""
+    caller = ServiceCaller()
+    try:
+        return caller.call(srv_type, name, request, timeout, retry=retry)
     finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown(context=context)
+        caller.close()
 
 
 def _parse_bool(text: str) -> bool:
@@ -97,26 +134,26 @@ def _parse_bool(text: str) -> bool:
         raise argparse.ArgumentTypeError(f'expected true or false, got {text!r}') from None
 
 
-def _trigger(args: Any) -> tuple[bool, str]:
+def _trigger(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
     from std_srvs.srv import Trigger
-    res = call_service(Trigger, service_name(args.node, 'save_model'), Trigger.Request(),
-                       args.timeout)
+    res = caller.call(Trigger, service_name(args.node, 'save_model'), Trigger.Request(),
+                      args.timeout)
     return bool(res.success), str(res.message)
 
 
 def _set_bool(service: str) -> Any:
-    def run(args: Any) -> tuple[bool, str]:
+    def run(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
         from std_srvs.srv import SetBool
-        res = call_service(SetBool, service_name(args.node, service),
-                           SetBool.Request(data=args.value), args.timeout)
+        res = caller.call(SetBool, service_name(args.node, service),
+                          SetBool.Request(data=args.value), args.timeout)
         return bool(res.success), str(res.message)
     return run
 
 
-def _get_state(args: Any) -> tuple[bool, str]:
+def _get_state(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
     from lifecycle_msgs.srv import GetState
-    res = call_service(GetState, service_name(args.node, 'get_state'), GetState.Request(),
-                       args.timeout)
+    res = caller.call(GetState, service_name(args.node, 'get_state'), GetState.Request(),
+                      args.timeout)
     return True, f'state: {res.current_state.label} (id {res.current_state.id})'
 
 
@@ -125,14 +162,14 @@ TARGETS = {'configure': 'inactive', 'activate': 'active', 'deactivate': 'inactiv
            'cleanup': 'unconfigured', 'shutdown': 'finalized'}
 
 
-def _state(args: Any, timeout: float) -> str:
+def _state(args: Any, caller: ServiceCaller, timeout: float) -> str:
     from lifecycle_msgs.srv import GetState
-    res = call_service(GetState, service_name(args.node, 'get_state'), GetState.Request(),
-                       timeout)
+    res = caller.call(GetState, service_name(args.node, 'get_state'), GetState.Request(),
+                      timeout)
     return str(res.current_state.label)
 
 
-def _change_state(args: Any) -> tuple[bool, str]:
+def _change_state(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
     """Trigger a transition; a lost answer is recovered by reading the state, never resent blindly.
 
     A second ``activate`` after a first that worked would be refused, so the request is sent
@@ -141,7 +178,9 @@ def _change_state(args: Any) -> tuple[bool, str]:
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
     deadline = time.monotonic() + args.timeout
-    before = _state(args, args.timeout)
+    before = _state(args, caller, args.timeout)
+    caller.prepare(ChangeState, service_name(args.node, 'change_state'),
+                   max(0.5, deadline - time.monotonic()))
     request = ChangeState.Request(transition=Transition(label=args.transition))
     while True:
         left = deadline - time.monotonic()
@@ -149,16 +188,16 @@ def _change_state(args: Any) -> tuple[bool, str]:
             raise CallError(f'{service_name(args.node, "change_state")} did not answer within '
                             f'{args.timeout:g} s')
         try:
-            res = call_service(ChangeState, service_name(args.node, 'change_state'), request,
-                               min(left, _CHANGE_WAIT), retry=False)
+            res = caller.call(ChangeState, service_name(args.node, 'change_state'), request,
+                              min(left, _CHANGE_WAIT), retry=False)
             ok = bool(res.success)
             break
         except CallError:
-            now = _state(args, max(0.5, deadline - time.monotonic()))
+            now = _state(args, caller, max(0.5, deadline - time.monotonic()))
             if now != before:  # the transition ran; its answer was lost
                 ok = now == TARGETS[args.transition]
                 break
-    now = _state(args, max(0.5, deadline - time.monotonic()))
+    now = _state(args, caller, max(0.5, deadline - time.monotonic()))
     if ok:
         return True, f'{args.transition}: done; state: {now}'
     return False, (f'{args.transition}: refused (not allowed from {before}, or the node failed '
@@ -188,11 +227,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('transition', choices=TRANSITIONS)
     p.set_defaults(run=_change_state)
     args = parser.parse_args(argv)
+    caller = ServiceCaller()
     try:
-        ok, message = args.run(args)
+        ok, message = args.run(args, caller)
     except CallError as exc:
         print(f'selfstab call: {exc}', file=sys.stderr)
         return 2
+    finally:
+        caller.close()
     print(message)
     return 0 if ok else 1
 
