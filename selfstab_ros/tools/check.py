@@ -11,7 +11,10 @@ from selfstab_ros.core.recoverability import action_to_sigma, check_grid
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the check; exit 0 when the condition holds, 1 when it fails, 2 on bad input."""
+    """Run the check; exit 0 when the condition holds, 1 when it fails, 2 on bad input.
+
+    A continuous model goes to ``selfstab check continuous`` (sampled) with its defaults.
+    """
     parser = argparse.ArgumentParser(prog='selfstab check', description=__doc__)
     parser.add_argument('model', help='SafetyModel file (.npz)')
     parser.add_argument('--layout', help='maze layout (name like "walls" or a file) whose walls '
@@ -19,6 +22,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         model = SafetyModel.load(args.model)
+        if model.changes.to_dict().get('type') != 'grid':
+            # Continuous (sign-class) models: the sampled check, same exit codes.
+            from selfstab_ros.tools.check_continuous import main as check_continuous
+            return check_continuous([args.model])
         blocked: list[tuple[tuple[int, ...], int]] = []
         if args.layout:
             from sim_bridge.worlds.maze import load_layout
