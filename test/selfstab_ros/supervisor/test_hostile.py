@@ -248,14 +248,30 @@ def test_fuzz_ten_thousand_mixed_messages_and_requests(peer, tmp_path):
         save_client = peer.node.create_client(Trigger, f'{NS}/supervisor/save_model')
         peer.spin_until(lambda: param_client.service_is_ready() and life_client.service_is_ready()
                         and save_client.service_is_ready(), what='services')
-        answered = 0
+        answered = resent = 0
 
         def ask(client, request):
-            # one request at a time: a burst beyond the service queue depth is dropped by DDS
-            nonlocal answered
-            future = client.call_async(request)
-            peer.spin_until(future.done, timeout=10, what=f'answer {answered}')
-            answered += 1
+            # One request at a time: a burst beyond the service queue depth is dropped by DDS.
+            # Right after discovery a response can be lost in transport (the service matched
+            # the client's request writer before its response reader): resend, up to 3 times;
+            # a node that stopped answering fails all of them.
+            nonlocal answered, resent
+            for attempt in range(3):
+                future = client.call_async(request)
+                try:
+                    peer.spin_until(future.done, timeout=5, what=f'answer {answered}')
+                except AssertionError:
+                    if attempt == 2:
+                        raise
+                    client.remove_pending_request(future)
+                    resent += 1
+                    continue
+                answered += 1
+                return
+
+        for client in (param_client, life_client, save_client):  # warm up every response path
+            ask(client, SetParameters.Request() if client is param_client
+                else ChangeState.Request() if client is life_client else Trigger.Request())
 
         names = ['rate_hz', 'state_timeout', 'strategy', 'nudge_period', 'learning', 'enabled',
                  'save_path', 'no_such', 'trigger', 'between_nudges']
@@ -298,7 +314,9 @@ def test_fuzz_ten_thousand_mixed_messages_and_requests(peer, tmp_path):
     assert values <= {-1, 0, 1, 2, 3}, values
     assert len(values) > 2  # it did supervise between the hostile inputs
     assert 'internal error' not in log, log
-    print(f'fuzz: {sent} messages and requests, {answered} requests all answered, '
+    assert resent <= 3, f'{resent} requests needed a resend'
+    print(f'fuzz: {sent} messages and requests, {answered} requests all answered '
+          f'({resent} resent after a lost response), '
           f'{len(peer.cmds)} cmds, values {sorted(values)}, '
           f'{sum(e["kind"] == "rejected" for e in peer.events)} rejections, '
           f'{log.count("internal error")} internal errors logged')
