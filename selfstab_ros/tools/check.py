@@ -19,13 +19,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('model', help='SafetyModel file (.npz)')
     parser.add_argument('--layout', help='maze layout (name like "walls" or a file) whose walls '
                                          'are known in advance; without it no walls are assumed')
-    args = parser.parse_args(argv)
+    parser.epilog = ('A continuous model is checked by sampling (selfstab check continuous); '
+                     'its options (--params-file, --samples, ...) pass through.')
+    args, extra = parser.parse_known_args(argv)
     try:
         model = SafetyModel.load(args.model)
         if model.changes.to_dict().get('type') != 'grid':
             # Continuous (sign-class) models: the sampled check, same exit codes.
             from selfstab_ros.tools.check_continuous import main as check_continuous
-            return check_continuous([args.model])
+            return check_continuous([args.model, *extra])
+        if extra:
+            parser.error(f'unrecognized arguments for a grid model: {" ".join(extra)}')
         blocked: list[tuple[tuple[int, ...], int]] = []
         if args.layout:
             from sim_bridge.worlds.maze import load_layout
