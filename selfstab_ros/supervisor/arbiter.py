@@ -17,6 +17,9 @@ Each input method returns the :class:`Command` to publish now, or None when noth
 (which depends on the configured trigger: ``timer`` publishes on ticks only; ``state`` on each
 state and rejection; ``paired`` on each state + nominal pair and rejection; the event-driven
 triggers also publish on ticks whenever the input is stale or bad, the watchdog).
+Paired, the nominal answering a rejected state (when states come first, the lock-step order)
+pairs with nothing, so each later command still answers its own state and nominal
+(docs/arbiter.md, pairing).
 
 ``now_ns`` is a monotonic clock (the node uses ``time.monotonic_ns``, offline tools the log
 time); ``stamp_ns`` is a message's header stamp and ``clock_ns`` the node clock (ROS time) at
@@ -220,6 +223,11 @@ class Arbiter:
         self._nominal_ns: int | None = None
         self._nominal_new = False
         self._nominal_bad = ''
+        # paired: nominals owed to rejected states (the policy answers those too); ``_lead``
+        # is which half came first in the last completed pair ('state': the lock-step
+        # protocol, state k then the policy's nominal k, until a pair shows otherwise)
+        self._owed = 0
+        self._lead = 'state'
         self._prev_state: FloatArray | None = None
         self._step_action: int | None = None
         self._last_step: Command | None = None
@@ -257,6 +265,8 @@ class Arbiter:
 
     def set_config(self, config: ArbiterConfig) -> None:
         """Apply new parameters (timeouts, between_nudges, ...); the trigger may change too."""
+        if config.trigger != self.config.trigger:
+            self._owed = 0
         self.config = config
 
     def set_stabilizer(self, stabilizer: Stabilizer | None) -> None:
@@ -322,7 +332,8 @@ class Arbiter:
         guard.last = int(stamp_ns)
         return ''
 
-    def _rejected(self, now_ns: int, reason: str, events: list[Event]) -> Command | None:
+    def _rejected(self, now_ns: int, what: str, reason: str,
+                  events: list[Event]) -> Command | None:
         self.rejected += 1
         self.last_rejection = reason
         events.append(Event('rejected', reason))
@@ -330,6 +341,17 @@ class Arbiter:
             self._carry += tuple(events)
             return None
         # The stop command answers the broken pair: neither half may pair with later input.
+        # Paired, in a stream where states come first, a state rejected before its nominal
+        # still owns that nominal (the policy answers every state): the next nominal pairs with
+        # nothing, else every later pair would be off by one. A rejected nominal is first such
+        # an owed one (a pending state then waits for its own). A pending state is replaced by
+        # the next, so a rejected nominal owns no state.
+        if self.config.trigger == 'paired':
+            if what == 'nominal' and self._owed:
+                self._owed -= 1
+                return self._decide(now_ns, tuple(events))
+            if what == 'state' and not self._nominal_new and self._lead == 'state':
+                self._owed += 1
         self._state_new = False
         self._nominal_new = False
         return self._decide(now_ns, tuple(events))
@@ -343,12 +365,14 @@ class Arbiter:
         reason = self._validate(self._state_stamps, error, stamp_ns, clock_ns, events)
         if reason:
             self._state_bad = reason
-            return self._rejected(now_ns, reason, events)
+            return self._rejected(now_ns, 'state', reason, events)
         self._state = state
         self._state_ns = now_ns
-        self._state_new = True
         self._state_bad = ''
         trigger = self.config.trigger
+        self._state_new = True
+        if trigger == 'paired' and self._nominal_new:
+            self._lead = 'nominal'
         if trigger == 'state' or (trigger == 'paired' and self._nominal_new):
             return self._decide(now_ns, tuple(events))
         self._carry += tuple(events)
@@ -362,13 +386,19 @@ class Arbiter:
         reason = self._validate(self._nominal_stamps, error, stamp_ns, clock_ns, events)
         if reason:
             self._nominal_bad = reason
-            return self._rejected(now_ns, reason, events)
+            return self._rejected(now_ns, 'nominal', reason, events)
         self._nominal_action = action
         self._nominal_payload = payload
         self._nominal_ns = now_ns
-        self._nominal_new = True
         self._nominal_bad = ''
+        if self.config.trigger == 'paired' and self._owed:
+            # the answer to a rejected state (its stop was published): it pairs with nothing
+            self._owed -= 1
+            self._carry += tuple(events)
+            return None
+        self._nominal_new = True
         if self.config.trigger == 'paired' and self._state_new:
+            self._lead = 'state'
             return self._decide(now_ns, tuple(events))
         self._carry += tuple(events)
         return None

@@ -112,6 +112,53 @@ def test_paired_trigger_waits_for_the_pair_then_the_watchdog_stops():
     assert stale.kind is Kind.STOP
 
 
+def test_paired_trigger_after_a_rejected_state_each_command_answers_its_own_pair():
+    # state k then its nominal k (the lock-step protocol); state 3 is rejected (say, an
+    # odometry in the wrong frame) and the policy still answers it with nominal 3
+    a = arbiter('paired')
+    answers = {}
+    for k in range(1, 8):
+        now = k * MS
+        if k == 3:
+            bad = a.on_state(now, None, error='odometry in the wrong frame')
+            assert bad.kind is Kind.STOP and bad.stop_kind == 'bad state'
+            assert a.on_nominal(now, k, payload=k) is None  # the rejected state's answer
+            continue
+        assert a.on_state(now, state(8, 8)) is None
+        cmd = a.on_nominal(now, k, payload=k)
+        assert cmd.kind is Kind.NOMINAL and cmd.step
+        answers[k] = cmd.payload
+    assert answers == {k: k for k in (1, 2, 4, 5, 6, 7)}
+
+
+def test_paired_trigger_a_late_answer_to_a_rejected_state_is_not_paired_with_the_next():
+    a = arbiter('paired')
+    a.on_state(0, state(8, 8))
+    assert a.on_nominal(0, 1, payload=1).payload == 1
+    assert a.on_state(MS, None, error='NaN').kind is Kind.STOP  # state 2 rejected
+    assert a.on_state(2 * MS, state(8, 8)) is None  # state 3 before the answer to state 2
+    assert a.on_nominal(2 * MS, 2, payload=2) is None  # the answer to state 2: not paired
+    cmd = a.on_nominal(3 * MS, 3, payload=3)
+    assert (cmd.kind, cmd.payload, cmd.step) == (Kind.NOMINAL, 3, True)
+    # a rejected nominal ends its pair with the stop: the next pair is again its own
+    a.on_state(4 * MS, state(8, 8))
+    assert a.on_nominal(4 * MS, None, error='twist beyond max_linear').kind is Kind.STOP
+    a.on_state(5 * MS, state(8, 8))
+    assert a.on_nominal(5 * MS, 5, payload=5).payload == 5
+
+
+def test_paired_trigger_nominal_first_a_lone_rejected_state_owns_no_nominal():
+    # nominal k then state k (both queued: the executor takes the nominal first); a state
+    # nobody answers (no nominal came before it) is rejected and owns nothing
+    a = arbiter('paired')
+    a.on_nominal(0, 1, payload=1)
+    assert a.on_state(0, state(8, 8)).payload == 1
+    assert a.on_state(MS, None, error='NaN').kind is Kind.STOP
+    a.on_nominal(2 * MS, 2, payload=2)
+    cmd = a.on_state(2 * MS, state(8, 8))
+    assert (cmd.kind, cmd.payload, cmd.step) == (Kind.NOMINAL, 2, True)
+
+
 def test_hold_between_nudges_is_the_hold_command_or_the_nominal_as_configured():
     for between, kind in (('hold', Kind.HOLD), ('nominal', Kind.NOMINAL)):
         a = arbiter('state', between=between, nudge_period=2, hold_action=None)
@@ -218,6 +265,10 @@ class ArbiterMachine(RuleBasedStateMachine):
         self.active = True
         self.enabled = True
         self.rejections = 0
+        self.lockstep = True  # every input so far came as a pair (state k, then nominal k)
+        self.pairs = 0
+        self.last_stamp = self.last_clock = None  # shadow of the state stamp guard
+        self.step_enabled = True  # enabled at the last control step (its command repeats)
 
     # --- inputs ---------------------------------------------------------------------
 
@@ -227,28 +278,49 @@ class ArbiterMachine(RuleBasedStateMachine):
         self.now += dt
         self.clock += dt
 
-    @rule(row=st.integers(-1, 22), col=st.integers(-1, 22))
-    def good_state(self, row, col):
+    def state_in(self, row, col):
+        """Send a good state stamped now; return whether the stamp guard accepted it."""
         cmd = self.arbiter.on_state(self.now, state(row, col), stamp_ns=self.clock,
                                     clock_ns=self.clock)
+        if self.last_clock is not None and self.last_clock - self.clock >= S:
+            self.last_stamp = None  # the node clock went back: re-anchored
+        self.last_clock = self.clock
+        if (self.last_stamp is not None and self.clock < self.last_stamp
+                and self.last_stamp - self.clock < S):
+            self.bad_state = True  # a small step back: out of order
+            self.rejections += 1
+            self.check(cmd, rejected=True)
+            return False
+        self.last_stamp = self.clock
         self.state_at, self.bad_state, self.last_state = self.now, False, (row, col)
         self.check(cmd)
+        return True
+
+    @rule(row=st.integers(-1, 22), col=st.integers(-1, 22))
+    def good_state(self, row, col):
+        self.lockstep = False
+        self.state_in(row, col)
 
     @rule(ahead=st.booleans())
     def bad_state_in(self, ahead):
         if ahead:  # valid values, stamp far ahead of the clock
             cmd = self.arbiter.on_state(self.now, state(8, 8), stamp_ns=self.clock + 5 * S,
                                         clock_ns=self.clock)
+            if self.last_clock is not None and self.last_clock - self.clock >= S:
+                self.last_stamp = None
+            self.last_clock = self.clock
         else:
             cmd = self.arbiter.on_state(self.now, None, error='NaN in the state')
         self.bad_state = True
         self.rejections += 1
+        self.lockstep = False
         self.check(cmd, rejected=True)
 
     @rule(action=st.sampled_from([0, 1, 2, 3, None]))
     def good_nominal(self, action):
         cmd = self.arbiter.on_nominal(self.now, action, payload=action)
         self.nominal_at, self.bad_nominal = self.now, False
+        self.lockstep = False
         self.check(cmd)
 
     @rule()
@@ -256,7 +328,43 @@ class ArbiterMachine(RuleBasedStateMachine):
         cmd = self.arbiter.on_nominal(self.now, None, error='twist beyond max_linear')
         self.bad_nominal = True
         self.rejections += 1
+        self.lockstep = False
         self.check(cmd, rejected=True)
+
+    @rule(row=st.integers(-1, 22), col=st.integers(-1, 22), state_ok=st.booleans(),
+          nominal_ok=st.booleans(), answered=st.booleans())
+    def pair(self, row, col, state_ok, nominal_ok, answered):
+        """The lock-step protocol: state k, then the policy's nominal k (payload k).
+
+        Paired, while every input came this way, the command that completes a good pair is
+        that pair's control step (its own nominal), whatever was rejected before.
+        """
+        self.pairs += 1
+        k = ('pair', self.pairs)
+        if state_ok:
+            state_ok = self.state_in(row, col)
+        else:
+            cmd = self.arbiter.on_state(self.now, None, error='odometry in the wrong frame')
+            self.bad_state = True
+            self.rejections += 1
+            self.check(cmd, rejected=True)
+        if not answered:  # the policy did not answer: lock-step pairing is lost
+            self.lockstep = False
+            return
+        if nominal_ok:
+            cmd = self.arbiter.on_nominal(self.now, 2, payload=k)
+            self.nominal_at, self.bad_nominal = self.now, False
+            self.check(cmd)
+        else:
+            cmd = self.arbiter.on_nominal(self.now, None, error='twist beyond max_linear')
+            self.bad_nominal = True
+            self.rejections += 1
+            self.check(cmd, rejected=True)
+        if (self.lockstep and self.arbiter.config.trigger == 'paired' and state_ok
+                and nominal_ok and self.active):
+            assert cmd is not None and cmd.step, (k, cmd)
+            if cmd.kind is Kind.NOMINAL:
+                assert cmd.payload == k, (k, cmd)
 
     @rule()
     def tick(self):
@@ -277,6 +385,8 @@ class ArbiterMachine(RuleBasedStateMachine):
         if active and not self.active:
             self.state_at = self.nominal_at = None
             self.bad_state = self.bad_nominal = False
+            self.lockstep = True  # activation forgets every input
+            self.last_stamp = None
         self.active = active
 
     @rule(enabled=st.booleans())
@@ -320,13 +430,16 @@ class ArbiterMachine(RuleBasedStateMachine):
             assert not self.input_bad()
             row, col = self.last_state
             in_z = 6 <= row <= 15 and 6 <= col <= 15
-            assert not self.enabled or in_z or self.between == 'nominal'
+            enabled = self.enabled if cmd.step else self.step_enabled
+            assert not enabled or in_z or self.between == 'nominal'
         if cmd.step and not self.input_bad() and self.enabled:
             row, col = self.last_state
             if 6 <= row <= 15 and 6 <= col <= 15:
                 assert cmd.kind is Kind.NOMINAL
             if not (1 <= row <= 20 and 1 <= col <= 20):
                 assert cmd.kind is Kind.STOP and cmd.stop_kind == 'illegitimate'
+        if cmd.step:
+            self.step_enabled = self.enabled
         if 'ended' in kinds:
             assert cmd.kind is Kind.NOMINAL
         if 'started' in kinds:
