@@ -16,14 +16,21 @@
     # lander, heuristic, the demo's shoves, 100 episodes: at lambda 0.4, nu 8: greedy +3.9 points
     # vs RL-only (95% CI -9.8..+18.0), crashes 9% vs 10%; lookahead -83.4 (-118.4..-49.2), 31%.
     # `plan` (state-conditioned planning on recorded transitions) is the best strategy over all
-    # 12 evaluated cells (mean +5.1 points vs RL-only, greedy -11.8, lookahead -24.0), but this
-    # node builds it with the planner's defaults (horizon 5, hold 1, no safety terms) on the
-    # model's transitions (model format v2; none: it is lookahead), not with the lander's
-    # parameters below, which it does not declare yet. The lander settings
-    # (selfstab_ros/experiments/lander_eval.py LANDER_PLANNER), for when it does:
-    #   nudge_period: 4, exit_hysteresis: 1, plan horizon 3, hold 4 (= nu), k 32, ridge 0.01,
-    #   path_weight 0.5, safety terms: angle in [-0.4, 0.4] weight 5, vy >= -0.6 weight 5,
-    #   x in [-0.9, 0.9] weight 50, y <= 1.2 weight 10.
+    # 12 evaluated cells (mean +5.1 points vs RL-only, greedy -11.8, lookahead -24.0). The node
+    # builds it from the plan.* parameters on the model's transitions (model format v2; none:
+    # it is lookahead; the shipped lander models carry none, so record some first). The
+    # lander settings (selfstab_ros/experiments/lander_eval.py LANDER_PLANNER): uncomment
+    # them, comment out strategy/nudge_period/exit_hysteresis below (docs/supervisor.md).
+    # strategy: plan
+    # nudge_period: 4         # nu = plan.hold
+    # exit_hysteresis: 1
+    # plan:
+    #   horizon: 3            # 4**3 = 64 sequences per decision
+    #   hold: 4
+    #   neighbors: 32         # k of the local linear fit
+    #   ridge: 0.01
+    #   path_weight: 0.5
+    #   safety: ['angle:-0.4:0.4:5', 'vy:-0.6:inf:5', 'x:-0.9:0.9:50', 'y:-inf:1.2:10']
     strategy: greedy
     nudge_period: 10          # nu: every step (1-2) crashes the lander more often than no
                               # supervisor at all; 10-25 keep the score (docs/lander.md)

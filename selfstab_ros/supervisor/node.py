@@ -45,7 +45,7 @@ from selfstab_ros.supervisor.params import SupervisorParams
 from selfstab_ros.supervisor.prepare import Supervision, resolve_model_path
 
 _STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
-                      'target_tolerance')
+                      'target_tolerance', *supervisor_params.PLAN_PARAMS)
 _ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
                    'stamp_jump')
 _BAD_INPUT = (AdapterError, AttributeError, TypeError, ValueError, OverflowError)

@@ -8,6 +8,7 @@ the action names and the output type, so ``declare_commands`` declares them sepa
 """
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, fields
@@ -16,12 +17,15 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.planner import BETWEEN as PLAN_BETWEEN
+from selfstab_ros.core.planner import FITS, PlannerConfig
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
 from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
 
 _BIG = 1e9
 _CORE = StabilizerConfig()
+_PLAN = PlannerConfig()
 RELIABILITIES = ('reliable', 'best_effort')
 QOS_TOPICS = ('state', 'nominal', 'cmd', 'events', 'diagnostics')
 
@@ -38,6 +42,47 @@ class ParamSpec:
     high: float | None = None
     choices: tuple[str, ...] = ()
     array_type: str = ''  # 'string' or 'double' for list parameters (their default may be [])
+
+
+def _plan_specs() -> list[ParamSpec]:
+    # The planner's defaults are the core's (PlannerConfig); ``plan.neighbors`` is its k and
+    # ``plan.radius`` 0 its unbounded radius (a ROS double range cannot hold inf).
+    c = _PLAN
+    return [
+        ParamSpec('plan.horizon', c.horizon, 'plan strategy: planned decisions (every sequence '
+                  'of that many actions is tried; actions**horizon <= 65536)', low=1, high=20),
+        ParamSpec('plan.hold', c.hold, 'plan: control steps each planned action is held (set '
+                  'it to nudge_period)', low=1, high=1000),
+        ParamSpec('plan.neighbors', c.k, 'plan: k, recorded transitions per action in the local '
+                  'fit', low=1, high=100000),
+        ParamSpec('plan.radius', 0.0, 'plan: only neighbours within this normalised distance; '
+                  '0: no limit', low=0.0, high=_BIG),
+        ParamSpec('plan.min_neighbors', c.min_neighbors, 'plan: fewer neighbours (<= '
+                  'plan.neighbors) and the action falls back to its global mean', low=1,
+                  high=100000),
+        ParamSpec('plan.ridge', c.ridge, 'plan: ridge of the local linear fit', low=0.0,
+                  high=_BIG),
+        ParamSpec('plan.fit', c.fit, 'plan: local model, linear (ridge fit) or mean',
+                  choices=FITS),
+        ParamSpec('plan.eps', c.eps, 'plan: approximate neighbour search tolerance; 0: exact',
+                  low=0.0, high=100.0),
+        ParamSpec('plan.trim', c.trim, 'plan: drop neighbours whose change is more than this '
+                  'many robust standard deviations off; 0: keep all', low=0.0, high=100.0),
+        ParamSpec('plan.path_weight', c.path_weight, 'plan: weight of the mean predicted d_Z '
+                  'along a sequence (> 0 prefers getting back sooner)', low=0.0, high=_BIG),
+        ParamSpec('plan.illegitimate_penalty', c.illegitimate_penalty, 'plan: cost of a '
+                  'predicted state outside L', low=0.0, high=_BIG),
+        ParamSpec('plan.between', c.between, 'plan: what the model predicts between nudges: '
+                  'hold (the nudge held) or behaviour (what the recorded transitions did)',
+                  choices=PLAN_BETWEEN),
+        ParamSpec('plan.tail', c.tail, 'plan: steps of behaviour after the horizon before d_Z '
+                  'is read', low=0, high=1000),
+        ParamSpec('plan.rebuild_growth', c.rebuild_growth, 'plan: rebuild the local model when '
+                  'the transition store grew by this factor', low=1.0, high=1000.0),
+        ParamSpec('plan.safety', [], "plan: extra per-attribute costs 'attribute:low:high:"
+                  "weight' (attribute by name or index, bounds may be inf), e.g. "
+                  "'angle:-0.4:0.4:5'", array_type='string'),
+    ]
 
 
 def _qos_specs() -> list[ParamSpec]:
@@ -81,6 +126,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('target_tolerance', _CORE.target_tolerance, 'eps: eta may be up to (1 + eps) '
               'times farther than the nearest safe visited state (faster lookups in a large '
               'continuous Psi); 0: exact', low=0.0, high=100.0),
+    *_plan_specs(),
     ParamSpec('between_nudges', 'hold', 'what to publish on recovery steps between nudges: '
               'the hold command or the nominal', choices=('hold', 'nominal')),
     ParamSpec('actions', [], 'action names in index order; must match the model; empty: '
@@ -129,6 +175,53 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     *_qos_specs(),
 )
 SPECS = {s.name: s for s in PARAMETERS}
+PLAN_PARAMS = tuple(s.name for s in PARAMETERS if s.name.startswith('plan.'))
+
+
+@dataclass(frozen=True)
+class PlanParams:
+    """The ``plan.*`` parameters (see :func:`selfstab_ros.supervisor.prepare.planner_config`)."""
+
+    horizon: int
+    hold: int
+    neighbors: int
+    radius: float
+    min_neighbors: int
+    ridge: float
+    fit: str
+    eps: float
+    trim: float
+    path_weight: float
+    illegitimate_penalty: float
+    between: str
+    tail: int
+    rebuild_growth: float
+    safety: tuple[str, ...]
+
+
+def parse_safety_term(text: Any) -> tuple[str, float, float, float]:
+    """Return ``(attribute, low, high, weight)`` of a ``plan.safety`` entry.
+
+    The attribute stays as written (a name or an index: the model resolves it).
+
+    Raises:
+        ConfigError: for an entry that is not ``attribute:low:high:weight`` with numbers,
+            low <= high and a finite weight >= 0.
+
+    """
+    parts = text.split(':') if isinstance(text, str) else []
+    try:
+        if len(parts) != 4 or not parts[0].strip():
+            raise ValueError
+        low, high, weight = (float(v) for v in parts[1:])
+    except ValueError:
+        raise ConfigError(f'plan.safety entry {text!r} is not attribute:low:high:weight '
+                          "(e.g. 'angle:-0.4:0.4:5')") from None
+    if not low <= high:
+        raise ConfigError(f'plan.safety entry {text!r} needs low <= high')
+    if not (weight >= 0 and math.isfinite(weight)):
+        raise ConfigError(f'plan.safety entry {text!r} needs a finite weight >= 0')
+    return parts[0].strip(), low, high, weight
 
 
 @dataclass(frozen=True)
@@ -180,25 +273,32 @@ class SupervisorParams:
     executor: str
     diagnostics_period: float
     qos: dict[str, QosParams]
+    plan: PlanParams
 
     @classmethod
     def from_values(cls, values: dict[str, Any]) -> SupervisorParams:
         """Build from a ``{parameter name: value}`` mapping holding every name of the schema."""
         kwargs: dict[str, Any] = {}
         for f in fields(cls):
-            if f.name == 'qos':
+            if f.name in ('qos', 'plan'):
                 continue
             v = values[f.name]
             kwargs[f.name] = tuple(v) if isinstance(v, (list, tuple)) else v
         kwargs['qos'] = {t: QosParams(str(values[f'qos.{t}.reliability']),
                                       int(values[f'qos.{t}.depth'])) for t in QOS_TOPICS}
+        plan = {n[len('plan.'):]: values[n] for n in PLAN_PARAMS}
+        plan['safety'] = tuple(plan['safety'])
+        kwargs['plan'] = PlanParams(**plan)
         return cls(**kwargs)
 
     def replace(self, changes: dict[str, Any]) -> SupervisorParams:
         """Return a copy with some (non-QoS) parameters changed."""
-        values = {f.name: getattr(self, f.name) for f in fields(self) if f.name != 'qos'}
+        values = {f.name: getattr(self, f.name) for f in fields(self)
+                  if f.name not in ('qos', 'plan')}
         for t, q in self.qos.items():
             values[f'qos.{t}.reliability'], values[f'qos.{t}.depth'] = q.reliability, q.depth
+        for n in PLAN_PARAMS:
+            values[n] = getattr(self.plan, n[len('plan.'):])
         values.update(changes)
         return SupervisorParams.from_values(values)
 
@@ -274,6 +374,12 @@ def check(name: str, value: Any) -> str:
         return ''
     if spec.choices and value not in spec.choices:
         return f'{name} must be one of {list(spec.choices)}, got {value!r}'
+    if name == 'plan.safety':
+        try:
+            for entry in value:
+                parse_safety_term(entry)
+        except ConfigError as exc:
+            return str(exc)
     if spec.low is not None and spec.high is not None and not isinstance(value, bool):
         if isinstance(value, (int, float)) and not spec.low <= value <= spec.high:
             return f'{name} = {value} is out of range [{spec.low:g}, {spec.high:g}]'

@@ -19,8 +19,10 @@ import numpy as np
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.planner import PlannerConfig, SafetyTerm
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
+from selfstab_ros.core.strategies import make_strategy
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.adapters import (
     IndexNominalAdapter,
@@ -58,6 +60,41 @@ def stabilizer_config(p: SupervisorParams) -> StabilizerConfig:
                             p.block_after, target_tolerance=p.target_tolerance)
 
 
+def planner_config(p: SupervisorParams, model: SafetyModel) -> PlannerConfig:
+    """Return the ``plan`` strategy's parameters (``plan.*``) for ``model``.
+
+    A ``plan.safety`` attribute is a name of ``model.state_names`` or an index.
+
+    Raises:
+        ConfigError: naming the ``plan.*`` key of a value that does not fit.
+
+    """
+    c = p.plan
+    names = list(model.state_names)
+    terms = []
+    for entry in c.safety:
+        attribute, low, high, weight = supervisor_params.parse_safety_term(entry)
+        if attribute not in names:
+            index = int(attribute) if attribute.lstrip('-').isdigit() else -1
+            if not 0 <= index < len(names):
+                raise ConfigError(f'plan.safety entry {entry!r}: attribute {attribute!r} is '
+                                  f'neither one of {names} nor an index 0..{len(names) - 1}')
+            attribute = names[index]
+        terms.append(SafetyTerm(attribute, low, high, weight))
+    if c.min_neighbors > c.neighbors:
+        raise ConfigError(f'plan.min_neighbors = {c.min_neighbors} must be <= plan.neighbors '
+                          f'= {c.neighbors}')
+    try:
+        return PlannerConfig(
+            horizon=c.horizon, hold=c.hold, k=c.neighbors,
+            radius=c.radius if c.radius > 0 else float('inf'), min_neighbors=c.min_neighbors,
+            ridge=c.ridge, fit=c.fit, eps=c.eps, trim=c.trim, path_weight=c.path_weight,
+            illegitimate_penalty=c.illegitimate_penalty, safety_terms=tuple(terms),
+            rebuild_growth=c.rebuild_growth, between=c.between, tail=c.tail)
+    except ConfigError as exc:
+        raise ConfigError(f'plan.*: {exc}') from None
+
+
 def arbiter_config(p: SupervisorParams, stop_action: int | None = None,
                    hold_action: int | None = None) -> ArbiterConfig:
     """Return the arbiter's parameters."""
@@ -88,8 +125,13 @@ class Supervision:
     hold_action: int | None
 
     def new_stabilizer(self) -> Stabilizer:
-        """Return a fresh stabilizer over the prepared model."""
-        return Stabilizer(self.model, stabilizer_config(self.params))
+        """Return a fresh stabilizer over the prepared model (``plan``: with ``plan.*``)."""
+        config = stabilizer_config(self.params)
+        strategy = None
+        if config.strategy == 'plan':
+            strategy = make_strategy('plan', self.model,
+                                     config=planner_config(self.params, self.model))
+        return Stabilizer(self.model, config, strategy)
 
     def arbiter_config(self) -> ArbiterConfig:
         """Return the arbiter's parameters."""
@@ -152,6 +194,7 @@ def build(p: SupervisorParams, model: SafetyModel, lookup: Lookup) -> Supervisio
         raise ConfigError(f"parameter actions {list(p.actions)} differ from the model's "
                           f'{list(actions)}')
     prepared = prepare_model(model, p.safe_low, p.safe_high)
+    planner_config(p, prepared)  # plan.* must fit the model whatever the strategy now
     quantizer = Quantizer.build(p.state_cell_size, p.state_origin, prepared.dim)
     state_adapter = make_state_adapter(p.state_type, prepared.dim, p.state_fields, quantizer)
     commands = supervisor_params.resolve_commands(lookup, actions, p.cmd_type)
