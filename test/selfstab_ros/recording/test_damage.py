@@ -1,7 +1,6 @@
 """Corrupt input: a bounded fuzz of damaged copies, and each kind of damage named."""
 from __future__ import annotations
 
-import random
 from pathlib import Path
 
 import pytest
@@ -11,6 +10,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 
 from selfstab_ros.recording.bag import open_log
 from selfstab_ros.recording.errors import CorruptRecordingError
+from selfstab_ros.recording.fuzz import mutations, record_starts
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
 from selfstab_ros.recording.reader import Recording
 from selfstab_ros.recording.replay import main as replay_main
@@ -35,44 +35,13 @@ def _base(path: Path, compression: str = 'zstd') -> bytes:
     return path.read_bytes()
 
 
-def _record_starts(data: bytes) -> list[int]:
-    starts, pos = [], 8
-    while pos + 9 <= len(data) - 8:
-        starts.append(pos)
-        pos += 9 + int.from_bytes(data[pos + 1:pos + 9], 'little')
-    return starts
-
-
-def _mutations(data: bytes, n: int, seed: int) -> list[tuple[str, bytes]]:
-    rng = random.Random(seed)
-    starts = _record_starts(data)
-    out: list[tuple[str, bytes]] = []
-    while len(out) < n:
-        kind = ('flip', 'zero', 'truncate', 'opcode')[len(out) % 4]
-        b = bytearray(data)
-        if kind == 'flip':
-            at = rng.randrange(len(b))
-            b[at] ^= 1 << rng.randrange(8)
-        elif kind == 'zero':
-            at = rng.randrange(len(b))
-            b[at:at + rng.randint(1, 64)] = bytes(len(b[at:at + rng.randint(1, 64)]))
-        elif kind == 'truncate':
-            b = b[:rng.randrange(len(b))]
-        else:
-            at = rng.choice(starts)
-            b[at] = rng.choice([0x00, 0x06 ^ 0x80, rng.randrange(256)])
-        if bytes(b) != data:
-            out.append((f'{kind} #{len(out)}', bytes(b)))
-    return out
-
-
 @pytest.mark.parametrize('compression', ['zstd', 'none'])
 def test_fuzzed_copies_never_crash_hang_or_pass_as_complete(tmp_path: Path, capsys: object,
                                                             compression: str) -> None:
     data = _base(tmp_path / 'base.mcap', compression)
     assert open_log(tmp_path / 'base.mcap').report.status == 'complete'
     statuses: dict[str, int] = {}
-    for label, mutated in _mutations(data, 100, seed=14 if compression == 'zstd' else 41):
+    for label, mutated in mutations(data, 100, seed=14 if compression == 'zstd' else 41):
         path = tmp_path / 'm.mcap'
         path.write_bytes(mutated)
         code = replay_main([str(path), '--info'])  # any traceback fails the test
@@ -106,7 +75,7 @@ def _patched(tmp_path: Path, name: str, data: bytes, old: bytes, new: bytes) -> 
 
 def test_each_kind_of_damage_is_named(tmp_path: Path) -> None:
     data = _base(tmp_path / 'base.mcap', 'none')
-    starts = _record_starts(data)
+    starts = record_starts(data)
     chunk = next(s for s in starts if data[s] == Opcode.CHUNK)
     # a Chunk whose opcode byte is zeroed: no longer skipped as an unknown record silently
     b = bytearray(data)
@@ -155,7 +124,7 @@ def test_what_if_refuses_a_damaged_log_unless_allowed(tmp_path: Path, capsys: ob
     truth = run_truth(tmp_path / 'grid.mcap', seconds=4, rate=50, seed=3)
     model = grid_model(tmp_path / 'model.npz')
     data = bytearray(truth.path.read_bytes())
-    chunk = next(s for s in _record_starts(bytes(data)) if data[s] == Opcode.CHUNK)
+    chunk = next(s for s in record_starts(bytes(data)) if data[s] == Opcode.CHUNK)
     data[chunk] = 0
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(bytes(data))
