@@ -58,7 +58,7 @@ def _bench_env(env_id: str, kwargs: dict[str, Any], steps: int, seed: int) -> fl
 
 def measure(steps: int = 2000, repeat: int = 3, seed: int = 0) -> list[tuple[str, float, float]]:
     """Return (name, best steps/s, physics steps per control step) for each case."""
-    from sim_bridge.heuristic_lander import heuristic_action
+    from selfstab_ros.worlds.heuristic_lander import heuristic_action
     from sim_bridge.worlds.bullet import direct_client
     from sim_bridge.worlds.pybullet_grid import PyBulletGrid
     from sim_bridge.worlds.pybullet_lander import PyBulletLander

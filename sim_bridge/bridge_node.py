@@ -127,7 +127,7 @@ def _descriptor(name: str, text: str, opts: dict[str, Any]) -> ParameterDescript
 def make_world(params: BridgeParams, client: Any) -> tuple[Any, Any]:
     """Build the world and its safety regions from the parameters."""
     if params.world == 'maze':
-        from sim_bridge.worlds import maze
+        from selfstab_ros.worlds import maze
         from sim_bridge.worlds.pybullet_grid import GridParams, PyBulletGrid
 
         layout = maze.load_layout(params.layout)

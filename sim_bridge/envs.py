@@ -17,8 +17,8 @@ import numpy as np
 from gymnasium import spaces
 
 from selfstab_ros.core.errors import ConfigError
-from sim_bridge.worlds import lander_model as lm
-from sim_bridge.worlds import maze
+from selfstab_ros.worlds import lander_model as lm
+from selfstab_ros.worlds import maze
 from sim_bridge.worlds.bullet import direct_client
 from sim_bridge.worlds.pybullet_grid import GridParams, PyBulletGrid
 from sim_bridge.worlds.pybullet_lander import LanderParams, PyBulletLander

@@ -17,8 +17,8 @@ from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.state_changes import SignStateChanges
-from sim_bridge.heuristic_lander import heuristic_action
-from sim_bridge.worlds import lander_model as lm
+from selfstab_ros.worlds import lander_model as lm
+from selfstab_ros.worlds.heuristic_lander import heuristic_action
 from sim_bridge.worlds.bullet import direct_client
 from sim_bridge.worlds.pybullet_lander import PyBulletLander
 

@@ -15,7 +15,7 @@ import numpy as np
 from gymnasium import spaces
 
 from selfstab_ros.core.errors import InvalidInputError
-from sim_bridge.worlds.maze import (
+from selfstab_ros.worlds.maze import (
     ACTIONS,
     Cell,
     MazeLayout,

@@ -7,7 +7,7 @@ between it and the robot exactly as in a robot stack. Policies (parameter ``poli
   (``config/models/maze_<layout>_qtable.npz``); a state without a row (never trained on, e.g.
   after a push out of the safe square) gets a random move from a seeded generator, the paper's
   RL-only behaviour;
-* ``heuristic`` (lander default): ``sim_bridge.heuristic_lander``, Gymnasium's heuristic;
+* ``heuristic`` (lander default): ``selfstab_ros.worlds.heuristic_lander``, Gymnasium's heuristic;
 * ``mlp``: a trained lander network (``selfstab_ros.learning.mlp_policy``) from ``model_path``.
 
 A malformed state gets the stop command, so lock-step pacing never stalls on it.
@@ -78,7 +78,7 @@ def make_policy(world: str, policy: str, layout: str, model_path: str,
     if world != 'lander':
         raise ConfigError(f'the {policy} policy drives the lander only')
     if policy == 'heuristic':
-        from sim_bridge.heuristic_lander import heuristic_action
+        from selfstab_ros.worlds.heuristic_lander import heuristic_action
         return heuristic_action
     from selfstab_ros.learning.mlp_policy import MlpPolicy
 

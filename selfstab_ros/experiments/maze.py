@@ -4,7 +4,7 @@ Four scenarios per layout, every one driven by the trained Q-table (``config/mod
 no perturbations; RL only (a random move where the Q-table has no row, as the paper); RL + SS
 with the paper's greedy Algorithm 1; RL + SS with the ``field`` strategy (BFS distance-to-safety
 field with blocked edges learned online). Loops call the pure dynamics of
-``sim_bridge.worlds.maze`` directly (no gymnasium wrapper) and the core ``Stabilizer`` once per
+``selfstab_ros.worlds.maze`` directly (no gymnasium wrapper) and the core ``Stabilizer`` once per
 step. Writes ``episodes.csv``, ``perturbations.csv``, ``results.md``, ``summary.json`` and the
 PNG figures (``maze_report``).
 """
@@ -38,7 +38,7 @@ from selfstab_ros.learning.qlearning import QTable
 from selfstab_ros.learning.train_maze import DEFAULT_OUT as MODELS_DIR
 from selfstab_ros.learning.train_maze import artifact_paths
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
-from sim_bridge.worlds.maze import (
+from selfstab_ros.worlds.maze import (
     OUTCOME_ILLEGITIMATE,
     STAY,
     MazeLayout,

@@ -26,7 +26,7 @@ from selfstab_ros.core import (
     StabilizerConfig,
 )
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
-from sim_bridge.worlds.maze import MazeLayout, bfs_distances, generate_layout
+from selfstab_ros.worlds.maze import MazeLayout, bfs_distances, generate_layout
 
 
 def learned_model(layout: MazeLayout, rng: np.random.Generator, steps: int = 4000) -> SafetyModel:

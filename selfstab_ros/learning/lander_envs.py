@@ -67,11 +67,11 @@ def heuristic_policy(env: Any) -> Callable[[FloatArray], int]:
     """Return the heuristic controller as ``state -> action``.
 
     Gymnasium's shipped one for LunarLander-v3; for the PyBullet lander its port in
-    ``sim_bridge.heuristic_lander``.
+    ``selfstab_ros.worlds.heuristic_lander``.
     """
     inner = env.unwrapped
     if hasattr(inner, 'world'):
-        from sim_bridge.heuristic_lander import heuristic_action
+        from selfstab_ros.worlds.heuristic_lander import heuristic_action
         return lambda state: int(heuristic_action(np.asarray(state, dtype=np.float64)))
     from gymnasium.envs.box2d.lunar_lander import heuristic
     return lambda state: int(heuristic(inner, np.asarray(state)))  # type: ignore[no-untyped-call]
@@ -113,7 +113,7 @@ def apply_velocity_kick(env: Any, dvx: float) -> None:
     inner = env.unwrapped
     world = getattr(inner, 'world', None)
     if world is not None and hasattr(world, 'shove'):
-        from sim_bridge.worlds import lander_model as lm
+        from selfstab_ros.worlds import lander_model as lm
         # an impulse J changes the velocity by J / m; observation vx is world m/s * HALF_W / FPS
         world.shove((world.mass * dvx / (lm.HALF_W / lm.FPS), 0.0))
         return

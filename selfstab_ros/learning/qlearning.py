@@ -26,7 +26,7 @@ from selfstab_ros.core.metrics import MANHATTAN
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.state_changes import GridStateChanges
-from sim_bridge.worlds.maze import ACTIONS, MOVES, Cell, MazeLayout, bfs_distances
+from selfstab_ros.worlds.maze import ACTIONS, MOVES, Cell, MazeLayout, bfs_distances
 
 QTABLE_FORMAT = 'selfstab-qtable'
 QTABLE_VERSION = 1

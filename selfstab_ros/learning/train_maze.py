@@ -14,7 +14,7 @@ import yaml
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.learning.qlearning import QLearningConfig, TrainingResult, train
-from sim_bridge.worlds.maze import load_layout
+from selfstab_ros.worlds.maze import load_layout
 
 _ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = _ROOT / 'config' / 'maze_training.yaml'

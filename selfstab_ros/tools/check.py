@@ -32,7 +32,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f'unrecognized arguments for a grid model: {" ".join(extra)}')
         blocked: list[tuple[tuple[int, ...], int]] = []
         if args.layout:
-            from sim_bridge.worlds.maze import load_layout
+            from selfstab_ros.worlds.maze import load_layout
             layout = load_layout(args.layout)
             sigma_of = action_to_sigma(model)
             for cell in layout.cells:

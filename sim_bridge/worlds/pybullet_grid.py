@@ -2,7 +2,7 @@
 
 Cell (row, col) has its centre at x = col, y = -row (metres; N, which decreases the row, is +y).
 The robot is a square block on two prismatic joints (x, y) of a fixed base, so it slides in the
-plane without turning; each wall of the layout (``sim_bridge.worlds.maze``) is a static box on
+plane without turning; each wall of the layout (``selfstab_ros.worlds.maze``) is a static box on
 the edge between its two cells (grouped 16 to a static body, which keeps the broadphase
 small). The layout's outer frame blocks nothing, as in the maze: moving across it leaves the
 grid (L fails).
@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
-from sim_bridge.worlds import maze
+from selfstab_ros.worlds import maze
 from sim_bridge.worlds.base import FloatArray, Perturbation, StepResult, WorldError
 
 _X, _Y = 0, 1

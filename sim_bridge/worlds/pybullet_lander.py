@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
-from sim_bridge.worlds import lander_model as lm
+from selfstab_ros.worlds import lander_model as lm
 from sim_bridge.worlds.base import FloatArray, Perturbation, StepResult
 
 _SLIDER_X, _SLIDER_Z, _HULL, _LEG1, _LEG2 = range(5)

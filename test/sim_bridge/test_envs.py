@@ -60,7 +60,7 @@ def test_lander_env_truncates_at_its_step_limit():
 
 
 def test_grid_env_perturbs_with_its_probability():
-    from sim_bridge.worlds.maze import MazeParams
+    from selfstab_ros.worlds.maze import MazeParams
 
     env = envs.PyBulletGridEnv('open', rules=MazeParams(perturb_prob=1.0, perturb_max=2))
     try:

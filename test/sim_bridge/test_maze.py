@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
-from sim_bridge.worlds.maze import (
+from selfstab_ros.worlds.maze import (
     MOVES,
     OUTCOME_GOAL,
     OUTCOME_ILLEGITIMATE,

@@ -5,8 +5,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from selfstab_ros.core.errors import InvalidInputError
+from selfstab_ros.worlds.maze import MazeParams, load_layout
 from sim_bridge.maze_env import MazeEnv
-from sim_bridge.worlds.maze import MazeParams, load_layout
 
 
 @pytest.mark.parametrize('layout', ['open', 'walls'])

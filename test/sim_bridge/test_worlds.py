@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from selfstab_ros.core.errors import InvalidInputError
-from sim_bridge.heuristic_lander import heuristic_action
-from sim_bridge.worlds import lander_model as lm
-from sim_bridge.worlds import maze
+from selfstab_ros.worlds import lander_model as lm
+from selfstab_ros.worlds import maze
+from selfstab_ros.worlds.heuristic_lander import heuristic_action
 from sim_bridge.worlds.base import World
 from sim_bridge.worlds.bullet import direct_client
 from sim_bridge.worlds.pybullet_grid import PyBulletGrid

@@ -15,7 +15,7 @@ from selfstab_ros.experiments.maze import (
     self_stabilize,
 )
 from selfstab_ros.learning.train_maze import DEFAULT_OUT as MODELS
-from sim_bridge.worlds.maze import MazeParams, bfs_distances, load_layout
+from selfstab_ros.worlds.maze import MazeParams, bfs_distances, load_layout
 
 EPISODES = 400
 

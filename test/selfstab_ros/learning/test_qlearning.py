@@ -16,7 +16,7 @@ from selfstab_ros.learning.qlearning import (
     train,
 )
 from selfstab_ros.learning.train_maze import load_config, main
-from sim_bridge.worlds.maze import load_layout
+from selfstab_ros.worlds.maze import load_layout
 
 ROOT = Path(__file__).resolve().parents[3]
 MODELS = ROOT / 'config' / 'models'

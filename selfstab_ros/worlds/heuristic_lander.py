@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core.validation import as_state
-from sim_bridge.worlds.lander_model import LEFT, MAIN, NOOP, RIGHT
+from selfstab_ros.worlds.lander_model import LEFT, MAIN, NOOP, RIGHT
 
 
 @dataclass(frozen=True)
