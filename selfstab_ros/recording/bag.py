@@ -33,6 +33,7 @@ from selfstab_ros.recording.reader import (
     ReadReport,
     RecordedMessage,
     Recording,
+    TopicSelection,
     make_decoder,
     sequence_summary,
 )
@@ -207,7 +208,7 @@ class _Source:
     channel_map: dict[int, int]
 
 
-class Log:
+class Log(TopicSelection):
     """A recording made of one or more MCAP files, read as one (see the module docstring)."""
 
     def __init__(self, source: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
@@ -277,23 +278,6 @@ class Log:
                                     f'{got.get(topic, 0)} were read')
 
     # --- the Recording-like interface --------------------------------------------------------
-
-    @property
-    def topics(self) -> dict[str, ChannelInfo]:
-        """Recorded topics by name."""
-        return {c.topic: c for c in self.channels.values()}
-
-    def select(self, topics: Iterable[str] | None) -> set[int] | None:
-        """Return the log's channel ids of ``topics`` (None: all); warn about absent topics."""
-        if topics is None:
-            return None
-        wanted = list(topics)
-        by_name = self.topics
-        missing = [t for t in wanted if t not in by_name]
-        if missing:
-            self.report.warn(f'topics not in {self.path.name}: {", ".join(missing)} '
-                             f'(recorded: {", ".join(sorted(by_name)) or "none"})')
-        return {by_name[t].id for t in wanted if t in by_name}
 
     def messages(self, topics: Iterable[str] | None = None, *, start_ns: int | None = None,
                  end_ns: int | None = None) -> Iterator[RecordedMessage]:

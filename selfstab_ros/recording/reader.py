@@ -215,7 +215,35 @@ class _Summary:
         self.chunk_indexes: list[ChunkIndex] = []
 
 
-class Recording:
+class TopicSelection:
+    """Topics by name and channel selection, for anything with ``channels``, ``report``, ``path``.
+
+    Shared by :class:`Recording` (one file) and ``bag.Log`` (a split set or bag folder).
+    """
+
+    channels: dict[int, ChannelInfo]
+    report: Any
+    path: Path
+
+    @property
+    def topics(self) -> dict[str, ChannelInfo]:
+        """Recorded topics by name."""
+        return {c.topic: c for c in self.channels.values()}
+
+    def select(self, topics: Iterable[str] | None) -> set[int] | None:
+        """Return the channel ids of ``topics`` (None: all); warn about topics not present."""
+        if topics is None:
+            return None
+        wanted = list(topics)
+        by_name = self.topics
+        missing = [t for t in wanted if t not in by_name]
+        if missing:
+            self.report.warn(f'topics not in {self.path.name}: {", ".join(missing)} '
+                             f'(recorded: {", ".join(sorted(by_name)) or "none"})')
+        return {by_name[t].id for t in wanted if t in by_name}
+
+
+class Recording(TopicSelection):
     """An MCAP file opened for reading: scanned once for channels, counts and damage."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
@@ -742,23 +770,6 @@ class Recording:
 
         """
         return self._open()
-
-    @property
-    def topics(self) -> dict[str, ChannelInfo]:
-        """Recorded topics by name."""
-        return {c.topic: c for c in self.channels.values()}
-
-    def select(self, topics: Iterable[str] | None) -> set[int] | None:
-        """Return the channel ids of ``topics`` (None: all); warn about topics not present."""
-        if topics is None:
-            return None
-        wanted = list(topics)
-        by_name = self.topics
-        missing = [t for t in wanted if t not in by_name]
-        if missing:
-            self.report.warn(f'topics not in {self.path.name}: {", ".join(missing)} '
-                             f'(recorded: {", ".join(sorted(by_name)) or "none"})')
-        return {by_name[t].id for t in wanted if t in by_name}
 
     def messages(self, topics: Iterable[str] | None = None, *,
                  log_time_order: bool = False) -> Iterator[RecordedMessage]:
