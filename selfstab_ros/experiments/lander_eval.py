@@ -35,9 +35,9 @@ from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
-from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.transitions import TransitionStore
+from selfstab_ros.experiments.lander import bootstrap_ci, safe_region
 from selfstab_ros.learning.lander_envs import (
     ACTIONS,
     ENV_KINDS,
@@ -199,10 +199,8 @@ def lander_model(env: Any, env_kind: str, lam: float) -> SafetyModel:
     """Return the shipped safety model with L from the env and Z = |x| <= lam, metric on x."""
     model = SafetyModel.load(MODELS_DIR / f'lander_{env_kind}_safety.npz')
     legit = legitimate_region(env)
-    low, high = list(legit.low), list(legit.high)
-    low[0], high[0] = -lam, lam
     metric = Metric(1.0, tuple(1.0 if i == 0 else 0.0 for i in range(len(STATE_NAMES))))
-    return model.with_regions(legitimate=legit, safe=Box(tuple(low), tuple(high)), metric=metric)
+    return model.with_regions(legitimate=legit, safe=safe_region(lam, legit), metric=metric)
 
 
 def load_policy(env: Any, env_kind: str, name: str) -> Policy:
@@ -270,14 +268,6 @@ def play(env: StateLog, policy: Policy, stabilizer: Stabilizer | None, scenario:
             'steps_outside': [n for n, _ in exc]}
 
 
-def _boot_diff(a: FloatArray, b: FloatArray, rng: np.random.Generator) -> tuple[float, float]:
-    """95% bootstrap CI of mean(a - b), resampling episodes (paired)."""
-    d = a - b
-    idx = rng.integers(0, len(d), (BOOTSTRAP, len(d)))
-    means = d[idx].mean(axis=1)
-    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
-
-
 def _boot_ratio_diff(num_a: FloatArray, den_a: FloatArray, num_b: FloatArray, den_b: FloatArray,
                      rng: np.random.Generator) -> tuple[float, float]:
     """95% paired bootstrap CI of sum(num_a)/sum(den_a) - sum(num_b)/sum(den_b)."""
@@ -303,8 +293,8 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
     b_back = np.asarray([r['back_inside'] for r in base], dtype=np.float64)
     outside = np.asarray([n for r in rows for n in r['steps_outside']], dtype=np.float64)
     n = len(rows)
-    s_lo, s_hi = _boot_diff(score, b_score, rng)
-    c_lo, c_hi = _boot_diff(crash, b_crash, rng)
+    s_lo, s_hi = bootstrap_ci(score - b_score, rng)
+    c_lo, c_hi = bootstrap_ci(crash - b_crash, rng)
     i_lo, i_hi = _boot_ratio_diff(back, exc, b_back, b_exc, rng)
     return {
         'episodes': n, 'excursions': int(exc.sum()), 'back_inside': int(back.sum()),
