@@ -21,6 +21,19 @@ from rclpy.executors import SingleThreadedExecutor
 DEFAULT_TIMEOUT = 15.0
 
 
+def spin_executor_until(executor: Any, predicate: Callable[[], bool],
+                        timeout: float = DEFAULT_TIMEOUT, what: str = 'condition') -> bool:
+    """Spin ``executor`` until ``predicate()`` holds and return True; AssertionError on timeout."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+        # spin_once runs one ready callback; 50 ms keeps a test that publishes from its
+        # predicate from flooding the executor and starving other subscriptions.
+        executor.spin_once(timeout_sec=0.05)
+    return True
+
+
 class RosHarness:
     """A private ``Context`` and ``SingleThreadedExecutor``; ``close`` destroys what was added.
 
@@ -45,15 +58,8 @@ class RosHarness:
     def spin_until(self, predicate: Callable[[], bool], timeout: float | None = None,
                    what: str = 'condition') -> bool:
         """Spin until ``predicate()`` holds and return True; raise AssertionError on timeout."""
-        timeout = self.timeout if timeout is None else timeout
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise AssertionError(f'timed out after {timeout} s waiting for {what}')
-            # spin_once runs one ready callback; 50 ms keeps a test that publishes from its
-            # predicate from flooding the executor and starving other subscriptions.
-            self.executor.spin_once(timeout_sec=0.05)
-        return True
+        return spin_executor_until(self.executor, predicate,
+                                   self.timeout if timeout is None else timeout, what)
 
     def close(self) -> None:
         """Destroy the added nodes (last first), the executor and the context."""

@@ -15,7 +15,7 @@ from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.supervisor.fleet import EXECUTORS, Fleet, SharedModels, robot_namespaces
-from selfstab_ros.testing import maze_like_model
+from selfstab_ros.testing import maze_like_model, spin_executor_until
 
 STOP = -1
 
@@ -38,11 +38,7 @@ def robot_params(model: Path, **extra) -> list[Parameter]:
 
 
 def spin_until(executor, predicate, timeout=30.0, what='condition'):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
-        executor.spin_once(timeout_sec=0.05)
+    return spin_executor_until(executor, predicate, timeout, what)
 
 
 def test_robot_namespaces_are_absolute_and_checked():

@@ -6,15 +6,18 @@ import time
 from pathlib import Path
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool
 
-from selfstab_ros.testing import maze_like_model, start_node_process, stop_process
+from selfstab_ros.testing import (
+    RosHarness,
+    maze_like_model,
+    spin_executor_until,
+    start_node_process,
+    stop_process,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 FLEET_YAML = ROOT / 'config' / 'fleet_grid.yaml'
@@ -44,26 +47,16 @@ class Robot:
 
 @pytest.fixture
 def ros():
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    node = Node('fleet_harness', context=context)
-    executor.add_node(node)
+    harness = RosHarness()
+    node = harness.add(Node('fleet_harness', context=harness.context))
     try:
-        yield node, executor
+        yield node, harness.executor
     finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.shutdown(context=context)
+        harness.close()
 
 
 def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
-        executor.spin_once(timeout_sec=0.05)
+    return spin_executor_until(executor, predicate, timeout, what)
 
 
 def answer(executor, robot: Robot, nominal: int, state, expected: int) -> None:

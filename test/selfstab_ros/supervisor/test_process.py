@@ -2,17 +2,20 @@
 from __future__ import annotations
 
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32
 
-from selfstab_ros.testing import GRID_MOVES, maze_like_model, start_node_process, stop_process
+from selfstab_ros.testing import (
+    GRID_MOVES,
+    RosHarness,
+    maze_like_model,
+    spin_executor_until,
+    start_node_process,
+    stop_process,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
@@ -29,26 +32,16 @@ def start(args: list[str], tmp_path: Path) -> subprocess.Popen:
 
 @pytest.fixture
 def ros():
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    node = Node('process_harness', namespace='proc_robot', context=context)
-    executor.add_node(node)
+    harness = RosHarness()
+    node = harness.add(Node('process_harness', namespace='proc_robot', context=harness.context))
     try:
-        yield node, executor
+        yield node, harness.executor
     finally:
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.shutdown(context=context)
+        harness.close()
 
 
 def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
-        executor.spin_once(timeout_sec=0.05)
+    return spin_executor_until(executor, predicate, timeout, what)
 
 
 @pytest.mark.parametrize('executor_kind', ['single_threaded', 'events'])
