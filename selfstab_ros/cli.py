@@ -66,8 +66,24 @@ def _usage() -> str:
     return '\n'.join(lines)
 
 
+#: Simulation packages that register environments (the PyBullet lander) with Gymnasium. The
+#: command line is the composition root that loads them, so the library never imports them.
+PLUGINS = ('sim_bridge.envs',)
+
+
+def _load_plugins() -> None:
+    for name in PLUGINS:
+        try:
+            importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if not (exc.name and name.startswith(exc.name)):
+                raise  # the plugin is there but something it needs is not: say so
+
+
 def _run(name: str, argv: list[str]) -> int:
     module_name, _ = COMMANDS[name]
+    if name.startswith(('experiment ', 'train ')):
+        _load_plugins()
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:

@@ -352,6 +352,7 @@ def lander_comparison(episodes: int, seed: int) -> str:
     The PyBullet lander, the heuristic, lambda 0.4, nu 8 (plan: its own nu 4), the demo's
     shoves; the same seeds for every strategy (``selfstab experiment lander-eval``'s code).
     """
+    import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
     from selfstab_ros.experiments import lander_eval as le
 
     started = time.monotonic()

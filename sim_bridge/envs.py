@@ -17,13 +17,14 @@ import numpy as np
 from gymnasium import spaces
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.learning.lander_envs import BULLET_LANDER_ID
 from selfstab_ros.worlds import lander_model as lm
 from selfstab_ros.worlds import maze
 from sim_bridge.worlds.bullet import direct_client
 from sim_bridge.worlds.pybullet_grid import GridParams, PyBulletGrid
 from sim_bridge.worlds.pybullet_lander import LanderParams, PyBulletLander
 
-LANDER_ID = 'selfstab/PyBulletLander-v0'
+LANDER_ID = BULLET_LANDER_ID
 GRID_ID = 'selfstab/PyBulletGrid-v0'
 
 

@@ -1,7 +1,8 @@
 """The lander environments the lander trainer and experiment run on, behind one small seam.
 
 ``gym``: Gymnasium's LunarLander-v3 (Box2D), the paper's environment. ``bullet``: our PyBullet
-lander (``sim_bridge.envs``), loaded lazily so the Gymnasium path needs no PyBullet. Both give
+lander, which ``sim_bridge.envs`` registers with Gymnasium (so the Gymnasium path needs no
+PyBullet, and this package never imports the simulation package). Both give
 the 8-tuple state ``x, y, vx, vy, angle, angular_velocity, leg1, leg2`` and the actions
 ``0 noop, 1 left, 2 main, 3 right``. :class:`Gust` is the random perturbation: a lateral kick of
 the lander's velocity.
@@ -23,6 +24,9 @@ FloatArray = NDArray[np.float64]
 STATE_NAMES = ('x', 'y', 'vx', 'vy', 'angle', 'angular_velocity', 'leg1', 'leg2')
 ACTIONS = ('noop', 'left', 'main', 'right')
 ENV_KINDS = ('gym', 'bullet')
+#: The Gymnasium id of the PyBullet lander (registered by ``sim_bridge.envs``).
+BULLET_LANDER_ID = 'selfstab/PyBulletLander-v0'
+ENV_IDS = {'gym': 'LunarLander-v3', 'bullet': BULLET_LANDER_ID}
 #: Gymnasium's observation-space bounds of LunarLander-v3: our legitimate region L.
 GYM_LOW = (-2.5, -2.5, -10.0, -10.0, -2 * np.pi, -10.0, 0.0, 0.0)
 GYM_HIGH = (2.5, 2.5, 10.0, 10.0, 2 * np.pi, 10.0, 1.0, 1.0)
@@ -31,23 +35,26 @@ GYM_HIGH = (2.5, 2.5, 10.0, 10.0, 2 * np.pi, 10.0, 1.0, 1.0)
 def make_env(kind: str, **options: Any) -> Any:
     """Return a fresh Gymnasium-API lander environment of the given kind.
 
+    Both kinds come from Gymnasium's registry: ``gym`` is LunarLander-v3, ``bullet`` the id
+    the simulation package registers when ``sim_bridge.envs`` is imported (the ``selfstab``
+    command does that for the experiments and training; this package never imports it).
+
     Raises:
-        ConfigError: for an unknown kind, or when its simulator is not installed.
+        ConfigError: for an unknown kind, or when its simulator is not installed or registered.
 
     """
-    if kind == 'gym':
-        import gymnasium as gym
-        try:
-            return gym.make('LunarLander-v3', **options)
-        except gym.error.DependencyNotInstalled as exc:
-            raise ConfigError(f'LunarLander-v3 needs Box2D: {exc}') from None
-    if kind == 'bullet':
-        try:
-            from sim_bridge.envs import PyBulletLanderEnv
-        except ImportError as exc:
-            raise ConfigError(f'the PyBullet lander env is not available: {exc}') from None
-        return PyBulletLanderEnv(**options)
-    raise ConfigError(f'unknown lander env {kind!r}; choose one of {list(ENV_KINDS)}')
+    import gymnasium as gym
+    if kind not in ENV_IDS:
+        raise ConfigError(f'unknown lander env {kind!r}; choose one of {list(ENV_KINDS)}')
+    env_id = ENV_IDS[kind]
+    if env_id not in gym.envs.registration.registry:
+        raise ConfigError(f'lander env {kind!r} ({env_id}) is not registered: the PyBullet '
+                          'lander registers itself when sim_bridge.envs is imported (the '
+                          'selfstab command does this for you)')
+    try:
+        return gym.make(env_id, **options)
+    except gym.error.DependencyNotInstalled as exc:
+        raise ConfigError(f'{env_id} needs a simulator that is not installed: {exc}') from None
 
 
 def legitimate_region(env: Any) -> Box:

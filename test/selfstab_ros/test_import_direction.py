@@ -4,9 +4,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# The one exception, lazy and optional: training and evaluating on the PyBullet lander needs the
-# PyBullet environment, which lives in sim_bridge (ConfigError when it is not installed).
-ALLOWED = {('selfstab_ros/learning/lander_envs.py', 'sim_bridge.envs')}
+# No exception: the PyBullet lander reaches the learning code through Gymnasium's registry
+# (sim_bridge.envs registers it; the selfstab command, the composition root, loads that plugin
+# by name, see selfstab_ros/cli.py PLUGINS).
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def _imports(path: Path) -> set[str]:

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
 from selfstab_ros.core import InvalidInputError, ModelFormatError, SafetyModel
 from selfstab_ros.learning.dqn import init_layers
 from selfstab_ros.learning.lander_envs import make_env
