@@ -1,0 +1,5 @@
+"""The ROS shell's shared pieces: running nodes and executors, one parameter spec, resources.
+
+Everything here may import rclpy; nothing under ``selfstab_ros.core``, ``selfstab_ros.worlds`` or
+the arbiter imports this package (test/selfstab_ros/test_import_direction.py).
+"""
