@@ -24,13 +24,13 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
 from selfstab_ros.supervisor.adapters import (
@@ -50,7 +50,7 @@ _ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_st
                    'stamp_jump')
 _BAD_INPUT = (AdapterError, AttributeError, TypeError, ValueError, OverflowError)
 
-__all__ = ['ModelLoader', 'SupervisorNode', 'load_model', 'main', 'make_executor', 'qos_profile',
+__all__ = ['ModelLoader', 'SupervisorNode', 'load_model', 'main', 'make_executor',
            'resolve_model_path', 'spin']
 
 #: ``loader(path, private=...)`` returns the model at ``path``; ``private``: the node will
@@ -61,13 +61,6 @@ ModelLoader = Callable[..., SafetyModel]
 def load_model(path: str, *, private: bool = True) -> SafetyModel:
     """Load the model file (each call its own copy): a single supervisor's loader."""
     return SafetyModel.load(path)
-
-
-def qos_profile(q: supervisor_params.QosParams) -> QoSProfile:
-    """Return the QoS profile of one topic's parameters."""
-    reliability = (ReliabilityPolicy.RELIABLE if q.reliability == 'reliable'
-                   else ReliabilityPolicy.BEST_EFFORT)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q.depth, reliability=reliability)
 
 
 class SupervisorNode(LifecycleNode):

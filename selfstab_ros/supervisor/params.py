@@ -21,27 +21,13 @@ from selfstab_ros.core.planner import BETWEEN as PLAN_BETWEEN
 from selfstab_ros.core.planner import FITS, PlannerConfig
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
+from selfstab_ros.ros import params as ros_params
+from selfstab_ros.ros.params import ParamSpec, QosDefault, QosParams, qos_specs, read_qos
 from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
 
 _BIG = 1e9
 _CORE = StabilizerConfig()
 _PLAN = PlannerConfig()
-RELIABILITIES = ('reliable', 'best_effort')
-QOS_TOPICS = ('state', 'nominal', 'cmd', 'events', 'diagnostics')
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: default (its type), description, constraints."""
-
-    name: str
-    default: Any
-    description: str
-    read_only: bool = False
-    low: float | None = None
-    high: float | None = None
-    choices: tuple[str, ...] = ()
-    array_type: str = ''  # 'string' or 'double' for list parameters (their default may be [])
 
 
 def _plan_specs() -> list[ParamSpec]:
@@ -85,15 +71,8 @@ def _plan_specs() -> list[ParamSpec]:
     ]
 
 
-def _qos_specs() -> list[ParamSpec]:
-    out = []
-    for topic in QOS_TOPICS:
-        out.append(ParamSpec(f'qos.{topic}.reliability', 'reliable',
-                             f'QoS reliability of the {topic} topic', True,
-                             choices=RELIABILITIES))
-        out.append(ParamSpec(f'qos.{topic}.depth', 10, f'QoS history depth of the {topic} topic',
-                             True, 1, 10000))
-    return out
+#: The supervisor's topics with configurable QoS (``qos.<topic>.*``), all reliable, depth 10.
+QOS_TOPICS = ('state', 'nominal', 'cmd', 'events', 'diagnostics')
 
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -172,7 +151,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               choices=('single_threaded', 'events')),
     ParamSpec('diagnostics_period', 1.0, 'seconds between /diagnostics messages', low=0.05,
               high=3600.0),
-    *_qos_specs(),
+    *qos_specs({t: QosDefault() for t in QOS_TOPICS}, max_depth=10000),
 )
 SPECS = {s.name: s for s in PARAMETERS}
 PLAN_PARAMS = tuple(s.name for s in PARAMETERS if s.name.startswith('plan.'))
@@ -222,14 +201,6 @@ def parse_safety_term(text: Any) -> tuple[str, float, float, float]:
     if not (weight >= 0 and math.isfinite(weight)):
         raise ConfigError(f'plan.safety entry {text!r} needs a finite weight >= 0')
     return parts[0].strip(), low, high, weight
-
-
-@dataclass(frozen=True)
-class QosParams:
-    """Reliability and depth of one topic."""
-
-    reliability: str
-    depth: int
 
 
 @dataclass(frozen=True)
@@ -284,8 +255,7 @@ class SupervisorParams:
                 continue
             v = values[f.name]
             kwargs[f.name] = tuple(v) if isinstance(v, (list, tuple)) else v
-        kwargs['qos'] = {t: QosParams(str(values[f'qos.{t}.reliability']),
-                                      int(values[f'qos.{t}.depth'])) for t in QOS_TOPICS}
+        kwargs['qos'] = read_qos(values, QOS_TOPICS)
         plan = {n[len('plan.'):]: values[n] for n in PLAN_PARAMS}
         plan['safety'] = tuple(plan['safety'])
         kwargs['plan'] = PlanParams(**plan)
@@ -297,93 +267,43 @@ class SupervisorParams:
                   if f.name not in ('qos', 'plan')}
         for t, q in self.qos.items():
             values[f'qos.{t}.reliability'], values[f'qos.{t}.depth'] = q.reliability, q.depth
+            values[f'qos.{t}.durability'] = q.durability
         for n in PLAN_PARAMS:
             values[n] = getattr(self.plan, n[len('plan.'):])
         values.update(changes)
         return SupervisorParams.from_values(values)
 
 
-def descriptor(spec: ParamSpec) -> Any:
-    """Return the rcl_interfaces ParameterDescriptor of a spec."""
-    from rcl_interfaces.msg import (
-        FloatingPointRange,
-        IntegerRange,
-        ParameterDescriptor,
-        ParameterType,
-    )
-    d = ParameterDescriptor(name=spec.name, description=spec.description,
-                            read_only=spec.read_only)
-    default = spec.default
-    if isinstance(default, bool):
-        d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, int):
-        d.type = ParameterType.PARAMETER_INTEGER
-        if spec.low is not None and spec.high is not None:
-            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
-                                            step=1)]
-    elif isinstance(default, float):
-        d.type = ParameterType.PARAMETER_DOUBLE
-        if spec.low is not None and spec.high is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                         to_value=float(spec.high), step=0.0)]
-    elif isinstance(default, str):
-        d.type = ParameterType.PARAMETER_STRING
-        if spec.choices:
-            d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
-    elif spec.array_type == 'string':
-        d.type = ParameterType.PARAMETER_STRING_ARRAY
-    elif spec.array_type == 'double':
-        d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
-    return d
-
-
-def _declare_one(node: Any, spec: ParamSpec) -> Any:
-    from rclpy.parameter import Parameter
-    if not spec.array_type:
-        return node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
-    ptype = (Parameter.Type.STRING_ARRAY if spec.array_type == 'string'
-             else Parameter.Type.DOUBLE_ARRAY)
-    value = node.declare_parameter(spec.name, ptype, descriptor(spec)).value
-    if value is None:
-        # An empty list has no ROS type of its own: declare typed, then give it the typed [].
-        node.set_parameters([Parameter(spec.name, ptype, list(spec.default))])
-        value = list(spec.default)
-    return value
-
-
 def declare(node: Any) -> SupervisorParams:
     """Declare every schema parameter on ``node``; return their values (overrides applied).
 
     Raises:
-        ConfigError: for an override that is not one of a parameter's choices. (rclpy itself
-            raises for a wrong type or a value out of range.)
+        ConfigError: for an override that is not one of a parameter's choices, out of range,
+            or a malformed ``plan.safety`` entry. (rclpy itself raises for a wrong type or a
+            value outside a descriptor range.)
 
     """
-    values = {spec.name: _declare_one(node, spec) for spec in PARAMETERS}
-    for name, value in values.items():
-        reason = check(name, value)
-        if reason:
-            raise ConfigError(reason)
+    values = ros_params.declare_all(node, PARAMETERS)
+    reason = _check_safety(values.get('plan.safety', []))
+    if reason:
+        raise ConfigError(f'{node.get_name()}: {reason}')
     return SupervisorParams.from_values(values)
+
+
+def _check_safety(entries: Any) -> str:
+    try:
+        for entry in entries:
+            parse_safety_term(entry)
+    except ConfigError as exc:
+        return str(exc)
+    return ''
 
 
 def check(name: str, value: Any) -> str:
     """Return why ``value`` is not acceptable for parameter ``name`` ('' when it is)."""
-    spec = SPECS.get(name)
-    if spec is None:
-        return ''
-    if spec.choices and value not in spec.choices:
-        return f'{name} must be one of {list(spec.choices)}, got {value!r}'
     if name == 'plan.safety':
-        try:
-            for entry in value:
-                parse_safety_term(entry)
-        except ConfigError as exc:
-            return str(exc)
-    if spec.low is not None and spec.high is not None and not isinstance(value, bool):
-        if isinstance(value, (int, float)) and not spec.low <= value <= spec.high:
-            return f'{name} = {value} is out of range [{spec.low:g}, {spec.high:g}]'
-    return ''
+        return _check_safety(value)
+    return ros_params.check(SPECS, name, value)
 
 
 def check_all(changes: Iterable[tuple[str, Any]]) -> str:
@@ -510,24 +430,10 @@ def params_from_values(flat: dict[str, Any], source: str = 'parameters') -> Supe
         ConfigError: for a value of the wrong type, out of range or not one of the choices.
 
     """
-    values: dict[str, Any] = {}
-    for spec in PARAMETERS:
-        value = flat.get(spec.name, spec.default)
-        default = spec.default
-        ok = (isinstance(value, list) if isinstance(default, list) else
-              isinstance(value, bool) if isinstance(default, bool) else
-              isinstance(value, int) and not isinstance(value, bool) if isinstance(default, int)
-              else isinstance(value, (int, float)) and not isinstance(value, bool)
-              if isinstance(default, float) else isinstance(value, str))
-        if not ok:
-            raise ConfigError(f'{source}: {spec.name} = {value!r} is not of the type of its '
-                              f'default {default!r}')
-        if isinstance(default, float):
-            value = float(value)
-        reason = check(spec.name, value)
-        if reason:
-            raise ConfigError(f'{source}: {reason}')
-        values[spec.name] = value
+    values = ros_params.values_from_flat(PARAMETERS, flat, source)
+    reason = _check_safety(values['plan.safety'])
+    if reason:
+        raise ConfigError(f'{source}: {reason}')
     return SupervisorParams.from_values(values)
 
 

@@ -1,0 +1,286 @@
+"""One parameter spec for every node: typed, described, ranged, read-only flags, QoS per topic.
+
+A node lists its parameters once as :class:`ParamSpec` values; :func:`declare_all` declares
+them with descriptors (description, range, read-only; rclpy then enforces types, ranges and
+read-only itself) and checks the overrides against the choices and ranges, raising one
+:class:`ConfigError` line naming the node, the parameter and the value. :func:`validator`
+makes the ``add_on_set_parameters_callback`` that refuses a runtime change the same way;
+:func:`table` prints the spec as the Markdown table the docs carry. :func:`qos_specs` gives the
+``qos.<topic>.depth|reliability|durability`` parameters of a node's topics, and
+:func:`read_qos` / :func:`qos_profile` turn their values into rclpy profiles.
+
+Importing this module does not import rclpy (the offline tools read the specs too): the
+descriptor and profile helpers import it when called.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from selfstab_ros.core.errors import ConfigError
+
+RELIABILITIES = ('reliable', 'best_effort')
+DURABILITIES = ('volatile', 'transient_local')
+
+__all__ = ['DURABILITIES', 'RELIABILITIES', 'ParamSpec', 'QosDefault', 'QosParams', 'check',
+           'check_all', 'declare_all', 'descriptor', 'qos_profile', 'qos_specs', 'read_qos',
+           'table', 'validator', 'values_from_flat']
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default (which gives its type), description, constraints.
+
+    ``low``/``high``: an inclusive range (numbers); ``choices``: the allowed strings;
+    ``read_only``: set at start only (``dynamic`` is its opposite); ``array_type``: ``'string'``
+    or ``'double'`` for list parameters, whose default may be ``[]``.
+    """
+
+    name: str
+    default: Any
+    description: str
+    read_only: bool = False
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    array_type: str = ''
+
+    @property
+    def type(self) -> str:
+        """The ROS parameter type: bool, integer, double, string, string_array, double_array."""
+        if self.array_type:
+            return f'{self.array_type}_array'
+        d = self.default
+        if isinstance(d, bool):
+            return 'bool'
+        if isinstance(d, int):
+            return 'integer'
+        if isinstance(d, float):
+            return 'double'
+        if isinstance(d, str):
+            return 'string'
+        raise ConfigError(f'parameter {self.name}: default {d!r} has no ROS type '
+                          '(a list needs array_type)')
+
+    @property
+    def dynamic(self) -> bool:
+        """Whether the parameter may change while the node runs."""
+        return not self.read_only
+
+    def check(self, value: Any) -> str:
+        """Return why ``value`` is not acceptable ('' when it is): choices and range."""
+        if self.choices and value not in self.choices:
+            return f'{self.name} must be one of {list(self.choices)}, got {value!r}'
+        if (self.low is not None and self.high is not None and not isinstance(value, bool)
+                and isinstance(value, (int, float)) and not self.low <= value <= self.high):
+            return f'{self.name} = {value} is out of range [{self.low:g}, {self.high:g}]'
+        return ''
+
+    def accepts_type(self, value: Any) -> bool:
+        """Whether ``value`` has this parameter's type (an int is a fine double)."""
+        kind = self.type
+        if kind.endswith('_array'):
+            return isinstance(value, (list, tuple))
+        if kind == 'bool':
+            return isinstance(value, bool)
+        if kind == 'integer':
+            return isinstance(value, int) and not isinstance(value, bool)
+        if kind == 'double':
+            return isinstance(value, (int, float)) and not isinstance(value, bool)
+        return isinstance(value, str)
+
+
+def check(specs: Mapping[str, ParamSpec], name: str, value: Any) -> str:
+    """Return why ``value`` is not acceptable for ``name`` ('' when it is or is not a spec)."""
+    spec = specs.get(name)
+    return spec.check(value) if spec is not None else ''
+
+
+def check_all(specs: Mapping[str, ParamSpec], changes: Iterable[tuple[str, Any]]) -> str:
+    """Return the first reason a batch of changes is unacceptable ('' when all are fine)."""
+    for name, value in changes:
+        reason = check(specs, name, value)
+        if reason:
+            return reason
+    return ''
+
+
+def descriptor(spec: ParamSpec) -> Any:
+    """Return the rcl_interfaces ParameterDescriptor of a spec (type, text, range, read-only)."""
+    from rcl_interfaces.msg import (
+        FloatingPointRange,
+        IntegerRange,
+        ParameterDescriptor,
+        ParameterType,
+    )
+    d = ParameterDescriptor(name=spec.name, description=spec.description,
+                            read_only=spec.read_only)
+    kind = spec.type
+    d.type = {'bool': ParameterType.PARAMETER_BOOL,
+              'integer': ParameterType.PARAMETER_INTEGER,
+              'double': ParameterType.PARAMETER_DOUBLE,
+              'string': ParameterType.PARAMETER_STRING,
+              'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+              'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY}[kind]
+    ranged = spec.low is not None and spec.high is not None
+    if kind == 'integer' and ranged:
+        d.integer_range = [IntegerRange(from_value=int(spec.low or 0),
+                                        to_value=int(spec.high or 0), step=1)]
+    elif kind == 'double' and ranged:
+        d.floating_point_range = [FloatingPointRange(from_value=float(spec.low or 0.0),
+                                                     to_value=float(spec.high or 0.0),
+                                                     step=0.0)]
+    if spec.choices:
+        d.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    return d
+
+
+def _declare_one(node: Any, spec: ParamSpec) -> Any:
+    from rclpy.parameter import Parameter
+    if not spec.array_type:
+        return node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+    ptype = (Parameter.Type.STRING_ARRAY if spec.array_type == 'string'
+             else Parameter.Type.DOUBLE_ARRAY)
+    value = node.declare_parameter(spec.name, ptype, descriptor(spec)).value
+    if value is None:
+        # An empty list has no ROS type of its own: declare typed, then give it the typed [].
+        node.set_parameters([Parameter(spec.name, ptype, list(spec.default))])
+        value = list(spec.default)
+    return value
+
+
+def declare_all(node: Any, specs: Sequence[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node``; return ``{name: value}`` with the overrides applied.
+
+    Raises:
+        ConfigError: an override is not one of its choices or out of range, one line
+            ``<node>: <name> ...`` (rclpy itself raises ``ParameterException`` subclasses for
+            a wrong type or a value outside a descriptor range).
+
+    """
+    values = {spec.name: _declare_one(node, spec) for spec in specs}
+    for spec in specs:
+        reason = spec.check(values[spec.name])
+        if reason:
+            raise ConfigError(f'{node.get_name()}: {reason}')
+    return values
+
+
+def validator(specs: Sequence[ParamSpec] | Mapping[str, ParamSpec],
+              extra: Callable[[dict[str, Any]], str] | None = None) -> Callable[[list[Any]], Any]:
+    """Return an ``add_on_set_parameters_callback`` that refuses changes the specs reject.
+
+    ``extra(changes)`` may add a check across parameters (return the reason, '' when fine).
+    """
+    by_name = specs if isinstance(specs, Mapping) else {s.name: s for s in specs}
+
+    def on_set(params: list[Any]) -> Any:
+        from rcl_interfaces.msg import SetParametersResult
+        try:
+            reason = check_all(by_name, ((p.name, p.value) for p in params))
+            if not reason and extra is not None:
+                reason = extra({p.name: p.value for p in params})
+        except Exception as exc:  # noqa: BLE001 -- refuse what cannot be checked
+            reason = f'cannot check the parameters: {exc!r}'
+        return SetParametersResult(successful=not reason, reason=reason)
+    return on_set
+
+
+def values_from_flat(specs: Sequence[ParamSpec], flat: Mapping[str, Any],
+                     source: str = 'parameters') -> dict[str, Any]:
+    """Return ``{name: value}`` of flat values (a parameter file's), defaults for missing ones.
+
+    Raises:
+        ConfigError: a value of the wrong type, out of range or not one of the choices,
+            naming ``source`` and the parameter.
+
+    """
+    values: dict[str, Any] = {}
+    for spec in specs:
+        value = flat.get(spec.name, spec.default)
+        if not spec.accepts_type(value):
+            raise ConfigError(f'{source}: {spec.name} = {value!r} is not of the type of its '
+                              f'default {spec.default!r}')
+        if spec.type == 'double':
+            value = float(value)
+        reason = spec.check(value)
+        if reason:
+            raise ConfigError(f'{source}: {reason}')
+        values[spec.name] = value
+    return values
+
+
+def _cell(text: str) -> str:
+    return text.replace('|', '\\|').replace('\n', ' ')
+
+
+def table(specs: Iterable[ParamSpec]) -> str:
+    """Return the specs as a Markdown table (name, type, default, constraints, description)."""
+    rows = ['| parameter | type | default | constraints | description |',
+            '|---|---|---|---|---|']
+    for s in specs:
+        limits = []
+        if s.low is not None and s.high is not None:
+            limits.append(f'[{s.low:g}, {s.high:g}]')
+        if s.choices:
+            limits.append(' / '.join(s.choices))
+        if s.read_only:
+            limits.append('read-only')
+        default = repr(s.default) if isinstance(s.default, str) else str(s.default)
+        rows.append(f'| `{s.name}` | {s.type} | `{_cell(default)}` | {_cell(", ".join(limits))} '
+                    f'| {_cell(s.description)} |')
+    return '\n'.join(rows) + '\n'
+
+
+# --- QoS per topic -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class QosDefault:
+    """The default QoS of one topic (what the node used before QoS was configurable)."""
+
+    depth: int = 10
+    reliability: str = 'reliable'
+    durability: str = 'volatile'
+
+
+@dataclass(frozen=True)
+class QosParams:
+    """Reliability, history depth and durability of one topic, as configured."""
+
+    reliability: str
+    depth: int
+    durability: str = 'volatile'
+
+
+def qos_specs(topics: Mapping[str, QosDefault], max_depth: int = 100000) -> list[ParamSpec]:
+    """Return ``qos.<topic>.reliability|depth|durability`` specs (read-only) for each topic."""
+    out = []
+    for topic, d in topics.items():
+        out += [
+            ParamSpec(f'qos.{topic}.reliability', d.reliability,
+                      f'QoS reliability of the {topic} topic', True, choices=RELIABILITIES),
+            ParamSpec(f'qos.{topic}.depth', d.depth, f'QoS history depth (keep last) of the '
+                      f'{topic} topic', True, 1, max_depth),
+            ParamSpec(f'qos.{topic}.durability', d.durability,
+                      f'QoS durability of the {topic} topic', True, choices=DURABILITIES),
+        ]
+    return out
+
+
+def read_qos(values: Mapping[str, Any], topics: Iterable[str]) -> dict[str, QosParams]:
+    """Return topic -> :class:`QosParams` from the ``qos.<topic>.*`` values."""
+    return {t: QosParams(str(values[f'qos.{t}.reliability']), int(values[f'qos.{t}.depth']),
+                         str(values[f'qos.{t}.durability'])) for t in topics}
+
+
+def qos_profile(q: QosParams) -> Any:
+    """Return the rclpy ``QoSProfile`` of one topic's parameters (keep last ``depth``)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    reliability = (ReliabilityPolicy.RELIABLE if q.reliability == 'reliable'
+                   else ReliabilityPolicy.BEST_EFFORT)
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if q.durability == 'transient_local'
+                  else DurabilityPolicy.VOLATILE)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q.depth, reliability=reliability,
+                      durability=durability)
