@@ -20,23 +20,31 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.node_main import run_node
+from selfstab_ros.recording.adaptive_qos import AdaptiveQos, Policies, requested
 from selfstab_ros.recording.counting import SequenceCounter, sequence_number
 from selfstab_ros.recording.errors import ConfigurationError, RecordingError
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos, profile_from_policies
 from selfstab_ros.recording.schemas import message_schema, normalize_type_name
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
+from selfstab_ros.ros.params import (
+    ParamSpec,
+    QosDefault,
+    declare_all,
+    qos_profile,
+    qos_specs,
+    read_qos,
+)
 
 #: docs/interfaces.md: the topics recorded by default.
 DEFAULT_TOPICS = ('state', 'nominal_cmd', 'cmd', '/diagnostics', 'supervisor_events',
@@ -49,11 +57,48 @@ _JSON_TYPE = 'std_msgs/msg/String'
 #: Deep reader queues: DDS keeps receiving in its own threads while Python is descheduled or
 #: busy compressing a chunk; 10000 messages is half a second at 20k msg/s.
 DEFAULT_QOS_DEPTH = 10000
+_WRITER = WriterConfig()
+_BIG = 2**62
+#: The recorder's own publisher with configurable QoS (``qos.diagnostics.*``). Recorded topics
+#: take their reliability and durability from their publishers (``ros2 bag record`` does the
+#: same), and their depth from ``qos_depth``.
+QOS_TOPICS = {'diagnostics': QosDefault(10)}
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('output', '', 'MCAP file to write (split files get _1, _2); empty: '
+              'selfstab_<date>-<time>.mcap in the working directory', True),
+    ParamSpec('topics', list(DEFAULT_TOPICS), 'topics to record (relative names resolve)',
+              True, array_type='string'),
+    ParamSpec('types', list(DEFAULT_TYPES), 'topic=pkg/msg/Type entries; other topics take '
+              'their type from the graph', True, array_type='string'),
+    ParamSpec('compression', _WRITER.compression, 'chunk compression', True,
+              choices=('zstd', 'lz4', 'none')),
+    ParamSpec('chunk_size', _WRITER.chunk_size, 'uncompressed bytes per chunk', True, 1024,
+              _BIG),
+    ParamSpec('flush_interval', _WRITER.flush_interval, 'seconds; an open chunk is written at '
+              'least this often (bounds loss on SIGKILL); 0: never', True, 0.0, 1e9),
+    ParamSpec('split_size', _WRITER.split_size, 'bytes per file before splitting (0 or >= '
+              '16384); 0: never', True, 0, _BIG),
+    ParamSpec('split_duration', _WRITER.split_duration, 'seconds per file before splitting; '
+              '0: never', True, 0.0, 1e9),
+    ParamSpec('rosbag2_metadata', _WRITER.rosbag2_metadata, 'write the rosbag2 metadata '
+              'record', True),
+    ParamSpec('qos_depth', DEFAULT_QOS_DEPTH, 'history depth (keep last) of every recording '
+              'subscription; absorbs executor stalls', True, 1, 10**7),
+    ParamSpec('discovery_period', 0.5, 'seconds between graph polls for topic types', True,
+              0.001, 3600.0),
+    ParamSpec('status_period', 5.0, 'seconds between status log lines; 0: off', True, 0.0,
+              1e6),
+    ParamSpec('drain', 256, 'messages taken per callback beyond the first (0: one per '
+              'callback)', True, 0, 10**6),
+    ParamSpec('diagnostics', True, 'publish the recorder status on /diagnostics (with each '
+              'status line and on an incompatible-QoS event)', True),
+    *qos_specs(QOS_TOPICS),
+)
 
 
 @dataclass(frozen=True)
 class RecorderConfig:
-    """The recorder's parameters, gathered (see ``docs/recording.md``)."""
+    """The recorder's parameters, gathered (see ``PARAMETERS`` and ``docs/recording.md``)."""
 
     output: str
     topics: tuple[str, ...]
@@ -64,6 +109,29 @@ class RecorderConfig:
     status_period: float = 5.0
     drain: int = 256
     diagnostics: bool = True
+    diagnostics_qos: QoSProfile | None = None
+
+    @classmethod
+    def from_values(cls, p: dict[str, Any]) -> RecorderConfig:
+        """Build from the declared ``{name: value}``.
+
+        Raises:
+            ConfigurationError: an invalid value (named), e.g. an empty topic list.
+
+        """
+        writer = WriterConfig(
+            compression=str(p['compression']), chunk_size=int(p['chunk_size']),
+            flush_interval=float(p['flush_interval']), split_size=int(p['split_size']),
+            split_duration=float(p['split_duration']),
+            rosbag2_metadata=bool(p['rosbag2_metadata']))
+        topics = tuple(t for t in p['topics'] if t)
+        if not topics:
+            raise ConfigurationError('topics is empty: nothing to record')
+        output = str(p['output']) or f'selfstab_{time.strftime("%Y%m%d-%H%M%S")}.mcap'
+        qos = qos_profile(read_qos(p, QOS_TOPICS)['diagnostics'])
+        return cls(output, topics, _parse_types(p['types']), writer, int(p['qos_depth']),
+                   float(p['discovery_period']), float(p['status_period']), int(p['drain']),
+                   bool(p['diagnostics']), qos)
 
 
 @dataclass(frozen=True)
@@ -117,11 +185,21 @@ def get_message(type_name: str) -> Any:
     return getattr(importlib.import_module(f'{pkg}.{ns}'), typ)
 
 
-def _qos_text(qos: QoSProfile) -> str:
+def policies(qos: Any) -> Policies:
+    """Return the reliability and durability of an rclpy profile in rosbag2's names."""
     reliable = 'reliable' if qos.reliability == ReliabilityPolicy.RELIABLE else 'best_effort'
     durable = ('transient_local' if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
                else 'volatile')
-    return f'{reliable}/{durable}'
+    return Policies(reliable, durable)
+
+
+def _profile(depth: int, want: Policies) -> QoSProfile:
+    qos = QoSProfile(depth=depth)
+    if want.reliability != 'reliable':
+        qos.reliability = ReliabilityPolicy.BEST_EFFORT
+    if want.durability == 'transient_local':
+        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return qos
 
 
 def _parse_types(entries: Sequence[str]) -> dict[str, str]:
@@ -136,6 +214,55 @@ def _parse_types(entries: Sequence[str]) -> dict[str, str]:
     return types
 
 
+def _recording_callback(name: str, json_topic: bool, write: Any, counter: SequenceCounter,
+                        slot: list[int], take: list[Any], msg_class: Any, drain: int,
+                        node: RecorderNode) -> Any:
+    """Return the subscription callback of one topic: count, write, drain what is queued.
+
+    One closure per topic keeps the per-message path short. After the message the executor
+    handed over, it takes what else is already queued on this subscription (up to ``drain``):
+    the executor's per-callback overhead, not the writing, limits ingest, so a burst costs one
+    executor round instead of one each. No lock: close() must run on the spinning thread or
+    after spinning stopped.
+    """
+    def callback(data: bytes, info: dict[str, Any]) -> None:
+        if node.closed:
+            return
+        tid = slot[0] or node.add_channel(name)
+        left = drain
+        while True:
+            if json_topic:
+                counter.add(sequence_number(data))
+            else:
+                counter.received += 1
+            write(tid, data, info['received_timestamp'], info['source_timestamp'])
+            if not left:
+                return
+            left -= 1
+            got = take[0](msg_class, True)
+            if got is None:
+                return
+            data, info = got
+    return callback
+
+
+def diagnostics_status(s: RecorderSummary, name: str) -> DiagnosticStatus:
+    """Return the recorder's DiagnosticStatus: WARN on drops or incompatible QoS."""
+    status = DiagnosticStatus(name=f'{name}: recorder', hardware_id=name)
+    problems = s.dropped or s.incompatible_qos
+    status.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
+    status.message = (f'dropped {s.dropped}, incompatible QoS events {s.incompatible_qos}'
+                      if problems else 'recording')
+    values = [('received', s.received), ('written', s.written), ('dropped', s.dropped),
+              ('incompatible_qos', s.incompatible_qos)]
+    for t in s.topics:
+        values += [(f'{t.topic} received', t.received), (f'{t.topic} qos', t.qos)]
+        if t.incompatible_qos:
+            values.append((f'{t.topic} incompatible_qos', t.incompatible_qos))
+    status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
+    return status
+
+
 class RecorderNode(Node):
     """Record configured topics to MCAP; see the module docstring."""
 
@@ -146,91 +273,41 @@ class RecorderNode(Node):
         ``parameter_overrides``, ...).
 
         Raises:
-            ConfigurationError: a parameter value is invalid.
+            ConfigurationError: a parameter value is invalid (one line naming it).
             RecordingError: the output file cannot be created.
 
         """
         super().__init__(node_name, **kwargs)
-        self.config = self._declare()
+        try:
+            self.config = RecorderConfig.from_values(declare_all(self, PARAMETERS))
+        except ConfigError as exc:
+            raise ConfigurationError(str(exc)) from None
         self._writer = McapWriter(
             self.config.output, self.config.writer,
             description={'node': self.get_fully_qualified_name(),
                          'topics': ','.join(self.config.topics)})
-        self._resolved: dict[str, str] = {}
+        self._resolved = {t: self.resolve_topic_name(t) for t in self.config.topics}
         self._slots: dict[str, list[int]] = {}
         self._types: dict[str, str] = {}
         self._counters: dict[str, SequenceCounter] = {}
         self._subs: dict[str, Any] = {}
         self._sub_specs: dict[str, tuple[Any, Any, list[Any]]] = {}
-        self._incompatible: dict[str, int] = {}
-        self._resubscribed: dict[str, int] = {}
+        self.adaptive = AdaptiveQos()
         self._adapt_timer: Any = None
-        self._closed = False
+        self.closed = False
         self._summary: RecorderSummary | None = None
-        for topic in self.config.topics:
-            self._resolved[topic] = self.resolve_topic_name(topic)
         self._discover()
         self._discovery_timer = self.create_timer(self.config.discovery_period, self._discover)
         flush = self.config.writer.flush_interval
         self._flush_timer = self.create_timer(flush, self._flush) if flush > 0 else None
         self._status_timer = (self.create_timer(self.config.status_period, self._log_status)
                               if self.config.status_period > 0 else None)
-        self._diagnostics = (self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._diagnostics = (self.create_publisher(DiagnosticArray, '/diagnostics',
+                                                   self.config.diagnostics_qos or 10)
                              if self.config.diagnostics else None)
         self.get_logger().info(
             f'recording {len(self.config.topics)} topics to {self.config.output} '
             f'({self.config.writer.compression}, chunk {self.config.writer.chunk_size} B)')
-
-    # --- parameters --------------------------------------------------------------------------
-
-    def _declare(self) -> RecorderConfig:
-        stamp = time.strftime('%Y%m%d-%H%M%S')
-        d = WriterConfig()
-        spec: list[tuple[str, Any, str]] = [
-            ('output', f'selfstab_{stamp}.mcap', 'MCAP file to write (split files get _1, _2)'),
-            ('topics', list(DEFAULT_TOPICS), 'topics to record (relative names resolve)'),
-            ('types', list(DEFAULT_TYPES),
-             'topic=pkg/msg/Type entries; other topics take their type from the graph'),
-            ('compression', d.compression, 'chunk compression: zstd, lz4 or none'),
-            ('chunk_size', d.chunk_size, 'uncompressed bytes per chunk'),
-            ('flush_interval', d.flush_interval,
-             'seconds; an open chunk is written at least this often (bounds loss on SIGKILL)'),
-            ('split_size', d.split_size, 'bytes per file before splitting; 0 never'),
-            ('split_duration', d.split_duration, 'seconds per file before splitting; 0 never'),
-            ('rosbag2_metadata', d.rosbag2_metadata, 'write the rosbag2 metadata record'),
-            ('qos_depth', DEFAULT_QOS_DEPTH,
-             'subscription history depth (keep_last); absorbs executor stalls'),
-            ('discovery_period', 0.5, 'seconds between graph polls for topic types'),
-            ('status_period', 5.0, 'seconds between status log lines; 0 off'),
-            ('drain', 256, 'messages taken per callback beyond the first (0: one per callback)'),
-            ('diagnostics', True,
-             'publish the recorder status on /diagnostics (with each status line and on an '
-             'incompatible-QoS event)'),
-        ]
-        for name, default, text in spec:
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=text, read_only=True))
-        p = {name: self.get_parameter(name).value for name, _, _ in spec}
-        try:
-            writer = WriterConfig(
-                compression=str(p['compression']), chunk_size=int(p['chunk_size']),
-                flush_interval=float(p['flush_interval']), split_size=int(p['split_size']),
-                split_duration=float(p['split_duration']),
-                rosbag2_metadata=bool(p['rosbag2_metadata']))
-        except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f'recorder parameters: {exc}') from None
-        topics = tuple(t for t in p['topics'] if t)
-        if not topics:
-            raise ConfigurationError('topics is empty: nothing to record')
-        if int(p['qos_depth']) < 1:
-            raise ConfigurationError(f'qos_depth must be >= 1, got {p["qos_depth"]}')
-        if float(p['discovery_period']) <= 0:
-            raise ConfigurationError(
-                f'discovery_period must be > 0, got {p["discovery_period"]}')
-        return RecorderConfig(str(p['output']), topics, _parse_types(p['types']), writer,
-                              int(p['qos_depth']), float(p['discovery_period']),
-                              float(p['status_period']), int(p['drain']),
-                              bool(p['diagnostics']))
 
     # --- subscriptions -----------------------------------------------------------------------
 
@@ -239,8 +316,7 @@ class RecorderNode(Node):
         return self.config.types.get(topic) or self.config.types.get(resolved)
 
     def _discover(self) -> None:
-        if self._closed:
-            self._discovery_timer_cancel()
+        if self.closed:
             return
         self._adapt_qos()
         pending = [t for t in self.config.topics if t not in self._subs]
@@ -259,63 +335,36 @@ class RecorderNode(Node):
                 typ = normalize_type_name(found[0])
             self._subscribe(topic, typ)
 
-    def _discovery_timer_cancel(self) -> None:
-        timer = getattr(self, '_discovery_timer', None)
-        if timer is not None:
-            timer.cancel()
-
-    def _request_qos(self, name: str) -> QoSProfile:
-        # Like rosbag2: reliable only if every publisher is, transient_local only if every
-        # publisher is; with no publisher yet, reliable and volatile (adapted when one appears).
-        qos = QoSProfile(depth=self.config.qos_depth)
-        infos = self.get_publishers_info_by_topic(name)
-        if infos and any(i.qos_profile.reliability != ReliabilityPolicy.RELIABLE
-                         for i in infos):
-            qos.reliability = ReliabilityPolicy.BEST_EFFORT
-        if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                         for i in infos):
-            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
-        return qos
+    def _offered(self, name: str) -> list[Policies]:
+        return [policies(i.qos_profile) for i in self.get_publishers_info_by_topic(name)]
 
     def _adapt_qos(self) -> None:
         """Re-subscribe a topic whose subscription cannot match one of its publishers.
 
-        A reliable subscription does not match a best-effort publisher, a transient-local one
-        does not match a volatile publisher: when such a publisher appears (polled with the
-        discovery period, and at once on an incompatible-QoS event) the subscription is made
-        again with the QoS the publishers now call for, as ``ros2 bag record`` does.
+        Polled with the discovery period, and at once on an incompatible-QoS event; the rule
+        is :class:`selfstab_ros.recording.adaptive_qos.AdaptiveQos`'s.
         """
         if self._adapt_timer is not None:
             self.destroy_timer(self._adapt_timer)
             self._adapt_timer = None
-        if self._closed:
+        if self.closed:
             return
         for topic, sub in list(self._subs.items()):
             if sub is None:
                 continue
             name = self._resolved[topic]
-            want = self._request_qos(name)
-            have = sub.qos_profile
-            if (want.reliability, want.durability) == (have.reliability, have.durability):
+            want = self.adaptive.adapt(name, policies(sub.qos_profile), self._offered(name))
+            if want is None:
                 continue
-            incompatible = (
-                (have.reliability == ReliabilityPolicy.RELIABLE
-                 and want.reliability != ReliabilityPolicy.RELIABLE)
-                or (have.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                    and want.durability != DurabilityPolicy.TRANSIENT_LOCAL))
-            if not incompatible:
-                continue  # rosbag2 does not upgrade a working subscription either
             msg_class, callback, take = self._sub_specs[name]
             self.destroy_subscription(sub)
-            self._subs[topic] = self._create_subscription(name, msg_class, callback, take, want)
-            self._resubscribed[name] = self._resubscribed.get(name, 0) + 1
-            self.get_logger().info(
-                f're-subscribed {name} {_qos_text(want)} to match its publishers')
+            self._subs[topic] = self._create_subscription(
+                name, msg_class, callback, take, _profile(self.config.qos_depth, want))
+            self.get_logger().info(f're-subscribed {name} {want.text} to match its publishers')
 
     def _on_incompatible(self, name: str, event: Any) -> None:
-        self._incompatible[name] = (self._incompatible.get(name, 0)
-                                    + max(int(getattr(event, 'total_count_change', 1)), 1))
-        if self._adapt_timer is None and not self._closed:
+        self.adaptive.on_incompatible(name, int(getattr(event, 'total_count_change', 1)))
+        if self._adapt_timer is None and not self.closed:
             # not from inside the subscription's own event callback: on the next spin
             self._adapt_timer = self.create_timer(0.0, self._adapt_qos)
         self._publish_diagnostics()
@@ -340,65 +389,26 @@ class RecorderNode(Node):
             return
         name = self._resolved[topic]
         self._types[name] = typ
-        counter = SequenceCounter()
-        self._counters[name] = counter
-        json_topic = typ == _JSON_TYPE
-        write = self._writer.write
-        slot = [0]  # the writer's topic id, set at the first message
-        self._slots[name] = slot
+        counter = self._counters[name] = SequenceCounter()
+        slot = self._slots[name] = [0]  # the writer's topic id, set at the first message
         take: list[Any] = []  # the subscription's take_message, set below
-        drain = self.config.drain
-
-        # One closure per topic keeps the per-message path short: count, write. After the
-        # message the executor handed over, it takes what else is already queued on this
-        # subscription (up to ``drain``): the executor's per-callback overhead, not the
-        # writing, limits ingest, so a burst costs one executor round instead of one each.
-        # No lock: close() must run on the spinning thread or after spinning stopped.
-        if json_topic:
-            def callback(data: bytes, info: dict[str, Any]) -> None:
-                if self._closed:
-                    return
-                tid = slot[0] or self._add_channel(name)
-                left = drain
-                while True:
-                    counter.add(sequence_number(data))
-                    write(tid, data, info['received_timestamp'], info['source_timestamp'])
-                    if not left:
-                        return
-                    left -= 1
-                    got = take[0](msg_class, True)
-                    if got is None:
-                        return
-                    data, info = got
-        else:
-            def callback(data: bytes, info: dict[str, Any]) -> None:
-                if self._closed:
-                    return
-                tid = slot[0] or self._add_channel(name)
-                left = drain
-                while True:
-                    counter.received += 1
-                    write(tid, data, info['received_timestamp'], info['source_timestamp'])
-                    if not left:
-                        return
-                    left -= 1
-                    got = take[0](msg_class, True)
-                    if got is None:
-                        return
-                    data, info = got
-
-        qos = self._request_qos(name)
+        callback = _recording_callback(name, typ == _JSON_TYPE, self._writer.write, counter,
+                                       slot, take, msg_class, self.config.drain, self)
+        want = requested(self._offered(name))
         self._sub_specs[name] = (msg_class, callback, take)
-        self._subs[topic] = self._create_subscription(name, msg_class, callback, take, qos)
-        self.get_logger().info(f'recording {name} [{typ}] {_qos_text(qos)}')
+        self._subs[topic] = self._create_subscription(
+            name, msg_class, callback, take, _profile(self.config.qos_depth, want))
+        self.get_logger().info(f'recording {name} [{typ}] {want.text}')
 
-    def _add_channel(self, name: str) -> int:
-        # At the first message the publishers are known: record their offered QoS and type
-        # hash in the channel, as rosbag2 does.
-        infos = self.get_publishers_info_by_topic(name)
+    def add_channel(self, name: str) -> int:
+        """Register ``name`` with the writer at its first message; return the topic id.
+
+        The publishers are known then: their offered QoS and type hash go into the channel, as
+        rosbag2 does.
+        """
         profiles: list[QosProfile] = []
         type_hash = ''
-        for info in infos:
+        for info in self.get_publishers_info_by_topic(name):
             q = info.qos_profile
             profiles.append(profile_from_policies(
                 q.history, q.depth, q.reliability, q.durability, q.deadline.nanoseconds,
@@ -416,7 +426,7 @@ class RecorderNode(Node):
     # --- status ------------------------------------------------------------------------------
 
     def _flush(self) -> None:
-        if not self._closed:
+        if not self.closed:
             self._writer.maybe_flush(time.time_ns())
 
     def status(self) -> RecorderSummary:
@@ -425,23 +435,20 @@ class RecorderNode(Node):
             return self._summary
         written = self._writer.counts()
         topics = []
-        qos_of = {self._resolved[t]: _qos_text(sub.qos_profile)
+        qos_of = {self._resolved[t]: policies(sub.qos_profile).text
                   for t, sub in self._subs.items() if sub is not None}
+        a = self.adaptive
         for name, typ in self._types.items():
             c = self._counters[name]
             topics.append(TopicStatus(name, typ, c.received, written.get(name, 0), c.sent,
-                                      c.missing, c.before_first,
-                                      self._incompatible.get(name, 0), qos_of.get(name, ''),
-                                      self._resubscribed.get(name, 0)))
+                                      c.missing, c.before_first, a.incompatible.get(name, 0),
+                                      qos_of.get(name, ''), a.resubscribed.get(name, 0)))
         unsubscribed = tuple(self._resolved[t] for t in self.config.topics
                              if self._subs.get(t) is None)
         return RecorderSummary(
-            tuple(str(p) for p in self._written_paths()), tuple(topics),
+            tuple(str(p) for p in self._writer.paths), tuple(topics),
             sum(t.received for t in topics), sum(t.written for t in topics),
             sum(t.missing for t in topics), unsubscribed)
-
-    def _written_paths(self) -> tuple[Path, ...]:
-        return self._writer.paths
 
     def _log_status(self) -> None:
         s = self.status()
@@ -452,24 +459,11 @@ class RecorderNode(Node):
         self._publish_diagnostics(s)
 
     def _publish_diagnostics(self, s: RecorderSummary | None = None) -> None:
-        """Publish the accounting on /diagnostics: WARN on drops or incompatible QoS."""
-        if self._diagnostics is None or self._closed or not self.context.ok():
+        """Publish the accounting on /diagnostics (:func:`diagnostics_status`)."""
+        if self._diagnostics is None or self.closed or not self.context.ok():
             return
-        s = s or self.status()
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: recorder',
-                                  hardware_id=self.get_fully_qualified_name())
-        problems = s.dropped or s.incompatible_qos
-        status.level = DiagnosticStatus.WARN if problems else DiagnosticStatus.OK
-        status.message = (f'dropped {s.dropped}, incompatible QoS events {s.incompatible_qos}'
-                          if problems else 'recording')
-        values = [('received', s.received), ('written', s.written), ('dropped', s.dropped),
-                  ('incompatible_qos', s.incompatible_qos)]
-        for t in s.topics:
-            values += [(f'{t.topic} received', t.received), (f'{t.topic} qos', t.qos)]
-            if t.incompatible_qos:
-                values.append((f'{t.topic} incompatible_qos', t.incompatible_qos))
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
-        msg = DiagnosticArray(status=[status])
+        msg = DiagnosticArray(status=[diagnostics_status(s or self.status(),
+                                                         self.get_fully_qualified_name())])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(msg)
 
@@ -484,7 +478,7 @@ class RecorderNode(Node):
         """
         if self._summary is not None:
             return self._summary
-        self._closed = True
+        self.closed = True
         before = self.status()
         for timer in (self._discovery_timer, self._flush_timer, self._status_timer,
                       self._adapt_timer):
@@ -526,35 +520,31 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
+def _spin_then_summarize(node: RecorderNode) -> None:
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    finally:
+        print(node.close().to_json(), flush=True)
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the recorder until SIGINT/SIGTERM, then finish the file and print the summary.
 
+    Exits 0 on Ctrl-C or an external shutdown, 2 with one line on stderr on a configuration
+    or recording error (as every node's main, :func:`selfstab_ros.node_main.run_node`).
     Spun by a SingleThreadedExecutor: the callbacks need MessageInfo (the publisher's source
     timestamp is the publish time), which this rclpy's EventsExecutor cannot deliver (it
     raises SystemError), and draining each subscription per callback makes the plain executor
     as fast as a bare EventsExecutor subscriber here (docs/recording.md has the numbers).
     """
-    rclpy.init(args=args)
-    node: RecorderNode | None = None
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RecordingError as exc:
-        print(f'recorder: {exc}', file=sys.stderr)
-    finally:
-        if node is not None:
-            summary = node.close()
-            print(summary.to_json(), flush=True)
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node('recorder', RecorderNode, args, _spin_then_summarize)
 
 
-__all__ = ['DEFAULT_TOPICS', 'DEFAULT_TYPES', 'Parameter', 'RecorderConfig', 'RecorderNode',
-           'RecorderSummary', 'TopicStatus', 'main']
+__all__ = ['DEFAULT_TOPICS', 'DEFAULT_TYPES', 'PARAMETERS', 'Parameter', 'RecorderConfig',
+           'RecorderNode', 'RecorderSummary', 'TopicStatus', 'diagnostics_status', 'main',
+           'policies']
 
 
 if __name__ == '__main__':

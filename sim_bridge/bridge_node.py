@@ -4,6 +4,10 @@
 :class:`sim_bridge.session.Session`: it publishes ``state`` (``Float64MultiArray``), ``/clock``
 (sim time), ``perturbations`` and ``episodes`` (JSON ``String`` with ``seq``), subscribes to
 ``cmd`` (``Int32``), and offers ``~/perturb`` and ``~/reset`` (``Trigger``). See docs/sim.md.
+Parameters are ``PARAMETERS`` (:mod:`selfstab_ros.ros.params`), QoS per topic included.
+Constructing the node is cheap: :meth:`SimBridgeNode.configure` connects PyBullet and builds
+the world, on the first spin (``autostart``) or when called (``main`` calls it first, so a bad
+layout exits 2 with one line).
 
 Pacing (docs/interfaces.md): with ``lockstep: true`` it publishes state k and steps only when
 the command answering it arrives; commands published before state k (a supervisor's watchdog
@@ -17,20 +21,24 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+import rclpy
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.params import (
+    ParamSpec,
+    QosDefault,
+    declare_all,
+    qos_profile,
+    qos_specs,
+    read_qos,
+    validator,
+)
 from sim_bridge.session import (
     Session,
     SessionParams,
@@ -40,53 +48,61 @@ from sim_bridge.session import (
     to_json,
 )
 from sim_bridge.worlds.bullet import direct_client
+from sim_bridge.worlds.pybullet_grid import PERTURB_KINDS
 
 WORLDS = ('maze', 'lander')
 #: world -> (default rate_hz, default max_steps)
 _DEFAULTS = {'maze': (10.0, 200), 'lander': (50.0, 1000)}
+_BIG = 10**9
+#: The topics with configurable QoS (``qos.<topic>.*``) and their defaults.
+QOS_TOPICS = {'state': QosDefault(10), 'cmd': QosDefault(10), 'perturbations': QosDefault(100),
+              'episodes': QosDefault(100), 'clock': QosDefault(10)}
 
-_PARAMS: tuple[tuple[str, Any, str, dict[str, Any]], ...] = (
-    ('world', 'maze', 'maze (the grid robot) or lander', {'read_only': True}),
-    ('layout', 'open', 'maze layout name (config/maze_<name>.txt) or path', {'read_only': True}),
-    ('lockstep', True, 'step when the command answering the last state arrives (else at '
-     'rate_hz)', {'read_only': True}),
-    ('rate_hz', 0.0, 'fixed stepping rate; 0: the world default (maze 10, lander 50)',
-     {'low': 0.0, 'high': 1000.0, 'read_only': True}),
-    ('perturb_prob', 0.05, 'probability of a random perturbation after each step',
-     {'low': 0.0, 'high': 1.0}),
-    ('perturb_kind', 'impulse', 'maze: impulse (slides, walls stop it) or displacement',
-     {'read_only': True}),
-    ('perturb_max', 6, 'maze: a perturbation pushes 1..perturb_max cells',
-     {'int_low': 1, 'int_high': 100, 'read_only': True}),
-    ('max_steps', 0, 'episode step limit (outcome timeout); 0: the world default (maze 200, '
-     'lander 1000)', {'int_low': 0, 'int_high': 10**9, 'read_only': True}),
-    ('max_episodes', 0, 'stop stepping after this many episodes; 0: never',
-     {'int_low': 0, 'int_high': 10**9}),
-    ('seed', 0, 'seeds start states, physics noise and perturbations',
-     {'int_low': 0, 'int_high': 2**31 - 1, 'read_only': True}),
-    ('safe_x', 0.4, 'lander: lambda of the safety constraint |x| <= lambda, for extents and '
-     'recoveries', {'low': 1e-6, 'high': 0.999999, 'read_only': True}),
-    ('cmd_timeout', 5.0, 'lockstep: republish the state when no command came for this long (s)',
-     {'low': 0.01, 'high': 3600.0}),
-    ('wait_for_subscribers', 1, 'publish the first state once state has this many subscribers '
-     'and cmd a publisher', {'int_low': 0, 'int_high': 100, 'read_only': True}),
-    ('start_delay', 0.5, 'then wait this long (s) more, so every node has matched every topic',
-     {'low': 0.0, 'high': 60.0, 'read_only': True}),
-    ('perturb_at_step', 0, 'also perturb every episode after this step, as the demand_* '
-     'parameters say; 0: never', {'int_low': 0, 'int_high': 10**9}),
-    ('demand_direction', -1, 'maze ~/perturb: direction N S E W = 0..3; -1 random',
-     {'int_low': -1, 'int_high': 3}),
-    ('demand_cells', 0, 'maze ~/perturb: cells to push; 0 random', {'int_low': 0,
-                                                                    'int_high': 1000}),
-    ('demand_impulse', 0.0, 'lander ~/perturb: lateral impulse (N s, signed); 0 random',
-     {'low': -1000.0, 'high': 1000.0}),
-    ('publish_clock', True, 'publish /clock (sim time)', {'read_only': True}),
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('autostart', True, 'configure (connect PyBullet, build the world) on the first '
+              'spin; false: only when configure() is called', True),
+    ParamSpec('world', 'maze', 'maze (the grid robot) or lander', True, choices=WORLDS),
+    ParamSpec('layout', 'open', 'maze layout name (config/maze_<name>.txt) or path', True),
+    ParamSpec('lockstep', True, 'step when the command answering the last state arrives (else '
+              'at rate_hz)', True),
+    ParamSpec('rate_hz', 0.0, 'fixed stepping rate; 0: the world default (maze 10, lander 50)',
+              True, 0.0, 1000.0),
+    ParamSpec('perturb_prob', 0.05, 'probability of a random perturbation after each step',
+              low=0.0, high=1.0),
+    ParamSpec('perturb_kind', 'impulse', 'maze: impulse (slides, walls stop it) or '
+              'displacement', True, choices=PERTURB_KINDS),
+    ParamSpec('perturb_max', 6, 'maze: a perturbation pushes 1..perturb_max cells', True, 1,
+              100),
+    ParamSpec('max_steps', 0, 'episode step limit (outcome timeout); 0: the world default '
+              '(maze 200, lander 1000)', True, 0, _BIG),
+    ParamSpec('max_episodes', 0, 'stop stepping after this many episodes; 0: never', low=0,
+              high=_BIG),
+    ParamSpec('seed', 0, 'seeds start states, physics noise and perturbations', True, 0,
+              2**31 - 1),
+    ParamSpec('safe_x', 0.4, 'lander: lambda of the safety constraint |x| <= lambda, for '
+              'extents and recoveries', True, 1e-6, 0.999999),
+    ParamSpec('cmd_timeout', 5.0, 'lockstep: republish the state when no command came for '
+              'this long (s)', low=0.01, high=3600.0),
+    ParamSpec('wait_for_subscribers', 1, 'publish the first state once state has this many '
+              'subscribers and cmd a publisher', True, 0, 100),
+    ParamSpec('start_delay', 0.5, 'then wait this long (s) more, so every node has matched '
+              'every topic', True, 0.0, 60.0),
+    ParamSpec('perturb_at_step', 0, 'also perturb every episode after this step, as the '
+              'demand_* parameters say; 0: never', low=0, high=_BIG),
+    ParamSpec('demand_direction', -1, 'maze ~/perturb: direction N S E W = 0..3; -1 random',
+              low=-1, high=3),
+    ParamSpec('demand_cells', 0, 'maze ~/perturb: cells to push; 0 random', low=0, high=1000),
+    ParamSpec('demand_impulse', 0.0, 'lander ~/perturb: lateral impulse (N s, signed); 0 '
+              'random', low=-1000.0, high=1000.0),
+    ParamSpec('publish_clock', True, 'publish /clock (sim time)', True),
+    *qos_specs(QOS_TOPICS),
 )
+_NOT_BRIDGE = ('autostart',)
 
 
 @dataclass(frozen=True)
 class BridgeParams:
-    """The bridge's parameters, typed (see ``_PARAMS`` for their meaning)."""
+    """The bridge's parameters, typed (see ``PARAMETERS`` for their meaning; QoS aside)."""
 
     world: str
     layout: str
@@ -112,16 +128,10 @@ class BridgeParams:
         if self.world not in WORLDS:
             raise ConfigError(f'world must be one of {WORLDS}, got {self.world!r}')
 
-
-def _descriptor(name: str, text: str, opts: dict[str, Any]) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=text, read_only=opts.get('read_only', False))
-    if 'low' in opts:
-        d.floating_point_range = [FloatingPointRange(from_value=float(opts['low']),
-                                                     to_value=float(opts['high']))]
-    if 'int_low' in opts:
-        d.integer_range = [IntegerRange(from_value=int(opts['int_low']),
-                                        to_value=int(opts['int_high']))]
-    return d
+    @classmethod
+    def from_values(cls, values: dict[str, Any]) -> BridgeParams:
+        """Build from ``{name: value}`` (extra names, the QoS ones, are ignored)."""
+        return cls(**{k: values[k] for k in cls.__dataclass_fields__})
 
 
 def make_world(params: BridgeParams, client: Any) -> tuple[Any, Any]:
@@ -143,31 +153,33 @@ class SimBridgeNode(Node):
     """The sim bridge (see the module docstring)."""
 
     def __init__(self, node_name: str = 'sim_bridge', **kwargs: Any) -> None:
-        """Declare parameters, build the world, create topics, services and the timer."""
+        """Declare parameters, create topics, services and the timer; connect nothing yet.
+
+        The world (PyBullet) is built by :meth:`configure`: on the first spin with
+        ``autostart``, else when called.
+
+        Raises:
+            ConfigError: a parameter is out of range or not one of its choices.
+
+        """
         super().__init__(node_name, **kwargs)
-        for name, default, text, opts in _PARAMS:
-            self.declare_parameter(name, default, _descriptor(name, text, opts))
-        values = {name: self.get_parameter(name).value for name, *_ in _PARAMS}
-        self.params = p = BridgeParams(**values)
-        rate, steps = _DEFAULTS[p.world]
+        values = declare_all(self, PARAMETERS)
+        self.params = p = BridgeParams.from_values(values)
+        qos = {t: qos_profile(q) for t, q in read_qos(values, QOS_TOPICS).items()}
+        rate, _ = _DEFAULTS[p.world]
         self.rate_hz = p.rate_hz or rate
-        self._client = direct_client()
-        self.world, regions = make_world(p, self._client)
-        self.session = Session(self.world, regions, SessionParams(
-            p.perturb_prob, p.max_steps or steps, p.seed))
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                              reliability=ReliabilityPolicy.RELIABLE)
-        reports = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                             reliability=ReliabilityPolicy.RELIABLE)
-        self._state_pub = self.create_publisher(Float64MultiArray, 'state', reliable)
-        self._pert_pub = self.create_publisher(String, 'perturbations', reports)
-        self._episode_pub = self.create_publisher(String, 'episodes', reports)
-        self._clock_pub = (self.create_publisher(Clock, '/clock', 10) if p.publish_clock
-                           else None)
-        self.create_subscription(Int32, 'cmd', self._on_cmd, reliable)
+        self._client: Any = None
+        self.world: Any = None
+        self.session: Session | None = None
+        self._state_pub = self.create_publisher(Float64MultiArray, 'state', qos['state'])
+        self._pert_pub = self.create_publisher(String, 'perturbations', qos['perturbations'])
+        self._episode_pub = self.create_publisher(String, 'episodes', qos['episodes'])
+        self._clock_pub = (self.create_publisher(Clock, '/clock', qos['clock'])
+                           if p.publish_clock else None)
+        self.create_subscription(Int32, 'cmd', self._on_cmd, qos['cmd'])
         self.create_service(Trigger, '~/perturb', self._on_perturb)
         self.create_service(Trigger, '~/reset', self._on_reset)
-        self.session.schedule(p.perturb_at_step, self._demand_spec())
+        self.add_on_set_parameters_callback(validator(PARAMETERS))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pert_seq = 0
         self._episode_seq = 0
@@ -182,27 +194,60 @@ class SimBridgeNode(Node):
         self.republished = 0
         self.discarded = 0
         self.steps = 0
+        self._autostart = bool(values['autostart'])
         period = 0.05 if p.lockstep else 1.0 / self.rate_hz
         self._timer = self.create_timer(period, self._on_timer)
+
+    def configure(self) -> SimBridgeNode:
+        """Connect PyBullet and build the world and the session (once); return the node.
+
+        Raises:
+            ConfigError: the world cannot be built (an unknown layout, a bad file), one line.
+
+        """
+        if self.session is not None:
+            return self
+        p = self.params
+        client = direct_client()
+        try:
+            world, regions = make_world(p, client)
+        except SelfStabError:
+            client.disconnect()
+            raise
+        _, steps = _DEFAULTS[p.world]
+        self._client, self.world = client, world
+        self.session = Session(world, regions, SessionParams(
+            p.perturb_prob, p.max_steps or steps, p.seed))
+        self.session.schedule(p.perturb_at_step, self._demand_spec())
+        self.get_logger().info(f'configured: {p.world}'
+                               + (f' (layout {p.layout})' if p.world == 'maze' else ''))
+        return self
+
+    @property
+    def configured(self) -> bool:
+        """Whether the world is built (:meth:`configure` succeeded)."""
+        return self.session is not None
 
     # --- parameters ------------------------------------------------------------------------
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
         """Apply run-time changes (perturb_prob, max_episodes, demand_*, cmd_timeout, ...).
 
-        rclpy has already checked types, ranges and read-only from the descriptors.
+        rclpy has already checked types, ranges and read-only from the descriptors, and the
+        spec's validator the choices.
         """
         current = {k: getattr(self.params, k) for k in BridgeParams.__dataclass_fields__}
         current.update({p.name: p.value for p in params if p.name in current})
         try:
             new = BridgeParams(**current)
-            session = SessionParams(float(new.perturb_prob), self.session.params.max_steps,
-                                    self.session.params.seed)
         except SelfStabError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.params = new
-        self.session.params = session
-        self.session.schedule(new.perturb_at_step, self._demand_spec())
+        if self.session is not None:
+            self.session.params = SessionParams(float(new.perturb_prob),
+                                                self.session.params.max_steps,
+                                                self.session.params.seed)
+            self.session.schedule(new.perturb_at_step, self._demand_spec())
         return SetParametersResult(successful=True)
 
     # --- publishing ------------------------------------------------------------------------
@@ -257,6 +302,15 @@ class SimBridgeNode(Node):
         p = self.params
         if self.finished:
             return
+        if self.session is None:
+            if not self._autostart:
+                return
+            try:
+                self.configure()
+            except SelfStabError as exc:
+                self.finished = True  # nothing to step: stay idle, say why once
+                self.get_logger().error(f'cannot configure: {exc}')
+                return
         if not self._started:
             now = time.monotonic()
             if self._ready_since is None and self._ready():
@@ -282,6 +336,8 @@ class SimBridgeNode(Node):
         self._step(cmd)
 
     def _on_cmd(self, msg: Int32, info: Any) -> None:
+        if self.session is None:
+            return
         if not self.params.lockstep:
             self._latest_cmd = int(msg.data)
             return
@@ -305,6 +361,9 @@ class SimBridgeNode(Node):
         return spec
 
     def _on_perturb(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        if self.session is None:
+            response.success, response.message = False, 'not configured'
+            return response
         spec = self._demand_spec()
         self.session.request_perturbation(spec)
         response.success = True
@@ -312,7 +371,7 @@ class SimBridgeNode(Node):
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        if not self._started or self.finished:
+        if self.session is None or not self._started or self.finished:
             response.success = False
             response.message = 'not running'
             return response
@@ -325,8 +384,10 @@ class SimBridgeNode(Node):
     def destroy_node(self) -> None:
         """Release the world and the physics client, then the node."""
         try:
-            self.world.close()
-            self._client.disconnect()
+            if self.world is not None:
+                self.world.close()
+            if self._client is not None:
+                self._client.disconnect()
         except Exception:  # noqa: BLE001, S110 -- already disconnected
             pass
         super().destroy_node()
@@ -334,7 +395,11 @@ class SimBridgeNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the bridge until shutdown (``ros2 run selfstab_ros sim_bridge``)."""
-    run_node('sim_bridge', SimBridgeNode, args)
+    def configure_and_spin(node: SimBridgeNode) -> None:
+        node.configure()  # a bad layout exits 2 with one line before any spinning
+        rclpy.spin(node)
+
+    run_node('sim_bridge', SimBridgeNode, args, configure_and_spin)
 
 
 if __name__ == '__main__':

@@ -25,25 +25,57 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.distributed.synthetic import DIRECTIONS, Wanderer
 from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.params import (
+    ParamSpec,
+    QosDefault,
+    declare_all,
+    qos_profile,
+    qos_specs,
+    read_qos,
+)
 from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
 
-_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE)
-_REPORTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE)
-
-
-def _declare(node: Node, values: dict[str, tuple[Any, str]]) -> dict[str, Any]:
-    return {name: node.declare_parameter(name, default, ParameterDescriptor(
-        description=text, read_only=True)).value for name, (default, text) in values.items()}
+_BIG = 10**9
+#: The base's topics with configurable QoS (``qos.<topic>.*``).
+BASE_QOS = {'odom': QosDefault(10), 'cmd_vel': QosDefault(10),
+            'perturbations': QosDefault(100), 'episodes': QosDefault(100)}
+BASE_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('lockstep', True, 'step when the command answering the last odometry arrives',
+              True),
+    ParamSpec('rate_hz', 10.0, 'stepping rate without lockstep', True, 0.1, 1000.0),
+    ParamSpec('dt', 0.1, 'simulated seconds per step (the control period)', True, 1e-4, 10.0),
+    ParamSpec('cmd_timeout', 0.5, 'lockstep: republish odometry after this long without a '
+              'command; else: stop when commands are this old (s)', True, 0.001, 3600.0),
+    ParamSpec('seed', 0, 'seeds start positions and shoves', True, 0, 2**31 - 1),
+    ParamSpec('shove_every', 0, 'shove the robot every this many steps; 0: only on ~/shove',
+              True, 0, _BIG),
+    ParamSpec('shove_low', 1.0, 'smallest shove, m/s of velocity change', True, 0.0, 100.0),
+    ParamSpec('shove_high', 2.0, 'largest shove, m/s of velocity change', True, 0.0, 100.0),
+    ParamSpec('yard', 3.0, 'beyond |x| or |y| = yard the episode ends and the robot restarts',
+              True, 0.01, 1e6),
+    ParamSpec('max_steps', 0, 'stop stepping after this many steps (the last odometry stays '
+              'published); 0: never', True, 0, _BIG),
+    ParamSpec('wait_for_subscribers', 1, 'start once odom has this many subscribers and '
+              'cmd_vel a publisher', True, 0, 100),
+    ParamSpec('start_delay', 0.3, 'then wait this long (s) so every node matched every topic',
+              True, 0.0, 60.0),
+    *qos_specs(BASE_QOS),
+)
+#: The driver's topics with configurable QoS.
+WANDER_QOS = {'odom': QosDefault(10), 'cmd_vel': QosDefault(10)}
+WANDER_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('seed', 0, 'seeds the waypoints', True, 0, 2**31 - 1),
+    ParamSpec('cruise', 0.5, 'driving speed (m/s)', True, 0.0, 100.0),
+    ParamSpec('area', 0.8, 'waypoints are drawn in |x|, |y| <= area', True, 0.0, 1e6),
+    ParamSpec('reach', 0.1, 'a waypoint this close counts as reached', True, 1e-6, 1e6),
+    *qos_specs(WANDER_QOS),
+)
 
 
 class HolonomicBridgeNode(Node):
@@ -52,31 +84,16 @@ class HolonomicBridgeNode(Node):
     def __init__(self, node_name: str = 'holonomic_base', **kwargs: Any) -> None:
         """Declare parameters, build the world, create topics, the service and the timer."""
         super().__init__(node_name, **kwargs)
-        p = _declare(self, {
-            'lockstep': (True, 'step when the command answering the last odometry arrives'),
-            'rate_hz': (10.0, 'stepping rate without lockstep'),
-            'dt': (0.1, 'simulated seconds per step (the control period)'),
-            'cmd_timeout': (0.5, 'lockstep: republish odometry after this long without a '
-                            'command; else: stop when commands are this old (s)'),
-            'seed': (0, 'seeds start positions and shoves'),
-            'shove_every': (0, 'shove the robot every this many steps; 0: only on ~/shove'),
-            'shove_low': (1.0, 'smallest shove, m/s of velocity change'),
-            'shove_high': (2.0, 'largest shove, m/s of velocity change'),
-            'yard': (3.0, 'beyond |x| or |y| = yard the episode ends and the robot restarts'),
-            'max_steps': (0, 'stop stepping after this many steps (the last odometry stays '
-                          'published); 0: never'),
-            'wait_for_subscribers': (1, 'start once odom has this many subscribers and '
-                                     'cmd_vel a publisher'),
-            'start_delay': (0.3, 'then wait this long (s) so every node matched every topic'),
-        })
+        p = declare_all(self, BASE_PARAMETERS)
+        qos = {t: qos_profile(q) for t, q in read_qos(p, BASE_QOS).items()}
         self.p = p
         self.world = HolonomicWorld(HolonomicParams(
             dt=float(p['dt']), shove_speed=(float(p['shove_low']), float(p['shove_high']))))
         self.world.reset(seed=int(p['seed']))
-        self._odom_pub = self.create_publisher(Odometry, 'odom', _RELIABLE)
-        self._pert_pub = self.create_publisher(String, 'perturbations', _REPORTS)
-        self._episode_pub = self.create_publisher(String, 'episodes', _REPORTS)
-        self.create_subscription(Twist, 'cmd_vel', self._on_cmd, _RELIABLE)
+        self._odom_pub = self.create_publisher(Odometry, 'odom', qos['odom'])
+        self._pert_pub = self.create_publisher(String, 'perturbations', qos['perturbations'])
+        self._episode_pub = self.create_publisher(String, 'episodes', qos['episodes'])
+        self.create_subscription(Twist, 'cmd_vel', self._on_cmd, qos['cmd_vel'])
         self.create_service(Trigger, '~/shove', self._on_shove)
         self.steps = 0
         self.finished = False
@@ -190,16 +207,12 @@ class WanderNode(Node):
     def __init__(self, node_name: str = 'wander', **kwargs: Any) -> None:
         """Declare parameters and create the odometry subscription and the command publisher."""
         super().__init__(node_name, **kwargs)
-        p = _declare(self, {
-            'seed': (0, 'seeds the waypoints'),
-            'cruise': (0.5, 'driving speed (m/s)'),
-            'area': (0.8, 'waypoints are drawn in |x|, |y| <= area'),
-            'reach': (0.1, 'a waypoint this close counts as reached'),
-        })
+        p = declare_all(self, WANDER_PARAMETERS)
+        qos = {t: qos_profile(q) for t, q in read_qos(p, WANDER_QOS).items()}
         self.p = p
         self.wanderer = Wanderer(int(p['seed']), float(p['area']), float(p['reach']))
-        self._pub = self.create_publisher(Twist, 'cmd_vel', _RELIABLE)
-        self.create_subscription(Odometry, 'odom', self._on_odom, _RELIABLE)
+        self._pub = self.create_publisher(Twist, 'cmd_vel', qos['cmd_vel'])
+        self.create_subscription(Odometry, 'odom', self._on_odom, qos['odom'])
         self.commands = 0
 
     def _on_odom(self, msg: Odometry) -> None:

@@ -10,7 +10,11 @@ between it and the robot exactly as in a robot stack. Policies (parameter ``poli
 * ``heuristic`` (lander default): ``selfstab_ros.worlds.heuristic_lander``, Gymnasium's heuristic;
 * ``mlp``: a trained lander network (``selfstab_ros.learning.mlp_policy``) from ``model_path``.
 
-A malformed state gets the stop command, so lock-step pacing never stalls on it.
+A malformed state gets the stop command, so lock-step pacing never stalls on it. Parameters
+are ``PARAMETERS`` (:mod:`selfstab_ros.ros.params`), QoS per topic included. Constructing the
+node is cheap: :meth:`PolicyNode.configure` loads the policy, on the first spin
+(``autostart``) or when called (``main`` calls it first, so a bad model path exits 2 with one
+line); until then each state is answered with the stop command.
 """
 from __future__ import annotations
 
@@ -20,32 +24,42 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.node_main import run_node
+from selfstab_ros.ros import resources
+from selfstab_ros.ros.params import (
+    ParamSpec,
+    QosDefault,
+    declare_all,
+    qos_profile,
+    qos_specs,
+    read_qos,
+)
 
-_CONFIG = Path(__file__).resolve().parents[1] / 'config'
+WORLDS = ('maze', 'lander')
 POLICIES = ('qtable', 'heuristic', 'mlp')
 _STOP = {'maze': -1, 'lander': 0}
 _DIM = {'maze': 2, 'lander': 8}
+#: The topics with configurable QoS (``qos.<topic>.*``): ``state`` in, ``nominal_cmd`` out.
+QOS_TOPICS = {'state': QosDefault(10), 'nominal': QosDefault(10)}
 
-
-def resolve_path(path: str) -> Path:
-    """Find a file as given, relative to the checkout, or in the installed package share."""
-    candidates = [Path(path), _CONFIG.parent / path]
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory('selfstab_ros')) / path)
-    except Exception:  # noqa: BLE001 -- ROS not sourced or the package not installed
-        pass
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    return Path(path)
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('autostart', True, 'load the policy on the first spin; false: only when '
+              'configure() is called', True),
+    ParamSpec('world', 'maze', 'maze or lander', True, choices=WORLDS),
+    ParamSpec('layout', 'open', 'maze layout, picks the Q-table', True),
+    ParamSpec('policy', '', 'qtable | heuristic | mlp; empty: the world default', True,
+              choices=('', *POLICIES)),
+    ParamSpec('model_path', '', 'policy file (looked up as selfstab_ros.ros.resources.find '
+              'does); empty: the default for the world', True),
+    ParamSpec('seed', 0, 'seeds the random moves of states without a Q-row', True, 0,
+              2**31 - 1),
+    *qos_specs(QOS_TOPICS),
+)
 
 
 def make_policy(world: str, policy: str, layout: str, model_path: str,
@@ -68,7 +82,8 @@ def make_policy(world: str, policy: str, layout: str, model_path: str,
         from selfstab_ros.learning.qlearning import QTable
 
         name = Path(layout).stem.removeprefix('maze_') if os.sep in layout else layout
-        table = QTable.load(resolve_path(model_path or f'config/models/maze_{name}_qtable.npz'))
+        default = f'config/models/maze_{name}_qtable.npz'
+        table = QTable.load(resources.find(model_path or default, cwd=bool(model_path)))
         rng = np.random.default_rng(seed)
 
         def qtable_action(state: np.ndarray) -> int:
@@ -84,7 +99,7 @@ def make_policy(world: str, policy: str, layout: str, model_path: str,
 
     if not model_path:
         raise ConfigError('policy mlp needs model_path')
-    net = MlpPolicy.load(resolve_path(model_path))
+    net = MlpPolicy.load(resources.find(model_path, cwd=True))
     return lambda state: int(net.action(state))
 
 
@@ -92,33 +107,61 @@ class PolicyNode(Node):
     """Publishes the policy's action for every state it receives."""
 
     def __init__(self, node_name: str = 'policy', **kwargs: Any) -> None:
-        """Declare parameters, load the policy, create the topics."""
+        """Declare parameters and create the topics; the policy loads in :meth:`configure`.
+
+        Raises:
+            ConfigError: a parameter is out of range or not one of its choices.
+
+        """
         super().__init__(node_name, **kwargs)
-
-        def declare(name: str, default: Any, text: str) -> Any:
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=text, read_only=True)).value
-
-        self.world = declare('world', 'maze', 'maze or lander')
-        layout = declare('layout', 'open', 'maze layout, picks the Q-table')
-        policy = declare('policy', '', 'qtable | heuristic | mlp; empty: the world default')
-        model_path = declare('model_path', '', 'policy file; empty: the default for the world')
-        seed = declare('seed', 0, 'seeds the random moves of states without a Q-row')
-        self.policy = make_policy(self.world, policy, layout, model_path, int(seed))
+        self.values = values = declare_all(self, PARAMETERS)
+        self.world = str(values['world'])
+        self.policy: Callable[[np.ndarray], int] | None = None
         self.stop = _STOP[self.world]
         self.dim = _DIM[self.world]
         self.count = 0
         self.rejected = 0
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        self._pub = self.create_publisher(Int32, 'nominal_cmd', qos)
-        self.create_subscription(Float64MultiArray, 'state', self._on_state, qos)
+        qos = read_qos(values, QOS_TOPICS)
+        self._pub = self.create_publisher(Int32, 'nominal_cmd', qos_profile(qos['nominal']))
+        self.create_subscription(Float64MultiArray, 'state', self._on_state,
+                                 qos_profile(qos['state']))
+        self._autostart = (self.create_timer(0.0, self._configure_on_spin)
+                           if values['autostart'] else None)
+
+    def configure(self) -> PolicyNode:
+        """Load the policy (once); return the node.
+
+        Raises:
+            ConfigError: the policy does not fit the world, or its file is nowhere
+                :func:`selfstab_ros.ros.resources.find` looks (one line listing where).
+            ModelFormatError: the policy file is unreadable.
+
+        """
+        if self.policy is None:
+            v = self.values
+            self.policy = make_policy(self.world, str(v['policy']), str(v['layout']),
+                                      str(v['model_path']), int(v['seed']))
+            self.get_logger().info(f'configured: {self.world} policy '
+                                   f'{v["policy"] or "(world default)"}')
+        return self
+
+    def _configure_on_spin(self) -> None:
+        if self._autostart is not None:
+            self.destroy_timer(self._autostart)
+            self._autostart = None
+        try:
+            self.configure()
+        except SelfStabError as exc:
+            self.get_logger().error(f'cannot configure: {exc}; answering every state with '
+                                    'the stop command')
 
     def _on_state(self, msg: Float64MultiArray) -> None:
         state = np.asarray(msg.data, dtype=np.float64)
         try:
             if state.shape != (self.dim,) or not np.all(np.isfinite(state)):
                 raise ConfigError(f'state {list(msg.data)} is not {self.dim} finite values')
+            if self.policy is None:
+                raise ConfigError('not configured (no policy loaded)')
             action = self.policy(state)
         except SelfStabError as exc:
             self.rejected += 1
@@ -130,7 +173,11 @@ class PolicyNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the policy until shutdown (``ros2 run selfstab_ros policy``)."""
-    run_node('policy', PolicyNode, args)
+    def configure_and_spin(node: PolicyNode) -> None:
+        node.configure()  # a bad model path exits 2 with one line before any spinning
+        rclpy.spin(node)
+
+    run_node('policy', PolicyNode, args, configure_and_spin)
 
 
 if __name__ == '__main__':

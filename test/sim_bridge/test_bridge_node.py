@@ -138,7 +138,7 @@ def test_policy_answers_each_state(graph, world, dim):
 def test_run_time_parameters(graph):
     from rclpy.parameter import Parameter
 
-    b = bridge(graph, world='maze', perturb_prob=0.0)
+    b = bridge(graph, world='maze', perturb_prob=0.0).configure()
     ok = b.set_parameters([Parameter('perturb_prob', value=1.0),
                            Parameter('perturb_at_step', value=3)])
     assert all(r.successful for r in ok)
