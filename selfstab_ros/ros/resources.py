@@ -100,5 +100,6 @@ def find(relative: str | os.PathLike[str], explicit: str | os.PathLike[str] | No
         if candidate.exists():
             return candidate
     looked = ', '.join(str(c) for c in candidates) or 'nowhere'
-    hint = '' if explicit else f' (or set {ENV} to a root holding it)'
+    searched = not explicit and not Path(relative).is_absolute()
+    hint = f' (or set {ENV} to a root holding it)' if searched else ''
     raise ResourceNotFoundError(f'cannot find {relative}: looked in {looked}{hint}')

@@ -233,17 +233,14 @@ def from_params_file(path: str | os.PathLike[str], model: SafetyModel | None = N
 
 
 def resolve_model_path(path: str) -> str:
-    """Return the model file to load for ``path``.
+    """Return the model file to load for ``path`` (:func:`selfstab_ros.ros.resources.find`).
 
-    A relative path missing from the working directory is looked up in the installed package
-    share (``share/selfstab_ros/...``) when ament_index is available.
+    A relative path is tried from the working directory, then ``$SELFSTAB_DATA``, the
+    checkout and the installed package share; when it is nowhere the path comes back as given,
+    so loading it fails with the model loader's one-line ``ModelFormatError`` naming it.
     """
-    if os.path.isabs(path) or os.path.exists(path):
-        return path
+    from selfstab_ros.ros import resources
     try:
-        from ament_index_python.packages import get_package_share_directory
-        share = get_package_share_directory('selfstab_ros')
-    except Exception:  # noqa: BLE001 -- not installed with ament: keep the path as given
+        return str(resources.find(path, cwd=True))
+    except resources.ResourceNotFoundError:
         return path
-    candidate = os.path.join(share, path)
-    return candidate if os.path.exists(candidate) else path
