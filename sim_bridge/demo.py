@@ -26,8 +26,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / 'config'
+from selfstab_ros import resources
+
+CONFIG = resources.find('config')
+ROOT = CONFIG.parent  # the checkout, or the share when installed: the processes' cwd
 
 
 @dataclass

@@ -28,9 +28,9 @@ import rclpy
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32
 
+from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.node_main import run_node
-from selfstab_ros.ros import resources
 from selfstab_ros.ros.params import (
     ParamSpec,
     QosDefault,
@@ -54,7 +54,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('layout', 'open', 'maze layout, picks the Q-table', True),
     ParamSpec('policy', '', 'qtable | heuristic | mlp; empty: the world default', True,
               choices=('', *POLICIES)),
-    ParamSpec('model_path', '', 'policy file (looked up as selfstab_ros.ros.resources.find '
+    ParamSpec('model_path', '', 'policy file (looked up as selfstab_ros.resources.find '
               'does); empty: the default for the world', True),
     ParamSpec('seed', 0, 'seeds the random moves of states without a Q-row', True, 0,
               2**31 - 1),
@@ -133,7 +133,7 @@ class PolicyNode(Node):
 
         Raises:
             ConfigError: the policy does not fit the world, or its file is nowhere
-                :func:`selfstab_ros.ros.resources.find` looks (one line listing where).
+                :func:`selfstab_ros.resources.find` looks (one line listing where).
             ModelFormatError: the policy file is unreadable.
 
         """

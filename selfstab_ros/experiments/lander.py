@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -49,7 +50,7 @@ from selfstab_ros.learning.mlp_policy import MlpPolicy
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / 'config' / 'models'
+MODELS_DIR = resources.find('config/models')
 FULL_LAMBDAS = (0.01, 0.03, 0.1, 0.2, 0.3, 0.5, 1.0)
 FULL_NUS = (1, 2, 5, 10, 25, 100)
 QUICK_LAMBDAS = (0.02, 0.2, 1.0)

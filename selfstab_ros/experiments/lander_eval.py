@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -53,7 +54,7 @@ from selfstab_ros.learning.mlp_policy import MlpPolicy
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / 'config' / 'models'
+MODELS_DIR = resources.find('config/models')
 POLICIES = ('dqn', 'early', 'heuristic')
 STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan')
 BOOTSTRAP = 2000

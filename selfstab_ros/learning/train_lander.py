@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.learning.dqn import DqnAgent, DqnConfig
 from selfstab_ros.learning.lander_envs import (
@@ -34,18 +35,10 @@ from selfstab_ros.learning.lander_rollout import evaluate
 from selfstab_ros.learning.lander_safety import LanderRecorder, physics_checks, table2
 from selfstab_ros.learning.mlp_policy import MlpPolicy
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'lander_training.yaml'
-
 
 def config_path() -> Path:
-    """Return the training YAML: the checkout's, else the installed package's share copy."""
-    if DEFAULT_CONFIG.is_file():
-        return DEFAULT_CONFIG
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        return Path(get_package_share_directory('selfstab_ros')) / 'config' / DEFAULT_CONFIG.name
-    except (ImportError, LookupError):
-        return DEFAULT_CONFIG
+    """Return the training YAML (:func:`selfstab_ros.resources.find`: checkout or install)."""
+    return resources.find('config/lander_training.yaml')
 
 
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:

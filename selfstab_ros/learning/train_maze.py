@@ -12,13 +12,13 @@ from pathlib import Path
 
 import yaml
 
+from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.learning.qlearning import QLearningConfig, TrainingResult, train
 from selfstab_ros.worlds.maze import load_layout
 
-_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_CONFIG = _ROOT / 'config' / 'maze_training.yaml'
-DEFAULT_OUT = _ROOT / 'config' / 'models'
+DEFAULT_CONFIG = resources.find('config/maze_training.yaml')
+DEFAULT_OUT = resources.find('config/models')
 
 
 def load_config(path: str | Path) -> QLearningConfig:

@@ -233,13 +233,13 @@ def from_params_file(path: str | os.PathLike[str], model: SafetyModel | None = N
 
 
 def resolve_model_path(path: str) -> str:
-    """Return the model file to load for ``path`` (:func:`selfstab_ros.ros.resources.find`).
+    """Return the model file to load for ``path`` (:func:`selfstab_ros.resources.find`).
 
     A relative path is tried from the working directory, then ``$SELFSTAB_DATA``, the
     checkout and the installed package share; when it is nowhere the path comes back as given,
     so loading it fails with the model loader's one-line ``ModelFormatError`` naming it.
     """
-    from selfstab_ros.ros import resources
+    from selfstab_ros import resources
     try:
         return str(resources.find(path, cwd=True))
     except resources.ResourceNotFoundError:

@@ -20,6 +20,7 @@ from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
 
 Cell = tuple[int, int]
@@ -35,7 +36,6 @@ OUTCOME_GOAL = 'goal'
 OUTCOME_ILLEGITIMATE = 'illegitimate'
 OUTCOME_TIMEOUT = 'timeout'
 
-_CONFIG_DIR = Path(__file__).resolve().parents[2] / 'config'
 
 
 class Uniform(Protocol):
@@ -245,18 +245,10 @@ def parse_layout(text: str, name: str = 'maze') -> MazeLayout:
 
 def layout_path(name: str) -> Path:
     """Return the file of a named layout: ``config/maze_<name>.txt`` (checkout or install)."""
-    candidates = [_CONFIG_DIR / f'maze_{name}.txt']
     try:
-        from ament_index_python.packages import get_package_share_directory
-        share = Path(get_package_share_directory('selfstab_ros'))
-        candidates.append(share / 'config' / f'maze_{name}.txt')
-    except Exception:  # noqa: BLE001 - ROS not sourced or package not installed
-        pass
-    for path in candidates:
-        if path.is_file():
-            return path
-    raise ConfigError(f'no maze layout named {name!r}; looked for '
-                      f'{", ".join(str(p) for p in candidates)}')
+        return resources.find(f'config/maze_{name}.txt')
+    except resources.ResourceNotFoundError as exc:
+        raise ConfigError(f'no maze layout named {name!r}: {exc}') from None
 
 
 def load_layout(name_or_path: str | os.PathLike[str]) -> MazeLayout:

@@ -12,7 +12,8 @@
    installed under.
 
 and raises :class:`ResourceNotFoundError` listing every place it looked. Pure: no rclpy, no
-ament_index_python (the index is a directory of marker files; reading it is a stat).
+ament_index_python (the index is a directory of marker files; reading it is a stat), so the
+pure worlds and the experiments use it as the nodes do.
 """
 from __future__ import annotations
 
@@ -37,17 +38,17 @@ class ResourceNotFoundError(ConfigError):
 
 def checkout_root() -> Path | None:
     """Return the source tree this module runs from, or None when it runs installed."""
-    root = _HERE.parents[2]  # selfstab_ros/ros/resources.py -> the tree holding selfstab_ros/
+    root = _HERE.parents[1]  # selfstab_ros/resources.py -> the tree holding selfstab_ros/
     if (root / 'package.xml').is_file() and (root / PACKAGE).is_dir():
         return root
     return None
 
 
 def _own_prefix() -> Path | None:
-    # <prefix>/lib/pythonX.Y/site-packages/selfstab_ros/ros/resources.py
+    # <prefix>/lib/pythonX.Y/site-packages/selfstab_ros/resources.py
     parts = _HERE.parts
-    if len(parts) > 6 and parts[-4] in ('site-packages', 'dist-packages'):
-        return _HERE.parents[5]
+    if len(parts) > 5 and parts[-3] in ('site-packages', 'dist-packages'):
+        return _HERE.parents[4]
     return None
 
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from selfstab_ros.ros import resources
-from selfstab_ros.ros.resources import ENV, ResourceNotFoundError, find
+from selfstab_ros import resources
+from selfstab_ros.resources import ENV, ResourceNotFoundError, find
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def fake_prefix(tmp_path: Path, name: str, relative: str) -> Path:
@@ -72,6 +72,6 @@ def test_a_users_relative_path_is_tried_from_the_working_directory_first(tmp_pat
 
 
 def test_the_lookup_imports_no_ros():
-    code = ('import sys, selfstab_ros.ros.resources, selfstab_ros.ros.params; '
+    code = ('import sys, selfstab_ros.resources, selfstab_ros.ros.params; '
             'sys.exit(int("rclpy" in sys.modules or "ament_index_python" in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code], cwd=ROOT, timeout=60).returncode == 0
