@@ -1,9 +1,21 @@
 """ament_python build of selfstab_ros (the supervisor, the sim bridge and their tools)."""
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
 
 package_name = 'selfstab_ros'
+
+
+def config_files():
+    """Return a data_files entry per directory under config/: every file the commands read."""
+    out = []
+    for folder, _, files in sorted(os.walk('config')):
+        paths = sorted(os.path.join(folder, f) for f in files)
+        if paths:
+            out.append((os.path.join('share', package_name, folder), paths))
+    return out
+
 
 setup(
     name=package_name,
@@ -12,8 +24,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml') + glob('config/*.txt')),
-        ('share/' + package_name + '/config/models', glob('config/models/*')),
+        *config_files(),
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],
     package_data={'': ['*.yaml', '*.txt']},

@@ -21,8 +21,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-SPEC = 'config/holonomic_spec.yaml'
-PARAMS = 'config/supervisor_holonomic.yaml'
+from selfstab_ros import resources
+
+SPEC = str(resources.find('config/holonomic_spec.yaml'))
+PARAMS = str(resources.find('config/supervisor_holonomic.yaml'))
 SHOVES = {'shove_every': 60, 'shove_low': 2.0, 'shove_high': 3.0}
 
 

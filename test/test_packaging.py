@@ -1,4 +1,5 @@
 """The package builds with colcon and resolves as ``ros2 run selfstab_ros supervisor`` does."""
+import json
 import os
 import shutil
 import subprocess
@@ -78,3 +79,80 @@ def test_installed_executable_runs_from_the_install_tree(colcon_install):
     where = in_sourced_shell(
         colcon_install, f'{sys.executable} -c "import selfstab_ros; print(selfstab_ros.__file__)"')
     assert where.stdout.strip().startswith(str(colcon_install)), where.stdout
+
+
+#: Imported first by the installed run (PYTHONPATH): drops every sys.path entry that holds a
+#: source tree's selfstab_ros (a checkout, or one a .pth file of the environment adds), so
+#: nothing can come from a checkout, only from the install's site-packages.
+GUARD = """import os, sys
+site = os.environ['SELFSTAB_INSTALL_SITE']
+sys.path[:] = [p for p in sys.path if p == site or not os.path.isfile(
+    os.path.join(p or os.getcwd(), 'selfstab_ros', '__init__.py'))]
+"""
+
+
+def run_installed(install: Path, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """Run an installed executable with only the install's site-packages for our code."""
+    prefix = install / 'selfstab_ros'
+    site = next((prefix / 'lib').glob('python3*/site-packages'))
+    guard = cwd / 'guard'
+    guard.mkdir(exist_ok=True)
+    (guard / 'sitecustomize.py').write_text(GUARD)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('PYTHONPATH', 'SELFSTAB_DATA', 'AMENT_PREFIX_PATH')}
+    env.update(PYTHONPATH=f'{guard}{os.pathsep}{site}', SELFSTAB_INSTALL_SITE=str(site),
+               AMENT_PREFIX_PATH=str(prefix))
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=300,
+                          cwd=cwd, env=env)
+
+
+def test_the_installed_package_imports_from_the_install_and_finds_its_share(colcon_install,
+                                                                         tmp_path):
+    probe = ('import sys, selfstab_ros, sim_bridge; from selfstab_ros import resources; '
+             'print(selfstab_ros.__file__); print(sim_bridge.__file__); '
+             'print(resources.checkout_root()); print(resources.find("config/models")); '
+             'import os; print([p for p in sys.path if os.path.isfile('
+             'os.path.join(p or os.getcwd(), "selfstab_ros", "__init__.py"))])')
+    result = run_installed(colcon_install, ['-c', probe], tmp_path)
+    assert result.returncode == 0, result.stderr
+    ours, bridge, checkout, models, on_path = result.stdout.split('\n')[:5]
+    share = colcon_install / 'selfstab_ros' / 'share' / 'selfstab_ros'
+    assert ours.startswith(str(colcon_install)) and bridge.startswith(str(colcon_install))
+    assert checkout == 'None' and Path(models) == share / 'config' / 'models'
+    site = next((colcon_install / 'selfstab_ros' / 'lib').glob('python3*/site-packages'))
+    assert on_path == repr([str(site)])  # no checkout left on sys.path, only the install
+    tracked = subprocess.run(['git', 'ls-files', 'config'], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.split()
+    assert all((share / t).is_file() for t in tracked), 'setup.py must install all of config/'
+
+
+def test_the_maze_experiment_and_the_check_run_from_the_install_tree(colcon_install, tmp_path):
+    exe = colcon_install / 'selfstab_ros' / 'lib' / 'selfstab_ros' / 'selfstab'
+    args = ['experiment', 'maze', '--quick', '--episodes', '20', '--layout', 'open',
+            '--no-figures']
+    installed = run_installed(colcon_install, [str(exe), *args, '--out', 'out'], tmp_path)
+    assert installed.returncode == 0, installed.stderr
+    # The same run from the checkout: the installed command reads the same shipped Q-table
+    # and layout (through the lookup, from the share) and computes the same episodes.
+    checkout = subprocess.run([sys.executable, '-m', 'selfstab_ros.cli', *args, '--out',
+                               str(tmp_path / 'checkout_out')], capture_output=True, text=True,
+                              timeout=300, cwd=ROOT)
+    assert checkout.returncode == 0, checkout.stderr
+    got = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    want = json.loads((tmp_path / 'checkout_out' / 'summary.json').read_text())
+    assert set(got) == {'open/no_perturbations', 'open/rl_only', 'open/rl_ss_greedy',
+                        'open/rl_ss_field'}
+    for name, row in got.items():
+        assert row['episodes'] == 20 and sum(row['outcomes'].values()) == 20
+        assert {k: v for k, v in row.items() if k != 'seconds'} == {
+            k: v for k, v in want[name].items() if k != 'seconds'}, name
+    episodes = (tmp_path / 'out' / 'episodes.csv').read_text().splitlines()
+    assert len(episodes) == 1 + 4 * 20
+    assert 'recovery time == extent %' in (tmp_path / 'out' / 'results.md').read_text()
+
+    model = colcon_install / 'selfstab_ros' / 'share' / 'selfstab_ros' / 'config' / 'models'
+    check = run_installed(colcon_install, [str(exe), 'check', '--layout', 'walls',
+                                           str(model / 'maze_walls_model.npz')], tmp_path)
+    assert check.returncode == 0, check.stderr
+    assert 'legitimate unsafe states: 300; recoverable: 300; unrecoverable: 0' in check.stdout
+    assert 'recoverability condition (paper eq. 3): HOLDS' in check.stdout

@@ -17,13 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from selfstab_ros import resources
 from selfstab_ros.core.spec import load_spec
 from selfstab_ros.distributed.fanout import dask_client, learn_on
 from selfstab_ros.distributed.synthetic import write_drive_log
 from selfstab_ros.learning.from_logs import LearnConfig, learn_logs
 
-SPEC = 'config/holonomic_spec.yaml'
-PARAMS = 'config/supervisor_holonomic.yaml'
+SPEC = str(resources.find('config/holonomic_spec.yaml'))
+PARAMS = str(resources.find('config/supervisor_holonomic.yaml'))
 
 
 def _warm_up(params_file: str, spec: str) -> None:
