@@ -154,16 +154,17 @@ def declare_all(node: Any, specs: Sequence[ParamSpec]) -> dict[str, Any]:
     """Declare every spec on ``node``; return ``{name: value}`` with the overrides applied.
 
     Raises:
-        ConfigError: an override is not one of its choices or out of range, one line
-            ``<node>: <name> ...`` (rclpy itself raises ``ParameterException`` subclasses for
-            a wrong type or a value outside a descriptor range).
+        ConfigError: an override is not one of its choices or out of range: one line naming
+            the parameter and the value (``main`` prefixes the node's name); rclpy itself
+            raises ``ParameterException`` subclasses for a wrong type or a value outside a
+            descriptor range.
 
     """
     values = {spec.name: _declare_one(node, spec) for spec in specs}
     for spec in specs:
         reason = spec.check(values[spec.name])
         if reason:
-            raise ConfigError(f'{node.get_name()}: {reason}')
+            raise ConfigError(reason)
     return values
 
 

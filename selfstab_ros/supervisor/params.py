@@ -286,7 +286,7 @@ def declare(node: Any) -> SupervisorParams:
     values = ros_params.declare_all(node, PARAMETERS)
     reason = _check_safety(values.get('plan.safety', []))
     if reason:
-        raise ConfigError(f'{node.get_name()}: {reason}')
+        raise ConfigError(reason)
     return SupervisorParams.from_values(values)
 
 

@@ -113,8 +113,8 @@ def test_a_bad_override_is_one_line_naming_the_parameter_and_value(ros, tmp_path
     name = f'qos.{case.qos_topic}.reliability'
     with pytest.raises((ConfigError, ConfigurationError)) as err:
         build(ros, case, tmp_path, **{name: 'sometimes'})
-    assert str(err.value) == (f"{case.name}: {name} must be one of ['reliable', "
-                              "'best_effort'], got 'sometimes'")
+    assert str(err.value) == (f"{name} must be one of ['reliable', 'best_effort'], "
+                              "got 'sometimes'")
 
 
 def test_a_qos_override_reaches_the_topic(ros, tmp_path):

@@ -1,0 +1,60 @@
+"""The recorder's main as the other nodes': exit 2 with one line on a bad value, 0 on Ctrl-C."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+TIMEOUT = 30.0
+
+
+def recorder(*params: str) -> list[str]:
+    args = [sys.executable, '-m', 'selfstab_ros.recorder_node', '--ros-args']
+    for p in params:
+        args += ['-p', p]
+    return args
+
+
+def test_a_bad_parameter_exits_2_with_one_line(tmp_path: Path) -> None:
+    out = subprocess.run(recorder(f'output:={tmp_path / "a.mcap"}', 'compression:=gzip'),
+                         capture_output=True, text=True, timeout=TIMEOUT, env=dict(os.environ))
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.strip() == ("recorder: compression must be one of ['zstd', 'lz4', "
+                                  "'none'], got 'gzip'")
+    assert not (tmp_path / 'a.mcap').exists()
+
+
+def test_an_output_that_cannot_be_created_exits_2_with_one_line(tmp_path: Path) -> None:
+    blocker = tmp_path / 'file'
+    blocker.write_text('')
+    out = subprocess.run(recorder(f'output:={blocker / "run.mcap"}'), capture_output=True,
+                         text=True, timeout=TIMEOUT, env=dict(os.environ))
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('recorder: ') and 'run.mcap' in lines[0]
+
+
+def test_ctrl_c_finishes_the_file_prints_the_summary_and_exits_0(tmp_path: Path) -> None:
+    path = tmp_path / 'run.mcap'
+    proc = subprocess.Popen(recorder(f'output:={path}', 'status_period:=0.0'),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+    try:
+        end = time.monotonic() + TIMEOUT
+        while not path.exists():  # the writer opens the file at construction
+            assert time.monotonic() < end and proc.poll() is None, proc.stderr
+            time.sleep(0.05)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary['files'] == [str(path)] and summary['dropped'] == 0
