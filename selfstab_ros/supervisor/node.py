@@ -4,7 +4,9 @@ It passes the learned policy's command through while Z holds, nudges the robot b
 while Z fails and L holds, and publishes the stop command otherwise. Every decision is the
 arbiter's (:mod:`selfstab_ros.supervisor.arbiter`); setup from parameters and the model is
 :mod:`selfstab_ros.supervisor.prepare`, shared with the offline tools; message conversion is
-:mod:`selfstab_ros.supervisor.adapters`, parameters :mod:`selfstab_ros.supervisor.params`.
+:mod:`selfstab_ros.supervisor.adapters`, parameters :mod:`selfstab_ros.supervisor.params`,
+the services and the /diagnostics message :mod:`selfstab_ros.supervisor.services`, the status
+it reports :mod:`selfstab_ros.supervisor.status` (pure).
 It is a lifecycle node (configure loads the model, activate starts supervising) that by default
 configures and activates itself (``autostart``). The ``cmd`` publisher is a plain publisher, so
 the stop command goes out in every lifecycle state. No request from the graph (a service call,
@@ -19,20 +21,18 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
-from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.node_main import run_node
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
-from selfstab_ros.supervisor import prepare
+from selfstab_ros.supervisor import prepare, services, status
 from selfstab_ros.supervisor.adapters import (
     AdapterError,
     CommandEncoder,
@@ -77,6 +77,7 @@ class SupervisorNode(LifecycleNode):
         self._load_model = models or load_model
         self._model_private = True
         self.params: SupervisorParams = supervisor_params.declare(self)
+        self._lookup = supervisor_params.command_lookup(self)
         p = self.params
         self.supervision: Supervision | None = None
         self.arbiter = Arbiter(prepare.arbiter_config(p))
@@ -100,14 +101,12 @@ class SupervisorNode(LifecycleNode):
                                  self._on_nominal, qos_profile(p.qos['nominal']))
         self.create_subscription(state_message_class(p.state_type), 'state', self._on_state,
                                  qos_profile(p.qos['state']))
-        self.create_service(Trigger, '~/save_model', self._on_save_model)
-        self.create_service(SetBool, '~/enable', self._on_enable)
-        self.create_service(SetBool, '~/learn', self._on_learn)
+        services.create(self)  # ~/save_model, ~/enable, ~/learn
         self._timer = self.create_timer(1.0 / p.rate_hz, self._on_timer)
         self._diag_timer = self.create_timer(p.diagnostics_period, self._on_diagnostics)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(supervisor_params.validator())
         self.add_post_set_parameters_callback(self._after_set_parameters)
-        self._guard_services()
+        services.guard_services(self)
         self._autostart_timer = (self.create_timer(0.001, self._autostart) if p.autostart
                                  else None)
 
@@ -122,13 +121,6 @@ class SupervisorNode(LifecycleNode):
     def stabilizer(self) -> Any:
         """The arbiter's stabilizer (None until configured)."""
         return self.arbiter.stabilizer
-
-    def _lookup(self, name: str, default: Any, description: str) -> Any:
-        from rcl_interfaces.msg import ParameterDescriptor
-        if not self.has_parameter(name):
-            self.declare_parameter(name, default, ParameterDescriptor(
-                description=description, read_only=True))
-        return self.get_parameter(name).value
 
     def _make_encoder(self, actions: tuple[str, ...]) -> CommandEncoder:
         values = supervisor_params.resolve_commands(self._lookup, actions, self.params.cmd_type)
@@ -223,6 +215,11 @@ class SupervisorNode(LifecycleNode):
         """Whether the node is supervising (lifecycle state active)."""
         return self._lifecycle == 'active'
 
+    @property
+    def lifecycle(self) -> str:
+        """The lifecycle state: unconfigured, inactive, active or finalized."""
+        return self._lifecycle
+
     # --- inputs and output -----------------------------------------------------------------
 
     def _clock_ns(self) -> int:
@@ -236,7 +233,7 @@ class SupervisorNode(LifecycleNode):
         state, error, stamp = None, '', None
         try:
             if self._state_stamped:
-                stamp = self._header(msg, self.params.state_frame_id, 'state')
+                stamp = _header(msg, self.params.state_frame_id, 'state')
             state = sup.state_adapter.convert(msg)
         except _BAD_INPUT as exc:
             error = str(exc)
@@ -252,7 +249,7 @@ class SupervisorNode(LifecycleNode):
         action, payload, error, stamp = None, None, '', None
         try:
             if self._nominal_stamped:
-                stamp = self._header(msg, self.params.nominal_frame_id, 'nominal')
+                stamp = _header(msg, self.params.nominal_frame_id, 'nominal')
             action, payload = sup.read_nominal(msg)
         except _BAD_INPUT as exc:
             error = str(exc)
@@ -260,33 +257,15 @@ class SupervisorNode(LifecycleNode):
                                               stamp_ns=stamp,
                                               clock_ns=self._clock_ns() if stamp else None))
 
-    @staticmethod
-    def _header(msg: Any, frame: str, what: str) -> int | None:
-        if frame and msg.header.frame_id != frame:
-            raise AdapterError(f'{what} frame_id {msg.header.frame_id!r}, expected {frame!r}')
-        return stamp_ns(msg)
-
     def _on_timer(self) -> None:
         self._publish(self.arbiter.tick(time.monotonic_ns()))
-
-    def _message(self, command: Command) -> Any:
-        kind = command.kind
-        if kind is Kind.NOMINAL and command.payload is not None:
-            payload = command.payload
-            return (self.encoder.action(payload) if isinstance(payload, int)
-                    else self.encoder.raw(payload))
-        if kind is Kind.ACTION and command.action is not None:
-            return self.encoder.action(command.action)
-        if kind is Kind.HOLD:
-            return self.encoder.hold
-        return self.encoder.stop
 
     def _publish(self, command: Command | None) -> None:
         """Publish a command and its events; never raise, never leave the robot uncommanded."""
         if command is None:
             return
         try:
-            msg = self._message(command)
+            msg = _message(self.encoder, command)
         except Exception as exc:  # noqa: BLE001 -- a bug must still end in the stop command
             self.report_error('cmd', exc)
             msg = self.encoder.stop
@@ -325,175 +304,28 @@ class SupervisorNode(LifecycleNode):
 
     # --- status ----------------------------------------------------------------------------
 
-    def status(self) -> tuple[int, str]:
+    def status(self) -> tuple[Any, str]:
         """Return the diagnostic level and message describing the current situation."""
-        a = self.arbiter
-        if not self.active:
-            return DiagnosticStatus.ERROR, a.status
-        if a.last.kind is Kind.STOP:
-            return DiagnosticStatus.ERROR, f'stopping: {a.last.reason}'
-        if not a.enabled:
-            return DiagnosticStatus.WARN, 'disabled: passing the nominal command through'
-        if a.recovering:
-            return DiagnosticStatus.WARN, 'recovering: stabilizing nudges'
-        return DiagnosticStatus.OK, 'safe: nominal command passed through'
+        level, message = status.status(self.arbiter, self.active)
+        return services.LEVELS[level], message
 
     # Old attribute names the tests and tools read: the arbiter's counters.
-    @property
-    def rejected(self) -> int:
-        """Inputs rejected so far."""
-        return self.arbiter.rejected
-
-    @property
-    def nudges(self) -> int:
-        """Stabilizing nudges published so far."""
-        return self.arbiter.nudges
-
-    @property
-    def recoveries(self) -> dict[str, int]:
-        """Recovery events so far, by kind."""
-        return self.arbiter.recoveries
-
-    @property
-    def learned(self) -> int:
-        """Transitions learned so far."""
-        return self.arbiter.learned
-
-    @property
-    def decision(self) -> Any:
-        """The stabilizer's decision behind the current output (None while input is bad)."""
-        return self.arbiter.decision
-
-    @property
-    def output(self) -> str:
-        """What the last command published (nominal, nudge, hold, stop)."""
-        kind = self.arbiter.last.kind
-        return 'nudge' if kind is Kind.ACTION else kind.value
+    rejected = property(lambda self: self.arbiter.rejected, doc='Inputs rejected so far.')
+    nudges = property(lambda self: self.arbiter.nudges, doc='Stabilizing nudges so far.')
+    recoveries = property(lambda self: self.arbiter.recoveries, doc='Recovery events by kind.')
+    learned = property(lambda self: self.arbiter.learned, doc='Transitions learned so far.')
+    decision = property(lambda self: self.arbiter.decision,
+                        doc="The stabilizer's decision behind the output (None: bad input).")
+    output = property(lambda self: status.output_name(self.arbiter),
+                      doc='What the last command published (nominal, nudge, hold, stop).')
 
     def _on_diagnostics(self) -> None:
         try:
-            self._diag_pub.publish(self._diagnostics())
+            self._diag_pub.publish(services.diagnostics(self))
         except Exception as exc:  # noqa: BLE001 -- diagnostics must not take the node down
             self.report_error('diagnostics', exc)
 
-    def _diagnostics(self) -> DiagnosticArray:
-        level, message = self.status()
-        a = self.arbiter
-        d = a.decision
-        sigma = ''
-        model = self.model
-        if d is not None and d.sigma is not None and model is not None:
-            sigma = model.changes.labels[d.sigma]
-        stopped = a.last.kind is Kind.STOP
-        values = {
-            'lifecycle': self._lifecycle, 'trigger': self.params.trigger,
-            'enabled': a.enabled, 'learning': a.learning,
-            'output': self.output,
-            'mode': 'stop' if stopped and d is None else (d.mode.value if d is not None else ''),
-            'd_Z': f'{d.distance_to_safety:.6g}' if d is not None else '',
-            'target': json.dumps(list(d.target)) if d is not None and d.target else '',
-            'sigma': sigma,
-            'P(sigma|a)': f'{d.probability:.4f}' if d is not None and d.sigma is not None else '',
-            'confidence': f'{d.confidence:.4f}' if d is not None and d.sigma is not None else '',
-            'nudges': a.nudges,
-            'recoveries started': a.recoveries['started'],
-            'recoveries ended': a.recoveries['ended'],
-            'recoveries aborted': a.recoveries['aborted'],
-            'retargets': getattr(a.stabilizer, 'retargets', 0),
-            'last recovery time': '' if a.last_recovery_time is None else a.last_recovery_time,
-            'rejected inputs': a.rejected, 'last rejection': a.last_rejection,
-            'stop reason': a.last.reason if stopped else '',
-            'learned transitions': a.learned, 'clock jumps': a.clock_jumps,
-            'internal errors': self.errors,
-            'visited states': len(model.visited) if model is not None else 0,
-            'model': self.params.model_path,
-        }
-        status = DiagnosticStatus(level=level, name=f'{self.get_fully_qualified_name()}: '
-                                  'self-stabilization', message=message,
-                                  hardware_id=self.get_fully_qualified_name())
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        return array
-
     # --- services and parameters -----------------------------------------------------------
-
-    def _guard_services(self) -> None:
-        """Wrap every service callback (ours, parameters, lifecycle) so each request is answered.
-
-        An exception becomes a failure answer with the reason; ``set_parameters`` converts
-        each parameter on its own, so one bad ``ParameterValue.type`` fails only that one.
-        """
-        for service in list(self.services):
-            kind = service.srv_type.__name__
-            if kind == 'SetParameters':
-                service.callback = self._set_parameters_service
-            else:
-                service.callback = self._guarded(service.callback, service.srv_name,
-                                                 refusal=kind == 'ChangeState')
-
-    def _guarded(self, callback: Callable[[Any, Any], Any], name: str, *,
-                 refusal: bool = False) -> Callable[[Any, Any], Any]:
-        """Answer a failure for an exception (``refusal``: an expected one, a warning)."""
-        def answer(request: Any, response: Any) -> Any:
-            try:
-                return callback(request, response)
-            except Exception as exc:  # noqa: BLE001 -- every request gets an answer
-                if refusal:
-                    self.get_logger().warning(f'{name}: request refused: {exc}',
-                                              throttle_duration_sec=1.0)
-                else:
-                    self.report_error(name, exc)
-                return _failure(response, f'{type(exc).__name__}: {exc}')
-        return answer
-
-    def _set_parameters_service(self, request: Any, response: Any) -> Any:
-        for msg in request.parameters:
-            try:
-                param = Parameter.from_parameter_msg(msg)
-                result = self.set_parameters_atomically([param])
-            except Exception as exc:  # noqa: BLE001 -- every request gets an answer
-                result = SetParametersResult(successful=False, reason=(
-                    f'parameter {msg.name!r} refused: {type(exc).__name__}: {exc}'))
-            response.results.append(result)
-        return response
-
-    def _on_save_model(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        path = self.params.save_path or self.params.model_path
-        model = self.model
-        if model is None or not path:
-            response.success = False
-            response.message = 'no model loaded' if model is None else 'no save_path'
-            return response
-        try:
-            self.arbiter.flush_refresh()
-            written = model.save(path)
-        except (OSError, ValueError) as exc:
-            response.success, response.message = False, f'cannot write {path!r}: {exc}'
-            return response
-        response.success = True
-        response.message = (f'saved {written}: |Psi| {len(model.visited)}, '
-                            f'{int(model.omega.transitions.sum())} transitions')
-        return response
-
-    def _set_bool(self, name: str, value: bool, response: Any) -> Any:
-        result = self.set_parameters([Parameter(name, value=bool(value))])[0]
-        response.success = result.successful
-        response.message = f'{name} = {bool(value)}' if result.successful else result.reason
-        return response
-
-    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> Any:
-        return self._set_bool('enabled', request.data, response)
-
-    def _on_learn(self, request: SetBool.Request, response: SetBool.Response) -> Any:
-        return self._set_bool('learning', request.data, response)
-
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        try:
-            reason = supervisor_params.check_all((p.name, p.value) for p in params)
-        except Exception as exc:  # noqa: BLE001 -- refuse what cannot be checked
-            reason = f'cannot check the parameters: {exc!r}'
-        return SetParametersResult(successful=not reason, reason=reason)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
         changes = {p.name: p.value for p in params if p.name in supervisor_params.SPECS}
@@ -532,15 +364,24 @@ class SupervisorNode(LifecycleNode):
                     self.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
 
 
-def _failure(response: Any, reason: str) -> Any:
-    """Fill a service response with a failure (the fields its type has)."""
-    if hasattr(response, 'success'):
-        response.success = False
-    if hasattr(response, 'message'):
-        response.message = reason
-    if hasattr(response, 'result') and isinstance(response.result, SetParametersResult):
-        response.result = SetParametersResult(successful=False, reason=reason)
-    return response
+def _message(encoder: CommandEncoder, command: Command) -> Any:
+    """Return the message of a command (the nominal passed through, an action, hold, stop)."""
+    kind = command.kind
+    if kind is Kind.NOMINAL and command.payload is not None:
+        payload = command.payload
+        return encoder.action(payload) if isinstance(payload, int) else encoder.raw(payload)
+    if kind is Kind.ACTION and command.action is not None:
+        return encoder.action(command.action)
+    if kind is Kind.HOLD:
+        return encoder.hold
+    return encoder.stop
+
+
+def _header(msg: Any, frame: str, what: str) -> int | None:
+    """Return the stamp of a stamped input; raise AdapterError for another frame_id."""
+    if frame and msg.header.frame_id != frame:
+        raise AdapterError(f'{what} frame_id {msg.header.frame_id!r}, expected {frame!r}')
+    return stamp_ns(msg)
 
 
 def make_executor(kind: str, context: Any = None) -> Any:

@@ -306,6 +306,12 @@ def check(name: str, value: Any) -> str:
     return ros_params.check(SPECS, name, value)
 
 
+def validator() -> Callable[[list[Any]], Any]:
+    """Return the node's ``add_on_set_parameters_callback``: refuse what :func:`check` refuses."""
+    return ros_params.validator(SPECS, extra=lambda changes: _check_safety(
+        changes.get('plan.safety', [])))
+
+
 def check_all(changes: Iterable[tuple[str, Any]]) -> str:
     """Return the first reason a batch of changes is unacceptable ('' when all are fine)."""
     for name, value in changes:
@@ -366,11 +372,8 @@ def resolve_commands(lookup: Callable[[str, Any, str], Any], actions: Sequence[s
     return out
 
 
-def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[str, Any]:
-    """Declare ``commands.<name>`` for each action and stop/hold on ``node``; return the values.
-
-    See :func:`resolve_commands` for the names, defaults and errors.
-    """
+def command_lookup(node: Any) -> Callable[[str, Any, str], Any]:
+    """Return the :func:`resolve_commands` lookup that declares (read-only) on ``node``."""
     from rcl_interfaces.msg import ParameterDescriptor
 
     def lookup(pname: str, default: Any, description: str) -> Any:
@@ -378,8 +381,15 @@ def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[s
             node.declare_parameter(pname, default, ParameterDescriptor(
                 description=description, read_only=True))
         return node.get_parameter(pname).value
+    return lookup
 
-    return resolve_commands(lookup, actions, cmd_type)
+
+def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[str, Any]:
+    """Declare ``commands.<name>`` for each action and stop/hold on ``node``; return the values.
+
+    See :func:`resolve_commands` for the names, defaults and errors.
+    """
+    return resolve_commands(command_lookup(node), actions, cmd_type)
 
 
 def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:

@@ -1,0 +1,130 @@
+"""The supervisor's services, its /diagnostics message, and the guard that answers every request.
+
+``~/save_model``, ``~/enable`` and ``~/learn`` are small functions of the node; the guard wraps
+every service callback (ours, the parameter services, the lifecycle ones) so a request that
+raises gets a failure answer with the reason instead of an exception out of spin, and
+``set_parameters`` converts each parameter on its own, so one bad ``ParameterValue.type``
+fails only that one.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.parameter import Parameter
+from std_srvs.srv import SetBool, Trigger
+
+from selfstab_ros.supervisor import status
+
+#: status levels -> diagnostic_msgs levels
+LEVELS = {status.OK: DiagnosticStatus.OK, status.WARN: DiagnosticStatus.WARN,
+          status.ERROR: DiagnosticStatus.ERROR}
+
+
+def create(node: Any) -> None:
+    """Create ``~/save_model`` (Trigger), ``~/enable`` and ``~/learn`` (SetBool) on ``node``."""
+    node.create_service(Trigger, '~/save_model', lambda _, response: save_model(node, response))
+    node.create_service(SetBool, '~/enable', lambda request, response: set_bool(
+        node, 'enabled', request.data, response))
+    node.create_service(SetBool, '~/learn', lambda request, response: set_bool(
+        node, 'learning', request.data, response))
+
+
+def diagnostics(node: Any) -> DiagnosticArray:
+    """Return the node's /diagnostics message (:mod:`selfstab_ros.supervisor.status`)."""
+    level, message = node.status()
+    values = status.diagnostic_values(
+        node.arbiter, node.model, lifecycle=node.lifecycle, trigger=node.params.trigger,
+        errors=node.errors, model_path=node.params.model_path)
+    name = node.get_fully_qualified_name()
+    diag = DiagnosticStatus(level=level, name=f'{name}: self-stabilization', message=message,
+                            hardware_id=name)
+    diag.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    array = DiagnosticArray(status=[diag])
+    array.header.stamp = node.get_clock().now().to_msg()
+    return array
+
+
+def failure(response: Any, reason: str) -> Any:
+    """Fill a service response with a failure (the fields its type has)."""
+    if hasattr(response, 'success'):
+        response.success = False
+    if hasattr(response, 'message'):
+        response.message = reason
+    if hasattr(response, 'result') and isinstance(response.result, SetParametersResult):
+        response.result = SetParametersResult(successful=False, reason=reason)
+    return response
+
+
+def guard_services(node: Any) -> None:
+    """Wrap every service callback of ``node`` so each request is answered.
+
+    ``node.report_error(where, exc)`` counts and logs an unexpected exception; a refused
+    lifecycle transition (an expected exception) is a throttled warning.
+    """
+    for service in list(node.services):
+        kind = service.srv_type.__name__
+        if kind == 'SetParameters':
+            service.callback = _set_parameters_one_by_one(node)
+        else:
+            service.callback = _guarded(node, service.callback, service.srv_name,
+                                        refusal=kind == 'ChangeState')
+
+
+def _guarded(node: Any, callback: Callable[[Any, Any], Any], name: str, *,
+             refusal: bool = False) -> Callable[[Any, Any], Any]:
+    def answer(request: Any, response: Any) -> Any:
+        try:
+            return callback(request, response)
+        except Exception as exc:  # noqa: BLE001 -- every request gets an answer
+            if refusal:
+                node.get_logger().warning(f'{name}: request refused: {exc}',
+                                          throttle_duration_sec=1.0)
+            else:
+                node.report_error(name, exc)
+            return failure(response, f'{type(exc).__name__}: {exc}')
+    return answer
+
+
+def _set_parameters_one_by_one(node: Any) -> Callable[[Any, Any], Any]:
+    def answer(request: Any, response: Any) -> Any:
+        for msg in request.parameters:
+            try:
+                param = Parameter.from_parameter_msg(msg)
+                result = node.set_parameters_atomically([param])
+            except Exception as exc:  # noqa: BLE001 -- every request gets an answer
+                result = SetParametersResult(successful=False, reason=(
+                    f'parameter {msg.name!r} refused: {type(exc).__name__}: {exc}'))
+            response.results.append(result)
+        return response
+    return answer
+
+
+def save_model(node: Any, response: Any) -> Any:
+    """``~/save_model``: write the (possibly learned) model to save_path, else model_path."""
+    path = node.params.save_path or node.params.model_path
+    model = node.model
+    if model is None or not path:
+        response.success = False
+        response.message = 'no model loaded' if model is None else 'no save_path'
+        return response
+    try:
+        node.arbiter.flush_refresh()
+        written = model.save(path)
+    except (OSError, ValueError) as exc:
+        response.success, response.message = False, f'cannot write {path!r}: {exc}'
+        return response
+    response.success = True
+    response.message = (f'saved {written}: |Psi| {len(model.visited)}, '
+                        f'{int(model.omega.transitions.sum())} transitions')
+    return response
+
+
+def set_bool(node: Any, name: str, value: bool, response: Any) -> Any:
+    """``~/enable`` and ``~/learn``: set a bool parameter, answer as the parameter did."""
+    result = node.set_parameters([Parameter(name, value=bool(value))])[0]
+    response.success = result.successful
+    response.message = f'{name} = {bool(value)}' if result.successful else result.reason
+    return response
