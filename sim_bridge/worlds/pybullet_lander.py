@@ -90,6 +90,97 @@ class LanderParams:
             raise ConfigError(f'gust_probability must be in [0, 1], got {self.gust_probability}')
 
 
+@dataclass(frozen=True)
+class LanderGeometry:
+    """The lander's masses and shape, from Gymnasium's polygon and the parameters (pure)."""
+
+    hull: Any  # lander_model.polygon_mass of the hull: area, centroid, inertia
+    hull_mass: float
+    leg_half: tuple[float, float]
+    leg_mass: float
+    mass: float
+    #: the feet's lowest corner below the centre of mass, with the lander upright
+    rest_height: float
+    leg_center: tuple[float, float]  # x (outward) and z of each leg's centre
+    inertia: float
+
+    @classmethod
+    def of(cls, params: LanderParams) -> LanderGeometry:
+        """Compute the geometry of a lander with these parameters."""
+        hull = lm.polygon_mass(tuple((x / lm.SCALE, y / lm.SCALE) for x, y in lm.LANDER_POLY))
+        hull_mass = hull.area * lm.LANDER_DENSITY
+        leg_half = (lm.LEG_W / lm.SCALE, lm.LEG_H / lm.SCALE)
+        leg_mass = 4.0 * leg_half[0] * leg_half[1] * lm.LEG_DENSITY
+        hull_bottom = min(y / lm.SCALE for _, y in lm.LANDER_POLY) - hull.centroid[1]
+        tilt = params.leg_tilt
+        rest_height = -hull_bottom + params.leg_clearance
+        reach = leg_half[1] * math.cos(tilt) + leg_half[0] * math.sin(tilt)
+        leg_z = -rest_height + reach
+        hull_half_w = max(abs(x) for x, _ in lm.LANDER_POLY) / lm.SCALE
+        leg_x = hull_half_w - leg_half[1] * math.sin(tilt)
+        inertia = hull.inertia * lm.LANDER_DENSITY + 2.0 * leg_mass * (
+            (4.0 * (leg_half[0] ** 2 + leg_half[1] ** 2)) / 12.0 + leg_x ** 2 + leg_z ** 2)
+        return cls(hull, hull_mass, leg_half, leg_mass, hull_mass + 2.0 * leg_mass, rest_height,
+                   (leg_x, leg_z), inertia)
+
+
+def build_scene(p: Any, g: LanderGeometry, params: LanderParams,
+                dt: float) -> tuple[int, int, int]:
+    """Rebuild the client's scene: ground, pad and the lander; return their body ids."""
+    p.resetSimulation()
+    p.setGravity(0.0, 0.0, params.gravity)
+    p.setTimeStep(dt / params.substeps)
+    p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+    ground_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[100.0, 2.0, 1.0])
+    ground = p.createMultiBody(0.0, ground_shape, -1, [0.0, 0.0, -1.0])
+    pad_shape = p.createCollisionShape(
+        p.GEOM_BOX, halfExtents=[params.pad_half_width, 2.0, 0.05])
+    pad = p.createMultiBody(0.0, pad_shape, -1, [0.0, 0.0, -0.05])
+    cx, cy = g.hull.centroid
+    hull_vertices = [[x / lm.SCALE - cx, s, y / lm.SCALE - cy]
+                     for x, y in lm.LANDER_POLY for s in (-0.5, 0.5)]
+    hull_shape = p.createCollisionShape(p.GEOM_MESH, vertices=hull_vertices)
+    leg_shape = p.createCollisionShape(
+        p.GEOM_BOX, halfExtents=[g.leg_half[0], 0.5, g.leg_half[1]])
+    tilt = params.leg_tilt
+    zero, ident = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
+    body = p.createMultiBody(
+        baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
+        basePosition=zero,
+        linkMasses=[1e-3, 1e-3, g.hull_mass, g.leg_mass, g.leg_mass],
+        linkCollisionShapeIndices=[-1, -1, hull_shape, leg_shape, leg_shape],
+        linkVisualShapeIndices=[-1] * 5,
+        linkPositions=[zero, zero, zero, [-g.leg_center[0], 0.0, g.leg_center[1]],
+                       [g.leg_center[0], 0.0, g.leg_center[1]]],
+        linkOrientations=[ident, ident, ident,
+                          p.getQuaternionFromEuler([0.0, tilt, 0.0]),
+                          p.getQuaternionFromEuler([0.0, -tilt, 0.0])],
+        linkInertialFramePositions=[zero] * 5,
+        linkInertialFrameOrientations=[ident] * 5,
+        linkParentIndices=[0, 1, 2, 3, 3],
+        linkJointTypes=[p.JOINT_PRISMATIC] * 2 + [p.JOINT_REVOLUTE]
+        + [p.JOINT_PRISMATIC] * 2,
+        linkJointAxis=[[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0],
+                       [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    p.setJointMotorControlArray(body, list(range(5)), p.VELOCITY_CONTROL,
+                                forces=[0.0] * 5)
+    for leg in _LEGS:
+        p.changeDynamics(body, leg, jointLowerLimit=0.0,
+                         jointUpperLimit=params.leg_travel)
+    tiny = 1e-6
+    for link in (-1, _SLIDER_X, _SLIDER_Z, _HULL, _LEG1, _LEG2):
+        p.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0,
+                         jointDamping=0.0, lateralFriction=params.friction,
+                         restitution=0.0)
+    for link in (_SLIDER_X, _SLIDER_Z):
+        p.changeDynamics(body, link, localInertiaDiagonal=[tiny, tiny, tiny])
+    hull_i = g.hull.inertia * lm.LANDER_DENSITY
+    p.changeDynamics(body, _HULL, localInertiaDiagonal=[hull_i, hull_i, hull_i])
+    for static in (ground, pad):
+        p.changeDynamics(static, -1, lateralFriction=1.0, restitution=0.0)
+    return body, ground, pad
+
+
 class PyBulletLander:
     """The lander world on a caller-owned PyBullet client (``World`` protocol).
 
@@ -114,23 +205,9 @@ class PyBulletLander:
         self._torque_control, self._link_frame = client.TORQUE_CONTROL, client.LINK_FRAME
         self.params = params or LanderParams()
         self.dt = 1.0 / lm.FPS
-        hull = lm.polygon_mass(tuple((x / lm.SCALE, y / lm.SCALE) for x, y in lm.LANDER_POLY))
-        self._hull = hull
-        self.hull_mass = hull.area * lm.LANDER_DENSITY
-        self.leg_half = (lm.LEG_W / lm.SCALE, lm.LEG_H / lm.SCALE)
-        self.leg_mass = 4.0 * self.leg_half[0] * self.leg_half[1] * lm.LEG_DENSITY
-        self.mass = self.hull_mass + 2.0 * self.leg_mass
-        self._hull_bottom = min(y / lm.SCALE for _, y in lm.LANDER_POLY) - hull.centroid[1]
-        tilt = self.params.leg_tilt
-        #: the feet's lowest corner below the centre of mass, with the lander upright
-        self.rest_height = -self._hull_bottom + self.params.leg_clearance
-        reach = self.leg_half[1] * math.cos(tilt) + self.leg_half[0] * math.sin(tilt)
-        self._leg_center_z = -self.rest_height + reach
-        hull_half_w = max(abs(x) for x, _ in lm.LANDER_POLY) / lm.SCALE
-        self._leg_center_x = hull_half_w - self.leg_half[1] * math.sin(tilt)
-        self.inertia = hull.inertia * lm.LANDER_DENSITY + 2.0 * self.leg_mass * (
-            (4.0 * (self.leg_half[0] ** 2 + self.leg_half[1] ** 2)) / 12.0
-            + self._leg_center_x ** 2 + self._leg_center_z ** 2)
+        g = self.geometry = LanderGeometry.of(self.params)
+        self.hull_mass, self.leg_half, self.leg_mass = g.hull_mass, g.leg_half, g.leg_mass
+        self.mass, self.inertia, self.rest_height = g.mass, g.inertia, g.rest_height
         self.rng = np.random.default_rng()
         self.body = -1
         self.ground = -1
@@ -146,58 +223,8 @@ class PyBulletLander:
     # --- scene ---------------------------------------------------------------------------
 
     def _build(self) -> None:
-        p = self.p
-        p.resetSimulation()
-        p.setGravity(0.0, 0.0, self.params.gravity)
-        p.setTimeStep(self.dt / self.params.substeps)
-        p.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
-        ground_shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[100.0, 2.0, 1.0])
-        self.ground = p.createMultiBody(0.0, ground_shape, -1, [0.0, 0.0, -1.0])
-        pad_shape = p.createCollisionShape(
-            p.GEOM_BOX, halfExtents=[self.params.pad_half_width, 2.0, 0.05])
-        self.pad = p.createMultiBody(0.0, pad_shape, -1, [0.0, 0.0, -0.05])
-        cx, cy = self._hull.centroid
-        hull_vertices = [[x / lm.SCALE - cx, s, y / lm.SCALE - cy]
-                         for x, y in lm.LANDER_POLY for s in (-0.5, 0.5)]
-        hull_shape = p.createCollisionShape(p.GEOM_MESH, vertices=hull_vertices)
-        leg_shape = p.createCollisionShape(
-            p.GEOM_BOX, halfExtents=[self.leg_half[0], 0.5, self.leg_half[1]])
-        tilt = self.params.leg_tilt
-        zero, ident = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]
-        self.body = p.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=-1, baseVisualShapeIndex=-1,
-            basePosition=zero,
-            linkMasses=[1e-3, 1e-3, self.hull_mass, self.leg_mass, self.leg_mass],
-            linkCollisionShapeIndices=[-1, -1, hull_shape, leg_shape, leg_shape],
-            linkVisualShapeIndices=[-1] * 5,
-            linkPositions=[zero, zero, zero, [-self._leg_center_x, 0.0, self._leg_center_z],
-                           [self._leg_center_x, 0.0, self._leg_center_z]],
-            linkOrientations=[ident, ident, ident,
-                              p.getQuaternionFromEuler([0.0, tilt, 0.0]),
-                              p.getQuaternionFromEuler([0.0, -tilt, 0.0])],
-            linkInertialFramePositions=[zero] * 5,
-            linkInertialFrameOrientations=[ident] * 5,
-            linkParentIndices=[0, 1, 2, 3, 3],
-            linkJointTypes=[p.JOINT_PRISMATIC] * 2 + [p.JOINT_REVOLUTE]
-            + [p.JOINT_PRISMATIC] * 2,
-            linkJointAxis=[[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0],
-                           [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
-        p.setJointMotorControlArray(self.body, list(range(5)), p.VELOCITY_CONTROL,
-                                    forces=[0.0] * 5)
-        for leg in _LEGS:
-            p.changeDynamics(self.body, leg, jointLowerLimit=0.0,
-                             jointUpperLimit=self.params.leg_travel)
-        tiny = 1e-6
-        for link in (-1, _SLIDER_X, _SLIDER_Z, _HULL, _LEG1, _LEG2):
-            p.changeDynamics(self.body, link, linearDamping=0.0, angularDamping=0.0,
-                             jointDamping=0.0, lateralFriction=self.params.friction,
-                             restitution=0.0)
-        for link in (_SLIDER_X, _SLIDER_Z):
-            p.changeDynamics(self.body, link, localInertiaDiagonal=[tiny, tiny, tiny])
-        hull_i = self._hull.inertia * lm.LANDER_DENSITY
-        p.changeDynamics(self.body, _HULL, localInertiaDiagonal=[hull_i, hull_i, hull_i])
-        for body in (self.ground, self.pad):
-            p.changeDynamics(body, -1, lateralFriction=1.0, restitution=0.0)
+        self.body, self.ground, self.pad = build_scene(self.p, self.geometry, self.params,
+                                                       self.dt)
 
     # --- World protocol ------------------------------------------------------------------
 
