@@ -208,10 +208,7 @@ def supervisor_kinds() -> dict[str, str]:
         from selfstab_ros import supervisor_params as schema  # type: ignore[no-redef]
     out: dict[str, str] = {}
     for spec in schema.PARAMETERS:
-        d = spec.default
-        out[spec.name] = (f'{spec.array_type}_array' if spec.array_type else
-                          'bool' if isinstance(d, bool) else 'integer' if isinstance(d, int)
-                          else 'double' if isinstance(d, float) else 'string')
+        out[spec.name] = spec.type  # selfstab_ros.ros.params.ParamSpec.type
     return out
 
 
