@@ -158,3 +158,21 @@ def test_the_docs_tables_match_the_specs():
     for specs in (bridge_node.PARAMETERS, policy_node.PARAMETERS,
                   holonomic_node.BASE_PARAMETERS, holonomic_node.WANDER_PARAMETERS):
         assert table(specs) in sim_doc
+
+
+def test_main_exits_2_with_one_line_for_a_bad_layout_or_model_path(tmp_path):
+    import os
+    import subprocess
+    import sys
+    cases = {'sim_bridge.bridge_node': ('layout:=nope', "sim_bridge: no maze layout named "
+                                        "'nope': cannot find config/maze_nope.txt: looked in "),
+             'sim_bridge.policy_node': (f'model_path:={tmp_path / "x.npz"}',
+                                        f'policy: cannot find {tmp_path / "x.npz"}: looked in '
+                                        f'{tmp_path / "x.npz"}')}
+    for module, (param, line) in cases.items():
+        out = subprocess.run([sys.executable, '-m', module, '--ros-args', '-p', param],
+                             capture_output=True, text=True, timeout=60, cwd=tmp_path,
+                             env=dict(os.environ))
+        errors = [e for e in out.stderr.splitlines() if not e.startswith('pybullet build')]
+        assert out.returncode == 2 and len(errors) == 1 and errors[0].startswith(line), (
+            out.stderr)
