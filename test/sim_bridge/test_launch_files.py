@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from selfstab_ros import recorder_node
 from selfstab_ros.supervisor import params as supervisor_params
-from sim_bridge import bridge_node
+from sim_bridge import bridge_node, policy_node
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH = sorted((ROOT / 'launch').glob('*.py'))
@@ -33,14 +34,9 @@ def keyword(call: ast.Call, name: str) -> ast.AST | None:
 
 
 def declared(executable: str) -> set[str]:
-    if executable == 'sim_bridge':
-        return {name for name, *_ in bridge_node._PARAMS}
-    if executable == 'supervisor':
-        return {spec.name for spec in supervisor_params.PARAMETERS}
-    source = {'policy': ROOT / 'sim_bridge' / 'policy_node.py',
-              'recorder': ROOT / 'selfstab_ros' / 'recorder_node.py'}[executable].read_text()
-    return set(re.findall(r"(?:declare\(|\(')(\w+)'", source)) | set(
-        re.findall(r"declare\('(\w+)'", source))
+    specs = {'sim_bridge': bridge_node.PARAMETERS, 'supervisor': supervisor_params.PARAMETERS,
+             'policy': policy_node.PARAMETERS, 'recorder': recorder_node.PARAMETERS}
+    return {spec.name for spec in specs[executable]}
 
 
 def interface_topics() -> set[str]:
