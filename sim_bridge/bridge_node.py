@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
-from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.executors import run_node
 from sim_bridge.session import (
     Session,
     SessionParams,

@@ -32,7 +32,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.distributed.synthetic import DIRECTIONS, Wanderer
-from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.executors import run_node
 from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
 
 _RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

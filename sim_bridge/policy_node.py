@@ -26,7 +26,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
-from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.executors import run_node
 
 _CONFIG = Path(__file__).resolve().parents[1] / 'config'
 POLICIES = ('qtable', 'heuristic', 'mlp')

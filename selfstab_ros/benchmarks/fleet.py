@@ -78,7 +78,7 @@ def relay_fleet_main(robots: Sequence[str]) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from selfstab_ros.benchmarks.supervisor_latency import make_relay
-    from selfstab_ros.supervisor.node import make_executor, spin
+    from selfstab_ros.ros.executors import make_executor, spin
     rclpy.init()
     nodes = []
     try:

@@ -347,8 +347,8 @@ def steady(duration: float, tmp: Path) -> dict[str, Any]:
 
 def whatif_speed(tmp: Path, seconds: float = 120.0, rate: float = 50.0) -> dict[str, Any]:
     """Multiples of real time of the offline what-if over a synthetic recorded grid run."""
-    from selfstab_ros.recording.synthetic import grid_model, write_grid_run
     from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+    from selfstab_ros.testing.synthetic import grid_model, write_grid_run
     model_path = grid_model(tmp / 'grid_model.npz')
     run = write_grid_run(tmp / 'grid_run.mcap', seconds=seconds, rate=rate, seed=1)
     start = time.perf_counter()

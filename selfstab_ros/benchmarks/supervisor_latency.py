@@ -265,7 +265,8 @@ def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
     from rclpy.context import Context
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.supervisor.node import SupervisorNode, make_executor
+    from selfstab_ros.ros.executors import make_executor
+    from selfstab_ros.supervisor.node import SupervisorNode
     context = Context()
     rclpy.init(context=context)
     executor = make_executor(executor_kind(), context)
@@ -324,7 +325,7 @@ def run_cross_processes(nodes: Sequence[tuple[str, str]], rate_hz: float, count:
     import rclpy
     from rclpy.context import Context
 
-    from selfstab_ros.supervisor.node import make_executor
+    from selfstab_ros.ros.executors import make_executor
     namespaces = [f'/bench_cross_{kind}_{scenario}' for kind, scenario in nodes]
     children = [_start_child(kind, ns, model_path) for (kind, _), ns in zip(nodes, namespaces)]
     context = Context()
@@ -405,7 +406,7 @@ def relay_main(argv: Sequence[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from selfstab_ros.supervisor.node import make_executor, spin
+    from selfstab_ros.ros.executors import make_executor, spin
     rclpy.init(args=['relay', *argv])
     node = None
     try:

@@ -20,8 +20,8 @@ from rclpy.node import Node
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.node_main import run_node
-from selfstab_ros.supervisor.node import SupervisorNode, make_executor, spin
+from selfstab_ros.ros.executors import make_executor, run_node, spin
+from selfstab_ros.supervisor.node import SupervisorNode
 
 __all__ = ['EXECUTORS', 'Fleet', 'SharedModels', 'main', 'robot_namespaces']
 

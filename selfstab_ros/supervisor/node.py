@@ -21,7 +21,6 @@ from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -30,7 +29,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.executors import make_executor, run_node, spin
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
 from selfstab_ros.supervisor.adapters import (
@@ -50,8 +49,8 @@ _ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_st
                    'stamp_jump')
 _BAD_INPUT = (AdapterError, AttributeError, TypeError, ValueError, OverflowError)
 
-__all__ = ['ModelLoader', 'SupervisorNode', 'load_model', 'main', 'make_executor', 'qos_profile',
-           'resolve_model_path', 'spin']
+__all__ = ['ModelLoader', 'SupervisorNode', 'load_model', 'main', 'qos_profile',
+           'resolve_model_path']
 
 #: ``loader(path, private=...)`` returns the model at ``path``; ``private``: the node will
 #: learn into it, so it must be the node's own (a fleet shares one read-only model otherwise).
@@ -548,36 +547,6 @@ def _failure(response: Any, reason: str) -> Any:
     if hasattr(response, 'result') and isinstance(response.result, SetParametersResult):
         response.result = SetParametersResult(successful=False, reason=reason)
     return response
-
-
-def make_executor(kind: str, context: Any = None) -> Any:
-    """Return the executor named by the ``executor`` parameter."""
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    return SingleThreadedExecutor(context=context)
-
-
-def spin(executor: Any, context: Any, node: Any = None) -> None:
-    """Spin until the context shuts down (SIGINT/SIGTERM, or rclpy.shutdown).
-
-    ``spin_once`` in a loop: in this rclpy, ``EventsExecutor.spin()`` neither fires timers
-    nor returns on SIGINT, while ``spin_once`` does both. An exception out of a callback is
-    logged (throttled) and answered with the stop command on ``node``, and spinning goes on.
-    """
-    while context.ok():
-        try:
-            executor.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            raise
-        except Exception as exc:  # noqa: BLE001 -- nothing on the graph may kill the node
-            if node is None or not context.ok():
-                raise
-            try:
-                node.report_error('spin', exc)
-                node.publish_stop()
-            except Exception:  # noqa: BLE001, S110 -- the context is going down
-                pass
 
 
 def main(args: list[str] | None = None) -> None:

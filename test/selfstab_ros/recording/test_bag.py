@@ -149,7 +149,7 @@ def test_log_is_a_drop_in_for_the_what_if_over_a_split_bag(
     """The what-if reads a split bag folder through ``open_log`` as it reads one file."""
     from selfstab_ros.recording import whatif
     from selfstab_ros.recording.schemas import MessageSchema
-    from selfstab_ros.recording.synthetic import grid_model, run_truth
+    from selfstab_ros.testing.synthetic import grid_model, run_truth
     truth = run_truth(tmp_path / 'grid.mcap', seconds=10, rate=50, seed=3)
     model = grid_model(tmp_path / 'model.npz')
     single = open_log(truth.path)

@@ -120,7 +120,7 @@ def test_allow_damaged_reads_what_is_readable(tmp_path: Path, capsys: object) ->
 
 def test_what_if_refuses_a_damaged_log_unless_allowed(tmp_path: Path, capsys: object) -> None:
     """The issue: a zeroed Chunk opcode, and the what-if analysed 56 of 59 states, exit 0."""
-    from selfstab_ros.recording.synthetic import grid_model, run_truth
+    from selfstab_ros.testing.synthetic import grid_model, run_truth
     truth = run_truth(tmp_path / 'grid.mcap', seconds=4, rate=50, seed=3)
     model = grid_model(tmp_path / 'model.npz')
     data = bytearray(truth.path.read_bytes())

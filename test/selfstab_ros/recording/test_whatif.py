@@ -11,8 +11,8 @@ import pytest
 from selfstab_ros.core import ModelFormatError
 from selfstab_ros.recording.errors import ConfigurationError
 from selfstab_ros.recording.replay import main as replay_main
-from selfstab_ros.recording.synthetic import grid_model, run_truth
 from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+from selfstab_ros.testing.synthetic import grid_model, run_truth
 
 T0 = 1_700_000_000_000_000_000
 

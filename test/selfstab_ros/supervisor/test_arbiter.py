@@ -9,8 +9,8 @@ from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, pr
 
 from selfstab_ros.core import Stabilizer, StabilizerConfig
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.recording.synthetic import build_grid_model
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Command, Kind
+from selfstab_ros.testing.synthetic import build_grid_model
 
 MS = 1_000_000
 S = 1_000_000_000

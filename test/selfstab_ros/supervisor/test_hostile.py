@@ -325,7 +325,8 @@ def test_fuzz_ten_thousand_mixed_messages_and_requests(peer, tmp_path):
 def test_the_spin_loop_survives_a_callback_exception_and_keeps_the_stop_going(tmp_path):
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.supervisor.node import SupervisorNode, spin
+    from selfstab_ros.ros.executors import spin
+    from selfstab_ros.supervisor.node import SupervisorNode
     from selfstab_ros.testing import RosHarness
 
     model = maze_like_model(tmp_path / 'grid.npz')
