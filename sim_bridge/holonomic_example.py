@@ -102,8 +102,9 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
     """Run every step of the worked example in ``workdir``; return (and print) the figures."""
     from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
     from selfstab_ros.tools.check_continuous import run as check
-    from selfstab_ros.tools.learn import main as learn
-    from selfstab_ros.tools.model import main as model
+    from selfstab_ros.learning.from_logs import LearnConfig
+    from selfstab_ros.tools.learn import learn
+    from selfstab_ros.tools.model import init_model
 
     say = (lambda text: print(text, file=out)) if out is not None else (lambda text: None)
     d = Path(workdir)
@@ -112,16 +113,16 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
     drive, deploy, unsupervised = d / 'drive.mcap', d / 'deploy.mcap', d / 'unsupervised.mcap'
     figures: dict[str, Any] = {}
     say(f'$ selfstab model init {spec} -o {empty}')
-    if model(['init', spec, '-o', str(empty)]) != 0:
-        raise RuntimeError('model init failed')
+    init_model(spec, empty)
     say(f'-- recording {drive_steps} steps of normal driving to {drive}')
     figures['drive'] = _run(drive_steps, params, drive,
                             {'model_path': str(empty), 'enabled': False}, {}, seed)
     say(f'$ selfstab learn {drive} --params-file {params} --model {empty} -o {learned} '
         '--state-topic odom --nominal-topic cmd_vel_policy')
-    figures['learn_exit'] = learn([str(drive), '--params-file', params, '--model', str(empty),
-                                   '-o', str(learned), '--state-topic', 'odom',
-                                   '--nominal-topic', 'cmd_vel_policy', '--no-progress'])
+    result = learn([str(drive)], params, learned, model=str(empty),
+                   config=LearnConfig(state_topic='odom', nominal_topic='cmd_vel_policy'))
+    say(result.report.to_text())
+    figures['learn_exit'] = 0 if result.report.learned else 1
     say(f'$ selfstab check continuous {learned} --params-file {params}')
     report = check(str(learned), params_file=params, samples=300, seed=seed)
     say(report.to_text())

@@ -15,10 +15,7 @@ timeout) or for a bad argument.
 """
 from __future__ import annotations
 
-import argparse
-import sys
 import time
-from collections.abc import Sequence
 from typing import Any
 
 TRANSITIONS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
@@ -127,33 +124,33 @@ def call_service(srv_type: Any, name: str, request: Any, timeout: float = 5.0, *
         caller.close()
 
 
-def _parse_bool(text: str) -> bool:
+def parse_bool(text: str) -> bool:
+    """Return the truth value of ``true/on/1`` or ``false/off/0``; ValueError otherwise."""
     try:
         return _BOOLS[text.lower()]
     except KeyError:
-        raise argparse.ArgumentTypeError(f'expected true or false, got {text!r}') from None
+        raise ValueError(f'expected true or false, got {text!r}') from None
 
 
-def _trigger(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
+def save_model(caller: ServiceCaller, node: str, timeout: float) -> tuple[bool, str]:
+    """Call ``<node>/save_model``; return its success and message."""
     from std_srvs.srv import Trigger
-    res = caller.call(Trigger, service_name(args.node, 'save_model'), Trigger.Request(),
-                      args.timeout)
+    res = caller.call(Trigger, service_name(node, 'save_model'), Trigger.Request(), timeout)
     return bool(res.success), str(res.message)
 
 
-def _set_bool(service: str) -> Any:
-    def run(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
-        from std_srvs.srv import SetBool
-        res = caller.call(SetBool, service_name(args.node, service),
-                          SetBool.Request(data=args.value), args.timeout)
-        return bool(res.success), str(res.message)
-    return run
+def set_bool(caller: ServiceCaller, node: str, service: str, value: bool,
+             timeout: float) -> tuple[bool, str]:
+    """Call the SetBool service ``<node>/<service>`` (enable, learn) with ``value``."""
+    from std_srvs.srv import SetBool
+    res = caller.call(SetBool, service_name(node, service), SetBool.Request(data=value), timeout)
+    return bool(res.success), str(res.message)
 
 
-def _get_state(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
+def get_state(caller: ServiceCaller, node: str, timeout: float) -> tuple[bool, str]:
+    """Read the lifecycle state of ``node``: ``(True, 'state: LABEL (id N)')``."""
     from lifecycle_msgs.srv import GetState
-    res = caller.call(GetState, service_name(args.node, 'get_state'), GetState.Request(),
-                      args.timeout)
+    res = caller.call(GetState, service_name(node, 'get_state'), GetState.Request(), timeout)
     return True, f'state: {res.current_state.label} (id {res.current_state.id})'
 
 
@@ -162,14 +159,14 @@ TARGETS = {'configure': 'inactive', 'activate': 'active', 'deactivate': 'inactiv
            'cleanup': 'unconfigured', 'shutdown': 'finalized'}
 
 
-def _state(args: Any, caller: ServiceCaller, timeout: float) -> str:
+def _state(caller: ServiceCaller, node: str, timeout: float) -> str:
     from lifecycle_msgs.srv import GetState
-    res = caller.call(GetState, service_name(args.node, 'get_state'), GetState.Request(),
-                      timeout)
+    res = caller.call(GetState, service_name(node, 'get_state'), GetState.Request(), timeout)
     return str(res.current_state.label)
 
 
-def _change_state(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
+def change_state(caller: ServiceCaller, node: str, transition: str,
+                 timeout: float) -> tuple[bool, str]:
     """Trigger a transition; a lost answer is recovered by reading the state, never resent blindly.
 
     A second ``activate`` after a first that worked would be refused, so the request is sent
@@ -177,67 +174,30 @@ def _change_state(args: Any, caller: ServiceCaller) -> tuple[bool, str]:
     """
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState
-    deadline = time.monotonic() + args.timeout
-    before = _state(args, caller, args.timeout)
-    caller.prepare(ChangeState, service_name(args.node, 'change_state'),
+    if transition not in TARGETS:
+        raise ValueError(f'unknown transition {transition!r}; one of {", ".join(TRANSITIONS)}')
+    deadline = time.monotonic() + timeout
+    before = _state(caller, node, timeout)
+    caller.prepare(ChangeState, service_name(node, 'change_state'),
                    max(0.5, deadline - time.monotonic()))
-    request = ChangeState.Request(transition=Transition(label=args.transition))
+    request = ChangeState.Request(transition=Transition(label=transition))
     while True:
         left = deadline - time.monotonic()
         if left <= 0:
-            raise CallError(f'{service_name(args.node, "change_state")} did not answer within '
-                            f'{args.timeout:g} s')
+            raise CallError(f'{service_name(node, "change_state")} did not answer within '
+                            f'{timeout:g} s')
         try:
-            res = caller.call(ChangeState, service_name(args.node, 'change_state'), request,
+            res = caller.call(ChangeState, service_name(node, 'change_state'), request,
                               min(left, _CHANGE_WAIT), retry=False)
             ok = bool(res.success)
             break
         except CallError:
-            now = _state(args, caller, max(0.5, deadline - time.monotonic()))
+            now = _state(caller, node, max(0.5, deadline - time.monotonic()))
             if now != before:  # the transition ran; its answer was lost
-                ok = now == TARGETS[args.transition]
+                ok = now == TARGETS[transition]
                 break
-    now = _state(args, caller, max(0.5, deadline - time.monotonic()))
+    now = _state(caller, node, max(0.5, deadline - time.monotonic()))
     if ok:
-        return True, f'{args.transition}: done; state: {now}'
-    return False, (f'{args.transition}: refused (not allowed from {before}, or the node failed '
+        return True, f'{transition}: done; state: {now}'
+    return False, (f'{transition}: refused (not allowed from {before}, or the node failed '
                    f'it); state: {now}')
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run one service call; exit 0 success, 1 refused, 2 no answer or bad argument."""
-    parser = argparse.ArgumentParser(prog='selfstab call', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--node', default='/supervisor',
-                        help='fully qualified supervisor node name (default /supervisor)')
-    parser.add_argument('--timeout', type=float, default=5.0,
-                        help='seconds to wait for the service (default 5)')
-    sub = parser.add_subparsers(dest='command', required=True)
-    sub.add_parser('save-model', help='write the model (save_path, else model_path)') \
-        .set_defaults(run=_trigger)
-    for name, text in (('enable', 'supervise (true) or pass the nominal through (false)'),
-                       ('learn', 'learn Omega and Psi online (true) or not (false)')):
-        p = sub.add_parser(name, help=text)
-        p.add_argument('value', type=_parse_bool, help='true or false')
-        p.set_defaults(run=_set_bool(name))
-    life = sub.add_parser('lifecycle', help='get or change the lifecycle state')
-    life_sub = life.add_subparsers(dest='action', required=True)
-    life_sub.add_parser('get', help='print the current state').set_defaults(run=_get_state)
-    p = life_sub.add_parser('set', help='trigger a transition')
-    p.add_argument('transition', choices=TRANSITIONS)
-    p.set_defaults(run=_change_state)
-    args = parser.parse_args(argv)
-    caller = ServiceCaller()
-    try:
-        ok, message = args.run(args, caller)
-    except CallError as exc:
-        print(f'selfstab call: {exc}', file=sys.stderr)
-        return 2
-    finally:
-        caller.close()
-    print(message)
-    return 0 if ok else 1
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -1,48 +1,22 @@
 """``selfstab check``: report the legitimate unsafe states a model cannot recover from (eq. 3)."""
 from __future__ import annotations
 
-import argparse
-import sys
-from collections.abc import Sequence
-
-from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.recoverability import action_to_sigma, check_grid
+from selfstab_ros.core.recoverability import RecoverabilityReport, action_to_sigma, check_grid
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the check; exit 0 when the condition holds, 1 when it fails, 2 on bad input.
+def check_grid_model(model: SafetyModel, layout: str | None = None) -> RecoverabilityReport:
+    """Check eq. 3 on a grid model, with the walls of the maze ``layout`` known in advance.
 
-    A continuous model goes to ``selfstab check continuous`` (sampled) with its defaults.
+    ``layout`` is a layout name (like ``"walls"``) or file; without it no walls are assumed.
     """
-    parser = argparse.ArgumentParser(prog='selfstab check', description=__doc__)
-    parser.add_argument('model', help='SafetyModel file (.npz)')
-    parser.add_argument('--layout', help='maze layout (name like "walls" or a file) whose walls '
-                                         'are known in advance; without it no walls are assumed')
-    parser.epilog = ('A continuous model is checked by sampling (selfstab check continuous); '
-                     'its options (--params-file, --samples, ...) pass through.')
-    args, extra = parser.parse_known_args(argv)
-    try:
-        model = SafetyModel.load(args.model)
-        if model.changes.to_dict().get('type') != 'grid':
-            # Continuous (sign-class) models: the sampled check, same exit codes.
-            from selfstab_ros.tools.check_continuous import main as check_continuous
-            return check_continuous([args.model, *extra])
-        if extra:
-            parser.error(f'unrecognized arguments for a grid model: {" ".join(extra)}')
-        blocked: list[tuple[tuple[int, ...], int]] = []
-        if args.layout:
-            from selfstab_ros.worlds.maze import load_layout
-            layout = load_layout(args.layout)
-            sigma_of = action_to_sigma(model)
-            for cell in layout.cells:
-                for action, sigma in sigma_of.items():
-                    if layout.blocked(cell, action):
-                        blocked.append((cell, sigma))
-        report = check_grid(model, blocked)
-    except (SelfStabError, OSError) as exc:
-        # One line, whatever the file held: the message names the file and the problem.
-        print('selfstab check: ' + ' '.join(str(exc).split()), file=sys.stderr)
-        return 2
-    print(report.to_text())
-    return 0 if report.holds else 1
+    blocked: list[tuple[tuple[int, ...], int]] = []
+    if layout:
+        from selfstab_ros.worlds.maze import load_layout
+        maze = load_layout(layout)
+        sigma_of = action_to_sigma(model)
+        for cell in maze.cells:
+            for action, sigma in sigma_of.items():
+                if maze.blocked(cell, action):
+                    blocked.append((cell, sigma))
+    return check_grid(model, blocked)

@@ -17,15 +17,12 @@ recovered from every shove, and ``omega`` predicts 100% (docs/onboarding.md).
 """
 from __future__ import annotations
 
-import argparse
 import importlib.util
-import sys
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.recoverability import (
     ContinuousReport,
@@ -121,33 +118,3 @@ def run(model_path: str, *, params_file: str | None = None, predictor: str = 'au
     return check_continuous(model, make_predictor(model, predictor, config.strategy), config,
                             samples=samples,
                             max_steps=max_steps, seed=seed)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the check; exit 0 when eq. 3 holds on the samples, 1 when not, 2 on bad input."""
-    parser = argparse.ArgumentParser(prog='selfstab check continuous', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('model', help='SafetyModel file (.npz)')
-    parser.add_argument('--params-file', help="the supervisor's params file (strategy, "
-                        'nudge_period, exit_hysteresis, max_nudges, safe_low/high)')
-    parser.add_argument('--predictor', choices=PREDICTORS, default='auto')
-    parser.add_argument('--samples', type=int, default=500)
-    parser.add_argument('--max-steps', type=int, default=200,
-                        help='control steps a recovery may take (default 200)')
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--strategy', help='override the params file strategy')
-    parser.add_argument('--nudge-period', type=int, help='override nudge_period')
-    args = parser.parse_args(argv)
-    try:
-        report = run(args.model, params_file=args.params_file, predictor=args.predictor,
-                     samples=args.samples, max_steps=args.max_steps, seed=args.seed,
-                     overrides={'strategy': args.strategy, 'nudge_period': args.nudge_period})
-    except SelfStabError as exc:
-        print(f'selfstab check continuous: {exc}', file=sys.stderr)
-        return 2
-    print(report.to_text())
-    return 0 if report.holds else 1
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -14,9 +14,11 @@ run gives. Exit 0 when something was learned, 1 when nothing was, 2 for bad inpu
 """
 from __future__ import annotations
 
-import argparse
+import os
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
@@ -24,20 +26,30 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.learning.from_logs import LearnConfig, LearnReport, learn_logs
 
 
-def start_model(args: Any) -> SafetyModel:
-    """Return the model to learn into, from ``--model``, ``--spec`` or the params file."""
-    if args.model and args.spec:
+@dataclass(frozen=True)
+class LearnResult:
+    """What :func:`learn` wrote: the learned model, the learning report and the file."""
+
+    model: SafetyModel
+    report: LearnReport
+    path: Path
+
+
+def start_model(params_file: str, model: str | None = None,
+                spec: str | None = None) -> SafetyModel:
+    """Return the model to learn into: ``model``, an empty one of ``spec``, or ``model_path``."""
+    if model and spec:
         raise ConfigError('give --model or --spec, not both')
-    if args.model:
-        return SafetyModel.load(args.model)
-    if args.spec:
+    if model:
+        return SafetyModel.load(model)
+    if spec:
         from selfstab_ros.core.spec import load_spec
-        return load_spec(args.spec).build_model()
+        return load_spec(spec).build_model()
     from selfstab_ros.supervisor.prepare import resolve_model_path
     from selfstab_ros.tools.paramsfile import read_params
-    path = read_params(args.params_file, 'supervisor').get('model_path', '')
+    path = read_params(params_file, 'supervisor').get('model_path', '')
     if not path:
-        raise ConfigError(f'{args.params_file}: model_path is empty; give --model or --spec')
+        raise ConfigError(f'{params_file}: model_path is empty; give --model or --spec')
     return SafetyModel.load(resolve_model_path(str(path)))
 
 
@@ -55,60 +67,31 @@ def _count_messages(logs: Sequence[str]) -> int | None:
         return None
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``selfstab learn``."""
-    parser = argparse.ArgumentParser(prog='selfstab learn', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('logs', nargs='+', help='logs: .mcap files or rosbag2 bag folders')
-    parser.add_argument('--params-file', required=True, help="the supervisor's params file")
-    parser.add_argument('-o', '--output', required=True, help='model file to write (.npz)')
-    parser.add_argument('--model', help='model to learn into (default: model_path)')
-    parser.add_argument('--spec', help='learn into an empty model of this spec')
-    parser.add_argument('--state-topic', default='state',
-                        help='recorded state topic (default state; e.g. odom)')
-    parser.add_argument('--nominal-topic', default='nominal_cmd',
-                        help='recorded command the robot executed (default nominal_cmd; e.g. '
-                             'cmd_vel, or cmd when a supervisor drove)')
-    parser.add_argument('--node-name', default='supervisor',
-                        help='params file section (besides /**) to read')
-    parser.add_argument('--as-deployed', action='store_true',
-                        help="keep the params file's enabled (supervision on while learning); "
-                             'default: off, the recorded command passes through')
-    parser.add_argument('--workers', type=int, default=1,
-                        help='fan out over this many local Dask worker processes')
-    parser.add_argument('--scheduler', help='address of an existing Dask scheduler')
-    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
-    args = parser.parse_args(argv)
-    config = LearnConfig(args.state_topic, args.nominal_topic, args.node_name, args.as_deployed)
-    try:
-        model = start_model(args)
-        if args.workers > 1 or args.scheduler:
-            from selfstab_ros.distributed.fanout import learn_distributed
-            model, report = learn_distributed(args.logs, args.params_file, model, config,
-                                              workers=args.workers, scheduler=args.scheduler)
-        else:
-            bar = None if args.no_progress else _progress(_count_messages(args.logs))
-            try:
-                model, report = learn_logs(args.logs, args.params_file, model, config,
-                                           bar.update if bar is not None else None)
-            finally:
-                if bar is not None:
-                    bar.close()
-        model.metadata['learned_from'] = [str(p) for p in args.logs]
-        written = model.save(args.output)
-    except SelfStabError as exc:
-        print(f'selfstab learn: {exc}', file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f'selfstab learn: {exc}', file=sys.stderr)
-        return 2
-    print(report.to_text())
-    print(f'wrote {written}: {int(model.omega.transitions.sum())} transitions in Omega, '
-          f'|Psi| {len(model.visited)} ({len(model.safe_visited())} safe)')
-    return 0 if report.learned else 1
+def learn(logs: Sequence[str], params_file: str, output: str | os.PathLike[str], *,
+          model: str | None = None, spec: str | None = None,
+          config: LearnConfig | None = None, workers: int = 1, scheduler: str | None = None,
+          progress: bool = False) -> LearnResult:
+    """Learn from ``logs`` into the start model (:func:`start_model`) and save it to ``output``.
+
+    ``workers > 1`` or a ``scheduler`` address fans the logs out over Dask; ``progress`` shows
+    a bar on stderr (serial runs). Raises ``SelfStabError`` or ``OSError`` for bad input.
+    """
+    config = config or LearnConfig()
+    learned = start_model(params_file, model, spec)
+    if workers > 1 or scheduler:
+        from selfstab_ros.distributed.fanout import learn_distributed
+        learned, report = learn_distributed(logs, params_file, learned, config,
+                                            workers=workers, scheduler=scheduler)
+    else:
+        bar = _progress(_count_messages(logs)) if progress else None
+        try:
+            learned, report = learn_logs(logs, params_file, learned, config,
+                                         bar.update if bar is not None else None)
+        finally:
+            if bar is not None:
+                bar.close()
+    learned.metadata['learned_from'] = [str(p) for p in logs]
+    return LearnResult(learned, report, learned.save(output))
 
 
-__all__ = ['LearnReport', 'main', 'start_model']
-
-if __name__ == '__main__':
-    sys.exit(main())
+__all__ = ['LearnResult', 'learn', 'start_model']

@@ -8,18 +8,16 @@ Exit 0 on success, 2 with one line on stderr for a bad spec, model or argument.
 """
 from __future__ import annotations
 
-import argparse
 import math
-import sys
+import os
 from collections.abc import Sequence
-from typing import Any
+from pathlib import Path
 
 import numpy as np
 
-from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, CellSet, Region
-from selfstab_ros.core.spec import load_spec
+from selfstab_ros.core.spec import ModelSpec, load_spec
 from selfstab_ros.learning.from_logs import merge_models
 
 #: bins per bounded dimension when measuring how much of a continuous Z Psi covers
@@ -138,58 +136,24 @@ def _sigma_detail(model: SafetyModel) -> str:
     return ''
 
 
-def _init(args: Any) -> int:
-    spec = load_spec(args.spec)
-    model = spec.build_model()
-    written = model.save(args.output)
-    print(f'wrote {written}: empty model of {spec.dim} states ({", ".join(spec.state_names)}),'
-          f' actions {", ".join(spec.actions)}; learn into it with selfstab learn')
+def init_text(spec: ModelSpec, written: Path) -> str:
+    """Return what ``selfstab model init`` prints about the empty model it wrote."""
+    lines = [f'wrote {written}: empty model of {spec.dim} states ({", ".join(spec.state_names)}),'
+             f' actions {", ".join(spec.actions)}; learn into it with selfstab learn']
     if spec.quantization is not None:
-        print(f'  the supervisor quantizes: state_cell_size {list(spec.quantization.cell_size)},'
-              f' state_origin {list(spec.quantization.origin)}')
-    return 0
+        lines.append(f'  the supervisor quantizes: state_cell_size '
+                     f'{list(spec.quantization.cell_size)},'
+                     f' state_origin {list(spec.quantization.origin)}')
+    return '\n'.join(lines)
 
 
-def _info(args: Any) -> int:
-    print(info_text(SafetyModel.load(args.model), args.model))
-    return 0
+def init_model(spec_path: str, output: str | os.PathLike[str]) -> tuple[ModelSpec, Path]:
+    """Write the empty model of the spec file ``spec_path`` to ``output``; return both."""
+    spec = load_spec(spec_path)
+    return spec, spec.build_model().save(output)
 
 
-def _merge(args: Any) -> int:
-    models = [SafetyModel.load(p) for p in args.models]
-    merged = merge_models(models)
-    written = merged.save(args.output)
-    print(f'wrote {written}: {len(models)} models, '
-          f'{int(merged.omega.transitions.sum())} transitions, |Psi| {len(merged.visited)}')
-    return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``selfstab model init|info|merge``; exit 2 with one line for bad input."""
-    parser = argparse.ArgumentParser(prog='selfstab model', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest='command', required=True)
-    p = sub.add_parser('init', help='create an empty model from a spec file')
-    p.add_argument('spec', help='model spec (YAML; docs/onboarding.md)')
-    p.add_argument('-o', '--output', required=True, help='model file to write (.npz)')
-    p.set_defaults(run=_init)
-    p = sub.add_parser('info', help='describe a model')
-    p.add_argument('model', help='model file (.npz)')
-    p.set_defaults(run=_info)
-    p = sub.add_parser('merge', help='merge learned models (same spec)')
-    p.add_argument('models', nargs='+', help='model files (.npz), merged in this order')
-    p.add_argument('-o', '--output', required=True, help='model file to write (.npz)')
-    p.set_defaults(run=_merge)
-    args = parser.parse_args(argv)
-    try:
-        return int(args.run(args))
-    except SelfStabError as exc:
-        print(f'selfstab model {args.command}: {exc}', file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f'selfstab model {args.command}: {exc}', file=sys.stderr)
-        return 2
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+def merge_files(paths: Sequence[str], output: str | os.PathLike[str]) -> tuple[SafetyModel, Path]:
+    """Merge the models in ``paths`` (in this order) and save the result to ``output``."""
+    merged = merge_models([SafetyModel.load(p) for p in paths])
+    return merged, merged.save(output)

@@ -1,13 +1,13 @@
 """The Dask fan-out on a LocalCluster bound to 127.0.0.1 gives the serial run's model exactly."""
 import numpy as np
 
+from selfstab_ros.cli.learn import main as learn
+from selfstab_ros.cli.whatif import main as whatif
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.spec import load_spec
 from selfstab_ros.distributed.fanout import dask_client, learn_on, whatif_on
 from selfstab_ros.distributed.synthetic import write_drive_log
 from selfstab_ros.learning.from_logs import LearnConfig, learn_logs
-from selfstab_ros.tools.learn import main as learn
-from selfstab_ros.tools.whatif_many import main as whatif
 
 PARAMS = 'config/supervisor_holonomic.yaml'
 

@@ -1,10 +1,10 @@
 """Learning from logs equals learning online: a real supervisor run recorded to MCAP."""
 import numpy as np
 
+from selfstab_ros.cli.learn import main as learn_main
+from selfstab_ros.cli.model import main as model_main
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.testing import RosHarness
-from selfstab_ros.tools.learn import main as learn_main
-from selfstab_ros.tools.model import main as model_main
 from sim_bridge.holonomic_node import holonomic_stack, run_until_finished
 
 PARAMS = 'config/supervisor_holonomic.yaml'

@@ -3,9 +3,10 @@ import importlib.util
 
 import pytest
 
+from selfstab_ros.cli.call import main
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.testing import maze_like_model, start_node_process, stop_process
-from selfstab_ros.tools.call import main, service_name
+from selfstab_ros.tools.call import service_name
 
 SUPERVISOR = ('selfstab_ros.supervisor.node' if importlib.util.find_spec('selfstab_ros.supervisor')
               else 'selfstab_ros.supervisor_node')

@@ -1,6 +1,6 @@
 import sys
 
-from selfstab_ros.tools.check_continuous import main
+from selfstab_ros.cli.check_continuous import main
 
 sys.path.insert(0, 'test/selfstab_ros/core')
 from test_recoverability_continuous import trained  # noqa: E402

@@ -1,7 +1,7 @@
 import numpy as np
 
+from selfstab_ros.cli.model import main
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.tools.model import main
 
 
 def test_init_info_merge(tmp_path, capsys):

@@ -24,19 +24,19 @@ COMMANDS: dict[str, tuple[str, str]] = {
                           'lander: gusts mid-recovery detected (eta re-aimed), false alarms'),
     'train maze': ('selfstab_ros.learning.train_maze', 'train the maze Q-table, Omega and Psi'),
     'train lander': ('selfstab_ros.learning.train_lander', 'train the lander policy'),
-    'check': ('selfstab_ros.tools.check',
+    'check': ('selfstab_ros.cli.check',
               'recoverability check (paper eq. 3) of a model over its state space'),
-    'call': ('selfstab_ros.tools.call',
+    'call': ('selfstab_ros.cli.call',
              "the supervisor's services: save-model, enable, learn, lifecycle get/set"),
-    'learn': ('selfstab_ros.tools.learn',
+    'learn': ('selfstab_ros.cli.learn',
               "learn Omega and Psi from logs through the supervisor's arbiter"),
-    'model': ('selfstab_ros.tools.model', 'model spec files: model init | info | merge'),
-    'check continuous': ('selfstab_ros.tools.check_continuous',
+    'model': ('selfstab_ros.cli.model', 'model spec files: model init | info | merge'),
+    'check continuous': ('selfstab_ros.cli.check_continuous',
                          'recoverability check (eq. 3) of a continuous model, on samples'),
     'replay': ('selfstab_ros.recording.replay', 'replay an MCAP log, or a what-if analysis'),
     'reindex': ('selfstab_ros.recording.reindex',
                 'rebuild summary, indexes and metadata.yaml of a killed recording'),
-    'whatif': ('selfstab_ros.tools.whatif_many',
+    'whatif': ('selfstab_ros.cli.whatif',
                'what-if over many logs (Dask fan-out with --workers), with totals'),
     'bench core': ('selfstab_ros.benchmarks.core_decision',
                    'stabilizer decision time vs |Psi|: KD-tree against linear scan'),
@@ -114,5 +114,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 2
 
 
-if __name__ == '__main__':
-    sys.exit(main())

@@ -1,0 +1,60 @@
+"""``selfstab call``: the command line of :mod:`selfstab_ros.tools.call`."""
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from selfstab_ros.tools import call as tool
+
+_Run = Callable[[tool.ServiceCaller, argparse.Namespace], tuple[bool, str]]
+
+
+def _bool(text: str) -> bool:
+    try:
+        return tool.parse_bool(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _set_bool(service: str) -> _Run:
+    return lambda caller, a: tool.set_bool(caller, a.node, service, a.value, a.timeout)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one service call; exit 0 success, 1 refused, 2 no answer or bad argument."""
+    parser = argparse.ArgumentParser(prog='selfstab call', description=tool.__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--node', default='/supervisor',
+                        help='fully qualified supervisor node name (default /supervisor)')
+    parser.add_argument('--timeout', type=float, default=5.0,
+                        help='seconds to wait for the service (default 5)')
+    sub = parser.add_subparsers(dest='command', required=True)
+    run: _Run
+    sub.add_parser('save-model', help='write the model (save_path, else model_path)') \
+        .set_defaults(run=lambda caller, a: tool.save_model(caller, a.node, a.timeout))
+    for name, text in (('enable', 'supervise (true) or pass the nominal through (false)'),
+                       ('learn', 'learn Omega and Psi online (true) or not (false)')):
+        p = sub.add_parser(name, help=text)
+        p.add_argument('value', type=_bool, help='true or false')
+        p.set_defaults(run=_set_bool(name))
+    life = sub.add_parser('lifecycle', help='get or change the lifecycle state')
+    life_sub = life.add_subparsers(dest='action', required=True)
+    life_sub.add_parser('get', help='print the current state').set_defaults(
+        run=lambda caller, a: tool.get_state(caller, a.node, a.timeout))
+    p = life_sub.add_parser('set', help='trigger a transition')
+    p.add_argument('transition', choices=tool.TRANSITIONS)
+    p.set_defaults(run=lambda caller, a: tool.change_state(caller, a.node, a.transition,
+                                                           a.timeout))
+    args = parser.parse_args(argv)
+    run = args.run
+    caller = tool.ServiceCaller()
+    try:
+        ok, message = run(caller, args)
+    except tool.CallError as exc:
+        print(f'selfstab call: {exc}', file=sys.stderr)
+        return 2
+    finally:
+        caller.close()
+    print(message)
+    return 0 if ok else 1
