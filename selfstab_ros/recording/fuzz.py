@@ -1,4 +1,4 @@
-"""A corrupt-input campaign: ``python -m selfstab_ros.recording.fuzz [--count N] [--seed S]``.
+"""A corrupt-input campaign (``selfstab fuzz [--count N] [--seed S]``) against ``selfstab replay``.
 
 Writes a small recording per compression (zstd, lz4, none), makes N mutated copies of each
 (bit flips, zero-filled runs, truncations, changed record opcodes, in turn) and runs
@@ -9,16 +9,15 @@ traceback or on a copy reported ``complete``. The suite runs a bounded version
 """
 from __future__ import annotations
 
-import argparse
 import contextlib
 import io
 import random
 import struct
-import sys
 import tempfile
 import time
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
@@ -85,25 +84,46 @@ def mutations(data: bytes, n: int, seed: int) -> list[tuple[str, bytes]]:
     return out
 
 
-def classify(path: Path) -> tuple[str, int]:
+#: ``replay_info(argv) -> exit code``: the ``selfstab replay`` entry, run with ``FILE --info``
+ReplayInfo = Callable[[Sequence[str]], int]
+
+
+def classify(path: Path, replay_info: ReplayInfo) -> tuple[str, int]:
     """Run ``replay --info`` on ``path``; return (status, exit code); raise on a traceback."""
-    from selfstab_ros.recording.replay import main as replay_main
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = replay_main([str(path), '--info'])
+        code = replay_info([str(path), '--info'])
     if 'selfstab replay: error:' in err.getvalue():
         return 'error', code
     first = out.getvalue().splitlines()[0] if out.getvalue() else ''
     return first.rsplit(', ', 1)[-1], code
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the campaign; 0 when no copy crashed or passed as complete."""
-    p = argparse.ArgumentParser(prog='python -m selfstab_ros.recording.fuzz',
-                                description=__doc__.split('\n')[0])
-    p.add_argument('--count', type=int, default=1000, help='copies per compression')
-    p.add_argument('--seed', type=int, default=1)
-    a = p.parse_args(list(sys.argv[1:] if argv is None else argv))
+@dataclass(frozen=True)
+class CampaignResult:
+    """How the mutated copies ended: ``(kind, status, exit code) -> copies``, and the failures."""
+
+    count: int
+    seed: int
+    tally: dict[tuple[str, str, int], int]
+    failures: tuple[str, ...]
+    seconds: float
+
+    def to_text(self) -> str:
+        """Return the campaign's report: totals, one line per outcome, each failure."""
+        total = sum(self.tally.values()) + len(self.failures)
+        lines = [f'{total} mutated copies ({self.count} per compression, seed {self.seed}) in '
+                 f'{self.seconds:.1f} s']
+        for (kind, status, code), n in sorted(self.tally.items()):
+            lines.append(f'  {kind:9s} {status:10s} exit {code}: {n}')
+        lines += [f'  FAILED {line}' for line in self.failures]
+        lines.append('no traceback, no copy passed as complete' if not self.failures
+                     else f'{len(self.failures)} FAILURES')
+        return '\n'.join(lines)
+
+
+def campaign(count: int, seed: int, replay_info: ReplayInfo) -> CampaignResult:
+    """Run ``count`` mutated copies per compression through ``replay_info`` (see module)."""
     tally: Counter[tuple[str, str, int]] = Counter()
     bad: list[str] = []
     start = time.perf_counter()
@@ -111,27 +131,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         d = Path(tmp)
         for compression in ('zstd', 'lz4', 'none'):
             data = base_recording(d / f'base_{compression}.mcap', compression)
-            for k, (kind, copy) in enumerate(mutations(data, a.count, a.seed)):
+            for k, (kind, copy) in enumerate(mutations(data, count, seed)):
                 path = d / 'copy.mcap'
                 path.write_bytes(copy)
                 try:
-                    status, code = classify(path)
+                    status, code = classify(path, replay_info)
                 except Exception as exc:  # noqa: BLE001 - what the campaign looks for
                     bad.append(f'{compression} {kind} #{k}: {type(exc).__name__}: {exc}')
                     continue
                 tally[(kind, status, code)] += 1
                 if status == 'complete' or (status == 'INCOMPLETE' and kind != 'truncate'):
                     bad.append(f'{compression} {kind} #{k}: reported {status}')
-    total = sum(tally.values()) + len(bad)
-    print(f'{total} mutated copies ({a.count} per compression, seed {a.seed}) in '
-          f'{time.perf_counter() - start:.1f} s')
-    for (kind, status, code), n in sorted(tally.items()):
-        print(f'  {kind:9s} {status:10s} exit {code}: {n}')
-    for line in bad:
-        print(f'  FAILED {line}')
-    print('no traceback, no copy passed as complete' if not bad else f'{len(bad)} FAILURES')
-    return 1 if bad else 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    return CampaignResult(count, seed, dict(tally), tuple(bad), time.perf_counter() - start)

@@ -14,74 +14,17 @@ Stabilizer over the recorded states without ROS (``whatif.py``) and prints the r
 """
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
-from collections.abc import Sequence
-from pathlib import Path
+from collections.abc import Callable
 
-from selfstab_ros.core import SelfStabError, StabilizerConfig
-from selfstab_ros.recording.bag import Log, open_log
-from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
-from selfstab_ros.recording.player import Player, PlayOptions, ReplayStats, replay
+from selfstab_ros.recording.bag import Log
+from selfstab_ros.recording.player import Player, PlayOptions, ReplayStats
 
-__all__ = ['ReplayStats', 'main', 'replay']
+__all__ = ['damage_lines', 'describe', 'recorder_line', 'republish']
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='selfstab replay', description=__doc__.split('\n')[0])
-    p.add_argument('file', help='MCAP file (with its split files), rosbag2 bag folder or its '
-                   'metadata.yaml')
-    p.add_argument('--info', action='store_true', help='print what the file holds and exit')
-    p.add_argument('--allow-damaged', action='store_true',
-                   help='use a damaged log anyway (what is readable); exit 0')
-    g = p.add_argument_group('republishing')
-    g.add_argument('--rate', type=float, default=1.0, help='playback rate factor (default 1)')
-    g.add_argument('--loop', action='store_true', help='repeat until interrupted')
-    g.add_argument('--loops', type=int, default=1, help='repeat this many times (default 1)')
-    g.add_argument('--topics', nargs='+', help='only these recorded topics')
-    g.add_argument('--clock', type=float, nargs='?', const=100.0, default=0.0, metavar='HZ',
-                   help='publish /clock from the recorded time at HZ (default 100 if given)')
-    g.add_argument('--start-offset', type=float, default=0.0, metavar='S',
-                   help='start S seconds (of log time) after the first message')
-    g.add_argument('--duration', type=float, default=0.0, metavar='S',
-                   help='play only S seconds of log time (0: to the end)')
-    g.add_argument('--start-paused', action='store_true',
-                   help='start paused; ~/resume, ~/toggle_paused or ~/play_next go on')
-    g.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
-                   help='wait up to S seconds until every topic has a subscriber')
-    g.add_argument('--delay', type=float, default=0.0, metavar='S',
-                   help='sleep S seconds after creating publishers')
-    g.add_argument('--ack-every', type=int, default=0, metavar='N',
-                   help='also wait for reliable subscribers to acknowledge every N messages '
-                   '(bounds memory for a stalled subscriber; 0 off)')
-    p.epilog = 'ROS arguments (remapping, node name) follow --ros-args, as for ros2 run.'
-    w = p.add_argument_group('what-if (offline, no ROS)')
-    w.add_argument('--what-if', metavar='MODEL', nargs='?', const='',
-                   help='SafetyModel .npz to run over the states (none: --params-file model_path)')
-    w.add_argument('--params-file', help="the supervisor node's --params-file: decide as it did")
-    w.add_argument('--node-name', default='supervisor', help='node name in the parameter file')
-    w.add_argument('--state-topic', default='state')
-    w.add_argument('--nominal-topic', default='nominal_cmd')
-    w.add_argument('--cmd-topic', default='cmd')
-    w.add_argument('--events-topic', default='supervisor_events')
-    w.add_argument('--episodes-topic', default='episodes')
-    w.add_argument('--state-fields', default='',
-                   help='comma-separated dotted fields making the state (default by type)')
-    w.add_argument('--strategy', default='greedy', help='greedy, field or lookahead')
-    w.add_argument('--nudge-period', type=int, default=1)
-    w.add_argument('--exit-hysteresis', type=int, default=1)
-    w.add_argument('--max-nudges', type=int, default=0)
-    w.add_argument('--stop-command', type=float, default=-1.0,
-                   help="the supervisor's stop command value (grid -1, lander 0)")
-    w.add_argument('--png', help='write the timeline PNG here (default FILE.whatif.png)')
-    w.add_argument('--no-png', action='store_true', help='do not write the PNG')
-    w.add_argument('--json', action='store_true', help='print the report as JSON')
-    return p
-
-
-def _recorder_line(status: str) -> str:
+def recorder_line(status: str) -> str:
     """One line from the recorder's stored summary: drops and incompatible-QoS events."""
     try:
         s = json.loads(status)
@@ -96,119 +39,64 @@ def _recorder_line(status: str) -> str:
     return line
 
 
-def _damage_gate(log: Log, allow: bool) -> bool:
-    """Print a damaged log's problems; return whether to go on (not damaged, or allowed)."""
+def describe(log: Log) -> str:
+    """Return what ``selfstab replay --info`` prints: the report, topics, sequences, recorder."""
+    lines = [log.report.describe()]
+    for ch in sorted(log.channels.values(), key=lambda c: c.topic):
+        lines.append(f'  topic {ch.topic} [{ch.type or "?"}] {ch.message_encoding} '
+                     f'hash={ch.metadata.get("topic_type_hash", "") or "-"}')
+    for topic, (first, last, n) in sorted(log.sequence_summary().items()):
+        inside = last - first + 1 - n
+        lines.append(f'  seq on {topic}: {first}..{last}, {n} messages, {inside} missing '
+                     'inside that range')
+    for rec in log.recordings:
+        if rec.report.recorder_status:
+            lines.append(f'  recorder ({rec.path.name}): '
+                         + recorder_line(rec.report.recorder_status))
+    return '\n'.join(lines)
+
+
+def damage_lines(log: Log, allow: bool) -> list[str]:
+    """Return the warning and problem lines of a damaged log (none when it is not damaged)."""
     if not log.report.damaged:
-        return True
+        return []
     problems = log.report.problems
-    print(f'selfstab replay: warning: {log.path} is DAMAGED ({len(problems)} problem(s)); '
-          + ('reading what is readable (--allow-damaged)' if allow else
-             'pass --allow-damaged to use it anyway'), file=sys.stderr)
-    for p in problems[:20]:
-        print(f'selfstab replay: damage: {p}', file=sys.stderr)
-    return allow
+    lines = [f'warning: {log.path} is DAMAGED ({len(problems)} problem(s)); '
+             + ('reading what is readable (--allow-damaged)' if allow else
+                'pass --allow-damaged to use it anyway')]
+    return lines + [f'damage: {p}' for p in problems[:20]]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``selfstab replay``; return the exit code.
+def republish(log: Log, options: PlayOptions, ros_args: list[str] | None = None, *,
+              delay: float = 0.0,
+              on_ready: Callable[[str], None] | None = None) -> ReplayStats | None:
+    """Publish the log on a ``selfstab_replay`` node of its own rclpy context; return the stats.
 
-    0 ok; 1 an error (a missing file, a bad option); 2 corrupt input: a file that is not MCAP
-    or a damaged log (unless ``--allow-damaged``), each problem one line naming the file, the
-    byte offset and the record.
+    ``on_ready(node_name)`` runs before playing (after ``delay`` seconds); None is returned
+    when Ctrl-C or an external shutdown ended the playback.
     """
-    raw = list(sys.argv[1:] if argv is None else argv)
-    ros_args: list[str] = []
-    if '--ros-args' in raw:
-        at = raw.index('--ros-args')
-        raw, ros_args = raw[:at], raw[at:]
-    a = _parser().parse_args(raw)
-    try:
-        log = open_log(a.file)
-        if a.info:
-            print(log.report.describe())
-            for ch in sorted(log.channels.values(), key=lambda c: c.topic):
-                print(f'  topic {ch.topic} [{ch.type or "?"}] {ch.message_encoding} '
-                      f'hash={ch.metadata.get("topic_type_hash", "") or "-"}')
-            for topic, (first, last, n) in sorted(log.sequence_summary().items()):
-                inside = last - first + 1 - n
-                print(f'  seq on {topic}: {first}..{last}, {n} messages, {inside} missing '
-                      'inside that range')
-            for rec in log.recordings:
-                if rec.report.recorder_status:
-                    print(f'  recorder ({rec.path.name}): '
-                          + _recorder_line(rec.report.recorder_status))
-            return 0 if _damage_gate(log, a.allow_damaged) else 2
-        if not _damage_gate(log, a.allow_damaged):
-            return 2
-        if a.what_if is not None:
-            return _what_if(a)
-        return _republish(a, log, ros_args)
-    except CorruptRecordingError as exc:
-        print(f'selfstab replay: error: {exc}', file=sys.stderr)
-        return 2
-    except (RecordingError, SelfStabError) as exc:
-        print(f'selfstab replay: {exc}', file=sys.stderr)
-        return 1
-
-
-def _what_if(a: argparse.Namespace) -> int:
-    from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
-    cfg = WhatIfConfig(
-        state_topic=a.state_topic, nominal_topic=a.nominal_topic, cmd_topic=a.cmd_topic,
-        events_topic=a.events_topic, episodes_topic=a.episodes_topic,
-        state_fields=tuple(f.strip() for f in a.state_fields.split(',') if f.strip()),
-        stabilizer=StabilizerConfig(strategy=a.strategy, nudge_period=a.nudge_period,
-                                    exit_hysteresis=a.exit_hysteresis,
-                                    max_nudges=a.max_nudges),
-        stop_command=a.stop_command, params_file=a.params_file, node_name=a.node_name,
-        allow_damaged=a.allow_damaged)
-    png = None if a.no_png else (a.png or str(Path(a.file).with_suffix('.whatif.png')))
-    result = run_what_if(a.file, a.what_if or None, cfg, png=png)
-    if a.json:
-        print(json.dumps(result.to_dict(), indent=1, sort_keys=True))
-    else:
-        print(result.to_text())
-        if png:
-            print(f'timeline: {png}')
-    return 0
-
-
-def _republish(a: argparse.Namespace, rec: Log, ros_args: list[str]) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node
 
-    for w in rec.report.warnings:
-        print(f'selfstab replay: warning: {w}', file=sys.stderr)
     rclpy.init(args=ros_args or None)
     node = Node('selfstab_replay')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        options = PlayOptions(
-            rate=a.rate, loops=0 if a.loop else a.loops,
-            topics=tuple(a.topics) if a.topics else None, start_offset=a.start_offset,
-            duration=a.duration, start_paused=a.start_paused, clock_hz=a.clock,
-            wait_for_subscribers=a.wait_for_subscribers, ack_every=a.ack_every)
-        player = Player(rec, node, options, executor)
-        if a.delay > 0:
-            time.sleep(a.delay)
-        if a.start_paused:
-            print(f'paused; call {node.get_fully_qualified_name()}/resume or /play_next',
-                  flush=True)
-        stats = player.play()
-        print(f'published {stats.published} messages in {stats.loops} loop(s); lateness mean '
-              f'{stats.mean_lateness * 1e3:.2f} ms, max {stats.max_lateness * 1e3:.2f} ms; '
-              f'{stats.ack_waits} acknowledgement waits, {stats.ack_timeouts} timed out'
-              + (f'; skipped {", ".join(stats.skipped_topics)}' if stats.skipped_topics else ''),
-              flush=True)
+        player = Player(log, node, options, executor)
+        if delay > 0:
+            time.sleep(delay)
+        if on_ready is not None:
+            on_ready(node.get_fully_qualified_name())
+        return player.play()
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        return None
     except Exception:  # after SIGINT/SIGTERM rclpy's calls fail with RCLError: stop quietly
         if node.context.ok():
             raise
+        return None
     finally:
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0

@@ -8,12 +8,12 @@ from mcap.opcode import Opcode
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, Int32, String
 
+from selfstab_ros.cli.replay import main as replay_main
 from selfstab_ros.recording.bag import open_log
 from selfstab_ros.recording.errors import CorruptRecordingError
 from selfstab_ros.recording.fuzz import mutations, record_starts
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
 from selfstab_ros.recording.reader import Recording
-from selfstab_ros.recording.replay import main as replay_main
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
 
 T0 = 1_700_000_000_000_000_000

@@ -268,7 +268,7 @@ def test_best_effort_publisher_with_configured_type_is_recorded(ros: Ros, tmp_pa
     assert 'best_effort' in ch.metadata['offered_qos_profiles']
     assert r.report.per_topic['/odom'] == sent
     assert json.loads(r.report.recorder_status)['incompatible_qos'] >= 1
-    from selfstab_ros.recording.replay import main as replay_main
+    from selfstab_ros.cli.replay import main as replay_main
     assert replay_main([str(path), '--info']) == 0
     out = capsys.readouterr().out  # type: ignore[attr-defined]
     assert re.search(r'incompatible QoS events [1-9]\d* \(/odom: [1-9]', out), out

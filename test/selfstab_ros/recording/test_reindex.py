@@ -14,9 +14,9 @@ from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Int32, String
 
+from selfstab_ros.cli.reindex import main as reindex_main
 from selfstab_ros.recording.bag import open_log
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
-from selfstab_ros.recording.reindex import main as reindex_main
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
 
 T0 = 1_700_000_000_000_000_000

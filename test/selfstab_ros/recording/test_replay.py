@@ -17,8 +17,8 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int32, String
 
+from selfstab_ros.cli.replay import main as replay_main
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
-from selfstab_ros.recording.replay import main as replay_main
 from selfstab_ros.recording.writer import McapWriter
 
 T0 = 1_700_000_000_000_000_000

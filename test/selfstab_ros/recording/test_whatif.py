@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
+from selfstab_ros.cli.replay import main as replay_main
 from selfstab_ros.core import ModelFormatError
 from selfstab_ros.recording.errors import ConfigurationError
-from selfstab_ros.recording.replay import main as replay_main
 from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
 from selfstab_ros.testing.synthetic import grid_model, run_truth
 
