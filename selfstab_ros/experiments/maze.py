@@ -10,15 +10,12 @@ PNG figures (``maze_report``).
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import math
 import random
-import sys
 import time
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,11 +25,12 @@ from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.visited import VisitedStates
-from selfstab_ros.experiments.maze_report import (
+from selfstab_ros.experiments.maze_report import report, write_csv, write_figures
+from selfstab_ros.experiments.maze_results import (
     SCENARIOS,
-    report,
-    write_csv,
-    write_figures,
+    EpisodeRecord,
+    PerturbationRecord,
+    ScenarioResult,
 )
 from selfstab_ros.learning.qlearning import QTable
 from selfstab_ros.learning.train_maze import DEFAULT_OUT as MODELS_DIR
@@ -50,112 +48,6 @@ from selfstab_ros.worlds.maze import (
 )
 
 QUICK_EPISODES = 300
-
-
-@dataclass
-class PerturbationRecord:
-    """One perturbation and what became of it."""
-
-    layout: str
-    scenario: str
-    episode: int
-    step: int
-    before: tuple[int, int]
-    after: tuple[int, int]
-    extent: int
-    legitimate: bool
-    in_ring: bool
-    from_safe: bool
-    bfs_optimum: float
-    steps_left: int
-    outcome: str = ''
-    recovery_time: int | None = None
-    resolved_step: int | None = None
-    interrupted: bool = False
-    self_stabilized: str = ''
-    stabilization_time: int | None = None
-
-    @property
-    def recovered(self) -> bool:
-        """Z held again before the episode ended (the paper's criterion), by a move or a push."""
-        return self.outcome in ('recovered', 'pushed_back')
-
-    @property
-    def recoverable(self) -> bool:
-        """A ring perturbation with a wall-respecting path back to Z within the steps left."""
-        return (self.in_ring and math.isfinite(self.bfs_optimum)
-                and self.steps_left >= self.bfs_optimum)
-
-
-@dataclass(frozen=True)
-class EpisodeRecord:
-    """One deployment episode."""
-
-    layout: str
-    scenario: str
-    episode: int
-    score: float
-    steps: int
-    outcome: str
-    perturbations: int
-    ring_perturbations: int
-    recovered: int
-
-
-@dataclass
-class ScenarioResult:
-    """Episodes and perturbations of one scenario on one layout."""
-
-    layout: str
-    scenario: str
-    episodes: list[EpisodeRecord] = field(default_factory=list)
-    perturbations: list[PerturbationRecord] = field(default_factory=list)
-    seconds: float = 0.0
-    blocked_edges_learned: int = 0
-
-    def stats(self) -> dict[str, Any]:
-        """Return the aggregate statistics of Table 3 and the recovery figures."""
-        scores = np.asarray([e.score for e in self.episodes], dtype=np.float64)
-        ring = [p for p in self.perturbations if p.in_ring]
-        recovered = [p for p in ring if p.recovered]
-        recoverable = [p for p in ring if p.recoverable]
-        stabilized = [p for p in ring if p.self_stabilized == 'recovered']
-        # Recovery time against extent: pushes from Z (a fresh recovery), as in the paper,
-        # where no push comes during the stabilization loop; a push during a recovery keeps
-        # the target eta chosen when it began (Algorithm 1), so its time may exceed d_Z.
-        fresh = [p for p in stabilized if p.from_safe]
-        out: dict[str, Any] = {
-            'episodes': len(scores), 'max': float(scores.max()), 'min': float(scores.min()),
-            'mean': float(scores.mean()), 'std': float(scores.std()),
-            'perturbations': len(self.perturbations), 'ring_perturbations': len(ring),
-            'off_grid_perturbations': sum(not p.legitimate for p in self.perturbations),
-            'recovered': len(recovered), 'recoverable': len(recoverable),
-            'pushed_back': sum(p.outcome == 'pushed_back' for p in ring),
-            'self_stabilized': len(stabilized),
-            'self_stabilized_of_recoverable': sum(
-                p.self_stabilized == 'recovered' for p in recoverable),
-            'outcomes': {k: sum(e.outcome == k for e in self.episodes)
-                         for k in ('goal', 'illegitimate', 'timeout')},
-            'seconds': self.seconds, 'blocked_edges_learned': self.blocked_edges_learned,
-        }
-        out['recovery_pct'] = 100.0 * len(recovered) / len(ring) if ring else None
-        out['self_stabilized_pct'] = 100.0 * len(stabilized) / len(ring) if ring else None
-        out['self_stabilized_of_recoverable_pct'] = (
-            100.0 * out['self_stabilized_of_recoverable'] / len(recoverable)
-            if recoverable else None)
-        out['fresh_self_stabilized'] = len(fresh)
-        if fresh:
-            times = np.asarray([p.stabilization_time for p in fresh], dtype=np.float64)
-            extents = np.asarray([p.extent for p in fresh], dtype=np.float64)
-            optimum = np.asarray([p.bfs_optimum for p in fresh], dtype=np.float64)
-            out['mean_recovery_time'] = float(times.mean())
-            out['mean_extent'] = float(extents.mean())
-            out['mean_bfs_optimum'] = float(optimum.mean())
-            out['time_equals_extent_pct'] = 100.0 * float(np.mean(times == extents))
-            out['time_equals_optimum_pct'] = 100.0 * float(np.mean(times == optimum))
-            out['slope'] = (float(np.polyfit(extents, times, 1)[0])
-                            if len(set(extents.tolist())) > 1 else None)
-        return out
 
 
 @dataclass(frozen=True)
@@ -338,53 +230,27 @@ def run(config: ExperimentConfig) -> list[ScenarioResult]:
     return results
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the experiment from the command line; return the exit code."""
-    parser = argparse.ArgumentParser(prog='selfstab experiment maze', description=__doc__)
-    parser.add_argument('--episodes', type=int, default=None,
-                        help=f'episodes per scenario (default 5000; {QUICK_EPISODES} with '
-                        '--quick)')
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--layout', default='both', help='open, walls or both (default both)')
-    parser.add_argument('--out', default='out/maze', help='output directory (default out/maze)')
-    parser.add_argument('--models', default=str(MODELS_DIR),
-                        help='directory of the trained artifacts (default config/models)')
-    parser.add_argument('--quick', action='store_true',
-                        help=f'{QUICK_EPISODES} episodes unless --episodes says otherwise')
-    parser.add_argument('--block-after', type=int, default=StabilizerConfig.block_after,
-                        help='field strategy: no-change nudges before an edge is blocked '
-                             '(default: the core default, %(default)s)')
-    parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
-    episodes = args.episodes if args.episodes is not None else (
-        QUICK_EPISODES if args.quick else 5000)
-    if episodes < 1:
-        parser.error('--episodes must be >= 1')
-    layouts = ('open', 'walls') if args.layout == 'both' else (args.layout,)
-    config = ExperimentConfig(episodes=episodes, seed=args.seed, layouts=layouts,
-                              models=Path(args.models), block_after=args.block_after)
-    out = Path(args.out)
-    try:
-        began = time.perf_counter()
-        results = run(config)
-        seconds = time.perf_counter() - began
-        out.mkdir(parents=True, exist_ok=True)
-        write_csv(results, out)
-        text = report(results, config, seconds)
-        (out / 'results.md').write_text(text + '\n', encoding='utf-8')
-        summary = {f'{r.layout}/{r.scenario}': r.stats() for r in results}
-        (out / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n',
-                                          encoding='utf-8')
-        if not args.no_figures:
-            write_figures(results, out)
-    except SelfStabError as exc:
-        print(f'selfstab experiment maze: {exc}', file=sys.stderr)
-        return 2
-    print(text)
-    print(f'\nsimulation {seconds:.1f} s; wrote {out}/episodes.csv, perturbations.csv, '
-          f'results.md, summary.json{"" if args.no_figures else ", maze_*.png"}')
-    return 0
+@dataclass(frozen=True)
+class MazeRun:
+    """What :func:`run_experiment` did: the results, the report text, the simulation time."""
+
+    results: list[ScenarioResult]
+    text: str
+    seconds: float
 
 
-if __name__ == '__main__':
-    sys.exit(main())
+def run_experiment(config: ExperimentConfig, out: Path, *, figures: bool = True) -> MazeRun:
+    """Run every scenario and write episodes/perturbations CSV, results.md, summary.json, PNGs."""
+    began = time.perf_counter()
+    results = run(config)
+    seconds = time.perf_counter() - began
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(results, out)
+    text = report(results, episodes=config.episodes, seed=config.seed, params=config.params,
+                  seconds=seconds)
+    (out / 'results.md').write_text(text + '\n', encoding='utf-8')
+    summary = {f'{r.layout}/{r.scenario}': r.stats() for r in results}
+    (out / 'summary.json').write_text(json.dumps(summary, indent=1) + '\n', encoding='utf-8')
+    if figures:
+        write_figures(results, out)
+    return MazeRun(results, text, seconds)

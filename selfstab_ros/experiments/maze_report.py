@@ -1,23 +1,19 @@
-"""Reporting of the maze experiment: the table beside the paper's Table 3, CSV files, figures."""
+"""Reporting of the maze experiment: the table beside the paper's Table 3, CSV files, figures.
+
+It takes the experiment's results (:mod:`selfstab_ros.experiments.maze_results`) and never
+imports the experiment, which calls it.
+"""
 from __future__ import annotations
 
 import csv
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from selfstab_ros.experiments.maze import ExperimentConfig, ScenarioResult
-
-#: scenario key -> label; the order of the tables and figures.
-SCENARIOS = {
-    'no_perturbations': 'no perturbations',
-    'rl_only': 'RL only',
-    'rl_ss_greedy': 'RL + SS greedy (paper)',
-    'rl_ss_field': 'RL + SS field (ours)',
-}
+from selfstab_ros.experiments.maze_results import SCENARIOS, ScenarioResult
+from selfstab_ros.worlds.maze import MazeParams
 
 #: the paper's Table 3 (Maze, 5000 episodes, p = 0.05): RL + SS, RL only, no perturbations.
 PAPER_TABLE3 = {
@@ -175,10 +171,11 @@ def write_figures(results: list[ScenarioResult], out: Path, shown: int = 20) -> 
     return paths
 
 
-def report(results: list[ScenarioResult], config: ExperimentConfig, seconds: float) -> str:
+def report(results: list[ScenarioResult], *, episodes: int, seed: int, params: MazeParams,
+           seconds: float) -> str:
     """Return the markdown report: settings, one table per layout, timing."""
-    p = config.params
-    lines = [f'# Maze deployment: {config.episodes} episodes per scenario, seed {config.seed}',
+    p = params
+    lines = [f'# Maze deployment: {episodes} episodes per scenario, seed {seed}',
              '', f'p = {p.perturb_prob}, displacement 1..{p.perturb_max} cells in a uniform '
              f'direction, step limit {p.step_limit}; run time {seconds:.1f} s.', '']
     for layout in dict.fromkeys(r.layout for r in results):

@@ -8,10 +8,10 @@ exists, mean steps and their ratio to the BFS optimum, and how failures happened
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -159,32 +159,29 @@ def plot(summary: list[dict[str, Any]], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the comparison, print the table, write CSV and PNG."""
-    parser = argparse.ArgumentParser(prog='selfstab experiment strategies', description=__doc__)
-    parser.add_argument('--mazes', type=int, default=20)
-    parser.add_argument('--slip', type=float, nargs='+', default=[0.0, 0.05, 0.1])
-    parser.add_argument('--braid', type=float, default=0.5,
-                        help='probability of removing each wall of the spanning-tree maze')
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--out', type=Path, default=Path('out/strategies'))
-    parser.add_argument('--quick', action='store_true', help='3 mazes, no slip')
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.mazes, args.slip = 3, [0.0]
-    if any(not 0 <= s <= 1 for s in args.slip):
-        parser.error('--slip values must be in [0, 1]')
+@dataclass(frozen=True)
+class StrategiesRun:
+    """What :func:`run_experiment` did: every recovery, the summary rows, the run time."""
+
+    rows: list[dict[str, Any]]
+    summary: list[dict[str, Any]]
+    seconds: float
+
+
+def run_experiment(mazes: int, slips: Sequence[float], braid: float, seed: int,
+                   out: Path) -> StrategiesRun:
+    """Run the comparison and write recoveries.csv, summary.csv and the PNG into ``out``."""
+    if any(not 0 <= s <= 1 for s in slips):
+        raise ValueError('--slip values must be in [0, 1]')
     t0 = time.perf_counter()
-    rows = run(args.mazes, args.slip, args.braid, args.seed)
+    rows = run(mazes, slips, braid, seed)
     summary = summarize(rows)
     elapsed = time.perf_counter() - t0
-    args.out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     for name, data in (('recoveries.csv', rows), ('summary.csv', summary)):
-        with open(args.out / name, 'w', newline='') as fh:
+        with open(out / name, 'w', newline='') as fh:
             writer = csv.DictWriter(fh, fieldnames=list(data[0]))
             writer.writeheader()
             writer.writerows(data)
-    plot(summary, args.out / 'recovery_by_strategy.png')
-    print(table(summary))
-    print(f'{args.mazes} mazes, {len(rows)} recoveries in {elapsed:.1f} s; wrote {args.out}/')
-    return 0
+    plot(summary, out / 'recovery_by_strategy.png')
+    return StrategiesRun(rows, summary, elapsed)

@@ -5,14 +5,12 @@ learned Omega in the shape of the paper's Table 1.
 """
 from __future__ import annotations
 
-import argparse
-import sys
-from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.learning.qlearning import QLearningConfig, TrainingResult, train
 from selfstab_ros.worlds.maze import load_layout
 
@@ -63,45 +61,29 @@ def summary(result: TrainingResult) -> str:
     return '\n'.join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Train one or both layouts and write their artifacts; return the exit code."""
-    parser = argparse.ArgumentParser(prog='selfstab train maze', description=__doc__)
-    parser.add_argument('--layout', default='both',
-                        help='open, walls, both, or a layout file path (default both)')
-    parser.add_argument('--config', default=str(DEFAULT_CONFIG), help='hyperparameter YAML')
-    parser.add_argument('--out', default=str(DEFAULT_OUT), help='output directory')
-    parser.add_argument('--seed', type=int, default=None, help='override the config seed')
-    parser.add_argument('--episodes', type=int, default=None, help='override the episodes')
-    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
-    try:
-        config = load_config(args.config)
-        overrides = {k: v for k, v in (('seed', args.seed), ('episodes', args.episodes))
-                     if v is not None}
-        if overrides:
-            config = QLearningConfig(**{**config.__dict__, **overrides})
-        names = ['open', 'walls'] if args.layout == 'both' else [args.layout]
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        for name in names:
-            layout = load_layout(name)
-            progress = None
-            if not args.no_progress:
-                from tqdm import tqdm
+@dataclass(frozen=True)
+class TrainedLayout:
+    """One trained layout: the training result and the two files written."""
 
-                def progress(it, _name=layout.name):  # type: ignore[no-untyped-def]
-                    return tqdm(it, desc=f'train {_name}', unit='ep', leave=False)
-            result = train(layout, config, progress)
-            q_path, m_path = artifact_paths(out, layout.name)
-            result.qtable.save(q_path)
-            result.model.save(m_path)
-            print(summary(result))
-            print(f'wrote {q_path} and {m_path}\n')
-    except SelfStabError as exc:
-        print(f'selfstab train maze: {exc}', file=sys.stderr)
-        return 2
-    return 0
+    result: TrainingResult
+    qtable_path: Path
+    model_path: Path
 
 
-if __name__ == '__main__':
-    sys.exit(main())
+def train_layout(name: str, config: QLearningConfig, out: str | Path, *,
+                 progress: bool = False) -> TrainedLayout:
+    """Train the layout ``name`` (or layout file) and write its Q-table and model into ``out``."""
+    layout = load_layout(name)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        def bar(it, _name=layout.name):  # type: ignore[no-untyped-def]
+            return tqdm(it, desc=f'train {_name}', unit='ep', leave=False)
+    result = train(layout, config, bar)
+    base = Path(out)
+    base.mkdir(parents=True, exist_ok=True)
+    q_path, m_path = artifact_paths(base, layout.name)
+    result.qtable.save(q_path)
+    result.model.save(m_path)
+    return TrainedLayout(result, q_path, m_path)

@@ -4,12 +4,12 @@ import random
 import numpy as np
 import pytest
 
+from selfstab_ros.cli.experiment_maze import main
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.experiments.maze import (
     SCENARIOS,
     ExperimentConfig,
     load_artifacts,
-    main,
     run,
     run_scenario,
     self_stabilize,

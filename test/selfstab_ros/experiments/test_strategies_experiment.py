@@ -1,6 +1,6 @@
 import csv
 
-from selfstab_ros.experiments.strategies import main
+from selfstab_ros.cli.experiment_strategies import main
 
 
 def test_quick_run_shows_field_recovering_where_greedy_stalls(tmp_path, capsys):

@@ -6,6 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from selfstab_ros.cli.train_maze import main
 from selfstab_ros.core.errors import ConfigError, ModelFormatError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.learning.qlearning import (
@@ -15,7 +16,7 @@ from selfstab_ros.learning.qlearning import (
     optimal_fraction,
     train,
 )
-from selfstab_ros.learning.train_maze import load_config, main
+from selfstab_ros.learning.train_maze import load_config
 from selfstab_ros.worlds.maze import load_layout
 
 ROOT = Path(__file__).resolve().parents[3]
