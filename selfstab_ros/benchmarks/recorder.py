@@ -15,7 +15,6 @@ It confines DDS to this machine and picks its own ROS domain before rclpy starts
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import resource
@@ -23,7 +22,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -126,15 +126,15 @@ def bench_write_path(n: int, tmp: Path, repeats: int = 3) -> dict[str, float]:
 
 # --- publisher process (for 2 and 3) ----------------------------------------------------------
 
-def publisher_main(argv: Sequence[str]) -> int:
-    """Run the benchmark publisher (a child process): ``ladder`` or ``steady`` mode."""
-    p = argparse.ArgumentParser(prog='recorder-bench-publisher')
-    p.add_argument('mode', choices=['ladder', 'steady'])
-    p.add_argument('--rates', default=','.join(str(r) for r in LADDER))
-    p.add_argument('--step', type=float, default=STEP_SECONDS)
-    p.add_argument('--duration', type=float, default=60.0)
-    p.add_argument('--rate', type=float, default=1000.0)
-    a = p.parse_args(list(argv))
+def publish(mode: str, *, rates: Sequence[int] = LADDER, step: float = STEP_SECONDS,
+            duration: float = 60.0, rate: float = 1000.0) -> dict[str, Any]:
+    """Run the benchmark publisher (in a child process): ``ladder`` or ``steady`` mode.
+
+    ``ladder`` publishes ``rate * step`` messages on one topic per rate of ``rates``;
+    ``steady`` publishes on 4 topics at ``rate`` for ``duration`` s. Returns what was sent.
+    """
+    if mode not in ('ladder', 'steady'):
+        raise ValueError(f'publisher mode must be ladder or steady, not {mode!r}')
     import rclpy
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
@@ -148,16 +148,15 @@ def publisher_main(argv: Sequence[str]) -> int:
     qos = QoSProfile(depth=10000)
     result: dict[str, Any] = {}
     try:
-        if a.mode == 'ladder':
-            rates = [int(r) for r in a.rates.split(',')]
+        if mode == 'ladder':
             pubs = [node.create_publisher(String, f'bench_{k}', qos) for k in range(len(rates))]
             _wait_matched(pubs)
-            for k, (rate, pub) in enumerate(zip(rates, pubs)):
-                n = int(rate * a.step)
+            for k, (step_rate, pub) in enumerate(zip(rates, pubs)):
+                n = int(step_rate * step)
                 msgs = [serialize_message(String(data=f'{{"seq": {i}, "step": {k}}}'))
                         for i in range(n)]
-                result[f'bench_{k}'] = {'rate': rate, 'sent': n,
-                                        'achieved': _paced(pub.publish, msgs, rate)}
+                result[f'bench_{k}'] = {'rate': step_rate, 'sent': n,
+                                        'achieved': _paced(pub.publish, msgs, step_rate)}
                 time.sleep(0.6)
         else:
             pubs = [node.create_publisher(Float64MultiArray, 'state', qos),
@@ -165,10 +164,10 @@ def publisher_main(argv: Sequence[str]) -> int:
                     node.create_publisher(Int32, 'cmd', qos),
                     node.create_publisher(String, 'supervisor_events', qos)]
             _wait_matched(pubs)
-            n = int(a.rate * a.duration)
+            n = int(rate * duration)
             start = time.perf_counter()
             for i in range(n):
-                due = start + i / a.rate
+                due = start + i / rate
                 while time.perf_counter() < due:
                     time.sleep(max(0.0, min(due - time.perf_counter(), 0.0005)))
                 s = Float64MultiArray()
@@ -185,8 +184,7 @@ def publisher_main(argv: Sequence[str]) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    print(json.dumps(result), flush=True)
-    return 0
+    return result
 
 
 def _wait_matched(pubs: list[Any], timeout: float = 10.0) -> None:
@@ -208,9 +206,11 @@ def _paced(publish: Any, msgs: list[bytes], rate: float) -> float:
     return n / (time.perf_counter() - start)
 
 
-def _spawn_publisher(args: list[str]) -> subprocess.Popen[str]:
+def _spawn_publisher(mode: str, **options: Any) -> subprocess.Popen[str]:
+    """Start :func:`publish` in a child process; its last stdout line is the JSON result."""
     return subprocess.Popen(
-        [sys.executable, '-m', 'selfstab_ros.benchmarks.recorder', '--publisher', *args],
+        [sys.executable, '-m', 'selfstab_ros.benchmarks.recorder',
+         json.dumps({'mode': mode, **options})],
         stdout=subprocess.PIPE, text=True, env=dict(os.environ))
 
 
@@ -265,7 +265,7 @@ def ladder(subscriber: str, executor_kind: str, tmp: Path, rates: Sequence[int] 
                                          raw=True)
         executor = _make(executor_kind, ctx)
         executor.add_node(node)
-        proc = _spawn_publisher(['ladder', '--rates', ','.join(str(r) for r in rates)])
+        proc = _spawn_publisher('ladder', rates=list(rates))
         sent = json.loads(_spin_until_exit(executor, proc))
         if subscriber == 'recorder':
             summary = node.close()
@@ -322,7 +322,7 @@ def steady(duration: float, tmp: Path) -> dict[str, Any]:
         executor = _make('single', ctx)
         executor.add_node(node)
         rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        proc = _spawn_publisher(['steady', '--duration', str(duration)])
+        proc = _spawn_publisher('steady', duration=duration)
         sent = json.loads(_spin_until_exit(executor, proc))
         summary = node.close()
         executor.shutdown()
@@ -363,35 +363,33 @@ def whatif_speed(tmp: Path, seconds: float = 120.0, rate: float = 50.0) -> dict[
             'us_per_state': elapsed / max(result.steps, 1) * 1e6}
 
 
-# --- main --------------------------------------------------------------------------------------
+# --- the whole run -----------------------------------------------------------------------------
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark; print a table (and JSON with ``--json``); return 0 if targets met."""
-    args = list(sys.argv[1:] if argv is None else argv)
-    if args and args[0] == '--publisher':
-        _confine_dds_if_unset()
-        return publisher_main(args[1:])
-    p = argparse.ArgumentParser(prog='selfstab bench recorder', description=__doc__.split('\n')[0])
-    p.add_argument('--duration', type=float, default=60.0, help='seconds of the 1 kHz x 4 run')
-    p.add_argument('--messages', type=int, default=200_000, help='messages for the write test')
-    p.add_argument('--skip', default='', help='comma list of parts to skip: write,ingest,'
-                   'steady,whatif')
-    p.add_argument('--json', action='store_true', help='also print the results as JSON')
-    a = p.parse_args(args)
+@dataclass(frozen=True)
+class RecorderBench:
+    """The benchmark's table (markdown lines), its raw results, and whether the targets held."""
+
+    lines: list[str]
+    results: dict[str, Any]
+    ok: bool
+
+
+def run_benchmark(duration: float = 60.0, messages: int = 200_000,
+                  skip: Collection[str] = ()) -> RecorderBench:
+    """Run the parts not in ``skip`` (write, ingest, steady, whatif); see the module."""
     _confine_dds()
-    skip = {s.strip() for s in a.skip.split(',') if s.strip()}
     results: dict[str, Any] = {}
     ok = True
     with tempfile.TemporaryDirectory(prefix='selfstab_bench_rec_') as d:
         tmp = Path(d)
         lines = ['| measurement | result | target |', '|---|---|---|']
         if 'write' not in skip:
-            w = bench_write_path(a.messages, tmp)
+            w = bench_write_path(messages, tmp)
             results['write'] = w
             r1 = w['recorder_callback'] / w['raw_mcap']
             ok &= r1 >= 0.8
             lines += [
-                f'| raw mcap writer, {a.messages} Twist | {w["raw_mcap"]:,.0f} msg/s | |',
+                f'| raw mcap writer, {messages} Twist | {w["raw_mcap"]:,.0f} msg/s | |',
                 f'| our MCAP writer | {w["writer"]:,.0f} msg/s '
                 f'({w["writer"] / w["raw_mcap"]:.2f}x) | |',
                 f'| recorder callback (count + write) | {w["recorder_callback"]:,.0f} '
@@ -411,12 +409,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f'| recorder node (SingleThreadedExecutor, drain), loss-free | {fr:,.0f} msg/s '
                 f'({r2:.2f}x the better bare) | >= 0.8x |']
         if 'steady' not in skip:
-            s = steady(a.duration, tmp)
+            s = steady(duration, tmp)
             results['steady'] = s
             ok &= s['drops'] == 0 and s['recorder_reported_dropped'] == 0
             total = sum(v['sent'] or 0 for v in s['topics'].values())
             lines.append(
-                f'| {a.duration:g} s at 1 kHz x 4 topics | {total:,} sent, {s["drops"]} '
+                f'| {duration:g} s at 1 kHz x 4 topics | {total:,} sent, {s["drops"]} '
                 f'dropped (recorder reports {s["recorder_reported_dropped"]}), '
                 f'{s["file_bytes"] / 1e6:.1f} MB, max RSS +{s["max_rss_growth_mb"]:.0f} MB '
                 '| 0 drops |')
@@ -428,11 +426,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f'| what-if, {wi["recorded_seconds"]:g} s at {wi["rate_hz"]:g} Hz grid run | '
                 f'{wi["x_real_time"]:,.0f}x real time ({wi["us_per_state"]:.0f} us/state; '
                 f'{wi["x_real_time_with_png"]:,.0f}x with the PNG) | >= 100x |')
-    print('\n'.join(lines))
-    if a.json:
-        print(json.dumps(results, indent=1, default=str))
-    print('targets met' if ok else 'TARGETS MISSED')
-    return 0 if ok else 1
+    return RecorderBench(lines, results, ok)
 
 
 def _confine_dds_if_unset() -> None:
@@ -440,5 +434,6 @@ def _confine_dds_if_unset() -> None:
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getppid() % 100))
 
 
-if __name__ == '__main__':
-    sys.exit(main())
+if __name__ == '__main__':  # the publisher child of _spawn_publisher, not a command
+    _confine_dds_if_unset()
+    print(json.dumps(publish(**json.loads(sys.argv[1]))), flush=True)

@@ -8,11 +8,9 @@ Prints the times, the speed-ups, and whether every run gave the serial model exa
 """
 from __future__ import annotations
 
-import argparse
-import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -34,59 +32,49 @@ def _warm_up(params_file: str, spec: str) -> None:
                    LearnConfig('odom', 'cmd_vel_policy'))
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark; exit 1 if a fan-out run did not give the serial model."""
-    parser = argparse.ArgumentParser(prog='selfstab bench learn', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--logs', type=int, default=24, help='number of logs (default 24)')
-    parser.add_argument('--steps', type=int, default=3000, help='control steps per log')
-    parser.add_argument('--workers', type=int, nargs='+', default=[1, 2])
-    parser.add_argument('--spec', default=SPEC)
-    parser.add_argument('--params-file', default=PARAMS)
-    args = parser.parse_args(argv)
+def run_benchmark(logs: int = 24, steps: int = 3000, workers: Sequence[int] = (1, 2), *,
+                  spec: str = SPEC, params_file: str = PARAMS,
+                  say: Callable[[str], None] = print) -> bool:
+    """Run it, each figure reported through ``say``; True if every run gave the serial model."""
     config = LearnConfig('odom', 'cmd_vel_policy')
     with tempfile.TemporaryDirectory(prefix='selfstab_bench_learn_') as tmp:
         t0 = time.perf_counter()
-        logs = [write_drive_log(Path(tmp) / f'drive{k:03d}.mcap', steps=args.steps, seed=k,
-                                shove_every=50) for k in range(args.logs)]
-        size = sum(p.stat().st_size for p in logs)
-        print(f'{args.logs} logs x {args.steps} steps ({2 * args.steps} messages each, '
-              f'{size / 1e6:.1f} MB) written in {time.perf_counter() - t0:.1f} s')
-        start = load_spec(args.spec).build_model()
-        _warm_up(args.params_file, args.spec)  # this process too: imports outside the timing
+        files = [write_drive_log(Path(tmp) / f'drive{k:03d}.mcap', steps=steps, seed=k,
+                                 shove_every=50) for k in range(logs)]
+        size = sum(p.stat().st_size for p in files)
+        say(f'{logs} logs x {steps} steps ({2 * steps} messages each, '
+            f'{size / 1e6:.1f} MB) written in {time.perf_counter() - t0:.1f} s')
+        start = load_spec(spec).build_model()
+        _warm_up(params_file, spec)  # this process too: imports outside the timing
         t0 = time.perf_counter()
-        serial, report = learn_logs(logs, args.params_file, start, config)
+        serial, report = learn_logs(files, params_file, start, config)
         serial_s = time.perf_counter() - t0
-        print(f'serial (this process): {serial_s:.2f} s, {report.learned} transitions '
-              f'({report.learned / serial_s:.0f}/s)')
+        say(f'serial (this process): {serial_s:.2f} s, {report.learned} transitions '
+            f'({report.learned / serial_s:.0f}/s)')
         rows = []
         same_all = True
-        for n in args.workers:
+        for n in workers:
             t0 = time.perf_counter()
             with dask_client(workers=n) as client:
-                client.run(_warm_up, args.params_file, args.spec)  # imports: outside the timing
+                client.run(_warm_up, params_file, spec)  # imports: outside the timing
                 startup = time.perf_counter() - t0
                 t1 = time.perf_counter()
-                model, _ = learn_on(client, logs, args.params_file, start, config)
+                model, _ = learn_on(client, files, params_file, start, config)
                 elapsed = time.perf_counter() - t1
             same = (model.omega == serial.omega
                     and np.array_equal(model.visited.states, serial.visited.states))
             same_all &= same
             rows.append((n, startup, elapsed, same))
-            print(f'dask, {n} worker(s): {elapsed:.2f} s (cluster start {startup:.1f} s), '
-                  f'speed-up vs serial {serial_s / elapsed:.2f}x, identical model: {same}')
+            say(f'dask, {n} worker(s): {elapsed:.2f} s (cluster start {startup:.1f} s), '
+                f'speed-up vs serial {serial_s / elapsed:.2f}x, identical model: {same}')
         t0 = time.perf_counter()
-        learn_logs(logs, args.params_file, start, config)
+        learn_logs(files, params_file, start, config)
         again = time.perf_counter() - t0
-        print(f'serial again, after the Dask runs: {again:.2f} s (the spread of the two serial '
-              'runs is the noise of this machine)')
+        say(f'serial again, after the Dask runs: {again:.2f} s (the spread of the two serial '
+            'runs is the noise of this machine)')
         base = next((r for r in rows if r[0] == 1), None)
         if base is not None:
             for n, _, elapsed, _ in rows:
                 if n > 1:
-                    print(f'speed-up {n} workers vs 1 worker: {base[2] / elapsed:.2f}x')
-    return 0 if same_all else 1
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+                    say(f'speed-up {n} workers vs 1 worker: {base[2] / elapsed:.2f}x')
+    return same_all
