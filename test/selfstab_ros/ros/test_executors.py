@@ -1,0 +1,99 @@
+"""run_node, the one main of every node: exit 0 on Ctrl-C, 2 and one line on a bad setup."""
+from __future__ import annotations
+
+import pytest
+import rclpy
+from rclpy.node import Node
+
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.ros.executors import make_executor, run_node, spin
+
+ARGS = ['test_node', '--ros-args']
+
+
+class _Probe(Node):
+    """A real node that records its destruction."""
+
+    destroyed = False
+
+    def destroy_node(self) -> None:
+        self.destroyed = True
+        super().destroy_node()
+
+
+class _Made:
+    """A make_node that builds a real node and remembers it."""
+
+    def __init__(self, fail: Exception | None = None) -> None:
+        self.fail = fail
+        self.node: _Probe | None = None
+
+    def __call__(self) -> Node:
+        if self.fail is not None:
+            raise self.fail
+        self.node = _Probe('run_node_test')
+        return self.node
+
+
+def test_ctrl_c_in_spin_ends_quietly_and_shuts_rclpy_down():
+    made, spun = _Made(), []
+
+    def interrupted(node: Node) -> None:
+        spun.append(node.get_name())
+        raise KeyboardInterrupt
+
+    run_node('test_node', made, ARGS, interrupted)  # returns: the process exits 0
+    assert spun == ['run_node_test']
+    assert made.node is not None and made.node.destroyed
+    assert not rclpy.ok()
+
+
+def test_a_configuration_error_exits_2_with_one_line(capsys):
+    with pytest.raises(SystemExit) as exc:
+        run_node('test_node', _Made(ConfigError('params.yaml: rate_hz must be > 0, got -1')),
+                 ARGS)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err == 'test_node: params.yaml: rate_hz must be > 0, got -1\n'
+    assert not rclpy.ok()
+
+
+def test_a_bad_params_file_exits_2_before_rclpy_starts(tmp_path, capsys):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    actions: [E, W, N, S]\n', encoding='utf-8')
+    with pytest.raises(SystemExit) as exc:
+        run_node('supervisor', _Made(), ['supervisor', '--ros-args', '--params-file', str(bad)])
+    assert exc.value.code == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f'supervisor: {bad}: actions[2]'), lines
+
+
+def test_an_error_while_spinning_exits_2_and_destroys_the_node(capsys):
+    made = _Made()
+
+    def broken_spin(node: Node) -> None:
+        raise ConfigError('bad executor')
+
+    with pytest.raises(SystemExit) as exc:
+        run_node('test_node', made, ARGS, broken_spin)
+    assert exc.value.code == 2 and capsys.readouterr().err == 'test_node: bad executor\n'
+    assert made.node is not None and made.node.destroyed and not rclpy.ok()
+
+
+def test_spin_runs_timers_until_the_context_shuts_down():
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, args=[])
+    node = Node('spin_test', context=context)
+    fired: list[int] = []
+
+    def tick() -> None:
+        fired.append(1)
+        if len(fired) == 3:
+            context.try_shutdown()
+    node.create_timer(0.01, tick)
+    executor = make_executor('single_threaded', context)
+    executor.add_node(node)
+    spin(executor, context, node)  # returns once tick shut the context down
+    assert len(fired) == 3
+    node.destroy_node()
