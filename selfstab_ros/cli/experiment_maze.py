@@ -13,6 +13,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the experiment from the command line; return the exit code."""
     from selfstab_ros.core.stabilizer import StabilizerConfig
     from selfstab_ros.experiments import maze as experiment
+    from selfstab_ros.learning.train_maze import DEFAULT_OUT
     quick = experiment.QUICK_EPISODES
     parser = argparse.ArgumentParser(prog='selfstab experiment maze',
                                      description=experiment.__doc__)
@@ -21,7 +22,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--layout', default='both', help='open, walls or both (default both)')
     parser.add_argument('--out', default='out/maze', help='output directory (default out/maze)')
-    parser.add_argument('--models', default=str(experiment.MODELS_DIR),
+    parser.add_argument('--models', default=str(DEFAULT_OUT),
                         help='directory of the trained artifacts (default config/models)')
     parser.add_argument('--quick', action='store_true',
                         help=f'{quick} episodes unless --episodes says otherwise')

@@ -202,10 +202,7 @@ def read_params(path: str | os.PathLike[str], node_name: str | None = None,
 
 def supervisor_kinds() -> dict[str, str]:
     """Return the supervisor's parameter kinds from its schema (for ``expected``)."""
-    try:
-        from selfstab_ros.supervisor import params as schema
-    except ImportError:
-        from selfstab_ros import supervisor_params as schema  # type: ignore[no-redef]
+    from selfstab_ros.supervisor import params as schema
     out: dict[str, str] = {}
     for spec in schema.PARAMETERS:
         d = spec.default
