@@ -2,6 +2,8 @@
 
 Used by this package's tests and benchmarks and usable by a robot stack's own: nodes built
 with ``context=harness.context`` never meet another test's nodes in the same process.
+:mod:`selfstab_ros.testing.synthetic` writes a seeded, supervised grid run to MCAP (the what-if,
+recording and benchmark fixture).
 """
 from __future__ import annotations
 
