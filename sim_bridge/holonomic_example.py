@@ -100,9 +100,9 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
                 params: str = PARAMS, spec: str = SPEC, seed: int = 1,
                 out: Any = None) -> dict[str, Any]:
     """Run every step of the worked example in ``workdir``; return (and print) the figures."""
+    from selfstab_ros.learning.from_logs import LearnConfig
     from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
     from selfstab_ros.tools.check_continuous import run as check
-    from selfstab_ros.learning.from_logs import LearnConfig
     from selfstab_ros.tools.learn import learn
     from selfstab_ros.tools.model import init_model
 
