@@ -18,6 +18,8 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from selfstab_ros.worlds.maze import MOVES, maze_safety_model
+
 DEFAULT_TIMEOUT = 15.0
 
 
@@ -72,7 +74,8 @@ class RosHarness:
 
 
 #: N S E W as (row, column) changes; N decreases the row.
-GRID_MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
+#: the maze's move table (``selfstab_ros.worlds.maze.MOVES``) keyed by action index.
+GRID_MOVES = dict(enumerate(MOVES))
 
 
 def maze_like_model(path: str | os.PathLike[str], *, learned: bool = True) -> Path:
@@ -81,10 +84,7 @@ def maze_like_model(path: str | os.PathLike[str], *, learned: bool = True) -> Pa
     ``learned``: Omega holds every move from every safe cell and Psi every safe cell (else both
     are empty, a model to learn into). Returns the path written.
     """
-    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
-    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
+    model = maze_safety_model()
     if learned:
         for r in range(6, 16):
             for c in range(6, 16):

@@ -18,12 +18,12 @@ import numpy as np
 from selfstab_ros.core import (
     MANHATTAN,
     Box,
-    GridStateChanges,
     SafetyModel,
     SignStateChanges,
     Stabilizer,
     StabilizerConfig,
 )
+from selfstab_ros.worlds.maze import MOVES, MazeLayout, maze_safety_model
 
 
 def random_walks(n: int, rng: np.random.Generator, length: int = 1000) -> np.ndarray:
@@ -61,10 +61,9 @@ def continuous_model(n: int, rng: np.random.Generator, psi: str = 'uniform') -> 
 def grid_model(n: int, rng: np.random.Generator) -> SafetyModel:
     """A 2-D grid model whose Psi holds n distinct cells of a square safe region."""
     side = int(np.ceil(np.sqrt(n)))
-    model = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (side + 200, side + 200)),
-                              Box.from_bounds((101, 101), (side + 100, side + 100)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
-    moves = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
+    high = (side + 100, side + 100)
+    model = maze_safety_model(MazeLayout('bench', side + 200, side + 200, (101, 101), high, high))
+    moves = np.array(MOVES, dtype=float)
     actions = rng.integers(0, 4, size=4000)
     model.omega.record_many(actions, moves[actions])
     flat = rng.permutation(side * side)[:n]

@@ -17,23 +17,19 @@ from typing import Any
 
 import numpy as np
 
-from selfstab_ros.core import (
-    MANHATTAN,
-    Box,
-    GridStateChanges,
-    SafetyModel,
-    Stabilizer,
-    StabilizerConfig,
-)
+from selfstab_ros.core import SafetyModel, Stabilizer, StabilizerConfig
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
-from selfstab_ros.worlds.maze import MazeLayout, bfs_distances, generate_layout
+from selfstab_ros.worlds.maze import (
+    MazeLayout,
+    bfs_distances,
+    generate_layout,
+    maze_safety_model,
+)
 
 
 def learned_model(layout: MazeLayout, rng: np.random.Generator, steps: int = 4000) -> SafetyModel:
     """Omega and Psi from a random walk inside the safe square, walls included (as training)."""
-    model = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (layout.rows, layout.cols)),
-                              Box.from_bounds(layout.safe_low, layout.safe_high), MANHATTAN,
-                              GridStateChanges.unit_moves(2), state_names=('row', 'col'))
+    model = maze_safety_model(layout)
     cell = layout.safe_cells[int(rng.integers(len(layout.safe_cells)))]
     actions = rng.integers(0, 4, size=steps)
     deltas = np.zeros((steps, 2))

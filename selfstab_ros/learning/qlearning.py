@@ -22,11 +22,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError, ModelFormatError
-from selfstab_ros.core.metrics import MANHATTAN
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.regions import Box
-from selfstab_ros.core.state_changes import GridStateChanges
-from selfstab_ros.worlds.maze import ACTIONS, MOVES, Cell, MazeLayout, bfs_distances
+from selfstab_ros.worlds.maze import (
+    ACTIONS,
+    MOVES,
+    Cell,
+    MazeLayout,
+    bfs_distances,
+    maze_safety_model,
+)
 
 QTABLE_FORMAT = 'selfstab-qtable'
 QTABLE_VERSION = 1
@@ -242,15 +246,6 @@ class TrainingResult:
     model: SafetyModel
     returns: tuple[float, ...]
     optimal_fraction: float
-
-
-def maze_safety_model(layout: MazeLayout) -> SafetyModel:
-    """Return an empty SafetyModel for a maze: L the grid, Z the safe square, Manhattan."""
-    legit = Box((1.0, 1.0), (float(layout.rows), float(layout.cols)))
-    safe = Box(tuple(float(x) for x in layout.safe_low),
-               tuple(float(x) for x in layout.safe_high))
-    return SafetyModel.empty(ACTIONS, legit, safe, MANHATTAN, GridStateChanges.unit_moves(2),
-                             state_names=('row', 'col'))
 
 
 def _training_move(layout: MazeLayout, cell: Cell, action: int) -> Cell:

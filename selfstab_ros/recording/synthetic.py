@@ -16,29 +16,20 @@ from pathlib import Path
 
 import numpy as np
 
-from selfstab_ros.core import (
-    MANHATTAN,
-    Box,
-    GridStateChanges,
-    SafetyModel,
-    Stabilizer,
-    StabilizerConfig,
-)
+from selfstab_ros.core import SafetyModel, Stabilizer, StabilizerConfig
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
+from selfstab_ros.worlds.maze import MOVES, maze_safety_model
 
-MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}  # N S E W (N decreases the row)
 STOP = -1
 
 
 def build_grid_model() -> SafetyModel:
     """Return a grid SafetyModel whose Omega saw every move from every cell, Psi every cell."""
-    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box.from_bounds((1, 1), (20, 20)),
-                              Box.from_bounds((6, 6), (15, 15)), MANHATTAN,
-                              GridStateChanges.unit_moves(2), state_names=('row', 'col'))
+    model = maze_safety_model()
     for r in range(1, 21):
         for c in range(1, 21):
-            for a, (dr, dc) in MOVES.items():
+            for a, (dr, dc) in enumerate(MOVES):
                 nxt = (min(max(r + dr, 1), 20), min(max(c + dc, 1), 20))
                 model.observe((r, c), a, nxt)
     return model

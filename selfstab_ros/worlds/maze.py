@@ -21,12 +21,16 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.core.metrics import MANHATTAN
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.regions import Box
+from selfstab_ros.core.state_changes import GridStateChanges
 
 Cell = tuple[int, int]
 
 #: action names in index order (docs/interfaces.md).
 ACTIONS = ('N', 'S', 'E', 'W')
-#: (d_row, d_col) of each action; N decreases the row.
+#: (d_row, d_col) of each action, the one move table; N decreases the row.
 MOVES: tuple[Cell, ...] = ((-1, 0), (1, 0), (0, 1), (0, -1))
 #: the grid robot's stop command: stay in place.
 STAY = -1
@@ -165,6 +169,23 @@ class MazeLayout:
         lines = [f'# maze layout {self.name!r}: {rows} x {cols} cells; format in docs/maze.md']
         lines += [''.join(row) for row in art]
         return '\n'.join(lines) + '\n'
+
+
+#: the paper's maze: L (1,1)-(20,20), Z (6,6)-(15,15), goal (15,15), no walls.
+PAPER_LAYOUT = MazeLayout('open')
+
+
+def maze_safety_model(layout: MazeLayout = PAPER_LAYOUT) -> SafetyModel:
+    """Return an empty SafetyModel for a maze: L the grid, Z the safe square, Manhattan, NSEW.
+
+    The one builder of the grid robot's model: Sigma is the paper's five unit moves and the
+    state attributes are named ``row`` and ``col``.
+    """
+    legit = Box((1.0, 1.0), (float(layout.rows), float(layout.cols)))
+    safe = Box(tuple(float(x) for x in layout.safe_low),
+               tuple(float(x) for x in layout.safe_high))
+    return SafetyModel.empty(ACTIONS, legit, safe, MANHATTAN, GridStateChanges.unit_moves(2),
+                             state_names=('row', 'col'))
 
 
 def parse_layout(text: str, name: str = 'maze') -> MazeLayout:

@@ -17,14 +17,13 @@ from selfstab_ros.core import (
     SafetyModel,
     SignStateChanges,
 )
+from selfstab_ros.worlds import maze
 
-MOVES = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
+MOVES = np.array(maze.MOVES, dtype=float)
 
 
 def grid_model() -> SafetyModel:
-    model = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (20, 20)),
-                              Box.from_bounds((6, 6), (15, 15)), MANHATTAN,
-                              GridStateChanges.unit_moves(2), state_names=('row', 'col'))
+    model = maze.maze_safety_model()
     rng = np.random.default_rng(0)
     for _ in range(500):
         s = rng.integers(6, 16, size=2).astype(float)

@@ -18,8 +18,9 @@ from selfstab_ros.core import (
     ModelFormatError,
     SafetyModel,
 )
+from selfstab_ros.worlds import maze
 
-MOVES = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
+MOVES = np.array(maze.MOVES, dtype=float)
 
 
 def small_model() -> SafetyModel:

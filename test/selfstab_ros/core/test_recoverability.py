@@ -3,8 +3,9 @@ import pytest
 
 from selfstab_ros.core import MANHATTAN, Box, ConfigError, GridStateChanges, SafetyModel
 from selfstab_ros.core.recoverability import action_to_sigma, check_grid
+from selfstab_ros.worlds import maze
 
-MOVES = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
+MOVES = np.array(maze.MOVES, dtype=float)
 
 
 def model(actions_seen='NSEW', size=10, safe=((4, 4), (7, 7))):

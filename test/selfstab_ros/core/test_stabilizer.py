@@ -17,8 +17,9 @@ from selfstab_ros.core import (
     Stabilizer,
     StabilizerConfig,
 )
+from selfstab_ros.worlds import maze
 
-MOVES = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=np.int64)  # N S E W
+MOVES = np.array(maze.MOVES, dtype=np.int64)  # N S E W
 
 
 def trained_model(size, safe_low, safe_high, *, noise=0):

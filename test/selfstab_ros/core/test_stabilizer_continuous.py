@@ -16,6 +16,7 @@ from selfstab_ros.core import (
     Stabilizer,
     StabilizerConfig,
 )
+from selfstab_ros.worlds import maze
 
 EFFECTS = np.array([(0.0, -0.01), (-0.02, 0.0), (0.0, 0.02), (0.02, 0.0)])  # noop left main right
 NOISE = 0.002
@@ -97,7 +98,7 @@ def test_leaving_z_within_the_hysteresis_continues_the_same_recovery():
     grid = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (20, 20)),
                              Box.from_bounds((6, 6), (15, 15)), MANHATTAN,
                              GridStateChanges.unit_moves(2))
-    moves = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
+    moves = np.array(maze.MOVES, dtype=float)
     for a in range(4):
         grid.omega.record_many(np.full(20, a), np.repeat(moves[a:a + 1], 20, axis=0))
     grid.visited.add_many([(r, c) for r in range(6, 16) for c in range(6, 16)])
@@ -158,7 +159,7 @@ def test_learn_adds_targets_without_rebuilding_and_keeps_learned_walls():
     grid = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (10, 10)),
                              Box.from_bounds((3, 3), (8, 8)), MANHATTAN,
                              GridStateChanges.unit_moves(2))
-    moves = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
+    moves = np.array(maze.MOVES, dtype=float)
     for a in range(4):
         grid.omega.record_many(np.full(20, a), np.repeat(moves[a:a + 1], 20, axis=0))
     grid.visited.add_many([(8.0, 8.0)] + [(float(r), 8.0) for r in range(3, 8)])

@@ -11,12 +11,11 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.learning.qlearning import (
     QLearningConfig,
     QTable,
-    maze_safety_model,
     optimal_fraction,
     train,
 )
 from selfstab_ros.learning.train_maze import load_config, main
-from selfstab_ros.worlds.maze import load_layout
+from selfstab_ros.worlds.maze import load_layout, maze_safety_model
 
 ROOT = Path(__file__).resolve().parents[3]
 MODELS = ROOT / 'config' / 'models'

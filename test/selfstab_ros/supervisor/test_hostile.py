@@ -355,11 +355,8 @@ def test_the_spin_loop_survives_a_callback_exception_and_keeps_the_stop_going(tm
 def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
     """Learning from an empty model in a node process: steps answered with the stop command
     (-1, no action's) or across a rejected input are not learned; the saved model says so."""
-    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
-    empty = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
-    start_model = empty.save(tmp_path / 'empty.npz')
+    from selfstab_ros.core import SafetyModel
+    start_model = maze_like_model(tmp_path / 'empty.npz', learned=False)
     saved = tmp_path / 'learned.npz'
     proc = start(tmp_path, f'model_path:={start_model}', f'save_path:={saved}',
                  'trigger:=paired', 'learning:=true', 'state_timeout:=5.0',

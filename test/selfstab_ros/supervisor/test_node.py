@@ -627,9 +627,7 @@ def test_diagnostics_tell_the_truth_after_a_silence(ros, model_path):
 
 def test_learning_records_only_steps_whose_command_was_an_action(ros, tmp_path):
     """Twist robot: an idle nominal twist (no action's) passes through and is never learned."""
-    empty = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN, _unit_moves())
-    path = str(empty.save(tmp_path / 'empty.npz'))
+    path = str(maze_like_model(tmp_path / 'empty.npz', learned=False))
     twists = {'N': 0.5, 'S': -0.5, 'E': 0.25, 'W': -0.25}
     sup = ros.supervisor({'model_path': path, 'trigger': 'paired', 'learning': True,
                           'nominal_type': 'twist', 'cmd_type': 'twist',
@@ -670,6 +668,3 @@ def _vec(x: float):
     return Vector3(x=float(x))
 
 
-def _unit_moves():
-    from selfstab_ros.core import GridStateChanges
-    return GridStateChanges.unit_moves(2)

@@ -206,11 +206,7 @@ def test_params_file_alone_builds_what_the_node_builds(tmp_path, seed):
 def test_learned_offline_equals_learned_online_from_the_same_stream(tmp_path):
     """A node learning online (grid, paired) and the what-if over its recording, learning
     through the same arbiter from the same --params-file: the same Omega and Psi."""
-    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
-    empty = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
-    start = empty.save(tmp_path / 'empty.npz')
+    start = maze_like_model(tmp_path / 'empty.npz', learned=False)
     online = tmp_path / 'online.npz'
     params = params_file(tmp_path, 'supervisor_grid.yaml', model_path=str(start),
                          save_path=str(online), trigger='paired', learning=True,

@@ -1,14 +1,12 @@
 import numpy as np
 
 from selfstab_ros.cli import main
-from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
+from selfstab_ros.worlds.maze import MOVES, maze_safety_model
 
 
 def write_model(path, actions_seen):
-    moves = np.array([(-1, 0), (1, 0), (0, 1), (0, -1)], dtype=float)
-    m = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (20, 20)),
-                          Box.from_bounds((6, 6), (15, 15)), MANHATTAN,
-                          GridStateChanges.unit_moves(2))
+    moves = np.array(MOVES, dtype=float)
+    m = maze_safety_model()
     for a, name in enumerate('NSEW'):
         if name in actions_seen:
             m.omega.record_many(np.full(5, a), np.repeat(moves[a:a + 1], 5, axis=0))
