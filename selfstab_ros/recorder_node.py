@@ -32,8 +32,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.counting import SequenceCounter, sequence_number
-from selfstab_ros.recording.errors import ConfigurationError, RecordingError
+from selfstab_ros.recording.errors import RecordingError
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos, profile_from_policies
 from selfstab_ros.recording.schemas import message_schema, normalize_type_name
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
@@ -131,7 +132,7 @@ def _parse_types(entries: Sequence[str]) -> dict[str, str]:
             continue
         topic, sep, typ = entry.partition('=')
         if not sep or not topic.strip() or not typ.strip():
-            raise ConfigurationError(f'types entry {entry!r} is not "topic=pkg/msg/Type"')
+            raise ConfigError(f'types entry {entry!r} is not "topic=pkg/msg/Type"')
         types[topic.strip()] = normalize_type_name(typ.strip())
     return types
 
@@ -146,7 +147,7 @@ class RecorderNode(Node):
         ``parameter_overrides``, ...).
 
         Raises:
-            ConfigurationError: a parameter value is invalid.
+            ConfigError: a parameter value is invalid.
             RecordingError: the output file cannot be created.
 
         """
@@ -218,14 +219,14 @@ class RecorderNode(Node):
                 split_duration=float(p['split_duration']),
                 rosbag2_metadata=bool(p['rosbag2_metadata']))
         except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f'recorder parameters: {exc}') from None
+            raise ConfigError(f'recorder parameters: {exc}') from None
         topics = tuple(t for t in p['topics'] if t)
         if not topics:
-            raise ConfigurationError('topics is empty: nothing to record')
+            raise ConfigError('topics is empty: nothing to record')
         if int(p['qos_depth']) < 1:
-            raise ConfigurationError(f'qos_depth must be >= 1, got {p["qos_depth"]}')
+            raise ConfigError(f'qos_depth must be >= 1, got {p["qos_depth"]}')
         if float(p['discovery_period']) <= 0:
-            raise ConfigurationError(
+            raise ConfigError(
                 f'discovery_period must be > 0, got {p["discovery_period"]}')
         return RecorderConfig(str(p['output']), topics, _parse_types(p['types']), writer,
                               int(p['qos_depth']), float(p['discovery_period']),
@@ -543,7 +544,7 @@ def main(args: list[str] | None = None) -> None:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except RecordingError as exc:
+    except (RecordingError, ConfigError) as exc:
         print(f'recorder: {exc}', file=sys.stderr)
     finally:
         if node is not None:

@@ -8,22 +8,24 @@ off the grid, crash, landed, timeout) is published, the command it receives is r
 episode's ``final_cmd`` (the stop command when a supervisor sits in between), then the next
 episode starts.
 
-Recoveries are counted from the states alone, with the same predicates as the supervisor: an
-*excursion* starts when a legitimate state fails Z (after a perturbation, or by the robot's own
-moves) and ends when Z holds again; its extent is d_Z at its first state, its recovery time the
-number of steps until Z holds. A perturbation during an excursion supersedes it (a new one
-starts if the push lands outside Z); leaving L or the episode's end closes it unrecovered.
+Recoveries are counted from the states alone, with the same predicates as the supervisor, by
+the one excursion definition (``selfstab_ros.core.excursions``): an *excursion* starts when a
+legitimate state fails Z (after a perturbation, or by the robot's own moves) and ends when Z
+holds again; its extent is d_Z at its first state, its recovery time the number of steps until Z
+holds. A perturbation during an excursion supersedes it (a new one starts if the push lands
+outside Z); leaving L or the episode's end closes it unrecovered.
 """
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.core.excursions import ExcursionTracker
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.regions import Box
 from sim_bridge.worlds.base import FloatArray, Perturbation, World
@@ -41,13 +43,18 @@ class SafetyRegions:
         """L(state)."""
         return self.legitimate.contains(state)
 
-    def is_safe(self, state: FloatArray) -> bool:
-        """Z(state) (and L)."""
+    def is_legitimate_and_safe(self, state: FloatArray) -> bool:
+        """L(state) and Z(state): in the legitimate and in the safe region."""
         return self.legitimate.contains(state) and self.safe.contains(state)
 
     def distance_to_safety(self, state: FloatArray) -> float:
         """d_Z(state) to the safe box under the metric."""
         return self.safe.distance(state, self.metric)
+
+    def tracker(self) -> ExcursionTracker:
+        """Return an excursion tracker for these regions (Z, L and d_Z for the extents)."""
+        return ExcursionTracker(self.safe.contains, self.legitimate.contains,
+                                self.distance_to_safety)
 
 
 def grid_regions(rows: int, cols: int, safe_low: tuple[int, int],
@@ -91,24 +98,6 @@ class SessionParams:
 
 
 @dataclass
-class Excursion:
-    """One stay outside Z: its extent and how many steps it has lasted."""
-
-    extent: float
-    steps: int = 0
-    perturbed: bool = False
-
-    def as_dict(self, ended: str) -> dict[str, Any]:
-        """Return the JSON-ready report.
-
-        ``ended``: ``recovered``, ``left`` (L failed), ``superseded`` (a new push) or
-        ``episode_end``.
-        """
-        return {'extent': self.extent, 'steps': self.steps, 'ended': ended,
-                'recovered': ended == 'recovered', 'perturbed': self.perturbed}
-
-
-@dataclass
 class Tick:
     """What the bridge publishes after a command (or at the start).
 
@@ -133,11 +122,10 @@ class Tick:
 @dataclass
 class _Episode:
     index: int
+    excursions: ExcursionTracker
     steps: int = 0
     score: float = 0.0
     perturbations: int = 0
-    excursions: list[dict[str, Any]] = field(default_factory=list)
-    open: Excursion | None = None
     outcome: str | None = None
 
 
@@ -190,8 +178,8 @@ class Session:
     def _new_episode(self, index: int) -> Tick:
         seed = int(self._episode_seeds.integers(0, 2**31 - 1))
         self._state = self.world.reset(seed=seed)
-        self._episode = _Episode(index)
-        self._track(self._state, None)
+        self._episode = _Episode(index, self.regions.tracker())
+        self._episode.excursions.observe(self._state)
         return Tick(self._state.copy(), index, 0)
 
     def command(self, cmd: int) -> Tick:
@@ -226,7 +214,7 @@ class Session:
         if outcome is None and ep.steps >= self.params.max_steps:
             outcome = 'timeout'
         self._state = state
-        self._track(state, report)
+        ep.excursions.observe(state, perturbed=report is not None)
         ep.outcome = outcome
         return Tick(state.copy(), ep.index, ep.steps, perturbation=report,
                     terminal=outcome is not None)
@@ -253,35 +241,15 @@ class Session:
             'magnitude': list(pert.magnitude),
         }
 
-    def _track(self, state: FloatArray, report: dict[str, Any] | None) -> None:
-        ep = self._episode
-        if ep is None:  # set by the callers
-            raise RuntimeError('ep is unset: set by the callers')
-        legit = self.regions.is_legitimate(state)
-        safe = legit and self.regions.is_safe(state)
-        if ep.open is not None:
-            if report is not None:
-                ep.excursions.append(ep.open.as_dict('superseded'))
-                ep.open = None
-            else:
-                ep.open.steps += 1
-                if safe or not legit:
-                    ep.excursions.append(ep.open.as_dict('recovered' if safe else 'left'))
-                    ep.open = None
-        if ep.open is None and legit and not safe:
-            ep.open = Excursion(self.regions.distance_to_safety(state),
-                                perturbed=report is not None)
-
     def _finish(self, ep: _Episode, cmd: int) -> dict[str, Any]:
-        if ep.open is not None:
-            ep.excursions.append(ep.open.as_dict('episode_end'))
-            ep.open = None
+        ep.excursions.finish()
         self.episodes_done += 1
         return {
             'episode': ep.index, 'score': ep.score, 'steps': ep.steps, 'outcome': ep.outcome,
             'perturbations': ep.perturbations,
-            'recoveries': sum(1 for e in ep.excursions if e['recovered']),
-            'excursions': ep.excursions, 'final_cmd': int(cmd),
+            'recoveries': sum(1 for e in ep.excursions.excursions if e.recovered),
+            'excursions': [e.as_dict() for e in ep.excursions.excursions],
+            'final_cmd': int(cmd),
         }
 
 

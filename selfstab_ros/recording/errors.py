@@ -1,4 +1,8 @@
-"""Errors of the recording package: every one is a SelfStabError."""
+"""Errors of the recording package: every one is a SelfStabError.
+
+An invalid recorder, replay or what-if option is the package-wide ``ConfigError``
+(``selfstab_ros.core.errors``), like every other invalid configuration value.
+"""
 from selfstab_ros.core.errors import SelfStabError
 
 
@@ -12,7 +16,3 @@ class SchemaNotFoundError(RecordingError, LookupError):
 
 class CorruptRecordingError(RecordingError, ValueError):
     """A file is not MCAP, or is damaged beyond the complete chunks that can be recovered."""
-
-
-class ConfigurationError(RecordingError, ValueError):
-    """A recorder, replay or what-if option is invalid; the message names the value."""

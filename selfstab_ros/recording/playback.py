@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from selfstab_ros.recording.errors import ConfigurationError
+from selfstab_ros.core.errors import ConfigError
 
 
 @dataclass
@@ -25,7 +25,7 @@ class PlaybackClock:
 
     def __post_init__(self) -> None:
         if not self.rate > 0:
-            raise ConfigurationError(f'rate must be > 0, got {self.rate}')
+            raise ConfigError(f'rate must be > 0, got {self.rate}')
 
     @classmethod
     def start(cls, first_log: int, now: float, *, rate: float = 1.0,
@@ -81,11 +81,11 @@ class PlaybackClock:
         """Change the rate at ``now`` without a jump in log time.
 
         Raises:
-            ConfigurationError: ``rate`` is not positive.
+            ConfigError: ``rate`` is not positive.
 
         """
         if not rate > 0:
-            raise ConfigurationError(f'rate must be > 0, got {rate}')
+            raise ConfigError(f'rate must be > 0, got {rate}')
         self.anchor_log = self.log_time(now)
         self.anchor_wall = now
         self.rate = rate

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from selfstab_ros.core import SelfStabError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.bag import Log
-from selfstab_ros.recording.errors import ConfigurationError
 from selfstab_ros.recording.playback import PlaybackClock
 from selfstab_ros.recording.qos import parse_offered_qos
 from selfstab_ros.recording.reader import ChannelInfo, Recording
@@ -64,13 +64,13 @@ class PlayOptions:
 
     def __post_init__(self) -> None:
         if not self.rate > 0:
-            raise ConfigurationError(f'rate must be > 0, got {self.rate}')
+            raise ConfigError(f'rate must be > 0, got {self.rate}')
         for name in ('start_offset', 'duration', 'clock_hz', 'wait_for_subscribers',
                      'ack_timeout'):
             if getattr(self, name) < 0:
-                raise ConfigurationError(f'{name} must be >= 0, got {getattr(self, name)}')
+                raise ConfigError(f'{name} must be >= 0, got {getattr(self, name)}')
         if self.depth < 1 or self.ack_every < 0:
-            raise ConfigurationError(f'depth must be >= 1 and ack_every >= 0, got '
+            raise ConfigError(f'depth must be >= 1 and ack_every >= 0, got '
                                      f'{self.depth}, {self.ack_every}')
 
 
@@ -86,7 +86,7 @@ def qos_for(channel: ChannelInfo, depth: int = 1000) -> Any:
     qos = QoSProfile(depth=depth)  # type: ignore[no-untyped-call]
     try:
         offered = parse_offered_qos(channel.metadata.get('offered_qos_profiles', ''))
-    except ConfigurationError:
+    except ConfigError:
         offered = []
     if offered:
         if all(p.reliability == 'best_effort' for p in offered):
@@ -104,7 +104,7 @@ class Player:
         """Create a publisher per playable topic and the control services.
 
         Raises:
-            ConfigurationError: nothing to play.
+            ConfigError: nothing to play.
 
         """
         from rclpy.qos import HistoryPolicy, ReliabilityPolicy
@@ -137,7 +137,7 @@ class Player:
                 qos.history = HistoryPolicy.KEEP_ALL
             self.pubs[cid] = node.create_publisher(cls, ch.topic, qos)
         if not self.pubs:
-            raise ConfigurationError(f'nothing to replay from {log.path}')
+            raise ConfigError(f'nothing to replay from {log.path}')
         self.clock_pub = None
         if options.clock_hz > 0:
             from rosgraph_msgs.msg import Clock
@@ -295,7 +295,7 @@ def replay(recording: Recording | Log, node: Any, *, rate: float = 1.0, loops: i
     """Republish ``recording`` through ``node`` (see ``Player``; ``options``: ``PlayOptions``).
 
     Raises:
-        ConfigurationError: an option is invalid, or nothing to publish.
+        ConfigError: an option is invalid, or nothing to publish.
 
     """
     opts = PlayOptions(rate=rate, loops=loops,

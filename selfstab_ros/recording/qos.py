@@ -12,7 +12,7 @@ from typing import Any
 
 import yaml
 
-from selfstab_ros.recording.errors import ConfigurationError
+from selfstab_ros.core.errors import ConfigError
 
 #: RMW_DURATION_INFINITE as rosbag2 serializes it.
 INFINITE = (9223372036, 854775807)
@@ -86,7 +86,7 @@ def parse_offered_qos(text: str) -> list[QosProfile]:
     """Parse an ``offered_qos_profiles`` string written by rosbag2 (v9) or by this package.
 
     Raises:
-        ConfigurationError: the text is not such a YAML sequence.
+        ConfigError: the text is not such a YAML sequence.
 
     """
     if not text.strip():
@@ -94,13 +94,13 @@ def parse_offered_qos(text: str) -> list[QosProfile]:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigurationError(f'offered_qos_profiles is not YAML: {exc}') from None
+        raise ConfigError(f'offered_qos_profiles is not YAML: {exc}') from None
     if not isinstance(data, list):
-        raise ConfigurationError('offered_qos_profiles is not a YAML sequence')
+        raise ConfigError('offered_qos_profiles is not a YAML sequence')
     out = []
     for item in data:
         if not isinstance(item, dict):
-            raise ConfigurationError(f'offered QoS profile {item!r} is not a mapping')
+            raise ConfigError(f'offered QoS profile {item!r} is not a mapping')
 
         def dur(key: str, item: dict[str, Any] = item) -> tuple[int, int]:
             d = item.get(key) or {}

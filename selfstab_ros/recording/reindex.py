@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.bag import LogReport, file_order, resolve_files
 from selfstab_ros.recording.bagmeta import (
     METADATA_FILE,
@@ -29,7 +30,6 @@ from selfstab_ros.recording.bagmeta import (
     write_metadata_yaml,
 )
 from selfstab_ros.recording.errors import (
-    ConfigurationError,
     CorruptRecordingError,
     RecordingError,
 )
@@ -56,7 +56,7 @@ def _bag_topics(rec: Recording) -> list[BagTopic]:
         try:
             qos = [p.to_dict() for p in parse_offered_qos(ch.metadata.get('offered_qos_profiles',
                                                                           ''))]
-        except ConfigurationError:
+        except ConfigError:
             qos = []
         out.append(BagTopic(ch.topic, ch.type, rec.report.per_topic.get(ch.topic, 0), qos,
                             ch.metadata.get('topic_type_hash', ''), ch.message_encoding))

@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core import SafetyModel, SelfStabError, StabilizerConfig
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.bag import open_log
-from selfstab_ros.recording.errors import ConfigurationError
 from selfstab_ros.recording.reader import Recording
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
@@ -68,7 +68,7 @@ class WhatIfConfig:
             cmd may have reached the node in another order than the recorder logged them
             (other processes, other queues): those orders are tried, and the first one
             reproducing the cmd is kept.
-        allow_damaged: analyse a log the reader reports damaged (else ConfigurationError).
+        allow_damaged: analyse a log the reader reports damaged (else ConfigError).
 
     """
 
@@ -290,14 +290,14 @@ def _supervision(rec: Recording, state_topic: str, model: Any, cfg: WhatIfConfig
         try:
             p, flat = supervisor_params.load_params_file(cfg.params_file, cfg.node_name)
         except SelfStabError as exc:
-            raise ConfigurationError(str(exc)) from None
+            raise ConfigError(str(exc)) from None
         if cfg.state_fields:
             p = p.replace({'state_fields': list(cfg.state_fields)})
         if safety is None:
             safety = SafetyModel.load(prepare.resolve_model_path(p.model_path))
     else:
         if safety is None:
-            raise ConfigurationError('give a model or a parameter file with model_path')
+            raise ConfigError('give a model or a parameter file with model_path')
         flat = {'commands.stop': int(cfg.stop_command), 'commands.hold': int(cfg.stop_command)}
         sc = cfg.stabilizer
         p = supervisor_params.params_from_values({
@@ -313,20 +313,20 @@ def _supervision(rec: Recording, state_topic: str, model: Any, cfg: WhatIfConfig
     if own_type is None:
         fields = cfg.state_fields or DEFAULT_STATE_FIELDS.get(recorded_type, ())
         if not fields:
-            raise ConfigurationError(f'no default state fields for {recorded_type}; set '
+            raise ConfigError(f'no default state fields for {recorded_type}; set '
                                      '--state-fields (dotted paths, e.g. pose.position.x)')
         custom = FieldStateAdapter(fields)
         p = p.replace({'state_type': 'float64_multi_array', 'state_fields': []})
     elif cfg.params_file and own_type != p.state_type:
-        raise ConfigurationError(f'{state_topic} holds {recorded_type}, but the parameter file '
+        raise ConfigError(f'{state_topic} holds {recorded_type}, but the parameter file '
                                  f'says state_type {p.state_type!r}')
     try:
         sup = prepare.build(p, safety, lambda name, default, _: flat.get(name, default))
     except SelfStabError as exc:
-        raise ConfigurationError(f'the parameters do not fit the model: {exc}') from None
+        raise ConfigError(f'the parameters do not fit the model: {exc}') from None
     if custom is not None:
         if custom.dim != sup.model.dim:
-            raise ConfigurationError(
+            raise ConfigError(
                 f'{state_topic} gives {custom.dim} values with fields {list(custom.fields)}; '
                 f'the model expects {sup.model.dim} ({", ".join(sup.model.state_names)})')
         sup.state_adapter = custom
@@ -344,24 +344,24 @@ def run_what_if(path: str | os.PathLike[str],
     Raises:
         RecordingError: the file cannot be read (not MCAP: CorruptRecordingError).
         ModelFormatError: the model file is bad.
-        ConfigurationError: the state topic is missing or cannot be decoded, its fields do
+        ConfigError: the state topic is missing or cannot be decoded, its fields do
             not match the model's dimension, or the parameter file does not fit.
 
     """
     cfg = config or WhatIfConfig()
     rec = _open_log(path)
     if getattr(rec.report, 'damaged', False) and not cfg.allow_damaged:
-        raise ConfigurationError(f'{path} is damaged ({"; ".join(rec.report.warnings[:3])}); '
+        raise ConfigError(f'{path} is damaged ({"; ".join(rec.report.warnings[:3])}); '
                                  'allow_damaged (--allow-damaged) analyses what is readable')
     warnings = rec.report.warnings
     state_topic = _match_topic(rec, cfg.state_topic)
     if state_topic is None:
-        raise ConfigurationError(
+        raise ConfigError(
             f'state topic {cfg.state_topic!r} is not in {rec.path} (recorded: '
             f'{", ".join(sorted(rec.topics)) or "none"}); set --state-topic')
     decode_state = rec.decoder(state_topic)
     if decode_state is None:
-        raise ConfigurationError(f'state topic {state_topic} cannot be decoded: '
+        raise ConfigError(f'state topic {state_topic} cannot be decoded: '
                                  + '; '.join(warnings[-1:]))
     others: dict[str, tuple[str, Any]] = {}
     for role, name in (('nominal', cfg.nominal_topic), ('cmd', cfg.cmd_topic),
@@ -524,7 +524,7 @@ def run_what_if(path: str | os.PathLike[str],
             except _BAD_INPUT as exc:
                 error = str(exc)
                 if 'values, expected' in error or 'give' in error:
-                    raise ConfigurationError(
+                    raise ConfigError(
                         f'{state_topic} ({state_type}) does not fit the model: {error}; the '
                         f'model expects {dim} values ({", ".join(safety.state_names)})'
                     ) from None

@@ -23,6 +23,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.bagmeta import (
     BagFile,
     BagTopic,
@@ -30,7 +31,7 @@ from selfstab_ros.recording.bagmeta import (
     dump_information,
     write_metadata_yaml,
 )
-from selfstab_ros.recording.errors import ConfigurationError, RecordingError
+from selfstab_ros.recording.errors import RecordingError
 from selfstab_ros.recording.mcapfile import McapFile
 from selfstab_ros.recording.qos import parse_offered_qos
 from selfstab_ros.recording.schemas import MESSAGE_ENCODING, MessageSchema, message_schema
@@ -68,15 +69,15 @@ class WriterConfig:
 
     def __post_init__(self) -> None:
         if self.compression not in _COMPRESSION:
-            raise ConfigurationError(
+            raise ConfigError(
                 f'compression must be one of {sorted(_COMPRESSION)}, got {self.compression!r}')
         if self.chunk_size < 1024:
-            raise ConfigurationError(f'chunk_size must be >= 1024 bytes, got {self.chunk_size}')
+            raise ConfigError(f'chunk_size must be >= 1024 bytes, got {self.chunk_size}')
         for name in ('flush_interval', 'split_size', 'split_duration'):
             if getattr(self, name) < 0:
-                raise ConfigurationError(f'{name} must be >= 0, got {getattr(self, name)}')
+                raise ConfigError(f'{name} must be >= 0, got {getattr(self, name)}')
         if 0 < self.split_size < 16 * 1024:
-            raise ConfigurationError(f'split_size must be 0 or >= 16384, got {self.split_size}')
+            raise ConfigError(f'split_size must be 0 or >= 16384, got {self.split_size}')
 
 
 @dataclass(frozen=True)

@@ -56,8 +56,9 @@ def test_push_into_the_ring_is_an_excursion_recovered_in_extent_steps(grid):
         tick = s.command(E)
     s._episode.outcome = 'timeout'  # end the episode here
     result = s.command(STAY).episode_result
-    assert result['excursions'] == [{'extent': 2.0, 'steps': 2, 'ended': 'recovered',
-                                     'recovered': True, 'perturbed': True}]
+    assert result['excursions'] == [{'start': 1, 'extent': 2.0, 'steps': 2,
+                                     'ended': 'recovered', 'recovered': True,
+                                     'perturbed': True}]
     assert result['recoveries'] == 1 and result['perturbations'] == 1
 
 
@@ -107,12 +108,15 @@ def test_lander_regions_and_json():
     client = direct_client()
     try:
         world = PyBulletLander(client)
-        s = Session(world, lander_regions(0.4), SessionParams(max_steps=1000))
+        s = Session(world, lander_regions(0.4), SessionParams(max_steps=1))
         s.start()
         world.reset(options={'x': 6.0, 'vx': 0.0, 'vy': 0.0})
-        tick = s.command(0)
-        assert s._episode.open is not None and s._episode.open.extent == pytest.approx(
-            tick.state[0] - 0.4)
+        tick = s.command(0)  # outside |x| <= 0.4, in L; the last step of the episode
+        assert tick.terminal and s.regions.is_legitimate(tick.state)
+        assert not s.regions.is_legitimate_and_safe(tick.state)
+        result = s.command(0).episode_result
+        assert [(x['ended'], x['start']) for x in result['excursions']] == [('episode_end', 1)]
+        assert result['excursions'][0]['extent'] == pytest.approx(tick.state[0] - 0.4)
     finally:
         client.disconnect()
     payload = json.loads(to_json({'a': 1}, 3, 1.5))

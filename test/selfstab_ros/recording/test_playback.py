@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from selfstab_ros.recording.errors import ConfigurationError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.playback import PlaybackClock
 
 S = 10**9
@@ -35,9 +35,9 @@ def test_rate_change_and_bad_rates() -> None:
     c = PlaybackClock.start(0, now=0.0)
     c.set_rate(4.0, now=1.0)
     assert c.log_time(1.0) == S and c.due(3 * S) == 1.5
-    with pytest.raises(ConfigurationError, match='rate'):
+    with pytest.raises(ConfigError, match='rate'):
         c.set_rate(0.0, now=2.0)
-    with pytest.raises(ConfigurationError, match='rate'):
+    with pytest.raises(ConfigError, match='rate'):
         PlaybackClock.start(0, now=0.0, rate=-1.0)
 
 

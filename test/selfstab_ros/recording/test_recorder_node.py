@@ -21,8 +21,8 @@ from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, Int32, String
 
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recorder_node import DEFAULT_TOPICS, RecorderNode
-from selfstab_ros.recording.errors import ConfigurationError
 from selfstab_ros.recording.reader import Recording
 from selfstab_ros.testing import RosHarness
 
@@ -173,11 +173,11 @@ def test_in_process_timer_publisher_on_same_executor(ros: Ros, tmp_path: Path) -
 
 
 def test_bad_parameters_are_clear(ros: Ros, tmp_path: Path) -> None:
-    with pytest.raises(ConfigurationError, match='topic=pkg/msg/Type'):
+    with pytest.raises(ConfigError, match='topic=pkg/msg/Type'):
         RecorderNode(context=ros.context, parameter_overrides=[
             Parameter('output', value=str(tmp_path / 'a.mcap')),
             Parameter('types', value=['state:std_msgs/msg/Int32'])])
-    with pytest.raises(ConfigurationError, match='compression'):
+    with pytest.raises(ConfigError, match='compression'):
         RecorderNode(context=ros.context, parameter_overrides=[
             Parameter('output', value=str(tmp_path / 'b.mcap')),
             Parameter('compression', value='gzip')])

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from selfstab_ros.core import ModelFormatError
-from selfstab_ros.recording.errors import ConfigurationError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.replay import main as replay_main
 from selfstab_ros.recording.synthetic import grid_model, run_truth
 from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
@@ -113,10 +113,10 @@ def test_what_if_on_rosbag2_file_with_configured_topics(tmp_path: Path) -> None:
 
 def test_what_if_configuration_errors(grid: tuple, tmp_path: Path) -> None:
     path, model, _ = grid
-    with pytest.raises(ConfigurationError, match='not in'):
+    with pytest.raises(ConfigError, match='not in'):
         run_what_if(path, model, WhatIfConfig(state_topic='/nope'))
     # the node's rule: a Float64MultiArray's data is the state, fields are not used
-    with pytest.raises(ConfigurationError, match='state_fields are not used'):
+    with pytest.raises(ConfigError, match='state_fields are not used'):
         run_what_if(path, model, WhatIfConfig(state_fields=('data', 'data')))
     with pytest.raises(ModelFormatError):
         run_what_if(path, tmp_path / 'missing.npz')

@@ -13,8 +13,8 @@ from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, Int32, String
 
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.errors import (
-    ConfigurationError,
     CorruptRecordingError,
     RecordingError,
 )
@@ -182,9 +182,9 @@ def test_unknown_schema_and_missing_topic_warn(tmp_path: Path) -> None:
 
 
 def test_writer_rejects_bad_config_and_use_after_close(tmp_path: Path) -> None:
-    with pytest.raises(ConfigurationError, match='compression'):
+    with pytest.raises(ConfigError, match='compression'):
         WriterConfig(compression='gzip')
-    with pytest.raises(ConfigurationError, match='split_size'):
+    with pytest.raises(ConfigError, match='split_size'):
         WriterConfig(split_size=100)
     w = McapWriter(tmp_path / 'a.mcap')
     w.add_topic('/a', 'std_msgs/msg/Int32')
