@@ -13,6 +13,7 @@ ROS domain of its own before anything touches DDS.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import statistics
@@ -26,8 +27,40 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from selfstab_ros.core.excursions import Excursion
+from selfstab_ros.core.excursions import summarize as summarize_excursions
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
+
+#: what each world's nodes run with beyond their YAML and defaults; the headers print these.
+POLICY = {'maze': 'qtable', 'lander': 'heuristic'}
+SUPERVISOR_YAML = {'maze': CONFIG / 'supervisor_grid.yaml',
+                   'lander': CONFIG / 'supervisor_lander.yaml'}
+# A slow watchdog: in paired mode it stops at once when state 0 has come but its nominal not
+# yet, and that stop would answer state 0 in place of the paired command.
+SUPERVISOR = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
+              'rate_hz': 1.0}
+LANDER_SUPERVISOR = {'nudge_period': 8}
+MAZE_BRIDGE = {'perturb_max': 6}
+LANDER_BRIDGE = {'perturb_prob': 0.02, 'perturb_at_step': 20, 'demand_impulse': 20.0}
+
+
+def supervisor_settings(world: str) -> dict[str, Any]:
+    """Return the supervisor parameters a run of ``world`` gets: its YAML and the overrides."""
+    import yaml
+
+    with open(SUPERVISOR_YAML[world], encoding='utf-8') as f:
+        params = dict(yaml.safe_load(f)['/**']['ros__parameters'])
+    params.update(SUPERVISOR)
+    if world == 'lander':
+        params.update(LANDER_SUPERVISOR)
+    return params
+
+
+def lander_lambda() -> float:
+    """Return lambda of the lander's Z, |x| <= lambda, as the supervisor's YAML sets it."""
+    return float(supervisor_settings('lander')['safe_high'][0])
 
 
 @dataclass
@@ -98,16 +131,14 @@ def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: P
     ns = ['-r', f'__ns:=/{run.namespace}']
     tag = f'{run.world}_{run.namespace}'
     run.procs.append(_start('sim_bridge.policy_node', ns + _params(
-        {'world': run.world, 'layout': layout, 'seed': seed}), logs / f'{tag}_policy.log'))
-    yaml = CONFIG / ('supervisor_grid.yaml' if run.world == 'maze' else 'supervisor_lander.yaml')
-    # A slow watchdog: in paired mode it stops at once when state 0 has come but its nominal not
-    # yet, and that stop would answer state 0 in place of the paired command.
-    sup: dict[str, Any] = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
-                           'rate_hz': 1.0, 'enabled': run.supervised}
+        {'world': run.world, 'layout': layout, 'seed': seed, 'policy': POLICY[run.world]}),
+        logs / f'{tag}_policy.log'))
+    yaml = SUPERVISOR_YAML[run.world]
+    sup: dict[str, Any] = {**SUPERVISOR, 'enabled': run.supervised}
     if run.world == 'maze':
         sup['model_path'] = str(CONFIG / 'models' / f'maze_{layout}_model.npz')
     else:
-        sup.update({'model_path': str(model), 'nudge_period': 8})
+        sup.update({'model_path': str(model), **LANDER_SUPERVISOR})
     run.procs.append(_start('selfstab_ros.supervisor.node',
                             ['--params-file', str(yaml)] + ns + _params(sup),
                             logs / f'{tag}_supervisor.log'))
@@ -239,20 +270,24 @@ def run_world(runs: list[Run], watch: Watch, timeout: float) -> bool:
 # --- summary ------------------------------------------------------------------------------
 
 
-def _pushed(run: Run) -> list[dict[str, Any]]:
-    return [x for r in run.results for x in r['excursions'] if x['perturbed'] and x['extent'] > 0]
+def _excursion(report: dict[str, Any]) -> Excursion:
+    return Excursion(int(report['start']), int(report['steps']), report['ended'],
+                     float(report['extent']), bool(report['perturbed']))
 
 
-def _all_excursions(run: Run) -> list[dict[str, Any]]:
-    return [x for r in run.results for x in r['excursions']]
+def _all_excursions(run: Run) -> list[Excursion]:
+    return [_excursion(x) for r in run.results for x in r['excursions']]
 
 
-def _rate(xs: list[dict[str, Any]]) -> str:
-    judged = [x for x in xs if x['ended'] != 'superseded']
-    if not judged:
+def _pushed(run: Run) -> list[Excursion]:
+    return [x for x in _all_excursions(run) if x.perturbed and x.extent > 0]
+
+
+def _rate(xs: list[Excursion]) -> str:
+    stats = summarize_excursions(x for x in xs if x.ended != 'superseded')
+    if not stats.count:
         return 'n/a'
-    ok = sum(1 for x in judged if x['recovered'])
-    return f'{ok}/{len(judged)} ({100.0 * ok / len(judged):.0f}%)'
+    return f'{stats.recovered}/{stats.count} ({100.0 * stats.recovered_share:.0f}%)'
 
 
 def _scores(run: Run) -> str:
@@ -284,20 +319,16 @@ def summarize(world: str, ss: Run, rl: Run, describe: str) -> str:
         row('  off the grid', sum(not p['legitimate'] for p in ss.perturbations),
             sum(not p['legitimate'] for p in rl.perturbations))
         row('recovered (excl. re-pushed)', _rate(_pushed(ss)), _rate(_pushed(rl)))
-        for run in (ss, rl):
-            equal = [x for x in _pushed(run) if x['recovered']]
-            if run is ss:
-                same = sum(x['steps'] == x['extent'] for x in equal)
-                ss_equal = f'{same}/{len(equal)}'
-            else:
-                rl_equal = f'{sum(x["steps"] == x["extent"] for x in equal)}/{len(equal)}'
-        row('recovery time == extent', ss_equal, rl_equal)
+        def equal(run: Run) -> str:
+            back = [x for x in _pushed(run) if x.recovered]
+            return f'{sum(x.steps == x.extent for x in back)}/{len(back)}'
+        row('recovery time == extent', equal(ss), equal(rl))
         lines.append('recovery time (steps) by extent, mean over recoveries (count):')
         by: dict[str, dict[int, list[int]]] = {'ss': defaultdict(list), 'rl': defaultdict(list)}
         for key, run in (('ss', ss), ('rl', rl)):
             for x in _pushed(run):
-                if x['recovered']:
-                    by[key][int(x['extent'])].append(x['steps'])
+                if x.recovered:
+                    by[key][int(x.extent)].append(x.steps)
         for extent in sorted(set(by['ss']) | set(by['rl'])):
             cells = []
             for key in ('ss', 'rl'):
@@ -309,13 +340,11 @@ def summarize(world: str, ss: Run, rl: Run, describe: str) -> str:
             len(_all_excursions(rl)))
         row('  back inside (excl. re-pushed)', _rate(_all_excursions(ss)),
             _rate(_all_excursions(rl)))
-        for key, run in (('ss', ss), ('rl', rl)):
-            t = [x['steps'] for x in _all_excursions(run) if x['recovered']]
-            if key == 'ss':
-                a = f'{statistics.fmean(t):.1f}' if t else '-'
-            else:
-                b = f'{statistics.fmean(t):.1f}' if t else '-'
-        row('  mean steps outside, when back', a, b)
+
+        def mean_back(run: Run) -> str:
+            t = summarize_excursions(_all_excursions(run)).mean_recovery
+            return '-' if math.isnan(t) else f'{t:.1f}'
+        row('  mean steps outside, when back', mean_back(ss), mean_back(rl))
     ended = [e for e in ss.events if e['kind'] == 'ended']
     stops = [e for e in ss.events if e['kind'] == 'stop']
     row('supervisor: recoveries ended', len(ended), '(disabled)')
@@ -349,14 +378,15 @@ def recording_summary(path: Path) -> str:
 def lander_comparison(episodes: int, seed: int) -> str:
     """Return RL-only vs greedy vs lookahead vs plan on the demo's lander setting, in process.
 
-    The PyBullet lander, the heuristic, lambda 0.4, nu 8 (plan: its own nu 4), the demo's
-    shoves; the same seeds for every strategy (``selfstab experiment lander-eval``'s code).
+    The PyBullet lander, the heuristic, the demo's lambda and nu (``lander_lambda``,
+    ``LANDER_SUPERVISOR``; plan: its own nu), the demo's shoves; the same seeds for every
+    strategy (``selfstab experiment lander-eval``'s code).
     """
     import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
     from selfstab_ros.experiments import lander_eval as le
 
     started = time.monotonic()
-    cfg = le.EvalConfig(lam=0.4, nu_baseline=8)
+    cfg = le.EvalConfig(lam=lander_lambda(), nu_baseline=LANDER_SUPERVISOR['nudge_period'])
     seeds = [seed + 30_000 + i for i in range(episodes)]
     rows = le.evaluate('bullet', ['shoves'], ['heuristic'], le.STRATEGIES, seeds, cfg,
                        record_episodes=max(10, 2 * episodes), record_seed=seed + 530_000)
@@ -427,11 +457,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     watch = Watch(maze_runs + lander_runs)
     codes: list[int] = []
     try:
-        maze_text = (f'layout {args.layout}, p = {args.perturb_prob} per step, pushes of 1-6 '
-                     f'cells (physical impulses), {episodes} episodes per run, seed {args.seed}')
-        lander_text = (f'lambda = 0.4, nu = 8, greedy nudges; a 20 N s shove at step 20 of '
-                       f'every episode, random shoves and gusts (p = 0.02 per step); '
-                       f'{lander_episodes} episodes per run, heuristic policy')
+        maze_sup, lander_sup = supervisor_settings('maze'), supervisor_settings('lander')
+        maze_text = (f'layout {args.layout}, p = {args.perturb_prob} per step, pushes of '
+                     f'1-{MAZE_BRIDGE["perturb_max"]} cells (physical impulses), '
+                     f'{maze_sup["strategy"]} nudges, {episodes} episodes per run, seed '
+                     f'{args.seed}, {POLICY["maze"]} policy')
+        lander_text = (f'lambda = {lander_lambda()}, nu = {lander_sup["nudge_period"]}, '
+                       f'{lander_sup["strategy"]} nudges; a {LANDER_BRIDGE["demand_impulse"]:g}'
+                       f' N s shove at step {LANDER_BRIDGE["perturb_at_step"]} of every '
+                       f'episode, random shoves and gusts (p = {LANDER_BRIDGE["perturb_prob"]} '
+                       f'per step); {lander_episodes} episodes per run, {POLICY["lander"]} '
+                       f'policy')
         print(f'maze: {maze_text}', flush=True)
         if lander_runs:
             print(f'lander: {lander_text}', flush=True)
@@ -447,9 +483,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f'starting anyway', flush=True)
         for run in runs:
             extra: dict[str, Any] = (
-                {'perturb_prob': args.perturb_prob, 'perturb_max': 6} if run.world == 'maze'
-                else {'perturb_prob': 0.02, 'safe_x': 0.4, 'perturb_at_step': 20,
-                      'demand_impulse': 20.0})
+                {'perturb_prob': args.perturb_prob, **MAZE_BRIDGE} if run.world == 'maze'
+                else {**LANDER_BRIDGE, 'safe_x': lander_lambda()})
             start_bridge(run, seed=args.seed, layout=args.layout, logs=out, extra=extra)
         print(f'started the {len(runs)} sim bridges; episodes:', flush=True)
         ok &= run_world(maze_runs + lander_runs, watch, args.timeout)
