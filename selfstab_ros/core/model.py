@@ -2,9 +2,9 @@
 
 It bundles the regions behind L and Z, the metric, the state-change set Sigma, the action-state
 change table Omega, the visited states Psi and a bounded store of recorded transitions, and
-saves to one ``.npz`` file without pickle: a JSON header (format name and version, actions,
-regions, metric, Sigma, Psi and store parameters, the optional model spec, metadata) stored as a
-byte array beside plain numeric arrays.
+saves to one ``.npz`` file without pickle (the format of ``core/npzfile.py``): a JSON header
+(format name and version, actions, regions, metric, Sigma, Psi and store parameters, the
+optional model spec, metadata) stored as a byte array beside plain numeric arrays.
 
 Loading trusts nothing in the file: every ``.npy`` member's header (dtype, shape) is read and
 checked against the JSON header and a size budget before a byte of data is allocated, and any
@@ -13,23 +13,18 @@ problem, whatever the file holds, is a :class:`ModelFormatError` naming the file
 """
 from __future__ import annotations
 
-import errno
-import json
-import math
 import os
-import tempfile
-import zipfile
-import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError, ModelFormatError
 from selfstab_ros.core.metrics import Metric
+from selfstab_ros.core.npzfile import DEFAULT_MAX_BYTES, NpzReader, read_npz, short, write_npz
 from selfstab_ros.core.omega import Omega
 from selfstab_ros.core.regions import Region, region_from_dict
 from selfstab_ros.core.state_changes import StateChanges, state_changes_from_dict
@@ -47,12 +42,9 @@ _V2_ARRAYS = _V1_ARRAYS + ('transition_states', 'transition_actions', 'transitio
 
 #: Limits on what a model file may declare; checked before anything is allocated.
 MAX_DIM = 1024
-MAX_HEADER_BYTES = 16 * 2**20
 MAX_OMEGA_CELLS = 10**7
 #: Psi's default capacity for continuous Sigma in :meth:`SafetyModel.empty` (64 MB at 8-D).
 DEFAULT_VISITED_CAPACITY = 10**6
-#: Default budget for all arrays of one file, in bytes (``load(..., max_bytes=)`` changes it).
-DEFAULT_MAX_BYTES = 4 * 2**30
 
 
 class LearnStep(NamedTuple):
@@ -239,7 +231,7 @@ class SafetyModel:
                 ('state changes (Sigma)', self.changes.to_dict(), other.changes.to_dict())):
             if mine != theirs:
                 raise ConfigError(f'cannot merge models with different {what}: '
-                                  f'{_short(mine)} and {_short(theirs)}')
+                                  f'{short(mine)} and {short(theirs)}')
         if self.spec is not None and other.spec is not None and self.spec != other.spec:
             raise ConfigError('cannot merge models made from different model specs')
         self.omega.absorb(other.omega)
@@ -274,47 +266,18 @@ class SafetyModel:
         """Write the model to ``path`` (``.npz``), atomically; return the path written.
 
         Raises:
-            ConfigError: ``path`` names no file (empty, ``/``, ``.``, ending in a separator).
+            ConfigError: ``path`` names no file (empty, ``/``, ``.``, ending in a separator),
+                or the metadata or spec is not plain JSON.
             OSError: ``path`` is a directory, or cannot be written; the message names it.
 
         """
-        text = os.fspath(path)
-        target = Path(text)
-        if not text or text.endswith(('/', os.sep)) or target.name in ('', '.', '..'):
-            raise ConfigError(f'cannot save the model to {text!r}: not a file name')
-        if target.is_dir():
-            raise IsADirectoryError(errno.EISDIR, f'cannot save the model to {target}: it is a '
-                                    'directory', str(target))
-        try:
-            header = json.dumps(self.header(), sort_keys=True, allow_nan=False).encode('utf-8')
-        except (TypeError, ValueError) as exc:
-            raise ConfigError(f'cannot save the model to {target}: metadata or spec is not '
-                              f'plain JSON: {exc}') from None
         arrays: dict[str, NDArray[Any]] = {
-            'header': np.frombuffer(header, dtype=np.uint8),
             'omega_counts': self.omega.counts, 'omega_transitions': self.omega.transitions,
             'omega_delta_sum': self.omega.delta_sum,
             'visited': np.ascontiguousarray(self.visited.states),
         }
         arrays.update(self.transitions.to_arrays())
-        tmp: str | None = None
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=f'.{target.name}.', suffix='.tmp',
-                                       dir=target.parent if str(target.parent) else '.')
-            with os.fdopen(fd, 'wb') as fh:
-                _write_npz(fh, arrays)
-            os.replace(tmp, target)
-            tmp = None
-        except OSError as exc:
-            raise type(exc)(exc.errno, f'cannot save the model to {target}: '
-                            f'{exc.strerror or exc}', str(target)) from None
-        finally:
-            if tmp is not None:
-                try:
-                    os.unlink(tmp)
-                except OSError:
-                    pass
-        return target
+        return write_npz(path, self.header(), arrays, what='model')
 
     @classmethod
     def load(cls, path: str | os.PathLike[str], *,
@@ -330,153 +293,33 @@ class SafetyModel:
             OSError: the file exists but cannot be opened (e.g. permission denied).
 
         """
-        p = Path(path)
-        if not p.is_file():
-            raise ModelFormatError(f'model file {p} does not exist or is not a file')
-        with open(p, 'rb') as fh:
-            try:
-                return _Loader(p, fh, max_bytes).load()
-            except ModelFormatError as exc:
-                if str(p) in str(exc):
-                    raise
-                raise ModelFormatError(f'model file {p}: {exc}') from None
-            except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError,
-                    ValueError, TypeError, KeyError, IndexError, AttributeError, OverflowError,
-                    MemoryError, RecursionError, NotImplementedError, UnicodeError) as exc:
-                raise ModelFormatError(
-                    f'model file {p} is corrupt or truncated: {_short(exc)}') from None
-
-
-def _short(value: Any, limit: int = 160) -> str:
-    """A one-line, bounded rendering of a value or an exception for error messages."""
-    text = str(value) if isinstance(value, BaseException) else repr(value)
-    if isinstance(value, BaseException) and not text:
-        text = type(value).__name__
-    text = ' '.join(text.split())
-    return text if len(text) <= limit else text[:limit - 3] + '...'
-
-
-def _write_npz(fh: IO[bytes], arrays: dict[str, NDArray[Any]]) -> None:
-    with zipfile.ZipFile(fh, 'w', compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
-        for name, array in arrays.items():
-            with zf.open(name + '.npy', 'w', force_zip64=True) as member:
-                np.lib.format.write_array(member, np.ascontiguousarray(array),
-                                          allow_pickle=False)
-
-
-def _skip_npy_header(member: IO[bytes]) -> None:
-    version = np.lib.format.read_magic(member)
-    if version == (1, 0):
-        np.lib.format.read_array_header_1_0(member)
-    else:
-        np.lib.format.read_array_header_2_0(member)
-
-
-def _reject_constant(name: str) -> Any:
-    raise ModelFormatError(f'non-finite number {name} in the JSON header')
+        return read_npz(path, 'model', lambda reader: _Loader(reader).load(),
+                        max_bytes=max_bytes)
 
 
 def _int(header: dict[str, Any], key: str, default: int | None, low: int, high: int) -> int:
     value = header.get(key, default)
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise ModelFormatError(f'header key {key!r} must be an integer in {low}..{high}, '
-                               f'got {_short(value, 60)}')
+                               f'got {short(value, 60)}')
     return value
 
 
 class _Loader:
-    """Reads one model file, checking every size against the header and a byte budget."""
+    """Builds one SafetyModel from an open file, every size checked by the reader."""
 
-    def __init__(self, path: Path, fh: IO[bytes], max_bytes: int) -> None:
-        self.path = path
-        self.fh = fh
-        self.budget = int(max_bytes)
-
-    def fail(self, message: str) -> ModelFormatError:
-        return ModelFormatError(f'model file {self.path}: {message}')
+    def __init__(self, reader: NpzReader) -> None:
+        self.reader = reader
+        self.fail = reader.fail
+        self.read = reader.read
 
     def load(self) -> SafetyModel:
-        if not zipfile.is_zipfile(self.fh):
-            self.fh.seek(0)
-            magic = self.fh.read(6)
-            if magic == b'\x93NUMPY':
-                raise self.fail(f'a plain .npy array, not a {FORMAT_NAME} .npz file')
-            raise self.fail('corrupt or truncated: not a zip archive')
-        self.fh.seek(0)
-        with zipfile.ZipFile(self.fh) as zf:
-            members = {name for name in zf.namelist() if name.endswith('.npy')}
-            if not members:
-                raise self.fail(f'a zip archive without .npy members, not a {FORMAT_NAME} file')
-            missing = [k for k in _V1_ARRAYS if k + '.npy' not in members]
-            if missing:
-                raise self.fail(f'lacks arrays {missing}')
-            header = self.read_header(zf)
-            return self.build(zf, header)
+        if self.reader.names:
+            self.reader.require(_V1_ARRAYS)
+        header = self.reader.header(FORMAT_NAME, READABLE_VERSIONS)
+        return self.build(header)
 
-    def npy_header(self, zf: zipfile.ZipFile, name: str) -> tuple[tuple[int, ...], np.dtype[Any],
-                                                                  bool, int]:
-        """Shape, dtype, Fortran order and data size of a member, from its .npy header only."""
-        info = zf.getinfo(name + '.npy')
-        with zf.open(info) as member:
-            version = np.lib.format.read_magic(member)
-            if version == (1, 0):
-                shape, fortran, dtype = np.lib.format.read_array_header_1_0(member)
-            elif version == (2, 0):
-                shape, fortran, dtype = np.lib.format.read_array_header_2_0(member)
-            else:
-                raise self.fail(f'array {name} has unsupported .npy version {version}')
-            offset = member.tell()
-        if dtype.hasobject or dtype.kind not in 'biuf' or dtype.subdtype is not None:
-            raise self.fail(f'array {name} has dtype {dtype}, not a plain numeric type')
-        if not all(isinstance(n, int) and n >= 0 for n in shape):
-            raise self.fail(f'array {name} has a malformed shape {_short(shape, 60)}')
-        nbytes = math.prod(shape) * dtype.itemsize
-        if nbytes != info.file_size - offset:
-            raise self.fail(f'array {name} declares shape {shape} ({nbytes} bytes) but its '
-                            f'member holds {info.file_size - offset} bytes of data')
-        if nbytes > self.budget:
-            raise self.fail(f'array {name} of shape {shape} ({nbytes} bytes) exceeds the '
-                            f'remaining budget of {self.budget} bytes')
-        return shape, dtype, fortran, nbytes
-
-    def read(self, zf: zipfile.ZipFile, name: str, kinds: str,
-             shape_ok: Any) -> NDArray[Any]:
-        """Read a member after checking its declared shape with ``shape_ok(shape)``."""
-        shape, dtype, fortran, nbytes = self.npy_header(zf, name)
-        if dtype.kind not in kinds:
-            raise self.fail(f'array {name} has dtype {dtype}; expected kind {kinds!r}')
-        problem = shape_ok(shape)
-        if problem:
-            raise self.fail(f'array {name} has shape {shape}: {problem}')
-        with zf.open(name + '.npy') as member:
-            _skip_npy_header(member)
-            data = member.read(nbytes)
-            if len(data) != nbytes or member.read(1):
-                raise self.fail(f'array {name} is truncated or has trailing bytes')
-        self.budget -= nbytes
-        array = np.frombuffer(data, dtype=dtype)
-        return array.reshape(shape, order='F' if fortran else 'C')
-
-    def read_header(self, zf: zipfile.ZipFile) -> dict[str, Any]:
-        raw = self.read(zf, 'header', 'iu', lambda shape: (
-            'expected a byte vector' if len(shape) != 1 else
-            f'longer than {MAX_HEADER_BYTES} bytes' if shape[0] > MAX_HEADER_BYTES else ''))
-        try:
-            text = raw.astype(np.uint8).tobytes().decode('utf-8')
-            header = json.loads(text, parse_constant=_reject_constant)
-        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-            raise self.fail(f'unreadable header: {_short(exc)}') from None
-        except ModelFormatError as exc:
-            raise self.fail(str(exc)) from None
-        if not isinstance(header, dict) or header.get('format') != FORMAT_NAME:
-            raise ModelFormatError(f'{self.path} is not a {FORMAT_NAME} file')
-        if header.get('version') not in READABLE_VERSIONS:
-            raise ModelFormatError(
-                f'{self.path} has format version {_short(header.get("version"), 40)}; this '
-                f'build reads versions {list(READABLE_VERSIONS)}')
-        return header
-
-    def build(self, zf: zipfile.ZipFile, header: dict[str, Any]) -> SafetyModel:
+    def build(self, header: dict[str, Any]) -> SafetyModel:
         version = header['version']
         dim = _int(header, 'dim', None, 1, MAX_DIM)
         try:
@@ -486,7 +329,7 @@ class _Loader:
             legitimate = region_from_dict(header['legitimate'])
             safe = region_from_dict(header['safe'])
         except (ConfigError, InvalidInputError, KeyError, TypeError, ValueError) as exc:
-            raise self.fail(f'inconsistent model contents: {_short(exc)}') from None
+            raise self.fail(f'inconsistent model contents: {short(exc)}') from None
         if metric.weights is not None and len(metric.weights) != dim:
             raise self.fail(f'the metric has {len(metric.weights)} weights for dimension {dim}')
         if changes.dim != dim or legitimate.dim != dim or safe.dim != dim:
@@ -499,15 +342,15 @@ class _Loader:
         try:
             omega = Omega(actions, changes)
         except ConfigError as exc:
-            raise self.fail(f'inconsistent model contents: {_short(exc)}') from None
+            raise self.fail(f'inconsistent model contents: {short(exc)}') from None
 
         def exactly(expected: tuple[int, ...]) -> Any:
             return lambda shape: '' if tuple(shape) == expected else (
                 f'Omega arrays do not match the header (expected {expected})')
 
-        counts = self.read(zf, 'omega_counts', 'iu', exactly((n_a, n_s))).astype(np.int64)
-        transitions = self.read(zf, 'omega_transitions', 'iu', exactly((n_a,))).astype(np.int64)
-        delta_sum = self.read(zf, 'omega_delta_sum', 'fiu',
+        counts = self.read('omega_counts', 'iu', exactly((n_a, n_s))).astype(np.int64)
+        transitions = self.read('omega_transitions', 'iu', exactly((n_a,))).astype(np.int64)
+        delta_sum = self.read('omega_delta_sum', 'fiu',
                               exactly((n_a, dim))).astype(np.float64)
         if np.any(counts < 0) or np.any(transitions < 0) or not np.all(np.isfinite(delta_sum)):
             raise self.fail('Omega holds negative or non-finite values')
@@ -534,14 +377,14 @@ class _Loader:
                 return f'more than capacity {limit} rows' if limit and shape[0] > limit else ''
             return check
 
-        states = self.read(zf, 'visited', 'fiu', rows(vcap)).astype(np.float64)
+        states = self.read('visited', 'fiu', rows(vcap)).astype(np.float64)
         try:
             visited = VisitedStates.restore(dim, metric, vparams, states,
                                             len(states) if vseen is None else vseen)
         except (ConfigError, InvalidInputError) as exc:
-            raise self.fail(f'bad visited states: {_short(exc)}') from None
+            raise self.fail(f'bad visited states: {short(exc)}') from None
 
-        store = self.read_store(zf, header, version, dim, n_a, rows)
+        store = self.read_store(header, version, dim, n_a, rows)
         spec = header.get('spec')
         if spec is not None and not isinstance(spec, dict):
             raise self.fail('header key "spec" must be a mapping or null')
@@ -553,10 +396,10 @@ class _Loader:
                                tuple(str(n) for n in _list(header, 'state_names', [])),
                                dict(metadata), transitions=store, spec=spec)
         except (ConfigError, InvalidInputError) as exc:
-            raise self.fail(f'inconsistent model contents: {_short(exc)}') from None
+            raise self.fail(f'inconsistent model contents: {short(exc)}') from None
 
-    def read_store(self, zf: zipfile.ZipFile, header: dict[str, Any], version: int, dim: int,
-                   n_a: int, rows: Any) -> TransitionStore:
+    def read_store(self, header: dict[str, Any], version: int, dim: int, n_a: int,
+                   rows: Any) -> TransitionStore:
         if version == 1:
             return TransitionStore(dim, n_a)
         theader = header.get('transitions')
@@ -565,24 +408,22 @@ class _Loader:
         capacity = _int(theader, 'capacity', DEFAULT_CAPACITY, 0, 2**40)
         _int(theader, 'seen', 0, 0, 2**62)
         _int(theader, 'seed', 0, 0, 2**63 - 1)
-        missing = [k for k in _V2_ARRAYS if k + '.npy' not in zf.namelist()]
-        if missing:
-            raise self.fail(f'lacks arrays {missing}')
+        self.reader.require(_V2_ARRAYS)
         arrays = {
-            'transition_states': self.read(zf, 'transition_states', 'fiu', rows(capacity)),
-            'transition_next': self.read(zf, 'transition_next', 'fiu', rows(capacity)),
-            'transition_actions': self.read(zf, 'transition_actions', 'iu', lambda shape: (
+            'transition_states': self.read('transition_states', 'fiu', rows(capacity)),
+            'transition_next': self.read('transition_next', 'fiu', rows(capacity)),
+            'transition_actions': self.read('transition_actions', 'iu', lambda shape: (
                 'expected a vector' if len(shape) != 1 else
                 f'more than capacity {capacity}' if shape[0] > capacity else '')),
         }
         try:
             return TransitionStore.from_arrays(dim, n_a, theader, arrays)
         except (ConfigError, InvalidInputError) as exc:
-            raise self.fail(f'bad transition store: {_short(exc)}') from None
+            raise self.fail(f'bad transition store: {short(exc)}') from None
 
 
 def _list(header: dict[str, Any], key: str, default: Any = None) -> list[Any]:
     value = header.get(key, default)
     if not isinstance(value, list):
-        raise ModelFormatError(f'header key {key!r} must be a list, got {_short(value, 60)}')
+        raise ModelFormatError(f'header key {key!r} must be a list, got {short(value, 60)}')
     return value

@@ -1,14 +1,13 @@
 """A trained MLP policy for numpy inference, saved as a small ``.npz`` without pickle.
 
-File layout: a JSON header (format name, version, layer count, state dimension, actions,
-metadata) stored as a uint8 array ``header``, and arrays ``w0, b0, w1, b1, ...``; read back
-with ``allow_pickle=False`` and checked (shapes chain, values finite) before use.
+File layout (``core/npzfile.py``): a JSON header (format name, version, layer count, state
+dimension, actions, metadata) stored as a uint8 array ``header``, and float arrays
+``w0, b0, w1, b1, ...``; read back without pickle, sizes checked before allocating, and checked
+(shapes chain, values finite) before use.
 """
 from __future__ import annotations
 
-import json
 import os
-import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -16,13 +15,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from selfstab_ros.core.errors import ConfigError, ModelFormatError
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.npzfile import NpzReader, read_npz, write_npz
 from selfstab_ros.core.validation import as_state, as_states
 
 FloatArray = NDArray[np.float64]
 
 FORMAT_NAME = 'selfstab-mlp-policy'
 FORMAT_VERSION = 1
+#: the most layers a policy file may declare.
+MAX_LAYERS = 64
 
 
 class MlpPolicy:
@@ -81,22 +83,16 @@ class MlpPolicy:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the policy to ``path`` atomically; return the path."""
-        target = Path(path)
         header = {'format': FORMAT_NAME, 'version': FORMAT_VERSION,
                   'layers': len(self.layers), 'state_dim': self.state_dim,
                   'actions': list(self.actions), 'activation': 'relu',
                   'metadata': self.metadata}
-        arrays: dict[str, Any] = {'header': np.frombuffer(
-            json.dumps(header, sort_keys=True).encode('utf-8'), dtype=np.uint8)}
+        arrays: dict[str, Any] = {}
         for i, (w, b) in enumerate(self.layers):
             # float32 halves the file; Q-values differ by ~1e-6, the argmax practically never.
             arrays[f'w{i}'] = w.astype(np.float32)
             arrays[f'b{i}'] = b.astype(np.float32)
-        tmp = target.with_name(target.name + '.tmp')
-        with open(tmp, 'wb') as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, target)
-        return target
+        return write_npz(path, header, arrays, what='policy')
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> MlpPolicy:
@@ -107,40 +103,21 @@ class MlpPolicy:
                 another version, or its arrays do not form a valid network.
 
         """
-        p = Path(path)
-        if not p.is_file():
-            raise ModelFormatError(f'policy file {p} does not exist')
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                if 'header' not in data.files:
-                    raise ModelFormatError(f'policy file {p} has no header')
-                raw = data['header']
-                header = json.loads(raw.astype(np.uint8).tobytes().decode('utf-8'))
-                if not isinstance(header, dict) or header.get('format') != FORMAT_NAME:
-                    raise ModelFormatError(f'{p} is not a {FORMAT_NAME} file')
-                if header.get('version') != FORMAT_VERSION:
-                    raise ModelFormatError(
-                        f'{p} has format version {header.get("version")!r}; this build reads '
-                        f'version {FORMAT_VERSION}')
-                n = header.get('layers')
-                if not isinstance(n, int) or n < 1:
-                    raise ModelFormatError(f'{p}: bad layer count {n!r}')
-                missing = [k for i in range(n) for k in (f'w{i}', f'b{i}') if k not in data.files]
-                if missing:
-                    raise ModelFormatError(f'policy file {p} lacks arrays {missing}')
-                layers = [(data[f'w{i}'], data[f'b{i}']) for i in range(n)]
-        except ModelFormatError:
-            raise
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError,
-                UnicodeDecodeError) as exc:
-            raise ModelFormatError(f'policy file {p} is corrupt or truncated: {exc}') from None
-        try:
-            policy = cls(layers, actions=[str(a) for a in header.get('actions', [])],
-                         metadata=dict(header.get('metadata') or {}))
-        except (ConfigError, TypeError, ValueError) as exc:
-            raise ModelFormatError(f'{p}: invalid network: {exc}') from None
-        if policy.state_dim != header.get('state_dim'):
-            raise ModelFormatError(
-                f'{p}: header says state_dim {header.get("state_dim")!r}, '
-                f'the network takes {policy.state_dim}')
-        return policy
+        def build(reader: NpzReader) -> MlpPolicy:
+            header = reader.header(FORMAT_NAME, (FORMAT_VERSION,))
+            n = header.get('layers')
+            if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= MAX_LAYERS:
+                raise reader.fail(f'bad layer count {n!r}')
+            reader.require(k for i in range(n) for k in (f'w{i}', f'b{i}'))
+            layers = [(reader.read(f'w{i}', 'f'), reader.read(f'b{i}', 'f')) for i in range(n)]
+            try:
+                policy = cls(layers, actions=[str(a) for a in header.get('actions', [])],
+                             metadata=dict(header.get('metadata') or {}))
+            except (ConfigError, TypeError, ValueError) as exc:
+                raise reader.fail(f'invalid network: {exc}') from None
+            if policy.state_dim != header.get('state_dim'):
+                raise reader.fail(f'header says state_dim {header.get("state_dim")!r}, '
+                                  f'the network takes {policy.state_dim}')
+            return policy
+
+        return read_npz(path, 'policy', build)

@@ -10,9 +10,7 @@ the state has no row, i.e. was never trained on), ``.save(path)``; ``.npz`` with
 """
 from __future__ import annotations
 
-import json
 import os
-import zipfile
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -23,6 +21,7 @@ from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError, ModelFormatError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.npzfile import NpzReader, read_npz, write_npz
 from selfstab_ros.worlds.maze import (
     ACTIONS,
     MOVES,
@@ -105,16 +104,10 @@ class QTable:
 
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the table to ``path`` (``.npz``, no pickle), atomically; return the path."""
-        target = Path(path)
-        header = json.dumps({'format': QTABLE_FORMAT, 'version': QTABLE_VERSION,
-                             'actions': list(self.actions), 'metadata': self.metadata},
-                            sort_keys=True).encode('utf-8')
-        tmp = target.with_name(target.name + '.tmp')
-        with open(tmp, 'wb') as fh:
-            np.savez_compressed(fh, header=np.frombuffer(header, dtype=np.uint8),
-                                states=self.states, values=self.values)
-        os.replace(tmp, target)
-        return target
+        header = {'format': QTABLE_FORMAT, 'version': QTABLE_VERSION,
+                  'actions': list(self.actions), 'metadata': self.metadata}
+        return write_npz(path, header, {'states': self.states, 'values': self.values},
+                         what='Q-table')
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> QTable:
@@ -125,34 +118,18 @@ class QTable:
                 version or inconsistent; the message names the file and the problem.
 
         """
-        p = Path(path)
-        if not p.is_file():
-            raise ModelFormatError(f'Q-table file {p} does not exist')
-        try:
-            with np.load(p, allow_pickle=False) as data:
-                missing = [k for k in ('header', 'states', 'values') if k not in data.files]
-                if missing:
-                    raise ModelFormatError(f'Q-table file {p} lacks arrays {missing}')
-                header_bytes, states, values = data['header'], data['states'], data['values']
-        except ModelFormatError:
-            raise
-        except (zipfile.BadZipFile, OSError, ValueError, EOFError, KeyError) as exc:
-            raise ModelFormatError(f'Q-table file {p} is corrupt or truncated: {exc}') from None
-        try:
-            header = json.loads(header_bytes.astype(np.uint8).tobytes().decode('utf-8'))
-        except (UnicodeDecodeError, json.JSONDecodeError, ValueError) as exc:
-            raise ModelFormatError(f'Q-table file {p} has an unreadable header: {exc}') from None
-        if not isinstance(header, dict) or header.get('format') != QTABLE_FORMAT:
-            raise ModelFormatError(f'{p} is not a {QTABLE_FORMAT} file')
-        if header.get('version') != QTABLE_VERSION:
-            raise ModelFormatError(f'{p} has Q-table version {header.get("version")!r}; this '
-                                   f'build reads version {QTABLE_VERSION}')
-        try:
-            return cls(states, values, header['actions'], header.get('metadata'))
-        except ModelFormatError as exc:
-            raise ModelFormatError(f'{p}: {exc}') from None
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelFormatError(f'{p}: inconsistent Q-table contents: {exc}') from None
+        def build(reader: NpzReader) -> QTable:
+            reader.require(('header', 'states', 'values'))
+            header = reader.header(QTABLE_FORMAT, (QTABLE_VERSION,))
+            states, values = reader.read('states'), reader.read('values')
+            try:
+                return cls(states, values, header['actions'], header.get('metadata'))
+            except ModelFormatError as exc:
+                raise reader.fail(str(exc)) from None
+            except (KeyError, TypeError, ValueError) as exc:
+                raise reader.fail(f'inconsistent Q-table contents: {exc}') from None
+
+        return read_npz(path, 'Q-table', build)
 
 
 @dataclass(frozen=True)
