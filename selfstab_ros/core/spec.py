@@ -33,6 +33,7 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, CellSet, Region
 from selfstab_ros.core.state_changes import GridStateChanges, SignStateChanges, StateChanges
 from selfstab_ros.core.transitions import DEFAULT_CAPACITY
+from selfstab_ros.core.validation import read_yaml
 
 SPEC_VERSION = 1
 _TOP_KEYS = ('version', 'name', 'description', 'state', 'actions', 'legitimate', 'safe',
@@ -431,18 +432,6 @@ def load_spec(path: str | os.PathLike[str]) -> ModelSpec:
             and key).
 
     """
-    import yaml
-
     p = Path(path)
-    try:
-        text = p.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f'{p}: cannot read the spec: {exc}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f'line {mark.line + 1}, column {mark.column + 1}: ' if mark is not None else ''
-        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
-        raise SpecError(f'{p}: {where}not valid YAML: {problem}') from None
+    data = read_yaml(p, 'spec', unreadable=SpecError)
     return spec_from_dict(data, str(p), p.parent)

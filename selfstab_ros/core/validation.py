@@ -1,7 +1,13 @@
-"""Validation of states and actions at the core's boundary: reject, never propagate NaN."""
+"""Validation at the core's boundary: states, actions and small YAML files.
+
+States and actions are rejected, never propagated as NaN; a YAML file that cannot be read or
+parsed is a one-line error naming the file, the line and the column.
+"""
 from __future__ import annotations
 
-from collections.abc import Sequence
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -71,3 +77,29 @@ def action_index(action: int | str | np.integer[Any], names: Sequence[str]) -> i
         raise InvalidInputError(
             f'unknown action index {index}; valid indices are 0..{len(names) - 1}')
     return index
+
+
+def read_yaml(path: str | os.PathLike[str], what: str, *,
+              unreadable: Callable[[str], Exception],
+              invalid: Callable[[str], Exception] | None = None) -> Any:
+    """Return the data of the YAML file at ``path`` (``yaml.safe_load``; None when empty).
+
+    ``what`` names the file's role in the messages; ``unreadable`` makes the error for a file
+    that cannot be read, ``invalid`` (default: ``unreadable``) the one for text that is not
+    YAML. Both messages are one line: ``<path>: cannot read the <what>: <reason>`` and
+    ``<path>: line L, column C: not valid YAML: <problem>``.
+    """
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise unreadable(f'{p}: cannot read the {what}: {exc}') from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f'line {mark.line + 1}, column {mark.column + 1}: ' if mark is not None else ''
+        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise (invalid or unreadable)(f'{p}: {where}not valid YAML: {problem}') from None

@@ -20,6 +20,7 @@ from typing import Any
 
 import yaml
 
+from selfstab_ros.core.validation import read_yaml
 from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
 
 VERSION = 9
@@ -121,17 +122,8 @@ def read_metadata_yaml(path: str | os.PathLike[str]) -> dict[str, Any]:
 
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError) as exc:
-        raise RecordingError(f'cannot read {p}: {exc}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' line {mark.line + 1}' if mark is not None else ''
-        raise CorruptRecordingError(f'{p}:{where}: not YAML '
-                                    f'({type(exc).__name__})') from None
+    data = read_yaml(p, 'bag metadata', unreadable=RecordingError,
+                     invalid=CorruptRecordingError)
     info = data.get(_KEY) if isinstance(data, dict) else None
     if not isinstance(info, dict):
         raise CorruptRecordingError(f'{p}: no {_KEY!r} mapping; not rosbag2 metadata')

@@ -133,7 +133,7 @@ def test_bag_folder_problems_are_damage_or_clean_errors(tmp_path: Path) -> None:
     report = open_log(bag).report
     assert report.damaged and any('says 3000 messages' in p for p in report.problems)
     meta.write_text('rosbag2_bagfile_information: [1, 2')
-    with pytest.raises(CorruptRecordingError, match='not YAML'):
+    with pytest.raises(CorruptRecordingError, match='not valid YAML'):
         open_log(bag)
     meta.write_text(text.replace('storage_identifier: mcap', 'storage_identifier: sqlite3'))
     with pytest.raises(RecordingError, match='sqlite3'):
