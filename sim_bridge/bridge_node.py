@@ -1,7 +1,8 @@
 """The sim bridge node: a PyBullet world behind the ``state`` / ``cmd`` topics.
 
-``ros2 run selfstab_ros sim_bridge --ros-args -p world:=maze|lander ...``. A thin shell over
-:class:`sim_bridge.session.Session`: it publishes ``state`` (``Float64MultiArray``), ``/clock``
+``ros2 run selfstab_ros sim_bridge --ros-args -p world:=maze|lander ...``. The episode logic is
+:class:`sim_bridge.session.Session`; this node adds parameters, lock-step pacing and the ROS
+side: it publishes ``state`` (``Float64MultiArray``), ``/clock``
 (sim time), ``perturbations`` and ``episodes`` (JSON ``String`` with ``seq``), subscribes to
 ``cmd`` (``Int32``), and offers ``~/perturb`` and ``~/reset`` (``Trigger``). See docs/sim.md.
 

@@ -4,9 +4,14 @@ State adapters turn a state message (``Float64MultiArray``, ``Odometry``, ``Pose
 ``Pose2D`` or any message through field paths) into the model's state vector, optionally
 quantized to grid cells. Nominal adapters turn the policy's command (``Int32`` action index,
 ``Twist``/``TwistStamped`` matched to the nearest configured action) into an action index.
-Command encoders hold one preallocated output message per configured command. Every malformed
-input raises :class:`AdapterError` (an ``InvalidInputError``) naming what was wrong; nothing here
-logs or touches a node, so the functions are tested without spinning anything.
+A ``CommandEncoder`` holds one preallocated output message per configured command
+(``action(index)``, ``stop``, ``hold``) and one reused message for a raw twist (``raw``).
+
+Every ``convert`` turns a malformed message (a wrong length, NaN or infinity, a field it lacks
+or cannot read as a number, an unknown action, a twist beyond the limits) into
+:class:`AdapterError` (an ``InvalidInputError``) naming what was wrong; building an adapter or
+an encoder from bad parameters is a ``ConfigError``. Nothing here logs or touches a node, so the
+functions are tested without spinning anything.
 """
 from __future__ import annotations
 
@@ -47,6 +52,11 @@ TWIST_FIELDS = ('linear.x', 'linear.y', 'linear.z', 'angular.x', 'angular.y', 'a
 
 class AdapterError(InvalidInputError):
     """A message could not be turned into a valid state or command; the text says why."""
+
+
+#: what reading a message that is not what its type promises raises (a duck-typed or hostile
+#: object, a field path the instance lacks, a non-numeric value); ``convert`` says AdapterError.
+_UNREADABLE = (AttributeError, TypeError, ValueError, OverflowError, IndexError)
 
 
 def message_class(module: str, name: str) -> Any:
@@ -162,19 +172,22 @@ class ArrayStateAdapter:
         self.quantizer = quantizer
 
     def convert(self, msg: Any) -> FloatArray:
-        """Return the data as a float vector; AdapterError for a wrong length or NaN/inf."""
-        data = msg.data
-        if len(data) != self.dim:
-            raise AdapterError(f'state has {len(data)} values, expected {self.dim}')
-        # The hot path: a sum of finite values is finite unless it overflows; only then, or
-        # for a NaN/inf, look closer. Cheaper than numpy's isfinite on a few values.
-        total = sum(data)
-        if total - total != 0.0:
-            _finite_state(np.array(data, dtype=np.float64), self.dim, 'state')
-        if isinstance(data, array.array) and data.typecode == 'd':
-            values: FloatArray = np.frombuffer(data, dtype=np.float64).copy()
-        else:
-            values = np.array(data, dtype=np.float64)
+        """Return the data as a float vector; AdapterError if malformed (length, NaN, type)."""
+        try:
+            data = msg.data
+            if len(data) != self.dim:
+                raise AdapterError(f'state has {len(data)} values, expected {self.dim}')
+            # The hot path: a sum of finite values is finite unless it overflows; only then, or
+            # for a NaN/inf, look closer. Cheaper than numpy's isfinite on a few values.
+            total = sum(data)
+            if total - total != 0.0:
+                _finite_state(np.array(data, dtype=np.float64), self.dim, 'state')
+            if isinstance(data, array.array) and data.typecode == 'd':
+                values: FloatArray = np.frombuffer(data, dtype=np.float64).copy()
+            else:
+                values = np.array(data, dtype=np.float64)
+        except _UNREADABLE as exc:
+            raise AdapterError(f'state data unreadable: {exc}') from None
         return values if self.quantizer is None else self.quantizer(values)
 
 
@@ -229,12 +242,14 @@ class FieldStateAdapter:
                     raise ConfigError(
                         f'state field {path!r} is not a numeric field of '
                         f'{type(sample).__name__}: {exc}') from None
-        self._buffer = np.empty(self.dim, dtype=np.float64)
 
     def convert(self, msg: Any) -> FloatArray:
-        """Return the state read through the field paths; AdapterError for NaN/inf."""
-        values = np.fromiter((get(msg) for get in self._getters), dtype=np.float64,
-                             count=self.dim)
+        """Return the state read through the field paths; AdapterError if malformed."""
+        try:
+            values = np.fromiter((get(msg) for get in self._getters), dtype=np.float64,
+                                 count=self.dim)
+        except _UNREADABLE as exc:
+            raise AdapterError(f'state fields {list(self.fields)} unreadable: {exc}') from None
         values = _finite_state(values, self.dim, 'state')
         return values if self.quantizer is None else self.quantizer(values)
 
@@ -304,8 +319,11 @@ class IndexNominalAdapter:
         self.n_actions = n_actions
 
     def convert(self, msg: Any) -> int:
-        """Return the index; AdapterError for an unknown one."""
-        index = int(msg.data)
+        """Return the index; AdapterError for an unknown one or data that are no integer."""
+        try:
+            index = int(msg.data)
+        except _UNREADABLE as exc:
+            raise AdapterError(f'nominal action index unreadable: {exc}') from None
         if not 0 <= index < self.n_actions:
             raise AdapterError(f'unknown action index {index}; valid 0..{self.n_actions - 1}')
         return index
@@ -359,8 +377,11 @@ class TwistNominalAdapter:
         return out
 
     def convert(self, msg: Any) -> int:
-        """Return the nearest action's index; AdapterError for NaN/inf, limits or tolerance."""
-        v = read_twist(msg.twist if self.stamped else msg)
+        """Return the nearest action's index; AdapterError if malformed or out of limits."""
+        try:
+            v = read_twist(msg.twist if self.stamped else msg)
+        except _UNREADABLE as exc:
+            raise AdapterError(f'nominal twist unreadable: {exc}') from None
         if not np.all(np.isfinite(v)):
             raise AdapterError(f'nominal twist {v.tolist()} holds a NaN or infinite value')
         v = self._limit(v)
@@ -391,8 +412,9 @@ class CommandEncoder:
     """Preallocated output messages: one per action, plus the stop and hold commands.
 
     ``values`` holds, per action name and for ``stop``/``hold``, an int (``int32`` output) or a
-    twist 6-vector (``twist``/``twist_stamped``). ``message(key)`` returns the message to
-    publish; stamped messages get their stamp set by the caller (``stamp_into``).
+    twist 6-vector (``twist``/``twist_stamped``). ``action(index)``, ``stop`` and ``hold`` are
+    the messages to publish, ``raw(vector)`` a reused one for any twist; the caller sets the
+    header stamp of ``twist_stamped`` messages before publishing (the frame id is set here).
     """
 
     def __init__(self, cmd_type: str, actions: Sequence[str],
