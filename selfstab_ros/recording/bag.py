@@ -29,14 +29,13 @@ from typing import Any
 from selfstab_ros.recording.bagmeta import METADATA_FILE, read_metadata_yaml, topic_counts
 from selfstab_ros.recording.errors import RecordingError
 from selfstab_ros.recording.reader import (
-    ChannelInfo,
-    ReadReport,
     RecordedMessage,
     Recording,
     TopicSelection,
     make_decoder,
     sequence_summary,
 )
+from selfstab_ros.recording.records import ChannelInfo, ReadReport
 from selfstab_ros.recording.writer import START_METADATA, split_path
 
 _INDEX = re.compile(r'_(\d+)$')

@@ -28,7 +28,8 @@ from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recording.bag import Log
 from selfstab_ros.recording.playback import PlaybackClock
 from selfstab_ros.recording.qos import parse_offered_qos
-from selfstab_ros.recording.reader import ChannelInfo, Recording
+from selfstab_ros.recording.reader import Recording
+from selfstab_ros.recording.records import ChannelInfo
 from selfstab_ros.recording.schemas import normalize_type_name
 
 
