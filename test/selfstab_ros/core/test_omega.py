@@ -11,8 +11,9 @@ from selfstab_ros.core import (
     SignStateChanges,
 )
 from selfstab_ros.core.omega import wilson_lower_bound
+from selfstab_ros.worlds import maze
 
-MOVES = {'N': (-1, 0), 'S': (1, 0), 'E': (0, 1), 'W': (0, -1)}
+MOVES = dict(zip(maze.ACTIONS, maze.MOVES))  # {'N': (-1, 0), ...}
 
 
 def paper_table_1() -> Omega:

@@ -6,9 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from selfstab_ros.core import (
-    MANHATTAN,
     Box,
-    GridStateChanges,
     Metric,
     Mode,
     SafetyModel,
@@ -94,13 +92,17 @@ def test_never_overrides_the_nominal_inside_z(model, hysteresis, period, x, side
     assert stabilizer.recoveries_started >= 1
 
 
-def test_leaving_z_within_the_hysteresis_continues_the_same_recovery():
-    grid = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (20, 20)),
-                             Box.from_bounds((6, 6), (15, 15)), MANHATTAN,
-                             GridStateChanges.unit_moves(2))
+def _grid_every_move_seen(layout: maze.MazeLayout) -> SafetyModel:
+    """The maze model of ``layout`` whose Omega saw each move 20 times (Psi still empty)."""
+    grid = maze.maze_safety_model(layout)
     moves = np.array(maze.MOVES, dtype=float)
     for a in range(4):
         grid.omega.record_many(np.full(20, a), np.repeat(moves[a:a + 1], 20, axis=0))
+    return grid
+
+
+def test_leaving_z_within_the_hysteresis_continues_the_same_recovery():
+    grid = _grid_every_move_seen(maze.PAPER_LAYOUT)
     grid.visited.add_many([(r, c) for r in range(6, 16) for c in range(6, 16)])
     stabilizer = Stabilizer(grid, StabilizerConfig(exit_hysteresis=3))
     started = stabilizer.step([4, 12])
@@ -156,12 +158,7 @@ def test_a_rise_in_distance_to_safety_counts_as_a_push_when_configured(model):
 
 
 def test_learn_adds_targets_without_rebuilding_and_keeps_learned_walls():
-    grid = SafetyModel.empty('NSEW', Box.from_bounds((1, 1), (10, 10)),
-                             Box.from_bounds((3, 3), (8, 8)), MANHATTAN,
-                             GridStateChanges.unit_moves(2))
-    moves = np.array(maze.MOVES, dtype=float)
-    for a in range(4):
-        grid.omega.record_many(np.full(20, a), np.repeat(moves[a:a + 1], 20, axis=0))
+    grid = _grid_every_move_seen(maze.MazeLayout('small', 10, 10, (3, 3), (8, 8), (8, 8)))
     grid.visited.add_many([(8.0, 8.0)] + [(float(r), 8.0) for r in range(3, 8)])
     stabilizer = Stabilizer(grid, StabilizerConfig(strategy='field', block_after=1))
     # Learn a wall: a nudge E from (2, 7) changes nothing.
