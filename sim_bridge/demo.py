@@ -270,13 +270,8 @@ def run_world(runs: list[Run], watch: Watch, timeout: float) -> bool:
 # --- summary ------------------------------------------------------------------------------
 
 
-def _excursion(report: dict[str, Any]) -> Excursion:
-    return Excursion(int(report['start']), int(report['steps']), report['ended'],
-                     float(report['extent']), bool(report['perturbed']))
-
-
 def _all_excursions(run: Run) -> list[Excursion]:
-    return [_excursion(x) for r in run.results for x in r['excursions']]
+    return [Excursion.from_dict(x) for r in run.results for x in r['excursions']]
 
 
 def _pushed(run: Run) -> list[Excursion]:

@@ -59,6 +59,20 @@ class Excursion:
         return {'start': self.start, 'extent': self.extent, 'steps': self.steps,
                 'ended': self.ended, 'recovered': self.recovered, 'perturbed': self.perturbed}
 
+    @classmethod
+    def from_dict(cls, report: dict[str, Any]) -> Excursion:
+        """Return the excursion an :meth:`as_dict` report (e.g. read from JSON) describes.
+
+        Raises:
+            KeyError, TypeError, ValueError: the report lacks a field or holds a wrong value.
+
+        """
+        ended = str(report['ended'])
+        if ended not in ('recovered', 'left', 'superseded', 'episode_end'):
+            raise ValueError(f'excursion ended {ended!r}: not a known ending')
+        return cls(int(report['start']), int(report['steps']), ended,  # type: ignore[arg-type]
+                   float(report['extent']), bool(report['perturbed']))
+
 
 @dataclass
 class ExcursionTracker:

@@ -1,13 +1,15 @@
 """The one excursion definition (core/excursions.py), on hand-written state streams."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from selfstab_ros.core.excursions import ExcursionTracker, excursions_of, summarize
+from selfstab_ros.core.excursions import Excursion, ExcursionTracker, excursions_of, summarize
 
 
 def _safe(s: np.ndarray) -> bool:
@@ -56,3 +58,11 @@ def test_steps_add_up_to_the_states_outside_z_in_l(xs: list[float]) -> None:
     outside = sum(1 for x in xs if 1.0 < abs(x) <= 5.0)
     assert sum(e.steps for e in exc) == outside
     assert all(e.steps >= 1 for e in exc)
+
+
+def test_reports_round_trip_through_json() -> None:
+    exc = excursions_of(_xs(0, 2, 3, 9, 2, 0, 3), _safe, _legit, lambda s: abs(s[0]) - 1)
+    back = [Excursion.from_dict(json.loads(json.dumps(e.as_dict()))) for e in exc]
+    assert back == exc and [e.ended for e in back] == ['left', 'recovered', 'episode_end']
+    with pytest.raises(ValueError, match='not a known ending'):
+        Excursion.from_dict({**exc[0].as_dict(), 'ended': 'exploded'})
