@@ -14,7 +14,11 @@ class InvalidInputError(SelfStabError, ValueError):
 
 
 class ConfigError(SelfStabError, ValueError):
-    """A configuration value (region, metric, strategy, parameter) is invalid."""
+    """A configuration value is invalid (the one name for the idea in every package).
+
+    A region, metric, strategy, node parameter or layout, or a recorder, replay or what-if
+    option.
+    """
 
 
 class ModelFormatError(SelfStabError, ValueError):
