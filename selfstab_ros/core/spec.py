@@ -174,6 +174,16 @@ class _Ctx:
                     for i, v in enumerate(value))
         return out * dim if len(out) == 1 and dim > 1 else out
 
+    def integer_vectors(self, values: list[Any], key: str, dim: int,
+                        what: str) -> list[tuple[int, ...]]:
+        out = []
+        for i, c in enumerate(values):
+            vec = self.vector(c, f'{key}[{i}]', dim)
+            if any(v != round(v) for v in vec):
+                raise self.fail(f'{key}[{i}]', f'{what} are integers, got {list(vec)}')
+            out.append(tuple(int(v) for v in vec))
+        return out
+
 
 def _show(value: Any) -> str:
     text = repr(value)
@@ -233,13 +243,7 @@ def _region(ctx: _Ctx, value: Any, key: str, dim: int, base: Path | None,
     if kind == 'cells':
         if not isinstance(body, list) or not body:
             raise ctx.fail(where, f'must be a non-empty list of cells, got {_show(body)}')
-        cells = []
-        for i, c in enumerate(body):
-            vec = ctx.vector(c, f'{where}[{i}]', dim)
-            if any(v != round(v) for v in vec):
-                raise ctx.fail(f'{where}[{i}]', f'cells are integers, got {list(vec)}')
-            cells.append(tuple(int(v) for v in vec))
-        return CellSet.from_cells(cells)
+        return CellSet.from_cells(ctx.integer_vectors(body, where, dim, 'cells'))
     if not isinstance(body, str) or not body:
         raise ctx.fail(where, f'must be a file name, got {_show(body)}')
     if dim != 2:
@@ -299,12 +303,7 @@ def _changes(ctx: _Ctx, value: Any, names: tuple[str, ...]) -> StateChanges:
     if not isinstance(body, list) or not body:
         raise ctx.fail('changes.grid', "must be 'unit_moves' or a list of integer change "
                        f'vectors, got {_show(body)}')
-    rows = []
-    for i, c in enumerate(body):
-        vec = ctx.vector(c, f'changes.grid[{i}]', dim)
-        if any(v != round(v) for v in vec):
-            raise ctx.fail(f'changes.grid[{i}]', f'grid changes are integers, got {list(vec)}')
-        rows.append(tuple(int(v) for v in vec))
+    rows = ctx.integer_vectors(body, 'changes.grid', dim, 'grid changes')
     if len(set(rows)) != len(rows):
         raise ctx.fail('changes.grid', 'a change vector repeats')
     return GridStateChanges(tuple(rows))
