@@ -174,6 +174,12 @@ class _Ctx:
                     for i, v in enumerate(value))
         return out * dim if len(out) == 1 and dim > 1 else out
 
+    def positive_vector(self, value: Any, key: str, dim: int) -> tuple[float, ...]:
+        out = self.vector(value, key, dim, broadcast=True)
+        if any(x <= 0 for x in out):
+            raise self.fail(key, f'must be > 0, got {list(out)}')
+        return out
+
     def integer_vectors(self, values: list[Any], key: str, dim: int,
                         what: str) -> list[tuple[int, ...]]:
         out = []
@@ -292,11 +298,8 @@ def _changes(ctx: _Ctx, value: Any, names: tuple[str, ...]) -> StateChanges:
                           broadcast=True)
         if any(b < 0 for b in band):
             raise ctx.fail('changes.sign.dead_band', f'must be >= 0, got {list(band)}')
-        step = None
-        if body.get('step') is not None:
-            step = ctx.vector(body['step'], 'changes.sign.step', dim, broadcast=True)
-            if any(s <= 0 for s in step):
-                raise ctx.fail('changes.sign.step', f'must be > 0, got {list(step)}')
+        step = (None if body.get('step') is None
+                else ctx.positive_vector(body['step'], 'changes.sign.step', dim))
         return SignStateChanges(names, band, step)
     if body == 'unit_moves':
         return GridStateChanges.unit_moves(dim)
@@ -382,9 +385,7 @@ def spec_from_dict(data: Any, source: str = '<spec>',
         q = ctx.mapping(data['quantization'], 'quantization', ('cell_size', 'origin'))
         if 'cell_size' not in q:
             raise ctx.fail('quantization.cell_size', 'missing')
-        size = ctx.vector(q['cell_size'], 'quantization.cell_size', dim, broadcast=True)
-        if any(s <= 0 for s in size):
-            raise ctx.fail('quantization.cell_size', f'must be > 0, got {list(size)}')
+        size = ctx.positive_vector(q['cell_size'], 'quantization.cell_size', dim)
         origin = ctx.vector(q.get('origin', 0.0), 'quantization.origin', dim, broadcast=True)
         quantization = Quantization(size, origin)
     capacity: int | None = None
@@ -402,9 +403,7 @@ def spec_from_dict(data: Any, source: str = '<spec>',
             raise ctx.fail('visited.deduplicate', f'must be true or false, got {_show(d)}')
         dedup = d
         if v.get('cell_size') is not None:
-            cell_size = ctx.vector(v['cell_size'], 'visited.cell_size', dim, broadcast=True)
-            if any(c <= 0 for c in cell_size):
-                raise ctx.fail('visited.cell_size', f'must be > 0, got {list(cell_size)}')
+            cell_size = ctx.positive_vector(v['cell_size'], 'visited.cell_size', dim)
     t_capacity, t_seed = DEFAULT_CAPACITY, 0
     if data.get('transitions') is not None:
         t = ctx.mapping(data['transitions'], 'transitions', ('capacity', 'seed'))
