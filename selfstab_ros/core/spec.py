@@ -33,6 +33,7 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, CellSet, Region
 from selfstab_ros.core.state_changes import GridStateChanges, SignStateChanges, StateChanges
 from selfstab_ros.core.transitions import DEFAULT_CAPACITY
+from selfstab_ros.core.validation import read_yaml
 
 SPEC_VERSION = 1
 _TOP_KEYS = ('version', 'name', 'description', 'state', 'actions', 'legitimate', 'safe',
@@ -173,6 +174,22 @@ class _Ctx:
                     for i, v in enumerate(value))
         return out * dim if len(out) == 1 and dim > 1 else out
 
+    def positive_vector(self, value: Any, key: str, dim: int) -> tuple[float, ...]:
+        out = self.vector(value, key, dim, broadcast=True)
+        if any(x <= 0 for x in out):
+            raise self.fail(key, f'must be > 0, got {list(out)}')
+        return out
+
+    def integer_vectors(self, values: list[Any], key: str, dim: int,
+                        what: str) -> list[tuple[int, ...]]:
+        out = []
+        for i, c in enumerate(values):
+            vec = self.vector(c, f'{key}[{i}]', dim)
+            if any(v != round(v) for v in vec):
+                raise self.fail(f'{key}[{i}]', f'{what} are integers, got {list(vec)}')
+            out.append(tuple(int(v) for v in vec))
+        return out
+
 
 def _show(value: Any) -> str:
     text = repr(value)
@@ -232,13 +249,7 @@ def _region(ctx: _Ctx, value: Any, key: str, dim: int, base: Path | None,
     if kind == 'cells':
         if not isinstance(body, list) or not body:
             raise ctx.fail(where, f'must be a non-empty list of cells, got {_show(body)}')
-        cells = []
-        for i, c in enumerate(body):
-            vec = ctx.vector(c, f'{where}[{i}]', dim)
-            if any(v != round(v) for v in vec):
-                raise ctx.fail(f'{where}[{i}]', f'cells are integers, got {list(vec)}')
-            cells.append(tuple(int(v) for v in vec))
-        return CellSet.from_cells(cells)
+        return CellSet.from_cells(ctx.integer_vectors(body, where, dim, 'cells'))
     if not isinstance(body, str) or not body:
         raise ctx.fail(where, f'must be a file name, got {_show(body)}')
     if dim != 2:
@@ -287,23 +298,15 @@ def _changes(ctx: _Ctx, value: Any, names: tuple[str, ...]) -> StateChanges:
                           broadcast=True)
         if any(b < 0 for b in band):
             raise ctx.fail('changes.sign.dead_band', f'must be >= 0, got {list(band)}')
-        step = None
-        if body.get('step') is not None:
-            step = ctx.vector(body['step'], 'changes.sign.step', dim, broadcast=True)
-            if any(s <= 0 for s in step):
-                raise ctx.fail('changes.sign.step', f'must be > 0, got {list(step)}')
+        step = (None if body.get('step') is None
+                else ctx.positive_vector(body['step'], 'changes.sign.step', dim))
         return SignStateChanges(names, band, step)
     if body == 'unit_moves':
         return GridStateChanges.unit_moves(dim)
     if not isinstance(body, list) or not body:
         raise ctx.fail('changes.grid', "must be 'unit_moves' or a list of integer change "
                        f'vectors, got {_show(body)}')
-    rows = []
-    for i, c in enumerate(body):
-        vec = ctx.vector(c, f'changes.grid[{i}]', dim)
-        if any(v != round(v) for v in vec):
-            raise ctx.fail(f'changes.grid[{i}]', f'grid changes are integers, got {list(vec)}')
-        rows.append(tuple(int(v) for v in vec))
+    rows = ctx.integer_vectors(body, 'changes.grid', dim, 'grid changes')
     if len(set(rows)) != len(rows):
         raise ctx.fail('changes.grid', 'a change vector repeats')
     return GridStateChanges(tuple(rows))
@@ -382,9 +385,7 @@ def spec_from_dict(data: Any, source: str = '<spec>',
         q = ctx.mapping(data['quantization'], 'quantization', ('cell_size', 'origin'))
         if 'cell_size' not in q:
             raise ctx.fail('quantization.cell_size', 'missing')
-        size = ctx.vector(q['cell_size'], 'quantization.cell_size', dim, broadcast=True)
-        if any(s <= 0 for s in size):
-            raise ctx.fail('quantization.cell_size', f'must be > 0, got {list(size)}')
+        size = ctx.positive_vector(q['cell_size'], 'quantization.cell_size', dim)
         origin = ctx.vector(q.get('origin', 0.0), 'quantization.origin', dim, broadcast=True)
         quantization = Quantization(size, origin)
     capacity: int | None = None
@@ -402,9 +403,7 @@ def spec_from_dict(data: Any, source: str = '<spec>',
             raise ctx.fail('visited.deduplicate', f'must be true or false, got {_show(d)}')
         dedup = d
         if v.get('cell_size') is not None:
-            cell_size = ctx.vector(v['cell_size'], 'visited.cell_size', dim, broadcast=True)
-            if any(c <= 0 for c in cell_size):
-                raise ctx.fail('visited.cell_size', f'must be > 0, got {list(cell_size)}')
+            cell_size = ctx.positive_vector(v['cell_size'], 'visited.cell_size', dim)
     t_capacity, t_seed = DEFAULT_CAPACITY, 0
     if data.get('transitions') is not None:
         t = ctx.mapping(data['transitions'], 'transitions', ('capacity', 'seed'))
@@ -431,18 +430,6 @@ def load_spec(path: str | os.PathLike[str]) -> ModelSpec:
             and key).
 
     """
-    import yaml
-
     p = Path(path)
-    try:
-        text = p.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpecError(f'{p}: cannot read the spec: {exc}') from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f'line {mark.line + 1}, column {mark.column + 1}: ' if mark is not None else ''
-        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
-        raise SpecError(f'{p}: {where}not valid YAML: {problem}') from None
+    data = read_yaml(p, 'spec', unreadable=SpecError)
     return spec_from_dict(data, str(p), p.parent)
