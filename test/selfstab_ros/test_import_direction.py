@@ -31,7 +31,7 @@ ALLOWED: set[tuple[str, str]] = set()
 PURE = ('selfstab_ros', 'selfstab_ros.core', 'selfstab_ros.core.*', 'selfstab_ros.worlds',
         'selfstab_ros.worlds.*', 'selfstab_ros.supervisor.arbiter',
         'selfstab_ros.recording.' + '{bag,bagmeta,counting,errors,fuzz,mcapfile,playback,qos,'
-        'reader,reindex,schemas,writer}')
+        'reader,records,reindex,schemas,writer}')
 #: top-level packages no pure module may import: ROS (rclpy, messages) and physics
 IMPURE_TOPS = ('rclpy', 'rosidl_runtime_py', 'rosidl_parser', 'builtin_interfaces', 'std_msgs',
                'std_srvs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',
