@@ -30,13 +30,13 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.node_main import run_node
 from selfstab_ros.recording.adaptive_qos import AdaptiveQos, Policies, requested
 from selfstab_ros.recording.counting import SequenceCounter, sequence_number
-from selfstab_ros.recording.errors import ConfigurationError, RecordingError
+from selfstab_ros.recording.errors import RecordingError
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos, profile_from_policies
 from selfstab_ros.recording.schemas import message_schema, normalize_type_name
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
+from selfstab_ros.ros.executors import run_node
 from selfstab_ros.ros.params import (
     ParamSpec,
     QosDefault,
@@ -116,7 +116,7 @@ class RecorderConfig:
         """Build from the declared ``{name: value}``.
 
         Raises:
-            ConfigurationError: an invalid value (named), e.g. an empty topic list.
+            ConfigError: an invalid value (named), e.g. an empty topic list.
 
         """
         writer = WriterConfig(
@@ -126,7 +126,7 @@ class RecorderConfig:
             rosbag2_metadata=bool(p['rosbag2_metadata']))
         topics = tuple(t for t in p['topics'] if t)
         if not topics:
-            raise ConfigurationError('topics is empty: nothing to record')
+            raise ConfigError('topics is empty: nothing to record')
         output = str(p['output']) or f'selfstab_{time.strftime("%Y%m%d-%H%M%S")}.mcap'
         qos = qos_profile(read_qos(p, QOS_TOPICS)['diagnostics'])
         return cls(output, topics, _parse_types(p['types']), writer, int(p['qos_depth']),
@@ -209,7 +209,7 @@ def _parse_types(entries: Sequence[str]) -> dict[str, str]:
             continue
         topic, sep, typ = entry.partition('=')
         if not sep or not topic.strip() or not typ.strip():
-            raise ConfigurationError(f'types entry {entry!r} is not "topic=pkg/msg/Type"')
+            raise ConfigError(f'types entry {entry!r} is not "topic=pkg/msg/Type"')
         types[topic.strip()] = normalize_type_name(typ.strip())
     return types
 
@@ -273,15 +273,12 @@ class RecorderNode(Node):
         ``parameter_overrides``, ...).
 
         Raises:
-            ConfigurationError: a parameter value is invalid (one line naming it).
+            ConfigError: a parameter value is invalid (one line naming it).
             RecordingError: the output file cannot be created.
 
         """
         super().__init__(node_name, **kwargs)
-        try:
-            self.config = RecorderConfig.from_values(declare_all(self, PARAMETERS))
-        except ConfigError as exc:
-            raise ConfigurationError(str(exc)) from None
+        self.config = RecorderConfig.from_values(declare_all(self, PARAMETERS))
         self._writer = McapWriter(
             self.config.output, self.config.writer,
             description={'node': self.get_fully_qualified_name(),
@@ -533,7 +530,7 @@ def main(args: list[str] | None = None) -> None:
     """Run the recorder until SIGINT/SIGTERM, then finish the file and print the summary.
 
     Exits 0 on Ctrl-C or an external shutdown, 2 with one line on stderr on a configuration
-    or recording error (as every node's main, :func:`selfstab_ros.node_main.run_node`).
+    or recording error (as every node's main, :func:`selfstab_ros.ros.executors.run_node`).
     Spun by a SingleThreadedExecutor: the callbacks need MessageInfo (the publisher's source
     timestamp is the publish time), which this rclpy's EventsExecutor cannot deliver (it
     raises SystemError), and draining each subscription per callback makes the plain executor

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, SelfStabError
-from selfstab_ros.node_main import run_node
+from selfstab_ros.ros.executors import run_node
 from selfstab_ros.ros.params import (
     ParamSpec,
     QosDefault,

@@ -133,7 +133,7 @@ def test_bag_folder_problems_are_damage_or_clean_errors(tmp_path: Path) -> None:
     report = open_log(bag).report
     assert report.damaged and any('says 3000 messages' in p for p in report.problems)
     meta.write_text('rosbag2_bagfile_information: [1, 2')
-    with pytest.raises(CorruptRecordingError, match='not YAML'):
+    with pytest.raises(CorruptRecordingError, match='not valid YAML'):
         open_log(bag)
     meta.write_text(text.replace('storage_identifier: mcap', 'storage_identifier: sqlite3'))
     with pytest.raises(RecordingError, match='sqlite3'):
@@ -149,7 +149,7 @@ def test_log_is_a_drop_in_for_the_what_if_over_a_split_bag(
     """The what-if reads a split bag folder through ``open_log`` as it reads one file."""
     from selfstab_ros.recording import whatif
     from selfstab_ros.recording.schemas import MessageSchema
-    from selfstab_ros.recording.synthetic import grid_model, run_truth
+    from selfstab_ros.testing.synthetic import grid_model, run_truth
     truth = run_truth(tmp_path / 'grid.mcap', seconds=10, rate=50, seed=3)
     model = grid_model(tmp_path / 'model.npz')
     single = open_log(truth.path)

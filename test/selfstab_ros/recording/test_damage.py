@@ -8,12 +8,12 @@ from mcap.opcode import Opcode
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, Int32, String
 
+from selfstab_ros.cli.replay import main as replay_main
 from selfstab_ros.recording.bag import open_log
 from selfstab_ros.recording.errors import CorruptRecordingError
 from selfstab_ros.recording.fuzz import mutations, record_starts
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
 from selfstab_ros.recording.reader import Recording
-from selfstab_ros.recording.replay import main as replay_main
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
 
 T0 = 1_700_000_000_000_000_000
@@ -120,7 +120,7 @@ def test_allow_damaged_reads_what_is_readable(tmp_path: Path, capsys: object) ->
 
 def test_what_if_refuses_a_damaged_log_unless_allowed(tmp_path: Path, capsys: object) -> None:
     """The issue: a zeroed Chunk opcode, and the what-if analysed 56 of 59 states, exit 0."""
-    from selfstab_ros.recording.synthetic import grid_model, run_truth
+    from selfstab_ros.testing.synthetic import grid_model, run_truth
     truth = run_truth(tmp_path / 'grid.mcap', seconds=4, rate=50, seed=3)
     model = grid_model(tmp_path / 'model.npz')
     data = bytearray(truth.path.read_bytes())

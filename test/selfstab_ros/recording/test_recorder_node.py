@@ -21,8 +21,8 @@ from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, Int32, String
 
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recorder_node import DEFAULT_TOPICS, RecorderNode
-from selfstab_ros.recording.errors import ConfigurationError
 from selfstab_ros.recording.reader import Recording
 from selfstab_ros.testing import RosHarness
 
@@ -173,11 +173,11 @@ def test_in_process_timer_publisher_on_same_executor(ros: Ros, tmp_path: Path) -
 
 
 def test_bad_parameters_are_clear(ros: Ros, tmp_path: Path) -> None:
-    with pytest.raises(ConfigurationError, match='topic=pkg/msg/Type'):
+    with pytest.raises(ConfigError, match='topic=pkg/msg/Type'):
         RecorderNode(context=ros.context, parameter_overrides=[
             Parameter('output', value=str(tmp_path / 'a.mcap')),
             Parameter('types', value=['state:std_msgs/msg/Int32'])])
-    with pytest.raises(ConfigurationError, match='compression'):
+    with pytest.raises(ConfigError, match='compression'):
         RecorderNode(context=ros.context, parameter_overrides=[
             Parameter('output', value=str(tmp_path / 'b.mcap')),
             Parameter('compression', value='gzip')])
@@ -268,7 +268,7 @@ def test_best_effort_publisher_with_configured_type_is_recorded(ros: Ros, tmp_pa
     assert 'best_effort' in ch.metadata['offered_qos_profiles']
     assert r.report.per_topic['/odom'] == sent
     assert json.loads(r.report.recorder_status)['incompatible_qos'] >= 1
-    from selfstab_ros.recording.replay import main as replay_main
+    from selfstab_ros.cli.replay import main as replay_main
     assert replay_main([str(path), '--info']) == 0
     out = capsys.readouterr().out  # type: ignore[attr-defined]
     assert re.search(r'incompatible QoS events [1-9]\d* \(/odom: [1-9]', out), out

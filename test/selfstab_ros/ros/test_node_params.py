@@ -17,7 +17,6 @@ from rclpy.parameter_client import AsyncParameterClient
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.recorder_node import PARAMETERS as RECORDER_PARAMETERS
 from selfstab_ros.recorder_node import RecorderNode
-from selfstab_ros.recording.errors import ConfigurationError
 from selfstab_ros.ros.params import ParamSpec
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.node import SupervisorNode
@@ -111,7 +110,7 @@ def test_node_describes_its_spec_and_refuses_bad_values_over_the_service(ros, tm
 def test_a_bad_override_is_one_line_naming_the_parameter_and_value(ros, tmp_path, key):
     case = CASES[key]
     name = f'qos.{case.qos_topic}.reliability'
-    with pytest.raises((ConfigError, ConfigurationError)) as err:
+    with pytest.raises(ConfigError) as err:
         build(ros, case, tmp_path, **{name: 'sometimes'})
     assert str(err.value) == (f"{name} must be one of ['reliable', 'best_effort'], "
                               "got 'sometimes'")

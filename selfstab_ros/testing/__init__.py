@@ -2,6 +2,8 @@
 
 Used by this package's tests and benchmarks and usable by a robot stack's own: nodes built
 with ``context=harness.context`` never meet another test's nodes in the same process.
+:mod:`selfstab_ros.testing.synthetic` writes a seeded, supervised grid run to MCAP (the what-if,
+recording and benchmark fixture).
 """
 from __future__ import annotations
 
@@ -17,6 +19,8 @@ from typing import Any
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+
+from selfstab_ros.worlds.maze import MOVES, maze_safety_model
 
 DEFAULT_TIMEOUT = 15.0
 
@@ -72,7 +76,8 @@ class RosHarness:
 
 
 #: N S E W as (row, column) changes; N decreases the row.
-GRID_MOVES = {0: (-1, 0), 1: (1, 0), 2: (0, 1), 3: (0, -1)}
+#: the maze's move table (``selfstab_ros.worlds.maze.MOVES``) keyed by action index.
+GRID_MOVES = dict(enumerate(MOVES))
 
 
 def maze_like_model(path: str | os.PathLike[str], *, learned: bool = True) -> Path:
@@ -81,10 +86,7 @@ def maze_like_model(path: str | os.PathLike[str], *, learned: bool = True) -> Pa
     ``learned``: Omega holds every move from every safe cell and Psi every safe cell (else both
     are empty, a model to learn into). Returns the path written.
     """
-    from selfstab_ros.core import MANHATTAN, Box, GridStateChanges, SafetyModel
-    model = SafetyModel.empty(('N', 'S', 'E', 'W'), Box((1.0, 1.0), (20.0, 20.0)),
-                              Box((6.0, 6.0), (15.0, 15.0)), MANHATTAN,
-                              GridStateChanges.unit_moves(2))
+    model = maze_safety_model()
     if learned:
         for r in range(6, 16):
             for c in range(6, 16):
