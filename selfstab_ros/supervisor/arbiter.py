@@ -45,8 +45,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from selfstab_ros.core.errors import ConfigError, SelfStabError
-from selfstab_ros.core.stabilizer import Decision, Mode, RecoveryEvent, Stabilizer
+from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.stabilizer import Decision, Mode, Stabilizer
+from selfstab_ros.supervisor.arbiter_parts import (
+    InputStamps,
+    LatestInputs,
+    LearningStep,
+    Pairing,
+    StabilizerHandoff,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -56,6 +63,8 @@ BETWEEN_NUDGES = ('hold', 'nominal')
 INPUT_STOPS = ('inactive', 'bad state', 'bad nominal', 'no state', 'stale state', 'no nominal',
                'stale nominal')
 DECISION_STOPS = ('illegitimate', 'no recovery', 'error')
+#: stops that end the learning step and the decision behind the output (input problems)
+_FORGETTING_STOPS = frozenset(INPUT_STOPS + ('error',))
 
 
 class Kind(enum.Enum):
@@ -156,26 +165,26 @@ class Command:
     step: bool = False
 
 
-class _StampGuard:
-    """Order of one input's header stamps, with clock-jump re-anchoring."""
+def command_for(decision: Decision, config: ArbiterConfig, inputs: LatestInputs,
+                events: tuple[Event, ...]) -> Command:
+    """Return a control step's command for a decision that is no stop (the rule's table).
 
-    def __init__(self, what: str) -> None:
-        self.what = what
-        self.last: int | None = None
-
-    def check(self, stamp: int, clock_ns: int | None,
-              config: ArbiterConfig) -> tuple[str, str]:
-        """Return ``(rejection reason, jump warning)``; both '' for a stamp in order."""
-        if clock_ns is not None and clock_ns > 0 and stamp > clock_ns + config.max_stamp_ahead_ns:
-            return (f'{self.what} stamp {stamp / 1e9:.9f} s is {(stamp - clock_ns) / 1e9:.3f} s '
-                    f'ahead of the node clock (limit {config.max_stamp_ahead_ns / 1e9:g} s)', '')
-        if self.last is not None and stamp < self.last:
-            if self.last - stamp >= config.stamp_jump_ns:
-                return '', (f'{self.what} stamps jumped back {(self.last - stamp) / 1e9:.3f} s '
-                            '(sim restart or bag loop?): re-anchored')
-            return (f'{self.what} out of order: stamp {stamp / 1e9:.9f} s is older than the '
-                    f'last accepted {self.last / 1e9:.9f} s'), ''
-        return '', ''
+    SAFE passes the latest nominal; NUDGE publishes the nudge's action; between nudges (HOLD)
+    the configured ``between_nudges``: the hold command or the nominal.
+    """
+    mode = decision.mode
+    if mode is Mode.SAFE:
+        return Command(Kind.NOMINAL, inputs.nominal_action, 'safe: Z holds', events,
+                       payload=inputs.nominal_payload, decision=decision, step=True)
+    if mode is Mode.NUDGE and decision.action is not None:
+        return Command(Kind.ACTION, int(decision.action), 'stabilizing nudge', events,
+                       decision=decision, step=True)
+    why = decision.reason or 'between nudges'
+    if config.between_nudges == 'nominal':
+        return Command(Kind.NOMINAL, inputs.nominal_action, f'recovering, {why}: nominal',
+                       events, payload=inputs.nominal_payload, decision=decision, step=True)
+    return Command(Kind.HOLD, config.hold_action, f'recovering, {why}: hold', events,
+                   decision=decision, step=True)
 
 
 class Arbiter:
@@ -189,50 +198,31 @@ class Arbiter:
         self.active = False
         self.status = 'unconfigured: not configured yet'
         self.enabled = True
-        self.learning = False
+        self._learning = LearningStep()
+        self._pairing = Pairing()
+        self._in = LatestInputs()
         # counters (diagnostics)
         self.rejected = 0
         self.last_rejection = ''
         self.nudges = 0
         self.recoveries = {'started': 0, 'ended': 0, 'aborted': 0}
         self.last_recovery_time: int | None = None
-        self.learned = 0
-        self.not_learned = 0
-        self.clock_jumps = 0
         self.last: Command = Command(Kind.STOP, self.config.stop_action, self.status,
                                      stop_kind='inactive')
-        self._pending_stabilizer: Stabilizer | None = None
+        self._handoff = StabilizerHandoff()
         self._stop_kind = ''
-        self._last_clock: int | None = None
         self._carry: tuple[Event, ...] = ()  # events waiting for the next published command
         self._lockstep_ns = 0
-        self._state_stamps = _StampGuard('state')
-        self._nominal_stamps = _StampGuard('nominal')
+        self._stamps = InputStamps()
         self.reset_inputs()
-
-    # --- configuration and lifecycle ----------------------------------------------------
 
     def reset_inputs(self) -> None:
         """Forget every input (activation, configuration): stop until fresh input arrives."""
-        self._state: FloatArray | None = None
-        self._state_ns: int | None = None
-        self._state_new = False
-        self._state_bad = ''
-        self._nominal_action: int | None = None
-        self._nominal_payload: Any = None
-        self._nominal_ns: int | None = None
-        self._nominal_new = False
-        self._nominal_bad = ''
-        # paired: nominals owed to rejected states (the policy answers those too); ``_lead``
-        # is which half came first in the last completed pair ('state': the lock-step
-        # protocol, state k then the policy's nominal k, until a pair shows otherwise)
-        self._owed = 0
-        self._lead = 'state'
-        self._prev_state: FloatArray | None = None
-        self._step_action: int | None = None
+        self._in.reset()
+        self._pairing.reset()
+        self._learning.forget()
         self._last_step: Command | None = None
-        self._state_stamps.last = None
-        self._nominal_stamps.last = None
+        self._stamps.reset()
 
     def reset(self) -> None:
         """A new episode: forget the inputs and the running recovery; learned knowledge stays."""
@@ -266,16 +256,12 @@ class Arbiter:
     def set_config(self, config: ArbiterConfig) -> None:
         """Apply new parameters (timeouts, between_nudges, ...); the trigger may change too."""
         if config.trigger != self.config.trigger:
-            self._owed = 0
+            self._pairing.owed = 0
         self.config = config
 
     def set_stabilizer(self, stabilizer: Stabilizer | None) -> None:
         """Use another stabilizer: at once when none runs a recovery, else once it ends."""
-        if self.stabilizer is None or stabilizer is None or not self.stabilizer.recovering:
-            self.stabilizer = stabilizer
-            self._pending_stabilizer = None
-        else:
-            self._pending_stabilizer = stabilizer
+        self.stabilizer = self._handoff.offer(self.stabilizer, stabilizer)
 
     def set_active(self, active: bool, status: str) -> None:
         """Start (True) or stop supervising; ``status`` says why, for the stop reason."""
@@ -296,64 +282,47 @@ class Arbiter:
 
     def set_learning(self, learning: bool) -> None:
         """Turn learning on or off; a transition spanning the change is not learned."""
-        if learning != self.learning:
-            self._prev_state = None
-            self._step_action = None
-        self.learning = learning
+        self._learning.set_learning(learning)
 
-    # --- inputs ------------------------------------------------------------------------
+    @property
+    def learning(self) -> bool:
+        """Whether control steps are learned (:meth:`set_learning`)."""
+        return self._learning.learning
 
-    def _clock(self, clock_ns: int | None, events: list[Event]) -> None:
-        """Notice a node clock that went back (sim restart): re-anchor both stamp guards."""
-        if clock_ns is None or clock_ns <= 0:
-            return
-        last = self._last_clock
-        if last is not None and last - clock_ns >= self.config.stamp_jump_ns:
-            self._state_stamps.last = None
-            self._nominal_stamps.last = None
-            self.clock_jumps += 1
-            events.append(Event('clock_jump', f'node clock jumped back '
-                                f'{(last - clock_ns) / 1e9:.3f} s: stamps re-anchored'))
-        self._last_clock = clock_ns
+    @property
+    def learned(self) -> int:
+        """Transitions learned so far."""
+        return self._learning.learned
 
-    def _validate(self, guard: _StampGuard, error: str, stamp_ns: int | None,
-                  clock_ns: int | None, events: list[Event]) -> str:
-        self._clock(clock_ns, events)
-        if error:
-            return f'{guard.what} rejected: {error}'
-        if stamp_ns is None:
-            return ''
-        reason, jump = guard.check(int(stamp_ns), clock_ns, self.config)
-        if reason:
-            return f'{guard.what} rejected: {reason}'
+    @property
+    def clock_jumps(self) -> int:
+        """Clock jumps seen (stamps re-anchored)."""
+        return self._stamps.clock_jumps
+
+    @property
+    def not_learned(self) -> int:
+        """Transitions the model refused (a malformed state, an unknown action)."""
+        return self._learning.not_learned
+
+    def _validate(self, what: str, error: str, stamp_ns: int | None, clock_ns: int | None,
+                  events: list[Event]) -> str:
+        config = self.config
+        reason, jump = self._stamps.check(what, error, stamp_ns, clock_ns,
+                                          config.max_stamp_ahead_ns, config.stamp_jump_ns)
         if jump:
-            self.clock_jumps += 1
             events.append(Event('clock_jump', jump))
-        guard.last = int(stamp_ns)
-        return ''
+        return reason
 
     def _rejected(self, now_ns: int, what: str, reason: str,
                   events: list[Event]) -> Command | None:
         self.rejected += 1
         self.last_rejection = reason
         events.append(Event('rejected', reason))
-        if self.config.trigger == 'timer':
+        trigger = self.config.trigger
+        if trigger == 'timer':
             self._carry += tuple(events)
             return None
-        # The stop command answers the broken pair: neither half may pair with later input.
-        # Paired, in a stream where states come first, a state rejected before its nominal
-        # still owns that nominal (the policy answers every state): the next nominal pairs with
-        # nothing, else every later pair would be off by one. A rejected nominal is first such
-        # an owed one (a pending state then waits for its own). A pending state is replaced by
-        # the next, so a rejected nominal owns no state.
-        if self.config.trigger == 'paired':
-            if what == 'nominal' and self._owed:
-                self._owed -= 1
-                return self._decide(now_ns, tuple(events))
-            if what == 'state' and not self._nominal_new and self._lead == 'state':
-                self._owed += 1
-        self._state_new = False
-        self._nominal_new = False
+        self._pairing.rejected(what, trigger)  # the stop command answers the broken pair
         return self._decide(now_ns, tuple(events))
 
     def on_state(self, now_ns: int, state: FloatArray | None, *, error: str = '',
@@ -362,18 +331,14 @@ class Arbiter:
         events: list[Event] = []
         if not error and state is None:
             error = 'no state value'
-        reason = self._validate(self._state_stamps, error, stamp_ns, clock_ns, events)
+        reason = self._validate('state', error, stamp_ns, clock_ns, events)
         if reason:
-            self._state_bad = reason
+            self._in.state_bad = reason
             return self._rejected(now_ns, 'state', reason, events)
-        self._state = state
-        self._state_ns = now_ns
-        self._state_bad = ''
-        trigger = self.config.trigger
-        self._state_new = True
-        if trigger == 'paired' and self._nominal_new:
-            self._lead = 'nominal'
-        if trigger == 'state' or (trigger == 'paired' and self._nominal_new):
+        self._in.state = state
+        self._in.state_ns = now_ns
+        self._in.state_bad = ''
+        if self._pairing.state_arrived(self.config.trigger):
             return self._decide(now_ns, tuple(events))
         self._carry += tuple(events)
         return None
@@ -383,22 +348,15 @@ class Arbiter:
                    clock_ns: int | None = None) -> Command | None:
         """Take a nominal command (or why it was refused); return the command due now."""
         events: list[Event] = []
-        reason = self._validate(self._nominal_stamps, error, stamp_ns, clock_ns, events)
+        reason = self._validate('nominal', error, stamp_ns, clock_ns, events)
         if reason:
-            self._nominal_bad = reason
+            self._in.nominal_bad = reason
             return self._rejected(now_ns, 'nominal', reason, events)
-        self._nominal_action = action
-        self._nominal_payload = payload
-        self._nominal_ns = now_ns
-        self._nominal_bad = ''
-        if self.config.trigger == 'paired' and self._owed:
-            # the answer to a rejected state (its stop was published): it pairs with nothing
-            self._owed -= 1
-            self._carry += tuple(events)
-            return None
-        self._nominal_new = True
-        if self.config.trigger == 'paired' and self._state_new:
-            self._lead = 'state'
+        self._in.nominal_action = action
+        self._in.nominal_payload = payload
+        self._in.nominal_ns = now_ns
+        self._in.nominal_bad = ''
+        if self._pairing.nominal_arrived(self.config.trigger):
             return self._decide(now_ns, tuple(events))
         self._carry += tuple(events)
         return None
@@ -410,14 +368,10 @@ class Arbiter:
         problem = self.input_problem(now_ns)
         if problem is None:
             return None
-        if (problem[0] == 'no nominal' and self._state_ns is not None
-                and now_ns - self._state_ns <= self.config.nominal_timeout_ns):
-            # A state waiting for its first nominal gets nominal_timeout to be paired: a stop at
-            # once would answer it in a lock-step simulation before the policy could.
+        if problem[0] == 'no nominal' and self._in.awaits_first_nominal(
+                now_ns, self.config.nominal_timeout_ns):
             return None
         return self._decide(now_ns, ())
-
-    # --- the rule ----------------------------------------------------------------------
 
     def input_problem(self, now_ns: int) -> tuple[str, str] | None:
         """Return ``(stop kind, reason)`` when the input forbids supervising now, else None.
@@ -426,21 +380,8 @@ class Arbiter:
         """
         if not self.active or self.stabilizer is None:
             return 'inactive', self.status
-        if self._state_bad:
-            return 'bad state', self._state_bad
-        if self._nominal_bad:
-            return 'bad nominal', self._nominal_bad
-        if self._state_ns is None:
-            return 'no state', 'no state received yet'
-        age = now_ns - self._state_ns
-        if age > self.config.state_timeout_ns:
-            return 'stale state', f'stale state: none for {age / 1e9:.3f} s'
-        if self._nominal_ns is None:
-            return 'no nominal', 'no nominal command received yet'
-        age = now_ns - self._nominal_ns
-        if age > self.config.nominal_timeout_ns:
-            return 'stale nominal', f'stale nominal command: none for {age / 1e9:.3f} s'
-        return None
+        config = self.config
+        return self._in.problem(now_ns, config.state_timeout_ns, config.nominal_timeout_ns)
 
     def _decide(self, now_ns: int, events: tuple[Event, ...]) -> Command:
         """Return the command of this moment; never raise."""
@@ -451,7 +392,8 @@ class Arbiter:
         except Exception as exc:  # noqa: BLE001 -- a bug must still end in the stop command
             command = self._stop('error', f'internal error: {exc!r}', list(events),
                                  input_problem=True)
-        self._track_learning_action(command)
+        if not (command.kind is Kind.STOP and command.stop_kind in _FORGETTING_STOPS):
+            self._learning.published(command.action, command.step)  # (_stop forgot the step)
         self.last = command
         return command
 
@@ -461,22 +403,21 @@ class Arbiter:
             self._stop_kind = kind
             events.append(Event('stop', reason))
         if input_problem:
-            self._prev_state = None
-            self._step_action = None
+            self._learning.forget()
             self._last_step = None
         return Command(Kind.STOP, self.config.stop_action, reason, tuple(events),
                        stop_kind=kind, decision=decision, step=step)
 
     def _nominal(self, reason: str, events: list[Event], decision: Decision | None = None,
                  step: bool = False) -> Command:
-        return Command(Kind.NOMINAL, self._nominal_action, reason, tuple(events),
-                       payload=self._nominal_payload, decision=decision, step=step)
+        return Command(Kind.NOMINAL, self._in.nominal_action, reason, tuple(events),
+                       payload=self._in.nominal_payload, decision=decision, step=step)
 
     def _rule(self, now_ns: int, events: list[Event]) -> Command:
         problem = self.input_problem(now_ns)
         if problem is not None:
             return self._stop(problem[0], problem[1], events, input_problem=True)
-        if not self._state_new:
+        if not self._pairing.state_new:
             # Between fresh states a command repeats the last control step's; the stabilizer
             # advances one control step per fresh state.
             last = self._last_step
@@ -495,25 +436,20 @@ class Arbiter:
 
     def _step(self, events: list[Event]) -> Command:
         """Consume the fresh state (and, paired, its nominal): one control step."""
-        self._state_new = False
-        self._nominal_new = False
-        state = self._state
+        self._pairing.consume()
+        state = self._in.state
         stabilizer = self.stabilizer
         if state is None or stabilizer is None:  # input_problem rules both out
             raise RuntimeError('a control step without a state or a stabilizer')
-        if self.learning and self._prev_state is not None and self._step_action is not None:
-            try:
-                stabilizer.learn(self._prev_state, int(self._step_action), state)
-                self.learned += 1
-            except SelfStabError:
-                self.not_learned += 1
-        self._prev_state = state
+        self._learning.fresh_state(stabilizer, state)
         if not self.enabled:
             self._stop_kind = ''
             return self._nominal('disabled: nominal passed through', events, step=True)
         decision = stabilizer.step(state)
         for ev in decision.events:
-            self._count(ev)
+            self.recoveries[ev.kind] = self.recoveries.get(ev.kind, 0) + 1
+            if ev.kind == 'ended':
+                self.last_recovery_time = ev.steps
             events.append(Event(ev.kind, ev.reason, ev.extent, ev.steps, ev.nudges,
                                 decision.target))
         mode = decision.mode
@@ -523,47 +459,11 @@ class Arbiter:
                               decision=decision, step=True)
         self._stop_kind = ''
         if mode is Mode.SAFE:
-            self._between_recoveries()
-            return self._nominal('safe: Z holds', events, decision, True)
-        if mode is Mode.NUDGE and decision.action is not None:
+            self.stabilizer = self._handoff.between_recoveries(stabilizer,
+                                                               self._learning.learned > 0)
+        elif mode is Mode.NUDGE and decision.action is not None:
             self.nudges += 1
-            return Command(Kind.ACTION, int(decision.action), 'stabilizing nudge',
-                           tuple(events), decision=decision, step=True)
-        if self.config.between_nudges == 'nominal':
-            return self._nominal(f'recovering, {decision.reason or "between nudges"}: '
-                                 'nominal', events, decision, True)
-        return Command(Kind.HOLD, self.config.hold_action,
-                       f'recovering, {decision.reason or "between nudges"}: hold',
-                       tuple(events), decision=decision, step=True)
-
-    def _count(self, event: RecoveryEvent) -> None:
-        self.recoveries[event.kind] = self.recoveries.get(event.kind, 0) + 1
-        if event.kind == 'ended':
-            self.last_recovery_time = event.steps
-
-    def _between_recoveries(self) -> None:
-        """Apply a pending stabilizer, or refresh learned targets, while no recovery runs."""
-        if self.stabilizer is not None and self.stabilizer.recovering:
-            return  # inside Z during the exit hysteresis: the recovery still runs
-        if self._pending_stabilizer is not None:
-            self.stabilizer = self._pending_stabilizer
-            self._pending_stabilizer = None
-            return
-        if self.learned and self.stabilizer is not None:
-            # Learned targets wait in the index's linear tail; fold them into the KD-tree
-            # while no recovery runs (amortised: it rebuilds only when the tail has grown).
-            self.stabilizer.maintain()
-
-    def _track_learning_action(self, command: Command) -> None:
-        """Keep the action of the current learning step (None once commands were mixed)."""
-        if command.kind is Kind.STOP and command.stop_kind in INPUT_STOPS + ('error',):
-            return  # _stop already forgot the step
-        if command.step:
-            self._step_action = command.action
-        elif command.action != self._step_action:
-            self._step_action = None
-
-    # --- status ------------------------------------------------------------------------
+        return command_for(decision, self.config, self._in, tuple(events))
 
     @property
     def recovering(self) -> bool:
@@ -574,12 +474,12 @@ class Arbiter:
     @property
     def decision(self) -> Decision | None:
         """The decision behind the current output; None while stopped for an input problem."""
-        if self.last.kind is Kind.STOP and self.last.stop_kind in INPUT_STOPS + ('error',):
+        if self.last.kind is Kind.STOP and self.last.stop_kind in _FORGETTING_STOPS:
             return None
         step = self._last_step
         return step.decision if step is not None else None
 
     def flush_refresh(self) -> None:
         """Fold learned targets into the index now unless a recovery runs (e.g. before saving)."""
-        if self.stabilizer is not None and not self.stabilizer.recovering:
-            self.stabilizer.maintain()
+        if self.stabilizer is not None:
+            self._handoff.fold_targets(self.stabilizer)
