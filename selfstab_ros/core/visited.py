@@ -16,6 +16,8 @@ Bounding Psi for continuous states (a robot idling for hours must not grow it wi
 * ``capacity``: at most this many states, a uniform sample of all distinct states offered
   (reservoir sampling, Algorithm R) drawn with a generator seeded by ``seed``: the same
   stream always gives the same set.
+
+The last two are the pieces in :mod:`selfstab_ros.core.visited_bounds`.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from scipy.spatial import cKDTree
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.validation import as_state, as_states
+from selfstab_ros.core.visited_bounds import Reservoir, StateKeys
 
 FloatArray = NDArray[np.float64]
 
@@ -48,9 +51,6 @@ class VisitedStates:
         capacity: the most states kept (0: no limit); past it a seeded reservoir sample.
         seed: seed of the reservoir's generator.
 
-    Attributes:
-        seen: how many distinct states were offered in all (kept or not).
-
     """
 
     def __init__(self, dim: int, metric: Metric, *, deduplicate: bool = False,
@@ -61,23 +61,16 @@ class VisitedStates:
             raise InvalidInputError(f'state dimension must be a positive integer, got {dim!r}')
         self.dim = int(dim)
         self.metric = metric
-        self.deduplicate = bool(deduplicate)
-        self.cell_size: tuple[float, ...] | None = _cell_size(cell_size, self.dim)
-        if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) \
-                or capacity < 0:
-            raise ConfigError(f'visited capacity must be an integer >= 0, got {capacity!r}')
-        self.capacity = int(capacity)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ConfigError(f'visited seed must be an integer >= 0, got {seed!r}')
-        self.seed = int(seed)
-        self.seen = 0
-        self._rng = np.random.default_rng(self.seed)
-        self._cells = None if self.cell_size is None else np.asarray(self.cell_size)
+        self._keys = StateKeys(self.dim, deduplicate, cell_size)
+        self._reservoir = Reservoir(capacity, seed)
+        # the bounding parameters, fixed for the set's life
+        self.deduplicate = self._keys.deduplicate
+        self.cell_size = self._keys.cell_size
+        self.capacity = self._reservoir.capacity
+        self.seed = self._reservoir.seed
         size = 1024 if self.capacity == 0 else min(1024, self.capacity)
         self._data: FloatArray = np.empty((max(size, 1), self.dim), dtype=np.float64)
         self._n = 0
-        self._seen: dict[bytes, int] = {}  # key -> slot, when keys are kept
-        self._keys: list[bytes | None] = []  # slot -> key
         self._tree: Any = None
         self._indexed = 0
         self._stale: set[int] = set()  # indexed slots overwritten since the last rebuild
@@ -92,7 +85,16 @@ class VisitedStates:
     @property
     def keyed(self) -> bool:
         """Whether states are de-duplicated (exactly or by cell)."""
-        return self.deduplicate or self.cell_size is not None
+        return self._keys.keyed
+
+    @property
+    def seen(self) -> int:
+        """How many distinct states were offered in all (kept or not)."""
+        return self._reservoir.seen
+
+    @seen.setter
+    def seen(self, value: int) -> None:
+        self._reservoir.seen = value
 
     @property
     def states(self) -> FloatArray:
@@ -112,11 +114,6 @@ class VisitedStates:
         return VisitedStates(self.dim, metric or self.metric, deduplicate=self.deduplicate,
                              cell_size=self.cell_size, capacity=self.capacity, seed=self.seed)
 
-    def _key(self, row: FloatArray) -> bytes:
-        if self._cells is not None:
-            return np.floor(row / self._cells).astype(np.int64).tobytes()
-        return row.tobytes()
-
     def add(self, state: Any) -> bool:
         """Add one state; return whether it was kept (new, and drawn when at capacity)."""
         return self.add_many(as_state(state, self.dim)[None, :]) == 1
@@ -124,23 +121,23 @@ class VisitedStates:
     def add_many(self, states: Any) -> int:
         """Add an (n, dim) batch of states in order; return how many were kept."""
         batch = as_states(states, self.dim)
-        keyed = self.keyed
+        keys, reservoir = self._keys, self._reservoir
         kept = 0
-        if not keyed and self.capacity == 0:
+        if not keys.keyed and reservoir.capacity == 0:
             self._append(batch, [None] * batch.shape[0])
-            self.seen += batch.shape[0]
+            reservoir.seen += batch.shape[0]
             return batch.shape[0]
         pending: list[int] = []
         pending_keys: list[bytes | None] = []
         pending_set: set[bytes] = set()
         for i, row in enumerate(batch):
-            key = self._key(row) if keyed else None
+            key = keys.key_or_none(row)
             if key is not None:
-                if key in self._seen or key in pending_set:
+                if key in keys or key in pending_set:
                     continue
                 pending_set.add(key)
-            self.seen += 1
-            if self.capacity == 0 or self._n + len(pending) < self.capacity:
+            reservoir.seen += 1
+            if reservoir.has_room(self._n + len(pending)):
                 pending.append(i)
                 pending_keys.append(key)
                 continue
@@ -149,8 +146,8 @@ class VisitedStates:
                 self._append(batch[pending], pending_keys)
                 kept += len(pending)
                 pending, pending_keys = [], []
-            j = int(self._rng.integers(0, self.seen))
-            if j < self.capacity:
+            j = reservoir.draw()
+            if j is not None:
                 self._replace(j, row, key)
                 kept += 1
         if pending:
@@ -171,20 +168,12 @@ class VisitedStates:
             grown[:self._n] = self._data[:self._n]
             self._data = grown
         self._data[self._n:need] = batch
-        for slot, key in enumerate(keys, start=self._n):
-            self._keys.append(key)
-            if key is not None:
-                self._seen[key] = slot
+        self._keys.append(self._n, keys)
         self._n = need
 
     def _replace(self, slot: int, row: FloatArray, key: bytes | None) -> None:
-        old = self._keys[slot]
-        if old is not None:
-            self._seen.pop(old, None)
         self._data[slot] = row
-        self._keys[slot] = key
-        if key is not None:
-            self._seen[key] = slot
+        self._keys.replace(slot, key)
         if slot < self._indexed and slot not in self._stale:
             self._stale.add(slot)
             self._stale_list.append(slot)
@@ -210,10 +199,7 @@ class VisitedStates:
         if out.capacity and batch.shape[0] > out.capacity:
             raise ConfigError(f'{batch.shape[0]} visited states exceed capacity {out.capacity}')
         out.add_many(batch)
-        if isinstance(seen, bool) or not isinstance(seen, (int, np.integer)) or seen < out.seen:
-            raise ConfigError(f'visited seen count {seen!r} is below the {out.seen} states kept')
-        out.seen = int(seen)
-        out._rng = np.random.default_rng([out.seed, out.seen])
+        out._reservoir.continue_from(seen)
         return out
 
     def merge(self, other: VisitedStates) -> int:
@@ -229,13 +215,7 @@ class VisitedStates:
                               f'{self.dim}')
         theirs = other.states
         if self.keyed:
-            fresh, keys = [], set()
-            for i, row in enumerate(theirs):
-                key = self._key(row)
-                if key not in self._seen and key not in keys:
-                    keys.add(key)
-                    fresh.append(i)
-            theirs = theirs[fresh]
+            theirs = theirs[self._keys.new_rows(theirs)]
         # Distinct states of other's stream new to ours: exact when other kept all it saw,
         # else estimated from the share of its kept states that are new to us.
         offered = len(theirs)
@@ -247,21 +227,14 @@ class VisitedStates:
             self.seen = total
             return kept
         both = np.concatenate([self._data[:self._n], theirs])
-        w_mine = self.seen / self._n if self._n else 0.0
-        weights = np.concatenate([np.full(self._n, w_mine),
-                                  np.full(len(theirs), offered / len(theirs))])
-        keep = np.sort(self._rng.choice(len(both), size=self.capacity, replace=False,
-                                        p=weights / weights.sum()))
+        keep = self._reservoir.merged_sample(self._n, len(theirs), offered)
         kept_theirs = int(np.sum(keep >= self._n))
         self._data = np.empty((self.capacity, self.dim), dtype=np.float64)
         self._n = 0
-        self._seen.clear()
         self._keys.clear()
-        self._tree, self._indexed = None, 0
-        self._stale.clear()
-        self._stale_list.clear()
+        self.rebuild()  # empty: drops the index
         rows = both[keep]
-        self._append(rows, [self._key(r) for r in rows] if self.keyed else [None] * len(rows))
+        self._append(rows, [self._keys.key_or_none(r) for r in rows])
         self.seen = total
         return kept_theirs
 
@@ -365,15 +338,3 @@ class VisitedStates:
         out.seen = max(out.seen, self.seen)
         return out
 
-
-def _cell_size(value: float | Sequence[float] | None, dim: int) -> tuple[float, ...] | None:
-    if value is None:
-        return None
-    try:
-        cells = np.broadcast_to(np.asarray(value, dtype=np.float64), (dim,))
-    except (TypeError, ValueError):
-        raise ConfigError(
-            f'visited cell_size must be one number or {dim} numbers, got {value!r}') from None
-    if not np.all(np.isfinite(cells)) or np.any(cells <= 0):
-        raise ConfigError(f'visited cell_size must be finite and > 0, got {value!r}')
-    return tuple(float(c) for c in cells)
