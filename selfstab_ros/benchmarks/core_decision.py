@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import csv
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,9 @@ from selfstab_ros.core import (
     SignStateChanges,
     Stabilizer,
     StabilizerConfig,
+    strategies,
 )
+from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig
 
 
 def random_walks(n: int, rng: np.random.Generator, length: int = 1000) -> np.ndarray:
@@ -109,10 +111,47 @@ def steady_step_us(stabilizer: Stabilizer, state: np.ndarray, count: int) -> flo
     return float(np.median(batches))
 
 
+def _arbiter_stepper(stabilizer: Stabilizer, state: np.ndarray) -> Callable[[], object]:
+    """One supervisor control step through the Arbiter, as the node's callbacks make it.
+
+    With ``trigger: state``: ``on_nominal`` then ``on_state`` (validation, the rule, the
+    stabilizer's decision, the command), 20 ms apart.
+    """
+    arbiter = Arbiter(ArbiterConfig(trigger='state'), stabilizer)
+    arbiter.set_active(True, 'active')
+    clock = [0]
+
+    def step() -> object:
+        clock[0] += 20_000_000
+        arbiter.on_nominal(clock[0], 0, payload=0)
+        return arbiter.on_state(clock[0], state)
+    return step
+
+
+def paired_us(before: Callable[[], object], after: Callable[[], object],
+              count: int) -> tuple[list[float], list[float]]:
+    """Us per call of two step functions, per batch of 100 calls, the batches alternating.
+
+    Alternating keeps the load of a shared machine the same for both.
+    """
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(max(1, count // 100)):
+        for fn, out in ((before, times[0]), (after, times[1])):
+            t0 = time.perf_counter()
+            for _ in range(100):
+                fn()
+            out.append((time.perf_counter() - t0) * 1e4)
+    return times
+
+
 def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float | str]]:
     """Return the fixed per-decision cost: a safe step, and a recovering step that nudges.
 
     The state is held outside Z, so every step is a nudge of one recovery (no target lookup).
+    Each is timed on the Stabilizer alone and through the Arbiter, with the scalar fast paths
+    of the nudge choice (``after``) and with the numpy path they replaced (``before``:
+    built with ``strategies.SMALL_DIM`` = 0, the path larger states still take), in the same
+    run, in alternating batches.
     """
     grid = grid_model(10**4, rng)
     cont = continuous_model(10**4, rng, 'walks')
@@ -121,16 +160,35 @@ def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float
         s = rng.uniform(-1, 1, size=(4000, 8))
         store.add_many(s, rng.integers(0, 4, size=4000), s + rng.normal(size=(4000, 8)) * 0.01)
     rows: list[dict[str, float | str]] = []
+    fast_dim = strategies.SMALL_DIM
     for kind, model, safe, outside in (
             ('2-D grid', grid, np.array([150.0, 150.0]), np.array([50.0, 150.0])),
             ('8-D', cont, np.zeros(8), np.full(8, 1.5))):
         for strategy in ('greedy', 'lookahead'):
-            stabilizer = Stabilizer(model, StabilizerConfig(strategy=strategy))
-            safe_us = steady_step_us(stabilizer, safe, count)
-            stabilizer.step(outside)
-            recovering_us = steady_step_us(stabilizer, outside, count)
-            rows.append(dict(states=kind, strategy=strategy, safe_us=safe_us,
-                             recovering_us=recovering_us))
+            steppers: dict[str, list[Callable[[], object]]] = {}
+            for small_dim in (0, fast_dim):
+                strategies.SMALL_DIM = small_dim
+                try:
+                    config = StabilizerConfig(strategy=strategy)
+                    safe_stab, rec_stab = Stabilizer(model, config), Stabilizer(model, config)
+                    rec_stab.step(outside)
+                    rec_arbiter = _arbiter_stepper(Stabilizer(model, config), outside)
+                    rec_arbiter()
+                    for what, fn in (
+                            ('safe_us', lambda st=safe_stab, x=safe: st.step(x)),
+                            ('recovering_us', lambda st=rec_stab, x=outside: st.step(x)),
+                            ('arbiter_safe_us',
+                             _arbiter_stepper(Stabilizer(model, config), safe)),
+                            ('arbiter_recovering_us', rec_arbiter)):
+                        steppers.setdefault(what, []).append(fn)
+                finally:
+                    strategies.SMALL_DIM = fast_dim
+            row: dict[str, float | str] = dict(states=kind, strategy=strategy)
+            for what, (before, after) in steppers.items():
+                for path, times in zip(('before', 'after'), paired_us(before, after, count)):
+                    row[f'{what}_{path}'] = float(np.median(times))
+                    row[f'{what}_{path}_min'] = float(np.min(times))
+            rows.append(row)
     return rows
 
 
@@ -148,11 +206,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.quick:
         args.sizes, args.queries = [10**3, 10**4, 10**5], 100
     rng = np.random.default_rng(args.seed)
-    print('| states | strategy | safe step median us | recovering (nudge) step median us |')
-    print('|---|---|---|---|')
+    print('Fixed cost per decision in us, median (fastest batch of 100), before (the numpy '
+          'path) -> after (the fast paths), the batches alternating in the same run; the ratio '
+          'is of the fastest batches (the least disturbed by other load):')
+    print('| states | strategy | safe step | recovering (nudge) step | safe, through the '
+          'Arbiter | recovering, through the Arbiter |')
+    print('|---|---|---|---|---|---|')
     for r in fixed_overhead(20 * args.queries, rng):
-        print(f"| {r['states']} | {r['strategy']} | {r['safe_us']:.1f} | "
-              f"{r['recovering_us']:.1f} |", flush=True)
+        cells = []
+        for what in ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us'):
+            before, after = float(r[f'{what}_before']), float(r[f'{what}_after'])
+            low_b, low_a = float(r[f'{what}_before_min']), float(r[f'{what}_after_min'])
+            cells.append(f'{before:.1f} ({low_b:.1f}) -> {after:.1f} ({low_a:.1f}): '
+                         f'{low_b / low_a:.2f}x')
+        print(f"| {r['states']} | {r['strategy']} | {' | '.join(cells)} |", flush=True)
     if args.overhead_only:
         return 0
     rows = []
