@@ -7,12 +7,15 @@ the topics, services, diagnostics and events a single supervisor process has. Th
 come from the same file as ROS applies it to any node: ``/**`` for every robot, then the
 robot's own ``/<namespace>/supervisor`` section. Robots that name the same model file share one
 loaded copy while they only read it; a robot that learns (``learning: true``, or ``~/learn``
-later) gets a copy of its own. See docs/fleet.md (layout, executor choice, deployment).
+later) gets a copy of its own. Every robot's watchdog and diagnostics timers run on one
+shared timer per period (:class:`SharedTimers`), and the heap built at start is frozen out
+of the garbage collector's way. See docs/fleet.md (layout, executor choice, deployment).
 """
 from __future__ import annotations
 
+import gc
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -23,7 +26,8 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.node_main import run_node
 from selfstab_ros.supervisor.node import SupervisorNode, make_executor, spin
 
-__all__ = ['EXECUTORS', 'Fleet', 'SharedModels', 'main', 'robot_namespaces']
+__all__ = ['EXECUTORS', 'Fleet', 'SharedModels', 'SharedTimer', 'SharedTimers', 'main',
+           'robot_namespaces']
 
 #: the fleet's executors; the default is the first (the evidence is in docs/fleet.md)
 EXECUTORS = ('events', 'single_threaded')
@@ -53,6 +57,105 @@ class SharedModels:
     def files(self) -> int:
         """How many distinct files are shared."""
         return len(self._shared)
+
+
+class SharedTimer:
+    """One robot's periodic callback on the fleet's shared timer of its period.
+
+    It offers what a supervisor uses of an rclpy ``Timer``: ``timer_period_ns`` (settable: a
+    new period moves it to that period's timer) and ``cancel``.
+    """
+
+    __slots__ = ('_timers', '_period_ns', 'callback', 'robot')
+
+    def __init__(self, timers: SharedTimers, period_ns: int, callback: Callable[[], Any],
+                 robot: Any) -> None:
+        """Register ``callback`` of ``robot`` every ``period_ns`` (:meth:`SharedTimers.create`)."""
+        self._timers = timers
+        self._period_ns = period_ns
+        self.callback = callback
+        self.robot = robot
+        timers._join(self)
+
+    @property
+    def timer_period_ns(self) -> int:
+        """The period in nanoseconds."""
+        return self._period_ns
+
+    @timer_period_ns.setter
+    def timer_period_ns(self, period_ns: int) -> None:
+        self._timers._leave(self)
+        self._period_ns = int(period_ns)
+        self._timers._join(self)
+
+    def cancel(self) -> None:
+        """Stop calling the callback."""
+        self._timers._leave(self)
+
+
+class SharedTimers:
+    """One rclpy timer of the fleet node per distinct period, calling every robot's in turn.
+
+    A hundred robots' 50 Hz watchdogs are one timer callback per period instead of a hundred
+    executor dispatches. A callback that raises is that robot's error: it is reported on that
+    robot, which publishes its stop command, and the other robots' callbacks still run.
+    """
+
+    def __init__(self, node: Node) -> None:
+        """Create the timers on ``node`` (the fleet node), as periods are asked for."""
+        self.node = node
+        self._groups: dict[int, tuple[Any, list[SharedTimer]]] = {}
+
+    def create(self, period_s: float, callback: Callable[[], Any],
+               robot: Any) -> SharedTimer:
+        """Call ``callback`` every ``period_s`` seconds on the shared timer of that period."""
+        return SharedTimer(self, int(round(period_s * 1e9)), callback, robot)
+
+    def for_robot(self, robot: Any) -> Callable[[float, Callable[[], Any]], SharedTimer]:
+        """Return ``create`` bound to ``robot``, shaped like ``Node.create_timer``."""
+        return lambda period_s, callback: self.create(period_s, callback, robot)
+
+    @property
+    def periods(self) -> dict[float, int]:
+        """Per period in seconds, how many callbacks its timer runs."""
+        return {ns / 1e9: len(members) for ns, (_, members) in sorted(self._groups.items())}
+
+    def remove_robot(self, robot: Any) -> None:
+        """Drop every callback of ``robot`` (before it is destroyed)."""
+        for _, members in list(self._groups.values()):
+            for member in [m for m in members if m.robot is robot]:
+                self._leave(member)
+
+    def _join(self, member: SharedTimer) -> None:
+        group = self._groups.get(member.timer_period_ns)
+        if group is None:
+            period_ns = member.timer_period_ns
+            timer = self.node.create_timer(period_ns / 1e9, lambda: self._fire(period_ns))
+            group = self._groups[period_ns] = (timer, [])
+        group[1].append(member)
+
+    def _leave(self, member: SharedTimer) -> None:
+        group = self._groups.get(member.timer_period_ns)
+        if group is None or member not in group[1]:
+            return
+        group[1].remove(member)
+        if not group[1]:
+            self.node.destroy_timer(group[0])
+            del self._groups[member.timer_period_ns]
+
+    def _fire(self, period_ns: int) -> None:
+        group = self._groups.get(period_ns)
+        if group is None:
+            return
+        for member in tuple(group[1]):
+            try:
+                member.callback()
+            except Exception as exc:  # noqa: BLE001 -- one robot's bug must not stop the rest
+                try:
+                    member.robot.report_error('timer', exc)
+                    member.robot.publish_stop()
+                except Exception:  # noqa: BLE001, S110 -- the context is going down
+                    pass
 
 
 def robot_namespaces(names: Sequence[str]) -> list[str]:
@@ -109,6 +212,7 @@ class Fleet:
         self.executor_kind = str(kind)
         self.namespaces = robot_namespaces([n for n in declared if n])
         self.models = SharedModels()
+        self.timers = SharedTimers(self.node)
         self.robots: dict[str, SupervisorNode] = {}
         overrides = robot_overrides or {}
         try:
@@ -116,7 +220,7 @@ class Fleet:
                 try:
                     self.robots[ns] = SupervisorNode(
                         'supervisor', namespace=ns, context=context, models=self.models,
-                        parameter_overrides=list(overrides.get(ns, [])))
+                        timers=self.timers, parameter_overrides=list(overrides.get(ns, [])))
                 except ConfigError as exc:
                     raise ConfigError(f'{ns}/supervisor: {exc}') from None
         except BaseException:
@@ -142,6 +246,17 @@ class Fleet:
             executor.add_node(node)
         return executor
 
+    @staticmethod
+    def freeze_heap() -> None:
+        """Move everything built so far out of the garbage collector's generations.
+
+        Models, nodes and messages built at start live as long as the process; frozen, the
+        collector's full passes no longer walk them while the robots run (docs/fleet.md
+        measures it).
+        """
+        gc.collect()
+        gc.freeze()
+
     def report_error(self, where: str, exc: BaseException) -> None:
         """An exception escaped spin: which robot's is unknown, so every robot counts it."""
         for robot in self.robots.values():
@@ -155,6 +270,7 @@ class Fleet:
     def destroy_node(self) -> None:
         """Destroy every robot's supervisor, then the fleet node."""
         for robot in reversed(list(self.robots.values())):
+            self.timers.remove_robot(robot)
             robot.destroy_node()
         self.robots.clear()
         self.node.destroy_node()
@@ -164,7 +280,9 @@ def main(args: list[str] | None = None) -> None:
     """Run the fleet until shutdown (``ros2 run selfstab_ros fleet``)."""
 
     def spin_fleet(fleet: Fleet) -> None:
-        spin(fleet.make_executor(), fleet.context, fleet)
+        executor = fleet.make_executor()
+        fleet.freeze_heap()
+        spin(executor, fleet.context, fleet)
 
     run_node('fleet', Fleet, args, spin_fleet)
 

@@ -74,11 +74,12 @@ class SupervisorNode(LifecycleNode):
     """Runtime safety supervision by self-stabilization (see the module docstring)."""
 
     def __init__(self, node_name: str = 'supervisor', *, models: ModelLoader | None = None,
-                 **kwargs: Any) -> None:
+                 timers: Any = None, **kwargs: Any) -> None:
         """Declare parameters, create topics, services and timers; block on nothing.
 
         ``models`` loads the model on configure (default: :func:`load_model`); a fleet passes
-        one that shares a read-only model among its robots.
+        one that shares a read-only model among its robots, and ``timers`` (its
+        ``SharedTimers``) that runs the watchdog and diagnostics on one timer per period.
         """
         super().__init__(node_name, **kwargs)
         self._load_model = models or load_model
@@ -110,8 +111,9 @@ class SupervisorNode(LifecycleNode):
         self.create_service(Trigger, '~/save_model', self._on_save_model)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(SetBool, '~/learn', self._on_learn)
-        self._timer = self.create_timer(1.0 / p.rate_hz, self._on_timer)
-        self._diag_timer = self.create_timer(p.diagnostics_period, self._on_diagnostics)
+        make_timer = self.create_timer if timers is None else timers.for_robot(self)
+        self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
+        self._diag_timer = make_timer(p.diagnostics_period, self._on_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._guard_services()

@@ -177,3 +177,47 @@ def test_a_robot_whose_model_does_not_load_stays_stopped_alone(context, tmp_path
     finally:
         executor.shutdown()
         fleet.destroy_node()
+
+
+def test_robots_timers_are_one_shared_timer_per_period(context, tmp_path):
+    model = maze_like_model(tmp_path / 'grid.npz')
+    names = ['r0', 'r1', 'r2']
+    fleet = Fleet(context, robots=names, robot_overrides={
+        f'/{n}': robot_params(model, rate_hz=20.0 if n == 'r2' else 10.0,
+                              diagnostics_period=1.0) for n in names})
+    executor = fleet.make_executor()
+    try:
+        # watchdogs at 0.1 s (two robots) and 0.05 s (one), diagnostics at 1 s (all three)
+        assert fleet.timers.periods == {0.05: 1, 0.1: 2, 1.0: 3}
+        assert len(list(fleet.node.timers)) == 3
+        r0, r1, r2 = (fleet.robots[f'/{n}'] for n in names)
+        # a robot's rate change moves its watchdog to that period's timer
+        r1.set_parameters([Parameter('rate_hz', value=20.0)])
+        assert fleet.timers.periods == {0.05: 2, 0.1: 1, 1.0: 3}
+        spin_until(executor, lambda: all(r.active for r in fleet.robots.values()),
+                   what='autostart')
+
+        # One robot's watchdog raises: that robot reports it and stops; the others' run on.
+        ticks = {n: 0 for n in names}
+
+        def counting(robot, name, fail=False):
+            original = robot._on_timer
+
+            def tick():
+                ticks[name] += 1
+                if fail:
+                    raise RuntimeError('injected watchdog fault')
+                original()
+            return tick
+        for robot, name in ((r0, 'r0'), (r1, 'r1'), (r2, 'r2')):
+            for member in fleet.timers._groups[int(robot._timer.timer_period_ns)][1]:
+                if member.robot is robot and member.callback == robot._on_timer:
+                    member.callback = counting(robot, name, fail=name == 'r1')
+        spin_until(executor, lambda: min(ticks.values()) >= 5, what='watchdog ticks')
+        assert r1.errors >= 5 and r0.errors == 0 and r2.errors == 0
+        fleet.timers.remove_robot(r2)
+        assert fleet.timers.periods == {0.05: 1, 0.1: 1, 1.0: 2}
+    finally:
+        executor.shutdown()
+        fleet.destroy_node()
+    assert fleet.timers.periods == {}
