@@ -187,6 +187,31 @@ def command_for(decision: Decision, config: ArbiterConfig, inputs: LatestInputs,
                    decision=decision, step=True)
 
 
+class _CommandTable:
+    """:func:`command_for`, reusing the last safe step's command while it would be equal.
+
+    Commands are immutable, so the common step (safe, no events, the same nominal) needs no
+    new one.
+    """
+
+    __slots__ = ('_safe',)
+
+    def __init__(self) -> None:
+        self._safe: Command | None = None
+
+    def command(self, decision: Decision, config: ArbiterConfig, inputs: LatestInputs,
+                events: tuple[Event, ...]) -> Command:
+        """Return ``command_for(decision, config, inputs, events)``."""
+        if decision.mode is not Mode.SAFE or events:
+            return command_for(decision, config, inputs, events)
+        cached = self._safe
+        if (cached is None or cached.decision is not decision
+                or cached.payload is not inputs.nominal_payload
+                or cached.action != inputs.nominal_action):
+            cached = self._safe = command_for(decision, config, inputs, ())
+        return cached
+
+
 class Arbiter:
     """The input state machine and the decision -> command rule (see the module docstring)."""
 
@@ -210,6 +235,7 @@ class Arbiter:
         self.last: Command = Command(Kind.STOP, self.config.stop_action, self.status,
                                      stop_kind='inactive')
         self._handoff = StabilizerHandoff()
+        self._commands = _CommandTable()
         self._stop_kind = ''
         self._carry: tuple[Event, ...] = ()  # events waiting for the next published command
         self._lockstep_ns = 0
@@ -385,8 +411,9 @@ class Arbiter:
 
     def _decide(self, now_ns: int, events: tuple[Event, ...]) -> Command:
         """Return the command of this moment; never raise."""
-        events = self._carry + events
-        self._carry = ()
+        if self._carry:
+            events = self._carry + events
+            self._carry = ()
         try:
             command = self._rule(now_ns, list(events))
         except Exception as exc:  # noqa: BLE001 -- a bug must still end in the stop command
@@ -463,7 +490,7 @@ class Arbiter:
                                                                self._learning.learned > 0)
         elif mode is Mode.NUDGE and decision.action is not None:
             self.nudges += 1
-        return command_for(decision, self.config, self._in, tuple(events))
+        return self._commands.command(decision, self.config, self._in, tuple(events))
 
     @property
     def recovering(self) -> bool:
