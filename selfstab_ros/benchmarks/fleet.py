@@ -274,6 +274,9 @@ class Point:
     generator_cpu_pct: float
     generator_late_share: float
     load_1min: float
+    #: CPU of the processes under test per state answered, in us: what a state costs, which
+    #: (unlike CPU per robot) stays meaningful when the machine is overloaded
+    cpu_us_per_state: float = math.nan
 
 
 def measure_point(mode: str, n: int, args: argparse.Namespace, model: Path,
@@ -331,7 +334,7 @@ def measure_point(mode: str, n: int, args: argparse.Namespace, model: Path,
                  float(all_lat.max()) if all_lat.size else math.nan,
                  missed / sent if sent else math.nan, cpu_total / n, cpu_total, len(shards),
                  100.0 * (gen1 - gen0) / wall, late / periods if periods else math.nan,
-                 os.getloadavg()[0])
+                 os.getloadavg()[0], 1e6 * (cpu1 - cpu0) / answered if answered else math.nan)
 
 
 # --- report --------------------------------------------------------------------------------
@@ -340,12 +343,13 @@ def measure_point(mode: str, n: int, args: argparse.Namespace, model: Path,
 def table(points: Sequence[Point]) -> str:
     """Return the markdown table of the points."""
     lines = ['| mode | N | p50 ms | p99 ms | max ms | missed | CPU/robot % | CPU total % | '
-             'shards | generator CPU % | generator late | sent/answered | load |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|---|']
+             'CPU us/state | shards | generator CPU % | generator late | sent/answered | load |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for p in points:
         lines.append(f'| {p.mode} | {p.robots} | {p.p50_ms:.2f} | {p.p99_ms:.2f} | '
                      f'{p.max_ms:.1f} | {100 * p.missed_share:.2f}% | {p.cpu_per_robot_pct:.2f} | '
-                     f'{p.cpu_total_pct:.0f} | {p.generator_shards} | {p.generator_cpu_pct:.0f} | '
+                     f'{p.cpu_total_pct:.0f} | {p.cpu_us_per_state:.0f} | {p.generator_shards} | '
+                     f'{p.generator_cpu_pct:.0f} | '
                      f'{100 * p.generator_late_share:.2f}% | {p.sent}/{p.answered} | '
                      f'{p.load_1min:.1f} |')
     return '\n'.join(lines)
@@ -432,6 +436,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='executor of the processes under test')
     parser.add_argument('--csv', type=Path, help='write the points here')
     parser.add_argument('--png', type=Path, help='draw the cost curve here')
+    parser.add_argument('--quick', action='store_true',
+                        help='a smoke run: N = 1, 10, 100, 3 s per point (about 2 minutes)')
     parser.add_argument('--from-csv', type=Path,
                         help='measure nothing: print and draw the points of this CSV')
     parser.add_argument('--shard', help=argparse.SUPPRESS)
@@ -439,6 +445,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--phase', type=float, default=0.0, help=argparse.SUPPRESS)
     parser.add_argument('--relay-fleet', help=argparse.SUPPRESS)
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.quick:
+        args.robots, args.seconds = [1, 10, 100], 3.0
     if args.shard:
         return shard_main(args.shard.split(','), args.first_index, args.rate, args.seconds,
                           args.phase)
@@ -453,6 +461,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     _isolate_network()
     from selfstab_ros.testing import maze_like_model
     points: list[Point] = []
+    started = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         model = maze_like_model(tmp / 'grid.npz')
@@ -470,12 +479,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 points.append(point)
                 print(f'  {mode} N={n}: p50 {point.p50_ms:.2f} ms, p99 {point.p99_ms:.2f} ms, '
                       f'missed {100 * point.missed_share:.2f}%, CPU/robot '
-                      f'{point.cpu_per_robot_pct:.2f}%, generator late '
+                      f'{point.cpu_per_robot_pct:.2f}%, CPU/state {point.cpu_us_per_state:.0f} '
+                      f'us, generator late '
                       f'{100 * point.generator_late_share:.2f}%', flush=True)
     load = os.getloadavg()
     print(f'\n{args.rate:g} Hz per robot, {args.seconds:g} s per point, ROS_DOMAIN_ID '
           f'{os.environ["ROS_DOMAIN_ID"]}, discovery LOCALHOST; load average at the end '
-          f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores')
+          f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; the run took '
+          f'{time.monotonic() - started:.0f} s')
     print(table(points))
     if args.csv:
         write_csv(points, args.csv)

@@ -32,6 +32,7 @@ def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path):
     assert point.generator_shards == 2
     assert 0 < point.p50_ms <= point.p99_ms <= point.max_ms
     assert point.cpu_total_pct > 0 and point.cpu_per_robot_pct == point.cpu_total_pct / 2
+    assert point.cpu_us_per_state > 0
     bench.write_csv([point], tmp_path / 'fleet.csv')
     with open(tmp_path / 'fleet.csv', encoding='utf-8') as f:
         rows = list(csv.DictReader(f))
@@ -39,3 +40,14 @@ def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path):
     bench.plot([point], tmp_path / 'fleet.png')
     assert os.path.getsize(tmp_path / 'fleet.png') > 1000
     assert '| fleet | 2 |' in bench.table([point])
+    assert bench.read_csv(tmp_path / 'fleet.csv') == [point]
+
+
+def test_csv_of_an_earlier_run_without_the_cost_per_state_still_reads(tmp_path):
+    path = tmp_path / 'old.csv'
+    names = [f.name for f in bench.fields(bench.Point)][:-1]
+    values = ['fleet', '10', '50.0', '10.0', '5000', '5000', '1.6', '6.2', '9.0', '0.0016',
+              '0.98', '9.8', '1', '8.0', '0.004', '3.1']
+    path.write_text(','.join(names) + '\n' + ','.join(values) + '\n')
+    (point,) = bench.read_csv(path)
+    assert point.robots == 10 and point.cpu_us_per_state != point.cpu_us_per_state  # NaN
