@@ -9,7 +9,7 @@ robot's own ``/<namespace>/supervisor`` section. Robots that name the same model
 loaded copy while they only read it; a robot that learns (``learning: true``, or ``~/learn``
 later) gets a copy of its own. Every robot's watchdog and diagnostics timers run on one
 shared timer per period (:class:`SharedTimers`), and the heap built at start is frozen out
-of the garbage collector's way. See docs/fleet.md (layout, executor choice, deployment).
+of the garbage collector's full passes. See docs/fleet.md (layout, executor choice, deployment).
 """
 from __future__ import annotations
 
@@ -250,9 +250,9 @@ class Fleet:
     def freeze_heap() -> None:
         """Move everything built so far out of the garbage collector's generations.
 
-        Models, nodes and messages built at start live as long as the process; frozen, the
-        collector's full passes no longer walk them while the robots run (docs/fleet.md
-        measures it).
+        Models, nodes and messages built at start live as long as the process; frozen, a full
+        collection (rare: the per-state garbage has no cycles, so at N = 50 none ran in 5 s,
+        docs/fleet.md) no longer walks them while the robots run.
         """
         gc.collect()
         gc.freeze()
