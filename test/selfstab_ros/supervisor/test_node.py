@@ -138,10 +138,10 @@ class Ros(RosHarness):
         """Publish a nominal and wait until the supervisor holds it (the state trigger pairs
         a state with the latest nominal, and two topics do not keep a common order)."""
         sup = h.supervisor
-        before = sup.arbiter._nominal_ns if sup is not None else None
+        before = sup.arbiter._in.nominal_ns if sup is not None else None
         h.nominal(nominal)
         if sup is not None and sup.params.trigger == 'state':
-            self.spin_until(lambda: sup.arbiter._nominal_ns != before, what='the nominal')
+            self.spin_until(lambda: sup.arbiter._in.nominal_ns != before, what='the nominal')
 
 
 @pytest.fixture
