@@ -65,11 +65,12 @@ class SupervisorNode(LifecycleNode):
     """Runtime safety supervision by self-stabilization (see the module docstring)."""
 
     def __init__(self, node_name: str = 'supervisor', *, models: ModelLoader | None = None,
-                 **kwargs: Any) -> None:
+                 timers: Any = None, **kwargs: Any) -> None:
         """Declare parameters, create topics, services and timers; block on nothing.
 
         ``models`` loads the model on configure (default: :func:`load_model`); a fleet passes
-        one that shares a read-only model among its robots.
+        one that shares a read-only model among its robots, and ``timers`` (its
+        ``SharedTimers``) that runs the watchdog and diagnostics on one timer per period.
         """
         super().__init__(node_name, **kwargs)
         self._load_model = models or load_model
@@ -100,8 +101,9 @@ class SupervisorNode(LifecycleNode):
         self.create_subscription(state_message_class(p.state_type), 'state', self._on_state,
                                  qos_profile(p.qos['state']))
         services.create(self)  # ~/save_model, ~/enable, ~/learn
-        self._timer = self.create_timer(1.0 / p.rate_hz, self._on_timer)
-        self._diag_timer = self.create_timer(p.diagnostics_period, self._on_diagnostics)
+        make_timer = self.create_timer if timers is None else timers.for_robot(self)
+        self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
+        self._diag_timer = make_timer(p.diagnostics_period, self._on_diagnostics)
         self.add_on_set_parameters_callback(supervisor_params.validator())
         self.add_post_set_parameters_callback(self._after_set_parameters)
         services.guard_services(self)
