@@ -7,11 +7,12 @@ and the KD-tree with ``target_tolerance`` eps = 0.5 (eta within 1.5x of the near
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -191,89 +192,138 @@ def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float
     return rows
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark, print the table and whether the targets are met; write CSV and PNG."""
-    parser = argparse.ArgumentParser(prog='selfstab bench core', description=__doc__)
-    parser.add_argument('--sizes', type=int, nargs='+', default=[10**3, 10**4, 10**5, 10**6])
-    parser.add_argument('--queries', type=int, default=300, help='decisions timed per cell')
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--out', type=Path, default=Path('out/bench'))
-    parser.add_argument('--quick', action='store_true', help='sizes 10^3..10^5, fewer queries')
-    parser.add_argument('--overhead-only', action='store_true',
-                        help='only the fixed per-decision cost (safe and recovering steps)')
-    args = parser.parse_args(argv)
-    if args.quick:
-        args.sizes, args.queries = [10**3, 10**4, 10**5], 100
-    rng = np.random.default_rng(args.seed)
-    print('Fixed cost per decision in us, median (fastest batch of 100), before (the numpy '
-          'path) -> after (the fast paths), the batches alternating in the same run; the ratio '
-          'is of the fastest batches (the least disturbed by other load):')
-    print('| states | strategy | safe step | recovering (nudge) step | safe, through the '
-          'Arbiter | recovering, through the Arbiter |')
-    print('|---|---|---|---|---|---|')
-    for r in fixed_overhead(20 * args.queries, rng):
-        cells = []
-        for what in ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us'):
-            before, after = float(r[f'{what}_before']), float(r[f'{what}_after'])
-            low_b, low_a = float(r[f'{what}_before_min']), float(r[f'{what}_after_min'])
-            cells.append(f'{before:.1f} ({low_b:.1f}) -> {after:.1f} ({low_a:.1f}): '
-                         f'{low_b / low_a:.2f}x')
-        print(f"| {r['states']} | {r['strategy']} | {' | '.join(cells)} |", flush=True)
-    if args.overhead_only:
-        return 0
+@dataclass(frozen=True)
+class Options:
+    """What to time: the |Psi| sizes, decisions per cell, the seed, the fixed cost alone."""
+
+    sizes: tuple[int, ...] = (10**3, 10**4, 10**5, 10**6)
+    queries: int = 300
+    seed: int = 0
+    overhead_only: bool = False
+
+
+@dataclass(frozen=True)
+class Result:
+    """The rows measured: the fixed cost per decision, then decision time against |Psi|."""
+
+    overhead: tuple[dict[str, float | str], ...]
+    decisions: tuple[dict[str, Any], ...]
+
+
+OVERHEAD_HEADER = (
+    'Fixed cost per decision in us, median (fastest batch of 100), before (the numpy '
+    'path) -> after (the fast paths), the batches alternating in the same run; the ratio '
+    'is of the fastest batches (the least disturbed by other load):\n'
+    '| states | strategy | safe step | recovering (nudge) step | safe, through the '
+    'Arbiter | recovering, through the Arbiter |\n'
+    '|---|---|---|---|---|---|')
+DECISION_HEADER = (
+    '| states | |Psi| | KD-tree median us | KD-tree p99 us | linear median us | '
+    'linear p99 us | speed-up (median) | KD-tree eps=0.5 median us | its speed-up |\n'
+    '|---|---|---|---|---|---|---|---|---|')
+
+
+def overhead_line(r: dict[str, float | str]) -> str:
+    """Return the markdown row of one :func:`fixed_overhead` row."""
+    cells = []
+    for what in ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us'):
+        before, after = float(r[f'{what}_before']), float(r[f'{what}_after'])
+        low_b, low_a = float(r[f'{what}_before_min']), float(r[f'{what}_after_min'])
+        cells.append(f'{before:.1f} ({low_b:.1f}) -> {after:.1f} ({low_a:.1f}): '
+                     f'{low_b / low_a:.2f}x')
+    return f"| {r['states']} | {r['strategy']} | {' | '.join(cells)} |"
+
+
+def decision_line(row: dict[str, Any]) -> str:
+    """Return the markdown row of one decision-time row."""
+    return (f"| {row['states']} | {row['psi']:.0e} | {row['kd_median_us']:.1f} | "
+            f"{row['kd_p99_us']:.1f} | {row['linear_median_us']:.1f} | "
+            f"{row['linear_p99_us']:.1f} | {row['speedup']:.0f}x | "
+            f"{row['approx_median_us']:.1f} | {row['approx_speedup']:.0f}x |")
+
+
+def decision_row(kind: str, n: int, build: Callable[[int, np.random.Generator], SafetyModel],
+                 queries_per_cell: int, rng: np.random.Generator) -> dict[str, Any]:
+    """Time the first decision of a recovery at |Psi| = n: KD-tree, eps = 0.5, linear scan.
+
+    Raises :class:`RuntimeError` if the KD-tree and the linear scan disagree on eta's distance.
+    """
+    model = build(n, rng)
+    t0 = time.perf_counter()
+    kd = Stabilizer(model, StabilizerConfig(target_search='kdtree'))
+    build_s = time.perf_counter() - t0
+    linear = Stabilizer(model, StabilizerConfig(target_search='linear'))
+    qs = queries(model, queries_per_cell, rng)
+    for s in qs[:5]:  # agree on the distance to eta before timing anything
+        d_kd = kd.target_for(s)[1]
+        d_lin = linear.target_for(s)[1]
+        if not np.isclose(d_kd, d_lin):
+            raise RuntimeError(f'KD-tree and linear scan disagree at {s}')
+    t_kd = time_decisions(kd, qs)
+    approx = Stabilizer(model, StabilizerConfig(target_tolerance=0.5))
+    t_approx = time_decisions(approx, qs)
+    n_lin = max(10, min(queries_per_cell, int(2e7 // max(n, 1))))
+    t_lin = time_decisions(linear, qs[:n_lin])
+    row: dict[str, Any] = dict(
+        states=kind, psi=n, kd_median_us=np.median(t_kd), kd_p99_us=np.percentile(t_kd, 99),
+        linear_median_us=np.median(t_lin), linear_p99_us=np.percentile(t_lin, 99),
+        index_build_s=build_s)
+    row['speedup'] = row['linear_median_us'] / row['kd_median_us']
+    row['approx_median_us'] = float(np.median(t_approx))
+    row['approx_speedup'] = row['linear_median_us'] / row['approx_median_us']
+    return row
+
+
+def run(options: Options, echo: Callable[[str], None] | None = None) -> Result:
+    """Measure the fixed cost table, then (unless ``overhead_only``) decision time vs |Psi|.
+
+    ``echo`` receives each table line as soon as it is measured (the command prints them).
+    """
+    say = echo or (lambda line: None)
+    rng = np.random.default_rng(options.seed)
+    say(OVERHEAD_HEADER)
+    overhead = fixed_overhead(20 * options.queries, rng)
+    for r in overhead:
+        say(overhead_line(r))
+    if options.overhead_only:
+        return Result(tuple(overhead), ())
     rows = []
-    print('| states | |Psi| | KD-tree median us | KD-tree p99 us | linear median us | '
-          'linear p99 us | speed-up (median) | KD-tree eps=0.5 median us | its speed-up |')
-    print('|---|---|---|---|---|---|---|---|---|')
-    builds = (('8-D, Psi on trajectories', lambda n, r: continuous_model(n, r, 'walks')),
-              ('8-D, Psi uniform (worst case)', continuous_model), ('2-D grid', grid_model))
+    say(DECISION_HEADER)
+    builds: tuple[tuple[str, Callable[[int, np.random.Generator], SafetyModel]], ...] = (
+        ('8-D, Psi on trajectories', lambda n, r: continuous_model(n, r, 'walks')),
+        ('8-D, Psi uniform (worst case)', continuous_model), ('2-D grid', grid_model))
     for kind, build in builds:
-        for n in args.sizes:
-            model = build(n, rng)
-            t0 = time.perf_counter()
-            kd = Stabilizer(model, StabilizerConfig(target_search='kdtree'))
-            build_s = time.perf_counter() - t0
-            linear = Stabilizer(model, StabilizerConfig(target_search='linear'))
-            qs = queries(model, args.queries, rng)
-            for s in qs[:5]:  # agree on the distance to eta before timing anything
-                d_kd = kd.target_for(s)[1]
-                d_lin = linear.target_for(s)[1]
-                if not np.isclose(d_kd, d_lin):
-                    raise RuntimeError(f'KD-tree and linear scan disagree at {s}')
-            t_kd = time_decisions(kd, qs)
-            approx = Stabilizer(model, StabilizerConfig(target_tolerance=0.5))
-            t_approx = time_decisions(approx, qs)
-            n_lin = max(10, min(args.queries, int(2e7 // max(n, 1))))
-            t_lin = time_decisions(linear, qs[:n_lin])
-            row = dict(states=kind, psi=n, kd_median_us=np.median(t_kd),
-                       kd_p99_us=np.percentile(t_kd, 99), linear_median_us=np.median(t_lin),
-                       linear_p99_us=np.percentile(t_lin, 99), index_build_s=build_s)
-            row['speedup'] = row['linear_median_us'] / row['kd_median_us']
-            row['approx_median_us'] = float(np.median(t_approx))
-            row['approx_speedup'] = row['linear_median_us'] / row['approx_median_us']
-            rows.append(row)
-            print(f"| {kind} | {n:.0e} | {row['kd_median_us']:.1f} | {row['kd_p99_us']:.1f} | "
-                  f"{row['linear_median_us']:.1f} | {row['linear_p99_us']:.1f} | "
-                  f"{row['speedup']:.0f}x | {row['approx_median_us']:.1f} | "
-                  f"{row['approx_speedup']:.0f}x |", flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    with open(args.out / 'core_decision.csv', 'w', newline='') as fh:
+        for n in options.sizes:
+            rows.append(decision_row(kind, n, build, options.queries, rng))
+            say(decision_line(rows[-1]))
+    return Result(tuple(overhead), tuple(rows))
+
+
+def write_files(rows: Sequence[dict[str, Any]], out: Path) -> tuple[Path, Path]:
+    """Write ``core_decision.csv`` and ``core_decision.png`` into ``out``; return both paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, png_path = out / 'core_decision.csv', out / 'core_decision.png'
+    with open(csv_path, 'w', newline='') as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    _plot(rows, args.out / 'core_decision.png')
-    print(f'wrote {args.out / "core_decision.csv"} and {args.out / "core_decision.png"}')
-    big = [r for r in rows if r['psi'] >= 10**6]
-    for r in big:
+    _plot(list(rows), png_path)
+    return csv_path, png_path
+
+
+def target_lines(rows: Sequence[dict[str, Any]]) -> list[str]:
+    """Return whether the targets at |Psi| = 10^6 are met, one line per model and search."""
+    lines = []
+    for r in (r for r in rows if r['psi'] >= 10**6):
         for label, median, speedup in (('exact', r['kd_median_us'], r['speedup']),
                                        ('eps=0.5', r['approx_median_us'], r['approx_speedup'])):
             ok = median < 100 and speedup >= 100
-            print(f"target at |Psi| = 10^6 (median < 100 us, >= 100x linear), {label}, "
-                  f"{r['states']}: {'met' if ok else 'NOT met'}")
-    return 0
+            lines.append(f"target at |Psi| = 10^6 (median < 100 us, >= 100x linear), {label}, "
+                         f"{r['states']}: {'met' if ok else 'NOT met'}")
+    return lines
 
 
-def _plot(rows: list[dict[str, float | str]], path: Path) -> None:
+def _plot(rows: list[dict[str, Any]], path: Path) -> None:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt

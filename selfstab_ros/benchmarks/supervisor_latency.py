@@ -12,7 +12,6 @@ next state was due, or never). Discovery stays on loopback in a private ROS doma
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -21,7 +20,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -296,7 +295,7 @@ def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
 
 def _start_child(kind: str, namespace: str, model_path: Path) -> subprocess.Popen[bytes]:
     if kind == 'relay':
-        cmd = [sys.executable, '-m', 'selfstab_ros.benchmarks.supervisor_latency', '--relay',
+        cmd = [sys.executable, '-m', 'selfstab_ros.benchmarks.supervisor_latency',
                '--ros-args', '-r', f'__ns:={namespace}']
     else:
         cmd = [sys.executable, '-m', 'selfstab_ros.supervisor.node', '--ros-args',
@@ -447,96 +446,113 @@ def _single(run: Any, *args: Any) -> list[Run]:
     return [run(*args)]
 
 
-def _complete(name: str, rate: float, measure_runs: Any, *args: Any) -> list[Run]:
+def _complete(say: Callable[[str], None], name: str, rate: float, measure_runs: Any,
+              *args: Any) -> list[Run]:
     """Measure; repeat (up to twice) when a cmd went missing, which would shift the matching."""
     for _attempt in range(3):
         runs: list[Run] = measure_runs(*args)
         if all(len(r.received) == len(r.sent) for r in runs):
             break
-        print(f'  {name} {rate:g} Hz: sent {[len(r.sent) for r in runs]}, answered '
-              f'{[len(r.received) for r in runs]}; repeating', flush=True)
+        say(f'  {name} {rate:g} Hz: sent {[len(r.sent) for r in runs]}, answered '
+            f'{[len(r.received) for r in runs]}; repeating')
     return runs
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark; print the table (and write JSON with ``--json``)."""
-    args_in = list(sys.argv[1:] if argv is None else argv)
-    if args_in and args_in[0] == '--relay':
-        return relay_main(args_in[1:])
-    parser = argparse.ArgumentParser(prog='selfstab bench supervisor', description=__doc__)
-    parser.add_argument('--rates', type=float, nargs='+', default=[100.0, 1000.0])
-    parser.add_argument('--seconds', type=float, default=2.0,
-                        help='measured seconds per run (at least 300 states)')
-    parser.add_argument('--rounds', type=int, default=2,
-                        help='runs per node, alternating relay and supervisor')
-    parser.add_argument('--placements', nargs='+', default=list(PLACEMENTS),
-                        choices=list(PLACEMENTS),
-                        help='same: one executor in this process; cross: the node in a child '
-                        'process; parallel: relay and supervisors in child processes at once')
-    parser.add_argument('--scenarios', nargs='+', default=['safe', 'recovering'],
-                        choices=sorted(SCENARIOS))
-    parser.add_argument('--executors', nargs='+', default=list(EXECUTORS),
-                        choices=list(EXECUTORS),
-                        help='executor of every node in a pass (relay, supervisor, probe)')
-    parser.add_argument('--json', type=Path, help='also write the results here')
-    parser.add_argument('--no-handler', dest='handler', action='store_false',
-                        help='skip the callback-cost table')
-    args = parser.parse_args(args_in)
+@dataclass(frozen=True)
+class Options:
+    """What to measure: rates, seconds and rounds per run, placements, scenarios, executors."""
+
+    rates: tuple[float, ...] = (100.0, 1000.0)
+    #: measured seconds per run (at least 300 states)
+    seconds: float = 2.0
+    #: runs per node, alternating relay and supervisor
+    rounds: int = 2
+    placements: tuple[str, ...] = tuple(PLACEMENTS)
+    scenarios: tuple[str, ...] = ('safe', 'recovering')
+    executors: tuple[str, ...] = tuple(EXECUTORS)
+    #: also time the state callbacks themselves (:func:`handler_cost`)
+    handler: bool = True
+
+
+@dataclass(frozen=True)
+class Report:
+    """The measured runs, the callback costs, and where they were measured."""
+
+    results: tuple[Result, ...]
+    handler: tuple[tuple[str, str, float, float], ...]
+    rmw: str
+    domain_id: str
+    load: tuple[float, float, float]
+    cores: int | None
+
+    def to_text(self) -> str:
+        """Return the report: the environment, the latency table, the callback costs."""
+        load = self.load
+        lines = [f'\nrmw: {self.rmw}, ROS_DOMAIN_ID {self.domain_id}, discovery LOCALHOST',
+                 f'load average at the end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on '
+                 f'{self.cores} cores', table(list(self.results))]
+        if self.handler:
+            lines.append('\nstate callback cost, publish included, no DDS delivery (5000 calls):')
+            lines.append('| node | scenario | median us | p99 us |\n|---|---|---|---|')
+            for kind, scenario, med, p99 in self.handler:
+                lines.append(f'| {kind} | {scenario} | {med:.1f} | {p99:.1f} |')
+        return '\n'.join(lines)
+
+    def to_json(self) -> str:
+        """Return the results and callback costs as JSON (``--json``)."""
+        return json.dumps({'latency': [asdict(r) for r in self.results],
+                           'handler': [list(c) for c in self.handler]}, indent=2)
+
+
+def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
+    """Measure every executor, placement, rate and node of ``options``; return the report.
+
+    Keeps DDS on loopback in a private domain (``SELFSTAB_BENCH_DOMAIN_ID`` if set). ``echo``
+    receives a line per measured node as soon as it is summarized (and per repeated run).
+    """
+    say = echo or (lambda line: None)
     _isolate_network()
     results: list[Result] = []
     from selfstab_ros.testing import maze_like_model
     with tempfile.TemporaryDirectory() as tmp:
         model_path = maze_like_model(Path(tmp) / 'bench_grid.npz')
-        for kind_of_executor in args.executors:
+        for kind_of_executor in options.executors:
             os.environ['SELFSTAB_BENCH_EXECUTOR'] = kind_of_executor
-            for placement in args.placements:
+            for placement in options.placements:
                 name = f'{PLACEMENTS[placement]}, {EXECUTORS[kind_of_executor]}'
-                for rate in args.rates:
-                    count = max(300, int(args.seconds * rate))
-                    kinds = [('relay', 'safe')] + [('supervisor', s) for s in args.scenarios]
+                for rate in options.rates:
+                    count = max(300, int(options.seconds * rate))
+                    kinds = [('relay', 'safe')] + [('supervisor', s) for s in options.scenarios]
                     raw: dict[tuple[str, str], list[Run]] = {k: [] for k in kinds}
                     # Alternate the nodes round by round so a change in machine load hits all.
-                    for _ in range(args.rounds):
+                    for _ in range(options.rounds):
                         if placement == 'parallel':
                             # Two nodes at a time: relay and the supervisor passing through. (Three
                             # processes at 1 kHz plus the probe saturate two cores by themselves.)
                             pair = kinds[:2]
-                            runs = _complete(name, rate, run_cross_processes, pair, rate, count,
-                                             model_path)
+                            runs = _complete(say, name, rate, run_cross_processes, pair, rate,
+                                             count, model_path)
                             for k, r in zip(pair, runs):
                                 raw[k].append(r)
                             continue
-                        run = run_same_process if placement == 'same' else run_cross_process
+                        run_one = run_same_process if placement == 'same' else run_cross_process
                         for kind, scenario in kinds:
                             raw[(kind, scenario)].append(_complete(
-                                name, rate, _single, run, kind, scenario, rate, count,
+                                say, name, rate, _single, run_one, kind, scenario, rate, count,
                                 model_path)[0])
                     for (kind, scenario), runs in raw.items():
                         if not runs:
                             continue
                         result = summarize(kind, scenario, name, rate, runs)
-                        print(f'  {kind} {scenario} {name} {rate:g} Hz: median '
-                              f'{result.median_us:.0f} us, p99 {result.p99_us:.0f} us, missed '
-                              f'{result.missed}', flush=True)
+                        say(f'  {kind} {scenario} {name} {rate:g} Hz: median '
+                            f'{result.median_us:.0f} us, p99 {result.p99_us:.0f} us, missed '
+                            f'{result.missed}')
                         results.append(result)
-        costs = handler_cost(model_path) if args.handler else []
+        costs = handler_cost(model_path) if options.handler else []
     from rclpy.utilities import get_rmw_implementation_identifier
-    print(f'\nrmw: {get_rmw_implementation_identifier()}, '
-          f'ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}, discovery LOCALHOST')
-    load = os.getloadavg()
-    print(f'load average at the end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on '
-          f'{os.cpu_count()} cores')
-    print(table(results))
-    if costs:
-        print('\nstate callback cost, publish included, no DDS delivery (5000 calls):')
-        print('| node | scenario | median us | p99 us |\n|---|---|---|---|')
-        for kind, scenario, med, p99 in costs:
-            print(f'| {kind} | {scenario} | {med:.1f} | {p99:.1f} |')
-    if args.json:
-        args.json.write_text(json.dumps({'latency': [asdict(r) for r in results],
-                                         'handler': costs}, indent=2))
-    return 0
+    return Report(tuple(results), tuple(costs), get_rmw_implementation_identifier(),
+                  os.environ['ROS_DOMAIN_ID'], os.getloadavg(), os.cpu_count())
 
 
-if __name__ == '__main__':
-    sys.exit(main())
+if __name__ == '__main__':  # the relay child of _start_child, not a command
+    sys.exit(relay_main(sys.argv[1:]))
