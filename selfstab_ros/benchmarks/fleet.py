@@ -23,7 +23,6 @@ DDS stays on loopback in a ROS domain of its own.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -32,7 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -115,8 +114,8 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
                                  '--params-file', str(path)]))
         return procs
     if mode == 'relay':
-        return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet', '--relay-fleet',
-                        ','.join(robots)])]
+        return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet',
+                        json.dumps({'child': 'relay', 'robots': list(robots)})])]
     path = tmp / 'supervisor.yaml'
     path.write_text(supervisor_yaml(model, executor))
     return [_popen([py, '-m', 'selfstab_ros.supervisor.node', '--ros-args', '--params-file',
@@ -279,7 +278,7 @@ class Point:
     cpu_us_per_state: float = math.nan
 
 
-def measure_point(mode: str, n: int, args: argparse.Namespace, model: Path,
+def measure_point(mode: str, n: int, args: Options, model: Path,
                   tmp: Path) -> Point:
     """Start the processes under test and the shards, measure, stop everything."""
     robots = [f'{mode}{n}_{i}' for i in range(n)]
@@ -291,9 +290,9 @@ def measure_point(mode: str, n: int, args: argparse.Namespace, model: Path,
     try:
         for s, group in enumerate(groups):
             shards.append(subprocess.Popen(
-                [sys.executable, '-m', 'selfstab_ros.benchmarks.fleet', '--shard', ','.join(group),
-                 '--first-index', str(s * per), '--rate', str(args.rate), '--seconds',
-                 str(args.seconds), '--phase', str(s / len(groups))],
+                [sys.executable, '-m', 'selfstab_ros.benchmarks.fleet', json.dumps(
+                    {'child': 'shard', 'robots': group, 'first_index': s * per,
+                     'rate': args.rate, 'seconds': args.seconds, 'phase': s / len(groups)})],
                 env=dict(os.environ), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                 stderr=subprocess.DEVNULL, text=True))
         for shard in shards:
@@ -416,48 +415,54 @@ def plot(points: Sequence[Point], path: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark (or, with ``--shard`` / ``--relay-fleet``, one of its children)."""
-    parser = argparse.ArgumentParser(prog='selfstab bench fleet', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--robots', type=int, nargs='+', default=[1, 10, 50, 100, 200],
-                        help='fleet sizes N')
-    parser.add_argument('--modes', nargs='+', default=list(MODES), choices=MODES)
-    parser.add_argument('--rate', type=float, default=50.0, help='states per second per robot')
-    parser.add_argument('--seconds', type=float, default=10.0, help='measured seconds per point')
-    parser.add_argument('--max-processes', type=int, default=10,
-                        help='largest N run as one process per robot (each costs a Python '
-                        'interpreter and an executor)')
-    parser.add_argument('--fleet-processes', type=int, default=os.cpu_count() or 1,
-                        help='fleet processes of the fleets mode (default: one per core)')
-    parser.add_argument('--robots-per-shard', type=int, default=25,
-                        help='robots per load-generator process')
-    parser.add_argument('--executor', default='events', choices=('events', 'single_threaded'),
-                        help='executor of the processes under test')
-    parser.add_argument('--csv', type=Path, help='write the points here')
-    parser.add_argument('--png', type=Path, help='draw the cost curve here')
-    parser.add_argument('--quick', action='store_true',
-                        help='a smoke run: N = 1, 10, 100, 3 s per point (about 2 minutes)')
-    parser.add_argument('--from-csv', type=Path,
-                        help='measure nothing: print and draw the points of this CSV')
-    parser.add_argument('--shard', help=argparse.SUPPRESS)
-    parser.add_argument('--first-index', type=int, default=0, help=argparse.SUPPRESS)
-    parser.add_argument('--phase', type=float, default=0.0, help=argparse.SUPPRESS)
-    parser.add_argument('--relay-fleet', help=argparse.SUPPRESS)
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
-    if args.quick:
-        args.robots, args.seconds = [1, 10, 100], 3.0
-    if args.shard:
-        return shard_main(args.shard.split(','), args.first_index, args.rate, args.seconds,
-                          args.phase)
-    if args.relay_fleet:
-        return relay_fleet_main(args.relay_fleet.split(','))
-    if args.from_csv:
-        points = read_csv(args.from_csv)
-        print(table(points))
-        if args.png:
-            plot(points, args.png)
-        return 0
+@dataclass(frozen=True)
+class Options:
+    """What to measure: fleet sizes N and modes, the rate and seconds per point, the processes."""
+
+    robots: tuple[int, ...] = (1, 10, 50, 100, 200)
+    modes: tuple[str, ...] = MODES
+    #: states per second per robot
+    rate: float = 50.0
+    #: measured seconds per point
+    seconds: float = 10.0
+    #: largest N run as one process per robot (each costs a Python interpreter and an executor)
+    max_processes: int = 10
+    #: fleet processes of the fleets mode (default: one per core)
+    fleet_processes: int = os.cpu_count() or 1
+    #: robots per load-generator process
+    robots_per_shard: int = 25
+    #: executor of the processes under test: events or single_threaded
+    executor: str = 'events'
+
+
+@dataclass(frozen=True)
+class Report:
+    """The measured points and where they were measured."""
+
+    points: tuple[Point, ...]
+    rate: float
+    seconds: float
+    domain_id: str
+    load: tuple[float, float, float]
+    cores: int | None
+    took_s: float
+
+    def to_text(self) -> str:
+        """Return the conditions of the run, then the table of the points."""
+        load = self.load
+        return (f'\n{self.rate:g} Hz per robot, {self.seconds:g} s per point, ROS_DOMAIN_ID '
+                f'{self.domain_id}, discovery LOCALHOST; load average at the end '
+                f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {self.cores} cores; the run took '
+                f'{self.took_s:.0f} s\n' + table(self.points))
+
+
+def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
+    """Measure every N and mode of ``options`` (DDS on loopback, a domain of its own).
+
+    ``echo`` receives a line per point as soon as it is measured, skipped or failed; a point
+    that fails (a timeout, a shard that did not get ready) is reported and left out.
+    """
+    say = echo or (lambda line: None)
     _isolate_network()
     from selfstab_ros.testing import maze_like_model
     points: list[Point] = []
@@ -465,35 +470,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         model = maze_like_model(tmp / 'grid.npz')
-        for n in args.robots:
-            for mode in args.modes:
-                if mode == 'processes' and n > args.max_processes:
-                    print(f'  processes N={n}: skipped (over --max-processes '
-                          f'{args.max_processes})', flush=True)
+        for n in options.robots:
+            for mode in options.modes:
+                if mode == 'processes' and n > options.max_processes:
+                    say(f'  processes N={n}: skipped (over --max-processes '
+                        f'{options.max_processes})')
                     continue
                 try:
-                    point = measure_point(mode, n, args, model, tmp)
+                    point = measure_point(mode, n, options, model, tmp)
                 except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
-                    print(f'  {mode} N={n}: failed: {exc}', flush=True)
+                    say(f'  {mode} N={n}: failed: {exc}')
                     continue
                 points.append(point)
-                print(f'  {mode} N={n}: p50 {point.p50_ms:.2f} ms, p99 {point.p99_ms:.2f} ms, '
-                      f'missed {100 * point.missed_share:.2f}%, CPU/robot '
-                      f'{point.cpu_per_robot_pct:.2f}%, CPU/state {point.cpu_us_per_state:.0f} '
-                      f'us, generator late '
-                      f'{100 * point.generator_late_share:.2f}%', flush=True)
-    load = os.getloadavg()
-    print(f'\n{args.rate:g} Hz per robot, {args.seconds:g} s per point, ROS_DOMAIN_ID '
-          f'{os.environ["ROS_DOMAIN_ID"]}, discovery LOCALHOST; load average at the end '
-          f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores; the run took '
-          f'{time.monotonic() - started:.0f} s')
-    print(table(points))
-    if args.csv:
-        write_csv(points, args.csv)
-    if args.png and points:
-        plot(points, args.png)
-    return 0
+                say(f'  {mode} N={n}: p50 {point.p50_ms:.2f} ms, p99 {point.p99_ms:.2f} ms, '
+                    f'missed {100 * point.missed_share:.2f}%, CPU/robot '
+                    f'{point.cpu_per_robot_pct:.2f}%, CPU/state {point.cpu_us_per_state:.0f} '
+                    f'us, generator late '
+                    f'{100 * point.generator_late_share:.2f}%')
+    return Report(tuple(points), options.rate, options.seconds, os.environ['ROS_DOMAIN_ID'],
+                  os.getloadavg(), os.cpu_count(), time.monotonic() - started)
 
 
-if __name__ == '__main__':
-    sys.exit(main())
+def _child(spec: dict[str, Any]) -> int:
+    """Run the child process ``spec`` names: a load shard or the relays (JSON from argv)."""
+    if spec['child'] == 'shard':
+        return shard_main(spec['robots'], spec['first_index'], spec['rate'], spec['seconds'],
+                          spec['phase'])
+    return relay_fleet_main(spec['robots'])
+
+
+if __name__ == '__main__':  # the children of start_targets and measure_point, not a command
+    sys.exit(_child(json.loads(sys.argv[1])))

@@ -47,7 +47,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bench learn': ('selfstab_ros.cli.bench_learn',
                     'learning from 24 logs: serial against 1 and 2 Dask workers'),
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
-    'bench fleet': ('selfstab_ros.benchmarks.fleet',
+    'bench fleet': ('selfstab_ros.cli.bench_fleet',
                     'N robots at 50 Hz: one fleet process vs one process per robot'),
     'bench planner': ('selfstab_ros.benchmarks.planner',
                       'plan decision time with 10^6 recorded transitions, beside lookahead'),
