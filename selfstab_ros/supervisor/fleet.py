@@ -277,7 +277,12 @@ class Fleet:
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the fleet until shutdown (``ros2 run selfstab_ros fleet``)."""
+    """Run the fleet until shutdown (``ros2 run selfstab_ros fleet``).
+
+    Exits 0 on Ctrl-C or an external shutdown, 2 with one line on stderr on a configuration
+    error (:func:`selfstab_ros.ros.executors.run_node`); spun on the fleet's one executor,
+    its heap frozen first.
+    """
 
     def spin_fleet(fleet: Fleet) -> None:
         executor = fleet.make_executor()

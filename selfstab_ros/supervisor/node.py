@@ -385,7 +385,12 @@ def _header(msg: Any, frame: str, what: str) -> int | None:
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the supervisor until shutdown (``ros2 run selfstab_ros supervisor``)."""
+    """Run the supervisor until shutdown (``ros2 run selfstab_ros supervisor``).
+
+    Exits 0 on Ctrl-C or an external shutdown, 2 with one line on stderr on a configuration
+    error (:func:`selfstab_ros.ros.executors.run_node`); spun on the executor its
+    ``executor`` parameter names.
+    """
 
     def spin_on_its_executor(node: SupervisorNode) -> None:
         executor = make_executor(node.params.executor)
