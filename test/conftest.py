@@ -1,5 +1,9 @@
-"""Test configuration: keep DDS on loopback and give each test run its own ROS domain."""
+"""Test configuration: DDS on loopback, a ROS domain per run, and readers of figures and tables."""
 import os
+import struct
+from pathlib import Path
+
+import pytest
 
 # Set before any test imports rclpy: discovery stays on this machine, and concurrent test runs
 # (CI, a developer, a second checkout) never see each other's nodes.
@@ -9,3 +13,37 @@ if 'SELFSTAB_TEST_DOMAIN_ID' in os.environ:
 else:
     os.environ['ROS_DOMAIN_ID'] = str(10 + os.getpid() % 90)
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+
+def read_png_size(path: Path) -> tuple[int, int]:
+    """Return (width, height) in pixels from a PNG's IHDR chunk; fail when it is not a PNG."""
+    head = Path(path).read_bytes()[:24]
+    assert head[:8] == b'\x89PNG\r\n\x1a\n' and head[12:16] == b'IHDR', f'{path}: not a PNG'
+    width, height = struct.unpack('>II', head[16:24])
+    return width, height
+
+
+@pytest.fixture
+def png_size():
+    """The figure checker: ``png_size(path) -> (width, height)`` read from the PNG header."""
+    return read_png_size
+
+
+def markdown_table(text: str, heading: str | None = None) -> list[list[str]]:
+    """Return the cells of the first markdown table after ``heading`` (or in ``text``)."""
+    lines = text.splitlines()
+    start = 0 if heading is None else next(i for i, x in enumerate(lines) if x.startswith(heading))
+    rows: list[list[str]] = []
+    for line in lines[start:]:
+        if line.startswith('|'):
+            if not set(line) <= set('|-: '):
+                rows.append([c.strip() for c in line.strip().strip('|').split('|')])
+        elif rows:
+            break
+    return rows
+
+
+@pytest.fixture
+def table():
+    """The table reader: ``table(text, heading=None) -> rows of cells`` of a markdown table."""
+    return markdown_table

@@ -54,7 +54,7 @@ def test_summary_pairs_by_seed():
     assert le.goals(s, le.summarize(base, base, rng)) == (True, True, True)
 
 
-def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys):
+def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys, png_size, table):
     out = tmp_path / 'eval'
     assert le.main(['--quick', '--episodes', '2', '--record-episodes', '6', '--out', str(out),
                     '--no-progress']) == 0
@@ -64,14 +64,32 @@ def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys):
     cells = {(r['policy'], r['strategy']) for r in rows}
     assert cells == {(p, s) for p in le.POLICIES for s in le.STRATEGIES}
     assert all(int(r['transitions']) > 0 for r in rows)
-    assert (out / 'lander_eval.png').stat().st_size > 0
     episodes = list(csv.DictReader(open(out / 'lander_eval_episodes.csv', encoding='utf-8')))
     assert len(episodes) == 2 * len(cells)
     # same seeds in every cell: RL-only and each strategy see the same episode seeds
     by_cell = {}
     for r in episodes:
-        by_cell.setdefault((r['policy'], r['strategy']), []).append(r['seed'])
-    assert len({tuple(v) for v in by_cell.values()}) == 1
+        by_cell.setdefault((r['policy'], r['strategy']), []).append(r)
+    assert len({tuple(e['seed'] for e in v) for v in by_cell.values()}) == 1
+    # Each cell's row (the figure's bars) is the arithmetic of its episodes, paired by seed with
+    # RL-only for the score difference, and the printed table shows the same figures.
+    printed = {(r[2], r[3]): r for r in table(text)[1:]}
+    assert set(printed) == cells
+    for r in rows:
+        mine = by_cell[(r['policy'], r['strategy'])]
+        base = {e['seed']: float(e['score']) for e in by_cell[(r['policy'], 'rl-only')]}
+        excursions = sum(int(e['excursions']) for e in mine)
+        back = sum(int(e['back_inside']) for e in mine)
+        assert (int(r['excursions']), int(r['back_inside'])) == (excursions, back)
+        assert float(r['back_inside_share']) == pytest.approx(back / excursions, abs=1e-4)
+        assert float(r['score']) == pytest.approx(
+            np.mean([float(e['score']) for e in mine]), abs=1e-3)
+        assert float(r['score_diff']) == pytest.approx(
+            np.mean([float(e['score']) - base[e['seed']] for e in mine]), abs=1e-3)
+        assert printed[(r['policy'], r['strategy'])][4].startswith(f'{back}/{excursions} (')
+        assert printed[(r['policy'], r['strategy'])][8] == f"{float(r['score']):.1f}"
+    # Two panels over three cell groups (the three policies): 6 x 6.4 in at 80 dpi.
+    assert png_size(out / 'lander_eval.png') == (480, 512)
 
 
 def test_bad_names_are_config_errors(tmp_path, capsys):

@@ -81,8 +81,15 @@ def test_nudges_come_every_nu_steps_on_the_lander_model():
     # almost always unsafe: a nudge on (about) every nu-th step
     assert counts[1][0] >= 0.9 * counts[1][1]
     assert abs(counts[5][0] - counts[5][1] / 5) <= 0.1 * counts[5][1] / 5 + 2
-    assert np.isfinite(lander.metric_for('all', model).weights).all()
-    assert isinstance(Metric(1.0), Metric)
+    # The 'x' weighting measures the distance along x alone; 'all' weighs every attribute.
+    a = np.zeros(len(model.state_names))
+    b = np.full_like(a, 5.0)
+    b[0] = 0.25
+    assert metric.distance(a, b) == 0.25
+    weighted = lander.metric_for('all', model)
+    assert np.isfinite(weighted.weights).all() and min(weighted.weights) > 0
+    assert weighted.distance(a, b) > Metric(1.0, weighted.weights[:1] + (0.0,) * (len(a) - 1)
+                                            ).distance(a, b) > 0
 
 
 def test_replot_redraws_the_figures_from_the_csv(tmp_path):

@@ -89,7 +89,7 @@ def test_same_seed_same_results_and_the_seed_matters():
     assert scores[0] == scores[1] != scores[2]
 
 
-def test_command_writes_csv_table_and_figures(tmp_path, capsys):
+def test_command_writes_csv_table_and_figures(tmp_path, capsys, png_size, table):
     out = tmp_path / 'maze'
     assert main(['--episodes', '40', '--layout', 'walls', '--out', str(out), '--seed', '2']) == 0
     printed = capsys.readouterr().out
@@ -100,9 +100,36 @@ def test_command_writes_csv_table_and_figures(tmp_path, capsys):
     assert {r['scenario'] for r in rows} == set(SCENARIOS)
     with open(out / 'perturbations.csv', newline='') as fh:
         pert = list(csv.DictReader(fh))
-    assert pert and all(int(p['extent']) >= 0 for p in pert)
-    for name in ('maze_walls_scores.png', 'maze_walls_recovery.png'):
-        assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    # A push into the ring is a legitimate one that leaves Z; off the grid is the illegitimate.
+    assert pert and all(p['in_ring'] == str(int(p['legitimate'] == '1' and int(p['extent']) > 0))
+                        for p in pert)
+    # The printed table is the CSVs' arithmetic: the scores (Fig. 1a's data) from episodes.csv,
+    # the counts and the recovery times (Fig. 1b's data) from perturbations.csv.
+    cells = table(printed, '## Layout `walls`')
+    assert cells[0][1:] == [SCENARIOS[s] for s in SCENARIOS]
+    got = {r[0]: dict(zip(SCENARIOS, r[1:])) for r in cells[1:]}
+    for scenario in SCENARIOS:
+        scores = np.array([float(r['score']) for r in rows if r['scenario'] == scenario])
+        assert got['max'][scenario] == f'{scores.max():.0f}'
+        assert got['min'][scenario] == f'{scores.min():.0f}'
+        assert got['mean'][scenario] == f'{scores.mean():.1f}'
+        assert got['std'][scenario] == f'{scores.std():.1f}'
+        if scenario == 'no_perturbations':
+            continue
+        mine = [p for p in pert if p['scenario'] == scenario]
+        ring = [p for p in mine if p['in_ring'] == '1']
+        assert got['perturbations into the ring'][scenario] == str(len(ring))
+        assert got['perturbations off the grid'][scenario] == str(
+            sum(p['legitimate'] == '0' for p in mine))
+        fresh = [p for p in ring if p['self_stabilized'] == 'recovered' and p['from_safe'] == '1']
+        assert got['pushed from Z and self-stabilized (rows below)'][scenario] == str(len(fresh))
+        assert fresh, scenario
+        times = [float(p['stabilization_time']) for p in fresh]
+        assert got['mean recovery time'][scenario] == f'{np.mean(times):.2f}'
+    assert table((out / 'results.md').read_text(), '## Layout `walls`') == cells
+    # The figures: Fig. 1a and Fig. 1b at their size (6.4 x 3.6 and 6.4 x 3.8 in at 90 dpi).
+    assert png_size(out / 'maze_walls_scores.png') == (576, 324)
+    assert png_size(out / 'maze_walls_recovery.png') == (576, 342)
     assert 'paper RL only' not in (out / 'results.md').read_text()
     assert main(['--episodes', '5', '--layout', 'open', '--out', str(out),
                  '--models', str(tmp_path / 'none')]) == 2
