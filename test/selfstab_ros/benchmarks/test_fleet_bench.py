@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
 
 import yaml
 
@@ -23,7 +22,7 @@ def test_generated_params_file_is_a_fleet_of_bench_supervisors(tmp_path):
     assert p.trigger == 'state' and p.qos['state'].depth == bench.DEPTH
 
 
-def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path):
+def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path, png_size, table):
     """Two robots in a fleet process, 1 s at 50 Hz: every state answered, the files written."""
     model = maze_like_model(tmp_path / 'grid.npz')
     args = argparse.Namespace(executor='events', robots_per_shard=1, rate=50.0, seconds=1.0)
@@ -35,7 +34,13 @@ def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path):
     bench.write_csv([point], tmp_path / 'fleet.csv')
     with open(tmp_path / 'fleet.csv', encoding='utf-8') as f:
         rows = list(csv.DictReader(f))
-    assert rows[0]['mode'] == 'fleet' and rows[0]['robots'] == '2'
-    bench.plot([point], tmp_path / 'fleet.png')
-    assert os.path.getsize(tmp_path / 'fleet.png') > 1000
-    assert '| fleet | 2 |' in bench.table([point])
+    assert len(rows) == 1 and rows[0]['mode'] == 'fleet' and rows[0]['robots'] == '2'
+    # The CSV (what the figure and the table are drawn from) reads back as the measured point.
+    assert bench.read_csv(tmp_path / 'fleet.csv') == [point]
+    assert float(rows[0]['p99_ms']) == point.p99_ms
+    bench.plot(bench.read_csv(tmp_path / 'fleet.csv'), tmp_path / 'fleet.png')
+    assert png_size(tmp_path / 'fleet.png') == (1430, 440)  # three panels, 13 x 4 in at 110 dpi
+    cells = table(bench.table([point]))[1]
+    assert cells[:5] == ['fleet', '2', f'{point.p50_ms:.2f}', f'{point.p99_ms:.2f}',
+                         f'{point.max_ms:.1f}']
+    assert cells[11] == '100/100'

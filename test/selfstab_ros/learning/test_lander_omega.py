@@ -1,3 +1,4 @@
+import csv
 import json
 
 import numpy as np
@@ -14,6 +15,7 @@ from selfstab_ros.learning.lander_envs import (
     make_env,
 )
 from selfstab_ros.learning.lander_safety import LanderRecorder, physics_checks, table2
+from selfstab_ros.learning.mlp_policy import MlpPolicy
 
 
 def _collect(steps=3000, seed=0):
@@ -91,20 +93,37 @@ def test_legitimate_region_holds_every_observation():
     env = make_env('gym')
     legit = legitimate_region(env)
     assert isinstance(legit, Box)
-    assert legit.contains(env.observation_space.high.astype(np.float64))
+    high = env.observation_space.high.astype(np.float64)
+    assert legit.contains(high) and legit.contains(env.observation_space.low.astype(np.float64))
+    assert not legit.contains(np.where(np.isfinite(high), high + 1.0, high))
 
 
-def test_quick_training_writes_its_artifacts(tmp_path, capsys):
+def test_quick_training_writes_its_artifacts(tmp_path, capsys, png_size):
     assert train_lander.main(['--quick', '--out', str(tmp_path), '--no-progress',
                               '--seed', '3']) == 0
-    for suffix in ('dqn.npz', 'safety.npz', 'curve.png', 'episodes.csv', 'omega.md',
-                   'summary.json'):
-        assert (tmp_path / f'lander_gym_{suffix}').stat().st_size > 0
     summary = json.loads((tmp_path / 'lander_gym_summary.json').read_text())
     assert summary['seed'] == 3 and summary['dqn_eval']['n'] == 3
     assert summary['heuristic_eval']['mean'] > 100
-    assert (tmp_path / 'lander_gym_curve.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    assert 'X +' in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert 'X +' in printed
+    assert (f"DQN mean {summary['dqn_eval']['mean']:.1f} +- {summary['dqn_eval']['std']:.1f} "
+            f'over 3 episodes') in printed
+    # The saved policy and model load back and are what the summary says was trained.
+    policy = MlpPolicy.load(tmp_path / 'lander_gym_dqn.npz')
+    assert policy.metadata['seed'] == 3 and policy.metadata['env'] == 'gym'
+    model = SafetyModel.load(tmp_path / 'lander_gym_safety.npz')
+    assert int(model.omega.transitions.sum()) == summary['omega_transitions'] > 0
+    assert len(model.visited) == summary['psi_states'] > 0
+    assert f"{summary['omega_transitions']} training transitions" in (
+        tmp_path / 'lander_gym_omega.md').read_text()
+    # The learning curve's data: one row per training episode, ending where the next begins.
+    with open(tmp_path / 'lander_gym_episodes.csv', newline='') as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == summary['episodes'] > 0
+    ends = [int(r['end_step']) for r in rows]
+    assert ends == sorted(ends) and ends[-1] <= summary['total_steps']
+    assert sum(int(r['length']) for r in rows) == ends[-1]
+    assert png_size(tmp_path / 'lander_gym_curve.png') == (630, 324)  # 7 x 3.6 in at 90 dpi
 
 
 def test_bad_config_is_reported(tmp_path, capsys):

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -24,7 +25,8 @@ def grid(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, object]:
     return truth.path, grid_model(d / 'model.npz'), truth
 
 
-def test_what_if_reproduces_the_recorded_supervisor(grid: tuple, tmp_path: Path) -> None:
+def test_what_if_reproduces_the_recorded_supervisor(grid: tuple, tmp_path: Path,
+                                                    png_size: Callable) -> None:
     path, model, truth = grid
     png = tmp_path / 'timeline.png'
     r = run_what_if(path, model, png=png)
@@ -40,13 +42,14 @@ def test_what_if_reproduces_the_recorded_supervisor(grid: tuple, tmp_path: Path)
     assert r.recorded_events['kinds']['started'] == truth.recoveries_started
     assert r.recoveries['mean_time'] == pytest.approx(r.recorded_events['mean_time'])
     assert r.interventions() and r.interventions()[0][2] >= 1
-    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert png_size(png) == (1100, 800)  # four panels, 11 x 8 in at 100 dpi
     text = r.to_text()
     assert 'command agreement 100.0%' in text and 'recoveries:' in text
 
 
 def test_what_if_other_settings_differ_and_cli_json(grid: tuple, tmp_path: Path,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+                                                    capsys: pytest.CaptureFixture[str],
+                                                    png_size: Callable) -> None:
     path, model, _ = grid
     code = replay_main([str(path), '--what-if', str(model), '--nudge-period', '3', '--json',
                         '--png', str(tmp_path / 'p.png')])
@@ -54,7 +57,7 @@ def test_what_if_other_settings_differ_and_cli_json(grid: tuple, tmp_path: Path,
     report = json.loads(capsys.readouterr().out)
     assert report['states'] == 2000
     assert report['comparison']['command_agreement'] < 1.0  # nu = 3 is not what was recorded
-    assert (tmp_path / 'p.png').is_file()
+    assert png_size(tmp_path / 'p.png') == (1100, 800)
 
 
 def test_what_if_on_truncated_recording(grid: tuple, tmp_path: Path) -> None:
