@@ -1,7 +1,9 @@
 """Model files: any file, however broken or hostile, is a ModelFormatError naming it."""
+import errno
 import io
 import json
 import os
+import resource
 import zipfile
 
 import numpy as np
@@ -162,12 +164,30 @@ def test_an_unreadable_file_is_its_os_error(tmp_path):
     path = small_model().save(tmp_path / 'good.npz')
     path.chmod(0)
     try:
-        if os.access(path, os.R_OK):  # running as root: permissions do not apply
-            pytest.skip('permissions are not enforced for this user')
-        with pytest.raises(PermissionError):
-            SafetyModel.load(path)
+        if os.access(path, os.R_OK):  # root: permissions do not apply, the file reads
+            assert SafetyModel.load(path).header() == small_model().header()
+        else:
+            with pytest.raises(PermissionError):
+                SafetyModel.load(path)
     finally:
         path.chmod(0o644)
+
+
+def test_a_file_that_cannot_be_opened_is_its_os_error_for_every_user(tmp_path):
+    # No descriptor left (EMFILE) stops root as well as anyone: the OSError is passed on, not
+    # disguised as a format error.
+    path = small_model().save(tmp_path / 'good.npz')
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    lowest = os.dup(0)
+    os.close(lowest)
+    resource.setrlimit(resource.RLIMIT_NOFILE, (lowest, hard))
+    try:
+        with pytest.raises(OSError) as info:
+            SafetyModel.load(path)
+    finally:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+    assert info.value.errno == errno.EMFILE
+    assert SafetyModel.load(path).header() == small_model().header()
 
 
 @pytest.fixture(scope='module')
@@ -202,7 +222,10 @@ def test_fuzzed_model_files_never_crash(tmp_path, stored_model_bytes, data):
     except ModelFormatError as exc:
         assert str(path) in str(exc) and '\n' not in str(exc)
     else:
-        assert isinstance(model, SafetyModel)
+        # What loads is a whole model: it saves and loads back the same.
+        again = SafetyModel.load(model.save(tmp_path / 'again.npz'))
+        assert again.header() == model.header() and again.dim == model.dim
+        assert np.array_equal(again.omega.transitions, model.omega.transitions)
 
 
 json_values = st.recursive(
