@@ -63,7 +63,8 @@ def test_a_never_seen_direction_fails_where_it_is_needed():
     worst_label, n, ok = report.regions[0]
     assert 'x above Z' in worst_label and ok == 0
     # every sample west of Z (x below) recovers: E is known
-    assert all(ok == n for label, n, ok in report.regions if 'x below Z' in label)
+    below = [(n, ok) for label, n, ok in report.regions if 'x below Z' in label]
+    assert below and all(ok == n > 0 for n, ok in below)
     text = report.to_text()
     assert 'FAILS' in text and 'worst regions' in text
 

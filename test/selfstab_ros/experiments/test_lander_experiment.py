@@ -14,7 +14,7 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 
-def test_quick_sweep_writes_sane_outputs(tmp_path):
+def test_quick_sweep_writes_sane_outputs(tmp_path, png_size):
     out = tmp_path / 'sweep'
     code = lander.main(['--quick', '--out', str(out), '--no-progress', '--episodes', '3',
                         '--seed', '500'])
@@ -36,13 +36,15 @@ def test_quick_sweep_writes_sane_outputs(tmp_path):
             assert float(r['nudges']) == 0 and float(r['diff']) == 0
     tiny = [r for r in cells if float(r['lam']) == min(lander.QUICK_LAMBDAS)
             and r['nu'] == '1']
-    assert all(float(r['nudges']) > 10 for r in tiny)
+    assert tiny and all(float(r['nudges']) > 10 for r in tiny)
     episodes = _rows(out / 'lander_episodes.csv')
     assert len(episodes) == 3 * (2 + len(cells)) and {e['seed'] for e in episodes} == {
         '500', '501', '502'}
-    for name in ('lander_fig2_dqn.png', 'lander_fig2_heuristic.png', 'lander_heatmap_dqn.png',
-                 'lander_heatmap_heuristic.png'):
-        assert (out / name).read_bytes()[:4] == b'\x89PNG'
+    # Four panels (2 strategies x 2 weightings) per figure: Fig. 2 at 3.6 x 5.6 in per panel and
+    # 72 dpi, the heatmaps at 3.8 x 3.4 in and 80 dpi (what they show: the replot test below).
+    for policy in ('dqn', 'heuristic'):
+        assert png_size(out / f'lander_fig2_{policy}.png') == (1036, 403)
+        assert png_size(out / f'lander_heatmap_{policy}.png') == (1216, 272)
     summary = json.loads((out / 'lander_summary.json').read_text())
     assert summary['episodes_per_cell'] == 3 and len(summary['best']) == 8
     gusts = _rows(out / 'lander_gusts.csv')
@@ -92,7 +94,7 @@ def test_nudges_come_every_nu_steps_on_the_lander_model():
                                             ).distance(a, b) > 0
 
 
-def test_replot_redraws_the_figures_from_the_csv(tmp_path):
+def test_replot_redraws_the_figures_from_the_csv(tmp_path, png_size):
     out = tmp_path / 'sweep'
     assert lander.main(['--quick', '--out', str(out), '--no-progress', '--episodes', '2',
                         '--policies', 'heuristic', '--strategies', 'greedy', '--weights', 'x',
@@ -100,9 +102,15 @@ def test_replot_redraws_the_figures_from_the_csv(tmp_path):
     cells, baselines = lander.load_cells(out / 'lander_sweep.csv')
     assert len(cells) == len(lander.QUICK_LAMBDAS) * len(lander.QUICK_NUS)
     assert set(baselines) == {'heuristic'}
-    (out / 'lander_fig2_heuristic.png').unlink()
+    figures = ('lander_fig2_heuristic.png', 'lander_heatmap_heuristic.png')
+    drawn = {name: (out / name).read_bytes() for name in figures}
+    for name in figures:
+        (out / name).unlink()
     assert lander.main(['--replot', '--out', str(out)]) == 0
-    assert (out / 'lander_fig2_heuristic.png').read_bytes()[:4] == b'\x89PNG'
+    # Redrawn from the CSV alone, pixel for pixel the figures the sweep drew from its results:
+    # the CSV holds everything the figures show.
+    assert {name: (out / name).read_bytes() for name in figures} == drawn
+    assert png_size(out / figures[0]) == (259, 403) and png_size(out / figures[1]) == (304, 272)
 
 
 def test_bad_arguments_are_reported(tmp_path, capsys):
