@@ -52,8 +52,12 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path) -> None:
     node.create_subscription(Int32, 'replay_int', lambda m: got.append(
         (time.perf_counter(), m.data)), QoSProfile(depth=100))
     node.create_subscription(String, 'replay_other', lambda m: other.append(m.data), 10)
-    node.create_subscription(Clock, '/clock', lambda m: clock.append(
-        m.clock.sec * 10**9 + m.clock.nanosec), 100)
+    clock_at: list[float] = []
+
+    def on_clock(m: Clock) -> None:
+        clock.append(m.clock.sec * 10**9 + m.clock.nanosec)
+        clock_at.append(time.perf_counter())
+    node.create_subscription(Clock, '/clock', on_clock, 100)
     proc = subprocess.Popen(
         [sys.executable, '-m', 'selfstab_ros.cli', 'replay', str(path), '--rate', '2',
          '--topics', '/replay_int', '--clock', '50', '--wait-for-subscribers', '15'],
@@ -76,14 +80,29 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path) -> None:
     assert 'published 30 messages' in out
     assert [d for _, d in got] == list(range(N))
     assert other == []  # not selected
+    # The pace, from receive times on a shared 2-core machine: a stall of either process delays
+    # some messages (the first one too), so no single receive time is trusted. The robust slope
+    # of receive time against recorded time is the rate: 0.5 s per recorded second at rate 2
+    # (rate 1 would be 1.0, an unpaced burst 0); most messages lie on that line.
     t = np.array([x for x, _ in got])
-    offsets = (t - t[0]) - np.arange(N) * PERIOD / 2  # rate 2: half the recorded spacing
-    # A shared 2-core machine stalls now and then: most messages on time, none far off.
-    assert np.percentile(np.abs(offsets), 90) < 0.03, offsets
-    assert np.abs(offsets).max() < 0.25, offsets
-    assert abs(float(np.median(offsets))) < 0.005
+    recorded = np.arange(N) * PERIOD
+    slope = theil_sen(recorded, t)
+    assert 0.45 < slope < 0.55, (slope, t - t[0])
+    off_line = np.abs(t - slope * recorded - np.median(t - slope * recorded))
+    assert np.mean(off_line < 0.03) >= 0.5, off_line
+    # /clock carries the player's log time: it runs at twice the wall clock, forwards only,
+    # within the recording (a late tick may fall just after the last message).
     assert len(clock) >= 15 and clock == sorted(clock)
     assert T0 <= clock[0] and clock[-1] <= T0 + int(N * PERIOD * 1e9) + 50_000_000
+    clock_rate = theil_sen(np.array(clock_at), (np.array(clock) - T0) / 1e9)
+    assert 1.8 < clock_rate < 2.2, clock_rate
+
+
+def theil_sen(x: np.ndarray, y: np.ndarray) -> float:
+    """The median of the pairwise slopes: the trend, whatever a minority of outliers does."""
+    i, j = np.triu_indices(len(x), k=1)
+    keep = x[j] != x[i]
+    return float(np.median((y[j] - y[i])[keep] / (x[j] - x[i])[keep]))
 
 
 def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
