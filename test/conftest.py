@@ -3,6 +3,7 @@ import os
 import struct
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 # Set before any test imports rclpy: discovery stays on this machine, and concurrent test runs
@@ -47,3 +48,17 @@ def markdown_table(text: str, heading: str | None = None) -> list[list[str]]:
 def table():
     """The table reader: ``table(text, heading=None) -> rows of cells`` of a markdown table."""
     return markdown_table
+
+
+def theil_sen(x: np.ndarray, y: np.ndarray) -> float:
+    """The median of the pairwise slopes of y over x: the trend, whatever a minority does."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    i, j = np.triu_indices(len(x), k=1)
+    keep = x[j] != x[i]
+    return float(np.median((y[j] - y[i])[keep] / (x[j] - x[i])[keep]))
+
+
+@pytest.fixture
+def trend():
+    """The robust slope ``trend(x, y)`` (Theil-Sen) for timing checks on a loaded machine."""
+    return theil_sen

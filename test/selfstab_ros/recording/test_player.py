@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
@@ -71,7 +72,7 @@ class Listener:
             self.ex.spin_once(timeout_sec=0.005)
         return cond()
 
-    def call(self, service: str, timeout: float = 10.0) -> Any:
+    def call(self, service: str, timeout: float = 60.0) -> Any:
         client = self.node.create_client(Trigger, service)
         assert self.spin_until(client.service_is_ready, timeout), service
         future = client.call_async(Trigger.Request())
@@ -90,10 +91,16 @@ def _replay(*args: str) -> subprocess.Popen[str]:
                             env=dict(os.environ))
 
 
-def _finish(proc: subprocess.Popen[str], listener: Listener) -> tuple[str, str]:
+def _finish(proc: subprocess.Popen[str], listener: Listener,
+            expect: dict[str, int]) -> tuple[str, str]:
+    """Wait for the player to exit, then for ``expect`` messages per topic to be taken.
+
+    The player exits once every message is acknowledged, i.e. in the subscriber's queue; on a
+    loaded machine this process may need seconds more to run their callbacks.
+    """
     listener.spin_until(lambda: proc.poll() is not None, 60)
-    for _ in range(30):
-        listener.ex.spin_once(timeout_sec=0.01)
+    listener.spin_until(lambda: all(len(listener.got[t]) >= n for t, n in expect.items()), 30)
+    listener.spin_until(lambda: False, 0.1)  # anything beyond what was expected
     try:
         out, err = proc.communicate(timeout=10)
     finally:
@@ -117,12 +124,12 @@ def test_log_time_order_burst_remap_pause_step_resume(tmp_path: Path) -> None:
             # paused: nothing flows until play_next releases exactly the first message
             assert lis.call('/player24/is_paused').success
             assert lis.call('/player24/play_next').success
-            assert lis.spin_until(lambda: len(lis.got['/pa']) == 1, 10)
+            assert lis.spin_until(lambda: len(lis.got['/pa']) == 1, 30)
             lis.spin_until(lambda: False, 0.3)
             assert [d for _, d in lis.got['/pa']] == [0] and lis.got['/remapped_b'] == []
             assert lis.call('/player24/resume').success
             assert not lis.call('/player24/resume').success  # already playing
-            out, _ = _finish(proc, lis)
+            out, _ = _finish(proc, lis, {'/pa': N, '/remapped_b': N, '/pburst': BURST})
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -133,11 +140,14 @@ def test_log_time_order_burst_remap_pause_step_resume(tmp_path: Path) -> None:
     a, b = lis.got['/pa'], lis.got['/remapped_b']
     assert [d for _, d in a] == [2 * i for i in range(N)]
     assert [d for _, d in b] == [2 * i + 1 for i in range(N)]
-    # interleaved in log time: /pb is not a burst after /pa (the issue: 3.8 s late on average)
-    t0 = a[1][0] - 2 * 2 * MS / 1e9  # the first /pa message was stepped; anchor on the second
-    # (before the burst at 400 ms: publishing 3000 messages takes a while on a loaded machine)
-    late_b = [t - t0 - d * MS / 1e9 for t, d in b if d < 400]
-    assert max(abs(x) for x in late_b) < 0.25, max(late_b)
+    # interleaved in log time: /pb is not a burst after /pa (the issue: 3.8 s late on average).
+    # Robust to stalls (which delay both topics alike): the median lag of each topic behind its
+    # log time, compared between the topics. Only before the burst at 400 ms (publishing 3000
+    # messages takes a while on a loaded machine) and after the first /pa message (stepped).
+    a, b = [x for x in a[1:] if x[1] < 400], [x for x in b if x[1] < 400]
+    lag_a = np.median([t - d * MS / 1e9 for t, d in a])
+    lag_b = np.median([t - d * MS / 1e9 for t, d in b])
+    assert abs(lag_b - lag_a) < 0.1, (lag_a, lag_b)
     # the burst of 3000 at one log time: the publisher (recorded depth 1000) drops none
     assert [d for _, d in lis.got['/pburst']] == list(range(BURST))
 
@@ -158,13 +168,17 @@ def test_offset_duration_loops_rate_and_clock(tmp_path: Path) -> None:
         # log seconds 0.2 .. 0.5 (messages 20..50), twice, at rate 2, /clock at 50 Hz
         proc = _replay(str(path), '--start-offset', '0.2', '--duration', '0.3', '--loops', '2',
                        '--rate', '2', '--clock', '50', '--wait-for-subscribers', '20')
-        out, _ = _finish(proc, lis)
+        out, _ = _finish(proc, lis, {'/ticks': 2 * 31})
     finally:
         lis.close()
     window = list(range(20, 51))
     assert [d for _, d in lis.got['/ticks']] == window + window
     assert 'in 2 loop(s)' in out
-    times = sorted(t for t, _ in lis.got['/ticks'][:31])
-    gaps = sorted(b - a for a, b in zip(times, times[1:]))
-    assert 0.0035 < gaps[len(gaps) // 2] < 0.0075, gaps  # 10 ms recorded, rate 2: 5 ms
-    assert clock and all(T0 + 200 * MS <= c <= T0 + 500 * MS for c in clock)
+    # The pace from the player's own log times: /clock ticks every 20 ms of the player's wall
+    # time, so at rate 2 it advances 40 ms of log time a tick (rate 1: 20 ms). The median tick
+    # holds when some are late. Receive times cannot show a 5 ms pace here: a stall of either
+    # process bunches the messages, and one of 90 ms covers half of a 150 ms loop.
+    steps = np.diff(np.array(clock)) / MS
+    steps = steps[steps > 0]  # the second loop starts over; a late tick at the end is clamped
+    assert len(steps) >= 6 and 30 <= np.median(steps) <= 50, steps
+    assert all(T0 + 200 * MS <= c <= T0 + 500 * MS for c in clock)

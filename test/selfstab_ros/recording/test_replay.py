@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,7 @@ def recorded_file(path: Path) -> Path:
     return path
 
 
-def test_replay_timing_rate_selection_and_clock(tmp_path: Path) -> None:
+def test_replay_timing_rate_selection_and_clock(tmp_path: Path, trend: Callable) -> None:
     path = recorded_file(tmp_path / 'play.mcap')
     ctx = Context()
     rclpy.init(context=ctx)
@@ -86,7 +87,7 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path) -> None:
     # (rate 1 would be 1.0, an unpaced burst 0); most messages lie on that line.
     t = np.array([x for x, _ in got])
     recorded = np.arange(N) * PERIOD
-    slope = theil_sen(recorded, t)
+    slope = trend(recorded, t)
     assert 0.45 < slope < 0.55, (slope, t - t[0])
     off_line = np.abs(t - slope * recorded - np.median(t - slope * recorded))
     assert np.mean(off_line < 0.03) >= 0.5, off_line
@@ -94,15 +95,8 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path) -> None:
     # within the recording (a late tick may fall just after the last message).
     assert len(clock) >= 15 and clock == sorted(clock)
     assert T0 <= clock[0] and clock[-1] <= T0 + int(N * PERIOD * 1e9) + 50_000_000
-    clock_rate = theil_sen(np.array(clock_at), (np.array(clock) - T0) / 1e9)
+    clock_rate = trend(np.array(clock_at), (np.array(clock) - T0) / 1e9)
     assert 1.8 < clock_rate < 2.2, clock_rate
-
-
-def theil_sen(x: np.ndarray, y: np.ndarray) -> float:
-    """The median of the pairwise slopes: the trend, whatever a minority of outliers does."""
-    i, j = np.triu_indices(len(x), k=1)
-    keep = x[j] != x[i]
-    return float(np.median((y[j] - y[i])[keep] / (x[j] - x[i])[keep]))
 
 
 def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
