@@ -572,6 +572,11 @@ class Arbiter:
                     and self.last.kind is not Kind.STOP)
 
     @property
+    def nominal_ns(self) -> int | None:
+        """When the last accepted nominal command came (``now_ns`` of ``on_nominal``), or None."""
+        return self._nominal_ns
+
+    @property
     def decision(self) -> Decision | None:
         """The decision behind the current output; None while stopped for an input problem."""
         if self.last.kind is Kind.STOP and self.last.stop_kind in INPUT_STOPS + ('error',):

@@ -88,8 +88,8 @@ class Ros(RosHarness):
         h.supervisor = sup
         self.spin_until(lambda: h.state_pub.get_subscription_count() > 0
                         and h.nominal_pub.get_subscription_count() > 0
-                        and sup._cmd_pub.get_subscription_count() > 0
-                        and sup._events_pub.get_subscription_count() > 0, what='discovery')
+                        and sup.count_subscribers('cmd') > 0
+                        and sup.count_subscribers('supervisor_events') > 0, what='discovery')
 
     def prime(self, h: Harness, nominal: int = 2, state=(8, 8)) -> None:
         """Send a safe pair until its passthrough arrives; from then on inputs are fresh, so
@@ -138,10 +138,10 @@ class Ros(RosHarness):
         """Publish a nominal and wait until the supervisor holds it (the state trigger pairs
         a state with the latest nominal, and two topics do not keep a common order)."""
         sup = h.supervisor
-        before = sup.arbiter._nominal_ns if sup is not None else None
+        before = sup.arbiter.nominal_ns if sup is not None else None
         h.nominal(nominal)
         if sup is not None and sup.params.trigger == 'state':
-            self.spin_until(lambda: sup.arbiter._nominal_ns != before, what='the nominal')
+            self.spin_until(lambda: sup.arbiter.nominal_ns != before, what='the nominal')
 
 
 @pytest.fixture
@@ -433,7 +433,8 @@ def test_parameters_out_of_range_or_read_only_are_rejected(ros, model_path):
         assert result.reason
     assert sup.params.nudge_period == 1 and sup.params.trigger == 'timer'
     assert sup.set_parameters([Parameter('rate_hz', value=40.0)])[0].successful
-    assert sup._timer.timer_period_ns == 25_000_000
+    # the watchdog timer runs at the new rate (rclpy's public list of the node's timers)
+    assert 25_000_000 in {t.timer_period_ns for t in sup.timers}
     assert sup.set_parameters([Parameter('nudge_period', value=3)])[0].successful
     assert sup.stabilizer.config.nudge_period == 3
 
@@ -459,8 +460,8 @@ def test_missing_or_corrupt_model_refuses_to_activate_and_keeps_stopping(
     sup = ros.supervisor({'model_path': str(path), 'trigger': 'state', 'rate_hz': 50.0,
                           'diagnostics_period': 0.1})
     h = Harness(ros)
-    ros.spin_until(lambda: sup._autostart_timer is None, what='autostart attempt')
-    assert not sup.active and words in sup.status()[1]
+    ros.spin_until(lambda: words in sup.status()[1], what='autostart refused')
+    assert not sup.active
     ros.spin_until(lambda: h.values().count(STOP) >= 5, what='stop commands')
     h.nominal(2)
     h.state((8, 8))
@@ -471,9 +472,8 @@ def test_missing_or_corrupt_model_refuses_to_activate_and_keeps_stopping(
 
 def test_a_configuration_that_does_not_fit_the_model_refuses_to_activate(ros, model_path):
     sup = ros.supervisor({'model_path': model_path}, yaml=LANDER_YAML)
-    ros.spin_until(lambda: sup._autostart_timer is None, what='autostart attempt')
+    ros.spin_until(lambda: 'differ' in sup.status()[1], what='autostart refused')
     assert not sup.active
-    assert 'differ' in sup.status()[1]
 
 
 def test_disabled_passes_nominal_through_even_when_unsafe(ros, model_path):
@@ -639,17 +639,21 @@ def test_learning_records_only_steps_whose_command_was_an_action(ros, tmp_path):
     ros.spin_until(lambda: sup.active, what='autostart')
     ros.connect(sup, h)
 
+    sent = [0]
+
     def send(vx: float, cell) -> float:
         n = len(h.cmds)
         h.nominal_pub.publish(Twist(linear=_vec(vx)))
         h.state(cell)
+        sent[0] += 1
         ros.spin_until(lambda: len(h.cmds) > n, what='a cmd')
         return h.cmds[-1].linear.x
 
     ros.spin_until(lambda: send(0.25, (8, 8)) == 0.25, what='first passthrough')
-    deadline = time.monotonic() + 0.3  # late answers to the priming pairs drain first
-    while time.monotonic() < deadline:
-        ros.executor.spin_once(timeout_sec=0.02)
+    # every priming pair (all E, safe) answered by its passthrough: none is still in flight
+    # (the stops before the first state are not answers)
+    ros.spin_until(lambda: sum(c.linear.x == 0.25 for c in h.cmds) >= sent[0],
+                   what='the answers to the priming pairs')
     base = sup.learned
     plan = [0.25, 0.0, 0.25, 0.1, 0.25, 0.25]  # E, idle, E, not an action, E, E
     cell = [8, 9]
