@@ -62,12 +62,31 @@ def test_fleet_shares_a_read_only_model_and_copies_it_for_a_learner(context, tmp
     model = maze_like_model(tmp_path / 'grid.npz')
     names = ['r0', 'r1', 'r2']
     fleet = Fleet(context, robots=names, robot_overrides={
-        f'/{n}': robot_params(model, learning=(n == 'r2')) for n in names})
+        f'/{n}': robot_params(model, learning=(n == 'r2'), state_timeout=30.0) for n in names})
+    # r1's inputs come over DDS, as on a robot
+    harness = Node('r1_stack', context=context)
+    state_pub = harness.create_publisher(Float64MultiArray, '/r1/state', 10)
+    nominal_pub = harness.create_publisher(Int32, '/r1/nominal_cmd', 10)
+    cmds: list[int] = []
+    harness.create_subscription(Int32, '/r1/cmd', lambda m: cmds.append(m.data), 100)
     executor = fleet.make_executor()
+    executor.add_node(harness)
+
+    def send(nominal: int, state: list[float]) -> None:
+        # the state trigger pairs a state with the nominal held: the nominal first, then it
+        before, n = r1.arbiter.nominal_ns, len(cmds)
+        nominal_pub.publish(Int32(data=nominal))
+        spin_until(executor, lambda: r1.arbiter.nominal_ns != before, what='the nominal')
+        state_pub.publish(Float64MultiArray(data=state))
+        # its answer (not a stop of the watchdog, which runs until the first state)
+        spin_until(executor, lambda: any(c != STOP for c in cmds[n:]), what='the cmd')
+
     try:
         r0, r1, r2 = (fleet.robots[f'/{n}'] for n in names)
-        spin_until(executor, lambda: all(r.active for r in fleet.robots.values()),
-                   what='autostart')
+        spin_until(executor, lambda: all(r.active for r in fleet.robots.values())
+                   and state_pub.get_subscription_count() > 0
+                   and nominal_pub.get_subscription_count() > 0
+                   and harness.count_publishers('/r1/cmd') > 0, what='autostart, discovery')
         assert r0.get_fully_qualified_name() == '/r0/supervisor'
         assert r0.model.omega is r1.model.omega  # one model, read by both
         assert r2.model.omega is not r0.model.omega  # the learner's own copy
@@ -75,20 +94,20 @@ def test_fleet_shares_a_read_only_model_and_copies_it_for_a_learner(context, tmp
         # ~/learn later on a sharing robot, in the middle of a recovery: it leaves the shared
         # model for a copy at once, and what it learns never reaches the others.
         before = int(r0.model.omega.transitions.sum())
-        r1._on_nominal(Int32(data=3))
-        r1._on_state(Float64MultiArray(data=[8.0, 3.0]))
-        assert r1.arbiter.recovering
+        send(3, [8.0, 3.0])
+        assert r1.arbiter.recovering and cmds[-1] not in (3, STOP)  # a nudge, not W
         r1.set_parameters([Parameter('learning', value=True)])
         assert r1.arbiter.learning
         assert r1.model.omega is not r0.model.omega
         assert r1.arbiter.stabilizer.model is r1.model
         for col in (4.0, 5.0, 6.0, 7.0):
-            r1._on_nominal(Int32(data=2))
-            r1._on_state(Float64MultiArray(data=[8.0, col]))
+            send(2, [8.0, col])
         assert r1.arbiter.learned > 0
         assert int(r1.model.omega.transitions.sum()) > before
         assert int(r0.model.omega.transitions.sum()) == before
     finally:
+        executor.remove_node(harness)
+        harness.destroy_node()
         executor.shutdown()
         fleet.destroy_node()
 
