@@ -306,6 +306,11 @@ class Stabilizer:
         """Number of safe visited states available as targets."""
         return len(self._targets)
 
+    @property
+    def target(self) -> tuple[float, ...] | None:
+        """The running recovery's target eta, or None when no recovery runs."""
+        return self._target_tuple
+
     def _reset_recovery(self) -> None:
         self.recovering = False
         self._target: FloatArray | None = None

@@ -138,7 +138,7 @@ def test_a_second_shove_mid_recovery_re_aims_eta(model, at, size, direction, per
         assert after.event.kind == 'aborted' and 'jumped' in after.event.reason
         return
     assert stabilizer.retargets == 1
-    expected, _ = stabilizer._targets.nearest(states[at])
+    expected, _ = model.safe_visited().nearest_linear(states[at])  # the nearest safe state
     assert after.target == tuple(expected)
     if np.sign(states[at][0]) != np.sign(states[at - 1][0]):
         assert np.sign(after.target[0]) != np.sign(before.target[0])  # eta on the other side
@@ -169,7 +169,8 @@ def test_learn_adds_targets_without_rebuilding_and_keeps_learned_walls():
     stabilizer.step([2.0, 7.0])
     walls = stabilizer.strategy.blocked_edges
     assert walls == 1 and stabilizer.recovering
-    target = stabilizer._target.copy()
+    target = stabilizer.target
+    assert target is not None
     tree = stabilizer._targets._tree
     before = stabilizer.target_count
     # Learning mid-recovery (the nominal wandered inside Z elsewhere): new safe states become
@@ -178,7 +179,7 @@ def test_learn_adds_targets_without_rebuilding_and_keeps_learned_walls():
         stabilizer.learn([3.0, float(c)], 'E', [3.0, float(c + 1)])
     assert stabilizer.target_count == before + 5
     assert stabilizer._targets._tree is tree
-    assert stabilizer.recovering and np.array_equal(stabilizer._target, target)
+    assert stabilizer.recovering and stabilizer.target == target
     assert stabilizer.strategy.blocked_edges == walls
     assert stabilizer.strategy.value(np.array([2.0, 3.0])) == 1  # the field saw the new targets
     assert stabilizer.target_for(np.array([2.0, 3.0]))[0].tolist() == [3.0, 3.0]
