@@ -10,7 +10,7 @@ from selfstab_ros.core.errors import InvalidInputError
 from selfstab_ros.worlds import lander_model as lm
 from selfstab_ros.worlds import maze
 from selfstab_ros.worlds.heuristic_lander import heuristic_action
-from sim_bridge.worlds.base import World
+from sim_bridge.worlds.base import StepResult, World
 from sim_bridge.worlds.bullet import direct_client
 from sim_bridge.worlds.pybullet_grid import PyBulletGrid
 from sim_bridge.worlds.pybullet_lander import PyBulletLander
@@ -48,7 +48,17 @@ def run_lander(world: PyBulletLander, seed: int, steps: int = 400) -> np.ndarray
 
 
 def test_both_worlds_keep_the_protocol(lander, grid):
-    assert isinstance(lander, World) and isinstance(grid, World)
+    for world in (lander, grid):
+        assert isinstance(world, World)
+        assert world.n_actions >= 4
+        state = world.reset(seed=5)
+        assert state.shape == (world.state_dim,) and np.array_equal(state, world.state())
+        before = world.sim_time
+        result = world.step(world.stop_action)
+        assert isinstance(result, StepResult) and result.state.shape == (world.state_dim,)
+        assert np.all(np.isfinite(result.state)) and math.isfinite(result.reward)
+        assert np.array_equal(result.state, world.state()) and world.sim_time > before
+        assert world.status()[0] == result.outcome
 
 
 # --- lander -------------------------------------------------------------------------------
