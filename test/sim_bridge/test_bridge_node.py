@@ -92,14 +92,14 @@ def test_commands_before_the_state_are_discarded(graph):
     graph.spin_until(lambda: stack.states, what='first state')
     time.sleep(0.05)
     graph.spin_until(lambda: stack.pub.get_subscription_count() > 0, what='cmd matched')
-    # A command published now answers the state; one published before the next state is
-    # stale and must not step the world a second time.
+    # Two commands answer the state at once (this thread publishes both before it spins the
+    # bridge): the first steps the world, the second was published before the state it would
+    # answer and must not step the world a second time.
     stack.pub.publish(Int32(data=STAY))
-    graph.spin_until(lambda: len(stack.states) >= 2, what='second state')
-    b._published_ns = time.time_ns() + 10**12  # pretend the state is newer than any command
     stack.pub.publish(Int32(data=STAY))
-    graph.spin_until(lambda: b.discarded >= 1, what='a discarded command')
-    assert len(stack.states) == 2 and b.steps == 1
+    graph.spin_until(lambda: b.discarded >= 1 and len(stack.states) >= 2,
+                     what='a discarded command and the second state')
+    assert len(stack.states) == 2 and b.steps == 1 and b.discarded == 1  # both were taken
 
 
 def test_lockstep_republishes_when_no_command_comes(graph):
