@@ -38,7 +38,7 @@ setup(
         'console_scripts': [
             'supervisor = selfstab_ros.supervisor.node:main',
             'fleet = selfstab_ros.supervisor.fleet:main',
-            'recorder = selfstab_ros.recorder_node:main',
+            'recorder = selfstab_ros.recording.node:main',
             'sim_bridge = sim_bridge.bridge_node:main',
             'policy = sim_bridge.policy_node:main',
             'selfstab = selfstab_ros.cli:main',

@@ -144,7 +144,7 @@ def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: P
                             ['--params-file', str(yaml)] + ns + _params(sup),
                             logs / f'{tag}_supervisor.log'))
     if record is not None:
-        run.procs.append(_start('selfstab_ros.recorder_node', ns + _params(
+        run.procs.append(_start('selfstab_ros.recording.node', ns + _params(
             {'output': str(record)}), logs / f'{tag}_recorder.log'))
         run.recorded = True
 

@@ -267,7 +267,7 @@ def holonomic_stack(harness: Any, params_file: str, *, base: dict[str, Any] | No
     """
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.recorder_node import RecorderNode
+    from selfstab_ros.recording.node import RecorderNode
     from selfstab_ros.supervisor.node import SupervisorNode
 
     def overrides(values: dict[str, Any]) -> list[Any]:

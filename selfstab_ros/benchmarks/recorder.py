@@ -87,7 +87,7 @@ def _recorder_callback(path: Path, data: list[bytes], t0: int) -> float:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.recorder_node import RecorderNode
+    from selfstab_ros.recording.node import RecorderNode
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
@@ -244,7 +244,7 @@ def ladder(subscriber: str, executor_kind: str, tmp: Path, rates: Sequence[int] 
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from selfstab_ros.recorder_node import DEFAULT_QOS_DEPTH, RecorderNode
+    from selfstab_ros.recording.node import DEFAULT_QOS_DEPTH, RecorderNode
     topics = [f'bench_{k}' for k in range(len(rates))]
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -306,7 +306,7 @@ def steady(duration: float, tmp: Path) -> dict[str, Any]:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.recorder_node import RecorderNode
+    from selfstab_ros.recording.node import RecorderNode
     from selfstab_ros.recording.reader import Recording
     path = tmp / 'steady.mcap'
     ctx = rclpy.Context()

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from selfstab_ros import recorder_node
+from selfstab_ros.recording import node as recorder_node
 from selfstab_ros.supervisor import params as supervisor_params
 from sim_bridge import bridge_node, policy_node
 

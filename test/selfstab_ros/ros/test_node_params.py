@@ -15,8 +15,8 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.recorder_node import PARAMETERS as RECORDER_PARAMETERS
-from selfstab_ros.recorder_node import RecorderNode
+from selfstab_ros.recording.node import PARAMETERS as RECORDER_PARAMETERS
+from selfstab_ros.recording.node import RecorderNode
 from selfstab_ros.ros.params import ParamSpec
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.node import SupervisorNode

@@ -21,7 +21,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32
 
-from selfstab_ros.recorder_node import RecorderNode
+from selfstab_ros.recording.node import RecorderNode
 from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
 from selfstab_ros.supervisor.node import SupervisorNode
 from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
