@@ -220,16 +220,12 @@ class Arbiter:
         """Start inactive, enabled, not learning, with no input."""
         self.config = config or ArbiterConfig()
         self.stabilizer = stabilizer
-        self.active = False
+        self.active, self.enabled = False, True
         self.status = 'unconfigured: not configured yet'
-        self.enabled = True
         self._learning = LearningStep()
         self._pairing = Pairing()
         self._in = LatestInputs()
-        # counters (diagnostics)
-        self.rejected = 0
-        self.last_rejection = ''
-        self.nudges = 0
+        self.rejected, self.last_rejection, self.nudges = 0, '', 0  # counters (diagnostics)
         self.recoveries = {'started': 0, 'ended': 0, 'aborted': 0}
         self.last_recovery_time: int | None = None
         self.last: Command = Command(Kind.STOP, self.config.stop_action, self.status,
@@ -497,6 +493,11 @@ class Arbiter:
         """Whether a recovery is running (and the input is fresh: it is not one when stale)."""
         return bool(self.stabilizer is not None and self.stabilizer.recovering
                     and self.last.kind is not Kind.STOP)
+
+    @property
+    def nominal_ns(self) -> int | None:
+        """When the last accepted nominal command came (``now_ns`` of ``on_nominal``), or None."""
+        return self._in.nominal_ns
 
     @property
     def decision(self) -> Decision | None:
