@@ -2,7 +2,7 @@
 
 A domain module offers a typed library function; ``selfstab_ros/cli/<command>.py`` parses the
 options and calls it (docs/architecture.md, "Adding a command"). The node executables'
-``main``s (``supervisor/node.py``, ``supervisor/fleet.py``, ``recorder_node.py``) take ROS
+``main``s (``supervisor/node.py``, ``supervisor/fleet.py``, ``recording/node.py``) take ROS
 arguments through ``ros.executors.run_node`` and rclpy, never argparse, so they need no
 exception. The check reads the source with ``ast`` (nothing is imported); the last tests run it
 on a small synthetic tree to show that it fails on a violation and on a stale exception.
