@@ -17,7 +17,17 @@ Two pieces here use the recorded transitions (s, a, s') of a :class:`TransitionS
   a penalty for leaving L, and optional per-attribute safety terms (for the lander: angle and
   vertical speed bands). It returns the first action of the cheapest sequence (model predictive
   control: it replans at every nudge) and falls back to ``lookahead`` where there is no local
-  data.
+  data. Two options beyond the one local linear fit:
+
+  - *minimal intervention* (``nominal_margin``): given the nominal command's action
+    (``choose_with_nominal``, which the stabilizer calls when it knows it), the nominal is kept,
+    no override, when the best sequence that starts with it costs at most ``nominal_margin``
+    more than the best of all, or is predicted to end inside Z with no penalty (model
+    predictive shielding: override only when the nominal is predicted to do worse);
+  - *a nonlinear model* (``refit_depth``): the fit is redone around every predicted state at
+    the start of the first ``refit_depth`` planned blocks (the neighbours re-queried there),
+    so an action's effect follows the state along the rollout instead of being frozen at its
+    start.
 """
 from __future__ import annotations
 
@@ -292,6 +302,26 @@ class LocalModel:
         return LocalFit(s.copy(), self.scale, offsets, jacs, support,
                         support >= self.min_neighbors, self.low, self.high)
 
+    def gains_around(self, states: FloatArray, *, behaviour: bool = False
+                     ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+        """Fit every action around each row of ``states`` (shape (m, dim)).
+
+        Returns ``(gain, bias, local)`` of shapes (m, n, dim, dim), (m, n, dim), (m, n) with
+        ``n = n_actions (+ 1 for the behaviour)``: the prediction of action a from row i's fit
+        is ``clip(s @ gain[i, a] + bias[i, a], low, high)`` (as :class:`LocalFit`).
+        """
+        m, d = len(states), self.dim
+        n = self.n_actions + (1 if behaviour else 0)
+        centers = np.repeat(states, n, axis=0)
+        acts = np.tile(np.arange(n, dtype=np.int64), m)
+        offsets, jacs, support = self._fit(centers, acts, self._neighbors(centers, acts))
+        jacs = jacs.reshape(m, n, d, d)
+        gain: FloatArray = np.eye(d)[None, None] + jacs / self.scale[None, None, :, None]
+        bias: FloatArray = offsets.reshape(m, n, d) - np.einsum(
+            'md,mnde->mne', states / self.scale, jacs)
+        local: NDArray[np.bool_] = (support >= self.min_neighbors).reshape(m, n)
+        return gain, bias, local
+
     def predict(self, states: Any, actions: Any) -> FloatArray:
         """Return the predicted next state of each (state, action) row, fitted at each row.
 
@@ -379,6 +409,12 @@ class PlannerConfig:
             between nudges, as the supervisor's ``between_nudges: nominal`` does).
         tail: after the horizon, this many more steps of ``behaviour`` before d_Z is read
             (where the sequence leaves the robot heading, not only where it is).
+        nominal_margin: minimal intervention (None: off, every nudge step overrides): keep
+            the nominal command when the best sequence that starts with its action costs at
+            most this much more than the best sequence, or ends inside Z with no penalty.
+        refit_depth: refit the local model around every predicted state at the start of the
+            first ``refit_depth`` blocks after the first (0: one fit around the current
+            state for the whole rollout; 1 costs n_actions more fits per decision).
 
     """
 
@@ -397,6 +433,8 @@ class PlannerConfig:
     rebuild_growth: float = 1.1
     between: str = 'hold'
     tail: int = 0
+    nominal_margin: float | None = None
+    refit_depth: int = 0
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.hold < 1:
@@ -411,6 +449,13 @@ class PlannerConfig:
                               f'got {self.between!r}')
         if self.tail < 0:
             raise ConfigError(f'planner tail must be >= 0, got {self.tail}')
+        if self.nominal_margin is not None and not (
+                self.nominal_margin >= 0 and math.isfinite(self.nominal_margin)):
+            raise ConfigError(f'planner nominal_margin must be finite and >= 0 (or None), '
+                              f'got {self.nominal_margin}')
+        if not 0 <= self.refit_depth < self.horizon:
+            raise ConfigError(f'planner refit_depth must be in 0..horizon-1={self.horizon - 1}, '
+                              f'got {self.refit_depth}')
         if not self.rebuild_growth >= 1.0:
             raise ConfigError(f'rebuild_growth must be >= 1, got {self.rebuild_growth}')
         terms = tuple(t if isinstance(t, SafetyTerm) else SafetyTerm.from_dict(t)
@@ -427,6 +472,9 @@ class Plan:
         cost: its cost.
         terminal_distance: its predicted d_Z at the horizon.
         local: whether every action's fit was local (False: some used Omega's mean).
+        nominal: the nominal's action when it was given, else None.
+        nominal_cost: the cost of the best sequence starting with it (nan without one).
+        kept_nominal: the nominal was kept (minimal intervention), not overridden.
 
     """
 
@@ -434,6 +482,9 @@ class Plan:
     cost: float
     terminal_distance: float
     local: bool
+    nominal: int | None = None
+    nominal_cost: float = math.nan
+    kept_nominal: bool = False
 
 
 class PlanStrategy:
@@ -481,6 +532,7 @@ class PlanStrategy:
         self.last_plan: Plan | None = None
         self.fallbacks = 0
         self.decisions = 0
+        self.kept = 0
 
     @property
     def transitions(self) -> TransitionStore | None:
@@ -523,6 +575,22 @@ class PlanStrategy:
 
     def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
         """Return the first action of the cheapest planned sequence (lookahead without data)."""
+        return self._choose(state, target, None)
+
+    def choose_with_nominal(self, state: FloatArray, target: FloatArray,
+                            nominal: int) -> Nudge | None:
+        """As :meth:`choose`, but keep the nominal's action when it is as good (see the config).
+
+        With ``nominal_margin`` None, or an action index outside the model's, this is
+        :meth:`choose`.
+        """
+        if (self.config.nominal_margin is None
+                or not 0 <= nominal < len(self.model.actions)):
+            return self._choose(state, target, None)
+        return self._choose(state, target, int(nominal))
+
+    def _choose(self, state: FloatArray, target: FloatArray,
+                nominal: int | None) -> Nudge | None:
         self.decisions += 1
         local = self.local_model()
         cfg = self.config
@@ -533,16 +601,35 @@ class PlanStrategy:
             self.fallbacks += 1
             self.last_plan = None
             return self._fallback.choose(state, target)
-        costs, terminal = self._rollout(fit, np.asarray(state, dtype=np.float64))
+        s = np.asarray(state, dtype=np.float64)
+        if cfg.refit_depth > 0 and local is not None:
+            costs, terminal, running = self._rollout_refit(local, fit, s)
+        else:
+            costs, terminal, running = self._rollout(fit, s)
         best = int(np.argmin(costs))
-        n_actions, horizon = len(self.model.actions), self.config.horizon
+        horizon = cfg.horizon
         digits = tuple(int(best // n_actions ** (horizon - 1 - h)) % n_actions
                        for h in range(horizon))
+        if nominal is None:
+            self.last_plan = Plan(digits, float(costs[best]), float(terminal[best]),
+                                  bool(np.all(fit.local)))
+            return self._nudge(digits[0], state, target)
+        # sequences whose first action is the nominal's: one contiguous block of indices
+        block = n_actions ** (horizon - 1)
+        mine = slice(nominal * block, (nominal + 1) * block)
+        own = nominal * block + int(np.argmin(costs[mine]))
+        margin = cfg.nominal_margin if cfg.nominal_margin is not None else 0.0
+        keep = bool(costs[own] <= costs[best] + margin
+                    or (terminal[own] <= 0.0 and running[own] <= 0.0))
         self.last_plan = Plan(digits, float(costs[best]), float(terminal[best]),
-                              bool(np.all(fit.local)))
-        return self._nudge(digits[0], state, target)
+                              bool(np.all(fit.local)), nominal, float(costs[own]), keep)
+        if not keep:
+            return self._nudge(digits[0], state, target)
+        self.kept += 1
+        return replace(self._nudge(nominal, state, target), keeps_nominal=True)
 
-    def _rollout(self, fit: LocalFit, state: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _rollout(self, fit: LocalFit, state: FloatArray
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Roll every sequence out as a tree (shared prefixes computed once); return costs.
 
         Level h holds n_actions ** h states; each is expanded into one child per action, and
@@ -581,7 +668,67 @@ class PlanStrategy:
         terminal = self._distance_to_safety(states)
         steps = cfg.horizon * cfg.hold + cfg.tail
         costs: FloatArray = terminal + cfg.path_weight * path / steps + running
-        return costs, terminal
+        return costs, terminal, running
+
+    def _rollout_refit(self, local: LocalModel, fit: LocalFit, state: FloatArray
+                       ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """:meth:`_rollout` with the fit redone around each node's state (``refit_depth``).
+
+        Every node of the search tree carries the index of the fit it steps with: the fit
+        around the current state at level 0, around its own predicted state at levels
+        1..refit_depth, its ancestor's below that.
+        """
+        n_actions, cfg = len(self.model.actions), self.config
+        dim = len(state)
+        behaviour = cfg.between == 'behaviour' or cfg.tail > 0
+        gains, biases = fit._gain[None], fit._bias[None]
+        node_fit = np.zeros(1, dtype=np.int64)
+        low, high = fit.low, fit.high
+        states = state[None, :]
+        running = np.zeros(1)
+        path = np.zeros(1)
+
+        def account(flat: FloatArray) -> None:
+            nonlocal path, running
+            path = path + self._distance_to_safety(flat)
+            running = running + self._penalties(flat)
+
+        def step(children: FloatArray, g: FloatArray, b: FloatArray) -> FloatArray:
+            out: FloatArray = np.clip(np.einsum('pad,pade->pae', children, g) + b, low, high)
+            return out
+
+        for level in range(cfg.horizon):
+            if 1 <= level <= cfg.refit_depth:
+                parent_g, parent_b = gains[node_fit], biases[node_fit]
+                new_g, new_b, ok = local.gains_around(states, behaviour=behaviour)
+                # an action without local data around a node keeps its parent's fit
+                gains = np.where(ok[..., None, None], new_g, parent_g)
+                biases = np.where(ok[..., None], new_b, parent_b)
+                node_fit = np.arange(len(states), dtype=np.int64)
+            g_all, b_all = gains[node_fit], biases[node_fit]
+            g, b = g_all[:, :n_actions], b_all[:, :n_actions]
+            children = np.broadcast_to(states[:, None, :], (len(states), n_actions, dim))
+            running = np.repeat(running, n_actions)
+            path = np.repeat(path, n_actions)
+            children = step(children, g, b)
+            account(children.reshape(-1, dim))
+            if cfg.hold > 1 and cfg.between == 'behaviour':
+                g = np.broadcast_to(g_all[:, n_actions:n_actions + 1], g.shape)
+                b = np.broadcast_to(b_all[:, n_actions:n_actions + 1], b.shape)
+            for _ in range(cfg.hold - 1):
+                children = step(children, g, b)
+                account(children.reshape(-1, dim))
+            node_fit = np.repeat(node_fit, n_actions)  # a child steps with its parent's fit
+            states = children.reshape(-1, dim)
+        g_all, b_all = gains[node_fit], biases[node_fit]
+        for _ in range(cfg.tail):
+            states = np.clip(np.einsum('pd,pde->pe', states, g_all[:, n_actions])
+                             + b_all[:, n_actions], low, high)
+            account(states)
+        terminal = self._distance_to_safety(states)
+        steps = cfg.horizon * cfg.hold + cfg.tail
+        costs: FloatArray = terminal + cfg.path_weight * path / steps + running
+        return costs, terminal, running
 
     def _distance_to_safety(self, states: FloatArray) -> FloatArray:
         """d_Z of each row (vectorised for a Box Z, over the dimensions the metric weighs)."""

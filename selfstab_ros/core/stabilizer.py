@@ -7,6 +7,9 @@
 * ``NUDGE``: Z fails and L holds: publish the stabilizing nudge ``action``;
 * ``HOLD``: recovering outside Z, but this is not a nudge step (nudge period nu > 1): pass the
   nominal or a hold command;
+* ``NOMINAL``: recovering outside Z at a nudge step, but the strategy judged the nominal
+  command (given to ``step`` as ``nominal``) as good as its best nudge: pass the nominal, no
+  override (minimal intervention; only strategies that implement ``choose_with_nominal``);
 * ``STOP``: L fails, or no known action can make progress, or the recovery exceeded its nudge
   budget: publish the stop command.
 
@@ -31,7 +34,13 @@ from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, Region
 from selfstab_ros.core.state_changes import GridStateChanges
-from selfstab_ros.core.strategies import STRATEGIES, Nudge, RecoveryStrategy, make_strategy
+from selfstab_ros.core.strategies import (
+    STRATEGIES,
+    NominalAwareStrategy,
+    Nudge,
+    RecoveryStrategy,
+    make_strategy,
+)
 from selfstab_ros.core.validation import as_state
 from selfstab_ros.core.visited import VisitedStates
 
@@ -99,6 +108,7 @@ class Mode(enum.Enum):
     SAFE = 'safe'
     NUDGE = 'nudge'
     HOLD = 'hold'
+    NOMINAL = 'nominal'
     STOP = 'stop'
 
 
@@ -238,6 +248,8 @@ class Stabilizer:
         if self.config.strategy == 'field':
             options['block_after'] = self.config.block_after
         self.strategy = strategy or make_strategy(self.config.strategy, model, **options)
+        self._nominal_aware: NominalAwareStrategy | None = (
+            self.strategy if isinstance(self.strategy, NominalAwareStrategy) else None)
         self._targets = self._build_targets()
         self._in_legitimate = _membership(model.legitimate)
         self._in_safe = _membership(model.safe)
@@ -248,6 +260,7 @@ class Stabilizer:
         self.recoveries_aborted = 0
         self.retargets = 0
         self.total_nudges = 0
+        self.nominals_kept = 0
         self.last_recovery_time: int | None = None
         self._spread: tuple[int, list[list[float]], list[list[float]]] | None = None
         self._norm = _norm(model.metric)
@@ -332,8 +345,11 @@ class Stabilizer:
         point = self.model.safe.nearest(state, self.model.metric)
         return point, self.model.metric.distance(state, point)
 
-    def step(self, state: Any) -> Decision:
+    def step(self, state: Any, nominal: int | None = None) -> Decision:
         """Decide this control step for ``state``.
+
+        ``nominal``: the nominal command's action this step, when it is one (None: unknown);
+        only a nominal-aware strategy uses it, to keep a nominal as good as its nudge.
 
         Raises:
             InvalidInputError: for a malformed state (NaN, inf, wrong length); the caller
@@ -414,7 +430,17 @@ class Stabilizer:
             aborted = self._abort(f'no recovery after {self._nudges} nudges')
             return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
                             reason=aborted.reason)
-        chosen = self.strategy.choose(s, target)
+        aware = self._nominal_aware
+        if aware is not None and nominal is not None:
+            chosen = aware.choose_with_nominal(s, target, int(nominal))
+        else:
+            chosen = self.strategy.choose(s, target)
+        if chosen is not None and chosen.keeps_nominal:
+            self.nominals_kept += 1
+            return Decision(Mode.NOMINAL, chosen.action, True, False, d_z, self._target_tuple,
+                            d_target, chosen.sigma, chosen.probability, chosen.confidence,
+                            recovering=True, steps=self._steps, nudges=self._nudges,
+                            event=event, reason='nominal kept: as good as the best plan')
         if chosen is None:
             aborted = self._abort('no known action makes progress')
             return Decision(Mode.STOP, None, True, False, d_z, event=aborted,

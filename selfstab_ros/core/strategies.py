@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +36,9 @@ class Nudge:
         sigma: the state-change class it aims for.
         probability: P(sigma | action) from Omega.
         confidence: 95% Wilson lower bound of that probability.
+        keeps_nominal: the strategy judged the nominal command (``action``) as good as any
+            nudge, so the decision passes the nominal instead of overriding it (minimal
+            intervention; only a :class:`NominalAwareStrategy` sets it).
 
     """
 
@@ -43,6 +46,7 @@ class Nudge:
     sigma: int
     probability: float
     confidence: float
+    keeps_nominal: bool = False
 
 
 class RecoveryStrategy(Protocol):
@@ -64,6 +68,20 @@ class RecoveryStrategy(Protocol):
 
     def refresh(self) -> None:
         """Drop what was derived from the model, after Omega or Psi learned more."""
+        ...
+
+
+@runtime_checkable
+class NominalAwareStrategy(Protocol):
+    """A strategy that can leave a good nominal command in place (minimal intervention).
+
+    The stabilizer calls ``choose_with_nominal`` instead of ``choose`` when it knows the
+    nominal's action; a returned nudge with ``keeps_nominal`` set is no override.
+    """
+
+    def choose_with_nominal(self, state: FloatArray, target: FloatArray,
+                            nominal: int) -> Nudge | None:
+        """Return the next nudge, the nominal kept (``keeps_nominal``), or None."""
         ...
 
 

@@ -511,7 +511,7 @@ class Arbiter:
         if not self.enabled:
             self._stop_kind = ''
             return self._nominal('disabled: nominal passed through', events, step=True)
-        decision = stabilizer.step(state)
+        decision = stabilizer.step(state, self._nominal_action)
         for ev in decision.events:
             self._count(ev)
             events.append(Event(ev.kind, ev.reason, ev.extent, ev.steps, ev.nudges,
@@ -525,6 +525,8 @@ class Arbiter:
         if mode is Mode.SAFE:
             self._between_recoveries()
             return self._nominal('safe: Z holds', events, decision, True)
+        if mode is Mode.NOMINAL:  # minimal intervention: the strategy kept the nominal
+            return self._nominal(f'recovering, {decision.reason}', events, decision, True)
         if mode is Mode.NUDGE and decision.action is not None:
             self.nudges += 1
             return Command(Kind.ACTION, int(decision.action), 'stabilizing nudge',

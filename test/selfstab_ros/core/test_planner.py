@@ -196,7 +196,7 @@ def test_vectorised_rollout_equals_simulating_each_sequence(horizon, hold, betwe
                                                   'weight': 3.0},))
     state = np.concatenate([rng.uniform(-2.5, 2.5, 2), rng.uniform(-1, 1, 2)])
     fit = plan.local_model().around(state, behaviour=True)
-    costs, _ = plan._rollout(fit, state)
+    costs, _, _ = plan._rollout(fit, state)
     np.testing.assert_allclose(costs, brute_force_costs(plan, fit, state), rtol=1e-9,
                                atol=1e-12)
     nudge = plan.choose(state, np.zeros(4))
