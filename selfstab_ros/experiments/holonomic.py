@@ -23,6 +23,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.core.excursions import ExcursionTracker
+from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlanStrategy
@@ -40,7 +42,9 @@ from selfstab_ros.worlds.holonomic import (
 )
 
 FloatArray = NDArray[np.float64]
-STRATEGIES = ('rl-only', 'lookahead', 'plan')
+STRATEGIES = ('rl-only', 'lookahead', 'plan', 'plan-mi')
+#: plan-mi: plan with minimal intervention (the patrol's command kept when as good)
+NOMINAL_MARGIN = 0.02
 BOOTSTRAP = 2000
 SPEED = 5.0  # |v| bound of L (m/s)
 
@@ -109,46 +113,48 @@ def play(strategy: str, model: SafetyModel, store: TransitionStore, seed: int,
     patrol = Patrol(seed)
     kicks = np.random.default_rng(seed + 7919)
     stab = None
-    if strategy == 'plan':
+    if strategy in ('plan', 'plan-mi'):
+        margin = NOMINAL_MARGIN if strategy == 'plan-mi' else None
         stab = Stabilizer(model, StabilizerConfig(strategy='lookahead'), strategy=PlanStrategy(
-            model, transitions=store, horizon=3, hold=3))
+            model, transitions=store, horizon=3, hold=3, nominal_margin=margin))
     elif strategy != 'rl-only':
         stab = Stabilizer(model, StabilizerConfig(strategy=strategy))
     s = world.reset(seed=seed)
-    outside: list[int] = []
-    run, lost, nudges = 0, False, 0
+    tracker = ExcursionTracker(model.is_safe, model.is_legitimate)
+    lost, nudges, shoved = False, 0, False
     for _ in range(steps):
         if kicks.random() < shove_probability:
             world.shove()
             s = world.state
+            shoved = True
+        tracker.observe(s, perturbed=shoved)
+        shoved = False
         if not model.legitimate.contains(s):
             lost = True
             break
-        if model.is_safe(s):
-            if run:
-                outside.append(run)
-            run = 0
-        else:
-            run += 1
         action = patrol(s)
         if stab is not None:
-            d = stab.step(s)
+            d = stab.step(s, action)
             if d.mode is Mode.NUDGE and d.action is not None:
                 action, nudges = d.action, nudges + 1
             elif d.mode is Mode.STOP:
                 action = STOP
         s = world.step_action(action)
-    unrecovered = 1 if run else 0
-    return {'seed': seed, 'excursions': len(outside) + unrecovered, 'back_inside': len(outside),
-            'steps_outside': outside + ([run] if run else []), 'lost': lost, 'nudges': nudges}
+    if not lost:
+        tracker.observe(s)
+    tracker.finish()
+    log = tracker.excursions
+    return {'seed': seed, 'excursions': len(log), 'back_inside': sum(e.recovered for e in log),
+            'superseded': sum(e.ended == 'superseded' for e in log),
+            'steps_outside': [e.steps for e in log], 'lost': lost, 'nudges': nudges,
+            'excursion_log': log}
 
 
 def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
               rng: np.random.Generator) -> dict[str, Any]:
     """Aggregate a cell; the CI is of the paired per-episode difference in steps outside Z."""
-    exc = sum(r['excursions'] for r in rows)
-    back = sum(r['back_inside'] for r in rows)
-    outside = np.asarray([n for r in rows for n in r['steps_outside']], dtype=np.float64)
+    stats = summarize_excursions(e for r in rows for e in r['excursion_log'])
+    exc, back = stats.count, stats.recovered
     per_ep = np.asarray([sum(r['steps_outside']) for r in rows], dtype=np.float64)
     b_ep = np.asarray([sum(r['steps_outside']) for r in base], dtype=np.float64)
     d = per_ep - b_ep
@@ -156,8 +162,8 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
     means = d[idx].mean(axis=1)
     return {'episodes': len(rows), 'excursions': exc, 'back_inside': back,
             'back_inside_share': back / exc if exc else math.nan,
-            'mean_steps_outside': float(outside.mean()) if len(outside) else math.nan,
-            'p95_steps_outside': float(np.percentile(outside, 95)) if len(outside) else math.nan,
+            'superseded': sum(r['superseded'] for r in rows),
+            'mean_steps_outside': stats.mean_steps, 'p95_steps_outside': stats.p95_steps,
             'lost': sum(r['lost'] for r in rows) / len(rows),
             'outside_per_episode_diff': float(d.mean()),
             'diff_ci_low': float(np.percentile(means, 2.5)),

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
@@ -119,47 +120,6 @@ class Perturber:
             return 0.0
         apply_velocity_kick(env, kick)
         return kick
-
-
-class StateLog:
-    """An environment wrapper that keeps every observation of the episode (for excursions)."""
-
-    def __init__(self, env: Any) -> None:
-        """Wrap ``env``; ``unwrapped`` still reaches the simulator (for the kicks)."""
-        self.env = env
-        self.states: list[FloatArray] = []
-
-    @property
-    def unwrapped(self) -> Any:
-        """The simulator under the wrapper."""
-        return self.env.unwrapped
-
-    def reset(self, **kwargs: Any) -> Any:
-        """Reset and start a new log."""
-        obs, info = self.env.reset(**kwargs)
-        self.states = [np.asarray(obs, dtype=np.float64)]
-        return obs, info
-
-    def step(self, action: int) -> Any:
-        """Step and log the observation."""
-        out = self.env.step(action)
-        self.states.append(np.asarray(out[0], dtype=np.float64))
-        return out
-
-
-def excursions(states: Sequence[FloatArray], lam: float) -> list[tuple[int, bool]]:
-    """Return (steps outside, back inside before the end) per excursion out of |x| <= lam."""
-    out: list[tuple[int, bool]] = []
-    run = 0
-    for s in states:
-        if abs(float(s[0])) > lam:
-            run += 1
-        elif run:
-            out.append((run, True))
-            run = 0
-    if run:
-        out.append((run, False))
-    return out
 
 
 @dataclass(frozen=True)
@@ -256,16 +216,21 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
                                               exit_hysteresis=cfg.hysteresis_baseline))
 
 
-def play(env: StateLog, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
-         seed: int, lam: float) -> dict[str, Any]:
-    """Play one episode; return its row (score, outcome, excursions)."""
-    r = run_episode(env, policy, seed, stabilizer=stabilizer, gust=Perturber(  # type: ignore[arg-type]
-        scenario, seed + 7919))
-    exc = excursions(env.states, lam)
+def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
+         seed: int, model: SafetyModel) -> dict[str, Any]:
+    """Play one episode; return its row (score, outcome, the core's excursions out of Z).
+
+    An excursion that a kick ends (``superseded``: the kicked state starts a new one) counts
+    as not back inside, as in the core's definition.
+    """
+    r = run_episode(env, policy, seed, stabilizer=stabilizer, safety=model,
+                    gust=Perturber(scenario, seed + 7919))  # type: ignore[arg-type]
+    log = r.excursion_log
     return {'seed': seed, 'score': r.score, 'steps': r.steps, 'outcome': r.outcome,
-            'nudges': r.nudges, 'stops': r.stops, 'kicks': r.gusts,
-            'excursions': len(exc), 'back_inside': sum(ok for _, ok in exc),
-            'steps_outside': [n for n, _ in exc]}
+            'nudges': r.nudges, 'kept': r.kept, 'stops': r.stops, 'kicks': r.gusts,
+            'excursions': len(log), 'back_inside': r.recovered,
+            'superseded': sum(e.ended == 'superseded' for e in log),
+            'steps_outside': [e.steps for e in log], 'excursion_log': log}
 
 
 def _boot_ratio_diff(num_a: FloatArray, den_a: FloatArray, num_b: FloatArray, den_b: FloatArray,
@@ -291,7 +256,7 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
     back = np.asarray([r['back_inside'] for r in rows], dtype=np.float64)
     b_exc = np.asarray([r['excursions'] for r in base], dtype=np.float64)
     b_back = np.asarray([r['back_inside'] for r in base], dtype=np.float64)
-    outside = np.asarray([n for r in rows for n in r['steps_outside']], dtype=np.float64)
+    stats = summarize_excursions(e for r in rows for e in r['excursion_log'])
     n = len(rows)
     s_lo, s_hi = bootstrap_ci(score - b_score, rng)
     c_lo, c_hi = bootstrap_ci(crash - b_crash, rng)
@@ -300,13 +265,14 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
         'episodes': n, 'excursions': int(exc.sum()), 'back_inside': int(back.sum()),
         'back_inside_share': float(back.sum() / exc.sum()) if exc.sum() else math.nan,
         'back_inside_diff_ci_low': i_lo, 'back_inside_diff_ci_high': i_hi,
-        'mean_steps_outside': float(outside.mean()) if len(outside) else math.nan,
-        'p95_steps_outside': float(np.percentile(outside, 95)) if len(outside) else math.nan,
+        'superseded': sum(r['superseded'] for r in rows),
+        'mean_steps_outside': stats.mean_steps, 'p95_steps_outside': stats.p95_steps,
         'crash': float(crash.mean()), 'crash_diff_ci_low': c_lo, 'crash_diff_ci_high': c_hi,
         'landed': sum(r['outcome'] == 'landed' for r in rows) / n,
         'score': float(score.mean()), 'score_diff': float((score - b_score).mean()),
         'score_diff_ci_low': s_lo, 'score_diff_ci_high': s_hi,
         'nudges': sum(r['nudges'] for r in rows) / n,
+        'kept': sum(r['kept'] for r in rows) / n,
     }
 
 
@@ -315,16 +281,16 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
              record_episodes: int, record_seed: int, progress: Any = None,
              episode_rows: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
     """Run every cell of one environment; return one summary row per cell."""
-    env = StateLog(make_env(env_kind))
-    model = lander_model(env.env, env_kind, cfg.lam)
-    policies = {name: load_policy(env.env, env_kind, name) for name in policy_names}
+    env = make_env(env_kind)
+    model = lander_model(env, env_kind, cfg.lam)
+    policies = {name: load_policy(env, env_kind, name) for name in policy_names}
     rng = np.random.default_rng(record_seed)
     out: list[dict[str, Any]] = []
     for sc_name in scenarios:
         scenario = SCENARIOS[sc_name]
         store = None
         if 'plan' in strategies:
-            store = record_transitions(env.env, list(policies.values()), scenario,
+            store = record_transitions(env, list(policies.values()), scenario,
                                        episodes=record_episodes, seed=record_seed)
         for pol_name, policy in policies.items():
             cells: dict[str, list[dict[str, Any]]] = {}
@@ -332,13 +298,14 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
                 stab = make_stabilizer(strategy, model, store, cfg)
                 rows = []
                 for seed in seeds:
-                    rows.append(play(env, policy, stab, scenario, seed, cfg.lam))
+                    rows.append(play(env, policy, stab, scenario, seed, model))
                     if progress is not None:
                         progress.update(1)
                 cells[strategy] = rows
                 if episode_rows is not None:
                     episode_rows += [{'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
-                                      'strategy': strategy, **r,
+                                      'strategy': strategy,
+                                      **{k: v for k, v in r.items() if k != 'excursion_log'},
                                       'steps_outside': ' '.join(map(str, r['steps_outside']))}
                                      for r in rows]
                 out.append({'env': env_kind, 'scenario': sc_name, 'policy': pol_name,

@@ -3,20 +3,22 @@
 The supervisor is the node's rule, the :class:`~selfstab_ros.supervisor.arbiter.Arbiter` in lock
 step over the given :class:`Stabilizer`: the nominal action while Z holds, the stabilizing nudge,
 between nudges the nominal (``between_nudges='nominal'``, the lander's configuration) or the
-hold command, and the stop command (noop) when L fails or no nudge is found. Each time
-the state leaves Z an *excursion* starts; it is recovered when Z holds again before the episode
-ends, and its recovery time is the number of steps that took.
+hold command, and the stop command (noop) when L fails or no nudge is found. Excursions out of
+Z are the core's (:mod:`selfstab_ros.core.excursions`): one starts at a legitimate state outside
+Z and ends recovered (Z again), left (L failed), superseded (a gust or shove produced the state)
+or at the episode's end; its ``steps`` are the states spent outside Z.
 """
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros.core.excursions import Excursion, ExcursionTracker
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.stabilizer import Stabilizer
+from selfstab_ros.core.stabilizer import Mode, Stabilizer
 from selfstab_ros.learning.lander_envs import Gust
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 
@@ -51,6 +53,8 @@ class EpisodeResult:
         excursions: times the state left Z.
         recovered: excursions that ended with Z holding again.
         recovery_steps: summed recovery time of the recovered excursions.
+        kept: nudge steps where the strategy kept the nominal (minimal intervention).
+        excursion_log: every excursion (the core's ExcursionTracker).
 
     """
 
@@ -64,6 +68,8 @@ class EpisodeResult:
     excursions: int = 0
     recovered: int = 0
     recovery_steps: int = 0
+    kept: int = 0
+    excursion_log: tuple[Excursion, ...] = field(default=(), repr=False)
 
 
 def run_episode(env: object, policy: Policy, seed: int, *,
@@ -98,20 +104,15 @@ def run_episode(env: object, policy: Policy, seed: int, *,
     if arbiter is not None:
         arbiter.reset()
     score, steps = 0.0, 0
-    nudges = stops = gusts = excursions = recovered = recovery_steps = 0
-    out_since: int | None = None
+    nudges = stops = gusts = kept = 0
+    tracker = (ExcursionTracker(model.is_safe, model.is_legitimate) if model is not None
+               else None)
+    kicked = False
     outcome = 'timeout'
     while True:
         s = np.asarray(state, dtype=np.float64)
-        if model is not None:
-            safe = model.is_safe(s)
-            if not safe and out_since is None:
-                excursions += 1
-                out_since = steps
-            elif safe and out_since is not None:
-                recovered += 1
-                recovery_steps += steps - out_since
-                out_since = None
+        if tracker is not None:
+            tracker.observe(s, perturbed=kicked)
         action = policy(s)
         if arbiter is not None:
             command = arbiter.step(s, action)
@@ -119,10 +120,12 @@ def run_episode(env: object, policy: Policy, seed: int, *,
                 nudges += 1
             elif command.kind is Kind.STOP:
                 stops += 1
+            elif command.decision is not None and command.decision.mode is Mode.NOMINAL:
+                kept += 1
             if command.kind is not Kind.NOMINAL:
                 action = STOP_ACTION if command.action is None else command.action
-        if gust is not None and gust.maybe_apply(env, rng) != 0.0:
-            gusts += 1
+        kicked = gust is not None and gust.maybe_apply(env, rng) != 0.0
+        gusts += kicked
         state, reward, terminated, truncated, _ = env.step(action)  # type: ignore[attr-defined]
         score += float(reward)
         steps += 1
@@ -130,8 +133,14 @@ def run_episode(env: object, policy: Policy, seed: int, *,
             if terminated:
                 outcome = 'landed' if float(reward) > 0 else 'crash'
             break
-    return EpisodeResult(seed, score, steps, outcome, nudges, stops, gusts, excursions,
-                         recovered, recovery_steps)
+    log: tuple[Excursion, ...] = ()
+    if tracker is not None:
+        tracker.observe(np.asarray(state, dtype=np.float64), perturbed=kicked)
+        tracker.finish()
+        log = tuple(tracker.excursions)
+    back = [e for e in log if e.recovered]
+    return EpisodeResult(seed, score, steps, outcome, nudges, stops, gusts, len(log),
+                         len(back), sum(e.steps for e in back), kept, log)
 
 
 def evaluate(env: object, policy: Policy, seeds: list[int] | range) -> FloatArray:

@@ -3,14 +3,57 @@ import csv
 import numpy as np
 import pytest
 
+from selfstab_ros.core.excursions import Excursion
+from selfstab_ros.core.metrics import Metric
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.regions import Box
+from selfstab_ros.core.state_changes import SignStateChanges
 from selfstab_ros.experiments import lander_eval as le
+from selfstab_ros.learning.lander_rollout import run_episode
 
 
-def test_excursions_count_steps_outside_and_returns():
-    xs = [0.0, 0.3, 0.4, 0.1, 0.0, -0.5, -0.6]
-    states = [np.array([x, 0.0]) for x in xs]
-    assert le.excursions(states, 0.2) == [(2, True), (2, False)]
-    assert le.excursions(states[:2], 1.0) == []
+class ScriptedLander:
+    """A Gymnasium-API stand-in whose x follows a script (the other attribute stays 0)."""
+
+    def __init__(self, xs):
+        self.xs = xs
+        self.t = 0
+
+    def reset(self, seed=None):
+        self.t = 0
+        return np.array([self.xs[0], 0.0]), {}
+
+    def step(self, action):
+        self.t += 1
+        done = self.t == len(self.xs) - 1
+        return np.array([self.xs[self.t], 0.0]), 1.0, done, False, {}
+
+
+class ScriptedKicks:
+    """``Gust.maybe_apply`` stand-in: kicks before the given steps (so their states are kicked)."""
+
+    def __init__(self, before):
+        self.before, self.t = set(before), 0
+
+    def maybe_apply(self, env, rng):
+        self.t += 1
+        return 0.3 if self.t in self.before else 0.0
+
+
+def test_episodes_count_the_cores_excursions_and_kicks_supersede():
+    legit = Box((-1.0, -1.0), (1.0, 1.0))
+    model = SafetyModel.empty(('noop', 'push'), legit, Box((-0.2, -1.0), (0.2, 1.0)),
+                              Metric(1.0), SignStateChanges.for_attributes(('x', 'y')))
+    # out 2 steps and back; out, kicked further out mid-excursion (a new one), back; out at the end
+    xs = [0.0, 0.3, 0.4, 0.1, 0.0, -0.5, -0.6, -0.7, 0.1, 0.5]
+    r = run_episode(ScriptedLander(xs), lambda s: 0, 3, safety=model,
+                    gust=ScriptedKicks(before={7}))
+    ended = [(e.steps, e.ended) for e in r.excursion_log]
+    assert ended == [(2, 'recovered'), (2, 'superseded'), (1, 'recovered'), (1, 'episode_end')]
+    assert (r.excursions, r.recovered, r.recovery_steps, r.gusts) == (4, 2, 3, 1)
+    row = le.play(ScriptedLander(xs), lambda s: 0, None, le.SCENARIOS['none'], 3, model)
+    assert (row['excursions'], row['back_inside'], row['superseded']) == (3, 2, 0)
+    assert row['steps_outside'] == [2, 3, 1]
 
 
 class FakeWorld:
@@ -44,8 +87,10 @@ def test_perturber_schedule_is_seeded_and_has_the_first_shove():
 
 def test_summary_pairs_by_seed():
     base = [{'score': 10.0, 'outcome': 'landed', 'excursions': 1, 'back_inside': 0,
-             'steps_outside': [5], 'nudges': 0} for _ in range(4)]
-    better = [dict(r, score=r['score'] + 5.0, back_inside=1) for r in base]
+             'steps_outside': [5], 'nudges': 0, 'kept': 0, 'superseded': 0,
+             'excursion_log': (Excursion(3, 5, 'episode_end'),)} for _ in range(4)]
+    better = [dict(r, score=r['score'] + 5.0, back_inside=1,
+                   excursion_log=(Excursion(3, 5, 'recovered'),)) for r in base]
     rng = np.random.default_rng(0)
     s = le.summarize(better, base, rng)
     assert s['score_diff'] == pytest.approx(5.0)
