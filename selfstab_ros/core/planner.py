@@ -54,6 +54,7 @@ IntArray = NDArray[np.int64]
 
 FITS = ('linear', 'mean')
 BETWEEN = ('hold', 'behaviour')
+NOMINAL_ROLLOUTS = ('plan', 'behaviour')
 #: The most action sequences one decision may enumerate (n_actions ** horizon).
 MAX_SEQUENCES = 65_536
 _CHUNK = 4096
@@ -412,6 +413,10 @@ class PlannerConfig:
         nominal_margin: minimal intervention (None: off, every nudge step overrides): keep
             the nominal command when the best sequence that starts with its action costs at
             most this much more than the best sequence, or ends inside Z with no penalty.
+        nominal_rollout: how the nominal is predicted for ``nominal_margin``: ``plan`` (its
+            action for one block, then the best sequence after it) or ``behaviour`` (its
+            action for one block, then what the recorded transitions near each predicted
+            state did: the nominal policy going on, when the store recorded it).
         refit_depth: refit the local model around every predicted state at the start of the
             first ``refit_depth`` blocks after the first (0: one fit around the current
             state for the whole rollout; 1 costs n_actions more fits per decision).
@@ -434,6 +439,7 @@ class PlannerConfig:
     between: str = 'hold'
     tail: int = 0
     nominal_margin: float | None = None
+    nominal_rollout: str = 'plan'
     refit_depth: int = 0
 
     def __post_init__(self) -> None:
@@ -453,6 +459,9 @@ class PlannerConfig:
                 self.nominal_margin >= 0 and math.isfinite(self.nominal_margin)):
             raise ConfigError(f'planner nominal_margin must be finite and >= 0 (or None), '
                               f'got {self.nominal_margin}')
+        if self.nominal_rollout not in NOMINAL_ROLLOUTS:
+            raise ConfigError(f'planner nominal_rollout must be one of {list(NOMINAL_ROLLOUTS)}, '
+                              f'got {self.nominal_rollout!r}')
         if not 0 <= self.refit_depth < self.horizon:
             raise ConfigError(f'planner refit_depth must be in 0..horizon-1={self.horizon - 1}, '
                               f'got {self.refit_depth}')
@@ -594,7 +603,8 @@ class PlanStrategy:
         self.decisions += 1
         local = self.local_model()
         cfg = self.config
-        behaviour = cfg.between == 'behaviour' or cfg.tail > 0
+        behaviour = (cfg.between == 'behaviour' or cfg.tail > 0
+                     or (nominal is not None and cfg.nominal_rollout == 'behaviour'))
         fit = local.around(state, behaviour=behaviour) if local is not None else None
         n_actions = len(self.model.actions)
         if fit is None or not np.any(fit.local[:n_actions]):
@@ -617,12 +627,16 @@ class PlanStrategy:
         # sequences whose first action is the nominal's: one contiguous block of indices
         block = n_actions ** (horizon - 1)
         mine = slice(nominal * block, (nominal + 1) * block)
-        own = nominal * block + int(np.argmin(costs[mine]))
+        if cfg.nominal_rollout == 'behaviour':
+            own_cost, own_terminal, own_running = self._nominal_then_behaviour(fit, s, nominal)
+        else:
+            own = nominal * block + int(np.argmin(costs[mine]))
+            own_cost, own_terminal, own_running = costs[own], terminal[own], running[own]
         margin = cfg.nominal_margin if cfg.nominal_margin is not None else 0.0
-        keep = bool(costs[own] <= costs[best] + margin
-                    or (terminal[own] <= 0.0 and running[own] <= 0.0))
+        keep = bool(own_cost <= costs[best] + margin
+                    or (own_terminal <= 0.0 and own_running <= 0.0))
         self.last_plan = Plan(digits, float(costs[best]), float(terminal[best]),
-                              bool(np.all(fit.local)), nominal, float(costs[own]), keep)
+                              bool(np.all(fit.local)), nominal, float(own_cost), keep)
         if not keep:
             return self._nudge(digits[0], state, target)
         self.kept += 1
@@ -670,6 +684,24 @@ class PlanStrategy:
         costs: FloatArray = terminal + cfg.path_weight * path / steps + running
         return costs, terminal, running
 
+    def _nominal_then_behaviour(self, fit: LocalFit, state: FloatArray,
+                                nominal: int) -> tuple[float, float, float]:
+        """Cost, terminal d_Z and penalties of: the nominal for one block, then the behaviour.
+
+        The same cost as a planned sequence's (the same number of steps), so the two compare.
+        """
+        cfg = self.config
+        behaviour = len(self.model.actions)
+        s = state[None, :]
+        path, running = 0.0, 0.0
+        steps = cfg.horizon * cfg.hold + cfg.tail
+        for step in range(steps):
+            s = fit.step_action(s, nominal if step < cfg.hold else behaviour)
+            path += float(self._distance_to_safety(s)[0])
+            running += float(self._penalties(s)[0])
+        terminal = float(self._distance_to_safety(s)[0])
+        return terminal + cfg.path_weight * path / steps + running, terminal, running
+
     def _rollout_refit(self, local: LocalModel, fit: LocalFit, state: FloatArray
                        ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """:meth:`_rollout` with the fit redone around each node's state (``refit_depth``).
@@ -680,7 +712,7 @@ class PlanStrategy:
         """
         n_actions, cfg = len(self.model.actions), self.config
         dim = len(state)
-        behaviour = cfg.between == 'behaviour' or cfg.tail > 0
+        behaviour = len(fit.offset) > n_actions  # refits carry the rows the first fit has
         gains, biases = fit._gain[None], fit._bias[None]
         node_fit = np.zeros(1, dtype=np.int64)
         low, high = fit.low, fit.high

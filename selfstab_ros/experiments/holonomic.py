@@ -144,16 +144,20 @@ def play(strategy: str, model: SafetyModel, store: TransitionStore, seed: int,
         tracker.observe(s)
     tracker.finish()
     log = tracker.excursions
-    return {'seed': seed, 'excursions': len(log), 'back_inside': sum(e.recovered for e in log),
-            'superseded': sum(e.ended == 'superseded' for e in log),
-            'steps_outside': [e.steps for e in log], 'lost': lost, 'nudges': nudges,
+    # an excursion a shove ended (superseded) is not judged, as in the demo
+    judged = [e for e in log if e.ended != 'superseded']
+    return {'seed': seed, 'excursions': len(judged),
+            'back_inside': sum(e.recovered for e in judged),
+            'superseded': len(log) - len(judged),
+            'steps_outside': [e.steps for e in judged], 'lost': lost, 'nudges': nudges,
             'excursion_log': log}
 
 
 def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
               rng: np.random.Generator) -> dict[str, Any]:
     """Aggregate a cell; the CI is of the paired per-episode difference in steps outside Z."""
-    stats = summarize_excursions(e for r in rows for e in r['excursion_log'])
+    stats = summarize_excursions(e for r in rows for e in r['excursion_log']
+                                 if e.ended != 'superseded')
     exc, back = stats.count, stats.recovered
     per_ep = np.asarray([sum(r['steps_outside']) for r in rows], dtype=np.float64)
     b_ep = np.asarray([sum(r['steps_outside']) for r in base], dtype=np.float64)

@@ -56,7 +56,7 @@ Policy = Callable[[FloatArray], int]
 
 MODELS_DIR = Path(__file__).resolve().parents[2] / 'config' / 'models'
 POLICIES = ('dqn', 'early', 'heuristic')
-STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan')
+STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi')
 BOOTSTRAP = 2000
 
 
@@ -134,6 +134,9 @@ class EvalConfig:
             between); ``LANDER_PLANNER.hold`` matches it.
         hysteresis_plan: its exit hysteresis.
         planner: the planner's parameters.
+        plan_margin: ``plan-mi`` (minimal intervention): ``plan`` that keeps the nominal when
+            the nominal, then the recorded behaviour, is predicted to cost at most this much
+            more than the best plan (or to end inside Z).
 
     """
 
@@ -143,6 +146,7 @@ class EvalConfig:
     nu_plan: int = 4
     hysteresis_plan: int = 1
     planner: PlannerConfig = field(default_factory=lambda: LANDER_PLANNER)
+    plan_margin: float = 0.0
 
 
 #: The lander's planner: 3 decisions of 4 steps each (0.24 s of flight) on a local linear fit
@@ -207,8 +211,10 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
     """Return the supervisor of a strategy (None for RL-only)."""
     if strategy == 'rl-only':
         return None
-    if strategy == 'plan':
-        plan = PlanStrategy(model, transitions=store, config=cfg.planner)
+    if strategy in ('plan', 'plan-mi'):
+        planner = cfg.planner if strategy == 'plan' else dataclasses.replace(
+            cfg.planner, nominal_margin=cfg.plan_margin, nominal_rollout='behaviour')
+        plan = PlanStrategy(model, transitions=store, config=planner)
         return Stabilizer(model, StabilizerConfig(strategy='lookahead', nudge_period=cfg.nu_plan,
                                                   exit_hysteresis=cfg.hysteresis_plan),
                           strategy=plan)
@@ -220,17 +226,18 @@ def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scen
          seed: int, model: SafetyModel) -> dict[str, Any]:
     """Play one episode; return its row (score, outcome, the core's excursions out of Z).
 
-    An excursion that a kick ends (``superseded``: the kicked state starts a new one) counts
-    as not back inside, as in the core's definition.
+    An excursion that a kick ends (``superseded``: the kicked state starts a new one) is
+    neither back inside nor not, as in the demo: ``excursions`` counts the others (judged).
     """
     r = run_episode(env, policy, seed, stabilizer=stabilizer, safety=model,
                     gust=Perturber(scenario, seed + 7919))  # type: ignore[arg-type]
     log = r.excursion_log
+    judged = [e for e in log if e.ended != 'superseded']
     return {'seed': seed, 'score': r.score, 'steps': r.steps, 'outcome': r.outcome,
             'nudges': r.nudges, 'kept': r.kept, 'stops': r.stops, 'kicks': r.gusts,
-            'excursions': len(log), 'back_inside': r.recovered,
-            'superseded': sum(e.ended == 'superseded' for e in log),
-            'steps_outside': [e.steps for e in log], 'excursion_log': log}
+            'excursions': len(judged), 'back_inside': r.recovered,
+            'superseded': len(log) - len(judged),
+            'steps_outside': [e.steps for e in judged], 'excursion_log': log}
 
 
 def _boot_ratio_diff(num_a: FloatArray, den_a: FloatArray, num_b: FloatArray, den_b: FloatArray,
@@ -256,7 +263,8 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
     back = np.asarray([r['back_inside'] for r in rows], dtype=np.float64)
     b_exc = np.asarray([r['excursions'] for r in base], dtype=np.float64)
     b_back = np.asarray([r['back_inside'] for r in base], dtype=np.float64)
-    stats = summarize_excursions(e for r in rows for e in r['excursion_log'])
+    stats = summarize_excursions(e for r in rows for e in r['excursion_log']
+                                 if e.ended != 'superseded')
     n = len(rows)
     s_lo, s_hi = bootstrap_ci(score - b_score, rng)
     c_lo, c_hi = bootstrap_ci(crash - b_crash, rng)
@@ -289,7 +297,7 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
     for sc_name in scenarios:
         scenario = SCENARIOS[sc_name]
         store = None
-        if 'plan' in strategies:
+        if 'plan' in strategies or 'plan-mi' in strategies:
             store = record_transitions(env, list(policies.values()), scenario,
                                        episodes=record_episodes, seed=record_seed)
         for pol_name, policy in policies.items():
@@ -364,7 +372,7 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
 
     groups = sorted({(r['env'], r['scenario'], r['policy']) for r in rows})
     strategies = [s for s in STRATEGIES if any(r['strategy'] == s for r in rows)]
-    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green')))
+    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green', 'tab:purple')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))
@@ -423,6 +431,10 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument('--nu-plan', type=int, default=None,
                    help="plan's nudge period; its hold follows (default 4)")
     p.add_argument('--plan-horizon', type=int, default=None, help="plan's horizon (default 3)")
+    p.add_argument('--plan-margin', type=float, default=None,
+                   help="plan-mi's margin over the best plan to keep the nominal (default 0)")
+    p.add_argument('--plan-refit', type=int, default=None,
+                   help="plan's refit depth (default 0: one local fit per decision)")
     p.add_argument('--record-episodes', type=int, default=None,
                    help='episodes recorded for the planner (default 200)')
     p.add_argument('--out', type=Path, default=Path('out/lander_eval'))
@@ -460,6 +472,11 @@ def _run(args: argparse.Namespace) -> int:
     record = args.record_episodes or (20 if args.quick else 200)
     seeds = [args.seed + i for i in range(episodes)]
     cfg = EvalConfig(lam=args.lam, nu_baseline=args.nu_baseline)
+    if args.plan_margin is not None:
+        cfg = dataclasses.replace(cfg, plan_margin=args.plan_margin)
+    if args.plan_refit is not None:
+        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(
+            cfg.planner, refit_depth=args.plan_refit))
     if args.nu_plan is not None or args.plan_horizon is not None:
         nu = args.nu_plan or cfg.nu_plan
         cfg = dataclasses.replace(cfg, nu_plan=nu, planner=dataclasses.replace(
@@ -490,6 +507,7 @@ def _run(args: argparse.Namespace) -> int:
         {'lam': cfg.lam, 'nu_baseline': cfg.nu_baseline, 'nu_plan': cfg.nu_plan,
          'hysteresis_baseline': cfg.hysteresis_baseline,
          'hysteresis_plan': cfg.hysteresis_plan, 'planner': asdict(cfg.planner),
+         'plan_margin': cfg.plan_margin,
          'scenarios': {k: asdict(v) for k, v in SCENARIOS.items()}, 'episodes': episodes,
          'first_seed': args.seed, 'record_episodes': record}, indent=2, default=str) + '\n',
         encoding='utf-8')

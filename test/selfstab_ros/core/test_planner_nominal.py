@@ -149,3 +149,15 @@ def test_refitting_along_the_rollout_predicts_a_nonlinear_system_better():
     # one fit around the start extrapolates its slope 9 steps; refits follow the curve
     assert errors[2] < 0.25 * errors[0], errors
     assert errors[2] < 0.3, errors
+
+
+@pytest.mark.parametrize('between, tail', [('hold', 0), ('behaviour', 2)])
+def test_refits_with_the_behaviour_rows_plan_and_keep_the_nominal(between, tail):
+    """The refit path with the behaviour's fits (between, tail, the nominal's rollout)."""
+    model, plan = _plan(nominal_margin=0.05, nominal_rollout='behaviour', refit_depth=1,
+                        between=between, tail=tail)
+    kept = plan.choose_with_nominal(HEADING_BACK, ETA, WEST)
+    assert kept.keeps_nominal and plan.last_plan.kept_nominal
+    away = plan.choose_with_nominal(HEADING_BACK, ETA, EAST)
+    assert not away.keeps_nominal and away.action == plan.last_plan.actions[0] != EAST
+    assert math.isfinite(plan.last_plan.cost) and plan.fallbacks == 0
