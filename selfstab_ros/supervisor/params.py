@@ -18,7 +18,7 @@ import numpy as np
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.planner import BETWEEN as PLAN_BETWEEN
-from selfstab_ros.core.planner import FITS, PlannerConfig
+from selfstab_ros.core.planner import FITS, NOMINAL_ROLLOUTS, PlannerConfig
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
 from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
@@ -77,6 +77,14 @@ def _plan_specs() -> list[ParamSpec]:
                   choices=PLAN_BETWEEN),
         ParamSpec('plan.tail', c.tail, 'plan: steps of behaviour after the horizon before d_Z '
                   'is read', low=0, high=1000),
+        ParamSpec('plan.nominal_margin', -1.0, 'plan: keep the nominal (no override) when it is '
+                  'predicted to cost at most this more than the best plan; < 0: off',
+                  low=-1.0, high=_BIG),
+        ParamSpec('plan.nominal_rollout', c.nominal_rollout, 'plan: how the kept nominal is '
+                  'predicted: plan (then the best sequence) or behaviour (then the recorded '
+                  'behaviour)', choices=NOMINAL_ROLLOUTS),
+        ParamSpec('plan.refit_depth', c.refit_depth, 'plan: refit the local model around the '
+                  'predicted states of this many blocks (< horizon)', low=0, high=19),
         ParamSpec('plan.rebuild_growth', c.rebuild_growth, 'plan: rebuild the local model when '
                   'the transition store grew by this factor', low=1.0, high=1000.0),
         ParamSpec('plan.safety', [], "plan: extra per-attribute costs 'attribute:low:high:"
@@ -197,6 +205,9 @@ class PlanParams:
     tail: int
     rebuild_growth: float
     safety: tuple[str, ...]
+    nominal_margin: float = -1.0
+    nominal_rollout: str = 'plan'
+    refit_depth: int = 0
 
 
 def parse_safety_term(text: Any) -> tuple[str, float, float, float]:

@@ -90,7 +90,9 @@ def planner_config(p: SupervisorParams, model: SafetyModel) -> PlannerConfig:
             radius=c.radius if c.radius > 0 else float('inf'), min_neighbors=c.min_neighbors,
             ridge=c.ridge, fit=c.fit, eps=c.eps, trim=c.trim, path_weight=c.path_weight,
             illegitimate_penalty=c.illegitimate_penalty, safety_terms=tuple(terms),
-            rebuild_growth=c.rebuild_growth, between=c.between, tail=c.tail)
+            rebuild_growth=c.rebuild_growth, between=c.between, tail=c.tail,
+            nominal_margin=c.nominal_margin if c.nominal_margin >= 0 else None,
+            nominal_rollout=c.nominal_rollout, refit_depth=c.refit_depth)
     except ConfigError as exc:
         raise ConfigError(f'plan.*: {exc}') from None
 
