@@ -62,7 +62,12 @@ def _time(fn: Any, queries: np.ndarray, target: np.ndarray) -> tuple[np.ndarray,
 
 
 def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
-    """Time lookahead and plan (exact and eps = 1 neighbours) on the same queries."""
+    """Time lookahead and plan (exact and eps = 1 neighbours) on the same queries.
+
+    Also with eps 1: plan refitting around the first block's predicted states
+    (``refit_depth`` 1), and plan given a nominal to keep or override (minimal intervention,
+    the nominal predicted by the recorded behaviour).
+    """
     model, store = lander_like(n, seed)
     rng = np.random.default_rng(seed + 1)
     plan = PlanStrategy(model, transitions=store, horizon=horizon)
@@ -70,6 +75,14 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
     local = plan.local_model()
     build = time.perf_counter() - t0
     look = LookaheadStrategy(model)
+    refit = PlanStrategy(model, transitions=store, horizon=horizon, refit_depth=1)
+    nominal = PlanStrategy(model, transitions=store, horizon=horizon, nominal_margin=0.0,
+                           nominal_rollout='behaviour')
+    for other in (refit, nominal):
+        other._local = local  # the same index (building one takes seconds at 10^6)
+
+    def with_nominal(q: np.ndarray, t: np.ndarray) -> Any:
+        return nominal.choose_with_nominal(q, t, 0)
     # A robot pushed out of Z is still near where it (or training) has been: queries are
     # recorded states outside Z, moved a little (0.01 per attribute).
     outside = np.flatnonzero(np.abs(store.states[:, 0]) > 0.3)
@@ -78,12 +91,16 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
     for q in qs[:20]:  # warm-up: caches, lazy imports
         plan.choose(q, target)
         look.choose(q, target)
+        refit.choose(q, target)
+        with_nominal(q, target)
     rows: list[dict[str, Any]] = []
-    for name, strategy, eps in (('lookahead', look, 0.0), ('plan', plan, 0.0),
-                                ('plan', plan, 1.0)):
+    for name, choose, eps in (('lookahead', look.choose, 0.0), ('plan', plan.choose, 0.0),
+                              ('plan', plan.choose, 1.0),
+                              ('plan refit 1', refit.choose, 1.0),
+                              ('plan + nominal', with_nominal, 1.0)):
         if local is not None:
             local.eps = eps  # the same index; eps only changes the queries
-        wall, cpu = _time(strategy.choose, qs, target)
+        wall, cpu = _time(choose, qs, target)
         rows.append({'strategy': name if name == 'lookahead' else f'{name} (eps {eps:g})',
                      'transitions': n, 'horizon': 1 if name == 'lookahead' else horizon,
                      'sequences': N_ACTIONS if name == 'lookahead' else N_ACTIONS ** horizon,
@@ -92,9 +109,9 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
                      'cpu_p50_ms': float(np.percentile(cpu, 50)),
                      'cpu_p99_ms': float(np.percentile(cpu, 99)),
                      'build_s': 0.0 if name == 'lookahead' else build})
-    if plan.fallbacks:
-        print(f'warning: {plan.fallbacks} plan decisions fell back to lookahead',
-              file=sys.stderr)
+    fallbacks = plan.fallbacks + refit.fallbacks + nominal.fallbacks
+    if fallbacks:
+        print(f'warning: {fallbacks} plan decisions fell back to lookahead', file=sys.stderr)
     return rows
 
 
