@@ -24,6 +24,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
                           'lander: gusts mid-recovery detected (eta re-aimed), false alarms'),
     'train maze': ('selfstab_ros.learning.train_maze', 'train the maze Q-table, Omega and Psi'),
     'train lander': ('selfstab_ros.learning.train_lander', 'train the lander policy'),
+    'train lander-transitions': ('selfstab_ros.learning.lander_transitions',
+                                 'record transitions into the shipped lander models'),
     'check': ('selfstab_ros.tools.check',
               'recoverability check (paper eq. 3) of a model over its state space'),
     'call': ('selfstab_ros.tools.call',

@@ -122,3 +122,15 @@ def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys):
 def test_bad_names_are_config_errors(tmp_path, capsys):
     assert le.main(['--policies', 'oracle', '--out', str(tmp_path)]) == 1
     assert 'unknown policy' in capsys.readouterr().err
+
+
+def test_recording_leaves_out_every_kicked_step():
+    """A kick inside a recorded transition is a change no action made: it is not recorded."""
+    from selfstab_ros.learning.lander_envs import heuristic_policy, make_env
+    env = make_env('gym')
+    policy = heuristic_policy(env)
+    calm = le.record_transitions(env, [policy], le.SCENARIOS['none'], episodes=1, seed=5)
+    every = le.Scenario('every step', 0, 0.0, 1.0, 0.05, 0.05)
+    kicked = le.record_transitions(env, [policy], every, episodes=1, seed=5)
+    assert len(calm) > 50 and calm.seen == len(calm)
+    assert len(kicked) == 0

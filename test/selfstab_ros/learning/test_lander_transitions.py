@@ -1,0 +1,24 @@
+import shutil
+
+import numpy as np
+
+from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.experiments.lander_eval import MODELS_DIR
+from selfstab_ros.learning import lander_transitions
+
+
+def test_recorded_transitions_join_the_model_and_omega_psi_stay(tmp_path, capsys):
+    shutil.copy(MODELS_DIR / 'lander_gym_safety.npz', tmp_path)
+    before = SafetyModel.load(tmp_path / 'lander_gym_safety.npz')
+    assert len(before.transitions) == 0
+    assert lander_transitions.main(['--envs', 'gym', '--episodes', '3', '--capacity', '150',
+                                    '--models-dir', str(tmp_path)]) == 0
+    after = SafetyModel.load(tmp_path / 'lander_gym_safety.npz')
+    store = after.transitions
+    assert len(store) == 150 and store.seen > 150
+    np.testing.assert_array_equal(after.omega.counts, before.omega.counts)
+    np.testing.assert_array_equal(np.asarray(after.visited.states),
+                                  np.asarray(before.visited.states))
+    assert after.actions == before.actions and after.safe == before.safe
+    assert '150 transitions kept' in capsys.readouterr().out
+    assert lander_transitions.main(['--envs', 'moon', '--models-dir', str(tmp_path)]) == 1
