@@ -146,7 +146,7 @@ class EvalConfig:
     nu_plan: int = 4
     hysteresis_plan: int = 1
     planner: PlannerConfig = field(default_factory=lambda: LANDER_PLANNER)
-    plan_margin: float = 0.0
+    plan_margin: float = 0.2
 
 
 #: The lander's planner: 3 decisions of 4 steps each (0.24 s of flight) on a local linear fit
@@ -287,8 +287,13 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
 def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str],
              strategies: Sequence[str], seeds: Sequence[int], cfg: EvalConfig, *,
              record_episodes: int, record_seed: int, progress: Any = None,
-             episode_rows: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
-    """Run every cell of one environment; return one summary row per cell."""
+             episode_rows: list[dict[str, Any]] | None = None,
+             model_store: bool = False) -> list[dict[str, Any]]:
+    """Run every cell of one environment; return one summary row per cell.
+
+    ``model_store``: plan on the transitions the shipped model carries (``selfstab train
+    lander-transitions``) instead of recording a store per scenario.
+    """
     env = make_env(env_kind)
     model = lander_model(env, env_kind, cfg.lam)
     policies = {name: load_policy(env, env_kind, name) for name in policy_names}
@@ -297,7 +302,12 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
     for sc_name in scenarios:
         scenario = SCENARIOS[sc_name]
         store = None
-        if 'plan' in strategies or 'plan-mi' in strategies:
+        if model_store:
+            store = model.transitions
+            if not len(store):
+                raise ConfigError(f'lander_{env_kind}_safety.npz carries no transitions; run '
+                                  'selfstab train lander-transitions first')
+        elif 'plan' in strategies or 'plan-mi' in strategies:
             store = record_transitions(env, list(policies.values()), scenario,
                                        episodes=record_episodes, seed=record_seed)
         for pol_name, policy in policies.items():
@@ -432,9 +442,11 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="plan's nudge period; its hold follows (default 4)")
     p.add_argument('--plan-horizon', type=int, default=None, help="plan's horizon (default 3)")
     p.add_argument('--plan-margin', type=float, default=None,
-                   help="plan-mi's margin over the best plan to keep the nominal (default 0)")
+                   help="plan-mi's margin over the best plan to keep the nominal (default 0.2)")
     p.add_argument('--plan-refit', type=int, default=None,
                    help="plan's refit depth (default 0: one local fit per decision)")
+    p.add_argument('--model-store', action='store_true',
+                   help="plan on the shipped model's transitions instead of recording")
     p.add_argument('--record-episodes', type=int, default=None,
                    help='episodes recorded for the planner (default 200)')
     p.add_argument('--out', type=Path, default=Path('out/lander_eval'))
@@ -489,7 +501,8 @@ def _run(args: argparse.Namespace) -> int:
     for env_kind in envs:
         rows += evaluate(env_kind, scenarios, policies, strategies, seeds, cfg,
                          record_episodes=record, record_seed=args.seed + 500_000,
-                         progress=progress, episode_rows=episode_rows)
+                         progress=progress, episode_rows=episode_rows,
+                         model_store=args.model_store)
     progress.close()
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
