@@ -43,7 +43,8 @@ from selfstab_ros.worlds.holonomic import (
 
 FloatArray = NDArray[np.float64]
 STRATEGIES = ('rl-only', 'lookahead', 'plan', 'plan-mi')
-#: plan-mi: plan with minimal intervention (the patrol's command kept when as good)
+#: plan-mi: plan with minimal intervention (the patrol's command kept when as good, predicted
+#: as its action, then the recorded behaviour); 0.02 m of d_Z (in 80-episode trials, 0.0 alike)
 NOMINAL_MARGIN = 0.02
 BOOTSTRAP = 2000
 SPEED = 5.0  # |v| bound of L (m/s)
@@ -116,7 +117,8 @@ def play(strategy: str, model: SafetyModel, store: TransitionStore, seed: int,
     if strategy in ('plan', 'plan-mi'):
         margin = NOMINAL_MARGIN if strategy == 'plan-mi' else None
         stab = Stabilizer(model, StabilizerConfig(strategy='lookahead'), strategy=PlanStrategy(
-            model, transitions=store, horizon=3, hold=3, nominal_margin=margin))
+            model, transitions=store, horizon=3, hold=3, nominal_margin=margin,
+            nominal_rollout='behaviour'))
     elif strategy != 'rl-only':
         stab = Stabilizer(model, StabilizerConfig(strategy=strategy))
     s = world.reset(seed=seed)
