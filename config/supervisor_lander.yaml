@@ -11,16 +11,17 @@
     rate_hz: 50.0             # the lander's frame rate
     state_timeout: 0.2
     nominal_timeout: 0.2
-    # greedy (the paper's Algorithm 1): the best strategy this node can run on the lander today.
-    # Measured by `selfstab experiment lander-eval` (docs/lander.md, "Recovery planning"): PyBullet
-    # lander, heuristic, the demo's shoves, 100 episodes: at lambda 0.4, nu 8: greedy +3.9 points
-    # vs RL-only (95% CI -9.8..+18.0), crashes 9% vs 10%; lookahead -83.4 (-118.4..-49.2), 31%.
-    # `plan` (state-conditioned planning on recorded transitions) is the best strategy over all
-    # 12 evaluated cells (mean +5.1 points vs RL-only, greedy -11.8, lookahead -24.0). The node
-    # builds it from the plan.* parameters on the model's transitions (model format v2; none:
-    # it is lookahead; the shipped lander models carry none, so record some first). The
-    # lander settings (selfstab_ros/experiments/lander_eval.py LANDER_PLANNER): uncomment
-    # them, comment out strategy/nudge_period/exit_hysteresis below (docs/supervisor.md).
+    # greedy (the paper's Algorithm 1). Measured by `selfstab experiment lander-eval`
+    # (docs/lander.md, "Recovery planning"), PyBullet lander, heuristic, the demo's shoves,
+    # lambda 0.4, nu 8, 100 episodes, plan on the shipped model's transitions: greedy +3.9 points
+    # vs RL-only (95% CI -9.7..+18.0), plan +7.4 (-14.3..+29.0), plan-mi +5.5 (-11.3..+22.8),
+    # crashes 9% each vs 10%: no strategy is significantly better here, so the node keeps
+    # greedy. Over all 12 evaluated cells (lambda 0.2) plan-mi (plan with minimal intervention)
+    # is the best: mean +9.1 points vs RL-only, never significantly worse (plan +5.1).
+    # The shipped lander models carry 20 000 recorded transitions (selfstab train
+    # lander-transitions), so `strategy: plan` really plans. The lander settings (LANDER_PLANNER
+    # in selfstab_ros/experiments/lander_eval.py; plan-mi adds the two nominal_* lines):
+    # uncomment them, comment out strategy/nudge_period/exit_hysteresis below.
     # strategy: plan
     # nudge_period: 4         # nu = plan.hold
     # exit_hysteresis: 1
@@ -31,6 +32,8 @@
     #   ridge: 0.01
     #   path_weight: 0.5
     #   safety: ['angle:-0.4:0.4:5', 'vy:-0.6:inf:5', 'x:-0.9:0.9:50', 'y:-inf:1.2:10']
+    #   nominal_margin: 0.2   # plan-mi: keep the nominal when as good (< 0: always override)
+    #   nominal_rollout: behaviour
     strategy: greedy
     nudge_period: 10          # nu: every step (1-2) crashes the lander more often than no
                               # supervisor at all; 10-25 keep the score (docs/lander.md)

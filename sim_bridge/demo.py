@@ -347,10 +347,11 @@ def recording_summary(path: Path) -> str:
 
 
 def lander_comparison(episodes: int, seed: int) -> str:
-    """Return RL-only vs greedy vs lookahead vs plan on the demo's lander setting, in process.
+    """Return RL-only vs greedy vs lookahead vs plan vs plan-mi on the demo's lander setting.
 
-    The PyBullet lander, the heuristic, lambda 0.4, nu 8 (plan: its own nu 4), the demo's
-    shoves; the same seeds for every strategy (``selfstab experiment lander-eval``'s code).
+    In process: the PyBullet lander, the heuristic, lambda 0.4, nu 8 (plan: its own nu 4), the
+    demo's shoves; the same seeds for every strategy (``selfstab experiment lander-eval``'s
+    code); plan and plan-mi (minimal intervention) plan on the shipped model's transitions.
     """
     import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
     from selfstab_ros.experiments import lander_eval as le
@@ -359,7 +360,7 @@ def lander_comparison(episodes: int, seed: int) -> str:
     cfg = le.EvalConfig(lam=0.4, nu_baseline=8)
     seeds = [seed + 30_000 + i for i in range(episodes)]
     rows = le.evaluate('bullet', ['shoves'], ['heuristic'], le.STRATEGIES, seeds, cfg,
-                       record_episodes=max(10, 2 * episodes), record_seed=seed + 530_000)
+                       record_episodes=0, record_seed=seed + 530_000, model_store=True)
     return (f'== lander, in process: the recovery strategies side by side ({episodes} episodes '
             f'each, same seeds and shoves; {time.monotonic() - started:.0f} s)\n'
             + le.markdown(rows))
