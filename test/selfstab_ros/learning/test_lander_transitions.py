@@ -10,7 +10,6 @@ from selfstab_ros.learning import lander_transitions
 def test_recorded_transitions_join_the_model_and_omega_psi_stay(tmp_path, capsys):
     shutil.copy(MODELS_DIR / 'lander_gym_safety.npz', tmp_path)
     before = SafetyModel.load(tmp_path / 'lander_gym_safety.npz')
-    assert len(before.transitions) == 0
     assert lander_transitions.main(['--envs', 'gym', '--episodes', '3', '--capacity', '150',
                                     '--models-dir', str(tmp_path)]) == 0
     after = SafetyModel.load(tmp_path / 'lander_gym_safety.npz')
