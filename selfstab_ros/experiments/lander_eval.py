@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
@@ -56,7 +57,7 @@ Policy = Callable[[FloatArray], int]
 
 MODELS_DIR = resources.find('config/models')
 POLICIES = ('dqn', 'early', 'heuristic')
-STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan')
+STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi')
 BOOTSTRAP = 2000
 
 
@@ -122,47 +123,6 @@ class Perturber:
         return kick
 
 
-class StateLog:
-    """An environment wrapper that keeps every observation of the episode (for excursions)."""
-
-    def __init__(self, env: Any) -> None:
-        """Wrap ``env``; ``unwrapped`` still reaches the simulator (for the kicks)."""
-        self.env = env
-        self.states: list[FloatArray] = []
-
-    @property
-    def unwrapped(self) -> Any:
-        """The simulator under the wrapper."""
-        return self.env.unwrapped
-
-    def reset(self, **kwargs: Any) -> Any:
-        """Reset and start a new log."""
-        obs, info = self.env.reset(**kwargs)
-        self.states = [np.asarray(obs, dtype=np.float64)]
-        return obs, info
-
-    def step(self, action: int) -> Any:
-        """Step and log the observation."""
-        out = self.env.step(action)
-        self.states.append(np.asarray(out[0], dtype=np.float64))
-        return out
-
-
-def excursions(states: Sequence[FloatArray], lam: float) -> list[tuple[int, bool]]:
-    """Return (steps outside, back inside before the end) per excursion out of |x| <= lam."""
-    out: list[tuple[int, bool]] = []
-    run = 0
-    for s in states:
-        if abs(float(s[0])) > lam:
-            run += 1
-        elif run:
-            out.append((run, True))
-            run = 0
-    if run:
-        out.append((run, False))
-    return out
-
-
 @dataclass(frozen=True)
 class EvalConfig:
     """The supervisor settings per strategy (documented in docs/lander.md).
@@ -175,6 +135,9 @@ class EvalConfig:
             between); ``LANDER_PLANNER.hold`` matches it.
         hysteresis_plan: its exit hysteresis.
         planner: the planner's parameters.
+        plan_margin: ``plan-mi`` (minimal intervention): ``plan`` that keeps the nominal when
+            the nominal, then the recorded behaviour, is predicted to cost at most this much
+            more than the best plan (or to end inside Z).
 
     """
 
@@ -184,6 +147,7 @@ class EvalConfig:
     nu_plan: int = 4
     hysteresis_plan: int = 1
     planner: PlannerConfig = field(default_factory=lambda: LANDER_PLANNER)
+    plan_margin: float = 0.2
 
 
 #: The lander's planner: 3 decisions of 4 steps each (0.24 s of flight) on a local linear fit
@@ -248,8 +212,10 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
     """Return the supervisor of a strategy (None for RL-only)."""
     if strategy == 'rl-only':
         return None
-    if strategy == 'plan':
-        plan = PlanStrategy(model, transitions=store, config=cfg.planner)
+    if strategy in ('plan', 'plan-mi'):
+        planner = cfg.planner if strategy == 'plan' else dataclasses.replace(
+            cfg.planner, nominal_margin=cfg.plan_margin, nominal_rollout='behaviour')
+        plan = PlanStrategy(model, transitions=store, config=planner)
         return Stabilizer(model, StabilizerConfig(strategy='lookahead', nudge_period=cfg.nu_plan,
                                                   exit_hysteresis=cfg.hysteresis_plan),
                           strategy=plan)
@@ -257,16 +223,22 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
                                               exit_hysteresis=cfg.hysteresis_baseline))
 
 
-def play(env: StateLog, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
-         seed: int, lam: float) -> dict[str, Any]:
-    """Play one episode; return its row (score, outcome, excursions)."""
-    r = run_episode(env, policy, seed, stabilizer=stabilizer, gust=Perturber(  # type: ignore[arg-type]
-        scenario, seed + 7919))
-    exc = excursions(env.states, lam)
+def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
+         seed: int, model: SafetyModel) -> dict[str, Any]:
+    """Play one episode; return its row (score, outcome, the core's excursions out of Z).
+
+    An excursion that a kick ends (``superseded``: the kicked state starts a new one) is
+    neither back inside nor not, as in the demo: ``excursions`` counts the others (judged).
+    """
+    r = run_episode(env, policy, seed, stabilizer=stabilizer, safety=model,
+                    gust=Perturber(scenario, seed + 7919))  # type: ignore[arg-type]
+    log = r.excursion_log
+    judged = [e for e in log if e.ended != 'superseded']
     return {'seed': seed, 'score': r.score, 'steps': r.steps, 'outcome': r.outcome,
-            'nudges': r.nudges, 'stops': r.stops, 'kicks': r.gusts,
-            'excursions': len(exc), 'back_inside': sum(ok for _, ok in exc),
-            'steps_outside': [n for n, _ in exc]}
+            'nudges': r.nudges, 'kept': r.kept, 'stops': r.stops, 'kicks': r.gusts,
+            'excursions': len(judged), 'back_inside': r.recovered,
+            'superseded': len(log) - len(judged),
+            'steps_outside': [e.steps for e in judged], 'excursion_log': log}
 
 
 def _boot_ratio_diff(num_a: FloatArray, den_a: FloatArray, num_b: FloatArray, den_b: FloatArray,
@@ -292,7 +264,8 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
     back = np.asarray([r['back_inside'] for r in rows], dtype=np.float64)
     b_exc = np.asarray([r['excursions'] for r in base], dtype=np.float64)
     b_back = np.asarray([r['back_inside'] for r in base], dtype=np.float64)
-    outside = np.asarray([n for r in rows for n in r['steps_outside']], dtype=np.float64)
+    stats = summarize_excursions(e for r in rows for e in r['excursion_log']
+                                 if e.ended != 'superseded')
     n = len(rows)
     s_lo, s_hi = bootstrap_ci(score - b_score, rng)
     c_lo, c_hi = bootstrap_ci(crash - b_crash, rng)
@@ -301,31 +274,42 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
         'episodes': n, 'excursions': int(exc.sum()), 'back_inside': int(back.sum()),
         'back_inside_share': float(back.sum() / exc.sum()) if exc.sum() else math.nan,
         'back_inside_diff_ci_low': i_lo, 'back_inside_diff_ci_high': i_hi,
-        'mean_steps_outside': float(outside.mean()) if len(outside) else math.nan,
-        'p95_steps_outside': float(np.percentile(outside, 95)) if len(outside) else math.nan,
+        'superseded': sum(r['superseded'] for r in rows),
+        'mean_steps_outside': stats.mean_steps, 'p95_steps_outside': stats.p95_steps,
         'crash': float(crash.mean()), 'crash_diff_ci_low': c_lo, 'crash_diff_ci_high': c_hi,
         'landed': sum(r['outcome'] == 'landed' for r in rows) / n,
         'score': float(score.mean()), 'score_diff': float((score - b_score).mean()),
         'score_diff_ci_low': s_lo, 'score_diff_ci_high': s_hi,
         'nudges': sum(r['nudges'] for r in rows) / n,
+        'kept': sum(r['kept'] for r in rows) / n,
     }
 
 
 def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str],
              strategies: Sequence[str], seeds: Sequence[int], cfg: EvalConfig, *,
              record_episodes: int, record_seed: int, progress: Any = None,
-             episode_rows: list[dict[str, Any]] | None = None) -> list[dict[str, Any]]:
-    """Run every cell of one environment; return one summary row per cell."""
-    env = StateLog(make_env(env_kind))
-    model = lander_model(env.env, env_kind, cfg.lam)
-    policies = {name: load_policy(env.env, env_kind, name) for name in policy_names}
+             episode_rows: list[dict[str, Any]] | None = None,
+             model_store: bool = False) -> list[dict[str, Any]]:
+    """Run every cell of one environment; return one summary row per cell.
+
+    ``model_store``: plan on the transitions the shipped model carries (``selfstab train
+    lander-transitions``) instead of recording a store per scenario.
+    """
+    env = make_env(env_kind)
+    model = lander_model(env, env_kind, cfg.lam)
+    policies = {name: load_policy(env, env_kind, name) for name in policy_names}
     rng = np.random.default_rng(record_seed)
     out: list[dict[str, Any]] = []
     for sc_name in scenarios:
         scenario = SCENARIOS[sc_name]
         store = None
-        if 'plan' in strategies:
-            store = record_transitions(env.env, list(policies.values()), scenario,
+        if model_store:
+            store = model.transitions
+            if not len(store):
+                raise ConfigError(f'lander_{env_kind}_safety.npz carries no transitions; run '
+                                  'selfstab train lander-transitions first')
+        elif 'plan' in strategies or 'plan-mi' in strategies:
+            store = record_transitions(env, list(policies.values()), scenario,
                                        episodes=record_episodes, seed=record_seed)
         for pol_name, policy in policies.items():
             cells: dict[str, list[dict[str, Any]]] = {}
@@ -333,13 +317,14 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
                 stab = make_stabilizer(strategy, model, store, cfg)
                 rows = []
                 for seed in seeds:
-                    rows.append(play(env, policy, stab, scenario, seed, cfg.lam))
+                    rows.append(play(env, policy, stab, scenario, seed, model))
                     if progress is not None:
                         progress.update(1)
                 cells[strategy] = rows
                 if episode_rows is not None:
                     episode_rows += [{'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
-                                      'strategy': strategy, **r,
+                                      'strategy': strategy,
+                                      **{k: v for k, v in r.items() if k != 'excursion_log'},
                                       'steps_outside': ' '.join(map(str, r['steps_outside']))}
                                      for r in rows]
                 out.append({'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
@@ -398,7 +383,7 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
 
     groups = sorted({(r['env'], r['scenario'], r['policy']) for r in rows})
     strategies = [s for s in STRATEGIES if any(r['strategy'] == s for r in rows)]
-    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green')))
+    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green', 'tab:purple')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))
@@ -457,6 +442,12 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument('--nu-plan', type=int, default=None,
                    help="plan's nudge period; its hold follows (default 4)")
     p.add_argument('--plan-horizon', type=int, default=None, help="plan's horizon (default 3)")
+    p.add_argument('--plan-margin', type=float, default=None,
+                   help="plan-mi's margin over the best plan to keep the nominal (default 0.2)")
+    p.add_argument('--plan-refit', type=int, default=None,
+                   help="plan's refit depth (default 0: one local fit per decision)")
+    p.add_argument('--model-store', action='store_true',
+                   help="plan on the shipped model's transitions instead of recording")
     p.add_argument('--record-episodes', type=int, default=None,
                    help='episodes recorded for the planner (default 200)')
     p.add_argument('--out', type=Path, default=Path('out/lander_eval'))
@@ -494,6 +485,11 @@ def _run(args: argparse.Namespace) -> int:
     record = args.record_episodes or (20 if args.quick else 200)
     seeds = [args.seed + i for i in range(episodes)]
     cfg = EvalConfig(lam=args.lam, nu_baseline=args.nu_baseline)
+    if args.plan_margin is not None:
+        cfg = dataclasses.replace(cfg, plan_margin=args.plan_margin)
+    if args.plan_refit is not None:
+        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(
+            cfg.planner, refit_depth=args.plan_refit))
     if args.nu_plan is not None or args.plan_horizon is not None:
         nu = args.nu_plan or cfg.nu_plan
         cfg = dataclasses.replace(cfg, nu_plan=nu, planner=dataclasses.replace(
@@ -506,7 +502,8 @@ def _run(args: argparse.Namespace) -> int:
     for env_kind in envs:
         rows += evaluate(env_kind, scenarios, policies, strategies, seeds, cfg,
                          record_episodes=record, record_seed=args.seed + 500_000,
-                         progress=progress, episode_rows=episode_rows)
+                         progress=progress, episode_rows=episode_rows,
+                         model_store=args.model_store)
     progress.close()
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -524,6 +521,7 @@ def _run(args: argparse.Namespace) -> int:
         {'lam': cfg.lam, 'nu_baseline': cfg.nu_baseline, 'nu_plan': cfg.nu_plan,
          'hysteresis_baseline': cfg.hysteresis_baseline,
          'hysteresis_plan': cfg.hysteresis_plan, 'planner': asdict(cfg.planner),
+         'plan_margin': cfg.plan_margin,
          'scenarios': {k: asdict(v) for k, v in SCENARIOS.items()}, 'episodes': episodes,
          'first_seed': args.seed, 'record_episodes': record}, indent=2, default=str) + '\n',
         encoding='utf-8')

@@ -169,13 +169,17 @@ def command_for(decision: Decision, config: ArbiterConfig, inputs: LatestInputs,
                 events: tuple[Event, ...]) -> Command:
     """Return a control step's command for a decision that is no stop (the rule's table).
 
-    SAFE passes the latest nominal; NUDGE publishes the nudge's action; between nudges (HOLD)
+    SAFE passes the latest nominal, and so does NOMINAL (a recovery's strategy kept it:
+    minimal intervention); NUDGE publishes the nudge's action; between nudges (HOLD)
     the configured ``between_nudges``: the hold command or the nominal.
     """
     mode = decision.mode
     if mode is Mode.SAFE:
         return Command(Kind.NOMINAL, inputs.nominal_action, 'safe: Z holds', events,
                        payload=inputs.nominal_payload, decision=decision, step=True)
+    if mode is Mode.NOMINAL:  # minimal intervention: the strategy kept the nominal
+        return Command(Kind.NOMINAL, inputs.nominal_action, f'recovering, {decision.reason}',
+                       events, payload=inputs.nominal_payload, decision=decision, step=True)
     if mode is Mode.NUDGE and decision.action is not None:
         return Command(Kind.ACTION, int(decision.action), 'stabilizing nudge', events,
                        decision=decision, step=True)
@@ -468,7 +472,7 @@ class Arbiter:
         if not self.enabled:
             self._stop_kind = ''
             return self._nominal('disabled: nominal passed through', events, step=True)
-        decision = stabilizer.step(state)
+        decision = stabilizer.step(state, self._in.nominal_action)
         for ev in decision.events:
             self.recoveries[ev.kind] = self.recoveries.get(ev.kind, 0) + 1
             if ev.kind == 'ended':

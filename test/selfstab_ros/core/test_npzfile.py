@@ -36,8 +36,11 @@ def loaded_arrays(path: Path, fmt: str) -> tuple[object, dict[str, np.ndarray]]:
     """Load with the artifact's own loader; return it and its arrays under the file's names."""
     if fmt == 'selfstab-model':
         m = SafetyModel.load(path)
-        return m, {'omega_counts': m.omega.counts, 'omega_transitions': m.omega.transitions,
-                   'omega_delta_sum': m.omega.delta_sum, 'visited': m.visited.states}
+        out = {'omega_counts': m.omega.counts, 'omega_transitions': m.omega.transitions,
+               'omega_delta_sum': m.omega.delta_sum, 'visited': m.visited.states}
+        if m.transitions is not None and len(m.transitions):  # format 2: recorded (s, a, s')
+            out.update(m.transitions.to_arrays())
+        return m, out
     if fmt == 'selfstab-qtable':
         q = QTable.load(path)
         return q, {'states': q.states, 'values': q.values}
