@@ -7,6 +7,11 @@ quantized to grid cells. Nominal adapters turn the policy's command (``Int32`` a
 A ``CommandEncoder`` holds one preallocated output message per configured command
 (``action(index)``, ``stop``, ``hold``) and one reused message for a raw twist (``raw``).
 
+The fast path: for the fixed-layout types (``fast_path_support``), ``convert_raw`` reads the
+serialized CDR bytes of a raw subscription (:mod:`selfstab_ros.supervisor.cdr`) with the same
+checks and the same error texts as ``convert``, and the encoder holds every command
+pre-serialized (``action_bytes``, ``stop_bytes``, ``hold_bytes``, ``raw_bytes``).
+
 Every ``convert`` turns a malformed message (a wrong length, NaN or infinity, a field it lacks
 or cannot read as a number, an unknown action, a twist beyond the limits) into
 :class:`AdapterError` (an ``InvalidInputError``) naming what was wrong; building an adapter or
@@ -26,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.supervisor import cdr
 
 FloatArray = NDArray[np.float64]
 
@@ -52,6 +58,18 @@ TWIST_FIELDS = ('linear.x', 'linear.y', 'linear.z', 'angular.x', 'angular.y', 'a
 
 class AdapterError(InvalidInputError):
     """A message could not be turned into a valid state or command; the text says why."""
+
+
+#: the types the fast path reads raw (state, nominal) and publishes pre-serialized (cmd)
+RAW_STATE_TYPES = ('float64_multi_array',)
+RAW_COMMAND_TYPES = ('int32', 'twist')
+
+
+def fast_path_support(state_type: str, nominal_type: str,
+                      cmd_type: str) -> tuple[bool, bool, bool]:
+    """Return whether the state, the nominal and the cmd of these types can go raw."""
+    return (state_type in RAW_STATE_TYPES, nominal_type in RAW_COMMAND_TYPES,
+            cmd_type in RAW_COMMAND_TYPES)
 
 
 #: what reading a message that is not what its type promises raises (a duck-typed or hostile
@@ -190,6 +208,19 @@ class ArrayStateAdapter:
             raise AdapterError(f'state data unreadable: {exc}') from None
         return values if self.quantizer is None else self.quantizer(values)
 
+    def convert_raw(self, buf: bytes) -> FloatArray:
+        """Return the state of a serialized message; AdapterError as ``convert`` (and bad CDR)."""
+        try:
+            values = cdr.read_float64_array(buf)
+        except cdr.CdrError as exc:
+            raise AdapterError(f'state data unreadable: {exc}') from None
+        if values.shape[0] != self.dim:
+            raise AdapterError(f'state has {values.shape[0]} values, expected {self.dim}')
+        total = sum(values.tolist())
+        if total - total != 0.0:
+            _finite_state(values, self.dim, 'state')
+        return values if self.quantizer is None else self.quantizer(values)
+
 
 def _getter(path: str, orientation: str | None) -> Callable[[Any], float]:
     """Compile a field path to a function; a path ending in ``yaw`` reads a quaternion's yaw."""
@@ -324,6 +355,17 @@ class IndexNominalAdapter:
             index = int(msg.data)
         except _UNREADABLE as exc:
             raise AdapterError(f'nominal action index unreadable: {exc}') from None
+        return self._check(index)
+
+    def convert_raw(self, buf: bytes) -> int:
+        """Return the index of a serialized ``Int32``; AdapterError as ``convert``."""
+        try:
+            index = cdr.read_int32(buf)
+        except cdr.CdrError as exc:
+            raise AdapterError(f'nominal action index unreadable: {exc}') from None
+        return self._check(index)
+
+    def _check(self, index: int) -> int:
         if not 0 <= index < self.n_actions:
             raise AdapterError(f'unknown action index {index}; valid 0..{self.n_actions - 1}')
         return index
@@ -382,6 +424,19 @@ class TwistNominalAdapter:
             v = read_twist(msg.twist if self.stamped else msg)
         except _UNREADABLE as exc:
             raise AdapterError(f'nominal twist unreadable: {exc}') from None
+        return self._nearest(v)
+
+    def convert_raw(self, buf: bytes) -> int:
+        """Return the nearest action of a serialized (unstamped) ``Twist``; as ``convert``."""
+        if self.stamped:
+            raise AdapterError('a TwistStamped nominal is not read raw')
+        try:
+            v = np.array(cdr.read_twist(buf), dtype=np.float64)
+        except cdr.CdrError as exc:
+            raise AdapterError(f'nominal twist unreadable: {exc}') from None
+        return self._nearest(v)
+
+    def _nearest(self, v: FloatArray) -> int:
         if not np.all(np.isfinite(v)):
             raise AdapterError(f'nominal twist {v.tolist()} holds a NaN or infinite value')
         v = self._limit(v)
@@ -415,6 +470,9 @@ class CommandEncoder:
     twist 6-vector (``twist``/``twist_stamped``). ``action(index)``, ``stop`` and ``hold`` are
     the messages to publish, ``raw(vector)`` a reused one for any twist; the caller sets the
     header stamp of ``twist_stamped`` messages before publishing (the frame id is set here).
+    For ``int32`` and ``twist`` output (``serialized``) the same commands are also held as
+    their CDR bytes, what ``serialize_message`` gives for the message: ``action_bytes(index)``,
+    ``stop_bytes``, ``hold_bytes``, and ``raw_bytes(vector)`` serializes any twist.
     """
 
     def __init__(self, cmd_type: str, actions: Sequence[str],
@@ -444,6 +502,11 @@ class CommandEncoder:
         self._raw = self.cls()
         if self.stamped:
             self._raw.header.frame_id = frame_id
+        self.serialized = cmd_type in RAW_COMMAND_TYPES
+        if self.serialized:
+            self._bytes = [_serialize(cmd_type, values[k]) for k in self.actions]
+            self.stop_bytes = _serialize(cmd_type, values['stop'])
+            self.hold_bytes = _serialize(cmd_type, values['hold'])
 
     def _matching_action(self, values: Mapping[str, int | FloatArray], key: str) -> int | None:
         target = np.asarray(values[key])
@@ -477,6 +540,23 @@ class CommandEncoder:
         """Return the (reused) message carrying a finite twist 6-vector as given."""
         _write_twist(self._raw.twist if self.stamped else self._raw, vector)
         return self._raw
+
+    def action_bytes(self, index: int) -> bytes:
+        """Return the serialized command of action ``index`` (``serialized`` encoders only)."""
+        return self._bytes[index]
+
+    def raw_bytes(self, vector: FloatArray) -> bytes:
+        """Return the serialized ``Twist`` of a twist 6-vector (``twist`` output only)."""
+        if self.cmd_type != 'twist':
+            raise ConfigError(f'no serialized twist for {self.cmd_type} output')
+        return cdr.write_twist(vector)
+
+
+def _serialize(cmd_type: str, value: int | FloatArray) -> bytes:
+    # values were checked by _build (an int32 fits, a twist is 6 finite values)
+    if cmd_type == 'int32':
+        return cdr.write_int32(int(value))
+    return cdr.write_twist(np.asarray(value, dtype=np.float64).reshape(-1))
 
 
 def _write_twist(twist: Any, v: FloatArray) -> None:

@@ -11,8 +11,11 @@ It is a lifecycle node (configure loads the model, activate starts supervising) 
 configures and activates itself (``autostart``). The ``cmd`` publisher is a plain publisher, so
 the stop command goes out in every lifecycle state. No request from the graph (a service call,
 a parameter request of any type, a lifecycle transition that is not valid now) gets an
-exception out of spin: each gets an answer, failure with a reason where it must. See
-docs/supervisor.md and docs/arbiter.md.
+exception out of spin: each gets an answer, failure with a reason where it must. With
+``fast_path: auto`` (the default) the fixed-layout inputs are subscribed raw and decoded from
+their CDR bytes, and the cmd goes out pre-serialized (``adapters.fast_path_support``); what the
+node decides and publishes is the same as on the message path. See docs/supervisor.md,
+docs/arbiter.md and docs/fleet.md.
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ from selfstab_ros.supervisor.adapters import (
     AdapterError,
     CommandEncoder,
     command_message_class,
+    fast_path_support,
     stamp_ns,
     state_message_class,
 )
@@ -86,6 +90,11 @@ class SupervisorNode(LifecycleNode):
         self._event_seq = 0
         self.errors = 0
         self.encoder = self._make_encoder(tuple(p.actions))
+        #: whether the state, the nominal and the cmd take the fast path (raw CDR bytes)
+        self.fast_path: tuple[bool, bool, bool] = (
+            fast_path_support(p.state_type, p.nominal_type, p.cmd_type)
+            if p.fast_path == 'auto' else (False, False, False))
+        raw_state, raw_nominal, self._raw_cmd = self.fast_path
         self._cmd_pub = self.create_publisher(command_message_class(p.cmd_type), 'cmd',
                                               qos_profile(p.qos['cmd']))
         self._events_pub = self.create_publisher(String, 'supervisor_events',
@@ -97,9 +106,11 @@ class SupervisorNode(LifecycleNode):
         # Nominal first: when both are ready in one wait, the executor takes them in creation
         # order, so a state is paired with the nominal that was sent with it.
         self.create_subscription(command_message_class(p.nominal_type), 'nominal_cmd',
-                                 self._on_nominal, qos_profile(p.qos['nominal']))
-        self.create_subscription(state_message_class(p.state_type), 'state', self._on_state,
-                                 qos_profile(p.qos['state']))
+                                 self._on_nominal_raw if raw_nominal else self._on_nominal,
+                                 qos_profile(p.qos['nominal']), raw=raw_nominal)
+        self.create_subscription(state_message_class(p.state_type), 'state',
+                                 self._on_state_raw if raw_state else self._on_state,
+                                 qos_profile(p.qos['state']), raw=raw_state)
         services.create(self)  # ~/save_model, ~/enable, ~/learn
         make_timer = self.create_timer if timers is None else timers.for_robot(self)
         self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
@@ -241,6 +252,32 @@ class SupervisorNode(LifecycleNode):
         self._publish(self.arbiter.on_state(now, state, error=error, stamp_ns=stamp,
                                             clock_ns=self._clock_ns() if stamp else None))
 
+    def _on_state_raw(self, buf: bytes) -> None:
+        # The fast path of _on_state: the serialized bytes of an unstamped state.
+        now = time.monotonic_ns()
+        sup = self.supervision
+        if sup is None:
+            return
+        state, error = None, ''
+        try:
+            state = sup.state_adapter.convert_raw(buf)
+        except _BAD_INPUT as exc:
+            error = str(exc)
+        self._publish(self.arbiter.on_state(now, state, error=error))
+
+    def _on_nominal_raw(self, buf: bytes) -> None:
+        # The fast path of _on_nominal: the serialized bytes of an unstamped command.
+        now = time.monotonic_ns()
+        sup = self.supervision
+        if sup is None:
+            return
+        action, payload, error = None, None, ''
+        try:
+            action, payload = sup.read_nominal(buf, raw=True)
+        except _BAD_INPUT as exc:
+            error = str(exc)
+        self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload))
+
     def _on_nominal(self, msg: Any) -> None:
         now = time.monotonic_ns()
         sup = self.supervision
@@ -265,10 +302,10 @@ class SupervisorNode(LifecycleNode):
         if command is None:
             return
         try:
-            msg = _message(self.encoder, command)
+            msg = (_serialized if self._raw_cmd else _message)(self.encoder, command)
         except Exception as exc:  # noqa: BLE001 -- a bug must still end in the stop command
             self.report_error('cmd', exc)
-            msg = self.encoder.stop
+            msg = self.encoder.stop_bytes if self._raw_cmd else self.encoder.stop
         self.publish_cmd(msg)
         for event in command.events:
             if event.kind == 'stop' and self.active:
@@ -280,14 +317,14 @@ class SupervisorNode(LifecycleNode):
             self._publish_event(event.to_dict())
 
     def publish_cmd(self, msg: Any) -> None:
-        """Publish one command message (stamped output gets the node clock's time)."""
+        """Publish one command message or its CDR bytes (stamped output gets the node clock)."""
         if self.encoder.stamped:
             msg.header.stamp = self.get_clock().now().to_msg()
         self._cmd_pub.publish(msg)
 
     def publish_stop(self) -> None:
         """Publish the stop command (the spin loop's answer to an escaped exception)."""
-        self.publish_cmd(self.encoder.stop)
+        self.publish_cmd(self.encoder.stop_bytes if self._raw_cmd else self.encoder.stop)
 
     def report_error(self, where: str, exc: BaseException) -> None:
         """Log an unexpected exception (throttled) and count it."""
@@ -375,6 +412,20 @@ def _message(encoder: CommandEncoder, command: Command) -> Any:
     if kind is Kind.HOLD:
         return encoder.hold
     return encoder.stop
+
+
+def _serialized(encoder: CommandEncoder, command: Command) -> bytes:
+    """Return the CDR bytes of a command: what :func:`_message` gives, serialized."""
+    kind = command.kind
+    if kind is Kind.NOMINAL and command.payload is not None:
+        payload = command.payload
+        return (encoder.action_bytes(payload) if isinstance(payload, int)
+                else encoder.raw_bytes(payload))
+    if kind is Kind.ACTION and command.action is not None:
+        return encoder.action_bytes(command.action)
+    if kind is Kind.HOLD:
+        return encoder.hold_bytes
+    return encoder.stop_bytes
 
 
 def _header(msg: Any, frame: str, what: str) -> int | None:

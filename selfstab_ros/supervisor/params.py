@@ -149,6 +149,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'SingleThreadedExecutor) or events (rclpy.experimental.EventsExecutor, about '
               'ten times less overhead per callback)', True,
               choices=('single_threaded', 'events')),
+    ParamSpec('fast_path', 'auto', 'auto: read the state and nominal as raw CDR bytes and '
+              'publish the cmd pre-serialized, for the types that allow it (state '
+              'float64_multi_array, nominal and cmd int32 or twist), the message path for the '
+              'others; off: the message path always', True, choices=('auto', 'off')),
     ParamSpec('diagnostics_period', 1.0, 'seconds between /diagnostics messages', low=0.05,
               high=3600.0),
     *qos_specs({t: QosDefault() for t in QOS_TOPICS}, max_depth=10000),
@@ -242,6 +246,7 @@ class SupervisorParams:
     cmd_type: str
     cmd_frame_id: str
     executor: str
+    fast_path: str
     diagnostics_period: float
     qos: dict[str, QosParams]
     plan: PlanParams

@@ -145,8 +145,10 @@ class Supervision:
         arbiter.set_active(active, 'active' if active else 'inactive: configured')
         return arbiter
 
-    def read_nominal(self, msg: Any) -> tuple[int | None, Any]:
+    def read_nominal(self, msg: Any, *, raw: bool = False) -> tuple[int | None, Any]:
         """Return ``(action, payload)`` of a nominal message for :meth:`Arbiter.on_nominal`.
+
+        ``raw``: ``msg`` is the message's serialized bytes (the node's fast path).
 
         ``action`` is the action the published command amounts to (None: no action's, e.g. an
         idle twist passed through); ``payload`` is an action index to publish, or a twist
@@ -157,7 +159,7 @@ class Supervision:
 
         """
         adapter = self.nominal_adapter
-        index = adapter.convert(msg)
+        index = adapter.convert_raw(msg) if raw else adapter.convert(msg)
         if self.params.nominal_type == 'int32' or self.params.cmd_type == 'int32':
             return index, index
         return adapter.last_exact, adapter.last_vector.copy()

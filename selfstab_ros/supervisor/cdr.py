@@ -1,0 +1,156 @@
+"""A small, strict CDR reader and writer for the supervisor's fixed-layout messages.
+
+The fast path of the supervisor subscribes with ``raw=True`` (rclpy hands over the serialized
+bytes) and publishes pre-serialized commands, so no Python message object is built per state.
+This module reads the serialized form (XCDR1, as rmw_fastrtps and rmw_cyclonedds write it: a
+4-byte encapsulation header, then the fields aligned to their size relative to the body) of
+``std_msgs/Float64MultiArray``, ``std_msgs/Int32`` and ``geometry_msgs/Twist``, and writes the
+last two byte for byte as ``rclpy.serialization.serialize_message`` does (neither has padding).
+
+Every reader checks the header, the encapsulation kind (little or big endian CDR), every
+length against the bytes there are, and raises :class:`CdrError` (an ``InvalidInputError``)
+naming what was wrong; nothing here imports rclpy.
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+from numpy.typing import NDArray
+
+from selfstab_ros.core.errors import InvalidInputError
+
+FloatArray = NDArray[np.float64]
+
+#: encapsulation kind (the header's first two bytes) -> struct / numpy byte order
+_KINDS = {b'\x00\x00': '>', b'\x00\x01': '<'}
+_LE = b'\x00\x01\x00\x00'
+_INT32 = {'<': struct.Struct('<i'), '>': struct.Struct('>i')}
+_UINT32 = {'<': struct.Struct('<I'), '>': struct.Struct('>I')}
+_TWIST = {'<': struct.Struct('<6d'), '>': struct.Struct('>6d')}
+_FLOAT64 = {'<': np.dtype('<f8'), '>': np.dtype('>f8')}
+_TWIST_LE = struct.Struct('<4s6d')
+_INT32_LE = struct.Struct('<4si')
+#: bytes a writer may leave after the last field (padding to 4 or 8 bytes)
+_MAX_TRAILING = 7
+
+
+class CdrError(InvalidInputError):
+    """Serialized bytes that are not the message type's CDR; the text says why."""
+
+
+def _order(buf: bytes, what: str) -> str:
+    if len(buf) < 4:
+        raise CdrError(f'{what}: {len(buf)} bytes, too short for a CDR header')
+    order = _KINDS.get(bytes(buf[:2]))
+    if order is None:
+        raise CdrError(f'{what}: encapsulation kind 0x{bytes(buf[:2]).hex()} is not CDR '
+                       '(0x0000 or 0x0001)')
+    return order
+
+
+def _check_end(buf: bytes, end: int, what: str) -> None:
+    if len(buf) < end:
+        raise CdrError(f'{what}: {len(buf)} bytes, truncated (needs {end})')
+    if len(buf) - end > _MAX_TRAILING:
+        raise CdrError(f'{what}: {len(buf) - end} bytes after the last field')
+
+
+def read_int32(buf: bytes) -> int:
+    """Return the value of a serialized ``std_msgs/Int32``.
+
+    Raises:
+        CdrError: for a wrong header or length.
+
+    """
+    order = _order(buf, 'Int32')
+    _check_end(buf, 8, 'Int32')
+    value: int = _INT32[order].unpack_from(buf, 4)[0]
+    return value
+
+
+def read_twist(buf: bytes) -> tuple[float, ...]:
+    """Return (linear xyz, angular xyz) of a serialized ``geometry_msgs/Twist``.
+
+    Raises:
+        CdrError: for a wrong header or length.
+
+    """
+    order = _order(buf, 'Twist')
+    _check_end(buf, 52, 'Twist')
+    values: tuple[float, ...] = _TWIST[order].unpack_from(buf, 4)
+    return values
+
+
+def read_float64_array(buf: bytes, max_values: int = 1 << 20) -> FloatArray:
+    """Return the data of a serialized ``std_msgs/Float64MultiArray`` (a new array).
+
+    The layout (dimension labels, sizes, strides, data offset) is read and checked for being
+    well formed but not interpreted, as the message adapter ignores it too.
+
+    Raises:
+        CdrError: for a wrong header, a length running past the bytes, a label that is not a
+            NUL-terminated string, more than ``max_values`` values, or trailing bytes.
+
+    """
+    what = 'Float64MultiArray'
+    order = _order(buf, what)
+    u32 = _UINT32[order]
+    n = len(buf)
+    pos = 4  # alignment is relative to the body, which starts here (4 is 0 mod 8)
+    if n < pos + 12:
+        raise CdrError(f'{what}: {n} bytes, truncated (needs at least 16)')
+    ndims = u32.unpack_from(buf, pos)[0]
+    pos += 4
+    if ndims > (n - pos) // 12:  # each dimension takes at least 12 bytes
+        raise CdrError(f'{what}: layout of {ndims} dimensions in {n} bytes')
+    for _ in range(ndims):
+        if pos + 4 > n:
+            raise CdrError(f'{what}: layout truncated at byte {pos}')
+        length = u32.unpack_from(buf, pos)[0]
+        pos += 4
+        if length < 1 or pos + length > n or buf[pos + length - 1] != 0:
+            raise CdrError(f'{what}: dimension label of {length} bytes at byte {pos} is not a '
+                           'NUL-terminated string within the message')
+        pos += length
+        pos += -(pos - 4) % 4
+        pos += 8  # size, stride
+    pos += 4  # data_offset
+    if pos + 4 > n:
+        raise CdrError(f'{what}: {n} bytes, truncated before the data length')
+    count = u32.unpack_from(buf, pos)[0]
+    pos += 4
+    if count > max_values:
+        raise CdrError(f'{what}: {count} values, more than {max_values}')
+    start = pos + (-(pos - 4) % 8)
+    if count == 0:
+        _check_end(buf, pos, what)
+        return np.empty(0, dtype=np.float64)
+    _check_end(buf, start + 8 * count, what)
+    values: FloatArray = np.frombuffer(buf, dtype=_FLOAT64[order], count=count,
+                                       offset=start).astype(np.float64)
+    return values
+
+
+def write_int32(value: int) -> bytes:
+    """Return the little-endian CDR of ``std_msgs/Int32(data=value)``.
+
+    Raises:
+        CdrError: for a value that does not fit an int32.
+
+    """
+    if not -2 ** 31 <= value < 2 ** 31:
+        raise CdrError(f'Int32 value {value} out of range')
+    return _INT32_LE.pack(_LE, value)
+
+
+def write_twist(values: tuple[float, ...] | FloatArray) -> bytes:
+    """Return the little-endian CDR of a ``geometry_msgs/Twist`` (linear xyz, angular xyz).
+
+    Raises:
+        CdrError: for anything but 6 numbers.
+
+    """
+    if len(values) != 6:
+        raise CdrError(f'a twist has 6 components, got {len(values)}')
+    return _TWIST_LE.pack(_LE, *(float(v) for v in values))
