@@ -210,15 +210,15 @@ class ArrayStateAdapter:
 
     def convert_raw(self, buf: bytes) -> FloatArray:
         """Return the state of a serialized message; AdapterError as ``convert`` (and bad CDR)."""
-        try:
+        try:  # the checks and texts of convert, which wraps its own errors the same way
             values = cdr.read_float64_array(buf)
-        except cdr.CdrError as exc:
+            if values.shape[0] != self.dim:
+                raise AdapterError(f'state has {values.shape[0]} values, expected {self.dim}')
+            total = sum(values.tolist())
+            if total - total != 0.0:
+                _finite_state(values, self.dim, 'state')
+        except _UNREADABLE as exc:
             raise AdapterError(f'state data unreadable: {exc}') from None
-        if values.shape[0] != self.dim:
-            raise AdapterError(f'state has {values.shape[0]} values, expected {self.dim}')
-        total = sum(values.tolist())
-        if total - total != 0.0:
-            _finite_state(values, self.dim, 'state')
         return values if self.quantizer is None else self.quantizer(values)
 
 
