@@ -409,3 +409,70 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
     learned = int(model.omega.transitions.sum())
     assert learned == int(model.omega.transitions[2]) == baseline + 5, (
         attempts, baseline, model.omega.transitions)
+
+
+def _hostile_bytes(rng: np.random.Generator, good: bytes) -> bytes:
+    """A serialized state, mangled: truncated, a length or dims field changed, NaN, noise."""
+    kind = int(rng.integers(6))
+    buf = bytearray(good)
+    if kind == 0:
+        return bytes(buf[:int(rng.integers(0, len(buf)))])
+    if kind == 1:  # the data length (bytes 12..16) or the dims count (4..8) says anything
+        at = 12 if rng.random() < 0.5 else 4
+        buf[at:at + 4] = int(rng.choice([0, 1, 3, 50, 2**31, 2**32 - 1])).to_bytes(4, 'little')
+        return bytes(buf)
+    if kind == 2:  # a NaN, inf or huge value in the data
+        at = 20 + 8 * int(rng.integers(2))
+        buf[at:at + 8] = np.float64(rng.choice([math.nan, math.inf, 1e308])).tobytes()
+        return bytes(buf)
+    if kind == 3:  # flipped bytes anywhere
+        for _ in range(int(rng.integers(1, 4))):
+            buf[int(rng.integers(len(buf)))] = int(rng.integers(256))
+        return bytes(buf)
+    if kind == 4:
+        return bytes(buf) + rng.bytes(int(rng.integers(1, 64)))
+    return rng.bytes(int(rng.integers(0, 80)))
+
+
+def test_fuzz_raw_bytes_on_the_fast_path(peer, tmp_path):
+    """About 3000 mangled serialized states and nominals on the fast path: 0 crashes."""
+    from rclpy.serialization import serialize_message
+    proc = start(tmp_path, 'trigger:=state', 'fast_path:=auto')
+    rng = np.random.default_rng(15)
+    try:
+        peer.spin_until(lambda: len(peer.cmds) > 0, what='first cmd')
+        good_state = serialize_message(Float64MultiArray(data=[8.0, 8.0]))
+        raw = 0
+        for i in range(3000):
+            r = rng.random()
+            if r < 0.6:
+                peer.state.publish(_hostile_bytes(rng, good_state))
+                raw += 1
+            elif r < 0.75:  # an Int32 is at most 8 bytes: DDS refuses to send longer ones
+                peer.nominal.publish(rng.bytes(int(rng.integers(0, 9))))
+                raw += 1
+            elif r < 0.9:
+                peer.nominal.publish(Int32(data=int(rng.integers(-1, 5))))
+            else:
+                peer.state.publish(Float64MultiArray(data=[8.0, float(rng.integers(5, 17))]))
+            if i % 10 == 0:
+                peer.spin_for(0.005)
+        peer.nominal.publish(Int32(data=2))
+        peer.spin_for(0.1)
+        n = len(peer.cmds)
+        peer.spin_until(lambda: (peer.state.publish(Float64MultiArray(data=[8.0, 8.0]))
+                                 or peer.spin_for(0.05) or 2 in {c.data for c in peer.cmds[n:]}),
+                        what='passthrough after the fuzz')
+        assert proc.poll() is None
+    finally:
+        log = finish(proc)
+    values = {c.data for c in peer.cmds}
+    assert values <= {-1, 0, 1, 2, 3}, values
+    assert 'internal error' not in log, log
+    # (the events topic keeps the last 10 and the inputs' queues 10: not every one arrives)
+    reasons = [e['reason'] for e in peer.events if e['kind'] == 'rejected']
+    rejected = len(reasons)
+    for why in ('truncated', 'NaN or infinite', 'encapsulation kind', 'after the last field',
+                'nominal action index unreadable'):
+        assert any(why in r for r in reasons), (why, reasons[:20])
+    print(f'raw fuzz: {raw} mangled messages, {len(peer.cmds)} cmds, {rejected} rejections')
