@@ -2,7 +2,9 @@
 
 For each N the same run measures, one after the other on the same machine:
 
-* ``fleet``: one ``fleet`` process hosting N supervisors (``fleet_executor``, default events);
+* ``fleet``: one ``fleet`` process hosting N supervisors (``fleet_executor``, default events)
+  on their defaults, so on the fast path (raw CDR in, pre-serialized cmd out);
+* ``fleet_msg``: the same with ``fast_path: off`` (the message path: rclpy message objects);
 * ``fleets``: the N robots split over ``--fleet-processes`` fleet processes (default: one per
   core), so the supervision of many robots can use every core;
 * ``processes``: N supervisor processes (``python -m selfstab_ros.supervisor.node``), up to
@@ -42,7 +44,7 @@ import numpy as np
 DEPTH = 1000  # state and cmd queues: a stall delays messages rather than dropping them
 PERIOD_LIMIT_MS = 20.0
 LATE_PUBLISH_NS = 2_000_000
-MODES = ('fleet', 'fleets', 'processes', 'relay')
+MODES = ('fleet', 'fleet_msg', 'fleets', 'processes', 'relay')
 STATE = (8.0, 8.0)  # safe: the supervisor passes the nominal through
 
 
@@ -53,19 +55,20 @@ def _isolate_network() -> None:
                                                  str(100 + os.getpid() % 100))
 
 
-def supervisor_yaml(model: Path, executor: str) -> str:
+def supervisor_yaml(model: Path, executor: str, fast_path: str = 'auto') -> str:
     """Return the parameters every supervisor under test gets (the ``/**`` section)."""
     return (f'/**:\n  ros__parameters:\n    model_path: {model}\n    trigger: state\n'
             '    rate_hz: 2.0\n    state_timeout: 5.0\n    nominal_timeout: 3600.0\n'
             '    strategy: greedy\n    diagnostics_period: 1.0\n'
-            f'    executor: {executor}\n'
+            f'    executor: {executor}\n    fast_path: {fast_path}\n'
             f'    qos: {{state: {{depth: {DEPTH}}}, cmd: {{depth: {DEPTH}}}}}\n')
 
 
-def fleet_yaml(model: Path, robots: Sequence[str], executor: str) -> str:
+def fleet_yaml(model: Path, robots: Sequence[str], executor: str,
+               fast_path: str = 'auto') -> str:
     """Return the fleet params file: the supervisors' section, then the fleet's."""
     names = ', '.join(f"'{r}'" for r in robots)
-    return (supervisor_yaml(model, 'events') + 'fleet:\n  ros__parameters:\n'
+    return (supervisor_yaml(model, 'events', fast_path) + 'fleet:\n  ros__parameters:\n'
             f'    robots: [{names}]\n    fleet_executor: {executor}\n')
 
 
@@ -105,12 +108,13 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
                   executor: str, fleet_processes: int = 1) -> list[subprocess.Popen[bytes]]:
     """Start the processes under test for ``mode``."""
     py = sys.executable
-    if mode in ('fleet', 'fleets'):
-        k = 1 if mode == 'fleet' else max(1, min(fleet_processes, len(robots)))
+    if mode in ('fleet', 'fleet_msg', 'fleets'):
+        k = max(1, min(fleet_processes, len(robots))) if mode == 'fleets' else 1
+        fast_path = 'off' if mode == 'fleet_msg' else 'auto'
         procs = []
         for j in range(k):
             path = tmp / f'fleet_{j}.yaml'
-            path.write_text(fleet_yaml(model, robots[j::k], executor))
+            path.write_text(fleet_yaml(model, robots[j::k], executor, fast_path))
             procs.append(_popen([py, '-m', 'selfstab_ros.supervisor.fleet', '--ros-args',
                                  '--params-file', str(path)]))
         return procs
