@@ -4,7 +4,7 @@ For each N the same run measures, one after the other on the same machine:
 
 * ``fleet``: one ``fleet`` process hosting N supervisors (``fleet_executor``, default events)
   on their defaults, so on the fast path (raw CDR in, pre-serialized cmd out);
-* ``fleet_msg``: the same with ``fast_path: off`` (the message path: rclpy message objects);
+* ``fleet_msg``: the same with ``fast_path: disabled`` (the message path: rclpy message objects);
 * ``fleets``: the N robots split over ``--fleet-processes`` fleet processes (default: one per
   core), so the supervision of many robots can use every core;
 * ``processes``: N supervisor processes (``python -m selfstab_ros.supervisor.node``), up to
@@ -110,7 +110,7 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
     py = sys.executable
     if mode in ('fleet', 'fleet_msg', 'fleets'):
         k = max(1, min(fleet_processes, len(robots))) if mode == 'fleets' else 1
-        fast_path = 'off' if mode == 'fleet_msg' else 'auto'
+        fast_path = 'disabled' if mode == 'fleet_msg' else 'auto'
         procs = []
         for j in range(k):
             path = tmp / f'fleet_{j}.yaml'

@@ -149,10 +149,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'SingleThreadedExecutor) or events (rclpy.experimental.EventsExecutor, about '
               'ten times less overhead per callback)', True,
               choices=('single_threaded', 'events')),
+    # 'disabled', not 'off': YAML and rcl read a bare off as the boolean false
     ParamSpec('fast_path', 'auto', 'auto: read the state and nominal as raw CDR bytes and '
               'publish the cmd pre-serialized, for the types that allow it (state '
               'float64_multi_array, nominal and cmd int32 or twist), the message path for the '
-              'others; off: the message path always', True, choices=('auto', 'off')),
+              'others; disabled: the message path always', True,
+              choices=('auto', 'disabled')),
     ParamSpec('diagnostics_period', 1.0, 'seconds between /diagnostics messages', low=0.05,
               high=3600.0),
     *qos_specs({t: QosDefault() for t in QOS_TOPICS}, max_depth=10000),

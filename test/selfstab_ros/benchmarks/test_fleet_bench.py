@@ -54,7 +54,7 @@ def test_csv_of_an_earlier_run_without_the_cost_per_state_still_reads(tmp_path):
 
 
 def test_the_message_path_mode_turns_the_fast_path_off(tmp_path):
-    for fast_path in ('auto', 'off'):
+    for fast_path in ('auto', 'disabled'):
         path = tmp_path / f'{fast_path}.yaml'
         path.write_text(bench.fleet_yaml(tmp_path / 'grid.npz', ['m0'], 'events', fast_path))
         p, _ = supervisor_params.load_params_file(path)

@@ -1,7 +1,7 @@
 """The fast path (raw CDR in, pre-serialized cmd out) decides and publishes as the message path.
 
 Two real supervisors over DDS read the same state and nominal topics, one with
-``fast_path: auto`` and one with ``off``; a robot side drives them through safe steps, a push
+``fast_path: auto`` and one with ``disabled``; a robot side drives them through safe steps, a push
 out of Z and its recovery, malformed states and unknown actions. Their cmds and events must be
 identical. Then raw hostile bytes (truncated, wrong lengths, huge dims, NaN) on a fast-path
 supervisor's topics: each is a rejection with a stop, never an exception, and it keeps going.
@@ -112,7 +112,7 @@ def test_fast_and_message_path_publish_the_same_cmds_and_events(ros, tmp_path, t
     yaml.write_text(TWIST_YAML)
     yaml = yaml if twist else GRID_YAML
     fast = supervisor(ros, model, 'fast', 'auto', yaml)
-    slow = supervisor(ros, model, 'slow', 'off', yaml)
+    slow = supervisor(ros, model, 'slow', 'disabled', yaml)
     assert fast.fast_path == (True, True, True) and slow.fast_path == (False, False, False)
     robot = Robot(ros, ('fast', 'slow'), twist)
     ros.spin_until(lambda: fast.active and slow.active, what='autostart')
