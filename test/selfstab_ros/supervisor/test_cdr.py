@@ -234,3 +234,13 @@ def test_the_encoders_bytes_are_its_messages_serialized():
     assert deserialize_message(twists.raw_bytes(v), Twist).angular.y == -2.5
     stamped = CommandEncoder('twist_stamped', ('fwd', 'left'), values, 'base_link')
     assert not stamped.serialized
+
+
+def test_the_cdr_module_is_pure():
+    import subprocess
+    import sys
+    code = ('import sys, selfstab_ros.supervisor.cdr; '
+            "print(sorted(m for m in ('rclpy', 'std_msgs', 'geometry_msgs') if m in sys.modules))")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == '[]'
