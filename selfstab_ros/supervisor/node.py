@@ -47,10 +47,6 @@ from selfstab_ros.supervisor.arbiter import Arbiter, Command, Kind
 from selfstab_ros.supervisor.params import SupervisorParams
 from selfstab_ros.supervisor.prepare import Supervision, resolve_model_path
 
-_STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
-                      'target_tolerance', *supervisor_params.PLAN_PARAMS)
-_ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
-                   'stamp_jump')
 _BAD_INPUT = (AdapterError, AttributeError, TypeError, ValueError, OverflowError)
 
 __all__ = ['ModelLoader', 'SupervisorNode', 'load_model', 'main', 'resolve_model_path']
@@ -77,8 +73,7 @@ class SupervisorNode(LifecycleNode):
         ``SharedTimers``) that runs the watchdog and diagnostics on one timer per period.
         """
         super().__init__(node_name, **kwargs)
-        self._load_model = models or load_model
-        self._model_private = True
+        self._load_model, self._model_private = models or load_model, True
         self.params: SupervisorParams = supervisor_params.declare(self)
         self._lookup = supervisor_params.command_lookup(self)
         p = self.params
@@ -87,8 +82,7 @@ class SupervisorNode(LifecycleNode):
         self.arbiter.set_enabled(p.enabled)
         self.arbiter.set_learning(p.learning)
         self._lifecycle = 'unconfigured'
-        self._event_seq = 0
-        self.errors = 0
+        self._event_seq = self.errors = 0
         self.encoder = self._make_encoder(tuple(p.actions))
         #: whether the state, the nominal and the cmd take the fast path (raw CDR bytes)
         self.fast_path: tuple[bool, bool, bool] = (
@@ -365,41 +359,7 @@ class SupervisorNode(LifecycleNode):
     # --- services and parameters -----------------------------------------------------------
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
-        changes = {p.name: p.value for p in params if p.name in supervisor_params.SPECS}
-        if not changes:
-            return
-        self.params = self.params.replace(changes)
-        p = self.params
-        if 'rate_hz' in changes:
-            self._timer.timer_period_ns = int(1e9 / p.rate_hz)
-        if 'diagnostics_period' in changes:
-            self._diag_timer.timer_period_ns = int(1e9 * p.diagnostics_period)
-        if 'enabled' in changes:
-            self.arbiter.set_enabled(p.enabled)
-        if 'learning' in changes:
-            if p.learning and not self._model_private and self.supervision is not None:
-                # Learning writes into the model: leave the shared one, learn into a copy.
-                reason = self._configure(keep_inputs=True)
-                if reason:
-                    self.get_logger().error(f'not learning: no copy of the model: {reason}')
-                elif self.arbiter.recovering and self.supervision is not None:
-                    # The running recovery's stabilizer reads the shared model, and learning
-                    # would write into it: restart the recovery on the copy now.
-                    self.arbiter.set_stabilizer(None)
-                    self.arbiter.set_stabilizer(self.supervision.new_stabilizer())
-            self.arbiter.set_learning(p.learning and self._model_private)
-        sup = self.supervision
-        if any(name in changes for name in _ARBITER_PARAMS):
-            self.arbiter.set_config(prepare.arbiter_config(
-                p, sup.stop_action if sup else None, sup.hold_action if sup else None))
-        if sup is not None:
-            sup.params = p
-            if any(name in changes for name in _STABILIZER_PARAMS):
-                try:
-                    self.arbiter.set_stabilizer(sup.new_stabilizer())
-                except SelfStabError as exc:
-                    self.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
-
+        services.apply_parameters(self, params)
 
 def _message(encoder: CommandEncoder, command: Command) -> Any:
     """Return the message of a command (the nominal passed through, an action, hold, stop)."""

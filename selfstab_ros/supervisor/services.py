@@ -16,7 +16,9 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
-from selfstab_ros.supervisor import status
+from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.supervisor import params as supervisor_params
+from selfstab_ros.supervisor import prepare, status
 
 #: status levels -> diagnostic_msgs levels
 LEVELS = {status.OK: DiagnosticStatus.OK, status.WARN: DiagnosticStatus.WARN,
@@ -128,3 +130,49 @@ def set_bool(node: Any, name: str, value: bool, response: Any) -> Any:
     response.success = result.successful
     response.message = f'{name} = {bool(value)}' if result.successful else result.reason
     return response
+
+
+#: parameters whose change rebuilds the stabilizer / the arbiter's configuration
+_STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
+                      'target_tolerance', *supervisor_params.PLAN_PARAMS)
+_ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
+                   'stamp_jump')
+
+
+def apply_parameters(node: Any, params: list[Parameter]) -> None:
+    """Apply accepted parameter changes to a running supervisor (its post-set callback)."""
+    changes = {p.name: p.value for p in params if p.name in supervisor_params.SPECS}
+    if not changes:
+        return
+    node.params = node.params.replace(changes)
+    p = node.params
+    if 'rate_hz' in changes:
+        node._timer.timer_period_ns = int(1e9 / p.rate_hz)
+    if 'diagnostics_period' in changes:
+        node._diag_timer.timer_period_ns = int(1e9 * p.diagnostics_period)
+    if 'enabled' in changes:
+        node.arbiter.set_enabled(p.enabled)
+    if 'learning' in changes:
+        if p.learning and not node._model_private and node.supervision is not None:
+            # Learning writes into the model: leave the shared one, learn into a copy.
+            reason = node._configure(keep_inputs=True)
+            if reason:
+                node.get_logger().error(f'not learning: no copy of the model: {reason}')
+            elif node.arbiter.recovering and node.supervision is not None:
+                # The running recovery's stabilizer reads the shared model, and learning
+                # would write into it: restart the recovery on the copy now.
+                node.arbiter.set_stabilizer(None)
+                node.arbiter.set_stabilizer(node.supervision.new_stabilizer())
+        node.arbiter.set_learning(p.learning and node._model_private)
+    sup = node.supervision
+    if any(name in changes for name in _ARBITER_PARAMS):
+        node.arbiter.set_config(prepare.arbiter_config(
+            p, sup.stop_action if sup else None, sup.hold_action if sup else None))
+    if sup is not None:
+        sup.params = p
+        if any(name in changes for name in _STABILIZER_PARAMS):
+            try:
+                node.arbiter.set_stabilizer(sup.new_stabilizer())
+            except SelfStabError as exc:
+                node.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
+

@@ -101,7 +101,7 @@ def settle(ros: RosHarness, robot: Robot, sides, n_cmds: int) -> None:
 
 def wait_for_nominal(ros: RosHarness, sups, before) -> None:
     """Spin until every supervisor holds a nominal newer than ``before`` (one per node)."""
-    ros.spin_until(lambda: all(s.arbiter._in.nominal_ns not in (None, b)
+    ros.spin_until(lambda: all(s.arbiter.nominal_ns not in (None, b)
                                for s, b in zip(sups, before)), what='the nominal')
 
 
@@ -127,7 +127,7 @@ def test_fast_and_message_path_publish_the_same_cmds_and_events(ros, tmp_path, t
     expected = 0
     for nominal, state in script:
         robot.nominal(nominal)
-        wait_for_nominal(ros, (fast, slow), [s.arbiter._in.nominal_ns for s in (fast, slow)])
+        wait_for_nominal(ros, (fast, slow), [s.arbiter.nominal_ns for s in (fast, slow)])
         robot.state_pub.publish(Float64MultiArray(data=[float(v) for v in state]))
         expected += 1
         settle(ros, robot, sides, start['fast'] + expected)
@@ -192,7 +192,7 @@ def test_raw_hostile_bytes_are_rejections_with_a_stop(ros, tmp_path):
     ros.spin_until(lambda: sup.active and robot.state_pub.get_subscription_count() == 1
                    and len(robot.cmds['fast']) > 0, what='discovery')
     robot.nominal(2)
-    ros.spin_until(lambda: sup.arbiter._in.nominal_ns is not None, what='the nominal')
+    ros.spin_until(lambda: sup.arbiter.nominal_ns is not None, what='the nominal')
     hostile = _hostile_states()
     # (longer than 8 bytes cannot be sent: DDS refuses a payload beyond a bounded type's size)
     nominals = [b'', b'\x00\x01\x00\x00\x02', serialize_message(Int32(data=9)),
@@ -215,7 +215,7 @@ def test_raw_hostile_bytes_are_rejections_with_a_stop(ros, tmp_path):
     assert any('truncated' in r for r in reasons) and any('dimensions in' in r for r in reasons)
     assert sup.errors == 0
     robot.nominal(2)  # a good pair restores passthrough
-    ros.spin_until(lambda: sup.arbiter._in.nominal_ns is not None, what='the nominal')
+    ros.spin_until(lambda: sup.arbiter.nominal_ns is not None, what='the nominal')
     time.sleep(0.02)
     n = len(robot.cmds['fast'])
     robot.state_pub.publish(Float64MultiArray(data=[8.0, 8.0]))
