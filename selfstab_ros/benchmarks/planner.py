@@ -8,7 +8,6 @@ one ``choose`` call, and the one-off cost of building the local model's KD-tree.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from collections.abc import Sequence
@@ -115,30 +114,15 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
     return rows
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Print the decision-time table; return the exit code."""
-    parser = argparse.ArgumentParser(prog='selfstab bench planner',
-                                     description=__doc__.split('\n\n')[0])
-    parser.add_argument('--transitions', type=int, default=1_000_000)
-    parser.add_argument('--queries', type=int, default=1000)
-    parser.add_argument('--horizon', type=int, default=5)
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--quick', action='store_true', help='10^4 transitions, 100 queries')
-    args = parser.parse_args(list(argv) if argv is not None else None)
-    n = 10_000 if args.quick else args.transitions
-    queries = 100 if args.quick else args.queries
-    rows = run(n, queries, args.horizon, args.seed)
-    print(f'# plan vs lookahead: one decision, {n} recorded transitions, {DIM}-D, '
-          f'{N_ACTIONS} actions, {queries} queries outside Z')
-    print('| strategy | horizon | sequences | p50 (ms) | p99 (ms) | CPU p50 (ms) | CPU p99 (ms) '
-          '| index build (s) |')
-    print('|---|---|---|---|---|---|---|---|')
+def table_lines(rows: Sequence[dict[str, Any]], n: int, queries: int) -> list[str]:
+    """Return the markdown table of ``run``'s rows, with its title line."""
+    lines = [f'# plan vs lookahead: one decision, {n} recorded transitions, {DIM}-D, '
+             f'{N_ACTIONS} actions, {queries} queries outside Z',
+             '| strategy | horizon | sequences | p50 (ms) | p99 (ms) | CPU p50 (ms) '
+             '| CPU p99 (ms) | index build (s) |',
+             '|---|---|---|---|---|---|---|---|']
     for r in rows:
-        print(f'| {r["strategy"]} | {r["horizon"]} | {r["sequences"]} | {r["p50_ms"]:.3f} | '
-              f'{r["p99_ms"]:.3f} | {r["cpu_p50_ms"]:.3f} | {r["cpu_p99_ms"]:.3f} | '
-              f'{r["build_s"]:.2f} |')
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+        lines.append(f'| {r["strategy"]} | {r["horizon"]} | {r["sequences"]} | '
+                     f'{r["p50_ms"]:.3f} | {r["p99_ms"]:.3f} | {r["cpu_p50_ms"]:.3f} | '
+                     f'{r["cpu_p99_ms"]:.3f} | {r["build_s"]:.2f} |')
+    return lines

@@ -10,19 +10,16 @@ alone), with ``lookahead`` and with ``plan``; Omega, Psi and the planner's trans
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import math
-import sys
 import time
-from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.excursions import ExcursionTracker
 from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
@@ -177,36 +174,32 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
             'nudges': sum(r['nudges'] for r in rows) / len(rows)}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the comparison; print the table; return the exit code."""
-    p = argparse.ArgumentParser(prog='selfstab experiment holonomic',
-                                description=__doc__.split('\n\n')[0])
-    p.add_argument('--episodes', type=int, default=200)
-    p.add_argument('--seed', type=int, default=40000)
-    p.add_argument('--record-episodes', type=int, default=100)
-    p.add_argument('--shove-probability', type=float, default=0.02)
-    p.add_argument('--out', type=Path, default=Path('out/holonomic'))
-    p.add_argument('--quick', action='store_true', help='10 episodes, 20 recorded')
-    args = p.parse_args(list(argv) if argv is not None else None)
-    try:
-        return _run(args)
-    except (SelfStabError, OSError) as exc:
-        print(f'selfstab experiment holonomic: {exc}', file=sys.stderr)
-        return 1
+@dataclass(frozen=True)
+class Options:
+    """The comparison's settings: episodes played, first seed, recorded episodes, shoves, out."""
+
+    episodes: int = 200
+    seed: int = 40000
+    record_episodes: int = 100
+    shove_probability: float = 0.02
+    out: Path = Path('out/holonomic')
 
 
-def _run(args: argparse.Namespace) -> int:
+def run(options: Options) -> str:
+    """Play every strategy on the same seeds; write ``holonomic.csv`` and ``.md``; return the text.
+
+    Raises ``OSError`` when ``out`` cannot be written.
+    """
     t0 = time.perf_counter()
-    episodes = 10 if args.quick else args.episodes
-    recorded = 20 if args.quick else args.record_episodes
-    model, store = record(recorded, args.seed + 500_000, args.shove_probability)
-    rng = np.random.default_rng(args.seed)
-    seeds = [args.seed + i for i in range(episodes)]
-    cells = {s: [play(s, model, store, seed, args.shove_probability) for seed in seeds]
+    episodes, recorded = options.episodes, options.record_episodes
+    model, store = record(recorded, options.seed + 500_000, options.shove_probability)
+    rng = np.random.default_rng(options.seed)
+    seeds = [options.seed + i for i in range(episodes)]
+    cells = {s: [play(s, model, store, seed, options.shove_probability) for seed in seeds]
              for s in STRATEGIES}
     rows = [{'strategy': s, **summarize(cells[s], cells['rl-only'], rng)} for s in STRATEGIES]
     lines = [f'# Holonomic robot: {episodes} episodes of 300 steps (seeds {seeds[0]}..'
-             f'{seeds[-1]}), shoves p = {args.shove_probability} per step, {len(store)} '
+             f'{seeds[-1]}), shoves p = {options.shove_probability} per step, {len(store)} '
              'recorded transitions', '',
              '| strategy | back inside | mean / p95 steps outside | lost (left L) | '
              'steps outside per episode vs RL-only (95% CI) | nudges per episode |',
@@ -219,7 +212,7 @@ def _run(args: argparse.Namespace) -> int:
             f'{r["outside_per_episode_diff"]:+.1f} ({r["diff_ci_low"]:+.1f}..'
             f'{r["diff_ci_high"]:+.1f}) | {r["nudges"]:.1f} |')
     lines += ['', f'run time {time.perf_counter() - t0:.0f} s', '']
-    out: Path = args.out
+    out = options.out
     out.mkdir(parents=True, exist_ok=True)
     with open(out / 'holonomic.csv', 'w', newline='', encoding='utf-8') as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -227,9 +220,4 @@ def _run(args: argparse.Namespace) -> int:
         writer.writerows(rows)
     text = '\n'.join(lines)
     (out / 'holonomic.md').write_text(text, encoding='utf-8')
-    print(text)
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    return text

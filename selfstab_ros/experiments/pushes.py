@@ -9,8 +9,8 @@ a false alarm. Prints one table row per metric weighting.
 """
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -68,36 +68,46 @@ def detection(env: Any, policy: Callable[[Any], int], model: SafetyModel, gust: 
     return out
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the experiment; print one markdown row per metric weighting."""
-    parser = argparse.ArgumentParser(prog='selfstab experiment pushes', description=__doc__)
-    parser.add_argument('--episodes', type=int, default=40)
-    parser.add_argument('--record-episodes', type=int, default=60)
-    parser.add_argument('--lam', type=float, default=0.2, help='lambda of Z: |x| <= lambda')
-    parser.add_argument('--nu', type=int, default=10, help='nudge period')
-    parser.add_argument('--jump-factor', type=float, default=StabilizerConfig().jump_factor)
-    parser.add_argument('--gust-probability', type=float, default=0.02)
-    args = parser.parse_args(argv)
+@dataclass(frozen=True)
+class Options:
+    """The experiment's settings: episodes per row, recorded episodes, Z, nu, gusts."""
+
+    episodes: int = 40
+    record_episodes: int = 60
+    lam: float = 0.2
+    nu: int = 10
+    jump_factor: float = StabilizerConfig().jump_factor
+    gust_probability: float = 0.02
+
+
+def run(options: Options, echo: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Run the experiment; ``echo`` gets the header and one markdown row per metric weighting.
+
+    Returns the rows: ``detection``'s counts with the weighting under ``weights``.
+    """
     from selfstab_ros.experiments.lander import MODELS_DIR, metric_for, safe_region
     from selfstab_ros.learning.lander_envs import Gust, heuristic_policy, make_env
+    say = echo or (lambda line: None)
     env = make_env('gym')
     policy = heuristic_policy(env)
     base = SafetyModel.load(MODELS_DIR / 'lander_gym_safety.npz')
-    store = record_store(env, policy, range(10_000, 10_000 + args.record_episodes),
+    store = record_store(env, policy, range(10_000, 10_000 + options.record_episodes),
                          np.random.default_rng(0))
-    gust = Gust(args.gust_probability, 0.2, 0.5)
-    config = StabilizerConfig(strategy='lookahead', nudge_period=args.nu, exit_hysteresis=3,
-                              jump_factor=args.jump_factor)
-    print(f'recorded {len(store)} transitions; {args.episodes} episodes per row, gusts '
-          f'p={args.gust_probability} |dvx| 0.2-0.5, lambda {args.lam}, nu {args.nu}')
-    print('| metric | recoveries | gusts during recoveries | detected | false alarms | '
-          'recovering steps |')
-    print('|---|---|---|---|---|---|')
+    gust = Gust(options.gust_probability, 0.2, 0.5)
+    config = StabilizerConfig(strategy='lookahead', nudge_period=options.nu, exit_hysteresis=3,
+                              jump_factor=options.jump_factor)
+    say(f'recorded {len(store)} transitions; {options.episodes} episodes per row, gusts '
+        f'p={options.gust_probability} |dvx| 0.2-0.5, lambda {options.lam}, nu {options.nu}')
+    say('| metric | recoveries | gusts during recoveries | detected | false alarms | '
+        'recovering steps |')
+    say('|---|---|---|---|---|---|')
+    rows = []
     for weights in ('x', 'all'):
-        model = base.with_regions(safe=safe_region(args.lam, base.legitimate),
+        model = base.with_regions(safe=safe_region(options.lam, base.legitimate),
                                   metric=metric_for(weights, base))
         model.transitions = store
-        r = detection(env, policy, model, gust, range(args.episodes), config)
-        print(f"| {weights} | {r['recoveries']} | {r['gusts']} | {r['detected']} | "
-              f"{r['false_alarms']} | {r['recovering_steps']} |", flush=True)
-    return 0
+        r = detection(env, policy, model, gust, range(options.episodes), config)
+        say(f"| {weights} | {r['recoveries']} | {r['gusts']} | {r['detected']} | "
+            f"{r['false_alarms']} | {r['recovering_steps']} |")
+        rows.append({'weights': weights, **r})
+    return rows

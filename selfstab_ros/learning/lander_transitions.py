@@ -9,10 +9,9 @@ the rest, and writes the model back with its Omega, Psi, regions and metric unch
 """
 from __future__ import annotations
 
-import argparse
-import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from selfstab_ros.core.errors import SelfStabError
@@ -42,34 +41,34 @@ def add_transitions(model: SafetyModel, env_kind: str, *, episodes: int, capacit
     return model
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Record and write the models; return the exit code."""
-    p = argparse.ArgumentParser(prog='selfstab train lander-transitions',
-                                description=__doc__.split('\n\n')[0])
-    p.add_argument('--envs', default=','.join(ENV_KINDS))
-    p.add_argument('--episodes', type=int, default=200)
-    p.add_argument('--capacity', type=int, default=20_000,
-                   help='transitions kept per model (a seeded reservoir sample)')
-    p.add_argument('--models-dir', type=Path, default=MODELS_DIR,
-                   help='where lander_<env>_safety.npz are read and written')
-    args = p.parse_args(list(argv) if argv is not None else None)
-    try:
-        for env_kind in args.envs.split(','):
-            if env_kind not in ENV_KINDS:
-                raise SelfStabError(f'unknown env {env_kind!r}; choose from {list(ENV_KINDS)}')
-            t0 = time.perf_counter()
-            path = args.models_dir / f'lander_{env_kind}_safety.npz'
-            model = add_transitions(SafetyModel.load(path), env_kind, episodes=args.episodes,
-                                    capacity=args.capacity)
-            model.save(path)
-            store = model.transitions
-            print(f'{path}: {len(store)} transitions kept of {store.seen} recorded '
-                  f'({args.episodes} episodes, {time.perf_counter() - t0:.0f} s)')
-    except (SelfStabError, OSError) as exc:
-        print(f'selfstab train lander-transitions: {exc}', file=sys.stderr)
-        return 1
-    return 0
+@dataclass(frozen=True)
+class Options:
+    """Which models to give transitions: env kinds, episodes recorded, reservoir size, folder."""
+
+    envs: tuple[str, ...] = ENV_KINDS
+    episodes: int = 200
+    capacity: int = 20_000
+    models_dir: Path = MODELS_DIR
 
 
-if __name__ == '__main__':
-    sys.exit(main())
+def run(options: Options, echo: Callable[[str], None] | None = None) -> list[Path]:
+    """Record into each ``lander_<env>_safety.npz`` of ``models_dir`` and write it back.
+
+    ``echo`` receives one line per model written; returns the paths written. Raises
+    ``SelfStabError`` for an unknown env kind (before anything is written for it).
+    """
+    say = echo or (lambda line: None)
+    written = []
+    for env_kind in options.envs:
+        if env_kind not in ENV_KINDS:
+            raise SelfStabError(f'unknown env {env_kind!r}; choose from {list(ENV_KINDS)}')
+        t0 = time.perf_counter()
+        path = options.models_dir / f'lander_{env_kind}_safety.npz'
+        model = add_transitions(SafetyModel.load(path), env_kind, episodes=options.episodes,
+                                capacity=options.capacity)
+        model.save(path)
+        written.append(path)
+        store = model.transitions
+        say(f'{path}: {len(store)} transitions kept of {store.seen} recorded '
+            f'({options.episodes} episodes, {time.perf_counter() - t0:.0f} s)')
+    return written

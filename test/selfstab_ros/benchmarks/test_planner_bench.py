@@ -1,8 +1,9 @@
 from selfstab_ros.benchmarks import planner as bench
+from selfstab_ros.cli import bench_planner
 
 
 def test_quick_bench_times_both_strategies_on_local_data(capsys):
-    assert bench.main(['--quick', '--queries', '30']) == 0
+    assert bench_planner.main(['--quick', '--queries', '30']) == 0
     out = capsys.readouterr().out
     assert '| lookahead |' in out and '| plan (eps 0) |' in out and '| plan (eps 1) |' in out
     assert '| plan refit 1 (eps 1) |' in out and '| plan + nominal (eps 1) |' in out

@@ -1,10 +1,11 @@
 import csv
 
+from selfstab_ros.cli import experiment_holonomic
 from selfstab_ros.experiments import holonomic
 
 
 def test_quick_comparison_plan_at_least_as_good_as_lookahead(tmp_path, capsys):
-    assert holonomic.main(['--quick', '--out', str(tmp_path)]) == 0
+    assert experiment_holonomic.main(['--quick', '--out', str(tmp_path)]) == 0
     assert '| plan |' in capsys.readouterr().out
     rows = {r['strategy']: r for r in csv.DictReader(open(tmp_path / 'holonomic.csv'))}
     assert set(rows) == set(holonomic.STRATEGIES)

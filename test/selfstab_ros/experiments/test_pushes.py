@@ -1,8 +1,9 @@
 import numpy as np
 
+from selfstab_ros.cli.experiment_pushes import main
 from selfstab_ros.core import SafetyModel, StabilizerConfig
 from selfstab_ros.experiments.lander import MODELS_DIR, metric_for, safe_region
-from selfstab_ros.experiments.pushes import detection, main, record_store
+from selfstab_ros.experiments.pushes import detection, record_store
 from selfstab_ros.learning.lander_envs import Gust, heuristic_policy, make_env
 
 
