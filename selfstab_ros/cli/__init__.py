@@ -23,7 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'experiment pushes': ('selfstab_ros.cli.experiment_pushes',
                           'lander: gusts mid-recovery detected (eta re-aimed), false alarms'),
     'train maze': ('selfstab_ros.cli.train_maze', 'train the maze Q-table, Omega and Psi'),
-    'train lander': ('selfstab_ros.learning.train_lander', 'train the lander policy'),
+    'train lander': ('selfstab_ros.cli.train_lander', 'train the lander policy'),
     'train lander-transitions': ('selfstab_ros.cli.train_lander_transitions',
                                  'record transitions into the shipped lander models'),
     'check': ('selfstab_ros.cli.check',

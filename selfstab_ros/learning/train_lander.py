@@ -8,14 +8,12 @@ Writes to ``--out`` (default ``out/lander``), for ``--env gym`` (LunarLander-v3)
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import csv
 import json
-import os
 import sys
 import time
-from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,16 +21,20 @@ import numpy as np
 import yaml
 
 from selfstab_ros import resources
-from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.learning.dqn import DqnAgent, DqnConfig
 from selfstab_ros.learning.lander_envs import (
-    ENV_KINDS,
     heuristic_policy,
     legitimate_region,
     make_env,
 )
 from selfstab_ros.learning.lander_rollout import evaluate
-from selfstab_ros.learning.lander_safety import LanderRecorder, physics_checks, table2
+from selfstab_ros.learning.lander_safety import (
+    LanderRecorder,
+    PhysicsCheck,
+    physics_checks,
+    table2,
+)
 from selfstab_ros.learning.mlp_policy import MlpPolicy
 
 
@@ -182,109 +184,112 @@ def summarize(scores: np.ndarray) -> dict[str, Any]:
             'n': int(len(scores)), 'solved_fraction': float(np.mean(scores >= 200))}
 
 
-def _evaluate_only(args: argparse.Namespace) -> int:
-    """Print the scores of a saved policy and of the heuristic over the evaluation seeds."""
-    try:
-        policy = MlpPolicy.load(args.evaluate)
-        env = make_env(args.env)
-        seeds = range(args.eval_seed, args.eval_seed + args.eval_episodes)
-        result = {'env': args.env, 'seeds': [seeds.start, seeds.stop - 1],
-                  'dqn': summarize(evaluate(env, policy, seeds)),
-                  'heuristic': summarize(evaluate(env, heuristic_policy(env), seeds))}
-    except (SelfStabError, OSError) as exc:
-        print(f'selfstab train lander: {exc}', file=sys.stderr)
-        return 1
-    print(json.dumps(result, indent=2))
-    return 0
+def evaluate_saved(policy_path: Path, env_kind: str, first_seed: int,
+                   episodes: int) -> dict[str, Any]:
+    """Return the scores of a saved policy and of the heuristic over the evaluation seeds."""
+    policy = MlpPolicy.load(policy_path)
+    env = make_env(env_kind)
+    seeds = range(first_seed, first_seed + episodes)
+    return {'env': env_kind, 'seeds': [seeds.start, seeds.stop - 1],
+            'dqn': summarize(evaluate(env, policy, seeds)),
+            'heuristic': summarize(evaluate(env, heuristic_policy(env), seeds))}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the trainer; return the process exit code."""
-    parser = argparse.ArgumentParser(prog='selfstab train lander', description=__doc__)
-    parser.add_argument('--env', choices=ENV_KINDS, default='gym')
-    parser.add_argument('--seed', type=int, default=None, help='overrides the YAML seed')
-    parser.add_argument('--out', type=Path, default=Path('out/lander'))
-    parser.add_argument('--config', type=Path, default=None)
-    parser.add_argument('--quick', action='store_true', help='a few thousand steps (tests)')
-    parser.add_argument('--total-steps', type=int, default=None)
-    parser.add_argument('--no-progress', action='store_true')
-    parser.add_argument('--evaluate', type=Path, default=None, metavar='POLICY.npz',
-                        help='only evaluate a saved policy (and the heuristic), no training')
-    parser.add_argument('--eval-episodes', type=int, default=100)
-    parser.add_argument('--eval-seed', type=int, default=10000)
-    args = parser.parse_args(list(argv) if argv is not None else None)
-    if args.evaluate is not None:
-        return _evaluate_only(args)
-    try:
-        section = load_config(args.config or config_path(), args.env, quick=args.quick)
-        if args.total_steps is not None:
-            section['total_steps'] = args.total_steps
-        seed = int(section.get('seed', 0) if args.seed is None else args.seed)
-        args.out.mkdir(parents=True, exist_ok=True)
-        t0 = time.perf_counter()
-        result = train(args.env, section, seed, progress=not args.no_progress)
-        train_time = time.perf_counter() - t0
-        prefix = args.out / f'lander_{args.env}'
-        meta = {'env': args.env, 'seed': seed, 'total_steps': int(section['total_steps']),
-                'best_validation': result['best_validation'], 'quick': args.quick}
-        policy = MlpPolicy(result['best_layers'], actions=('noop', 'left', 'main', 'right'),
-                           metadata=meta)
-        policy.save(f'{prefix}_dqn.npz')
-        policy = MlpPolicy.load(f'{prefix}_dqn.npz')
-        recorder = result['recorder']
-        model = recorder.model(result['legitimate'], metadata=meta)
-        model.save(f'{prefix}_safety.npz')
-        env = make_env(args.env)
-        eval_seeds = range(int(section['eval_seed']),
-                           int(section['eval_seed']) + int(section['eval_episodes']))
-        t1 = time.perf_counter()
-        summary: dict[str, Any] = {
-            'env': args.env, 'seed': seed, 'train_seconds': round(train_time, 1),
-            'total_steps': int(section['total_steps']), 'episodes': len(result['episodes']),
-            'validation': result['validation'], 'dqn': result['config'].__dict__,
-            'omega_transitions': int(model.omega.transitions.sum()),
-            'psi_states': len(model.visited),
-            'eval_seeds': [eval_seeds.start, eval_seeds.stop - 1],
-            'dqn_eval': summarize(evaluate(env, policy, eval_seeds)),
-        }
-        summary['heuristic_eval'] = summarize(evaluate(env, heuristic_policy(env), eval_seeds))
-        summary['eval_seconds'] = round(time.perf_counter() - t1, 1)
-        checks = physics_checks(model.omega)
-        summary['physics_checks'] = {c.claim: {'holds': c.holds, 'p_expected': c.p_expected,
-                                               'p_opposite': c.p_opposite} for c in checks}
-        with open(f'{prefix}_episodes.csv', 'w', newline='', encoding='utf-8') as fh:
-            writer = csv.writer(fh)
-            writer.writerow(['episode', 'end_step', 'length', 'return'])
-            for i, (step, length, ret) in enumerate(result['episodes']):
-                writer.writerow([i, step, length, f'{ret:.3f}'])
-        Path(f'{prefix}_omega.md').write_text(
-            f'Omega of the {args.env} lander, {summary["omega_transitions"]} training '
-            f'transitions: count (P(sigma | a))\n\n' + table2(model.omega) + '\n\n'
-            'All attributes:\n\n' + table2(model.omega, model.state_names) + '\n',
-            encoding='utf-8')
-        Path(f'{prefix}_summary.json').write_text(json.dumps(summary, indent=2) + '\n',
-                                                  encoding='utf-8')
-        plot_curve(Path(f'{prefix}_curve.png'), result['episodes'], result['validation'],
-                   f'DQN on {"LunarLander-v3" if args.env == "gym" else "PyBullet lander"}'
-                   f' (seed {seed})')
-    except (SelfStabError, OSError) as exc:
-        print(f'selfstab train lander: {exc}', file=sys.stderr)
-        return 1
-    d = summary['dqn_eval']
-    print(f'{args.env}: trained {summary["total_steps"]} steps in {train_time:.0f} s; DQN mean '
-          f'{d["mean"]:.1f} +- {d["std"]:.1f} over {d["n"]} episodes '
-          f'(95% CI {d["ci95"][0]:.1f}..{d["ci95"][1]:.1f})')
-    if 'heuristic_eval' in summary:
-        h = summary['heuristic_eval']
-        print(f'heuristic mean {h["mean"]:.1f} +- {h["std"]:.1f} over {h["n"]} episodes')
-    for c in checks:
-        print(f'  {"OK " if c.holds else "NO "} {c.claim}: P={c.p_expected:.2f} vs '
-              f'{c.p_opposite:.2f}')
-    print(table2(model.omega))
-    print(f'wrote {prefix}_*.{{npz,png,csv,md,json}}')
-    return 0
+@dataclass(frozen=True)
+class Options:
+    """One training run: env kind, seed (None: the YAML's), output folder, config, length."""
+
+    env: str = 'gym'
+    seed: int | None = None
+    out: Path = Path('out/lander')
+    config: Path | None = None
+    quick: bool = False
+    total_steps: int | None = None
+    progress: bool = True
 
 
-if __name__ == '__main__':
-    os.environ.setdefault('MPLBACKEND', 'Agg')
-    sys.exit(main())
+@dataclass(frozen=True)
+class Trained:
+    """What a training run wrote (``prefix``_*) and measured: its summary and Omega checks."""
+
+    prefix: Path
+    train_seconds: float
+    summary: dict[str, Any]
+    checks: tuple[PhysicsCheck, ...]
+    omega_table: str
+
+    def to_text(self) -> str:
+        """Return the report the command prints: scores, physics checks, Table 2, files."""
+        s, d = self.summary, self.summary['dqn_eval']
+        lines = [f'{s["env"]}: trained {s["total_steps"]} steps in {self.train_seconds:.0f} s; '
+                 f'DQN mean {d["mean"]:.1f} +- {d["std"]:.1f} over {d["n"]} episodes '
+                 f'(95% CI {d["ci95"][0]:.1f}..{d["ci95"][1]:.1f})']
+        if 'heuristic_eval' in s:
+            h = s['heuristic_eval']
+            lines.append(f'heuristic mean {h["mean"]:.1f} +- {h["std"]:.1f} over {h["n"]} '
+                         'episodes')
+        for c in self.checks:
+            lines.append(f'  {"OK " if c.holds else "NO "} {c.claim}: P={c.p_expected:.2f} vs '
+                         f'{c.p_opposite:.2f}')
+        lines.append(self.omega_table)
+        lines.append(f'wrote {self.prefix}_*.{{npz,png,csv,md,json}}')
+        return '\n'.join(lines)
+
+
+def run(options: Options) -> Trained:
+    """Train, record Omega and Psi, evaluate, and write the files under ``options.out``.
+
+    Raises ``ConfigError`` for a bad training YAML and ``OSError`` for unwritable output.
+    """
+    section = load_config(options.config or config_path(), options.env, quick=options.quick)
+    if options.total_steps is not None:
+        section['total_steps'] = options.total_steps
+    seed = int(section.get('seed', 0) if options.seed is None else options.seed)
+    options.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    result = train(options.env, section, seed, progress=options.progress)
+    train_time = time.perf_counter() - t0
+    prefix = options.out / f'lander_{options.env}'
+    meta = {'env': options.env, 'seed': seed, 'total_steps': int(section['total_steps']),
+            'best_validation': result['best_validation'], 'quick': options.quick}
+    policy = MlpPolicy(result['best_layers'], actions=('noop', 'left', 'main', 'right'),
+                       metadata=meta)
+    policy.save(f'{prefix}_dqn.npz')
+    policy = MlpPolicy.load(f'{prefix}_dqn.npz')
+    recorder = result['recorder']
+    model = recorder.model(result['legitimate'], metadata=meta)
+    model.save(f'{prefix}_safety.npz')
+    env = make_env(options.env)
+    eval_seeds = range(int(section['eval_seed']),
+                       int(section['eval_seed']) + int(section['eval_episodes']))
+    t1 = time.perf_counter()
+    summary: dict[str, Any] = {
+        'env': options.env, 'seed': seed, 'train_seconds': round(train_time, 1),
+        'total_steps': int(section['total_steps']), 'episodes': len(result['episodes']),
+        'validation': result['validation'], 'dqn': result['config'].__dict__,
+        'omega_transitions': int(model.omega.transitions.sum()),
+        'psi_states': len(model.visited),
+        'eval_seeds': [eval_seeds.start, eval_seeds.stop - 1],
+        'dqn_eval': summarize(evaluate(env, policy, eval_seeds)),
+    }
+    summary['heuristic_eval'] = summarize(evaluate(env, heuristic_policy(env), eval_seeds))
+    summary['eval_seconds'] = round(time.perf_counter() - t1, 1)
+    checks = physics_checks(model.omega)
+    summary['physics_checks'] = {c.claim: {'holds': c.holds, 'p_expected': c.p_expected,
+                                           'p_opposite': c.p_opposite} for c in checks}
+    with open(f'{prefix}_episodes.csv', 'w', newline='', encoding='utf-8') as fh:
+        writer = csv.writer(fh)
+        writer.writerow(['episode', 'end_step', 'length', 'return'])
+        for i, (step, length, ret) in enumerate(result['episodes']):
+            writer.writerow([i, step, length, f'{ret:.3f}'])
+    Path(f'{prefix}_omega.md').write_text(
+        f'Omega of the {options.env} lander, {summary["omega_transitions"]} training '
+        f'transitions: count (P(sigma | a))\n\n' + table2(model.omega) + '\n\n'
+        'All attributes:\n\n' + table2(model.omega, model.state_names) + '\n',
+        encoding='utf-8')
+    Path(f'{prefix}_summary.json').write_text(json.dumps(summary, indent=2) + '\n',
+                                              encoding='utf-8')
+    plot_curve(Path(f'{prefix}_curve.png'), result['episodes'], result['validation'],
+               f'DQN on {"LunarLander-v3" if options.env == "gym" else "PyBullet lander"}'
+               f' (seed {seed})')
+    return Trained(prefix, train_time, summary, checks, table2(model.omega))

@@ -24,7 +24,6 @@ ALLOWED = (
     # cli/ after it lands, and then deletes these lines (the stale-entry test asks for it).
     'selfstab_ros.experiments.lander',
     'selfstab_ros.experiments.lander_eval',
-    'selfstab_ros.learning.train_lander',
     # A separate package with its own executables (the demo, bench sim, the onboarding
     # example), which the selfstab command loads by module name.
     'sim_bridge.*',

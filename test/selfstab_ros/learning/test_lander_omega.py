@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
+from selfstab_ros.cli import train_lander
 from selfstab_ros.core import Box, ConfigError, SafetyModel
-from selfstab_ros.learning import train_lander
 from selfstab_ros.learning.lander_envs import (
     STATE_NAMES,
     Gust,
