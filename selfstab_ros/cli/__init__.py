@@ -53,7 +53,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                     'N robots at 50 Hz: one fleet process vs one process per robot'),
     'bench planner': ('selfstab_ros.cli.bench_planner',
                       'plan decision time with 10^6 recorded transitions, beside lookahead'),
-    'experiment lander-eval': ('selfstab_ros.experiments.lander_eval',
+    'experiment lander-eval': ('selfstab_ros.cli.experiment_lander_eval',
                                'plan vs lookahead vs greedy vs RL-only on the shoved lander'),
     'experiment holonomic': ('selfstab_ros.cli.experiment_holonomic',
                              'plan vs lookahead on the shoved holonomic (Twist) robot'),

@@ -16,7 +16,6 @@ Outputs in ``--out`` (default ``out/lander_eval``): ``lander_eval.csv`` (one row
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
@@ -32,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros import resources
-from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -426,86 +425,74 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
                              for k, v in row.items()})
 
 
-def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog='selfstab experiment lander-eval',
-                                description=__doc__.split('\n\n')[0])
-    p.add_argument('--envs', default='gym,bullet', help=f'comma list of {list(ENV_KINDS)}')
-    p.add_argument('--scenarios', default='shoves,gusts', help=f'of {list(SCENARIOS)}')
-    p.add_argument('--policies', default=','.join(POLICIES))
-    p.add_argument('--strategies', default=','.join(STRATEGIES[1:]),
-                   help='supervised strategies (RL-only always runs)')
-    p.add_argument('--episodes', type=int, default=None, help='episodes per cell (default 100)')
-    p.add_argument('--seed', type=int, default=30000, help='episode i has seed + i everywhere')
-    p.add_argument('--lam', type=float, default=0.2, help='lambda of Z: |x| <= lambda')
-    p.add_argument('--nu-baseline', type=int, default=10,
-                   help='nudge period of greedy and lookahead')
-    p.add_argument('--nu-plan', type=int, default=None,
-                   help="plan's nudge period; its hold follows (default 4)")
-    p.add_argument('--plan-horizon', type=int, default=None, help="plan's horizon (default 3)")
-    p.add_argument('--plan-margin', type=float, default=None,
-                   help="plan-mi's margin over the best plan to keep the nominal (default 0.2)")
-    p.add_argument('--plan-refit', type=int, default=None,
-                   help="plan's refit depth (default 0: one local fit per decision)")
-    p.add_argument('--model-store', action='store_true',
-                   help="plan on the shipped model's transitions instead of recording")
-    p.add_argument('--record-episodes', type=int, default=None,
-                   help='episodes recorded for the planner (default 200)')
-    p.add_argument('--out', type=Path, default=Path('out/lander_eval'))
-    p.add_argument('--quick', action='store_true',
-                   help='gym only, shoves, 3 episodes per cell, 20 recorded episodes')
-    p.add_argument('--no-progress', action='store_true')
-    return p.parse_args(list(argv) if argv is not None else None)
+@dataclass(frozen=True)
+class Options:
+    """One evaluation: what is played, how often, and with which settings.
+
+    Envs, scenarios, policies and supervised strategies (RL-only always runs); episodes per
+    cell from ``seed``; Z's lambda and the nudge periods; plan's settings (None keeps
+    ``EvalConfig``'s); the recorded episodes (or the shipped model's store); the output folder.
+    """
+
+    envs: tuple[str, ...] = ENV_KINDS
+    scenarios: tuple[str, ...] = ('shoves', 'gusts')
+    policies: tuple[str, ...] = POLICIES
+    strategies: tuple[str, ...] = STRATEGIES[1:]
+    episodes: int = 100
+    seed: int = 30000
+    lam: float = 0.2
+    nu_baseline: int = 10
+    nu_plan: int | None = None
+    plan_horizon: int | None = None
+    plan_margin: float | None = None
+    plan_refit: int | None = None
+    model_store: bool = False
+    record_episodes: int = 200
+    out: Path = Path('out/lander_eval')
+    progress: bool = True
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the evaluation; print the table; return the exit code."""
-    args = _parse(argv)
-    try:
-        return _run(args)
-    except (SelfStabError, OSError) as exc:
-        print(f'selfstab experiment lander-eval: {exc}', file=sys.stderr)
-        return 1
+def run(options: Options) -> str:
+    """Evaluate every cell, write the CSVs, figure, table and config to ``out``; return the text.
 
-
-def _run(args: argparse.Namespace) -> int:
+    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy, ``OSError`` for
+    unwritable output.
+    """
     from tqdm import tqdm
 
     t0 = time.perf_counter()
-    envs = ['gym'] if args.quick else args.envs.split(',')
-    scenarios = ['shoves'] if args.quick else args.scenarios.split(',')
-    policies = args.policies.split(',')
-    strategies = ['rl-only'] + [s for s in args.strategies.split(',') if s != 'rl-only']
+    envs, scenarios, policies = options.envs, options.scenarios, options.policies
+    strategies = ['rl-only'] + [s for s in options.strategies if s != 'rl-only']
     for name, given, allowed in (('env', envs, ENV_KINDS), ('scenario', scenarios, SCENARIOS),
                                  ('policy', policies, POLICIES),
                                  ('strategy', strategies, STRATEGIES)):
         for g in given:
             if g not in allowed:
                 raise ConfigError(f'unknown {name} {g!r}; choose from {list(allowed)}')
-    episodes = args.episodes or (3 if args.quick else 100)
-    record = args.record_episodes or (20 if args.quick else 200)
-    seeds = [args.seed + i for i in range(episodes)]
-    cfg = EvalConfig(lam=args.lam, nu_baseline=args.nu_baseline)
-    if args.plan_margin is not None:
-        cfg = dataclasses.replace(cfg, plan_margin=args.plan_margin)
-    if args.plan_refit is not None:
+    episodes, record = options.episodes, options.record_episodes
+    seeds = [options.seed + i for i in range(episodes)]
+    cfg = EvalConfig(lam=options.lam, nu_baseline=options.nu_baseline)
+    if options.plan_margin is not None:
+        cfg = dataclasses.replace(cfg, plan_margin=options.plan_margin)
+    if options.plan_refit is not None:
         cfg = dataclasses.replace(cfg, planner=dataclasses.replace(
-            cfg.planner, refit_depth=args.plan_refit))
-    if args.nu_plan is not None or args.plan_horizon is not None:
-        nu = args.nu_plan or cfg.nu_plan
+            cfg.planner, refit_depth=options.plan_refit))
+    if options.nu_plan is not None or options.plan_horizon is not None:
+        nu = options.nu_plan or cfg.nu_plan
         cfg = dataclasses.replace(cfg, nu_plan=nu, planner=dataclasses.replace(
-            cfg.planner, hold=nu, horizon=args.plan_horizon or cfg.planner.horizon))
+            cfg.planner, hold=nu, horizon=options.plan_horizon or cfg.planner.horizon))
     total = len(envs) * len(scenarios) * len(policies) * len(strategies) * episodes
-    progress = tqdm(total=total, disable=args.no_progress, unit='ep', mininterval=10.0,
+    progress = tqdm(total=total, disable=not options.progress, unit='ep', mininterval=10.0,
                     desc='lander-eval', file=sys.stderr)
     rows: list[dict[str, Any]] = []
     episode_rows: list[dict[str, Any]] = []
     for env_kind in envs:
         rows += evaluate(env_kind, scenarios, policies, strategies, seeds, cfg,
-                         record_episodes=record, record_seed=args.seed + 500_000,
+                         record_episodes=record, record_seed=options.seed + 500_000,
                          progress=progress, episode_rows=episode_rows,
-                         model_store=args.model_store)
+                         model_store=options.model_store)
     progress.close()
-    out: Path = args.out
+    out = options.out
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / 'lander_eval.csv', rows)
     write_csv(out / 'lander_eval_episodes.csv', episode_rows)
@@ -523,11 +510,6 @@ def _run(args: argparse.Namespace) -> int:
          'hysteresis_plan': cfg.hysteresis_plan, 'planner': asdict(cfg.planner),
          'plan_margin': cfg.plan_margin,
          'scenarios': {k: asdict(v) for k, v in SCENARIOS.items()}, 'episodes': episodes,
-         'first_seed': args.seed, 'record_episodes': record}, indent=2, default=str) + '\n',
+         'first_seed': options.seed, 'record_episodes': record}, indent=2, default=str) + '\n',
         encoding='utf-8')
-    print(text)
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    return text

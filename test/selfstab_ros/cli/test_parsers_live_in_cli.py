@@ -23,7 +23,6 @@ ALLOWED = (
     # The planner branch (issue 13) is editing these; the integrator moves their mains into
     # cli/ after it lands, and then deletes these lines (the stale-entry test asks for it).
     'selfstab_ros.experiments.lander',
-    'selfstab_ros.experiments.lander_eval',
     # A separate package with its own executables (the demo, bench sim, the onboarding
     # example), which the selfstab command loads by module name.
     'sim_bridge.*',

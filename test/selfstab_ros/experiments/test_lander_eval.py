@@ -3,6 +3,7 @@ import csv
 import numpy as np
 import pytest
 
+from selfstab_ros.cli import experiment_lander_eval
 from selfstab_ros.core.excursions import Excursion
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -101,8 +102,8 @@ def test_summary_pairs_by_seed():
 
 def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys, png_size, table):
     out = tmp_path / 'eval'
-    assert le.main(['--quick', '--episodes', '2', '--record-episodes', '6', '--out', str(out),
-                    '--no-progress']) == 0
+    assert experiment_lander_eval.main(['--quick', '--episodes', '2', '--record-episodes', '6',
+                                        '--out', str(out), '--no-progress']) == 0
     text = capsys.readouterr().out
     assert '| gym | shoves | heuristic | plan |' in text
     rows = list(csv.DictReader(open(out / 'lander_eval.csv', encoding='utf-8')))
@@ -138,7 +139,7 @@ def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys, png_size, table
 
 
 def test_bad_names_are_config_errors(tmp_path, capsys):
-    assert le.main(['--policies', 'oracle', '--out', str(tmp_path)]) == 1
+    assert experiment_lander_eval.main(['--policies', 'oracle', '--out', str(tmp_path)]) == 1
     assert 'unknown policy' in capsys.readouterr().err
 
 
