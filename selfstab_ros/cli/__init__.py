@@ -16,7 +16,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
                           'the onboarding example end to end: spec, drive, learn, check, deploy'),
     'experiment maze': ('selfstab_ros.cli.experiment_maze',
                         "reproduce the paper's maze experiment (Table 3, Fig. 1)"),
-    'experiment lander': ('selfstab_ros.experiments.lander',
+    'experiment lander': ('selfstab_ros.cli.experiment_lander',
                           "reproduce the paper's lunar lander experiment (Fig. 2)"),
     'experiment strategies': ('selfstab_ros.cli.experiment_strategies',
                               'greedy vs field recovery on random walled mazes, with slip'),

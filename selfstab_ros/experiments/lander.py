@@ -15,7 +15,6 @@ Outputs in ``--out`` (default ``out/lander``): ``lander_sweep.csv`` (one row per
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import json
@@ -31,13 +30,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros import resources
-from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, Region
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.learning.lander_envs import (
-    ENV_KINDS,
     STATE_NAMES,
     Gust,
     heuristic_policy,
@@ -401,85 +399,70 @@ def load_policies(env: Any, env_kind: str, names: Sequence[str],
     return out
 
 
-def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog='selfstab experiment lander',
-                                     description=__doc__.split('\n\n')[0])
-    parser.add_argument('--env', choices=ENV_KINDS, default='gym')
-    parser.add_argument('--seed', type=int, default=20000,
-                        help='first episode seed; episode i uses seed + i in every cell')
-    parser.add_argument('--out', type=Path, default=Path('out/lander'))
-    parser.add_argument('--quick', action='store_true', help='a small grid, a few episodes')
-    parser.add_argument('--episodes', type=int, default=None, help='episodes per cell')
-    parser.add_argument('--policies', default=None, help='comma list of dqn,heuristic')
-    parser.add_argument('--strategies', default='greedy,lookahead')
-    parser.add_argument('--weights', default='x,all')
-    parser.add_argument('--lambdas', default=None, help='comma list (default: built-in grid)')
-    parser.add_argument('--nus', default=None, help='comma list (default: built-in grid)')
-    parser.add_argument('--policy-file', type=Path, default=None)
-    parser.add_argument('--safety-file', type=Path, default=None)
-    parser.add_argument('--gust-probability', type=float, default=0.01,
-                        help='gust probability per step')
-    parser.add_argument('--gust-low', type=float, default=0.2, help='smallest |kick| of vx')
-    parser.add_argument('--gust-high', type=float, default=0.5, help='largest |kick| of vx')
-    parser.add_argument('--gust-lambda', type=float, default=0.2,
-                        help='lambda of the gust comparison')
-    parser.add_argument('--gust-nus', default=None,
-                        help='comma list of nu for the gust comparison (default: --nus)')
-    parser.add_argument('--gust-variant', default=None, metavar='STRATEGY/WEIGHTS',
-                        help='variant of the gust comparison (default: best at --gust-lambda)')
-    parser.add_argument('--no-gusts', action='store_true', help='skip the gust comparison')
-    parser.add_argument('--gusts-only', action='store_true',
-                        help='skip the lambda x nu sweep (needs --gust-variant)')
-    parser.add_argument('--replot', action='store_true',
-                        help="only redraw the figures from --out's lander_sweep.csv")
-    parser.add_argument('--no-progress', action='store_true')
-    return parser.parse_args(list(argv) if argv is not None else None)
+@dataclass(frozen=True)
+class Options:
+    """One sweep and gust comparison: env, seeds, output folder, variants, grid and gusts.
+
+    Every (policy, strategy, weights) variant runs every (lambda, nu) cell on episodes ``seed``
+    .. ``seed + episodes - 1``. The gust comparison runs at ``gust_lambda`` over ``gust_nus``
+    (None: ``nus``) with ``gust_variant`` ('STRATEGY/WEIGHTS'; None: the best variant at
+    ``gust_lambda`` in the sweep); ``gusts=False`` skips it, ``gusts_only`` skips the sweep.
+    """
+
+    env: str = 'gym'
+    seed: int = 20000
+    out: Path = Path('out/lander')
+    episodes: int = 100
+    policies: tuple[str, ...] = ('dqn', 'heuristic')
+    strategies: tuple[str, ...] = ('greedy', 'lookahead')
+    weights: tuple[str, ...] = WEIGHTINGS
+    lambdas: tuple[float, ...] = FULL_LAMBDAS
+    nus: tuple[int, ...] = FULL_NUS
+    policy_file: Path | None = None
+    safety_file: Path | None = None
+    gust_probability: float = 0.01
+    gust_low: float = 0.2
+    gust_high: float = 0.5
+    gust_lambda: float = 0.2
+    gust_nus: tuple[int, ...] | None = None
+    gust_variant: str | None = None
+    gusts: bool = True
+    gusts_only: bool = False
+    progress: bool = True
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the sweep and the gust comparison; return the process exit code."""
-    args = _parse(argv)
-    try:
-        if args.replot:
-            replot(args.out)
-            return 0
-        return _run(args)
-    except (SelfStabError, OSError) as exc:
-        print(f'selfstab experiment lander: {exc}', file=sys.stderr)
-        return 1
+def run(options: Options) -> str:
+    """Run the sweep and the gust comparison, write the files to ``out``; return the report.
 
-
-def _run(args: argparse.Namespace) -> int:
+    Raises ``ConfigError`` for an unknown weighting or policy, or ``gusts_only`` without a
+    ``gust_variant``; ``OSError`` when a model cannot be read or ``out`` written.
+    """
     from tqdm import tqdm
 
     t0 = time.perf_counter()
-    lambdas = tuple(float(x) for x in args.lambdas.split(',')) if args.lambdas else (
-        QUICK_LAMBDAS if args.quick else FULL_LAMBDAS)
-    nus = tuple(int(x) for x in args.nus.split(',')) if args.nus else (
-        QUICK_NUS if args.quick else FULL_NUS)
-    episodes = args.episodes or (4 if args.quick else 100)
-    policy_names = args.policies.split(',') if args.policies else ['dqn', 'heuristic']
-    strategies = args.strategies.split(',')
-    weightings = args.weights.split(',')
+    lambdas, nus, episodes = options.lambdas, options.nus, options.episodes
+    policy_names, strategies, weightings = options.policies, options.strategies, options.weights
     for w in weightings:
         if w not in WEIGHTINGS:
             raise ConfigError(f'unknown weighting {w!r}; choose from {list(WEIGHTINGS)}')
-    env = make_env(args.env)
-    policies = load_policies(env, args.env, policy_names, args.policy_file)
-    model = SafetyModel.load(args.safety_file or MODELS_DIR / f'lander_{args.env}_safety.npz')
+    env = make_env(options.env)
+    policies = load_policies(env, options.env, policy_names, options.policy_file)
+    model = SafetyModel.load(options.safety_file
+                             or MODELS_DIR / f'lander_{options.env}_safety.npz')
     model = model.with_regions(legitimate=legitimate_region(env))
-    seeds = [args.seed + i for i in range(episodes)]
+    seeds = [options.seed + i for i in range(episodes)]
     variants = [Variant(p, s, w) for p in policy_names for s in strategies for w in weightings]
-    gust = Gust(probability=args.gust_probability, low=args.gust_low, high=args.gust_high)
-    if args.gusts_only and not args.gust_variant:
+    gust = Gust(probability=options.gust_probability, low=options.gust_low,
+                high=options.gust_high)
+    if options.gusts_only and not options.gust_variant:
         raise ConfigError('--gusts-only needs --gust-variant STRATEGY/WEIGHTS')
-    gust_nus = tuple(int(x) for x in args.gust_nus.split(',')) if args.gust_nus else nus
-    n_cells = 0 if args.gusts_only else len(variants) * len(lambdas) * len(nus)
-    n_gust = 0 if args.no_gusts else 1 + len(gust_nus)
+    gust_nus = options.gust_nus if options.gust_nus is not None else nus
+    n_cells = 0 if options.gusts_only else len(variants) * len(lambdas) * len(nus)
+    n_gust = 1 + len(gust_nus) if options.gusts else 0
     n_total = episodes * len(policy_names) * (1 + n_cells // len(policy_names) + n_gust)
-    progress = tqdm(total=n_total, disable=args.no_progress, unit='ep', mininterval=5.0,
+    progress = tqdm(total=n_total, disable=not options.progress, unit='ep', mininterval=5.0,
                     desc='lander sweep', file=sys.stderr)
-    rng = np.random.default_rng(args.seed)
+    rng = np.random.default_rng(options.seed)
     baselines: dict[str, dict[str, float]] = {}
     base_scores: dict[str, FloatArray] = {}
     episode_rows: list[dict[str, Any]] = []
@@ -498,7 +481,7 @@ def _run(args: argparse.Namespace) -> int:
                            'landed': sum(r.outcome == 'landed' for r in results) / len(results),
                            'crash': sum(r.outcome == 'crash' for r in results) / len(results)}
     cells: list[CellStats] = []
-    for v in ([] if args.gusts_only else variants):
+    for v in ([] if options.gusts_only else variants):
         cells += run_cells(env, policies[v.policy], model, v, lambdas, nus, seeds,
                            base_scores[v.policy], rng, progress, episode_rows)
     sweep_seconds = time.perf_counter() - t0
@@ -509,36 +492,34 @@ def _run(args: argparse.Namespace) -> int:
         if mine:
             best[v.label] = max(mine, key=lambda c: c.mean)
     gust_rows: list[dict[str, Any]] = []
-    for name, policy in () if args.no_gusts else policies.items():
+    for name, policy in policies.items() if options.gusts else ():
         # Gusts at the moderate threshold --gust-lambda, with --gust-variant, or else the
         # variant that scored best there in the sweep (the best cell overall is often
         # lambda >= 1, where Z never fails).
-        if args.gust_variant:
-            strategy, _, weights = args.gust_variant.partition('/')
+        if options.gust_variant:
+            strategy, _, weights = options.gust_variant.partition('/')
             if weights not in WEIGHTINGS:
-                raise ConfigError(f'--gust-variant {args.gust_variant!r}: expected e.g. '
+                raise ConfigError(f'--gust-variant {options.gust_variant!r}: expected e.g. '
                                   "'lookahead/all'")
         else:
             mine = [c for c in cells if c.policy == name]
-            at = [c for c in mine if c.lam == args.gust_lambda] or mine
+            at = [c for c in mine if c.lam == options.gust_lambda] or mine
             top = max(at, key=lambda c: c.mean)
             strategy, weights = top.strategy, top.weights
         gust_rows += gust_trial(env, policy, model, Variant(name, strategy, weights),
-                                args.gust_lambda, gust_nus, seeds, gust, rng, progress)
+                                options.gust_lambda, gust_nus, seeds, gust, rng, progress)
     progress.close()
     total_seconds = time.perf_counter() - t0
-    _write_outputs(args, cells, baselines, best, gust_rows, episode_rows, lambdas, nus,
-                   policy_names, episodes, sweep_seconds, total_seconds, gust)
-    return 0
+    return _write_outputs(options, cells, baselines, best, gust_rows, episode_rows,
+                          sweep_seconds, total_seconds, gust)
 
 
-def _write_outputs(args: argparse.Namespace, cells: list[CellStats],
+def _write_outputs(options: Options, cells: list[CellStats],
                    baselines: dict[str, dict[str, float]], best: dict[str, CellStats],
                    gust_rows: list[dict[str, Any]], episode_rows: list[dict[str, Any]],
-                   lambdas: Sequence[float], nus: Sequence[int], policy_names: Sequence[str],
-                   episodes: int, sweep_seconds: float, total_seconds: float,
-                   gust: Gust) -> None:
-    out: Path = args.out
+                   sweep_seconds: float, total_seconds: float, gust: Gust) -> str:
+    lambdas, nus, episodes = options.lambdas, options.nus, options.episodes
+    out = options.out
     out.mkdir(parents=True, exist_ok=True)
     rows = [{'policy': p, 'strategy': 'rl-only', 'weights': '', 'lam': math.inf, 'nu': 0,
              'episodes': b['episodes'], 'mean': b['mean'], 'std': b['std'],
@@ -548,11 +529,11 @@ def _write_outputs(args: argparse.Namespace, cells: list[CellStats],
         for r in rows])
     write_csv(out / 'lander_episodes.csv', episode_rows)
     write_csv(out / 'lander_gusts.csv', gust_rows)
-    for p in policy_names if cells else ():
+    for p in options.policies if cells else ():
         plot_fig2(out / f'lander_fig2_{p}.png', cells, baselines[p], p, nus)
         plot_heatmap(out / f'lander_heatmap_{p}.png', cells, p, lambdas, nus)
-    lines = [f'# Lander sweep ({args.env}, {episodes} episodes per cell, seeds {args.seed}..'
-             f'{args.seed + episodes - 1})', '',
+    lines = [f'# Lander sweep ({options.env}, {episodes} episodes per cell, seeds '
+             f'{options.seed}..{options.seed + episodes - 1})', '',
              markdown_table(cells, baselines, lambdas, nus) if cells else '(sweep skipped)',
              '', '## Best cell per variant', '',
              '| variant | lambda | nu | mean | vs RL only | paired 95% CI of difference |',
@@ -576,7 +557,7 @@ def _write_outputs(args: argparse.Namespace, cells: list[CellStats],
     lines += ['', f'Sweep run time {sweep_seconds:.0f} s, total {total_seconds:.0f} s.', '']
     (out / 'lander_sweep.md').write_text('\n'.join(lines), encoding='utf-8')
     summary = {
-        'env': args.env, 'episodes_per_cell': episodes, 'first_seed': args.seed,
+        'env': options.env, 'episodes_per_cell': episodes, 'first_seed': options.seed,
         'lambdas': list(lambdas), 'nus': list(nus), 'baselines': baselines,
         'best': {k: asdict(v) for k, v in best.items()},
         'gusts': [{k: v for k, v in g.items() if not k.startswith('_')} for g in gust_rows],
@@ -584,8 +565,4 @@ def _write_outputs(args: argparse.Namespace, cells: list[CellStats],
     }
     (out / 'lander_summary.json').write_text(
         json.dumps(summary, indent=2, allow_nan=True) + '\n', encoding='utf-8')
-    print('\n'.join(lines))
-
-
-if __name__ == '__main__':
-    sys.exit(main())
+    return '\n'.join(lines)

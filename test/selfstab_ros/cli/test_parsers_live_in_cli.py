@@ -20,9 +20,6 @@ ROOT = Path(__file__).resolve().parents[3]
 ALLOWED = (
     # The composition root: one thin module per command.
     'selfstab_ros.cli.*',
-    # The planner branch (issue 13) is editing these; the integrator moves their mains into
-    # cli/ after it lands, and then deletes these lines (the stale-entry test asks for it).
-    'selfstab_ros.experiments.lander',
     # A separate package with its own executables (the demo, bench sim, the onboarding
     # example), which the selfstab command loads by module name.
     'sim_bridge.*',

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 
+from selfstab_ros.cli import experiment_lander
 from selfstab_ros.core import Box, Metric, Stabilizer, StabilizerConfig
 from selfstab_ros.experiments import lander
 from selfstab_ros.learning.lander_envs import GYM_HIGH, GYM_LOW
@@ -16,8 +17,8 @@ def _rows(path):
 
 def test_quick_sweep_writes_sane_outputs(tmp_path, png_size):
     out = tmp_path / 'sweep'
-    code = lander.main(['--quick', '--out', str(out), '--no-progress', '--episodes', '3',
-                        '--seed', '500'])
+    code = experiment_lander.main(['--quick', '--out', str(out), '--no-progress',
+                                   '--episodes', '3', '--seed', '500'])
     assert code == 0
     rows = _rows(out / 'lander_sweep.csv')
     cells = [r for r in rows if r['strategy'] != 'rl-only']
@@ -96,9 +97,10 @@ def test_nudges_come_every_nu_steps_on_the_lander_model():
 
 def test_replot_redraws_the_figures_from_the_csv(tmp_path, png_size):
     out = tmp_path / 'sweep'
-    assert lander.main(['--quick', '--out', str(out), '--no-progress', '--episodes', '2',
-                        '--policies', 'heuristic', '--strategies', 'greedy', '--weights', 'x',
-                        '--no-gusts']) == 0
+    assert experiment_lander.main(['--quick', '--out', str(out), '--no-progress',
+                                   '--episodes', '2', '--policies', 'heuristic',
+                                   '--strategies', 'greedy', '--weights', 'x',
+                                   '--no-gusts']) == 0
     cells, baselines = lander.load_cells(out / 'lander_sweep.csv')
     assert len(cells) == len(lander.QUICK_LAMBDAS) * len(lander.QUICK_NUS)
     assert set(baselines) == {'heuristic'}
@@ -106,7 +108,7 @@ def test_replot_redraws_the_figures_from_the_csv(tmp_path, png_size):
     drawn = {name: (out / name).read_bytes() for name in figures}
     for name in figures:
         (out / name).unlink()
-    assert lander.main(['--replot', '--out', str(out)]) == 0
+    assert experiment_lander.main(['--replot', '--out', str(out)]) == 0
     # Redrawn from the CSV alone, pixel for pixel the figures the sweep drew from its results:
     # the CSV holds everything the figures show.
     assert {name: (out / name).read_bytes() for name in figures} == drawn
@@ -114,7 +116,7 @@ def test_replot_redraws_the_figures_from_the_csv(tmp_path, png_size):
 
 
 def test_bad_arguments_are_reported(tmp_path, capsys):
-    assert lander.main(['--quick', '--out', str(tmp_path), '--weights', 'z']) == 1
+    assert experiment_lander.main(['--quick', '--out', str(tmp_path), '--weights', 'z']) == 1
     assert 'unknown weighting' in capsys.readouterr().err
-    assert lander.main(['--quick', '--out', str(tmp_path), '--gusts-only']) == 1
+    assert experiment_lander.main(['--quick', '--out', str(tmp_path), '--gusts-only']) == 1
     assert '--gust-variant' in capsys.readouterr().err
