@@ -11,9 +11,10 @@ from selfstab_ros.core.errors import SelfStabError
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     from selfstab_ros.experiments import lander_eval as le
+    from selfstab_ros.learning.lander_envs import ENV_KINDS
     p = argparse.ArgumentParser(prog='selfstab experiment lander-eval',
                                 description=(le.__doc__ or '').split('\n\n')[0])
-    p.add_argument('--envs', default='gym,bullet', help=f'comma list of {list(le.ENV_KINDS)}')
+    p.add_argument('--envs', default='gym,bullet', help=f'comma list of {list(ENV_KINDS)}')
     p.add_argument('--scenarios', default='shoves,gusts', help=f'of {list(le.SCENARIOS)}')
     p.add_argument('--policies', default=','.join(le.POLICIES))
     p.add_argument('--strategies', default=','.join(le.STRATEGIES[1:]),

@@ -11,14 +11,16 @@ from selfstab_ros.core.errors import SelfStabError
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Record and write the models; return the exit code."""
+    from selfstab_ros.experiments.lander_eval import MODELS_DIR
     from selfstab_ros.learning import lander_transitions as lib
+    from selfstab_ros.learning.lander_envs import ENV_KINDS
     p = argparse.ArgumentParser(prog='selfstab train lander-transitions',
                                 description=(lib.__doc__ or '').split('\n\n')[0])
-    p.add_argument('--envs', default=','.join(lib.ENV_KINDS))
+    p.add_argument('--envs', default=','.join(ENV_KINDS))
     p.add_argument('--episodes', type=int, default=200)
     p.add_argument('--capacity', type=int, default=20_000,
                    help='transitions kept per model (a seeded reservoir sample)')
-    p.add_argument('--models-dir', type=Path, default=lib.MODELS_DIR,
+    p.add_argument('--models-dir', type=Path, default=MODELS_DIR,
                    help='where lander_<env>_safety.npz are read and written')
     args = p.parse_args(list(argv) if argv is not None else None)
     options = lib.Options(envs=tuple(args.envs.split(',')), episodes=args.episodes,

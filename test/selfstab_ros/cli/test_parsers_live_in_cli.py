@@ -79,6 +79,22 @@ def test_the_moved_benchmarks_parse_nothing_and_their_commands_do():
         assert f'selfstab_ros.cli.{name}' in users
 
 
+def test_the_planner_commands_parse_in_cli_and_the_dispatcher_runs_those_modules():
+    from selfstab_ros.cli import COMMANDS
+    users = argparse_users(ROOT, ('selfstab_ros',))
+    moved = {'experiment lander': 'experiments.lander',
+             'experiment lander-eval': 'experiments.lander_eval',
+             'experiment holonomic': 'experiments.holonomic',
+             'experiment pushes': 'experiments.pushes', 'train lander': 'learning.train_lander',
+             'train lander-transitions': 'learning.lander_transitions',
+             'bench planner': 'benchmarks.planner'}
+    for command, library in moved.items():
+        assert f'selfstab_ros.{library}' not in users
+        module = COMMANDS[command][0]
+        assert module == 'selfstab_ros.cli.' + command.replace(' ', '_').replace('-', '_')
+        assert module in users
+
+
 def _tree(root: Path, files: dict[str, str]) -> Path:
     for rel, text in files.items():
         path = root / rel
