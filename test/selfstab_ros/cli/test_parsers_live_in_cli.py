@@ -20,14 +20,6 @@ ROOT = Path(__file__).resolve().parents[3]
 ALLOWED = (
     # The composition root: one thin module per command.
     'selfstab_ros.cli.*',
-    # The planner branch (issue 13) is editing these; the integrator moves their mains into
-    # cli/ after it lands, and then deletes these lines (the stale-entry test asks for it).
-    'selfstab_ros.experiments.lander',
-    'selfstab_ros.experiments.lander_eval',
-    'selfstab_ros.experiments.holonomic',
-    'selfstab_ros.experiments.pushes',
-    'selfstab_ros.learning.train_lander',
-    'selfstab_ros.benchmarks.planner',
     # A separate package with its own executables (the demo, bench sim, the onboarding
     # example), which the selfstab command loads by module name.
     'sim_bridge.*',
@@ -85,6 +77,22 @@ def test_the_moved_benchmarks_parse_nothing_and_their_commands_do():
         assert f'selfstab_ros.benchmarks.{name}' not in users
     for name in ('bench_core', 'bench_supervisor', 'bench_fleet', 'bench_recorder'):
         assert f'selfstab_ros.cli.{name}' in users
+
+
+def test_the_planner_commands_parse_in_cli_and_the_dispatcher_runs_those_modules():
+    from selfstab_ros.cli import COMMANDS
+    users = argparse_users(ROOT, ('selfstab_ros',))
+    moved = {'experiment lander': 'experiments.lander',
+             'experiment lander-eval': 'experiments.lander_eval',
+             'experiment holonomic': 'experiments.holonomic',
+             'experiment pushes': 'experiments.pushes', 'train lander': 'learning.train_lander',
+             'train lander-transitions': 'learning.lander_transitions',
+             'bench planner': 'benchmarks.planner'}
+    for command, library in moved.items():
+        assert f'selfstab_ros.{library}' not in users
+        module = COMMANDS[command][0]
+        assert module == 'selfstab_ros.cli.' + command.replace(' ', '_').replace('-', '_')
+        assert module in users
 
 
 def _tree(root: Path, files: dict[str, str]) -> Path:
