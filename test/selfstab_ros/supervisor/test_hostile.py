@@ -362,18 +362,14 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
     proc = start(tmp_path, f'model_path:={start_model}', f'save_path:={saved}',
                  'trigger:=paired', 'learning:=true', 'state_timeout:=5.0',
                  'nominal_timeout:=5.0', 'diagnostics_period:=0.1')
-    learned_now: list[int] = []
-
-    def on_diag(msg) -> None:
-        for status in msg.status:
-            if status.name.startswith(f'{NS}/supervisor'):
-                values = {kv.key: kv.value for kv in status.values}
-                learned_now.append(int(values['learned transitions']))
-    from diagnostic_msgs.msg import DiagnosticArray
-    peer.node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
     try:
         peer.spin_until(lambda: peer.state.get_subscription_count() > 0
                         and peer.nominal.get_subscription_count() > 0, what='discovery')
+
+        def saved_transitions() -> int:
+            answer = peer.call(Trigger, f'{NS}/supervisor/save_model', Trigger.Request())
+            assert answer.success, answer.message
+            return int(SafetyModel.load(saved).omega.transitions.sum())
 
         def send(nominal: int, cell) -> int:
             n = len(peer.cmds)
@@ -389,9 +385,10 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
             attempts.append(send(2, (8, 8)))
             return attempts[-1] == 2
         peer.spin_until(prime, what='first passthrough')
-        peer.spin_for(0.5)  # the baseline: what priming passes the node answered with E taught
-        peer.spin_until(lambda: learned_now, what='diagnostics')
-        baseline = learned_now[-1]
+        # The baseline is what the priming passes taught, read from the saved model itself, not
+        # from the diagnostics' learning counter (under load that was seen one ahead of Omega:
+        # the counter and the model are not the same figure).
+        baseline = saved_transitions()
         cells = [(8, 9), (8, 10), (0, 10), (8, 10), (8, 11)]  # (0, 10) is outside L: stop
         for cell in cells:
             send(2, cell)
@@ -399,8 +396,7 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
         peer.spin_for(0.2)
         send(2, (8, 12))
         send(2, (8, 13))
-        answer = peer.call(Trigger, f'{NS}/supervisor/save_model', Trigger.Request())
-        assert answer.success, answer.message
+        saved_transitions()
     finally:
         finish(proc)
     model = SafetyModel.load(saved)
