@@ -54,7 +54,7 @@ IntArray = NDArray[np.int64]
 
 FITS = ('linear', 'mean')
 BETWEEN = ('hold', 'behaviour')
-NOMINAL_ROLLOUTS = ('plan', 'behaviour')
+NOMINAL_ROLLOUTS = ('plan', 'behaviour', 'policy')
 #: The most action sequences one decision may enumerate (n_actions ** horizon).
 MAX_SEQUENCES = 65_536
 _CHUNK = 4096
@@ -359,6 +359,102 @@ class LocalModel:
         return a
 
 
+class NominalModel:
+    """A model of the nominal policy: its action at a state from its recorded (state, action).
+
+    A bounded ring buffer of the most recent ``capacity`` pairs the supervisor saw (every
+    control step, inside Z too); the action predicted at a state is the majority of the
+    actions of its ``k`` nearest recorded pairs (in the state space normalised by ``scale``;
+    ties go to the nearer pairs' action). The KD-tree is rebuilt only when ``rebuild_every``
+    pairs were added since the last build (or the scale changed), at the next prediction.
+
+    Args:
+        dim: state dimension.
+        n_actions: number of actions (a recorded action outside 0..n_actions-1 is ignored).
+        capacity: the most pairs kept (the oldest are overwritten).
+        k: nearest pairs per prediction.
+        rebuild_every: additions between two KD-tree builds.
+
+    """
+
+    def __init__(self, dim: int, n_actions: int, *, capacity: int = 20_000, k: int = 5,
+                 rebuild_every: int = 1000) -> None:
+        """Allocate the buffer; nothing is recorded yet."""
+        if capacity < 1 or k < 1 or rebuild_every < 1:
+            raise ConfigError(f'nominal model capacity, k and rebuild_every must be >= 1, '
+                              f'got {capacity}, {k}, {rebuild_every}')
+        self.dim, self.n_actions = int(dim), int(n_actions)
+        self.capacity, self.k, self.rebuild_every = int(capacity), int(k), int(rebuild_every)
+        self._states: FloatArray = np.zeros((self.capacity, self.dim))
+        self._actions: IntArray = np.zeros(self.capacity, dtype=np.int64)
+        self._size = 0
+        self._next = 0
+        self._added_since_build = 0
+        self._tree: Any = None
+        self._tree_actions: IntArray = np.zeros(0, dtype=np.int64)
+        self._tree_scale: FloatArray | None = None
+        self.builds = 0
+
+    def __len__(self) -> int:
+        """Return the number of pairs held (at most ``capacity``)."""
+        return self._size
+
+    def record(self, state: Any, action: int) -> None:
+        """Record that the nominal policy chose ``action`` at ``state`` (O(1), no rebuild)."""
+        if not 0 <= action < self.n_actions:
+            return
+        self._states[self._next] = state
+        self._actions[self._next] = action
+        self._next = (self._next + 1) % self.capacity
+        self._size = min(self._size + 1, self.capacity)
+        self._added_since_build += 1
+
+    def ready(self) -> bool:
+        """Return whether at least ``k`` pairs are recorded (a prediction needs them)."""
+        return self._size >= self.k
+
+    def _build(self, scale: FloatArray) -> None:
+        n = self._size
+        self._tree = cKDTree(self._states[:n] / scale)
+        self._tree_actions = self._actions[:n].copy()
+        self._tree_scale = scale.copy()
+        self._added_since_build = 0
+        self.builds += 1
+
+    def predict(self, states: Any, scale: FloatArray | Sequence[float] | None = None
+                ) -> IntArray:
+        """Return the predicted nominal action at each state row (majority of the k nearest).
+
+        ``scale``: per-attribute normalisation (default the recorded states' spread).
+
+        Raises:
+            InvalidInputError: when fewer than ``k`` pairs are recorded.
+
+        """
+        if not self.ready():
+            raise InvalidInputError(f'nominal model holds {self._size} pairs, needs k={self.k}')
+        pts = as_states(states, self.dim)
+        due = self._tree is None or self._added_since_build >= self.rebuild_every
+        if scale is not None:
+            sc: FloatArray = np.asarray(scale, dtype=np.float64)
+        elif due or self._tree_scale is None:
+            spread = self._states[:self._size].std(axis=0)  # fixed until the next build
+            sc = np.where(spread > 1e-9, spread, 1.0)
+        else:
+            sc = self._tree_scale
+        if due or self._tree_scale is None or not np.array_equal(sc, self._tree_scale):
+            self._build(sc)
+        k = min(self.k, len(self._tree_actions))
+        _, idx = self._tree.query(pts / sc, k=k)
+        idx = np.asarray(idx, dtype=np.int64).reshape(len(pts), k)
+        votes = np.zeros((len(pts), self.n_actions))
+        # one vote each, plus a tie-break below one vote that favours the nearer pairs
+        weights = 1.0 + (k - np.arange(k)) / (k * (k + 1.0))
+        np.add.at(votes, (np.arange(len(pts))[:, None], self._tree_actions[idx]), weights)
+        out: IntArray = np.argmax(votes, axis=1).astype(np.int64)
+        return out
+
+
 @dataclass(frozen=True)
 class SafetyTerm:
     """An extra cost: ``weight`` times how far an attribute leaves ``[low, high]``, per step.
@@ -416,7 +512,13 @@ class PlannerConfig:
         nominal_rollout: how the nominal is predicted for ``nominal_margin``: ``plan`` (its
             action for one block, then the best sequence after it) or ``behaviour`` (its
             action for one block, then what the recorded transitions near each predicted
-            state did: the nominal policy going on, when the store recorded it).
+            state did: the nominal policy going on, when the store recorded it) or
+            ``policy`` (its action for one block, then the actions a :class:`NominalModel`
+            of the nominal policy predicts at each predicted state: model predictive
+            shielding with a learned model of the policy; ``behaviour`` until it holds
+            ``policy_k`` pairs).
+        policy_capacity, policy_k, policy_rebuild: the :class:`NominalModel`'s capacity,
+            k and rebuild interval (``nominal_rollout: policy`` only).
         refit_depth: refit the local model around every predicted state at the start of the
             first ``refit_depth`` blocks after the first (0: one fit around the current
             state for the whole rollout; 1 costs n_actions more fits per decision).
@@ -441,6 +543,9 @@ class PlannerConfig:
     nominal_margin: float | None = None
     nominal_rollout: str = 'plan'
     refit_depth: int = 0
+    policy_capacity: int = 20_000
+    policy_k: int = 5
+    policy_rebuild: int = 1000
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.hold < 1:
@@ -465,6 +570,10 @@ class PlannerConfig:
         if not 0 <= self.refit_depth < self.horizon:
             raise ConfigError(f'planner refit_depth must be in 0..horizon-1={self.horizon - 1}, '
                               f'got {self.refit_depth}')
+        if min(self.policy_capacity, self.policy_k, self.policy_rebuild) < 1:
+            raise ConfigError(f'planner policy_capacity, policy_k and policy_rebuild must be '
+                              f'>= 1, got {self.policy_capacity}, {self.policy_k}, '
+                              f'{self.policy_rebuild}')
         if not self.rebuild_growth >= 1.0:
             raise ConfigError(f'rebuild_growth must be >= 1, got {self.rebuild_growth}')
         terms = tuple(t if isinstance(t, SafetyTerm) else SafetyTerm.from_dict(t)
@@ -542,6 +651,21 @@ class PlanStrategy:
         self.fallbacks = 0
         self.decisions = 0
         self.kept = 0
+        #: the model of the nominal policy (``nominal_rollout: policy``), else None
+        self.nominal_model: NominalModel | None = (
+            NominalModel(model.dim, n_actions, capacity=cfg.policy_capacity, k=cfg.policy_k,
+                         rebuild_every=cfg.policy_rebuild)
+            if cfg.nominal_rollout == 'policy' and cfg.nominal_margin is not None else None)
+
+    @property
+    def records_nominal(self) -> bool:
+        """Whether :meth:`record_nominal` learns anything (a model of the nominal is kept)."""
+        return self.nominal_model is not None
+
+    def record_nominal(self, state: FloatArray, nominal: int) -> None:
+        """Record the nominal policy's action at a state (the stabilizer calls it every step)."""
+        if self.nominal_model is not None:
+            self.nominal_model.record(state, nominal)
 
     @property
     def transitions(self) -> TransitionStore | None:
@@ -604,7 +728,7 @@ class PlanStrategy:
         local = self.local_model()
         cfg = self.config
         behaviour = (cfg.between == 'behaviour' or cfg.tail > 0
-                     or (nominal is not None and cfg.nominal_rollout == 'behaviour'))
+                     or (nominal is not None and cfg.nominal_rollout != 'plan'))
         fit = local.around(state, behaviour=behaviour) if local is not None else None
         n_actions = len(self.model.actions)
         if fit is None or not np.any(fit.local[:n_actions]):
@@ -627,7 +751,12 @@ class PlanStrategy:
         # sequences whose first action is the nominal's: one contiguous block of indices
         block = n_actions ** (horizon - 1)
         mine = slice(nominal * block, (nominal + 1) * block)
-        if cfg.nominal_rollout == 'behaviour':
+        policy = self.nominal_model
+        if cfg.nominal_rollout == 'policy' and policy is not None and policy.ready():
+            scale = local.scale if local is not None else None
+            own_cost, own_terminal, own_running = self._nominal_then_behaviour(
+                fit, s, nominal, policy=policy, scale=scale)
+        elif cfg.nominal_rollout != 'plan':
             own_cost, own_terminal, own_running = self._nominal_then_behaviour(fit, s, nominal)
         else:
             own = nominal * block + int(np.argmin(costs[mine]))
@@ -684,11 +813,15 @@ class PlanStrategy:
         costs: FloatArray = terminal + cfg.path_weight * path / steps + running
         return costs, terminal, running
 
-    def _nominal_then_behaviour(self, fit: LocalFit, state: FloatArray,
-                                nominal: int) -> tuple[float, float, float]:
+    def _nominal_then_behaviour(self, fit: LocalFit, state: FloatArray, nominal: int, *,
+                                policy: NominalModel | None = None,
+                                scale: FloatArray | None = None
+                                ) -> tuple[float, float, float]:
         """Cost, terminal d_Z and penalties of: the nominal for one block, then the behaviour.
 
-        The same cost as a planned sequence's (the same number of steps), so the two compare.
+        With ``policy``, "the behaviour" is the action the model of the nominal policy
+        predicts at each predicted state (else the recorded transitions' behaviour). The same
+        cost as a planned sequence's (the same number of steps), so the two compare.
         """
         cfg = self.config
         behaviour = len(self.model.actions)
@@ -696,7 +829,13 @@ class PlanStrategy:
         path, running = 0.0, 0.0
         steps = cfg.horizon * cfg.hold + cfg.tail
         for step in range(steps):
-            s = fit.step_action(s, nominal if step < cfg.hold else behaviour)
+            if step < cfg.hold:
+                action = nominal
+            elif policy is not None:
+                action = int(policy.predict(s, scale)[0])
+            else:
+                action = behaviour
+            s = fit.step_action(s, action)
             path += float(self._distance_to_safety(s)[0])
             running += float(self._penalties(s)[0])
         terminal = float(self._distance_to_safety(s)[0])

@@ -37,6 +37,7 @@ from selfstab_ros.core.state_changes import GridStateChanges
 from selfstab_ros.core.strategies import (
     STRATEGIES,
     NominalAwareStrategy,
+    NominalRecorder,
     Nudge,
     RecoveryStrategy,
     make_strategy,
@@ -250,6 +251,9 @@ class Stabilizer:
         self.strategy = strategy or make_strategy(self.config.strategy, model, **options)
         self._nominal_aware: NominalAwareStrategy | None = (
             self.strategy if isinstance(self.strategy, NominalAwareStrategy) else None)
+        self._record_nominal: Callable[[FloatArray, int], None] | None = (
+            self.strategy.record_nominal if isinstance(self.strategy, NominalRecorder)
+            and self.strategy.records_nominal else None)
         self._targets = self._build_targets()
         self._in_legitimate = _membership(model.legitimate)
         self._in_safe = _membership(model.safe)
@@ -369,6 +373,8 @@ class Stabilizer:
         else:
             s = as_state(state, self.model.dim)
             v = s.tolist()
+        if nominal is not None and self._record_nominal is not None:
+            self._record_nominal(s, int(nominal))  # the strategy's model of the nominal policy
         legit = self._in_legitimate(v, s)
         safe = legit and self._in_safe(v, s)
         if safe and not self.recovering:

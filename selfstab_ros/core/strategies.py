@@ -86,6 +86,24 @@ class NominalAwareStrategy(Protocol):
         ...
 
 
+@runtime_checkable
+class NominalRecorder(Protocol):
+    """A strategy that learns the nominal policy from the (state, nominal action) it is shown.
+
+    The stabilizer calls ``record_nominal`` at every step it is given the nominal (inside Z
+    too) when ``records_nominal`` is true.
+    """
+
+    @property
+    def records_nominal(self) -> bool:
+        """Whether recording is on (the stabilizer skips the call otherwise)."""
+        ...
+
+    def record_nominal(self, state: FloatArray, nominal: int) -> None:
+        """Record the nominal's action at ``state``."""
+        ...
+
+
 #: The largest state dimension the fast paths serve; larger states take the plain numpy path.
 #: ``selfstab bench core`` sets it to 0 to time that path (the one the fast paths replaced).
 SMALL_DIM = 8

@@ -57,7 +57,9 @@ Policy = Callable[[FloatArray], int]
 
 MODELS_DIR = resources.find('config/models')
 POLICIES = ('dqn', 'early', 'heuristic')
-STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi')
+STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm')
+#: How an excursion not brought back inside ended (:func:`endings`).
+ENDINGS = ('left', 'crash', 'landed', 'timeout')
 BOOTSTRAP = 2000
 
 
@@ -137,7 +139,12 @@ class EvalConfig:
         planner: the planner's parameters.
         plan_margin: ``plan-mi`` (minimal intervention): ``plan`` that keeps the nominal when
             the nominal, then the recorded behaviour, is predicted to cost at most this much
-            more than the best plan (or to end inside Z).
+            more than the best plan (or to end inside Z); ``plan-pm`` uses it too.
+        pm_rollout: ``plan-pm``'s prediction of the nominal: ``policy`` (the nominal's action
+            for one block, then a learned model of the nominal policy, its k nearest recorded
+            (state, action) pairs' majority) or ``behaviour`` (as ``plan-mi``).
+        pm_k: the policy model's k.
+        pm_capacity: the most (state, action) pairs the policy model keeps (the recent ones).
 
     """
 
@@ -148,6 +155,9 @@ class EvalConfig:
     hysteresis_plan: int = 1
     planner: PlannerConfig = field(default_factory=lambda: LANDER_PLANNER)
     plan_margin: float = 0.2
+    pm_rollout: str = 'policy'
+    pm_k: int = 5
+    pm_capacity: int = 20_000
 
 
 #: The lander's planner: 3 decisions of 4 steps each (0.24 s of flight) on a local linear fit
@@ -212,9 +222,15 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
     """Return the supervisor of a strategy (None for RL-only)."""
     if strategy == 'rl-only':
         return None
-    if strategy in ('plan', 'plan-mi'):
-        planner = cfg.planner if strategy == 'plan' else dataclasses.replace(
-            cfg.planner, nominal_margin=cfg.plan_margin, nominal_rollout='behaviour')
+    if strategy in ('plan', 'plan-mi', 'plan-pm'):
+        planner = cfg.planner
+        if strategy == 'plan-mi':
+            planner = dataclasses.replace(planner, nominal_margin=cfg.plan_margin,
+                                          nominal_rollout='behaviour')
+        elif strategy == 'plan-pm':
+            planner = dataclasses.replace(planner, nominal_margin=cfg.plan_margin,
+                                          nominal_rollout=cfg.pm_rollout, policy_k=cfg.pm_k,
+                                          policy_capacity=cfg.pm_capacity)
         plan = PlanStrategy(model, transitions=store, config=planner)
         return Stabilizer(model, StabilizerConfig(strategy='lookahead', nudge_period=cfg.nu_plan,
                                                   exit_hysteresis=cfg.hysteresis_plan),
@@ -234,11 +250,29 @@ def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scen
                     gust=Perturber(scenario, seed + 7919))  # type: ignore[arg-type]
     log = r.excursion_log
     judged = [e for e in log if e.ended != 'superseded']
+    lost = endings(judged, r.outcome)
     return {'seed': seed, 'score': r.score, 'steps': r.steps, 'outcome': r.outcome,
             'nudges': r.nudges, 'kept': r.kept, 'stops': r.stops, 'kicks': r.gusts,
             'excursions': len(judged), 'back_inside': r.recovered,
             'superseded': len(log) - len(judged),
-            'steps_outside': [e.steps for e in judged], 'excursion_log': log}
+            'steps_outside': [e.steps for e in judged], 'excursion_log': log,
+            **{f'lost_{k}': v for k, v in lost.items()}}
+
+
+def endings(judged: Sequence[Any], outcome: str) -> dict[str, int]:
+    """Count how the judged excursions not brought back inside ended.
+
+    ``left``: the lander left L (the episode's |x| >= 1 end, or above y's bound); an
+    excursion open at the episode's end is counted by the episode's outcome (``crash``,
+    ``landed`` outside the band, ``timeout``). Superseded excursions are not judged.
+    """
+    out = dict.fromkeys(ENDINGS, 0)
+    for e in judged:
+        if e.ended == 'left':
+            out['left'] += 1
+        elif e.ended == 'episode_end':
+            out[outcome if outcome in out else 'timeout'] += 1
+    return out
 
 
 def _boot_ratio_diff(num_a: FloatArray, den_a: FloatArray, num_b: FloatArray, den_b: FloatArray,
@@ -282,6 +316,7 @@ def summarize(rows: list[dict[str, Any]], base: list[dict[str, Any]],
         'score_diff_ci_low': s_lo, 'score_diff_ci_high': s_hi,
         'nudges': sum(r['nudges'] for r in rows) / n,
         'kept': sum(r['kept'] for r in rows) / n,
+        **{f'lost_{k}': sum(r[f'lost_{k}'] for r in rows) for k in ENDINGS},
     }
 
 
@@ -308,7 +343,7 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
             if not len(store):
                 raise ConfigError(f'lander_{env_kind}_safety.npz carries no transitions; run '
                                   'selfstab train lander-transitions first')
-        elif 'plan' in strategies or 'plan-mi' in strategies:
+        elif any(s.startswith('plan') for s in strategies):
             store = record_transitions(env, list(policies.values()), scenario,
                                        episodes=record_episodes, seed=record_seed)
         for pol_name, policy in policies.items():
@@ -372,6 +407,36 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     lines.append('')
     lines.append('goals (Y/n): >= 95% of excursions back inside; crash rate not above '
                  "RL-only's; the paired 95% CI of the score difference not below 0.")
+    lines += ['', endings_markdown(rows)]
+    return '\n'.join(lines)
+
+
+def _part(n: int, total: int) -> str:
+    return f'{n} ({_f(n / total if total else math.nan, 0, True)})'
+
+
+def endings_markdown(rows: list[dict[str, Any]]) -> str:
+    """Return the table of how the excursions not brought back inside ended, per strategy.
+
+    Summed over the cells of ``rows``; each ending as a count and its share of the judged
+    excursions (``1 - share`` of an ending bounds the share back inside while that ending
+    is left as it is).
+    """
+    lines = ['How the judged excursions not brought back inside ended (all cells; those a '
+             'kick superseded are not judged):', '',
+             '| strategy | judged | back inside | left L | crash | landed outside | timeout | '
+             'superseded |',
+             '|---|---|---|---|---|---|---|---|']
+    for strat in STRATEGIES:
+        sel = [r for r in rows if r['strategy'] == strat]
+        if not sel:
+            continue
+        judged = sum(r['excursions'] for r in sel)
+        lost = [sum(r[f'lost_{k}'] for r in sel) for k in ENDINGS]
+        back = sum(r['back_inside'] for r in sel)
+        lines.append(f'| {strat} | {judged} | {_part(back, judged)} | '
+                     + ' | '.join(_part(n, judged) for n in lost)
+                     + f' | {sum(r["superseded"] for r in sel)} |')
     return '\n'.join(lines)
 
 
@@ -383,7 +448,8 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
 
     groups = sorted({(r['env'], r['scenario'], r['policy']) for r in rows})
     strategies = [s for s in STRATEGIES if any(r['strategy'] == s for r in rows)]
-    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green', 'tab:purple')))
+    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green', 'tab:purple',
+                                   'tab:brown')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))

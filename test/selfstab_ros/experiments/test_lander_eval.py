@@ -88,15 +88,31 @@ def test_perturber_schedule_is_seeded_and_has_the_first_shove():
 def test_summary_pairs_by_seed():
     base = [{'score': 10.0, 'outcome': 'landed', 'excursions': 1, 'back_inside': 0,
              'steps_outside': [5], 'nudges': 0, 'kept': 0, 'superseded': 0,
-             'excursion_log': (Excursion(3, 5, 'episode_end'),)} for _ in range(4)]
-    better = [dict(r, score=r['score'] + 5.0, back_inside=1,
+             'excursion_log': (Excursion(3, 5, 'episode_end'),),
+             'lost_left': 0, 'lost_crash': 0, 'lost_landed': 1, 'lost_timeout': 0}
+            for _ in range(4)]
+    better = [dict(r, score=r['score'] + 5.0, back_inside=1, lost_landed=0,
                    excursion_log=(Excursion(3, 5, 'recovered'),)) for r in base]
     rng = np.random.default_rng(0)
     s = le.summarize(better, base, rng)
+    assert le.summarize(base, base, rng)['lost_landed'] == 4 and s['lost_landed'] == 0
     assert s['score_diff'] == pytest.approx(5.0)
     assert s['score_diff_ci_low'] == pytest.approx(5.0)
     assert s['back_inside_share'] == 1.0 and s['crash'] == 0.0
     assert le.goals(s, le.summarize(base, base, rng)) == (True, True, True)
+
+
+def test_unrecovered_excursions_are_classified_by_how_they_ended():
+    log = [Excursion(0, 3, 'recovered'), Excursion(5, 2, 'left'), Excursion(9, 1, 'superseded'),
+           Excursion(12, 4, 'episode_end')]
+    judged = [e for e in log if e.ended != 'superseded']
+    assert le.endings(judged, 'landed') == {'left': 1, 'crash': 0, 'landed': 1, 'timeout': 0}
+    assert le.endings(judged, 'crash') == {'left': 1, 'crash': 1, 'landed': 0, 'timeout': 0}
+    assert le.endings(judged, 'timeout')['timeout'] == 1
+    row = {'strategy': 'plan-pm', 'excursions': 4, 'back_inside': 1, 'superseded': 2,
+           'lost_left': 1, 'lost_crash': 0, 'lost_landed': 2, 'lost_timeout': 0}
+    table = le.endings_markdown([row])
+    assert '| plan-pm | 4 | 1 (25%) | 1 (25%) | 0 (0%) | 2 (50%) | 0 (0%) | 2 |' in table
 
 
 def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys, png_size, table):
@@ -105,6 +121,7 @@ def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys, png_size, table
                     '--no-progress']) == 0
     text = capsys.readouterr().out
     assert '| gym | shoves | heuristic | plan |' in text
+    assert '| plan-pm |' in text and 'landed outside' in text  # the endings' table
     rows = list(csv.DictReader(open(out / 'lander_eval.csv', encoding='utf-8')))
     cells = {(r['policy'], r['strategy']) for r in rows}
     assert cells == {(p, s) for p in le.POLICIES for s in le.STRATEGIES}
