@@ -67,8 +67,16 @@ def _plan_specs() -> list[ParamSpec]:
                   'predicted to cost at most this more than the best plan; < 0: off',
                   low=-1.0, high=_BIG),
         ParamSpec('plan.nominal_rollout', c.nominal_rollout, 'plan: how the kept nominal is '
-                  'predicted: plan (then the best sequence) or behaviour (then the recorded '
-                  'behaviour)', choices=NOMINAL_ROLLOUTS),
+                  'predicted: plan (then the best sequence), behaviour (then the recorded '
+                  'behaviour) or policy (then a learned model of the nominal policy)',
+                  choices=NOMINAL_ROLLOUTS),
+        ParamSpec('plan.policy_k', c.policy_k, 'plan, nominal_rollout policy: nearest recorded '
+                  '(state, nominal action) pairs whose majority predicts the nominal', low=1,
+                  high=1000),
+        ParamSpec('plan.policy_capacity', c.policy_capacity, 'plan, nominal_rollout policy: the '
+                  'most recent (state, nominal action) pairs kept', low=1, high=10_000_000),
+        ParamSpec('plan.policy_rebuild', c.policy_rebuild, 'plan, nominal_rollout policy: '
+                  'pairs added between two rebuilds of its KD-tree', low=1, high=10_000_000),
         ParamSpec('plan.refit_depth', c.refit_depth, 'plan: refit the local model around the '
                   'predicted states of this many blocks (< horizon)', low=0, high=19),
         ParamSpec('plan.rebuild_growth', c.rebuild_growth, 'plan: rebuild the local model when '
@@ -187,6 +195,9 @@ class PlanParams:
     nominal_margin: float = -1.0
     nominal_rollout: str = 'plan'
     refit_depth: int = 0
+    policy_k: int = 5
+    policy_capacity: int = 20_000
+    policy_rebuild: int = 1000
 
 
 def parse_safety_term(text: Any) -> tuple[str, float, float, float]:

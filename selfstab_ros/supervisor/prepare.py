@@ -92,7 +92,9 @@ def planner_config(p: SupervisorParams, model: SafetyModel) -> PlannerConfig:
             illegitimate_penalty=c.illegitimate_penalty, safety_terms=tuple(terms),
             rebuild_growth=c.rebuild_growth, between=c.between, tail=c.tail,
             nominal_margin=c.nominal_margin if c.nominal_margin >= 0 else None,
-            nominal_rollout=c.nominal_rollout, refit_depth=c.refit_depth)
+            nominal_rollout=c.nominal_rollout, refit_depth=c.refit_depth,
+            policy_k=c.policy_k, policy_capacity=c.policy_capacity,
+            policy_rebuild=c.policy_rebuild)
     except ConfigError as exc:
         raise ConfigError(f'plan.*: {exc}') from None
 

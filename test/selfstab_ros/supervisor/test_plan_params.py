@@ -66,13 +66,17 @@ def test_every_plan_key_reaches_the_planner(tmp_path):
       nominal_margin: 0.2
       nominal_rollout: behaviour
       refit_depth: 1
+      policy_k: 7
+      policy_capacity: 5000
+      policy_rebuild: 250
 """
     config = prepare.from_params_file(params_file(tmp_path, extra)).new_stabilizer() \
         .strategy.config
     assert config == dataclasses.replace(
         LANDER_PLANNER, radius=2.5, min_neighbors=4, ridge=0.1, fit='mean', eps=0.2, trim=3.0,
         illegitimate_penalty=500.0, between='behaviour', tail=6, rebuild_growth=1.5,
-        nominal_margin=0.2, nominal_rollout='behaviour', refit_depth=1)
+        nominal_margin=0.2, nominal_rollout='behaviour', refit_depth=1, policy_k=7,
+        policy_capacity=5000, policy_rebuild=250)
 
 
 def test_the_defaults_are_the_planners_and_the_params_round_trip():
