@@ -66,7 +66,8 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
 
     Also with eps 1: plan refitting around the first block's predicted states
     (``refit_depth`` 1), and plan given a nominal to keep or override (minimal intervention,
-    the nominal predicted by the recorded behaviour).
+    the nominal predicted by the recorded behaviour, or by a model of the nominal policy
+    holding 20 000 recorded (state, action) pairs).
     """
     model, store = lander_like(n, seed)
     rng = np.random.default_rng(seed + 1)
@@ -78,11 +79,20 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
     refit = PlanStrategy(model, transitions=store, horizon=horizon, refit_depth=1)
     nominal = PlanStrategy(model, transitions=store, horizon=horizon, nominal_margin=0.0,
                            nominal_rollout='behaviour')
-    for other in (refit, nominal):
+    policy = PlanStrategy(model, transitions=store, horizon=horizon, nominal_margin=0.0,
+                          nominal_rollout='policy')
+    for other in (refit, nominal, policy):
         other._local = local  # the same index (building one takes seconds at 10^6)
+    # the nominal policy: a fixed linear rule over the recorded states, 20 000 pairs of it
+    rule = rng.normal(size=(DIM, N_ACTIONS))
+    for s in store.states[rng.choice(len(store), 20_000)]:
+        policy.record_nominal(s, int(np.argmax(s @ rule)))
 
     def with_nominal(q: np.ndarray, t: np.ndarray) -> Any:
         return nominal.choose_with_nominal(q, t, 0)
+
+    def with_policy(q: np.ndarray, t: np.ndarray) -> Any:
+        return policy.choose_with_nominal(q, t, 0)
     # A robot pushed out of Z is still near where it (or training) has been: queries are
     # recorded states outside Z, moved a little (0.01 per attribute).
     outside = np.flatnonzero(np.abs(store.states[:, 0]) > 0.3)
@@ -93,11 +103,13 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
         look.choose(q, target)
         refit.choose(q, target)
         with_nominal(q, target)
+        with_policy(q, target)
     rows: list[dict[str, Any]] = []
     for name, choose, eps in (('lookahead', look.choose, 0.0), ('plan', plan.choose, 0.0),
                               ('plan', plan.choose, 1.0),
                               ('plan refit 1', refit.choose, 1.0),
-                              ('plan + nominal', with_nominal, 1.0)):
+                              ('plan + nominal', with_nominal, 1.0),
+                              ('plan + policy model', with_policy, 1.0)):
         if local is not None:
             local.eps = eps  # the same index; eps only changes the queries
         wall, cpu = _time(choose, qs, target)
@@ -109,7 +121,7 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
                      'cpu_p50_ms': float(np.percentile(cpu, 50)),
                      'cpu_p99_ms': float(np.percentile(cpu, 99)),
                      'build_s': 0.0 if name == 'lookahead' else build})
-    fallbacks = plan.fallbacks + refit.fallbacks + nominal.fallbacks
+    fallbacks = plan.fallbacks + refit.fallbacks + nominal.fallbacks + policy.fallbacks
     if fallbacks:
         print(f'warning: {fallbacks} plan decisions fell back to lookahead', file=sys.stderr)
     return rows
