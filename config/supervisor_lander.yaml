@@ -17,7 +17,9 @@
     # vs RL-only (95% CI -9.7..+18.0), plan +7.4 (-14.3..+29.0), plan-mi +5.5 (-11.3..+22.8),
     # crashes 9% each vs 10%: no strategy is significantly better here, so the node keeps
     # greedy. Over all 12 evaluated cells (lambda 0.2) plan-mi (plan with minimal intervention)
-    # is the best: mean +9.1 points vs RL-only, never significantly worse (plan +5.1).
+    # is the best: mean +9.1 points vs RL-only, never significantly worse (plan +5.1);
+    # plan-pm (the nominal predicted by a learned model of the policy, nominal_rollout:
+    # policy) +8.4, the same within noise (paired -0.7, CI -3.4..+1.6), and +5.5 here.
     # The shipped lander models carry 20 000 recorded transitions (selfstab train
     # lander-transitions), so `strategy: plan` really plans. The lander settings (LANDER_PLANNER
     # in selfstab_ros/experiments/lander_eval.py; plan-mi adds the two nominal_* lines):
@@ -33,7 +35,7 @@
     #   path_weight: 0.5
     #   safety: ['angle:-0.4:0.4:5', 'vy:-0.6:inf:5', 'x:-0.9:0.9:50', 'y:-inf:1.2:10']
     #   nominal_margin: 0.2   # plan-mi: keep the nominal when as good (< 0: always override)
-    #   nominal_rollout: behaviour
+    #   nominal_rollout: behaviour   # plan-pm: policy (with plan.policy_k: 5)
     strategy: greedy
     nudge_period: 10          # nu: every step (1-2) crashes the lander more often than no
                               # supervisor at all; 10-25 keep the score (docs/lander.md)
