@@ -605,6 +605,68 @@ class Plan:
     kept_nominal: bool = False
 
 
+class PlanCost:
+    """What a predicted state costs the planner: d_Z, leaving L and the safety terms.
+
+    Regions and terms are kept as (dims, low, high, weights) arrays, the vectorised cost path;
+    a Z or L that is no Box is asked row by row.
+
+    Raises:
+        ConfigError: a safety term names an attribute the model does not have.
+
+    """
+
+    def __init__(self, model: SafetyModel, config: PlannerConfig) -> None:
+        """Check the safety terms against the model's attributes and precompute the columns."""
+        names = list(model.state_names)
+        for term in config.safety_terms:
+            if term.attribute not in names:
+                raise ConfigError(f'safety term attribute {term.attribute!r} is not one of '
+                                  f'{names}')
+        self.model = model
+        self.illegitimate_penalty = config.illegitimate_penalty
+        self._terms = _columns([names.index(t.attribute) for t in config.safety_terms],
+                               [t.low for t in config.safety_terms],
+                               [t.high for t in config.safety_terms],
+                               [t.weight for t in config.safety_terms])
+        self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
+        self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
+
+    def distance_to_safety(self, states: FloatArray) -> FloatArray:
+        """d_Z of each row (vectorised for a Box Z, over the dimensions the metric weighs)."""
+        if self._safe_box is not None:
+            dims, low, high, weights = self._safe_box
+            v = states[:, dims]
+            excess = np.maximum(np.maximum(low - v, v - high), 0.0) * weights
+            p = self.model.metric.p
+            if p == 1.0:
+                out: FloatArray = excess.sum(axis=1)
+            elif p == 2.0:
+                out = np.sqrt((excess * excess).sum(axis=1))
+            else:
+                out = excess.max(axis=1, initial=0.0)
+            return out
+        safe, metric = self.model.safe, self.model.metric
+        return np.fromiter((safe.distance(s, metric) for s in states), dtype=np.float64,
+                           count=len(states))
+
+    def penalties(self, states: FloatArray) -> FloatArray:
+        """Cost of leaving L plus the safety terms, for each row."""
+        if self._legit_box is not None:
+            dims, low, high, _ = self._legit_box
+            v = states[:, dims]
+            excess = np.maximum(np.maximum(low - v, v - high), 0.0).sum(axis=1)
+        else:
+            excess = (~self.model.legitimate.contains_many(states)).astype(np.float64)
+        cost: FloatArray = np.where(excess > 0,
+                                    self.illegitimate_penalty * (1.0 + excess), 0.0)
+        if self._terms is not None:
+            dims, low, high, weights = self._terms
+            v = states[:, dims]
+            cost += np.maximum(np.maximum(low - v, v - high), 0.0) @ weights
+        return cost
+
+
 class PlanStrategy:
     """Short-horizon recovery planning on a local model of the recorded transitions.
 
@@ -633,18 +695,9 @@ class PlanStrategy:
         if n_actions ** cfg.horizon > MAX_SEQUENCES:
             raise ConfigError(f'{n_actions} actions over horizon {cfg.horizon} are '
                               f'{n_actions ** cfg.horizon} sequences; at most {MAX_SEQUENCES}')
-        names = list(model.state_names)
-        for term in cfg.safety_terms:
-            if term.attribute not in names:
-                raise ConfigError(f'safety term attribute {term.attribute!r} is not one of '
-                                  f'{names}')
-        # Regions and terms as (dims, low, high, weights) arrays: the vectorised cost path.
-        self._terms = _columns([names.index(t.attribute) for t in cfg.safety_terms],
-                               [t.low for t in cfg.safety_terms],
-                               [t.high for t in cfg.safety_terms],
-                               [t.weight for t in cfg.safety_terms])
-        self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
-        self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
+        self.cost = PlanCost(model, cfg)
+        self._distance_to_safety = self.cost.distance_to_safety
+        self._penalties = self.cost.penalties
         self._local: LocalModel | None = None
         self._stale = False
         self.last_plan: Plan | None = None
@@ -900,40 +953,6 @@ class PlanStrategy:
         steps = cfg.horizon * cfg.hold + cfg.tail
         costs: FloatArray = terminal + cfg.path_weight * path / steps + running
         return costs, terminal, running
-
-    def _distance_to_safety(self, states: FloatArray) -> FloatArray:
-        """d_Z of each row (vectorised for a Box Z, over the dimensions the metric weighs)."""
-        if self._safe_box is not None:
-            dims, low, high, weights = self._safe_box
-            v = states[:, dims]
-            excess = np.maximum(np.maximum(low - v, v - high), 0.0) * weights
-            p = self.model.metric.p
-            if p == 1.0:
-                out: FloatArray = excess.sum(axis=1)
-            elif p == 2.0:
-                out = np.sqrt((excess * excess).sum(axis=1))
-            else:
-                out = excess.max(axis=1, initial=0.0)
-            return out
-        safe, metric = self.model.safe, self.model.metric
-        return np.fromiter((safe.distance(s, metric) for s in states), dtype=np.float64,
-                           count=len(states))
-
-    def _penalties(self, states: FloatArray) -> FloatArray:
-        """Cost of leaving L plus the safety terms, for each row."""
-        if self._legit_box is not None:
-            dims, low, high, _ = self._legit_box
-            v = states[:, dims]
-            excess = np.maximum(np.maximum(low - v, v - high), 0.0).sum(axis=1)
-        else:
-            excess = (~self.model.legitimate.contains_many(states)).astype(np.float64)
-        cost: FloatArray = np.where(excess > 0,
-                                    self.config.illegitimate_penalty * (1.0 + excess), 0.0)
-        if self._terms is not None:
-            dims, low, high, weights = self._terms
-            v = states[:, dims]
-            cost += np.maximum(np.maximum(low - v, v - high), 0.0) @ weights
-        return cost
 
     def _nudge(self, action: int, state: FloatArray, target: FloatArray) -> Nudge:
         omega = self.model.omega

@@ -42,6 +42,7 @@ from selfstab_ros.core.strategies import (
     RecoveryStrategy,
     make_strategy,
 )
+from selfstab_ros.core.transitions import TransitionStore
 from selfstab_ros.core.validation import as_state
 from selfstab_ros.core.visited import VisitedStates
 
@@ -235,6 +236,33 @@ def _beyond(delta: list[float], mean: list[float], limit: list[float]) -> bool:
 
 #: The decision of every step that is safe outside a recovery (immutable, so shared).
 _SAFE = Decision(Mode.SAFE, None, True, True, 0.0)
+
+
+def change_spread(store: TransitionStore, n_actions: int, dim: int, jump_factor: float
+                  ) -> tuple[list[list[float]], list[list[float]]]:
+    """Per action and attribute: the mean recorded change and the push limit.
+
+    From the transition store: an action's change of attribute i counts as a push when it
+    deviates from the action's mean change of i by more than ``jump_factor`` RMS deviations
+    *and* by more than twice what 99.9% of its recorded transitions did (so rare but normal
+    jumps seen in training, like a lander's leg touching down, are no push, and one extreme
+    recorded outlier does not blind the test). Actions with too few recorded transitions get no
+    limit (inf).
+    """
+    deltas, actions = store.deltas, store.actions
+    means = np.zeros((n_actions, dim))
+    limits = np.full((n_actions, dim), np.inf)
+    for a in range(n_actions):
+        mine = deltas[actions == a]
+        if len(mine) < _MIN_SPREAD_EVIDENCE:
+            continue
+        means[a] = mine.mean(axis=0)
+        residual = np.abs(mine - means[a])
+        rms = np.sqrt(np.mean(residual * residual, axis=0))
+        usual = np.quantile(residual, _USUAL_QUANTILE, axis=0)
+        limits[a] = np.maximum(jump_factor * rms, _USUAL_MARGIN * usual)
+        limits[a] += 1e-9 * (1.0 + np.abs(means[a]))
+    return means.tolist(), limits.tolist()
 
 
 class Stabilizer:
@@ -505,36 +533,17 @@ class Stabilizer:
         return all(_beyond(delta, mean, limit) for mean, limit in zip(means, limits))
 
     def _change_spread(self) -> tuple[list[list[float]], list[list[float]]]:
-        """Per action and attribute: the mean recorded change and the push limit.
+        """Return :func:`change_spread` of the model's store, cached.
 
-        From the transition store: an action's change of attribute i counts as a push when it
-        deviates from the action's mean change of i by more than ``jump_factor`` RMS
-        deviations *and* by more than twice what 99.9% of its recorded transitions did (so
-        rare but normal jumps seen in training, like a lander's leg touching down, are no
-        push, and one extreme recorded outlier does not blind the test).
-        Actions with too few recorded transitions get no limit (inf). Cached; refreshed when
-        the store changed by an eighth of its size (at least 64 changes).
+        Refreshed when the store changed by an eighth of its size (at least 64 changes).
         """
         store = self.model.transitions
         cached = self._spread
-        if cached is not None and store.version - cached[0] <= max(64, len(store) // 8):
-            return cached[1], cached[2]
-        n_a, dim = self.model.omega.n_actions, self.model.dim
-        means = np.zeros((n_a, dim))
-        limits = np.full((n_a, dim), np.inf)
-        deltas, actions = store.deltas, store.actions
-        for a in range(n_a):
-            mine = deltas[actions == a]
-            if len(mine) < _MIN_SPREAD_EVIDENCE:
-                continue
-            means[a] = mine.mean(axis=0)
-            residual = np.abs(mine - means[a])
-            rms = np.sqrt(np.mean(residual * residual, axis=0))
-            usual = np.quantile(residual, _USUAL_QUANTILE, axis=0)
-            limits[a] = np.maximum(self.config.jump_factor * rms, _USUAL_MARGIN * usual)
-            limits[a] += 1e-9 * (1.0 + np.abs(means[a]))
-        self._spread = (store.version, means.tolist(), limits.tolist())
-        return self._spread[1], self._spread[2]
+        if cached is None or store.version - cached[0] > max(64, len(store) // 8):
+            means, limits = change_spread(store, self.model.omega.n_actions, self.model.dim,
+                                          self.config.jump_factor)
+            self._spread = cached = (store.version, means, limits)
+        return cached[1], cached[2]
 
     def _begin(self, s: FloatArray, d_z: float) -> None:
         self._reset_recovery()

@@ -174,14 +174,14 @@ def brute_force_costs(plan, fit, state):
             for step in range(cfg.hold):
                 act = a if step == 0 or cfg.between == 'hold' else n
                 s = fit.predict(s, np.array([act]))
-                path += plan._distance_to_safety(s)[0]
-                running += plan._penalties(s)[0]
+                path += plan.cost.distance_to_safety(s)[0]
+                running += plan.cost.penalties(s)[0]
         for _ in range(cfg.tail):
             s = fit.predict(s, np.array([n]))
-            path += plan._distance_to_safety(s)[0]
-            running += plan._penalties(s)[0]
+            path += plan.cost.distance_to_safety(s)[0]
+            running += plan.cost.penalties(s)[0]
         steps = cfg.horizon * cfg.hold + cfg.tail
-        costs.append(plan._distance_to_safety(s)[0] + cfg.path_weight * path / steps + running)
+        costs.append(plan.cost.distance_to_safety(s)[0] + cfg.path_weight * path / steps + running)
     return np.array(costs)
 
 
