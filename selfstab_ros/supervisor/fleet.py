@@ -167,16 +167,16 @@ def robot_namespaces(names: Sequence[str]) -> list[str]:
 
     """
     if not names:
-        raise ConfigError('fleet: robots is empty; list the robot namespaces, e.g. [r0, r1]')
+        raise ConfigError('robots is empty; list the robot namespaces, e.g. [r0, r1]')
     out: list[str] = []
     for name in names:
         ns = '/' + str(name).strip().strip('/')
         tokens = ns[1:].split('/')
         if ns == '/' or not all(t and (t[0].isalpha() or t[0] == '_')
                                 and all(c.isalnum() or c == '_' for c in t) for t in tokens):
-            raise ConfigError(f'fleet: robots entry {name!r} is not a ROS namespace')
+            raise ConfigError(f'robots entry {name!r} is not a ROS namespace')
         if ns in out:
-            raise ConfigError(f'fleet: robots lists {ns} twice')
+            raise ConfigError(f'robots lists {ns} twice')
         out.append(ns)
     return out
 
@@ -207,7 +207,7 @@ class Fleet:
                 description='executor of every robot: ' + ', '.join(EXECUTORS),
                 read_only=True)).value
         if kind not in EXECUTORS:
-            raise ConfigError(f'fleet: fleet_executor must be one of {list(EXECUTORS)}, '
+            raise ConfigError(f'fleet_executor must be one of {list(EXECUTORS)}, '
                               f'got {kind!r}')
         self.executor_kind = str(kind)
         self.namespaces = robot_namespaces([n for n in declared if n])
