@@ -31,7 +31,7 @@ ALLOWED: set[tuple[str, str]] = set()
 PURE = ('selfstab_ros', 'selfstab_ros.core', 'selfstab_ros.core.*', 'selfstab_ros.worlds',
         'selfstab_ros.worlds.*', 'selfstab_ros.supervisor.arbiter',
         'selfstab_ros.supervisor.arbiter_parts', 'selfstab_ros.supervisor.status',
-        'selfstab_ros.resources',
+        'selfstab_ros.supervisor.cdr', 'selfstab_ros.resources',
         'selfstab_ros.recording.' + '{adaptive_qos,bag,bagmeta,counting,errors,fuzz,mcapfile,'
         'playback,qos,reader,records,reindex,schemas,writer}')
 #: top-level packages no pure module may import: ROS (rclpy, messages) and physics
