@@ -667,6 +667,34 @@ class PlanCost:
         return cost
 
 
+class _Accrued:
+    """The running cost of every node of a rollout tree: summed d_Z (path) and penalties."""
+
+    __slots__ = ('_cost', 'path', 'running')
+
+    def __init__(self, cost: PlanCost) -> None:
+        self._cost = cost
+        self.path: FloatArray = np.zeros(1)
+        self.running: FloatArray = np.zeros(1)
+
+    def branch(self, n: int) -> None:
+        """Give each node's n children their parent's sums."""
+        self.path = np.repeat(self.path, n)
+        self.running = np.repeat(self.running, n)
+
+    def add(self, flat: FloatArray) -> None:
+        """Add the cost of one predicted state per node."""
+        self.path = self.path + self._cost.distance_to_safety(flat)
+        self.running = self.running + self._cost.penalties(flat)
+
+    def result(self, states: FloatArray, path_weight: float, steps: int
+               ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Return (costs, terminal d_Z, penalties) with the leaves at ``states``."""
+        terminal = self._cost.distance_to_safety(states)
+        costs: FloatArray = terminal + path_weight * self.path / steps + self.running
+        return costs, terminal, self.running
+
+
 class PlanStrategy:
     """Short-horizon recovery planning on a local model of the recorded transitions.
 
@@ -836,35 +864,25 @@ class PlanStrategy:
         dim = len(state)
         behaviour = n_actions  # the fit's extra row, when asked for
         states = state[None, :]
-        running = np.zeros(1)
-        path = np.zeros(1)
-
-        def account(flat: FloatArray) -> None:
-            nonlocal path, running
-            path = path + self._distance_to_safety(flat)
-            running = running + self._penalties(flat)
+        acc = _Accrued(self.cost)
 
         for _ in range(cfg.horizon):
             children = np.broadcast_to(states[:, None, :], (len(states), n_actions, dim))
-            running = np.repeat(running, n_actions)
-            path = np.repeat(path, n_actions)
+            acc.branch(n_actions)
             children = fit.step_each(children)
-            account(children.reshape(-1, dim))
+            acc.add(children.reshape(-1, dim))
             for _ in range(cfg.hold - 1):
                 if cfg.between == 'hold':
                     children = fit.step_each(children)
                 else:
                     children = fit.step_action(children.reshape(-1, dim), behaviour).reshape(
                         children.shape)
-                account(children.reshape(-1, dim))
+                acc.add(children.reshape(-1, dim))
             states = children.reshape(-1, dim)
         for _ in range(cfg.tail):
             states = fit.step_action(states, behaviour)
-            account(states)
-        terminal = self._distance_to_safety(states)
-        steps = cfg.horizon * cfg.hold + cfg.tail
-        costs: FloatArray = terminal + cfg.path_weight * path / steps + running
-        return costs, terminal, running
+            acc.add(states)
+        return acc.result(states, cfg.path_weight, cfg.horizon * cfg.hold + cfg.tail)
 
     def _nominal_then_behaviour(self, fit: LocalFit, state: FloatArray, nominal: int, *,
                                 policy: NominalModel | None = None,
@@ -909,13 +927,7 @@ class PlanStrategy:
         node_fit = np.zeros(1, dtype=np.int64)
         low, high = fit.low, fit.high
         states = state[None, :]
-        running = np.zeros(1)
-        path = np.zeros(1)
-
-        def account(flat: FloatArray) -> None:
-            nonlocal path, running
-            path = path + self._distance_to_safety(flat)
-            running = running + self._penalties(flat)
+        acc = _Accrued(self.cost)
 
         def step(children: FloatArray, g: FloatArray, b: FloatArray) -> FloatArray:
             out: FloatArray = np.clip(np.einsum('pad,pade->pae', children, g) + b, low, high)
@@ -932,27 +944,23 @@ class PlanStrategy:
             g_all, b_all = gains[node_fit], biases[node_fit]
             g, b = g_all[:, :n_actions], b_all[:, :n_actions]
             children = np.broadcast_to(states[:, None, :], (len(states), n_actions, dim))
-            running = np.repeat(running, n_actions)
-            path = np.repeat(path, n_actions)
+            acc.branch(n_actions)
             children = step(children, g, b)
-            account(children.reshape(-1, dim))
+            acc.add(children.reshape(-1, dim))
             if cfg.hold > 1 and cfg.between == 'behaviour':
                 g = np.broadcast_to(g_all[:, n_actions:n_actions + 1], g.shape)
                 b = np.broadcast_to(b_all[:, n_actions:n_actions + 1], b.shape)
             for _ in range(cfg.hold - 1):
                 children = step(children, g, b)
-                account(children.reshape(-1, dim))
+                acc.add(children.reshape(-1, dim))
             node_fit = np.repeat(node_fit, n_actions)  # a child steps with its parent's fit
             states = children.reshape(-1, dim)
         g_all, b_all = gains[node_fit], biases[node_fit]
         for _ in range(cfg.tail):
             states = np.clip(np.einsum('pd,pde->pe', states, g_all[:, n_actions])
                              + b_all[:, n_actions], low, high)
-            account(states)
-        terminal = self._distance_to_safety(states)
-        steps = cfg.horizon * cfg.hold + cfg.tail
-        costs: FloatArray = terminal + cfg.path_weight * path / steps + running
-        return costs, terminal, running
+            acc.add(states)
+        return acc.result(states, cfg.path_weight, cfg.horizon * cfg.hold + cfg.tail)
 
     def _nudge(self, action: int, state: FloatArray, target: FloatArray) -> Nudge:
         omega = self.model.omega

@@ -33,7 +33,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
@@ -41,7 +40,7 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.transitions import TransitionStore
-from selfstab_ros.experiments.lander import bootstrap_ci, safe_region
+from selfstab_ros.experiments.lander import MODELS_DIR, bootstrap_ci, safe_region
 from selfstab_ros.learning.lander_envs import (
     ACTIONS,
     ENV_KINDS,
@@ -57,7 +56,6 @@ from selfstab_ros.learning.mlp_policy import MlpPolicy
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
 
-MODELS_DIR = resources.find('config/models')
 POLICIES = ('dqn', 'early', 'heuristic')
 STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm')
 #: How an excursion not brought back inside ended (:func:`endings`).
