@@ -13,6 +13,7 @@ ROS domain of its own before anything touches DDS.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import signal
@@ -31,13 +32,19 @@ from selfstab_ros import resources
 from selfstab_ros.core.excursions import Excursion
 from selfstab_ros.core.excursions import summarize as summarize_excursions
 
-CONFIG = resources.find('config')
-ROOT = CONFIG.parent  # the checkout, or the share when installed: the processes' cwd
+
+@functools.cache
+def config_dir() -> Path:
+    """The shipped ``config/`` folder, looked up (:func:`selfstab_ros.resources.find`) on use.
+
+    Its parent (the checkout, or the share when installed) is the processes' cwd.
+    """
+    return resources.find('config')
+
 
 #: what each world's nodes run with beyond their YAML and defaults; the headers print these.
 POLICY = {'maze': 'qtable', 'lander': 'heuristic'}
-SUPERVISOR_YAML = {'maze': CONFIG / 'supervisor_grid.yaml',
-                   'lander': CONFIG / 'supervisor_lander.yaml'}
+SUPERVISOR_YAML = {'maze': 'supervisor_grid.yaml', 'lander': 'supervisor_lander.yaml'}
 # A slow watchdog: in paired mode it stops at once when state 0 has come but its nominal not
 # yet, and that stop would answer state 0 in place of the paired command.
 SUPERVISOR = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
@@ -51,7 +58,7 @@ def supervisor_settings(world: str) -> dict[str, Any]:
     """Return the supervisor parameters a run of ``world`` gets: its YAML and the overrides."""
     import yaml
 
-    with open(SUPERVISOR_YAML[world], encoding='utf-8') as f:
+    with open(config_dir() / SUPERVISOR_YAML[world], encoding='utf-8') as f:
         params = dict(yaml.safe_load(f)['/**']['ros__parameters'])
     params.update(SUPERVISOR)
     if world == 'lander':
@@ -100,8 +107,8 @@ def _start(module: str, args: list[str], log: Path) -> subprocess.Popen:
     # Like the console script ``ros2 run`` starts: import the module, call its main().
     out = open(log, 'wb')  # noqa: SIM115 -- the child owns it; closed right after
     proc = subprocess.Popen([sys.executable, '-c', f'from {module} import main; main()',
-                             '--ros-args', *args], cwd=ROOT, env=dict(os.environ), stdout=out,
-                            stderr=subprocess.STDOUT)
+                             '--ros-args', *args], cwd=config_dir().parent,
+                            env=dict(os.environ), stdout=out, stderr=subprocess.STDOUT)
     out.close()
     proc.log = log  # type: ignore[attr-defined]
     return proc
@@ -134,10 +141,10 @@ def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: P
     run.procs.append(_start('sim_bridge.policy_node', ns + _params(
         {'world': run.world, 'layout': layout, 'seed': seed, 'policy': POLICY[run.world]}),
         logs / f'{tag}_policy.log'))
-    yaml = SUPERVISOR_YAML[run.world]
+    yaml = config_dir() / SUPERVISOR_YAML[run.world]
     sup: dict[str, Any] = {**SUPERVISOR, 'enabled': run.supervised}
     if run.world == 'maze':
-        sup['model_path'] = str(CONFIG / 'models' / f'maze_{layout}_model.npz')
+        sup['model_path'] = str(config_dir() / 'models' / f'maze_{layout}_model.npz')
     else:
         sup.update({'model_path': str(model), **LANDER_SUPERVISOR})
     run.procs.append(_start('selfstab_ros.supervisor.node',

@@ -22,13 +22,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--out', type=Path, default=defaults.out)
     p.add_argument('--quick', action='store_true', help='10 episodes, 20 recorded')
     args = p.parse_args(list(argv) if argv is not None else None)
-    options = experiment.Options(
-        episodes=10 if args.quick else args.episodes, seed=args.seed,
-        record_episodes=20 if args.quick else args.record_episodes,
-        shove_probability=args.shove_probability, out=args.out)
     try:
+        options = experiment.Options(
+            episodes=10 if args.quick else args.episodes, seed=args.seed,
+            record_episodes=20 if args.quick else args.record_episodes,
+            shove_probability=args.shove_probability, out=args.out)
         print(experiment.run(options))
     except (SelfStabError, OSError) as exc:
         print(f'selfstab experiment holonomic: {exc}', file=sys.stderr)
-        return 1
+        return 2
     return 0

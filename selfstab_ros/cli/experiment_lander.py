@@ -81,5 +81,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(experiment.run(_options(args)))
     except (SelfStabError, OSError) as exc:
         print(f'selfstab experiment lander: {exc}', file=sys.stderr)
-        return 1
+        return 2
     return 0

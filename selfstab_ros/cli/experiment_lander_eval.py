@@ -59,5 +59,5 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(le.run(options))
     except (SelfStabError, OSError) as exc:
         print(f'selfstab experiment lander-eval: {exc}', file=sys.stderr)
-        return 1
+        return 2
     return 0

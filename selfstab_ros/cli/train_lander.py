@@ -38,6 +38,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                 progress=not args.no_progress)).to_text()
     except (SelfStabError, OSError) as exc:
         print(f'selfstab train lander: {exc}', file=sys.stderr)
-        return 1
+        return 2
     print(text)
     return 0

@@ -15,20 +15,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog='selfstab train maze', description=tool.__doc__)
     parser.add_argument('--layout', default='both',
                         help='open, walls, both, or a layout file path (default both)')
-    parser.add_argument('--config', default=str(tool.DEFAULT_CONFIG), help='hyperparameter YAML')
-    parser.add_argument('--out', default=str(tool.DEFAULT_OUT), help='output directory')
+    parser.add_argument('--config', default=None,
+                        help='hyperparameter YAML (default: config/maze_training.yaml)')
+    parser.add_argument('--out', default=None,
+                        help='output directory (default: the shipped config/models)')
     parser.add_argument('--seed', type=int, default=None, help='override the config seed')
     parser.add_argument('--episodes', type=int, default=None, help='override the episodes')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
-        config = tool.load_config(args.config)
+        config = tool.load_config(args.config or tool.default_config())
+        out = args.out or tool.default_out()
         overrides = {k: v for k, v in (('seed', args.seed), ('episodes', args.episodes))
                      if v is not None}
         if overrides:
             config = dataclasses.replace(config, **overrides)
         for name in ['open', 'walls'] if args.layout == 'both' else [args.layout]:
-            done = tool.train_layout(name, config, args.out, progress=not args.no_progress)
+            done = tool.train_layout(name, config, out, progress=not args.no_progress)
             print(tool.summary(done.result))
             print(f'wrote {done.qtable_path} and {done.model_path}\n')
     except SelfStabError as exc:

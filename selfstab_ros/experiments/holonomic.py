@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.excursions import ExcursionTracker
 from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
@@ -183,6 +184,21 @@ class Options:
     record_episodes: int = 100
     shove_probability: float = 0.02
     out: Path = Path('out/holonomic')
+
+    def __post_init__(self) -> None:
+        """Refuse a value the comparison cannot run with.
+
+        Raises:
+            ConfigError: fewer than one episode or recorded episode, or a shove
+                probability outside [0, 1].
+
+        """
+        if self.episodes < 1 or self.record_episodes < 1:
+            raise ConfigError(f'episodes and record_episodes must be >= 1, got '
+                              f'{self.episodes} and {self.record_episodes}')
+        if not 0.0 <= self.shove_probability <= 1.0:
+            raise ConfigError(f'shove_probability must be in [0, 1], got '
+                              f'{self.shove_probability}')
 
 
 def run(options: Options) -> str:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import json
 import math
 import sys
@@ -48,12 +49,30 @@ from selfstab_ros.learning.mlp_policy import MlpPolicy
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
 
-MODELS_DIR = resources.find('config/models')
 FULL_LAMBDAS = (0.01, 0.03, 0.1, 0.2, 0.3, 0.5, 1.0)
 FULL_NUS = (1, 2, 5, 10, 25, 100)
 QUICK_LAMBDAS = (0.02, 0.2, 1.0)
 QUICK_NUS = (1, 10)
 WEIGHTINGS = ('x', 'all')
+
+
+@functools.cache
+def models_dir() -> Path:
+    """The shipped models' folder, looked up (:func:`selfstab_ros.resources.find`) on use.
+
+    Raises:
+        ResourceNotFoundError: it is nowhere; the message lists where it looked.
+
+    """
+    return resources.find('config/models')
+
+
+def __getattr__(name: str) -> Path:
+    # MODELS_DIR, the constant models_dir() replaces, still resolves (on first use, not at
+    # import: importing must not need the data).
+    if name == 'MODELS_DIR':
+        return models_dir()
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 BOOTSTRAP = 2000
 
 
@@ -391,7 +410,7 @@ def load_policies(env: Any, env_kind: str, names: Sequence[str],
     out: dict[str, Policy] = {}
     for name in names:
         if name == 'dqn':
-            out[name] = MlpPolicy.load(policy_file or MODELS_DIR / f'lander_{env_kind}_dqn.npz')
+            out[name] = MlpPolicy.load(policy_file or models_dir() / f'lander_{env_kind}_dqn.npz')
         elif name == 'heuristic':
             out[name] = heuristic_policy(env)
         else:
@@ -448,7 +467,7 @@ def run(options: Options) -> str:
     env = make_env(options.env)
     policies = load_policies(env, options.env, policy_names, options.policy_file)
     model = SafetyModel.load(options.safety_file
-                             or MODELS_DIR / f'lander_{options.env}_safety.npz')
+                             or models_dir() / f'lander_{options.env}_safety.npz')
     model = model.with_regions(legitimate=legitimate_region(env))
     seeds = [options.seed + i for i in range(episodes)]
     variants = [Variant(p, s, w) for p in policy_names for s in strategies for w in weightings]

@@ -40,7 +40,7 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.transitions import TransitionStore
-from selfstab_ros.experiments.lander import MODELS_DIR, bootstrap_ci, safe_region
+from selfstab_ros.experiments.lander import bootstrap_ci, models_dir, safe_region
 from selfstab_ros.learning.lander_envs import (
     ACTIONS,
     ENV_KINDS,
@@ -172,7 +172,7 @@ LANDER_PLANNER = PlannerConfig(
 
 def lander_model(env: Any, env_kind: str, lam: float) -> SafetyModel:
     """Return the shipped safety model with L from the env and Z = |x| <= lam, metric on x."""
-    model = SafetyModel.load(MODELS_DIR / f'lander_{env_kind}_safety.npz')
+    model = SafetyModel.load(models_dir() / f'lander_{env_kind}_safety.npz')
     legit = legitimate_region(env)
     metric = Metric(1.0, tuple(1.0 if i == 0 else 0.0 for i in range(len(STATE_NAMES))))
     return model.with_regions(legitimate=legit, safe=safe_region(lam, legit), metric=metric)
@@ -181,9 +181,9 @@ def lander_model(env: Any, env_kind: str, lam: float) -> SafetyModel:
 def load_policy(env: Any, env_kind: str, name: str) -> Policy:
     """Return a nominal policy: ``dqn`` (shipped), ``early`` (120k-step checkpoint), heuristic."""
     if name == 'dqn':
-        return MlpPolicy.load(MODELS_DIR / f'lander_{env_kind}_dqn.npz')
+        return MlpPolicy.load(models_dir() / f'lander_{env_kind}_dqn.npz')
     if name == 'early':
-        return MlpPolicy.load(MODELS_DIR / f'lander_{env_kind}_dqn_early.npz')
+        return MlpPolicy.load(models_dir() / f'lander_{env_kind}_dqn_early.npz')
     if name == 'heuristic':
         return heuristic_policy(env)
     raise ConfigError(f'unknown policy {name!r}; choose from {list(POLICIES)}')

@@ -15,7 +15,7 @@ import json
 import math
 import random
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +33,7 @@ from selfstab_ros.experiments.maze_results import (
     ScenarioResult,
 )
 from selfstab_ros.learning.qlearning import QTable
-from selfstab_ros.learning.train_maze import DEFAULT_OUT as MODELS_DIR
-from selfstab_ros.learning.train_maze import artifact_paths
+from selfstab_ros.learning.train_maze import artifact_paths, default_out
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 from selfstab_ros.worlds.maze import (
     OUTCOME_ILLEGITIMATE,
@@ -69,7 +68,7 @@ class ExperimentConfig:
     seed: int = 0
     layouts: tuple[str, ...] = ('open', 'walls')
     params: MazeParams = MazeParams()
-    models: Path = MODELS_DIR
+    models: Path = field(default_factory=default_out)
     block_after: int = StabilizerConfig.block_after
 
 

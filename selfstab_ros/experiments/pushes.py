@@ -85,12 +85,12 @@ def run(options: Options, echo: Callable[[str], None] | None = None) -> list[dic
 
     Returns the rows: ``detection``'s counts with the weighting under ``weights``.
     """
-    from selfstab_ros.experiments.lander import MODELS_DIR, metric_for, safe_region
+    from selfstab_ros.experiments.lander import metric_for, models_dir, safe_region
     from selfstab_ros.learning.lander_envs import Gust, heuristic_policy, make_env
     say = echo or (lambda line: None)
     env = make_env('gym')
     policy = heuristic_policy(env)
-    base = SafetyModel.load(MODELS_DIR / 'lander_gym_safety.npz')
+    base = SafetyModel.load(models_dir() / 'lander_gym_safety.npz')
     store = record_store(env, policy, range(10_000, 10_000 + options.record_episodes),
                          np.random.default_rng(0))
     gust = Gust(options.gust_probability, 0.2, 0.5)

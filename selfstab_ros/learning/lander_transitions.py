@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.experiments.lander import models_dir as shipped_models_dir
 from selfstab_ros.experiments.lander_eval import (
-    MODELS_DIR,
     POLICIES,
     SCENARIOS,
     load_policy,
@@ -48,7 +48,7 @@ class Options:
     envs: tuple[str, ...] = ENV_KINDS
     episodes: int = 200
     capacity: int = 20_000
-    models_dir: Path = MODELS_DIR
+    models_dir: Path = field(default_factory=shipped_models_dir)
 
 
 def run(options: Options, echo: Callable[[str], None] | None = None) -> list[Path]:

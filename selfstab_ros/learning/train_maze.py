@@ -5,6 +5,7 @@ learned Omega in the shape of the paper's Table 1.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,8 +16,37 @@ from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.learning.qlearning import QLearningConfig, TrainingResult, train
 from selfstab_ros.worlds.maze import load_layout
 
-DEFAULT_CONFIG = resources.find('config/maze_training.yaml')
-DEFAULT_OUT = resources.find('config/models')
+
+@functools.cache
+def default_config() -> Path:
+    """The shipped hyperparameter YAML, looked up (:func:`selfstab_ros.resources.find`) on use.
+
+    Raises:
+        ResourceNotFoundError: it is nowhere; the message lists where it looked.
+
+    """
+    return resources.find('config/maze_training.yaml')
+
+
+@functools.cache
+def default_out() -> Path:
+    """The shipped models' folder, looked up (:func:`selfstab_ros.resources.find`) on use.
+
+    Raises:
+        ResourceNotFoundError: it is nowhere; the message lists where it looked.
+
+    """
+    return resources.find('config/models')
+
+
+def __getattr__(name: str) -> Path:
+    # DEFAULT_CONFIG and DEFAULT_OUT, the constants these functions replace, still resolve
+    # (on first use, not at import: importing must not need the data).
+    if name == 'DEFAULT_CONFIG':
+        return default_config()
+    if name == 'DEFAULT_OUT':
+        return default_out()
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
 
 def load_config(path: str | Path) -> QLearningConfig:

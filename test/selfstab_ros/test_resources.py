@@ -75,3 +75,64 @@ def test_the_lookup_imports_no_ros():
     code = ('import sys, selfstab_ros.resources, selfstab_ros.ros.params; '
             'sys.exit(int("rclpy" in sys.modules or "ament_index_python" in sys.modules))')
     assert subprocess.run([sys.executable, '-c', code], cwd=ROOT, timeout=60).returncode == 0
+
+
+#: Imported first by the hidden-checkout run (``sitecustomize`` on PYTHONPATH): drops every
+#: sys.path entry holding a source tree's selfstab_ros but the copy (as test_packaging's guard).
+HIDE_CHECKOUT = """import os, sys
+keep = os.environ['SELFSTAB_COPY']
+sys.path[:] = [p for p in sys.path if p == keep or not os.path.isfile(
+    os.path.join(p or os.getcwd(), 'selfstab_ros', '__init__.py'))]
+"""
+
+#: Modules that once called ``resources.find`` at import time.
+LAZY_MODULES = ('selfstab_ros.experiments.lander', 'selfstab_ros.experiments.lander_eval',
+                'selfstab_ros.experiments.maze', 'selfstab_ros.experiments.pushes',
+                'selfstab_ros.learning.train_maze', 'selfstab_ros.learning.lander_transitions',
+                'sim_bridge.demo')
+
+
+def without_data(tmp_path: Path) -> tuple[dict[str, str], Path]:
+    """An environment whose selfstab_ros is a copy of the code alone: no checkout, no share.
+
+    The copy holds ``selfstab_ros/`` and ``sim_bridge/`` but no ``package.xml`` and no
+    ``config/``; ``SELFSTAB_DATA`` is an empty folder. Returns the environment and that folder.
+    """
+    import os
+    import shutil
+    copy = tmp_path / 'code'
+    for package in ('selfstab_ros', 'sim_bridge'):
+        shutil.copytree(ROOT / package, copy / package,
+                        ignore=shutil.ignore_patterns('__pycache__'))
+    guard = tmp_path / 'guard'
+    guard.mkdir()
+    (guard / 'sitecustomize.py').write_text(HIDE_CHECKOUT)
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    env = {k: v for k, v in os.environ.items() if k not in ('PYTHONPATH', 'AMENT_PREFIX_PATH')}
+    env.update(PYTHONPATH=f'{guard}{os.pathsep}{copy}', SELFSTAB_COPY=str(copy),
+               SELFSTAB_DATA=str(empty), AMENT_PREFIX_PATH='')
+    return env, empty
+
+
+def test_importing_needs_no_data_and_the_command_says_where_it_looked(tmp_path):
+    env, empty = without_data(tmp_path)
+    probe = ('import importlib, sys; from selfstab_ros import resources; '
+             f'[importlib.import_module(m) for m in {LAZY_MODULES!r}]; '
+             'print(resources.checkout_root()); print(sys.modules["selfstab_ros"].__file__)')
+    result = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True,
+                            env=env, cwd=tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr
+    checkout, where = result.stdout.split('\n')[:2]
+    assert checkout == 'None' and where.startswith(str(tmp_path / 'code')), result.stdout
+    # The lookup happens when the data is used: the command fails with one line naming the
+    # places it looked, and the exit code of a bad value.
+    cases = [(['train', 'maze', '--layout', 'open'], 'config/maze_training.yaml'),
+             (['train', 'lander-transitions', '--envs', 'gym'], 'config/models')]
+    for args, relative in cases:
+        run = subprocess.run([sys.executable, '-m', 'selfstab_ros.cli', *args],
+                             capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+        lines = run.stderr.strip().splitlines()
+        assert run.returncode == 2 and len(lines) == 1, (args, run.stderr)
+        assert f'cannot find {relative}: looked in {empty / relative}' in lines[0], lines
+        assert 'SELFSTAB_DATA' in lines[0] and 'Traceback' not in run.stderr
