@@ -301,6 +301,18 @@ def _scores(run: Run) -> str:
     return f'{statistics.fmean(s):.1f} +- {std:.1f} [{min(s):.0f}, {max(s):.0f}]'
 
 
+#: Why the supervisor stops before its first state: not active yet, or no state yet. Its one
+#: start-up stop event goes out while the demo's subscriber may still be being discovered, so
+#: the demo sees it or not; the summary counts only the stops once states flow.
+STARTUP_STOP_REASONS = ('unconfigured', 'inactive: configured', 'no state received yet')
+
+
+def running_stops(events: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Return the supervisor's stop events after its first state (not the start-up stop)."""
+    return [e for e in events
+            if e['kind'] == 'stop' and not str(e['reason']).startswith(STARTUP_STOP_REASONS)]
+
+
 def summarize(world: str, ss: Run, rl: Run, describe: str) -> str:
     """Return the side-by-side summary of one world, from the reports the runs received."""
     lines = [f'== {world}: {describe}', f'{"":34}{"RL + SS":>31}{"RL only":>31}']
@@ -349,10 +361,9 @@ def summarize(world: str, ss: Run, rl: Run, describe: str) -> str:
             return '-' if math.isnan(t) else f'{t:.1f}'
         row('  mean steps outside, when back', mean_back(ss), mean_back(rl))
     ended = [e for e in ss.events if e['kind'] == 'ended']
-    stops = [e for e in ss.events if e['kind'] == 'stop']
     row('supervisor: recoveries ended', len(ended), '(disabled)')
     row('supervisor: nudges', sum(int(e.get('nudges') or 0) for e in ended), '(disabled)')
-    row('supervisor: stop events', len(stops), '(disabled)')
+    row('supervisor: stops after 1st state', len(running_stops(ss.events)), '(disabled)')
     for run in (ss, rl):
         took = (run.finished or time.monotonic()) - run.started
         lines.append(f'{run.label}: {run.states} states in {took:.1f} s '

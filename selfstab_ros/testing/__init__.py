@@ -1,5 +1,8 @@
 """Test support: a private rclpy context and executor, node processes, a maze-like model.
 
+``LockStep`` and ``wait_until_active`` talk to a ``paired`` supervisor as the lock-step bridge
+does: once it is active, state k then nominal k, one command back per pair.
+
 Used by this package's tests and benchmarks and usable by a robot stack's own: nodes built
 with ``context=harness.context`` never meet another test's nodes in the same process.
 :mod:`selfstab_ros.testing.synthetic` writes a seeded, supervised grid run to MCAP (the what-if,
@@ -73,6 +76,81 @@ class RosHarness:
         self.nodes.clear()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+
+
+def wait_until_active(node: Any, executor: Any, supervisor: str,
+                      timeout: float = DEFAULT_TIMEOUT) -> None:
+    """Spin until the lifecycle node ``supervisor`` (full name) answers ``~/get_state``: active.
+
+    Seeing the stop command is no such sign: an unconfigured supervisor publishes it too, and
+    it ignores input until configured, so a pair sent then loses its first half.
+    """
+    from lifecycle_msgs.srv import GetState
+    client = node.create_client(GetState, f'{supervisor}/get_state')
+    deadline = time.monotonic() + timeout
+    try:
+        while True:
+            left = max(deadline - time.monotonic(), 0.0)
+            spin_executor_until(executor, client.service_is_ready, left,
+                                f'{supervisor}/get_state')
+            future = client.call_async(GetState.Request())
+            spin_executor_until(executor, future.done, max(deadline - time.monotonic(), 0.0),
+                                f'the answer of {supervisor}/get_state')
+            label = future.result().current_state.label
+            if label == 'active':
+                return
+            if time.monotonic() > deadline:
+                raise AssertionError(f'{supervisor} still {label} after {timeout} s')
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        node.destroy_client(client)
+
+
+class LockStep:
+    """The policy's half of the ``paired`` trigger's lock-step protocol: state k, then nominal k.
+
+    The order the supervisor's pairing is built for (docs/arbiter.md): a state waiting for its
+    first nominal gets ``nominal_timeout`` before the watchdog stops, and a state left over
+    from a broken pair is replaced by the next state instead of being paired with the next
+    nominal. ``cmds`` is the list the test's ``cmd`` subscription appends to; ``value`` turns
+    one entry into what :meth:`send` returns.
+    """
+
+    def __init__(self, executor: Any, state_pub: Any, nominal_pub: Any, cmds: list[Any], *,
+                 value: Callable[[Any], Any] = lambda cmd: cmd,
+                 timeout: float = DEFAULT_TIMEOUT) -> None:
+        """Send through ``state_pub`` and ``nominal_pub``; read the answers from ``cmds``."""
+        self.executor = executor
+        self.state_pub = state_pub
+        self.nominal_pub = nominal_pub
+        self.cmds = cmds
+        self.value = value
+        self.timeout = timeout
+
+    def _publish(self, state: Any, nominal: Any) -> int:
+        n = len(self.cmds)
+        self.state_pub.publish(state)
+        if nominal is not None:
+            self.nominal_pub.publish(nominal)
+        return n
+
+    def sync(self, state: Any, nominal: Any, expect: Any) -> None:
+        """Send one pair and spin until ``expect`` is among the commands that came after it.
+
+        The first pair after activation: the watchdog's stops may come before its answer
+        (published earlier by the same writer, so never after it); once this returns, every
+        command before the answer has arrived.
+        """
+        n = self._publish(state, nominal)
+        spin_executor_until(self.executor, lambda: expect in map(self.value, self.cmds[n:]),
+                            self.timeout, f'the answer {expect!r} to the first pair')
+
+    def send(self, state: Any, nominal: Any) -> Any:
+        """Send one pair (``nominal`` None: the state alone); return the next command's value."""
+        n = self._publish(state, nominal)
+        spin_executor_until(self.executor, lambda: len(self.cmds) > n, self.timeout,
+                            'a cmd')
+        return self.value(self.cmds[n])
 
 
 #: N S E W as (row, column) changes; N decreases the row.

@@ -20,6 +20,8 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from sim_bridge.demo import STARTUP_STOP_REASONS
+
 ROOT = Path(__file__).resolve().parents[2]
 EPISODES = 3
 NS = '/maze_ss'
@@ -150,10 +152,13 @@ def test_the_summary_table_agrees_with_the_recorded_data(demo):
     ended = [e for e in events if e['kind'] == 'ended']
     assert rows['supervisor: recoveries ended'] == str(len(ended)) and ended
     assert rows['supervisor: nudges'] == str(sum(int(e['nudges'] or 0) for e in ended))
-    # The startup stop ('no state received yet') goes out while the demo's own subscriber and the
-    # recorder are still being discovered, so either may miss it; every later one both see.
+    # Stops once states flow, counted exactly: the recording's stop events logged after the
+    # first state (the start-up stop before it reaches the demo's subscriber only when that was
+    # discovered in time, so the row leaves it out, by its reason).
     first_state = times[f'{NS}/state'][0]
-    stop_times = [t for e, t in zip(events, times[f'{NS}/supervisor_events'])
-                  if e['kind'] == 'stop']
-    later = sum(t > first_state for t in stop_times)
-    assert int(rows['supervisor: stop events']) in {later, later + 1}
+    stamped = list(zip(events, times[f'{NS}/supervisor_events']))
+    after = [e for e, t in stamped if e['kind'] == 'stop' and t > first_state]
+    before = [e for e, t in stamped if e['kind'] == 'stop' and t <= first_state]
+    assert rows['supervisor: stops after 1st state'] == str(len(after))
+    assert all(e['reason'].startswith(STARTUP_STOP_REASONS) for e in before), before
+    assert not any(e['reason'].startswith(STARTUP_STOP_REASONS) for e in after), after

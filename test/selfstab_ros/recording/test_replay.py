@@ -47,27 +47,32 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path, trend: Callable)
     node = Node('replay_listener', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
+    # The pace is read from each message's source timestamp (when the player published it),
+    # not from when this process got round to its callback: a stall of the listener delays
+    # the callbacks, not the player's publications.
     got: list[tuple[float, int]] = []
     other: list[str] = []
-    clock: list[int] = []
-    node.create_subscription(Int32, 'replay_int', lambda m: got.append(
-        (time.perf_counter(), m.data)), QoSProfile(depth=100))
-    node.create_subscription(String, 'replay_other', lambda m: other.append(m.data), 10)
-    clock_at: list[float] = []
+    clock: list[tuple[float, int]] = []
 
-    def on_clock(m: Clock) -> None:
-        clock.append(m.clock.sec * 10**9 + m.clock.nanosec)
-        clock_at.append(time.perf_counter())
-    node.create_subscription(Clock, '/clock', on_clock, 100)
+    def sent(info: dict) -> float:
+        return info['source_timestamp'] / 1e9
+
+    node.create_subscription(Int32, 'replay_int', lambda m, info: got.append(
+        (sent(info), m.data)), QoSProfile(depth=100))
+    node.create_subscription(String, 'replay_other', lambda m: other.append(m.data), 10)
+    node.create_subscription(Clock, '/clock', lambda m, info: clock.append(
+        (sent(info), m.clock.sec * 10**9 + m.clock.nanosec)), 100)
     proc = subprocess.Popen(
         [sys.executable, '-m', 'selfstab_ros.cli', 'replay', str(path), '--rate', '2',
          '--topics', '/replay_int', '--clock', '50', '--wait-for-subscribers', '15'],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
-        end = time.monotonic() + 30
-        while proc.poll() is None and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.005)
-        for _ in range(20):
+        # Until the player has exited and what it published is here: it waits for each
+        # reliable subscriber's acknowledgement before exiting, so all N are queued here by
+        # then (acknowledged, not yet taken by the executor), and /clock ticked all along.
+        end = time.monotonic() + 60
+        while ((proc.poll() is None or len(got) < N or len(clock) < 15)
+               and time.monotonic() < end):
             ex.spin_once(timeout_sec=0.01)
         out, err = proc.communicate(timeout=10)
     finally:
@@ -81,10 +86,9 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path, trend: Callable)
     assert 'published 30 messages' in out
     assert [d for _, d in got] == list(range(N))
     assert other == []  # not selected
-    # The pace, from receive times on a shared 2-core machine: a stall of either process delays
-    # some messages (the first one too), so no single receive time is trusted. The robust slope
-    # of receive time against recorded time is the rate: 0.5 s per recorded second at rate 2
-    # (rate 1 would be 1.0, an unpaced burst 0); most messages lie on that line.
+    # The pace: the robust slope of publication time against recorded time is the rate, 0.5 s
+    # per recorded second at rate 2 (rate 1 would be 1.0, an unpaced burst 0); a stall of the
+    # player delays a few publications, so most (not all) lie on that line.
     t = np.array([x for x, _ in got])
     recorded = np.arange(N) * PERIOD
     slope = trend(recorded, t)
@@ -93,9 +97,10 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path, trend: Callable)
     assert np.mean(off_line < 0.03) >= 0.5, off_line
     # /clock carries the player's log time: it runs at twice the wall clock, forwards only,
     # within the recording (a late tick may fall just after the last message).
-    assert len(clock) >= 15 and clock == sorted(clock)
-    assert T0 <= clock[0] and clock[-1] <= T0 + int(N * PERIOD * 1e9) + 50_000_000
-    clock_rate = trend(np.array(clock_at), (np.array(clock) - T0) / 1e9)
+    ticks = np.array([v for _, v in clock])
+    assert len(ticks) >= 15 and list(ticks) == sorted(ticks)
+    assert T0 <= ticks[0] and ticks[-1] <= T0 + int(N * PERIOD * 1e9) + 50_000_000
+    clock_rate = trend(np.array([x for x, _ in clock]), (ticks - T0) / 1e9)
     assert 1.8 < clock_rate < 2.2, clock_rate
 
 

@@ -26,7 +26,13 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool, Trigger
 
-from selfstab_ros.testing import maze_like_model, start_node_process, stop_process
+from selfstab_ros.testing import (
+    LockStep,
+    maze_like_model,
+    start_node_process,
+    stop_process,
+    wait_until_active,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
@@ -364,7 +370,11 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
                  'nominal_timeout:=5.0', 'diagnostics_period:=0.1')
     try:
         peer.spin_until(lambda: peer.state.get_subscription_count() > 0
-                        and peer.nominal.get_subscription_count() > 0, what='discovery')
+                        and peer.nominal.get_subscription_count() > 0
+                        and peer.node.count_publishers(f'{NS}/cmd') > 0, what='discovery')
+        wait_until_active(peer.node, peer.executor, f'{NS}/supervisor', TIMEOUT)
+        lock = LockStep(peer.executor, peer.state, peer.nominal, peer.cmds,
+                        value=lambda m: m.data, timeout=TIMEOUT)
 
         def saved_transitions() -> int:
             answer = peer.call(Trigger, f'{NS}/supervisor/save_model', Trigger.Request())
@@ -372,30 +382,22 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
             return int(SafetyModel.load(saved).omega.transitions.sum())
 
         def send(nominal: int, cell) -> int:
-            n = len(peer.cmds)
-            peer.nominal.publish(Int32(data=nominal))
-            peer.state.publish(Float64MultiArray(data=[float(v) for v in cell]))
-            peer.spin_until(lambda: len(peer.cmds) > n, what='a cmd')
-            peer.spin_for(0.02)
-            return peer.cmds[-1].data
+            return lock.send(Float64MultiArray(data=[float(v) for v in cell]),
+                             Int32(data=nominal))
 
-        attempts = []
-
-        def prime() -> bool:
-            attempts.append(send(2, (8, 8)))
-            return attempts[-1] == 2
-        peer.spin_until(prime, what='first passthrough')
-        # The baseline is what the priming passes taught, read from the saved model itself, not
-        # from the diagnostics' learning counter (under load that was seen one ahead of Omega:
-        # the counter and the model are not the same figure).
+        # One pair, state then nominal (the lock-step order), answered by the nominal; the
+        # first fresh state completes no step, so nothing is learned yet: the baseline, read
+        # from the saved model itself (the diagnostics' counter was seen one ahead of Omega).
+        lock.sync(Float64MultiArray(data=[8.0, 8.0]), Int32(data=2), 2)
         baseline = saved_transitions()
-        cells = [(8, 9), (8, 10), (0, 10), (8, 10), (8, 11)]  # (0, 10) is outside L: stop
-        for cell in cells:
-            send(2, cell)
-        peer.state.publish(Float64MultiArray(data=[math.nan, 1.0]))  # rejected: stop
-        peer.spin_for(0.2)
-        send(2, (8, 12))
-        send(2, (8, 13))
+        assert baseline == 0
+        answers = [send(2, cell) for cell in [(8, 9), (8, 10), (0, 10), (8, 10), (8, 11)]]
+        assert answers == [2, 2, -1, 2, 2]  # (0, 10) is outside L: stop
+        # A state that cannot be read, answered by the policy as every state is: the
+        # rejection's stop command answers the pair.
+        assert send(2, (math.nan, 1.0)) == -1
+        answers += [send(2, (8, 12)), send(2, (8, 13))]
+        assert answers[-2:] == [2, 2]
         saved_transitions()
     finally:
         finish(proc)
@@ -404,7 +406,7 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
     # (8,12)->(8,13); not: the step after the stop at (0,10), the one across the NaN
     learned = int(model.omega.transitions.sum())
     assert learned == int(model.omega.transitions[2]) == baseline + 5, (
-        attempts, baseline, model.omega.transitions)
+        answers, baseline, model.omega.transitions)
 
 
 def _hostile_bytes(rng: np.random.Generator, good: bytes) -> bytes:

@@ -1,20 +1,23 @@
 """The supervisor across processes: ``python -m selfstab_ros.supervisor.node --ros-args ...``."""
 from __future__ import annotations
 
+import json
 import subprocess
 from pathlib import Path
 
 import pytest
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, Int32
+from std_msgs.msg import Float64MultiArray, Int32, String
 
 from selfstab_ros.testing import (
     GRID_MOVES,
+    LockStep,
     RosHarness,
     maze_like_model,
     spin_executor_until,
     start_node_process,
     stop_process,
+    wait_until_active,
 )
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -44,47 +47,70 @@ def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
     return spin_executor_until(executor, predicate, timeout, what)
 
 
+def in_z(cell) -> bool:
+    """Z of ``maze_like_model``: rows and columns 6..15."""
+    return 6 <= cell[0] <= 15 and 6 <= cell[1] <= 15
+
+
+def grid_state(cell) -> Float64MultiArray:
+    return Float64MultiArray(data=[float(v) for v in cell])
+
+
 @pytest.mark.parametrize('executor_kind', ['single_threaded', 'events'])
 def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_path,
                                                                      executor_kind):
     node, executor = ros
     model = maze_like_model(tmp_path / 'grid.npz')
+    # Timeouts of 3 s: the watchdog must not stop between two pairs of a stalled test process
+    # (a stop ends the recovery); the silence at the end still ends in its stops.
     proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
                   '-p', f'executor:={executor_kind}',
-                  '-p', 'trigger:=paired', '-p', 'state_timeout:=1.0',
-                  '-p', 'nominal_timeout:=1.0', '-p', 'rate_hz:=20.0',
+                  '-p', 'trigger:=paired', '-p', 'state_timeout:=3.0',
+                  '-p', 'nominal_timeout:=3.0', '-p', 'rate_hz:=20.0',
                   '-r', '__ns:=/proc_robot'], tmp_path)
     try:
         state_pub = node.create_publisher(Float64MultiArray, 'state', 10)
         nominal_pub = node.create_publisher(Int32, 'nominal_cmd', 10)
         cmds: list[int] = []
+        events: list[dict] = []
         node.create_subscription(Int32, 'cmd', lambda m: cmds.append(m.data), 100)
+        node.create_subscription(String, 'supervisor_events',
+                                 lambda m: events.append(json.loads(m.data)), 100)
         spin_until(executor, lambda: state_pub.get_subscription_count() > 0
                    and nominal_pub.get_subscription_count() > 0
-                   and node.count_publishers('/proc_robot/cmd') > 0, what='discovery')
-        # Before any input (or before activation) the watchdog publishes the stop command.
+                   and node.count_publishers('/proc_robot/cmd') > 0
+                   and node.count_publishers('/proc_robot/supervisor_events') > 0,
+                   what='discovery')
+        # Before any input (or before activation) the watchdog publishes the stop command;
+        # pairs are sent once the node supervises (an unconfigured one drops input).
         spin_until(executor, lambda: STOP in cmds, what='stop before input')
+        wait_until_active(node, executor, '/proc_robot/supervisor', TIMEOUT)
+        lock = LockStep(executor, state_pub, nominal_pub, cmds, timeout=TIMEOUT)
 
         def send(nominal: int, cell) -> int:
-            n = len(cmds)
-            nominal_pub.publish(Int32(data=nominal))
-            state_pub.publish(Float64MultiArray(data=[float(v) for v in cell]))
-            spin_until(executor, lambda: len(cmds) > n, what='a cmd')
-            return cmds[n]
+            return lock.send(grid_state(cell), Int32(data=nominal))
 
-        # Pair up: a watchdog stop may still be in flight for the first pair.
-        spin_until(executor, lambda: send(2, (8, 8)) == 2, what='first passthrough')
+        lock.sync(grid_state((8, 8)), Int32(data=2), 2)  # earlier stops have all arrived
         assert send(3, (9, 9)) == 3
+        # A push to (2, 3), extent 7 from Z. The robot moves by each nudge until it is back in
+        # Z by its own position; the supervisor's events say when the recovery began and ended
+        # (a nudge and the nominal can be the same value: the nominal here is N = 0).
         cell = (2, 3)
-        out = []
-        for _ in range(20):
-            out.append(send(0, cell))
-            if out[-1] == 0:
-                break
-            dr, dc = MOVES.get(out[-1], (0, 0))
+        nudges = []
+        while not in_z(cell) and len(nudges) < 20:
+            nudges.append(send(0, cell))
+            assert nudges[-1] in MOVES, (cell, nudges)  # an action, not the stop
+            dr, dc = MOVES[nudges[-1]]
             cell = (cell[0] + dr, cell[1] + dc)
-        assert 6 <= cell[0] <= 15 and 6 <= cell[1] <= 15, (cell, out)
-        assert len(out) == 8 and out[-1] == 0  # 7 nudges for an extent of 7, then the nominal
+        assert in_z(cell) and len(nudges) == 7, (cell, nudges)  # one unit move per step
+        assert send(0, cell) == 0  # back in Z: the nominal (N) again, not a nudge:
+        spin_until(executor, lambda: any(e['kind'] == 'ended' for e in events),
+                   what='the recovery ended event')
+        started = [e for e in events if e['kind'] == 'started']
+        ended = [e for e in events if e['kind'] == 'ended']
+        assert len(started) == len(ended) == 1, events
+        assert started[0]['extent'] == 7 and ended[0]['nudges'] == 7, events
+        assert ended[0]['steps'] == 7, events
         assert send(1, (0, 4)) == STOP  # illegitimate
         # Silence: the watchdog keeps the robot stopped.
         n = len(cmds)
