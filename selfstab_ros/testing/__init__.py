@@ -173,6 +173,52 @@ def maze_like_model(path: str | os.PathLike[str], *, learned: bool = True) -> Pa
     return model.save(path)
 
 
+#: The grid's actions as a twist robot's commands, ``(linear.x, angular.z)``: N forward, S back,
+#: E turn right, W turn left (the tests' twist supervisor; stop and hold are zero).
+GRID_TWISTS = {'N': (0.5, 0.0), 'S': (-0.5, 0.0), 'E': (0.0, -1.0), 'W': (0.0, 1.0)}
+
+
+def twist_commands(*, hold: bool = True) -> dict[str, dict[str, dict[str, float]]]:
+    """Return the twist supervisor's ``commands``, nested as in a parameter file.
+
+    :data:`GRID_TWISTS` for N S E W; stop (and, with ``hold``, hold) the zero twist.
+    """
+    commands = {name: {'linear': {'x': vx}, 'angular': {'z': wz}}
+                for name, (vx, wz) in GRID_TWISTS.items()}
+    for name in ('stop', 'hold') if hold else ('stop',):
+        commands[name] = {'linear': {'x': 0.0}, 'angular': {'z': 0.0}}
+    return commands
+
+
+def twist_command_overrides() -> list[str]:
+    """Return :data:`GRID_TWISTS` as ``-p`` values (``commands.N.linear.x:=0.5``, ...)."""
+    return [f'commands.{name}.{field}:={value}' for name, (vx, wz) in GRID_TWISTS.items()
+            for field, value in (('linear.x', vx), ('angular.z', wz))]
+
+
+def twist_params_file(path: str | os.PathLike[str], *, hold: bool = True,
+                      **params: Any) -> Path:
+    """Write the twist supervisor's parameter file (``/**: ros__parameters:``) to ``path``.
+
+    It holds the grid's actions N S E W, ``nominal_type`` and ``cmd_type`` twist and
+    :func:`twist_commands`; ``params`` add or replace entries (e.g. ``cmd_type='twist_stamped'``,
+    ``trigger='state'``). Returns the path written.
+    """
+    import yaml
+
+    class Quoted(yaml.SafeDumper):
+        """Every string single-quoted: rcl's parser reads a bare N as a boolean."""
+
+    Quoted.add_representer(str, lambda dumper, value: dumper.represent_scalar(
+        'tag:yaml.org,2002:str', value, style="'"))
+    values = {'actions': ['N', 'S', 'E', 'W'], 'nominal_type': 'twist', 'cmd_type': 'twist',
+              'commands': twist_commands(hold=hold), **params}
+    out = Path(path)
+    out.write_text(yaml.dump({'/**': {'ros__parameters': values}}, Dumper=Quoted,
+                             sort_keys=False), encoding='utf-8')
+    return out
+
+
 def start_node_process(module: str, args: list[str], log: Path,
                        cwd: str | os.PathLike[str] | None = None) -> subprocess.Popen[bytes]:
     """Start ``python -m module --ros-args *args`` with output to ``log`` (a full pipe blocks).

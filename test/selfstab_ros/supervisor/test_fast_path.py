@@ -22,24 +22,17 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, Int32, String
 
 from selfstab_ros.supervisor.node import SupervisorNode
-from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
+from selfstab_ros.testing import (
+    GRID_MOVES,
+    GRID_TWISTS,
+    RosHarness,
+    maze_like_model,
+    twist_params_file,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
-TWIST_YAML = """/**:
-  ros__parameters:
-    actions: ['N', 'S', 'E', 'W']
-    nominal_type: twist
-    cmd_type: twist
-    commands:
-      N: {linear: {x: 0.5}}
-      S: {linear: {x: -0.5}}
-      E: {angular: {z: -1.0}}
-      W: {angular: {z: 1.0}}
-      stop: {linear: {x: 0.0}}
-      hold: {linear: {x: 0.0}}
-"""
-TWISTS = {0: (0.5, 0.0), 1: (-0.5, 0.0), 2: (0.0, -1.0), 3: (0.0, 1.0)}
+TWISTS = dict(enumerate(GRID_TWISTS.values()))  # action index -> (linear.x, angular.z)
 
 
 class Robot:
@@ -108,9 +101,7 @@ def wait_for_nominal(ros: RosHarness, sups, before) -> None:
 @pytest.mark.parametrize('twist', [False, True], ids=['int32', 'twist'])
 def test_fast_and_message_path_publish_the_same_cmds_and_events(ros, tmp_path, twist):
     model = maze_like_model(tmp_path / 'grid.npz')
-    yaml = tmp_path / 'twist.yaml'
-    yaml.write_text(TWIST_YAML)
-    yaml = yaml if twist else GRID_YAML
+    yaml = twist_params_file(tmp_path / 'twist.yaml') if twist else GRID_YAML
     fast = supervisor(ros, model, 'fast', 'auto', yaml)
     slow = supervisor(ros, model, 'slow', 'disabled', yaml)
     assert fast.fast_path == (True, True, True) and slow.fast_path == (False, False, False)

@@ -31,6 +31,7 @@ from selfstab_ros.testing import (
     maze_like_model,
     start_node_process,
     stop_process,
+    twist_command_overrides,
     wait_until_active,
 )
 
@@ -173,10 +174,7 @@ def test_no_service_parameter_or_lifecycle_request_kills_the_node(peer, tmp_path
 
 def test_stamps_and_twists_of_an_odometry_robot(tmp_path):
     peer = Peer(cmd_type=Twist, state_type=Odometry, nominal_type=Twist)
-    twists = []
-    for name, (vx, wz) in {'N': (0.5, 0.0), 'S': (-0.5, 0.0), 'E': (0.0, -1.0),
-                           'W': (0.0, 1.0)}.items():
-        twists += [f'commands.{name}.linear.x:={vx}', f'commands.{name}.angular.z:={wz}']
+    twists = twist_command_overrides()
     proc = start(tmp_path, 'state_type:=odometry',
                  'state_fields:=[pose.pose.position.x, pose.pose.position.y]',
                  'state_cell_size:=[0.5]', 'nominal_type:=twist', 'cmd_type:=twist',

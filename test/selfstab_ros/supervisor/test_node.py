@@ -18,7 +18,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core import MANHATTAN, Box, SafetyModel
 from selfstab_ros.supervisor.node import SupervisorNode
-from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
+from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model, twist_params_file
 
 ROOT = Path(__file__).resolve().parents[3]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
@@ -577,21 +577,9 @@ def test_lifecycle_without_autostart_and_reconfigure_after_fixing_the_model(ros,
 
 
 def test_twist_commands_from_a_nested_params_file(ros, tmp_path, model_path):
-    yaml = tmp_path / 'twist.yaml'
-    yaml.write_text("""/**:
-  ros__parameters:
-    trigger: state
-    actions: ['N', 'S', 'E', 'W']
-    nominal_type: int32
-    cmd_type: twist_stamped
-    cmd_frame_id: base_link
-    commands:
-      N: {linear: {x: 0.5}}
-      S: {linear: {x: -0.5}}
-      E: {angular: {z: -1.0}}
-      W: {angular: {z: 1.0}}
-      stop: {linear: {x: 0.0}}
-""")
+    yaml = twist_params_file(tmp_path / 'twist.yaml', hold=False, trigger='state',
+                             nominal_type='int32', cmd_type='twist_stamped',
+                             cmd_frame_id='base_link')
     sup = ros.supervisor({'model_path': model_path}, yaml=yaml)
     h = Harness(ros, cmd_type=TwistStamped)
     ros.spin_until(lambda: sup.active, what='autostart')

@@ -24,7 +24,13 @@ from std_msgs.msg import Float64MultiArray, Int32
 from selfstab_ros.recording.node import RecorderNode
 from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
 from selfstab_ros.supervisor.node import SupervisorNode
-from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model
+from selfstab_ros.testing import (
+    GRID_MOVES,
+    GRID_TWISTS,
+    RosHarness,
+    maze_like_model,
+    twist_commands,
+)
 
 ROOT = Path(__file__).resolve().parents[3]
 STEPS = 200
@@ -156,9 +162,8 @@ def test_lander_run_is_reproduced(tmp_path):
 
 def test_odometry_twist_robot_with_quantized_state_is_reproduced(tmp_path):
     model = maze_like_model(tmp_path / 'grid.npz')
-    twists = {'N': (0.5, 0.0), 'S': (-0.5, 0.0), 'E': (0.0, -1.0), 'W': (0.0, 1.0)}
-    commands = {name: {'linear': {'x': vx}, 'angular': {'z': wz}}
-                for name, (vx, wz) in twists.items()}
+    twists = GRID_TWISTS
+    commands = twist_commands(hold=False)
     params = params_file(tmp_path, None, model_path=str(model), trigger='state',
                          state_type='odometry',
                          state_fields=['pose.pose.position.x', 'pose.pose.position.y'],
