@@ -156,7 +156,7 @@ def test_quick_run_writes_table_csv_and_figure(tmp_path, capsys, png_size, table
 
 
 def test_bad_names_are_config_errors(tmp_path, capsys):
-    assert experiment_lander_eval.main(['--policies', 'oracle', '--out', str(tmp_path)]) == 1
+    assert experiment_lander_eval.main(['--policies', 'oracle', '--out', str(tmp_path)]) == 2
     assert 'unknown policy' in capsys.readouterr().err
 
 

@@ -70,8 +70,8 @@ def test_nudges_come_every_nu_steps_on_the_lander_model():
     from selfstab_ros.learning.lander_envs import make_env
     from selfstab_ros.learning.lander_rollout import run_episode
     from selfstab_ros.learning.mlp_policy import MlpPolicy
-    model = SafetyModel.load(lander.MODELS_DIR / 'lander_gym_safety.npz')
-    policy = MlpPolicy.load(lander.MODELS_DIR / 'lander_gym_dqn.npz')
+    model = SafetyModel.load(lander.models_dir() / 'lander_gym_safety.npz')
+    policy = MlpPolicy.load(lander.models_dir() / 'lander_gym_dqn.npz')
     metric = lander.metric_for('x', model)
     assert metric.weights[0] == 1.0 and sum(metric.weights) == 1.0
     cell = model.with_regions(safe=lander.safe_region(0.0001, model.legitimate), metric=metric)
@@ -116,7 +116,7 @@ def test_replot_redraws_the_figures_from_the_csv(tmp_path, png_size):
 
 
 def test_bad_arguments_are_reported(tmp_path, capsys):
-    assert experiment_lander.main(['--quick', '--out', str(tmp_path), '--weights', 'z']) == 1
+    assert experiment_lander.main(['--quick', '--out', str(tmp_path), '--weights', 'z']) == 2
     assert 'unknown weighting' in capsys.readouterr().err
-    assert experiment_lander.main(['--quick', '--out', str(tmp_path), '--gusts-only']) == 1
+    assert experiment_lander.main(['--quick', '--out', str(tmp_path), '--gusts-only']) == 2
     assert '--gust-variant' in capsys.readouterr().err

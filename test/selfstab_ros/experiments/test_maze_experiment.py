@@ -14,7 +14,7 @@ from selfstab_ros.experiments.maze import (
     run_scenario,
     self_stabilize,
 )
-from selfstab_ros.learning.train_maze import DEFAULT_OUT as MODELS
+from selfstab_ros.learning.train_maze import default_out
 from selfstab_ros.worlds.maze import MazeParams, bfs_distances, load_layout
 
 EPISODES = 400
@@ -65,7 +65,7 @@ def test_walls_field_recovers_all_recoverable_and_greedy_stalls(results):
 
 def test_self_stabilize_counterfactual_distinguishes_greedy_from_field():
     layout = load_layout('walls')
-    qtable, model = load_artifacts(MODELS, 'walls')
+    qtable, model = load_artifacts(default_out(), 'walls')
     params = MazeParams()
     # (5, 8): the wall below it blocks the greedy move S towards (6, 8); the field goes round.
     assert layout.blocked((5, 8), 1)
@@ -82,7 +82,7 @@ def test_self_stabilize_counterfactual_distinguishes_greedy_from_field():
 
 def test_same_seed_same_results_and_the_seed_matters():
     layout = load_layout('open')
-    qtable, model = load_artifacts(MODELS, 'open')
+    qtable, model = load_artifacts(default_out(), 'open')
     cfg = ExperimentConfig(episodes=60, seed=3)
     scores = [[e.score for e in run_scenario(layout, qtable, model, 'rl_only', c).episodes]
               for c in (cfg, cfg, ExperimentConfig(episodes=60, seed=4))]
@@ -148,7 +148,7 @@ def test_open_table_sits_beside_the_papers_table_3(tmp_path, capsys):
 @pytest.mark.parametrize('name', ['open', 'walls'])
 def test_from_every_ring_cell_field_recovers_and_greedy_only_without_walls(name):
     layout = load_layout(name)
-    qtable, model = load_artifacts(MODELS, name)
+    qtable, model = load_artifacts(default_out(), name)
     params, bfs = MazeParams(), bfs_distances(layout)
     ring = [c for c in layout.cells if not layout.is_safe(c)]
     outcomes = {}

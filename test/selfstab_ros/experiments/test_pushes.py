@@ -2,7 +2,7 @@ import numpy as np
 
 from selfstab_ros.cli.experiment_pushes import main
 from selfstab_ros.core import SafetyModel, StabilizerConfig
-from selfstab_ros.experiments.lander import MODELS_DIR, metric_for, safe_region
+from selfstab_ros.experiments.lander import metric_for, models_dir, safe_region
 from selfstab_ros.experiments.pushes import detection, record_store
 from selfstab_ros.learning.lander_envs import Gust, heuristic_policy, make_env
 
@@ -10,7 +10,7 @@ from selfstab_ros.learning.lander_envs import Gust, heuristic_policy, make_env
 def test_gusts_mid_recovery_are_detected_on_the_lander(capsys):
     env = make_env('gym')
     policy = heuristic_policy(env)
-    base = SafetyModel.load(MODELS_DIR / 'lander_gym_safety.npz')
+    base = SafetyModel.load(models_dir() / 'lander_gym_safety.npz')
     model = base.with_regions(safe=safe_region(0.2, base.legitimate),
                               metric=metric_for('x', base))
     model.transitions = record_store(env, policy, range(10_000, 10_010),

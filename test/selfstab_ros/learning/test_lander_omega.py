@@ -129,7 +129,7 @@ def test_quick_training_writes_its_artifacts(tmp_path, capsys, png_size):
 def test_bad_config_is_reported(tmp_path, capsys):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('gym: [1, 2]\n')
-    assert train_lander.main(['--config', str(bad), '--out', str(tmp_path)]) == 1
+    assert train_lander.main(['--config', str(bad), '--out', str(tmp_path)]) == 2
     assert 'no section' in capsys.readouterr().err
 
 

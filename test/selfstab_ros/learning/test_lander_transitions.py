@@ -4,11 +4,11 @@ import numpy as np
 
 from selfstab_ros.cli import train_lander_transitions
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.experiments.lander_eval import MODELS_DIR
+from selfstab_ros.experiments.lander import models_dir
 
 
 def test_recorded_transitions_join_the_model_and_omega_psi_stay(tmp_path, capsys):
-    shutil.copy(MODELS_DIR / 'lander_gym_safety.npz', tmp_path)
+    shutil.copy(models_dir() / 'lander_gym_safety.npz', tmp_path)
     before = SafetyModel.load(tmp_path / 'lander_gym_safety.npz')
     assert train_lander_transitions.main(['--envs', 'gym', '--episodes', '3', '--capacity', '150',
                                           '--models-dir', str(tmp_path)]) == 0
@@ -20,4 +20,4 @@ def test_recorded_transitions_join_the_model_and_omega_psi_stay(tmp_path, capsys
                                   np.asarray(before.visited.states))
     assert after.actions == before.actions and after.safe == before.safe
     assert '150 transitions kept' in capsys.readouterr().out
-    assert train_lander_transitions.main(['--envs', 'moon', '--models-dir', str(tmp_path)]) == 1
+    assert train_lander_transitions.main(['--envs', 'moon', '--models-dir', str(tmp_path)]) == 2
