@@ -134,16 +134,19 @@ class LockStep:
             self.nominal_pub.publish(nominal)
         return n
 
-    def sync(self, state: Any, nominal: Any, expect: Any) -> None:
-        """Send one pair and spin until ``expect`` is among the commands that came after it.
+    def sync(self, state: Any, nominal: Any, expect: Any) -> list[Any]:
+        """Send one pair, spin until its answer ``expect`` came; return the values before it.
 
-        The first pair after activation: the watchdog's stops may come before its answer
-        (published earlier by the same writer, so never after it); once this returns, every
-        command before the answer has arrived.
+        For a pair sent while the watchdog publishes the stop (before the first state, or
+        while the last state was bad): its stops may come before the answer (published
+        earlier by the same writer, so never after it). Once this returns every command
+        before the answer has arrived, and the next :meth:`send` reads its own answer.
         """
         n = self._publish(state, nominal)
         spin_executor_until(self.executor, lambda: expect in map(self.value, self.cmds[n:]),
-                            self.timeout, f'the answer {expect!r} to the first pair')
+                            self.timeout, f'the answer {expect!r} to the pair')
+        values = [self.value(c) for c in self.cmds[n:]]
+        return values[:values.index(expect)]
 
     def send(self, state: Any, nominal: Any) -> Any:
         """Send one pair (``nominal`` None: the state alone); return the next command's value."""

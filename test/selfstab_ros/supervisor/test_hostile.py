@@ -392,10 +392,13 @@ def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
         answers = [send(2, cell) for cell in [(8, 9), (8, 10), (0, 10), (8, 10), (8, 11)]]
         assert answers == [2, 2, -1, 2, 2]  # (0, 10) is outside L: stop
         # A state that cannot be read, answered by the policy as every state is: the
-        # rejection's stop command answers the pair.
+        # rejection's stop command answers the pair, and the watchdog repeats it on each tick
+        # until a good state comes, so stops may come before the next pair's answer.
         assert send(2, (math.nan, 1.0)) == -1
-        answers += [send(2, (8, 12)), send(2, (8, 13))]
-        assert answers[-2:] == [2, 2]
+        watchdog = lock.sync(Float64MultiArray(data=[8.0, 12.0]), Int32(data=2), 2)
+        assert set(watchdog) <= {-1}, watchdog
+        answers += [2, send(2, (8, 13))]
+        assert answers[-1] == 2
         saved_transitions()
     finally:
         finish(proc)
