@@ -10,7 +10,9 @@ For each N the same run measures, one after the other on the same machine:
 * ``processes``: N supervisor processes (``python -m selfstab_ros.supervisor.node``), up to
   ``--max-processes``;
 * ``relay``: one process of N bare relays (subscribe state, publish a preallocated Int32) on
-  the EventsExecutor: what DDS and the load generator alone cost, the floor of the others.
+  the EventsExecutor: what DDS and the load generator alone cost, the floor of the others;
+* ``fleet_base`` (only with ``--base-tree``): the ``fleet`` set-up run from another source tree
+  (e.g. ``git archive`` of an earlier commit), so old and new code are measured in one run.
 
 Every robot runs ``trigger: state`` on the grid model (one cmd per state). The load generator
 is sharded over processes (``--robots-per-shard``); each shard publishes its robots' states
@@ -21,7 +23,9 @@ more than 2 ms behind schedule, and its CPU. Latency is state publish to cmd arr
 is missed when the cmd came more than 20 ms after its state, or never. CPU per robot is the
 process CPU time of the processes under test over the measured window, per robot, in % of a
 core (from /proc). Results: a table, ``--csv`` and ``--png`` (the cost curve against N).
-DDS stays on loopback in a ROS domain of its own.
+With ``--profile DIR`` each fleet process is sampled by py-spy during its measured window
+(``DIR/<mode>_<N>.txt``, its summary printed). DDS stays on loopback in a ROS domain of its
+own (``SELFSTAB_BENCH_DOMAIN_ID``, else one picked from the process id).
 """
 from __future__ import annotations
 
@@ -29,6 +33,7 @@ import csv
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -43,7 +48,9 @@ import numpy as np
 DEPTH = 1000  # state and cmd queues: a stall delays messages rather than dropping them
 PERIOD_LIMIT_MS = 20.0
 LATE_PUBLISH_NS = 2_000_000
-MODES = ('fleet', 'fleet_msg', 'fleets', 'processes', 'relay')
+MODES = ('fleet', 'fleet_msg', 'fleets', 'processes', 'relay', 'fleet_base')
+#: what a run measures unless told (``fleet_base`` needs a source tree to run)
+DEFAULT_MODES = MODES[:5]
 STATE = (8.0, 8.0)  # safe: the supervisor passes the nominal through
 
 
@@ -98,16 +105,24 @@ def relay_fleet_main(robots: Sequence[str]) -> int:
     return 0
 
 
-def _popen(cmd: list[str]) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(cmd, env=dict(os.environ), stdout=subprocess.DEVNULL,
+def _popen(cmd: list[str], source: str = '') -> subprocess.Popen[bytes]:
+    env = dict(os.environ)
+    if source:  # the package from another tree: first on the path, and the working directory
+        # (``python -m``/``-c`` put the working directory before PYTHONPATH)
+        source = str(Path(source).resolve())
+        env['PYTHONPATH'] = os.pathsep.join(p for p in (source, env.get('PYTHONPATH', '')) if p)
+    return subprocess.Popen(cmd, env=env, cwd=source or None, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
 
 
 def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
-                  executor: str, fleet_processes: int = 1) -> list[subprocess.Popen[bytes]]:
-    """Start the processes under test for ``mode``."""
+                  executor: str, fleet_processes: int = 1,
+                  base_tree: str = '') -> list[subprocess.Popen[bytes]]:
+    """Start the processes under test for ``mode`` (``fleet_base``: from ``base_tree``)."""
     py = sys.executable
-    if mode in ('fleet', 'fleet_msg', 'fleets'):
+    if mode in ('fleet', 'fleet_msg', 'fleets', 'fleet_base'):
+        if mode == 'fleet_base' and not base_tree:
+            raise ValueError('fleet_base needs a base tree (--base-tree)')
         k = max(1, min(fleet_processes, len(robots))) if mode == 'fleets' else 1
         fast_path = 'disabled' if mode == 'fleet_msg' else 'auto'
         procs = []
@@ -115,7 +130,8 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
             path = tmp / f'fleet_{j}.yaml'
             path.write_text(fleet_yaml(model, robots[j::k], executor, fast_path))
             procs.append(_popen([py, '-m', 'selfstab_ros.supervisor.fleet', '--ros-args',
-                                 '--params-file', str(path)]))
+                                 '--params-file', str(path)],
+                                base_tree if mode == 'fleet_base' else ''))
         return procs
     if mode == 'relay':
         return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet',
@@ -152,6 +168,71 @@ def cpu_seconds(pids: Sequence[int]) -> float:
             continue
         total += (int(parts[11]) + int(parts[12])) / tick
     return total
+
+
+# --- profiles ------------------------------------------------------------------------------
+
+#: the modes whose (first) process is profiled with ``--profile``
+PROFILED = ('fleet', 'fleet_msg', 'fleets', 'fleet_base')
+
+
+def start_profile(directory: str, mode: str, n: int, pid: int,
+                  seconds: float) -> subprocess.Popen[bytes] | None:
+    """Sample ``pid`` with py-spy for ``seconds`` into ``directory/<mode>_<n>.txt``.
+
+    Nothing when ``directory`` is empty or the mode is not a fleet's. py-spy (``pip install
+    py-spy``) samples the Python threads only, 100 times a second without stopping the
+    process (``--nonblocking``), so time in C (DDS, rclpy's executor) shows as the innermost
+    Python frame that called it.
+
+    Raises:
+        RuntimeError: when py-spy is not installed.
+
+    """
+    if not directory or mode not in PROFILED:
+        return None
+    exe = shutil.which('py-spy') or str(Path(sys.executable).with_name('py-spy'))
+    if not Path(exe).is_file():
+        raise RuntimeError('--profile needs py-spy: pip install py-spy')
+    out = Path(directory) / f'{mode}_{n}.txt'
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return subprocess.Popen([exe, 'record', '-p', str(pid), '-r', '100', '-d',
+                             str(max(1, int(seconds))), '-f', 'raw', '--nonblocking', '-o',
+                             str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def profile_summary(path: Path, top: int = 12) -> str:
+    """Return the top functions of a py-spy raw profile: self and inclusive share of samples.
+
+    Frames are named ``function (file)`` without line numbers, so a function's samples add up.
+    """
+    own: dict[str, int] = {}
+    inside: dict[str, int] = {}
+    total = 0
+    for line in path.read_text(encoding='utf-8').splitlines():
+        stack, _, count = line.rpartition(' ')
+        if not stack or not count.isdigit():
+            continue
+        n = int(count)
+        total += n
+        frames = [_frame_name(f) for f in stack.split(';')]
+        own[frames[-1]] = own.get(frames[-1], 0) + n
+        for f in set(frames):
+            inside[f] = inside.get(f, 0) + n
+    if not total:
+        return f'{path}: no samples'
+    rows = [f'{path}: {total} samples; self % | inclusive % | function']
+    for name, n in sorted(own.items(), key=lambda kv: -kv[1])[:top]:
+        rows.append(f'  {100 * n / total:5.1f} | {100 * inside[name] / total:5.1f} | {name}')
+    return '\n'.join(rows)
+
+
+def _frame_name(frame: str) -> str:
+    """``f (/a/b/pkg/mod.py:12)`` -> ``f (pkg/mod.py)``."""
+    name, _, where = frame.partition(' (')
+    where = where.rstrip(')').rsplit(':', 1)[0]
+    parts = where.split('/')
+    return f'{name} ({"/".join(parts[-2:])})' if where else name
 
 
 # --- the load generator (one shard) --------------------------------------------------------
@@ -287,7 +368,7 @@ def measure_point(mode: str, n: int, args: Options, model: Path,
     """Start the processes under test and the shards, measure, stop everything."""
     robots = [f'{mode}{n}_{i}' for i in range(n)]
     targets = start_targets(mode, robots, model, tmp, args.executor,
-                            getattr(args, 'fleet_processes', 1))
+                            getattr(args, 'fleet_processes', 1), getattr(args, 'base_tree', ''))
     shards: list[subprocess.Popen[str]] = []
     per = args.robots_per_shard
     groups = [robots[i:i + per] for i in range(0, n, per)]
@@ -311,8 +392,12 @@ def measure_point(mode: str, n: int, args: Options, model: Path,
                 raise RuntimeError('a load shard has no stdin')
             shard.stdin.write('go\n')
             shard.stdin.flush()
+        profiler = start_profile(getattr(args, 'profile_dir', ''), mode, n, targets[0].pid,
+                                 0.5 + args.seconds)
         time.sleep(0.5 + args.seconds)
         cpu1, gen1, t1 = cpu_seconds(target_pids), cpu_seconds(shard_pids), time.monotonic()
+        if profiler is not None:
+            profiler.wait(timeout=60)
         results = []
         for shard in shards:
             out, _ = shard.communicate(timeout=60 + args.seconds)
@@ -424,7 +509,7 @@ class Options:
     """What to measure: fleet sizes N and modes, the rate and seconds per point, the processes."""
 
     robots: tuple[int, ...] = (1, 10, 50, 100, 200)
-    modes: tuple[str, ...] = MODES
+    modes: tuple[str, ...] = DEFAULT_MODES
     #: states per second per robot
     rate: float = 50.0
     #: measured seconds per point
@@ -437,6 +522,10 @@ class Options:
     robots_per_shard: int = 25
     #: executor of the processes under test: events or single_threaded
     executor: str = 'events'
+    #: source tree of the ``fleet_base`` mode (the package there is imported first)
+    base_tree: str = ''
+    #: where py-spy profiles of the fleet processes go ('' for none)
+    profile_dir: str = ''
 
 
 @dataclass(frozen=True)
@@ -476,6 +565,9 @@ def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
         model = maze_like_model(tmp / 'grid.npz')
         for n in options.robots:
             for mode in options.modes:
+                if mode == 'fleet_base' and not options.base_tree:
+                    say(f'  fleet_base N={n}: skipped (no --base-tree)')
+                    continue
                 if mode == 'processes' and n > options.max_processes:
                     say(f'  processes N={n}: skipped (over --max-processes '
                         f'{options.max_processes})')
@@ -491,6 +583,9 @@ def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
                     f'{point.cpu_per_robot_pct:.2f}%, CPU/state {point.cpu_us_per_state:.0f} '
                     f'us, generator late '
                     f'{100 * point.generator_late_share:.2f}%')
+                profile = Path(options.profile_dir) / f'{mode}_{n}.txt'
+                if options.profile_dir and mode in PROFILED and profile.is_file():
+                    say(profile_summary(profile))
     return Report(tuple(points), options.rate, options.seconds, os.environ['ROS_DOMAIN_ID'],
                   os.getloadavg(), os.cpu_count(), time.monotonic() - started)
 

@@ -14,7 +14,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--robots', type=int, nargs='+', default=[1, 10, 50, 100, 200],
                         help='fleet sizes N')
-    parser.add_argument('--modes', nargs='+', default=list(bench.MODES), choices=bench.MODES)
+    parser.add_argument('--modes', nargs='+', default=list(bench.DEFAULT_MODES),
+                        choices=bench.MODES)
     parser.add_argument('--rate', type=float, default=50.0, help='states per second per robot')
     parser.add_argument('--seconds', type=float, default=10.0, help='measured seconds per point')
     parser.add_argument('--max-processes', type=int, default=10,
@@ -26,6 +27,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='robots per load-generator process')
     parser.add_argument('--executor', default='events', choices=('events', 'single_threaded'),
                         help='executor of the processes under test')
+    parser.add_argument('--base-tree', default='',
+                        help='source tree of the fleet_base mode (e.g. git archive of an '
+                        'earlier commit): the fleet measured from there in the same run')
+    parser.add_argument('--profile', default='', metavar='DIR',
+                        help='sample each fleet process with py-spy (pip install py-spy) '
+                        'during its window into DIR/<mode>_<N>.txt and print the top items')
     parser.add_argument('--csv', type=Path, help='write the points here')
     parser.add_argument('--png', type=Path, help='draw the cost curve here')
     parser.add_argument('--quick', action='store_true',
@@ -43,7 +50,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     options = bench.Options(tuple(args.robots), tuple(args.modes), args.rate, args.seconds,
                             args.max_processes, args.fleet_processes, args.robots_per_shard,
-                            args.executor)
+                            args.executor, args.base_tree, args.profile)
     report = bench.run(options, echo=lambda line: print(line, flush=True))
     print(report.to_text())
     if args.csv:

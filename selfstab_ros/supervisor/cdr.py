@@ -31,6 +31,10 @@ _TWIST = {'<': struct.Struct('<6d'), '>': struct.Struct('>6d')}
 _FLOAT64 = {'<': np.dtype('<f8'), '>': np.dtype('>f8')}
 _TWIST_LE = struct.Struct('<4s6d')
 _INT32_LE = struct.Struct('<4si')
+#: the common state: little endian, no layout dimensions (header, ndims 0), then data_offset
+#: and the data length at 12, the values at 20 (the body's offset 16 is 8-aligned)
+_PLAIN_LE = _LE + b'\x00\x00\x00\x00'
+_PLAIN_VALUES = {k: struct.Struct(f'<{k}d') for k in range(1, 17)}
 #: bytes a writer may leave after the last field (padding to 4 or 8 bytes)
 _MAX_TRAILING = 7
 
@@ -93,6 +97,13 @@ def read_float64_array(buf: bytes, max_values: int = 1 << 20) -> FloatArray:
             NUL-terminated string, more than ``max_values`` values, or trailing bytes.
 
     """
+    if buf[:8] == _PLAIN_LE and len(buf) >= 16:
+        # The fast case (what every rclpy publisher of an unlabelled array sends): no layout
+        # to walk, so only the length is checked here; anything else takes the full reader.
+        count = _UINT32['<'].unpack_from(buf, 12)[0]
+        plain = _PLAIN_VALUES.get(count)
+        if plain is not None and len(buf) == 20 + 8 * count and count <= max_values:
+            return np.array(plain.unpack_from(buf, 20), dtype=np.float64)
     what = 'Float64MultiArray'
     order = _order(buf, what)
     u32 = _UINT32[order]

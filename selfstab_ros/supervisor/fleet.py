@@ -8,8 +8,10 @@ come from the same file as ROS applies it to any node: ``/**`` for every robot, 
 robot's own ``/<namespace>/supervisor`` section. Robots that name the same model file share one
 loaded copy while they only read it; a robot that learns (``learning: true``, or ``~/learn``
 later) gets a copy of its own. Every robot's watchdog and diagnostics timers run on one
-shared timer per period (:class:`SharedTimers`), and the heap built at start is frozen out
-of the garbage collector's full passes. See docs/fleet.md (layout, executor choice, deployment).
+shared timer per period (:class:`SharedTimers`); the robots' diagnostics of one period go out
+as one ``/diagnostics`` array of every robot's status (``fleet_diagnostics: batched``, the
+default), and the heap built at start is frozen out of the garbage collector's full passes.
+See docs/fleet.md (layout, executor choice, deployment).
 """
 from __future__ import annotations
 
@@ -18,19 +20,24 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.ros.executors import make_executor, run_node, spin
+from selfstab_ros.ros.params import QosParams, qos_profile
 from selfstab_ros.supervisor.node import SupervisorNode
 
-__all__ = ['EXECUTORS', 'Fleet', 'SharedModels', 'SharedTimer', 'SharedTimers', 'main',
-           'robot_namespaces']
+__all__ = ['DIAGNOSTICS', 'EXECUTORS', 'Fleet', 'SharedModels', 'SharedTimer', 'SharedTimers',
+           'main', 'robot_namespaces']
 
 #: the fleet's executors; the default is the first (the evidence is in docs/fleet.md)
 EXECUTORS = ('events', 'single_threaded')
+#: how the robots' /diagnostics go out: one array per period of every robot's status (the
+#: default), or each robot's own message as a single supervisor sends it
+DIAGNOSTICS = ('batched', 'per_robot')
 
 
 class SharedModels:
@@ -66,15 +73,20 @@ class SharedTimer:
     new period moves it to that period's timer) and ``cancel``.
     """
 
-    __slots__ = ('_timers', '_period_ns', 'callback', 'robot')
+    __slots__ = ('_timers', '_period_ns', 'callback', 'robot', 'diagnostics')
 
     def __init__(self, timers: SharedTimers, period_ns: int, callback: Callable[[], Any],
-                 robot: Any) -> None:
-        """Register ``callback`` of ``robot`` every ``period_ns`` (:meth:`SharedTimers.create`)."""
+                 robot: Any, diagnostics: QosParams | None = None) -> None:
+        """Register ``callback`` of ``robot`` every ``period_ns`` (:meth:`SharedTimers.create`).
+
+        With ``diagnostics`` (the robot's /diagnostics QoS) the callback returns the robot's
+        ``DiagnosticStatus``, which goes out in the period's one array of that QoS.
+        """
         self._timers = timers
         self._period_ns = period_ns
         self.callback = callback
         self.robot = robot
+        self.diagnostics = diagnostics
         timers._join(self)
 
     @property
@@ -99,17 +111,29 @@ class SharedTimers:
     A hundred robots' 50 Hz watchdogs are one timer callback per period instead of a hundred
     executor dispatches. A callback that raises is that robot's error: it is reported on that
     robot, which publishes its stop command, and the other robots' callbacks still run.
+    With ``batch_diagnostics`` the robots' diagnostics of a period are one ``/diagnostics``
+    message of all their statuses (one per distinct QoS), published by ``node``; a robot whose
+    status raises is reported and left out of that message only, as its own timer would.
     """
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, *, batch_diagnostics: bool = True) -> None:
         """Create the timers on ``node`` (the fleet node), as periods are asked for."""
         self.node = node
+        self.batch_diagnostics = batch_diagnostics
         self._groups: dict[int, tuple[Any, list[SharedTimer]]] = {}
+        self._diagnostics_pubs: dict[QosParams, Any] = {}
+        #: /diagnostics arrays published and statuses carried (batched diagnostics only)
+        self.diagnostics_published = self.statuses_published = 0
 
     def create(self, period_s: float, callback: Callable[[], Any],
                robot: Any) -> SharedTimer:
         """Call ``callback`` every ``period_s`` seconds on the shared timer of that period."""
         return SharedTimer(self, int(round(period_s * 1e9)), callback, robot)
+
+    def create_diagnostics(self, period_s: float, status: Callable[[], Any], robot: Any,
+                           qos: QosParams) -> SharedTimer:
+        """Put ``status()`` (a ``DiagnosticStatus``) in the period's /diagnostics array."""
+        return SharedTimer(self, int(round(period_s * 1e9)), status, robot, diagnostics=qos)
 
     def for_robot(self, robot: Any) -> Callable[[float, Callable[[], Any]], SharedTimer]:
         """Return ``create`` bound to ``robot``, shaped like ``Node.create_timer``."""
@@ -147,15 +171,38 @@ class SharedTimers:
         group = self._groups.get(period_ns)
         if group is None:
             return
+        batches: dict[QosParams, list[Any]] = {}
         for member in tuple(group[1]):
             try:
-                member.callback()
+                out = member.callback()
+                if member.diagnostics is not None:
+                    batches.setdefault(member.diagnostics, []).append(out)
             except Exception as exc:  # noqa: BLE001 -- one robot's bug must not stop the rest
                 try:
+                    if member.diagnostics is not None:  # as a robot's own diagnostics timer
+                        member.robot.report_error('diagnostics', exc)
+                        continue
                     member.robot.report_error('timer', exc)
                     member.robot.publish_stop()
                 except Exception:  # noqa: BLE001, S110 -- the context is going down
                     pass
+        for qos, statuses in batches.items():
+            self._publish_diagnostics(qos, statuses)
+
+    def _publish_diagnostics(self, qos: QosParams, statuses: list[Any]) -> None:
+        try:
+            pub = self._diagnostics_pubs.get(qos)
+            if pub is None:
+                pub = self._diagnostics_pubs[qos] = self.node.create_publisher(
+                    DiagnosticArray, '/diagnostics', qos_profile(qos))
+            array = DiagnosticArray(status=statuses)
+            array.header.stamp = self.node.get_clock().now().to_msg()
+            pub.publish(array)
+            self.diagnostics_published += 1
+            self.statuses_published += len(statuses)
+        except Exception as exc:  # noqa: BLE001 -- diagnostics must not take the fleet down
+            self.node.get_logger().error(f'fleet diagnostics: {exc!r}',
+                                         throttle_duration_sec=1.0)
 
 
 def robot_namespaces(names: Sequence[str]) -> list[str]:
@@ -185,16 +232,17 @@ class Fleet:
     """The fleet node (its parameters) and one supervisor per robot, built in one context."""
 
     def __init__(self, context: Any = None, *, robots: Sequence[str] | None = None,
-                 executor: str | None = None, robot_overrides: dict[str, list[Any]] | None = None
-                 ) -> None:
+                 executor: str | None = None, robot_overrides: dict[str, list[Any]] | None = None,
+                 diagnostics: str | None = None) -> None:
         """Read the fleet's parameters and build every robot's supervisor (blocks on nothing).
 
-        ``robots`` / ``executor`` override the ``fleet`` node's parameters;
+        ``robots`` / ``executor`` / ``diagnostics`` override the ``fleet`` node's parameters
+        (``robots``, ``fleet_executor``, ``fleet_diagnostics``);
         ``robot_overrides`` maps a namespace to extra ``parameter_overrides`` (tests, bench).
 
         Raises:
-            ConfigError: for a bad robots list or executor; what a supervisor raises for its
-                parameters (named by the robot's namespace).
+            ConfigError: for a bad robots list, executor or diagnostics; what a supervisor
+                raises for its parameters (named by the robot's namespace).
 
         """
         self.node = Node('fleet', context=context)
@@ -209,10 +257,17 @@ class Fleet:
         if kind not in EXECUTORS:
             raise ConfigError(f'fleet_executor must be one of {list(EXECUTORS)}, '
                               f'got {kind!r}')
+        diagnostics = self.node.declare_parameter(
+            'fleet_diagnostics', diagnostics or DIAGNOSTICS[0], ParameterDescriptor(
+                description='/diagnostics of the robots: batched (one array per period of '
+                "every robot's status, from the fleet node) or per_robot", read_only=True)).value
+        if diagnostics not in DIAGNOSTICS:
+            raise ConfigError(f'fleet_diagnostics must be one of {list(DIAGNOSTICS)}, '
+                              f'got {diagnostics!r}')
         self.executor_kind = str(kind)
         self.namespaces = robot_namespaces([n for n in declared if n])
         self.models = SharedModels()
-        self.timers = SharedTimers(self.node)
+        self.timers = SharedTimers(self.node, batch_diagnostics=diagnostics == 'batched')
         self.robots: dict[str, SupervisorNode] = {}
         overrides = robot_overrides or {}
         try:

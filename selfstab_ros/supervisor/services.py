@@ -36,6 +36,13 @@ def create(node: Any) -> None:
 
 def diagnostics(node: Any) -> DiagnosticArray:
     """Return the node's /diagnostics message (:mod:`selfstab_ros.supervisor.status`)."""
+    array = DiagnosticArray(status=[diagnostic_status(node)])
+    array.header.stamp = node.get_clock().now().to_msg()
+    return array
+
+
+def diagnostic_status(node: Any) -> DiagnosticStatus:
+    """Return the node's one status of /diagnostics (a fleet puts many in one array)."""
     level, message = node.status()
     values = status.diagnostic_values(
         node.arbiter, node.model, lifecycle=node.lifecycle, trigger=node.params.trigger,
@@ -44,9 +51,7 @@ def diagnostics(node: Any) -> DiagnosticArray:
     diag = DiagnosticStatus(level=level, name=f'{name}: self-stabilization', message=message,
                             hardware_id=name)
     diag.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-    array = DiagnosticArray(status=[diag])
-    array.header.stamp = node.get_clock().now().to_msg()
-    return array
+    return diag
 
 
 def failure(response: Any, reason: str) -> Any:

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import csv
 
+import pytest
 import yaml
 
 from selfstab_ros.benchmarks import fleet as bench
@@ -64,3 +65,44 @@ def test_the_message_path_mode_turns_the_fast_path_off(tmp_path):
         p, _ = supervisor_params.load_params_file(path)
         assert p.fast_path == fast_path
     assert 'fleet_msg' in bench.MODES
+
+
+def test_the_base_tree_mode_runs_the_fleet_from_that_tree(tmp_path):
+    """fleet_base from a copy of the package answers every state (and needs its tree)."""
+    import shutil
+    import sys
+    from pathlib import Path
+
+    import selfstab_ros
+    tree = tmp_path / 'tree'
+    shutil.copytree(Path(selfstab_ros.__file__).parent, tree / 'selfstab_ros',
+                    ignore=shutil.ignore_patterns('__pycache__'))
+    model = maze_like_model(tmp_path / 'grid.npz')
+    with pytest.raises(ValueError, match='base tree'):
+        bench.start_targets('fleet_base', ['b0'], model, tmp_path, 'events')
+    args = argparse.Namespace(executor='events', robots_per_shard=1, rate=50.0, seconds=1.0,
+                              base_tree=str(tree))
+    point = bench.measure_point('fleet_base', 1, args, model, tmp_path)
+    assert point.mode == 'fleet_base' and point.sent == 50 and point.answered == 50, point
+    # a process started for the base tree imports the tree's package, not this one
+    out = tmp_path / 'imported.txt'
+    probe = bench._popen([sys.executable, '-c', 'import pathlib, selfstab_ros; pathlib.Path('
+                          f'{str(out)!r}).write_text(selfstab_ros.__file__)'], str(tree))
+    assert probe.wait(timeout=60) == 0
+    assert Path(out.read_text()).parent == tree / 'selfstab_ros'
+    assert 'fleet_base' not in bench.DEFAULT_MODES
+
+
+def test_a_profile_summary_adds_a_functions_samples_across_lines(tmp_path):
+    path = tmp_path / 'p.txt'
+    path.write_text(
+        'main (/x/pkg/a.py:3);spin (/x/ros/executors.py:41) 6\n'
+        'main (/x/pkg/a.py:3);spin (/x/ros/executors.py:44);publish (/y/rclpy/publisher.py:'
+        '69) 3\n'
+        'main (/x/pkg/a.py:5);publish (/y/rclpy/publisher.py:70) 1\n')
+    lines = bench.profile_summary(path).splitlines()
+    assert lines[0].endswith('10 samples; self % | inclusive % | function')
+    assert lines[1].split('|') == ['   60.0 ', '  90.0 ', ' spin (ros/executors.py)']
+    assert lines[2].split('|') == ['   40.0 ', '  40.0 ', ' publish (rclpy/publisher.py)']
+    assert bench.start_profile('', 'fleet', 1, 1, 1.0) is None
+    assert bench.start_profile(str(tmp_path), 'relay', 1, 1, 1.0) is None

@@ -244,3 +244,21 @@ def test_the_cdr_module_is_pure():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == '[]'
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(FLOATS, min_size=1, max_size=20), st.integers(0, 2 ** 32 - 1))
+def test_the_plain_case_reads_as_its_big_endian_twin_through_the_full_reader(data, offset):
+    """Unlabelled little-endian arrays take the short cut; its big-endian twin cannot."""
+    buf = serialize_message(array_msg(data, (), offset))
+    fast = cdr.read_float64_array(buf)
+    assert fast.dtype == np.float64 and fast.flags.writeable and same_floats(fast, data)
+    assert same_floats(cdr.read_float64_array(big_endian(data, (), offset)), fast)
+    assert same_floats(cdr.read_float64_array(buf + bytes(4)), fast)  # padding: full reader
+    with pytest.raises(cdr.CdrError, match='more than'):
+        cdr.read_float64_array(buf, max_values=len(data) - 1)
+    # a wrong data length in the short cut's bytes is the full reader's refusal
+    wrong = bytearray(buf)
+    wrong[12:16] = struct.pack('<I', len(data) + 1)
+    with pytest.raises(cdr.CdrError, match='truncated'):
+        cdr.read_float64_array(bytes(wrong))

@@ -7,14 +7,20 @@ from pathlib import Path
 
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.supervisor.fleet import EXECUTORS, Fleet, SharedModels, robot_namespaces
+from selfstab_ros.supervisor.fleet import (
+    DIAGNOSTICS,
+    EXECUTORS,
+    Fleet,
+    SharedModels,
+    robot_namespaces,
+)
 from selfstab_ros.testing import maze_like_model, spin_executor_until
 
 STOP = -1
@@ -240,3 +246,46 @@ def test_robots_timers_are_one_shared_timer_per_period(context, tmp_path):
         executor.shutdown()
         fleet.destroy_node()
     assert fleet.timers.periods == {}
+
+
+@pytest.mark.parametrize('diagnostics', DIAGNOSTICS)
+def test_every_robots_status_on_diagnostics_batched_or_per_robot(context, tmp_path,
+                                                                   diagnostics):
+    """Batched: one array per period holds every robot's status; a status that raises is
+    reported on its robot and left out of that array only. Per robot: one message each."""
+    model = maze_like_model(tmp_path / 'grid.npz')
+    names = ['r0', 'r1', 'r2']
+    fleet = Fleet(context, robots=names, diagnostics=diagnostics, robot_overrides={
+        f'/{n}': robot_params(model, diagnostics_period=0.05) for n in names})
+    harness = Node('diag_listener', context=context)
+    arrays: list[list[str]] = []
+    harness.create_subscription(DiagnosticArray, '/diagnostics',
+                                lambda m: arrays.append([s.name for s in m.status]), 100)
+    executor = fleet.make_executor()
+    executor.add_node(harness)
+    wanted = {f'/{n}/supervisor: self-stabilization' for n in names}
+    try:
+        r0, r1, r2 = (fleet.robots[f'/{n}'] for n in names)
+        spin_until(executor, lambda: all(r.active for r in fleet.robots.values())
+                   and len(arrays) >= 6, what='autostart, diagnostics')
+        publishers = harness.count_publishers('/diagnostics')
+        if diagnostics == 'batched':
+            assert publishers == 1 and fleet.timers.diagnostics_published > 0
+            spin_until(executor, lambda: set(arrays[-1]) == wanted, what='a full array')
+            assert all(len(a) == len(set(a)) for a in arrays)
+            # r1's status fails: only r1 counts an error and drops out of the array
+            r1.arbiter = None  # its status reads the arbiter
+            count = len(arrays)
+            spin_until(executor, lambda: len(arrays) >= count + 3, what='three more arrays')
+            assert set(arrays[-1]) == wanted - {'/r1/supervisor: self-stabilization'}
+            assert r1.errors > 0 and r0.errors == 0 and r2.errors == 0
+        else:
+            assert publishers == 3 and fleet.timers.diagnostics_published == 0
+            assert all(len(a) == 1 for a in arrays)
+            spin_until(executor, lambda: {a[0] for a in arrays} == wanted,
+                       what="every robot's own message")
+    finally:
+        executor.remove_node(harness)
+        harness.destroy_node()
+        executor.shutdown()
+        fleet.destroy_node()
