@@ -234,6 +234,32 @@ def _beyond(delta: list[float], mean: list[float], limit: list[float]) -> bool:
     return False
 
 
+_new_object = object.__new__
+
+
+def _decision(mode: Mode, action: int | None, legitimate: bool, safe: bool,
+              distance_to_safety: float, target: tuple[float, ...] | None = None,
+              distance_to_target: float | None = None, sigma: int | None = None,
+              probability: float = 0.0, confidence: float = 0.0, recovering: bool = False,
+              steps: int = 0, nudges: int = 0, event: RecoveryEvent | None = None,
+              reason: str = '', events: tuple[RecoveryEvent, ...] = ()) -> Decision:
+    """Return ``Decision(...)`` of these arguments, equal to it field for field.
+
+    The frozen dataclass's ``__init__`` sets each of its 16 fields through
+    ``object.__setattr__`` (about 2-3 us a decision); a recovering step returns a new decision
+    every step, so the stabilizer fills the instance's dict in one update instead. The result
+    is the same frozen ``Decision`` (eq, hash, repr, no assignment), only built faster.
+    """
+    decision: Decision = _new_object(Decision)
+    decision.__dict__.update(
+        mode=mode, action=action, legitimate=legitimate, safe=safe,
+        distance_to_safety=distance_to_safety, target=target,
+        distance_to_target=distance_to_target, sigma=sigma, probability=probability,
+        confidence=confidence, recovering=recovering, steps=steps, nudges=nudges, event=event,
+        reason=reason, events=events if events or event is None else (event,))
+    return decision
+
+
 #: The decision of every step that is safe outside a recovery (immutable, so shared).
 _SAFE = Decision(Mode.SAFE, None, True, True, 0.0)
 
@@ -272,6 +298,7 @@ class Stabilizer:
                  strategy: RecoveryStrategy | None = None) -> None:
         """Prepare the target index (safe visited states) and the recovery strategy."""
         self.model = model
+        self._dim = model.dim  # a model's state dimension is fixed; read on every step
         self.config = config or StabilizerConfig()
         options: dict[str, Any] = {}
         if self.config.strategy == 'field':
@@ -394,12 +421,13 @@ class Stabilizer:
 
         """
         s = state
-        if type(s) is np.ndarray and s.dtype == np.float64 and s.shape == (self.model.dim,):
+        dim = self._dim
+        if type(s) is np.ndarray and s.dtype == np.float64 and s.shape == (dim,):
             v = s.tolist()
             if not math.isfinite(sum(v)):  # NaN or inf (or an overflowing sum: check exactly)
-                as_state(s, self.model.dim)
+                as_state(s, dim)
         else:
-            s = as_state(state, self.model.dim)
+            s = as_state(state, dim)
             v = s.tolist()
         if nominal is not None and self._record_nominal is not None:
             self._record_nominal(s, int(nominal))  # the strategy's model of the nominal policy
@@ -411,7 +439,7 @@ class Stabilizer:
         event: RecoveryEvent | None = None
         if not legit:
             event = self._abort('illegitimate state') if self.recovering else None
-            return Decision(Mode.STOP, None, False, False, d_z, event=event,
+            return _decision(Mode.STOP, None, False, False, d_z, event=event,
                             reason='illegitimate: L fails')
         if s is state:
             s = s.copy()  # kept across steps: never alias the caller's buffer
@@ -425,7 +453,7 @@ class Stabilizer:
                 # Carried into Z by a push or an episode reset, not by nudges: that is no
                 # self-stabilization, and its step count would be no recovery time.
                 aborted = self._abort('state jumped into Z (a push or a reset, not a nudge)')
-                return Decision(Mode.SAFE, None, True, True, 0.0, event=aborted,
+                return _decision(Mode.SAFE, None, True, True, 0.0, event=aborted,
                                 reason=aborted.reason)
             if jumped:
                 # Pushed again mid-recovery: the old eta may no longer be the nearest, and the
@@ -456,18 +484,18 @@ class Stabilizer:
                                       self._nudges)
                 self.recoveries_ended += 1
                 self._reset_recovery()
-                return Decision(Mode.SAFE, None, True, True, 0.0, event=ended)
-            return Decision(Mode.SAFE, None, True, True, 0.0, target=self._target_tuple,
+                return _decision(Mode.SAFE, None, True, True, 0.0, event=ended)
+            return _decision(Mode.SAFE, None, True, True, 0.0, target=self._target_tuple,
                             distance_to_target=d_target, recovering=True, steps=self._steps,
                             nudges=self._nudges, reason='exit hysteresis')
         self._safe_run = 0
         if self._steps % self.config.nudge_period != 0:
-            return Decision(Mode.HOLD, None, True, False, d_z, self._target_tuple, d_target,
+            return _decision(Mode.HOLD, None, True, False, d_z, self._target_tuple, d_target,
                             recovering=True, steps=self._steps, nudges=self._nudges,
                             event=event, reason='between nudges')
         if self.config.max_nudges and self._nudges >= self.config.max_nudges:
             aborted = self._abort(f'no recovery after {self._nudges} nudges')
-            return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
+            return _decision(Mode.STOP, None, True, False, d_z, event=aborted,
                             reason=aborted.reason)
         aware = self._nominal_aware
         if aware is not None and nominal is not None:
@@ -476,19 +504,19 @@ class Stabilizer:
             chosen = self.strategy.choose(s, target)
         if chosen is not None and chosen.keeps_nominal:
             self.nominals_kept += 1
-            return Decision(Mode.NOMINAL, chosen.action, True, False, d_z, self._target_tuple,
+            return _decision(Mode.NOMINAL, chosen.action, True, False, d_z, self._target_tuple,
                             d_target, chosen.sigma, chosen.probability, chosen.confidence,
                             recovering=True, steps=self._steps, nudges=self._nudges,
                             event=event, reason='nominal kept: as good as the best plan')
         if chosen is None:
             aborted = self._abort('no known action makes progress')
-            return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
+            return _decision(Mode.STOP, None, True, False, d_z, event=aborted,
                             events=(event, aborted) if event else (aborted,),
                             reason=aborted.reason)
         self._nudges += 1
         self.total_nudges += 1
         self._last = (s, chosen)
-        return Decision(Mode.NUDGE, chosen.action, True, False, d_z, self._target_tuple,
+        return _decision(Mode.NUDGE, chosen.action, True, False, d_z, self._target_tuple,
                         d_target, chosen.sigma, chosen.probability, chosen.confidence,
                         recovering=True, steps=self._steps, nudges=self._nudges, event=event)
 

@@ -107,6 +107,22 @@ class NominalRecorder(Protocol):
 #: The largest state dimension the fast paths serve; larger states take the plain numpy path.
 #: ``selfstab bench core`` sets it to 0 to time that path (the one the fast paths replaced).
 SMALL_DIM = 8
+_new_object = object.__new__
+
+
+def _nudge(action: int, sigma: int, probability: float, confidence: float,
+           keeps_nominal: bool = False) -> Nudge:
+    """Return ``Nudge(...)`` of these arguments, equal to it field for field.
+
+    Built without the frozen dataclass's per-field ``object.__setattr__``: a recovering step
+    makes one per step.
+    """
+    nudge: Nudge = _new_object(Nudge)
+    nudge.__dict__.update(action=action, sigma=sigma, probability=probability,
+                          confidence=confidence, keeps_nominal=keeps_nominal)
+    return nudge
+
+
 #: Arrays of at most this many values (vectors x dimension) are computed in plain Python on
 #: lists; larger ones (up to SMALL_DIM) with numpy, preallocated and in place. Both do the
 #: same operations in the same order as the plain path, so the results are bit-identical.
@@ -526,6 +542,9 @@ class LookaheadStrategy:
         """Bind to the model's Omega."""
         self.model = model
         self._geometry = _Geometry(model)
+        #: Wilson bounds by (count, transitions): the same few pairs recur within a recovery
+        self._confidence: dict[tuple[int, int], float] = {}
+        self._means_buffer = np.empty((0, model.dim))
 
     def begin(self, state: FloatArray, target: FloatArray) -> None:
         """Nothing to prepare."""
@@ -550,14 +569,27 @@ class LookaheadStrategy:
             action = int(actions[best_i])
             sigma = geometry.greedy_sigma(state, target, omega.achievable())
         else:
-            dists_np = geometry.norms(state + means - target)
+            if geometry.fast:  # state + means - target, in place in a buffer of its shape
+                buffer = self._means_buffer
+                if buffer.shape != means.shape:
+                    buffer = self._means_buffer = np.empty(means.shape)
+                np.add(state, means, out=buffer)
+                np.subtract(buffer, target, out=buffer)
+                dists_np = geometry.norms_in_place(buffer)
+            else:
+                dists_np = geometry.norms(state + means - target)
             action = int(actions[int(dists_np.argmin())])
             sigma = geometry.greedy_sigma(state, target, omega.achievable())
         if sigma is None:
-            return Nudge(action, len(self.model.changes.labels) - 1, 0.0, 0.0)
+            return _nudge(action, len(self.model.changes.labels) - 1, 0.0, 0.0)
         n = int(omega.transitions[action])
         c = int(omega.counts[action, sigma])
-        return Nudge(action, sigma, c / n, wilson_lower_bound(c, n))
+        confidence = self._confidence.get((c, n))
+        if confidence is None:
+            if len(self._confidence) >= 4096:
+                self._confidence.clear()
+            confidence = self._confidence[(c, n)] = wilson_lower_bound(c, n)
+        return _nudge(action, sigma, c / n, confidence)
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
         """The look-ahead uses Omega as learned; it does not adapt within a recovery."""

@@ -6,6 +6,7 @@ numpy path they replaced (still the path of larger states), with ``SMALL_DIM`` =
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -92,3 +93,27 @@ def test_recoveries_are_the_same_decisions(strategy, monkeypatch):
             nudges += 1
             state = state + np.asarray(means[a.action]) + rng.normal(size=8) * 0.01
     assert nudges > 50, nudges  # the recoveries ran, nudging
+
+
+def test_lookahead_nudges_carry_omegas_own_wilson_bound_and_equal_nudge():
+    """The bound cache and the fast Nudge give what Omega and Nudge(...) give, also when full."""
+    from selfstab_ros.core.omega import wilson_lower_bound
+    from selfstab_ros.core.strategies import Nudge, _nudge
+    rng = np.random.default_rng(3)
+    m = model(8, 2.0, True, rng)
+    look = LookaheadStrategy(m)
+    seen = set()
+    for i in range(300):
+        if i == 150:  # a full cache is emptied, not grown
+            look._confidence.update({(-k, 0): 0.0 for k in range(4096 - len(look._confidence))})
+        nudge = look.choose(rng.uniform(-4, 4, 8), rng.uniform(-1, 1, 8))
+        n = int(m.omega.transitions[nudge.action])
+        c = int(m.omega.counts[nudge.action, nudge.sigma])
+        assert nudge == Nudge(nudge.action, nudge.sigma, c / n, wilson_lower_bound(c, n))
+        assert type(nudge) is Nudge and hash(nudge) == hash(Nudge(*dataclasses.astuple(nudge)))
+        seen.add((c, n))
+        assert len(look._confidence) <= 4096
+    assert len(seen) > 3 and len(look._confidence) < 4096  # emptied once, refilled
+    assert _nudge(1, 2, 0.5, 0.25, True) == Nudge(1, 2, 0.5, 0.25, keeps_nominal=True)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        _nudge(1, 2, 0.5, 0.25).action = 0  # type: ignore[misc]
