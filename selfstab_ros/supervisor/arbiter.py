@@ -357,20 +357,16 @@ class Arbiter:
         events: list[Event] = []
         if not error and state is None:
             error = 'no state value'
-        # An unstamped state read without error has nothing to validate (the common case)
-        if error or stamp_ns is not None or clock_ns is not None:
-            reason = self._validate('state', error, stamp_ns, clock_ns, events)
-            if reason:
-                self._in.state_bad = reason
-                return self._rejected(now_ns, 'state', reason, events)
-        inputs = self._in
-        inputs.state = state
-        inputs.state_ns = now_ns
-        inputs.state_bad = ''
+        reason = self._validate('state', error, stamp_ns, clock_ns, events)
+        if reason:
+            self._in.state_bad = reason
+            return self._rejected(now_ns, 'state', reason, events)
+        self._in.state = state
+        self._in.state_ns = now_ns
+        self._in.state_bad = ''
         if self._pairing.state_arrived(self.config.trigger):
-            return self._decide(now_ns, tuple(events) if events else ())
-        if events:
-            self._carry += tuple(events)
+            return self._decide(now_ns, tuple(events))
+        self._carry += tuple(events)
         return None
 
     def on_nominal(self, now_ns: int, action: int | None, *, error: str = '',

@@ -24,7 +24,6 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
@@ -93,10 +92,6 @@ class SupervisorNode(LifecycleNode):
                                               qos_profile(p.qos['cmd']))
         self._events_pub = self.create_publisher(String, 'supervisor_events',
                                                  qos_profile(p.qos['events']))
-        # In a fleet that batches diagnostics, the fleet node publishes this robot's status
-        self._batched_diagnostics = bool(getattr(timers, 'batch_diagnostics', False))
-        self._diag_pub = None if self._batched_diagnostics else self.create_publisher(
-            DiagnosticArray, '/diagnostics', qos_profile(p.qos['diagnostics']))
         self._state_stamped = p.state_type in ('odometry', 'pose_stamped')
         self._nominal_stamped = p.nominal_type == 'twist_stamped'
         # Nominal first: when both are ready in one wait, the executor takes them in creation
@@ -110,11 +105,8 @@ class SupervisorNode(LifecycleNode):
         services.create(self)  # ~/save_model, ~/enable, ~/learn
         make_timer = self.create_timer if timers is None else timers.for_robot(self)
         self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
-        self._diag_timer = (
-            timers.create_diagnostics(p.diagnostics_period, self.diagnostic_status, self,
-                                      p.qos['diagnostics'])
-            if self._batched_diagnostics else
-            make_timer(p.diagnostics_period, self._on_diagnostics))
+        # its own /diagnostics publisher and timer, or a status in its fleet's batched array
+        self._diag_pub, self._diag_timer = services.diagnostics_output(self, timers, make_timer)
         self.add_on_set_parameters_callback(supervisor_params.validator())
         self.add_post_set_parameters_callback(self._after_set_parameters)
         services.guard_services(self)
@@ -356,14 +348,9 @@ class SupervisorNode(LifecycleNode):
     output = property(lambda self: status.output_name(self.arbiter),
                       doc='What the last command published (nominal, nudge, hold, stop).')
 
-    def diagnostic_status(self) -> Any:
-        """Return this robot's ``DiagnosticStatus`` (what its /diagnostics message carries)."""
-        return services.diagnostic_status(self)
-
     def _on_diagnostics(self) -> None:
         try:
-            if self._diag_pub is not None:
-                self._diag_pub.publish(services.diagnostics(self))
+            self._diag_pub.publish(services.diagnostics(self))
         except Exception as exc:  # noqa: BLE001 -- diagnostics must not take the node down
             self.report_error('diagnostics', exc)
 

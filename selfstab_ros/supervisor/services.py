@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare, status
 
@@ -39,6 +40,22 @@ def diagnostics(node: Any) -> DiagnosticArray:
     array = DiagnosticArray(status=[diagnostic_status(node)])
     array.header.stamp = node.get_clock().now().to_msg()
     return array
+
+
+def diagnostics_output(node: Any, timers: Any, make_timer: Callable[..., Any]
+                       ) -> tuple[Any, Any]:
+    """Return the node's /diagnostics publisher and timer (``make_timer(period, callback)``).
+
+    In a fleet whose ``timers`` batch diagnostics (``fleet_diagnostics: batched``) the node
+    has no publisher of its own (None): its status goes into the fleet's one array per period.
+    """
+    p = node.params
+    if getattr(timers, 'batch_diagnostics', False):
+        return None, timers.create_diagnostics(
+            p.diagnostics_period, lambda: diagnostic_status(node), node, p.qos['diagnostics'])
+    pub = node.create_publisher(DiagnosticArray, '/diagnostics',
+                                qos_profile(p.qos['diagnostics']))
+    return pub, make_timer(p.diagnostics_period, node._on_diagnostics)
 
 
 def diagnostic_status(node: Any) -> DiagnosticStatus:
