@@ -133,6 +133,9 @@ class SharedTimers:
     def create_diagnostics(self, period_s: float, status: Callable[[], Any], robot: Any,
                            qos: QosParams) -> SharedTimer:
         """Put ``status()`` (a ``DiagnosticStatus``) in the period's /diagnostics array."""
+        if qos not in self._diagnostics_pubs:  # at start, so it is matched by the first array
+            self._diagnostics_pubs[qos] = self.node.create_publisher(
+                DiagnosticArray, '/diagnostics', qos_profile(qos))
         return SharedTimer(self, int(round(period_s * 1e9)), status, robot, diagnostics=qos)
 
     def for_robot(self, robot: Any) -> Callable[[float, Callable[[], Any]], SharedTimer]:
@@ -191,13 +194,9 @@ class SharedTimers:
 
     def _publish_diagnostics(self, qos: QosParams, statuses: list[Any]) -> None:
         try:
-            pub = self._diagnostics_pubs.get(qos)
-            if pub is None:
-                pub = self._diagnostics_pubs[qos] = self.node.create_publisher(
-                    DiagnosticArray, '/diagnostics', qos_profile(qos))
             array = DiagnosticArray(status=statuses)
             array.header.stamp = self.node.get_clock().now().to_msg()
-            pub.publish(array)
+            self._diagnostics_pubs[qos].publish(array)
             self.diagnostics_published += 1
             self.statuses_published += len(statuses)
         except Exception as exc:  # noqa: BLE001 -- diagnostics must not take the fleet down
