@@ -25,7 +25,8 @@ process CPU time of the processes under test over the measured window, per robot
 core (from /proc). Results: a table, ``--csv`` and ``--png`` (the cost curve against N).
 With ``--profile DIR`` each fleet process is sampled by py-spy during its measured window
 (``DIR/<mode>_<N>.txt``, its summary printed). DDS stays on loopback in a ROS domain of its
-own (``SELFSTAB_BENCH_DOMAIN_ID``, else one picked from the process id).
+own (``SELFSTAB_BENCH_DOMAIN_ID``, else ``SELFSTAB_TEST_DOMAIN_ID``, else one from the
+process id).
 """
 from __future__ import annotations
 
@@ -55,10 +56,15 @@ STATE = (8.0, 8.0)  # safe: the supervisor passes the nominal through
 
 
 def _isolate_network() -> None:
-    """Keep DDS discovery on loopback in a domain of our own (before rclpy.init)."""
+    """Keep DDS discovery on loopback in a domain of our own (before rclpy.init).
+
+    ``SELFSTAB_BENCH_DOMAIN_ID``, else the test suite's ``SELFSTAB_TEST_DOMAIN_ID`` (so a
+    benchmark run by the tests stays in the tester's domain), else one from the process id.
+    """
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = os.environ.get('SELFSTAB_BENCH_DOMAIN_ID',
-                                                 str(100 + os.getpid() % 100))
+    os.environ['ROS_DOMAIN_ID'] = os.environ.get(
+        'SELFSTAB_BENCH_DOMAIN_ID',
+        os.environ.get('SELFSTAB_TEST_DOMAIN_ID', str(100 + os.getpid() % 100)))
 
 
 def supervisor_yaml(model: Path, executor: str, fast_path: str = 'auto') -> str:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 
 import pytest
 import yaml
@@ -106,3 +107,18 @@ def test_a_profile_summary_adds_a_functions_samples_across_lines(tmp_path):
     assert lines[2].split('|') == ['   40.0 ', '  40.0 ', ' publish (rclpy/publisher.py)']
     assert bench.start_profile('', 'fleet', 1, 1, 1.0) is None
     assert bench.start_profile(str(tmp_path), 'relay', 1, 1, 1.0) is None
+
+
+def test_the_run_domain_is_the_benchmarks_then_the_testers_own(monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '1')
+    monkeypatch.setenv('SELFSTAB_TEST_DOMAIN_ID', '68')
+    monkeypatch.setenv('SELFSTAB_BENCH_DOMAIN_ID', '69')
+    bench._isolate_network()
+    assert os.environ['ROS_DOMAIN_ID'] == '69'
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    monkeypatch.delenv('SELFSTAB_BENCH_DOMAIN_ID')
+    bench._isolate_network()
+    assert os.environ['ROS_DOMAIN_ID'] == '68'
+    monkeypatch.delenv('SELFSTAB_TEST_DOMAIN_ID')
+    bench._isolate_network()
+    assert 100 <= int(os.environ['ROS_DOMAIN_ID']) <= 199
