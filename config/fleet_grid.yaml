@@ -11,6 +11,7 @@ fleet:
   ros__parameters:
     robots: ['r0', 'r1', 'r2']
     fleet_executor: events    # one executor spins every robot; see docs/fleet.md
+    fleet_diagnostics: batched  # every robot's status in one /diagnostics array per period
 /**:
   ros__parameters:
     # Relative paths are resolved against the working directory, then the package share.
