@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare, status
 
@@ -36,6 +37,29 @@ def create(node: Any) -> None:
 
 def diagnostics(node: Any) -> DiagnosticArray:
     """Return the node's /diagnostics message (:mod:`selfstab_ros.supervisor.status`)."""
+    array = DiagnosticArray(status=[diagnostic_status(node)])
+    array.header.stamp = node.get_clock().now().to_msg()
+    return array
+
+
+def diagnostics_output(node: Any, timers: Any, make_timer: Callable[..., Any]
+                       ) -> tuple[Any, Any]:
+    """Return the node's /diagnostics publisher and timer (``make_timer(period, callback)``).
+
+    In a fleet whose ``timers`` batch diagnostics (``fleet_diagnostics: batched``) the node
+    has no publisher of its own (None): its status goes into the fleet's one array per period.
+    """
+    p = node.params
+    if getattr(timers, 'batch_diagnostics', False):
+        return None, timers.create_diagnostics(
+            p.diagnostics_period, lambda: diagnostic_status(node), node, p.qos['diagnostics'])
+    pub = node.create_publisher(DiagnosticArray, '/diagnostics',
+                                qos_profile(p.qos['diagnostics']))
+    return pub, make_timer(p.diagnostics_period, node._on_diagnostics)
+
+
+def diagnostic_status(node: Any) -> DiagnosticStatus:
+    """Return the node's one status of /diagnostics (a fleet puts many in one array)."""
     level, message = node.status()
     values = status.diagnostic_values(
         node.arbiter, node.model, lifecycle=node.lifecycle, trigger=node.params.trigger,
@@ -44,9 +68,7 @@ def diagnostics(node: Any) -> DiagnosticArray:
     diag = DiagnosticStatus(level=level, name=f'{name}: self-stabilization', message=message,
                             hardware_id=name)
     diag.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-    array = DiagnosticArray(status=[diag])
-    array.header.stamp = node.get_clock().now().to_msg()
-    return array
+    return diag
 
 
 def failure(response: Any, reason: str) -> Any:
