@@ -56,7 +56,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'experiment lander-eval': ('selfstab_ros.cli.experiment_lander_eval',
                                'plan vs lookahead vs greedy vs RL-only on the shoved lander'),
     'experiment lander-oracle': ('selfstab_ros.cli.experiment_lander_oracle',
-                                 "lander: which excursions any controller could bring back"),
+                                 'lander: which excursions any controller could bring back'),
     'experiment holonomic': ('selfstab_ros.cli.experiment_holonomic',
                              'plan vs lookahead on the shoved holonomic (Twist) robot'),
 }

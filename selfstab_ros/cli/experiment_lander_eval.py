@@ -31,6 +31,13 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="plan-mi's margin over the best plan to keep the nominal (default 0.2)")
     p.add_argument('--plan-refit', type=int, default=None,
                    help="plan's refit depth (default 0: one local fit per decision)")
+    p.add_argument('--plan-relative', action='store_true',
+                   help='the margin is a fraction of the current d_Z (nominal_relative)')
+    p.add_argument('--plan-progress', action='store_true',
+                   help='keep the nominal only when predicted to end closer to Z '
+                   '(nominal_progress)')
+    p.add_argument('--plan-safety', action='append', default=[],
+                   help="an extra safety term 'attribute:low:high:weight[:outside]' (repeat)")
     p.add_argument('--model-store', action='store_true',
                    help="plan on the shipped model's transitions instead of recording")
     p.add_argument('--record-episodes', type=int, default=None,
@@ -44,15 +51,23 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the evaluation; print the table; return the exit code."""
+    from selfstab_ros.core.planner import SafetyTerm
     from selfstab_ros.experiments import lander_eval as le
+    from selfstab_ros.supervisor.params import parse_safety_term
     args = _parse(argv)
+    try:
+        terms = tuple(SafetyTerm(*parse_safety_term(t)) for t in args.plan_safety)
+    except SelfStabError as exc:
+        print(f'selfstab experiment lander-eval: {exc}', file=sys.stderr)
+        return 1
     options = le.Options(
         envs=('gym',) if args.quick else tuple(args.envs.split(',')),
         scenarios=('shoves',) if args.quick else tuple(args.scenarios.split(',')),
         policies=tuple(args.policies.split(',')), strategies=tuple(args.strategies.split(',')),
         episodes=args.episodes or (3 if args.quick else 100), seed=args.seed, lam=args.lam,
         nu_baseline=args.nu_baseline, nu_plan=args.nu_plan, plan_horizon=args.plan_horizon,
-        plan_margin=args.plan_margin, plan_refit=args.plan_refit, model_store=args.model_store,
+        plan_margin=args.plan_margin, plan_refit=args.plan_refit, plan_relative=args.plan_relative,
+        plan_progress=args.plan_progress, plan_safety=terms, model_store=args.model_store,
         record_episodes=args.record_episodes or (20 if args.quick else 200), out=args.out,
         progress=not args.no_progress)
     try:

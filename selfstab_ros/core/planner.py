@@ -460,13 +460,16 @@ class SafetyTerm:
     """An extra cost: ``weight`` times how far an attribute leaves ``[low, high]``, per step.
 
     For the lander e.g. ``SafetyTerm('angle', -0.3, 0.3, 5.0)`` keeps the planned sequences
-    from tilting it over while they push it back into ``|x| <= lambda``.
+    from tilting it over while they push it back into ``|x| <= lambda``. With ``outside`` the
+    term counts only at predicted states outside Z (d_Z > 0): ``SafetyTerm('y', 0.4, inf, 10,
+    outside=True)`` keeps the lander up while it is out of the band, so it does not land there.
     """
 
     attribute: str
     low: float = -math.inf
     high: float = math.inf
     weight: float = 1.0
+    outside: bool = False
 
     def __post_init__(self) -> None:
         if not self.low <= self.high:
@@ -477,10 +480,11 @@ class SafetyTerm:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SafetyTerm:
-        """Build a term from ``{attribute, low, high, weight}`` (a config file's entry)."""
+        """Build a term from ``{attribute, low, high, weight, outside}`` (a config's entry)."""
         try:
             return cls(str(data['attribute']), float(data.get('low', -math.inf)),
-                       float(data.get('high', math.inf)), float(data.get('weight', 1.0)))
+                       float(data.get('high', math.inf)), float(data.get('weight', 1.0)),
+                       bool(data.get('outside', False)))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise
@@ -522,6 +526,11 @@ class PlannerConfig:
         refit_depth: refit the local model around every predicted state at the start of the
             first ``refit_depth`` blocks after the first (0: one fit around the current
             state for the whole rollout; 1 costs n_actions more fits per decision).
+        nominal_relative: ``nominal_margin`` is a fraction of the current d_Z instead of an
+            absolute cost (so a nominal close to Z must be close to the best plan too).
+        nominal_progress: keep the nominal only when its rollout is predicted to end closer
+            to Z than the current state (or inside it): a nominal hovering outside is not
+            kept for ever however small the margin.
 
     """
 
@@ -546,6 +555,8 @@ class PlannerConfig:
     policy_capacity: int = 20_000
     policy_k: int = 5
     policy_rebuild: int = 1000
+    nominal_relative: bool = False
+    nominal_progress: bool = False
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.hold < 1:
@@ -625,10 +636,11 @@ class PlanCost:
                                   f'{names}')
         self.model = model
         self.illegitimate_penalty = config.illegitimate_penalty
-        self._terms = _columns([names.index(t.attribute) for t in config.safety_terms],
-                               [t.low for t in config.safety_terms],
-                               [t.high for t in config.safety_terms],
-                               [t.weight for t in config.safety_terms])
+        self._terms, self._outside_terms = (
+            _columns([names.index(t.attribute) for t in terms], [t.low for t in terms],
+                     [t.high for t in terms], [t.weight for t in terms])
+            for terms in ([t for t in config.safety_terms if not t.outside],
+                          [t for t in config.safety_terms if t.outside]))
         self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
         self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
 
@@ -651,7 +663,7 @@ class PlanCost:
                            count=len(states))
 
     def penalties(self, states: FloatArray) -> FloatArray:
-        """Cost of leaving L plus the safety terms, for each row."""
+        """Cost of leaving L plus the safety terms (``outside`` ones outside Z), for each row."""
         if self._legit_box is not None:
             dims, low, high, _ = self._legit_box
             v = states[:, dims]
@@ -664,6 +676,12 @@ class PlanCost:
             dims, low, high, weights = self._terms
             v = states[:, dims]
             cost += np.maximum(np.maximum(low - v, v - high), 0.0) @ weights
+        if self._outside_terms is not None:
+            dims, low, high, weights = self._outside_terms
+            v = states[:, dims]
+            outside = self.distance_to_safety(states) > 0.0
+            cost += np.where(outside, np.maximum(np.maximum(low - v, v - high), 0.0) @ weights,
+                             0.0)
         return cost
 
 
@@ -842,15 +860,24 @@ class PlanStrategy:
         else:
             own = nominal * block + int(np.argmin(costs[mine]))
             own_cost, own_terminal, own_running = costs[own], terminal[own], running[own]
-        margin = cfg.nominal_margin if cfg.nominal_margin is not None else 0.0
-        keep = bool(own_cost <= costs[best] + margin
-                    or (own_terminal <= 0.0 and own_running <= 0.0))
+        keep = self._keeps(s, float(costs[best]), float(own_cost), float(own_terminal),
+                           float(own_running))
         self.last_plan = Plan(digits, float(costs[best]), float(terminal[best]),
                               bool(np.all(fit.local)), nominal, float(own_cost), keep)
         if not keep:
             return self._nudge(digits[0], state, target)
         self.kept += 1
         return replace(self._nudge(nominal, state, target), keeps_nominal=True)
+
+    def _keeps(self, state: FloatArray, best: float, cost: float, terminal: float,
+               running: float) -> bool:
+        """Whether the nominal (cost, terminal d_Z, penalties of its rollout) is kept."""
+        if terminal <= 0.0 and running <= 0.0:
+            return True  # predicted back inside Z, nothing unsafe on the way
+        cfg = self.config
+        now = float(self._distance_to_safety(state[None, :])[0])
+        margin = (cfg.nominal_margin or 0.0) * (now if cfg.nominal_relative else 1.0)
+        return cost <= best + margin and (not cfg.nominal_progress or terminal < now)
 
     def _rollout(self, fit: LocalFit, state: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:

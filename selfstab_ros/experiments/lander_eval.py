@@ -498,7 +498,10 @@ class Options:
 
     Envs, scenarios, policies and supervised strategies (RL-only always runs); episodes per
     cell from ``seed``; Z's lambda and the nudge periods; plan's settings (None keeps
-    ``EvalConfig``'s); the recorded episodes (or the shipped model's store); the output folder.
+    ``EvalConfig``'s; ``plan_relative``/``plan_progress`` set the planner's
+    ``nominal_relative``/``nominal_progress``, ``plan_safety`` adds safety terms to
+    ``LANDER_PLANNER``'s); the recorded episodes (or the shipped model's store); the output
+    folder.
     """
 
     envs: tuple[str, ...] = ENV_KINDS
@@ -513,6 +516,9 @@ class Options:
     plan_horizon: int | None = None
     plan_margin: float | None = None
     plan_refit: int | None = None
+    plan_relative: bool = False
+    plan_progress: bool = False
+    plan_safety: tuple[SafetyTerm, ...] = ()
     model_store: bool = False
     record_episodes: int = 200
     out: Path = Path('out/lander_eval')
@@ -544,6 +550,11 @@ def run(options: Options) -> str:
     if options.plan_refit is not None:
         cfg = dataclasses.replace(cfg, planner=dataclasses.replace(
             cfg.planner, refit_depth=options.plan_refit))
+    if options.plan_relative or options.plan_progress or options.plan_safety:
+        cfg = dataclasses.replace(cfg, planner=dataclasses.replace(
+            cfg.planner, nominal_relative=options.plan_relative,
+            nominal_progress=options.plan_progress,
+            safety_terms=(*cfg.planner.safety_terms, *options.plan_safety)))
     if options.nu_plan is not None or options.plan_horizon is not None:
         nu = options.nu_plan or cfg.nu_plan
         cfg = dataclasses.replace(cfg, nu_plan=nu, planner=dataclasses.replace(

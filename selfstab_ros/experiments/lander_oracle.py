@@ -221,6 +221,7 @@ class Verdict:
         closest: the smallest |x| - lambda any candidate reached.
         steps: the found sequence's steps to Z (0 when not found).
         kicked: a kick came on the found sequence's way.
+        actions: the found sequence (played from the excursion's start): the proof.
 
     """
 
@@ -230,6 +231,7 @@ class Verdict:
     closest: float
     steps: int = 0
     kicked: bool = False
+    actions: tuple[int, ...] = ()
 
 
 def search(env: Any, model: SafetyModel, scenario: le.Scenario, seed: int,
@@ -256,7 +258,7 @@ def search(env: Any, model: SafetyModel, scenario: le.Scenario, seed: int,
         tried.append(a)
         best = min(best, a.closest)
         if a.found:
-            return Verdict(True, name, len(tried), a.closest, a.steps, a.kicked)
+            return Verdict(True, name, len(tried), a.closest, a.steps, a.kicked, a.actions)
         return None
 
     for name, ctrl in seeds(policies, actions[start:start + horizon], budget.hold):
@@ -363,7 +365,8 @@ def evaluate(env_kind: str, options: Options, progress: Any = None,
                             'ended': next(k for k, n in ended.items() if n),
                             'found': v.found, 'by': v.by, 'rollouts': v.rollouts,
                             'closest': v.closest, 'steps_to_z': v.steps, 'kicked': v.kicked,
-                            'seconds': time.perf_counter() - t0})
+                            'seconds': time.perf_counter() - t0,
+                            'actions': ''.join(map(str, v.actions))})
                     if progress is not None:
                         progress.update(1)
                         progress.set_postfix_str(
@@ -378,6 +381,10 @@ def evaluate(env_kind: str, options: Options, progress: Any = None,
 
 def _pct(x: float) -> str:
     return 'n/a' if math.isnan(x) else f'{100 * x:.0f}%'
+
+
+def _share(n: int, d: int) -> str:
+    return _pct(n / d if d else math.nan)
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
@@ -402,8 +409,8 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         rec = sum(r['recoverable'] for r in sel)
         ok = sum(1 for r in sel if math.isnan(r['back_share_of_recoverable'])
                  or r['back_share_of_recoverable'] >= 0.95)
-        lines.append(f'| {strat} | {judged} | {back} ({_pct(back / judged if judged else math.nan)}) '
-                     f'| {rec} ({_pct(rec / judged if judged else math.nan)}) | '
+        lines.append(f'| {strat} | {judged} | {back} ({_share(back, judged)}) '
+                     f'| {rec} ({_share(rec, judged)}) | '
                      f'{_pct(back / rec if rec else math.nan)} | {ok} of {len(sel)} |')
     return '\n'.join(lines)
 

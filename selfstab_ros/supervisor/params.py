@@ -83,7 +83,8 @@ def _plan_specs() -> list[ParamSpec]:
                   'the transition store grew by this factor', low=1.0, high=1000.0),
         ParamSpec('plan.safety', [], "plan: extra per-attribute costs 'attribute:low:high:"
                   "weight' (attribute by name or index, bounds may be inf), e.g. "
-                  "'angle:-0.4:0.4:5'", array_type='string'),
+                  "'angle:-0.4:0.4:5'; a fifth field ':outside' counts it only outside Z",
+                  array_type='string'),
     ]
 
 
@@ -206,29 +207,31 @@ class PlanParams:
     policy_rebuild: int = 1000
 
 
-def parse_safety_term(text: Any) -> tuple[str, float, float, float]:
-    """Return ``(attribute, low, high, weight)`` of a ``plan.safety`` entry.
+def parse_safety_term(text: Any) -> tuple[str, float, float, float, bool]:
+    """Return ``(attribute, low, high, weight, outside)`` of a ``plan.safety`` entry.
 
-    The attribute stays as written (a name or an index: the model resolves it).
+    The attribute stays as written (a name or an index: the model resolves it). A fifth field
+    ``outside`` makes the term count only at predicted states outside Z.
 
     Raises:
-        ConfigError: for an entry that is not ``attribute:low:high:weight`` with numbers,
-            low <= high and a finite weight >= 0.
+        ConfigError: for an entry that is not ``attribute:low:high:weight[:outside]`` with
+            numbers, low <= high and a finite weight >= 0.
 
     """
     parts = text.split(':') if isinstance(text, str) else []
     try:
-        if len(parts) != 4 or not parts[0].strip():
+        if (len(parts) not in (4, 5) or not parts[0].strip()
+                or (len(parts) == 5 and parts[4].strip() != 'outside')):
             raise ValueError
-        low, high, weight = (float(v) for v in parts[1:])
+        low, high, weight = (float(v) for v in parts[1:4])
     except ValueError:
-        raise ConfigError(f'plan.safety entry {text!r} is not attribute:low:high:weight '
-                          "(e.g. 'angle:-0.4:0.4:5')") from None
+        raise ConfigError(f'plan.safety entry {text!r} is not attribute:low:high:weight'
+                          "[:outside] (e.g. 'angle:-0.4:0.4:5')") from None
     if not low <= high:
         raise ConfigError(f'plan.safety entry {text!r} needs low <= high')
     if not (weight >= 0 and math.isfinite(weight)):
         raise ConfigError(f'plan.safety entry {text!r} needs a finite weight >= 0')
-    return parts[0].strip(), low, high, weight
+    return parts[0].strip(), low, high, weight, len(parts) == 5
 
 
 @dataclass(frozen=True)

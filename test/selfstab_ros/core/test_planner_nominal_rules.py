@@ -1,0 +1,56 @@
+"""Issue 13, fourth round: safety terms outside Z only, a relative margin, keeping on progress."""
+import math
+
+import numpy as np
+
+from selfstab_ros.core.planner import PlanCost, PlannerConfig, PlanStrategy, SafetyTerm
+from selfstab_ros.worlds.holonomic import STOP
+
+from .test_planner import HOLONOMIC
+
+#: just outside Z (|x| <= 1) and standing still: a nominal ``stop`` hovers outside for ever
+HOVERING = np.array([1.2, 0.0, 0.0, 0.0])
+ETA = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def test_an_outside_term_counts_only_at_states_outside_z():
+    _, model, _ = HOLONOMIC
+    inside, outside = np.array([0.0, -1.0, 0.0, 0.0]), np.array([1.5, -1.0, 0.0, 0.0])
+    states = np.stack([inside, outside])
+    always = PlanCost(model, PlannerConfig(safety_terms=(SafetyTerm('y', 0.0, math.inf, 3.0),)))
+    only_out = PlanCost(model, PlannerConfig(
+        safety_terms=(SafetyTerm('y', 0.0, math.inf, 3.0, outside=True),)))
+    np.testing.assert_allclose(always.penalties(states), [3.0, 3.0])
+    np.testing.assert_allclose(only_out.penalties(states), [0.0, 3.0])
+    assert SafetyTerm.from_dict({'attribute': 'y', 'low': 0, 'outside': True}).outside
+
+
+def _hover(**options):
+    _, model, store = HOLONOMIC
+    plan = PlanStrategy(model, transitions=store, horizon=2, hold=3, **options)
+    return plan, plan.choose_with_nominal(HOVERING, ETA, STOP)
+
+
+def test_a_hovering_nominal_is_kept_by_a_large_margin_but_not_without_progress():
+    plan, nudge = _hover(nominal_margin=10.0, nominal_rollout='plan')
+    assert nudge.keeps_nominal
+    _, nudge = _hover(nominal_margin=10.0, nominal_rollout='behaviour')
+    assert nudge.keeps_nominal
+    # its own rollout is predicted to stay outside, no closer than now
+    plan, nudge = _hover(nominal_margin=10.0, nominal_rollout='behaviour',
+                         nominal_progress=True)
+    assert not nudge.keeps_nominal and nudge.action != STOP
+    assert not plan.last_plan.kept_nominal
+
+
+def test_a_relative_margin_is_a_fraction_of_the_current_distance():
+    plan, nudge = _hover(nominal_margin=10.0, nominal_rollout='behaviour')
+    assert nudge.keeps_nominal
+    gap = plan.last_plan.nominal_cost - plan.last_plan.cost
+    assert gap > 0  # the plan is predicted to do better than hovering
+    d_now = 0.2  # |1.2| - 1
+    margin = 0.5 * gap / d_now  # absolute: 2.5 gap, kept; relative: 0.5 gap, overridden
+    _, absolute = _hover(nominal_margin=margin, nominal_rollout='behaviour')
+    _, relative = _hover(nominal_margin=margin, nominal_rollout='behaviour',
+                         nominal_relative=True)
+    assert absolute.keeps_nominal and not relative.keeps_nominal
