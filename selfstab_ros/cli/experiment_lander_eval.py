@@ -31,8 +31,6 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="plan-mi's margin over the best plan to keep the nominal (default 0.2)")
     p.add_argument('--plan-refit', type=int, default=None,
                    help="plan's refit depth (default 0: one local fit per decision)")
-    p.add_argument('--plan-relative', action='store_true',
-                   help='the margin is a fraction of the current d_Z (nominal_relative)')
     p.add_argument('--plan-progress', action='store_true',
                    help='keep the nominal only when predicted to end closer to Z '
                    '(nominal_progress)')
@@ -66,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         policies=tuple(args.policies.split(',')), strategies=tuple(args.strategies.split(',')),
         episodes=args.episodes or (3 if args.quick else 100), seed=args.seed, lam=args.lam,
         nu_baseline=args.nu_baseline, nu_plan=args.nu_plan, plan_horizon=args.plan_horizon,
-        plan_margin=args.plan_margin, plan_refit=args.plan_refit, plan_relative=args.plan_relative,
+        plan_margin=args.plan_margin, plan_refit=args.plan_refit,
         plan_progress=args.plan_progress, plan_safety=terms, model_store=args.model_store,
         record_episodes=args.record_episodes or (20 if args.quick else 200), out=args.out,
         progress=not args.no_progress)

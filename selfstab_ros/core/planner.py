@@ -526,8 +526,6 @@ class PlannerConfig:
         refit_depth: refit the local model around every predicted state at the start of the
             first ``refit_depth`` blocks after the first (0: one fit around the current
             state for the whole rollout; 1 costs n_actions more fits per decision).
-        nominal_relative: ``nominal_margin`` is a fraction of the current d_Z instead of an
-            absolute cost (so a nominal close to Z must be close to the best plan too).
         nominal_progress: keep the nominal only when its rollout is predicted to end closer
             to Z than the current state (or inside it): a nominal hovering outside is not
             kept for ever however small the margin.
@@ -555,7 +553,6 @@ class PlannerConfig:
     policy_capacity: int = 20_000
     policy_k: int = 5
     policy_rebuild: int = 1000
-    nominal_relative: bool = False
     nominal_progress: bool = False
 
     def __post_init__(self) -> None:
@@ -875,9 +872,10 @@ class PlanStrategy:
         if terminal <= 0.0 and running <= 0.0:
             return True  # predicted back inside Z, nothing unsafe on the way
         cfg = self.config
-        now = float(self._distance_to_safety(state[None, :])[0])
-        margin = (cfg.nominal_margin or 0.0) * (now if cfg.nominal_relative else 1.0)
-        return cost <= best + margin and (not cfg.nominal_progress or terminal < now)
+        if cost > best + (cfg.nominal_margin or 0.0):
+            return False
+        return not cfg.nominal_progress or terminal < float(
+            self._distance_to_safety(state[None, :])[0])
 
     def _rollout(self, fit: LocalFit, state: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -58,6 +58,9 @@ Policy = Callable[[FloatArray], int]
 
 POLICIES = ('dqn', 'early', 'heuristic')
 STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm')
+#: Also known, not in the default run (nor the demo's): ``plan-mp``, ``plan-mi`` that keeps the
+#: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``).
+ALL_STRATEGIES = (*STRATEGIES, 'plan-mp')
 #: How an excursion not brought back inside ended (:func:`endings`).
 ENDINGS = ('left', 'crash', 'landed', 'timeout')
 BOOTSTRAP = 2000
@@ -222,11 +225,13 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
     """Return the supervisor of a strategy (None for RL-only)."""
     if strategy == 'rl-only':
         return None
-    if strategy in ('plan', 'plan-mi', 'plan-pm'):
+    if strategy in ('plan', 'plan-mi', 'plan-pm', 'plan-mp'):
         planner = cfg.planner
-        if strategy == 'plan-mi':
+        if strategy in ('plan-mi', 'plan-mp'):
             planner = dataclasses.replace(planner, nominal_margin=cfg.plan_margin,
-                                          nominal_rollout='behaviour')
+                                          nominal_rollout='behaviour',
+                                          nominal_progress=(strategy == 'plan-mp'
+                                                            or planner.nominal_progress))
         elif strategy == 'plan-pm':
             planner = dataclasses.replace(planner, nominal_margin=cfg.plan_margin,
                                           nominal_rollout=cfg.pm_rollout, policy_k=cfg.pm_k,
@@ -427,7 +432,7 @@ def endings_markdown(rows: list[dict[str, Any]]) -> str:
              '| strategy | judged | back inside | left L | crash | landed outside | timeout | '
              'superseded |',
              '|---|---|---|---|---|---|---|---|']
-    for strat in STRATEGIES:
+    for strat in ALL_STRATEGIES:
         sel = [r for r in rows if r['strategy'] == strat]
         if not sel:
             continue
@@ -447,9 +452,9 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
 
     groups = sorted({(r['env'], r['scenario'], r['policy']) for r in rows})
-    strategies = [s for s in STRATEGIES if any(r['strategy'] == s for r in rows)]
-    colors = dict(zip(STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green', 'tab:purple',
-                                   'tab:brown')))
+    strategies = [s for s in ALL_STRATEGIES if any(r['strategy'] == s for r in rows)]
+    colors = dict(zip(ALL_STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green',
+                                       'tab:purple', 'tab:brown', 'tab:red')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))
@@ -498,8 +503,8 @@ class Options:
 
     Envs, scenarios, policies and supervised strategies (RL-only always runs); episodes per
     cell from ``seed``; Z's lambda and the nudge periods; plan's settings (None keeps
-    ``EvalConfig``'s; ``plan_relative``/``plan_progress`` set the planner's
-    ``nominal_relative``/``nominal_progress``, ``plan_safety`` adds safety terms to
+    ``EvalConfig``'s; ``plan_progress`` sets the planner's ``nominal_progress`` for
+    every plan strategy with a margin, ``plan_safety`` adds safety terms to
     ``LANDER_PLANNER``'s); the recorded episodes (or the shipped model's store); the output
     folder.
     """
@@ -516,7 +521,6 @@ class Options:
     plan_horizon: int | None = None
     plan_margin: float | None = None
     plan_refit: int | None = None
-    plan_relative: bool = False
     plan_progress: bool = False
     plan_safety: tuple[SafetyTerm, ...] = ()
     model_store: bool = False
@@ -538,7 +542,7 @@ def run(options: Options) -> str:
     strategies = ['rl-only'] + [s for s in options.strategies if s != 'rl-only']
     for name, given, allowed in (('env', envs, ENV_KINDS), ('scenario', scenarios, SCENARIOS),
                                  ('policy', policies, POLICIES),
-                                 ('strategy', strategies, STRATEGIES)):
+                                 ('strategy', strategies, ALL_STRATEGIES)):
         for g in given:
             if g not in allowed:
                 raise ConfigError(f'unknown {name} {g!r}; choose from {list(allowed)}')
@@ -550,10 +554,9 @@ def run(options: Options) -> str:
     if options.plan_refit is not None:
         cfg = dataclasses.replace(cfg, planner=dataclasses.replace(
             cfg.planner, refit_depth=options.plan_refit))
-    if options.plan_relative or options.plan_progress or options.plan_safety:
+    if options.plan_progress or options.plan_safety:
         cfg = dataclasses.replace(cfg, planner=dataclasses.replace(
-            cfg.planner, nominal_relative=options.plan_relative,
-            nominal_progress=options.plan_progress,
+            cfg.planner, nominal_progress=options.plan_progress,
             safety_terms=(*cfg.planner.safety_terms, *options.plan_safety)))
     if options.nu_plan is not None or options.plan_horizon is not None:
         nu = options.nu_plan or cfg.nu_plan

@@ -1,4 +1,4 @@
-"""Issue 13, fourth round: safety terms outside Z only, a relative margin, keeping on progress."""
+"""Issue 13, fourth round: safety terms outside Z only, keeping the nominal on progress."""
 import math
 
 import numpy as np
@@ -41,16 +41,3 @@ def test_a_hovering_nominal_is_kept_by_a_large_margin_but_not_without_progress()
                          nominal_progress=True)
     assert not nudge.keeps_nominal and nudge.action != STOP
     assert not plan.last_plan.kept_nominal
-
-
-def test_a_relative_margin_is_a_fraction_of_the_current_distance():
-    plan, nudge = _hover(nominal_margin=10.0, nominal_rollout='behaviour')
-    assert nudge.keeps_nominal
-    gap = plan.last_plan.nominal_cost - plan.last_plan.cost
-    assert gap > 0  # the plan is predicted to do better than hovering
-    d_now = 0.2  # |1.2| - 1
-    margin = 0.5 * gap / d_now  # absolute: 2.5 gap, kept; relative: 0.5 gap, overridden
-    _, absolute = _hover(nominal_margin=margin, nominal_rollout='behaviour')
-    _, relative = _hover(nominal_margin=margin, nominal_rollout='behaviour',
-                         nominal_relative=True)
-    assert absolute.keeps_nominal and not relative.keeps_nominal

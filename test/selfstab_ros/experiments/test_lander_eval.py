@@ -170,3 +170,17 @@ def test_recording_leaves_out_every_kicked_step():
     kicked = le.record_transitions(env, [policy], every, episodes=1, seed=5)
     assert len(calm) > 50 and calm.seen == len(calm)
     assert len(kicked) == 0
+
+
+def test_the_fourth_rounds_planner_options_reach_the_run(tmp_path, capsys):
+    import json
+    assert experiment_lander_eval.main([
+        '--quick', '--episodes', '1', '--record-episodes', '4', '--policies', 'heuristic',
+        '--strategies', 'plan-mi', '--plan-progress', '--plan-safety',
+        'y:0.3:inf:5:outside', '--out', str(tmp_path), '--no-progress']) == 0
+    planner = json.loads((tmp_path / 'lander_eval_config.json').read_text())['planner']
+    assert planner['nominal_progress']
+    assert len(planner['safety_terms']) == len(le.LANDER_PLANNER.safety_terms) + 1
+    assert planner['safety_terms'][-1]['outside'] is True
+    assert experiment_lander_eval.main(['--plan-safety', 'y:0.3', '--out', str(tmp_path)]) == 1
+    assert 'plan.safety entry' in capsys.readouterr().err
