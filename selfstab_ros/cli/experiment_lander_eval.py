@@ -35,7 +35,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
                    help='keep the nominal only when predicted to end closer to Z '
                    '(nominal_progress)')
     p.add_argument('--plan-safety', action='append', default=[],
-                   help="an extra safety term 'attribute:low:high:weight[:outside]' (repeat)")
+                   help="an extra safety term 'attribute:low:high:weight' (repeat)")
     p.add_argument('--model-store', action='store_true',
                    help="plan on the shipped model's transitions instead of recording")
     p.add_argument('--record-episodes', type=int, default=None,

@@ -460,16 +460,13 @@ class SafetyTerm:
     """An extra cost: ``weight`` times how far an attribute leaves ``[low, high]``, per step.
 
     For the lander e.g. ``SafetyTerm('angle', -0.3, 0.3, 5.0)`` keeps the planned sequences
-    from tilting it over while they push it back into ``|x| <= lambda``. With ``outside`` the
-    term counts only at predicted states outside Z (d_Z > 0): ``SafetyTerm('y', 0.4, inf, 10,
-    outside=True)`` keeps the lander up while it is out of the band, so it does not land there.
+    from tilting it over while they push it back into ``|x| <= lambda``.
     """
 
     attribute: str
     low: float = -math.inf
     high: float = math.inf
     weight: float = 1.0
-    outside: bool = False
 
     def __post_init__(self) -> None:
         if not self.low <= self.high:
@@ -480,11 +477,10 @@ class SafetyTerm:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SafetyTerm:
-        """Build a term from ``{attribute, low, high, weight, outside}`` (a config's entry)."""
+        """Build a term from ``{attribute, low, high, weight}`` (a config file's entry)."""
         try:
             return cls(str(data['attribute']), float(data.get('low', -math.inf)),
-                       float(data.get('high', math.inf)), float(data.get('weight', 1.0)),
-                       bool(data.get('outside', False)))
+                       float(data.get('high', math.inf)), float(data.get('weight', 1.0)))
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ConfigError):
                 raise
@@ -633,11 +629,10 @@ class PlanCost:
                                   f'{names}')
         self.model = model
         self.illegitimate_penalty = config.illegitimate_penalty
-        self._terms, self._outside_terms = (
-            _columns([names.index(t.attribute) for t in terms], [t.low for t in terms],
-                     [t.high for t in terms], [t.weight for t in terms])
-            for terms in ([t for t in config.safety_terms if not t.outside],
-                          [t for t in config.safety_terms if t.outside]))
+        self._terms = _columns([names.index(t.attribute) for t in config.safety_terms],
+                               [t.low for t in config.safety_terms],
+                               [t.high for t in config.safety_terms],
+                               [t.weight for t in config.safety_terms])
         self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
         self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
 
@@ -660,7 +655,7 @@ class PlanCost:
                            count=len(states))
 
     def penalties(self, states: FloatArray) -> FloatArray:
-        """Cost of leaving L plus the safety terms (``outside`` ones outside Z), for each row."""
+        """Cost of leaving L plus the safety terms, for each row."""
         if self._legit_box is not None:
             dims, low, high, _ = self._legit_box
             v = states[:, dims]
@@ -673,12 +668,6 @@ class PlanCost:
             dims, low, high, weights = self._terms
             v = states[:, dims]
             cost += np.maximum(np.maximum(low - v, v - high), 0.0) @ weights
-        if self._outside_terms is not None:
-            dims, low, high, weights = self._outside_terms
-            v = states[:, dims]
-            outside = self.distance_to_safety(states) > 0.0
-            cost += np.where(outside, np.maximum(np.maximum(low - v, v - high), 0.0) @ weights,
-                             0.0)
         return cost
 
 

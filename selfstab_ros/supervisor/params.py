@@ -70,6 +70,8 @@ def _plan_specs() -> list[ParamSpec]:
                   'predicted: plan (then the best sequence), behaviour (then the recorded '
                   'behaviour) or policy (then a learned model of the nominal policy)',
                   choices=NOMINAL_ROLLOUTS),
+        ParamSpec('plan.nominal_progress', c.nominal_progress, 'plan: keep the nominal only '
+                  'while its rollout is predicted to end closer to Z than the state is now'),
         ParamSpec('plan.policy_k', c.policy_k, 'plan, nominal_rollout policy: nearest recorded '
                   '(state, nominal action) pairs whose majority predicts the nominal', low=1,
                   high=1000),
@@ -83,8 +85,7 @@ def _plan_specs() -> list[ParamSpec]:
                   'the transition store grew by this factor', low=1.0, high=1000.0),
         ParamSpec('plan.safety', [], "plan: extra per-attribute costs 'attribute:low:high:"
                   "weight' (attribute by name or index, bounds may be inf), e.g. "
-                  "'angle:-0.4:0.4:5'; a fifth field ':outside' counts it only outside Z",
-                  array_type='string'),
+                  "'angle:-0.4:0.4:5'", array_type='string'),
     ]
 
 
@@ -205,33 +206,32 @@ class PlanParams:
     policy_k: int = 5
     policy_capacity: int = 20_000
     policy_rebuild: int = 1000
+    nominal_progress: bool = False
 
 
-def parse_safety_term(text: Any) -> tuple[str, float, float, float, bool]:
-    """Return ``(attribute, low, high, weight, outside)`` of a ``plan.safety`` entry.
+def parse_safety_term(text: Any) -> tuple[str, float, float, float]:
+    """Return ``(attribute, low, high, weight)`` of a ``plan.safety`` entry.
 
-    The attribute stays as written (a name or an index: the model resolves it). A fifth field
-    ``outside`` makes the term count only at predicted states outside Z.
+    The attribute stays as written (a name or an index: the model resolves it).
 
     Raises:
-        ConfigError: for an entry that is not ``attribute:low:high:weight[:outside]`` with
-            numbers, low <= high and a finite weight >= 0.
+        ConfigError: for an entry that is not ``attribute:low:high:weight`` with numbers,
+            low <= high and a finite weight >= 0.
 
     """
     parts = text.split(':') if isinstance(text, str) else []
     try:
-        if (len(parts) not in (4, 5) or not parts[0].strip()
-                or (len(parts) == 5 and parts[4].strip() != 'outside')):
+        if len(parts) != 4 or not parts[0].strip():
             raise ValueError
-        low, high, weight = (float(v) for v in parts[1:4])
+        low, high, weight = (float(v) for v in parts[1:])
     except ValueError:
-        raise ConfigError(f'plan.safety entry {text!r} is not attribute:low:high:weight'
-                          "[:outside] (e.g. 'angle:-0.4:0.4:5')") from None
+        raise ConfigError(f'plan.safety entry {text!r} is not attribute:low:high:weight '
+                          "(e.g. 'angle:-0.4:0.4:5')") from None
     if not low <= high:
         raise ConfigError(f'plan.safety entry {text!r} needs low <= high')
     if not (weight >= 0 and math.isfinite(weight)):
         raise ConfigError(f'plan.safety entry {text!r} needs a finite weight >= 0')
-    return parts[0].strip(), low, high, weight, len(parts) == 5
+    return parts[0].strip(), low, high, weight
 
 
 @dataclass(frozen=True)

@@ -73,14 +73,14 @@ def planner_config(p: SupervisorParams, model: SafetyModel) -> PlannerConfig:
     names = list(model.state_names)
     terms = []
     for entry in c.safety:
-        attribute, low, high, weight, outside = supervisor_params.parse_safety_term(entry)
+        attribute, low, high, weight = supervisor_params.parse_safety_term(entry)
         if attribute not in names:
             index = int(attribute) if attribute.lstrip('-').isdigit() else -1
             if not 0 <= index < len(names):
                 raise ConfigError(f'plan.safety entry {entry!r}: attribute {attribute!r} is '
                                   f'neither one of {names} nor an index 0..{len(names) - 1}')
             attribute = names[index]
-        terms.append(SafetyTerm(attribute, low, high, weight, outside))
+        terms.append(SafetyTerm(attribute, low, high, weight))
     if c.min_neighbors > c.neighbors:
         raise ConfigError(f'plan.min_neighbors = {c.min_neighbors} must be <= plan.neighbors '
                           f'= {c.neighbors}')
@@ -94,7 +94,7 @@ def planner_config(p: SupervisorParams, model: SafetyModel) -> PlannerConfig:
             nominal_margin=c.nominal_margin if c.nominal_margin >= 0 else None,
             nominal_rollout=c.nominal_rollout, refit_depth=c.refit_depth,
             policy_k=c.policy_k, policy_capacity=c.policy_capacity,
-            policy_rebuild=c.policy_rebuild)
+            policy_rebuild=c.policy_rebuild, nominal_progress=c.nominal_progress)
     except ConfigError as exc:
         raise ConfigError(f'plan.*: {exc}') from None
 

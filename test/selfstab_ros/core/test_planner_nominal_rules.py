@@ -1,9 +1,7 @@
-"""Issue 13, fourth round: safety terms outside Z only, keeping the nominal on progress."""
-import math
-
+"""Issue 13, fourth round: keeping the nominal only while it is predicted to make progress."""
 import numpy as np
 
-from selfstab_ros.core.planner import PlanCost, PlannerConfig, PlanStrategy, SafetyTerm
+from selfstab_ros.core.planner import PlanStrategy
 from selfstab_ros.worlds.holonomic import STOP
 
 from .test_planner import HOLONOMIC
@@ -11,18 +9,6 @@ from .test_planner import HOLONOMIC
 #: just outside Z (|x| <= 1) and standing still: a nominal ``stop`` hovers outside for ever
 HOVERING = np.array([1.2, 0.0, 0.0, 0.0])
 ETA = np.array([1.0, 0.0, 0.0, 0.0])
-
-
-def test_an_outside_term_counts_only_at_states_outside_z():
-    _, model, _ = HOLONOMIC
-    inside, outside = np.array([0.0, -1.0, 0.0, 0.0]), np.array([1.5, -1.0, 0.0, 0.0])
-    states = np.stack([inside, outside])
-    always = PlanCost(model, PlannerConfig(safety_terms=(SafetyTerm('y', 0.0, math.inf, 3.0),)))
-    only_out = PlanCost(model, PlannerConfig(
-        safety_terms=(SafetyTerm('y', 0.0, math.inf, 3.0, outside=True),)))
-    np.testing.assert_allclose(always.penalties(states), [3.0, 3.0])
-    np.testing.assert_allclose(only_out.penalties(states), [0.0, 3.0])
-    assert SafetyTerm.from_dict({'attribute': 'y', 'low': 0, 'outside': True}).outside
 
 
 def _hover(**options):

@@ -177,10 +177,10 @@ def test_the_fourth_rounds_planner_options_reach_the_run(tmp_path, capsys):
     assert experiment_lander_eval.main([
         '--quick', '--episodes', '1', '--record-episodes', '4', '--policies', 'heuristic',
         '--strategies', 'plan-mi', '--plan-progress', '--plan-safety',
-        'y:0.3:inf:5:outside', '--out', str(tmp_path), '--no-progress']) == 0
+        'y:0.3:inf:5', '--out', str(tmp_path), '--no-progress']) == 0
     planner = json.loads((tmp_path / 'lander_eval_config.json').read_text())['planner']
     assert planner['nominal_progress']
     assert len(planner['safety_terms']) == len(le.LANDER_PLANNER.safety_terms) + 1
-    assert planner['safety_terms'][-1]['outside'] is True
+    assert planner['safety_terms'][-1]['low'] == 0.3
     assert experiment_lander_eval.main(['--plan-safety', 'y:0.3', '--out', str(tmp_path)]) == 1
     assert 'plan.safety entry' in capsys.readouterr().err

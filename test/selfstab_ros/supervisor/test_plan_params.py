@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.core.planner import PlanStrategy, SafetyTerm
+from selfstab_ros.core.planner import PlanStrategy
 from selfstab_ros.experiments.lander_eval import LANDER_PLANNER
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
@@ -69,6 +69,7 @@ def test_every_plan_key_reaches_the_planner(tmp_path):
       policy_k: 7
       policy_capacity: 5000
       policy_rebuild: 250
+      nominal_progress: true
 """
     config = prepare.from_params_file(params_file(tmp_path, extra)).new_stabilizer() \
         .strategy.config
@@ -76,7 +77,7 @@ def test_every_plan_key_reaches_the_planner(tmp_path):
         LANDER_PLANNER, radius=2.5, min_neighbors=4, ridge=0.1, fit='mean', eps=0.2, trim=3.0,
         illegitimate_penalty=500.0, between='behaviour', tail=6, rebuild_growth=1.5,
         nominal_margin=0.2, nominal_rollout='behaviour', refit_depth=1, policy_k=7,
-        policy_capacity=5000, policy_rebuild=250)
+        policy_capacity=5000, policy_rebuild=250, nominal_progress=True)
 
 
 def test_the_defaults_are_the_planners_and_the_params_round_trip():
@@ -135,12 +136,3 @@ def test_the_lander_yaml_block_uncommented_builds_the_lander_planner(tmp_path):
     assert stabilizer.config.strategy == 'plan'
     assert stabilizer.strategy.config == LANDER_PLANNER
     assert stabilizer.config.nudge_period == LANDER_PLANNER.hold
-
-
-def test_an_outside_safety_term_reaches_the_planner(tmp_path):
-    plan = LANDER_PLAN.replace("'y:-inf:1.2:10']", "'y:-inf:1.2:10', 'y:0.3:inf:5:outside']")
-    config = prepare.from_params_file(params_file(tmp_path, plan)).new_stabilizer() \
-        .strategy.config
-    assert config.safety_terms[:-1] == LANDER_PLANNER.safety_terms
-    assert config.safety_terms[-1] == SafetyTerm('y', 0.3, float('inf'), 5.0, outside=True)
-    assert 'outside' in supervisor_params.check('plan.safety', ['y:0:1:1:inside'])
