@@ -461,7 +461,7 @@ def run(options: Options) -> str:
     for name, given, allowed in (('env', options.envs, ENV_KINDS),
                                  ('scenario', options.scenarios, le.SCENARIOS),
                                  ('policy', options.policies, le.POLICIES),
-                                 ('strategy', options.strategies, le.STRATEGIES)):
+                                 ('strategy', options.strategies, le.ALL_STRATEGIES)):
         for g in given:
             if g not in allowed:
                 raise ConfigError(f'unknown {name} {g!r}; choose from {list(allowed)}')
