@@ -5,10 +5,12 @@ demo's shoves; the sweep's gusts) and nominal policy (the shipped DQN, an early 
 it, the heuristic), the same episode seeds and perturbation draws are played RL-only and under
 the supervisor with ``greedy``, ``lookahead``, ``plan``, ``plan-mi`` (minimal intervention, the
 nominal predicted by the recorded behaviour) and ``plan-pm`` (the nominal predicted by a learned
-model of the nominal policy). Per cell: share of excursions out of Z brought back inside, mean
-and p95 steps outside per excursion, crash %, landed %, score; and the paired (same seeds) 95%
-bootstrap CIs of each supervised cell's difference to RL-only. Below the table: how the
-excursions not brought back inside ended (left L, crash, landed outside, time limit).
+model of the nominal policy); on request also ``plan-mp`` (``plan-mi`` keeping the nominal
+only while it is predicted to make progress toward Z). Per cell: share of excursions out of Z
+brought back inside, mean and p95 steps outside per excursion, crash %, landed %, score; and
+the paired (same seeds) 95% bootstrap CIs of each supervised cell's difference to RL-only.
+Below the table: how the excursions not brought back inside ended (left L, crash, landed
+outside, time limit).
 
 ``plan`` plans on recorded transitions: a store filled by ε-greedy episodes of the nominal
 policies under the same kind of perturbations, on seeds disjoint from the evaluation's
