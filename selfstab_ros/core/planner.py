@@ -522,6 +522,9 @@ class PlannerConfig:
         refit_depth: refit the local model around every predicted state at the start of the
             first ``refit_depth`` blocks after the first (0: one fit around the current
             state for the whole rollout; 1 costs n_actions more fits per decision).
+        nominal_progress: keep the nominal only when its rollout is predicted to end closer
+            to Z than the current state (or inside it): a nominal hovering outside is not
+            kept for ever however small the margin.
 
     """
 
@@ -546,6 +549,7 @@ class PlannerConfig:
     policy_capacity: int = 20_000
     policy_k: int = 5
     policy_rebuild: int = 1000
+    nominal_progress: bool = False
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or self.hold < 1:
@@ -842,15 +846,25 @@ class PlanStrategy:
         else:
             own = nominal * block + int(np.argmin(costs[mine]))
             own_cost, own_terminal, own_running = costs[own], terminal[own], running[own]
-        margin = cfg.nominal_margin if cfg.nominal_margin is not None else 0.0
-        keep = bool(own_cost <= costs[best] + margin
-                    or (own_terminal <= 0.0 and own_running <= 0.0))
+        keep = self._keeps(s, float(costs[best]), float(own_cost), float(own_terminal),
+                           float(own_running))
         self.last_plan = Plan(digits, float(costs[best]), float(terminal[best]),
                               bool(np.all(fit.local)), nominal, float(own_cost), keep)
         if not keep:
             return self._nudge(digits[0], state, target)
         self.kept += 1
         return replace(self._nudge(nominal, state, target), keeps_nominal=True)
+
+    def _keeps(self, state: FloatArray, best: float, cost: float, terminal: float,
+               running: float) -> bool:
+        """Whether the nominal (cost, terminal d_Z, penalties of its rollout) is kept."""
+        if terminal <= 0.0 and running <= 0.0:
+            return True  # predicted back inside Z, nothing unsafe on the way
+        cfg = self.config
+        if cost > best + (cfg.nominal_margin or 0.0):
+            return False
+        return not cfg.nominal_progress or terminal < float(
+            self._distance_to_safety(state[None, :])[0])
 
     def _rollout(self, fit: LocalFit, state: FloatArray
                  ) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -70,6 +70,8 @@ def _plan_specs() -> list[ParamSpec]:
                   'predicted: plan (then the best sequence), behaviour (then the recorded '
                   'behaviour) or policy (then a learned model of the nominal policy)',
                   choices=NOMINAL_ROLLOUTS),
+        ParamSpec('plan.nominal_progress', c.nominal_progress, 'plan: keep the nominal only '
+                  'while its rollout is predicted to end closer to Z than the state is now'),
         ParamSpec('plan.policy_k', c.policy_k, 'plan, nominal_rollout policy: nearest recorded '
                   '(state, nominal action) pairs whose majority predicts the nominal', low=1,
                   high=1000),
@@ -204,6 +206,7 @@ class PlanParams:
     policy_k: int = 5
     policy_capacity: int = 20_000
     policy_rebuild: int = 1000
+    nominal_progress: bool = False
 
 
 def parse_safety_term(text: Any) -> tuple[str, float, float, float]:

@@ -94,7 +94,7 @@ def planner_config(p: SupervisorParams, model: SafetyModel) -> PlannerConfig:
             nominal_margin=c.nominal_margin if c.nominal_margin >= 0 else None,
             nominal_rollout=c.nominal_rollout, refit_depth=c.refit_depth,
             policy_k=c.policy_k, policy_capacity=c.policy_capacity,
-            policy_rebuild=c.policy_rebuild)
+            policy_rebuild=c.policy_rebuild, nominal_progress=c.nominal_progress)
     except ConfigError as exc:
         raise ConfigError(f'plan.*: {exc}') from None
 

@@ -15,6 +15,8 @@ BAD_VALUES = [
      "unknown weighting 'sideways'"),
     (['experiment', 'lander-eval', '--policies', 'nobody', '--episodes', '1',
       '--out', '{tmp}/out'], "unknown policy 'nobody'"),
+    (['experiment', 'lander-oracle', '--policies', 'nobody', '--episodes', '1',
+      '--out', '{tmp}/out'], "unknown policy 'nobody'"),
     (['experiment', 'holonomic', '--episodes', '0', '--out', '{tmp}/out'],
      'episodes and record_episodes must be >= 1'),
     (['experiment', 'holonomic', '--shove-probability', '1.5', '--out', '{tmp}/out'],
