@@ -19,7 +19,6 @@ latest command, or the stop command when none arrived since the last step.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -29,125 +28,21 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import Trigger
 
-from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.ros.executors import run_node
-from selfstab_ros.ros.params import (
-    ParamSpec,
-    QosDefault,
-    declare_all,
-    qos_profile,
-    qos_specs,
-    read_qos,
-    validator,
+from selfstab_ros.ros.params import declare_all, qos_profile, read_qos, validator
+from sim_bridge.bridge_params import (  # noqa: F401 -- re-exported: the node's parameters
+    DEFAULTS,
+    PARAMETERS,
+    QOS_TOPICS,
+    WORLDS,
+    BridgeParams,
+    demand_spec,
+    make_session,
+    make_world,
 )
-from sim_bridge.session import (
-    Session,
-    SessionParams,
-    Tick,
-    grid_regions,
-    lander_regions,
-    to_json,
-)
+from sim_bridge.session import Session, SessionParams, Tick, to_json
 from sim_bridge.worlds.bullet import direct_client
-from sim_bridge.worlds.pybullet_grid import PERTURB_KINDS
-
-WORLDS = ('maze', 'lander')
-#: world -> (default rate_hz, default max_steps)
-_DEFAULTS = {'maze': (10.0, 200), 'lander': (50.0, 1000)}
-_BIG = 10**9
-#: The topics with configurable QoS (``qos.<topic>.*``) and their defaults.
-QOS_TOPICS = {'state': QosDefault(10), 'cmd': QosDefault(10), 'perturbations': QosDefault(100),
-              'episodes': QosDefault(100), 'clock': QosDefault(10)}
-
-PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec('autostart', True, 'configure (connect PyBullet, build the world) on the first '
-              'spin; false: only when configure() is called', True),
-    ParamSpec('world', 'maze', 'maze (the grid robot) or lander', True, choices=WORLDS),
-    ParamSpec('layout', 'open', 'maze layout name (config/maze_<name>.txt) or path', True),
-    ParamSpec('lockstep', True, 'step when the command answering the last state arrives (else '
-              'at rate_hz)', True),
-    ParamSpec('rate_hz', 0.0, 'fixed stepping rate; 0: the world default (maze 10, lander 50)',
-              True, 0.0, 1000.0),
-    ParamSpec('perturb_prob', 0.05, 'probability of a random perturbation after each step',
-              low=0.0, high=1.0),
-    ParamSpec('perturb_kind', 'impulse', 'maze: impulse (slides, walls stop it) or '
-              'displacement', True, choices=PERTURB_KINDS),
-    ParamSpec('perturb_max', 6, 'maze: a perturbation pushes 1..perturb_max cells', True, 1,
-              100),
-    ParamSpec('max_steps', 0, 'episode step limit (outcome timeout); 0: the world default '
-              '(maze 200, lander 1000)', True, 0, _BIG),
-    ParamSpec('max_episodes', 0, 'stop stepping after this many episodes; 0: never', low=0,
-              high=_BIG),
-    ParamSpec('seed', 0, 'seeds start states, physics noise and perturbations', True, 0,
-              2**31 - 1),
-    ParamSpec('safe_x', 0.4, 'lander: lambda of the safety constraint |x| <= lambda, for '
-              'extents and recoveries', True, 1e-6, 0.999999),
-    ParamSpec('cmd_timeout', 5.0, 'lockstep: republish the state when no command came for '
-              'this long (s)', low=0.01, high=3600.0),
-    ParamSpec('wait_for_subscribers', 1, 'publish the first state once state has this many '
-              'subscribers and cmd a publisher', True, 0, 100),
-    ParamSpec('start_delay', 0.5, 'then wait this long (s) more, so every node has matched '
-              'every topic', True, 0.0, 60.0),
-    ParamSpec('perturb_at_step', 0, 'also perturb every episode after this step, as the '
-              'demand_* parameters say; 0: never', low=0, high=_BIG),
-    ParamSpec('demand_direction', -1, 'maze ~/perturb: direction N S E W = 0..3; -1 random',
-              low=-1, high=3),
-    ParamSpec('demand_cells', 0, 'maze ~/perturb: cells to push; 0 random', low=0, high=1000),
-    ParamSpec('demand_impulse', 0.0, 'lander ~/perturb: lateral impulse (N s, signed); 0 '
-              'random', low=-1000.0, high=1000.0),
-    ParamSpec('publish_clock', True, 'publish /clock (sim time)', True),
-    *qos_specs(QOS_TOPICS),
-)
-_NOT_BRIDGE = ('autostart',)
-
-
-@dataclass(frozen=True)
-class BridgeParams:
-    """The bridge's parameters, typed (see ``PARAMETERS`` for their meaning; QoS aside)."""
-
-    world: str
-    layout: str
-    lockstep: bool
-    rate_hz: float
-    perturb_prob: float
-    perturb_kind: str
-    perturb_max: int
-    max_steps: int
-    max_episodes: int
-    seed: int
-    safe_x: float
-    cmd_timeout: float
-    wait_for_subscribers: int
-    start_delay: float
-    perturb_at_step: int
-    demand_direction: int
-    demand_cells: int
-    demand_impulse: float
-    publish_clock: bool
-
-    def __post_init__(self) -> None:
-        if self.world not in WORLDS:
-            raise ConfigError(f'world must be one of {WORLDS}, got {self.world!r}')
-
-    @classmethod
-    def from_values(cls, values: dict[str, Any]) -> BridgeParams:
-        """Build from ``{name: value}`` (extra names, the QoS ones, are ignored)."""
-        return cls(**{k: values[k] for k in cls.__dataclass_fields__})
-
-
-def make_world(params: BridgeParams, client: Any) -> tuple[Any, Any]:
-    """Build the world and its safety regions from the parameters."""
-    if params.world == 'maze':
-        from selfstab_ros.worlds import maze
-        from sim_bridge.worlds.pybullet_grid import GridParams, PyBulletGrid
-
-        layout = maze.load_layout(params.layout)
-        world: Any = PyBulletGrid(client, layout, GridParams(
-            perturb_kind=params.perturb_kind, perturb_max=params.perturb_max))
-        return world, grid_regions(layout.rows, layout.cols, layout.safe_low, layout.safe_high)
-    from sim_bridge.worlds.pybullet_lander import PyBulletLander
-
-    return PyBulletLander(client), lander_regions(params.safe_x)
 
 
 class SimBridgeNode(Node):
@@ -167,7 +62,7 @@ class SimBridgeNode(Node):
         values = declare_all(self, PARAMETERS)
         self.params = p = BridgeParams.from_values(values)
         qos = {t: qos_profile(q) for t, q in read_qos(values, QOS_TOPICS).items()}
-        rate, _ = _DEFAULTS[p.world]
+        rate, _ = DEFAULTS[p.world]
         self.rate_hz = p.rate_hz or rate
         self._client: Any = None
         self.world: Any = None
@@ -215,11 +110,8 @@ class SimBridgeNode(Node):
         except SelfStabError:
             client.disconnect()
             raise
-        _, steps = _DEFAULTS[p.world]
         self._client, self.world = client, world
-        self.session = Session(world, regions, SessionParams(
-            p.perturb_prob, p.max_steps or steps, p.seed))
-        self.session.schedule(p.perturb_at_step, self._demand_spec())
+        self.session = make_session(p, world, regions)
         self.get_logger().info(f'configured: {p.world}'
                                + (f' (layout {p.layout})' if p.world == 'maze' else ''))
         return self
@@ -350,16 +242,7 @@ class SimBridgeNode(Node):
         self._step(int(msg.data))
 
     def _demand_spec(self) -> dict[str, Any]:
-        p = self.params
-        spec: dict[str, Any] = {}
-        if p.world == 'maze':
-            if p.demand_direction >= 0:
-                spec['direction'] = p.demand_direction
-            if p.demand_cells > 0:
-                spec['cells'] = p.demand_cells
-        elif p.demand_impulse:
-            spec = {'kind': 'shove', 'impulse': p.demand_impulse}
-        return spec
+        return demand_spec(self.params)
 
     def _on_perturb(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         if self.session is None:

@@ -30,6 +30,7 @@ from typing import Any
 from selfstab_ros import resources
 from selfstab_ros.core.excursions import Excursion
 from selfstab_ros.core.excursions import summarize as summarize_excursions
+from sim_bridge.twin import GraphSetting
 
 CONFIG = resources.find('config')
 ROOT = CONFIG.parent  # the checkout, or the share when installed: the processes' cwd
@@ -126,22 +127,34 @@ def _params(values: dict[str, Any]) -> list[str]:
     return out
 
 
-def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: Path,
-                record: Path | None) -> None:
-    """Start the policy, the supervisor (and the recorder) of one run; the bridge comes later."""
-    ns = ['-r', f'__ns:=/{run.namespace}']
-    tag = f'{run.world}_{run.namespace}'
-    run.procs.append(_start('sim_bridge.policy_node', ns + _params(
-        {'world': run.world, 'layout': layout, 'seed': seed, 'policy': POLICY[run.world]}),
-        logs / f'{tag}_policy.log'))
-    yaml = SUPERVISOR_YAML[run.world]
+def node_parameters(run: Run, *, seed: int, layout: str, model: Path | None) -> GraphSetting:
+    """Return the parameters each node of one run gets (the processes and the twin alike).
+
+    The bridge's lambda and perturbations are the world's (``LANDER_BRIDGE``, ``MAZE_BRIDGE``
+    with the maze's perturbation probability left to the caller), ``max_episodes`` the run's.
+    """
+    policy = {'world': run.world, 'layout': layout, 'seed': seed, 'policy': POLICY[run.world]}
     sup: dict[str, Any] = {**SUPERVISOR, 'enabled': run.supervised}
     if run.world == 'maze':
         sup['model_path'] = str(CONFIG / 'models' / f'maze_{layout}_model.npz')
+        extra: dict[str, Any] = dict(MAZE_BRIDGE)
     else:
         sup.update({'model_path': str(model), **LANDER_SUPERVISOR})
+        extra = {**LANDER_BRIDGE, 'safe_x': lander_lambda()}
+    bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
+              **extra}
+    return GraphSetting(bridge, policy, SUPERVISOR_YAML[run.world], sup)
+
+
+def start_graph(run: Run, setting: GraphSetting, *, logs: Path, record: Path | None) -> None:
+    """Start the policy, the supervisor (and the recorder) of one run; the bridge comes later."""
+    ns = ['-r', f'__ns:=/{run.namespace}']
+    tag = f'{run.world}_{run.namespace}'
+    run.procs.append(_start('sim_bridge.policy_node', ns + _params(dict(setting.policy)),
+                            logs / f'{tag}_policy.log'))
     run.procs.append(_start('selfstab_ros.supervisor.node',
-                            ['--params-file', str(yaml)] + ns + _params(sup),
+                            ['--params-file', str(setting.supervisor_file)] + ns
+                            + _params(dict(setting.supervisor)),
                             logs / f'{tag}_supervisor.log'))
     if record is not None:
         run.procs.append(_start('selfstab_ros.recording.node', ns + _params(
@@ -149,11 +162,10 @@ def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: P
         run.recorded = True
 
 
-def start_bridge(run: Run, *, seed: int, layout: str, logs: Path, extra: dict[str, Any]) -> None:
+def start_bridge(run: Run, setting: GraphSetting, *, logs: Path) -> None:
     """Start the sim bridge of one run (once its supervisor is active)."""
     subscribers = 3 + (1 if run.recorded else 0)  # policy, supervisor, this demo (+ recorder)
-    bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
-              'wait_for_subscribers': subscribers, **extra}
+    bridge = {**setting.bridge, 'wait_for_subscribers': subscribers}
     run.procs.append(_start('sim_bridge.bridge_node', ['-r', f'__ns:=/{run.namespace}']
                             + _params(bridge), logs / f'{run.world}_{run.namespace}_bridge.log'))
     run.started = time.monotonic()
@@ -469,9 +481,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if lander_runs:
             print(f'lander: {lander_text}', flush=True)
         runs = maze_runs + lander_runs
+        settings = {}
         for run in runs:
-            start_graph(run, seed=args.seed, layout=args.layout, model=model, logs=out,
-                        record=record if run is maze_runs[0] else None)
+            settings[run.namespace] = setting = node_parameters(
+                run, seed=args.seed, layout=args.layout, model=model)
+            if run.world == 'maze':
+                settings[run.namespace] = setting = setting.with_bridge(
+                    perturb_prob=args.perturb_prob)
+            start_graph(run, setting, logs=out, record=record if run is maze_runs[0] else None)
         print(f'started policy and supervisor{" and recorder" if record else ""} of '
               f'{len(runs)} runs; waiting for the supervisors to be active', flush=True)
         late = watch.wait_active(runs, 90.0)
@@ -479,10 +496,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'  supervisors not active after 90 s: {[r.namespace for r in late]}; '
                   f'starting anyway', flush=True)
         for run in runs:
-            extra: dict[str, Any] = (
-                {'perturb_prob': args.perturb_prob, **MAZE_BRIDGE} if run.world == 'maze'
-                else {**LANDER_BRIDGE, 'safe_x': lander_lambda()})
-            start_bridge(run, seed=args.seed, layout=args.layout, logs=out, extra=extra)
+            start_bridge(run, settings[run.namespace], logs=out)
         print(f'started the {len(runs)} sim bridges; episodes:', flush=True)
         ok &= run_world(maze_runs + lander_runs, watch, args.timeout)
         codes = [_stop(p) for r in maze_runs + lander_runs for p in r.procs]
