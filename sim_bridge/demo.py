@@ -82,6 +82,9 @@ class Run:
     finished: float = 0.0
     reported: int = 0
     recorded: bool = False
+    #: with ``Watch(steps=True)``: (source timestamp ns, value) of every state and cmd
+    state_log: list[tuple[int, list[float]]] = field(default_factory=list)
+    cmd_log: list[tuple[int, int]] = field(default_factory=list)
 
     @property
     def label(self) -> str:
@@ -177,15 +180,19 @@ def start_bridge(run: Run, setting: GraphSetting, *, logs: Path) -> None:
 class Watch:
     """The demo's own node: subscribes to every run's reports."""
 
-    def __init__(self, runs: Sequence[Run]) -> None:
-        """Create the node and its subscriptions (before the runs start)."""
+    def __init__(self, runs: Sequence[Run], *, steps: bool = False) -> None:
+        """Create the node and its subscriptions (before the runs start).
+
+        ``steps``: also log every state and cmd with its source timestamp (``Run.state_log``,
+        ``Run.cmd_log``), to compare a run step by step.
+        """
         import json
 
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from std_msgs.msg import Float64MultiArray, String
+        from std_msgs.msg import Float64MultiArray, Int32, String
 
         rclpy.init()
         self.node = Node('selfstab_demo')
@@ -201,10 +208,16 @@ class Watch:
             add(run.perturbations, f'/{run.namespace}/perturbations')
             add(run.events, f'/{run.namespace}/supervisor_events')
 
-            def count(_msg: Any, r: Run = run) -> None:
+            def count(msg: Any, info: Any, r: Run = run) -> None:
                 r.states += 1
+                if steps:
+                    r.state_log.append((_source_ns(info), list(msg.data)))
             self.node.create_subscription(Float64MultiArray, f'/{run.namespace}/state', count,
                                           qos)
+            if steps:
+                def cmd(msg: Any, info: Any, r: Run = run) -> None:
+                    r.cmd_log.append((_source_ns(info), int(msg.data)))
+                self.node.create_subscription(Int32, f'/{run.namespace}/cmd', cmd, qos)
 
     def wait_active(self, runs: Sequence[Run], timeout: float) -> list[Run]:
         """Wait until every run's supervisor is in the lifecycle state active.
@@ -249,6 +262,11 @@ class Watch:
         self.node.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown()
+
+
+def _source_ns(info: Any) -> int:
+    """The source timestamp of a received message (rclpy's MessageInfo)."""
+    return int(info.get('source_timestamp', 0)) if isinstance(info, dict) else 0
 
 
 def run_world(runs: list[Run], watch: Watch, timeout: float) -> bool:
@@ -383,6 +401,17 @@ def recording_summary(path: Path) -> str:
 # --- main ---------------------------------------------------------------------------------
 
 
+def lander_model_path(out: Path, *, seed: int = 0, progress: Any = None) -> Path:
+    """Return the model file the lander supervisor loads: recorded into ``out`` (10 episodes)."""
+    from sim_bridge.lander_recording import record_lander_model
+
+    safety = record_lander_model(10, seed=seed, progress=progress)
+    path = safety.save(out / 'lander_pybullet_model.npz')
+    print(f'  {int(safety.omega.transitions.sum())} transitions, |Psi| {len(safety.visited)} '
+          f'-> {path}', flush=True)
+    return Path(path)
+
+
 def lander_comparison(episodes: int, seed: int) -> str:
     """Return RL-only vs greedy vs lookahead vs plan vs plan-mi on the demo's lander setting.
 
@@ -445,8 +474,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                    if lander_episodes > 0 else [])
     model = None
     if lander_runs:
-        from sim_bridge.lander_recording import record_lander_model
-
         print('recording the lander model (Omega, Psi) with the heuristic on the PyBullet '
               'lander:', flush=True)
 
@@ -458,10 +485,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'\r  [{bar:20}] {done}/{total} episodes', end='', flush=True)
             elif done == total or done % max(1, total // 4) == 0:
                 print(f'  [{bar:20}] {done}/{total} episodes', flush=True)
-        safety = record_lander_model(10, seed=args.seed, progress=progress)
-        model = safety.save(out / 'lander_pybullet_model.npz')
-        print(f'{chr(10) if tty else ""}  {int(safety.omega.transitions.sum())} transitions, '
-              f'|Psi| {len(safety.visited)} -> {model}', flush=True)
+        model = lander_model_path(out, seed=args.seed, progress=progress)
+        if tty:
+            print()
 
     watch = Watch(maze_runs + lander_runs)
     codes: list[int] = []

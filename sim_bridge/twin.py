@@ -33,9 +33,11 @@ import numpy as np
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.stabilizer import Mode
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
 from selfstab_ros.supervisor.adapters import AdapterError
+from selfstab_ros.supervisor.arbiter import Kind
 from selfstab_ros.supervisor.prepare import Supervision
 from sim_bridge.bridge_params import bridge_params, make_session, make_world
 from sim_bridge.policies import PARAMETERS as POLICY_PARAMETERS
@@ -121,6 +123,8 @@ class TwinRun:
     events: list[dict[str, Any]] = field(default_factory=list)
     states: list[list[float]] = field(default_factory=list)
     cmds: list[int] = field(default_factory=list)
+    #: per episode: the supervisor's nudges, kept nominals (minimal intervention) and stops
+    counts: list[dict[str, int]] = field(default_factory=list)
 
 
 class _Msg:
@@ -133,11 +137,12 @@ class _Msg:
 
 
 def run(setting: GraphSetting, episodes: int | None = None, *, record_steps: bool = False,
-        model: SafetyModel | None = None) -> TwinRun:
+        model: SafetyModel | None = None, prepared: Supervision | None = None) -> TwinRun:
     """Play ``episodes`` (default: the bridge's ``max_episodes``) of the graph in process.
 
     ``model``: the supervisor's model instead of loading ``model_path`` (it is prepared, not
-    copied: pass a fresh one when the supervisor learns).
+    copied: pass a fresh one when the supervisor learns). ``prepared``: the supervision of
+    ``setting`` built once (:func:`supervision`) for many runs; each run gets a fresh arbiter.
 
     Raises:
         ConfigError: for parameters that do not fit, or no episode count.
@@ -147,7 +152,7 @@ def run(setting: GraphSetting, episodes: int | None = None, *, record_steps: boo
     count = params.max_episodes if episodes is None else episodes
     if count < 1:
         raise ConfigError('give episodes or the bridge a max_episodes >= 1')
-    sup = supervision(setting, model)
+    sup = prepared if prepared is not None else supervision(setting, model)
     arbiter = sup.new_arbiter(active=True)
     act = policy(setting)
     stop = STOP[params.world]
@@ -159,6 +164,7 @@ def run(setting: GraphSetting, episodes: int | None = None, *, record_steps: boo
         session = make_session(params, world, regions)
         tick = session.start()
         now = 0
+        counts = dict.fromkeys(('nudges', 'kept', 'stops'), 0)
         while True:
             data = [float(v) for v in tick.state]
             if record_steps:
@@ -167,6 +173,7 @@ def run(setting: GraphSetting, episodes: int | None = None, *, record_steps: boo
             command = _answer(sup, arbiter, act, stop, data, now)
             for event in command.events:
                 out.events.append(event.to_dict())
+            _count(counts, command)
             value = int(sup.command_value(command))
             if record_steps:
                 out.cmds.append(value)
@@ -175,12 +182,24 @@ def run(setting: GraphSetting, episodes: int | None = None, *, record_steps: boo
                 out.perturbations.append(tick.perturbation)
             if tick.episode_result is not None:
                 out.episodes.append(tick.episode_result)
+                out.counts.append(counts)
+                counts = dict.fromkeys(counts, 0)
                 if session.episodes_done >= count:
                     return out
     finally:
         if world is not None:
             world.close()
         client.disconnect()
+
+
+def _count(counts: dict[str, int], command: Any) -> None:
+    """Count a control step's nudge, kept nominal (minimal intervention) or stop."""
+    if command.kind is Kind.ACTION:
+        counts['nudges'] += 1
+    elif command.kind is Kind.STOP:
+        counts['stops'] += 1
+    elif command.decision is not None and command.decision.mode is Mode.NOMINAL:
+        counts['kept'] += 1
 
 
 def _answer(sup: Supervision, arbiter: Any, act: Callable[[np.ndarray], int], stop: int,
