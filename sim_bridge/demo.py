@@ -412,25 +412,25 @@ def lander_model_path(out: Path, *, seed: int = 0, progress: Any = None) -> Path
     return Path(path)
 
 
-def lander_comparison(episodes: int, seed: int) -> str:
-    """Return RL-only vs greedy vs lookahead vs plan vs plan-mi on the demo's lander setting.
+def lander_comparison(episodes: int, seed: int, model: Path) -> str:
+    """Return RL-only vs greedy vs plan vs plan-mi on the twin of the deployed lander graph.
 
-    The PyBullet lander, the heuristic, the demo's lambda and nu (``lander_lambda``,
-    ``LANDER_SUPERVISOR``; plan: its own nu), the demo's shoves; the same seeds for every
-    strategy (``selfstab experiment lander-eval``'s code); plan and plan-mi (minimal
-    intervention) plan on the shipped model's transitions.
+    :mod:`sim_bridge.twin`: the bridge, policy and supervisor of the run above in one process,
+    from the same parameters (the bridge's perturbations, the supervisor's YAML and overrides,
+    ``model`` the file the node loads); the strategies' overrides are
+    ``sim_bridge.parity.STRATEGIES``. Episode j is a run of its own with bridge seed
+    ``seed + 30000 + j``, the same for every strategy (paired with RL-only).
     """
-    import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
     from selfstab_ros.experiments import lander_eval as le
+    from sim_bridge import twin_eval
 
     started = time.monotonic()
-    cfg = le.EvalConfig(lam=lander_lambda(), nu_baseline=LANDER_SUPERVISOR['nudge_period'])
     seeds = [seed + 30_000 + i for i in range(episodes)]
-    rows = le.evaluate('bullet', ['shoves'], ['heuristic'], le.STRATEGIES, seeds, cfg,
-                       record_episodes=0, record_seed=seed + 530_000, model_store=True)
-    return (f'== lander, in process: the recovery strategies side by side ({episodes} episodes '
-            f'each, same seeds and shoves; {time.monotonic() - started:.0f} s)\n'
-            + le.markdown(rows))
+    cells = twin_eval.compare_strategies(model, seeds, label=model.stem)
+    node = supervisor_settings('lander')['strategy']
+    return (f'== lander, in process: the twin of the deployed graph, strategies side by side '
+            f'({episodes} episodes each, same seeds; the node runs {node}; '
+            f'{time.monotonic() - started:.0f} s)\n' + le.markdown(cells))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -535,7 +535,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 _stop(proc)
         watch.close()
     if lander_runs:
-        summaries.append(lander_comparison(lander_episodes, args.seed))
+        summaries.append(lander_comparison(lander_episodes, args.seed, Path(model)))
     print()
     print('\n\n'.join(summaries))
     if record is not None:

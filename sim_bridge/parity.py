@@ -28,10 +28,12 @@ from sim_bridge import demo
 from sim_bridge.twin import GraphSetting, TwinRun
 from sim_bridge.twin import run as run_twin
 
-#: The supervisor overrides of the strategies one can check (the yaml's commented plan block;
-#: plan-mi adds minimal intervention), on top of the demo's.
+#: The supervisor overrides of the strategies one can check, on top of the demo's: greedy as
+#: the demo ran it (nu 8), plan as lander-eval's LANDER_PLANNER (the YAML's plan block),
+#: plan-mi with lander-eval's minimal intervention; ``deployed``: the demo's own.
 STRATEGIES: dict[str, dict[str, Any]] = {
-    'greedy': {},
+    'deployed': {},
+    'greedy': {'strategy': 'greedy', 'nudge_period': 8, 'exit_hysteresis': 3},
     'plan': {'strategy': 'plan', 'nudge_period': 4, 'exit_hysteresis': 1, 'plan.horizon': 3,
              'plan.hold': 4, 'plan.neighbors': 32, 'plan.ridge': 0.01, 'plan.path_weight': 0.5,
              'plan.safety': ['angle:-0.4:0.4:5', 'vy:-0.6:inf:5', 'x:-0.9:0.9:50',
@@ -182,7 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog='python -m sim_bridge.parity',
                                 description=__doc__.split('\n\n')[0])
     p.add_argument('--episodes', type=int, default=5)
-    p.add_argument('--strategy', choices=sorted(STRATEGIES), default='greedy')
+    p.add_argument('--strategy', choices=sorted(STRATEGIES), default='deployed')
     p.add_argument('--model', type=Path, help="the supervisor's model (default: the demo's "
                    'model_path)')
     p.add_argument('--max-steps', type=int, default=0, help='episode limit (0: 1000)')

@@ -63,14 +63,119 @@ def node_setting(strategy: str, model: Path, seed: int) -> twin.GraphSetting:
     return setting.with_supervisor(**parity.STRATEGIES.get(strategy, {}))
 
 
-def twin_rows(strategy: str, model: Path, seeds: Sequence[int]) -> list[dict[str, Any]]:
-    """Play one single-episode twin run per seed; return the episode rows."""
-    prepared = twin.supervision(node_setting(strategy, model, seeds[0]))
+def twin_rows(strategy: str, model: Path, seeds: Sequence[int], *, safety: Any = None,
+              world_factory: Any = None) -> list[dict[str, Any]]:
+    """Play one single-episode twin run per seed; return the episode rows.
+
+    ``safety``: a loaded model to prepare instead of the file (the factor runs);
+    ``world_factory``: another world (:func:`sim_bridge.twin.run`).
+    """
+    prepared = twin.supervision(node_setting(strategy, model, seeds[0]), safety)
     rows = []
     for seed in seeds:
-        out = twin.run(node_setting(strategy, model, seed), prepared=prepared)
+        out = twin.run(node_setting(strategy, model, seed), prepared=prepared,
+                       world_factory=world_factory)
         rows.append(episode_row(out.episodes[0], out.counts[0], seed))
     return rows
+
+
+def _no_gusts(params: Any, client: Any) -> tuple[Any, Any]:
+    """The bridge's lander with shoves only (no gusts): a factor run, not the node's world."""
+    from sim_bridge.session import lander_regions
+    from sim_bridge.worlds.pybullet_lander import LanderParams, PyBulletLander
+
+    return (PyBulletLander(client, LanderParams(gust_probability=0.0)),
+            lander_regions(params.safe_x))
+
+
+def factors(episodes: int, seed: int, work: Path, echo: Any = print
+            ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The factor cells: one difference between the deployed setting and lander-eval at a time.
+
+    * twin, the shipped model prepared as lander-eval prepares it (its L, the x-only metric);
+    * twin, the bridge's lander without gusts (shoves only, as lander-eval's kicks);
+    * lander-eval's setting with the demo's recorded model (and its transitions).
+    """
+    import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
+    from selfstab_ros.core.model import SafetyModel
+    from selfstab_ros.experiments import lander_eval as le
+    from selfstab_ros.learning.lander_envs import make_env
+
+    rng = np.random.default_rng(seed + 2)
+    seeds = [seed + 50_000 + j for j in range(episodes)]
+    recorded = demo.lander_model_path(work, seed=seed)
+    env = make_env('bullet')
+    shipped_le = le.lander_model(env, 'bullet', demo.lander_lambda())
+    cells: list[dict[str, Any]] = []
+    episode_rows: list[dict[str, Any]] = []
+    started = time.monotonic()
+
+    def add(env_name: str, scenario: str, model_name: str, strategy: str,
+            rows: list[dict[str, Any]], base: list[dict[str, Any]]) -> None:
+        cells.append({'env': env_name, 'scenario': scenario, 'policy': f'heuristic/{model_name}',
+                      'strategy': strategy, **le.summarize(rows, base, rng)})
+        episode_rows.extend({'setting': f'{env_name}/{scenario}', 'model': model_name,
+                             'strategy': strategy, **_flat(r)} for r in rows)
+        echo(f'  {env_name} {scenario:15} {model_name:10} {strategy:8} score '
+             f'{cells[-1]["score"]:7.1f}, crash {100 * cells[-1]["crash"]:4.1f}%  '
+             f'({time.monotonic() - started:.0f} s)')
+
+    base = twin_rows('rl-only', SHIPPED, seeds)
+    add('twin', 'bridge', 'shipped-le', 'rl-only', base, base)
+    for strategy in STRATEGIES[1:]:
+        add('twin', 'bridge', 'shipped-le', strategy,
+            twin_rows(strategy, SHIPPED, seeds, safety=shipped_le), base)
+    base = twin_rows('rl-only', SHIPPED, seeds, world_factory=_no_gusts)
+    add('twin', 'bridge-no-gusts', 'shipped', 'rl-only', base, base)
+    for strategy in STRATEGIES[1:]:
+        add('twin', 'bridge-no-gusts', 'shipped', strategy,
+            twin_rows(strategy, SHIPPED, seeds, world_factory=_no_gusts), base)
+    cfg = le.EvalConfig(lam=demo.lander_lambda(),
+                        nu_baseline=demo.LANDER_SUPERVISOR['nudge_period'])
+    raw = SafetyModel.load(recorded)
+    legit = le.legitimate_region(env)
+    model = raw.with_regions(legitimate=legit, safe=le.safe_region(cfg.lam, legit),
+                             metric=shipped_le.metric)
+    policy = le.load_policy(env, 'bullet', 'heuristic')
+    scenario = le.SCENARIOS['shoves']
+    base = []
+    for strategy in STRATEGIES:
+        stab = le.make_stabilizer(strategy, model, model.transitions, cfg)
+        rows = [le.play(env, policy, stab, scenario, s, model) for s in seeds]
+        base = rows if strategy == 'rl-only' else base
+        add('lander-eval', 'shoves', 'recorded', strategy, rows, base)
+    return cells, episode_rows
+
+
+def compare_strategies(model: Path, seeds: Sequence[int],
+                       strategies: Sequence[str] = STRATEGIES, *, label: str = 'deployed',
+                       rng: np.random.Generator | None = None, base: Any = None,
+                       episode_rows: list[dict[str, Any]] | None = None, echo: Any = None
+                       ) -> list[dict[str, Any]]:
+    """Return one summary row per strategy on the twin of the deployed lander graph.
+
+    ``model``: the file the supervisor loads; every strategy plays the same ``seeds``
+    (a single-episode run each), paired with RL-only (lander-eval's ``summarize``; ``base``:
+    RL-only's rows when already played). ``episode_rows`` receives every episode's row.
+    """
+    from selfstab_ros.experiments import lander_eval as le
+
+    rng = rng if rng is not None else np.random.default_rng(1)
+    base = base if base is not None else twin_rows('rl-only', model, seeds)
+    cells = []
+    started = time.monotonic()
+    for strategy in ('rl-only', *[s for s in strategies if s != 'rl-only']):
+        rows = base if strategy == 'rl-only' else twin_rows(strategy, model, seeds)
+        cells.append({'env': 'twin', 'scenario': 'bridge', 'policy': f'heuristic/{label}',
+                      'strategy': strategy, **le.summarize(rows, base, rng)})
+        if episode_rows is not None:
+            episode_rows += [{'setting': 'twin', 'model': label, 'strategy': strategy,
+                              **_flat(r)} for r in rows]
+        if echo is not None:
+            echo(f'  twin {label:8} {strategy:8} score {cells[-1]["score"]:7.1f}, '
+                 f'crash {100 * cells[-1]["crash"]:4.1f}%  '
+                 f'({time.monotonic() - started:.0f} s)')
+    return cells
 
 
 def demo_run(model: Path, episodes: int, seed: int) -> dict[str, tuple[float, int]]:
@@ -98,15 +203,8 @@ def evaluate(episodes: int, seed: int, work: Path, echo: Any = print
     started = time.monotonic()
     base = twin_rows('rl-only', recorded, seeds)
     for model_name, model in (('recorded', recorded), ('shipped', SHIPPED)):
-        for strategy in STRATEGIES:
-            rows = base if strategy == 'rl-only' else twin_rows(strategy, model, seeds)
-            cells.append({'env': 'twin', 'scenario': 'bridge', 'policy': f'heuristic/{model_name}',
-                          'strategy': strategy, **le.summarize(rows, base, rng)})
-            episode_rows += [{'setting': 'twin', 'model': model_name, 'strategy': strategy,
-                              **_flat(r)} for r in rows]
-            echo(f'  twin {model_name:8} {strategy:8} score {cells[-1]["score"]:7.1f}, '
-                 f'crash {100 * cells[-1]["crash"]:4.1f}%  '
-                 f'({time.monotonic() - started:.0f} s)')
+        cells += compare_strategies(model, seeds, label=model_name, rng=rng, base=base,
+                                    episode_rows=episode_rows, echo=echo)
     cfg = le.EvalConfig(lam=demo.lander_lambda(),
                         nu_baseline=demo.LANDER_SUPERVISOR['nudge_period'])
     eval_episodes: list[dict[str, Any]] = []
@@ -149,7 +247,7 @@ def plot(path: Path, cells: Sequence[dict[str, Any]]) -> None:
     cells = [c for c in cells if c['strategy'] != 'rl-only']
     labels = [f'{c["env"]}\n{c["policy"].split("/")[1]}\n{c["strategy"]}' for c in cells]
     x = np.arange(len(cells))
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(11, 7), sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(max(8.0, 0.8 * len(cells)), 7), sharex=True)
     diff = np.array([c['score_diff'] for c in cells])
     low = diff - np.array([c['score_diff_ci_low'] for c in cells])
     high = np.array([c['score_diff_ci_high'] for c in cells]) - diff
@@ -173,6 +271,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--episodes', type=int, help='paired episodes per cell (default 200; '
                    '--quick 20)')
     p.add_argument('--quick', action='store_true')
+    p.add_argument('--factors', action='store_true', help='also the factor cells: one '
+                   'difference between the two settings at a time')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--out', type=Path, default=Path('out/twin_eval'))
     args = p.parse_args(argv)
@@ -184,6 +284,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as work:
         once = demo_run(demo.lander_model_path(Path(work), seed=args.seed), 20, args.seed)
         cells, episode_rows = evaluate(episodes, args.seed, Path(work))
+        if args.factors:
+            more, more_rows = factors(episodes, args.seed, Path(work))
+            cells += more
+            episode_rows += more_rows
     header = (f'the demo as one run of 20 episodes (twin, recorded model): RL-only '
               f'{once["rl-only"][0]:.1f} ({once["rl-only"][1]} crashes), greedy '
               f'{once["greedy"][0]:.1f} ({once["greedy"][1]} crashes)\n'
