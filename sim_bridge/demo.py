@@ -30,6 +30,7 @@ from typing import Any
 from selfstab_ros import resources
 from selfstab_ros.core.excursions import Excursion
 from selfstab_ros.core.excursions import summarize as summarize_excursions
+from sim_bridge.lander_strategies import OVERRIDES
 from sim_bridge.twin import GraphSetting
 
 CONFIG = resources.find('config')
@@ -43,7 +44,14 @@ SUPERVISOR_YAML = {'maze': CONFIG / 'supervisor_grid.yaml',
 # yet, and that stop would answer state 0 in place of the paired command.
 SUPERVISOR = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
               'rate_hz': 1.0}
-LANDER_SUPERVISOR = {'nudge_period': 8}
+#: The lander supervisor's strategy and model, chosen by `python -m sim_bridge.twin_eval`
+#: (docs/lander.md, "The node over DDS and the in-process evaluation"): on the twin of this graph
+#: (200 paired episodes) greedy with nu 8 costs 50 (shipped model) to 96 (the 10-episode
+#: recording) points against RL-only, significantly; plan-mi on the shipped model is the one
+#: strategy not worse (+2.7, CI -6.2..+12.3).
+LANDER_STRATEGY = 'plan-mi'
+LANDER_SUPERVISOR = dict(OVERRIDES[LANDER_STRATEGY])
+LANDER_MODEL = CONFIG / 'models' / 'lander_bullet_safety.npz'
 MAZE_BRIDGE = {'perturb_max': 6}
 LANDER_BRIDGE = {'perturb_prob': 0.02, 'perturb_at_step': 20, 'demand_impulse': 20.0}
 
@@ -130,11 +138,14 @@ def _params(values: dict[str, Any]) -> list[str]:
     return out
 
 
-def node_parameters(run: Run, *, seed: int, layout: str, model: Path | None) -> GraphSetting:
+def node_parameters(run: Run, *, seed: int, layout: str, model: Path | None,
+                    strategy: str | None = None) -> GraphSetting:
     """Return the parameters each node of one run gets (the processes and the twin alike).
 
     The bridge's lambda and perturbations are the world's (``LANDER_BRIDGE``, ``MAZE_BRIDGE``
     with the maze's perturbation probability left to the caller), ``max_episodes`` the run's.
+    ``strategy``: the lander supervisor runs this one of ``OVERRIDES`` instead of
+    ``LANDER_STRATEGY``.
     """
     policy = {'world': run.world, 'layout': layout, 'seed': seed, 'policy': POLICY[run.world]}
     sup: dict[str, Any] = {**SUPERVISOR, 'enabled': run.supervised}
@@ -142,7 +153,8 @@ def node_parameters(run: Run, *, seed: int, layout: str, model: Path | None) -> 
         sup['model_path'] = str(CONFIG / 'models' / f'maze_{layout}_model.npz')
         extra: dict[str, Any] = dict(MAZE_BRIDGE)
     else:
-        sup.update({'model_path': str(model), **LANDER_SUPERVISOR})
+        chosen = LANDER_SUPERVISOR if strategy is None else OVERRIDES[strategy]
+        sup.update({'model_path': str(model), **chosen})
         extra = {**LANDER_BRIDGE, 'safe_x': lander_lambda()}
     bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
               **extra}
@@ -401,8 +413,16 @@ def recording_summary(path: Path) -> str:
 # --- main ---------------------------------------------------------------------------------
 
 
-def lander_model_path(out: Path, *, seed: int = 0, progress: Any = None) -> Path:
-    """Return the model file the lander supervisor loads: recorded into ``out`` (10 episodes)."""
+def lander_model_path(out: Path, *, seed: int = 0, record: bool = False,
+                      progress: Any = None) -> Path:
+    """Return the model file the lander supervisor loads.
+
+    ``LANDER_MODEL`` (the shipped PyBullet model and its 20 000 stored transitions), or with
+    ``record`` a model recorded into ``out`` from 10 heuristic episodes (the demo's model until
+    issue 13).
+    """
+    if not record:
+        return LANDER_MODEL
     from sim_bridge.lander_recording import record_lander_model
 
     safety = record_lander_model(10, seed=seed, progress=progress)
@@ -446,6 +466,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--domain-id', type=int, help='ROS domain (default: one from the pid)')
     p.add_argument('--out', type=Path, help='directory for logs and the MCAP recording')
     p.add_argument('--no-record', action='store_true', help='do not start the recorder')
+    p.add_argument('--record-lander-model', action='store_true',
+                   help='supervise the lander with a model recorded from 10 heuristic '
+                   'episodes (before issue 13) instead of the shipped one')
     p.add_argument('--timeout', type=float, default=900.0, help='seconds at most')
     return p
 
@@ -473,7 +496,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     Run('lander', 'lander_rl', False, lander_episodes)]
                    if lander_episodes > 0 else [])
     model = None
-    if lander_runs:
+    if lander_runs and args.record_lander_model:
         print('recording the lander model (Omega, Psi) with the heuristic on the PyBullet '
               'lander:', flush=True)
 
@@ -485,9 +508,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'\r  [{bar:20}] {done}/{total} episodes', end='', flush=True)
             elif done == total or done % max(1, total // 4) == 0:
                 print(f'  [{bar:20}] {done}/{total} episodes', flush=True)
-        model = lander_model_path(out, seed=args.seed, progress=progress)
+        model = lander_model_path(out, seed=args.seed, record=True, progress=progress)
         if tty:
             print()
+    elif lander_runs:
+        model = lander_model_path(out)
 
     watch = Watch(maze_runs + lander_runs)
     codes: list[int] = []
@@ -498,7 +523,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                      f'{maze_sup["strategy"]} nudges, {episodes} episodes per run, seed '
                      f'{args.seed}, {POLICY["maze"]} policy')
         lander_text = (f'lambda = {lander_lambda()}, nu = {lander_sup["nudge_period"]}, '
-                       f'{lander_sup["strategy"]} nudges; a {LANDER_BRIDGE["demand_impulse"]:g}'
+                       f'{LANDER_STRATEGY} nudges, model {Path(str(model)).name}; a '
+                       f'{LANDER_BRIDGE["demand_impulse"]:g}'
                        f' N s shove at step {LANDER_BRIDGE["perturb_at_step"]} of every '
                        f'episode, random shoves and gusts (p = {LANDER_BRIDGE["perturb_prob"]} '
                        f'per step); {lander_episodes} episodes per run, {POLICY["lander"]} '

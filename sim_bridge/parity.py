@@ -25,22 +25,13 @@ from pathlib import Path
 from typing import Any
 
 from sim_bridge import demo
+from sim_bridge.lander_strategies import OVERRIDES
 from sim_bridge.twin import GraphSetting, TwinRun
 from sim_bridge.twin import run as run_twin
 
-#: The supervisor overrides of the strategies one can check, on top of the demo's: greedy as
-#: the demo ran it (nu 8), plan as lander-eval's LANDER_PLANNER (the YAML's plan block),
-#: plan-mi with lander-eval's minimal intervention; ``deployed``: the demo's own.
-STRATEGIES: dict[str, dict[str, Any]] = {
-    'deployed': {},
-    'greedy': {'strategy': 'greedy', 'nudge_period': 8, 'exit_hysteresis': 3},
-    'plan': {'strategy': 'plan', 'nudge_period': 4, 'exit_hysteresis': 1, 'plan.horizon': 3,
-             'plan.hold': 4, 'plan.neighbors': 32, 'plan.ridge': 0.01, 'plan.path_weight': 0.5,
-             'plan.safety': ['angle:-0.4:0.4:5', 'vy:-0.6:inf:5', 'x:-0.9:0.9:50',
-                             'y:-inf:1.2:10']},
-}
-STRATEGIES['plan-mi'] = {**STRATEGIES['plan'], 'plan.nominal_margin': 0.2,
-                         'plan.nominal_rollout': 'behaviour'}
+#: The strategies one can check (``deployed``: the demo's own supervisor settings).
+STRATEGIES: dict[str, dict[str, Any]] = {'deployed': {}, **{
+    k: v for k, v in OVERRIDES.items() if k != 'rl-only'}}
 _REPORT_KEYS = ('seq', 'stamp')
 
 
@@ -158,8 +149,8 @@ def settings_for(episodes: int, strategy: str, model: Path, *, seed: int = 0,
     out = {}
     for ns, supervised in (('lander_ss', True), ('lander_rl', False)):
         run = demo.Run('lander', ns, supervised, episodes)
-        s = demo.node_parameters(run, seed=seed, layout='open', model=model)
-        s = s.with_supervisor(**STRATEGIES[strategy])
+        s = demo.node_parameters(run, seed=seed, layout='open', model=model,
+                                 strategy=None if strategy == 'deployed' else strategy)
         if max_steps:
             s = s.with_bridge(max_steps=max_steps)
         out[ns] = s

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core.excursions import Excursion
-from sim_bridge import demo, parity, twin
+from sim_bridge import demo, twin
 
 STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi')
 SHIPPED = demo.CONFIG / 'models' / 'lander_bullet_safety.npz'
@@ -59,8 +59,7 @@ def episode_row(report: dict[str, Any], counts: dict[str, int], seed: int) -> di
 def node_setting(strategy: str, model: Path, seed: int) -> twin.GraphSetting:
     """Return the demo's supervised (or, ``rl-only``, disabled) lander graph of one episode."""
     run = demo.Run('lander', 'eval', strategy != 'rl-only', 1)
-    setting = demo.node_parameters(run, seed=seed, layout='open', model=model)
-    return setting.with_supervisor(**parity.STRATEGIES.get(strategy, {}))
+    return demo.node_parameters(run, seed=seed, layout='open', model=model, strategy=strategy)
 
 
 def twin_rows(strategy: str, model: Path, seeds: Sequence[int], *, safety: Any = None,
