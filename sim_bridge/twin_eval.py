@@ -98,11 +98,12 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
     import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
     from selfstab_ros.core.model import SafetyModel
     from selfstab_ros.experiments import lander_eval as le
-    from selfstab_ros.learning.lander_envs import make_env
+    from selfstab_ros.experiments.lander import safe_region
+    from selfstab_ros.learning.lander_envs import legitimate_region, make_env
 
     rng = np.random.default_rng(seed + 2)
     seeds = [seed + 50_000 + j for j in range(episodes)]
-    recorded = demo.lander_model_path(work, seed=seed)
+    recorded = demo.lander_model_path(work, seed=seed, record=True)
     env = make_env('bullet')
     shipped_le = le.lander_model(env, 'bullet', demo.lander_lambda())
     cells: list[dict[str, Any]] = []
@@ -132,8 +133,8 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
     cfg = le.EvalConfig(lam=demo.lander_lambda(),
                         nu_baseline=demo.LANDER_SUPERVISOR['nudge_period'])
     raw = SafetyModel.load(recorded)
-    legit = le.legitimate_region(env)
-    model = raw.with_regions(legitimate=legit, safe=le.safe_region(cfg.lam, legit),
+    legit = legitimate_region(env)
+    model = raw.with_regions(legitimate=legit, safe=safe_region(cfg.lam, legit),
                              metric=shipped_le.metric)
     policy = le.load_policy(env, 'bullet', 'heuristic')
     scenario = le.SCENARIOS['shoves']
@@ -177,14 +178,16 @@ def compare_strategies(model: Path, seeds: Sequence[int],
     return cells
 
 
-def demo_run(model: Path, episodes: int, seed: int) -> dict[str, tuple[float, int]]:
-    """The demo's lander runs as one run each (RL-only, greedy): mean score and crashes."""
+def demo_run(model: Path, episodes: int, seed: int, strategy: str
+             ) -> dict[str, tuple[float, int]]:
+    """The demo's lander runs as one run each (RL-only, ``strategy``): mean score, crashes."""
     out = {}
-    for strategy in ('rl-only', 'greedy'):
-        run = demo.Run('lander', 'demo', strategy != 'rl-only', episodes)
-        result = twin.run(demo.node_parameters(run, seed=seed, layout='open', model=model))
-        out[strategy] = (statistics.fmean(e['score'] for e in result.episodes),
-                         sum(e['outcome'] == 'crash' for e in result.episodes))
+    for name in ('rl-only', strategy):
+        run = demo.Run('lander', 'demo', name != 'rl-only', episodes)
+        result = twin.run(demo.node_parameters(run, seed=seed, layout='open', model=model,
+                                               strategy=name))
+        out[name] = (statistics.fmean(e['score'] for e in result.episodes),
+                     sum(e['outcome'] == 'crash' for e in result.episodes))
     return out
 
 
@@ -195,7 +198,7 @@ def evaluate(episodes: int, seed: int, work: Path, echo: Any = print
     from selfstab_ros.experiments import lander_eval as le
 
     rng = np.random.default_rng(seed + 1)
-    recorded = demo.lander_model_path(work, seed=seed)
+    recorded = demo.lander_model_path(work, seed=seed, record=True)
     seeds = [seed + 50_000 + j for j in range(episodes)]
     cells: list[dict[str, Any]] = []
     episode_rows: list[dict[str, Any]] = []
@@ -281,15 +284,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     began = time.monotonic()
     with tempfile.TemporaryDirectory() as work:
-        once = demo_run(demo.lander_model_path(Path(work), seed=args.seed), 20, args.seed)
+        before = demo_run(demo.lander_model_path(Path(work), seed=args.seed, record=True), 20,
+                          args.seed, 'greedy')
+        now = demo_run(demo.lander_model_path(Path(work)), 20, args.seed, demo.LANDER_STRATEGY)
         cells, episode_rows = evaluate(episodes, args.seed, Path(work))
         if args.factors:
             more, more_rows = factors(episodes, args.seed, Path(work))
             cells += more
             episode_rows += more_rows
-    header = (f'the demo as one run of 20 episodes (twin, recorded model): RL-only '
-              f'{once["rl-only"][0]:.1f} ({once["rl-only"][1]} crashes), greedy '
-              f'{once["greedy"][0]:.1f} ({once["greedy"][1]} crashes)\n'
+    header = (f'the demo as one run of 20 episodes (twin): before issue 13 (recorded model, '
+              f'greedy nu 8) RL-only {before["rl-only"][0]:.1f} ({before["rl-only"][1]} '
+              f'crashes), greedy {before["greedy"][0]:.1f} ({before["greedy"][1]} crashes); '
+              f'now (shipped model, {demo.LANDER_STRATEGY}) '
+              f'{now[demo.LANDER_STRATEGY][0]:.1f} ({now[demo.LANDER_STRATEGY][1]} crashes)\n'
               f'{episodes} paired episodes per cell; twin = the deployed graph in process '
               f'(bridge perturbations), lander-eval = its own kicks; crash = crash or off '
               f'screen; {time.monotonic() - began:.0f} s\n')
