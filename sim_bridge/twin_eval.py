@@ -247,7 +247,8 @@ def plot(path: Path, cells: Sequence[dict[str, Any]]) -> None:
     import matplotlib.pyplot as plt
 
     cells = [c for c in cells if c['strategy'] != 'rl-only']
-    labels = [f'{c["env"]}\n{c["policy"].split("/")[1]}\n{c["strategy"]}' for c in cells]
+    labels = [f'{c["env"]}\n{c["scenario"].replace("-", chr(10), 1)}\n'
+              f'{c["policy"].split("/")[1]}\n{c["strategy"]}' for c in cells]
     x = np.arange(len(cells))
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(max(8.0, 0.8 * len(cells)), 7), sharex=True)
     diff = np.array([c['score_diff'] for c in cells])
@@ -257,13 +258,24 @@ def plot(path: Path, cells: Sequence[dict[str, Any]]) -> None:
     ax1.axhline(0.0, color='grey', lw=0.8)
     ax1.set_ylabel('score - RL-only (95% CI)')
     ax1.set_title(f'lander: the deployed setting (twin) vs lander-eval, '
-                  f'{cells[0]["episodes"]} paired episodes per cell')
+                  f'{int(cells[0]["episodes"])} paired episodes per cell')
     ax2.bar(x, [100 * c['crash'] for c in cells])
     ax2.set_ylabel('crash or off screen (%)')
     ax2.set_xticks(x, labels, fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def read_cells(path: Path) -> list[dict[str, Any]]:
+    """Read ``twin_eval.csv`` back (numbers as floats) for :func:`plot`."""
+    def value(text: str) -> Any:
+        try:
+            return float(text)
+        except ValueError:
+            return text
+    with open(path, encoding='utf-8') as f:
+        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -277,7 +289,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                    'difference between the two settings at a time')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--out', type=Path, default=Path('out/twin_eval'))
+    p.add_argument('--replot', action='store_true', help="redraw twin_eval.png from --out's "
+                   'twin_eval.csv and stop')
     args = p.parse_args(argv)
+    if args.replot:
+        plot(args.out / 'twin_eval.png', read_cells(args.out / 'twin_eval.csv'))
+        return 0
     episodes = args.episodes or (20 if args.quick else 200)
     args.out.mkdir(parents=True, exist_ok=True)
     from selfstab_ros.experiments import lander_eval as le
