@@ -11,19 +11,25 @@
     rate_hz: 50.0             # the lander's frame rate
     state_timeout: 0.2
     nominal_timeout: 0.2
-    # greedy (the paper's Algorithm 1). Measured by `selfstab experiment lander-eval`
-    # (docs/lander.md, "Recovery planning"), PyBullet lander, heuristic, the demo's shoves,
-    # lambda 0.4, nu 8, 100 episodes, plan on the shipped model's transitions: greedy +3.9 points
-    # vs RL-only (95% CI -9.7..+18.0), plan +7.4 (-14.3..+29.0), plan-mi +5.5 (-11.3..+22.8),
-    # crashes 9% each vs 10%: no strategy is significantly better here, so the node keeps
-    # greedy. Over all 12 evaluated cells (lambda 0.2) plan-mi (plan with minimal intervention)
-    # is the best: mean +9.1 points vs RL-only, never significantly worse (plan +5.1);
-    # plan-pm (the nominal predicted by a learned model of the policy, nominal_rollout:
-    # policy) +8.4, the same within noise (paired -0.7, CI -3.4..+1.6), and +5.5 here.
-    # The shipped lander models carry 20 000 recorded transitions (selfstab train
-    # lander-transitions), so `strategy: plan` really plans. The lander settings (LANDER_PLANNER
-    # in selfstab_ros/experiments/lander_eval.py; plan-mi adds the two nominal_* lines):
-    # uncomment them, comment out strategy/nudge_period/exit_hysteresis below.
+    # greedy (the paper's Algorithm 1) is the default here; `selfstab demo` runs plan-mi on
+    # config/models/lander_bullet_safety.npz instead (sim_bridge/demo.py LANDER_STRATEGY).
+    # Measured on the twin of the demo's graph, which is step-identical to the nodes over DDS
+    # (python -m sim_bridge.twin_eval --episodes 200 --factors; docs/lander.md, "The node over
+    # DDS and the in-process evaluation"): PyBullet bridge, its shove at step 20, shoves and
+    # gusts p = 0.02, heuristic, lambda 0.4, 200 paired episodes, score vs RL-only (95% CI):
+    #   shipped bullet model:  greedy nu 8 -49.7 (-69.2..-30.0), crashes 31.5% vs 20.5%;
+    #                          plan -14.1 (-31.9..+3.3); plan-mi +2.7 (-6.2..+12.3), 19.5%
+    #   10-episode recording:  greedy -95.7, plan -90.3, plan-mi +1.9 (-1.5..+7.8)
+    # Greedy's loss comes from the model's metric (Manhattan over all 8 attributes picks the
+    # target eta): with an x-only metric, as lander-eval prepares its model, the same file
+    # gives greedy +0.2 (-13.2..+14.0). No strategy beats RL-only here; plan-mi is the one
+    # never significantly worse. lander-eval's own setting (kicks, no gusts, x-only metric):
+    # greedy +0.1, plan -3.3, plan-mi -1.9, crashes 13% each. The shipped lander models carry
+    # 20 000 recorded transitions (selfstab train lander-transitions), so `strategy: plan`
+    # really plans. The lander settings (LANDER_PLANNER in
+    # selfstab_ros/experiments/lander_eval.py, sim_bridge/lander_strategies.py; plan-mi adds
+    # the two nominal_* lines): uncomment them, comment out strategy/nudge_period/
+    # exit_hysteresis below.
     # strategy: plan
     # nudge_period: 4         # nu = plan.hold
     # exit_hysteresis: 1
