@@ -447,10 +447,28 @@ def lander_comparison(episodes: int, seed: int, model: Path) -> str:
     started = time.monotonic()
     seeds = [seed + 30_000 + i for i in range(episodes)]
     cells = twin_eval.compare_strategies(model, seeds, label=model.stem)
-    node = supervisor_settings('lander')['strategy']
     return (f'== lander, in process: the twin of the deployed graph, strategies side by side '
-            f'({episodes} episodes each, same seeds; the node runs {node}; '
+            f'({episodes} episodes each, same seeds; the node runs {LANDER_STRATEGY}; '
             f'{time.monotonic() - started:.0f} s)\n' + le.markdown(cells))
+
+
+def twin_check(runs: Sequence[Run], settings: dict[str, GraphSetting]) -> str:
+    """Replay each run above in the twin and say whether its reports are the same.
+
+    The episode, perturbation and recovery reports the demo received over DDS against the
+    twin's (:func:`sim_bridge.parity.compare`), so the in-process table below speaks for the
+    node only when this says identical.
+    """
+    from sim_bridge import parity, twin
+
+    lines = []
+    for run in runs:
+        mine = twin.run(settings[run.namespace])
+        dds = twin.TwinRun(run.results, run.perturbations, run.events)
+        diffs = parity.compare(dds, mine)
+        lines.append(f'  {run.label}: ' + ('identical to the twin' if not diffs
+                                          else 'DIFFERENT from the twin: ' + '; '.join(diffs[:3])))
+    return 'the runs above replayed in process (sim_bridge.twin):\n' + '\n'.join(lines)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -554,7 +572,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         codes = [_stop(p) for r in maze_runs + lander_runs for p in r.procs]
         summaries.append(summarize('maze', maze_runs[0], maze_runs[1], maze_text))
         if lander_runs:
-            summaries.append(summarize('lander', lander_runs[0], lander_runs[1], lander_text))
+            summaries.append(summarize('lander', lander_runs[0], lander_runs[1], lander_text)
+                             + '\n' + twin_check(lander_runs, settings))
     finally:
         for run in maze_runs + lander_runs:
             for proc in run.procs:

@@ -14,3 +14,21 @@ def test_the_demo_supervises_the_lander_with_the_shipped_model_and_plan_mi():
     sup = demo.supervisor_settings('lander')
     assert sup['strategy'] == 'plan' and sup['plan.nominal_margin'] == 0.2
     assert demo.lander_model_path(None) == demo.CONFIG / 'models' / 'lander_bullet_safety.npz'
+
+
+def test_twin_check_says_whether_the_received_reports_are_the_twins():
+    from sim_bridge import twin
+
+    run = demo.Run('lander', 'lander_ss', True, 1)
+    setting = demo.node_parameters(run, seed=0, layout='open',
+                                   model=demo.lander_model_path(None)).with_bridge(max_steps=80)
+    mine = twin.run(setting)
+    # what the demo's watcher would have received: the reports with seq and stamp
+    run.results = [{'seq': 0, 'stamp': 1.6, **r} for r in mine.episodes]
+    run.perturbations = [{'seq': i, 'stamp': 0.0, **p} for i, p in enumerate(mine.perturbations)]
+    run.events = [{'seq': i, 'stamp': 0.0, **e} for i, e in enumerate(mine.events)]
+    assert 'lander RL + SS: identical to the twin' in demo.twin_check([run], {'lander_ss':
+                                                                             setting})
+    run.results[0]['score'] += 0.5
+    assert 'DIFFERENT from the twin: episode 0: score' in demo.twin_check(
+        [run], {'lander_ss': setting})
