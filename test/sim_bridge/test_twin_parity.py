@@ -54,3 +54,14 @@ def test_align_pairs_each_state_with_the_command_after_it():
     assert problems == ['state 1 answered by 2 commands [2, 3]']
     assert parity.align(states, [(12, 1)])[2] == ['state 1 answered by no command',
                                                   'state 2 answered by no command']
+
+
+def test_the_twin_loads_no_rclpy():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ('import sys, sim_bridge.twin, sim_bridge.twin_eval; '
+            'sys.exit(int(any(m.split(".")[0] == "rclpy" for m in sys.modules)))')
+    root = Path(__file__).resolve().parents[2]
+    assert subprocess.run([sys.executable, '-c', code], cwd=root, timeout=60).returncode == 0
