@@ -35,6 +35,7 @@ import numpy as np
 
 from selfstab_ros.core.excursions import Excursion
 from sim_bridge import demo, twin
+from sim_bridge.lander_strategies import OVERRIDES
 
 STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi')
 SHIPPED = demo.CONFIG / 'models' / 'lander_bullet_safety.npz'
@@ -131,7 +132,7 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
         add('twin', 'bridge-no-gusts', 'shipped', strategy,
             twin_rows(strategy, SHIPPED, seeds, world_factory=_no_gusts), base)
     cfg = le.EvalConfig(lam=demo.lander_lambda(),
-                        nu_baseline=demo.LANDER_SUPERVISOR['nudge_period'])
+                        nu_baseline=OVERRIDES['greedy']['nudge_period'])
     raw = SafetyModel.load(recorded)
     legit = legitimate_region(env)
     model = raw.with_regions(legitimate=legit, safe=safe_region(cfg.lam, legit),
@@ -208,7 +209,7 @@ def evaluate(episodes: int, seed: int, work: Path, echo: Any = print
         cells += compare_strategies(model, seeds, label=model_name, rng=rng, base=base,
                                     episode_rows=episode_rows, echo=echo)
     cfg = le.EvalConfig(lam=demo.lander_lambda(),
-                        nu_baseline=demo.LANDER_SUPERVISOR['nudge_period'])
+                        nu_baseline=OVERRIDES['greedy']['nudge_period'])
     eval_episodes: list[dict[str, Any]] = []
     rows = le.evaluate('bullet', ['shoves'], ['heuristic'], STRATEGIES, seeds, cfg,
                        record_episodes=0, record_seed=seed + 530_000, model_store=True,
