@@ -31,6 +31,8 @@ from typing import Any
 from selfstab_ros import resources
 from selfstab_ros.core.excursions import Excursion
 from selfstab_ros.core.excursions import summarize as summarize_excursions
+from sim_bridge.lander_strategies import OVERRIDES
+from sim_bridge.twin import GraphSetting
 
 
 @functools.cache
@@ -49,9 +51,20 @@ SUPERVISOR_YAML = {'maze': 'supervisor_grid.yaml', 'lander': 'supervisor_lander.
 # yet, and that stop would answer state 0 in place of the paired command.
 SUPERVISOR = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
               'rate_hz': 1.0}
-LANDER_SUPERVISOR = {'nudge_period': 8}
+#: The lander supervisor's strategy and model, chosen by `python -m sim_bridge.twin_eval`
+#: (docs/lander.md, "The node over DDS and the in-process evaluation"): on the twin of this graph
+#: (200 paired episodes) greedy with nu 8 costs 50 (shipped model) to 96 (the 10-episode
+#: recording) points against RL-only, significantly; plan-mi on the shipped model is the one
+#: strategy not worse (+2.7, CI -6.2..+12.3).
+LANDER_STRATEGY = 'plan-mi'
+LANDER_SUPERVISOR = dict(OVERRIDES[LANDER_STRATEGY])
 MAZE_BRIDGE = {'perturb_max': 6}
 LANDER_BRIDGE = {'perturb_prob': 0.02, 'perturb_at_step': 20, 'demand_impulse': 20.0}
+
+
+def lander_model() -> Path:
+    """The model file the demo's lander supervisor loads: the shipped PyBullet model."""
+    return config_dir() / 'models' / 'lander_bullet_safety.npz'
 
 
 def supervisor_settings(world: str) -> dict[str, Any]:
@@ -88,6 +101,9 @@ class Run:
     finished: float = 0.0
     reported: int = 0
     recorded: bool = False
+    #: with ``Watch(steps=True)``: (source timestamp ns, value) of every state and cmd
+    state_log: list[tuple[int, list[float]]] = field(default_factory=list)
+    cmd_log: list[tuple[int, int]] = field(default_factory=list)
 
     @property
     def label(self) -> str:
@@ -133,22 +149,38 @@ def _params(values: dict[str, Any]) -> list[str]:
     return out
 
 
-def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: Path,
-                record: Path | None) -> None:
-    """Start the policy, the supervisor (and the recorder) of one run; the bridge comes later."""
-    ns = ['-r', f'__ns:=/{run.namespace}']
-    tag = f'{run.world}_{run.namespace}'
-    run.procs.append(_start('sim_bridge.policy_node', ns + _params(
-        {'world': run.world, 'layout': layout, 'seed': seed, 'policy': POLICY[run.world]}),
-        logs / f'{tag}_policy.log'))
-    yaml = config_dir() / SUPERVISOR_YAML[run.world]
+def node_parameters(run: Run, *, seed: int, layout: str, model: Path | None,
+                    strategy: str | None = None) -> GraphSetting:
+    """Return the parameters each node of one run gets (the processes and the twin alike).
+
+    The bridge's lambda and perturbations are the world's (``LANDER_BRIDGE``, ``MAZE_BRIDGE``
+    with the maze's perturbation probability left to the caller), ``max_episodes`` the run's.
+    ``strategy``: the lander supervisor runs this one of ``OVERRIDES`` instead of
+    ``LANDER_STRATEGY``.
+    """
+    policy = {'world': run.world, 'layout': layout, 'seed': seed, 'policy': POLICY[run.world]}
     sup: dict[str, Any] = {**SUPERVISOR, 'enabled': run.supervised}
     if run.world == 'maze':
         sup['model_path'] = str(config_dir() / 'models' / f'maze_{layout}_model.npz')
+        extra: dict[str, Any] = dict(MAZE_BRIDGE)
     else:
-        sup.update({'model_path': str(model), **LANDER_SUPERVISOR})
+        chosen = LANDER_SUPERVISOR if strategy is None else OVERRIDES[strategy]
+        sup.update({'model_path': str(model), **chosen})
+        extra = {**LANDER_BRIDGE, 'safe_x': lander_lambda()}
+    bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
+              **extra}
+    return GraphSetting(bridge, policy, config_dir() / SUPERVISOR_YAML[run.world], sup)
+
+
+def start_graph(run: Run, setting: GraphSetting, *, logs: Path, record: Path | None) -> None:
+    """Start the policy, the supervisor (and the recorder) of one run; the bridge comes later."""
+    ns = ['-r', f'__ns:=/{run.namespace}']
+    tag = f'{run.world}_{run.namespace}'
+    run.procs.append(_start('sim_bridge.policy_node', ns + _params(dict(setting.policy)),
+                            logs / f'{tag}_policy.log'))
     run.procs.append(_start('selfstab_ros.supervisor.node',
-                            ['--params-file', str(yaml)] + ns + _params(sup),
+                            ['--params-file', str(setting.supervisor_file)] + ns
+                            + _params(dict(setting.supervisor)),
                             logs / f'{tag}_supervisor.log'))
     if record is not None:
         run.procs.append(_start('selfstab_ros.recording.node', ns + _params(
@@ -156,11 +188,10 @@ def start_graph(run: Run, *, seed: int, layout: str, model: Path | None, logs: P
         run.recorded = True
 
 
-def start_bridge(run: Run, *, seed: int, layout: str, logs: Path, extra: dict[str, Any]) -> None:
+def start_bridge(run: Run, setting: GraphSetting, *, logs: Path) -> None:
     """Start the sim bridge of one run (once its supervisor is active)."""
     subscribers = 3 + (1 if run.recorded else 0)  # policy, supervisor, this demo (+ recorder)
-    bridge = {'world': run.world, 'layout': layout, 'seed': seed, 'max_episodes': run.episodes,
-              'wait_for_subscribers': subscribers, **extra}
+    bridge = {**setting.bridge, 'wait_for_subscribers': subscribers}
     run.procs.append(_start('sim_bridge.bridge_node', ['-r', f'__ns:=/{run.namespace}']
                             + _params(bridge), logs / f'{run.world}_{run.namespace}_bridge.log'))
     run.started = time.monotonic()
@@ -172,15 +203,19 @@ def start_bridge(run: Run, *, seed: int, layout: str, logs: Path, extra: dict[st
 class Watch:
     """The demo's own node: subscribes to every run's reports."""
 
-    def __init__(self, runs: Sequence[Run]) -> None:
-        """Create the node and its subscriptions (before the runs start)."""
+    def __init__(self, runs: Sequence[Run], *, steps: bool = False) -> None:
+        """Create the node and its subscriptions (before the runs start).
+
+        ``steps``: also log every state and cmd with its source timestamp (``Run.state_log``,
+        ``Run.cmd_log``), to compare a run step by step.
+        """
         import json
 
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from std_msgs.msg import Float64MultiArray, String
+        from std_msgs.msg import Float64MultiArray, Int32, String
 
         rclpy.init()
         self.node = Node('selfstab_demo')
@@ -196,10 +231,16 @@ class Watch:
             add(run.perturbations, f'/{run.namespace}/perturbations')
             add(run.events, f'/{run.namespace}/supervisor_events')
 
-            def count(_msg: Any, r: Run = run) -> None:
+            def count(msg: Any, info: Any, r: Run = run) -> None:
                 r.states += 1
+                if steps:
+                    r.state_log.append((_source_ns(info), list(msg.data)))
             self.node.create_subscription(Float64MultiArray, f'/{run.namespace}/state', count,
                                           qos)
+            if steps:
+                def cmd(msg: Any, info: Any, r: Run = run) -> None:
+                    r.cmd_log.append((_source_ns(info), int(msg.data)))
+                self.node.create_subscription(Int32, f'/{run.namespace}/cmd', cmd, qos)
 
     def wait_active(self, runs: Sequence[Run], timeout: float) -> list[Run]:
         """Wait until every run's supervisor is in the lifecycle state active.
@@ -244,6 +285,11 @@ class Watch:
         self.node.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown()
+
+
+def _source_ns(info: Any) -> int:
+    """The source timestamp of a received message (rclpy's MessageInfo)."""
+    return int(info.get('source_timestamp', 0)) if isinstance(info, dict) else 0
 
 
 def run_world(runs: list[Run], watch: Watch, timeout: float) -> bool:
@@ -389,25 +435,62 @@ def recording_summary(path: Path) -> str:
 # --- main ---------------------------------------------------------------------------------
 
 
-def lander_comparison(episodes: int, seed: int) -> str:
-    """Return RL-only vs greedy vs lookahead vs plan vs plan-mi on the demo's lander setting.
+def lander_model_path(out: Path, *, seed: int = 0, record: bool = False,
+                      progress: Any = None) -> Path:
+    """Return the model file the lander supervisor loads.
 
-    The PyBullet lander, the heuristic, the demo's lambda and nu (``lander_lambda``,
-    ``LANDER_SUPERVISOR``; plan: its own nu), the demo's shoves; the same seeds for every
-    strategy (``selfstab experiment lander-eval``'s code); plan and plan-mi (minimal
-    intervention) plan on the shipped model's transitions.
+    ``lander_model()`` (the shipped PyBullet model and its 20 000 stored transitions), or with
+    ``record`` a model recorded into ``out`` from 10 heuristic episodes (the demo's model until
+    issue 13).
     """
-    import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
+    if not record:
+        return lander_model()
+    from sim_bridge.lander_recording import record_lander_model
+
+    safety = record_lander_model(10, seed=seed, progress=progress)
+    path = safety.save(out / 'lander_pybullet_model.npz')
+    print(f'  {int(safety.omega.transitions.sum())} transitions, |Psi| {len(safety.visited)} '
+          f'-> {path}', flush=True)
+    return Path(path)
+
+
+def lander_comparison(episodes: int, seed: int, model: Path) -> str:
+    """Return RL-only vs greedy vs plan vs plan-mi on the twin of the deployed lander graph.
+
+    :mod:`sim_bridge.twin`: the bridge, policy and supervisor of the run above in one process,
+    from the same parameters (the bridge's perturbations, the supervisor's YAML and overrides,
+    ``model`` the file the node loads); the strategies' overrides are
+    ``sim_bridge.parity.STRATEGIES``. Episode j is a run of its own with bridge seed
+    ``seed + 30000 + j``, the same for every strategy (paired with RL-only).
+    """
     from selfstab_ros.experiments import lander_eval as le
+    from sim_bridge import twin_eval
 
     started = time.monotonic()
-    cfg = le.EvalConfig(lam=lander_lambda(), nu_baseline=LANDER_SUPERVISOR['nudge_period'])
     seeds = [seed + 30_000 + i for i in range(episodes)]
-    rows = le.evaluate('bullet', ['shoves'], ['heuristic'], le.STRATEGIES, seeds, cfg,
-                       record_episodes=0, record_seed=seed + 530_000, model_store=True)
-    return (f'== lander, in process: the recovery strategies side by side ({episodes} episodes '
-            f'each, same seeds and shoves; {time.monotonic() - started:.0f} s)\n'
-            + le.markdown(rows))
+    cells = twin_eval.compare_strategies(model, seeds, label=model.stem)
+    return (f'== lander, in process: the twin of the deployed graph, strategies side by side '
+            f'({episodes} episodes each, same seeds; the node runs {LANDER_STRATEGY}; '
+            f'{time.monotonic() - started:.0f} s)\n' + le.markdown(cells))
+
+
+def twin_check(runs: Sequence[Run], settings: dict[str, GraphSetting]) -> str:
+    """Replay each run above in the twin and say whether its reports are the same.
+
+    The episode, perturbation and recovery reports the demo received over DDS against the
+    twin's (:func:`sim_bridge.parity.compare`), so the in-process table below speaks for the
+    node only when this says identical.
+    """
+    from sim_bridge import parity, twin
+
+    lines = []
+    for run in runs:
+        mine = twin.run(settings[run.namespace])
+        dds = twin.TwinRun(run.results, run.perturbations, run.events)
+        diffs = parity.compare(dds, mine)
+        lines.append(f'  {run.label}: ' + ('identical to the twin' if not diffs
+                                          else 'DIFFERENT from the twin: ' + '; '.join(diffs[:3])))
+    return 'the runs above replayed in process (sim_bridge.twin):\n' + '\n'.join(lines)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -423,6 +506,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--domain-id', type=int, help='ROS domain (default: one from the pid)')
     p.add_argument('--out', type=Path, help='directory for logs and the MCAP recording')
     p.add_argument('--no-record', action='store_true', help='do not start the recorder')
+    p.add_argument('--record-lander-model', action='store_true',
+                   help='supervise the lander with a model recorded from 10 heuristic '
+                   'episodes (before issue 13) instead of the shipped one')
     p.add_argument('--timeout', type=float, default=900.0, help='seconds at most')
     return p
 
@@ -450,9 +536,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     Run('lander', 'lander_rl', False, lander_episodes)]
                    if lander_episodes > 0 else [])
     model = None
-    if lander_runs:
-        from sim_bridge.lander_recording import record_lander_model
-
+    if lander_runs and args.record_lander_model:
         print('recording the lander model (Omega, Psi) with the heuristic on the PyBullet '
               'lander:', flush=True)
 
@@ -464,10 +548,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'\r  [{bar:20}] {done}/{total} episodes', end='', flush=True)
             elif done == total or done % max(1, total // 4) == 0:
                 print(f'  [{bar:20}] {done}/{total} episodes', flush=True)
-        safety = record_lander_model(10, seed=args.seed, progress=progress)
-        model = safety.save(out / 'lander_pybullet_model.npz')
-        print(f'{chr(10) if tty else ""}  {int(safety.omega.transitions.sum())} transitions, '
-              f'|Psi| {len(safety.visited)} -> {model}', flush=True)
+        model = lander_model_path(out, seed=args.seed, record=True, progress=progress)
+        if tty:
+            print()
+    elif lander_runs:
+        model = lander_model_path(out)
 
     watch = Watch(maze_runs + lander_runs)
     codes: list[int] = []
@@ -478,7 +563,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                      f'{maze_sup["strategy"]} nudges, {episodes} episodes per run, seed '
                      f'{args.seed}, {POLICY["maze"]} policy')
         lander_text = (f'lambda = {lander_lambda()}, nu = {lander_sup["nudge_period"]}, '
-                       f'{lander_sup["strategy"]} nudges; a {LANDER_BRIDGE["demand_impulse"]:g}'
+                       f'{LANDER_STRATEGY} nudges, model {Path(str(model)).name}; a '
+                       f'{LANDER_BRIDGE["demand_impulse"]:g}'
                        f' N s shove at step {LANDER_BRIDGE["perturb_at_step"]} of every '
                        f'episode, random shoves and gusts (p = {LANDER_BRIDGE["perturb_prob"]} '
                        f'per step); {lander_episodes} episodes per run, {POLICY["lander"]} '
@@ -487,9 +573,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if lander_runs:
             print(f'lander: {lander_text}', flush=True)
         runs = maze_runs + lander_runs
+        settings = {}
         for run in runs:
-            start_graph(run, seed=args.seed, layout=args.layout, model=model, logs=out,
-                        record=record if run is maze_runs[0] else None)
+            settings[run.namespace] = setting = node_parameters(
+                run, seed=args.seed, layout=args.layout, model=model)
+            if run.world == 'maze':
+                settings[run.namespace] = setting = setting.with_bridge(
+                    perturb_prob=args.perturb_prob)
+            start_graph(run, setting, logs=out, record=record if run is maze_runs[0] else None)
         print(f'started policy and supervisor{" and recorder" if record else ""} of '
               f'{len(runs)} runs; waiting for the supervisors to be active', flush=True)
         late = watch.wait_active(runs, 90.0)
@@ -497,23 +588,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'  supervisors not active after 90 s: {[r.namespace for r in late]}; '
                   f'starting anyway', flush=True)
         for run in runs:
-            extra: dict[str, Any] = (
-                {'perturb_prob': args.perturb_prob, **MAZE_BRIDGE} if run.world == 'maze'
-                else {**LANDER_BRIDGE, 'safe_x': lander_lambda()})
-            start_bridge(run, seed=args.seed, layout=args.layout, logs=out, extra=extra)
+            start_bridge(run, settings[run.namespace], logs=out)
         print(f'started the {len(runs)} sim bridges; episodes:', flush=True)
         ok &= run_world(maze_runs + lander_runs, watch, args.timeout)
         codes = [_stop(p) for r in maze_runs + lander_runs for p in r.procs]
         summaries.append(summarize('maze', maze_runs[0], maze_runs[1], maze_text))
         if lander_runs:
-            summaries.append(summarize('lander', lander_runs[0], lander_runs[1], lander_text))
+            summaries.append(summarize('lander', lander_runs[0], lander_runs[1], lander_text)
+                             + '\n' + twin_check(lander_runs, settings))
     finally:
         for run in maze_runs + lander_runs:
             for proc in run.procs:
                 _stop(proc)
         watch.close()
     if lander_runs:
-        summaries.append(lander_comparison(lander_episodes, args.seed))
+        summaries.append(lander_comparison(lander_episodes, args.seed, Path(model)))
     print()
     print('\n\n'.join(summaries))
     if record is not None:

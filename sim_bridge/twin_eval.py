@@ -1,0 +1,331 @@
+"""Why the node over DDS and lander-eval disagree, measured on the twin (issue 13).
+
+``python -m sim_bridge.twin_eval [--episodes N] [--quick] [--out DIR]`` plays N paired lander
+episodes of the demo's deployed setting through :mod:`sim_bridge.twin` (the bridge's impulses
+after the step, a 20 N s shove at step 20 and random shoves and gusts at p = 0.02; the
+heuristic; the supervisor's YAML with the demo's overrides), RL-only against ``greedy`` (the
+demo's nu 8), ``plan`` and ``plan-mi`` (lander-eval's LANDER_PLANNER as the YAML's commented
+block sets it), each with (a) the demo's 10-episode recorded model and (b) the shipped
+``lander_bullet_safety.npz`` with its stored transitions. Episode j is a run of its own with
+bridge seed ``seed + j``, so every strategy meets the same start and the same perturbation draws
+(paired); the one-run demo, where the perturbation stream runs on across episodes, is the first
+line of the output. Then the same strategies in lander-eval's own setting (velocity kicks before
+the step on the Gymnasium-wrapped PyBullet lander, the shipped model with lander-eval's L and
+x-only metric), for comparison.
+
+Per cell: share of excursions back inside, crash % (crash or off screen), score and the paired
+95% bootstrap CI of its difference to RL-only (lander-eval's ``summarize``). Writes
+``twin_eval.csv`` (one row per cell), ``twin_eval_episodes.csv``, ``twin_eval.md`` (the printed
+table) and ``twin_eval.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from selfstab_ros.core.excursions import Excursion
+from sim_bridge import demo, twin
+from sim_bridge.lander_strategies import OVERRIDES
+
+STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi')
+
+
+def episode_row(report: dict[str, Any], counts: dict[str, int], seed: int) -> dict[str, Any]:
+    """Return lander-eval's episode row for one bridge episode report (crash: or off screen)."""
+    from selfstab_ros.experiments import lander_eval as le
+
+    log = [Excursion.from_dict(x) for x in report['excursions']]
+    judged = [e for e in log if e.ended != 'superseded']
+    outcome = 'crash' if report['outcome'] in ('crash', 'illegitimate') else report['outcome']
+    return {'seed': seed, 'score': float(report['score']), 'steps': int(report['steps']),
+            'outcome': outcome, 'bridge_outcome': report['outcome'],
+            'nudges': counts['nudges'], 'kept': counts['kept'], 'stops': counts['stops'],
+            'kicks': int(report['perturbations']), 'excursions': len(judged),
+            'back_inside': sum(e.recovered for e in judged), 'superseded': len(log) - len(judged),
+            'steps_outside': [e.steps for e in judged], 'excursion_log': log,
+            **{f'lost_{k}': v for k, v in le.endings(judged, outcome).items()}}
+
+
+def node_setting(strategy: str, model: Path, seed: int) -> twin.GraphSetting:
+    """Return the demo's supervised (or, ``rl-only``, disabled) lander graph of one episode."""
+    run = demo.Run('lander', 'eval', strategy != 'rl-only', 1)
+    return demo.node_parameters(run, seed=seed, layout='open', model=model, strategy=strategy)
+
+
+def twin_rows(strategy: str, model: Path, seeds: Sequence[int], *, safety: Any = None,
+              world_factory: Any = None) -> list[dict[str, Any]]:
+    """Play one single-episode twin run per seed; return the episode rows.
+
+    ``safety``: a loaded model to prepare instead of the file (the factor runs);
+    ``world_factory``: another world (:func:`sim_bridge.twin.run`).
+    """
+    prepared = twin.supervision(node_setting(strategy, model, seeds[0]), safety)
+    rows = []
+    for seed in seeds:
+        out = twin.run(node_setting(strategy, model, seed), prepared=prepared,
+                       world_factory=world_factory)
+        rows.append(episode_row(out.episodes[0], out.counts[0], seed))
+    return rows
+
+
+def _no_gusts(params: Any, client: Any) -> tuple[Any, Any]:
+    """The bridge's lander with shoves only (no gusts): a factor run, not the node's world."""
+    from sim_bridge.session import lander_regions
+    from sim_bridge.worlds.pybullet_lander import LanderParams, PyBulletLander
+
+    return (PyBulletLander(client, LanderParams(gust_probability=0.0)),
+            lander_regions(params.safe_x))
+
+
+def factors(episodes: int, seed: int, work: Path, echo: Any = print
+            ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The factor cells: one difference between the deployed setting and lander-eval at a time.
+
+    * twin, the shipped model prepared as lander-eval prepares it (its L, the x-only metric);
+    * twin, the bridge's lander without gusts (shoves only, as lander-eval's kicks);
+    * lander-eval's setting with the demo's recorded model (and its transitions).
+    """
+    import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
+    from selfstab_ros.core.model import SafetyModel
+    from selfstab_ros.experiments import lander_eval as le
+    from selfstab_ros.experiments.lander import safe_region
+    from selfstab_ros.learning.lander_envs import legitimate_region, make_env
+
+    rng = np.random.default_rng(seed + 2)
+    seeds = [seed + 50_000 + j for j in range(episodes)]
+    recorded = demo.lander_model_path(work, seed=seed, record=True)
+    env = make_env('bullet')
+    shipped_le = le.lander_model(env, 'bullet', demo.lander_lambda())
+    cells: list[dict[str, Any]] = []
+    episode_rows: list[dict[str, Any]] = []
+    started = time.monotonic()
+
+    def add(env_name: str, scenario: str, model_name: str, strategy: str,
+            rows: list[dict[str, Any]], base: list[dict[str, Any]]) -> None:
+        cells.append({'env': env_name, 'scenario': scenario, 'policy': f'heuristic/{model_name}',
+                      'strategy': strategy, **le.summarize(rows, base, rng)})
+        episode_rows.extend({'setting': f'{env_name}/{scenario}', 'model': model_name,
+                             'strategy': strategy, **_flat(r)} for r in rows)
+        echo(f'  {env_name} {scenario:15} {model_name:10} {strategy:8} score '
+             f'{cells[-1]["score"]:7.1f}, crash {100 * cells[-1]["crash"]:4.1f}%  '
+             f'({time.monotonic() - started:.0f} s)')
+
+    base = twin_rows('rl-only', demo.lander_model(), seeds)
+    add('twin', 'bridge', 'shipped-le', 'rl-only', base, base)
+    for strategy in STRATEGIES[1:]:
+        add('twin', 'bridge', 'shipped-le', strategy,
+            twin_rows(strategy, demo.lander_model(), seeds, safety=shipped_le), base)
+    base = twin_rows('rl-only', demo.lander_model(), seeds, world_factory=_no_gusts)
+    add('twin', 'bridge-no-gusts', 'shipped', 'rl-only', base, base)
+    for strategy in STRATEGIES[1:]:
+        add('twin', 'bridge-no-gusts', 'shipped', strategy,
+            twin_rows(strategy, demo.lander_model(), seeds, world_factory=_no_gusts), base)
+    cfg = le.EvalConfig(lam=demo.lander_lambda(),
+                        nu_baseline=OVERRIDES['greedy']['nudge_period'])
+    raw = SafetyModel.load(recorded)
+    legit = legitimate_region(env)
+    model = raw.with_regions(legitimate=legit, safe=safe_region(cfg.lam, legit),
+                             metric=shipped_le.metric)
+    policy = le.load_policy(env, 'bullet', 'heuristic')
+    scenario = le.SCENARIOS['shoves']
+    base = []
+    for strategy in STRATEGIES:
+        stab = le.make_stabilizer(strategy, model, model.transitions, cfg)
+        rows = [le.play(env, policy, stab, scenario, s, model) for s in seeds]
+        base = rows if strategy == 'rl-only' else base
+        add('lander-eval', 'shoves', 'recorded', strategy, rows, base)
+    return cells, episode_rows
+
+
+def compare_strategies(model: Path, seeds: Sequence[int],
+                       strategies: Sequence[str] = STRATEGIES, *, label: str = 'deployed',
+                       rng: np.random.Generator | None = None, base: Any = None,
+                       episode_rows: list[dict[str, Any]] | None = None, echo: Any = None
+                       ) -> list[dict[str, Any]]:
+    """Return one summary row per strategy on the twin of the deployed lander graph.
+
+    ``model``: the file the supervisor loads; every strategy plays the same ``seeds``
+    (a single-episode run each), paired with RL-only (lander-eval's ``summarize``; ``base``:
+    RL-only's rows when already played). ``episode_rows`` receives every episode's row.
+    """
+    from selfstab_ros.experiments import lander_eval as le
+
+    rng = rng if rng is not None else np.random.default_rng(1)
+    base = base if base is not None else twin_rows('rl-only', model, seeds)
+    cells = []
+    started = time.monotonic()
+    for strategy in ('rl-only', *[s for s in strategies if s != 'rl-only']):
+        rows = base if strategy == 'rl-only' else twin_rows(strategy, model, seeds)
+        cells.append({'env': 'twin', 'scenario': 'bridge', 'policy': f'heuristic/{label}',
+                      'strategy': strategy, **le.summarize(rows, base, rng)})
+        if episode_rows is not None:
+            episode_rows += [{'setting': 'twin', 'model': label, 'strategy': strategy,
+                              **_flat(r)} for r in rows]
+        if echo is not None:
+            echo(f'  twin {label:8} {strategy:8} score {cells[-1]["score"]:7.1f}, '
+                 f'crash {100 * cells[-1]["crash"]:4.1f}%  '
+                 f'({time.monotonic() - started:.0f} s)')
+    return cells
+
+
+def demo_run(model: Path, episodes: int, seed: int, strategy: str
+             ) -> dict[str, tuple[float, int]]:
+    """The demo's lander runs as one run each (RL-only, ``strategy``): mean score, crashes."""
+    out = {}
+    for name in ('rl-only', strategy):
+        run = demo.Run('lander', 'demo', name != 'rl-only', episodes)
+        result = twin.run(demo.node_parameters(run, seed=seed, layout='open', model=model,
+                                               strategy=name))
+        out[name] = (statistics.fmean(e['score'] for e in result.episodes),
+                     sum(e['outcome'] == 'crash' for e in result.episodes))
+    return out
+
+
+def evaluate(episodes: int, seed: int, work: Path, echo: Any = print
+             ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """Run every cell; return the summary rows and the episode rows."""
+    import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
+    from selfstab_ros.experiments import lander_eval as le
+
+    rng = np.random.default_rng(seed + 1)
+    recorded = demo.lander_model_path(work, seed=seed, record=True)
+    seeds = [seed + 50_000 + j for j in range(episodes)]
+    cells: list[dict[str, Any]] = []
+    episode_rows: list[dict[str, Any]] = []
+    started = time.monotonic()
+    base = twin_rows('rl-only', recorded, seeds)
+    for model_name, model in (('recorded', recorded), ('shipped', demo.lander_model())):
+        cells += compare_strategies(model, seeds, label=model_name, rng=rng, base=base,
+                                    episode_rows=episode_rows, echo=echo)
+    cfg = le.EvalConfig(lam=demo.lander_lambda(),
+                        nu_baseline=OVERRIDES['greedy']['nudge_period'])
+    eval_episodes: list[dict[str, Any]] = []
+    rows = le.evaluate('bullet', ['shoves'], ['heuristic'], STRATEGIES, seeds, cfg,
+                       record_episodes=0, record_seed=seed + 530_000, model_store=True,
+                       episode_rows=eval_episodes)
+    for r in rows:
+        r['env'], r['policy'] = 'lander-eval', 'heuristic/shipped'
+    cells += rows
+    episode_rows += [{'setting': 'lander-eval', 'model': 'shipped', **{
+        k: v for k, v in r.items() if k not in ('env', 'scenario', 'policy')}}
+        for r in eval_episodes]
+    echo(f'  lander-eval done ({time.monotonic() - started:.0f} s)')
+    return cells, episode_rows
+
+
+def _flat(row: dict[str, Any]) -> dict[str, Any]:
+    out = {k: v for k, v in row.items() if k != 'excursion_log'}
+    out['steps_outside'] = ' '.join(map(str, row['steps_outside']))
+    return out
+
+
+def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    """Write rows (the union of their keys as columns)."""
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, 'w', newline='', encoding='utf-8') as f:
+        writer = csv.DictWriter(f, fieldnames=keys)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def plot(path: Path, cells: Sequence[dict[str, Any]]) -> None:
+    """Score difference to RL-only with its 95% CI, and crash %, per cell."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    cells = [c for c in cells if c['strategy'] != 'rl-only']
+    labels = [f'{c["env"]}\n{c["scenario"].replace("-", chr(10), 1)}\n'
+              f'{c["policy"].split("/")[1]}\n{c["strategy"]}' for c in cells]
+    x = np.arange(len(cells))
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(max(8.0, 0.8 * len(cells)), 7), sharex=True)
+    diff = np.array([c['score_diff'] for c in cells])
+    low = diff - np.array([c['score_diff_ci_low'] for c in cells])
+    high = np.array([c['score_diff_ci_high'] for c in cells]) - diff
+    ax1.errorbar(x, diff, yerr=[low, high], fmt='o', capsize=4)
+    ax1.axhline(0.0, color='grey', lw=0.8)
+    ax1.set_ylabel('score - RL-only (95% CI)')
+    ax1.set_title(f'lander: the deployed setting (twin) vs lander-eval, '
+                  f'{int(cells[0]["episodes"])} paired episodes per cell')
+    ax2.bar(x, [100 * c['crash'] for c in cells])
+    ax2.set_ylabel('crash or off screen (%)')
+    ax2.set_xticks(x, labels, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def read_cells(path: Path) -> list[dict[str, Any]]:
+    """Read ``twin_eval.csv`` back (numbers as floats) for :func:`plot`."""
+    def value(text: str) -> Any:
+        try:
+            return float(text)
+        except ValueError:
+            return text
+    with open(path, encoding='utf-8') as f:
+        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the measurement; print the table; write CSV, Markdown and PNG."""
+    p = argparse.ArgumentParser(prog='python -m sim_bridge.twin_eval',
+                                description=__doc__.split('\n\n')[0])
+    p.add_argument('--episodes', type=int, help='paired episodes per cell (default 200; '
+                   '--quick 20)')
+    p.add_argument('--quick', action='store_true')
+    p.add_argument('--factors', action='store_true', help='also the factor cells: one '
+                   'difference between the two settings at a time')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--out', type=Path, default=Path('out/twin_eval'))
+    p.add_argument('--replot', action='store_true', help="redraw twin_eval.png from --out's "
+                   'twin_eval.csv and stop')
+    args = p.parse_args(argv)
+    if args.replot:
+        plot(args.out / 'twin_eval.png', read_cells(args.out / 'twin_eval.csv'))
+        return 0
+    episodes = args.episodes or (20 if args.quick else 200)
+    args.out.mkdir(parents=True, exist_ok=True)
+    from selfstab_ros.experiments import lander_eval as le
+
+    began = time.monotonic()
+    with tempfile.TemporaryDirectory() as work:
+        before = demo_run(demo.lander_model_path(Path(work), seed=args.seed, record=True), 20,
+                          args.seed, 'greedy')
+        now = demo_run(demo.lander_model_path(Path(work)), 20, args.seed, demo.LANDER_STRATEGY)
+        cells, episode_rows = evaluate(episodes, args.seed, Path(work))
+        if args.factors:
+            more, more_rows = factors(episodes, args.seed, Path(work))
+            cells += more
+            episode_rows += more_rows
+    header = (f'the demo as one run of 20 episodes (twin): before issue 13 (recorded model, '
+              f'greedy nu 8) RL-only {before["rl-only"][0]:.1f} ({before["rl-only"][1]} '
+              f'crashes), greedy {before["greedy"][0]:.1f} ({before["greedy"][1]} crashes); '
+              f'now (shipped model, {demo.LANDER_STRATEGY}) '
+              f'{now[demo.LANDER_STRATEGY][0]:.1f} ({now[demo.LANDER_STRATEGY][1]} crashes)\n'
+              f'{episodes} paired episodes per cell; twin = the deployed graph in process '
+              f'(bridge perturbations), lander-eval = its own kicks; crash = crash or off '
+              f'screen; {time.monotonic() - began:.0f} s\n')
+    text = header + '\n' + le.markdown(cells)
+    write_csv(args.out / 'twin_eval.csv', cells)
+    write_csv(args.out / 'twin_eval_episodes.csv', episode_rows)
+    (args.out / 'twin_eval.md').write_text(text + '\n', encoding='utf-8')
+    plot(args.out / 'twin_eval.png', cells)
+    print(text)
+    print(f'wrote {args.out}/twin_eval.csv, twin_eval_episodes.csv, twin_eval.md, twin_eval.png')
+    return 0 if all(math.isfinite(c['score']) for c in cells) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
