@@ -51,6 +51,12 @@
     actions: [noop, left, main, right]
     safe_low: [-0.4, -.inf, -.inf, -.inf, -.inf, -.inf, -.inf, -.inf]
     safe_high: [0.4, .inf, .inf, .inf, .inf, .inf, .inf, .inf]
+    # The distance of d_Z and of greedy's nearest safe target eta: x only, the constraint's
+    # attribute (the model files' own is Manhattan over all 8 values, which makes greedy chase
+    # a target matching y, velocities and angle too). lander-eval reads these two lines, so its
+    # greedy figures are this node's.
+    metric: model             # keep the model's p-norm (Manhattan)
+    metric_weights: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     state_type: float64_multi_array
     nominal_type: int32
     cmd_type: int32

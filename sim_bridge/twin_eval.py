@@ -98,8 +98,7 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
     import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
     from selfstab_ros.core.model import SafetyModel
     from selfstab_ros.experiments import lander_eval as le
-    from selfstab_ros.experiments.lander import safe_region
-    from selfstab_ros.learning.lander_envs import legitimate_region, make_env
+    from selfstab_ros.learning.lander_envs import make_env
 
     rng = np.random.default_rng(seed + 2)
     seeds = [seed + 50_000 + j for j in range(episodes)]
@@ -132,10 +131,7 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
             twin_rows(strategy, demo.lander_model(), seeds, world_factory=_no_gusts), base)
     cfg = le.EvalConfig(lam=demo.lander_lambda(),
                         nu_baseline=OVERRIDES['greedy']['nudge_period'])
-    raw = SafetyModel.load(recorded)
-    legit = legitimate_region(env)
-    model = raw.with_regions(legitimate=legit, safe=safe_region(cfg.lam, legit),
-                             metric=shipped_le.metric)
+    model = le.prepare_lander(SafetyModel.load(recorded), env, cfg.lam)
     policy = le.load_policy(env, 'bullet', 'heuristic')
     scenario = le.SCENARIOS['shoves']
     base = []

@@ -35,9 +35,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.excursions import summarize as summarize_excursions
-from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
@@ -54,6 +54,9 @@ from selfstab_ros.learning.lander_envs import (
 )
 from selfstab_ros.learning.lander_rollout import run_episode
 from selfstab_ros.learning.mlp_policy import MlpPolicy
+from selfstab_ros.supervisor import params as supervisor_params
+from selfstab_ros.supervisor import prepare
+from selfstab_ros.supervisor.params import SupervisorParams
 
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
@@ -175,12 +178,38 @@ LANDER_PLANNER = PlannerConfig(
                   SafetyTerm('x', -0.9, 0.9, 50.0), SafetyTerm('y', -math.inf, 1.2, 10.0)))
 
 
-def lander_model(env: Any, env_kind: str, lam: float) -> SafetyModel:
-    """Return the shipped safety model with L from the env and Z = |x| <= lam, metric on x."""
-    model = SafetyModel.load(models_dir() / f'lander_{env_kind}_safety.npz')
+#: The supervisor's lander parameter file: its ``metric``/``metric_weights`` are lander-eval's.
+LANDER_PARAMS = 'config/supervisor_lander.yaml'
+
+
+def lander_params() -> SupervisorParams:
+    """Return the parameters the lander's supervisor node gets (:data:`LANDER_PARAMS`).
+
+    Raises:
+        ResourceNotFoundError: the file is nowhere; ConfigError: it is not a valid one.
+
+    """
+    return supervisor_params.load_params_file(resources.find(LANDER_PARAMS))[0]
+
+
+def prepare_lander(model: SafetyModel, env: Any, lam: float) -> SafetyModel:
+    """Return ``model`` with L from the env, Z = |x| <= lam and the node's distance.
+
+    The distance is what the supervisor node's :data:`LANDER_PARAMS` make of the model
+    (``metric``, ``metric_weights``: x only), through the node's own
+    :func:`selfstab_ros.supervisor.prepare.model_metric`, so greedy picks the targets the node
+    picks.
+    """
     legit = legitimate_region(env)
-    metric = Metric(1.0, tuple(1.0 if i == 0 else 0.0 for i in range(len(STATE_NAMES))))
+    p = lander_params()
+    metric = prepare.model_metric(model, p.metric, p.metric_weights)
     return model.with_regions(legitimate=legit, safe=safe_region(lam, legit), metric=metric)
+
+
+def lander_model(env: Any, env_kind: str, lam: float) -> SafetyModel:
+    """Return the shipped safety model prepared by :func:`prepare_lander`."""
+    return prepare_lander(SafetyModel.load(models_dir() / f'lander_{env_kind}_safety.npz'),
+                          env, lam)
 
 
 def load_policy(env: Any, env_kind: str, name: str) -> Policy:

@@ -89,6 +89,9 @@ def _plan_specs() -> list[ParamSpec]:
     ]
 
 
+#: ``metric`` values: ``model`` keeps the model file's p-norm, the others are Metric.named's.
+METRIC_CHOICES = ('model', 'manhattan', 'euclidean', 'chebyshev')
+
 #: The supervisor's topics with configurable QoS (``qos.<topic>.*``), all reliable, depth 10.
 QOS_TOPICS = ('state', 'nominal', 'cmd', 'events', 'diagnostics')
 
@@ -132,6 +135,12 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               "lander constraint -lambda <= x); empty: the model's Z", True, array_type='double'),
     ParamSpec('safe_high', [], 'upper bounds of that safe box (same length as safe_low)', True,
               array_type='double'),
+    ParamSpec('metric', 'model', "distance of d_Z and of greedy's nearest safe target: model "
+              "(the model file's) or manhattan, euclidean, chebyshev", True,
+              choices=METRIC_CHOICES),
+    ParamSpec('metric_weights', [], 'per-attribute weights of that distance, one per state '
+              'value, finite, >= 0, not all 0 (the lander: x only, [1, 0, 0, 0, 0, 0, 0, 0]); '
+              "empty: the model's", True, array_type='double'),
     ParamSpec('state_type', 'float64_multi_array', 'state message type', True,
               choices=tuple(STATE_TYPES)),
     ParamSpec('state_fields', [], 'field paths read into the state vector (e.g. '
@@ -257,6 +266,8 @@ class SupervisorParams:
     actions: tuple[str, ...]
     safe_low: tuple[float, ...]
     safe_high: tuple[float, ...]
+    metric: str
+    metric_weights: tuple[float, ...]
     state_type: str
     state_fields: tuple[str, ...]
     state_frame_id: str
@@ -316,10 +327,34 @@ def declare(node: Any) -> SupervisorParams:
 
     """
     values = ros_params.declare_all(node, PARAMETERS)
-    reason = _check_safety(values.get('plan.safety', []))
+    reason = _extra_checks(values)
     if reason:
         raise ConfigError(reason)
     return SupervisorParams.from_values(values)
+
+
+def check_metric_weights(weights: Any) -> str:
+    """Return why ``weights`` are not acceptable ``metric_weights`` ('' when they are).
+
+    Empty is fine (the model's weights); otherwise every weight is finite and >= 0 and one is
+    > 0. Whether there is one per state value only the model says (:func:`prepare.model_metric`).
+    """
+    try:
+        w = np.asarray(list(weights), dtype=np.float64)
+    except (TypeError, ValueError):
+        return f'metric_weights must be numbers, got {weights!r}'
+    if w.size == 0:
+        return ''
+    if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
+        return (f'metric_weights must be finite and >= 0 with one > 0, got '
+                f'{[float(x) for x in w.ravel()]}')
+    return ''
+
+
+def _extra_checks(values: dict[str, Any]) -> str:
+    """The checks the descriptors cannot express: ``plan.safety`` entries, metric weights."""
+    return (_check_safety(values.get('plan.safety', []))
+            or check_metric_weights(values.get('metric_weights', [])))
 
 
 def _check_safety(entries: Any) -> str:
@@ -335,13 +370,14 @@ def check(name: str, value: Any) -> str:
     """Return why ``value`` is not acceptable for parameter ``name`` ('' when it is)."""
     if name == 'plan.safety':
         return _check_safety(value)
+    if name == 'metric_weights':
+        return check_metric_weights(value)
     return ros_params.check(SPECS, name, value)
 
 
 def validator() -> Callable[[list[Any]], Any]:
     """Return the node's ``add_on_set_parameters_callback``: refuse what :func:`check` refuses."""
-    return ros_params.validator(SPECS, extra=lambda changes: _check_safety(
-        changes.get('plan.safety', [])))
+    return ros_params.validator(SPECS, extra=_extra_checks)
 
 
 def check_all(changes: Iterable[tuple[str, Any]]) -> str:
@@ -473,7 +509,7 @@ def params_from_values(flat: dict[str, Any], source: str = 'parameters') -> Supe
 
     """
     values = ros_params.values_from_flat(PARAMETERS, flat, source)
-    reason = _check_safety(values['plan.safety'])
+    reason = _extra_checks(values)
     if reason:
         raise ConfigError(f'{source}: {reason}')
     return SupervisorParams.from_values(values)

@@ -2,22 +2,24 @@
 
 :func:`build` turns :class:`SupervisorParams`, a loaded :class:`SafetyModel` and the command
 values (``commands.*``) into a :class:`Supervision`: the prepared model (``safe_low`` /
-``safe_high`` applied), the state and nominal adapters (quantization, twist limits), the command
-values and what the stop and hold commands amount to, and factories for the stabilizer and the
-:class:`Arbiter`. The node calls it with its declared parameters; the what-if and learning from
-logs call it with the same ``--params-file`` (:func:`from_params_file`), so they decide alike.
-No rclpy here (message classes are imported only to check field paths).
+``safe_high``, ``metric`` / ``metric_weights`` applied), the state and nominal adapters
+(quantization, twist limits), the command values and what the stop and hold commands amount
+to, and factories for the stabilizer and the :class:`Arbiter`. The node calls it with its
+declared parameters; the what-if and learning from logs call it with the same
+``--params-file`` (:func:`from_params_file`), so they decide alike. No rclpy here (message
+classes are imported only to check field paths).
 """
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.planner import PlannerConfig, SafetyTerm
 from selfstab_ros.core.regions import Box
@@ -38,20 +40,55 @@ from selfstab_ros.supervisor.params import SupervisorParams
 Lookup = Callable[[str, Any, str], Any]
 
 
-def prepare_model(model: SafetyModel, safe_low: tuple[float, ...],
-                  safe_high: tuple[float, ...]) -> SafetyModel:
-    """Return the model with its Z replaced by the box ``safe_low..safe_high`` (when given).
+def model_metric(model: SafetyModel, name: str = 'model',
+                 weights: Sequence[float] = ()) -> Metric:
+    """Return the distance the ``metric`` and ``metric_weights`` parameters give over ``model``.
+
+    ``name`` ``model`` keeps the model file's p-norm; empty ``weights`` keep its weights. The
+    one place the node, the what-if, learning from logs, the twin and lander-eval get it.
 
     Raises:
-        ConfigError: for bounds of the wrong length.
+        ConfigError: naming ``metric_weights`` for weights that are not one per state value,
+            finite and >= 0 with one > 0; naming ``metric`` for an unknown name.
 
     """
-    if not safe_low and not safe_high:
-        return model
-    if len(safe_low) != model.dim or len(safe_high) != model.dim:
-        raise ConfigError(f'safe_low and safe_high need {model.dim} values each, got '
-                          f'{len(safe_low)} and {len(safe_high)}')
-    return model.with_regions(safe=Box.from_bounds(safe_low, safe_high))
+    reason = supervisor_params.check_metric_weights(weights)
+    if reason:
+        raise ConfigError(reason)
+    if weights and len(weights) != model.dim:
+        raise ConfigError(f'metric_weights needs {model.dim} values (one per state value '
+                          f'{list(model.state_names)}), got {len(weights)}')
+    if name not in supervisor_params.METRIC_CHOICES:
+        raise ConfigError(f'metric must be one of {list(supervisor_params.METRIC_CHOICES)}, '
+                          f'got {name!r}')
+    current = model.metric
+    chosen = current.name if name == 'model' else name
+    return Metric.named(chosen, tuple(weights) if weights else current.weights)
+
+
+def prepare_model(model: SafetyModel, safe_low: tuple[float, ...],
+                  safe_high: tuple[float, ...], metric: str = 'model',
+                  metric_weights: Sequence[float] = ()) -> SafetyModel:
+    """Return the model with Z the box ``safe_low..safe_high`` (when given), distance set.
+
+    The distance is :func:`model_metric` of ``metric`` and ``metric_weights``.
+
+    Raises:
+        ConfigError: for bounds of the wrong length, or a metric that does not fit the model.
+
+    """
+    distance = model_metric(model, metric, metric_weights)
+    if safe_low or safe_high:
+        if len(safe_low) != model.dim or len(safe_high) != model.dim:
+            raise ConfigError(f'safe_low and safe_high need {model.dim} values each, got '
+                              f'{len(safe_low)} and {len(safe_high)}')
+        model = model.with_regions(safe=Box.from_bounds(safe_low, safe_high))
+    return model if distance == model.metric else model.with_regions(metric=distance)
+
+
+def prepare(p: SupervisorParams, model: SafetyModel) -> SafetyModel:
+    """Return ``model`` prepared by the parameters that change it: Z box and distance."""
+    return prepare_model(model, p.safe_low, p.safe_high, p.metric, p.metric_weights)
 
 
 def stabilizer_config(p: SupervisorParams) -> StabilizerConfig:
@@ -199,7 +236,7 @@ def build(p: SupervisorParams, model: SafetyModel, lookup: Lookup) -> Supervisio
     if p.actions and tuple(p.actions) != actions:
         raise ConfigError(f"parameter actions {list(p.actions)} differ from the model's "
                           f'{list(actions)}')
-    prepared = prepare_model(model, p.safe_low, p.safe_high)
+    prepared = prepare(p, model)
     planner_config(p, prepared)  # plan.* must fit the model whatever the strategy now
     quantizer = Quantizer.build(p.state_cell_size, p.state_origin, prepared.dim)
     state_adapter = make_state_adapter(p.state_type, prepared.dim, p.state_fields, quantizer)
