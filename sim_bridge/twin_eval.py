@@ -11,7 +11,7 @@ bridge seed ``seed + j``, so every strategy meets the same start and the same pe
 (paired); the one-run demo, where the perturbation stream runs on across episodes, is the first
 line of the output. Then the same strategies in lander-eval's own setting (velocity kicks before
 the step on the Gymnasium-wrapped PyBullet lander, the shipped model with lander-eval's L and
-x-only metric), for comparison.
+the YAML's x-only ``metric_weights``, as the node has them), for comparison.
 
 Per cell: share of excursions back inside, crash % (crash or off screen), score and the paired
 95% bootstrap CI of its difference to RL-only (lander-eval's ``summarize``). Writes
@@ -91,7 +91,8 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
             ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The factor cells: one difference between the deployed setting and lander-eval at a time.
 
-    * twin, the shipped model prepared as lander-eval prepares it (its L, the x-only metric);
+    * twin, the shipped model prepared as lander-eval prepares it (its L and Z; the x-only
+      metric is the YAML's ``metric_weights`` since issue 13, so the node's too);
     * twin, the bridge's lander without gusts (shoves only, as lander-eval's kicks);
     * lander-eval's setting with the demo's recorded model (and its transitions).
     """

@@ -175,3 +175,62 @@ def test_main_exits_2_with_one_line_for_a_bad_layout_or_model_path(tmp_path):
         errors = [e for e in out.stderr.splitlines() if not e.startswith('pybullet build')]
         assert out.returncode == 2 and len(errors) == 1 and errors[0].startswith(line), (
             out.stderr)
+
+
+X_ONLY = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+LANDER_MODEL = ROOT / 'config' / 'models' / 'lander_gym_safety.npz'
+
+
+def test_the_metric_reaches_the_node_over_the_parameter_service_and_is_fixed(ros, tmp_path):
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    from selfstab_ros.core.metrics import Metric
+    node = build(ros, CASES['supervisor'], tmp_path, model_path=str(LANDER_MODEL),
+                 metric='euclidean', metric_weights=X_ONLY,
+                 safe_low=[-0.4] + [-float('inf')] * 7, safe_high=[0.4] + [float('inf')] * 7)
+    client = AsyncParameterClient(ros.add(Node('param_client', context=ros.context)),
+                                  'supervisor')
+    ros.spin_until(lambda: client.services_are_ready(), what='parameter services')
+    got = call(ros, client.get_parameters(['metric', 'metric_weights'])).values
+    assert got[0].string_value == 'euclidean' and list(got[1].double_array_value) == X_ONLY
+    assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    assert node.model.metric == Metric(2.0, tuple(X_ONLY))
+    assert node.model.distance_to_safety([0.7, 1.3, 0.5, -0.7, 0.3, -0.2, 1.0, 0.0]) == \
+        pytest.approx(0.7 - 0.4)
+    # a model parameter, read-only like safe_low: a runtime change is refused with the reason
+    change = Parameter('metric_weights', value=[0.0, 1.0] + [0.0] * 6)
+    res = call(ros, client.set_parameters([change]))
+    assert not res.results[0].successful and 'read-only' in res.results[0].reason
+    assert node.model.metric == Metric(2.0, tuple(X_ONLY))
+
+
+@pytest.mark.parametrize('weights', [[1.0, float('nan')] + [0.0] * 6, [1.0, -1.0] + [0.0] * 6,
+                                     [0.0] * 8])
+def test_a_bad_metric_weight_is_refused_at_start_with_one_line(ros, tmp_path, weights):
+    with pytest.raises(ConfigError) as err:
+        build(ros, CASES['supervisor'], tmp_path, metric_weights=weights)
+    message = str(err.value)
+    assert message.startswith('metric_weights must be finite and >= 0 with one > 0, got [')
+    assert '\n' not in message
+
+
+def test_weights_that_do_not_fit_the_model_leave_the_node_unconfigured(ros, tmp_path):
+    from rclpy.lifecycle import TransitionCallbackReturn
+    node = build(ros, CASES['supervisor'], tmp_path, model_path=str(LANDER_MODEL),
+                 metric_weights=[1.0, 0.0])
+    assert node.trigger_configure() != TransitionCallbackReturn.SUCCESS
+    assert node.model is None
+    assert 'metric_weights needs 8 values' in node.status()[1]
+
+
+def test_the_supervisor_exits_2_with_one_line_for_a_bad_metric_weight(tmp_path):
+    import os
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, '-m', 'selfstab_ros.supervisor.node', '--ros-args',
+                          '-p', 'metric_weights:=[1.0, -0.5]'], capture_output=True, text=True,
+                         timeout=60, cwd=tmp_path, env=dict(os.environ))
+    errors = [e for e in out.stderr.splitlines() if not e.startswith('pybullet build')]
+    assert out.returncode == 2 and errors == [
+        'supervisor: metric_weights must be finite and >= 0 with one > 0, got [1.0, -0.5]'], (
+        out.stderr)
