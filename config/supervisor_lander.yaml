@@ -16,13 +16,15 @@
     # Measured on the twin of the demo's graph, which is step-identical to the nodes over DDS
     # (python -m sim_bridge.twin_eval --episodes 200 --factors; docs/lander.md, "The node over
     # DDS and the in-process evaluation"): PyBullet bridge, its shove at step 20, shoves and
-    # gusts p = 0.02, heuristic, lambda 0.4, 200 paired episodes, score vs RL-only (95% CI):
+    # gusts p = 0.02, heuristic, lambda 0.4, 200 paired episodes, score vs RL-only (95% CI),
+    # under the model's own metric (Manhattan over all 8 values, before metric_weights):
     #   shipped bullet model:  greedy nu 8 -49.7 (-69.2..-30.0), crashes 31.5% vs 20.5%;
     #                          plan -14.1 (-31.9..+3.3); plan-mi +2.7 (-6.2..+12.3), 19.5%
     #   10-episode recording:  greedy -95.7, plan -90.3, plan-mi +1.9 (-1.5..+7.8)
-    # Greedy's loss comes from the model's metric (Manhattan over all 8 attributes picks the
-    # target eta): with an x-only metric, as lander-eval prepares its model, the same file
-    # gives greedy +0.2 (-13.2..+14.0). No strategy beats RL-only here; plan-mi is the one
+    # Greedy's loss came from that metric (it picks the target eta): with the x-only
+    # metric_weights below, which lander-eval measures too, the shipped file gives greedy
+    # +0.2 (-13.5..+14.0), crashes 20.0% (same 200 episodes; d_Z, all plan uses, is the same
+    # under both, Z bounding x alone). No strategy beats RL-only here; plan-mi is the one
     # never significantly worse. lander-eval's own setting (kicks, no gusts, x-only metric):
     # greedy +0.1, plan -3.3, plan-mi -1.9, crashes 13% each. The shipped lander models carry
     # 20 000 recorded transitions (selfstab train lander-transitions), so `strategy: plan`
