@@ -13,7 +13,8 @@ def test_demo_prints_the_strategies_on_the_twin_of_the_deployed_graph(table):
 def test_the_demo_supervises_the_lander_with_the_shipped_model_and_plan_mi():
     sup = demo.supervisor_settings('lander')
     assert sup['strategy'] == 'plan' and sup['plan.nominal_margin'] == 0.2
-    assert demo.lander_model_path(None) == demo.config_dir() / 'models' / 'lander_bullet_safety.npz'
+    shipped = demo.config_dir() / 'models' / 'lander_bullet_safety.npz'
+    assert demo.lander_model_path(None) == shipped
 
 
 def test_twin_check_says_whether_the_received_reports_are_the_twins():
