@@ -31,7 +31,6 @@ from selfstab_ros.core.recoverability import (
     Predictor,
     check_continuous,
 )
-from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import StabilizerConfig
 
 PREDICTORS = ('auto', 'nearest', 'local', 'omega')
@@ -88,14 +87,23 @@ def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy') -> P
     return _LocalPredictor(LocalModel(store))
 
 
-def config_from_params(path: str | None, overrides: dict[str, Any]) -> tuple[
-        StabilizerConfig, tuple[tuple[float, ...], tuple[float, ...]] | None]:
-    """Return the stabilizer parameters (and a ``safe_low/high`` Z override) of a params file."""
+def _values(path: str | None, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The supervisor's values in a params file (if any), ``overrides`` (not None) winning."""
     values: dict[str, Any] = {}
     if path:
         from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
         values = read_params(path, 'supervisor', supervisor_kinds())
     values.update({k: v for k, v in overrides.items() if v is not None})
+    return values
+
+
+def config_from_params(path: str | None, overrides: dict[str, Any]) -> tuple[
+        StabilizerConfig, tuple[tuple[float, ...], tuple[float, ...]] | None]:
+    """Return the stabilizer parameters (and a ``safe_low/high`` Z override) of a params file.
+
+    The model itself is prepared by :func:`model_values` and the node's ``prepare_model``.
+    """
+    values = _values(path, overrides)
     base = StabilizerConfig()
     kwargs = {k: values.get(k, getattr(base, k)) for k in _STABILIZER_KEYS}
     safe = None
@@ -104,17 +112,26 @@ def config_from_params(path: str | None, overrides: dict[str, Any]) -> tuple[
     return StabilizerConfig(**kwargs), safe
 
 
+def model_values(path: str | None, overrides: dict[str, Any]) -> tuple[str, tuple[float, ...]]:
+    """Return the ``metric`` and ``metric_weights`` a params file (and overrides) give."""
+    values = _values(path, overrides)
+    return (str(values.get('metric', 'model')),
+            tuple(float(w) for w in values.get('metric_weights', ()) or ()))
+
+
 def run(model_path: str, *, params_file: str | None = None, predictor: str = 'auto',
         samples: int = 500, max_steps: int = 200, seed: int = 0,
         overrides: dict[str, Any] | None = None) -> ContinuousReport:
     """Load the model and run the check as the command does."""
     model = SafetyModel.load(model_path)
     config, safe = config_from_params(params_file, overrides or {})
-    if safe is not None:
-        low, high = safe
-        if len(low) != model.dim or len(high) != model.dim:
-            raise ConfigError(f'safe_low and safe_high need {model.dim} values each')
-        model = model.with_regions(safe=Box.from_bounds(low, high))
+    low, high = safe if safe is not None else ((), ())
+    if safe is not None and (len(low) != model.dim or len(high) != model.dim):
+        raise ConfigError(f'safe_low and safe_high need {model.dim} values each')
+    # Z and the distance exactly as the node prepares its model (metric, metric_weights).
+    from selfstab_ros.supervisor.prepare import prepare_model
+    metric, weights = model_values(params_file, overrides or {})
+    model = prepare_model(model, low, high, metric, weights)
     return check_continuous(model, make_predictor(model, predictor, config.strategy), config,
                             samples=samples,
                             max_steps=max_steps, seed=seed)

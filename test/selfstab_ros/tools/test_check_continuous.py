@@ -24,3 +24,16 @@ def test_exit_codes(tmp_path, capsys):
     assert main([str(good), '--params-file', str(params)]) == 2
     err = capsys.readouterr().err
     assert 'nudge_period (line 3): 1.5 is a double; the parameter is an integer' in err
+
+
+def test_the_model_is_prepared_as_the_node_prepares_it(tmp_path, capsys):
+    """metric_weights reach the check through the node's prepare_model: a bad one is refused."""
+    from selfstab_ros.tools.check_continuous import model_values
+
+    lander = model_values('config/supervisor_lander.yaml', {})
+    assert lander == ('model', (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    good = trained().save(tmp_path / 'good.npz')
+    params = tmp_path / 'p.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    metric_weights: [1.0, 1.0, 1.0]\n')
+    assert main([str(good), '--params-file', str(params), '--samples', '10']) == 2
+    assert 'metric_weights' in capsys.readouterr().err
