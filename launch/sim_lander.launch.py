@@ -4,8 +4,9 @@
 
 sim_bridge (PyBullet lander, lock-step) -> state -> policy (the heuristic) -> nominal_cmd ->
 supervisor (config/supervisor_lander.yaml: |x| <= lambda = 0.4, trigger paired) -> cmd ->
-sim_bridge. ``model_path`` defaults to the model the supervisor file names; ``selfstab demo``
-records one on the PyBullet lander (``sim_bridge.lander_recording``).
+sim_bridge. ``model_path`` defaults to the shipped PyBullet lander model
+(``config/models/lander_bullet_safety.npz``), the one ``selfstab demo`` gives its lander
+supervisor (``sim_bridge.demo.lander_model``).
 """
 # ruff: noqa: I001 -- isort takes ROS 2 `launch` for this directory (first party)
 from launch import LaunchDescription
@@ -25,7 +26,7 @@ def generate_launch_description():
         DeclareLaunchArgument(
             'model_path',
             default_value=PathJoinSubstitution(
-                [share, 'config', 'models', 'lander_gym_safety.npz']),
+                [share, 'config', 'models', 'lander_bullet_safety.npz']),
             description='SafetyModel (.npz) of the lander'),
         DeclareLaunchArgument('nudge_period', default_value='8', description='nu'),
         DeclareLaunchArgument('perturb_prob', default_value='0.02',
