@@ -87,7 +87,8 @@ def _no_gusts(params: Any, client: Any) -> tuple[Any, Any]:
             lander_regions(params.safe_x))
 
 
-def factors(episodes: int, seed: int, work: Path, echo: Any = print
+def factors(episodes: int, seed: int, work: Path, echo: Any = print,
+            strategies: Sequence[str] = STRATEGIES
             ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The factor cells: one difference between the deployed setting and lander-eval at a time.
 
@@ -122,12 +123,13 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
 
     base = twin_rows('rl-only', demo.lander_model(), seeds)
     add('twin', 'bridge', 'shipped-le', 'rl-only', base, base)
-    for strategy in STRATEGIES[1:]:
+    supervised = [x for x in strategies if x != 'rl-only']
+    for strategy in supervised:
         add('twin', 'bridge', 'shipped-le', strategy,
             twin_rows(strategy, demo.lander_model(), seeds, safety=shipped_le), base)
     base = twin_rows('rl-only', demo.lander_model(), seeds, world_factory=_no_gusts)
     add('twin', 'bridge-no-gusts', 'shipped', 'rl-only', base, base)
-    for strategy in STRATEGIES[1:]:
+    for strategy in supervised:
         add('twin', 'bridge-no-gusts', 'shipped', strategy,
             twin_rows(strategy, demo.lander_model(), seeds, world_factory=_no_gusts), base)
     cfg = le.EvalConfig(lam=demo.lander_lambda(),
@@ -136,7 +138,7 @@ def factors(episodes: int, seed: int, work: Path, echo: Any = print
     policy = le.load_policy(env, 'bullet', 'heuristic')
     scenario = le.SCENARIOS['shoves']
     base = []
-    for strategy in STRATEGIES:
+    for strategy in ('rl-only', *supervised):
         stab = le.make_stabilizer(strategy, model, model.transitions, cfg)
         rows = [le.play(env, policy, stab, scenario, s, model) for s in seeds]
         base = rows if strategy == 'rl-only' else base
@@ -188,7 +190,8 @@ def demo_run(model: Path, episodes: int, seed: int, strategy: str
     return out
 
 
-def evaluate(episodes: int, seed: int, work: Path, echo: Any = print
+def evaluate(episodes: int, seed: int, work: Path, echo: Any = print,
+             strategies: Sequence[str] = STRATEGIES
              ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every cell; return the summary rows and the episode rows."""
     import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
@@ -202,12 +205,14 @@ def evaluate(episodes: int, seed: int, work: Path, echo: Any = print
     started = time.monotonic()
     base = twin_rows('rl-only', recorded, seeds)
     for model_name, model in (('recorded', recorded), ('shipped', demo.lander_model())):
-        cells += compare_strategies(model, seeds, label=model_name, rng=rng, base=base,
+        cells += compare_strategies(model, seeds, strategies, label=model_name, rng=rng,
+                                    base=base,
                                     episode_rows=episode_rows, echo=echo)
     cfg = le.EvalConfig(lam=demo.lander_lambda(),
                         nu_baseline=OVERRIDES['greedy']['nudge_period'])
     eval_episodes: list[dict[str, Any]] = []
-    rows = le.evaluate('bullet', ['shoves'], ['heuristic'], STRATEGIES, seeds, cfg,
+    rows = le.evaluate('bullet', ['shoves'], ['heuristic'],
+                       ('rl-only', *[x for x in strategies if x != 'rl-only']), seeds, cfg,
                        record_episodes=0, record_seed=seed + 530_000, model_store=True,
                        episode_rows=eval_episodes)
     for r in rows:
@@ -284,6 +289,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument('--quick', action='store_true')
     p.add_argument('--factors', action='store_true', help='also the factor cells: one '
                    'difference between the two settings at a time')
+    p.add_argument('--strategies', default=','.join(STRATEGIES),
+                   help=f'comma-separated, from {",".join(STRATEGIES)} (RL-only is always '
+                   'played: the others are paired with it)')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--out', type=Path, default=Path('out/twin_eval'))
     p.add_argument('--replot', action='store_true', help="redraw twin_eval.png from --out's "
@@ -292,7 +300,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.replot:
         plot(args.out / 'twin_eval.png', read_cells(args.out / 'twin_eval.csv'))
         return 0
-    episodes = args.episodes or (20 if args.quick else 200)
+    strategies = tuple(x.strip() for x in args.strategies.split(',') if x.strip())
+    unknown = [x for x in strategies if x not in STRATEGIES]
+    if unknown or not strategies:
+        p.exit(2, f'{p.prog}: unknown strategy {unknown[0] if unknown else "(none)"!r}; '
+                  f'choose from {", ".join(STRATEGIES)}\n')
+    episodes = args.episodes if args.episodes is not None else (20 if args.quick else 200)
+    if episodes < 1:
+        p.exit(2, f'{p.prog}: --episodes must be >= 1, got {episodes}\n')
     args.out.mkdir(parents=True, exist_ok=True)
     from selfstab_ros.experiments import lander_eval as le
 
@@ -301,9 +316,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         before = demo_run(demo.lander_model_path(Path(work), seed=args.seed, record=True), 20,
                           args.seed, 'greedy')
         now = demo_run(demo.lander_model_path(Path(work)), 20, args.seed, demo.LANDER_STRATEGY)
-        cells, episode_rows = evaluate(episodes, args.seed, Path(work))
+        cells, episode_rows = evaluate(episodes, args.seed, Path(work), strategies=strategies)
         if args.factors:
-            more, more_rows = factors(episodes, args.seed, Path(work))
+            more, more_rows = factors(episodes, args.seed, Path(work), strategies=strategies)
             cells += more
             episode_rows += more_rows
     header = (f'the demo as one run of 20 episodes (twin): before issue 13 (recorded model, '
