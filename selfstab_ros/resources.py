@@ -17,6 +17,7 @@ pure worlds and the experiments use it as the nodes do.
 """
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -104,3 +105,17 @@ def find(relative: str | os.PathLike[str], explicit: str | os.PathLike[str] | No
     searched = not explicit and not Path(relative).is_absolute()
     hint = f' (or set {ENV} to a root holding it)' if searched else ''
     raise ResourceNotFoundError(f'cannot find {relative}: looked in {looked}{hint}')
+
+
+@functools.cache
+def models_dir() -> Path:
+    """The shipped models' folder (``config/models``), looked up by :func:`find` on first use.
+
+    The one lookup every command's default model path starts from; importing a module never
+    needs the data.
+
+    Raises:
+        ResourceNotFoundError: it is nowhere; the message lists where it looked.
+
+    """
+    return find('config/models')

@@ -13,7 +13,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the experiment from the command line; return the exit code."""
     from selfstab_ros.core.stabilizer import StabilizerConfig
     from selfstab_ros.experiments import maze as experiment
-    from selfstab_ros.learning.train_maze import DEFAULT_OUT
+    from selfstab_ros.learning.train_maze import default_out
     quick = experiment.QUICK_EPISODES
     parser = argparse.ArgumentParser(prog='selfstab experiment maze',
                                      description=experiment.__doc__)
@@ -22,7 +22,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--layout', default='both', help='open, walls or both (default both)')
     parser.add_argument('--out', default='out/maze', help='output directory (default out/maze)')
-    parser.add_argument('--models', default=str(DEFAULT_OUT),
+    parser.add_argument('--models', default=None,
                         help='directory of the trained artifacts (default config/models)')
     parser.add_argument('--quick', action='store_true',
                         help=f'{quick} episodes unless --episodes says otherwise')
@@ -35,10 +35,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if episodes < 1:
         parser.error('--episodes must be >= 1')
     layouts = ('open', 'walls') if args.layout == 'both' else (args.layout,)
-    config = experiment.ExperimentConfig(episodes=episodes, seed=args.seed, layouts=layouts,
-                                         models=Path(args.models), block_after=args.block_after)
     out = Path(args.out)
     try:
+        models = Path(args.models) if args.models else default_out()
+        config = experiment.ExperimentConfig(episodes=episodes, seed=args.seed,
+                                             layouts=layouts, models=models,
+                                             block_after=args.block_after)
         done = experiment.run_experiment(config, out, figures=not args.no_figures)
     except SelfStabError as exc:
         print(f'selfstab experiment maze: {exc}', file=sys.stderr)

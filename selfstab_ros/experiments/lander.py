@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import functools
 import json
 import math
 import sys
@@ -30,7 +29,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -45,6 +43,7 @@ from selfstab_ros.learning.lander_envs import (
 )
 from selfstab_ros.learning.lander_rollout import EpisodeResult, run_episode
 from selfstab_ros.learning.mlp_policy import MlpPolicy
+from selfstab_ros.resources import models_dir  # re-exported: the commands' default folder
 
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
@@ -54,25 +53,6 @@ FULL_NUS = (1, 2, 5, 10, 25, 100)
 QUICK_LAMBDAS = (0.02, 0.2, 1.0)
 QUICK_NUS = (1, 10)
 WEIGHTINGS = ('x', 'all')
-
-
-@functools.cache
-def models_dir() -> Path:
-    """The shipped models' folder, looked up (:func:`selfstab_ros.resources.find`) on use.
-
-    Raises:
-        ResourceNotFoundError: it is nowhere; the message lists where it looked.
-
-    """
-    return resources.find('config/models')
-
-
-def __getattr__(name: str) -> Path:
-    # MODELS_DIR, the constant models_dir() replaces, still resolves (on first use, not at
-    # import: importing must not need the data).
-    if name == 'MODELS_DIR':
-        return models_dir()
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 BOOTSTRAP = 2000
 
 

@@ -16,7 +16,6 @@ from pathlib import Path
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.experiments.lander import models_dir as shipped_models_dir
 from selfstab_ros.experiments.lander_eval import (
     POLICIES,
     SCENARIOS,
@@ -24,6 +23,7 @@ from selfstab_ros.experiments.lander_eval import (
     record_transitions,
 )
 from selfstab_ros.learning.lander_envs import ENV_KINDS, make_env
+from selfstab_ros.resources import models_dir as shipped_models_dir
 
 #: Recording seeds: the lander evaluation records from 530000 on and plays 30000..; these are
 #: disjoint from both.

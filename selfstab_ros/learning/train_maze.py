@@ -28,25 +28,9 @@ def default_config() -> Path:
     return resources.find('config/maze_training.yaml')
 
 
-@functools.cache
 def default_out() -> Path:
-    """The shipped models' folder, looked up (:func:`selfstab_ros.resources.find`) on use.
-
-    Raises:
-        ResourceNotFoundError: it is nowhere; the message lists where it looked.
-
-    """
-    return resources.find('config/models')
-
-
-def __getattr__(name: str) -> Path:
-    # DEFAULT_CONFIG and DEFAULT_OUT, the constants these functions replace, still resolve
-    # (on first use, not at import: importing must not need the data).
-    if name == 'DEFAULT_CONFIG':
-        return default_config()
-    if name == 'DEFAULT_OUT':
-        return default_out()
-    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+    """Where ``selfstab train maze`` writes by default: the shipped models' folder."""
+    return resources.models_dir()
 
 
 def load_config(path: str | Path) -> QLearningConfig:
