@@ -275,6 +275,11 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
                                               exit_hysteresis=cfg.hysteresis_baseline))
 
 
+def episode_kicks(scenario: Scenario, seed: int) -> Perturber:
+    """Return the kicks of the evaluated episode ``seed`` (the same for every strategy)."""
+    return Perturber(scenario, seed + 7919)
+
+
 def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
          seed: int, model: SafetyModel) -> dict[str, Any]:
     """Play one episode; return its row (score, outcome, the core's excursions out of Z).
@@ -283,7 +288,7 @@ def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scen
     neither back inside nor not, as in the demo: ``excursions`` counts the others (judged).
     """
     r = run_episode(env, policy, seed, stabilizer=stabilizer, safety=model,
-                    gust=Perturber(scenario, seed + 7919))  # type: ignore[arg-type]
+                    gust=episode_kicks(scenario, seed))  # type: ignore[arg-type]
     log = r.excursion_log
     judged = [e for e in log if e.ended != 'superseded']
     lost = endings(judged, r.outcome)

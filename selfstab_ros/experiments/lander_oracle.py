@@ -149,7 +149,7 @@ def attempt(env: Any, model: SafetyModel, scenario: le.Scenario, seed: int,
         RuntimeError: the replayed state differs from ``expect`` (the env is not deterministic).
 
     """
-    kicks = le.Perturber(scenario, seed + 7919)  # the schedule lander_eval.play uses
+    kicks = le.episode_kicks(scenario, seed)  # the schedule lander_eval.play uses
     obs, _ = env.reset(seed=seed)
     for a in prefix:
         kicks.maybe_apply(env)
