@@ -31,6 +31,7 @@ from typing import Any
 from selfstab_ros import resources
 from selfstab_ros.core.excursions import Excursion
 from selfstab_ros.core.excursions import summarize as summarize_excursions
+from selfstab_ros.ros.network import confine, domain_arg
 from sim_bridge.lander_strategies import OVERRIDES
 from sim_bridge.twin import GraphSetting
 
@@ -503,7 +504,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--perturb-prob', type=float, default=0.05,
                    help='maze perturbation probability per step (paper: 0.05)')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--domain-id', type=int, help='ROS domain (default: one from the pid)')
+    p.add_argument('--domain-id', type=domain_arg,
+                   help='ROS domain, 0..101 (default: one from the pid)')
     p.add_argument('--out', type=Path, help='directory for logs and the MCAP recording')
     p.add_argument('--no-record', action='store_true', help='do not start the recorder')
     p.add_argument('--record-lander-model', action='store_true',
@@ -516,9 +518,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the demo; return the exit code (0 when every run finished)."""
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = args.domain_id if args.domain_id is not None else 40 + os.getpid() % 50
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    domain = confine(args.domain_id)
     episodes = args.episodes or (50 if args.quick else 1000)
     lander_episodes = (args.lander_episodes if args.lander_episodes is not None
                        else (2 if args.quick else 20))

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -22,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from selfstab_ros import resources
+from selfstab_ros.ros.network import confine, domain_arg
 
 SPEC = str(resources.find('config/holonomic_spec.yaml'))
 PARAMS = str(resources.find('config/supervisor_holonomic.yaml'))
@@ -157,12 +157,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--drive-steps', type=int, default=600)
     parser.add_argument('--deploy-steps', type=int, default=1200)
     parser.add_argument('--seed', type=int, default=1)
-    parser.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID (default: from the pid)')
+    parser.add_argument('--domain-id', type=domain_arg,
+                        help='ROS_DOMAIN_ID, 0..101 (default: from the pid)')
     args = parser.parse_args(argv)
     # A simulation: its DDS traffic stays on this machine, in a domain of its own.
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    domain = args.domain_id if args.domain_id is not None else 40 + os.getpid() % 50
-    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    domain = confine(args.domain_id)
     print(f'selfstab example holonomic: loopback only, ROS_DOMAIN_ID={domain}', flush=True)
     with tempfile.TemporaryDirectory(prefix='selfstab_onboarding_') as tmp:
         run_example(args.dir or tmp, drive_steps=args.drive_steps,

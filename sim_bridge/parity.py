@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from selfstab_ros.ros.network import confine, domain_arg
 from sim_bridge import demo
 from sim_bridge.lander_strategies import OVERRIDES
 from sim_bridge.twin import GraphSetting, TwinRun
@@ -181,11 +182,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                    'model_path)')
     p.add_argument('--max-steps', type=int, default=0, help='episode limit (0: 1000)')
     p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--domain-id', type=int, help='ROS domain (default: one from the pid)')
+    p.add_argument('--domain-id', type=domain_arg,
+                   help='ROS domain, 0..101 (default: one from the pid)')
     p.add_argument('--out', type=Path, help='directory for the logs')
     args = p.parse_args(argv)
-    os.environ['ROS_DOMAIN_ID'] = str(args.domain_id if args.domain_id is not None
-                                      else 40 + os.getpid() % 50)
+    confine(args.domain_id)
     out = args.out or Path(tempfile.mkdtemp(prefix='selfstab_parity_'))
     out.mkdir(parents=True, exist_ok=True)
     model = args.model or demo.lander_model_path(out)

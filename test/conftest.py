@@ -6,14 +6,30 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from selfstab_ros.ros.network import confine
+
 # Set before any test imports rclpy: discovery stays on this machine, and concurrent test runs
 # (CI, a developer, a second checkout) never see each other's nodes.
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-if 'SELFSTAB_TEST_DOMAIN_ID' in os.environ:
-    os.environ['ROS_DOMAIN_ID'] = os.environ['SELFSTAB_TEST_DOMAIN_ID']
-else:
-    os.environ['ROS_DOMAIN_ID'] = str(10 + os.getpid() % 90)
+# SELFSTAB_TEST_DOMAIN_ID is set too, so a benchmark or demo a test runs in this process stays
+# in the run's domain (selfstab_ros.ros.network.BENCH_DOMAIN_ENV).
+os.environ['SELFSTAB_TEST_DOMAIN_ID'] = str(confine(env=('SELFSTAB_TEST_DOMAIN_ID',)))
+NETWORK = {k: os.environ[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
+                                       'SELFSTAB_TEST_DOMAIN_ID')}
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+
+@pytest.fixture(autouse=True)
+def _network_stays_the_runs():
+    """Fail a test that leaves this process in another domain or discovery range.
+
+    A command run in-process (a benchmark's ``main``) sets the domain in ``os.environ``; one that
+    moved it once sent every later test to domain 197, where discovery fails now and then. The
+    environment is put back either way, so one leak fails one test, not the rest of the run.
+    """
+    yield
+    changed = {k: os.environ.get(k) for k, v in NETWORK.items() if os.environ.get(k) != v}
+    os.environ.update(NETWORK)
+    assert not changed, f'the test left the network environment changed: {changed}'
 
 
 def read_png_size(path: Path) -> tuple[int, int]:

@@ -61,10 +61,8 @@ def _isolate_network() -> None:
     ``SELFSTAB_BENCH_DOMAIN_ID``, else the test suite's ``SELFSTAB_TEST_DOMAIN_ID`` (so a
     benchmark run by the tests stays in the tester's domain), else one from the process id.
     """
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = os.environ.get(
-        'SELFSTAB_BENCH_DOMAIN_ID',
-        os.environ.get('SELFSTAB_TEST_DOMAIN_ID', str(100 + os.getpid() % 100)))
+    from selfstab_ros.ros.network import BENCH_DOMAIN_ENV, confine
+    confine(env=BENCH_DOMAIN_ENV)
 
 
 def supervisor_yaml(model: Path, executor: str, fast_path: str = 'auto') -> str:

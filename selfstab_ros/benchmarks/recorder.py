@@ -33,9 +33,8 @@ STEP_SECONDS = 1.0
 
 
 def _confine_dds() -> None:
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = os.environ.get('SELFSTAB_BENCH_DOMAIN_ID',
-                                                 str(100 + os.getpid() % 100))
+    from selfstab_ros.ros.network import BENCH_DOMAIN_ENV, confine
+    confine(env=BENCH_DOMAIN_ENV)
 
 
 # --- (1) file-writing path ---------------------------------------------------------------------
@@ -430,8 +429,8 @@ def run_benchmark(duration: float = 60.0, messages: int = 200_000,
 
 
 def _confine_dds_if_unset() -> None:
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getppid() % 100))
+    from selfstab_ros.ros.network import confine, pid_domain
+    confine(os.environ.get('ROS_DOMAIN_ID') or pid_domain(os.getppid()))
 
 
 if __name__ == '__main__':  # the publisher child of _spawn_publisher, not a command

@@ -67,11 +67,8 @@ def executor_kind() -> str:
 
 def _isolate_network() -> None:
     """Keep DDS discovery on loopback in a domain of our own (before rclpy.init)."""
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    if 'SELFSTAB_BENCH_DOMAIN_ID' in os.environ:
-        os.environ['ROS_DOMAIN_ID'] = os.environ['SELFSTAB_BENCH_DOMAIN_ID']
-    else:
-        os.environ['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 100)
+    from selfstab_ros.ros.network import BENCH_DOMAIN_ENV, confine
+    confine(env=BENCH_DOMAIN_ENV)
 
 
 def supervisor_params(model_path: Path) -> dict[str, Any]:

@@ -121,4 +121,4 @@ def test_the_run_domain_is_the_benchmarks_then_the_testers_own(monkeypatch):
     assert os.environ['ROS_DOMAIN_ID'] == '68'
     monkeypatch.delenv('SELFSTAB_TEST_DOMAIN_ID')
     bench._isolate_network()
-    assert 100 <= int(os.environ['ROS_DOMAIN_ID']) <= 199
+    assert 10 <= int(os.environ['ROS_DOMAIN_ID']) <= 99
