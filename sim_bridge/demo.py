@@ -31,7 +31,8 @@ from typing import Any
 from selfstab_ros import resources
 from selfstab_ros.core.excursions import Excursion
 from selfstab_ros.core.excursions import summarize as summarize_excursions
-from selfstab_ros.ros.network import confine, domain_arg
+from selfstab_ros.ros.network import confine
+from sim_bridge.args import domain_arg
 from sim_bridge.lander_strategies import OVERRIDES
 from sim_bridge.twin import GraphSetting
 
@@ -173,6 +174,11 @@ def node_parameters(run: Run, *, seed: int, layout: str, model: Path | None,
     return GraphSetting(bridge, policy, config_dir() / SUPERVISOR_YAML[run.world], sup)
 
 
+#: The types of the topics the recorder would otherwise learn from the graph (both worlds).
+RECORDED_TYPES = ('state=std_msgs/msg/Float64MultiArray', 'nominal_cmd=std_msgs/msg/Int32',
+                  'cmd=std_msgs/msg/Int32')
+
+
 def start_graph(run: Run, setting: GraphSetting, *, logs: Path, record: Path | None) -> None:
     """Start the policy, the supervisor (and the recorder) of one run; the bridge comes later."""
     ns = ['-r', f'__ns:=/{run.namespace}']
@@ -184,8 +190,12 @@ def start_graph(run: Run, setting: GraphSetting, *, logs: Path, record: Path | N
                             + _params(dict(setting.supervisor)),
                             logs / f'{tag}_supervisor.log'))
     if record is not None:
+        from selfstab_ros.recording.node import DEFAULT_TYPES
+        # Every type given, so the recorder subscribes to all its topics when it starts, not
+        # when a graph poll (every 0.5 s) first shows it each topic's publisher.
+        types = [*DEFAULT_TYPES, *RECORDED_TYPES]
         run.procs.append(_start('selfstab_ros.recording.node', ns + _params(
-            {'output': str(record)}), logs / f'{tag}_recorder.log'))
+            {'output': str(record), 'types': types}), logs / f'{tag}_recorder.log'))
         run.recorded = True
 
 

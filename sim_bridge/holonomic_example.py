@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from selfstab_ros import resources
-from selfstab_ros.ros.network import confine, domain_arg
+from selfstab_ros.ros.network import confine
+from sim_bridge.args import domain_arg
 
 SPEC = str(resources.find('config/holonomic_spec.yaml'))
 PARAMS = str(resources.find('config/supervisor_holonomic.yaml'))

@@ -25,8 +25,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from selfstab_ros.ros.network import confine, domain_arg
+from selfstab_ros.ros.network import confine
 from sim_bridge import demo
+from sim_bridge.args import domain_arg
 from sim_bridge.lander_strategies import OVERRIDES
 from sim_bridge.twin import GraphSetting, TwinRun
 from sim_bridge.twin import run as run_twin

@@ -69,11 +69,3 @@ def confine(domain: int | str | None = None, env: Sequence[str] = ()) -> int:
     os.environ['ROS_DOMAIN_ID'] = str(chosen)
     return chosen
 
-
-def domain_arg(text: str) -> int:
-    """``argparse`` type of a ``--domain-id`` option: a domain in :data:`SAFE_DOMAINS`."""
-    import argparse
-    try:
-        return check_domain(text, '--domain-id')
-    except DomainError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
