@@ -428,8 +428,16 @@ def summarize(world: str, ss: Run, rl: Run, describe: str) -> str:
     return '\n'.join(lines)
 
 
-def recording_summary(path: Path) -> str:
-    """Describe the MCAP file the recorder wrote."""
+#: Topics every finished run carries messages on: a recording without one of them missed it.
+ALWAYS_RECORDED = ('state', 'nominal_cmd', 'cmd', 'episodes')
+
+
+def recording_summary(path: Path, namespace: str = '') -> tuple[str, bool]:
+    """Describe the MCAP file the recorder wrote; return the text and whether it is whole.
+
+    Whole: readable, complete, and with messages on every topic of :data:`ALWAYS_RECORDED`
+    under ``namespace`` (a recorder that never heard a publisher is said so, not passed off).
+    """
     try:
         from selfstab_ros.recording.reader import open_recording
 
@@ -437,10 +445,16 @@ def recording_summary(path: Path) -> str:
         list(rec.messages())
         report = rec.report
         topics = ', '.join(f'{t} {n}' for t, n in sorted(report.per_topic.items()))
-        return (f'recorded {report.messages} messages to {path} '
+        text = (f'recorded {report.messages} messages to {path} '
                 f'({"complete" if report.complete else "incomplete"}): {topics}')
+        missing = [f'/{namespace}/{t}' if namespace else t for t in ALWAYS_RECORDED]
+        missing = [t for t in missing if not report.per_topic.get(t)]
+        if missing:
+            text += (f'\nrecording: no message on {", ".join(missing)}: the recorder did not '
+                     'hear their publishers (see its log)')
+        return text, bool(report.complete) and not missing
     except Exception as exc:  # noqa: BLE001 -- a report, never a crash of the demo
-        return f'recording {path}: not readable ({exc})'
+        return f'recording {path}: not readable ({exc})', False
 
 
 # --- main ---------------------------------------------------------------------------------
@@ -616,7 +630,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print('\n\n'.join(summaries))
     if record is not None:
-        print(recording_summary(record))
+        text, whole = recording_summary(record, maze_runs[0].namespace)
+        print(text)
+        ok &= whole
     bad = [c for c in codes if c not in (0, -signal.SIGINT)]
     if bad:
         print(f'note: {len(bad)} node process(es) exited with codes {bad}; logs in {out}')
