@@ -12,7 +12,14 @@ For each N the same run measures, one after the other on the same machine:
 * ``relay``: one process of N bare relays (subscribe state, publish a preallocated Int32) on
   the EventsExecutor: what DDS and the load generator alone cost, the floor of the others;
 * ``fleet_base`` (only with ``--base-tree``): the ``fleet`` set-up run from another source tree
-  (e.g. ``git archive`` of an earlier commit), so old and new code are measured in one run.
+  (e.g. ``git archive`` of an earlier commit), so old and new code are measured in one run;
+* ``relay_raw``: ``relay`` on serialized bytes in and out (no message objects), the floor of a
+  fast-path supervisor;
+* ``fleet_bare``: the ``fleet`` process with every robot's state answered by relaying the bytes
+  of its latest nominal, and its watchdog tick doing nothing: N supervisor nodes with their
+  topics, services, timers and diagnostics, without the decision. With ``relay_raw`` and
+  ``fleet`` it splits the fleet's cost per state into the DDS and executor floor, hosting the
+  nodes, and the supervision itself (docs/fleet.md).
 
 Every robot runs ``trigger: state`` on the grid model (one cmd per state). The load generator
 is sharded over processes (``--robots-per-shard``); each shard publishes its robots' states
@@ -49,8 +56,10 @@ import numpy as np
 DEPTH = 1000  # state and cmd queues: a stall delays messages rather than dropping them
 PERIOD_LIMIT_MS = 20.0
 LATE_PUBLISH_NS = 2_000_000
-MODES = ('fleet', 'fleet_msg', 'fleets', 'processes', 'relay', 'fleet_base')
-#: what a run measures unless told (``fleet_base`` needs a source tree to run)
+MODES = ('fleet', 'fleet_msg', 'fleets', 'processes', 'relay', 'fleet_base', 'relay_raw',
+         'fleet_bare')
+#: what a run measures unless told (``fleet_base`` needs a source tree to run; ``relay_raw``
+#: and ``fleet_bare`` split the fleet's cost, see the module docstring)
 DEFAULT_MODES = MODES[:5]
 STATE = (8.0, 8.0)  # safe: the supervisor passes the nominal through
 
@@ -85,8 +94,11 @@ def fleet_yaml(model: Path, robots: Sequence[str], executor: str,
 # --- the processes under test --------------------------------------------------------------
 
 
-def relay_fleet_main(robots: Sequence[str]) -> int:
-    """Run one bare relay per robot namespace on one EventsExecutor until interrupted."""
+def relay_fleet_main(robots: Sequence[str], raw: bool = False) -> int:
+    """Run one bare relay per robot namespace on one EventsExecutor until interrupted.
+
+    ``raw``: relays of serialized bytes (:func:`supervisor_latency.make_relay`).
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -97,7 +109,7 @@ def relay_fleet_main(robots: Sequence[str]) -> int:
     try:
         executor = make_executor('events')
         for ns in robots:
-            nodes.append(make_relay(namespace=f'/{ns}'))
+            nodes.append(make_relay(namespace=f'/{ns}', raw=raw))
             executor.add_node(nodes[-1])
         spin(executor, nodes[0].context)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -106,6 +118,34 @@ def relay_fleet_main(robots: Sequence[str]) -> int:
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+    return 0
+
+
+def bare_fleet_main(params_file: str) -> int:
+    """Run the fleet of ``params_file`` with the decision taken out (the ``fleet_bare`` mode).
+
+    Every robot answers a state with the bytes of its latest nominal (the fast path's own
+    ``publish_cmd``), and its watchdog tick publishes nothing; everything else (the nodes,
+    their services, timers and diagnostics, the executor) is the fleet's own.
+    """
+    from selfstab_ros.supervisor import fleet
+    from selfstab_ros.supervisor.node import SupervisorNode
+
+    def on_nominal_raw(self: Any, buf: bytes) -> None:
+        self.bench_nominal = buf
+
+    def on_state_raw(self: Any, buf: bytes) -> None:
+        nominal = getattr(self, 'bench_nominal', None)
+        self.publish_cmd(nominal if nominal is not None else self.encoder.stop_bytes)
+
+    def on_timer(self: Any) -> None:
+        return None
+
+    # bound when the subscriptions and timers are created, so set before the fleet is built
+    SupervisorNode._on_nominal_raw = on_nominal_raw  # type: ignore[method-assign]
+    SupervisorNode._on_state_raw = on_state_raw  # type: ignore[method-assign]
+    SupervisorNode._on_timer = on_timer  # type: ignore[method-assign]
+    fleet.main(['fleet', '--ros-args', '--params-file', params_file])
     return 0
 
 
@@ -124,6 +164,11 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
                   base_tree: str = '') -> list[subprocess.Popen[bytes]]:
     """Start the processes under test for ``mode`` (``fleet_base``: from ``base_tree``)."""
     py = sys.executable
+    if mode == 'fleet_bare':
+        path = tmp / 'fleet_bare.yaml'
+        path.write_text(fleet_yaml(model, robots, executor))
+        return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet',
+                        json.dumps({'child': 'fleet_bare', 'params': str(path)})])]
     if mode in ('fleet', 'fleet_msg', 'fleets', 'fleet_base'):
         if mode == 'fleet_base' and not base_tree:
             raise ValueError('fleet_base needs a base tree (--base-tree)')
@@ -137,9 +182,9 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
                                  '--params-file', str(path)],
                                 base_tree if mode == 'fleet_base' else ''))
         return procs
-    if mode == 'relay':
-        return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet',
-                        json.dumps({'child': 'relay', 'robots': list(robots)})])]
+    if mode in ('relay', 'relay_raw'):
+        return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet', json.dumps(
+            {'child': 'relay', 'robots': list(robots), 'raw': mode == 'relay_raw'})])]
     path = tmp / 'supervisor.yaml'
     path.write_text(supervisor_yaml(model, executor))
     return [_popen([py, '-m', 'selfstab_ros.supervisor.node', '--ros-args', '--params-file',
@@ -599,7 +644,9 @@ def _child(spec: dict[str, Any]) -> int:
     if spec['child'] == 'shard':
         return shard_main(spec['robots'], spec['first_index'], spec['rate'], spec['seconds'],
                           spec['phase'])
-    return relay_fleet_main(spec['robots'])
+    if spec['child'] == 'fleet_bare':
+        return bare_fleet_main(spec['params'])
+    return relay_fleet_main(spec['robots'], bool(spec.get('raw', False)))
 
 
 if __name__ == '__main__':  # the children of start_targets and measure_point, not a command

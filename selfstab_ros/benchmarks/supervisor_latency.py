@@ -78,13 +78,34 @@ def supervisor_params(model_path: Path) -> dict[str, Any]:
             'diagnostics_period': 1.0, 'qos.state.depth': DEPTH, 'qos.cmd.depth': DEPTH}
 
 
-def make_relay(context: Any = None, namespace: str = '') -> Any:
+def make_relay(context: Any = None, namespace: str = '', raw: bool = False) -> Any:
     """Return a bare relay node: one preallocated Int32 cmd per state.
 
     The cmd holds the latest nominal: the supervisor's passthrough without the supervision.
+    ``raw``: take and send serialized bytes (the supervisor's fast path) instead of messages,
+    so nothing is converted to or from Python message objects.
     """
     from rclpy.node import Node
+    from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64MultiArray, Int32
+
+    class RawRelay(Node):
+        def __init__(self) -> None:
+            super().__init__('relay', namespace=namespace, context=context)
+            self._cmd = serialize_message(Int32(data=-1))
+            self._pub = self.create_publisher(Int32, 'cmd', DEPTH)
+            self.create_subscription(Int32, 'nominal_cmd', self._on_nominal, 10, raw=True)
+            self.create_subscription(Float64MultiArray, 'state', self._on_state, DEPTH,
+                                     raw=True)
+
+        def _on_nominal(self, buf: bytes) -> None:
+            self._cmd = buf
+
+        def _on_state(self, buf: bytes) -> None:
+            self._pub.publish(self._cmd)
+
+    if raw:
+        return RawRelay()
 
     class Relay(Node):
         def __init__(self) -> None:

@@ -122,3 +122,13 @@ def test_the_run_domain_is_the_benchmarks_then_the_testers_own(monkeypatch):
     monkeypatch.delenv('SELFSTAB_TEST_DOMAIN_ID')
     bench._isolate_network()
     assert 10 <= int(os.environ['ROS_DOMAIN_ID']) <= 99
+
+
+@pytest.mark.parametrize('mode', ['relay_raw', 'fleet_bare'])
+def test_the_cost_splitting_modes_answer_every_state(tmp_path, mode):
+    """relay_raw (bytes in and out) and fleet_bare (the fleet without the decision) run."""
+    model = maze_like_model(tmp_path / 'grid.npz')
+    args = argparse.Namespace(executor='events', robots_per_shard=2, rate=50.0, seconds=1.0)
+    point = bench.measure_point(mode, 2, args, model, tmp_path)
+    assert point.mode == mode and point.sent == 100 and point.answered == 100, point
+    assert point.cpu_us_per_state > 0 and point.missed_share < 0.5
