@@ -96,7 +96,12 @@ def _run(name: str, argv: list[str]) -> int:
             print(f'selfstab: {name!r} is not available in this build ({exc})', file=sys.stderr)
             return 2
         raise
-    return int(module.main(argv) or 0)
+    from selfstab_ros.ros.network import DomainError
+    try:
+        return int(module.main(argv) or 0)
+    except DomainError as exc:  # a benchmark's SELFSTAB_*_DOMAIN_ID: one line, not a traceback
+        print(f'selfstab {name}: {exc}', file=sys.stderr)
+        return 2
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -21,6 +21,8 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
+from selfstab_ros.core.errors import ConfigError
+
 #: Domains whose ports stay below Linux's ephemeral range (the ROS 2 documentation's advice).
 SAFE_DOMAINS = range(0, 102)
 #: A benchmark's domain: its own variable, else the test run's (a benchmark run by the tests).
@@ -29,8 +31,11 @@ BENCH_DOMAIN_ENV = ('SELFSTAB_BENCH_DOMAIN_ID', 'SELFSTAB_TEST_DOMAIN_ID')
 PID_DOMAINS = range(10, 100)
 
 
-class DomainError(ValueError):
-    """A ROS domain id that is not an integer in :data:`SAFE_DOMAINS` (the message says why)."""
+class DomainError(ConfigError):
+    """A ROS domain id that is not an integer in :data:`SAFE_DOMAINS` (the message says why).
+
+    Every ``selfstab`` command answers it with one line on stderr and exit code 2.
+    """
 
 
 def check_domain(value: int | str, source: str = 'ROS_DOMAIN_ID') -> int:

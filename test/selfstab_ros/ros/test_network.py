@@ -75,3 +75,16 @@ def test_no_other_module_picks_a_domain_itself():
              for p in (ROOT / d).rglob('*.py')
              if p != Path(network.__file__) and pattern.search(p.read_text())]
     assert found == []
+
+
+@pytest.mark.parametrize('command', [['bench', 'fleet', '--robots', '1', '--modes', 'relay'],
+                                     ['bench', 'supervisor', '--rates', '100']])
+def test_a_benchmark_refuses_an_unsafe_domain_variable_in_one_line(command):
+    env = {**os.environ, 'SELFSTAB_BENCH_DOMAIN_ID': '150'}
+    proc = subprocess.run([sys.executable, '-m', 'selfstab_ros.cli', *command], cwd=ROOT,
+                          env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f'selfstab {command[0]} {command[1]}: SELFSTAB_BENCH_DOMAIN_ID=150 is outside 0..101: '
+        'on Linux its DDS ports fall in the ephemeral port range, where discovery fails now '
+        'and then']
