@@ -13,8 +13,9 @@ environment). The domain is chosen here, the same way for all of them:
 Domains above 101 are refused with the reason rather than used: on Linux their DDS ports
 (7400 + 250 x domain + ...) fall in the ephemeral port range (32768-60999), where any outgoing
 connection on the machine may take a participant's discovery port, and discovery between two
-processes then fails now and then. That is how a test run once lost every message of one node:
-a benchmark run in the test process had moved it to domain 197.
+processes then fails now and then. That is the likely cause of a CI run in which the demo's
+recorder heard nothing from the supervisor: a benchmark run in the test process had moved every
+later test to domain 197.
 """
 from __future__ import annotations
 
