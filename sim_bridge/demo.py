@@ -447,8 +447,8 @@ def recording_summary(path: Path, namespace: str = '') -> tuple[str, bool]:
         topics = ', '.join(f'{t} {n}' for t, n in sorted(report.per_topic.items()))
         text = (f'recorded {report.messages} messages to {path} '
                 f'({"complete" if report.complete else "incomplete"}): {topics}')
-        missing = [f'/{namespace}/{t}' if namespace else t for t in ALWAYS_RECORDED]
-        missing = [t for t in missing if not report.per_topic.get(t)]
+        names = (f'/{namespace}/{t}' if namespace else t for t in ALWAYS_RECORDED)
+        missing = [t for t in names if not report.per_topic.get(t)]
         if missing:
             text += (f'\nrecording: no message on {", ".join(missing)}: the recorder did not '
                      'hear their publishers (see its log)')
