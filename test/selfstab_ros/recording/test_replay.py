@@ -24,7 +24,7 @@ from selfstab_ros.recording.writer import McapWriter
 
 T0 = 1_700_000_000_000_000_000
 PERIOD = 0.05  # recorded at 20 Hz
-N = 30
+N = 60  # 1.5 s of playing at rate 2: one stall of the player spoils only part of it
 
 
 def recorded_file(path: Path) -> Path:
@@ -83,18 +83,21 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path, trend: Callable)
         ex.shutdown()
         rclpy.try_shutdown(context=ctx)
     assert proc.returncode == 0, err
-    assert 'published 30 messages' in out
+    assert f'published {N} messages' in out
     assert [d for _, d in got] == list(range(N))
     assert other == []  # not selected
-    # The pace: the robust slope of publication time against recorded time is the rate, 0.5 s
-    # per recorded second at rate 2 (rate 1 would be 1.0, an unpaced burst 0); a stall of the
-    # player delays a few publications, so most (not all) lie on that line.
+    # The pace. At rate 2 message k is due 0.025 k s after the first. The player publishes a
+    # message when it is due, or at once when it is late: a stall of the player on a loaded
+    # machine (CI once saw 0.32 s after the fourth message) sends the delayed messages together,
+    # and the ones after are on time again. So every publication lies on or above the line
+    # start + recorded / rate, never below it, and most lie on it whatever the stalls. A robust
+    # slope does not survive a stall of a third of the run; this does. Rate 1 would put only
+    # the first two or three messages on that line, rate 4 or an unpaced burst the last few.
     t = np.array([x for x, _ in got])
     recorded = np.arange(N) * PERIOD
-    slope = trend(recorded, t)
-    assert 0.45 < slope < 0.55, (slope, t - t[0])
-    off_line = np.abs(t - slope * recorded - np.median(t - slope * recorded))
-    assert np.mean(off_line < 0.03) >= 0.5, off_line
+    ahead = t - recorded / 2.0
+    on_line = ahead - ahead.min() < 0.03
+    assert on_line.mean() >= 1 / 3, (np.round(t - t[0], 3), out)
     # /clock carries the player's log time: it runs at twice the wall clock, forwards only,
     # within the recording (a late tick may fall just after the last message).
     ticks = np.array([v for _, v in clock])
@@ -114,4 +117,4 @@ def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
     path = recorded_file(tmp_path / 'ok.mcap')
     assert replay_main([str(path), '--info']) == 0
     out = capsys.readouterr().out  # type: ignore[attr-defined]
-    assert 'complete' in out and '/replay_int: 30' in out and 'RIHS01_' in out
+    assert 'complete' in out and f'/replay_int: {N}' in out and 'RIHS01_' in out
