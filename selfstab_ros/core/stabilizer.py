@@ -291,6 +291,69 @@ def change_spread(store: TransitionStore, n_actions: int, dim: int, jump_factor:
     return means.tolist(), limits.tolist()
 
 
+class PushTest:
+    """Whether a state changed since the last step by a change no action explains (a push).
+
+    Single-label (grid) state changes: a change outside Sigma is a push. Multi-label
+    (continuous) ones: d_Z rising by more than ``jump_distance``, or a change farther from the
+    mean change of the action taken (of every action, when the last step was no nudge) than
+    the recorded transitions of that action allow (:func:`change_spread`).
+    """
+
+    __slots__ = ('model', 'config', '_grid_moves', '_spread')
+
+    def __init__(self, model: SafetyModel, config: StabilizerConfig) -> None:
+        """Test the state changes of ``model`` with ``config``'s jump settings."""
+        self.model = model
+        self.config = config
+        changes = model.changes
+        self._grid_moves: set[tuple[int, ...]] | None = (
+            set(changes.changes) if isinstance(changes, GridStateChanges) else None)
+        self._spread: tuple[int, list[list[float]], list[list[float]]] | None = None
+
+    def jumped(self, v: list[float], prev: list[float] | None, d_z: float, prev_d_z: float,
+               action: int | None) -> bool:
+        """Whether ``prev`` -> ``v`` is a push; ``action`` the last nudge's (None: no nudge)."""
+        if prev is None:
+            return False
+        changes = self.model.changes
+        if self._grid_moves is not None:
+            rounded = []
+            for x, y in zip(v, prev):
+                d = x - y
+                r = round(d)
+                if abs(d - r) > 1e-9:
+                    return True
+                rounded.append(r)
+            return tuple(rounded) not in self._grid_moves
+        if not changes.multi_label:
+            return changes.classify(np.asarray(v) - np.asarray(prev)) == ()
+        config = self.config
+        if config.jump_distance > 0 and d_z - prev_d_z > config.jump_distance:
+            return True
+        if config.jump_factor <= 0:
+            return False
+        means, limits = self.change_spread()
+        delta = [x - y for x, y in zip(v, prev)]
+        if action is not None:
+            return _beyond(delta, means[action], limits[action])
+        # Between nudges the action is not known: a push is a change no action explains.
+        return all(_beyond(delta, mean, limit) for mean, limit in zip(means, limits))
+
+    def change_spread(self) -> tuple[list[list[float]], list[list[float]]]:
+        """Return :func:`change_spread` of the model's store, cached.
+
+        Refreshed when the store changed by an eighth of its size (at least 64 changes).
+        """
+        store = self.model.transitions
+        cached = self._spread
+        if cached is None or store.version - cached[0] > max(64, len(store) // 8):
+            means, limits = change_spread(store, self.model.omega.n_actions, self.model.dim,
+                                          self.config.jump_factor)
+            self._spread = cached = (store.version, means, limits)
+        return cached[1], cached[2]
+
+
 class Stabilizer:
     """Step-wise self-stabilization over a SafetyModel."""
 
@@ -321,12 +384,8 @@ class Stabilizer:
         self.total_nudges = 0
         self.nominals_kept = 0
         self.last_recovery_time: int | None = None
-        self._spread: tuple[int, list[list[float]], list[list[float]]] | None = None
         self._norm = _norm(model.metric)
-        changes = model.changes
-        self._grid_moves: set[tuple[int, ...]] | None = None
-        if isinstance(changes, GridStateChanges):
-            self._grid_moves = set(changes.changes)
+        self._pushes = PushTest(model, self.config)
 
     def _build_targets(self) -> VisitedStates:
         targets = self.model.safe_visited()
@@ -409,6 +468,19 @@ class Stabilizer:
         point = self.model.safe.nearest(state, self.model.metric)
         return point, self.model.metric.distance(state, point)
 
+    def stays_safe(self, state: Any) -> bool:
+        """Whether :meth:`step` on ``state`` would change nothing and return the SAFE decision.
+
+        True only outside a recovery, with no nominal recorded by the strategy, for a finite
+        float64 state of the model's dimension in L and Z: the arbiter's safe-state shortcut.
+        """
+        s = state
+        if (self.recovering or self._record_nominal is not None or type(s) is not np.ndarray
+                or s.dtype != np.float64 or s.shape != (self._dim,)):
+            return False
+        v = s.tolist()
+        return math.isfinite(sum(v)) and self._in_legitimate(v, s) and self._in_safe(v, s)
+
     def step(self, state: Any, nominal: int | None = None) -> Decision:
         """Decide this control step for ``state``.
 
@@ -448,7 +520,8 @@ class Stabilizer:
             event = RecoveryEvent('started', self._extent, 0, 0)
         else:
             self._steps += 1
-            jumped = self._jumped(v, d_z)
+            jumped = self._pushes.jumped(v, self._prev, d_z, self._prev_d_z,
+                                         None if self._last is None else self._last[1].action)
             if jumped and safe:
                 # Carried into Z by a push or an episode reset, not by nudges: that is no
                 # self-stabilization, and its step count would be no recovery time.
@@ -524,54 +597,6 @@ class Stabilizer:
         self._target = target
         self._target_list = target.tolist()
         self._target_tuple = tuple(self._target_list)
-
-    def _jumped(self, v: list[float], d_z: float) -> bool:
-        """Whether the state changed since the last step by a change no action explains.
-
-        Single-label (grid) state changes: a change outside Sigma is a push. Multi-label
-        (continuous) ones: d_Z rising by more than ``jump_distance``, or a change farther from
-        the mean change of the action taken (of every action, when the last step was no nudge)
-        than the recorded transitions of that action allow (see _change_spread).
-        """
-        prev = self._prev
-        if prev is None:
-            return False
-        changes = self.model.changes
-        if self._grid_moves is not None:
-            rounded = []
-            for x, y in zip(v, prev):
-                d = x - y
-                r = round(d)
-                if abs(d - r) > 1e-9:
-                    return True
-                rounded.append(r)
-            return tuple(rounded) not in self._grid_moves
-        if not changes.multi_label:
-            return changes.classify(np.asarray(v) - np.asarray(prev)) == ()
-        config = self.config
-        if config.jump_distance > 0 and d_z - self._prev_d_z > config.jump_distance:
-            return True
-        if config.jump_factor <= 0:
-            return False
-        means, limits = self._change_spread()
-        delta = [x - y for x, y in zip(v, prev)]
-        if self._last is not None:
-            return _beyond(delta, means[self._last[1].action], limits[self._last[1].action])
-        # Between nudges the action is not known: a push is a change no action explains.
-        return all(_beyond(delta, mean, limit) for mean, limit in zip(means, limits))
-
-    def _change_spread(self) -> tuple[list[list[float]], list[list[float]]]:
-        """Return :func:`change_spread` of the model's store, cached.
-
-        Refreshed when the store changed by an eighth of its size (at least 64 changes).
-        """
-        store = self.model.transitions
-        cached = self._spread
-        if cached is None or store.version - cached[0] > max(64, len(store) // 8):
-            means, limits = change_spread(store, self.model.omega.n_actions, self.model.dim,
-                                          self.config.jump_factor)
-            self._spread = cached = (store.version, means, limits)
-        return cached[1], cached[2]
 
     def _begin(self, s: FloatArray, d_z: float) -> None:
         self._reset_recovery()

@@ -52,6 +52,7 @@ from selfstab_ros.supervisor.arbiter_parts import (
     LatestInputs,
     LearningStep,
     Pairing,
+    SafeRepeat,
     StabilizerHandoff,
 )
 
@@ -216,12 +217,71 @@ class _CommandTable:
         return cached
 
 
-class Arbiter:
+class ArbiterReadings:
+    """What the arbiter's state says, read-only: its counters and the decision behind the output.
+
+    The :class:`Arbiter` inherits these; they only read its parts.
+    """
+
+    stabilizer: Stabilizer | None
+    last: Command
+    _learning: LearningStep
+    _stamps: InputStamps
+    _in: LatestInputs
+    _last_step: Command | None
+
+    @property
+    def learning(self) -> bool:
+        """Whether control steps are learned (:meth:`set_learning`)."""
+        return self._learning.learning
+
+    @property
+    def learned(self) -> int:
+        """Transitions learned so far."""
+        return self._learning.learned
+
+    @property
+    def clock_jumps(self) -> int:
+        """Clock jumps seen (stamps re-anchored)."""
+        return self._stamps.clock_jumps
+
+    @property
+    def not_learned(self) -> int:
+        """Transitions the model refused (a malformed state, an unknown action)."""
+        return self._learning.not_learned
+
+    @property
+    def recovering(self) -> bool:
+        """Whether a recovery is running (and the input is fresh: it is not one when stale)."""
+        return bool(self.stabilizer is not None and self.stabilizer.recovering
+                    and self.last.kind is not Kind.STOP)
+
+    @property
+    def nominal_ns(self) -> int | None:
+        """When the last accepted nominal command came (``now_ns`` of ``on_nominal``), or None."""
+        return self._in.nominal_ns
+
+    @property
+    def decision(self) -> Decision | None:
+        """The decision behind the current output; None while stopped for an input problem."""
+        if self.last.kind is Kind.STOP and self.last.stop_kind in _FORGETTING_STOPS:
+            return None
+        step = self._last_step
+        return step.decision if step is not None else None
+
+
+class Arbiter(ArbiterReadings):
     """The input state machine and the decision -> command rule (see the module docstring)."""
 
     def __init__(self, config: ArbiterConfig | None = None,
-                 stabilizer: Stabilizer | None = None) -> None:
-        """Start inactive, enabled, not learning, with no input."""
+                 stabilizer: Stabilizer | None = None, *, shortcut: bool = True) -> None:
+        """Start inactive, enabled, not learning, with no input.
+
+        ``shortcut``: repeat the last safe step's command for a state that stays safe while
+        nothing else changed (the ``state`` trigger's common step; docs/arbiter.md). It gives
+        the same commands as the whole rule; False runs the whole rule on every state (the
+        reference the equivalence tests compare it with).
+        """
         self.config = config or ArbiterConfig()
         self.stabilizer = stabilizer
         self.active, self.enabled = False, True
@@ -240,10 +300,13 @@ class Arbiter:
         self._carry: tuple[Event, ...] = ()  # events waiting for the next published command
         self._lockstep_ns = 0
         self._stamps = InputStamps()
+        self._shortcut = shortcut
+        self._repeat = SafeRepeat()
         self.reset_inputs()
 
     def reset_inputs(self) -> None:
         """Forget every input (activation, configuration): stop until fresh input arrives."""
+        self._repeat.command = None
         self._in.reset()
         self._pairing.reset()
         self._learning.forget()
@@ -284,13 +347,16 @@ class Arbiter:
         if config.trigger != self.config.trigger:
             self._pairing.owed = 0
         self.config = config
+        self._repeat.command = None
 
     def set_stabilizer(self, stabilizer: Stabilizer | None) -> None:
         """Use another stabilizer: at once when none runs a recovery, else once it ends."""
+        self._repeat.command = None
         self.stabilizer = self._handoff.offer(self.stabilizer, stabilizer)
 
     def set_active(self, active: bool, status: str) -> None:
         """Start (True) or stop supervising; ``status`` says why, for the stop reason."""
+        self._repeat.command = None
         self.status = status
         if active and not self.active:
             self.reset_inputs()
@@ -302,33 +368,15 @@ class Arbiter:
 
     def set_enabled(self, enabled: bool) -> None:
         """Enable supervision (False: pass the nominal through whatever the state)."""
+        self._repeat.command = None
         if enabled and not self.enabled and self.stabilizer is not None:
             self.stabilizer.reset()
         self.enabled = enabled
 
     def set_learning(self, learning: bool) -> None:
         """Turn learning on or off; a transition spanning the change is not learned."""
+        self._repeat.command = None
         self._learning.set_learning(learning)
-
-    @property
-    def learning(self) -> bool:
-        """Whether control steps are learned (:meth:`set_learning`)."""
-        return self._learning.learning
-
-    @property
-    def learned(self) -> int:
-        """Transitions learned so far."""
-        return self._learning.learned
-
-    @property
-    def clock_jumps(self) -> int:
-        """Clock jumps seen (stamps re-anchored)."""
-        return self._stamps.clock_jumps
-
-    @property
-    def not_learned(self) -> int:
-        """Transitions the model refused (a malformed state, an unknown action)."""
-        return self._learning.not_learned
 
     def _validate(self, what: str, error: str, stamp_ns: int | None, clock_ns: int | None,
                   events: list[Event]) -> str:
@@ -354,6 +402,12 @@ class Arbiter:
     def on_state(self, now_ns: int, state: FloatArray | None, *, error: str = '',
                  stamp_ns: int | None = None, clock_ns: int | None = None) -> Command | None:
         """Take a state (or the reason it could not be read); return the command due now."""
+        repeat = self._repeat
+        if (repeat.command is not None and stamp_ns is None and clock_ns is None and not error
+                and self.active and self.enabled and repeat.take(
+                    now_ns, state, self.stabilizer, self.config, self._in, self._pairing,
+                    self._learning)):
+            return repeat.command  # type: ignore[no-any-return]
         events: list[Event] = []
         if not error and state is None:
             error = 'no state value'
@@ -365,7 +419,16 @@ class Arbiter:
         self._in.state_ns = now_ns
         self._in.state_bad = ''
         if self._pairing.state_arrived(self.config.trigger):
-            return self._decide(now_ns, tuple(events))
+            command = self._decide(now_ns, tuple(events))
+            decision = command.decision
+            if (self._shortcut and self.config.trigger == 'state' and command is self._last_step
+                    and command.kind is Kind.NOMINAL and not command.events
+                    and decision is not None and decision.mode is Mode.SAFE
+                    and not decision.recovering and self.stabilizer is not None
+                    and not self._learning.learning and self._handoff.pending is None
+                    and self.active and self.enabled):
+                self._repeat.offer(command, self.stabilizer, self.config)
+            return command
         self._carry += tuple(events)
         return None
 
@@ -373,6 +436,11 @@ class Arbiter:
                    payload: Any = None, stamp_ns: int | None = None,
                    clock_ns: int | None = None) -> Command | None:
         """Take a nominal command (or why it was refused); return the command due now."""
+        repeat = self._repeat
+        if repeat.command is not None and (error or stamp_ns is not None
+                                           or clock_ns is not None
+                                           or not repeat.same_nominal(action, payload)):
+            repeat.command = None
         events: list[Event] = []
         reason = self._validate('nominal', error, stamp_ns, clock_ns, events)
         if reason:
@@ -411,6 +479,7 @@ class Arbiter:
 
     def _decide(self, now_ns: int, events: tuple[Event, ...]) -> Command:
         """Return the command of this moment; never raise."""
+        self._repeat.command = None
         if self._carry:
             events = self._carry + events
             self._carry = ()
@@ -491,25 +560,6 @@ class Arbiter:
         elif mode is Mode.NUDGE and decision.action is not None:
             self.nudges += 1
         return self._commands.command(decision, self.config, self._in, tuple(events))
-
-    @property
-    def recovering(self) -> bool:
-        """Whether a recovery is running (and the input is fresh: it is not one when stale)."""
-        return bool(self.stabilizer is not None and self.stabilizer.recovering
-                    and self.last.kind is not Kind.STOP)
-
-    @property
-    def nominal_ns(self) -> int | None:
-        """When the last accepted nominal command came (``now_ns`` of ``on_nominal``), or None."""
-        return self._in.nominal_ns
-
-    @property
-    def decision(self) -> Decision | None:
-        """The decision behind the current output; None while stopped for an input problem."""
-        if self.last.kind is Kind.STOP and self.last.stop_kind in _FORGETTING_STOPS:
-            return None
-        step = self._last_step
-        return step.decision if step is not None else None
 
     def flush_refresh(self) -> None:
         """Fold learned targets into the index now unless a recovery runs (e.g. before saving)."""

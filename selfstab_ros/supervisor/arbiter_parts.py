@@ -4,7 +4,9 @@
   ``paired`` trigger, which state each nominal answers (docs/arbiter.md, pairing);
 * :class:`LearningStep`: the learning-step tracker: a transition (state, action, next state)
   is learned when a fresh state is consumed and every command published since the previous
-  fresh state was the same configured action.
+  fresh state was the same configured action;
+* :class:`SafeRepeat`: the safe-state shortcut, the last safe step's command while a state
+  that stays safe may get it without the whole rule (docs/arbiter.md).
 
 The arbiter owns one of each; they keep no reference back to it.
 """
@@ -338,3 +340,67 @@ class StabilizerHandoff:
         """Fold learned targets into the index now unless a recovery runs."""
         if not current.recovering:
             current.maintain()
+
+
+class SafeRepeat:
+    """The safe-state shortcut: the command a state that stays safe gets without the whole rule.
+
+    With the ``state`` trigger the common control step is a safe state after the same
+    nominal as the last step's. For it the whole rule would find the input fresh (this state
+    new, the nominal within its timeout), the stabilizer SAFE outside a recovery
+    (:meth:`~selfstab_ros.core.stabilizer.Stabilizer.stays_safe`) and the same command in the
+    table, and would change only the latest state, the consumed pair, the learning step's start
+    and, after learning, the targets' fold. The arbiter offers each plain safe step's command
+    (:meth:`offer`); any other input, decision or setting drops it (``command = None``).
+
+    Attributes:
+        command: the command to repeat (None: the whole rule runs).
+        stabilizer: the stabilizer it was decided with.
+        config: the arbiter config it was decided with.
+
+    """
+
+    __slots__ = ('command', 'stabilizer', 'config')
+
+    def __init__(self) -> None:
+        """Start with nothing to repeat."""
+        self.command: Any = None
+        self.stabilizer: Any = None
+        self.config: Any = None
+
+    def offer(self, command: Any, stabilizer: Stabilizer, config: Any) -> None:
+        """A plain safe step published ``command``: states that stay safe may get it again."""
+        self.command, self.stabilizer, self.config = command, stabilizer, config
+
+    def same_nominal(self, action: int | None, payload: Any) -> bool:
+        """Whether passing this nominal through publishes what the command does.
+
+        The same action and the same payload object, or equal CDR bytes or action indices (a
+        raw nominal is a new bytes object each time, usually equal to the last); other
+        payloads only when identical.
+        """
+        mine = self.command.payload
+        return bool(action == self.command.action and (
+            payload is mine or (type(payload) is type(mine) and type(mine) in (bytes, int)
+                                and payload == mine)))
+
+    def take(self, now_ns: int, state: Any, stabilizer: Stabilizer | None, config: Any,
+             inputs: LatestInputs, pairing: Pairing, learning: LearningStep) -> bool:
+        """Take ``state`` as the whole rule would and return True, or False to run the rule.
+
+        It takes it when the stabilizer and the config are still the offered ones, the nominal
+        is within ``config.nominal_timeout_ns`` and the state stays safe.
+        """
+        nominal_ns = inputs.nominal_ns
+        if (stabilizer is None or stabilizer is not self.stabilizer
+                or config is not self.config or nominal_ns is None
+                or now_ns - nominal_ns > config.nominal_timeout_ns
+                or not stabilizer.stays_safe(state)):
+            return False
+        inputs.state = state
+        inputs.state_ns = now_ns
+        pairing.state_new = pairing.nominal_new = False
+        learning.prev_state = state
+        if learning.learned:
+            stabilizer.maintain()  # what a safe step between recoveries does after learning
+        return True
