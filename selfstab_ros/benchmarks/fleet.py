@@ -149,6 +149,30 @@ def bare_fleet_main(params_file: str) -> int:
     return 0
 
 
+def _die_with_parent() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that has Linux end the child (SIGTERM) when the benchmark dies.
+
+    Killed by a signal it cannot answer (SIGKILL, or SIGTERM before its cleanup), the benchmark
+    would leave its fleet, relays and shards running, still answering states in its domain
+    and loading the machine for every later run. None where there is no ``prctl``.
+    """
+    if not sys.platform.startswith('linux'):
+        return None
+    import ctypes
+    import signal
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl  # looked up before fork, not after
+    except (OSError, AttributeError):
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+        if os.getppid() != parent:  # the benchmark died before prctl took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+    return preexec
+
+
 def _popen(cmd: list[str], source: str = '') -> subprocess.Popen[bytes]:
     env = dict(os.environ)
     if source:  # the package from another tree: first on the path, and the working directory
@@ -156,7 +180,7 @@ def _popen(cmd: list[str], source: str = '') -> subprocess.Popen[bytes]:
         source = str(Path(source).resolve())
         env['PYTHONPATH'] = os.pathsep.join(p for p in (source, env.get('PYTHONPATH', '')) if p)
     return subprocess.Popen(cmd, env=env, cwd=source or None, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, preexec_fn=_die_with_parent())
 
 
 def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
@@ -428,7 +452,7 @@ def measure_point(mode: str, n: int, args: Options, model: Path,
                     {'child': 'shard', 'robots': group, 'first_index': s * per,
                      'rate': args.rate, 'seconds': args.seconds, 'phase': s / len(groups)})],
                 env=dict(os.environ), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                stderr=subprocess.DEVNULL, text=True))
+                stderr=subprocess.DEVNULL, text=True, preexec_fn=_die_with_parent()))
         for shard in shards:
             line = shard.stdout.readline() if shard.stdout else ''
             if line.strip() != 'ready':

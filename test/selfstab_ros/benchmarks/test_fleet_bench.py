@@ -132,3 +132,55 @@ def test_the_cost_splitting_modes_answer_every_state(tmp_path, mode):
     point = bench.measure_point(mode, 2, args, model, tmp_path)
     assert point.mode == mode and point.sent == 100 and point.answered == 100, point
     assert point.cpu_us_per_state > 0 and point.missed_share < 0.5
+
+
+def _children(pid: int) -> list[int]:
+    """The process ids whose parent is ``pid`` (from /proc)."""
+    found = []
+    for entry in os.listdir('/proc'):
+        if entry.isdigit():
+            try:
+                with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
+                    fields = f.read().rsplit(')', 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid and fields[0] != 'Z':
+                found.append(int(entry))
+    return found
+
+
+def _running(pid: int) -> bool:
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def test_a_killed_benchmark_leaves_no_fleet_or_shard_running():
+    """SIGKILL of ``selfstab bench fleet`` mid-point ends its children too (a left fleet would
+    answer the next run's states in the same domain and load the machine)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    proc = subprocess.Popen([sys.executable, '-m', 'selfstab_ros.cli', 'bench', 'fleet',
+                             '--robots', '2', '--modes', 'fleet', '--seconds', '60'],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        kids: list[int] = []
+        end = time.monotonic() + 60
+        while len(kids) < 2 and time.monotonic() < end and proc.poll() is None:
+            kids = _children(proc.pid)  # the fleet process and its load shard
+            time.sleep(0.1)
+        assert len(kids) >= 2, kids
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    end = time.monotonic() + 15
+    while any(_running(k) for k in kids) and time.monotonic() < end:
+        time.sleep(0.1)
+    left = [k for k in kids if _running(k)]
+    for k in left:
+        os.kill(k, signal.SIGKILL)
+    assert not left
