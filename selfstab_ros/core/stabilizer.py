@@ -74,6 +74,18 @@ def _membership(region: Region) -> Callable[[list[float], FloatArray], bool]:
     return lambda v, s: region.contains(s)
 
 
+def _membership_of_both(legitimate: Region, safe: Region
+                        ) -> Callable[[list[float], FloatArray], bool]:
+    """A membership test of L and Z together: Z's box alone when it lies inside L's."""
+    in_safe = _membership(safe)
+    if isinstance(legitimate, Box) and isinstance(safe, Box) and bool(
+            np.all(np.asarray(safe.low) >= np.asarray(legitimate.low))
+            and np.all(np.asarray(safe.high) <= np.asarray(legitimate.high))):
+        return in_safe
+    in_legitimate = _membership(legitimate)
+    return lambda v, s: in_legitimate(v, s) and in_safe(v, s)
+
+
 def _norm(metric: Metric) -> Callable[[list[float]], float]:
     """The metric's weighted norm of a short vector given as a list."""
     p = metric.p
@@ -375,6 +387,7 @@ class Stabilizer:
         self._targets = self._build_targets()
         self._in_legitimate = _membership(model.legitimate)
         self._in_safe = _membership(model.safe)
+        self._in_both = _membership_of_both(model.legitimate, model.safe)
         self._distance_to_safety = _distance(model.safe, model.metric)
         self._reset_recovery()
         self.recoveries_started = 0
@@ -479,7 +492,7 @@ class Stabilizer:
                 or s.dtype != np.float64 or s.shape != (self._dim,)):
             return False
         v = s.tolist()
-        return math.isfinite(sum(v)) and self._in_legitimate(v, s) and self._in_safe(v, s)
+        return math.isfinite(sum(v)) and self._in_both(v, s)
 
     def step(self, state: Any, nominal: int | None = None) -> Decision:
         """Decide this control step for ``state``.

@@ -10,11 +10,18 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-from hypothesis import settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule
 
-from selfstab_ros.core import Stabilizer, StabilizerConfig
+from selfstab_ros.core import (
+    MANHATTAN,
+    Box,
+    GridStateChanges,
+    SafetyModel,
+    Stabilizer,
+    StabilizerConfig,
+)
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Command, Kind
 from selfstab_ros.testing.synthetic import build_grid_model
 
@@ -268,3 +275,29 @@ def test_the_commands_compare_every_field():
                   Command(Kind.NOMINAL, 2, 'safe: Z holds', payload=b'\x00\x02'),
                   Command(Kind.HOLD, 2, 'safe: Z holds', payload=b'\x00\x02', step=True)):
         assert base != other
+
+
+@settings(max_examples=200, deadline=None)
+@given(low=st.tuples(st.integers(0, 8), st.integers(0, 8)),
+       size=st.tuples(st.integers(0, 8), st.integers(0, 8)),
+       value=st.tuples(st.integers(-1, 18), st.integers(-1, 18)) | st.sampled_from(
+           ['nan', 'inf', 'three', 'ints', 'list', 'huge']))
+def test_stays_safe_is_true_exactly_when_the_step_is_the_plain_safe_decision(low, size, value):
+    """Any Z, inside L or not (the test of Z alone serves only when Z lies inside L)."""
+    safe = Box(tuple(float(x) for x in low), tuple(float(x + y) for x, y in zip(low, size)))
+    model = SafetyModel.empty(('stay', 'up', 'down', 'left', 'right'),
+                              Box((2.0, 2.0), (12.0, 12.0)), safe, MANHATTAN,
+                              GridStateChanges.unit_moves(2))
+    stab = Stabilizer(model)
+    odd = {'nan': np.array([5.0, np.nan]), 'inf': np.array([np.inf, 5.0]),
+           'three': np.array([5.0, 5.0, 5.0]), 'ints': np.array([5, 5]), 'list': [5.0, 5.0],
+           'huge': np.array([1e308, 1e308])}
+    s = odd[value] if isinstance(value, str) else state(*value)
+    said = stab.stays_safe(s)
+    try:
+        decision = stab.step(s)
+    except Exception:  # noqa: BLE001 -- a malformed state: the step raises, the test says False
+        assert not said
+        return
+    plain = decision.mode.name == 'SAFE' and not decision.recovering and not decision.events
+    assert said == (plain and isinstance(s, np.ndarray) and s.dtype == np.float64)
