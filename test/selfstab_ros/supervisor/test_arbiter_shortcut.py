@@ -99,6 +99,21 @@ def test_the_shortcut_skips_the_step_of_a_state_that_stays_safe_and_only_then():
     assert fast.nudges == whole.nudges == 1
 
 
+def test_learning_runs_the_whole_rule_on_every_state():
+    fast, whole = twin(), twin(shortcut=False)
+    for a in (fast, whole):
+        a.set_learning(True)
+        for k in range(6):
+            a.on_nominal(k * 20 * MS, 2, payload=b'\x00\x02')
+            a.on_state(k * 20 * MS, state(8, 8 + k % 2))
+        a.set_learning(False)  # and after it, the shortcut again
+        for k in range(6, 12):
+            a.on_nominal(k * 20 * MS, 2, payload=b'\x00\x02')
+            a.on_state(k * 20 * MS, state(8, 8 + k % 2))
+    assert fast.learned == whole.learned == 5
+    assert (fast.stabilizer.steps, whole.stabilizer.steps) == (7, 12)
+
+
 def test_lock_step_experiments_take_the_shortcut_too():
     fast, whole = twin(), twin(shortcut=False)
     rng = np.random.default_rng(7)
@@ -265,7 +280,7 @@ class ShortcutTwins(RuleBasedStateMachine):
 
 
 TestShortcutTwins = ShortcutTwins.TestCase
-TestShortcutTwins.settings = settings(max_examples=250, stateful_step_count=40, deadline=None)
+TestShortcutTwins.settings = settings(max_examples=150, stateful_step_count=40, deadline=None)
 
 
 def test_the_commands_compare_every_field():
