@@ -51,6 +51,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
     'bench fleet': ('selfstab_ros.cli.bench_fleet',
                     'N robots at 50 Hz: one fleet process vs one process per robot'),
+    'bench fleet-calls': ('selfstab_ros.cli.bench_fleet_calls',
+                          "a fleet process's Python per safe state, robot by robot, by part"),
     'bench planner': ('selfstab_ros.cli.bench_planner',
                       'plan decision time with 10^6 recorded transitions, beside lookahead'),
     'experiment lander-eval': ('selfstab_ros.cli.experiment_lander_eval',

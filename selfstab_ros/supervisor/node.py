@@ -88,6 +88,7 @@ class SupervisorNode(LifecycleNode):
             fast_path_support(p.state_type, p.nominal_type, p.cmd_type)
             if p.fast_path == 'auto' else (False, False, False))
         raw_state, raw_nominal, self._raw_cmd = self.fast_path
+        self._sent: tuple[Any, Any, Any] = (None, None, None)  # command, encoder, its bytes
         self._cmd_pub = self.create_publisher(command_message_class(p.cmd_type), 'cmd',
                                               qos_profile(p.qos['cmd']))
         self._events_pub = self.create_publisher(String, 'supervisor_events',
@@ -293,11 +294,19 @@ class SupervisorNode(LifecycleNode):
         """Publish a command and its events; never raise, never leave the robot uncommanded."""
         if command is None:
             return
+        encoder = self.encoder
+        if command is self._sent[0] and encoder is self._sent[1]:
+            # the arbiter's safe-state shortcut repeats its command: the same bytes again
+            self._cmd_pub.publish(self._sent[2])
+            return
         try:
-            msg = (_serialized if self._raw_cmd else _message)(self.encoder, command)
+            msg = (_serialized if self._raw_cmd else _message)(encoder, command)
         except Exception as exc:  # noqa: BLE001 -- a bug must still end in the stop command
             self.report_error('cmd', exc)
-            msg = self.encoder.stop_bytes if self._raw_cmd else self.encoder.stop
+            msg = encoder.stop_bytes if self._raw_cmd else encoder.stop
+        else:
+            if self._raw_cmd and not command.events and not encoder.stamped:
+                self._sent = (command, encoder, msg)
         self.publish_cmd(msg)
         for event in command.events:
             if event.kind == 'stop' and self.active:

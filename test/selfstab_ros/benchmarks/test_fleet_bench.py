@@ -184,3 +184,25 @@ def test_a_killed_benchmark_leaves_no_fleet_or_shard_running():
     for k in left:
         os.kill(k, signal.SIGKILL)
     assert not left
+
+
+def test_fleet_calls_measures_both_trees_by_part():
+    """``bench fleet-calls`` with a base tree (here this checkout itself): every part of both
+    trees measured in child processes that import the package from where they were told."""
+    from pathlib import Path
+
+    from selfstab_ros.benchmarks import fleet_calls
+    root = Path(__file__).resolve().parents[3]
+    lines = fleet_calls.compare(3, 2, 1, str(root), say=lambda line: None)
+    rows = [line for line in lines if line.startswith('| ') and 'part' not in line]
+    assert [r.split(' | ')[0][2:] for r in rows] == list(fleet_calls.PARTS)
+    for row in rows:
+        base, this = (float(cell.split(' ')[0]) for cell in row.split(' | ')[1:3])
+        assert base > 0 and this > 0, row
+    assert lines[-1].startswith('supervision over the bare publish: base ')
+
+
+def test_fleet_calls_refuses_a_tree_without_the_package(tmp_path):
+    from selfstab_ros.cli.bench_fleet_calls import main
+    assert main(['--robots', '1', '--rounds', '1', '--repeats', '1',
+                 '--base-tree', str(tmp_path)]) == 1

@@ -1,0 +1,208 @@
+"""``selfstab bench fleet-calls``: what a safe state costs a fleet process's Python per robot.
+
+N supervisor nodes in one process, on one EventsExecutor as a ``fleet`` process hosts them,
+are called in turn (robot 0, 1, ..., N-1, so each call meets another robot's objects, as the
+executor's calls do), each with the same serialized safe state, against the bare publish of
+a cmd's bytes on each robot's own publisher. There is no load generator and no second process,
+so the figures are far less noisy than ``bench fleet``'s CPU per state, whose "supervision in
+place" (``fleet`` minus ``fleet_bare``) they take apart:
+
+* ``publish``: ``Publisher.publish`` of the cmd's bytes alone (the floor);
+* ``state``: the node's whole fast-path state callback (read, decide, publish);
+* ``read``: the CDR reader and the state adapter;
+* ``arbiter``: ``Arbiter.on_state`` of the read state;
+* ``node publish``: the node's publish path of the arbiter's command.
+
+Each figure is the median over ``--rounds`` rounds (and the fastest round) of the time per
+robot of one pass over all N, with the executor spun between passes. ``--base-tree DIR`` runs
+the same measurement with the package imported from another source tree (e.g. ``git
+worktree add DIR <commit>``), in child processes alternating with this tree's, so old and new
+code are compared in one run; the ratio is base / this. DDS stays on loopback in a domain of
+its own (``SELFSTAB_BENCH_DOMAIN_ID``, else ``SELFSTAB_TEST_DOMAIN_ID``, else one from the
+process id); nothing leaves the process but the cmds, which no one subscribes to.
+"""
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+PARTS = ('publish', 'state', 'read', 'arbiter', 'node publish')
+
+
+def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
+    """Return part -> (median, fastest) us per robot over ``rounds`` passes of ``robots``.
+
+    Needs rclpy and the ROS environment (domain, discovery range) already set.
+    """
+    import gc
+
+    import numpy as np
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray, Int32
+
+    from selfstab_ros.ros.executors import make_executor
+    from selfstab_ros.supervisor.node import SupervisorNode
+    from selfstab_ros.testing import maze_like_model
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = make_executor('events', context=context)
+    nodes: list[Any] = []
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            model = maze_like_model(Path(tmp) / 'grid.npz')
+            overrides = [Parameter('model_path', value=str(model)),
+                         Parameter('trigger', value='state'), Parameter('rate_hz', value=2.0),
+                         Parameter('state_timeout', value=3600.0),
+                         Parameter('nominal_timeout', value=3600.0),
+                         Parameter('strategy', value='greedy'),
+                         Parameter('diagnostics_period', value=1.0)]
+            for k in range(robots):
+                node = SupervisorNode(namespace=f'/calls{k}', parameter_overrides=overrides,
+                                      context=context)
+                nodes.append(node)
+                executor.add_node(node)
+            end = time.monotonic() + 60
+            while (any(n._state_machine.current_state[1] != 'active' for n in nodes)
+                   and time.monotonic() < end):
+                executor.spin_once(timeout_sec=0.05)
+            if any(n._state_machine.current_state[1] != 'active' for n in nodes):
+                raise RuntimeError('the supervisors did not become active within 60 s')
+        state = serialize_message(Float64MultiArray(data=[8.0, 8.0]))  # inside Z
+        nominal = serialize_message(Int32(data=1))
+        for n in nodes:
+            n._on_nominal_raw(nominal)
+            n._on_state_raw(state)
+        if any(n.arbiter.last.kind.name != 'NOMINAL' for n in nodes):
+            raise RuntimeError('a supervisor does not pass the nominal through a safe state')
+        gc.collect()
+        gc.freeze()
+        vector = np.array([8.0, 8.0])
+        pubs = [n._cmd_pub for n in nodes]
+        arbiters = [n.arbiter for n in nodes]
+        adapters = [n.supervision.state_adapter for n in nodes]
+        commands = [(n, n.arbiter.last) for n in nodes]
+
+        def publish() -> None:
+            for p in pubs:
+                p.publish(nominal)
+
+        def whole() -> None:
+            for n in nodes:
+                n._on_state_raw(state)
+
+        def read() -> None:
+            for a in adapters:
+                a.convert_raw(state)
+
+        def arbiter() -> None:
+            now = time.monotonic_ns()
+            for a in arbiters:
+                a.on_state(now, vector)
+
+        def node_publish() -> None:
+            for n, c in commands:
+                n._publish(c)
+
+        parts: dict[str, Callable[[], None]] = dict(zip(PARTS, (
+            publish, whole, read, arbiter, node_publish)))
+        times: dict[str, list[float]] = {name: [] for name in PARTS}
+        for _ in range(rounds):
+            for name, fn in parts.items():
+                t0 = time.perf_counter()
+                fn()
+                times[name].append((time.perf_counter() - t0) / robots * 1e6)
+                for _ in range(3 * robots):  # take what was published, as the fleet's loop
+                    executor.spin_once(timeout_sec=0)
+        return {name: (statistics.median(v), min(v)) for name, v in times.items()}
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+
+
+def run_child(robots: int, rounds: int, tree: str = '') -> dict[str, tuple[float, float]]:
+    """Measure in a child process importing the package from ``tree`` ('' : as installed)."""
+    env = dict(os.environ)
+    if tree:
+        tree = str(Path(tree).resolve())
+        if not (Path(tree) / 'selfstab_ros' / 'supervisor' / 'node.py').is_file():
+            raise FileNotFoundError(f'{tree} holds no selfstab_ros source tree')
+        env['PYTHONPATH'] = os.pathsep.join(p for p in (tree, env.get('PYTHONPATH', '')) if p)
+    # Run by path: its own directory comes first on sys.path, then PYTHONPATH, so the package
+    # is the tree's (this file needs nothing of the package beyond what the base has).
+    done = subprocess.run([sys.executable, str(Path(__file__).resolve()),
+                           json.dumps({'robots': robots, 'rounds': rounds})],
+                          env=env, cwd=tree or None, capture_output=True, text=True,
+                          timeout=300, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f'the measurement {"from " + tree if tree else ""} failed: '
+                           f'{done.stderr.strip().splitlines()[-1:] or done.returncode}')
+    found = json.loads(done.stdout.strip().splitlines()[-1])
+    if tree and Path(found['package']) != Path(tree):
+        raise RuntimeError(f'the base run imported selfstab_ros from {found["package"]}, '
+                           f'not from {tree}')
+    return {k: (float(found[k][0]), float(found[k][1])) for k in PARTS}
+
+
+def compare(robots: int, rounds: int, repeats: int, base_tree: str = '',
+            say: Callable[[str], None] = print) -> list[str]:
+    """Run ``repeats`` children of this tree (and of ``base_tree``, alternating); the table."""
+    from selfstab_ros.ros.network import BENCH_DOMAIN_ENV, confine
+    confine(env=BENCH_DOMAIN_ENV)  # the children inherit loopback discovery and the domain
+    runs: dict[str, list[dict[str, tuple[float, float]]]] = {'this': [], 'base': []}
+    for r in range(repeats):
+        for which in (('base', 'this') if base_tree else ('this',)):
+            say(f'  run {r + 1}/{repeats}: {which} tree ({robots} robots, {rounds} rounds)')
+            runs[which].append(run_child(robots, rounds, base_tree if which == 'base' else ''))
+
+    def cell(which: str, part: str) -> tuple[float, float]:
+        found = runs[which]
+        return (statistics.median(x[part][0] for x in found), min(x[part][1] for x in found))
+
+    lines = [f'us per robot per state, {robots} robots called in turn, median of '
+             f'{repeats} x {rounds} rounds (fastest round)' + (
+                 f'; base = {base_tree}' if base_tree else '') + ':']
+    if base_tree:
+        lines += ['| part | base | this tree | base / this |', '|---|---|---|---|']
+        for part in PARTS:
+            (bm, bf), (tm, tf) = cell('base', part), cell('this', part)
+            lines.append(f'| {part} | {bm:.1f} ({bf:.1f}) | {tm:.1f} ({tf:.1f}) | '
+                         f'{bm / tm:.2f}x |')
+        (bs, _), (bp, _) = cell('base', 'state'), cell('base', 'publish')
+        (ts, _), (tp, _) = cell('this', 'state'), cell('this', 'publish')
+        lines.append(f'supervision over the bare publish: base {bs - bp:.1f} us, this tree '
+                     f'{ts - tp:.1f} us per state')
+    else:
+        lines += ['| part | us |', '|---|---|']
+        for part in PARTS:
+            m, f = cell('this', part)
+            lines.append(f'| {part} | {m:.1f} ({f:.1f}) |')
+        (ts, _), (tp, _) = cell('this', 'state'), cell('this', 'publish')
+        lines.append(f'supervision over the bare publish: {ts - tp:.1f} us per state')
+    return lines
+
+
+def main(argv: Sequence[str]) -> int:
+    """The child: measure with the arguments given as JSON, print the result as JSON."""
+    spec = json.loads(argv[0])
+    import selfstab_ros
+    found: dict[str, Any] = dict(measure(int(spec['robots']), int(spec['rounds'])))
+    found['package'] = str(Path(selfstab_ros.__file__).resolve().parent.parent)
+    print(json.dumps(found))
+    return 0
+
+
+if __name__ == '__main__':  # the child of run_child, not a command
+    sys.exit(main(sys.argv[1:]))
