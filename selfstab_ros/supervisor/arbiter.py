@@ -31,6 +31,9 @@ arrival, used only to validate stamps. The rule, as a table, is in docs/arbiter.
   L fails or no recovery: STOP.
 
 One staleness rule (:meth:`Arbiter.input_problem`) serves both the decision and the watchdog.
+With the ``state`` trigger, a state that stays safe after an equal nominal gets the last safe
+step's command in one step (:class:`~selfstab_ros.supervisor.arbiter_parts.SafeRepeat`): the
+same command and the same changes as the whole rule (docs/arbiter.md, the safe-state shortcut).
 A learning step is one control step: with learning on, the transition (state, action, next
 state) is recorded when a fresh state is consumed and every command published since the
 previous fresh state was the same configured action (a nudge, a nominal that is an action, the
