@@ -60,7 +60,29 @@ def load_model(path: str, *, private: bool = True) -> SafetyModel:
     return SafetyModel.load(path)
 
 
-class SupervisorNode(LifecycleNode):
+class SupervisorReadings:
+    """What a supervisor reports, read from its arbiter: status and counters (read-only)."""
+
+    arbiter: Arbiter
+    active: bool
+
+    def status(self) -> tuple[Any, str]:
+        """Return the diagnostic level and message describing the current situation."""
+        level, message = status.status(self.arbiter, self.active)
+        return services.LEVELS[level], message
+
+    # Old attribute names the tests and tools read: the arbiter's counters.
+    rejected = property(lambda self: self.arbiter.rejected, doc='Inputs rejected so far.')
+    nudges = property(lambda self: self.arbiter.nudges, doc='Stabilizing nudges so far.')
+    recoveries = property(lambda self: self.arbiter.recoveries, doc='Recovery events by kind.')
+    learned = property(lambda self: self.arbiter.learned, doc='Transitions learned so far.')
+    decision = property(lambda self: self.arbiter.decision,
+                        doc="The stabilizer's decision behind the output (None: bad input).")
+    output = property(lambda self: status.output_name(self.arbiter),
+                      doc='What the last command published (nominal, nudge, hold, stop).')
+
+
+class SupervisorNode(SupervisorReadings, LifecycleNode):
     """Runtime safety supervision by self-stabilization (see the module docstring)."""
 
     def __init__(self, node_name: str = 'supervisor', *, models: ModelLoader | None = None,
@@ -339,23 +361,6 @@ class SupervisorNode(LifecycleNode):
         msg.data = json.dumps({'seq': self._event_seq, 'stamp': stamp, **body})
         self._event_seq += 1
         self._events_pub.publish(msg)
-
-    # --- status ----------------------------------------------------------------------------
-
-    def status(self) -> tuple[Any, str]:
-        """Return the diagnostic level and message describing the current situation."""
-        level, message = status.status(self.arbiter, self.active)
-        return services.LEVELS[level], message
-
-    # Old attribute names the tests and tools read: the arbiter's counters.
-    rejected = property(lambda self: self.arbiter.rejected, doc='Inputs rejected so far.')
-    nudges = property(lambda self: self.arbiter.nudges, doc='Stabilizing nudges so far.')
-    recoveries = property(lambda self: self.arbiter.recoveries, doc='Recovery events by kind.')
-    learned = property(lambda self: self.arbiter.learned, doc='Transitions learned so far.')
-    decision = property(lambda self: self.arbiter.decision,
-                        doc="The stabilizer's decision behind the output (None: bad input).")
-    output = property(lambda self: status.output_name(self.arbiter),
-                      doc='What the last command published (nominal, nudge, hold, stop).')
 
     def _on_diagnostics(self) -> None:
         try:
