@@ -50,6 +50,7 @@ def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64MultiArray, Int32
 
+    from selfstab_ros.benchmarks.supervisor_latency import supervisor_params
     from selfstab_ros.ros.executors import make_executor
     from selfstab_ros.supervisor.node import SupervisorNode
     from selfstab_ros.testing import maze_like_model
@@ -61,22 +62,16 @@ def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             model = maze_like_model(Path(tmp) / 'grid.npz')
-            overrides = [Parameter('model_path', value=str(model)),
-                         Parameter('trigger', value='state'), Parameter('rate_hz', value=2.0),
-                         Parameter('state_timeout', value=3600.0),
-                         Parameter('nominal_timeout', value=3600.0),
-                         Parameter('strategy', value='greedy'),
-                         Parameter('diagnostics_period', value=1.0)]
+            overrides = [Parameter(k, value=v) for k, v in supervisor_params(model).items()]
             for k in range(robots):
                 node = SupervisorNode(namespace=f'/calls{k}', parameter_overrides=overrides,
                                       context=context)
                 nodes.append(node)
                 executor.add_node(node)
             end = time.monotonic() + 60
-            while (any(n._state_machine.current_state[1] != 'active' for n in nodes)
-                   and time.monotonic() < end):
+            while not all(n.active for n in nodes) and time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
-            if any(n._state_machine.current_state[1] != 'active' for n in nodes):
+            if not all(n.active for n in nodes):
                 raise RuntimeError('the supervisors did not become active within 60 s')
         state = serialize_message(Float64MultiArray(data=[8.0, 8.0]))  # inside Z
         nominal = serialize_message(Int32(data=1))
@@ -147,8 +142,8 @@ def run_child(robots: int, rounds: int, tree: str = '') -> dict[str, tuple[float
                           env=env, cwd=tree or None, capture_output=True, text=True,
                           timeout=300, check=False)
     if done.returncode != 0:
-        raise RuntimeError(f'the measurement {"from " + tree if tree else ""} failed: '
-                           f'{done.stderr.strip().splitlines()[-1:] or done.returncode}')
+        last = (done.stderr.strip().splitlines() or [f'exit code {done.returncode}'])[-1]
+        raise RuntimeError(f'the measurement{" from " + tree if tree else ""} failed: {last}')
     found = json.loads(done.stdout.strip().splitlines()[-1])
     if tree and Path(found['package']) != Path(tree):
         raise RuntimeError(f'the base run imported selfstab_ros from {found["package"]}, '

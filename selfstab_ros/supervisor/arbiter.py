@@ -424,12 +424,11 @@ class Arbiter(ArbiterReadings):
         if self._pairing.state_arrived(self.config.trigger):
             command = self._decide(now_ns, tuple(events))
             decision = command.decision
-            if (self._shortcut and self.config.trigger == 'state' and command is self._last_step
+            # A safe step's command (so active, enabled, not recovering, nothing pending)
+            if (self._shortcut and self.config.trigger == 'state'
                     and command.kind is Kind.NOMINAL and not command.events
                     and decision is not None and decision.mode is Mode.SAFE
-                    and not decision.recovering and self.stabilizer is not None
-                    and not self._learning.learning and self._handoff.pending is None
-                    and self.active and self.enabled):
+                    and self.stabilizer is not None and not self._learning.learning):
                 self._repeat.offer(command, self.stabilizer, self.config)
             return command
         self._carry += tuple(events)

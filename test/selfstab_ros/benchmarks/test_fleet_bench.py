@@ -134,27 +134,24 @@ def test_the_cost_splitting_modes_answer_every_state(tmp_path, mode):
     assert point.cpu_us_per_state > 0 and point.missed_share < 0.5
 
 
-def _children(pid: int) -> list[int]:
-    """The process ids whose parent is ``pid`` (from /proc)."""
-    found = []
-    for entry in os.listdir('/proc'):
-        if entry.isdigit():
-            try:
-                with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
-                    fields = f.read().rsplit(')', 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == pid and fields[0] != 'Z':
-                found.append(int(entry))
-    return found
+def _stat(pid: int | str) -> list[str]:
+    """The fields of ``/proc/<pid>/stat`` after the command name ([] when it is gone)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
+            return f.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return []
 
 
 def _running(pid: int) -> bool:
-    try:
-        with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
-            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
-    except OSError:
-        return False
+    fields = _stat(pid)
+    return bool(fields) and fields[0] != 'Z'
+
+
+def _children(pid: int) -> list[int]:
+    """The running processes whose parent is ``pid``."""
+    stats = {int(e): _stat(e) for e in os.listdir('/proc') if e.isdigit()}
+    return [k for k, f in stats.items() if f and f[0] != 'Z' and int(f[1]) == pid]
 
 
 def test_a_killed_benchmark_leaves_no_fleet_or_shard_running():
