@@ -15,10 +15,11 @@ from typing import Any
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
 
 from selfstab_ros.core.errors import SelfStabError
 
-__all__ = ['make_executor', 'run_node', 'spin']
+__all__ = ['is_events_executor', 'make_executor', 'run_node', 'spin']
 
 
 def make_executor(kind: str, context: Any = None) -> Any:
@@ -32,16 +33,30 @@ def make_executor(kind: str, context: Any = None) -> Any:
 def spin(executor: Any, context: Any, node: Any = None) -> None:
     """Spin until the context shuts down (SIGINT/SIGTERM, or rclpy.shutdown).
 
-    ``spin_once`` in a loop: in this rclpy, ``EventsExecutor.spin()`` neither fires timers
-    nor returns on SIGINT, while ``spin_once`` does both. An exception out of a callback is
-    logged (throttled) and answered with the stop command on ``node``, and spinning goes on.
+    Returns, or raises ``ExternalShutdownException`` as ``rclpy.spin`` does when the shutdown
+    comes during a call of the executor (:func:`run_node` ends quietly on both).
+
+    The EventsExecutor spins in ``spin_until_future_complete`` on a future that never
+    completes, 0.1 s at a time: every ready callback and timer runs inside one call instead of
+    returning to Python after each (``spin_once``), which costs a fleet process about a seventh
+    of its CPU per state (docs/fleet.md, the executor). Its ``spin()`` is never used: in this
+    rclpy it neither fires timers nor returns on SIGINT. Other executors spin ``spin_once`` in
+    a loop. An exception out of a callback is logged (throttled) and answered with the stop
+    command on ``node``, and spinning goes on.
     """
+    events = is_events_executor(executor)
+    never = Future() if events else None
     while context.ok():
         try:
-            executor.spin_once(timeout_sec=0.1)
+            if never is not None:
+                executor.spin_until_future_complete(never, timeout_sec=0.1)
+            else:
+                executor.spin_once(timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             raise
         except Exception as exc:  # noqa: BLE001 -- nothing on the graph may kill the node
+            if never is not None:  # the interrupted call left its done callback on the future
+                never = Future()
             if node is None or not context.ok():
                 raise
             try:
@@ -49,6 +64,11 @@ def spin(executor: Any, context: Any, node: Any = None) -> None:
                 node.publish_stop()
             except Exception:  # noqa: BLE001, S110 -- the context is going down
                 pass
+
+
+def is_events_executor(executor: Any) -> bool:
+    """Whether ``executor`` is rclpy's EventsExecutor (a C++ type, no ``Executor`` subclass)."""
+    return type(executor).__name__ == 'EventsExecutor'
 
 
 def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = None,

@@ -80,20 +80,82 @@ def test_an_error_while_spinning_exits_2_and_destroys_the_node(capsys):
     assert made.node is not None and made.node.destroyed and not rclpy.ok()
 
 
-def test_spin_runs_timers_until_the_context_shuts_down():
+def _spin_to_shutdown(executor, context, node) -> None:
+    """Spin until a callback shuts the context down: spin returns or, as rclpy.spin does when
+    the shutdown comes inside a call (the EventsExecutor's), raises ExternalShutdownException."""
+    from rclpy.executors import ExternalShutdownException
+    try:
+        spin(executor, context, node)
+    except ExternalShutdownException:
+        pass
+    assert not context.ok()
+
+
+@pytest.mark.parametrize('kind', ['single_threaded', 'events'])
+def test_spin_runs_timers_and_messages_until_the_context_shuts_down(kind):
+    import time
+
     from rclpy.context import Context
+    from std_msgs.msg import Int32
     context = Context()
     rclpy.init(context=context, args=[])
     node = Node('spin_test', context=context)
-    fired: list[int] = []
+    fired: list[float] = []
+    heard: list[int] = []
+    pub = node.create_publisher(Int32, 'spin_test_topic', 10)
+    node.create_subscription(Int32, 'spin_test_topic', lambda m: heard.append(m.data), 10)
 
     def tick() -> None:
-        fired.append(1)
-        if len(fired) == 3:
+        fired.append(time.monotonic())
+        pub.publish(Int32(data=len(fired)))
+        if len(fired) == 30:
             context.try_shutdown()
     node.create_timer(0.01, tick)
-    executor = make_executor('single_threaded', context)
+    executor = make_executor(kind, context)
     executor.add_node(node)
-    spin(executor, context, node)  # returns once tick shut the context down
-    assert len(fired) == 3
+    start = time.monotonic()
+    _spin_to_shutdown(executor, context, node)
+    took = time.monotonic() - start
+    assert len(fired) == 30
+    assert heard == list(range(1, len(heard) + 1)) and len(heard) >= 25, heard
+    assert took < 5.0, took  # it returned at the shutdown, not at a later timeout
+    node.destroy_node()
+
+
+class _Faulty(Node):
+    """A node whose timer raises now and then: spin reports it and publishes the stop command."""
+
+    def __init__(self, context) -> None:
+        super().__init__('faulty', context=context)
+        self.ticks = self.reported = self.stops = 0
+        self.errors: list[str] = []
+        self.create_timer(0.01, self._tick)
+
+    def _tick(self) -> None:
+        self.ticks += 1
+        if self.ticks >= 40:
+            self.context.try_shutdown()
+        elif self.ticks % 5 == 0:
+            raise RuntimeError(f'tick {self.ticks}')
+
+    def report_error(self, where: str, exc: BaseException) -> None:
+        self.reported += 1
+        self.errors.append(f'{where}: {exc}')
+
+    def publish_stop(self) -> None:
+        self.stops += 1
+
+
+@pytest.mark.parametrize('kind', ['single_threaded', 'events'])
+def test_an_exception_out_of_a_callback_is_answered_and_spinning_goes_on(kind):
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(context=context, args=[])
+    node = _Faulty(context)
+    executor = make_executor(kind, context)
+    executor.add_node(node)
+    _spin_to_shutdown(executor, context, node)
+    assert node.ticks == 40  # the timer kept firing after each of the seven exceptions
+    assert node.errors == [f'spin: tick {k}' for k in range(5, 40, 5)]
+    assert node.stops == node.reported == 7
     node.destroy_node()
