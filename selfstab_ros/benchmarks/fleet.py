@@ -5,6 +5,9 @@ For each N the same run measures, one after the other on the same machine:
 * ``fleet``: one ``fleet`` process hosting N supervisors (``fleet_executor``, default events)
   on their defaults, so on the fast path (raw CDR in, pre-serialized cmd out);
 * ``fleet_msg``: the same with ``fast_path: disabled`` (the message path: rclpy message objects);
+* ``fleet_be``: the same with ``best_effort`` state and cmd topics (``qos.state.reliability``,
+  ``qos.cmd.reliability``), and the load generator's cmd subscriptions best effort to match:
+  what the QoS docs/fleet.md advises at control rate costs against the reliable default;
 * ``fleets``: the N robots split over ``--fleet-processes`` fleet processes (default: one per
   core), so the supervision of many robots can use every core;
 * ``processes``: N supervisor processes (``python -m selfstab_ros.supervisor.node``), up to
@@ -57,9 +60,9 @@ DEPTH = 1000  # state and cmd queues: a stall delays messages rather than droppi
 PERIOD_LIMIT_MS = 20.0
 LATE_PUBLISH_NS = 2_000_000
 MODES = ('fleet', 'fleet_msg', 'fleets', 'processes', 'relay', 'fleet_base', 'relay_raw',
-         'fleet_bare')
+         'fleet_bare', 'fleet_be')
 #: what a run measures unless told (``fleet_base`` needs a source tree to run; ``relay_raw``
-#: and ``fleet_bare`` split the fleet's cost, see the module docstring)
+#: and ``fleet_bare`` split the fleet's cost, ``fleet_be`` prices the QoS; module docstring)
 DEFAULT_MODES = MODES[:5]
 STATE = (8.0, 8.0)  # safe: the supervisor passes the nominal through
 
@@ -74,20 +77,26 @@ def _isolate_network() -> None:
     confine(env=BENCH_DOMAIN_ENV)
 
 
-def supervisor_yaml(model: Path, executor: str, fast_path: str = 'auto') -> str:
-    """Return the parameters every supervisor under test gets (the ``/**`` section)."""
+def supervisor_yaml(model: Path, executor: str, fast_path: str = 'auto',
+                    best_effort: bool = False) -> str:
+    """Return the parameters every supervisor under test gets (the ``/**`` section).
+
+    ``best_effort``: the state and cmd topics best effort (the ``fleet_be`` mode).
+    """
+    be = ', reliability: best_effort' if best_effort else ''
     return (f'/**:\n  ros__parameters:\n    model_path: {model}\n    trigger: state\n'
             '    rate_hz: 2.0\n    state_timeout: 5.0\n    nominal_timeout: 3600.0\n'
             '    strategy: greedy\n    diagnostics_period: 1.0\n'
             f'    executor: {executor}\n    fast_path: {fast_path}\n'
-            f'    qos: {{state: {{depth: {DEPTH}}}, cmd: {{depth: {DEPTH}}}}}\n')
+            f'    qos: {{state: {{depth: {DEPTH}{be}}}, cmd: {{depth: {DEPTH}{be}}}}}\n')
 
 
 def fleet_yaml(model: Path, robots: Sequence[str], executor: str,
-               fast_path: str = 'auto') -> str:
+               fast_path: str = 'auto', best_effort: bool = False) -> str:
     """Return the fleet params file: the supervisors' section, then the fleet's."""
     names = ', '.join(f"'{r}'" for r in robots)
-    return (supervisor_yaml(model, 'events', fast_path) + 'fleet:\n  ros__parameters:\n'
+    return (supervisor_yaml(model, 'events', fast_path, best_effort)
+            + 'fleet:\n  ros__parameters:\n'
             f'    robots: [{names}]\n    fleet_executor: {executor}\n')
 
 
@@ -193,7 +202,7 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
         path.write_text(fleet_yaml(model, robots, executor))
         return [_popen([py, '-m', 'selfstab_ros.benchmarks.fleet',
                         json.dumps({'child': 'fleet_bare', 'params': str(path)})])]
-    if mode in ('fleet', 'fleet_msg', 'fleets', 'fleet_base'):
+    if mode in ('fleet', 'fleet_msg', 'fleets', 'fleet_base', 'fleet_be'):
         if mode == 'fleet_base' and not base_tree:
             raise ValueError('fleet_base needs a base tree (--base-tree)')
         k = max(1, min(fleet_processes, len(robots))) if mode == 'fleets' else 1
@@ -201,7 +210,8 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
         procs = []
         for j in range(k):
             path = tmp / f'fleet_{j}.yaml'
-            path.write_text(fleet_yaml(model, robots[j::k], executor, fast_path))
+            path.write_text(fleet_yaml(model, robots[j::k], executor, fast_path,
+                                       best_effort=mode == 'fleet_be'))
             procs.append(_popen([py, '-m', 'selfstab_ros.supervisor.fleet', '--ros-args',
                                  '--params-file', str(path)],
                                 base_tree if mode == 'fleet_base' else ''))
@@ -246,7 +256,7 @@ def cpu_seconds(pids: Sequence[int]) -> float:
 # --- profiles ------------------------------------------------------------------------------
 
 #: the modes whose (first) process is profiled with ``--profile``
-PROFILED = ('fleet', 'fleet_msg', 'fleets', 'fleet_base')
+PROFILED = ('fleet', 'fleet_msg', 'fleets', 'fleet_base', 'fleet_be')
 
 
 def start_profile(directory: str, mode: str, n: int, pid: int,
@@ -312,14 +322,17 @@ def _frame_name(frame: str) -> str:
 
 
 def shard_main(robots: Sequence[str], first_index: int, rate_hz: float, seconds: float,
-               phase: float) -> int:
+               phase: float, cmd_best_effort: bool = False) -> int:
     """Drive ``robots`` at ``rate_hz``: discovery and warm-up, 'ready', wait for 'go', measure.
 
     Prints one JSON line: per robot the publish and cmd arrival times, and the late publishes.
+    ``cmd_best_effort``: subscribe the cmds best effort (a best-effort cmd publisher matches
+    no reliable subscription).
     """
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray, Int32
     rclpy.init()
     node = Node(f'bench_shard_{first_index}')
@@ -339,8 +352,10 @@ def shard_main(robots: Sequence[str], first_index: int, rate_hz: float, seconds:
             values[k].append(msg.data)
         return callback
 
+    cmd_qos = QoSProfile(depth=DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT
+                         if cmd_best_effort else ReliabilityPolicy.RELIABLE)
     for k, ns in enumerate(robots):
-        node.create_subscription(Int32, f'/{ns}/cmd', on_cmd(k), DEPTH)
+        node.create_subscription(Int32, f'/{ns}/cmd', on_cmd(k), cmd_qos)
     msg = Float64MultiArray(data=list(STATE))
 
     def spin_for(sec: float) -> None:
@@ -450,7 +465,8 @@ def measure_point(mode: str, n: int, args: Options, model: Path,
             shards.append(subprocess.Popen(
                 [sys.executable, '-m', 'selfstab_ros.benchmarks.fleet', json.dumps(
                     {'child': 'shard', 'robots': group, 'first_index': s * per,
-                     'rate': args.rate, 'seconds': args.seconds, 'phase': s / len(groups)})],
+                     'rate': args.rate, 'seconds': args.seconds, 'phase': s / len(groups),
+                     'cmd_best_effort': mode == 'fleet_be'})],
                 env=dict(os.environ), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                 stderr=subprocess.DEVNULL, text=True, preexec_fn=_die_with_parent()))
         for shard in shards:
@@ -667,7 +683,7 @@ def _child(spec: dict[str, Any]) -> int:
     """Run the child process ``spec`` names: a load shard or the relays (JSON from argv)."""
     if spec['child'] == 'shard':
         return shard_main(spec['robots'], spec['first_index'], spec['rate'], spec['seconds'],
-                          spec['phase'])
+                          spec['phase'], bool(spec.get('cmd_best_effort', False)))
     if spec['child'] == 'fleet_bare':
         return bare_fleet_main(spec['params'])
     return relay_fleet_main(spec['robots'], bool(spec.get('raw', False)))

@@ -22,6 +22,11 @@ def test_generated_params_file_is_a_fleet_of_bench_supervisors(tmp_path):
     path.write_text(text)
     p, _ = supervisor_params.load_params_file(path)
     assert p.trigger == 'state' and p.qos['state'].depth == bench.DEPTH
+    assert p.qos['state'].reliability == p.qos['cmd'].reliability == 'reliable'
+    path.write_text(bench.fleet_yaml(tmp_path / 'grid.npz', ['f2_0'], 'events', best_effort=True))
+    p, _ = supervisor_params.load_params_file(path)
+    assert p.qos['state'].reliability == p.qos['cmd'].reliability == 'best_effort'
+    assert p.qos['state'].depth == bench.DEPTH and p.qos['nominal'].reliability == 'reliable'
 
 
 def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path, png_size, table):
@@ -124,9 +129,10 @@ def test_the_run_domain_is_the_benchmarks_then_the_testers_own(monkeypatch):
     assert 10 <= int(os.environ['ROS_DOMAIN_ID']) <= 99
 
 
-@pytest.mark.parametrize('mode', ['relay_raw', 'fleet_bare'])
+@pytest.mark.parametrize('mode', ['relay_raw', 'fleet_bare', 'fleet_be'])
 def test_the_cost_splitting_modes_answer_every_state(tmp_path, mode):
-    """relay_raw (bytes in and out) and fleet_bare (the fleet without the decision) run."""
+    """relay_raw (bytes in and out), fleet_bare (the fleet without the decision) and fleet_be
+    (best-effort state and cmd, the generator subscribing to match) run."""
     model = maze_like_model(tmp_path / 'grid.npz')
     args = argparse.Namespace(executor='events', robots_per_shard=2, rate=50.0, seconds=1.0)
     point = bench.measure_point(mode, 2, args, model, tmp_path)
