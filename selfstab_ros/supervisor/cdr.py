@@ -5,7 +5,10 @@ bytes) and publishes pre-serialized commands, so no Python message object is bui
 This module reads the serialized form (XCDR1, as rmw_fastrtps and rmw_cyclonedds write it: a
 4-byte encapsulation header, then the fields aligned to their size relative to the body) of
 ``std_msgs/Float64MultiArray``, ``std_msgs/Int32`` and ``geometry_msgs/Twist``, and writes the
-last two byte for byte as ``rclpy.serialization.serialize_message`` does (neither has padding).
+last two byte for byte as ``rclpy.serialization.serialize_message`` does (neither has padding),
+and ``diagnostic_msgs/DiagnosticArray`` field for field (a fleet's /diagnostics of a hundred
+robots without 2,600 Python message objects; its padding bytes are zeros, where rclpy leaves
+whatever was in memory).
 
 Every reader checks the header, the encapsulation kind (little or big endian CDR), every
 length against the bytes there are, and raises :class:`CdrError` (an ``InvalidInputError``)
@@ -14,6 +17,8 @@ naming what was wrong; nothing here imports rclpy.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +36,9 @@ _TWIST = {'<': struct.Struct('<6d'), '>': struct.Struct('>6d')}
 _FLOAT64 = {'<': np.dtype('<f8'), '>': np.dtype('>f8')}
 _TWIST_LE = struct.Struct('<4s6d')
 _INT32_LE = struct.Struct('<4si')
+_UINT32_LE = struct.Struct('<I')
+_TIME_LE = struct.Struct('<4siI')  # the header, then builtin_interfaces/Time (sec, nanosec)
+_PADS = (b'', b'\0', b'\0\0', b'\0\0\0')
 #: the common state: little endian, no layout dimensions (header, ndims 0), then data_offset
 #: and the data length at 12, the values at 20 (the body's offset 16 is 8-aligned)
 _PLAIN_LE = _LE + b'\x00\x00\x00\x00'
@@ -165,3 +173,99 @@ def write_twist(values: tuple[float, ...] | FloatArray) -> bytes:
     if len(values) != 6:
         raise CdrError(f'a twist has 6 components, got {len(values)}')
     return _TWIST_LE.pack(_LE, *(float(v) for v in values))
+
+
+#: one ``diagnostic_msgs/DiagnosticStatus`` as plain values:
+#: ``(level, name, message, hardware_id, ((key, value), ...))``
+DiagnosticFields = tuple[int, str, str, str, Sequence[tuple[str, str]]]
+
+
+def write_diagnostic_array(sec: int, nanosec: int, frame_id: str,
+                           statuses: Sequence[DiagnosticFields]) -> bytes:
+    """Return the little-endian CDR of a ``diagnostic_msgs/DiagnosticArray``.
+
+    ``sec``, ``nanosec``, ``frame_id``: its header; ``statuses``: one
+    :data:`DiagnosticFields` per status (``level`` 0..255, a ``byte``). Strings are written as
+    rclpy writes them: UTF-8 (an unencodable character replaced), cut at the first NUL.
+    ``rclpy.serialization.deserialize_message`` reads back the same fields, and the length is
+    ``serialize_message``'s; only the padding differs (zeros here).
+
+    Raises:
+        CdrError: for a stamp or level out of its type's range.
+
+    """
+    return DiagnosticArrayWriter(max_cached=0).write(sec, nanosec, frame_id, statuses)
+
+
+class DiagnosticArrayWriter:
+    """:func:`write_diagnostic_array`, reusing a status's bytes while it repeats.
+
+    A status's CDR depends only on its fields and on where it starts modulo 4 (the alignment
+    of its strings), so a fleet whose robots' statuses did not change since the last period
+    writes each from the cache. At most ``max_cached`` statuses are kept (the cache is
+    emptied when it would hold more: statuses that change every period cost no memory).
+    """
+
+    def __init__(self, max_cached: int = 4096) -> None:
+        """Start with an empty cache of at most ``max_cached`` statuses (0: none)."""
+        self.max_cached = max_cached
+        self._cache: dict[tuple[Any, ...], bytes] = {}
+
+    def write(self, sec: int, nanosec: int, frame_id: str,
+              statuses: Sequence[DiagnosticFields]) -> bytes:
+        """Return the CDR of the array (:func:`write_diagnostic_array`)."""
+        if not (-2 ** 31 <= sec < 2 ** 31 and 0 <= nanosec < 2 ** 32):
+            raise CdrError(f'header stamp {sec}.{nanosec} out of range')
+        head = bytearray(_TIME_LE.pack(_LE, sec, nanosec))
+        _put_string(head, frame_id)
+        _put_count(head, len(statuses))
+        parts = [bytes(head)]
+        pos = len(head)
+        cache = self._cache
+        for level, name, message, hardware_id, values in statuses:
+            key = (level, name, message, hardware_id, tuple(values), pos & 3)
+            data = cache.get(key)
+            if data is None:
+                data = _status(pos, level, name, message, hardware_id, values)
+                if self.max_cached:
+                    if len(cache) >= self.max_cached:
+                        cache.clear()
+                    cache[key] = data
+            parts.append(data)
+            pos += len(data)
+        return b''.join(parts)
+
+
+def _status(pos: int, level: int, name: str, message: str, hardware_id: str,
+            values: Sequence[tuple[str, str]]) -> bytes:
+    """Return one DiagnosticStatus's CDR when it starts at byte ``pos`` of the message."""
+    if not 0 <= level < 256:
+        raise CdrError(f'diagnostic level {level} is not a byte')
+    out = bytearray(pos & 3)  # stands for the bytes before it: only their length mod 4 counts
+    out.append(level)  # a byte: no alignment
+    _put_string(out, name)
+    _put_string(out, message)
+    _put_string(out, hardware_id)
+    _put_count(out, len(values))
+    for key, value in values:
+        _put_string(out, key)
+        _put_string(out, value)
+    return bytes(out[pos & 3:])
+
+
+def _put_count(out: bytearray, count: int) -> None:
+    """Append a uint32 (a sequence length), aligned to 4 in the body (which starts at 4)."""
+    out += _PADS[-len(out) & 3]
+    out += _UINT32_LE.pack(count)
+
+
+def _put_string(out: bytearray, text: str) -> None:
+    """Append a CDR string: its aligned uint32 length with the NUL, the bytes, the NUL."""
+    data = text.encode('utf-8', 'replace')
+    cut = data.find(0)
+    if cut >= 0:
+        data = data[:cut]
+    out += _PADS[-len(out) & 3]
+    out += _UINT32_LE.pack(len(data) + 1)
+    out += data
+    out.append(0)

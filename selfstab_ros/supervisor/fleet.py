@@ -28,6 +28,7 @@ from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.ros.executors import make_executor, run_node, spin
 from selfstab_ros.ros.params import QosParams, qos_profile
+from selfstab_ros.supervisor import cdr
 from selfstab_ros.supervisor.node import SupervisorNode
 
 __all__ = ['DIAGNOSTICS', 'EXECUTORS', 'Fleet', 'SharedModels', 'SharedTimer', 'SharedTimers',
@@ -80,7 +81,7 @@ class SharedTimer:
         """Register ``callback`` of ``robot`` every ``period_ns`` (:meth:`SharedTimers.create`).
 
         With ``diagnostics`` (the robot's /diagnostics QoS) the callback returns the robot's
-        ``DiagnosticStatus``, which goes out in the period's one array of that QoS.
+        status (``cdr.DiagnosticFields``), which goes out in the period's one array of that QoS.
         """
         self._timers = timers
         self._period_ns = period_ns
@@ -122,6 +123,8 @@ class SharedTimers:
         self.batch_diagnostics = batch_diagnostics
         self._groups: dict[int, tuple[Any, list[SharedTimer]]] = {}
         self._diagnostics_pubs: dict[QosParams, Any] = {}
+        # the statuses' CDR, each reused while it repeats (most robots' do between periods)
+        self._diagnostics_writer = cdr.DiagnosticArrayWriter()
         #: /diagnostics arrays published and statuses carried (batched diagnostics only)
         self.diagnostics_published = self.statuses_published = 0
 
@@ -132,7 +135,10 @@ class SharedTimers:
 
     def create_diagnostics(self, period_s: float, status: Callable[[], Any], robot: Any,
                            qos: QosParams) -> SharedTimer:
-        """Put ``status()`` (a ``DiagnosticStatus``) in the period's /diagnostics array."""
+        """Put ``status()`` in the period's /diagnostics array.
+
+        ``status()`` returns the robot's :data:`~selfstab_ros.supervisor.cdr.DiagnosticFields`.
+        """
         if qos not in self._diagnostics_pubs:  # at start, so it is matched by the first array
             self._diagnostics_pubs[qos] = self.node.create_publisher(
                 DiagnosticArray, '/diagnostics', qos_profile(qos))
@@ -194,9 +200,9 @@ class SharedTimers:
 
     def _publish_diagnostics(self, qos: QosParams, statuses: list[Any]) -> None:
         try:
-            array = DiagnosticArray(status=statuses)
-            array.header.stamp = self.node.get_clock().now().to_msg()
-            self._diagnostics_pubs[qos].publish(array)
+            sec, nanosec = self.node.get_clock().now().seconds_nanoseconds()
+            self._diagnostics_pubs[qos].publish(
+                self._diagnostics_writer.write(sec, nanosec, '', statuses))
             self.diagnostics_published += 1
             self.statuses_published += len(statuses)
         except Exception as exc:  # noqa: BLE001 -- diagnostics must not take the fleet down

@@ -11,15 +11,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.ros.params import qos_profile
+from selfstab_ros.supervisor import cdr, prepare, status
 from selfstab_ros.supervisor import params as supervisor_params
-from selfstab_ros.supervisor import prepare, status
 
 #: status levels -> diagnostic_msgs levels
 LEVELS = {status.OK: DiagnosticStatus.OK, status.WARN: DiagnosticStatus.WARN,
@@ -35,11 +35,10 @@ def create(node: Any) -> None:
         node, 'learning', request.data, response))
 
 
-def diagnostics(node: Any) -> DiagnosticArray:
-    """Return the node's /diagnostics message (:mod:`selfstab_ros.supervisor.status`)."""
-    array = DiagnosticArray(status=[diagnostic_status(node)])
-    array.header.stamp = node.get_clock().now().to_msg()
-    return array
+def diagnostics(node: Any) -> bytes:
+    """Return the node's /diagnostics message, serialized (:func:`cdr.write_diagnostic_array`)."""
+    sec, nanosec = node.get_clock().now().seconds_nanoseconds()
+    return cdr.write_diagnostic_array(sec, nanosec, '', [diagnostic_fields(node)])
 
 
 def diagnostics_output(node: Any, timers: Any, make_timer: Callable[..., Any]
@@ -52,23 +51,26 @@ def diagnostics_output(node: Any, timers: Any, make_timer: Callable[..., Any]
     p = node.params
     if getattr(timers, 'batch_diagnostics', False):
         return None, timers.create_diagnostics(
-            p.diagnostics_period, lambda: diagnostic_status(node), node, p.qos['diagnostics'])
+            p.diagnostics_period, lambda: diagnostic_fields(node), node, p.qos['diagnostics'])
     pub = node.create_publisher(DiagnosticArray, '/diagnostics',
                                 qos_profile(p.qos['diagnostics']))
     return pub, make_timer(p.diagnostics_period, node._on_diagnostics)
 
 
-def diagnostic_status(node: Any) -> DiagnosticStatus:
-    """Return the node's one status of /diagnostics (a fleet puts many in one array)."""
-    level, message = node.status()
+def diagnostic_fields(node: Any) -> cdr.DiagnosticFields:
+    """Return the node's one status of /diagnostics (a fleet puts many in one array).
+
+    As plain values, ``(level, name, message, hardware_id, ((key, value), ...))``: written
+    to CDR without building a ``DiagnosticStatus`` and its ``KeyValue`` messages (which cost
+    a hundred robots' fleet about 19 ms a period, stalling their states behind it).
+    """
+    level, message = status.status(node.arbiter, node.active)
     values = status.diagnostic_values(
         node.arbiter, node.model, lifecycle=node.lifecycle, trigger=node.params.trigger,
         errors=node.errors, model_path=node.params.model_path)
     name = node.get_fully_qualified_name()
-    diag = DiagnosticStatus(level=level, name=f'{name}: self-stabilization', message=message,
-                            hardware_id=name)
-    diag.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-    return diag
+    return (level, f'{name}: self-stabilization', message, name,
+            tuple([(k, str(v)) for k, v in values.items()]))
 
 
 def failure(response: Any, reason: str) -> Any:

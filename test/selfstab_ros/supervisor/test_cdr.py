@@ -262,3 +262,59 @@ def test_the_plain_case_reads_as_its_big_endian_twin_through_the_full_reader(dat
     wrong[12:16] = struct.pack('<I', len(data) + 1)
     with pytest.raises(cdr.CdrError, match='truncated'):
         cdr.read_float64_array(bytes(wrong))
+
+
+# --- /diagnostics: DiagnosticArray written without message objects ------------------------
+
+TEXT = st.text(st.characters(blacklist_categories=('Cs',)), max_size=10)  # NULs included
+STATUS = st.tuples(st.integers(0, 255), TEXT, TEXT, TEXT,
+                   st.lists(st.tuples(TEXT, TEXT), max_size=4).map(tuple))
+
+
+def diagnostic_msg(sec, nanosec, frame_id, statuses):
+    """The rclpy message of the same fields (strings cut at a NUL, as rclpy writes them)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    cut = lambda text: text.split('\x00', 1)[0]  # noqa: E731
+    msg = DiagnosticArray(status=[
+        DiagnosticStatus(level=bytes([level]), name=cut(name), message=cut(message),
+                         hardware_id=cut(hw), values=[KeyValue(key=cut(k), value=cut(v))
+                                                      for k, v in values])
+        for level, name, message, hw, values in statuses])
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = sec, nanosec, cut(
+        frame_id)
+    return msg
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.integers(-2 ** 31, 2 ** 31 - 1), U32, TEXT, st.lists(STATUS, max_size=5))
+def test_diagnostic_arrays_read_back_as_rclpys_with_its_length(sec, nanosec, frame_id, statuses):
+    from diagnostic_msgs.msg import DiagnosticArray
+    buf = cdr.write_diagnostic_array(sec, nanosec, frame_id, statuses)
+    expected = diagnostic_msg(sec, nanosec, frame_id, statuses)
+    assert deserialize_message(buf, DiagnosticArray) == expected
+    assert len(buf) == len(serialize_message(expected))  # rclpy's padding is not zeroed
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.lists(STATUS, min_size=1, max_size=4), min_size=1, max_size=6),
+       st.integers(0, 5))
+def test_the_caching_writer_writes_what_the_function_writes(periods, max_cached):
+    """Period after period, statuses repeated, changed, reordered: the cache changes nothing."""
+    writer = cdr.DiagnosticArrayWriter(max_cached=max_cached)
+    for k, statuses in enumerate(periods + periods[::-1]):
+        assert writer.write(k, k, '', statuses) == cdr.write_diagnostic_array(k, k, '', statuses)
+        assert len(writer._cache) <= max_cached
+
+
+def test_a_repeated_status_is_written_from_the_cache_and_bad_fields_are_refused():
+    writer = cdr.DiagnosticArrayWriter()
+    statuses = [(0, f'/r{i}', 'safe', f'/r{i}', (('nudges', '0'),)) for i in range(3)]
+    first = writer.write(1, 0, '', statuses)
+    assert len(writer._cache) == 3
+    assert writer.write(1, 0, '', [tuple(s) for s in statuses]) == first
+    assert len(writer._cache) == 3  # equal fields at the same alignment: no new entry
+    for bad in ((256, 'n', 'm', 'h', ()), (-1, 'n', 'm', 'h', ())):
+        with pytest.raises(cdr.CdrError, match='not a byte'):
+            cdr.write_diagnostic_array(0, 0, '', [bad])
+    with pytest.raises(cdr.CdrError, match='out of range'):
+        cdr.write_diagnostic_array(2 ** 31, 0, '', [])
