@@ -5,6 +5,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 ARGS ?=
+# test processes (pytest-xdist; each its own ROS domain, test/conftest.py); 0 runs in one
+TEST_WORKERS ?= 2
 
 .PHONY: venv demo test lint bench experiment-maze experiment-lander clean
 
@@ -22,7 +24,7 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 test: lint
-	scripts/with_local_ros.sh $(BIN)/python -m pytest $(ARGS)
+	scripts/with_local_ros.sh $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile $(ARGS)
 
 bench: $(STAMP)
 	scripts/with_local_ros.sh $(BIN)/python -m selfstab_ros.cli bench $(ARGS)

@@ -12,7 +12,25 @@ from selfstab_ros.ros.network import confine
 # (CI, a developer, a second checkout) never see each other's nodes.
 # SELFSTAB_TEST_DOMAIN_ID is set too, so a benchmark or demo a test runs in this process stays
 # in the run's domain (selfstab_ros.ros.network.BENCH_DOMAIN_ENV).
-os.environ['SELFSTAB_TEST_DOMAIN_ID'] = str(confine(env=('SELFSTAB_TEST_DOMAIN_ID',)))
+
+
+def _run_domain() -> int:
+    """Return this test process's domain: the run's, shifted per pytest-xdist worker.
+
+    The run's domain comes from ``SELFSTAB_TEST_DOMAIN_ID`` (the controller sets it for its
+    workers), else the process id; worker ``gwK`` of ``W`` takes the domain ``K * 90 // W``
+    further on in 10..99, so two workers never see each other's nodes.
+    """
+    domain = confine(env=('SELFSTAB_TEST_DOMAIN_ID',))
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
+    if worker.startswith('gw') and worker[2:].isdigit() and count > 1:
+        shift = int(worker[2:]) * 90 // count
+        domain = confine(10 + (domain - 10 + shift) % 90)
+    return domain
+
+
+os.environ['SELFSTAB_TEST_DOMAIN_ID'] = str(_run_domain())
 NETWORK = {k: os.environ[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
                                        'SELFSTAB_TEST_DOMAIN_ID')}
 os.environ.setdefault('MPLBACKEND', 'Agg')

@@ -63,5 +63,7 @@ def test_grid_robot_graph_in_separate_processes(graph):
                      timeout=60.0, what='the episode pushed off the grid')
     off = next(e for e in w.episodes[done:] if e['outcome'] == 'illegitimate')
     assert off['final_cmd'] == STAY
+    procs = list(graph.procs)
     codes = graph.stop_processes()
-    assert codes == [0, 0, 0], codes
+    assert codes == [0, 0, 0], (codes, '\n'.join(
+        f'--- {p.log.name}\n' + p.log.read_text(errors='replace')[-3000:] for p in procs))
