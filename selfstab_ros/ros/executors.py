@@ -73,7 +73,12 @@ def is_events_executor(executor: Any) -> bool:
 
 def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = None,
              spin: Callable[[Any], None] | None = None) -> None:
-    """Build the node with ``make_node`` and spin it (``rclpy.spin`` unless ``spin`` is given)."""
+    """Build the node with ``make_node`` and spin it (``rclpy.spin`` unless ``spin`` is given).
+
+    Ends quietly on Ctrl-C, an external shutdown, and an exception out of a callback that
+    the shutdown interrupted (the context already down); exits 2 with one line for a bad
+    parameter or params file.
+    """
     from selfstab_ros.tools.paramsfile import check_command_line
     problem = check_command_line(sys.argv if args is None else args, name)
     if problem:  # one line naming the file and key, where rcl would print a traceback
@@ -89,6 +94,12 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
     except (SelfStabError, ParameterException) as exc:
         print(f'{name}: {exc}', file=sys.stderr)
         raise SystemExit(2) from None
+    except Exception:
+        # rclpy shuts the context down on SIGINT/SIGTERM from its own signal thread; a callback
+        # running then fails on the closed context (a publish raises RCLError). That is the
+        # shutdown the user asked for, not an error: end quietly, as on KeyboardInterrupt.
+        if node is None or node.context.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -48,6 +48,55 @@ def test_ctrl_c_in_spin_ends_quietly_and_shuts_rclpy_down():
     assert not rclpy.ok()
 
 
+class _PublishesThroughShutdown(Node):
+    """A node whose timer is mid-callback when the context goes down, then publishes.
+
+    What a SIGINT does to a node whose timer publishes: rclpy's signal thread shuts the
+    context down while the main thread runs the callback, whose publish then raises RCLError.
+    """
+
+    def __init__(self) -> None:
+        super().__init__('publishes_through_shutdown')
+        from std_msgs.msg import Int32
+        self.msg = Int32()
+        self.pub = self.create_publisher(Int32, 'through_shutdown', 10)
+        self.ticks = 0
+        self.create_timer(0.01, self._tick)
+
+    def _tick(self) -> None:
+        self.ticks += 1
+        self.pub.publish(self.msg)
+        if self.ticks == 3:
+            self.context.try_shutdown()
+            self.pub.publish(self.msg)  # RCLError: publisher's context is invalid
+
+
+@pytest.mark.parametrize('kind', [None, 'single_threaded', 'events'])
+def test_a_callback_that_the_shutdown_interrupts_ends_quietly(kind):
+    made: list[_PublishesThroughShutdown] = []
+
+    def make() -> Node:
+        made.append(_PublishesThroughShutdown())
+        return made[-1]
+
+    def on_executor(node: Node) -> None:
+        executor = make_executor(kind, node.context)
+        executor.add_node(node)
+        spin(executor, node.context, node)
+
+    run_node('test_node', make, ARGS, None if kind is None else on_executor)  # no exception
+    assert made and made[0].ticks == 3 and not rclpy.ok()
+
+
+def test_an_exception_while_the_context_is_up_still_escapes():
+    def broken(node: Node) -> None:
+        raise RuntimeError('a real bug')
+
+    with pytest.raises(RuntimeError, match='a real bug'):
+        run_node('test_node', _Made(), ARGS, broken)
+    assert not rclpy.ok()
+
+
 def test_a_configuration_error_exits_2_with_one_line(capsys):
     with pytest.raises(SystemExit) as exc:
         run_node('test_node', _Made(ConfigError('params.yaml: rate_hz must be > 0, got -1')),
