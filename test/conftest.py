@@ -26,7 +26,8 @@ def _run_domain() -> int:
     count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1') or 1)
     if worker.startswith('gw') and worker[2:].isdigit() and count > 1:
         shift = int(worker[2:]) * 90 // count
-        domain = confine(10 + (domain - 10 + shift) % 90)
+        if shift:  # worker gw0 keeps the run's domain, whatever it is
+            domain = confine(10 + (domain - 10 + shift) % 90)
     return domain
 
 
