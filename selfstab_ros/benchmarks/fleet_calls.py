@@ -7,7 +7,8 @@ a cmd's bytes on each robot's own publisher. There is no load generator and no s
 so the figures are far less noisy than ``bench fleet``'s CPU per state, whose "supervision in
 place" (``fleet`` minus ``fleet_bare``) they take apart:
 
-* ``publish``: ``Publisher.publish`` of the cmd's bytes alone (the floor);
+* ``publish``: ``Publisher.publish`` of the cmd's bytes alone (the floor of rclpy's API);
+* ``publish raw``: the C++ ``publish_raw`` under it alone (the floor of the bytes' publish);
 * ``state``: the node's whole fast-path state callback (read, decide, publish);
 * ``read``: the CDR reader and the state adapter;
 * ``arbiter``: ``Arbiter.on_state`` of the read state;
@@ -34,7 +35,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-PARTS = ('publish', 'state', 'read', 'arbiter', 'node publish')
+PARTS = ('publish', 'publish raw', 'state', 'read', 'arbiter', 'node publish')
 
 
 def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
@@ -88,9 +89,15 @@ def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
         adapters = [n.supervision.state_adapter for n in nodes]
         commands = [(n, n.arbiter.last) for n in nodes]
 
+        raws = [p.handle.publish_raw for p in pubs]
+
         def publish() -> None:
             for p in pubs:
                 p.publish(nominal)
+
+        def publish_raw() -> None:
+            for p in raws:
+                p(nominal)
 
         def whole() -> None:
             for n in nodes:
@@ -110,7 +117,7 @@ def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
                 n._publish(c)
 
         parts: dict[str, Callable[[], None]] = dict(zip(PARTS, (
-            publish, whole, read, arbiter, node_publish)))
+            publish, publish_raw, whole, read, arbiter, node_publish)))
         times: dict[str, list[float]] = {name: [] for name in PARTS}
         for _ in range(rounds):
             for name, fn in parts.items():

@@ -53,6 +53,9 @@ _MIN_SPREAD_EVIDENCE = 10
 #: A push deviates by more than _USUAL_MARGIN times this quantile of the recorded deviations.
 _USUAL_QUANTILE = 0.999
 _USUAL_MARGIN = 2.0
+#: float64's dtype: the arrays the control loop builds carry this very object, so an identity
+#: test answers them in a third of the time of ``dtype != np.float64`` (equality stays the rule)
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _membership(region: Region) -> Callable[[list[float], FloatArray], bool]:
@@ -374,6 +377,7 @@ class Stabilizer:
         """Prepare the target index (safe visited states) and the recovery strategy."""
         self.model = model
         self._dim = model.dim  # a model's state dimension is fixed; read on every step
+        self._shape = (model.dim,)
         self.config = config or StabilizerConfig()
         options: dict[str, Any] = {}
         if self.config.strategy == 'field':
@@ -489,7 +493,7 @@ class Stabilizer:
         """
         s = state
         if (self.recovering or self._record_nominal is not None or type(s) is not np.ndarray
-                or s.dtype != np.float64 or s.shape != (self._dim,)):
+                or (s.dtype is not _FLOAT64 and s.dtype != _FLOAT64) or s.shape != self._shape):
             return False
         v = s.tolist()
         return math.isfinite(sum(v)) and self._in_both(v, s)

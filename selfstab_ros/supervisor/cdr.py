@@ -111,7 +111,8 @@ def read_float64_array(buf: bytes, max_values: int = 1 << 20) -> FloatArray:
         count = _UINT32['<'].unpack_from(buf, 12)[0]
         plain = _PLAIN_VALUES.get(count)
         if plain is not None and len(buf) == 20 + 8 * count and count <= max_values:
-            return np.array(plain.unpack_from(buf, 20), dtype=np.float64)
+            # a tuple of Python floats makes a float64 array without the dtype argument's cost
+            return np.array(plain.unpack_from(buf, 20))
     what = 'Float64MultiArray'
     order = _order(buf, what)
     u32 = _UINT32[order]

@@ -30,6 +30,7 @@ from std_msgs.msg import String
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.ros.direct import direct_dispatch, raw_publisher
 from selfstab_ros.ros.executors import make_executor, run_node, spin
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
@@ -113,18 +114,23 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._sent: tuple[Any, Any, Any] = (None, None, None)  # command, encoder, its bytes
         self._cmd_pub = self.create_publisher(command_message_class(p.cmd_type), 'cmd',
                                               qos_profile(p.qos['cmd']))
+        # the cmd's bytes straight to rclpy's C++ publish (ros/direct.py says why that is safe)
+        self._publish_bytes = raw_publisher(self._cmd_pub)
         self._events_pub = self.create_publisher(String, 'supervisor_events',
                                                  qos_profile(p.qos['events']))
         self._state_stamped = p.state_type in ('odometry', 'pose_stamped')
         self._nominal_stamped = p.nominal_type == 'twist_stamped'
         # Nominal first: when both are ready in one wait, the executor takes them in creation
         # order, so a state is paired with the nominal that was sent with it.
-        self.create_subscription(command_message_class(p.nominal_type), 'nominal_cmd',
-                                 self._on_nominal_raw if raw_nominal else self._on_nominal,
-                                 qos_profile(p.qos['nominal']), raw=raw_nominal)
-        self.create_subscription(state_message_class(p.state_type), 'state',
-                                 self._on_state_raw if raw_state else self._on_state,
-                                 qos_profile(p.qos['state']), raw=raw_state)
+        for sub in (self.create_subscription(
+                command_message_class(p.nominal_type), 'nominal_cmd',
+                self._on_nominal_raw if raw_nominal else self._on_nominal,
+                qos_profile(p.qos['nominal']), raw=raw_nominal),
+                self.create_subscription(
+                state_message_class(p.state_type), 'state',
+                self._on_state_raw if raw_state else self._on_state,
+                qos_profile(p.qos['state']), raw=raw_state)):
+            direct_dispatch(sub)  # the executor's per-message reads: plain attributes
         services.create(self)  # ~/save_model, ~/enable, ~/learn
         make_timer = self.create_timer if timers is None else timers.for_robot(self)
         self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
@@ -319,7 +325,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         encoder = self.encoder
         if command is self._sent[0] and encoder is self._sent[1]:
             # the arbiter's safe-state shortcut repeats its command: the same bytes again
-            self._cmd_pub.publish(self._sent[2])
+            self._publish_bytes(self._sent[2])
             return
         try:
             msg = (_serialized if self._raw_cmd else _message)(encoder, command)
@@ -341,6 +347,9 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
 
     def publish_cmd(self, msg: Any) -> None:
         """Publish one command message or its CDR bytes (stamped output gets the node clock)."""
+        if type(msg) is bytes:
+            self._publish_bytes(msg)
+            return
         if self.encoder.stamped:
             msg.header.stamp = self.get_clock().now().to_msg()
         self._cmd_pub.publish(msg)

@@ -1,0 +1,97 @@
+"""Per-message shortcuts through rclpy's Python wrappers, for the control loop's two hot calls.
+
+At control rate a fleet process publishes thousands of cmds and takes as many states a second,
+and part of each costs Python wrappers around a C++ call that decide nothing for us:
+
+* ``Publisher.publish(bytes)`` enters the publisher handle's context manager, tests the
+  argument against the message class and then bytes, and calls the C++ ``publish_raw``: about
+  1.9 us of a 3.5 us publish here (``selfstab bench fleet-calls``, ``publish`` against ``publish
+  raw``). :func:`raw_publisher` returns the C++ call itself.
+* The EventsExecutor reads, for every message it hands over, the subscription's ``handle`` and
+  ``callback`` (Python properties) and ``CallbackType.MessageOnly.value`` (an enum lookup):
+  about 0.9 us a message. :func:`direct_dispatch` turns them into plain attributes.
+
+Both fall back to the plain rclpy objects when this rclpy does not look as expected (another
+version with other internals), so they can cost a shortcut, never a message: tests check that
+the shortcuts are taken with the pinned rclpy and that messages still flow.
+
+Why skipping the handle's context manager is safe here: it holds a publisher against being
+destroyed by another thread while it publishes. The supervisor's executors are single-threaded
+(``make_executor``), so a node's publisher is destroyed in the thread that would publish, never
+during a publish; and a publish on a destroyed publisher raises (rcl checks the pointer, tested),
+which the spin loop answers as any escaped exception.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from types import SimpleNamespace
+from typing import Any
+
+__all__ = ['direct_dispatch', 'raw_publisher']
+
+
+def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
+    """Return a function publishing CDR bytes on ``publisher``: its C++ ``publish_raw`` if found.
+
+    Falls back to ``publisher.publish`` (which takes bytes too) on an rclpy whose publisher
+    keeps its handle elsewhere.
+    """
+    handle = getattr(publisher, '_Publisher__publisher', None)
+    publish_raw = getattr(handle, 'publish_raw', None)
+    if handle is None or handle is not getattr(publisher, 'handle', None) or not callable(
+            publish_raw):
+        return publisher.publish  # type: ignore[no-any-return]
+    return publish_raw  # type: ignore[no-any-return]
+
+
+def _subscription_class() -> type | None:
+    """The plain-attribute subclass of rclpy's Subscription (None: rclpy not importable)."""
+    global _DIRECT
+    if _DIRECT is None:
+        from rclpy.subscription import Subscription
+
+        kinds = Subscription.CallbackType
+
+        class DirectSubscription(Subscription):
+            """A Subscription whose per-message attributes are plain values, not properties.
+
+            ``handle`` and ``callback`` shadow the base class's properties with class
+            attributes, so the instance's own values are read from its ``__dict__``;
+            ``CallbackType`` gives the executor the same enum values as plain ints. Nothing
+            else changes: ``_callback_type`` stays the real enum member (rclpy's Python
+            executors compare it by identity), and the callback is never reassigned.
+            """
+
+            handle: Any = None
+            callback: Any = None
+            CallbackType: Any = SimpleNamespace(**{  # noqa: N815 -- the name rclpy reads
+                kind.name: SimpleNamespace(value=kind.value) for kind in kinds})
+
+        _DIRECT = DirectSubscription
+    return _DIRECT
+
+
+_DIRECT: type | None = None
+
+
+def direct_dispatch(subscription: Any) -> bool:
+    """Make ``subscription``'s per-message attributes plain; return whether it was done.
+
+    Done only to an rclpy ``Subscription`` with the internals this was written against (its
+    handle in ``_Subscription__subscription``, a one-argument callback in ``_callback``);
+    anything else is left as it is.
+    """
+    from rclpy.subscription import Subscription
+    cls = _subscription_class()
+    if type(subscription) is not Subscription or cls is None:
+        return type(subscription) is cls
+    state = vars(subscription)
+    handle = state.get('_Subscription__subscription')
+    callback = state.get('_callback')
+    if (handle is None or callback is None or subscription.handle is not handle
+            or state.get('_callback_type') is not Subscription.CallbackType.MessageOnly):
+        return False
+    subscription.__class__ = cls
+    state['handle'] = handle
+    state['callback'] = callback
+    return True
