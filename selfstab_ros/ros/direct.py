@@ -8,8 +8,9 @@ and part of each costs Python wrappers around a C++ call that decide nothing for
   1.9 us of a 3.5 us publish here (``selfstab bench fleet-calls``, ``publish`` against ``publish
   raw``). :func:`raw_publisher` returns the C++ call itself.
 * The EventsExecutor reads, for every message it hands over, the subscription's ``handle`` and
-  ``callback`` (Python properties) and ``CallbackType.MessageOnly.value`` (an enum lookup):
-  about 0.9 us a message. :func:`direct_dispatch` turns them into plain attributes.
+  ``callback`` (Python properties), ``_callback_type.value`` and
+  ``CallbackType.MessageOnly.value`` (enum lookups, Python code in 3.11): about 1.2 us a
+  message. :func:`direct_dispatch` turns them into plain attributes.
 
 Both fall back to the plain rclpy objects when this rclpy does not look as expected (another
 version with other internals), so they can cost a shortcut, never a message: tests check that
@@ -23,6 +24,7 @@ which the spin loop answers as any escaped exception.
 """
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from types import SimpleNamespace
 from typing import Any
@@ -57,9 +59,8 @@ def _subscription_class() -> type | None:
 
             ``handle`` and ``callback`` shadow the base class's properties with class
             attributes, so the instance's own values are read from its ``__dict__``;
-            ``CallbackType`` gives the executor the same enum values as plain ints. Nothing
-            else changes: ``_callback_type`` stays the real enum member (rclpy's Python
-            executors compare it by identity), and the callback is never reassigned.
+            ``CallbackType`` gives the executor the same enum values as plain ints. The
+            callback is never reassigned.
             """
 
             handle: Any = None
@@ -74,12 +75,29 @@ def _subscription_class() -> type | None:
 _DIRECT: type | None = None
 
 
+def _takes_info_too(callback: Any) -> bool:
+    """Whether ``callback`` can be called with the message and its info as well as without."""
+    try:
+        signature = inspect.signature(callback)
+        signature.bind(object())
+        signature.bind(object(), object())
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
 def direct_dispatch(subscription: Any) -> bool:
     """Make ``subscription``'s per-message attributes plain; return whether it was done.
 
     Done only to an rclpy ``Subscription`` with the internals this was written against (its
     handle in ``_Subscription__subscription``, a one-argument callback in ``_callback``);
     anything else is left as it is.
+
+    ``_callback_type`` stays the real enum member unless the callback also takes a second,
+    optional argument: rclpy's Python executors compare it by identity and, when it is not
+    ``MessageOnly``, call the callback with the message and its info. The supervisor's state
+    and nominal callbacks take that optional argument, so both executors call them right and
+    the EventsExecutor reads a plain ``value``.
     """
     from rclpy.subscription import Subscription
     cls = _subscription_class()
@@ -94,4 +112,6 @@ def direct_dispatch(subscription: Any) -> bool:
     subscription.__class__ = cls
     state['handle'] = handle
     state['callback'] = callback
+    if _takes_info_too(callback):
+        state['_callback_type'] = cls.CallbackType.MessageOnly
     return True

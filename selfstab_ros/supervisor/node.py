@@ -130,7 +130,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
                 state_message_class(p.state_type), 'state',
                 self._on_state_raw if raw_state else self._on_state,
                 qos_profile(p.qos['state']), raw=raw_state)):
-            direct_dispatch(sub)  # the executor's per-message reads: plain attributes
+            direct_dispatch(sub)  # plain per-message reads; the callbacks take an optional info
         services.create(self)  # ~/save_model, ~/enable, ~/learn
         make_timer = self.create_timer if timers is None else timers.for_robot(self)
         self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
@@ -257,7 +257,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
     def _clock_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
 
-    def _on_state(self, msg: Any) -> None:
+    def _on_state(self, msg: Any, _info: Any = None) -> None:
         now = time.monotonic_ns()
         sup = self.supervision
         if sup is None:
@@ -273,7 +273,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._publish(self.arbiter.on_state(now, state, error=error, stamp_ns=stamp,
                                             clock_ns=self._clock_ns() if stamp else None))
 
-    def _on_state_raw(self, buf: bytes) -> None:
+    def _on_state_raw(self, buf: bytes, _info: Any = None) -> None:
         # The fast path of _on_state: the serialized bytes of an unstamped state.
         now = time.monotonic_ns()
         sup = self.supervision
@@ -286,7 +286,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
             error = str(exc)
         self._publish(self.arbiter.on_state(now, state, error=error))
 
-    def _on_nominal_raw(self, buf: bytes) -> None:
+    def _on_nominal_raw(self, buf: bytes, _info: Any = None) -> None:
         # The fast path of _on_nominal: the serialized bytes of an unstamped command.
         now = time.monotonic_ns()
         sup = self.supervision
@@ -299,7 +299,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
             error = str(exc)
         self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload))
 
-    def _on_nominal(self, msg: Any) -> None:
+    def _on_nominal(self, msg: Any, _info: Any = None) -> None:
         now = time.monotonic_ns()
         sup = self.supervision
         if sup is None:

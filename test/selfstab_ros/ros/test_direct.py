@@ -51,11 +51,23 @@ def test_direct_subscriptions_and_raw_publisher_deliver_every_message_once(conte
     try:
         raw_got: list[bytes] = []
         msg_got: list[int] = []
+        either_got: list[tuple[int, bool]] = []
+
+        def either(msg, info=None):  # a callback taking the message info or not
+            either_got.append((msg.data, info is None))
+
         raw_sub = node.create_subscription(Int32, 'direct', raw_got.append, 100, raw=True)
         msg_sub = node.create_subscription(Int32, 'direct', lambda m: msg_got.append(m.data),
                                            100)
+        either_sub = node.create_subscription(Int32, 'direct', either, 100)
         assert direct_dispatch(raw_sub) and direct_dispatch(msg_sub)
+        assert direct_dispatch(either_sub)
         assert direct_dispatch(raw_sub)  # again: it is already direct
+        # a one-argument callback keeps the real enum (Python executors compare it by
+        # identity); one that takes the info too gets the plain value
+        assert msg_sub._callback_type is Subscription.CallbackType.MessageOnly
+        assert either_sub._callback_type is not Subscription.CallbackType.MessageOnly
+        assert either_sub._callback_type.value == Subscription.CallbackType.MessageOnly.value
         assert type(raw_sub) is not Subscription and isinstance(raw_sub, Subscription)
         # the executor's per-message reads are plain attributes now
         assert 'handle' in vars(raw_sub) and 'callback' in vars(raw_sub)
@@ -68,14 +80,18 @@ def test_direct_subscriptions_and_raw_publisher_deliver_every_message_once(conte
         publish = raw_publisher(pub)
         assert publish == pub.handle.publish_raw  # the C++ call, not the Python wrapper
         executor.add_node(node)
-        spin_until(executor, lambda: pub.get_subscription_count() == 2)
+        spin_until(executor, lambda: pub.get_subscription_count() == 3)
         sent = [serialize_message(Int32(data=i)) for i in range(20)]
         for buf in sent:
             publish(buf)
-        spin_until(executor, lambda: len(raw_got) >= 20 and len(msg_got) >= 20)
+        spin_until(executor, lambda: len(raw_got) >= 20 and len(msg_got) >= 20
+                   and len(either_got) >= 20)
         executor.spin_once(timeout_sec=0.2)  # nothing more comes
         assert raw_got == sent
         assert msg_got == list(range(20))
+        # the EventsExecutor reads the plain value and passes the message alone; rclpy's
+        # Python executor sees no MessageOnly member and passes the info too
+        assert either_got == [(i, kind == 'events') for i in range(20)]
     finally:
         executor.shutdown()
         node.destroy_node()
@@ -130,16 +146,18 @@ def test_the_supervisors_hot_topics_take_the_shortcuts(context, tmp_path):
                 sub = topics[f'/direct_{fast_path}/{name}']
                 assert type(sub) is not Subscription, name
                 assert sub.raw == (fast_path == 'auto')
+                assert sub._callback_type is not Subscription.CallbackType.MessageOnly
             assert node._publish_bytes == node._cmd_pub.handle.publish_raw
         finally:
             node.destroy_node()
 
 
-def test_a_supervisor_answers_over_dds_with_the_shortcuts(context, tmp_path):
+@pytest.mark.parametrize('kind', ['events', 'single_threaded'])
+def test_a_supervisor_answers_over_dds_with_the_shortcuts(context, tmp_path, kind):
     """One safe state after a nominal: the cmd is the nominal, through both shortcuts."""
     model = maze_like_model(tmp_path / 'grid.npz')
     args = ['--ros-args', '--params-file', str(ROOT / 'config' / 'supervisor_grid.yaml')]
-    executor = make_executor('events', context=context)
+    executor = make_executor(kind, context=context)
     sup = SupervisorNode(namespace='/direct_dds', context=context, cli_args=args,
                          parameter_overrides=[Parameter('model_path', value=str(model)),
                                               Parameter('trigger', value='state')])
