@@ -59,8 +59,8 @@ def _subscription_class() -> type | None:
 
             ``handle`` and ``callback`` shadow the base class's properties with class
             attributes, so the instance's own values are read from its ``__dict__``;
-            ``CallbackType`` gives the executor the same enum values as plain ints. The
-            callback is never reassigned.
+            ``CallbackType`` gives the executor the same enum values as plain attributes
+            (``.value`` without the enum's property). The callback is never reassigned.
             """
 
             handle: Any = None
@@ -90,8 +90,8 @@ def direct_dispatch(subscription: Any) -> bool:
     """Make ``subscription``'s per-message attributes plain; return whether it was done.
 
     Done only to an rclpy ``Subscription`` with the internals this was written against (its
-    handle in ``_Subscription__subscription``, a one-argument callback in ``_callback``);
-    anything else is left as it is.
+    handle in ``_Subscription__subscription``, its callback in ``_callback``, a
+    ``MessageOnly`` callback type); anything else is left as it is.
 
     ``_callback_type`` stays the real enum member unless the callback also takes a second,
     optional argument: rclpy's Python executors compare it by identity and, when it is not
