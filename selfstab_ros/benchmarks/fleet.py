@@ -56,6 +56,8 @@ from typing import Any
 
 import numpy as np
 
+from selfstab_ros.benchmarks import reference_loop_us
+
 DEPTH = 1000  # state and cmd queues: a stall delays messages rather than dropping them
 PERIOD_LIMIT_MS = 20.0
 LATE_PUBLISH_NS = 2_000_000
@@ -628,14 +630,19 @@ class Report:
     load: tuple[float, float, float]
     cores: int | None
     took_s: float
+    #: the host's speed at the start and the end of the run (``reference_loop_us``)
+    reference_us: tuple[float, float] = (math.nan, math.nan)
 
     def to_text(self) -> str:
         """Return the conditions of the run, then the table of the points."""
         load = self.load
+        start, end = self.reference_us
         return (f'\n{self.rate:g} Hz per robot, {self.seconds:g} s per point, ROS_DOMAIN_ID '
                 f'{self.domain_id}, discovery LOCALHOST; load average at the end '
                 f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {self.cores} cores; the run took '
-                f'{self.took_s:.0f} s\n' + table(self.points))
+                f'{self.took_s:.0f} s; host speed: a reference Python loop (sum(range(1000))) '
+                f'took {start:.1f} us at the start, {end:.1f} us at the end (figures from a '
+                'slower host scale with it)\n' + table(self.points))
 
 
 def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
@@ -649,6 +656,7 @@ def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
     from selfstab_ros.testing import maze_like_model
     points: list[Point] = []
     started = time.monotonic()
+    reference_start = reference_loop_us()
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         model = maze_like_model(tmp / 'grid.npz')
@@ -676,7 +684,8 @@ def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
                 if options.profile_dir and mode in PROFILED and profile.is_file():
                     say(profile_summary(profile))
     return Report(tuple(points), options.rate, options.seconds, os.environ['ROS_DOMAIN_ID'],
-                  os.getloadavg(), os.cpu_count(), time.monotonic() - started)
+                  os.getloadavg(), os.cpu_count(), time.monotonic() - started,
+                  (reference_start, reference_loop_us()))
 
 
 def _child(spec: dict[str, Any]) -> int:

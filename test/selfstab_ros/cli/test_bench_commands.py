@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 
 import pytest
 
@@ -78,6 +79,10 @@ def test_bench_fleet_relay_mode_answers_every_state_and_writes_csv(tmp_path, cap
     out = capsys.readouterr().out
     (row,) = _rows(out, 'relay | 1 |')
     assert row[12] == '50/50', out
+    # the host's speed beside the figures: a measured, positive reference time, twice
+    speeds = re.search(r'sum\(range\(1000\)\)\) took ([0-9.]+) us at the start, ([0-9.]+) us', out)
+    assert speeds is not None, out
+    assert all(float(v) > 0 for v in speeds.groups())
     (point,) = fleet.read_csv(path)
     assert point.mode == 'relay' and point.answered == 50 and not math.isnan(point.p50_ms)
 
