@@ -20,7 +20,10 @@ Why skipping the handle's context manager is safe here: it holds a publisher aga
 destroyed by another thread while it publishes. The supervisor's executors are single-threaded
 (``make_executor``), so a node's publisher is destroyed in the thread that would publish, never
 during a publish; and a publish on a destroyed publisher raises (rcl checks the pointer, tested),
-which the spin loop answers as any escaped exception.
+which the spin loop answers as any escaped exception. Whoever spins a supervisor in an executor
+of their own with several threads (rclpy's ``MultiThreadedExecutor``) must remove it from the
+executor before destroying it: a destroy racing a publish in another thread is what the
+guard would have deferred.
 """
 from __future__ import annotations
 
