@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -11,6 +12,17 @@ from selfstab_ros.core import SelfStabError, StabilizerConfig
 from selfstab_ros.recording import replay as tool
 from selfstab_ros.recording.bag import Log, open_log
 from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
+
+
+def _seconds(text: str) -> float:
+    """A finite, non-negative number of seconds (argparse answers anything else with exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number of seconds: {text!r}') from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f'must be finite and >= 0 seconds, got {text!r}')
+    return value
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -59,6 +71,10 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument('--max-nudges', type=int, default=0)
     w.add_argument('--stop-command', type=float, default=-1.0,
                    help="the supervisor's stop command value (grid -1, lander 0)")
+    w.add_argument('--order-window', type=_seconds, default=0.01, metavar='S',
+                   help='inputs logged less than S seconds before or after a recorded cmd may '
+                   'have reached the node in another order: those orders are tried (default '
+                   '0.01; wider for a node that lagged its recorder)')
     w.add_argument('--png', help='write the timeline PNG here (default FILE.whatif.png)')
     w.add_argument('--no-png', action='store_true', help='do not write the PNG')
     w.add_argument('--json', action='store_true', help='print the report as JSON')
@@ -113,7 +129,7 @@ def _what_if(a: argparse.Namespace) -> int:
                                     exit_hysteresis=a.exit_hysteresis,
                                     max_nudges=a.max_nudges),
         stop_command=a.stop_command, params_file=a.params_file, node_name=a.node_name,
-        allow_damaged=a.allow_damaged)
+        order_window=a.order_window, allow_damaged=a.allow_damaged)
     png = None if a.no_png else (a.png or str(Path(a.file).with_suffix('.whatif.png')))
     result = run_what_if(a.file, a.what_if or None, cfg, png=png)
     if a.json:

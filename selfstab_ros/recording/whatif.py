@@ -125,6 +125,7 @@ class WhatIfResult:
     matched_cmds: int = 0
     disagreements: list[Disagreement] = field(default_factory=list)
     reordered_cmds: int = 0  # cmds reproduced only with inputs in another order than logged
+    order_window: float = 0.01  # the seconds around a cmd within which other orders were tried
     learned_model: SafetyModel | None = None  # with learning on: the model as learned here
     learned: int = 0
 
@@ -163,6 +164,7 @@ class WhatIfResult:
             if self.recorded_cmds else None,
             'disagreements': len(self.disagreements),
             'reordered_cmds': self.reordered_cmds,
+            'order_window_s': self.order_window,
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -206,7 +208,8 @@ class WhatIfResult:
             lines.append(f'  recorded cmd stream: {self.matched_cmds} of {self.recorded_cmds} '
                          f'reproduced ({_pct(cmp_["cmd_stream_agreement"])}); '
                          f'{len(self.disagreements)} disagreements; {self.reordered_cmds} '
-                         'matched with inputs taken in another order than logged')
+                         'matched with inputs taken in another order than logged (within '
+                         f'{1e3 * self.order_window:g} ms)')
             for x in self.disagreements[:20]:
                 lines.append(f'    t={x.time:.3f} s: recorded {x.recorded!r}, what-if '
                              f'{x.what_if!r} ({x.reason})')
@@ -345,10 +348,14 @@ def run_what_if(path: str | os.PathLike[str],
         RecordingError: the file cannot be read (not MCAP: CorruptRecordingError).
         ModelFormatError: the model file is bad.
         ConfigError: the state topic is missing or cannot be decoded, its fields do
-            not match the model's dimension, or the parameter file does not fit.
+            not match the model's dimension, or the parameter file does not fit, or
+            ``order_window`` is negative or not finite.
 
     """
     cfg = config or WhatIfConfig()
+    if not (math.isfinite(cfg.order_window) and cfg.order_window >= 0):
+        raise ConfigError(f'order_window must be finite and >= 0 seconds, got '
+                          f'{cfg.order_window!r}')
     rec = _open_log(path)
     if getattr(rec.report, 'damaged', False) and not cfg.allow_damaged:
         raise ConfigError(f'{path} is damaged ({"; ".join(rec.report.warnings[:3])}); '
@@ -628,6 +635,7 @@ def run_what_if(path: str | os.PathLike[str],
                          'mean_time': _summary(recorded_times)},
         invalid_states=invalid, warnings=list(warnings), recorded_cmds=recorded_cmds,
         matched_cmds=matched, disagreements=disagreements, reordered_cmds=reordered,
+        order_window=cfg.order_window,
         learned_model=arbiter.stabilizer.model if arbiter.learning and arbiter.stabilizer
         else None, learned=arbiter.learned)
     if png is not None:

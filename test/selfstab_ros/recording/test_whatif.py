@@ -60,6 +60,24 @@ def test_what_if_other_settings_differ_and_cli_json(grid: tuple, tmp_path: Path,
     assert png_size(tmp_path / 'p.png') == (1100, 800)
 
 
+def test_the_order_window_is_an_option_and_reported(grid: tuple, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    path, model, _ = grid
+    assert replay_main([str(path), '--what-if', str(model), '--order-window', '0.05',
+                        '--json', '--no-png']) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report['comparison']['order_window_s'] == 0.05
+    assert replay_main([str(path), '--what-if', str(model), '--no-png']) == 0
+    assert 'another order than logged (within 10 ms)' in capsys.readouterr().out
+    for bad in ('-0.01', 'nan', 'inf', 'soon'):
+        with pytest.raises(SystemExit) as exited:
+            replay_main([str(path), '--what-if', str(model), '--order-window', bad])
+        assert exited.value.code == 2
+        assert 'order-window' in capsys.readouterr().err
+    with pytest.raises(ConfigError, match='order_window must be finite and >= 0'):
+        run_what_if(path, model, WhatIfConfig(order_window=-1.0))
+
+
 def test_what_if_on_truncated_recording(grid: tuple, tmp_path: Path) -> None:
     path, model, _ = grid
     data = path.read_bytes()
