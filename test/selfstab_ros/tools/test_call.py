@@ -1,5 +1,6 @@
 """``selfstab call`` against a real supervisor process over DDS (loopback, the test's domain)."""
 import importlib.util
+import time
 
 import pytest
 
@@ -29,8 +30,18 @@ def supervisor(tmp_path):
 
 def test_calls_against_a_running_supervisor(supervisor, capsys):
     node = ['--node', '/robot1/supervisor', '--timeout', '20']
-    assert main([*node, 'lifecycle', 'get']) == 0
-    assert 'state: active' in capsys.readouterr().out
+    # The node's services answer from its first spin, and its autostart (configure, activate)
+    # is a callback like theirs: on a slow host a first get can come before it (seen once:
+    # 'unconfigured'). So ask until it is active, for at most 20 s.
+    deadline = time.monotonic() + 20
+    while True:
+        assert main([*node, 'lifecycle', 'get']) == 0
+        out = capsys.readouterr().out
+        if 'state: active' in out or time.monotonic() > deadline:
+            break
+        assert 'state: unconfigured' in out or 'state: inactive' in out, out
+        time.sleep(0.2)
+    assert 'state: active' in out
     assert main([*node, 'enable', 'false']) == 0
     assert capsys.readouterr().out.strip() == 'enabled = False'
     assert main([*node, 'learn', 'true']) == 0
