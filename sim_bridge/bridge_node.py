@@ -81,6 +81,9 @@ class SimBridgeNode(Node):
         self._episode_seq = 0
         self._started = False
         self._ready_since: float | None = None
+        self._last_cmd_mono: float | None = None  # the last command before the first state
+        self._start_pending = False  # lockstep: the first state goes out on the next command
+        self.started_on_cmd = False
         self.finished = False
         self._awaiting = False
         self._published_ns = 0
@@ -209,8 +212,17 @@ class SimBridgeNode(Node):
             if self._ready_since is None and self._ready():
                 self._ready_since = now
             if self._ready_since is not None and now - self._ready_since >= p.start_delay:
-                self._started = True
-                self._publish(self.session.start())
+                # A supervisor publishes its stop until it has a state. A stop sent after the
+                # first state but before the supervisor took it would step the world as its
+                # answer, and every later command would answer the state before its own. So
+                # while stops come, the first state follows one at once, a period before the
+                # next.
+                waited = now - self._ready_since - p.start_delay
+                flowing = (self._last_cmd_mono is not None
+                           and now - self._last_cmd_mono < p.start_on_cmd)
+                self._start_pending = p.lockstep and flowing and waited < p.start_on_cmd
+                if not self._start_pending:
+                    self._begin()
             return
         if self.params.lockstep:
             waited = time.monotonic() - self._published_mono
@@ -228,8 +240,20 @@ class SimBridgeNode(Node):
         self._latest_cmd = None
         self._step(cmd)
 
+    def _begin(self) -> None:
+        self.started_on_cmd = self._start_pending  # the first state followed a command
+        self._started = True
+        self._start_pending = False
+        self._publish(self.session.start())
+
     def _on_cmd(self, msg: Int32, info: Any) -> None:
         if self.session is None:
+            return
+        if not self._started and self.params.lockstep:  # before the first state: stale
+            self._last_cmd_mono = time.monotonic()
+            self.discarded += 1
+            if self._start_pending:
+                self._begin()
             return
         if not self.params.lockstep:
             self._latest_cmd = int(msg.data)

@@ -51,6 +51,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'subscribers and cmd a publisher', True, 0, 100),
     ParamSpec('start_delay', 0.5, 'then wait this long (s) more, so every node has matched '
               'every topic', True, 0.0, 60.0),
+    ParamSpec('start_on_cmd', 1.0, 'lockstep: when commands already come before the first '
+              'state (a supervisor stopping the robot until it has a state), publish the first '
+              'state right after one, waiting at most this long (s); 0: on the timer', True,
+              0.0, 60.0),
     ParamSpec('perturb_at_step', 0, 'also perturb every episode after this step, as the '
               'demand_* parameters say; 0: never', low=0, high=_BIG),
     ParamSpec('demand_direction', -1, 'maze ~/perturb: direction N S E W = 0..3; -1 random',
@@ -82,6 +86,7 @@ class BridgeParams:
     cmd_timeout: float
     wait_for_subscribers: int
     start_delay: float
+    start_on_cmd: float
     perturb_at_step: int
     demand_direction: int
     demand_cells: int

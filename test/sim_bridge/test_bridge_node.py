@@ -102,6 +102,46 @@ def test_commands_before_the_state_are_discarded(graph):
     assert len(stack.states) == 2 and b.steps == 1 and b.discarded == 1  # both were taken
 
 
+class Stopper(Node):
+    """Plays a supervisor before its first state: the stop command at 10 Hz, then answers."""
+
+    def __init__(self, context) -> None:
+        super().__init__('stopper', context=context)
+        self.pub = self.create_publisher(Int32, 'cmd', 10)
+        self.sent: list[float] = []
+        self.first_state: float | None = None
+        self.create_subscription(Float64MultiArray, 'state', self._on_state, 100)
+        self.timer = self.create_timer(0.1, self._stop)
+
+    def _stop(self) -> None:
+        self.sent.append(time.monotonic())
+        self.pub.publish(Int32(data=STAY))
+
+    def _on_state(self, msg) -> None:
+        if self.first_state is None:
+            self.first_state = time.monotonic()
+            self.timer.cancel()
+        self.pub.publish(Int32(data=STAY))
+
+
+def test_the_first_state_follows_a_stop_when_stops_come_before_it(graph):
+    """A supervisor's stop sent just after the first state must not be taken as its answer."""
+    b = bridge(graph, world='maze', perturb_prob=0.0, start_delay=0.3)
+    stopper = graph.ros.add(Stopper(graph.ros.context))
+    graph.spin_until(lambda: b.steps >= 3, what='three steps')
+    assert b.started_on_cmd and b.discarded >= 1
+    # the first state left right after a stop came in, so well before the next stop is due
+    last_stop = max(t for t in stopper.sent if t <= stopper.first_state)
+    assert stopper.first_state - last_stop < 0.05, stopper.first_state - last_stop
+
+
+def test_without_commands_before_it_the_first_state_goes_out_on_the_timer(graph):
+    b = bridge(graph, world='maze', perturb_prob=0.0)
+    graph.ros.add(Stack(graph.ros.context))
+    graph.spin_until(lambda: b.steps >= 1, what='a step')
+    assert not b.started_on_cmd
+
+
 def test_lockstep_republishes_when_no_command_comes(graph):
     b = bridge(graph, world='maze', cmd_timeout=0.2)
     stack = graph.ros.add(Stack(graph.ros.context, answer=False))
