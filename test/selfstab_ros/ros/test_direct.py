@@ -176,8 +176,12 @@ def test_a_supervisor_answers_over_dds_with_the_shortcuts(context, tmp_path, kin
         spin_until(executor, lambda: sup.arbiter.nominal_ns is not None)
         for _ in range(5):  # the first is decided by the whole rule, the rest repeated
             state.publish(Float64MultiArray(data=[8.0, 8.0]))
-        spin_until(executor, lambda: len(cmds) >= 5)
-        assert cmds[-5:] == [2] * 5
+        spin_until(executor, lambda: cmds.count(2) >= 5)
+        executor.spin_once(timeout_sec=0.2)  # nothing more comes
+        # until it takes its first state the watchdog sends the stop (-1), also after the
+        # states went out; then one cmd per state
+        first = cmds.index(2)
+        assert set(cmds[:first]) <= {-1} and cmds[first:] == [2] * 5, cmds
     finally:
         executor.shutdown()
         robot.destroy_node()
