@@ -641,8 +641,9 @@ class Report:
                 f'{self.domain_id}, discovery LOCALHOST; load average at the end '
                 f'{load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {self.cores} cores; the run took '
                 f'{self.took_s:.0f} s; host speed: a reference Python loop (sum(range(1000))) '
-                f'took {start:.1f} us at the start, {end:.1f} us at the end (figures from a '
-                'slower host scale with it)\n' + table(self.points))
+                f'took {start:.1f} us at the start, {end:.1f} us at the end (a slow core shows '
+                'there, a contended host may not: compare days by relay_raw)\n'
+                + table(self.points))
 
 
 def run(options: Options, echo: Callable[[str], None] | None = None) -> Report:
