@@ -13,7 +13,7 @@ def reference_loop_us(repeats: int = 5, number: int = 2000) -> float:
     print it beside their figures, so a run on a slow core shows as one. It shows only the
     core's speed for plain Python. A host slowed by memory, caches or the hypervisor's
     scheduling can keep it unchanged: session 8 measured 30.6 us on a morning when a raw
-    relay cost 1.6x its earlier figure.
+    relay cost about 1.7x its earlier figure.
     """
     best = min(timeit.repeat('sum(range(1000))', number=number, repeat=repeats))
     return best / number * 1e6
