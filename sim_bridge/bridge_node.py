@@ -42,6 +42,7 @@ from sim_bridge.bridge_params import (  # noqa: F401 -- re-exported: the node's 
     make_world,
 )
 from sim_bridge.session import Session, SessionParams, Tick, to_json
+from sim_bridge.start_gate import StartGate
 from sim_bridge.worlds.bullet import direct_client
 
 
@@ -79,11 +80,7 @@ class SimBridgeNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._pert_seq = 0
         self._episode_seq = 0
-        self._started = False
-        self._ready_since: float | None = None
-        self._last_cmd_mono: float | None = None  # the last command before the first state
-        self._start_pending = False  # lockstep: the first state goes out on the next command
-        self.started_on_cmd = False
+        self._gate = StartGate(p.start_delay, p.start_on_cmd, p.lockstep)
         self.finished = False
         self._awaiting = False
         self._published_ns = 0
@@ -195,7 +192,6 @@ class SimBridgeNode(Node):
     # --- callbacks -------------------------------------------------------------------------
 
     def _on_timer(self) -> None:
-        p = self.params
         if self.finished:
             return
         if self.session is None:
@@ -207,22 +203,9 @@ class SimBridgeNode(Node):
                 self.finished = True  # nothing to step: stay idle, say why once
                 self.get_logger().error(f'cannot configure: {exc}')
                 return
-        if not self._started:
-            now = time.monotonic()
-            if self._ready_since is None and self._ready():
-                self._ready_since = now
-            if self._ready_since is not None and now - self._ready_since >= p.start_delay:
-                # A supervisor publishes its stop until it has a state. A stop sent after the
-                # first state but before the supervisor took it would step the world as its
-                # answer, and every later command would answer the state before its own. So
-                # while stops come, the first state follows one at once, a period before the
-                # next.
-                waited = now - self._ready_since - p.start_delay
-                flowing = (self._last_cmd_mono is not None
-                           and now - self._last_cmd_mono < p.start_on_cmd)
-                self._start_pending = p.lockstep and flowing and waited < p.start_on_cmd
-                if not self._start_pending:
-                    self._begin()
+        if not self._gate.started:  # the first state: after a command, while they come
+            if self._gate.on_timer(time.monotonic(), self._ready()):
+                self._publish(self.session.start())
             return
         if self.params.lockstep:
             waited = time.monotonic() - self._published_mono
@@ -240,20 +223,18 @@ class SimBridgeNode(Node):
         self._latest_cmd = None
         self._step(cmd)
 
-    def _begin(self) -> None:
-        self.started_on_cmd = self._start_pending  # the first state followed a command
-        self._started = True
-        self._start_pending = False
-        self._publish(self.session.start())
+    @property
+    def started_on_cmd(self) -> bool:
+        """Whether the first state followed a command (``start_on_cmd``; start_gate.py)."""
+        return self._gate.started_on_cmd
 
     def _on_cmd(self, msg: Int32, info: Any) -> None:
         if self.session is None:
             return
-        if not self._started and self.params.lockstep:  # before the first state: stale
-            self._last_cmd_mono = time.monotonic()
+        if not self._gate.started and self.params.lockstep:  # before the first state: stale
             self.discarded += 1
-            if self._start_pending:
-                self._begin()
+            if self._gate.on_cmd(time.monotonic()):
+                self._publish(self.session.start())
             return
         if not self.params.lockstep:
             self._latest_cmd = int(msg.data)
@@ -279,7 +260,7 @@ class SimBridgeNode(Node):
         return response
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
-        if self.session is None or not self._started or self.finished:
+        if self.session is None or not self._gate.started or self.finished:
             response.success = False
             response.message = 'not running'
             return response

@@ -40,6 +40,7 @@ from selfstab_ros.ros.params import (
     read_qos,
 )
 from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
+from sim_bridge.start_gate import StartGate
 
 _BIG = 10**9
 #: The base's topics with configurable QoS (``qos.<topic>.*``).
@@ -65,6 +66,10 @@ BASE_PARAMETERS: tuple[ParamSpec, ...] = (
               'cmd_vel a publisher', True, 0, 100),
     ParamSpec('start_delay', 0.3, 'then wait this long (s) so every node matched every topic',
               True, 0.0, 60.0),
+    ParamSpec('start_on_cmd', 1.0, 'lockstep: when commands already come before the first '
+              'odometry (a supervisor stopping the robot until it has a state), publish it '
+              'right after one, waiting at most this long (s); 0: on the timer', True, 0.0,
+              60.0),
     *qos_specs(BASE_QOS),
 )
 #: The driver's topics with configurable QoS.
@@ -101,8 +106,8 @@ class HolonomicBridgeNode(Node):
         self.shoves = 0
         self._shove_requested = False
         self._episode_seq = 0
-        self._started = False
-        self._ready_since: float | None = None
+        self._gate = StartGate(float(p['start_delay']), float(p['start_on_cmd']),
+                               bool(p['lockstep']))
         self._awaiting = False
         self._published_ns = 0
         self._published_mono = 0.0
@@ -159,15 +164,11 @@ class HolonomicBridgeNode(Node):
     def _on_timer(self) -> None:
         if self.finished:
             return
-        if not self._started:
+        if not self._gate.started:  # the first odometry: after a command, while they come
             n = int(self.p['wait_for_subscribers'])
             ready = n == 0 or (self.count_subscribers('odom') >= n
                                and self.count_publishers('cmd_vel') >= 1)
-            now = time.monotonic()
-            if ready and self._ready_since is None:
-                self._ready_since = now
-            if self._ready_since is not None and now - self._ready_since >= self.p['start_delay']:
-                self._started = True
+            if self._gate.on_timer(time.monotonic(), ready):
                 self._publish()
             return
         if self.p['lockstep']:
@@ -187,6 +188,10 @@ class HolonomicBridgeNode(Node):
             return
         if not self.p['lockstep']:
             self._cmd, self._cmd_mono = cmd, time.monotonic()
+            return
+        if not self._gate.started:  # before the first odometry: it answers nothing
+            if self._gate.on_cmd(time.monotonic()):
+                self._publish()
             return
         source = info.get('source_timestamp', 0) if isinstance(info, dict) else 0
         if not self._awaiting or (source and source < self._published_ns):
