@@ -125,7 +125,8 @@ class WhatIfResult:
     matched_cmds: int = 0
     disagreements: list[Disagreement] = field(default_factory=list)
     reordered_cmds: int = 0  # cmds reproduced only with inputs in another order than logged
-    order_window: float = 0.01  # the seconds around a cmd within which other orders were tried
+    #: the seconds around a cmd within which other orders were tried (the config's)
+    order_window: float = WhatIfConfig.order_window
     learned_model: SafetyModel | None = None  # with learning on: the model as learned here
     learned: int = 0
 

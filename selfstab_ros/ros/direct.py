@@ -5,11 +5,11 @@ and part of each costs Python wrappers around a C++ call that decide nothing for
 
 * ``Publisher.publish(bytes)`` enters the publisher handle's context manager, tests the
   argument against the message class and then bytes, and calls the C++ ``publish_raw``: about
-  1.9 us of a 3.5 us publish here (``selfstab bench fleet-calls``, ``publish`` against ``publish
-  raw``). :func:`raw_publisher` returns the C++ call itself.
+  2.4 us of a 4.7 us publish here (``timeit``, one node; docs/fleet.md, session 8).
+  :func:`raw_publisher` returns the C++ call itself.
 * The EventsExecutor reads, for every message it hands over, the subscription's ``handle`` and
   ``callback`` (Python properties), ``_callback_type.value`` and
-  ``CallbackType.MessageOnly.value`` (enum lookups, Python code in 3.11): about 1.2 us a
+  ``CallbackType.MessageOnly.value`` (enum lookups, Python code in 3.11): about 1.0-1.3 us a
   message. :func:`direct_dispatch` turns them into plain attributes.
 
 Both fall back to the plain rclpy objects when this rclpy does not look as expected (another
