@@ -25,24 +25,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run one service call; exit 0 success, 1 refused, 2 no answer or bad argument."""
     parser = argparse.ArgumentParser(prog='selfstab call', description=tool.__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--node', default='/supervisor',
-                        help='fully qualified supervisor node name (default /supervisor)')
-    parser.add_argument('--timeout', type=float, default=5.0,
-                        help='seconds to wait for the service (default 5)')
+    node_help = 'fully qualified supervisor node name (default /supervisor)'
+    timeout_help = 'seconds to wait for the service (default 5)'
+    parser.add_argument('--node', default='/supervisor', help=node_help)
+    parser.add_argument('--timeout', type=float, default=5.0, help=timeout_help)
+    # The same two options after the command too (`call lifecycle get --node /r1/supervisor`):
+    # suppressed defaults, so a value given before the command is kept when none comes after.
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument('--node', default=argparse.SUPPRESS, help=node_help)
+    common.add_argument('--timeout', type=float, default=argparse.SUPPRESS, help=timeout_help)
     sub = parser.add_subparsers(dest='command', required=True)
     run: _Run
-    sub.add_parser('save-model', help='write the model (save_path, else model_path)') \
+    sub.add_parser('save-model', help='write the model (save_path, else model_path)',
+                   parents=[common]) \
         .set_defaults(run=lambda caller, a: tool.save_model(caller, a.node, a.timeout))
     for name, text in (('enable', 'supervise (true) or pass the nominal through (false)'),
                        ('learn', 'learn Omega and Psi online (true) or not (false)')):
-        p = sub.add_parser(name, help=text)
+        p = sub.add_parser(name, help=text, parents=[common])
         p.add_argument('value', type=_bool, help='true or false')
         p.set_defaults(run=_set_bool(name))
     life = sub.add_parser('lifecycle', help='get or change the lifecycle state')
     life_sub = life.add_subparsers(dest='action', required=True)
-    life_sub.add_parser('get', help='print the current state').set_defaults(
+    life_sub.add_parser('get', help='print the current state', parents=[common]).set_defaults(
         run=lambda caller, a: tool.get_state(caller, a.node, a.timeout))
-    p = life_sub.add_parser('set', help='trigger a transition')
+    p = life_sub.add_parser('set', help='trigger a transition', parents=[common])
     p.add_argument('transition', choices=tool.TRANSITIONS)
     p.set_defaults(run=lambda caller, a: tool.change_state(caller, a.node, a.transition,
                                                            a.timeout))

@@ -8,7 +8,9 @@
                                              (configure, activate, deactivate, cleanup, shutdown)
 
 ``--node`` is the supervisor's fully qualified node name: ``/supervisor`` unless it was renamed
-(``__node:=``) or namespaced (``__ns:=/robot1`` gives ``/robot1/supervisor``). The call uses the
+(``__node:=``) or namespaced (``__ns:=/robot1`` gives ``/robot1/supervisor``; a fleet's robot
+``r1`` is ``/r1/supervisor``). ``--node`` and ``--timeout`` go before or after the command
+(``selfstab call lifecycle get --node /r1/supervisor``). The call uses the
 environment's ROS_DOMAIN_ID and discovery range, like any node of the robot's stack. Exit 0 when
 the service answered success, 1 when it answered failure, 2 when it did not answer (no such node,
 timeout) or for a bad argument.

@@ -42,7 +42,7 @@ def test_calls_against_a_running_supervisor(supervisor, capsys):
         assert 'state: unconfigured' in out or 'state: inactive' in out, out
         time.sleep(0.2)
     assert 'state: active' in out
-    assert main([*node, 'enable', 'false']) == 0
+    assert main(['enable', 'false', *node]) == 0  # the options after the command, too
     assert capsys.readouterr().out.strip() == 'enabled = False'
     assert main([*node, 'learn', 'true']) == 0
     assert capsys.readouterr().out.strip() == 'learning = True'
@@ -60,3 +60,15 @@ def test_calls_against_a_running_supervisor(supervisor, capsys):
 def test_no_such_node_exits_2(capsys):
     assert main(['--node', '/nobody', '--timeout', '0.5', 'enable', 'true']) == 2
     assert 'no service /nobody/enable after 0.5 s' in capsys.readouterr().err
+
+
+def test_options_after_the_command(capsys):
+    # As users type them: `selfstab call lifecycle get --node /r1/supervisor`. A value after
+    # the command wins over one before it; one given only before it is kept.
+    assert main(['--node', '/before', '--timeout', '0.5', 'lifecycle', 'get',
+                 '--node', '/after']) == 2
+    assert 'no service /after/get_state after 0.5 s' in capsys.readouterr().err
+    assert main(['enable', '--timeout', '0.3', 'true', '--node', '/nobody']) == 2
+    assert 'no service /nobody/enable after 0.3 s' in capsys.readouterr().err
+    assert main(['--node', '/kept', 'save-model', '--timeout', '0.3']) == 2
+    assert 'no service /kept/save_model after 0.3 s' in capsys.readouterr().err
