@@ -128,6 +128,9 @@ def _nudge(action: int, sigma: int, probability: float, confidence: float,
 #: same operations in the same order as the plain path, so the results are bit-identical.
 SCALAR_VALUES = 16
 
+_add_reduce = np.add.reduce
+_max_reduce = np.maximum.reduce
+
 
 def _row_sum(values: list[float]) -> float:
     """Sum as numpy's ``add.reduce`` sums one contiguous row of up to 128 values.
@@ -178,7 +181,8 @@ class _Geometry:
         self.scalar = self.fast and self.vectors.size <= SCALAR_VALUES
         self.dim = model.dim
         self._buffer = np.empty(self.vectors.shape)
-        self._disallowed: tuple[Any, bool, NDArray[np.intp]] = (None, False, np.empty(0, int))
+        #: (allowed, any allowed, the disallowed indexes: None, one int, or an index array)
+        self._disallowed: tuple[Any, bool, int | NDArray[np.intp] | None] = (None, False, None)
         self._w = None if self.w is None else self.w.tolist()
         self._vectors: list[list[float]] = self.vectors.tolist()
         self._small: list[list[float]] = self.small.tolist()
@@ -227,7 +231,9 @@ class _Geometry:
                                allowed: NDArray[np.bool_]) -> int | None:
         """:meth:`_greedy_sigma_numpy` with a preallocated buffer and cached masks."""
         if self._disallowed[0] is not allowed:
-            self._disallowed = (allowed, bool(allowed.any()), np.flatnonzero(~allowed))
+            off = np.flatnonzero(~allowed)
+            index = None if not len(off) else int(off[0]) if len(off) == 1 else off
+            self._disallowed = (allowed, bool(allowed.any()), index)
         _, any_allowed, disallowed = self._disallowed
         if not any_allowed:
             return None
@@ -237,8 +243,10 @@ class _Geometry:
         for scale, vectors in ((1.0, self.vectors), (1e-6, self.small)):
             np.add(state, vectors, out=buffer)
             np.subtract(buffer, target, out=buffer)
-            gain = here - self.norms_in_place(buffer)
-            if len(disallowed):
+            # here - norms, written over the norms (a new array of the reduction, not buffer)
+            gain = self.norms_in_place(buffer)
+            np.subtract(here, gain, out=gain)
+            if disallowed is not None:
                 gain[disallowed] = -np.inf
             best = int(gain.argmax())
             if gain[best] > threshold * scale:
@@ -247,13 +255,14 @@ class _Geometry:
 
     def norms_in_place(self, diffs: FloatArray) -> FloatArray:
         """:meth:`norms`, overwriting ``diffs``."""
+        # ndarray.sum and .max are these reductions behind a Python wrapper (same results).
         if self.w is not None:
             np.multiply(diffs, self.w, out=diffs)
         if self.p == 1.0:
-            return np.abs(diffs, out=diffs).sum(axis=-1)
+            return _add_reduce(np.abs(diffs, out=diffs), -1)
         if self.p == 2.0:
-            return np.sqrt(np.multiply(diffs, diffs, out=diffs).sum(axis=-1))
-        return np.abs(diffs, out=diffs).max(axis=-1)
+            return np.sqrt(_add_reduce(np.multiply(diffs, diffs, out=diffs), -1))
+        return _max_reduce(np.abs(diffs, out=diffs), -1)
 
     def greedy_sigma_lists(self, s: list[float], t: list[float],
                            allowed: NDArray[np.bool_]) -> int | None:
@@ -325,7 +334,7 @@ class GreedyStrategy:
         choice = self.model.omega.find_action(sigma)
         if choice is None:
             return None
-        return Nudge(choice.action, sigma, choice.probability, choice.confidence)
+        return _nudge(choice.action, sigma, choice.probability, choice.confidence)
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
         """The paper's method does not learn from outcomes."""

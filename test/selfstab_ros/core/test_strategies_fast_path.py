@@ -62,10 +62,12 @@ def test_greedy_sigma_and_lookahead_match_the_numpy_path(dim, p, weights, monkey
     allowed = m.omega.achievable()
     some = allowed.copy()
     some[::2] = False
+    one_off = np.ones_like(allowed)  # exactly one change disallowed: the in-place path's int
+    one_off[len(one_off) // 2] = False
     for _ in range(150):
         state = rng.uniform(-4, 4, dim) * rng.choice([1e-7, 1.0], dim)
         target = rng.uniform(-1, 1, dim)
-        for mask in (allowed, some, np.zeros_like(allowed)):
+        for mask in (allowed, some, one_off, np.zeros_like(allowed)):
             assert fast.greedy_sigma(state, target, mask) == slow.greedy_sigma(state, target,
                                                                                 mask)
         assert fast_look.choose(state, target) == slow_look.choose(state, target)
