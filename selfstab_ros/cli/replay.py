@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -14,14 +13,16 @@ from selfstab_ros.recording.bag import Log, open_log
 from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
 
 
-def _seconds(text: str) -> float:
-    """A finite, non-negative number of seconds (argparse answers anything else with exit 2)."""
+def _order_window(text: str) -> float:
+    """``--order-window``: the what-if's own rule, checked before the file is read (exit 2)."""
+    from selfstab_ros.recording.whatif import check_order_window
     try:
         value = float(text)
+        check_order_window(value)
+    except SelfStabError as exc:  # before ValueError: ConfigError is one too
+        raise argparse.ArgumentTypeError(str(exc)) from None
     except ValueError:
         raise argparse.ArgumentTypeError(f'not a number of seconds: {text!r}') from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f'must be finite and >= 0 seconds, got {text!r}')
     return value
 
 
@@ -71,7 +72,7 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument('--max-nudges', type=int, default=0)
     w.add_argument('--stop-command', type=float, default=-1.0,
                    help="the supervisor's stop command value (grid -1, lander 0)")
-    w.add_argument('--order-window', type=_seconds, default=0.01, metavar='S',
+    w.add_argument('--order-window', type=_order_window, default=0.01, metavar='S',
                    help='inputs logged less than S seconds before or after a recorded cmd may '
                    'have reached the node in another order: those orders are tried (default '
                    '0.01; wider for a node that lagged its recorder)')

@@ -511,7 +511,8 @@ class Stabilizer:
         """
         s = state
         dim = self._dim
-        if type(s) is np.ndarray and s.dtype == np.float64 and s.shape == (dim,):
+        if (type(s) is np.ndarray and (s.dtype is _FLOAT64 or s.dtype == _FLOAT64)
+                and s.shape == self._shape):
             v = s.tolist()
             if not math.isfinite(sum(v)):  # NaN or inf (or an overflowing sum: check exactly)
                 as_state(s, dim)

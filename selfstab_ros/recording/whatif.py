@@ -337,6 +337,12 @@ def _supervision(rec: Recording, state_topic: str, model: Any, cfg: WhatIfConfig
     return sup, recorded_type
 
 
+def check_order_window(seconds: float) -> None:
+    """Raise ConfigError unless ``seconds`` is a finite, non-negative order window."""
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise ConfigError(f'order_window must be finite and >= 0 seconds, got {seconds!r}')
+
+
 def run_what_if(path: str | os.PathLike[str],
                 model: str | os.PathLike[str] | SafetyModel | None,
                 config: WhatIfConfig | None = None, *,
@@ -354,9 +360,7 @@ def run_what_if(path: str | os.PathLike[str],
 
     """
     cfg = config or WhatIfConfig()
-    if not (math.isfinite(cfg.order_window) and cfg.order_window >= 0):
-        raise ConfigError(f'order_window must be finite and >= 0 seconds, got '
-                          f'{cfg.order_window!r}')
+    check_order_window(cfg.order_window)
     rec = _open_log(path)
     if getattr(rec.report, 'damaged', False) and not cfg.allow_damaged:
         raise ConfigError(f'{path} is damaged ({"; ".join(rec.report.warnings[:3])}); '

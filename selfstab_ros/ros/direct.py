@@ -49,8 +49,8 @@ def raw_publisher(publisher: Any) -> Callable[[bytes], None]:
     return publish_raw  # type: ignore[no-any-return]
 
 
-def _subscription_class() -> type | None:
-    """The plain-attribute subclass of rclpy's Subscription (None: rclpy not importable)."""
+def _subscription_class() -> type:
+    """The plain-attribute subclass of rclpy's Subscription, made once."""
     global _DIRECT
     if _DIRECT is None:
         from rclpy.subscription import Subscription
@@ -104,7 +104,7 @@ def direct_dispatch(subscription: Any) -> bool:
     """
     from rclpy.subscription import Subscription
     cls = _subscription_class()
-    if type(subscription) is not Subscription or cls is None:
+    if type(subscription) is not Subscription:
         return type(subscription) is cls
     state = vars(subscription)
     handle = state.get('_Subscription__subscription')
