@@ -261,26 +261,27 @@ class Watch:
         """
         from lifecycle_msgs.srv import GetState
 
-        clients = {r.namespace: self.node.create_client(
-            GetState, f'/{r.namespace}/supervisor/get_state') for r in runs}
-        pending: dict[str, Any] = {}
-        waiting = {r.namespace for r in runs}
+        from selfstab_ros.tools.call import await_answer
+
+        def spin_once() -> None:
+            self.executor.spin_once(timeout_sec=0.02)
+
         deadline = time.monotonic() + timeout
-        while waiting and time.monotonic() < deadline:
-            for ns in list(waiting):
-                future = pending.get(ns)
-                if future is None:
-                    if clients[ns].service_is_ready():
-                        pending[ns] = clients[ns].call_async(GetState.Request())
-                elif future.done():
-                    pending.pop(ns)
-                    result = future.result()
-                    if result is not None and result.current_state.label == 'active':
-                        waiting.discard(ns)
-            self.spin(0.1)
-        for client in clients.values():
+        late = []
+        for run in runs:  # one after the other: each had the whole start-up to get there
+            client = self.node.create_client(GetState, f'/{run.namespace}/supervisor/get_state')
+            active = False
+            while not active and time.monotonic() < deadline:
+                if client.service_is_ready():
+                    # an answer lost right after discovery is asked for again (tools/call.py)
+                    answer = await_answer(client, GetState.Request(), spin_once, deadline)
+                    active = answer is not None and answer.current_state.label == 'active'
+                if not active:
+                    self.spin(0.1)
             self.node.destroy_client(client)
-        return [r for r in runs if r.namespace in waiting]
+            if not active:
+                late.append(run)
+        return late
 
     def spin(self, seconds: float) -> None:
         """Process callbacks for a while."""

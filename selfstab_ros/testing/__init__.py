@@ -86,6 +86,8 @@ def wait_until_active(node: Any, executor: Any, supervisor: str,
     it ignores input until configured, so a pair sent then loses its first half.
     """
     from lifecycle_msgs.srv import GetState
+
+    from selfstab_ros.tools.call import await_answer
     client = node.create_client(GetState, f'{supervisor}/get_state')
     deadline = time.monotonic() + timeout
     try:
@@ -93,10 +95,13 @@ def wait_until_active(node: Any, executor: Any, supervisor: str,
             left = max(deadline - time.monotonic(), 0.0)
             spin_executor_until(executor, client.service_is_ready, left,
                                 f'{supervisor}/get_state')
-            future = client.call_async(GetState.Request())
-            spin_executor_until(executor, future.done, max(deadline - time.monotonic(), 0.0),
-                                f'the answer of {supervisor}/get_state')
-            label = future.result().current_state.label
+            # an answer lost right after discovery is asked for again (tools/call.py)
+            answer = await_answer(client, GetState.Request(),
+                                  lambda: executor.spin_once(timeout_sec=0.05), deadline)
+            if answer is None:
+                raise AssertionError(f'timed out after {timeout} s waiting for the answer of '
+                                     f'{supervisor}/get_state')
+            label = answer.current_state.label
             if label == 'active':
                 return
             if time.monotonic() > deadline:

@@ -18,6 +18,7 @@ timeout) or for a bad argument.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 TRANSITIONS = ('configure', 'activate', 'deactivate', 'cleanup', 'shutdown')
@@ -35,6 +36,27 @@ def service_name(node: str, service: str) -> str:
     """Return ``<node>/<service>`` with the node name made absolute."""
     base = node if node.startswith('/') else '/' + node
     return base.rstrip('/') + '/' + service
+
+
+def await_answer(client: Any, request: Any, spin_once: Callable[[], None], deadline: float, *,
+                 retry: bool = True) -> Any | None:
+    """Send ``request`` on a ready ``client``; return the first answer, None at ``deadline``.
+
+    Right after discovery an answer can be lost (the server's response writer has not yet
+    matched the client's reader), so an idempotent request (``retry``) is sent again every
+    second until one comes. ``spin_once`` spins the client's executor briefly.
+    """
+    futures = [client.call_async(request)]
+    sent = time.monotonic()
+    while not any(f.done() for f in futures):
+        now = time.monotonic()
+        if now > deadline:
+            return None
+        if retry and now - sent > _RESEND:
+            futures.append(client.call_async(request))
+            sent = now
+        spin_once()
+    return next(f for f in futures if f.done()).result()
 
 
 class ServiceCaller:
@@ -96,17 +118,11 @@ class ServiceCaller:
         """
         deadline = time.monotonic() + timeout
         client = self._client(srv_type, name, deadline, timeout)
-        futures = [client.call_async(request)]
-        sent = time.monotonic()
-        while not any(f.done() for f in futures):
-            now = time.monotonic()
-            if now > deadline:
-                raise CallError(f'{name} did not answer within {timeout:g} s')
-            if retry and now - sent > _RESEND:
-                futures.append(client.call_async(request))
-                sent = now
-            self.executor.spin_once(timeout_sec=0.05)
-        return next(f for f in futures if f.done()).result()
+        answer = await_answer(client, request, lambda: self.executor.spin_once(timeout_sec=0.05),
+                              deadline, retry=retry)
+        if answer is None:
+            raise CallError(f'{name} did not answer within {timeout:g} s')
+        return answer
 
     def close(self) -> None:
         """Destroy the node and the context."""

@@ -6,8 +6,8 @@ import pytest
 
 from selfstab_ros.cli.call import main
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.testing import maze_like_model, start_node_process, stop_process
-from selfstab_ros.tools.call import service_name
+from selfstab_ros.testing import RosHarness, maze_like_model, start_node_process, stop_process
+from selfstab_ros.tools.call import await_answer, service_name
 
 SUPERVISOR = ('selfstab_ros.supervisor.node' if importlib.util.find_spec('selfstab_ros.supervisor')
               else 'selfstab_ros.supervisor_node')
@@ -72,3 +72,43 @@ def test_options_after_the_command(capsys):
     assert 'no service /nobody/enable after 0.3 s' in capsys.readouterr().err
     assert main(['--node', '/kept', 'save-model', '--timeout', '0.3']) == 2
     assert 'no service /kept/save_model after 0.3 s' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('retry', [True, False])
+def test_an_answer_lost_after_discovery_is_asked_for_again(retry):
+    # A real loss: the first request reaches a server that never takes it and then goes away;
+    # the server that replaces it (same name) never saw that request. Only a resend is answered.
+    import rclpy
+    from std_srvs.srv import Trigger
+    h = RosHarness()
+    mute = rclpy.create_node('mute', context=h.context)  # never spun: it takes no request
+    gone = []
+    try:
+        asker = h.add(rclpy.create_node('asker', context=h.context))
+        mute.create_service(Trigger, '/lost_once', lambda req, res: res)
+        client = asker.create_client(Trigger, '/lost_once')
+        h.spin_until(client.service_is_ready, what='the mute server')
+        taken = []
+
+        def answer(req, res):
+            taken.append(req)
+            res.success = True
+            return res
+
+        def spin_once():
+            if not gone:  # after the first request: the server is replaced
+                gone.append(mute.destroy_node())
+                h.add(rclpy.create_node('speaker', context=h.context)).create_service(
+                    Trigger, '/lost_once', answer)
+            h.executor.spin_once(timeout_sec=0.05)
+
+        deadline = time.monotonic() + (15.0 if retry else 3.0)
+        got = await_answer(client, Trigger.Request(), spin_once, deadline, retry=retry)
+        if retry:
+            assert got is not None and got.success and len(taken) >= 1
+        else:
+            assert got is None and taken == []  # the request was lost: nothing answers it
+    finally:
+        if not gone:
+            mute.destroy_node()
+        h.close()
