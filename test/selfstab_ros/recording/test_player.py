@@ -60,6 +60,7 @@ class Listener:
         self.ex = SingleThreadedExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.got: dict[str, list[tuple[float, int]]] = {}
+        self.caller: Any = None
 
     def listen(self, topic: str, depth: int = 1000) -> None:
         store = self.got.setdefault(topic, [])
@@ -73,13 +74,17 @@ class Listener:
         return cond()
 
     def call(self, service: str, timeout: float = 60.0) -> Any:
-        client = self.node.create_client(Trigger, service)
-        assert self.spin_until(client.service_is_ready, timeout), service
-        future = client.call_async(Trigger.Request())
-        assert self.spin_until(future.done, timeout), service
-        return future.result()
+        # ServiceCaller settles after discovery and resends a query whose answer was lost;
+        # play_next and resume change the player, so they are sent once
+        from selfstab_ros.tools.call import ServiceCaller
+        if self.caller is None:
+            self.caller = ServiceCaller()
+        return self.caller.call(Trigger, service, Trigger.Request(), timeout,
+                                retry=service.endswith('/is_paused'))
 
     def close(self) -> None:
+        if self.caller is not None:
+            self.caller.close()
         self.node.destroy_node()
         self.ex.shutdown()
         rclpy.try_shutdown(context=self.ctx)
