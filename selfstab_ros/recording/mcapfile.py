@@ -51,7 +51,11 @@ class Sink(Protocol):
         """Bytes written so far."""
 
 
-def _compressor(name: str) -> Callable[[bytes], bytes]:
+def compressor(name: str) -> Callable[[bytes], bytes]:
+    """The chunk compression ``name`` (zstd, lz4 or none) as a function of the chunk's bytes.
+
+    Imports the compression library at its first use (some tens of milliseconds for zstd).
+    """
     if name == 'zstd':
         import zstandard
         compressor = zstandard.ZstdCompressor()  # level 3, as the mcap package uses
@@ -71,7 +75,7 @@ class McapFile:
         self._sink = sink
         self._chunk_size = chunk_size
         self._compression = '' if compression == 'none' else compression
-        self._compress = _compressor(compression)
+        self._compress = compressor(compression)
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.counts: dict[int, int] = {}

@@ -18,7 +18,7 @@ import importlib
 import json
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -266,11 +266,14 @@ def diagnostics_status(s: RecorderSummary, name: str) -> DiagnosticStatus:
 class RecorderNode(Node):
     """Record configured topics to MCAP; see the module docstring."""
 
-    def __init__(self, node_name: str = 'recorder', **kwargs: Any) -> None:
+    def __init__(self, node_name: str = 'recorder', *,
+                 on_open: Callable[[RecorderNode], None] | None = None, **kwargs: Any) -> None:
         """Declare parameters, open the file and subscribe to every topic whose type is known.
 
-        Keyword arguments go to ``rclpy.node.Node`` (``context``, ``namespace``,
-        ``parameter_overrides``, ...).
+        ``on_open`` is called with the node as soon as its file is open: a start-up that
+        ends early (Ctrl-C, an error) still finishes the file, and the caller then holds the
+        node to report it (``main`` prints the summary). Other keyword arguments go to
+        ``rclpy.node.Node`` (``context``, ``namespace``, ``parameter_overrides``, ...).
 
         Raises:
             ConfigError: a parameter value is invalid (one line naming it).
@@ -279,10 +282,6 @@ class RecorderNode(Node):
         """
         super().__init__(node_name, **kwargs)
         self.config = RecorderConfig.from_values(declare_all(self, PARAMETERS))
-        self._writer = McapWriter(
-            self.config.output, self.config.writer,
-            description={'node': self.get_fully_qualified_name(),
-                         'topics': ','.join(self.config.topics)})
         self._resolved = {t: self.resolve_topic_name(t) for t in self.config.topics}
         self._slots: dict[str, list[int]] = {}
         self._types: dict[str, str] = {}
@@ -291,8 +290,26 @@ class RecorderNode(Node):
         self._sub_specs: dict[str, tuple[Any, Any, list[Any]]] = {}
         self.adaptive = AdaptiveQos()
         self._adapt_timer: Any = None
+        self._discovery_timer: Any = None
+        self._flush_timer: Any = None
+        self._status_timer: Any = None
+        self._diagnostics: Any = None
         self.closed = False
         self._summary: RecorderSummary | None = None
+        self._writer = McapWriter(
+            self.config.output, self.config.writer,
+            description={'node': self.get_fully_qualified_name(),
+                         'topics': ','.join(self.config.topics)})
+        try:
+            if on_open is not None:
+                on_open(self)
+            self._start()
+        except BaseException:
+            self.close()  # never leave the file without its summary and footer
+            raise
+
+    def _start(self) -> None:
+        """Subscribe to what is known now; start the timers and the diagnostics."""
         self._discover()
         self._discovery_timer = self.create_timer(self.config.discovery_period, self._discover)
         flush = self.config.writer.flush_interval
@@ -517,13 +534,25 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-def _spin_then_summarize(node: RecorderNode) -> None:
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    finally:
-        print(node.close().to_json(), flush=True)
+class _Report:
+    """``main``'s summary: printed once, as soon as the recording ends, whichever way it ends."""
+
+    def __init__(self) -> None:
+        self.opened: list[RecorderNode] = []  # the node, once its file is open
+        self.printed = False
+
+    def spin(self, node: RecorderNode) -> None:
+        try:
+            executor = SingleThreadedExecutor(context=node.context)
+            executor.add_node(node)
+            executor.spin()
+        finally:
+            self.print()  # before the node and the context are destroyed
+
+    def print(self) -> None:
+        if self.opened and not self.printed:
+            self.printed = True
+            print(self.opened[0].close().to_json(), flush=True)
 
 
 def main(args: list[str] | None = None) -> None:
@@ -536,7 +565,12 @@ def main(args: list[str] | None = None) -> None:
     raises SystemError), and draining each subscription per callback makes the plain executor
     as fast as a bare EventsExecutor subscriber here (docs/recording.md has the numbers).
     """
-    run_node('recorder', RecorderNode, args, _spin_then_summarize)
+    report = _Report()
+    try:
+        run_node('recorder', lambda: RecorderNode(on_open=report.opened.append), args,
+                 report.spin)
+    finally:
+        report.print()  # a start-up that ended (a Ctrl-C) after the file was opened
 
 
 __all__ = ['DEFAULT_TOPICS', 'DEFAULT_TYPES', 'PARAMETERS', 'Parameter', 'RecorderConfig',

@@ -32,7 +32,7 @@ from selfstab_ros.recording.bagmeta import (
     write_metadata_yaml,
 )
 from selfstab_ros.recording.errors import RecordingError
-from selfstab_ros.recording.mcapfile import McapFile
+from selfstab_ros.recording.mcapfile import McapFile, compressor
 from selfstab_ros.recording.qos import parse_offered_qos
 from selfstab_ros.recording.schemas import MESSAGE_ENCODING, MessageSchema, message_schema
 
@@ -212,7 +212,17 @@ class McapWriter:
         self._split_ns = int(self.config.split_duration * 1e9)
         self._split_size = int(self.config.split_size)
         self.bag_folder = is_bag_folder_path(self.base_path)
-        self._open_file(self._file_path(0))
+        # The compression library's import is the slow part of opening a file: done before the
+        # file exists, a Ctrl-C during it leaves no file rather than one without a header.
+        compressor(self.config.compression)
+        try:
+            self._open_file(self._file_path(0))
+        except RecordingError:
+            raise  # not created: nothing to finish
+        except BaseException:
+            if hasattr(self, '_writer'):  # interrupted (a Ctrl-C) with the file open
+                self.close()  # finish it: an empty recording, not one without its footer
+            raise
 
     def _file_path(self, index: int) -> Path:
         if self.bag_folder:
@@ -222,6 +232,12 @@ class McapWriter:
     # --- files -------------------------------------------------------------------------------
 
     def _open_file(self, path: Path) -> None:
+        # the state of a new file first: from the McapFile on, close() can finish it
+        self._schema_ids = {}
+        self._file_start = -1
+        self._next_flush = -1
+        self._split_at = -1
+        self._since_size_check = 0
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             # Unbuffered: every chunk goes to the kernel as soon as it is complete, so a
@@ -239,11 +255,6 @@ class McapWriter:
                  'compression': self.config.compression, 'file_index': str(self._file_index)}
         start.update(self._description)
         self._writer.add_metadata(START_METADATA, with_crc(START_METADATA, start))
-        self._schema_ids = {}
-        self._file_start = -1
-        self._next_flush = -1
-        self._split_at = -1
-        self._since_size_check = 0
         for topic in self._topics:
             self._register(topic)
 

@@ -75,9 +75,10 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
              spin: Callable[[Any], None] | None = None) -> None:
     """Build the node with ``make_node`` and spin it (``rclpy.spin`` unless ``spin`` is given).
 
-    Ends quietly on Ctrl-C, an external shutdown, and an exception out of a callback that
-    the shutdown interrupted (the context already down); exits 2 with one line for a bad
-    parameter or params file.
+    Ends quietly on Ctrl-C, an external shutdown, and an exception that the shutdown caused
+    (the context already down: out of a callback, or out of the node's construction when
+    the Ctrl-C came while it started); exits 2 with one line for a bad parameter or params
+    file.
     """
     from selfstab_ros.tools.paramsfile import check_command_line
     problem = check_command_line(sys.argv if args is None else args, name)
@@ -96,9 +97,10 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
         raise SystemExit(2) from None
     except Exception:
         # rclpy shuts the context down on SIGINT/SIGTERM from its own signal thread; a callback
-        # running then fails on the closed context (a publish raises RCLError). That is the
-        # shutdown the user asked for, not an error: end quietly, as on KeyboardInterrupt.
-        if node is None or node.context.ok():
+        # or a node's construction running then fails on the closed context (a publish or a
+        # subscription raises RCLError). That is the shutdown the user asked for, not an
+        # error: end quietly, as on KeyboardInterrupt. (rclpy.init above: the default context.)
+        if rclpy.ok():
             raise
     finally:
         if node is not None:

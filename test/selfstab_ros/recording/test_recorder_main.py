@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 TIMEOUT = 30.0
 
 
@@ -58,3 +60,32 @@ def test_ctrl_c_finishes_the_file_prints_the_summary_and_exits_0(tmp_path: Path)
     assert proc.returncode == 0, err
     summary = json.loads(out.strip().splitlines()[-1])
     assert summary['files'] == [str(path)] and summary['dropped'] == 0
+
+
+@pytest.mark.parametrize('delay', [0.01, 0.03])
+def test_ctrl_c_while_starting_still_finishes_the_file_and_prints_the_summary(
+        tmp_path: Path, delay: float) -> None:
+    # The file is open before the subscriptions and timers exist; a Ctrl-C in that window used
+    # to end the process with exit 0, no summary and a file without its footer. (Earlier, while
+    # the writer opens the file, the writer finishes it itself: test_writer_reader.py.)
+    from selfstab_ros.recording.reader import Recording
+    path = tmp_path / 'early.mcap'
+    proc = subprocess.Popen(recorder(f'output:={path}', 'status_period:=0.0'),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+    try:
+        end = time.monotonic() + TIMEOUT
+        while not path.exists():
+            assert time.monotonic() < end and proc.poll() is None, proc.stderr
+            time.sleep(0.001)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=TIMEOUT)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    summary = json.loads(out.strip().splitlines()[-1])
+    assert summary['files'] == [str(path)]
+    assert Recording(path).report.complete

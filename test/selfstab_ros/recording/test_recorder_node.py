@@ -183,6 +183,24 @@ def test_bad_parameters_are_clear(ros: Ros, tmp_path: Path) -> None:
             Parameter('compression', value='gzip')])
 
 
+def test_a_start_up_that_ends_early_still_finishes_the_file(ros: Ros, tmp_path: Path) -> None:
+    # What a Ctrl-C while the recorder starts does: an exception after the file was opened.
+    opened: list[RecorderNode] = []
+
+    def interrupt(node: RecorderNode) -> None:
+        opened.append(node)
+        raise KeyboardInterrupt
+
+    path = tmp_path / 'early.mcap'
+    with pytest.raises(KeyboardInterrupt):
+        RecorderNode(context=ros.context, on_open=interrupt, parameter_overrides=[
+            Parameter('output', value=str(path)), Parameter('status_period', value=0.0)])
+    assert Recording(path).report.complete
+    summary = opened[0].close()  # the summary, once more, as main prints it
+    assert summary.files == (str(path),) and summary.written == 0
+    opened[0].destroy_node()
+
+
 def test_unknown_type_is_logged_not_fatal(ros: Ros, tmp_path: Path) -> None:
     rec = recorder(ros, tmp_path / 'u.mcap', topics=['weird', 'ok'],
                    types=['weird=no_such_pkg/msg/Thing', 'ok=std_msgs/msg/Int32'])

@@ -181,6 +181,23 @@ def test_unknown_schema_and_missing_topic_warn(tmp_path: Path) -> None:
     assert 'protobuf' in text and 'schema 0 is missing' in text and '/nowhere' in text
 
 
+def test_an_interrupted_open_still_finishes_the_file(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    # A Ctrl-C while the writer writes its first records: the file exists, the constructor
+    # raises KeyboardInterrupt. What is left on disk is an empty recording, footer included.
+    from selfstab_ros.recording import writer
+
+    def interrupted(*args: object) -> dict[str, str]:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(writer, 'with_crc', interrupted)  # called once the McapFile is open
+    path = tmp_path / 'interrupted.mcap'
+    with pytest.raises(KeyboardInterrupt):
+        McapWriter(path)
+    report = Recording(path).report
+    assert report.complete and report.messages == 0
+
+
 def test_writer_rejects_bad_config_and_use_after_close(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match='compression'):
         WriterConfig(compression='gzip')

@@ -88,6 +88,26 @@ def test_a_callback_that_the_shutdown_interrupts_ends_quietly(kind):
     assert made and made[0].ticks == 3 and not rclpy.ok()
 
 
+def test_a_start_up_that_the_shutdown_interrupts_ends_quietly():
+    # A Ctrl-C while the node is being built: rclpy's signal thread shuts the context down and
+    # the construction's next rcl call raises RCLError (seen with the recorder).
+    def make() -> Node:
+        node = _Probe('started_through_shutdown')
+        rclpy.get_default_context().try_shutdown()
+        from std_msgs.msg import Int32
+        node.create_publisher(Int32, 'too_late', 10)  # RCLError: the context is invalid
+        return node
+
+    run_node('test_node', make, ARGS)  # no exception
+    assert not rclpy.ok()
+
+
+def test_a_start_up_error_while_the_context_is_up_still_escapes():
+    with pytest.raises(RuntimeError, match='a real bug'):
+        run_node('test_node', _Made(RuntimeError('a real bug')), ARGS)
+    assert not rclpy.ok()
+
+
 def test_an_exception_while_the_context_is_up_still_escapes():
     def broken(node: Node) -> None:
         raise RuntimeError('a real bug')
