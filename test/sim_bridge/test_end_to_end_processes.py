@@ -20,11 +20,16 @@ def int_param(name: str, value: int) -> ParameterMsg:
                                                         integer_value=value))
 
 
-def call(graph, client, request):
+def call(graph, client, request, *, retry=True):
+    # a process's answer can be lost right after discovery: await_answer asks again (retry)
+    import time
+
+    from selfstab_ros.tools.call import await_answer
     graph.spin_until(client.service_is_ready, what=f'{client.srv_name} ready')
-    future = client.call_async(request)
-    graph.spin_until(future.done, what=f'{client.srv_name} answered')
-    return future.result()
+    answer = await_answer(client, request, lambda: graph.ros.executor.spin_once(timeout_sec=0.05),
+                          time.monotonic() + 60.0, retry=retry)
+    assert answer is not None, f'{client.srv_name} did not answer'
+    return answer
 
 
 def test_grid_robot_graph_in_separate_processes(graph):
@@ -58,7 +63,7 @@ def test_grid_robot_graph_in_separate_processes(graph):
     assert all(r.successful for r in reply.results)
     done = len(w.episodes)
     perturb = node.create_client(Trigger, 'sim_bridge/perturb')
-    assert call(graph, perturb, Trigger.Request()).success
+    assert call(graph, perturb, Trigger.Request(), retry=False).success  # a push: once
     graph.spin_until(lambda: any(e['outcome'] == 'illegitimate' for e in w.episodes[done:]),
                      timeout=60.0, what='the episode pushed off the grid')
     off = next(e for e in w.episodes[done:] if e['outcome'] == 'illegitimate')

@@ -18,6 +18,7 @@ from selfstab_ros.testing import (
     start_node_process,
     stop_process,
 )
+from selfstab_ros.tools.call import await_answer
 
 ROOT = Path(__file__).resolve().parents[3]
 FLEET_YAML = ROOT / 'config' / 'fleet_grid.yaml'
@@ -113,9 +114,11 @@ def test_fleet_process_supervises_each_robot_on_its_own(ros, tmp_path):
         answer(executor, r0, 3, (9, 9), 3)
         # Each robot's services answer, under its own name.
         assert r1.enable.wait_for_service(timeout_sec=TIMEOUT)
-        future = r1.enable.call_async(SetBool.Request(data=False))
-        spin_until(executor, future.done, what='the /r1/supervisor/enable answer')
-        assert future.result().success
+        # the fleet is another process: an answer lost after discovery is asked for again
+        reply = await_answer(r1.enable, SetBool.Request(data=False),
+                             lambda: executor.spin_once(timeout_sec=0.05),
+                             time.monotonic() + TIMEOUT)
+        assert reply is not None and reply.success, 'the /r1/supervisor/enable answer'
         answer(executor, r1, 1, (0, 4), 1)  # disabled: even an illegitimate state passes
         answer(executor, r0, 1, (0, 4), STOP)  # r0 is still enabled
         spin_until(executor, lambda: {f'/{ns}/supervisor' for ns in ROBOTS} <= diagnostics,
