@@ -23,8 +23,8 @@ from selfstab_ros.core import (
     SignStateChanges,
     Stabilizer,
     StabilizerConfig,
-    strategies,
 )
+from selfstab_ros.core.strategies import geometry as strategies
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig
 from selfstab_ros.worlds.maze import MOVES, MazeLayout, maze_safety_model
 

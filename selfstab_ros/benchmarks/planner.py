@@ -17,8 +17,8 @@ import numpy as np
 
 from selfstab_ros.benchmarks.core_decision import random_walks
 from selfstab_ros.core import Box, Metric, SafetyModel, SignStateChanges
-from selfstab_ros.core.planner import PlanStrategy
 from selfstab_ros.core.strategies import LookaheadStrategy
+from selfstab_ros.core.strategies.plan import PlanStrategy
 from selfstab_ros.core.transitions import TransitionStore
 
 DIM, N_ACTIONS = 8, 4

@@ -49,7 +49,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the evaluation; print the table; return the exit code."""
-    from selfstab_ros.core.planner import SafetyTerm
+    from selfstab_ros.core.strategies.cost import SafetyTerm
     from selfstab_ros.experiments import lander_eval as le
     from selfstab_ros.supervisor.params import parse_safety_term
     args = _parse(argv)

@@ -25,10 +25,10 @@ from selfstab_ros.core.excursions import ExcursionTracker
 from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.planner import PlanStrategy
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import Mode, Stabilizer, StabilizerConfig
 from selfstab_ros.core.state_changes import SignStateChanges
+from selfstab_ros.core.strategies.plan import PlanStrategy
 from selfstab_ros.core.transitions import TransitionStore
 from selfstab_ros.worlds.holonomic import (
     ACTIONS,

@@ -39,8 +39,9 @@ from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.excursions import summarize as summarize_excursions
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.planner import PlannerConfig, PlanStrategy, SafetyTerm
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
+from selfstab_ros.core.strategies.cost import SafetyTerm
+from selfstab_ros.core.strategies.plan import PlannerConfig, PlanStrategy
 from selfstab_ros.core.transitions import TransitionStore
 from selfstab_ros.experiments.lander import bootstrap_ci, models_dir, safe_region
 from selfstab_ros.learning.lander_envs import (

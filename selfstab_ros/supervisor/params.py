@@ -17,10 +17,11 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.core.planner import BETWEEN as PLAN_BETWEEN
-from selfstab_ros.core.planner import FITS, NOMINAL_ROLLOUTS, PlannerConfig
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
+from selfstab_ros.core.strategies.local_model import FITS
+from selfstab_ros.core.strategies.plan import BETWEEN as PLAN_BETWEEN
+from selfstab_ros.core.strategies.plan import NOMINAL_ROLLOUTS, PlannerConfig
 from selfstab_ros.ros import params as ros_params
 from selfstab_ros.ros.params import ParamSpec, QosDefault, QosParams, qos_specs, read_qos
 from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS

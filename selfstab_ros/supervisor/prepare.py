@@ -21,10 +21,11 @@ import numpy as np
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.planner import PlannerConfig, SafetyTerm
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.strategies import make_strategy
+from selfstab_ros.core.strategies.cost import SafetyTerm
+from selfstab_ros.core.strategies.plan import PlannerConfig
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.adapters import (
     IndexNominalAdapter,

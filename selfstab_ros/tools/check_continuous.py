@@ -17,7 +17,6 @@ recovered from every shove, and ``omega`` predicts 100% (docs/onboarding.md).
 """
 from __future__ import annotations
 
-import importlib.util
 from typing import Any
 
 import numpy as np
@@ -60,15 +59,14 @@ def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy') -> P
     """Return the named one-step predictor for ``model`` (``auto``: see the module docstring).
 
     Raises:
-        ConfigError: ``nearest``/``local`` without recorded transitions, or ``local`` without
-            the planner.
+        ConfigError: ``nearest``/``local`` without recorded transitions.
 
     """
     store = recorded_transitions(model)
     if name == 'auto':
         name = 'omega'
         if strategy == 'plan' and store is not None:
-            name = 'local' if importlib.util.find_spec('selfstab_ros.core.planner') else 'nearest'
+            name = 'local'
     if name == 'omega':
         if int(model.omega.transitions.sum()) == 0:
             raise ConfigError('Omega is empty: the model has learned nothing yet')
@@ -79,11 +77,7 @@ def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy') -> P
     if name == 'nearest':
         return NearestTransitionPredictor(store.states, store.actions, store.next_states,
                                           model.metric, len(model.actions))
-    try:
-        from selfstab_ros.core.planner import LocalModel
-    except ImportError:
-        raise ConfigError('predictor local needs selfstab_ros.core.planner (the planner), '
-                          'which this build lacks') from None
+    from selfstab_ros.core.strategies.local_model import LocalModel
     return _LocalPredictor(LocalModel(store))
 
 

@@ -8,11 +8,13 @@ from hypothesis import strategies as st
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.planner import LocalModel, PlannerConfig, PlanStrategy, SafetyTerm
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import Mode, Stabilizer, StabilizerConfig
 from selfstab_ros.core.state_changes import SignStateChanges
 from selfstab_ros.core.strategies import make_strategy
+from selfstab_ros.core.strategies.cost import SafetyTerm
+from selfstab_ros.core.strategies.local_model import LocalModel
+from selfstab_ros.core.strategies.plan import PlannerConfig, PlanStrategy
 from selfstab_ros.core.transitions import TransitionStore
 from selfstab_ros.worlds.holonomic import ACTIONS, STATE_NAMES, HolonomicWorld
 

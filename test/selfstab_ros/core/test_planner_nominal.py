@@ -9,10 +9,10 @@ from hypothesis import strategies as st
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.planner import PlannerConfig, PlanStrategy
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.stabilizer import Mode, Stabilizer, StabilizerConfig
 from selfstab_ros.core.state_changes import SignStateChanges
+from selfstab_ros.core.strategies.plan import PlannerConfig, PlanStrategy
 from selfstab_ros.core.transitions import TransitionStore
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 from selfstab_ros.worlds.holonomic import ACTIONS

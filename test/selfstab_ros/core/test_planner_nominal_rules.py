@@ -1,7 +1,7 @@
 """Issue 13, fourth round: keeping the nominal only while it is predicted to make progress."""
 import numpy as np
 
-from selfstab_ros.core.planner import PlanStrategy
+from selfstab_ros.core.strategies.plan import PlanStrategy
 from selfstab_ros.worlds.holonomic import STOP
 
 from .test_planner import HOLONOMIC

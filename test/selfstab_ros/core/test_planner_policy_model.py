@@ -3,8 +3,9 @@ import numpy as np
 import pytest
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
-from selfstab_ros.core.planner import NominalModel, PlannerConfig, PlanStrategy
 from selfstab_ros.core.stabilizer import Mode, Stabilizer, StabilizerConfig
+from selfstab_ros.core.strategies.nominal_model import NominalModel
+from selfstab_ros.core.strategies.plan import PlannerConfig, PlanStrategy
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 from selfstab_ros.worlds.holonomic import ACTIONS
 

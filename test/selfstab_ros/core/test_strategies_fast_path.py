@@ -19,9 +19,10 @@ from selfstab_ros.core import (
     SignStateChanges,
     Stabilizer,
     StabilizerConfig,
-    strategies,
 )
-from selfstab_ros.core.strategies import LookaheadStrategy, _Geometry, _row_sum
+from selfstab_ros.core.strategies import LookaheadStrategy
+from selfstab_ros.core.strategies import geometry as strategies
+from selfstab_ros.core.strategies.geometry import _Geometry, _row_sum
 
 
 @pytest.mark.parametrize('n', list(range(1, 41)) + [64, 127, 128])
@@ -100,7 +101,8 @@ def test_recoveries_are_the_same_decisions(strategy, monkeypatch):
 def test_lookahead_nudges_carry_omegas_own_wilson_bound_and_equal_nudge():
     """The bound cache and the fast Nudge give what Omega and Nudge(...) give, also when full."""
     from selfstab_ros.core.omega import wilson_lower_bound
-    from selfstab_ros.core.strategies import Nudge, _nudge
+    from selfstab_ros.core.strategies import Nudge
+    from selfstab_ros.core.strategies.geometry import _nudge
     rng = np.random.default_rng(3)
     m = model(8, 2.0, True, rng)
     look = LookaheadStrategy(m)

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.core.planner import PlanStrategy
+from selfstab_ros.core.strategies.plan import PlanStrategy
 from selfstab_ros.experiments.lander_eval import LANDER_PLANNER
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
