@@ -36,9 +36,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'supervisor = selfstab_ros.supervisor.node:main',
-            'fleet = selfstab_ros.supervisor.fleet:main',
-            'recorder = selfstab_ros.recording.node:main',
+            'supervisor = selfstab_ros.ros.supervisor_node:main',
+            'fleet = selfstab_ros.ros.fleet:main',
+            'recorder = selfstab_ros.ros.recorder:main',
             'sim_bridge = sim_bridge.bridge_node:main',
             'policy = sim_bridge.policy_node:main',
             'selfstab = selfstab_ros.cli:main',

@@ -185,16 +185,16 @@ def start_graph(run: Run, setting: GraphSetting, *, logs: Path, record: Path | N
     tag = f'{run.world}_{run.namespace}'
     run.procs.append(_start('sim_bridge.policy_node', ns + _params(dict(setting.policy)),
                             logs / f'{tag}_policy.log'))
-    run.procs.append(_start('selfstab_ros.supervisor.node',
+    run.procs.append(_start('selfstab_ros.ros.supervisor_node',
                             ['--params-file', str(setting.supervisor_file)] + ns
                             + _params(dict(setting.supervisor)),
                             logs / f'{tag}_supervisor.log'))
     if record is not None:
-        from selfstab_ros.recording.node import DEFAULT_TYPES
+        from selfstab_ros.ros.recorder import DEFAULT_TYPES
         # Every type given, so the recorder subscribes to all its topics when it starts, not
         # when a graph poll (every 0.5 s) first shows it each topic's publisher.
         types = [*DEFAULT_TYPES, *RECORDED_TYPES]
-        run.procs.append(_start('selfstab_ros.recording.node', ns + _params(
+        run.procs.append(_start('selfstab_ros.ros.recorder', ns + _params(
             {'output': str(record), 'types': types}), logs / f'{tag}_recorder.log'))
         run.recorded = True
 
@@ -261,7 +261,7 @@ class Watch:
         """
         from lifecycle_msgs.srv import GetState
 
-        from selfstab_ros.tools.call import await_answer
+        from selfstab_ros.ros.call import await_answer
 
         def spin_once() -> None:
             self.executor.spin_once(timeout_sec=0.02)

@@ -49,7 +49,7 @@ class ShoveOutcomes:
 
 def shove_outcomes(log: str | Path, safe_half: float = 1.0) -> ShoveOutcomes:
     """Count, from a recorded deploy, the shoves that left Z and those that came back."""
-    from selfstab_ros.learning.from_logs import open_log
+    from selfstab_ros.offline.from_logs import open_log
 
     rec = open_log(log)
     decode = {t: rec.decoder(t) for t in ('/odom', '/perturbations', '/episodes')
@@ -103,8 +103,8 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
                 params: str = PARAMS, spec: str = SPEC, seed: int = 1,
                 out: Any = None) -> dict[str, Any]:
     """Run every step of the worked example in ``workdir``; return (and print) the figures."""
-    from selfstab_ros.learning.from_logs import LearnConfig
-    from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+    from selfstab_ros.offline.from_logs import LearnConfig
+    from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
     from selfstab_ros.tools.check_continuous import run as check
     from selfstab_ros.tools.learn import learn
     from selfstab_ros.tools.model import init_model

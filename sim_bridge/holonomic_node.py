@@ -29,7 +29,6 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from selfstab_ros.distributed.synthetic import DIRECTIONS, Wanderer
 from selfstab_ros.ros.executors import run_node
 from selfstab_ros.ros.params import (
     ParamSpec,
@@ -39,6 +38,7 @@ from selfstab_ros.ros.params import (
     qos_specs,
     read_qos,
 )
+from selfstab_ros.testing.drives import DIRECTIONS, Wanderer
 from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
 from sim_bridge.start_gate import StartGate
 
@@ -272,8 +272,8 @@ def holonomic_stack(harness: Any, params_file: str, *, base: dict[str, Any] | No
     """
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.recording.node import RecorderNode
-    from selfstab_ros.supervisor.node import SupervisorNode
+    from selfstab_ros.ros.recorder import RecorderNode
+    from selfstab_ros.ros.supervisor_node import SupervisorNode
 
     def overrides(values: dict[str, Any]) -> list[Any]:
         return [Parameter(k, value=v) for k, v in values.items()]

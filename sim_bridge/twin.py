@@ -1,9 +1,9 @@
 """The in-process twin of the deployed lock-step graph: bridge -> policy -> supervisor -> bridge.
 
 ``make demo`` starts three processes per run (``sim_bridge.bridge_node`` with ``lockstep``,
-``sim_bridge.policy_node``, ``selfstab_ros.supervisor.node`` with ``trigger: paired``) that talk
-over DDS. :func:`run` plays the same graph in one process, without rclpy or DDS, from the very
-parameter values the nodes get, through the nodes' own setup code:
+``sim_bridge.policy_node``, ``selfstab_ros.ros.supervisor_node`` with ``trigger: paired``)
+that talk over DDS. :func:`run` plays the same graph in one process, without rclpy or DDS, from
+the very parameter values the nodes get, through the nodes' own setup code:
 
 * the bridge: :func:`sim_bridge.bridge_params.bridge_params` (its ``PARAMETERS`` and their
   defaults), ``make_world`` and ``make_session`` (the ``Session`` with the scheduled shove);

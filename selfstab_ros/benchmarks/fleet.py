@@ -10,7 +10,7 @@ For each N the same run measures, one after the other on the same machine:
   what the QoS docs/fleet.md advises at control rate costs against the reliable default;
 * ``fleets``: the N robots split over ``--fleet-processes`` fleet processes (default: one per
   core), so the supervision of many robots can use every core;
-* ``processes``: N supervisor processes (``python -m selfstab_ros.supervisor.node``), up to
+* ``processes``: N supervisor processes (``python -m selfstab_ros.ros.supervisor_node``), up to
   ``--max-processes``;
 * ``relay``: one process of N bare relays (subscribe state, publish a preallocated Int32) on
   the EventsExecutor: what DDS and the load generator alone cost, the floor of the others;
@@ -139,8 +139,8 @@ def bare_fleet_main(params_file: str) -> int:
     ``publish_cmd``), and its watchdog tick publishes nothing; everything else (the nodes,
     their services, timers and diagnostics, the executor) is the fleet's own.
     """
-    from selfstab_ros.supervisor import fleet
-    from selfstab_ros.supervisor.node import SupervisorNode
+    from selfstab_ros.ros import fleet
+    from selfstab_ros.ros.supervisor_node import SupervisorNode
 
     def on_nominal_raw(self: Any, buf: bytes) -> None:
         self.bench_nominal = buf
@@ -214,7 +214,7 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
             path = tmp / f'fleet_{j}.yaml'
             path.write_text(fleet_yaml(model, robots[j::k], executor, fast_path,
                                        best_effort=mode == 'fleet_be'))
-            procs.append(_popen([py, '-m', 'selfstab_ros.supervisor.fleet', '--ros-args',
+            procs.append(_popen([py, '-m', 'selfstab_ros.ros.fleet', '--ros-args',
                                  '--params-file', str(path)],
                                 base_tree if mode == 'fleet_base' else ''))
         return procs
@@ -223,7 +223,7 @@ def start_targets(mode: str, robots: Sequence[str], model: Path, tmp: Path,
             {'child': 'relay', 'robots': list(robots), 'raw': mode == 'relay_raw'})])]
     path = tmp / 'supervisor.yaml'
     path.write_text(supervisor_yaml(model, executor))
-    return [_popen([py, '-m', 'selfstab_ros.supervisor.node', '--ros-args', '--params-file',
+    return [_popen([py, '-m', 'selfstab_ros.ros.supervisor_node', '--ros-args', '--params-file',
                     str(path), '-r', f'__ns:=/{ns}']) for ns in robots]
 
 

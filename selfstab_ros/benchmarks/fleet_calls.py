@@ -53,7 +53,7 @@ def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
 
     from selfstab_ros.benchmarks.supervisor_latency import supervisor_params
     from selfstab_ros.ros.executors import make_executor
-    from selfstab_ros.supervisor.node import SupervisorNode
+    from selfstab_ros.ros.supervisor_node import SupervisorNode
     from selfstab_ros.testing import maze_like_model
 
     context = rclpy.Context()
@@ -139,7 +139,7 @@ def run_child(robots: int, rounds: int, tree: str = '') -> dict[str, tuple[float
     env = dict(os.environ)
     if tree:
         tree = str(Path(tree).resolve())
-        if not (Path(tree) / 'selfstab_ros' / 'supervisor' / 'node.py').is_file():
+        if not (Path(tree) / 'selfstab_ros' / 'ros' / 'supervisor_node.py').is_file():
             raise FileNotFoundError(f'{tree} holds no selfstab_ros source tree')
         env['PYTHONPATH'] = os.pathsep.join(p for p in (tree, env.get('PYTHONPATH', '')) if p)
     # Run by path: its own directory comes first on sys.path, then PYTHONPATH, so the package

@@ -86,7 +86,7 @@ def _recorder_callback(path: Path, data: list[bytes], t0: int) -> float:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.recording.node import RecorderNode
+    from selfstab_ros.ros.recorder import RecorderNode
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
@@ -243,7 +243,7 @@ def ladder(subscriber: str, executor_kind: str, tmp: Path, rates: Sequence[int] 
     from rclpy.qos import QoSProfile
     from std_msgs.msg import String
 
-    from selfstab_ros.recording.node import DEFAULT_QOS_DEPTH, RecorderNode
+    from selfstab_ros.ros.recorder import DEFAULT_QOS_DEPTH, RecorderNode
     topics = [f'bench_{k}' for k in range(len(rates))]
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -305,8 +305,8 @@ def steady(duration: float, tmp: Path) -> dict[str, Any]:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from selfstab_ros.recording.node import RecorderNode
     from selfstab_ros.recording.reader import Recording
+    from selfstab_ros.ros.recorder import RecorderNode
     path = tmp / 'steady.mcap'
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -346,7 +346,7 @@ def steady(duration: float, tmp: Path) -> dict[str, Any]:
 
 def whatif_speed(tmp: Path, seconds: float = 120.0, rate: float = 50.0) -> dict[str, Any]:
     """Multiples of real time of the offline what-if over a synthetic recorded grid run."""
-    from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+    from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
     from selfstab_ros.testing.synthetic import grid_model, write_grid_run
     model_path = grid_model(tmp / 'grid_model.npz')
     run = write_grid_run(tmp / 'grid_run.mcap', seconds=seconds, rate=rate, seed=1)

@@ -283,7 +283,7 @@ def run_same_process(kind: str, scenario: str, rate_hz: float, count: int,
     from rclpy.parameter import Parameter
 
     from selfstab_ros.ros.executors import make_executor
-    from selfstab_ros.supervisor.node import SupervisorNode
+    from selfstab_ros.ros.supervisor_node import SupervisorNode
     context = Context()
     rclpy.init(context=context)
     executor = make_executor(executor_kind(), context)
@@ -316,7 +316,7 @@ def _start_child(kind: str, namespace: str, model_path: Path) -> subprocess.Pope
         cmd = [sys.executable, '-m', 'selfstab_ros.benchmarks.supervisor_latency',
                '--ros-args', '-r', f'__ns:={namespace}']
     else:
-        cmd = [sys.executable, '-m', 'selfstab_ros.supervisor.node', '--ros-args',
+        cmd = [sys.executable, '-m', 'selfstab_ros.ros.supervisor_node', '--ros-args',
                '-r', f'__ns:={namespace}']
         for k, v in {**supervisor_params(model_path), 'executor': executor_kind()}.items():
             cmd += ['-p', f'{k}:={v}']
@@ -384,7 +384,7 @@ def handler_cost(model_path: Path, calls: int = 5000) -> list[tuple[str, str, fl
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64MultiArray, Int32
 
-    from selfstab_ros.supervisor.node import SupervisorNode
+    from selfstab_ros.ros.supervisor_node import SupervisorNode
     context = Context()
     rclpy.init(context=context)
     rows = []

@@ -1,4 +1,4 @@
-"""``selfstab bench learn``: the command line of :mod:`selfstab_ros.distributed.bench`."""
+"""``selfstab bench learn``: the command line of :mod:`selfstab_ros.benchmarks.learn_fanout`."""
 from __future__ import annotations
 
 import argparse
@@ -7,7 +7,7 @@ from collections.abc import Sequence
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; exit 1 if a fan-out run did not give the serial model."""
-    from selfstab_ros.distributed import bench
+    from selfstab_ros.benchmarks import learn_fanout as bench
     parser = argparse.ArgumentParser(prog='selfstab bench learn', description=bench.__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--logs', type=int, default=24, help='number of logs (default 24)')

@@ -1,11 +1,11 @@
-"""``selfstab call``: the command line of :mod:`selfstab_ros.tools.call`."""
+"""``selfstab call``: the command line of :mod:`selfstab_ros.ros.call`."""
 from __future__ import annotations
 
 import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from selfstab_ros.tools import call as tool
+from selfstab_ros.ros import call as tool
 
 _Run = Callable[[tool.ServiceCaller, argparse.Namespace], tuple[bool, str]]
 

@@ -10,7 +10,7 @@ from selfstab_ros.core.errors import SelfStabError
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``selfstab learn``; exit 0 when something was learned, 1 when not, 2 on bad input."""
-    from selfstab_ros.learning.from_logs import LearnConfig
+    from selfstab_ros.offline.from_logs import LearnConfig
     from selfstab_ros.tools import learn as tool
     parser = argparse.ArgumentParser(prog='selfstab learn', description=tool.__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -1,4 +1,4 @@
-"""``selfstab replay``: the command line of :mod:`selfstab_ros.recording.replay`."""
+"""``selfstab replay``: the command line of :mod:`selfstab_ros.ros.replay`."""
 from __future__ import annotations
 
 import argparse
@@ -8,14 +8,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from selfstab_ros.core import SelfStabError, StabilizerConfig
-from selfstab_ros.recording import replay as tool
 from selfstab_ros.recording.bag import Log, open_log
 from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
+from selfstab_ros.ros import replay as tool
 
 
 def _order_window(text: str) -> float:
     """``--order-window``: the what-if's own rule, checked before the file is read (exit 2)."""
-    from selfstab_ros.recording.whatif import check_order_window
+    from selfstab_ros.offline.whatif import check_order_window
     try:
         value = float(text)
         check_order_window(value)
@@ -121,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _what_if(a: argparse.Namespace) -> int:
-    from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+    from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
     cfg = WhatIfConfig(
         state_topic=a.state_topic, nominal_topic=a.nominal_topic, cmd_topic=a.cmd_topic,
         events_topic=a.events_topic, episodes_topic=a.episodes_topic,
@@ -143,7 +143,7 @@ def _what_if(a: argparse.Namespace) -> int:
 
 
 def _republish(a: argparse.Namespace, log: Log, ros_args: list[str]) -> int:
-    from selfstab_ros.recording.player import PlayOptions
+    from selfstab_ros.ros.player import PlayOptions
     for w in log.report.warnings:
         print(f'selfstab replay: warning: {w}', file=sys.stderr)
     options = PlayOptions(

@@ -1,4 +1,4 @@
-"""``selfstab whatif``: the command line of :mod:`selfstab_ros.tools.whatif_many`."""
+"""``selfstab whatif``: the command line of :mod:`selfstab_ros.offline.whatif_many`."""
 from __future__ import annotations
 
 import argparse
@@ -11,7 +11,7 @@ from selfstab_ros.core.errors import SelfStabError
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``selfstab whatif``; exit 0, or 2 with one line for bad input."""
-    from selfstab_ros.tools import whatif_many as tool
+    from selfstab_ros.offline import whatif_many as tool
     parser = argparse.ArgumentParser(prog='selfstab whatif', description=tool.__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('logs', nargs='+')

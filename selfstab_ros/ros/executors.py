@@ -80,7 +80,7 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
     the Ctrl-C came while it started); exits 2 with one line for a bad parameter or params
     file.
     """
-    from selfstab_ros.tools.paramsfile import check_command_line
+    from selfstab_ros.paramsfile import check_command_line
     problem = check_command_line(sys.argv if args is None else args, name)
     if problem:  # one line naming the file and key, where rcl would print a traceback
         print(f'{name}: {problem}', file=sys.stderr)

@@ -87,7 +87,7 @@ def wait_until_active(node: Any, executor: Any, supervisor: str,
     """
     from lifecycle_msgs.srv import GetState
 
-    from selfstab_ros.tools.call import await_answer
+    from selfstab_ros.ros.call import await_answer
     client = node.create_client(GetState, f'{supervisor}/get_state')
     deadline = time.monotonic() + timeout
     try:

@@ -85,7 +85,7 @@ def _values(path: str | None, overrides: dict[str, Any]) -> dict[str, Any]:
     """The supervisor's values in a params file (if any), ``overrides`` (not None) winning."""
     values: dict[str, Any] = {}
     if path:
-        from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
+        from selfstab_ros.paramsfile import read_params, supervisor_kinds
         values = read_params(path, 'supervisor', supervisor_kinds())
     values.update({k: v for k, v in overrides.items() if v is not None})
     return values

@@ -6,7 +6,7 @@
 
 LOG: a ``.mcap`` (ours, or written by another tool), a split set, or a rosbag2 bag folder.
 The params file is the node's: its adapters, timeouts and trigger decide what is learned (see
-selfstab_ros/learning/from_logs.py). The model learned into is ``--model`` (e.g. from ``selfstab
+selfstab_ros/offline/from_logs.py). The model learned into is ``--model`` (e.g. from ``selfstab
 model init``), an empty one from ``--spec``, or the params file's ``model_path``. With
 ``--workers N`` (local processes) or ``--scheduler`` (an existing Dask cluster) the logs fan
 out, one per task, and the partial models merge, in log order, into the same model the serial
@@ -23,7 +23,7 @@ from typing import Any
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.learning.from_logs import LearnConfig, LearnReport, learn_logs
+from selfstab_ros.offline.from_logs import LearnConfig, LearnReport, learn_logs
 
 
 @dataclass(frozen=True)
@@ -45,8 +45,8 @@ def start_model(params_file: str, model: str | None = None,
     if spec:
         from selfstab_ros.core.spec import load_spec
         return load_spec(spec).build_model()
+    from selfstab_ros.paramsfile import read_params
     from selfstab_ros.supervisor.prepare import resolve_model_path
-    from selfstab_ros.tools.paramsfile import read_params
     path = read_params(params_file, 'supervisor').get('model_path', '')
     if not path:
         raise ConfigError(f'{params_file}: model_path is empty; give --model or --spec')
@@ -61,7 +61,7 @@ def _progress(total: int | None) -> Any:
 
 def _count_messages(logs: Sequence[str]) -> int | None:
     try:
-        from selfstab_ros.learning.from_logs import open_log
+        from selfstab_ros.offline.from_logs import open_log
         return sum(int(open_log(p).report.messages) for p in logs)
     except (SelfStabError, AttributeError, OSError):
         return None
@@ -79,7 +79,7 @@ def learn(logs: Sequence[str], params_file: str, output: str | os.PathLike[str],
     config = config or LearnConfig()
     learned = start_model(params_file, model, spec)
     if workers > 1 or scheduler:
-        from selfstab_ros.distributed.fanout import learn_distributed
+        from selfstab_ros.offline.fanout import learn_distributed
         learned, report = learn_distributed(logs, params_file, learned, config,
                                             workers=workers, scheduler=scheduler)
     else:

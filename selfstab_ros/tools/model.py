@@ -18,7 +18,7 @@ import numpy as np
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, CellSet, Region
 from selfstab_ros.core.spec import ModelSpec, load_spec
-from selfstab_ros.learning.from_logs import merge_models
+from selfstab_ros.offline.from_logs import merge_models
 
 #: bins per bounded dimension when measuring how much of a continuous Z Psi covers
 COVERAGE_BINS = 10

@@ -5,7 +5,7 @@ The graph of the demo: sim bridge (lock-step) -> state -> policy -> nominal_cmd 
 """
 from __future__ import annotations
 
-from selfstab_ros.supervisor.node import SupervisorNode
+from selfstab_ros.ros.supervisor_node import SupervisorNode
 from sim_bridge.bridge_node import SimBridgeNode
 from sim_bridge.lander_recording import record_lander_model
 from sim_bridge.policy_node import PolicyNode

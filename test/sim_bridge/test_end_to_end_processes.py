@@ -24,7 +24,7 @@ def call(graph, client, request, *, retry=True):
     # a process's answer can be lost right after discovery: await_answer asks again (retry)
     import time
 
-    from selfstab_ros.tools.call import await_answer
+    from selfstab_ros.ros.call import await_answer
     graph.spin_until(client.service_is_ready, what=f'{client.srv_name} ready')
     answer = await_answer(client, request, lambda: graph.ros.executor.spin_once(timeout_sec=0.05),
                           time.monotonic() + 60.0, retry=retry)
@@ -40,7 +40,7 @@ def test_grid_robot_graph_in_separate_processes(graph):
         '-p', 'perturb_at_step:=2', '-p', 'seed:=11', '-p', 'wait_for_subscribers:=3'],
         'bridge')
     graph.start('sim_bridge.policy_node', ['-p', 'world:=maze'], 'policy')
-    graph.start('selfstab_ros.supervisor.node', [
+    graph.start('selfstab_ros.ros.supervisor_node', [
         '--params-file', str(graph.GRID_YAML), '-p', 'trigger:=paired',
         *[a for t in timeouts for a in ('-p', t)]], 'supervisor')
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from selfstab_ros.recording import node as recorder_node
+from selfstab_ros.ros import recorder as recorder_node
 from selfstab_ros.supervisor import params as supervisor_params
 from sim_bridge import bridge_node, policy_node
 
@@ -99,7 +99,7 @@ def test_every_topic_is_in_the_interface_contract(path):
     assert {'state', 'cmd', 'nominal_cmd', 'episodes', 'perturbations', '/clock'} <= topics
     sources = {'sim_bridge': ROOT / 'sim_bridge' / 'bridge_node.py',
                'policy': ROOT / 'sim_bridge' / 'policy_node.py',
-               'supervisor': ROOT / 'selfstab_ros' / 'supervisor' / 'node.py'}
+               'supervisor': ROOT / 'selfstab_ros' / 'ros' / 'supervisor_node.py'}
     for call in nodes(ast.parse(path.read_text())):
         exe = ast.literal_eval(keyword(call, 'executable'))
         remaps = keyword(call, 'remappings')

@@ -147,7 +147,7 @@ def test_bag_folder_problems_are_damage_or_clean_errors(tmp_path: Path) -> None:
 def test_log_is_a_drop_in_for_the_what_if_over_a_split_bag(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """The what-if reads a split bag folder through ``open_log`` as it reads one file."""
-    from selfstab_ros.recording import whatif
+    from selfstab_ros.offline import whatif
     from selfstab_ros.recording.schemas import MessageSchema
     from selfstab_ros.testing.synthetic import grid_model, run_truth
     truth = run_truth(tmp_path / 'grid.mcap', seconds=10, rate=50, seed=3)

@@ -21,7 +21,7 @@ from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.ros.direct import direct_dispatch, raw_publisher
 from selfstab_ros.ros.executors import make_executor
-from selfstab_ros.supervisor.node import SupervisorNode
+from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.testing import maze_like_model
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -15,11 +15,11 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.recording.node import PARAMETERS as RECORDER_PARAMETERS
-from selfstab_ros.recording.node import RecorderNode
 from selfstab_ros.ros.params import ParamSpec
+from selfstab_ros.ros.recorder import PARAMETERS as RECORDER_PARAMETERS
+from selfstab_ros.ros.recorder import RecorderNode
+from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.supervisor import params as supervisor_params
-from selfstab_ros.supervisor.node import SupervisorNode
 from selfstab_ros.testing import RosHarness
 from sim_bridge import bridge_node, holonomic_node, policy_node
 
@@ -227,7 +227,7 @@ def test_the_supervisor_exits_2_with_one_line_for_a_bad_metric_weight(tmp_path):
     import os
     import subprocess
     import sys
-    out = subprocess.run([sys.executable, '-m', 'selfstab_ros.supervisor.node', '--ros-args',
+    out = subprocess.run([sys.executable, '-m', 'selfstab_ros.ros.supervisor_node', '--ros-args',
                           '-p', 'metric_weights:=[1.0, -0.5]'], capture_output=True, text=True,
                          timeout=60, cwd=tmp_path, env=dict(os.environ))
     errors = [e for e in out.stderr.splitlines() if not e.startswith('pybullet build')]

@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from selfstab_ros.supervisor.node import SupervisorNode
+from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.testing import (
     GRID_MOVES,
     GRID_TWISTS,

@@ -1,4 +1,4 @@
-"""The supervisor across processes: ``python -m selfstab_ros.supervisor.node --ros-args ...``."""
+"""The supervisor across processes: ``python -m selfstab_ros.ros.supervisor_node ...``."""
 from __future__ import annotations
 
 import json
@@ -29,8 +29,8 @@ TIMEOUT = 30.0
 
 def start(args: list[str], tmp_path: Path) -> subprocess.Popen:
     """Start the supervisor process; its output goes to a file (a full pipe would block it)."""
-    return start_node_process('selfstab_ros.supervisor.node', args, tmp_path / 'supervisor.log',
-                              cwd=ROOT)
+    return start_node_process('selfstab_ros.ros.supervisor_node', args,
+                              tmp_path / 'supervisor.log', cwd=ROOT)
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ import pytest
 from selfstab_ros.cli.replay import main as replay_main
 from selfstab_ros.core import ModelFormatError
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
 from selfstab_ros.testing.synthetic import grid_model, run_truth
 
 T0 = 1_700_000_000_000_000_000
@@ -147,7 +147,7 @@ def test_what_if_configuration_errors(grid: tuple, tmp_path: Path) -> None:
 def test_what_if_does_not_import_rclpy(grid: tuple) -> None:
     import subprocess
     path, model, _ = grid
-    code = ('import sys; from selfstab_ros.recording.whatif import run_what_if; '
+    code = ('import sys; from selfstab_ros.offline.whatif import run_what_if; '
             f'run_what_if({str(path)!r}, {str(model)!r}); '
             'assert "rclpy" not in sys.modules, "rclpy imported"')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

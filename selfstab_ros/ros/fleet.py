@@ -28,8 +28,8 @@ from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.ros.executors import make_executor, run_node, spin
 from selfstab_ros.ros.params import QosParams, qos_profile
+from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.supervisor import cdr
-from selfstab_ros.supervisor.node import SupervisorNode
 
 __all__ = ['DIAGNOSTICS', 'EXECUTORS', 'Fleet', 'SharedModels', 'SharedTimer', 'SharedTimers',
            'main', 'robot_namespaces']

@@ -2,7 +2,7 @@
 
 Learning: each log is learned into an empty copy of the start model (its own arbiter, the
 pairing restarting at the log's start, as in the serial run), and the partial models merge in
-log order onto the start model. Serial learning (``selfstab_ros.learning.from_logs.learn_logs``,
+log order onto the start model. Serial learning (``selfstab_ros.offline.from_logs.learn_logs``,
 and ``learn_logs_serial`` here, through the same map function in-process) does the same
 arithmetic one log after the other, so they give identical models, bit for bit (Omega's counts
 and mean-change sums, Psi in the same order). What-if: one summary per log.
@@ -24,7 +24,7 @@ from typing import Any
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.learning.from_logs import (
+from selfstab_ros.offline.from_logs import (
     LearnConfig,
     LearnReport,
     empty_like,
@@ -138,7 +138,7 @@ def learn_distributed(logs: Sequence[str | os.PathLike[str]], params_file: str,
 def whatif_one(log: str, model: bytes, config: dict[str, Any]) -> dict[str, Any]:
     """Map: the what-if summary of one log (``WhatIfResult.to_dict``)."""
     from selfstab_ros.core.stabilizer import StabilizerConfig
-    from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
+    from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
 
     options = dict(config)
     if 'stabilizer' in options:

@@ -4,7 +4,7 @@
         [--state-topic odom] [--nominal-topic cmd_vel_policy] [--cmd-topic cmd_vel]
         [--workers N | --scheduler ADDRESS] [--json]
 
-Each log runs :func:`selfstab_ros.recording.whatif.run_what_if` (one per task), and the
+Each log runs :func:`selfstab_ros.offline.whatif.run_what_if` (one per task), and the
 summaries reduce to totals: states, steps the supervisor would override, interventions,
 recoveries. With the params file the what-if decides as the node does (its arbiter, adapters
 and stabilizer from that file). Exit 0, or 2 for bad input.
@@ -28,7 +28,7 @@ def whatif_config(state_topic: str = 'state', nominal_topic: str = 'nominal_cmd'
     config: dict[str, Any] = {'state_topic': state_topic, 'nominal_topic': nominal_topic,
                               'cmd_topic': cmd_topic}
     if params_file:
-        from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
+        from selfstab_ros.paramsfile import read_params, supervisor_kinds
         read_params(params_file, 'supervisor', supervisor_kinds())
         config['params_file'] = str(params_file)
     if state_fields:
@@ -42,7 +42,7 @@ def whatif_many(logs: Sequence[str], model_path: str, config: dict[str, Any], *,
 
     Returns ``{'logs': [summary per log], 'totals': {...}}``; raises ``SelfStabError``.
     """
-    from selfstab_ros.distributed.fanout import (
+    from selfstab_ros.offline.fanout import (
         dask_client,
         model_to_bytes,
         reduce_whatif,

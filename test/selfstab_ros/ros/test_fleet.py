@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.supervisor.fleet import (
+from selfstab_ros.ros.fleet import (
     DIAGNOSTICS,
     EXECUTORS,
     Fleet,

@@ -11,6 +11,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool
 
+from selfstab_ros.ros.call import await_answer
 from selfstab_ros.testing import (
     RosHarness,
     maze_like_model,
@@ -18,7 +19,6 @@ from selfstab_ros.testing import (
     start_node_process,
     stop_process,
 )
-from selfstab_ros.tools.call import await_answer
 
 ROOT = Path(__file__).resolve().parents[3]
 FLEET_YAML = ROOT / 'config' / 'fleet_grid.yaml'
@@ -78,7 +78,7 @@ def answer(executor, robot: Robot, nominal: int, state, expected: int) -> None:
 def test_fleet_process_supervises_each_robot_on_its_own(ros, tmp_path):
     node, executor = ros
     model = maze_like_model(tmp_path / 'grid.npz')
-    proc = start_node_process('selfstab_ros.supervisor.fleet',
+    proc = start_node_process('selfstab_ros.ros.fleet',
                               ['--params-file', str(FLEET_YAML), '-p', f'model_path:={model}'],
                               tmp_path / 'fleet.log', cwd=ROOT)
     try:
@@ -135,7 +135,7 @@ def test_fleet_process_names_the_robot_of_a_bad_parameter(tmp_path):
     params = tmp_path / 'fleet.yaml'
     params.write_text(FLEET_YAML.read_text() + '/r1/supervisor:\n  ros__parameters:\n'
                       '    strategy: nonsense\n')
-    proc = start_node_process('selfstab_ros.supervisor.fleet', ['--params-file', str(params)],
+    proc = start_node_process('selfstab_ros.ros.fleet', ['--params-file', str(params)],
                               tmp_path / 'fleet.log', cwd=ROOT)
     try:
         code = proc.wait(timeout=TIMEOUT)

@@ -19,7 +19,7 @@ import time
 from collections.abc import Callable
 
 from selfstab_ros.recording.bag import Log
-from selfstab_ros.recording.player import Player, PlayOptions, ReplayStats
+from selfstab_ros.ros.player import Player, PlayOptions, ReplayStats
 
 __all__ = ['damage_lines', 'describe', 'recorder_line', 'republish']
 

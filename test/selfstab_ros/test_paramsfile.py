@@ -1,10 +1,9 @@
-import importlib.util
 import subprocess
 import sys
 
 import pytest
 
-from selfstab_ros.tools.paramsfile import (
+from selfstab_ros.paramsfile import (
     ParamsFileError,
     check_command_line,
     read_params,
@@ -12,8 +11,7 @@ from selfstab_ros.tools.paramsfile import (
     supervisor_kinds,
 )
 
-SUPERVISOR = ('selfstab_ros.supervisor.node' if importlib.util.find_spec('selfstab_ros.supervisor')
-              else 'selfstab_ros.supervisor_node')
+SUPERVISOR = 'selfstab_ros.ros.supervisor_node'
 
 
 def write(tmp_path, body, name='p.yaml'):

@@ -21,9 +21,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32
 
-from selfstab_ros.recording.node import RecorderNode
-from selfstab_ros.recording.whatif import WhatIfConfig, run_what_if
-from selfstab_ros.supervisor.node import SupervisorNode
+from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
+from selfstab_ros.ros.recorder import RecorderNode
+from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.testing import (
     GRID_MOVES,
     GRID_TWISTS,

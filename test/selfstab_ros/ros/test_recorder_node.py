@@ -22,8 +22,8 @@ from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, Int32, String
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.recording.node import DEFAULT_TOPICS, RecorderNode
 from selfstab_ros.recording.reader import Recording
+from selfstab_ros.ros.recorder import DEFAULT_TOPICS, RecorderNode
 from selfstab_ros.testing import RosHarness
 
 TIMEOUT = 15.0

@@ -51,8 +51,8 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
 
 def test_report_says_what_was_skipped(tmp_path):
     from selfstab_ros.core.spec import load_spec
-    from selfstab_ros.distributed.synthetic import write_drive_log
-    from selfstab_ros.learning.from_logs import LearnConfig, learn_logs
+    from selfstab_ros.offline.from_logs import LearnConfig, learn_logs
+    from selfstab_ros.testing.drives import write_drive_log
     log = write_drive_log(tmp_path / 'faults.mcap', steps=100, seed=2, gap_after=(30, 60),
                           slow_at=(10, 11), bad_frame_at=(80,))
     model = load_spec('config/holonomic_spec.yaml').build_model()
@@ -71,8 +71,8 @@ def test_report_says_what_was_skipped(tmp_path):
 
 def test_timer_trigger_learns_at_the_replayed_ticks(tmp_path):
     from selfstab_ros.core.spec import load_spec
-    from selfstab_ros.distributed.synthetic import write_drive_log
-    from selfstab_ros.learning.from_logs import LearnConfig, learn_logs
+    from selfstab_ros.offline.from_logs import LearnConfig, learn_logs
+    from selfstab_ros.testing.drives import write_drive_log
     log = write_drive_log(tmp_path / 'd.mcap', steps=100, seed=3)
     params = tmp_path / 'timer.yaml'
     params.write_text(open(PARAMS).read().replace('trigger: paired', 'trigger: timer'))
@@ -84,7 +84,7 @@ def test_timer_trigger_learns_at_the_replayed_ticks(tmp_path):
 
 
 def test_missing_topic_and_bad_params_exit_2(tmp_path, capsys):
-    from selfstab_ros.distributed.synthetic import write_drive_log
+    from selfstab_ros.testing.drives import write_drive_log
     log = write_drive_log(tmp_path / 'd.mcap', steps=5)
     args = [str(log), '--spec', 'config/holonomic_spec.yaml', '-o', str(tmp_path / 'm.npz'),
             '--no-progress']
@@ -112,9 +112,9 @@ def test_learns_from_mcap_written_by_another_tool(tmp_path):
     from rclpy.serialization import deserialize_message
 
     from selfstab_ros.core.spec import load_spec
-    from selfstab_ros.distributed.synthetic import write_drive_log
-    from selfstab_ros.learning.from_logs import LearnConfig, learn_logs, open_log
+    from selfstab_ros.offline.from_logs import LearnConfig, learn_logs, open_log
     from selfstab_ros.recording.schemas import schema_text
+    from selfstab_ros.testing.drives import write_drive_log
 
     ours = write_drive_log(tmp_path / 'ours.mcap', steps=60, seed=5)
     other = tmp_path / 'other.mcap'
@@ -144,7 +144,7 @@ def test_params_must_quantize_as_the_spec_says(tmp_path):
 
     from selfstab_ros.core.errors import ConfigError
     from selfstab_ros.core.spec import load_spec
-    from selfstab_ros.learning.from_logs import supervision_for
+    from selfstab_ros.offline.from_logs import supervision_for
     data = yaml.safe_load(open('config/holonomic_spec.yaml'))
     data['quantization'] = {'cell_size': 0.25}
     (tmp_path / 'q.yaml').write_text(yaml.safe_dump(data))

@@ -76,7 +76,7 @@ class Listener:
     def call(self, service: str, timeout: float = 60.0) -> Any:
         # ServiceCaller settles after discovery and resends a query whose answer was lost;
         # play_next and resume change the player, so they are sent once
-        from selfstab_ros.tools.call import ServiceCaller
+        from selfstab_ros.ros.call import ServiceCaller
         if self.caller is None:
             self.caller = ServiceCaller()
         return self.caller.call(Trigger, service, Trigger.Request(), timeout,

@@ -15,7 +15,7 @@ TIMEOUT = 30.0
 
 
 def recorder(*params: str) -> list[str]:
-    args = [sys.executable, '-m', 'selfstab_ros.recording.node', '--ros-args']
+    args = [sys.executable, '-m', 'selfstab_ros.ros.recorder', '--ros-args']
     for p in params:
         args += ['-p', p]
     return args

@@ -5,7 +5,7 @@ while Z fails and L holds, and publishes the stop command otherwise. Every decis
 arbiter's (:mod:`selfstab_ros.supervisor.arbiter`); setup from parameters and the model is
 :mod:`selfstab_ros.supervisor.prepare`, shared with the offline tools; message conversion is
 :mod:`selfstab_ros.supervisor.adapters`, parameters :mod:`selfstab_ros.supervisor.params`,
-the services and the /diagnostics message :mod:`selfstab_ros.supervisor.services`, the status
+the services and the /diagnostics message :mod:`selfstab_ros.ros.supervisor_services`, the status
 it reports :mod:`selfstab_ros.supervisor.status` (pure).
 It is a lifecycle node (configure loads the model, activate starts supervising) that by default
 configures and activates itself (``autostart``). The ``cmd`` publisher is a plain publisher, so
@@ -30,11 +30,12 @@ from std_msgs.msg import String
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.ros import supervisor_services as services
 from selfstab_ros.ros.direct import direct_dispatch, raw_publisher
 from selfstab_ros.ros.executors import make_executor, run_node, spin
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
-from selfstab_ros.supervisor import prepare, services, status
+from selfstab_ros.supervisor import prepare, status
 from selfstab_ros.supervisor.adapters import (
     AdapterError,
     CommandEncoder,

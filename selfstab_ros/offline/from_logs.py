@@ -281,8 +281,8 @@ def supervision_for(params_file: str | os.PathLike[str], model: SafetyModel,
         ConfigError: the params file is malformed or does not fit the model.
 
     """
+    from selfstab_ros.paramsfile import read_params, supervisor_kinds
     from selfstab_ros.supervisor.prepare import from_params_file
-    from selfstab_ros.tools.paramsfile import read_params, supervisor_kinds
 
     read_params(params_file, node_name, supervisor_kinds())  # what rcl would refuse, refused
     supervision = from_params_file(params_file, model, node_name=node_name)

@@ -1,6 +1,6 @@
 """Nothing on the graph kills the supervisor: kill paths, stamps, huge twists, a fuzz run.
 
-Each test starts the node as its own process (``python -m selfstab_ros.supervisor.node``) and
+Each test starts the node as its own process (``python -m selfstab_ros.ros.supervisor_node``) and
 talks to it over DDS like any other participant; after every hostile request the node must
 still answer and still publish commands, and exit 0 on Ctrl-C without a traceback.
 """
@@ -97,7 +97,7 @@ def start(tmp_path: Path, *params: str):
             '-p', 'rate_hz:=20.0', '-r', f'__ns:={NS}']
     for p in params:
         args += ['-p', p]
-    return start_node_process('selfstab_ros.supervisor.node', args, tmp_path / 'sup.log',
+    return start_node_process('selfstab_ros.ros.supervisor_node', args, tmp_path / 'sup.log',
                               cwd=ROOT)
 
 
@@ -330,7 +330,7 @@ def test_the_spin_loop_survives_a_callback_exception_and_keeps_the_stop_going(tm
     from rclpy.parameter import Parameter
 
     from selfstab_ros.ros.executors import spin
-    from selfstab_ros.supervisor.node import SupervisorNode
+    from selfstab_ros.ros.supervisor_node import SupervisorNode
     from selfstab_ros.testing import RosHarness
 
     model = maze_like_model(tmp_path / 'grid.npz')

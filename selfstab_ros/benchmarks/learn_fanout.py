@@ -17,9 +17,9 @@ import numpy as np
 
 from selfstab_ros import resources
 from selfstab_ros.core.spec import load_spec
-from selfstab_ros.distributed.fanout import dask_client, learn_on
-from selfstab_ros.distributed.synthetic import write_drive_log
-from selfstab_ros.learning.from_logs import LearnConfig, learn_logs
+from selfstab_ros.offline.fanout import dask_client, learn_on
+from selfstab_ros.offline.from_logs import LearnConfig, learn_logs
+from selfstab_ros.testing.drives import write_drive_log
 
 SPEC = str(resources.find('config/holonomic_spec.yaml'))
 PARAMS = str(resources.find('config/supervisor_holonomic.yaml'))

@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core import MANHATTAN, Box, SafetyModel
-from selfstab_ros.supervisor.node import SupervisorNode
+from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.testing import GRID_MOVES, RosHarness, maze_like_model, twist_params_file
 
 ROOT = Path(__file__).resolve().parents[3]

@@ -24,7 +24,7 @@ TIMEOUT = 20.0
 
 def start_recorder(path: Path, topic: str, flush: float = 0.2) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, '-c', 'from selfstab_ros.recording.node import main; main()',
+        [sys.executable, '-c', 'from selfstab_ros.ros.recorder import main; main()',
          '--ros-args', '-p', f'output:={path}', '-p', f'topics:=[{topic}]',
          '-p', f"types:=['{topic}=std_msgs/msg/String']", '-p', f'flush_interval:={flush}',
          '-p', 'status_period:=0.0'],

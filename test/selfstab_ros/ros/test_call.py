@@ -1,16 +1,14 @@
 """``selfstab call`` against a real supervisor process over DDS (loopback, the test's domain)."""
-import importlib.util
 import time
 
 import pytest
 
 from selfstab_ros.cli.call import main
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.ros.call import await_answer, service_name
 from selfstab_ros.testing import RosHarness, maze_like_model, start_node_process, stop_process
-from selfstab_ros.tools.call import await_answer, service_name
 
-SUPERVISOR = ('selfstab_ros.supervisor.node' if importlib.util.find_spec('selfstab_ros.supervisor')
-              else 'selfstab_ros.supervisor_node')
+SUPERVISOR = 'selfstab_ros.ros.supervisor_node'
 
 
 def test_service_names():

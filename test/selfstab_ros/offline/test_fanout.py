@@ -5,9 +5,9 @@ from selfstab_ros.cli.learn import main as learn
 from selfstab_ros.cli.whatif import main as whatif
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.spec import load_spec
-from selfstab_ros.distributed.fanout import dask_client, learn_on, whatif_on
-from selfstab_ros.distributed.synthetic import write_drive_log
-from selfstab_ros.learning.from_logs import LearnConfig, learn_logs
+from selfstab_ros.offline.fanout import dask_client, learn_on, whatif_on
+from selfstab_ros.offline.from_logs import LearnConfig, learn_logs
+from selfstab_ros.testing.drives import write_drive_log
 
 PARAMS = 'config/supervisor_holonomic.yaml'
 

@@ -1,1 +1,0 @@
-"""Fan-out past one process or machine on Dask: learning and what-if over many logs."""

@@ -1,0 +1,1 @@
+"""Offline analysis of recorded logs: the what-if and learning, fed as the node is."""
