@@ -24,7 +24,7 @@ from selfstab_ros.core import (
     Stabilizer,
     StabilizerConfig,
 )
-from selfstab_ros.core.strategies import geometry as strategies
+from selfstab_ros.core.stabilizer import membership_of_both
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig
 from selfstab_ros.worlds.maze import MOVES, MazeLayout, maze_safety_model
 
@@ -147,47 +147,40 @@ def paired_us(before: Callable[[], object], after: Callable[[], object],
 def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float | str]]:
     """Return the fixed per-decision cost: a safe step, and a recovering step that nudges.
 
-    The state is held outside Z, so every step is a nudge of one recovery (no target lookup).
-    Each is timed on the Stabilizer alone and through the Arbiter, with the scalar fast paths
-    of the nudge choice (``after``) and with the numpy path they replaced (``before``:
-    built with ``strategies.SMALL_DIM`` = 0, the path larger states still take), in the same
-    run, in alternating batches.
+    The recovering state is held outside Z, so every step is a nudge of one recovery (no
+    target lookup). Each step is timed on the Stabilizer alone and through the Arbiter. The
+    safe step's region test (the stabilizer's list-based membership) is timed beside the plain
+    ``Region.contains`` it stands in for, in alternating batches of the same run.
     """
     grid = grid_model(10**4, rng)
     cont = continuous_model(10**4, rng, 'walks')
-    store = getattr(cont, 'transitions', None)
-    if store is not None:  # recorded transitions: the continuous push test runs every step
-        s = rng.uniform(-1, 1, size=(4000, 8))
-        store.add_many(s, rng.integers(0, 4, size=4000), s + rng.normal(size=(4000, 8)) * 0.01)
+    s = rng.uniform(-1, 1, size=(4000, 8))  # recorded transitions: the push test runs
+    cont.transitions.add_many(s, rng.integers(0, 4, size=4000),
+                              s + rng.normal(size=(4000, 8)) * 0.01)
     rows: list[dict[str, float | str]] = []
-    fast_dim = strategies.SMALL_DIM
     for kind, model, safe, outside in (
             ('2-D grid', grid, np.array([150.0, 150.0]), np.array([50.0, 150.0])),
             ('8-D', cont, np.zeros(8), np.full(8, 1.5))):
+        both = membership_of_both(model.legitimate, model.safe)
+        values = safe.tolist()
+        plain, fast = paired_us(
+            lambda m=model, x=safe: m.legitimate.contains(x) and m.safe.contains(x),
+            lambda f=both, v=values, x=safe: f(v, x), count)
         for strategy in ('greedy', 'lookahead'):
-            steppers: dict[str, list[Callable[[], object]]] = {}
-            for small_dim in (0, fast_dim):
-                strategies.SMALL_DIM = small_dim
-                try:
-                    config = StabilizerConfig(strategy=strategy)
-                    safe_stab, rec_stab = Stabilizer(model, config), Stabilizer(model, config)
-                    rec_stab.step(outside)
-                    rec_arbiter = _arbiter_stepper(Stabilizer(model, config), outside)
-                    rec_arbiter()
-                    for what, fn in (
-                            ('safe_us', lambda st=safe_stab, x=safe: st.step(x)),
-                            ('recovering_us', lambda st=rec_stab, x=outside: st.step(x)),
-                            ('arbiter_safe_us',
-                             _arbiter_stepper(Stabilizer(model, config), safe)),
-                            ('arbiter_recovering_us', rec_arbiter)):
-                        steppers.setdefault(what, []).append(fn)
-                finally:
-                    strategies.SMALL_DIM = fast_dim
-            row: dict[str, float | str] = dict(states=kind, strategy=strategy)
-            for what, (before, after) in steppers.items():
-                for path, times in zip(('before', 'after'), paired_us(before, after, count)):
-                    row[f'{what}_{path}'] = float(np.median(times))
-                    row[f'{what}_{path}_min'] = float(np.min(times))
+            config = StabilizerConfig(strategy=strategy)
+            safe_stab, rec_stab = Stabilizer(model, config), Stabilizer(model, config)
+            rec_stab.step(outside)
+            rec_arbiter = _arbiter_stepper(Stabilizer(model, config), outside)
+            rec_arbiter()
+            row: dict[str, float | str] = dict(
+                states=kind, strategy=strategy, region_plain_us=float(np.median(plain)),
+                region_fast_us=float(np.median(fast)))
+            for what, fn in (
+                    ('safe_us', lambda st=safe_stab, x=safe: st.step(x)),
+                    ('recovering_us', lambda st=rec_stab, x=outside: st.step(x)),
+                    ('arbiter_safe_us', _arbiter_stepper(Stabilizer(model, config), safe)),
+                    ('arbiter_recovering_us', rec_arbiter)):
+                row[what] = float(np.median(paired_us(fn, fn, count)[0]))
             rows.append(row)
     return rows
 
@@ -211,12 +204,11 @@ class Result:
 
 
 OVERHEAD_HEADER = (
-    'Fixed cost per decision in us, median (fastest batch of 100), before (the numpy '
-    'path) -> after (the fast paths), the batches alternating in the same run; the ratio '
-    'is of the fastest batches (the least disturbed by other load):\n'
-    '| states | strategy | safe step | recovering (nudge) step | safe, through the '
-    'Arbiter | recovering, through the Arbiter |\n'
-    '|---|---|---|---|---|---|')
+    "Fixed cost per decision in us, medians of batches of 100; the safe step's region test "
+    "as Region.contains and as the stabilizer's list-based test, alternating in one run:\n"
+    '| states | strategy | region test: plain -> fast | safe step | recovering (nudge) step '
+    '| safe, through the Arbiter | recovering, through the Arbiter |\n'
+    '|---|---|---|---|---|---|---|')
 DECISION_HEADER = (
     '| states | |Psi| | KD-tree median us | KD-tree p99 us | linear median us | '
     'linear p99 us | speed-up (median) | KD-tree eps=0.5 median us | its speed-up |\n'
@@ -225,12 +217,10 @@ DECISION_HEADER = (
 
 def overhead_line(r: dict[str, float | str]) -> str:
     """Return the markdown row of one :func:`fixed_overhead` row."""
-    cells = []
-    for what in ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us'):
-        before, after = float(r[f'{what}_before']), float(r[f'{what}_after'])
-        low_b, low_a = float(r[f'{what}_before_min']), float(r[f'{what}_after_min'])
-        cells.append(f'{before:.1f} ({low_b:.1f}) -> {after:.1f} ({low_a:.1f}): '
-                     f'{low_b / low_a:.2f}x')
+    plain, fast = float(r['region_plain_us']), float(r['region_fast_us'])
+    cells = [f'{plain:.2f} -> {fast:.2f}: {plain / fast:.1f}x']
+    cells += [f'{float(r[what]):.1f}' for what in
+              ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us')]
     return f"| {r['states']} | {r['strategy']} | {' | '.join(cells)} |"
 
 

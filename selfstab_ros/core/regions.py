@@ -43,6 +43,10 @@ class Region(Protocol):
         """Return the distance from the state to the nearest point of the region (0 inside)."""
         ...
 
+    def distances(self, states: FloatArray, metric: Metric) -> FloatArray:
+        """Return :meth:`distance` of each row of an (n, dim) array."""
+        ...
+
     def nearest(self, state: FloatArray, metric: Metric) -> FloatArray:
         """Return a nearest point of the region to the state."""
         ...
@@ -108,6 +112,11 @@ class Box:
         """Return d(state, box) under ``metric`` (0 inside)."""
         s = as_state(state, self.dim)
         return float(metric.norm(s - np.clip(s, self._low, self._high)))
+
+    def distances(self, states: FloatArray, metric: Metric) -> FloatArray:
+        """Return d(state, box) of each row."""
+        s = as_states(states, self.dim)
+        return metric.norm(s - np.clip(s, self._low, self._high))
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-ready description; infinite bounds are written as strings."""
@@ -182,6 +191,13 @@ class CellSet:
         s = as_state(state, self.dim)
         dist, _ = self._tree(metric).query(metric.scale(s), p=metric.p)
         return float(dist)
+
+    def distances(self, states: FloatArray, metric: Metric) -> FloatArray:
+        """Return the distance of each row to its nearest cell."""
+        s = as_states(states, self.dim)
+        dist, _ = self._tree(metric).query(metric.scale(s), p=metric.p)
+        out: FloatArray = np.asarray(dist, dtype=np.float64).reshape(len(s))
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """Return a JSON-ready description."""

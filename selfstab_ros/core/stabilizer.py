@@ -30,7 +30,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, Region
 from selfstab_ros.core.state_changes import GridStateChanges
@@ -58,11 +57,14 @@ _USUAL_MARGIN = 2.0
 _FLOAT64 = np.dtype(np.float64)
 
 
-def _membership(region: Region) -> Callable[[list[float], FloatArray], bool]:
-    """A membership test for states already validated (the control loop's fast path).
+def membership(region: Region) -> Callable[[list[float], FloatArray], bool]:
+    """A membership test for states already validated: the safe step's fast path.
 
-    It takes the state twice, as a list and as an array: on the 2-8 values of a state, plain
-    Python comparisons cost a fraction of numpy's per-call overhead.
+    It takes the state twice, as a list and as an array. On the 2-8 values of a state, plain
+    Python comparisons with a Box's bounds cost a fraction of ``Region.contains`` (its checks
+    and numpy's per-call overhead): 0.08 against 1.4 us for L and Z on the 8-D model of
+    ``selfstab bench core --overhead-only``, which times both in one run. Other regions use
+    ``contains``. ``test_arbiter_shortcut`` holds it to the plain safe decision.
     """
     if isinstance(region, Box):
         bounds = tuple(zip(np.asarray(region.low, dtype=np.float64).tolist(),
@@ -77,46 +79,16 @@ def _membership(region: Region) -> Callable[[list[float], FloatArray], bool]:
     return lambda v, s: region.contains(s)
 
 
-def _membership_of_both(legitimate: Region, safe: Region
+def membership_of_both(legitimate: Region, safe: Region
                         ) -> Callable[[list[float], FloatArray], bool]:
     """A membership test of L and Z together: Z's box alone when it lies inside L's."""
-    in_safe = _membership(safe)
+    in_safe = membership(safe)
     if isinstance(legitimate, Box) and isinstance(safe, Box) and bool(
             np.all(np.asarray(safe.low) >= np.asarray(legitimate.low))
             and np.all(np.asarray(safe.high) <= np.asarray(legitimate.high))):
         return in_safe
-    in_legitimate = _membership(legitimate)
+    in_legitimate = membership(legitimate)
     return lambda v, s: in_legitimate(v, s) and in_safe(v, s)
-
-
-def _norm(metric: Metric) -> Callable[[list[float]], float]:
-    """The metric's weighted norm of a short vector given as a list."""
-    p = metric.p
-    weights = None if metric.weights is None else [float(w) for w in metric.weights]
-
-    def norm(d: list[float]) -> float:
-        if weights is not None:
-            d = [w * x for w, x in zip(weights, d)]
-        if p == 1.0:
-            return sum([abs(x) for x in d])
-        if p == 2.0:
-            return math.sqrt(sum([x * x for x in d]))
-        return max([abs(x) for x in d])
-    return norm
-
-
-def _distance(region: Region, metric: Metric) -> Callable[[list[float], FloatArray], float]:
-    """The distance to a region for states already validated."""
-    if isinstance(region, Box):
-        bounds = tuple(zip(np.asarray(region.low, dtype=np.float64).tolist(),
-                           np.asarray(region.high, dtype=np.float64).tolist()))
-        norm = _norm(metric)
-
-        def distance(v: list[float], s: FloatArray) -> float:
-            return norm([low - x if x < low else (x - high if x > high else 0.0)
-                         for x, (low, high) in zip(v, bounds)])
-        return distance
-    return lambda v, s: region.distance(s, metric)
 
 
 class Mode(enum.Enum):
@@ -249,32 +221,6 @@ def _beyond(delta: list[float], mean: list[float], limit: list[float]) -> bool:
     return False
 
 
-_new_object = object.__new__
-
-
-def _decision(mode: Mode, action: int | None, legitimate: bool, safe: bool,
-              distance_to_safety: float, target: tuple[float, ...] | None = None,
-              distance_to_target: float | None = None, sigma: int | None = None,
-              probability: float = 0.0, confidence: float = 0.0, recovering: bool = False,
-              steps: int = 0, nudges: int = 0, event: RecoveryEvent | None = None,
-              reason: str = '', events: tuple[RecoveryEvent, ...] = ()) -> Decision:
-    """Return ``Decision(...)`` of these arguments, equal to it field for field.
-
-    The frozen dataclass's ``__init__`` sets each of its 16 fields through
-    ``object.__setattr__`` (about 2-3 us a decision); a recovering step returns a new decision
-    every step, so the stabilizer fills the instance's dict in one update instead. The result
-    is the same frozen ``Decision`` (eq, hash, repr, no assignment), only built faster.
-    """
-    decision: Decision = _new_object(Decision)
-    decision.__dict__.update(
-        mode=mode, action=action, legitimate=legitimate, safe=safe,
-        distance_to_safety=distance_to_safety, target=target,
-        distance_to_target=distance_to_target, sigma=sigma, probability=probability,
-        confidence=confidence, recovering=recovering, steps=steps, nudges=nudges, event=event,
-        reason=reason, events=events if events or event is None else (event,))
-    return decision
-
-
 #: The decision of every step that is safe outside a recovery (immutable, so shared).
 _SAFE = Decision(Mode.SAFE, None, True, True, 0.0)
 
@@ -389,10 +335,9 @@ class Stabilizer:
             self.strategy.record_nominal if isinstance(self.strategy, NominalRecorder)
             and self.strategy.records_nominal else None)
         self._targets = self._build_targets()
-        self._in_legitimate = _membership(model.legitimate)
-        self._in_safe = _membership(model.safe)
-        self._in_both = _membership_of_both(model.legitimate, model.safe)
-        self._distance_to_safety = _distance(model.safe, model.metric)
+        self._in_legitimate = membership(model.legitimate)
+        self._in_safe = membership(model.safe)
+        self._in_both = membership_of_both(model.legitimate, model.safe)
         self._reset_recovery()
         self.recoveries_started = 0
         self.recoveries_ended = 0
@@ -401,7 +346,6 @@ class Stabilizer:
         self.total_nudges = 0
         self.nominals_kept = 0
         self.last_recovery_time: int | None = None
-        self._norm = _norm(model.metric)
         self._pushes = PushTest(model, self.config)
 
     def _build_targets(self) -> VisitedStates:
@@ -468,7 +412,6 @@ class Stabilizer:
         self._safe_run = 0
         self._last: tuple[FloatArray, Nudge] | None = None
         self._prev: list[float] | None = None
-        self._target_list: list[float] = []
         self._target_tuple: tuple[float, ...] | None = None
         self._prev_d_z = 0.0
 
@@ -525,11 +468,11 @@ class Stabilizer:
         safe = legit and self._in_safe(v, s)
         if safe and not self.recovering:
             return _SAFE
-        d_z = 0.0 if safe else self._distance_to_safety(v, s)
+        d_z = 0.0 if safe else self.model.safe.distance(s, self.model.metric)
         event: RecoveryEvent | None = None
         if not legit:
             event = self._abort('illegitimate state') if self.recovering else None
-            return _decision(Mode.STOP, None, False, False, d_z, event=event,
+            return Decision(Mode.STOP, None, False, False, d_z, event=event,
                             reason='illegitimate: L fails')
         if s is state:
             s = s.copy()  # kept across steps: never alias the caller's buffer
@@ -544,7 +487,7 @@ class Stabilizer:
                 # Carried into Z by a push or an episode reset, not by nudges: that is no
                 # self-stabilization, and its step count would be no recovery time.
                 aborted = self._abort('state jumped into Z (a push or a reset, not a nudge)')
-                return _decision(Mode.SAFE, None, True, True, 0.0, event=aborted,
+                return Decision(Mode.SAFE, None, True, True, 0.0, event=aborted,
                                 reason=aborted.reason)
             if jumped:
                 # Pushed again mid-recovery: the old eta may no longer be the nearest, and the
@@ -563,7 +506,7 @@ class Stabilizer:
         target = self._target
         if target is None:  # cannot happen: _begin sets it; kept for the type checker
             raise RuntimeError('stabilizer is recovering without a target')
-        d_target = self._norm([x - t for x, t in zip(v, self._target_list)])
+        d_target = self.model.metric.distance(s, target)
         if safe:
             # Inside Z nothing is overridden: the nominal passes. The hysteresis only delays
             # declaring the recovery ended; leaving Z again within it continues this recovery.
@@ -575,18 +518,18 @@ class Stabilizer:
                                       self._nudges)
                 self.recoveries_ended += 1
                 self._reset_recovery()
-                return _decision(Mode.SAFE, None, True, True, 0.0, event=ended)
-            return _decision(Mode.SAFE, None, True, True, 0.0, target=self._target_tuple,
+                return Decision(Mode.SAFE, None, True, True, 0.0, event=ended)
+            return Decision(Mode.SAFE, None, True, True, 0.0, target=self._target_tuple,
                             distance_to_target=d_target, recovering=True, steps=self._steps,
                             nudges=self._nudges, reason='exit hysteresis')
         self._safe_run = 0
         if self._steps % self.config.nudge_period != 0:
-            return _decision(Mode.HOLD, None, True, False, d_z, self._target_tuple, d_target,
+            return Decision(Mode.HOLD, None, True, False, d_z, self._target_tuple, d_target,
                             recovering=True, steps=self._steps, nudges=self._nudges,
                             event=event, reason='between nudges')
         if self.config.max_nudges and self._nudges >= self.config.max_nudges:
             aborted = self._abort(f'no recovery after {self._nudges} nudges')
-            return _decision(Mode.STOP, None, True, False, d_z, event=aborted,
+            return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
                             reason=aborted.reason)
         aware = self._nominal_aware
         if aware is not None and nominal is not None:
@@ -595,26 +538,25 @@ class Stabilizer:
             chosen = self.strategy.choose(s, target)
         if chosen is not None and chosen.keeps_nominal:
             self.nominals_kept += 1
-            return _decision(Mode.NOMINAL, chosen.action, True, False, d_z, self._target_tuple,
+            return Decision(Mode.NOMINAL, chosen.action, True, False, d_z, self._target_tuple,
                             d_target, chosen.sigma, chosen.probability, chosen.confidence,
                             recovering=True, steps=self._steps, nudges=self._nudges,
                             event=event, reason='nominal kept: as good as the best plan')
         if chosen is None:
             aborted = self._abort('no known action makes progress')
-            return _decision(Mode.STOP, None, True, False, d_z, event=aborted,
+            return Decision(Mode.STOP, None, True, False, d_z, event=aborted,
                             events=(event, aborted) if event else (aborted,),
                             reason=aborted.reason)
         self._nudges += 1
         self.total_nudges += 1
         self._last = (s, chosen)
-        return _decision(Mode.NUDGE, chosen.action, True, False, d_z, self._target_tuple,
+        return Decision(Mode.NUDGE, chosen.action, True, False, d_z, self._target_tuple,
                         d_target, chosen.sigma, chosen.probability, chosen.confidence,
                         recovering=True, steps=self._steps, nudges=self._nudges, event=event)
 
     def _set_target(self, target: FloatArray) -> None:
         self._target = target
-        self._target_list = target.tolist()
-        self._target_tuple = tuple(self._target_list)
+        self._target_tuple = tuple(target.tolist())
 
     def _begin(self, s: FloatArray, d_z: float) -> None:
         self._reset_recovery()

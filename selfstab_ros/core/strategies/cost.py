@@ -10,7 +10,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box, Region
 
@@ -77,26 +76,11 @@ class PlanCost:
                                [t.low for t in safety_terms],
                                [t.high for t in safety_terms],
                                [t.weight for t in safety_terms])
-        self._safe_box = _box_columns(model.safe, model.metric, weighted=True)
-        self._legit_box = _box_columns(model.legitimate, model.metric, weighted=False)
+        self._legit_box = _box_columns(model.legitimate)
 
     def distance_to_safety(self, states: FloatArray) -> FloatArray:
-        """d_Z of each row (vectorised for a Box Z, over the dimensions the metric weighs)."""
-        if self._safe_box is not None:
-            dims, low, high, weights = self._safe_box
-            v = states[:, dims]
-            excess = np.maximum(np.maximum(low - v, v - high), 0.0) * weights
-            p = self.model.metric.p
-            if p == 1.0:
-                out: FloatArray = excess.sum(axis=1)
-            elif p == 2.0:
-                out = np.sqrt((excess * excess).sum(axis=1))
-            else:
-                out = excess.max(axis=1, initial=0.0)
-            return out
-        safe, metric = self.model.safe, self.model.metric
-        return np.fromiter((safe.distance(s, metric) for s in states), dtype=np.float64,
-                           count=len(states))
+        """d_Z of each row."""
+        return self.model.safe.distances(states, self.model.metric)
 
     def penalties(self, states: FloatArray) -> FloatArray:
         """Cost of leaving L plus the safety terms, for each row."""
@@ -157,17 +141,10 @@ def _columns(dims: Sequence[int], low: Sequence[float], high: Sequence[float],
             np.asarray(high, dtype=np.float64), np.asarray(weights, dtype=np.float64))
 
 
-def _box_columns(region: Region, metric: Metric, *, weighted: bool) -> Columns | None:
-    """A Box's bounded dimensions (with nonzero metric weight, if ``weighted``), else None.
-
-    A Box with no such dimension gives empty columns (distance 0 everywhere); another region
-    gives None (the slow per-state path).
-    """
+def _box_columns(region: Region) -> Columns | None:
+    """A Box's bounded dimensions (unit weights), else None (the per-state path)."""
     if not isinstance(region, Box):
         return None
     low, high = np.asarray(region.low), np.asarray(region.high)
-    w = np.ones(len(low)) if not weighted or metric.weights is None else np.asarray(
-        metric.weights, dtype=np.float64)
-    keep = (np.isfinite(low) | np.isfinite(high)) & (w > 0)
-    dims = np.flatnonzero(keep).astype(np.int64)
-    return dims, low[dims], high[dims], w[dims]
+    dims = np.flatnonzero(np.isfinite(low) | np.isfinite(high)).astype(np.int64)
+    return dims, low[dims], high[dims], np.ones(len(dims))

@@ -6,7 +6,7 @@ from numpy.typing import NDArray
 
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.strategies.base import Nudge
-from selfstab_ros.core.strategies.geometry import _Geometry, _nudge
+from selfstab_ros.core.strategies.geometry import greedy_sigma
 
 FloatArray = NDArray[np.float64]
 
@@ -19,20 +19,19 @@ class GreedyStrategy:
     def __init__(self, model: SafetyModel) -> None:
         """Bind to the model's Omega and Sigma."""
         self.model = model
-        self._geometry = _Geometry(model)
 
     def begin(self, state: FloatArray, target: FloatArray) -> None:
         """Nothing to prepare: the paper's method keeps no state."""
 
     def choose(self, state: FloatArray, target: FloatArray) -> Nudge | None:
         """Return the paper's nudge: best sigma toward eta, then its most likely action."""
-        sigma = self._geometry.greedy_sigma(state, target, self.model.omega.achievable())
+        sigma = greedy_sigma(self.model, state, target, self.model.omega.achievable())
         if sigma is None:
             return None
         choice = self.model.omega.find_action(sigma)
         if choice is None:
             return None
-        return _nudge(choice.action, sigma, choice.probability, choice.confidence)
+        return Nudge(choice.action, sigma, choice.probability, choice.confidence)
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
         """The paper's method does not learn from outcomes."""

@@ -40,10 +40,9 @@ from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.omega import wilson_lower_bound
 from selfstab_ros.core.strategies.base import Nudge
 from selfstab_ros.core.strategies.cost import PlanCost, SafetyTerm, _Accrued
-from selfstab_ros.core.strategies.geometry import _greedy_sigma
+from selfstab_ros.core.strategies.geometry import nudge_for
 from selfstab_ros.core.strategies.local_model import LocalFit, LocalModel
 from selfstab_ros.core.strategies.lookahead import LookaheadStrategy
 from selfstab_ros.core.strategies.nominal_model import NominalModel
@@ -459,10 +458,4 @@ class PlanStrategy:
         return acc.result(states, cfg.path_weight, cfg.horizon * cfg.hold + cfg.tail)
 
     def _nudge(self, action: int, state: FloatArray, target: FloatArray) -> Nudge:
-        omega = self.model.omega
-        sigma = _greedy_sigma(self.model, state, target, omega.achievable())
-        n = int(omega.transitions[action])
-        if sigma is None or n == 0:
-            return Nudge(action, len(self.model.changes.labels) - 1, 0.0, 0.0)
-        c = int(omega.counts[action, sigma])
-        return Nudge(action, sigma, c / n, wilson_lower_bound(c, n))
+        return nudge_for(self.model, action, state, target)

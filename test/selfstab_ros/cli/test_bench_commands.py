@@ -26,7 +26,7 @@ def test_bench_core_prints_both_tables_and_writes_the_csv_and_figure(tmp_path, c
     out = capsys.readouterr().out
     assert out.startswith('Fixed cost per decision in us')
     overhead = _rows(out, '2-D grid | greedy') + _rows(out, '8-D | lookahead')
-    assert len(overhead) == 2 and all(len(r) == 6 for r in overhead)
+    assert len(overhead) == 2 and all(len(r) == 7 for r in overhead)
     decisions = [r for r in _rows(out, '') if len(r) == 9 and r[1] == '1e+02']
     assert [r[0] for r in decisions] == ['8-D, Psi on trajectories',
                                          '8-D, Psi uniform (worst case)', '2-D grid']

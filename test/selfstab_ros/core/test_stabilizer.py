@@ -1,4 +1,3 @@
-import dataclasses
 from collections import deque
 
 import numpy as np
@@ -18,7 +17,6 @@ from selfstab_ros.core import (
     Stabilizer,
     StabilizerConfig,
 )
-from selfstab_ros.core.stabilizer import Decision, RecoveryEvent, _decision
 from selfstab_ros.worlds import maze
 
 MOVES = np.array(maze.MOVES, dtype=np.int64)  # N S E W
@@ -353,30 +351,3 @@ def test_strategies_for_lists_only_what_can_serve_the_model():
         Stabilizer(lander, StabilizerConfig(strategy='field'))
     with pytest.raises(ConfigError, match='grid state-change set'):
         make_strategy('field', lander)
-
-
-@settings(max_examples=200, deadline=None)
-@given(st.sampled_from(list(Mode)), st.none() | st.integers(0, 7), st.booleans(),
-       st.booleans(), st.floats(allow_nan=False), st.none() | st.tuples(st.floats(), st.floats()),
-       st.none() | st.floats(allow_nan=False), st.none() | st.integers(0, 16),
-       st.floats(0, 1), st.floats(0, 1), st.booleans(), st.integers(0, 50), st.integers(0, 50),
-       st.sampled_from([None, RecoveryEvent('started', 2.0, 0, 0),
-                        RecoveryEvent('aborted', 1.0, 4, 2, 'why')]),
-       st.sampled_from(['', 'between nudges']), st.booleans())
-def test_the_fast_decision_is_the_dataclasss_own_field_for_field(
-        mode, action, legit, safe, d_z, target, d_target, sigma, p, conf, recovering, steps,
-        nudges, event, reason, two_events):
-    """What the stabilizer builds per step equals Decision(...): eq, hash, repr, frozen."""
-    events = (RecoveryEvent('started', 2.0, 0, 0), event) if two_events and event else ()
-    args = (mode, action, legit, safe, d_z, target, d_target, sigma, p, conf)
-    kwargs = dict(recovering=recovering, steps=steps, nudges=nudges, event=event,
-                  reason=reason, events=events)
-    fast, slow = _decision(*args, **kwargs), Decision(*args, **kwargs)
-    assert type(fast) is Decision and fast == slow and repr(fast) == repr(slow)
-    assert hash(fast) == hash(slow) and fast.events == slow.events
-    assert dataclasses.astuple(fast) == dataclasses.astuple(slow)
-    with pytest.raises(dataclasses.FrozenInstanceError):
-        fast.mode = Mode.STOP  # type: ignore[misc]
-    # positional and keyword forms as step() uses them
-    assert _decision(mode, action, legit, safe, d_z, event=event) == Decision(
-        mode, action, legit, safe, d_z, event=event)
