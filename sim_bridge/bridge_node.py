@@ -29,8 +29,9 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.paramspec import read_qos
 from selfstab_ros.ros.executors import run_node
-from selfstab_ros.ros.params import declare_all, qos_profile, read_qos, validator
+from selfstab_ros.ros.params import declare_all, qos_profile, validator
 from sim_bridge.bridge_params import (  # noqa: F401 -- re-exported: the node's parameters
     DEFAULTS,
     PARAMETERS,

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.ros.params import ParamSpec, QosDefault, qos_specs, values_from_flat
+from selfstab_ros.paramspec import ParamSpec, QosDefault, qos_specs, values_from_flat
 from sim_bridge.session import Session, SessionParams, grid_regions, lander_regions
 from sim_bridge.worlds.pybullet_grid import PERTURB_KINDS
 

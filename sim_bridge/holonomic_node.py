@@ -29,15 +29,9 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from selfstab_ros.paramspec import ParamSpec, QosDefault, qos_specs, read_qos
 from selfstab_ros.ros.executors import run_node
-from selfstab_ros.ros.params import (
-    ParamSpec,
-    QosDefault,
-    declare_all,
-    qos_profile,
-    qos_specs,
-    read_qos,
-)
+from selfstab_ros.ros.params import declare_all, qos_profile
 from selfstab_ros.testing.drives import DIRECTIONS, Wanderer
 from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
 from sim_bridge.start_gate import StartGate

@@ -13,7 +13,7 @@ import numpy as np
 
 from selfstab_ros import resources
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.ros.params import ParamSpec, QosDefault, qos_specs
+from selfstab_ros.paramspec import ParamSpec, QosDefault, qos_specs
 
 WORLDS = ('maze', 'lander')
 POLICIES = ('qtable', 'heuristic', 'mlp')

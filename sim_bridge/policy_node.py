@@ -27,12 +27,9 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.paramspec import read_qos
 from selfstab_ros.ros.executors import run_node
-from selfstab_ros.ros.params import (
-    declare_all,
-    qos_profile,
-    read_qos,
-)
+from selfstab_ros.ros.params import declare_all, qos_profile
 from sim_bridge.policies import (  # noqa: F401 -- re-exported: the node's parameters
     PARAMETERS,
     POLICIES,

@@ -26,8 +26,9 @@ from rclpy.node import Node
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.paramspec import QosParams
 from selfstab_ros.ros.executors import make_executor, run_node, spin
-from selfstab_ros.ros.params import QosParams, qos_profile
+from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.supervisor import cdr
 

@@ -30,6 +30,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.paramspec import ParamSpec, QosDefault, qos_specs, read_qos
 from selfstab_ros.recording.adaptive_qos import AdaptiveQos, Policies, requested
 from selfstab_ros.recording.counting import SequenceCounter, sequence_number
 from selfstab_ros.recording.errors import RecordingError
@@ -37,14 +38,7 @@ from selfstab_ros.recording.qos import QosProfile, dump_offered_qos, profile_fro
 from selfstab_ros.recording.schemas import message_schema, normalize_type_name
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
 from selfstab_ros.ros.executors import run_node
-from selfstab_ros.ros.params import (
-    ParamSpec,
-    QosDefault,
-    declare_all,
-    qos_profile,
-    qos_specs,
-    read_qos,
-)
+from selfstab_ros.ros.params import declare_all, qos_profile
 
 #: docs/interfaces.md: the topics recorded by default.
 DEFAULT_TOPICS = ('state', 'nominal_cmd', 'cmd', '/diagnostics', 'supervisor_events',

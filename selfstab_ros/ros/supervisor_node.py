@@ -30,6 +30,7 @@ from std_msgs.msg import String
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.ros import params as ros_params
 from selfstab_ros.ros import supervisor_services as services
 from selfstab_ros.ros.direct import direct_dispatch, raw_publisher
 from selfstab_ros.ros.executors import make_executor, run_node, spin
@@ -97,8 +98,9 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         """
         super().__init__(node_name, **kwargs)
         self._load_model, self._model_private = models or load_model, True
-        self.params: SupervisorParams = supervisor_params.declare(self)
-        self._lookup = supervisor_params.command_lookup(self)
+        self.params: SupervisorParams = supervisor_params.from_declared(
+            ros_params.declare_all(self, supervisor_params.PARAMETERS))
+        self._lookup = ros_params.declared_lookup(self)
         p = self.params
         self.supervision: Supervision | None = None
         self.arbiter = Arbiter(prepare.arbiter_config(p))
@@ -137,7 +139,8 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
         # its own /diagnostics publisher and timer, or a status in its fleet's batched array
         self._diag_pub, self._diag_timer = services.diagnostics_output(self, timers, make_timer)
-        self.add_on_set_parameters_callback(supervisor_params.validator())
+        self.add_on_set_parameters_callback(ros_params.validator(
+            supervisor_params.SPECS, extra=supervisor_params.extra_checks))
         self.add_post_set_parameters_callback(self._after_set_parameters)
         services.guard_services(self)
         self._autostart_timer = (self.create_timer(0.001, self._autostart) if p.autostart

@@ -1,10 +1,11 @@
 """The supervisor's parameters: declared once with descriptors, gathered into one typed value.
 
 ``PARAMETERS`` is the schema (name, default, range or choices, description, read-only);
-``declare`` declares it on a node and returns a frozen :class:`SupervisorParams`. ``check``
-validates a proposed runtime change (choices and ranges; rclpy also enforces ranges, types and
-read-only from the descriptors). The per-action command values (``commands.<name>``) depend on
-the action names and the output type, so ``declare_commands`` declares them separately.
+``from_declared`` types the values a node declared as a frozen :class:`SupervisorParams`;
+``check`` validates a proposed runtime change (choices and ranges; rclpy also enforces
+ranges, types and read-only from the descriptors). The per-action command values (``commands.<name>``) depend on
+the action names and the output type, so the node declares them separately
+(:func:`selfstab_ros.ros.params.declared_lookup`).
 """
 from __future__ import annotations
 
@@ -16,14 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from selfstab_ros import paramspec
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
 from selfstab_ros.core.strategies.local_model import FITS
 from selfstab_ros.core.strategies.plan import BETWEEN as PLAN_BETWEEN
 from selfstab_ros.core.strategies.plan import NOMINAL_ROLLOUTS, PlannerConfig
-from selfstab_ros.ros import params as ros_params
-from selfstab_ros.ros.params import ParamSpec, QosDefault, QosParams, qos_specs, read_qos
+from selfstab_ros.paramspec import ParamSpec, QosDefault, QosParams, qos_specs, read_qos
 from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
 
 _BIG = 1e9
@@ -318,17 +319,15 @@ class SupervisorParams:
         return SupervisorParams.from_values(values)
 
 
-def declare(node: Any) -> SupervisorParams:
-    """Declare every schema parameter on ``node``; return their values (overrides applied).
+def from_declared(values: dict[str, Any]) -> SupervisorParams:
+    """Return the typed parameters of the values a node declared (overrides applied).
 
     Raises:
-        ConfigError: for an override that is not one of a parameter's choices, out of range,
-            or a malformed ``plan.safety`` entry. (rclpy itself raises for a wrong type or a
-            value outside a descriptor range.)
+        ConfigError: for what the descriptors cannot express: a malformed ``plan.safety``
+            entry, bad ``metric_weights``.
 
     """
-    values = ros_params.declare_all(node, PARAMETERS)
-    reason = _extra_checks(values)
+    reason = extra_checks(values)
     if reason:
         raise ConfigError(reason)
     return SupervisorParams.from_values(values)
@@ -352,7 +351,7 @@ def check_metric_weights(weights: Any) -> str:
     return ''
 
 
-def _extra_checks(values: dict[str, Any]) -> str:
+def extra_checks(values: dict[str, Any]) -> str:
     """The checks the descriptors cannot express: ``plan.safety`` entries, metric weights."""
     return (_check_safety(values.get('plan.safety', []))
             or check_metric_weights(values.get('metric_weights', [])))
@@ -373,12 +372,7 @@ def check(name: str, value: Any) -> str:
         return _check_safety(value)
     if name == 'metric_weights':
         return check_metric_weights(value)
-    return ros_params.check(SPECS, name, value)
-
-
-def validator() -> Callable[[list[Any]], Any]:
-    """Return the node's ``add_on_set_parameters_callback``: refuse what :func:`check` refuses."""
-    return ros_params.validator(SPECS, extra=_extra_checks)
+    return paramspec.check(SPECS, name, value)
 
 
 def check_all(changes: Iterable[tuple[str, Any]]) -> str:
@@ -441,26 +435,6 @@ def resolve_commands(lookup: Callable[[str, Any, str], Any], actions: Sequence[s
     return out
 
 
-def command_lookup(node: Any) -> Callable[[str, Any, str], Any]:
-    """Return the :func:`resolve_commands` lookup that declares (read-only) on ``node``."""
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    def lookup(pname: str, default: Any, description: str) -> Any:
-        if not node.has_parameter(pname):
-            node.declare_parameter(pname, default, ParameterDescriptor(
-                description=description, read_only=True))
-        return node.get_parameter(pname).value
-    return lookup
-
-
-def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[str, Any]:
-    """Declare ``commands.<name>`` for each action and stop/hold on ``node``; return the values.
-
-    See :func:`resolve_commands` for the names, defaults and errors.
-    """
-    return resolve_commands(command_lookup(node), actions, cmd_type)
-
-
 def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
     if isinstance(tree, dict):
         for key, value in tree.items():
@@ -509,8 +483,8 @@ def params_from_values(flat: dict[str, Any], source: str = 'parameters') -> Supe
         ConfigError: for a value of the wrong type, out of range or not one of the choices.
 
     """
-    values = ros_params.values_from_flat(PARAMETERS, flat, source)
-    reason = _extra_checks(values)
+    values = paramspec.values_from_flat(PARAMETERS, flat, source)
+    reason = extra_checks(values)
     if reason:
         raise ConfigError(f'{source}: {reason}')
     return SupervisorParams.from_values(values)

@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.ros.params import ParamSpec
+from selfstab_ros.paramspec import ParamSpec
 from selfstab_ros.ros.recorder import PARAMETERS as RECORDER_PARAMETERS
 from selfstab_ros.ros.recorder import RecorderNode
 from selfstab_ros.ros.supervisor_node import SupervisorNode
@@ -148,7 +148,7 @@ def test_building_the_bridge_and_policy_is_cheap_and_a_bad_file_fails_at_configu
 
 
 def test_the_docs_tables_match_the_specs():
-    from selfstab_ros.ros.params import table
+    from selfstab_ros.paramspec import table
     supervisor_doc = (ROOT / 'docs' / 'supervisor.md').read_text(encoding='utf-8')
     assert table(supervisor_params.PARAMETERS) in supervisor_doc
     assert table(RECORDER_PARAMETERS) in supervisor_doc or table(RECORDER_PARAMETERS) in (

@@ -4,16 +4,16 @@ from __future__ import annotations
 import pytest
 
 from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.ros.params import (
+from selfstab_ros.paramspec import (
     ParamSpec,
     QosDefault,
     QosParams,
-    qos_profile,
     qos_specs,
     read_qos,
     table,
     values_from_flat,
 )
+from selfstab_ros.ros.params import qos_profile
 
 SPECS = (
     ParamSpec('rate', 10.0, 'steps per second', low=0.5, high=100.0),
