@@ -3,9 +3,9 @@
 ``PARAMETERS`` is the schema (name, default, range or choices, description, read-only);
 ``from_declared`` types the values a node declared as a frozen :class:`SupervisorParams`;
 ``check`` validates a proposed runtime change (choices and ranges; rclpy also enforces
-ranges, types and read-only from the descriptors). The per-action command values (``commands.<name>``) depend on
-the action names and the output type, so the node declares them separately
-(:func:`selfstab_ros.ros.params.declared_lookup`).
+ranges, types and read-only from the descriptors). The per-action command values
+(``commands.<name>``) depend on the action names and the output type, so the node declares
+them separately (:func:`selfstab_ros.ros.params.declared_lookup`).
 """
 from __future__ import annotations
 
