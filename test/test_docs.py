@@ -2,8 +2,8 @@
 
 README.md and docs/*.md fence their commands in two ways:
 
-* ```` ```console ```` blocks are run. Each ``$ command`` line runs in order in a scratch
-  directory that holds copies of ``config/`` and ``docs/figures/`` and small logs of the
+* ```` ```console ```` blocks are run. Each ``$ command`` line of a page runs in order in one
+  scratch directory that holds copies of ``config/`` and ``docs/figures/`` and small logs of the
   onboarding example's robot (``drive_1.mcap``, ``drive_2.mcap``, ``deploy.mcap``, written by
   :mod:`selfstab_ros.testing.drives`). The lines after a command up to the next ``$`` are its
   output, checked by shape: in order, not necessarily adjacent, every number a wildcard and a
@@ -206,10 +206,11 @@ def test_shape_wildcards_numbers_and_keeps_words():
 # -- running console blocks ------------------------------------------------------------------
 
 def scratch(directory: Path, block: Block) -> None:
-    """Prepare a console block's working directory."""
-    shutil.copytree(ROOT / 'config', directory / 'config')
-    shutil.copytree(ROOT / 'docs' / 'figures', directory / 'docs' / 'figures')
-    if any('.mcap' in line for line in block.lines):
+    """Prepare a console block's working directory (once per directory)."""
+    if not (directory / 'config').exists():
+        shutil.copytree(ROOT / 'config', directory / 'config')
+        shutil.copytree(ROOT / 'docs' / 'figures', directory / 'docs' / 'figures')
+    if any('.mcap' in line for line in block.lines) and not (directory / 'deploy.mcap').exists():
         from selfstab_ros.testing.drives import write_drive_log
         write_drive_log(directory / 'drive_1.mcap', steps=300, seed=1)
         write_drive_log(directory / 'drive_2.mcap', steps=300, seed=2)
@@ -261,19 +262,26 @@ def run_node(argv: list[str], cwd: Path, expected: list[str]) -> tuple[int, str]
     return code, log.read_text(encoding='utf-8')
 
 
-@pytest.mark.parametrize('block', all_blocks('console'), ids=lambda b: b.name)
-def test_console_block_runs(block, tmp_path):
-    scratch(tmp_path, block)
-    for command, expected in console_steps(block):
-        argv, node = to_python(expand(words(command), tmp_path))
-        assert argv is not None, (f'{block.name}: a console block runs selfstab, python -m and '
-                                  f'ros2 run selfstab_ros commands only: {command!r}')
-        code, output = (run_node(argv, tmp_path, expected) if node
-                        else run_command(argv, tmp_path))
-        assert code == 0, f'{block.name}: {command!r} exited {code}:\n{output}'
-        missing = unmatched(expected, output)
-        assert not missing, (f'{block.name}: {command!r} did not print {missing[0]!r} '
-                             f'(numbers are wildcards); it printed:\n{output}')
+CONSOLE_PAGES = [p for p in PAGES if any(b.lang == 'console' for b in blocks(p))]
+
+
+@pytest.mark.parametrize('page', CONSOLE_PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_console_blocks_run(page, tmp_path):
+    """The console blocks of a page run in order in one scratch directory, as a reader would."""
+    page_blocks = [b for b in blocks(page) if b.lang == 'console']
+    for block in page_blocks:
+        scratch(tmp_path, block)
+    for block in page_blocks:
+        for command, expected in console_steps(block):
+            argv, node = to_python(expand(words(command), tmp_path))
+            assert argv is not None, (f'{block.name}: a console block runs selfstab, python -m '
+                                      f'and ros2 run selfstab_ros commands only: {command!r}')
+            code, output = (run_node(argv, tmp_path, expected) if node
+                            else run_command(argv, tmp_path))
+            assert code == 0, f'{block.name}: {command!r} exited {code}:\n{output}'
+            missing = unmatched(expected, output)
+            assert not missing, (f'{block.name}: {command!r} did not print {missing[0]!r} '
+                                 f'(numbers are wildcards); it printed:\n{output}')
 
 
 # -- checking shown commands ------------------------------------------------------------------
@@ -314,6 +322,8 @@ def options(argv: list[str]) -> list[str]:
 
 
 def check_selfstab(argv: list[str], where: str) -> None:
+    if not argv or argv[0] in ('-h', '--help', 'help'):
+        return
     key, rest = command_key(argv)
     if key == 'bench':
         return
@@ -424,7 +434,8 @@ def test_every_shown_command_names_what_exists():
         try:
             check_shown(command, where)
         except AssertionError as exc:
-            problems.append(str(exc).splitlines()[0])
+            message = str(exc).splitlines()[0]
+            problems.append(message if message.startswith(where) else f'{where}: {message}')
     assert not problems, '\n'.join(problems)
 
 
