@@ -17,12 +17,16 @@ README.md and docs/*.md fence their commands in two ways:
   ``ros2 run`` must name an executable, an existing params file and declared parameters.
   Install steps (``source``, ``git``, ``pip``, ``colcon`` ...) are not checked.
 
+* ```` ```pycon ```` blocks are Python sessions, run as doctests (``...`` matches anything,
+  whitespace is normalised) in the same scratch directory, one namespace per page.
+
 Other fences (``yaml``, ``python``, ``text``) are illustrations. The blocks of one page run in
 well under a minute all together on two cores.
 """
 from __future__ import annotations
 
 import contextlib
+import doctest
 import glob
 import importlib.util
 import io
@@ -262,16 +266,32 @@ def run_node(argv: list[str], cwd: Path, expected: list[str]) -> tuple[int, str]
     return code, log.read_text(encoding='utf-8')
 
 
-CONSOLE_PAGES = [p for p in PAGES if any(b.lang == 'console' for b in blocks(p))]
+RUNNABLE = ('console', 'pycon')
+RUN_PAGES = [p for p in PAGES if any(b.lang in RUNNABLE for b in blocks(p))]
 
 
-@pytest.mark.parametrize('page', CONSOLE_PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
-def test_console_blocks_run(page, tmp_path):
-    """The console blocks of a page run in order in one scratch directory, as a reader would."""
-    page_blocks = [b for b in blocks(page) if b.lang == 'console']
+def run_pycon(block: Block, namespace: dict) -> None:
+    """Run a pycon block as a doctest (ELLIPSIS, NORMALIZE_WHITESPACE) in ``namespace``."""
+    test = doctest.DocTestParser().get_doctest('\n'.join(block.lines), namespace, block.name,
+                                               str(block.page), block.line)
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    report = io.StringIO()
+    runner.run(test, out=report.write, clear_globs=False)
+    assert runner.failures == 0, f'{block.name}:\n{report.getvalue()}'
+
+
+@pytest.mark.parametrize('page', RUN_PAGES, ids=lambda p: p.relative_to(ROOT).as_posix())
+def test_runnable_blocks_run(page, tmp_path, monkeypatch):
+    """The console and pycon blocks of a page run in order in one scratch directory."""
+    page_blocks = [b for b in blocks(page) if b.lang in RUNNABLE]
     for block in page_blocks:
         scratch(tmp_path, block)
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
     for block in page_blocks:
+        if block.lang == 'pycon':
+            run_pycon(block, namespace)
+            continue
         for command, expected in console_steps(block):
             argv, node = to_python(expand(words(command), tmp_path))
             assert argv is not None, (f'{block.name}: a console block runs selfstab, python -m '
