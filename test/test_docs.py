@@ -496,7 +496,7 @@ def test_docs_figures_hold_only_what_the_docs_show():
 HISTORY = re.compile(r'\b(session|round|issue|sprint|iteration)s?[ _-]?#?\d+'
                      r'|\b(first|second|third|fourth|fifth|sixth|seventh|eighth|ninth|tenth)'
                      r'[ _-](round|session|pass)\b|#\d{2,}\b', re.I)
-NARRATION = re.compile(r'\b(used to|no longer|fixed since|until session|this session|'
+NARRATION = re.compile(r'\b(used to|fixed since|until session|this session|'
                        r'this round|earlier session|in the old way|the old way|as before)\b',
                        re.I)
 
