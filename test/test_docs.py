@@ -459,6 +459,18 @@ def test_every_shown_command_names_what_exists():
     assert not problems, '\n'.join(problems)
 
 
+@pytest.mark.parametrize('command', [
+    'selfstab experiment maze --no-such-option',
+    'selfstab no-such-command',
+    'make no-such-target',
+    'ros2 run selfstab_ros supervisor --ros-args -p no_such_parameter:=1',
+    'ros2 run selfstab_ros supervisor --ros-args --params-file config/no_such.yaml',
+    'python -m selfstab_ros.no_such_module'])
+def test_the_shown_command_check_fails_on_what_does_not_exist(command):
+    with pytest.raises(AssertionError):
+        check_shown(command, 'here')
+
+
 def test_no_unfenced_or_untyped_command_blocks():
     """A block of commands says whether it runs (console) or is only shown (sh)."""
     for page in PAGES:
