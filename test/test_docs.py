@@ -15,7 +15,9 @@ README.md and docs/*.md fence their commands in two ways:
   ``make`` targets). Their commands are checked without running: a ``selfstab`` command must
   exist and list every option the line gives in its ``--help``; a ``make`` target must exist;
   ``ros2 run`` must name an executable, an existing params file and declared parameters.
-  Install steps (``source``, ``git``, ``pip``, ``colcon`` ...) are not checked.
+  Install steps (``source``, ``git``, ``pip``, ``colcon`` ...) are not checked. Commands
+  written inline in the prose and tables (```` `selfstab ...` ````, ```` `python -m ...` ````)
+  are checked the same way.
 
 * ```` ```pycon ```` blocks are Python sessions, run as doctests (``...`` matches anything,
   whitespace is normalised) in the same scratch directory, one namespace per page.
@@ -448,9 +450,19 @@ def shown_commands() -> list[tuple[str, str]]:
     return out
 
 
+INLINE = re.compile(r'`((?:selfstab|python -m) [^`]+)`')
+
+
+def inline_commands() -> list[tuple[str, str]]:
+    """Return the commands written inline (`selfstab ...`, `python -m ...`) in the pages."""
+    return [(f'{page.relative_to(ROOT)}:{n}', command) for page in PAGES
+            for n, line in enumerate(page.read_text(encoding='utf-8').splitlines(), 1)
+            for command in INLINE.findall(line.replace('\\|', '|')) if '<' not in command]
+
+
 def test_every_shown_command_names_what_exists():
     problems = []
-    for where, command in shown_commands():
+    for where, command in [*shown_commands(), *inline_commands()]:
         try:
             check_shown(command, where)
         except AssertionError as exc:
