@@ -7,7 +7,9 @@ with a traceback; ``rate_hz: 10`` is an integer where the supervisor declares a 
 :func:`check_params_file` applies the same rules (through PyYAML's node tree, which keeps
 whether a scalar was quoted) and returns one line naming the file and the key, and
 :func:`read_params` returns the parameters of one node as a flat ``{dotted name: value}``
-mapping typed as rcl would type them. Pure: no rclpy.
+mapping typed as rcl would type them. :func:`parse_overrides` types the ``-p name:=value``
+rules of a command line the same way (rcl parses each value as a YAML scalar or list). Pure: no
+rclpy.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ _INT = re.compile(r'^[-+]?(0|[1-9][0-9]*|0[xX][0-9a-fA-F]+|0[0-7]+)$')
 _FLOAT_WORDS = {'.nan': math.nan, '.NaN': math.nan, '.NAN': math.nan, '.inf': math.inf,
                 '.Inf': math.inf, '.INF': math.inf, '-.inf': -math.inf, '-.Inf': -math.inf,
                 '-.INF': -math.inf, '+.inf': math.inf}
+_HEX_FLOAT = re.compile(r'^[-+]?0[xX]([0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)[pP][-+]?[0-9]+$')
 PARAMETERS_KEY = 'ros__parameters'
 
 
@@ -46,7 +49,11 @@ def _kind(value: Any) -> str:
 
 
 def scalar(text: str, plain: bool) -> Any:
-    """Return a YAML scalar typed as rcl types it (quoted scalars are always strings)."""
+    """Return a YAML scalar typed as rcl types it (quoted scalars are always strings).
+
+    rcl tries its boolean words, then an integer (``strtol``: decimal, ``0x`` hex, leading-0
+    octal), then a double (``strtod``), else keeps the text.
+    """
     if not plain:
         return text
     if text in TRUE_WORDS:
@@ -57,6 +64,10 @@ def scalar(text: str, plain: bool) -> Any:
         return int(text, 0) if not re.match(r'^[-+]?0[0-7]+$', text) else int(text, 8)
     if text in _FLOAT_WORDS:
         return _FLOAT_WORDS[text]
+    if _HEX_FLOAT.match(text):  # strtod reads C99 hex floats; Python's float() does not
+        return float.fromhex(text)
+    if '_' in text:  # Python's float() skips underscores; strtod stops at them
+        return text
     try:
         return float(text)
     except ValueError:
@@ -88,51 +99,60 @@ def _compose(path: Path) -> Any:
         raise ParamsFileError(f'{path}: {where}not valid YAML: {problem}') from None
 
 
-def _convert(node: Any, key: str, source: Path, out: dict[str, Any],
-             expected: Mapping[str, str]) -> None:
+def _convert(node: Any, key: str, source: Path | str, out: dict[str, Any],
+             expected: Mapping[str, str], lines: bool = True) -> None:
     import yaml
 
     line = f' (line {node.start_mark.line + 1})'
+
+    def at(index: str = '') -> str:  # where the value is: file, key and line, or the -p rule
+        return f'{source}: {key}{index}{line}' if lines else f'{source} {key}{index}'
+
     if isinstance(node, yaml.MappingNode):
         for k_node, v_node in node.value:
             name = str(k_node.value)
-            _convert(v_node, f'{key}.{name}' if key else name, source, out, expected)
+            _convert(v_node, f'{key}.{name}' if key else name, source, out, expected, lines)
         return
     if isinstance(node, yaml.SequenceNode):
         values = []
         for i, item in enumerate(node.value):
             if not isinstance(item, yaml.ScalarNode):
-                raise ParamsFileError(f'{source}: {key}[{i}]{line}: a list of lists or '
+                raise ParamsFileError(f'{at(f"[{i}]")}: a list of lists or '
                                       'mappings is not a ROS parameter')
             values.append(scalar(item.value, item.style is None))
         kinds = {_kind(v) for v in values}
         want = expected.get(key, '')
+        if want and not want.endswith('_array'):
+            raise ParamsFileError(f'{at()}: a list; the parameter is {_article(want)}')
         if len(kinds) > 1 or (want == 'string_array' and kinds - {'string'}):
             bad = next((i for i, v in enumerate(values) if isinstance(v, bool)), None)
             if bad is not None and ('string' in kinds or want == 'string_array'):
-                raise ParamsFileError(f'{source}: {key}[{bad}]{line}: '
+                raise ParamsFileError(f'{at(f"[{bad}]")}: '
                                       + _hint(node.value[bad].value, values[bad]))
             if kinds == {'integer', 'double'} or want == 'double_array':
-                raise ParamsFileError(f'{source}: {key}{line}: a list of doubles needs a '
+                raise ParamsFileError(f'{at()}: a list of doubles needs a '
                                       f'decimal point in every number, got {values}')
-            raise ParamsFileError(f'{source}: {key}{line}: a list must hold one type, this '
+            raise ParamsFileError(f'{at()}: a list must hold one type, this '
                                   f'one mixes {", ".join(sorted(kinds))}: {values}')
         if want == 'double_array' and kinds == {'integer'}:
-            raise ParamsFileError(f'{source}: {key}{line}: a list of doubles needs a decimal '
+            raise ParamsFileError(f'{at()}: a list of doubles needs a decimal '
                                   f'point in every number, got {values}')
         out[key] = values
         return
     value = scalar(node.value, node.style is None)
     want = expected.get(key, '') or (_command_kind(key) if expected else '')
     got = _kind(value)
-    if want and want != got and not want.endswith('_array'):
+    if want.endswith('_array'):
+        raise ParamsFileError(f'{at()}: {node.value!r} is one value; the parameter is a list '
+                              f'({want}): write it in brackets')
+    if want and want != got:
         if want == 'string' and got == 'bool':
-            raise ParamsFileError(f'{source}: {key}{line}: ' + _hint(node.value, value))
+            raise ParamsFileError(f'{at()}: ' + _hint(node.value, value))
         if want == 'double' and got == 'integer':
-            raise ParamsFileError(f'{source}: {key}{line}: {node.value} is an integer; the '
+            raise ParamsFileError(f'{at()}: {node.value} is an integer; the '
                                   f'parameter is a double: write {node.value}.0')
         shown = node.value if got != 'string' else repr(node.value)
-        raise ParamsFileError(f'{source}: {key}{line}: {shown} is {_article(got)}; the '
+        raise ParamsFileError(f'{at()}: {shown} is {_article(got)}; the '
                               f'parameter is {_article(want)}')
     out[key] = value
 
@@ -227,3 +247,66 @@ def check_command_line(argv: Sequence[str], node_name: str) -> str:
         except ParamsFileError as exc:
             return str(exc)
     return ''
+
+
+def _ros_arguments(argv: Sequence[str]) -> list[str]:
+    """Return the ROS arguments of a command line: what follows each ``--ros-args`` up to ``--``.
+
+    A sequence without ``--ros-args`` is taken as ROS arguments as a whole.
+    """
+    args = list(argv)
+    if '--ros-args' not in args:
+        return args
+    out: list[str] = []
+    inside = False
+    for arg in args:
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--' and inside:
+            inside = False
+        elif inside:
+            out.append(arg)
+    return out
+
+
+def parse_overrides(ros_args: Sequence[str],
+                    expected: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """Return the ``-p``/``--param`` rules of a command line as ``{name: value}``, typed like rcl.
+
+    ``ros_args``: a whole command line (only what follows ``--ros-args`` counts, up to ``--``)
+    or ROS arguments alone. rcl reads each value as YAML: a plain scalar is typed as in a
+    params file (``abc`` a string, ``3`` an integer, ``3.0`` a double, ``yes`` a boolean), a
+    quoted one is a string, ``[a, b]`` a list of one type. A rule that names a node
+    (``supervisor:rate_hz:=5.0``) keeps the node in its key (``'supervisor:rate_hz'``); a later
+    rule for the same key replaces an earlier one. ``expected``: parameter kinds to check the
+    values against, as :func:`read_params` does.
+
+    Raises:
+        ParamsFileError: one line naming the rule, for a rule rcl would refuse (no ``:=``, a
+            mapping, a list of mixed types) or a value not of the ``expected`` kind.
+
+    """
+    import yaml
+
+    args = _ros_arguments(ros_args)
+    out: dict[str, Any] = {}
+    for i, arg in enumerate(args):
+        if arg not in ('-p', '--param'):
+            continue
+        rule = args[i + 1] if i + 1 < len(args) else ''
+        name, sep, text = rule.partition(':=')
+        if not sep or not name:
+            raise ParamsFileError(f'{arg} {rule!r}: a parameter rule is name:=value')
+        node, _, param = name.rpartition(':')
+        try:
+            value_node = yaml.compose(text, Loader=yaml.SafeLoader)
+        except yaml.YAMLError as exc:
+            problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+            raise ParamsFileError(f'{arg} {rule}: not a YAML value: {problem}') from None
+        if value_node is None or isinstance(value_node, yaml.MappingNode):
+            raise ParamsFileError(f'{arg} {rule}: the value must be a scalar or a list '
+                                  '(quote a string holding ": " or "{")')
+        values: dict[str, Any] = {}
+        _convert(value_node, param, arg, values, expected or {}, lines=False)
+        out[f'{node}:{param}' if node else param] = values[param]
+    return out

@@ -29,7 +29,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.core.errors import SelfStabError
-from selfstab_ros.ros.executors import run_node
+from selfstab_ros.ros.executors import Executable, run_node
 from selfstab_ros.ros.params import declare_all, qos_profile, read_qos, validator
 from sim_bridge.bridge_params import (  # noqa: F401 -- re-exported: the node's parameters
     DEFAULTS,
@@ -283,12 +283,22 @@ class SimBridgeNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the bridge until shutdown (``ros2 run selfstab_ros sim_bridge``)."""
+    """Run the bridge until shutdown (``ros2 run selfstab_ros sim_bridge``).
+
+    ``--help`` prints the parameters and exits 0 before rclpy starts; a bad ``-p`` rule,
+    params file or layout exits 2 with one line (:func:`selfstab_ros.ros.executors.run_node`).
+    """
+    executable = Executable(
+        'sim_bridge',
+        'A simulated robot (the PyBullet maze or lander) behind the state and cmd topics: it '
+        'publishes state, /clock, perturbations and episodes, steps on each cmd (lockstep) or '
+        'at rate_hz, and offers ~/perturb and ~/reset. See docs/sim.md.', PARAMETERS)
+
     def configure_and_spin(node: SimBridgeNode) -> None:
         node.configure()  # a bad layout exits 2 with one line before any spinning
         rclpy.spin(node)
 
-    run_node('sim_bridge', SimBridgeNode, args, configure_and_spin)
+    run_node('sim_bridge', SimBridgeNode, args, configure_and_spin, executable)
 
 
 if __name__ == '__main__':

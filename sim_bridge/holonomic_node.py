@@ -29,7 +29,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from selfstab_ros.ros.executors import run_node
+from selfstab_ros.ros.executors import Executable, run_node
 from selfstab_ros.ros.params import (
     ParamSpec,
     QosDefault,
@@ -230,13 +230,18 @@ class WanderNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the simulated base until shutdown."""
-    run_node('holonomic_base', HolonomicBridgeNode, args)
+    """Run the simulated base until shutdown (``--help`` lists its parameters)."""
+    run_node('holonomic_base', HolonomicBridgeNode, args, executable=Executable(
+        'holonomic_base', 'A simulated holonomic base: odom (Odometry) out, cmd_vel (Twist) '
+        'in, shoves reported on perturbations. See docs/onboarding.md.', BASE_PARAMETERS))
 
 
 def wander_main(args: list[str] | None = None) -> None:
-    """Run the wandering driver until shutdown."""
-    run_node('wander', WanderNode, args)
+    """Run the wandering driver until shutdown (``--help`` lists its parameters)."""
+    run_node('wander', WanderNode, args, executable=Executable(
+        'wander', "The onboarding example's stand-in for a learned policy: cmd_vel towards "
+        'random waypoints inside the safe square, at random outside it. See '
+        'docs/onboarding.md.', WANDER_PARAMETERS))
 
 
 if __name__ == '__main__':

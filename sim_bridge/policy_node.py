@@ -27,7 +27,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError, SelfStabError
-from selfstab_ros.ros.executors import run_node
+from selfstab_ros.ros.executors import Executable, run_node
 from selfstab_ros.ros.params import (
     declare_all,
     qos_profile,
@@ -113,12 +113,23 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the policy until shutdown (``ros2 run selfstab_ros policy``)."""
+    """Run the policy until shutdown (``ros2 run selfstab_ros policy``).
+
+    ``--help`` prints the parameters and exits 0 before rclpy starts; a bad ``-p`` rule,
+    params file or model path exits 2 with one line
+    (:func:`selfstab_ros.ros.executors.run_node`).
+    """
+    executable = Executable(
+        'policy',
+        'A trained policy on state: one nominal_cmd per state received (the maze Q-table, '
+        'the lander heuristic or a trained network); the supervisor sits between it and the '
+        'robot. See docs/sim.md.', PARAMETERS)
+
     def configure_and_spin(node: PolicyNode) -> None:
         node.configure()  # a bad model path exits 2 with one line before any spinning
         rclpy.spin(node)
 
-    run_node('policy', PolicyNode, args, configure_and_spin)
+    run_node('policy', PolicyNode, args, configure_and_spin, executable)
 
 
 if __name__ == '__main__':

@@ -1,9 +1,11 @@
 """Running nodes: the one ``main`` every node executable shares, and the executors they spin on.
 
-:func:`run_node` inits rclpy, builds the node, spins and shuts down cleanly: Ctrl-C and an
-external shutdown end quietly; a bad parameter (a ``SelfStabError`` or rclpy's
-``ParameterException`` raised while the node is built) prints one line naming it and exits 2;
-the node is destroyed and rclpy shut down whatever happened. :func:`make_executor` and
+:func:`run_node` reads the command line first (``--help`` prints the usage and the parameter
+table and exits 0 before rclpy starts; a bad ``-p`` rule or params file is one line and exit 2,
+:mod:`selfstab_ros.ros.node_command`), then inits rclpy, builds the node, spins and shuts down
+cleanly: Ctrl-C and an external shutdown end quietly; a bad parameter (a ``SelfStabError`` or
+rclpy's ``ParameterException`` raised while the node is built) prints one line naming it and
+exits 2; the node is destroyed and rclpy shut down whatever happened. :func:`make_executor` and
 :func:`spin` are the executor the ``executor`` parameter names and the loop that spins it.
 """
 from __future__ import annotations
@@ -13,13 +15,16 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
 
 from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.paramsfile import ParamsFileError, check_command_line, parse_overrides
+from selfstab_ros.ros.node_command import Executable, check, help_text, wants_help
 
-__all__ = ['is_events_executor', 'make_executor', 'run_node', 'spin']
+__all__ = ['Executable', 'is_events_executor', 'make_executor', 'run_node', 'spin']
 
 
 def make_executor(kind: str, context: Any = None) -> Any:
@@ -72,20 +77,32 @@ def is_events_executor(executor: Any) -> bool:
 
 
 def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = None,
-             spin: Callable[[Any], None] | None = None) -> None:
+             spin: Callable[[Any], None] | None = None,
+             executable: Executable | None = None) -> None:
     """Build the node with ``make_node`` and spin it (``rclpy.spin`` unless ``spin`` is given).
 
-    Ends quietly on Ctrl-C, an external shutdown, and an exception that the shutdown caused
-    (the context already down: out of a callback, or out of the node's construction when
-    the Ctrl-C came while it started); exits 2 with one line for a bad parameter or params
-    file.
+    ``executable``: the parameters the process declares, for ``--help`` and the ``-p`` check
+    (without it ``--help`` shows no table and only the rules' YAML is checked). Ends quietly
+    on Ctrl-C, an external shutdown, and an exception that the shutdown caused (the context
+    already down: out of a callback, or out of the node's construction when the Ctrl-C came
+    while it started); exits 2 with one line for a bad argument, parameter or params file.
     """
-    from selfstab_ros.paramsfile import check_command_line
-    problem = check_command_line(sys.argv if args is None else args, name)
-    if problem:  # one line naming the file and key, where rcl would print a traceback
+    argv = list(sys.argv if args is None else args)
+    if wants_help(argv):
+        print(help_text(executable or Executable(name, '', ())))
+        raise SystemExit(0)
+    # One line naming the file and key, or the rule, where rcl would print a traceback or
+    # (a rule of another type than the file's value) silently keep the file's value.
+    problem = check_command_line(argv, name) or (check(argv, executable) if executable else
+                                                 _rules_only(argv))
+    if problem:
         print(f'{name}: {problem}', file=sys.stderr)
         raise SystemExit(2)
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:  # arguments rcl cannot parse: one line, not a traceback
+        print(f'{name}: ' + ' '.join(str(exc).split()), file=sys.stderr)
+        raise SystemExit(2) from None
     node = None
     try:
         node = make_node()
@@ -106,3 +123,12 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _rules_only(argv: list[str]) -> str:
+    """'' or why the ``-p`` rules do not parse (the check of an executable without specs)."""
+    try:
+        parse_overrides(argv[1:])
+    except ParamsFileError as exc:
+        return str(exc)
+    return ''

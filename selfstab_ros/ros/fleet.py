@@ -26,10 +26,11 @@ from rclpy.node import Node
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.ros.executors import make_executor, run_node, spin
-from selfstab_ros.ros.params import QosParams, qos_profile
+from selfstab_ros.ros.executors import Executable, make_executor, run_node, spin
+from selfstab_ros.ros.params import ParamSpec, QosParams, qos_profile
 from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.supervisor import cdr
+from selfstab_ros.supervisor import params as supervisor_params
 
 __all__ = ['DIAGNOSTICS', 'EXECUTORS', 'Fleet', 'SharedModels', 'SharedTimer', 'SharedTimers',
            'main', 'robot_namespaces']
@@ -336,20 +337,45 @@ class Fleet:
         self.node.destroy_node()
 
 
+#: The fleet node's own parameters as :class:`Fleet` declares them (its ``--help``; each robot
+#: declares the supervisor's).
+FLEET_PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('robots', [], 'robot namespaces; one supervisor per robot, /<ns>/supervisor',
+              True, array_type='string'),
+    ParamSpec('fleet_executor', EXECUTORS[0], 'executor of every robot: ' + ', '.join(EXECUTORS),
+              True, choices=EXECUTORS),
+    ParamSpec('fleet_diagnostics', DIAGNOSTICS[0], '/diagnostics of the robots: batched (one '
+              "array per period of every robot's status, from the fleet node) or per_robot",
+              True, choices=DIAGNOSTICS),
+)
+
+
 def main(args: list[str] | None = None) -> None:
     """Run the fleet until shutdown (``ros2 run selfstab_ros fleet``).
 
-    Exits 0 on Ctrl-C or an external shutdown, 2 with one line on stderr on a configuration
-    error (:func:`selfstab_ros.ros.executors.run_node`); spun on the fleet's one executor,
-    its heap frozen first.
+    ``--help`` prints the parameters and exits 0 before rclpy starts; exits 0 on Ctrl-C or an
+    external shutdown, 2 with one line on stderr on a bad ``-p`` rule, params file or
+    configuration (:func:`selfstab_ros.ros.executors.run_node`); spun on the fleet's one
+    executor, its heap frozen first. A ``-p`` rule reaches the fleet node and every robot's
+    supervisor, so it may name a parameter of either.
     """
+    executable = Executable(
+        'fleet',
+        'Many supervised robots in one process: one supervisor per namespace in robots '
+        '(/<ns>/supervisor), each with the topics, services and events of a supervisor '
+        'process, all on one executor. Each robot takes the supervisor parameters below from '
+        'the params file (/** for every robot, /<ns>/supervisor for one). See docs/fleet.md.',
+        FLEET_PARAMETERS + tuple(supervisor_params.PARAMETERS),
+        patterns=(('commands.*.linear.*', 'double'), ('commands.*.angular.*', 'double'),
+                  ('commands.*', 'integer')),
+        nodes=('supervisor',))
 
     def spin_fleet(fleet: Fleet) -> None:
         executor = fleet.make_executor()
         fleet.freeze_heap()
         spin(executor, fleet.context, fleet)
 
-    run_node('fleet', Fleet, args, spin_fleet)
+    run_node('fleet', Fleet, args, spin_fleet, executable)
 
 
 if __name__ == '__main__':

@@ -36,7 +36,7 @@ from selfstab_ros.recording.errors import RecordingError
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos, profile_from_policies
 from selfstab_ros.recording.schemas import message_schema, normalize_type_name
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
-from selfstab_ros.ros.executors import run_node
+from selfstab_ros.ros.executors import Executable, run_node
 from selfstab_ros.ros.params import (
     ParamSpec,
     QosDefault,
@@ -558,17 +558,24 @@ class _Report:
 def main(args: list[str] | None = None) -> None:
     """Run the recorder until SIGINT/SIGTERM, then finish the file and print the summary.
 
-    Exits 0 on Ctrl-C or an external shutdown, 2 with one line on stderr on a configuration
-    or recording error (as every node's main, :func:`selfstab_ros.ros.executors.run_node`).
+    ``--help`` prints the parameters and exits 0 before rclpy starts; exits 0 on Ctrl-C or an
+    external shutdown, 2 with one line on stderr on a bad ``-p`` rule, params file,
+    configuration or recording error (as every node's main,
+    :func:`selfstab_ros.ros.executors.run_node`).
     Spun by a SingleThreadedExecutor: the callbacks need MessageInfo (the publisher's source
     timestamp is the publish time), which this rclpy's EventsExecutor cannot deliver (it
     raises SystemError), and draining each subscription per callback makes the plain executor
     as fast as a bare EventsExecutor subscriber here (docs/recording.md has the numbers).
     """
+    executable = Executable(
+        'recorder',
+        'Records the configured topics, as raw CDR, into a rosbag2-compatible MCAP file '
+        '(output), and prints what it received, wrote and dropped when it stops (Ctrl-C). '
+        'See docs/recording.md.', PARAMETERS)
     report = _Report()
     try:
         run_node('recorder', lambda: RecorderNode(on_open=report.opened.append), args,
-                 report.spin)
+                 report.spin, executable)
     finally:
         report.print()  # a start-up that ended (a Ctrl-C) after the file was opened
 

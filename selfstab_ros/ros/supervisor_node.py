@@ -32,7 +32,7 @@ from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.ros import supervisor_services as services
 from selfstab_ros.ros.direct import direct_dispatch, raw_publisher
-from selfstab_ros.ros.executors import make_executor, run_node, spin
+from selfstab_ros.ros.executors import Executable, make_executor, run_node, spin
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare, status
@@ -420,17 +420,28 @@ def _header(msg: Any, frame: str, what: str) -> int | None:
 def main(args: list[str] | None = None) -> None:
     """Run the supervisor until shutdown (``ros2 run selfstab_ros supervisor``).
 
-    Exits 0 on Ctrl-C or an external shutdown, 2 with one line on stderr on a configuration
-    error (:func:`selfstab_ros.ros.executors.run_node`); spun on the executor its
+    ``--help`` prints the parameters and exits 0 before rclpy starts; exits 0 on Ctrl-C or an
+    external shutdown, 2 with one line on stderr on a bad ``-p`` rule, params file or
+    configuration (:func:`selfstab_ros.ros.executors.run_node`); spun on the executor its
     ``executor`` parameter names.
     """
+    executable = Executable(
+        'supervisor',
+        "The safety supervisor of a learned policy: it passes the policy's command "
+        '(nominal_cmd) through to cmd while the state is safe (Z), nudges the robot back '
+        'while it is unsafe but legitimate (L), and publishes the stop command otherwise. '
+        'A lifecycle node that configures and activates itself (autostart). '
+        'See docs/supervisor.md.',
+        supervisor_params.PARAMETERS,
+        patterns=(('commands.*.linear.*', 'double'), ('commands.*.angular.*', 'double'),
+                  ('commands.*', 'integer')))
 
     def spin_on_its_executor(node: SupervisorNode) -> None:
         executor = make_executor(node.params.executor)
         executor.add_node(node)
         spin(executor, node.context, node)
 
-    run_node('supervisor', SupervisorNode, args, spin_on_its_executor)
+    run_node('supervisor', SupervisorNode, args, spin_on_its_executor, executable)
 
 
 if __name__ == '__main__':

@@ -6,6 +6,7 @@ import pytest
 from selfstab_ros.paramsfile import (
     ParamsFileError,
     check_command_line,
+    parse_overrides,
     read_params,
     scalar,
     supervisor_kinds,
@@ -101,3 +102,40 @@ def test_supervisor_executable_exits_2_with_one_line(tmp_path):
     assert proc.stderr.strip() == (f'supervisor: {path}: actions[2] (line 3): unquoted N is '
                                    'read by ROS as the boolean false (rcl reads '
                                    "y/n/yes/no/on/off/true/false as booleans); quote it: 'N'")
+
+
+@pytest.mark.parametrize('rule, value', [
+    ('n:=3', 3), ('n:=0x10', 16), ('n:=010', 8), ('n:=+5', 5), ('n:=3.0', 3.0), ('n:=1e3', 1000.0),
+    ('n:=.inf', float('inf')), ('n:=yes', True), ('n:=Off', False), ('n:=abc', 'abc'),
+    ("n:='5'", '5'), ('n:=1_000', '1_000'), ('n:=hello world', 'hello world'),
+    ('n:=0x1p3', 8.0), ('n:=[1, 2]', [1, 2]), ("n:=['N', 'S']", ['N', 'S']), ('n:=~', '~'),
+])
+def test_overrides_are_typed_as_rcl_types_them(rule, value):
+    # each pair checked against rclpy 7 (Jazzy): Node._parameter_overrides after rclpy.init
+    (got,) = parse_overrides(['--ros-args', '-p', rule]).values()
+    assert got == value and type(got) is type(value)
+
+
+def test_overrides_come_from_every_ros_args_section_and_keep_the_node_name():
+    argv = ['prog', '--ros-args', '-p', 'a:=1', '--param', 'sup:b:=x', '--', '-p', 'c:=2',
+            '--ros-args', '-p', 'a:=4']
+    assert parse_overrides(argv) == {'a': 4, 'sup:b': 'x'}
+    assert parse_overrides(['-p', 'a:=1']) == {'a': 1}  # ROS arguments alone
+
+
+@pytest.mark.parametrize('rule, message', [
+    ('nudge_period:=abc', "-p nudge_period: 'abc' is a string; the parameter is an integer"),
+    ('rate_hz:=10', '-p rate_hz: 10 is an integer; the parameter is a double: write 10.0'),
+    ('actions:=[N, S]', '-p actions[0]: unquoted N is read by ROS as the boolean false'),
+    ('actions:=N', "-p actions: 'N' is one value; the parameter is a list (string_array)"),
+    ('rate_hz:=[1.0]', '-p rate_hz: a list; the parameter is a double'),
+    ('commands.E.linear.x:=1', '-p commands.E.linear.x: 1 is an integer'),
+    ('x:=[1, 2.5]', '-p x: a list of doubles needs a decimal point'),
+    ('x:={a: 1}', '-p x:={a: 1}: the value must be a scalar or a list'),
+    ('x:=', '-p x:=: the value must be a scalar or a list'),
+    ('x', "-p 'x': a parameter rule is name:=value"),
+])
+def test_a_bad_override_is_one_line_naming_the_parameter(rule, message):
+    with pytest.raises(ParamsFileError) as err:
+        parse_overrides(['-p', rule], supervisor_kinds())
+    assert str(err.value).startswith(message) and '\n' not in str(err.value), str(err.value)
