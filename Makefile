@@ -27,7 +27,7 @@ test: lint
 	scripts/with_local_ros.sh $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile $(ARGS)
 
 bench: $(STAMP)
-	scripts/with_local_ros.sh $(BIN)/python -m selfstab_ros.cli bench $(ARGS)
+	scripts/with_local_ros.sh $(BIN)/python -m selfstab_ros.cli bench all $(ARGS)
 
 experiment-maze: $(STAMP)
 	$(BIN)/python -m selfstab_ros.cli experiment maze $(ARGS)

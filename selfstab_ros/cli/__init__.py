@@ -1,19 +1,27 @@
 """The ``selfstab`` command line: one entry point for experiments, benchmarks, tools and the demo.
 
-Each subcommand lives in its own module with a ``main(argv) -> int``; this file only dispatches,
-so ``selfstab --help`` stays fast and a subcommand's dependencies load only when it runs.
+Each command lives in its own module with a ``main(argv) -> int``; this file only dispatches,
+so ``selfstab --help`` stays fast and a command's dependencies load only when it runs. The
+convention every command follows (exit codes, one-line errors, options) is docs/cli.md.
+
+This is the package's composition root, the one place that reaches beyond the library: the
+commands of :data:`SIM_BRIDGE_COMMANDS` live in ``sim_bridge`` (PyBullet worlds, the demo), a
+package beside ``selfstab_ros`` that imports it, and :data:`PLUGINS` register its Gymnasium
+environments. Both are named here as strings and imported when a command runs, so nothing in
+``selfstab_ros`` imports ``sim_bridge`` (test_import_direction) and a build without it still
+runs every other command; ``test_dispatch`` checks that these tables are the only places
+``selfstab_ros`` names ``sim_bridge``.
 """
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
-#: subcommand -> (module, one-line help). Two-word commands are written "experiment maze".
-COMMANDS: dict[str, tuple[str, str]] = {
-    'demo': ('sim_bridge.demo', 'end-to-end demo: sim bridge, policy, supervisor, recorder'),
-    'example holonomic': ('sim_bridge.holonomic_example',
-                          'the onboarding example end to end: spec, drive, learn, check, deploy'),
+#: command -> (module, one-line help), for the commands of this package. Two-word commands are
+#: written "experiment maze".
+PACKAGE_COMMANDS: dict[str, tuple[str, str]] = {
     'experiment maze': ('selfstab_ros.cli.experiment_maze',
                         "reproduce the paper's maze experiment (Table 3, Fig. 1)"),
     'experiment lander': ('selfstab_ros.cli.experiment_lander',
@@ -22,19 +30,25 @@ COMMANDS: dict[str, tuple[str, str]] = {
                               'greedy vs field recovery on random walled mazes, with slip'),
     'experiment pushes': ('selfstab_ros.cli.experiment_pushes',
                           'lander: gusts mid-recovery detected (eta re-aimed), false alarms'),
+    'experiment lander-eval': ('selfstab_ros.cli.experiment_lander_eval',
+                               'plan vs lookahead vs greedy vs RL-only on the shoved lander'),
+    'experiment lander-oracle': ('selfstab_ros.cli.experiment_lander_oracle',
+                                 'lander: which excursions any controller could bring back'),
+    'experiment holonomic': ('selfstab_ros.cli.experiment_holonomic',
+                             'plan vs lookahead on the shoved holonomic (Twist) robot'),
     'train maze': ('selfstab_ros.cli.train_maze', 'train the maze Q-table, Omega and Psi'),
     'train lander': ('selfstab_ros.cli.train_lander', 'train the lander policy'),
     'train lander-transitions': ('selfstab_ros.cli.train_lander_transitions',
                                  'record transitions into the shipped lander models'),
     'check': ('selfstab_ros.cli.check',
               'recoverability check (paper eq. 3) of a model over its state space'),
+    'check continuous': ('selfstab_ros.cli.check_continuous',
+                         'recoverability check (eq. 3) of a continuous model, on samples'),
     'call': ('selfstab_ros.cli.call',
              "the supervisor's services: save-model, enable, learn, lifecycle get/set"),
     'learn': ('selfstab_ros.cli.learn',
               "learn Omega and Psi from logs through the supervisor's arbiter"),
     'model': ('selfstab_ros.cli.model', 'model spec files: model init | info | merge'),
-    'check continuous': ('selfstab_ros.cli.check_continuous',
-                         'recoverability check (eq. 3) of a continuous model, on samples'),
     'replay': ('selfstab_ros.cli.replay', 'replay an MCAP log, or a what-if analysis'),
     'reindex': ('selfstab_ros.cli.reindex',
                 'rebuild summary, indexes and metadata.yaml of a killed recording'),
@@ -48,34 +62,73 @@ COMMANDS: dict[str, tuple[str, str]] = {
     'bench recorder': ('selfstab_ros.cli.bench_recorder', 'recorder throughput and drops'),
     'bench learn': ('selfstab_ros.cli.bench_learn',
                     'learning from 24 logs: serial against 1 and 2 Dask workers'),
-    'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
     'bench fleet': ('selfstab_ros.cli.bench_fleet',
                     'N robots at 50 Hz: one fleet process vs one process per robot'),
     'bench fleet-calls': ('selfstab_ros.cli.bench_fleet_calls',
                           "a fleet process's Python per safe state, robot by robot, by part"),
     'bench planner': ('selfstab_ros.cli.bench_planner',
                       'plan decision time with 10^6 recorded transitions, beside lookahead'),
-    'experiment lander-eval': ('selfstab_ros.cli.experiment_lander_eval',
-                               'plan vs lookahead vs greedy vs RL-only on the shoved lander'),
-    'experiment lander-oracle': ('selfstab_ros.cli.experiment_lander_oracle',
-                                 'lander: which excursions any controller could bring back'),
-    'experiment holonomic': ('selfstab_ros.cli.experiment_holonomic',
-                             'plan vs lookahead on the shoved holonomic (Twist) robot'),
 }
+#: command -> (module, one-line help), for the commands the sim_bridge package provides.
+SIM_BRIDGE_COMMANDS: dict[str, tuple[str, str]] = {
+    'demo': ('sim_bridge.demo', 'end-to-end demo: sim bridge, policy, supervisor, recorder'),
+    'example holonomic': ('sim_bridge.holonomic_example',
+                          'the onboarding example end to end: spec, drive, learn, check, deploy'),
+    'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
+}
+#: Every command, as ``selfstab --help`` lists them.
+COMMANDS: dict[str, tuple[str, str]] = {
+    **{k: v for k, v in SIM_BRIDGE_COMMANDS.items() if k != 'bench sim'},
+    **PACKAGE_COMMANDS, 'bench sim': SIM_BRIDGE_COMMANDS['bench sim'],
+}
+#: Simulation packages that register environments (the PyBullet lander) with Gymnasium, loaded
+#: before an experiment or a training runs.
+PLUGINS = ('sim_bridge.envs',)
+#: What the subcommands of each group are called in an error.
+GROUPS = {'experiment': 'experiment', 'bench': 'benchmark', 'train': 'training',
+          'example': 'example'}
+#: ``selfstab bench all ARGS``: every benchmark in turn, the dispatcher's own loop.
+BENCH_ALL = 'bench all'
+
+
+def _version() -> str:
+    from selfstab_ros import __version__
+    return __version__
 
 
 def _usage() -> str:
-    width = max(len(k) for k in COMMANDS)
-    lines = ['usage: selfstab COMMAND [ARGS...]', '', 'commands:']
-    lines += [f'  {name.ljust(width)}  {text}' for name, (_, text) in COMMANDS.items()]
-    lines += ['', "'selfstab COMMAND --help' shows a command's options.",
-              "'selfstab bench' runs every benchmark."]
+    width = max(len(k) for k in [*COMMANDS, BENCH_ALL])
+    lines = ['usage: selfstab [--version] COMMAND [ARGS...]', '', 'commands:']
+    for name, (_, text) in COMMANDS.items():
+        lines.append(f'  {name.ljust(width)}  {text}')
+        if name == 'bench planner':
+            lines.append(f'  {BENCH_ALL.ljust(width)}  every benchmark in turn, each with ARGS')
+    lines += ['', "'selfstab COMMAND --help' shows a command's options; docs/cli.md the exit "
+              'codes (0 done, 1 a check failed, 2 a usage or input error).']
     return '\n'.join(lines)
 
 
-#: Simulation packages that register environments (the PyBullet lander) with Gymnasium. The
-#: command line is the composition root that loads them, so the library never imports them.
-PLUGINS = ('sim_bridge.envs',)
+def _subcommands(group: str) -> list[str]:
+    names = [k.split(' ', 1)[1] for k in COMMANDS if k.startswith(group + ' ')]
+    return [*names, 'all'] if group == 'bench' else names
+
+
+def _group_help(group: str) -> str:
+    width = max(len(k) for k in COMMANDS)
+    lines = [f'usage: selfstab {group} {GROUPS[group].upper()} [ARGS...]', '',
+             f'{GROUPS[group]}s:']
+    for name, (_, text) in COMMANDS.items():
+        if name.startswith(group + ' '):
+            lines.append(f'  {name.split(" ", 1)[1].ljust(width)}  {text}')
+    if group == 'bench':
+        lines.append(f'  {"all".ljust(width)}  every benchmark in turn, each with ARGS')
+    lines += ['', f"'selfstab {group} {GROUPS[group].upper()} --help' shows its options."]
+    return '\n'.join(lines)
+
+
+def _error(prog: str, message: str) -> int:
+    print(f'{prog}: error: {message}', file=sys.stderr)
+    return 2
 
 
 def _load_plugins() -> None:
@@ -95,34 +148,71 @@ def _run(name: str, argv: list[str]) -> int:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
-            print(f'selfstab: {name!r} is not available in this build ({exc})', file=sys.stderr)
-            return 2
+            return _error(f'selfstab {name}', f'not available in this build ({exc})')
         raise
     from selfstab_ros.ros.network import DomainError
     try:
         return int(module.main(argv) or 0)
     except DomainError as exc:  # a benchmark's SELFSTAB_*_DOMAIN_ID: one line, not a traceback
-        print(f'selfstab {name}: {exc}', file=sys.stderr)
-        return 2
+        return _error(f'selfstab {name}', str(exc))
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Dispatch ``selfstab`` subcommands; return the process exit code."""
-    args = list(sys.argv[1:] if argv is None else argv)
+def _bench_all(argv: list[str]) -> int:
+    if any(a in ('-h', '--help') for a in argv):
+        print(f'usage: selfstab {BENCH_ALL} [ARGS...]\n\nRuns every benchmark in turn '
+              '(bench core, supervisor, ...), each with ARGS; exits with the highest code.')
+        return 0
+    code = 0
+    for name in [k for k in COMMANDS if k.startswith('bench ')]:
+        print(f'== selfstab {name}', flush=True)
+        try:
+            code = max(code, _run(name, argv))
+        except SystemExit as exc:  # a benchmark that refuses ARGS: the next one still runs
+            code = max(code, int(exc.code or 0) if isinstance(exc.code, int) else 2)
+    return code
+
+
+def _dispatch(args: list[str]) -> int:
     if not args or args[0] in ('-h', '--help', 'help'):
         print(_usage())
         return 0
+    if args[0] == '--version':
+        print(f'selfstab {_version()}')
+        return 0
     if len(args) >= 2 and f'{args[0]} {args[1]}' in COMMANDS:
         return _run(f'{args[0]} {args[1]}', args[2:])
+    if args[:2] == BENCH_ALL.split():
+        return _bench_all(args[2:])
     if args[0] in COMMANDS:
         return _run(args[0], args[1:])
-    if args[0] == 'bench':
-        code = 0
-        for name in [k for k in COMMANDS if k.startswith('bench ')]:
-            print(f'== selfstab {name}', flush=True)
-            code = max(code, _run(name, args[1:]))
-        return code
-    print(f'selfstab: unknown command {" ".join(args[:2])!r}\n\n{_usage()}', file=sys.stderr)
-    return 2
+    group = args[0]
+    if group in GROUPS:
+        if len(args) >= 2 and args[1] in ('-h', '--help'):
+            print(_group_help(group))
+            return 0
+        choices = ', '.join(_subcommands(group))
+        if len(args) == 1:
+            return _error(f'selfstab {group}', f'which {GROUPS[group]}? choose from {choices} '
+                          f"('selfstab {group} --help' describes them)")
+        return _error(f'selfstab {group}', f'unknown {GROUPS[group]} {args[1]!r}; choose '
+                      f'from {choices}')
+    return _error('selfstab', f"unknown command {args[0]!r}; 'selfstab --help' lists them")
 
 
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch ``selfstab`` commands; return the process exit code.
+
+    A closed stdout (``selfstab replay --info FILE | head -1``) ends the command quietly,
+    exit 0, as when it runs to the end.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        code = _dispatch(args)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # Python would print a traceback, then another for the flush at exit: point the
+        # descriptor at /dev/null so that last flush is quiet too.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    return code
