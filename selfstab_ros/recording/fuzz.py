@@ -2,10 +2,11 @@
 
 Writes a small recording per compression (zstd, lz4, none), makes N mutated copies of each
 (bit flips, zero-filled runs, truncations, changed record opcodes, in turn) and runs
-``selfstab replay FILE --info`` on every copy in this process. It prints how each kind ended
-(``DAMAGED`` exit 2, ``INCOMPLETE`` exit 0, a clean ``error`` exit 2) and fails (exit 1) on a
-traceback or on a copy reported ``complete``. The suite runs a bounded version
-(``test/selfstab_ros/recording/test_damage.py``). Pure: no rclpy (the CDR is packed by hand).
+``selfstab replay FILE --info`` on every copy in this process. It prints how each kind ended,
+with the exit code (``DAMAGED``: refused; ``INCOMPLETE``: read, exit 0; a clean ``error``: not
+MCAP, exit 2) and fails (exit 1) on a traceback or on a copy reported ``complete``. The suite
+runs a bounded version (``test/selfstab_ros/recording/test_damage.py``). Pure: no rclpy (the
+CDR is packed by hand).
 """
 from __future__ import annotations
 
@@ -93,10 +94,15 @@ def classify(path: Path, replay_info: ReplayInfo) -> tuple[str, int]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = replay_info([str(path), '--info'])
-    if 'selfstab replay: error:' in err.getvalue():
+    if 'selfstab replay: error:' in err.getvalue() and not out.getvalue():
         return 'error', code
-    first = out.getvalue().splitlines()[0] if out.getvalue() else ''
-    return first.rsplit(', ', 1)[-1], code
+    return info_status(out.getvalue()), code
+
+
+def info_status(text: str) -> str:
+    """The status word of ``replay --info``'s output: ``complete``, ``INCOMPLETE``, ``DAMAGED``."""
+    line = next((x for x in text.splitlines() if x.startswith('Status:')), 'Status: ?')
+    return line.split(':', 1)[1].split()[0]
 
 
 @dataclass(frozen=True)

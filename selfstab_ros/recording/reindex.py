@@ -8,7 +8,9 @@ complete chunk, messages in log-time order), with chunk and message indexes, Sta
 summary, the ``rosbag2`` metadata record and the footer; for a folder it then writes
 ``metadata.yaml`` listing the files. The original of each rewritten file is kept as
 ``<file>.orig`` unless ``--no-backup``. A damaged input (problems beyond a cut-off end) is
-only rewritten with ``--allow-damaged``, and what was dropped is printed. Pure: no rclpy.
+only rewritten with ``--allow-damaged``, and what was dropped is printed
+(:mod:`selfstab_ros.recording.damage`, the rule every command that reads a log follows). Pure:
+no rclpy.
 """
 from __future__ import annotations
 
@@ -26,8 +28,8 @@ from selfstab_ros.recording.bagmeta import (
     dump_information,
     write_metadata_yaml,
 )
+from selfstab_ros.recording.damage import check_damage
 from selfstab_ros.recording.errors import (
-    CorruptRecordingError,
     RecordingError,
 )
 from selfstab_ros.recording.mcapfile import McapFile
@@ -115,8 +117,10 @@ def reindex(source: str | os.PathLike[str], *, backup: bool = True,
     """Rewrite the unfinished files of ``source`` (a ``.mcap`` or a bag folder); see module.
 
     Raises:
-        RecordingError: nothing to reindex, or a file cannot be written.
-        CorruptRecordingError: a file is not MCAP, or it is damaged and not ``allow_damaged``.
+        RecordingError: nothing to reindex (no such file, a folder without .mcap files), or a
+            file cannot be written.
+        CorruptRecordingError: a file is not MCAP.
+        DamagedLogError: a file is damaged and not ``allow_damaged``.
 
     """
     path = Path(source)
@@ -134,10 +138,7 @@ def reindex(source: str | os.PathLike[str], *, backup: bool = True,
     for file in files:
         rec = Recording(file)
         problems += rec.report.problems
-        if rec.report.damaged and not allow_damaged:
-            raise CorruptRecordingError(
-                f'{file} is DAMAGED ({len(rec.report.problems)} problem(s), the first: '
-                f'{rec.report.problems[0]}); pass --allow-damaged to rewrite what is readable')
+        check_damage(file, rec.report.problems, allow_damaged)
         if rec.report.complete and not rec.report.damaged:
             untouched.append(file)
             final.append(rec)

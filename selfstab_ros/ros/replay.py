@@ -10,61 +10,40 @@ against reliable subscribers, and optionally ``/clock`` (``player.py``). LOG is 
 ``selfstab replay run.mcap --what-if model.npz [--png timeline.png] [--json]`` runs the model's
 Stabilizer over the recorded states without ROS (``whatif.py``) and prints the report.
 
-``selfstab replay run.mcap --info`` prints what the file holds and what was lost if damaged.
+``selfstab replay run.mcap --info`` prints what the file holds, in the shape of ``ros2 bag
+info``, and what was lost if it is damaged.
 """
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 
 from selfstab_ros.recording.bag import Log
+from selfstab_ros.recording.damage import allowed_line, refusal
+from selfstab_ros.recording.info import info_text, recorder_line
 from selfstab_ros.ros.player import Player, PlayOptions, ReplayStats
 
 __all__ = ['damage_lines', 'describe', 'recorder_line', 'republish']
 
 
-def recorder_line(status: str) -> str:
-    """One line from the recorder's stored summary: drops and incompatible-QoS events."""
-    try:
-        s = json.loads(status)
-        incompatible = {t['topic']: t.get('incompatible_qos', 0) for t in s.get('topics', [])
-                        if t.get('incompatible_qos')}
-        line = (f'received {s["received"]}, written {s["written"]}, dropped {s["dropped"]}, '
-                f'incompatible QoS events {s.get("incompatible_qos", 0)}')
-    except (ValueError, KeyError, TypeError, AttributeError):
-        return f'unreadable status record {status[:80]!r}'
-    if incompatible:
-        line += ' (' + ', '.join(f'{k}: {v}' for k, v in sorted(incompatible.items())) + ')'
-    return line
-
-
 def describe(log: Log) -> str:
-    """Return what ``selfstab replay --info`` prints: the report, topics, sequences, recorder."""
-    lines = [log.report.describe()]
-    for ch in sorted(log.channels.values(), key=lambda c: c.topic):
-        lines.append(f'  topic {ch.topic} [{ch.type or "?"}] {ch.message_encoding} '
-                     f'hash={ch.metadata.get("topic_type_hash", "") or "-"}')
-    for topic, (first, last, n) in sorted(log.sequence_summary().items()):
-        inside = last - first + 1 - n
-        lines.append(f'  seq on {topic}: {first}..{last}, {n} messages, {inside} missing '
-                     'inside that range')
-    for rec in log.recordings:
-        if rec.report.recorder_status:
-            lines.append(f'  recorder ({rec.path.name}): '
-                         + recorder_line(rec.report.recorder_status))
-    return '\n'.join(lines)
+    """Return what ``selfstab replay --info`` prints (``recording.info.info_text``)."""
+    return info_text(log)
 
 
 def damage_lines(log: Log, allow: bool) -> list[str]:
-    """Return the warning and problem lines of a damaged log (none when it is not damaged)."""
+    """Return the lines about a damaged log (none when it is not): the refusal, or the warning.
+
+    Without ``allow``: one error line (:mod:`selfstab_ros.recording.damage`); with it, the
+    warning and each problem.
+    """
+    problems = log.report.problems
     if not log.report.damaged:
         return []
-    problems = log.report.problems
-    lines = [f'warning: {log.path} is DAMAGED ({len(problems)} problem(s)); '
-             + ('reading what is readable (--allow-damaged)' if allow else
-                'pass --allow-damaged to use it anyway')]
-    return lines + [f'damage: {p}' for p in problems[:20]]
+    if not allow:
+        return [f'error: {refusal(log.path, problems)}']
+    return [f'warning: {allowed_line(log.path, problems)}'] + [f'damage: {p}'
+                                                                for p in problems[:20]]
 
 
 def republish(log: Log, options: PlayOptions, ros_args: list[str] | None = None, *,

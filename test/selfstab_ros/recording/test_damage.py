@@ -11,7 +11,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from selfstab_ros.cli.replay import main as replay_main
 from selfstab_ros.recording.bag import open_log
 from selfstab_ros.recording.errors import CorruptRecordingError
-from selfstab_ros.recording.fuzz import mutations, record_starts
+from selfstab_ros.recording.fuzz import info_status, mutations, record_starts
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos
 from selfstab_ros.recording.reader import Recording
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
@@ -46,19 +46,19 @@ def test_fuzzed_copies_never_crash_hang_or_pass_as_complete(tmp_path: Path, caps
         path.write_bytes(mutated)
         code = replay_main([str(path), '--info'])  # any traceback fails the test
         out, err = capsys.readouterr()  # type: ignore[attr-defined]
-        if code == 2 and 'selfstab replay: error:' in err:  # not MCAP: one line, file, byte
+        if code == 2 and not out and 'selfstab replay: error:' in err:  # not MCAP: one line
             lines = [line for line in err.splitlines() if line.strip()]
             assert len(lines) == 1 and str(path) in lines[0] and 'byte' in lines[0], err
             statuses['error'] = statuses.get('error', 0) + 1
             continue
-        status = out.splitlines()[0].rsplit(', ', 1)[-1]
+        status = info_status(out)
         statuses[status] = statuses.get(status, 0) + 1
         # a damaged copy is never "complete"; INCOMPLETE only when cut at a record boundary
         assert status in ('DAMAGED', 'INCOMPLETE'), (label, out)
-        if status == 'DAMAGED':
+        if status == 'DAMAGED':  # refused in one line naming the file and the first problem
             assert code == 2 and 'DAMAGED' in err and '--allow-damaged' in err, (label, err)
-            for line in err.splitlines()[1:]:
-                assert line.startswith('selfstab replay: damage: m.mcap: '), (label, line)
+            (line,) = err.splitlines()
+            assert line.startswith(f'selfstab replay: error: {path} is DAMAGED ('), (label, line)
         else:
             assert label.startswith('truncate') and code == 0, (label, out)
         log = open_log(path)  # the library path reads what is readable, without raising
@@ -115,7 +115,8 @@ def test_allow_damaged_reads_what_is_readable(tmp_path: Path, capsys: object) ->
     assert replay_main([str(path), '--info']) == 2
     assert replay_main([str(path), '--info', '--allow-damaged']) == 0
     out, err = capsys.readouterr()  # type: ignore[attr-defined]
-    assert 'DAMAGED' in out and 'DAMAGE: key.mcap: byte' in out and 'allow-damaged' in err
+    assert 'DAMAGED' in out and 'Damage:            key.mcap: byte' in out
+    assert 'allow-damaged' in err
 
 
 def test_what_if_refuses_a_damaged_log_unless_allowed(tmp_path: Path, capsys: object) -> None:

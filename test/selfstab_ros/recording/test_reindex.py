@@ -93,7 +93,7 @@ def test_reindex_single_file_and_damaged_refusal(tmp_path: Path, capsys: object)
     b = bytearray(data)
     b[len(b) // 2] ^= 0x40
     bad.write_bytes(bytes(b))
-    assert reindex_main([str(bad)]) == 2
+    assert reindex_main([str(bad)]) == 1  # a damaged input refused: a verdict
     err = capsys.readouterr().err  # type: ignore[attr-defined]
     assert 'DAMAGED' in err and '--allow-damaged' in err
     assert reindex_main([str(bad), '--allow-damaged']) == 0

@@ -103,7 +103,7 @@ def test_sigkill_keeps_complete_chunks_and_reports_loss(tmp_path: Path, talker: 
     out = subprocess.run([sys.executable, '-m', 'selfstab_ros.cli', 'replay', str(path),
                           '--info'], capture_output=True, text=True, timeout=TIMEOUT)
     assert out.returncode == 0 and 'INCOMPLETE' in out.stdout
-    assert f'seq on /killme: 0..{len(seqs) - 1}, {len(seqs)} messages, 0 missing' in out.stdout
+    assert f'/killme: 0..{len(seqs) - 1}, {len(seqs)} messages, 0 missing' in out.stdout
 
 
 def test_sigkilled_bag_folder_reindexed_opens_in_mcap_ros2_and_rosbags(

@@ -117,4 +117,5 @@ def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
     path = recorded_file(tmp_path / 'ok.mcap')
     assert replay_main([str(path), '--info']) == 0
     out = capsys.readouterr().out  # type: ignore[attr-defined]
-    assert 'complete' in out and f'/replay_int: {N}' in out and 'RIHS01_' in out
+    assert 'Status:            complete' in out and 'RIHS01_' in out
+    assert f'Topic: /replay_int | Type: std_msgs/msg/Int32 | Count: {N} |' in out
