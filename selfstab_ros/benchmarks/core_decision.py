@@ -24,7 +24,6 @@ from selfstab_ros.core import (
     Stabilizer,
     StabilizerConfig,
 )
-from selfstab_ros.core.strategies import geometry as strategies
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig
 from selfstab_ros.worlds.maze import MOVES, MazeLayout, maze_safety_model
 
@@ -128,19 +127,14 @@ def _arbiter_stepper(stabilizer: Stabilizer, state: np.ndarray) -> Callable[[], 
     return step
 
 
-def paired_us(before: Callable[[], object], after: Callable[[], object],
-              count: int) -> tuple[list[float], list[float]]:
-    """Us per call of two step functions, per batch of 100 calls, the batches alternating.
-
-    Alternating keeps the load of a shared machine the same for both.
-    """
-    times: tuple[list[float], list[float]] = ([], [])
+def batches_us(step: Callable[[], object], count: int) -> list[float]:
+    """Us per call of ``step``, per batch of 100 calls (``count`` calls in all)."""
+    times = []
     for _ in range(max(1, count // 100)):
-        for fn, out in ((before, times[0]), (after, times[1])):
-            t0 = time.perf_counter()
-            for _ in range(100):
-                fn()
-            out.append((time.perf_counter() - t0) * 1e4)
+        t0 = time.perf_counter()
+        for _ in range(100):
+            step()
+        times.append((time.perf_counter() - t0) * 1e4)
     return times
 
 
@@ -148,10 +142,7 @@ def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float
     """Return the fixed per-decision cost: a safe step, and a recovering step that nudges.
 
     The state is held outside Z, so every step is a nudge of one recovery (no target lookup).
-    Each is timed on the Stabilizer alone and through the Arbiter, with the scalar fast paths
-    of the nudge choice (``after``) and with the numpy path they replaced (``before``:
-    built with ``strategies.SMALL_DIM`` = 0, the path larger states still take), in the same
-    run, in alternating batches.
+    Each is timed on the Stabilizer alone and through the Arbiter.
     """
     grid = grid_model(10**4, rng)
     cont = continuous_model(10**4, rng, 'walks')
@@ -160,34 +151,24 @@ def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float
         s = rng.uniform(-1, 1, size=(4000, 8))
         store.add_many(s, rng.integers(0, 4, size=4000), s + rng.normal(size=(4000, 8)) * 0.01)
     rows: list[dict[str, float | str]] = []
-    fast_dim = strategies.SMALL_DIM
     for kind, model, safe, outside in (
             ('2-D grid', grid, np.array([150.0, 150.0]), np.array([50.0, 150.0])),
             ('8-D', cont, np.zeros(8), np.full(8, 1.5))):
         for strategy in ('greedy', 'lookahead'):
-            steppers: dict[str, list[Callable[[], object]]] = {}
-            for small_dim in (0, fast_dim):
-                strategies.SMALL_DIM = small_dim
-                try:
-                    config = StabilizerConfig(strategy=strategy)
-                    safe_stab, rec_stab = Stabilizer(model, config), Stabilizer(model, config)
-                    rec_stab.step(outside)
-                    rec_arbiter = _arbiter_stepper(Stabilizer(model, config), outside)
-                    rec_arbiter()
-                    for what, fn in (
-                            ('safe_us', lambda st=safe_stab, x=safe: st.step(x)),
-                            ('recovering_us', lambda st=rec_stab, x=outside: st.step(x)),
-                            ('arbiter_safe_us',
-                             _arbiter_stepper(Stabilizer(model, config), safe)),
-                            ('arbiter_recovering_us', rec_arbiter)):
-                        steppers.setdefault(what, []).append(fn)
-                finally:
-                    strategies.SMALL_DIM = fast_dim
+            config = StabilizerConfig(strategy=strategy)
+            safe_stab, rec_stab = Stabilizer(model, config), Stabilizer(model, config)
+            rec_stab.step(outside)
+            rec_arbiter = _arbiter_stepper(Stabilizer(model, config), outside)
+            rec_arbiter()
             row: dict[str, float | str] = dict(states=kind, strategy=strategy)
-            for what, (before, after) in steppers.items():
-                for path, times in zip(('before', 'after'), paired_us(before, after, count)):
-                    row[f'{what}_{path}'] = float(np.median(times))
-                    row[f'{what}_{path}_min'] = float(np.min(times))
+            for what, fn in (
+                    ('safe_us', lambda st=safe_stab, x=safe: st.step(x)),
+                    ('recovering_us', lambda st=rec_stab, x=outside: st.step(x)),
+                    ('arbiter_safe_us', _arbiter_stepper(Stabilizer(model, config), safe)),
+                    ('arbiter_recovering_us', rec_arbiter)):
+                times = batches_us(fn, count)
+                row[what] = float(np.median(times))
+                row[f'{what}_min'] = float(np.min(times))
             rows.append(row)
     return rows
 
@@ -211,9 +192,8 @@ class Result:
 
 
 OVERHEAD_HEADER = (
-    'Fixed cost per decision in us, median (fastest batch of 100), before (the numpy '
-    'path) -> after (the fast paths), the batches alternating in the same run; the ratio '
-    'is of the fastest batches (the least disturbed by other load):\n'
+    'Fixed cost per decision in us, median over batches of 100 (the fastest batch, the '
+    'least disturbed by other load):\n'
     '| states | strategy | safe step | recovering (nudge) step | safe, through the '
     'Arbiter | recovering, through the Arbiter |\n'
     '|---|---|---|---|---|---|')
@@ -225,12 +205,8 @@ DECISION_HEADER = (
 
 def overhead_line(r: dict[str, float | str]) -> str:
     """Return the markdown row of one :func:`fixed_overhead` row."""
-    cells = []
-    for what in ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us'):
-        before, after = float(r[f'{what}_before']), float(r[f'{what}_after'])
-        low_b, low_a = float(r[f'{what}_before_min']), float(r[f'{what}_after_min'])
-        cells.append(f'{before:.1f} ({low_b:.1f}) -> {after:.1f} ({low_a:.1f}): '
-                     f'{low_b / low_a:.2f}x')
+    cells = [f"{float(r[what]):.1f} ({float(r[f'{what}_min']):.1f})"
+             for what in ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us')]
     return f"| {r['states']} | {r['strategy']} | {' | '.join(cells)} |"
 
 

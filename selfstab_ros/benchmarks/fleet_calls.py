@@ -15,12 +15,11 @@ place" (``fleet`` minus ``fleet_bare``) they take apart:
 * ``node publish``: the node's publish path of the arbiter's command.
 
 Each figure is the median over ``--rounds`` rounds (and the fastest round) of the time per
-robot of one pass over all N, with the executor spun between passes. ``--base-tree DIR`` runs
-the same measurement with the package imported from another source tree (e.g. ``git
-worktree add DIR <commit>``), in child processes alternating with this tree's, so old and new
-code are compared in one run; the ratio is base / this. DDS stays on loopback in a domain of
-its own (``SELFSTAB_BENCH_DOMAIN_ID``, else ``SELFSTAB_TEST_DOMAIN_ID``, else one from the
-process id); nothing leaves the process but the cmds, which no one subscribes to.
+robot of one pass over all N, with the executor spun between passes, in ``--repeats`` child
+processes (a fresh interpreter each). DDS stays on loopback in the benchmark's domain
+(``SELFSTAB_BENCH_DOMAIN_ID``, else ``SELFSTAB_TEST_DOMAIN_ID``, else ``ROS_DOMAIN_ID``, else
+one from the process id); nothing leaves the process but the cmds, which no one subscribes
+to.
 """
 from __future__ import annotations
 
@@ -134,74 +133,46 @@ def measure(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
         rclpy.try_shutdown(context=context)
 
 
-def run_child(robots: int, rounds: int, tree: str = '') -> dict[str, tuple[float, float]]:
-    """Measure in a child process importing the package from ``tree`` ('' : as installed)."""
-    env = dict(os.environ)
-    if tree:
-        tree = str(Path(tree).resolve())
-        if not (Path(tree) / 'selfstab_ros' / 'ros' / 'supervisor_node.py').is_file():
-            raise FileNotFoundError(f'{tree} holds no selfstab_ros source tree')
-        env['PYTHONPATH'] = os.pathsep.join(p for p in (tree, env.get('PYTHONPATH', '')) if p)
-    # Run by path: its own directory comes first on sys.path, then PYTHONPATH, so the package
-    # is the tree's (this file needs nothing of the package beyond what the base has).
-    done = subprocess.run([sys.executable, str(Path(__file__).resolve()),
+def run_child(robots: int, rounds: int) -> dict[str, tuple[float, float]]:
+    """Measure in a child process (a fresh interpreter); return part -> (median, fastest)."""
+    done = subprocess.run([sys.executable, '-m', 'selfstab_ros.benchmarks.fleet_calls',
                            json.dumps({'robots': robots, 'rounds': rounds})],
-                          env=env, cwd=tree or None, capture_output=True, text=True,
-                          timeout=300, check=False)
+                          env=dict(os.environ), capture_output=True, text=True, timeout=300,
+                          check=False)
     if done.returncode != 0:
         last = (done.stderr.strip().splitlines() or [f'exit code {done.returncode}'])[-1]
-        raise RuntimeError(f'the measurement{" from " + tree if tree else ""} failed: {last}')
+        raise RuntimeError(f'the measurement failed: {last}')
     found = json.loads(done.stdout.strip().splitlines()[-1])
-    if tree and Path(found['package']) != Path(tree):
-        raise RuntimeError(f'the base run imported selfstab_ros from {found["package"]}, '
-                           f'not from {tree}')
     return {k: (float(found[k][0]), float(found[k][1])) for k in PARTS}
 
 
-def compare(robots: int, rounds: int, repeats: int, base_tree: str = '',
+def compare(robots: int, rounds: int, repeats: int,
             say: Callable[[str], None] = print) -> list[str]:
-    """Run ``repeats`` children of this tree (and of ``base_tree``, alternating); the table."""
+    """Run ``repeats`` children; return the table of the parts."""
     from selfstab_ros.ros.network import BENCH_DOMAIN_ENV, confine
     confine(env=BENCH_DOMAIN_ENV)  # the children inherit loopback discovery and the domain
-    runs: dict[str, list[dict[str, tuple[float, float]]]] = {'this': [], 'base': []}
+    runs = []
     for r in range(repeats):
-        for which in (('base', 'this') if base_tree else ('this',)):
-            say(f'  run {r + 1}/{repeats}: {which} tree ({robots} robots, {rounds} rounds)')
-            runs[which].append(run_child(robots, rounds, base_tree if which == 'base' else ''))
+        say(f'  run {r + 1}/{repeats} ({robots} robots, {rounds} rounds)')
+        runs.append(run_child(robots, rounds))
 
-    def cell(which: str, part: str) -> tuple[float, float]:
-        found = runs[which]
-        return (statistics.median(x[part][0] for x in found), min(x[part][1] for x in found))
+    def cell(part: str) -> tuple[float, float]:
+        return statistics.median(x[part][0] for x in runs), min(x[part][1] for x in runs)
 
     lines = [f'us per robot per state, {robots} robots called in turn, median of '
-             f'{repeats} x {rounds} rounds (fastest round)' + (
-                 f'; base = {base_tree}' if base_tree else '') + ':']
-    if base_tree:
-        lines += ['| part | base | this tree | base / this |', '|---|---|---|---|']
-        for part in PARTS:
-            (bm, bf), (tm, tf) = cell('base', part), cell('this', part)
-            lines.append(f'| {part} | {bm:.1f} ({bf:.1f}) | {tm:.1f} ({tf:.1f}) | '
-                         f'{bm / tm:.2f}x |')
-        (bs, _), (bp, _) = cell('base', 'state'), cell('base', 'publish')
-        (ts, _), (tp, _) = cell('this', 'state'), cell('this', 'publish')
-        lines.append(f'supervision over the bare publish: base {bs - bp:.1f} us, this tree '
-                     f'{ts - tp:.1f} us per state')
-    else:
-        lines += ['| part | us |', '|---|---|']
-        for part in PARTS:
-            m, f = cell('this', part)
-            lines.append(f'| {part} | {m:.1f} ({f:.1f}) |')
-        (ts, _), (tp, _) = cell('this', 'state'), cell('this', 'publish')
-        lines.append(f'supervision over the bare publish: {ts - tp:.1f} us per state')
+             f'{repeats} x {rounds} rounds (fastest round):', '| part | us |', '|---|---|']
+    for part in PARTS:
+        median, fastest = cell(part)
+        lines.append(f'| {part} | {median:.1f} ({fastest:.1f}) |')
+    (state, _), (publish, _) = cell('state'), cell('publish')
+    lines.append(f'supervision over the bare publish: {state - publish:.1f} us per state')
     return lines
 
 
 def main(argv: Sequence[str]) -> int:
     """The child: measure with the arguments given as JSON, print the result as JSON."""
     spec = json.loads(argv[0])
-    import selfstab_ros
     found: dict[str, Any] = dict(measure(int(spec['robots']), int(spec['rounds'])))
-    found['package'] = str(Path(selfstab_ros.__file__).resolve().parent.parent)
     print(json.dumps(found))
     return 0
 

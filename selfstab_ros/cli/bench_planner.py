@@ -1,21 +1,30 @@
 """``selfstab bench planner``: the command line of :mod:`selfstab_ros.benchmarks.planner`."""
 from __future__ import annotations
 
-import argparse
 from collections.abc import Sequence
+
+from selfstab_ros.cli.convention import Parser, positive
+
+PROG = 'selfstab bench planner'
+
+
+def parser() -> Parser:
+    """The options of ``selfstab bench planner``."""
+    from selfstab_ros.benchmarks import planner as bench
+    p = Parser(PROG, bench.__doc__, paragraphs=1)
+    p.add_argument('--transitions', type=positive, default=1_000_000,
+                   help='recorded transitions in the store')
+    p.add_argument('--queries', type=positive, default=1000, help='decisions timed')
+    p.add_argument('--horizon', type=positive, default=5, help="the planner's horizon")
+    p.add_argument('--seed', type=int, default=0, help='seed of the store and the queries')
+    p.add_argument('--quick', action='store_true', help='10^4 transitions, 100 queries')
+    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the decision-time table; return the exit code."""
     from selfstab_ros.benchmarks import planner as bench
-    parser = argparse.ArgumentParser(prog='selfstab bench planner',
-                                     description=(bench.__doc__ or '').split('\n\n')[0])
-    parser.add_argument('--transitions', type=int, default=1_000_000)
-    parser.add_argument('--queries', type=int, default=1000)
-    parser.add_argument('--horizon', type=int, default=5)
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--quick', action='store_true', help='10^4 transitions, 100 queries')
-    args = parser.parse_args(list(argv) if argv is not None else None)
+    args = parser().parse_args(argv)
     n = 10_000 if args.quick else args.transitions
     queries = 100 if args.quick else args.queries
     rows = bench.run(n, queries, args.horizon, args.seed)

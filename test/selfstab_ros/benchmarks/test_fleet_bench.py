@@ -1,7 +1,6 @@
 """The fleet benchmark: its params files, a short real point, and its CSV and figure."""
 from __future__ import annotations
 
-import argparse
 import csv
 import os
 
@@ -9,31 +8,33 @@ import pytest
 import yaml
 
 from selfstab_ros.benchmarks import fleet as bench
+from selfstab_ros.benchmarks import fleet_profile, fleet_report
+from selfstab_ros.benchmarks.fleet_load import Load, measure_point
+from selfstab_ros.benchmarks.fleet_processes import DEPTH, fleet_yaml
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.testing import maze_like_model
 
 
 def test_generated_params_file_is_a_fleet_of_bench_supervisors(tmp_path):
-    text = bench.fleet_yaml(tmp_path / 'grid.npz', ['f2_0', 'f2_1'], 'events')
+    text = fleet_yaml(tmp_path / 'grid.npz', ['f2_0', 'f2_1'], 'events')
     doc = yaml.safe_load(text)
     assert doc['fleet']['ros__parameters'] == {'robots': ['f2_0', 'f2_1'],
                                                'fleet_executor': 'events'}
     path = tmp_path / 'fleet.yaml'
     path.write_text(text)
     p, _ = supervisor_params.load_params_file(path)
-    assert p.trigger == 'state' and p.qos['state'].depth == bench.DEPTH
+    assert p.trigger == 'state' and p.qos['state'].depth == DEPTH
     assert p.qos['state'].reliability == p.qos['cmd'].reliability == 'reliable'
-    path.write_text(bench.fleet_yaml(tmp_path / 'grid.npz', ['f2_0'], 'events', best_effort=True))
+    path.write_text(fleet_yaml(tmp_path / 'grid.npz', ['f2_0'], 'events', best_effort=True))
     p, _ = supervisor_params.load_params_file(path)
     assert p.qos['state'].reliability == p.qos['cmd'].reliability == 'best_effort'
-    assert p.qos['state'].depth == bench.DEPTH and p.qos['nominal'].reliability == 'reliable'
+    assert p.qos['state'].depth == DEPTH and p.qos['nominal'].reliability == 'reliable'
 
 
 def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path, png_size, table):
     """Two robots in a fleet process, 1 s at 50 Hz: every state answered, the files written."""
     model = maze_like_model(tmp_path / 'grid.npz')
-    args = argparse.Namespace(executor='events', robots_per_shard=1, rate=50.0, seconds=1.0)
-    point = bench.measure_point('fleet', 2, args, model, tmp_path)
+    point = measure_point('fleet', 2, Load(seconds=1.0, robots_per_shard=1), model, tmp_path)
     assert point.sent == 100 and point.answered == 100, point
     assert point.generator_shards == 2
     assert 0 < point.p50_ms <= point.p99_ms <= point.max_ms
@@ -56,7 +57,7 @@ def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path, png_size,
 
 def test_csv_of_an_earlier_run_without_the_cost_per_state_still_reads(tmp_path):
     path = tmp_path / 'old.csv'
-    names = [f.name for f in bench.fields(bench.Point)][:-1]
+    names = [f.name for f in fleet_report.fields(bench.Point)][:-1]
     values = ['fleet', '10', '50.0', '10.0', '5000', '5000', '1.6', '6.2', '9.0', '0.0016',
               '0.98', '9.8', '1', '8.0', '0.004', '3.1']
     path.write_text(','.join(names) + '\n' + ','.join(values) + '\n')
@@ -67,36 +68,10 @@ def test_csv_of_an_earlier_run_without_the_cost_per_state_still_reads(tmp_path):
 def test_the_message_path_mode_turns_the_fast_path_off(tmp_path):
     for fast_path in ('auto', 'disabled'):
         path = tmp_path / f'{fast_path}.yaml'
-        path.write_text(bench.fleet_yaml(tmp_path / 'grid.npz', ['m0'], 'events', fast_path))
+        path.write_text(fleet_yaml(tmp_path / 'grid.npz', ['m0'], 'events', fast_path))
         p, _ = supervisor_params.load_params_file(path)
         assert p.fast_path == fast_path
     assert 'fleet_msg' in bench.MODES
-
-
-def test_the_base_tree_mode_runs_the_fleet_from_that_tree(tmp_path):
-    """fleet_base from a copy of the package answers every state (and needs its tree)."""
-    import shutil
-    import sys
-    from pathlib import Path
-
-    import selfstab_ros
-    tree = tmp_path / 'tree'
-    shutil.copytree(Path(selfstab_ros.__file__).parent, tree / 'selfstab_ros',
-                    ignore=shutil.ignore_patterns('__pycache__'))
-    model = maze_like_model(tmp_path / 'grid.npz')
-    with pytest.raises(ValueError, match='base tree'):
-        bench.start_targets('fleet_base', ['b0'], model, tmp_path, 'events')
-    args = argparse.Namespace(executor='events', robots_per_shard=1, rate=50.0, seconds=1.0,
-                              base_tree=str(tree))
-    point = bench.measure_point('fleet_base', 1, args, model, tmp_path)
-    assert point.mode == 'fleet_base' and point.sent == 50 and point.answered == 50, point
-    # a process started for the base tree imports the tree's package, not this one
-    out = tmp_path / 'imported.txt'
-    probe = bench._popen([sys.executable, '-c', 'import pathlib, selfstab_ros; pathlib.Path('
-                          f'{str(out)!r}).write_text(selfstab_ros.__file__)'], str(tree))
-    assert probe.wait(timeout=60) == 0
-    assert Path(out.read_text()).parent == tree / 'selfstab_ros'
-    assert 'fleet_base' not in bench.DEFAULT_MODES
 
 
 def test_a_profile_summary_adds_a_functions_samples_across_lines(tmp_path):
@@ -106,12 +81,12 @@ def test_a_profile_summary_adds_a_functions_samples_across_lines(tmp_path):
         'main (/x/pkg/a.py:3);spin (/x/ros/executors.py:44);publish (/y/rclpy/publisher.py:'
         '69) 3\n'
         'main (/x/pkg/a.py:5);publish (/y/rclpy/publisher.py:70) 1\n')
-    lines = bench.profile_summary(path).splitlines()
+    lines = fleet_profile.profile_summary(path).splitlines()
     assert lines[0].endswith('10 samples; self % | inclusive % | function')
     assert lines[1].split('|') == ['   60.0 ', '  90.0 ', ' spin (ros/executors.py)']
     assert lines[2].split('|') == ['   40.0 ', '  40.0 ', ' publish (rclpy/publisher.py)']
-    assert bench.start_profile('', 'fleet', 1, 1, 1.0) is None
-    assert bench.start_profile(str(tmp_path), 'relay', 1, 1, 1.0) is None
+    assert fleet_profile.start_profile('', 'fleet', 1, 1, 1.0) is None
+    assert fleet_profile.start_profile(str(tmp_path), 'relay', 1, 1, 1.0) is None
 
 
 def test_the_run_domain_is_the_benchmarks_then_the_testers_own(monkeypatch):
@@ -134,8 +109,7 @@ def test_the_cost_splitting_modes_answer_every_state(tmp_path, mode):
     """relay_raw (bytes in and out), fleet_bare (the fleet without the decision) and fleet_be
     (best-effort state and cmd, the generator subscribing to match) run."""
     model = maze_like_model(tmp_path / 'grid.npz')
-    args = argparse.Namespace(executor='events', robots_per_shard=2, rate=50.0, seconds=1.0)
-    point = bench.measure_point(mode, 2, args, model, tmp_path)
+    point = measure_point(mode, 2, Load(seconds=1.0, robots_per_shard=2), model, tmp_path)
     assert point.mode == mode and point.sent == 100 and point.answered == 100, point
     assert point.cpu_us_per_state > 0 and point.missed_share < 0.5
 
@@ -189,23 +163,15 @@ def test_a_killed_benchmark_leaves_no_fleet_or_shard_running():
     assert not left
 
 
-def test_fleet_calls_measures_both_trees_by_part():
-    """``bench fleet-calls`` with a base tree (here this checkout itself): every part of both
-    trees measured in child processes that import the package from where they were told."""
-    from pathlib import Path
-
+def test_fleet_calls_measures_every_part_in_child_processes():
+    """``bench fleet-calls``: every part measured in each child, the table of their medians."""
     from selfstab_ros.benchmarks import fleet_calls
-    root = Path(__file__).resolve().parents[3]
-    lines = fleet_calls.compare(3, 2, 1, str(root), say=lambda line: None)
+    said: list[str] = []
+    lines = fleet_calls.compare(3, 2, 2, say=said.append)
+    assert said == ['  run 1/2 (3 robots, 2 rounds)', '  run 2/2 (3 robots, 2 rounds)']
     rows = [line for line in lines if line.startswith('| ') and 'part' not in line]
     assert [r.split(' | ')[0][2:] for r in rows] == list(fleet_calls.PARTS)
     for row in rows:
-        base, this = (float(cell.split(' ')[0]) for cell in row.split(' | ')[1:3])
-        assert base > 0 and this > 0, row
-    assert lines[-1].startswith('supervision over the bare publish: base ')
-
-
-def test_fleet_calls_refuses_a_tree_without_the_package(tmp_path):
-    from selfstab_ros.cli.bench_fleet_calls import main
-    assert main(['--robots', '1', '--rounds', '1', '--repeats', '1',
-                 '--base-tree', str(tmp_path)]) == 1
+        median, fastest = (float(v) for v in row.split(' | ')[1].rstrip(' |)').split(' ('))
+        assert 0 < fastest <= median, row
+    assert lines[-1].startswith('supervision over the bare publish: ')

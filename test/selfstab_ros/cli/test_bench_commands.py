@@ -54,20 +54,20 @@ def test_the_targets_at_a_million_visited_states():
         'target at |Psi| = 10^6 (median < 100 us, >= 100x linear), eps=0.5, 2-D grid: NOT met']
 
 
-def test_bench_supervisor_cross_process_answers_every_state(tmp_path, capsys):
-    """The relay and the supervisor each in a child process, 300 states at 100 Hz."""
-    path = tmp_path / 'bench.json'
+def test_bench_supervisor_cross_process_answers_every_state(capsys):
+    """The relay and the supervisor each in a child process, 300 states at 100 Hz; --json puts
+    the results alone on stdout, the tables on stderr."""
     assert bench_supervisor.main(['--rates', '100', '--seconds', '0.1', '--rounds', '1',
                                   '--placements', 'cross', '--scenarios', 'safe',
                                   '--executors', 'single_threaded', '--no-handler',
-                                  '--json', str(path)]) == 0
-    out = capsys.readouterr().out
-    assert 'discovery LOCALHOST' in out and 'state callback cost' not in out
-    table = _rows(out, 'relay') + _rows(out, 'supervisor')
+                                  '--json']) == 0
+    captured = capsys.readouterr()
+    assert 'discovery LOCALHOST' in captured.err and 'state callback cost' not in captured.err
+    table = _rows(captured.err, 'relay') + _rows(captured.err, 'supervisor')
     assert [(r[0], r[2], r[-1]) for r in table] == [
         ('relay', 'cross process, SingleThreadedExecutor', '300/300'),
         ('supervisor', 'cross process, SingleThreadedExecutor', '300/300')]
-    doc = json.loads(path.read_text())
+    doc = json.loads(captured.out)
     assert doc['handler'] == [] and [r['received'] for r in doc['latency']] == [300, 300]
 
 

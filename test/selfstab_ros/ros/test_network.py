@@ -85,6 +85,7 @@ def test_a_benchmark_refuses_an_unsafe_domain_variable_in_one_line(command):
                           env=env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        f'selfstab {command[0]} {command[1]}: SELFSTAB_BENCH_DOMAIN_ID=150 is outside 0..101: '
+        f'selfstab {command[0]} {command[1]}: error: SELFSTAB_BENCH_DOMAIN_ID=150 is outside '
+        '0..101: '
         'on Linux its DDS ports fall in the ephemeral port range, where discovery fails now '
         'and then']
