@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Callable, Sequence
 
+from selfstab_ros.cli.convention import FAILED, Parser, fail
 from selfstab_ros.ros import call as tool
+
+PROG = 'selfstab call'
 
 _Run = Callable[[tool.ServiceCaller, argparse.Namespace], tuple[bool, str]]
 
@@ -21,12 +23,11 @@ def _set_bool(service: str) -> _Run:
     return lambda caller, a: tool.set_bool(caller, a.node, service, a.value, a.timeout)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run one service call; exit 0 success, 1 refused, 2 no answer or bad argument."""
-    parser = argparse.ArgumentParser(prog='selfstab call', description=tool.__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    node_help = 'fully qualified supervisor node name (default /supervisor)'
-    timeout_help = 'seconds to wait for the service (default 5)'
+def parser() -> Parser:
+    """The options and subcommands of ``selfstab call``."""
+    parser = Parser(PROG, tool.__doc__)
+    node_help = 'fully qualified supervisor node name (default: /supervisor)'
+    timeout_help = 'seconds to wait for the service (default: 5)'
     parser.add_argument('--node', default='/supervisor', help=node_help)
     parser.add_argument('--timeout', type=float, default=5.0, help=timeout_help)
     # The same two options after the command too (`call lifecycle get --node /r1/supervisor`):
@@ -35,7 +36,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     common.add_argument('--node', default=argparse.SUPPRESS, help=node_help)
     common.add_argument('--timeout', type=float, default=argparse.SUPPRESS, help=timeout_help)
     sub = parser.add_subparsers(dest='command', required=True)
-    run: _Run
     sub.add_parser('save-model', help='write the model (save_path, else model_path)',
                    parents=[common]) \
         .set_defaults(run=lambda caller, a: tool.save_model(caller, a.node, a.timeout))
@@ -49,18 +49,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     life_sub.add_parser('get', help='print the current state', parents=[common]).set_defaults(
         run=lambda caller, a: tool.get_state(caller, a.node, a.timeout))
     p = life_sub.add_parser('set', help='trigger a transition', parents=[common])
-    p.add_argument('transition', choices=tool.TRANSITIONS)
+    p.add_argument('transition', choices=tool.TRANSITIONS, help='the lifecycle transition')
     p.set_defaults(run=lambda caller, a: tool.change_state(caller, a.node, a.transition,
                                                            a.timeout))
-    args = parser.parse_args(argv)
-    run = args.run
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run one service call; exit 0 success, 1 refused, 2 no answer or bad argument."""
+    args = parser().parse_args(argv)
+    run: _Run = args.run
     caller = tool.ServiceCaller()
     try:
         ok, message = run(caller, args)
     except tool.CallError as exc:
-        print(f'selfstab call: {exc}', file=sys.stderr)
-        return 2
+        return fail(PROG, exc)
     finally:
         caller.close()
     print(message)
-    return 0 if ok else 1
+    return 0 if ok else FAILED

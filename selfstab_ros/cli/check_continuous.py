@@ -2,35 +2,60 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 
-from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.cli.convention import FAILED, Parser, fail, positive
+
+PROG = 'selfstab check continuous'
+#: the options of the sampled check, by destination: ``selfstab check`` takes them too
+OPTIONS = ('params_file', 'predictor', 'samples', 'max_steps', 'seed', 'strategy',
+           'nudge_period')
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the check; exit 0 when eq. 3 holds on the samples, 1 when not, 2 on bad input."""
+def add_options(p: argparse.ArgumentParser) -> None:
+    """Add the sampled check's options (``selfstab check`` passes them on for such a model)."""
     from selfstab_ros.tools import check_continuous as tool
-    parser = argparse.ArgumentParser(prog='selfstab check continuous', description=tool.__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('model', help='SafetyModel file (.npz)')
-    parser.add_argument('--params-file', help="the supervisor's params file (strategy, "
-                        'nudge_period, exit_hysteresis, max_nudges, safe_low/high)')
-    parser.add_argument('--predictor', choices=tool.PREDICTORS, default='auto')
-    parser.add_argument('--samples', type=int, default=500)
-    parser.add_argument('--max-steps', type=int, default=200,
-                        help='control steps a recovery may take (default 200)')
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--strategy', help='override the params file strategy')
-    parser.add_argument('--nudge-period', type=int, help='override nudge_period')
-    args = parser.parse_args(argv)
+    p.add_argument('--params-file', help="the supervisor's params file (strategy, "
+                   'nudge_period, exit_hysteresis, max_nudges, safe_low/high; default: the '
+                   "model's own Z and the strategy defaults)")
+    p.add_argument('--predictor', choices=tool.PREDICTORS, default='auto',
+                   help='the one-step model the recoveries are played on (auto: what the '
+                   'strategy itself believes)')
+    p.add_argument('--samples', type=positive, default=500,
+                   help='legitimate unsafe states drawn')
+    p.add_argument('--max-steps', type=positive, default=200,
+                   help='control steps a recovery may take')
+    p.add_argument('--seed', type=int, default=0, help='seed of the samples')
+    p.add_argument('--strategy', help='override the params file strategy (default: the '
+                   "params file's)")
+    p.add_argument('--nudge-period', type=positive,
+                   help="override nudge_period (default: the params file's)")
+
+
+def parser() -> Parser:
+    """The options of ``selfstab check continuous``."""
+    from selfstab_ros.tools import check_continuous as tool
+    p = Parser(PROG, tool.__doc__)
+    p.add_argument('model', help='SafetyModel file (.npz)')
+    add_options(p)
+    return p
+
+
+def run(args: argparse.Namespace, prog: str = PROG) -> int:
+    """Run the check of ``args`` (parsed by :func:`parser`, or by ``selfstab check``'s)."""
+    from selfstab_ros.core.errors import SelfStabError
+    from selfstab_ros.tools import check_continuous as tool
     try:
         report = tool.run(args.model, params_file=args.params_file, predictor=args.predictor,
                           samples=args.samples, max_steps=args.max_steps, seed=args.seed,
                           overrides={'strategy': args.strategy,
                                      'nudge_period': args.nudge_period})
-    except SelfStabError as exc:
-        print(f'selfstab check continuous: {exc}', file=sys.stderr)
-        return 2
+    except (SelfStabError, OSError) as exc:
+        return fail(prog, exc)
     print(report.to_text())
-    return 0 if report.holds else 1
+    return 0 if report.holds else FAILED
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the check; exit 0 when eq. 3 holds on the samples, 1 when not, 2 on bad input."""
+    return run(parser().parse_args(argv))

@@ -1,50 +1,54 @@
 """``selfstab experiment maze``: the command line of :mod:`selfstab_ros.experiments.maze`."""
 from __future__ import annotations
 
-import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.cli.convention import Parser, fail, positive
+
+PROG = 'selfstab experiment maze'
+
+
+def parser() -> Parser:
+    """The options of ``selfstab experiment maze``."""
+    from selfstab_ros.core.stabilizer import StabilizerConfig
+    from selfstab_ros.experiments import maze as experiment
+    quick = experiment.QUICK_EPISODES
+    p = Parser(PROG, experiment.__doc__)
+    p.add_argument('--episodes', type=positive,
+                   help=f'episodes per scenario (default: 5000; {quick} with --quick)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the episodes')
+    p.add_argument('--layout', default='both', choices=('open', 'walls', 'both'),
+                   help='the maze layouts run')
+    p.add_argument('--out', type=Path, default=Path('out/maze'), help='output directory')
+    p.add_argument('--models', type=Path,
+                   help='directory of the trained artifacts (default: the shipped config/models)')
+    p.add_argument('--quick', action='store_true',
+                   help=f'{quick} episodes unless --episodes says otherwise')
+    p.add_argument('--block-after', type=positive, default=StabilizerConfig.block_after,
+                   help='field strategy: no-change nudges before an edge is blocked')
+    p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
+    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the experiment from the command line; return the exit code."""
-    from selfstab_ros.core.stabilizer import StabilizerConfig
+    from selfstab_ros.core.errors import SelfStabError
     from selfstab_ros.experiments import maze as experiment
     from selfstab_ros.learning.train_maze import default_out
-    quick = experiment.QUICK_EPISODES
-    parser = argparse.ArgumentParser(prog='selfstab experiment maze',
-                                     description=experiment.__doc__)
-    parser.add_argument('--episodes', type=int, default=None,
-                        help=f'episodes per scenario (default 5000; {quick} with --quick)')
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--layout', default='both', help='open, walls or both (default both)')
-    parser.add_argument('--out', default='out/maze', help='output directory (default out/maze)')
-    parser.add_argument('--models', default=None,
-                        help='directory of the trained artifacts (default config/models)')
-    parser.add_argument('--quick', action='store_true',
-                        help=f'{quick} episodes unless --episodes says otherwise')
-    parser.add_argument('--block-after', type=int, default=StabilizerConfig.block_after,
-                        help='field strategy: no-change nudges before an edge is blocked '
-                             '(default: the core default, %(default)s)')
-    parser.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
-    episodes = args.episodes if args.episodes is not None else (quick if args.quick else 5000)
-    if episodes < 1:
-        parser.error('--episodes must be >= 1')
+    args = parser().parse_args(argv)
+    episodes = args.episodes or (experiment.QUICK_EPISODES if args.quick else 5000)
     layouts = ('open', 'walls') if args.layout == 'both' else (args.layout,)
-    out = Path(args.out)
+    out = args.out
     try:
-        models = Path(args.models) if args.models else default_out()
+        if args.models is not None and not args.models.is_dir():
+            return fail(PROG, f'{args.models}: no such directory')
         config = experiment.ExperimentConfig(episodes=episodes, seed=args.seed,
-                                             layouts=layouts, models=models,
+                                             layouts=layouts, models=args.models or default_out(),
                                              block_after=args.block_after)
         done = experiment.run_experiment(config, out, figures=not args.no_figures)
-    except SelfStabError as exc:
-        print(f'selfstab experiment maze: {exc}', file=sys.stderr)
-        return 2
+    except (SelfStabError, OSError) as exc:
+        return fail(PROG, exc)
     print(done.text)
     print(f'\nsimulation {done.seconds:.1f} s; wrote {out}/episodes.csv, perturbations.csv, '
           f'results.md, summary.json{"" if args.no_figures else ", maze_*.png"}')

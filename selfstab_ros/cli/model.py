@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 
-from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.cli.convention import Parser, fail
+
+PROG = 'selfstab model'
 
 
 def _init(args: argparse.Namespace) -> None:
@@ -26,27 +27,34 @@ def _merge(args: argparse.Namespace) -> None:
           f'{int(merged.omega.transitions.sum())} transitions, |Psi| {len(merged.visited)}')
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``selfstab model init|info|merge``; exit 2 with one line for bad input."""
+def parser() -> Parser:
+    """The subcommands of ``selfstab model``."""
     from selfstab_ros.tools import model as tool
-    parser = argparse.ArgumentParser(prog='selfstab model', description=tool.__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest='command', required=True)
-    p = sub.add_parser('init', help='create an empty model from a spec file')
+    parser = Parser(PROG, tool.__doc__)
+    sub = parser.add_subparsers(dest='command', required=True, metavar='{init,info,merge}')
+    p = sub.add_parser('init', help='create an empty model from a spec file',
+                       description='Create an empty model (no transitions) from a spec file.')
     p.add_argument('spec', help='model spec (YAML; docs/onboarding.md)')
     p.add_argument('-o', '--output', required=True, help='model file to write (.npz)')
     p.set_defaults(run=_init)
-    p = sub.add_parser('info', help='describe a model')
+    p = sub.add_parser('info', help='describe a model',
+                       description='Describe a model: its state space, regions, Omega and Psi.')
     p.add_argument('model', help='model file (.npz)')
     p.set_defaults(run=_info)
-    p = sub.add_parser('merge', help='merge learned models (same spec)')
+    p = sub.add_parser('merge', help='merge learned models (same spec)',
+                       description='Merge learned models of the same spec into one.')
     p.add_argument('models', nargs='+', help='model files (.npz), merged in this order')
     p.add_argument('-o', '--output', required=True, help='model file to write (.npz)')
     p.set_defaults(run=_merge)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``selfstab model init|info|merge``; exit 2 with one line for bad input."""
+    from selfstab_ros.core.errors import SelfStabError
+    args = parser().parse_args(argv)
     try:
         args.run(args)
     except (SelfStabError, OSError) as exc:
-        print(f'selfstab model {args.command}: {exc}', file=sys.stderr)
-        return 2
+        return fail(f'{PROG} {args.command}', exc)
     return 0

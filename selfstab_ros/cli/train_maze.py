@@ -1,28 +1,35 @@
 """``selfstab train maze``: the command line of :mod:`selfstab_ros.learning.train_maze`."""
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 from collections.abc import Sequence
 
-from selfstab_ros.core.errors import SelfStabError
+from selfstab_ros.cli.convention import Parser, fail, positive
+
+PROG = 'selfstab train maze'
+
+
+def parser() -> Parser:
+    """The options of ``selfstab train maze``."""
+    from selfstab_ros.learning import train_maze as tool
+    p = Parser(PROG, tool.__doc__)
+    p.add_argument('--layout', default='both',
+                   help='open, walls, both, or a layout file path')
+    p.add_argument('--config', help='hyperparameter YAML (default: config/maze_training.yaml)')
+    p.add_argument('--out', help='output directory (default: the shipped config/models)')
+    p.add_argument('--seed', type=int, help="override the config's seed (default: the "
+                   "config's)")
+    p.add_argument('--episodes', type=positive,
+                   help="override the config's episodes (default: the config's)")
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Train one or both layouts and write their artifacts; return the exit code."""
+    from selfstab_ros.core.errors import SelfStabError
     from selfstab_ros.learning import train_maze as tool
-    parser = argparse.ArgumentParser(prog='selfstab train maze', description=tool.__doc__)
-    parser.add_argument('--layout', default='both',
-                        help='open, walls, both, or a layout file path (default both)')
-    parser.add_argument('--config', default=None,
-                        help='hyperparameter YAML (default: config/maze_training.yaml)')
-    parser.add_argument('--out', default=None,
-                        help='output directory (default: the shipped config/models)')
-    parser.add_argument('--seed', type=int, default=None, help='override the config seed')
-    parser.add_argument('--episodes', type=int, default=None, help='override the episodes')
-    parser.add_argument('--no-progress', action='store_true', help='no progress bar')
-    args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    args = parser().parse_args(argv)
     try:
         config = tool.load_config(args.config or tool.default_config())
         out = args.out or tool.default_out()
@@ -34,7 +41,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             done = tool.train_layout(name, config, out, progress=not args.no_progress)
             print(tool.summary(done.result))
             print(f'wrote {done.qtable_path} and {done.model_path}\n')
-    except SelfStabError as exc:
-        print(f'selfstab train maze: {exc}', file=sys.stderr)
-        return 2
+    except (SelfStabError, OSError) as exc:
+        return fail(PROG, exc)
     return 0

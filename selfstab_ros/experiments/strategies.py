@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from selfstab_ros.core import SafetyModel, Stabilizer, StabilizerConfig
+from selfstab_ros.core import ConfigError, SafetyModel, Stabilizer, StabilizerConfig
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
 from selfstab_ros.worlds.maze import (
     MazeLayout,
@@ -168,7 +168,9 @@ def run_experiment(mazes: int, slips: Sequence[float], braid: float, seed: int,
                    out: Path) -> StrategiesRun:
     """Run the comparison and write recoveries.csv, summary.csv and the PNG into ``out``."""
     if any(not 0 <= s <= 1 for s in slips):
-        raise ValueError('--slip values must be in [0, 1]')
+        raise ConfigError(f'slip values must be in [0, 1], got {list(slips)}')
+    if mazes < 1:
+        raise ConfigError(f'mazes must be >= 1, got {mazes}')
     t0 = time.perf_counter()
     rows = run(mazes, slips, braid, seed)
     summary = summarize(rows)

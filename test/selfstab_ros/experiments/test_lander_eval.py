@@ -172,7 +172,7 @@ def test_recording_leaves_out_every_kicked_step():
     assert len(kicked) == 0
 
 
-def test_the_fourth_rounds_planner_options_reach_the_run(tmp_path, capsys):
+def test_the_planner_options_reach_the_run(tmp_path, capsys):
     import json
     assert experiment_lander_eval.main([
         '--quick', '--episodes', '1', '--record-episodes', '4', '--policies', 'heuristic',
@@ -182,5 +182,5 @@ def test_the_fourth_rounds_planner_options_reach_the_run(tmp_path, capsys):
     assert planner['nominal_progress']
     assert len(planner['safety_terms']) == len(le.LANDER_PLANNER.safety_terms) + 1
     assert planner['safety_terms'][-1]['low'] == 0.3
-    assert experiment_lander_eval.main(['--plan-safety', 'y:0.3', '--out', str(tmp_path)]) == 1
+    assert experiment_lander_eval.main(['--plan-safety', 'y:0.3', '--out', str(tmp_path)]) == 2
     assert 'plan.safety entry' in capsys.readouterr().err
