@@ -5,7 +5,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from selfstab_ros.cli.convention import Parser, fail, positive
+from selfstab_ros.commandline import Parser, fail, positive
 
 PROG = 'selfstab bench fleet'
 

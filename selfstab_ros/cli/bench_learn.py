@@ -4,7 +4,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from selfstab_ros.cli.convention import FAILED, Parser, fail, positive
+from selfstab_ros.commandline import FAILED, Parser, fail, positive
 
 PROG = 'selfstab bench learn'
 

@@ -5,7 +5,7 @@ import json
 import sys
 from collections.abc import Sequence
 
-from selfstab_ros.cli.convention import FAILED, Parser
+from selfstab_ros.commandline import FAILED, Parser
 
 PROG = 'selfstab bench recorder'
 PARTS = ('write', 'ingest', 'steady', 'whatif')

@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 
-from selfstab_ros.cli.convention import Parser, positive
+from selfstab_ros.commandline import Parser, positive
 
 PROG = 'selfstab bench supervisor'
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable, Sequence
 
-from selfstab_ros.cli.convention import FAILED, Parser, fail
+from selfstab_ros.commandline import FAILED, Parser, fail
 from selfstab_ros.ros import call as tool
 
 PROG = 'selfstab call'

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from selfstab_ros.cli.convention import FAILED, Parser, fail
+from selfstab_ros.commandline import FAILED, Parser, fail
 
 PROG = 'selfstab check'
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from selfstab_ros.cli.convention import FAILED, Parser, fail, positive
+from selfstab_ros.commandline import FAILED, Parser, fail, positive
 
 PROG = 'selfstab check continuous'
 #: the options of the sampled check, by destination: ``selfstab check`` takes them too

@@ -4,7 +4,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from selfstab_ros.cli.convention import Parser, fail
+from selfstab_ros.commandline import Parser, fail
 
 PROG = 'selfstab experiment holonomic'
 

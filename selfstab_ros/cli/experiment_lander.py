@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from selfstab_ros.cli.convention import Parser, fail, positive
+from selfstab_ros.commandline import Parser, fail, positive
 
 if TYPE_CHECKING:
     from selfstab_ros.experiments.lander import Options

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from selfstab_ros.cli.convention import FAILED, Parser, positive
+from selfstab_ros.commandline import FAILED, Parser, positive
 
 PROG = 'selfstab fuzz'
 

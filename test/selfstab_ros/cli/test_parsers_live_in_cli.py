@@ -2,7 +2,7 @@
 
 A domain module offers a typed library function; ``selfstab_ros/cli/<command>.py`` parses the
 options and calls it (docs/architecture.md, "Adding a command"). The node executables'
-``main``s (``supervisor/node.py``, ``supervisor/fleet.py``, ``recording/node.py``) take ROS
+``main``s (``ros/supervisor_node.py``, ``ros/fleet.py``, ``ros/recorder.py``) take ROS
 arguments through ``ros.executors.run_node`` and rclpy, never argparse, so they need no
 exception. The check reads the source with ``ast`` (nothing is imported); the last tests run it
 on a small synthetic tree to show that it fails on a violation and on a stale exception.
@@ -20,6 +20,9 @@ ROOT = Path(__file__).resolve().parents[3]
 ALLOWED = (
     # The composition root: one thin module per command.
     'selfstab_ros.cli.*',
+    # The parser class and exit codes every command builds on, the selfstab commands and the
+    # sim_bridge ones alike (sim_bridge may not import cli/); it parses nothing itself.
+    'selfstab_ros.commandline',
     # A separate package with its own executables (the demo, bench sim, the onboarding
     # example), which the selfstab command loads by module name.
     'sim_bridge.*',

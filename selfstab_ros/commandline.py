@@ -1,9 +1,11 @@
-"""What every ``selfstab`` command shares: its parser, its exit codes, its one-line errors.
+"""What every command line of the package shares: its parser, its exit codes, its errors.
 
-docs/cli.md states the convention; ``test/selfstab_ros/cli/test_convention.py`` holds every
-command to it. A command builds its options on :class:`Parser` (one-line errors, each option's
-default in its help, plain-text descriptions), reports a bad input with :func:`fail` and ends
-with one of the three exit codes.
+The ``selfstab`` commands (``selfstab_ros/cli/``) and those of ``sim_bridge`` (the demo, the
+onboarding example, ``bench sim``) build their options on :class:`Parser`: an error is one line
+``PROG: error: ...`` and exit 2, each option's help shows its default, a description taken from
+a docstring is plain text. They report a bad input with :func:`fail` and end with one of the
+three exit codes. docs/cli.md states the convention and ``test/selfstab_ros/cli/
+test_convention.py`` holds every command to it. Nothing here decides anything of a command.
 """
 from __future__ import annotations
 
