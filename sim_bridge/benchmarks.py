@@ -7,13 +7,14 @@ the reset time counts. Best of ``--repeat`` rounds, so a busy machine shows its 
 """
 from __future__ import annotations
 
-import argparse
 import platform
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+
+from selfstab_ros.commandline import Parser, positive
 
 
 def _bench_world(make: Callable[[], Any], policy: Callable[[np.ndarray, Any], int], steps: int,
@@ -94,15 +95,20 @@ def measure(steps: int = 2000, repeat: int = 3, seed: int = 0) -> list[tuple[str
     return rows
 
 
+def parser() -> Parser:
+    """The options of ``selfstab bench sim``."""
+    p = Parser('selfstab bench sim', __doc__)
+    p.add_argument('--steps', type=positive, default=2000, help='lander steps per round '
+                   '(the grid robot runs a quarter of it)')
+    p.add_argument('--repeat', type=positive, default=3, help='rounds; the best counts')
+    p.add_argument('--quick', action='store_true', help='300 steps, 1 round')
+    p.add_argument('--seed', type=int, default=0, help='seed of the actions and the resets')
+    return p
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the steps/s table; return 0."""
-    parser = argparse.ArgumentParser(prog='selfstab bench sim', description=__doc__)
-    parser.add_argument('--steps', type=int, default=2000, help='lander steps per round '
-                        '(the grid robot runs a quarter of it)')
-    parser.add_argument('--repeat', type=int, default=3, help='rounds; the best counts')
-    parser.add_argument('--quick', action='store_true', help='300 steps, 1 round')
-    parser.add_argument('--seed', type=int, default=0)
-    args = parser.parse_args(list(argv or []))
+    args = parser().parse_args(argv)
     steps, repeat = (300, 1) if args.quick else (args.steps, args.repeat)
     rows = measure(steps, repeat, args.seed)
     print(f'simulated control steps per second (best of {repeat}; {platform.processor() or "cpu"}'

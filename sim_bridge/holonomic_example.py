@@ -7,11 +7,11 @@ stack, shadowing: ``enabled: false``) -> ``selfstab learn`` -> ``selfstab check 
 -> deploy with shoves, supervised and (same seed) unsupervised, both recorded -> what-if on the
 supervised deploy log. Each step calls the same function its command runs; the figures printed
 are counted from the recorded logs (``shove_outcomes``). Every node is in this process on one
-executor; the command keeps DDS on loopback in a domain of its own (``--domain-id``).
+executor; DDS stays on loopback, in the domain of ``--domain-id``, else the user's
+``ROS_DOMAIN_ID``, else one from the process id.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from selfstab_ros import resources
-from selfstab_ros.ros.network import confine
+from selfstab_ros.commandline import Parser, positive
+from selfstab_ros.ros.network import GRAPH_DOMAIN_ENV, confine
 from sim_bridge.args import domain_arg
 
 SPEC = str(resources.find('config/holonomic_spec.yaml'))
@@ -150,19 +151,25 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
     return figures
 
 
+def parser() -> Parser:
+    """The options of ``selfstab example holonomic``."""
+    p = Parser('selfstab example holonomic', __doc__)
+    p.add_argument('--dir', help='working folder (default: a temporary one)')
+    p.add_argument('--drive-steps', type=positive, default=600,
+                   help='steps of the recorded normal driving the model is learned from')
+    p.add_argument('--deploy-steps', type=positive, default=1200,
+                   help='steps of each deploy run (supervised, unsupervised)')
+    p.add_argument('--seed', type=int, default=1, help='seed of the drive; the deploys use +1')
+    p.add_argument('--domain-id', type=domain_arg,
+                   help='ROS domain, 0..101 (default: ROS_DOMAIN_ID, else one from the pid)')
+    return p
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the example and print each step's output."""
-    parser = argparse.ArgumentParser(prog='selfstab example holonomic', description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--dir', help='working folder (default: a temporary one)')
-    parser.add_argument('--drive-steps', type=int, default=600)
-    parser.add_argument('--deploy-steps', type=int, default=1200)
-    parser.add_argument('--seed', type=int, default=1)
-    parser.add_argument('--domain-id', type=domain_arg,
-                        help='ROS_DOMAIN_ID, 0..101 (default: from the pid)')
-    args = parser.parse_args(argv)
-    # A simulation: its DDS traffic stays on this machine, in a domain of its own.
-    domain = confine(args.domain_id)
+    args = parser().parse_args(argv)
+    # A simulation: its DDS traffic stays on this machine, in the user's domain if set.
+    domain = confine(args.domain_id, env=GRAPH_DOMAIN_ENV)
     print(f'selfstab example holonomic: loopback only, ROS_DOMAIN_ID={domain}', flush=True)
     with tempfile.TemporaryDirectory(prefix='selfstab_onboarding_') as tmp:
         run_example(args.dir or tmp, drive_steps=args.drive_steps,

@@ -1,4 +1,4 @@
-"""Parity of the deployed graph over DDS and its in-process twin (issue 13).
+"""Parity of the deployed graph over DDS and its in-process twin.
 
 ``python -m sim_bridge.parity [--episodes K] [--strategy deployed|greedy|plan|plan-mi]
 [--model FILE] [--domain-id N]``
@@ -15,7 +15,6 @@ rule; a state answered by no command or by two is reported.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -25,12 +24,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from selfstab_ros.ros.network import confine
-from sim_bridge import demo
+from selfstab_ros.commandline import Parser, positive
+from selfstab_ros.ros.network import GRAPH_DOMAIN_ENV, confine
+from sim_bridge import graph
 from sim_bridge.args import domain_arg
 from sim_bridge.lander_strategies import OVERRIDES
 from sim_bridge.twin import GraphSetting, TwinRun
 from sim_bridge.twin import run as run_twin
+from sim_bridge.watch import Watch, run_world
 
 #: The strategies one can check (``deployed``: the demo's own supervisor settings).
 STRATEGIES: dict[str, dict[str, Any]] = {'deployed': {}, **{
@@ -88,23 +89,23 @@ def dds_runs(settings: dict[str, GraphSetting], *, logs: Path, timeout: float = 
     the topics carried, and the lock-step problems seen (and a run that did not finish).
     """
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    runs = [demo.Run(str(s.bridge['world']), ns, bool(s.supervisor.get('enabled', True)),
-                     int(s.bridge['max_episodes'])) for ns, s in settings.items()]
-    watch = demo.Watch(runs, steps=True)
+    runs = [graph.Run(str(s.bridge['world']), ns, bool(s.supervisor.get('enabled', True)),
+                      int(s.bridge['max_episodes'])) for ns, s in settings.items()]
+    watch = Watch(runs, steps=True)
     problems: list[str] = []
     try:
         for run in runs:
-            demo.start_graph(run, settings[run.namespace], logs=logs, record=None)
+            graph.start_graph(run, settings[run.namespace], logs=logs, record=None)
         late = watch.wait_active(runs, 90.0)
         problems += [f'{r.namespace}: supervisor not active after 90 s' for r in late]
         for run in runs:
-            demo.start_bridge(run, settings[run.namespace], logs=logs)
-        if not demo.run_world(runs, watch, timeout):
+            graph.start_bridge(run, settings[run.namespace], logs=logs)
+        if not run_world(runs, watch, timeout):
             problems.append('the DDS runs did not finish')
     finally:
         for run in runs:
             for proc in run.procs:
-                demo._stop(proc)
+                graph.stop_process(proc)
         watch.close()
     out = {}
     for run in runs:
@@ -151,8 +152,8 @@ def settings_for(episodes: int, strategy: str, model: Path, *, seed: int = 0,
     """Return the demo's lander settings (``lander_ss`` and ``lander_rl``) for a check."""
     out = {}
     for ns, supervised in (('lander_ss', True), ('lander_rl', False)):
-        run = demo.Run('lander', ns, supervised, episodes)
-        s = demo.node_parameters(run, seed=seed, layout='open', model=model,
+        run = graph.Run('lander', ns, supervised, episodes)
+        s = graph.node_parameters(run, seed=seed, layout='open', model=model,
                                  strategy=None if strategy == 'deployed' else strategy)
         if max_steps:
             s = s.with_bridge(max_steps=max_steps)
@@ -173,24 +174,30 @@ def check(settings: dict[str, GraphSetting], *, logs: Path, timeout: float = 600
     return diffs, dds, twins
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Check parity; print the per-episode table and the differences; 0 when identical."""
-    p = argparse.ArgumentParser(prog='python -m sim_bridge.parity',
-                                description=__doc__.split('\n\n')[0])
-    p.add_argument('--episodes', type=int, default=5)
-    p.add_argument('--strategy', choices=sorted(STRATEGIES), default='deployed')
+def parser() -> Parser:
+    """The options of ``python -m sim_bridge.parity``."""
+    p = Parser('python -m sim_bridge.parity', __doc__, paragraphs=1)
+    p.add_argument('--episodes', type=positive, default=5, help='lander episodes per run')
+    p.add_argument('--strategy', choices=sorted(STRATEGIES), default='deployed',
+                   help="the supervisor's strategy (deployed: the demo's own settings)")
     p.add_argument('--model', type=Path, help="the supervisor's model (default: the demo's "
                    'model_path)')
     p.add_argument('--max-steps', type=int, default=0, help='episode limit (0: 1000)')
-    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--seed', type=int, default=0, help='seed of every node')
     p.add_argument('--domain-id', type=domain_arg,
-                   help='ROS domain, 0..101 (default: one from the pid)')
-    p.add_argument('--out', type=Path, help='directory for the logs')
-    args = p.parse_args(argv)
-    confine(args.domain_id)
+                   help='ROS domain, 0..101 (default: ROS_DOMAIN_ID, else one from the pid)')
+    p.add_argument('--out', type=Path,
+                   help='directory for the logs (default: a new temporary one)')
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Check parity; print the per-episode table and the differences; 0 when identical."""
+    args = parser().parse_args(argv)
+    confine(args.domain_id, env=GRAPH_DOMAIN_ENV)
     out = args.out or Path(tempfile.mkdtemp(prefix='selfstab_parity_'))
     out.mkdir(parents=True, exist_ok=True)
-    model = args.model or demo.lander_model_path(out)
+    model = args.model or graph.lander_model()
     settings = settings_for(args.episodes, args.strategy, model, seed=args.seed,
                             max_steps=args.max_steps)
     began = time.monotonic()

@@ -137,15 +137,12 @@ class _Msg:
 
 
 def run(setting: GraphSetting, episodes: int | None = None, *, record_steps: bool = False,
-        model: SafetyModel | None = None, prepared: Supervision | None = None,
-        world_factory: Callable[[Any, Any], tuple[Any, Any]] | None = None) -> TwinRun:
+        model: SafetyModel | None = None, prepared: Supervision | None = None) -> TwinRun:
     """Play ``episodes`` (default: the bridge's ``max_episodes``) of the graph in process.
 
     ``model``: the supervisor's model instead of loading ``model_path`` (it is prepared, not
     copied: pass a fresh one when the supervisor learns). ``prepared``: the supervision of
     ``setting`` built once (:func:`supervision`) for many runs; each run gets a fresh arbiter.
-    ``world_factory(params, client) -> (world, regions)``: another world than the bridge's
-    ``make_world`` (experiments on what the deployed setting depends on; not the node's).
 
     Raises:
         ConfigError: for parameters that do not fit, or no episode count.
@@ -163,7 +160,7 @@ def run(setting: GraphSetting, episodes: int | None = None, *, record_steps: boo
     client = direct_client()
     world = None
     try:
-        world, regions = (world_factory or make_world)(params, client)
+        world, regions = make_world(params, client)
         session = make_session(params, world, regions)
         tick = session.start()
         now = 0

@@ -1,17 +1,17 @@
-"""Why the node over DDS and lander-eval disagree, measured on the twin (issue 13).
+"""The deployed lander graph against lander-eval, strategy by strategy, on the twin.
 
 ``python -m sim_bridge.twin_eval [--episodes N] [--quick] [--out DIR]`` plays N paired lander
 episodes of the demo's deployed setting through :mod:`sim_bridge.twin` (the bridge's impulses
 after the step, a 20 N s shove at step 20 and random shoves and gusts at p = 0.02; the
-heuristic; the supervisor's YAML with the demo's overrides), RL-only against ``greedy`` (the
+heuristic; the supervisor's YAML with the demo's overrides; the shipped
+``lander_bullet_safety.npz`` with its stored transitions), RL-only against ``greedy`` (the
 demo's nu 8), ``plan`` and ``plan-mi`` (lander-eval's LANDER_PLANNER as the YAML's commented
-block sets it), each with (a) the demo's 10-episode recorded model and (b) the shipped
-``lander_bullet_safety.npz`` with its stored transitions. Episode j is a run of its own with
-bridge seed ``seed + j``, so every strategy meets the same start and the same perturbation draws
-(paired); the one-run demo, where the perturbation stream runs on across episodes, is the first
-line of the output. Then the same strategies in lander-eval's own setting (velocity kicks before
-the step on the Gymnasium-wrapped PyBullet lander, the shipped model with lander-eval's L and
-the YAML's x-only ``metric_weights``, as the node has them), for comparison.
+block sets it). Episode j is a run of its own with bridge seed ``seed + j``, so every strategy
+meets the same start and the same perturbation draws (paired); the demo as one run, where the
+perturbation stream runs on across episodes, is the first line of the output. Then the same
+strategies in lander-eval's own setting (velocity kicks before the step on the
+Gymnasium-wrapped PyBullet lander, the shipped model with lander-eval's L and the YAML's
+x-only ``metric_weights``, as the node has them), for comparison.
 
 Per cell: share of excursions back inside, crash % (crash or off screen), score and the paired
 95% bootstrap CI of its difference to RL-only (lander-eval's ``summarize``). Writes
@@ -20,12 +20,10 @@ table) and ``twin_eval.png``.
 """
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import statistics
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -33,8 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from selfstab_ros.commandline import Parser, positive
 from selfstab_ros.core.excursions import Excursion
-from sim_bridge import demo, twin
+from sim_bridge import graph, twin
 from sim_bridge.lander_strategies import OVERRIDES
 
 STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi')
@@ -58,92 +57,18 @@ def episode_row(report: dict[str, Any], counts: dict[str, int], seed: int) -> di
 
 def node_setting(strategy: str, model: Path, seed: int) -> twin.GraphSetting:
     """Return the demo's supervised (or, ``rl-only``, disabled) lander graph of one episode."""
-    run = demo.Run('lander', 'eval', strategy != 'rl-only', 1)
-    return demo.node_parameters(run, seed=seed, layout='open', model=model, strategy=strategy)
+    run = graph.Run('lander', 'eval', strategy != 'rl-only', 1)
+    return graph.node_parameters(run, seed=seed, layout='open', model=model, strategy=strategy)
 
 
-def twin_rows(strategy: str, model: Path, seeds: Sequence[int], *, safety: Any = None,
-              world_factory: Any = None) -> list[dict[str, Any]]:
-    """Play one single-episode twin run per seed; return the episode rows.
-
-    ``safety``: a loaded model to prepare instead of the file (the factor runs);
-    ``world_factory``: another world (:func:`sim_bridge.twin.run`).
-    """
-    prepared = twin.supervision(node_setting(strategy, model, seeds[0]), safety)
+def twin_rows(strategy: str, model: Path, seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """Play one single-episode twin run per seed; return the episode rows."""
+    prepared = twin.supervision(node_setting(strategy, model, seeds[0]))
     rows = []
     for seed in seeds:
-        out = twin.run(node_setting(strategy, model, seed), prepared=prepared,
-                       world_factory=world_factory)
+        out = twin.run(node_setting(strategy, model, seed), prepared=prepared)
         rows.append(episode_row(out.episodes[0], out.counts[0], seed))
     return rows
-
-
-def _no_gusts(params: Any, client: Any) -> tuple[Any, Any]:
-    """The bridge's lander with shoves only (no gusts): a factor run, not the node's world."""
-    from sim_bridge.session import lander_regions
-    from sim_bridge.worlds.pybullet_lander import LanderParams, PyBulletLander
-
-    return (PyBulletLander(client, LanderParams(gust_probability=0.0)),
-            lander_regions(params.safe_x))
-
-
-def factors(episodes: int, seed: int, work: Path, echo: Any = print,
-            strategies: Sequence[str] = STRATEGIES
-            ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """The factor cells: one difference between the deployed setting and lander-eval at a time.
-
-    * twin, the shipped model prepared as lander-eval prepares it (its L and Z; the x-only
-      metric is the YAML's ``metric_weights`` since issue 13, so the node's too);
-    * twin, the bridge's lander without gusts (shoves only, as lander-eval's kicks);
-    * lander-eval's setting with the demo's recorded model (and its transitions).
-    """
-    import sim_bridge.envs  # noqa: F401 -- registers the PyBullet lander with Gymnasium
-    from selfstab_ros.core.model import SafetyModel
-    from selfstab_ros.experiments import lander_eval as le
-    from selfstab_ros.learning.lander_envs import make_env
-
-    rng = np.random.default_rng(seed + 2)
-    seeds = [seed + 50_000 + j for j in range(episodes)]
-    recorded = demo.lander_model_path(work, seed=seed, record=True)
-    env = make_env('bullet')
-    shipped_le = le.lander_model(env, 'bullet', demo.lander_lambda())
-    cells: list[dict[str, Any]] = []
-    episode_rows: list[dict[str, Any]] = []
-    started = time.monotonic()
-
-    def add(env_name: str, scenario: str, model_name: str, strategy: str,
-            rows: list[dict[str, Any]], base: list[dict[str, Any]]) -> None:
-        cells.append({'env': env_name, 'scenario': scenario, 'policy': f'heuristic/{model_name}',
-                      'strategy': strategy, **le.summarize(rows, base, rng)})
-        episode_rows.extend({'setting': f'{env_name}/{scenario}', 'model': model_name,
-                             'strategy': strategy, **_flat(r)} for r in rows)
-        echo(f'  {env_name} {scenario:15} {model_name:10} {strategy:8} score '
-             f'{cells[-1]["score"]:7.1f}, crash {100 * cells[-1]["crash"]:4.1f}%  '
-             f'({time.monotonic() - started:.0f} s)')
-
-    base = twin_rows('rl-only', demo.lander_model(), seeds)
-    add('twin', 'bridge', 'shipped-le', 'rl-only', base, base)
-    supervised = [x for x in strategies if x != 'rl-only']
-    for strategy in supervised:
-        add('twin', 'bridge', 'shipped-le', strategy,
-            twin_rows(strategy, demo.lander_model(), seeds, safety=shipped_le), base)
-    base = twin_rows('rl-only', demo.lander_model(), seeds, world_factory=_no_gusts)
-    add('twin', 'bridge-no-gusts', 'shipped', 'rl-only', base, base)
-    for strategy in supervised:
-        add('twin', 'bridge-no-gusts', 'shipped', strategy,
-            twin_rows(strategy, demo.lander_model(), seeds, world_factory=_no_gusts), base)
-    cfg = le.EvalConfig(lam=demo.lander_lambda(),
-                        nu_baseline=OVERRIDES['greedy']['nudge_period'])
-    model = le.prepare_lander(SafetyModel.load(recorded), env, cfg.lam)
-    policy = le.load_policy(env, 'bullet', 'heuristic')
-    scenario = le.SCENARIOS['shoves']
-    base = []
-    for strategy in ('rl-only', *supervised):
-        stab = le.make_stabilizer(strategy, model, model.transitions, cfg)
-        rows = [le.play(env, policy, stab, scenario, s, model) for s in seeds]
-        base = rows if strategy == 'rl-only' else base
-        add('lander-eval', 'shoves', 'recorded', strategy, rows, base)
-    return cells, episode_rows
 
 
 def compare_strategies(model: Path, seeds: Sequence[int],
@@ -182,15 +107,15 @@ def demo_run(model: Path, episodes: int, seed: int, strategy: str
     """The demo's lander runs as one run each (RL-only, ``strategy``): mean score, crashes."""
     out = {}
     for name in ('rl-only', strategy):
-        run = demo.Run('lander', 'demo', name != 'rl-only', episodes)
-        result = twin.run(demo.node_parameters(run, seed=seed, layout='open', model=model,
+        run = graph.Run('lander', 'demo', name != 'rl-only', episodes)
+        result = twin.run(graph.node_parameters(run, seed=seed, layout='open', model=model,
                                                strategy=name))
         out[name] = (statistics.fmean(e['score'] for e in result.episodes),
                      sum(e['outcome'] == 'crash' for e in result.episodes))
     return out
 
 
-def evaluate(episodes: int, seed: int, work: Path, echo: Any = print,
+def evaluate(episodes: int, seed: int, echo: Any = print,
              strategies: Sequence[str] = STRATEGIES
              ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """Run every cell; return the summary rows and the episode rows."""
@@ -198,17 +123,12 @@ def evaluate(episodes: int, seed: int, work: Path, echo: Any = print,
     from selfstab_ros.experiments import lander_eval as le
 
     rng = np.random.default_rng(seed + 1)
-    recorded = demo.lander_model_path(work, seed=seed, record=True)
     seeds = [seed + 50_000 + j for j in range(episodes)]
-    cells: list[dict[str, Any]] = []
     episode_rows: list[dict[str, Any]] = []
     started = time.monotonic()
-    base = twin_rows('rl-only', recorded, seeds)
-    for model_name, model in (('recorded', recorded), ('shipped', demo.lander_model())):
-        cells += compare_strategies(model, seeds, strategies, label=model_name, rng=rng,
-                                    base=base,
-                                    episode_rows=episode_rows, echo=echo)
-    cfg = le.EvalConfig(lam=demo.lander_lambda(),
+    cells = compare_strategies(graph.lander_model(), seeds, strategies, label='shipped',
+                               rng=rng, episode_rows=episode_rows, echo=echo)
+    cfg = le.EvalConfig(lam=graph.lander_lambda(),
                         nu_baseline=OVERRIDES['greedy']['nudge_period'])
     eval_episodes: list[dict[str, Any]] = []
     rows = le.evaluate('bullet', ['shoves'], ['heuristic'],
@@ -280,52 +200,41 @@ def read_cells(path: Path) -> list[dict[str, Any]]:
         return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run the measurement; print the table; write CSV, Markdown and PNG."""
-    p = argparse.ArgumentParser(prog='python -m sim_bridge.twin_eval',
-                                description=__doc__.split('\n\n')[0])
-    p.add_argument('--episodes', type=int, help='paired episodes per cell (default 200; '
-                   '--quick 20)')
-    p.add_argument('--quick', action='store_true')
-    p.add_argument('--factors', action='store_true', help='also the factor cells: one '
-                   'difference between the two settings at a time')
-    p.add_argument('--strategies', default=','.join(STRATEGIES),
-                   help=f'comma-separated, from {",".join(STRATEGIES)} (RL-only is always '
+def parser() -> Parser:
+    """The options of ``python -m sim_bridge.twin_eval``."""
+    p = Parser('python -m sim_bridge.twin_eval', __doc__, paragraphs=1)
+    p.add_argument('--episodes', type=positive,
+                   help='paired episodes per cell (default: 200; 20 with --quick)')
+    p.add_argument('--quick', action='store_true', help='20 paired episodes per cell')
+    p.add_argument('--strategies', nargs='+', default=list(STRATEGIES), choices=STRATEGIES,
+                   metavar='STRATEGY', help=f'of {", ".join(STRATEGIES)} (RL-only is always '
                    'played: the others are paired with it)')
-    p.add_argument('--seed', type=int, default=0)
-    p.add_argument('--out', type=Path, default=Path('out/twin_eval'))
+    p.add_argument('--seed', type=int, default=0, help='first seed of the episodes')
+    p.add_argument('--out', type=Path, default=Path('out/twin_eval'),
+                   help='folder of the tables and the figure')
     p.add_argument('--replot', action='store_true', help="redraw twin_eval.png from --out's "
                    'twin_eval.csv and stop')
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the measurement; print the table; write CSV, Markdown and PNG."""
+    args = parser().parse_args(argv)
     if args.replot:
         plot(args.out / 'twin_eval.png', read_cells(args.out / 'twin_eval.csv'))
         return 0
-    strategies = tuple(x.strip() for x in args.strategies.split(',') if x.strip())
-    unknown = [x for x in strategies if x not in STRATEGIES]
-    if unknown or not strategies:
-        p.exit(2, f'{p.prog}: unknown strategy {unknown[0] if unknown else "(none)"!r}; '
-                  f'choose from {", ".join(STRATEGIES)}\n')
+    strategies = tuple(args.strategies)
     episodes = args.episodes if args.episodes is not None else (20 if args.quick else 200)
-    if episodes < 1:
-        p.exit(2, f'{p.prog}: --episodes must be >= 1, got {episodes}\n')
     args.out.mkdir(parents=True, exist_ok=True)
     from selfstab_ros.experiments import lander_eval as le
 
     began = time.monotonic()
-    with tempfile.TemporaryDirectory() as work:
-        before = demo_run(demo.lander_model_path(Path(work), seed=args.seed, record=True), 20,
-                          args.seed, 'greedy')
-        now = demo_run(demo.lander_model_path(Path(work)), 20, args.seed, demo.LANDER_STRATEGY)
-        cells, episode_rows = evaluate(episodes, args.seed, Path(work), strategies=strategies)
-        if args.factors:
-            more, more_rows = factors(episodes, args.seed, Path(work), strategies=strategies)
-            cells += more
-            episode_rows += more_rows
-    header = (f'the demo as one run of 20 episodes (twin): before issue 13 (recorded model, '
-              f'greedy nu 8) RL-only {before["rl-only"][0]:.1f} ({before["rl-only"][1]} '
-              f'crashes), greedy {before["greedy"][0]:.1f} ({before["greedy"][1]} crashes); '
-              f'now (shipped model, {demo.LANDER_STRATEGY}) '
-              f'{now[demo.LANDER_STRATEGY][0]:.1f} ({now[demo.LANDER_STRATEGY][1]} crashes)\n'
+    now = demo_run(graph.lander_model(), 20, args.seed, graph.LANDER_STRATEGY)
+    cells, episode_rows = evaluate(episodes, args.seed, strategies=strategies)
+    chosen = graph.LANDER_STRATEGY
+    header = (f'the demo as one run of 20 episodes (twin): RL-only {now["rl-only"][0]:.1f} '
+              f'({now["rl-only"][1]} crashes), {chosen} {now[chosen][0]:.1f} '
+              f'({now[chosen][1]} crashes)\n'
               f'{episodes} paired episodes per cell; twin = the deployed graph in process '
               f'(bridge perturbations), lander-eval = its own kicks; crash = crash or off '
               f'screen; {time.monotonic() - began:.0f} s\n')

@@ -1,21 +1,23 @@
-"""Keeping this package's own DDS traffic on loopback, in a domain of its own: one rule.
+"""Keeping this package's own DDS traffic on loopback, in a known domain: one rule.
 
-Every demo, benchmark, example and test run sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and
-a ``ROS_DOMAIN_ID`` before anything touches DDS (the nodes themselves respect the user's
-environment). The domain is chosen here, the same way for all of them:
+Every command that starts a graph (the demo, the onboarding example, the parity check, the
+benchmarks) sets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` before
+anything touches DDS (the nodes themselves take the user's environment as it is). The domain is
+chosen here, the same way for all of them:
 
 * an explicit domain (a ``--domain-id`` option) wins;
-* then the first of the named environment variables that is set (``SELFSTAB_BENCH_DOMAIN_ID``
-  for a benchmark, ``SELFSTAB_TEST_DOMAIN_ID`` so a benchmark run by the tests stays in the
-  tester's domain);
+* then the first of the named environment variables that is set: ``ROS_DOMAIN_ID`` for the
+  demo and the example (:data:`GRAPH_DOMAIN_ENV`), so ``ros2 topic echo`` in another terminal
+  of the same domain sees their topics; for a benchmark ``SELFSTAB_BENCH_DOMAIN_ID`` first, then
+  ``SELFSTAB_TEST_DOMAIN_ID`` (a benchmark run by the tests stays in the tester's domain),
+  then ``ROS_DOMAIN_ID`` (:data:`BENCH_DOMAIN_ENV`);
 * else one derived from the process id, in ``10..99``.
 
 Domains above 101 are refused with the reason rather than used: on Linux their DDS ports
 (7400 + 250 x domain + ...) fall in the ephemeral port range (32768-60999), where any outgoing
 connection on the machine may take a participant's discovery port, and discovery between two
-processes then fails now and then. That is the likely cause of a CI run in which the demo's
-recorder heard nothing from the supervisor: a benchmark run in the test process had moved every
-later test to domain 197.
+processes then fails now and then (a recorder that heard nothing from its supervisor in a run
+moved to domain 197 was the sign of it).
 """
 from __future__ import annotations
 
@@ -26,8 +28,11 @@ from selfstab_ros.core.errors import ConfigError
 
 #: Domains whose ports stay below Linux's ephemeral range (the ROS 2 documentation's advice).
 SAFE_DOMAINS = range(0, 102)
-#: A benchmark's domain: its own variable, else the test run's (a benchmark run by the tests).
-BENCH_DOMAIN_ENV = ('SELFSTAB_BENCH_DOMAIN_ID', 'SELFSTAB_TEST_DOMAIN_ID')
+#: The demo's and the example's domain: the user's, so their topics are seen from a terminal.
+GRAPH_DOMAIN_ENV = ('ROS_DOMAIN_ID',)
+#: A benchmark's domain: its own variable, else the test run's (a benchmark run by the tests),
+#: else the user's.
+BENCH_DOMAIN_ENV = ('SELFSTAB_BENCH_DOMAIN_ID', 'SELFSTAB_TEST_DOMAIN_ID', 'ROS_DOMAIN_ID')
 #: Where a domain derived from the process id falls.
 PID_DOMAINS = range(10, 100)
 

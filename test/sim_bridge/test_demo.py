@@ -20,7 +20,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from sim_bridge.demo import STARTUP_STOP_REASONS
+from sim_bridge.demo_summary import STARTUP_STOP_REASONS
 
 ROOT = Path(__file__).resolve().parents[2]
 EPISODES = 3
@@ -60,11 +60,11 @@ def read_mcap(path: Path) -> tuple[dict[str, list], dict[str, list[int]], int]:
 @pytest.fixture(scope='module')
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp('demo')
-    domain = os.environ['ROS_DOMAIN_ID']  # test/conftest.py: a domain of this test run
+    # No --domain-id: the demo runs in the caller's ROS_DOMAIN_ID (test/conftest.py: this test
+    # run's), where ros2 topic echo in another terminal would see it.
     proc = subprocess.run(
         [sys.executable, '-m', 'selfstab_ros.cli', 'demo', '--episodes', str(EPISODES),
-         '--lander-episodes', '0', '--seed', '0', '--domain-id', domain, '--out', str(out),
-         '--timeout', '90'],
+         '--lander-episodes', '0', '--seed', '0', '--out', str(out), '--timeout', '90'],
         cwd=ROOT, capture_output=True, text=True, timeout=150)
     logs = '\n'.join(f'--- {p.name}\n{p.read_text(errors="replace")[-2000:]}'
                      for p in sorted(out.glob('*.log')))
@@ -75,6 +75,7 @@ def demo(tmp_path_factory):
 def test_demo_finishes_with_every_node_stopping_cleanly(demo):
     text, _ = demo
     assert 'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST' in text
+    assert f'ROS_DOMAIN_ID={os.environ["ROS_DOMAIN_ID"]};' in text
     assert 'demo finished in' in text, text
     assert 'exited with codes' not in text and 'exited early' not in text, text
     rows = table_rows(text, 'maze')

@@ -1,9 +1,9 @@
-from sim_bridge import demo
+from sim_bridge import demo, graph
 from sim_bridge.demo import lander_comparison
 
 
 def test_demo_prints_the_strategies_on_the_twin_of_the_deployed_graph(table):
-    text = lander_comparison(1, 0, demo.lander_model_path(None))
+    text = lander_comparison(1, 0, graph.lander_model())
     assert 'the twin of the deployed graph' in text and 'the node runs plan' in text
     rows = table(text)
     assert [r[3] for r in rows[1:]] == ['rl-only', 'greedy', 'plan', 'plan-mi']
@@ -11,18 +11,19 @@ def test_demo_prints_the_strategies_on_the_twin_of_the_deployed_graph(table):
 
 
 def test_the_demo_supervises_the_lander_with_the_shipped_model_and_plan_mi():
-    sup = demo.supervisor_settings('lander')
+    sup = graph.supervisor_settings('lander')
     assert sup['strategy'] == 'plan' and sup['plan.nominal_margin'] == 0.2
-    shipped = demo.config_dir() / 'models' / 'lander_bullet_safety.npz'
-    assert demo.lander_model_path(None) == shipped
+    assert graph.lander_model() == graph.config_dir() / 'models' / 'lander_bullet_safety.npz'
+    assert graph.LANDER_STRATEGY == 'plan-mi'
+    assert demo.parser().get_default('domain_id') is None
 
 
 def test_twin_check_says_whether_the_received_reports_are_the_twins():
     from sim_bridge import twin
 
-    run = demo.Run('lander', 'lander_ss', True, 1)
-    setting = demo.node_parameters(run, seed=0, layout='open',
-                                   model=demo.lander_model_path(None)).with_bridge(max_steps=80)
+    run = graph.Run('lander', 'lander_ss', True, 1)
+    setting = graph.node_parameters(run, seed=0, layout='open',
+                                    model=graph.lander_model()).with_bridge(max_steps=80)
     mine = twin.run(setting)
     # what the demo's watcher would have received: the reports with seq and stamp
     run.results = [{'seq': 0, 'stamp': 1.6, **r} for r in mine.episodes]

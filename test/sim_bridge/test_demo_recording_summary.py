@@ -7,7 +7,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, Int32, String
 
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
-from sim_bridge.demo import recording_summary
+from sim_bridge.demo_summary import recording_summary
 
 T0 = 1_700_000_000_000_000_000
 

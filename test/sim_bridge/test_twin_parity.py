@@ -1,7 +1,7 @@
-"""The deployed lander graph over DDS and its in-process twin agree, step by step (issue 13)."""
+"""The deployed lander graph over DDS and its in-process twin agree, step by step."""
 import copy
 
-from sim_bridge import demo, parity, twin
+from sim_bridge import graph, parity, twin
 
 
 def _short(model, episodes=3, max_steps=120):
@@ -11,7 +11,7 @@ def _short(model, episodes=3, max_steps=120):
 
 def test_the_twin_plays_what_the_graph_over_dds_plays(tmp_path):
     # The graph as the demo starts it: bridge, policy, supervisor processes on loopback DDS.
-    model = demo.lander_model_path(tmp_path)
+    model = graph.lander_model()
     settings = _short(model)
     diffs, dds, twins = parity.check(settings, logs=tmp_path, timeout=120.0)
     assert diffs == {'lander_ss': [], 'lander_rl': [], 'dds': []}, diffs
@@ -24,7 +24,7 @@ def test_the_twin_plays_what_the_graph_over_dds_plays(tmp_path):
 
 
 def test_compare_names_the_first_step_where_runs_differ(tmp_path):
-    model = demo.lander_model_path(tmp_path)
+    model = graph.lander_model()
     run = twin.run(_short(model, episodes=1, max_steps=60)['lander_ss'], record_steps=True)
     assert parity.compare(run, copy.deepcopy(run)) == []
     other = copy.deepcopy(run)
@@ -36,7 +36,7 @@ def test_compare_names_the_first_step_where_runs_differ(tmp_path):
 
 
 def test_the_twin_is_deterministic_and_follows_its_parameters(tmp_path):
-    model = demo.lander_model_path(tmp_path)
+    model = graph.lander_model()
     setting = _short(model, episodes=2, max_steps=100)['lander_ss']
     a = twin.run(setting, record_steps=True)
     assert parity.compare(a, twin.run(setting, record_steps=True)) == []

@@ -89,3 +89,29 @@ def test_a_benchmark_refuses_an_unsafe_domain_variable_in_one_line(command):
         '0..101: '
         'on Linux its DDS ports fall in the ephemeral port range, where discovery fails now '
         'and then']
+
+
+def test_the_graph_commands_take_the_users_domain_and_the_benchmarks_theirs_first(monkeypatch):
+    """selfstab demo and example holonomic run where the user's ros2 CLI looks: ROS_DOMAIN_ID;
+    a benchmark its own variable, then the tester's, then the user's."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', '37')
+    assert confine(env=network.GRAPH_DOMAIN_ENV) == 37
+    assert confine(7, env=network.GRAPH_DOMAIN_ENV) == 7  # --domain-id wins
+    monkeypatch.setenv('ROS_DOMAIN_ID', '38')
+    monkeypatch.delenv('SELFSTAB_TEST_DOMAIN_ID')
+    monkeypatch.setenv('SELFSTAB_BENCH_DOMAIN_ID', '')
+    assert confine(env=network.BENCH_DOMAIN_ENV) == 38
+    monkeypatch.setenv('SELFSTAB_BENCH_DOMAIN_ID', '39')
+    assert confine(env=network.BENCH_DOMAIN_ENV) == 39
+    monkeypatch.delenv('ROS_DOMAIN_ID')
+    monkeypatch.delenv('SELFSTAB_BENCH_DOMAIN_ID')
+    assert confine(env=network.GRAPH_DOMAIN_ENV) == pid_domain()
+
+
+def test_the_example_runs_in_the_users_domain(monkeypatch, capsys):
+    from sim_bridge import holonomic_example
+    ran = []
+    monkeypatch.setattr(holonomic_example, 'run_example', lambda *a, **k: ran.append(a))
+    monkeypatch.setenv('ROS_DOMAIN_ID', '41')
+    assert holonomic_example.main([]) == 0 and ran
+    assert 'ROS_DOMAIN_ID=41' in capsys.readouterr().out
