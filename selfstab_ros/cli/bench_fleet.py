@@ -49,6 +49,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.quick:
         args.robots, args.seconds = [1, 10, 100], 3.0
+    if args.from_csv and not args.from_csv.is_file():
+        return fail(PROG, f'{args.from_csv}: no such file')
     try:
         if args.from_csv:
             points = bench.read_csv(args.from_csv)
