@@ -99,9 +99,10 @@ def _version() -> str:
 def _usage() -> str:
     width = max(len(k) for k in [*COMMANDS, BENCH_ALL])
     lines = ['usage: selfstab [--version] COMMAND [ARGS...]', '', 'commands:']
+    last_bench = [k for k in COMMANDS if k.startswith('bench ')][-1]
     for name, (_, text) in COMMANDS.items():
         lines.append(f'  {name.ljust(width)}  {text}')
-        if name == 'bench planner':
+        if name == last_bench:
             lines.append(f'  {BENCH_ALL.ljust(width)}  every benchmark in turn, each with ARGS')
     lines += ['', "'selfstab COMMAND --help' shows a command's options; docs/cli.md the exit "
               'codes (0 done, 1 a check failed, 2 a usage or input error).']

@@ -23,7 +23,7 @@ def parser() -> Parser:
     p.add_argument('--max-processes', type=int, default=10,
                    help='largest N run as one process per robot (each costs a Python '
                    'interpreter and an executor)')
-    p.add_argument('--fleet-processes', type=positive, default=os.cpu_count() or 1,
+    p.add_argument('--fleet-processes', type=positive,
                    help='fleet processes of the fleets mode (default: one per core)')
     p.add_argument('--robots-per-shard', type=positive, default=25,
                    help='robots per load-generator process')
@@ -61,7 +61,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError, TypeError) as exc:
         return fail(PROG, f'{args.from_csv}: not a bench fleet CSV: {exc}')
     options = bench.Options(tuple(args.robots), tuple(args.modes), args.rate, args.seconds,
-                            args.max_processes, args.fleet_processes, args.robots_per_shard,
+                            args.max_processes, args.fleet_processes or os.cpu_count() or 1,
+                            args.robots_per_shard,
                             args.executor, args.profile)
     report = bench.run(options, echo=lambda line: print(line, flush=True))
     print(report.to_text())

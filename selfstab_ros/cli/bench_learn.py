@@ -17,8 +17,10 @@ def parser() -> Parser:
     p.add_argument('--steps', type=positive, default=3000, help='control steps per log')
     p.add_argument('--workers', type=positive, nargs='+', default=[1, 2], metavar='N',
                    help='Dask worker counts, each timed against the serial run')
-    p.add_argument('--spec', default=bench.SPEC, help='model spec of the learned model')
-    p.add_argument('--params-file', default=bench.PARAMS, help="the supervisor's params file")
+    p.add_argument('--spec', help='model spec of the learned model (default: the shipped '
+                   'config/holonomic_spec.yaml)')
+    p.add_argument('--params-file', help="the supervisor's params file (default: the shipped "
+                   'config/supervisor_holonomic.yaml)')
     return p
 
 
@@ -27,6 +29,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from selfstab_ros.benchmarks import learn_fanout as bench
     from selfstab_ros.core.errors import SelfStabError
     args = parser().parse_args(argv)
+    args.spec, args.params_file = args.spec or bench.SPEC, args.params_file or bench.PARAMS
     for path in (args.spec, args.params_file):
         if not Path(path).is_file():
             return fail(PROG, f'{path}: no such file')
