@@ -229,12 +229,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     from selfstab_ros.experiments import lander_eval as le
 
     began = time.monotonic()
-    now = demo_run(graph.lander_model(), 20, args.seed, graph.LANDER_STRATEGY)
+    one_run = demo_run(graph.lander_model(), 20, args.seed, graph.LANDER_STRATEGY)
     cells, episode_rows = evaluate(episodes, args.seed, strategies=strategies)
     chosen = graph.LANDER_STRATEGY
-    header = (f'the demo as one run of 20 episodes (twin): RL-only {now["rl-only"][0]:.1f} '
-              f'({now["rl-only"][1]} crashes), {chosen} {now[chosen][0]:.1f} '
-              f'({now[chosen][1]} crashes)\n'
+    header = (f'the demo as one run of 20 episodes (twin): RL-only '
+              f'{one_run["rl-only"][0]:.1f} ({one_run["rl-only"][1]} crashes), {chosen} '
+              f'{one_run[chosen][0]:.1f} ({one_run[chosen][1]} crashes)\n'
               f'{episodes} paired episodes per cell; twin = the deployed graph in process '
               f'(bridge perturbations), lander-eval = its own kicks; crash = crash or off '
               f'screen; {time.monotonic() - began:.0f} s\n')

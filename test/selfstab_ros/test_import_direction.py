@@ -32,8 +32,8 @@ PURE = ('selfstab_ros', 'selfstab_ros.core', 'selfstab_ros.core.*', 'selfstab_ro
         'selfstab_ros.worlds.*', 'selfstab_ros.supervisor.arbiter',
         'selfstab_ros.supervisor.arbiter_parts', 'selfstab_ros.supervisor.status',
         'selfstab_ros.supervisor.cdr', 'selfstab_ros.resources',
-        'selfstab_ros.recording.' + '{adaptive_qos,bag,bagmeta,counting,errors,fuzz,mcapfile,'
-        'playback,qos,reader,records,reindex,schemas,writer}')
+        'selfstab_ros.recording.' + '{adaptive_qos,bag,bagmeta,counting,damage,errors,fuzz,info,'
+        'mcapfile,playback,qos,reader,records,reindex,schemas,writer}')
 #: top-level packages no pure module may import: ROS (rclpy, messages) and physics
 IMPURE_TOPS = ('rclpy', 'rosidl_runtime_py', 'rosidl_parser', 'builtin_interfaces', 'std_msgs',
                'std_srvs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',

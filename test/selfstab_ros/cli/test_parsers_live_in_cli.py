@@ -29,8 +29,13 @@ ALLOWED = (
 )
 
 
-def argparse_users(root: Path, packages: Iterable[str]) -> dict[str, Path]:
-    """Return the modules under ``root`` that import argparse anywhere: dotted name -> file."""
+def argparse_users(root: Path, packages: Iterable[str],
+                   parsers: tuple[str, ...] = ('argparse',)) -> dict[str, Path]:
+    """Return the modules under ``root`` that import argparse anywhere: dotted name -> file.
+
+    ``parsers``: the modules that count as parsing (``selfstab_ros.commandline`` too, to find
+    the commands, which parse through the package's parser class).
+    """
     found = {}
     for package in packages:
         for path in sorted((root / package).rglob('*.py')):
@@ -41,7 +46,7 @@ def argparse_users(root: Path, packages: Iterable[str]) -> dict[str, Path]:
             for node in ast.walk(tree):
                 names = ([a.name for a in node.names] if isinstance(node, ast.Import)
                          else [node.module or ''] if isinstance(node, ast.ImportFrom) else [])
-                if any(n == 'argparse' or n.startswith('argparse.') for n in names):
+                if any(n == m or n.startswith(m + '.') for n in names for m in parsers):
                     found['.'.join(parts)] = path
                     break
     return found
@@ -74,8 +79,12 @@ def test_every_exception_is_still_needed():
         'these modules no longer use argparse: delete their ALLOWED lines')
 
 
-def test_the_moved_benchmarks_parse_nothing_and_their_commands_do():
-    users = argparse_users(ROOT, ('selfstab_ros',))
+#: what a command module imports to parse: argparse, or the package's parser class
+PARSING = ('argparse', 'selfstab_ros.commandline')
+
+
+def test_the_benchmarks_parse_nothing_and_their_commands_do():
+    users = argparse_users(ROOT, ('selfstab_ros',), PARSING)
     for name in ('core_decision', 'supervisor_latency', 'fleet', 'recorder'):
         assert f'selfstab_ros.benchmarks.{name}' not in users
     for name in ('bench_core', 'bench_supervisor', 'bench_fleet', 'bench_recorder'):
@@ -84,7 +93,7 @@ def test_the_moved_benchmarks_parse_nothing_and_their_commands_do():
 
 def test_the_planner_commands_parse_in_cli_and_the_dispatcher_runs_those_modules():
     from selfstab_ros.cli import COMMANDS
-    users = argparse_users(ROOT, ('selfstab_ros',))
+    users = argparse_users(ROOT, ('selfstab_ros',), PARSING)
     moved = {'experiment lander': 'experiments.lander',
              'experiment lander-eval': 'experiments.lander_eval',
              'experiment holonomic': 'experiments.holonomic',
