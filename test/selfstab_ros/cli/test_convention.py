@@ -3,8 +3,10 @@
 For each command of ``selfstab_ros.cli.COMMANDS``: ``--help`` exits 0 in plain text with every
 option described and its default shown; an unknown option exits 2 with one line
 ``selfstab CMD: error: ...``; a missing input file exits 2 with one such line naming it; list
-options are space-separated (no comma strings); ``--json`` is a flag. Every command that reads a
-log has ``--allow-damaged`` and refuses a damaged log with one error line and exit 1.
+options are space-separated (no comma strings); ``--json`` is a flag; a model file is given as
+``--model`` (or a positional argument). A corrupt model and a bad value exit 2 with one line.
+Every command that reads a log has ``--allow-damaged`` and refuses a damaged log with one
+error line and exit 1.
 
 Each command runs in this process through ``selfstab_ros.cli.main``, as ``selfstab`` runs it.
 The parsers are read back from the commands themselves: ``argparse``'s ``parse_known_args`` is
@@ -28,6 +30,7 @@ from selfstab_ros.cli import COMMANDS, main
 
 ROOT = Path(__file__).resolve().parents[3]
 HOLONOMIC_PARAMS = str(ROOT / 'config' / 'supervisor_holonomic.yaml')
+GRID_PARAMS = str(ROOT / 'config' / 'supervisor_grid.yaml')
 
 #: (command, rule) -> what is not so yet. Integration deletes an entry when the command conforms.
 NOT_YET: dict[tuple[str, str], str] = {
@@ -36,16 +39,21 @@ NOT_YET: dict[tuple[str, str], str] = {
     ('learn', 'missing-input'): "the error line has no 'error:'",
     ('learn', 'allow-damaged'): 'no --allow-damaged',
     ('learn', 'damaged-log'): 'learns from a damaged log, exit 0',
+    ('learn', 'corrupt-model'): "the error line has no 'error:'",
     ('replay', 'help'): 'options without their default in the help',
     ('replay', 'unknown-option'): 'the usage line printed before the error',
     ('replay', 'missing-input'): "exits 1; the error line has no 'error:'",
     ('replay', 'lists'): '--state-fields is a comma-separated string',
+    ('replay', 'model-option'): 'the model is --what-if [MODEL]',
+    ('replay', 'corrupt-model'): "exits 1; the error line has no 'error:'",
+    ('replay', 'bad-value'): "--rate -1 exits 1; the error line has no 'error:'",
     ('replay', 'damaged-log'): 'a damaged log exits 2',
     ('whatif', 'help'): 'options without help or their default in it',
     ('whatif', 'unknown-option'): 'the usage line printed before the error',
     ('whatif', 'missing-input'): "the error line has no 'error:'",
     ('whatif', 'allow-damaged'): 'no --allow-damaged',
     ('whatif', 'damaged-log'): "a damaged log exits 2, its line without 'error:'",
+    ('whatif', 'corrupt-model'): "the error line has no 'error:'",
 }
 
 #: Arguments that satisfy each command's required arguments, with inputs that do not exist
@@ -82,6 +90,25 @@ LOG_READERS: dict[str, list[str]] = {
     'learn': ['{log}', '--params-file', HOLONOMIC_PARAMS, '--model', '{model}', '-o',
               '{tmp}/learned.npz', '--state-topic', 'odom', '--nominal-topic', 'cmd_vel_policy',
               '--no-progress'],
+}
+#: Commands that load a model, with a corrupt one ({bad}) and a readable log ({log}).
+CORRUPT_MODEL: dict[str, list[str]] = {
+    'check': ['{bad}'],
+    'check continuous': ['{bad}'],
+    'model': ['info', '{bad}'],
+    'whatif': ['{log}', '--model', '{bad}'],
+    'replay': ['{log}', '--what-if', '{bad}', '--no-png'],
+    'learn': ['{log}', '--params-file', GRID_PARAMS, '--model', '{bad}', '-o', '{tmp}/o.npz'],
+}
+#: A value each of these commands refuses before any work, and what the line says.
+BAD_VALUE: dict[str, tuple[list[str], str]] = {
+    'replay': (['{log}', '--rate', '-1'], 'rate'),
+    'experiment holonomic': (['--shove-probability', '1.5', '--out', '{tmp}/out'],
+                             'shove_probability'),
+    'experiment strategies': (['--slip', '2', '--out', '{tmp}/out'], 'slip'),
+    'bench core': (['--queries', '0'], '--queries'),
+    'call': (['enable', 'maybe'], 'maybe'),
+    'demo': (['--domain-id', '150'], 'ephemeral port range'),
 }
 _MARKUP = re.compile(r'``|:(mod|func|class|meth|data|attr|obj|exc):`')
 _COMMA_LIST = re.compile(r'\bcomma\b|comma-separated', re.IGNORECASE)
@@ -216,6 +243,43 @@ def test_list_options_are_space_separated_and_json_is_a_flag(name, monkeypatch):
             f'{label}: a comma-separated default {action.default!r}')
         if '--json' in action.option_strings:
             assert action.nargs == 0, f'{label}: --json takes no value, it prints JSON'
+
+
+@pytest.mark.parametrize('name', cases('model-option'))
+def test_a_model_file_is_given_as_model(name, monkeypatch):
+    for p, action in options(parser_of(name, monkeypatch)):
+        if action.metavar == 'MODEL' and action.option_strings:
+            assert action.option_strings == ['--model'], f'{p.prog} {action.option_strings}'
+
+
+@pytest.fixture
+def inputs(tmp_path: Path) -> dict[str, str]:
+    """A readable grid log and a file that is not a model."""
+    from selfstab_ros.testing.synthetic import write_grid_run
+    bad = tmp_path / 'bad.npz'
+    bad.write_bytes(b'not a model')
+    return {'log': str(write_grid_run(tmp_path / 'grid.mcap', seconds=2)), 'bad': str(bad)}
+
+
+@pytest.mark.parametrize('name', cases('corrupt-model', CORRUPT_MODEL))
+def test_a_corrupt_model_exits_2_with_one_line_naming_it(name, inputs, tmp_path, capsys):
+    code, out, err = run(argv(name, tmp_path, CORRUPT_MODEL, **inputs), capsys)
+    lines = err.splitlines()
+    assert code == 2 and len(lines) == 1, (code, err)
+    assert lines[0].startswith(f'selfstab {name}') and ': error: ' in lines[0], lines
+    assert inputs['bad'] in lines[0], lines
+
+
+@pytest.mark.parametrize('name', cases('bad-value', BAD_VALUE))
+def test_a_bad_value_exits_2_with_one_line_naming_it(name, inputs, tmp_path, capsys):
+    args, says = BAD_VALUE[name]
+    table = {name: args}
+    code, out, err = run(argv(name, tmp_path, table, **inputs), capsys)
+    lines = err.splitlines()
+    assert code == 2 and len(lines) == 1, (code, err)
+    assert lines[0].startswith(f'selfstab {name}') and ': error: ' in lines[0], lines
+    assert says in lines[0], lines
+    assert not (tmp_path / 'out').exists()
 
 
 @pytest.mark.parametrize('name', cases('allow-damaged', LOG_READERS))
