@@ -30,7 +30,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from selfstab_ros.paramspec import ParamSpec, QosDefault, qos_specs, read_qos
-from selfstab_ros.ros.executors import run_node
+from selfstab_ros.ros.executors import Executable, run_node
 from selfstab_ros.ros.params import declare_all, qos_profile
 from selfstab_ros.testing.drives import DIRECTIONS, Wanderer
 from selfstab_ros.worlds.holonomic import HolonomicParams, HolonomicWorld
@@ -224,13 +224,18 @@ class WanderNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the simulated base until shutdown."""
-    run_node('holonomic_base', HolonomicBridgeNode, args)
+    """Run the simulated base until shutdown (``--help`` lists its parameters)."""
+    run_node('holonomic_base', HolonomicBridgeNode, args, executable=Executable(
+        'holonomic_base', 'A simulated holonomic base: odom (Odometry) out, cmd_vel (Twist) '
+        'in, shoves reported on perturbations. See docs/onboarding.md.', BASE_PARAMETERS))
 
 
 def wander_main(args: list[str] | None = None) -> None:
-    """Run the wandering driver until shutdown."""
-    run_node('wander', WanderNode, args)
+    """Run the wandering driver until shutdown (``--help`` lists its parameters)."""
+    run_node('wander', WanderNode, args, executable=Executable(
+        'wander', "The onboarding example's stand-in for a learned policy: cmd_vel towards "
+        'random waypoints inside the safe square, at random outside it. See '
+        'docs/onboarding.md.', WANDER_PARAMETERS))
 
 
 if __name__ == '__main__':

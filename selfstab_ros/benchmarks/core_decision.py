@@ -128,6 +128,17 @@ def _arbiter_stepper(stabilizer: Stabilizer, state: np.ndarray) -> Callable[[], 
     return step
 
 
+def batches_us(step: Callable[[], object], count: int) -> list[float]:
+    """Us per call of ``step``, per batch of 100 calls (``count`` calls in all)."""
+    times = []
+    for _ in range(max(1, count // 100)):
+        t0 = time.perf_counter()
+        for _ in range(100):
+            step()
+        times.append((time.perf_counter() - t0) * 1e4)
+    return times
+
+
 def paired_us(before: Callable[[], object], after: Callable[[], object],
               count: int) -> tuple[list[float], list[float]]:
     """Us per call of two step functions, per batch of 100 calls, the batches alternating.
@@ -180,7 +191,7 @@ def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float
                     ('recovering_us', lambda st=rec_stab, x=outside: st.step(x)),
                     ('arbiter_safe_us', _arbiter_stepper(Stabilizer(model, config), safe)),
                     ('arbiter_recovering_us', rec_arbiter)):
-                row[what] = float(np.median(paired_us(fn, fn, count)[0]))
+                row[what] = float(np.median(batches_us(fn, count)))
             rows.append(row)
     return rows
 
