@@ -7,7 +7,8 @@ README.md and docs/*.md fence their commands in two ways:
   onboarding example's robot (``drive_1.mcap``, ``drive_2.mcap``, ``deploy.mcap``, written by
   :mod:`selfstab_ros.testing.drives`). The lines after a command up to the next ``$`` are its
   output, checked by shape: in order, not necessarily adjacent, every number a wildcard and a
-  run of spaces one space; a line ``...`` stands for lines left out. A command must exit 0.
+  run of spaces one space; a line ``...`` stands for lines left out. A command must exit 0,
+  or the code a trailing ``# exit N`` on its line gives (a refusal the page shows).
   ``selfstab ARGS`` runs as ``python -m selfstab_ros.cli ARGS``; ``ros2 run selfstab_ros EXE``
   (or ``python -m`` of a node's module) starts the node, waits for its shown output (or its
   first line), interrupts it and expects exit 0.
@@ -76,16 +77,16 @@ class Block:
 
 def blocks(page: Path) -> list[Block]:
     """Return the fenced blocks of a Markdown page."""
-    found, lang, start, body = [], None, 0, []
+    found, lang, start, body, indent = [], None, 0, [], ''
     for number, line in enumerate(page.read_text(encoding='utf-8').splitlines(), 1):
-        fence = re.match(r'^\s*```(\S*)\s*$', line)
+        fence = re.match(r'^(\s*)```(\S*)\s*$', line)
         if fence and lang is None:
-            lang, start, body = fence.group(1), number, []
+            indent, lang, start, body = fence.group(1), fence.group(2), number, []
         elif fence:
             found.append(Block(page, start, lang, tuple(body)))
             lang = None
-        elif lang is not None:
-            body.append(line)
+        elif lang is not None:  # a block inside a list item is indented with its fence
+            body.append(line[len(indent):] if line.startswith(indent) else line)
     return found
 
 
@@ -105,6 +106,15 @@ def joined(lines: list[str] | tuple[str, ...]) -> list[str]:
     if pending:
         out.append(pending)
     return out
+
+
+EXIT = re.compile(r'\s+# exit (\d+)$')
+
+
+def exit_code(command: str) -> tuple[str, int]:
+    """Return a console command without its ``# exit N`` and the code it must exit with."""
+    match = EXIT.search(command)
+    return (command[:match.start()], int(match.group(1))) if match else (command, 0)
 
 
 def console_steps(block: Block) -> list[tuple[str, list[str]]]:
@@ -245,8 +255,12 @@ def run_command(argv: list[str], cwd: Path) -> tuple[int, str]:
     return done.returncode, done.stdout
 
 
-def run_node(argv: list[str], cwd: Path, expected: list[str]) -> tuple[int, str]:
-    """Start a node, wait for its shown output (or its first line), interrupt it."""
+def run_node(argv: list[str], cwd: Path, expected: list[str],
+             wanted: int = 0) -> tuple[int, str]:
+    """Start a node, wait for its shown output (or its first line), interrupt it.
+
+    A node shown refusing its arguments (``wanted`` not 0) is left to exit by itself.
+    """
     log = cwd / f'node_{time.monotonic_ns()}.log'
     with open(log, 'w', encoding='utf-8') as sink:
         process = subprocess.Popen([sys.executable, *argv], cwd=cwd, env=environment(),
@@ -258,7 +272,7 @@ def run_node(argv: list[str], cwd: Path, expected: list[str]) -> tuple[int, str]
                 if (not unmatched(expected, text)) if expected else text.strip():
                     break
                 time.sleep(0.2)
-            if process.poll() is None:
+            if process.poll() is None and not wanted:
                 process.send_signal(signal.SIGINT)
             code = process.wait(timeout=20)
         finally:
@@ -294,13 +308,15 @@ def test_runnable_blocks_run(page, tmp_path, monkeypatch):
         if block.lang == 'pycon':
             run_pycon(block, namespace)
             continue
-        for command, expected in console_steps(block):
+        for shown, expected in console_steps(block):
+            command, wanted = exit_code(shown)
             argv, node = to_python(expand(words(command), tmp_path))
             assert argv is not None, (f'{block.name}: a console block runs selfstab, python -m '
                                       f'and ros2 run selfstab_ros commands only: {command!r}')
-            code, output = (run_node(argv, tmp_path, expected) if node
+            code, output = (run_node(argv, tmp_path, expected, wanted) if node
                             else run_command(argv, tmp_path))
-            assert code == 0, f'{block.name}: {command!r} exited {code}:\n{output}'
+            assert code == wanted, (f'{block.name}: {command!r} exited {code}, not {wanted}:\n'
+                                    f'{output}')
             missing = unmatched(expected, output)
             assert not missing, (f'{block.name}: {command!r} did not print {missing[0]!r} '
                                  f'(numbers are wildcards); it printed:\n{output}')
@@ -313,7 +329,8 @@ def command_key(argv: list[str]) -> tuple[str, list[str]]:
     from selfstab_ros.cli import COMMANDS
     if len(argv) >= 2 and f'{argv[0]} {argv[1]}' in COMMANDS:
         return f'{argv[0]} {argv[1]}', argv[2:]
-    if argv and (argv[0] in COMMANDS or argv[0] == 'bench'):
+    groups = {name.split()[0] for name in COMMANDS if ' ' in name}
+    if argv and (argv[0] in COMMANDS or argv[0] in groups or argv[0] == '--version'):
         return argv[0], argv[1:]
     raise AssertionError(f'no selfstab command {" ".join(argv[:2])!r}')
 
@@ -344,11 +361,11 @@ def options(argv: list[str]) -> list[str]:
 
 
 def check_selfstab(argv: list[str], where: str) -> None:
-    if not argv or argv[0] in ('-h', '--help', 'help'):
-        return
+    if not argv or argv[0] in ('-h', '--help', 'help', '--version') or argv[0].startswith('CMD'):
+        return  # CMD: the placeholder of a command in the convention's text
     key, rest = command_key(argv)
-    if key == 'bench':
-        return
+    if key == 'bench' or ' ' not in key and key not in __import__('selfstab_ros.cli').cli.COMMANDS:
+        return  # a group (selfstab experiment): its subcommands are checked where named
     text = help_text(key.split())
     sub = [w for w in rest[:1] if not w.startswith('-')]
     if sub and key in ('model', 'call'):
@@ -444,8 +461,9 @@ def check_shown(command: str, where: str) -> None:
 def shown_commands() -> list[tuple[str, str]]:
     out = []
     for block in [*all_blocks('sh'), *all_blocks('console')]:
-        lines = [x[2:] if block.lang == 'console' else x
-                 for x in block.lines if block.lang != 'console' or x.startswith('$ ')]
+        # a console command shown failing (``# exit N``) may name what does not exist on purpose
+        lines = [x[2:] if block.lang == 'console' else x for x in block.lines
+                 if block.lang != 'console' or x.startswith('$ ') and not EXIT.search(x)]
         out += [(f'{block.name}', command) for command in joined(lines) if command.strip()]
     return out
 

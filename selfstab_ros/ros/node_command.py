@@ -17,7 +17,7 @@ from fnmatch import fnmatch
 
 from selfstab_ros.helptext import plain
 from selfstab_ros.paramsfile import ParamsFileError, parse_overrides
-from selfstab_ros.ros.params import ParamSpec, table
+from selfstab_ros.paramspec import ParamSpec, table
 
 #: Parameters rclpy declares on every node itself.
 BUILTIN: tuple[ParamSpec, ...] = (

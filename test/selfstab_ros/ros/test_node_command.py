@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import pytest
 
+from selfstab_ros.paramspec import ParamSpec
 from selfstab_ros.ros.node_command import (
     Executable,
     check,
@@ -10,7 +11,6 @@ from selfstab_ros.ros.node_command import (
     non_ros_arguments,
     wants_help,
 )
-from selfstab_ros.ros.params import ParamSpec
 
 NODE = Executable('probe', 'The probe: ``x`` in :mod:`selfstab_ros.core`.\n\nMore detail.', (
     ParamSpec('rate_hz', 10.0, 'how often', low=0.1, high=100.0),
