@@ -31,7 +31,6 @@ from std_msgs.msg import String
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.ros import supervisor_services as services
-from selfstab_ros.ros.direct import direct_dispatch, raw_publisher
 from selfstab_ros.ros.executors import make_executor, run_node, spin
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import params as supervisor_params
@@ -115,23 +114,21 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._sent: tuple[Any, Any, Any] = (None, None, None)  # command, encoder, its bytes
         self._cmd_pub = self.create_publisher(command_message_class(p.cmd_type), 'cmd',
                                               qos_profile(p.qos['cmd']))
-        # the cmd's bytes straight to rclpy's C++ publish (ros/direct.py says why that is safe)
-        self._publish_bytes = raw_publisher(self._cmd_pub)
+        self._publish_bytes = self._cmd_pub.publish  # takes a message or its CDR bytes
         self._events_pub = self.create_publisher(String, 'supervisor_events',
                                                  qos_profile(p.qos['events']))
         self._state_stamped = p.state_type in ('odometry', 'pose_stamped')
         self._nominal_stamped = p.nominal_type == 'twist_stamped'
         # Nominal first: when both are ready in one wait, the executor takes them in creation
         # order, so a state is paired with the nominal that was sent with it.
-        for sub in (self.create_subscription(
-                command_message_class(p.nominal_type), 'nominal_cmd',
-                self._on_nominal_raw if raw_nominal else self._on_nominal,
-                qos_profile(p.qos['nominal']), raw=raw_nominal),
-                self.create_subscription(
-                state_message_class(p.state_type), 'state',
-                self._on_state_raw if raw_state else self._on_state,
-                qos_profile(p.qos['state']), raw=raw_state)):
-            direct_dispatch(sub)  # plain per-message reads; the callbacks take an optional info
+        self.create_subscription(
+            command_message_class(p.nominal_type), 'nominal_cmd',
+            self._on_nominal_raw if raw_nominal else self._on_nominal,
+            qos_profile(p.qos['nominal']), raw=raw_nominal)
+        self.create_subscription(
+            state_message_class(p.state_type), 'state',
+            self._on_state_raw if raw_state else self._on_state,
+            qos_profile(p.qos['state']), raw=raw_state)
         services.create(self)  # ~/save_model, ~/enable, ~/learn
         make_timer = self.create_timer if timers is None else timers.for_robot(self)
         self._timer = make_timer(1.0 / p.rate_hz, self._on_timer)
@@ -258,7 +255,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
     def _clock_ns(self) -> int:
         return int(self.get_clock().now().nanoseconds)
 
-    def _on_state(self, msg: Any, _info: Any = None) -> None:
+    def _on_state(self, msg: Any) -> None:
         now = time.monotonic_ns()
         sup = self.supervision
         if sup is None:
@@ -274,7 +271,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._publish(self.arbiter.on_state(now, state, error=error, stamp_ns=stamp,
                                             clock_ns=self._clock_ns() if stamp else None))
 
-    def _on_state_raw(self, buf: bytes, _info: Any = None) -> None:
+    def _on_state_raw(self, buf: bytes) -> None:
         # The fast path of _on_state: the serialized bytes of an unstamped state.
         now = time.monotonic_ns()
         sup = self.supervision
@@ -287,7 +284,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
             error = str(exc)
         self._publish(self.arbiter.on_state(now, state, error=error))
 
-    def _on_nominal_raw(self, buf: bytes, _info: Any = None) -> None:
+    def _on_nominal_raw(self, buf: bytes) -> None:
         # The fast path of _on_nominal: the serialized bytes of an unstamped command.
         now = time.monotonic_ns()
         sup = self.supervision
@@ -300,7 +297,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
             error = str(exc)
         self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload))
 
-    def _on_nominal(self, msg: Any, _info: Any = None) -> None:
+    def _on_nominal(self, msg: Any) -> None:
         now = time.monotonic_ns()
         sup = self.supervision
         if sup is None:
