@@ -57,6 +57,8 @@ def scalar(text: str, plain: bool) -> Any:
         return int(text, 0) if not re.match(r'^[-+]?0[0-7]+$', text) else int(text, 8)
     if text in _FLOAT_WORDS:
         return _FLOAT_WORDS[text]
+    if '_' in text:  # Python's float() reads 1_000, rcl's strtod does not
+        return text
     try:
         return float(text)
     except ValueError:
@@ -206,6 +208,74 @@ def supervisor_kinds() -> dict[str, str]:
     out: dict[str, str] = {}
     for spec in schema.PARAMETERS:
         out[spec.name] = spec.type  # selfstab_ros.ros.params.ParamSpec.type
+    return out
+
+
+#: names a supervisor takes beyond its schema: the per-action command values, rclpy's own
+_COMMAND_NAME = re.compile(r'^commands\.[^.\s]+(\.(linear|angular)\.[xyz])?$')
+_RCLPY_PARAMETERS = {'use_sim_time': 'bool'}
+
+
+def parse_override(text: str, expected: Mapping[str, str] | None = None,
+                   node_name: str | None = None) -> tuple[str, Any]:
+    """Return ``(name, value)`` of one ``-p NAME:=VALUE``, typed as rcl types it.
+
+    The value is read as a YAML value with the params file's rules (:func:`scalar`: ``10`` an
+    integer, ``10.0`` a double, unquoted ``N`` the boolean false, ``[a, b]`` a string array);
+    ``NODE:NAME:=VALUE`` applies to the node ``node_name`` only (else ``('', None)``).
+    ``expected`` (parameter kinds, e.g. :func:`supervisor_kinds`) refuses an unknown name
+    (``commands.*`` and ``use_sim_time`` are always known) and a value of another type, as
+    rclpy refuses it when the node declares the parameter.
+
+    Raises:
+        ParamsFileError: one line naming the parameter: no ``:=``, a value that is no ROS
+            parameter value, an unknown name, a wrong type.
+
+    """
+    import yaml
+
+    name, sep, value = text.partition(':=')
+    shown = f'-p {text}'
+    if not sep or not name.strip():
+        raise ParamsFileError(f'{shown}: expected NAME:=VALUE')
+    name = name.strip()
+    if ':' in name:
+        node, _, name = name.rpartition(':')
+        if node_name is not None and node.rstrip('/').split('/')[-1] != node_name:
+            return '', None
+    try:
+        root = yaml.compose(value, Loader=yaml.SafeLoader) if value.strip() else None
+    except yaml.YAMLError as exc:
+        raise ParamsFileError(f'{shown}: not a ROS parameter value: '
+                              f'{getattr(exc, "problem", None) or exc}') from None
+    if root is None:
+        raise ParamsFileError(f'{shown}: no value (write {name}:="" for an empty string)')
+    if isinstance(root, yaml.SequenceNode) and not root.value:
+        raise ParamsFileError(f'{shown}: an empty list has no type that rcl can tell; leave '
+                              'the parameter out for its default')
+    if expected is not None and name not in expected and name not in _RCLPY_PARAMETERS \
+            and not _COMMAND_NAME.match(name):
+        raise ParamsFileError(f'{shown}: unknown parameter {name!r}')
+    kinds = {**_RCLPY_PARAMETERS, **(expected or {})}
+    out: dict[str, Any] = {}
+    try:
+        _convert(root, name, Path('-p'), out, kinds if expected is not None else {})
+    except ParamsFileError as exc:  # '-p: name (line 1): ...' -> '-p name:=value: ...'
+        reason = str(exc).split(': ', 2)[-1]
+        raise ParamsFileError(f'{shown}: {reason}') from None
+    if name not in out:
+        raise ParamsFileError(f'{shown}: a mapping is not a ROS parameter value')
+    return name, out[name]
+
+
+def parse_overrides(items: Sequence[str], expected: Mapping[str, str] | None = None,
+                    node_name: str | None = None) -> dict[str, Any]:
+    """Return ``{name: value}`` of ``-p`` overrides in order (a later one wins); see above."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, value = parse_override(item, expected, node_name)
+        if name:
+            out[name] = value
     return out
 
 

@@ -3,15 +3,18 @@
 It passes the learned policy's command through while Z holds, nudges the robot back to safety
 while Z fails and L holds, and publishes the stop command otherwise. Every decision is the
 arbiter's (:mod:`selfstab_ros.supervisor.arbiter`); setup from parameters and the model is
-:mod:`selfstab_ros.supervisor.prepare`, shared with the offline tools; message conversion is
-:mod:`selfstab_ros.supervisor.adapters`, parameters :mod:`selfstab_ros.supervisor.params`,
+:mod:`selfstab_ros.supervisor.prepare`, shared with the offline tools; reading the inputs is
+:mod:`selfstab_ros.supervisor.inputs` (shared with the offline tools), the output messages
+:mod:`selfstab_ros.ros.commands`, parameters :mod:`selfstab_ros.supervisor.params`,
 the services and the /diagnostics message :mod:`selfstab_ros.ros.supervisor_services`, the status
 it reports :mod:`selfstab_ros.supervisor.status` (pure).
 It is a lifecycle node (configure loads the model, activate starts supervising) that by default
-configures and activates itself (``autostart``). The ``cmd`` publisher is a plain publisher, so
-the stop command goes out in every lifecycle state. No request from the graph (a service call,
-a parameter request of any type, a lifecycle transition that is not valid now) gets an
-exception out of spin: each gets an answer, failure with a reason where it must. With
+configures and activates itself (``autostart``). It says what it runs on ``~/config``
+(:mod:`selfstab_ros.supervisor.config`, latched): on configure, activation, every accepted
+parameter change, learning switched and the model saved. The ``cmd`` publisher is a plain
+publisher, so the stop command goes out in every lifecycle state. No request from the graph (a
+service call, a parameter request of any type, a lifecycle transition that is not valid now)
+gets an exception out of spin: each gets an answer, failure with a reason where it must. With
 ``fast_path: auto`` (the default) the fixed-layout inputs are subscribed raw and decoded from
 their CDR bytes, and the cmd goes out pre-serialized (``adapters.fast_path_support``); what the
 node decides and publishes is the same as on the message path. See docs/supervisor.md,
@@ -26,28 +29,32 @@ from typing import Any
 
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.ros import supervisor_services as services
-from selfstab_ros.ros.executors import make_executor, run_node, spin
-from selfstab_ros.ros.params import qos_profile
-from selfstab_ros.supervisor import params as supervisor_params
-from selfstab_ros.supervisor import prepare, status
-from selfstab_ros.supervisor.adapters import (
-    AdapterError,
+from selfstab_ros.ros.commands import (
     CommandEncoder,
+    command_lookup,
     command_message_class,
-    fast_path_support,
-    stamp_ns,
     state_message_class,
 )
+from selfstab_ros.ros.executors import make_executor, run_node, spin
+from selfstab_ros.ros.params import qos_profile
+from selfstab_ros.supervisor import config as supervisor_config
+from selfstab_ros.supervisor import params as supervisor_params
+from selfstab_ros.supervisor import prepare, status
+from selfstab_ros.supervisor.adapters import fast_path_support
 from selfstab_ros.supervisor.arbiter import Arbiter, Command, Kind
+from selfstab_ros.supervisor.inputs import InputReader
 from selfstab_ros.supervisor.params import SupervisorParams
 from selfstab_ros.supervisor.prepare import Supervision, resolve_model_path
 
-_BAD_INPUT = (AdapterError, AttributeError, TypeError, ValueError, OverflowError)
+#: the ``~/config`` publisher's QoS: reliable, transient local (latched), the last document
+CONFIG_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 __all__ = ['ModelLoader', 'SupervisorNode', 'load_model', 'main', 'resolve_model_path']
 
@@ -97,9 +104,12 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         super().__init__(node_name, **kwargs)
         self._load_model, self._model_private = models or load_model, True
         self.params: SupervisorParams = supervisor_params.declare(self)
-        self._lookup = supervisor_params.command_lookup(self)
+        self._lookup = command_lookup(self)
         p = self.params
         self.supervision: Supervision | None = None
+        self.inputs: InputReader | None = None  # how inputs are read (None: unconfigured)
+        self._model_identity: dict[str, Any] | None = None
+        self._config_seq = 0
         self.arbiter = Arbiter(prepare.arbiter_config(p))
         self.arbiter.set_enabled(p.enabled)
         self.arbiter.set_learning(p.learning)
@@ -117,8 +127,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._publish_bytes = self._cmd_pub.publish  # takes a message or its CDR bytes
         self._events_pub = self.create_publisher(String, 'supervisor_events',
                                                  qos_profile(p.qos['events']))
-        self._state_stamped = p.state_type in ('odometry', 'pose_stamped')
-        self._nominal_stamped = p.nominal_type == 'twist_stamped'
+        self._config_pub = self.create_publisher(String, supervisor_config.TOPIC, CONFIG_QOS)
         # Nominal first: when both are ready in one wait, the executor takes them in creation
         # order, so a state is paired with the nominal that was sent with it.
         self.create_subscription(
@@ -161,8 +170,9 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         p = self.params
         if not p.model_path:
             return 'model_path is empty: nothing to supervise with'
+        path = resolve_model_path(p.model_path)
         try:
-            model = self._load_model(resolve_model_path(p.model_path), private=p.learning)
+            model = self._load_model(path, private=p.learning)
         except SelfStabError as exc:
             return f'cannot load the model: {exc}'
         try:
@@ -173,6 +183,8 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         except SelfStabError as exc:
             return f'configuration does not fit the model {p.model_path}: {exc}'
         self.supervision = supervision
+        self.inputs = supervision.input_reader()
+        self._model_identity = supervisor_config.model_identity(path, model)
         self._model_private = p.learning or self._load_model is load_model
         self.encoder = encoder
         self.arbiter.set_config(supervision.arbiter_config())
@@ -211,6 +223,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
                 f'loaded {self.params.model_path}: actions {list(model.actions)}, '
                 f'|Psi| {len(model.visited)}, {int(model.omega.transitions.sum())} '
                 f'transitions in Omega')
+        self.publish_config('configured')
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -218,6 +231,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._lifecycle = 'active'
         self.arbiter.set_active(True, 'active')
         self.get_logger().info(f'supervising (trigger {self.params.trigger})')
+        self.publish_config('activated')
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -232,6 +246,7 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self.arbiter.set_active(False, 'unconfigured: cleaned up')
         self.arbiter.set_stabilizer(None)
         self.supervision = None
+        self.inputs = None
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -257,58 +272,38 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
 
     def _on_state(self, msg: Any) -> None:
         now = time.monotonic_ns()
-        sup = self.supervision
-        if sup is None:
+        inputs = self.inputs
+        if inputs is None:
             return
-        state, error, stamp = None, '', None
-        try:
-            if self._state_stamped:
-                stamp = _header(msg, self.params.state_frame_id, 'state')
-            state = sup.state_adapter.convert(msg)
-        except _BAD_INPUT as exc:
-            error = str(exc)
-        # the node clock matters only to validate stamps: read it for stamped types only
+        state, error, stamp = inputs.state(msg)
+        # the node clock matters only to validate stamps: read it for a stamp only
         self._publish(self.arbiter.on_state(now, state, error=error, stamp_ns=stamp,
                                             clock_ns=self._clock_ns() if stamp else None))
 
     def _on_state_raw(self, buf: bytes) -> None:
         # The fast path of _on_state: the serialized bytes of an unstamped state.
         now = time.monotonic_ns()
-        sup = self.supervision
-        if sup is None:
+        inputs = self.inputs
+        if inputs is None:
             return
-        state, error = None, ''
-        try:
-            state = sup.state_adapter.convert_raw(buf)
-        except _BAD_INPUT as exc:
-            error = str(exc)
+        state, error, _ = inputs.state_raw(buf)
         self._publish(self.arbiter.on_state(now, state, error=error))
 
     def _on_nominal_raw(self, buf: bytes) -> None:
         # The fast path of _on_nominal: the serialized bytes of an unstamped command.
         now = time.monotonic_ns()
-        sup = self.supervision
-        if sup is None:
+        inputs = self.inputs
+        if inputs is None:
             return
-        action, payload, error = None, None, ''
-        try:
-            action, payload = sup.read_nominal(buf, raw=True)
-        except _BAD_INPUT as exc:
-            error = str(exc)
+        action, payload, error, _ = inputs.nominal_raw(buf)
         self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload))
 
     def _on_nominal(self, msg: Any) -> None:
         now = time.monotonic_ns()
-        sup = self.supervision
-        if sup is None:
+        inputs = self.inputs
+        if inputs is None:
             return
-        action, payload, error, stamp = None, None, '', None
-        try:
-            if self._nominal_stamped:
-                stamp = _header(msg, self.params.nominal_frame_id, 'nominal')
-            action, payload = sup.read_nominal(msg)
-        except _BAD_INPUT as exc:
-            error = str(exc)
+        action, payload, error, stamp = inputs.nominal(msg)
         self._publish(self.arbiter.on_nominal(now, action, error=error, payload=payload,
                                               stamp_ns=stamp,
                                               clock_ns=self._clock_ns() if stamp else None))
@@ -369,6 +364,28 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         self._event_seq += 1
         self._events_pub.publish(msg)
 
+    def publish_config(self, why: str, **learning: Any) -> None:
+        """Publish what the node runs on ``~/config`` (latched; docs/interfaces.md).
+
+        ``why``: what changed (``configured``, ``activated``, ``parameters``, ``saved``);
+        ``learning``: extra fields of the document's ``learning`` part (e.g. ``saved``).
+        """
+        try:
+            params = {name: param.value
+                      for name, param in self.get_parameters_by_prefix('').items()}
+            topics = {t: self.resolve_topic_name(t) for t in supervisor_config.TOPICS}
+            msg = String()
+            msg.data = supervisor_config.config_document(
+                seq=self._config_seq, stamp=self.get_clock().now().nanoseconds / 1e9, why=why,
+                node=self.get_fully_qualified_name(), parameters=params, topics=topics,
+                model=self._model_identity if self.supervision is not None else None,
+                learning={'learning': self.arbiter.learning, 'learned': self.arbiter.learned,
+                          **learning})
+            self._config_seq += 1
+            self._config_pub.publish(msg)
+        except Exception as exc:  # noqa: BLE001 -- saying what runs must not stop it running
+            self.report_error('config', exc)
+
     def _on_diagnostics(self) -> None:
         try:
             self._diag_pub.publish(services.diagnostics(self))
@@ -405,13 +422,6 @@ def _serialized(encoder: CommandEncoder, command: Command) -> bytes:
     if kind is Kind.HOLD:
         return encoder.hold_bytes
     return encoder.stop_bytes
-
-
-def _header(msg: Any, frame: str, what: str) -> int | None:
-    """Return the stamp of a stamped input; raise AdapterError for another frame_id."""
-    if frame and msg.header.frame_id != frame:
-        raise AdapterError(f'{what} frame_id {msg.header.frame_id!r}, expected {frame!r}')
-    return stamp_ns(msg)
 
 
 def main(args: list[str] | None = None) -> None:

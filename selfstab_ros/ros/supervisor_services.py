@@ -145,6 +145,7 @@ def save_model(node: Any, response: Any) -> Any:
     response.success = True
     response.message = (f'saved {written}: |Psi| {len(model.visited)}, '
                         f'{int(model.omega.transitions.sum())} transitions')
+    node.publish_config('saved', saved=str(written))
     return response
 
 
@@ -194,9 +195,11 @@ def apply_parameters(node: Any, params: list[Parameter]) -> None:
             p, sup.stop_action if sup else None, sup.hold_action if sup else None))
     if sup is not None:
         sup.params = p
+        node.inputs = sup.input_reader()  # the frame ids may have changed
         if any(name in changes for name in _STABILIZER_PARAMS):
             try:
                 node.arbiter.set_stabilizer(sup.new_stabilizer())
             except SelfStabError as exc:
                 node.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
+    node.publish_config('parameters')
 

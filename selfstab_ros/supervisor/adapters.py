@@ -1,16 +1,18 @@
-"""Message <-> vector adapters of the supervisor: ROS messages in, plain numbers out, and back.
+"""Message -> vector adapters of the supervisor: ROS messages in, plain numbers out.
 
 State adapters turn a state message (``Float64MultiArray``, ``Odometry``, ``PoseStamped``,
-``Pose2D`` or any message through field paths) into the model's state vector, optionally
-quantized to grid cells. Nominal adapters turn the policy's command (``Int32`` action index,
+``Pose2D``, read through field paths) into the model's state vector, optionally quantized to
+grid cells. Nominal adapters turn the policy's command (``Int32`` action index,
 ``Twist``/``TwistStamped`` matched to the nearest configured action) into an action index.
-A ``CommandEncoder`` holds one preallocated output message per configured command
-(``action(index)``, ``stop``, ``hold``) and one reused message for a raw twist (``raw``).
+They read any object with the message's attributes: an rclpy message in the node, a message
+decoded from a log's schema offline. No ROS message package is imported here: the field paths
+are checked against the table of each type's numeric fields (``STATE_TYPES``, held to the
+message definitions by a test), and the output messages are built in the ROS shell
+(:mod:`selfstab_ros.ros.commands`).
 
 The fast path: for the fixed-layout types (``fast_path_support``), ``convert_raw`` reads the
 serialized CDR bytes of a raw subscription (:mod:`selfstab_ros.supervisor.cdr`) with the same
-checks and the same error texts as ``convert``, and the encoder holds every command
-pre-serialized (``action_bytes``, ``stop_bytes``, ``hold_bytes``, ``raw_bytes``).
+checks and the same error texts as ``convert``.
 
 Every ``convert`` turns a malformed message (a wrong length, NaN or infinity, a field it lacks
 or cannot read as a number, an unknown action, a twist beyond the limits) into
@@ -35,22 +37,58 @@ from selfstab_ros.supervisor import cdr
 
 FloatArray = NDArray[np.float64]
 
-#: state types by parameter value: (module, class, default field paths; None = the array data)
-STATE_TYPES: dict[str, tuple[str, str, tuple[str, ...] | None]] = {
-    'float64_multi_array': ('std_msgs.msg', 'Float64MultiArray', None),
-    'odometry': ('nav_msgs.msg', 'Odometry',
-                 ('pose.pose.position.x', 'pose.pose.position.y', 'yaw')),
-    'pose_stamped': ('geometry_msgs.msg', 'PoseStamped',
-                     ('pose.position.x', 'pose.position.y', 'yaw')),
-    'pose2d': ('geometry_msgs.msg', 'Pose2D', ('x', 'y', 'theta')),
+
+
+@dataclass(frozen=True)
+class StateType:
+    """A ``state_type`` parameter value: its message and the fields a state may read.
+
+    Attributes:
+        message: the ROS type name (``nav_msgs/msg/Odometry``).
+        default_fields: the fields read when ``state_fields`` is empty (None: the array data).
+        numbers: every numeric (scalar) field path of the message.
+        orientation: the quaternion a bare ``yaw`` field reads (None: the type has none).
+
+    """
+
+    message: str
+    default_fields: tuple[str, ...] | None
+    numbers: frozenset[str] = frozenset()
+    orientation: str | None = None
+
+    def quaternions(self) -> frozenset[str]:
+        """The paths of the message's quaternions (a field ``<path>.yaw`` reads their yaw)."""
+        return frozenset(p[:-2] for p in self.numbers if p.endswith('.w'))
+
+
+def _fields(prefix: str, names: str) -> frozenset[str]:
+    return frozenset(f'{prefix}{n}' for n in names.split())
+
+
+_HEADER = _fields('header.stamp.', 'sec nanosec')
+_POSE = ('position.x position.y position.z orientation.x orientation.y orientation.z '
+         'orientation.w')
+#: state types by parameter value
+STATE_TYPES: dict[str, StateType] = {
+    'float64_multi_array': StateType('std_msgs/msg/Float64MultiArray', None),
+    'odometry': StateType(
+        'nav_msgs/msg/Odometry', ('pose.pose.position.x', 'pose.pose.position.y', 'yaw'),
+        _HEADER | _fields('pose.pose.', _POSE)
+        | _fields('twist.twist.', 'linear.x linear.y linear.z angular.x angular.y angular.z'),
+        'pose.pose.orientation'),
+    'pose_stamped': StateType(
+        'geometry_msgs/msg/PoseStamped', ('pose.position.x', 'pose.position.y', 'yaw'),
+        _HEADER | _fields('pose.', _POSE), 'pose.orientation'),
+    'pose2d': StateType('geometry_msgs/msg/Pose2D', ('x', 'y', 'theta'), _fields('', 'x y theta')),
 }
-#: where the bare field ``yaw`` reads its quaternion, per state type
-_ORIENTATION = {'odometry': 'pose.pose.orientation', 'pose_stamped': 'pose.orientation'}
-#: command types (nominal input and cmd output) by parameter value
-COMMAND_TYPES: dict[str, tuple[str, str]] = {
-    'int32': ('std_msgs.msg', 'Int32'),
-    'twist': ('geometry_msgs.msg', 'Twist'),
-    'twist_stamped': ('geometry_msgs.msg', 'TwistStamped'),
+#: the state types whose messages carry a header stamp
+STAMPED_STATE_TYPES = frozenset(k for k, v in STATE_TYPES.items()
+                                if 'header.stamp.sec' in v.numbers)
+#: command types (nominal input and cmd output) by parameter value: the ROS type names
+COMMAND_TYPES: dict[str, str] = {
+    'int32': 'std_msgs/msg/Int32',
+    'twist': 'geometry_msgs/msg/Twist',
+    'twist_stamped': 'geometry_msgs/msg/TwistStamped',
 }
 #: the six twist components, in the order of a twist vector
 TWIST_FIELDS = ('linear.x', 'linear.y', 'linear.z', 'angular.x', 'angular.y', 'angular.z')
@@ -77,31 +115,18 @@ def fast_path_support(state_type: str, nominal_type: str,
 _UNREADABLE = (AttributeError, TypeError, ValueError, OverflowError, IndexError)
 
 
-def message_class(module: str, name: str) -> Any:
-    """Import and return a ROS message class (kept lazy so this module imports without ROS)."""
-    import importlib
-    return getattr(importlib.import_module(module), name)
+def find_state_type(name: str) -> StateType:
+    """Return the :class:`StateType` of a ``state_type`` parameter value.
 
+    Raises:
+        ConfigError: for an unknown value.
 
-def state_message_class(state_type: str) -> Any:
-    """Return the message class of a ``state_type`` parameter value."""
+    """
     try:
-        module, name, _ = STATE_TYPES[state_type]
+        return STATE_TYPES[name]
     except KeyError:
         raise ConfigError(
-            f'unknown state_type {state_type!r}; choose one of {sorted(STATE_TYPES)}') from None
-    return message_class(module, name)
-
-
-def command_message_class(command_type: str) -> Any:
-    """Return the message class of a ``nominal_type``/``cmd_type`` parameter value."""
-    try:
-        module, name = COMMAND_TYPES[command_type]
-    except KeyError:
-        raise ConfigError(
-            f'unknown command type {command_type!r}; choose one of {sorted(COMMAND_TYPES)}'
-        ) from None
-    return message_class(module, name)
+            f'unknown state_type {name!r}; choose one of {sorted(STATE_TYPES)}') from None
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
@@ -245,15 +270,15 @@ def _getter(path: str, orientation: str | None) -> Callable[[Any], float]:
 
 
 class FieldStateAdapter:
-    """Any message type: the state is read through dotted field paths (``pose.pose.position.x``).
+    """The state read through dotted field paths (``pose.pose.position.x``).
 
     A path ending in ``yaw`` reads the yaw of the quaternion at its parent path; a bare ``yaw``
     uses the orientation of the state type (``odometry``, ``pose_stamped``).
     """
 
     def __init__(self, fields: Sequence[str], *, orientation: str | None = None,
-                 quantizer: Quantizer | None = None, sample: Any = None) -> None:
-        """Compile the field paths; check them on ``sample`` (an instance of the type) if given.
+                 quantizer: Quantizer | None = None, kind: StateType | None = None) -> None:
+        """Compile the field paths; check them against ``kind``'s numeric fields if given.
 
         Raises:
             ConfigError: for an empty field list or a path the message type does not have.
@@ -265,14 +290,13 @@ class FieldStateAdapter:
         self.dim = len(self.fields)
         self.quantizer = quantizer
         self._getters = tuple(_getter(f, orientation) for f in self.fields)
-        if sample is not None:
-            for path, get in zip(self.fields, self._getters):
-                try:
-                    get(sample)
-                except (AttributeError, TypeError, ValueError) as exc:
-                    raise ConfigError(
-                        f'state field {path!r} is not a numeric field of '
-                        f'{type(sample).__name__}: {exc}') from None
+        if kind is not None:
+            known = kind.numbers | {f'{q}.yaw' for q in kind.quaternions()} | (
+                {'yaw'} if orientation else set())
+            for path in self.fields:
+                if path not in known:
+                    raise ConfigError(f'state field {path!r} is not a numeric field of '
+                                      f'{kind.message}')
 
     def convert(self, msg: Any) -> FloatArray:
         """Return the state read through the field paths; AdapterError if malformed."""
@@ -294,16 +318,15 @@ def make_state_adapter(state_type: str, dim: int, fields: Sequence[str] = (),
             values.
 
     """
-    cls = state_message_class(state_type)
-    _, _, default_fields = STATE_TYPES[state_type]
+    kind = find_state_type(state_type)
     if state_type == 'float64_multi_array' and not fields:
         return ArrayStateAdapter(dim, quantizer)
     if state_type == 'float64_multi_array':
         raise ConfigError('state_fields are not used with float64_multi_array (its data is '
                           'the state); leave them empty')
-    chosen = tuple(fields) or default_fields or ()
-    adapter = FieldStateAdapter(chosen, orientation=_ORIENTATION.get(state_type),
-                                quantizer=quantizer, sample=cls())
+    chosen = tuple(fields) or kind.default_fields or ()
+    adapter = FieldStateAdapter(chosen, orientation=kind.orientation, quantizer=quantizer,
+                                kind=kind)
     if adapter.dim != dim:
         raise ConfigError(f'state_fields give {adapter.dim} values {list(chosen)}, but the '
                           f'model state has {dim}')
@@ -461,104 +484,3 @@ def twist_limits(commands: FloatArray, max_linear: float,
     lin = max_linear or 1.5 * float(np.max(np.linalg.norm(cmds[:, :3], axis=1), initial=0.0))
     ang = max_angular or 1.5 * float(np.max(np.linalg.norm(cmds[:, 3:], axis=1), initial=0.0))
     return lin, ang
-
-
-class CommandEncoder:
-    """Preallocated output messages: one per action, plus the stop and hold commands.
-
-    ``values`` holds, per action name and for ``stop``/``hold``, an int (``int32`` output) or a
-    twist 6-vector (``twist``/``twist_stamped``). ``action(index)``, ``stop`` and ``hold`` are
-    the messages to publish, ``raw(vector)`` a reused one for any twist; the caller sets the
-    header stamp of ``twist_stamped`` messages before publishing (the frame id is set here).
-    For ``int32`` and ``twist`` output (``serialized``) the same commands are also held as
-    their CDR bytes, what ``serialize_message`` gives for the message: ``action_bytes(index)``,
-    ``stop_bytes``, ``hold_bytes``, and ``raw_bytes(vector)`` serializes any twist.
-    """
-
-    def __init__(self, cmd_type: str, actions: Sequence[str],
-                 values: Mapping[str, int | FloatArray], frame_id: str = '') -> None:
-        """Build the messages.
-
-        Raises:
-            ConfigError: for a missing value, an int32 value out of range or a non-finite twist.
-
-        """
-        self.cmd_type = cmd_type
-        self.stamped = cmd_type == 'twist_stamped'
-        self.cls = command_message_class(cmd_type)
-        self.actions = tuple(actions)
-        keys = self.actions + ('stop', 'hold')
-        missing = [k for k in keys if k not in values]
-        if missing:
-            raise ConfigError(f'no command value for {missing}')
-        self._messages = [self._build(k, values[k], frame_id) for k in self.actions]
-        self.stop = self._build('stop', values['stop'], frame_id)
-        self.hold = self._build('hold', values['hold'], frame_id)
-        self.vectors = np.array([np.asarray(values[k], dtype=np.float64).reshape(-1)
-                                 for k in self.actions]) if cmd_type != 'int32' else None
-        #: the action index the stop / hold command amounts to (None: no action's command)
-        self.stop_action = self._matching_action(values, 'stop')
-        self.hold_action = self._matching_action(values, 'hold')
-        self._raw = self.cls()
-        if self.stamped:
-            self._raw.header.frame_id = frame_id
-        self.serialized = cmd_type in RAW_COMMAND_TYPES
-        if self.serialized:
-            self._bytes = [_serialize(cmd_type, values[k]) for k in self.actions]
-            self.stop_bytes = _serialize(cmd_type, values['stop'])
-            self.hold_bytes = _serialize(cmd_type, values['hold'])
-
-    def _matching_action(self, values: Mapping[str, int | FloatArray], key: str) -> int | None:
-        target = np.asarray(values[key])
-        return next((i for i, k in enumerate(self.actions)
-                     if np.array_equal(np.asarray(values[k]), target)), None)
-
-    def _build(self, key: str, value: int | FloatArray, frame_id: str) -> Any:
-        msg = self.cls()
-        if self.cmd_type == 'int32':
-            if isinstance(value, np.ndarray) or not isinstance(value, (int, np.integer)):
-                raise ConfigError(f'command {key!r} for int32 output must be an integer, '
-                                  f'got {value!r}')
-            if not -2 ** 31 <= int(value) < 2 ** 31:
-                raise ConfigError(f'command {key!r} = {value} does not fit an Int32')
-            msg.data = int(value)
-            return msg
-        v = np.asarray(value, dtype=np.float64).reshape(-1)
-        if v.shape != (6,) or not np.all(np.isfinite(v)):
-            raise ConfigError(f'command {key!r} must be a finite twist, got {value!r}')
-        twist = msg.twist if self.stamped else msg
-        _write_twist(twist, v)
-        if self.stamped:
-            msg.header.frame_id = frame_id
-        return msg
-
-    def action(self, index: int) -> Any:
-        """Return the message commanding action ``index``."""
-        return self._messages[index]
-
-    def raw(self, vector: FloatArray) -> Any:
-        """Return the (reused) message carrying a finite twist 6-vector as given."""
-        _write_twist(self._raw.twist if self.stamped else self._raw, vector)
-        return self._raw
-
-    def action_bytes(self, index: int) -> bytes:
-        """Return the serialized command of action ``index`` (``serialized`` encoders only)."""
-        return self._bytes[index]
-
-    def raw_bytes(self, vector: FloatArray) -> bytes:
-        """Return the serialized ``Twist`` of a twist 6-vector (``twist`` output only)."""
-        if self.cmd_type != 'twist':
-            raise ConfigError(f'no serialized twist for {self.cmd_type} output')
-        return cdr.write_twist(vector)
-
-
-def _serialize(cmd_type: str, value: int | FloatArray) -> bytes:
-    # values were checked by _build (an int32 fits, a twist is 6 finite values)
-    if cmd_type == 'int32':
-        return cdr.write_int32(int(value))
-    return cdr.write_twist(np.asarray(value, dtype=np.float64).reshape(-1))
-
-
-def _write_twist(twist: Any, v: FloatArray) -> None:
-    twist.linear.x, twist.linear.y, twist.linear.z = float(v[0]), float(v[1]), float(v[2])
-    twist.angular.x, twist.angular.y, twist.angular.z = float(v[3]), float(v[4]), float(v[5])

@@ -4,7 +4,8 @@
 ``declare`` declares it on a node and returns a frozen :class:`SupervisorParams`. ``check``
 validates a proposed runtime change (choices and ranges; rclpy also enforces ranges, types and
 read-only from the descriptors). The per-action command values (``commands.<name>``) depend on
-the action names and the output type, so ``declare_commands`` declares them separately.
+the action names and the output type, so the node declares them when it builds its commands
+(:func:`selfstab_ros.ros.commands.command_lookup`).
 """
 from __future__ import annotations
 
@@ -439,26 +440,6 @@ def resolve_commands(lookup: Callable[[str, Any, str], Any], actions: Sequence[s
             raise ConfigError('two actions have the same twist command; set commands.<name>.'
                               'linear.x etc. so each action is distinct')
     return out
-
-
-def command_lookup(node: Any) -> Callable[[str, Any, str], Any]:
-    """Return the :func:`resolve_commands` lookup that declares (read-only) on ``node``."""
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    def lookup(pname: str, default: Any, description: str) -> Any:
-        if not node.has_parameter(pname):
-            node.declare_parameter(pname, default, ParameterDescriptor(
-                description=description, read_only=True))
-        return node.get_parameter(pname).value
-    return lookup
-
-
-def declare_commands(node: Any, actions: Sequence[str], cmd_type: str) -> dict[str, Any]:
-    """Declare ``commands.<name>`` for each action and stop/hold on ``node``; return the values.
-
-    See :func:`resolve_commands` for the names, defaults and errors.
-    """
-    return resolve_commands(command_lookup(node), actions, cmd_type)
 
 
 def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:

@@ -6,8 +6,10 @@ values (``commands.*``) into a :class:`Supervision`: the prepared model (``safe_
 (quantization, twist limits), the command values and what the stop and hold commands amount
 to, and factories for the stabilizer and the :class:`Arbiter`. The node calls it with its
 declared parameters; the what-if and learning from logs call it with the same
-``--params-file`` (:func:`from_params_file`), so they decide alike. No rclpy here (message
-classes are imported only to check field paths).
+``--params-file`` (:func:`from_params_file`), so they decide alike; the node, the what-if and
+learning from logs read every input through its
+:class:`~selfstab_ros.supervisor.inputs.InputReader` (``input_reader()``). Pure: no rclpy, no
+message package.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from selfstab_ros.core.strategies.cost import SafetyTerm
 from selfstab_ros.core.strategies.plan import PlannerConfig
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.adapters import (
+    STAMPED_STATE_TYPES,
     IndexNominalAdapter,
     Quantizer,
     StateAdapter,
@@ -36,6 +39,7 @@ from selfstab_ros.supervisor.adapters import (
     twist_limits,
 )
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Command, Kind
+from selfstab_ros.supervisor.inputs import InputReader
 from selfstab_ros.supervisor.params import SupervisorParams
 
 Lookup = Callable[[str, Any, str], Any]
@@ -166,6 +170,15 @@ class Supervision:
     stop_action: int | None
     hold_action: int | None
 
+    def input_reader(self) -> InputReader:
+        """Return how the supervisor reads its inputs now (header checks of ``params``)."""
+        p = self.params
+        return InputReader(
+            self.state_adapter, self.nominal_adapter,
+            state_frame_id=p.state_frame_id if p.state_type in STAMPED_STATE_TYPES else None,
+            nominal_frame_id=p.nominal_frame_id if p.nominal_type == 'twist_stamped' else None,
+            index_payload=p.nominal_type == 'int32' or p.cmd_type == 'int32')
+
     def new_stabilizer(self) -> Stabilizer:
         """Return a fresh stabilizer over the prepared model (``plan``: with ``plan.*``)."""
         config = stabilizer_config(self.params)
@@ -188,23 +201,16 @@ class Supervision:
         return arbiter
 
     def read_nominal(self, msg: Any, *, raw: bool = False) -> tuple[int | None, Any]:
-        """Return ``(action, payload)`` of a nominal message for :meth:`Arbiter.on_nominal`.
+        """Return ``(action, payload)`` of a nominal message (``raw``: its CDR bytes).
 
-        ``raw``: ``msg`` is the message's serialized bytes (the node's fast path).
-
-        ``action`` is the action the published command amounts to (None: no action's, e.g. an
-        idle twist passed through); ``payload`` is an action index to publish, or a twist
-        6-vector passed through as given.
+        See :meth:`InputReader.nominal_value`; ``input_reader().nominal(msg)`` is the reading
+        that never raises (with the header check).
 
         Raises:
             AdapterError: for a malformed, unknown or out-of-limits command.
 
         """
-        adapter = self.nominal_adapter
-        index = adapter.convert_raw(msg) if raw else adapter.convert(msg)
-        if self.params.nominal_type == 'int32' or self.params.cmd_type == 'int32':
-            return index, index
-        return adapter.last_exact, adapter.last_vector.copy()
+        return self.input_reader().nominal_value(msg, raw=raw)
 
     def command_value(self, command: Command) -> Any:
         """Return what a command publishes: the Int32 value or the twist 6-tuple."""

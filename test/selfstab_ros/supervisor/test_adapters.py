@@ -13,11 +13,12 @@ from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray, Int32
 
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.ros.commands import CommandEncoder
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.adapters import (
+    STATE_TYPES,
     AdapterError,
     ArrayStateAdapter,
-    CommandEncoder,
     IndexNominalAdapter,
     Quantizer,
     TwistNominalAdapter,
@@ -258,3 +259,36 @@ def test_parameter_files_are_read_without_ros_and_checked(tmp_path):
         load_params_file(bad)
     with pytest.raises(ConfigError, match='missing.yaml'):
         load_params_file(tmp_path / 'missing.yaml')
+
+
+_NUMBERS = {'double', 'float', 'int8', 'uint8', 'int16', 'uint16', 'int32', 'uint32', 'int64',
+            'uint64'}
+
+
+def _numeric_paths(cls, prefix=''):
+    import importlib
+    out = set()
+    for name, kind in cls.get_fields_and_field_types().items():
+        if kind in _NUMBERS:
+            out.add(prefix + name)
+        elif '/' in kind and '[' not in kind and '<' not in kind:
+            package, sub = kind.split('/')
+            inner = getattr(importlib.import_module(f'{package}.msg'), sub)
+            out |= _numeric_paths(inner, f'{prefix}{name}.')
+    return out
+
+
+@pytest.mark.parametrize('name', sorted(STATE_TYPES))
+def test_the_field_table_is_the_message_definitions(name):
+    """The adapters check field paths against a table, not the message classes: the table
+    must name exactly the numeric scalar fields of each type's message."""
+    import importlib
+    kind = STATE_TYPES[name]
+    package, _, cls_name = kind.message.split('/')
+    cls = getattr(importlib.import_module(f'{package}.msg'), cls_name)
+    expected = set() if name == 'float64_multi_array' else _numeric_paths(cls)
+    assert set(kind.numbers) == expected
+    if kind.orientation:
+        assert f'{kind.orientation}.w' in kind.numbers
+    for field in kind.default_fields or ():
+        assert field in kind.numbers or field == 'yaw'

@@ -9,10 +9,10 @@ import pytest
 from geometry_msgs.msg import Twist, TwistStamped
 from std_msgs.msg import Float64MultiArray, Int32
 
+from selfstab_ros.ros.commands import CommandEncoder
 from selfstab_ros.supervisor.adapters import (
     AdapterError,
     ArrayStateAdapter,
-    CommandEncoder,
     IndexNominalAdapter,
     TwistNominalAdapter,
     make_state_adapter,

@@ -18,11 +18,11 @@ from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray, Int32, MultiArrayDimension
 
+from selfstab_ros.ros.commands import CommandEncoder
 from selfstab_ros.supervisor import cdr
 from selfstab_ros.supervisor.adapters import (
     AdapterError,
     ArrayStateAdapter,
-    CommandEncoder,
     IndexNominalAdapter,
     Quantizer,
     TwistNominalAdapter,
