@@ -48,11 +48,14 @@ from selfstab_ros.ros.params import (
 
 #: docs/interfaces.md: the topics recorded by default.
 DEFAULT_TOPICS = ('state', 'nominal_cmd', 'cmd', '/diagnostics', 'supervisor_events',
-                  'perturbations', 'episodes')
+                  'perturbations', 'episodes', 'supervisor/config')
 #: Topics whose type the contract fixes; the others are discovered from the graph.
 DEFAULT_TYPES = ('/diagnostics=diagnostic_msgs/msg/DiagnosticArray',
                  'supervisor_events=std_msgs/msg/String', 'perturbations=std_msgs/msg/String',
-                 'episodes=std_msgs/msg/String')
+                 'episodes=std_msgs/msg/String', 'supervisor/config=std_msgs/msg/String')
+#: Latched topics (a transient-local publisher's last message): subscribed transient local
+#: before their publisher is seen, so a recorder that starts late still gets it.
+DEFAULT_LATCHED = ('supervisor/config',)
 _JSON_TYPE = 'std_msgs/msg/String'
 #: Deep reader queues: DDS keeps receiving in its own threads while Python is descheduled or
 #: busy compressing a chunk; 10000 messages is half a second at 20k msg/s.
@@ -70,6 +73,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               True, array_type='string'),
     ParamSpec('types', list(DEFAULT_TYPES), 'topic=pkg/msg/Type entries; other topics take '
               'their type from the graph', True, array_type='string'),
+    ParamSpec('latched', list(DEFAULT_LATCHED), 'topics subscribed transient local before '
+              'their publisher is seen (a latched publisher sent its last message before the '
+              "recorder started); the supervisor's ~/config", True, array_type='string'),
     ParamSpec('compression', _WRITER.compression, 'chunk compression', True,
               choices=('zstd', 'lz4', 'none')),
     ParamSpec('chunk_size', _WRITER.chunk_size, 'uncompressed bytes per chunk', True, 1024,
@@ -110,6 +116,7 @@ class RecorderConfig:
     drain: int = 256
     diagnostics: bool = True
     diagnostics_qos: QoSProfile | None = None
+    latched: tuple[str, ...] = DEFAULT_LATCHED
 
     @classmethod
     def from_values(cls, p: dict[str, Any]) -> RecorderConfig:
@@ -131,7 +138,7 @@ class RecorderConfig:
         qos = qos_profile(read_qos(p, QOS_TOPICS)['diagnostics'])
         return cls(output, topics, _parse_types(p['types']), writer, int(p['qos_depth']),
                    float(p['discovery_period']), float(p['status_period']), int(p['drain']),
-                   bool(p['diagnostics']), qos)
+                   bool(p['diagnostics']), qos, tuple(t for t in p['latched'] if t))
 
 
 @dataclass(frozen=True)
@@ -283,6 +290,7 @@ class RecorderNode(Node):
         super().__init__(node_name, **kwargs)
         self.config = RecorderConfig.from_values(declare_all(self, PARAMETERS))
         self._resolved = {t: self.resolve_topic_name(t) for t in self.config.topics}
+        self._latched = {self.resolve_topic_name(t) for t in self.config.latched}
         self._slots: dict[str, list[int]] = {}
         self._types: dict[str, str] = {}
         self._counters: dict[str, SequenceCounter] = {}
@@ -367,7 +375,10 @@ class RecorderNode(Node):
             if sub is None:
                 continue
             name = self._resolved[topic]
-            want = self.adaptive.adapt(name, policies(sub.qos_profile), self._offered(name))
+            offered = self._offered(name)
+            if not offered:  # no publisher to match (a latched topic waits transient local)
+                continue
+            want = self.adaptive.adapt(name, policies(sub.qos_profile), offered)
             if want is None:
                 continue
             msg_class, callback, take = self._sub_specs[name]
@@ -408,7 +419,10 @@ class RecorderNode(Node):
         take: list[Any] = []  # the subscription's take_message, set below
         callback = _recording_callback(name, typ == _JSON_TYPE, self._writer.write, counter,
                                        slot, take, msg_class, self.config.drain, self)
-        want = requested(self._offered(name))
+        offered = self._offered(name)
+        want = requested(offered)
+        if not offered and name in self._latched:
+            want = Policies(want.reliability, 'transient_local')
         self._sub_specs[name] = (msg_class, callback, take)
         self._subs[topic] = self._create_subscription(
             name, msg_class, callback, take, _profile(self.config.qos_depth, want))

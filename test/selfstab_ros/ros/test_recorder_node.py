@@ -16,7 +16,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, Int32, String
@@ -51,7 +51,8 @@ def wait_matched(ros: Ros, pubs: list, timeout: float = TIMEOUT) -> None:
 
 
 def sample_messages(n: int) -> dict[str, list]:
-    msgs: dict[str, list] = {t: [] for t in DEFAULT_TOPICS}
+    # the latched supervisor/config has a test of its own
+    msgs: dict[str, list] = {t: [] for t in DEFAULT_TOPICS if t != 'supervisor/config'}
     for i in range(n):
         msgs['state'].append(Float64MultiArray(data=[float(i), i * 0.25 - 3.0]))
         msgs['nominal_cmd'].append(Int32(data=i % 4))
@@ -66,6 +67,22 @@ def sample_messages(n: int) -> dict[str, list]:
             msgs[topic].append(String(data=json.dumps({'seq': i, 'stamp': i * 0.1,
                                                        'kind': topic, 'extent': i})))
     return msgs
+
+
+def test_a_latched_topic_published_before_the_recorder_started_is_recorded(
+        ros: Ros, tmp_path: Path) -> None:
+    """The supervisor's ~/config is published once, latched, typically before a recorder
+    exists: the recorder subscribes transient local and gets that message."""
+    talker = ros.add(Node('supervisor', context=ros.context))
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = talker.create_publisher(String, '~/config', latched)
+    pub.publish(String(data=json.dumps({'seq': 0, 'format': 'selfstab-supervisor-config'})))
+    rec = recorder(ros, tmp_path / 'run.mcap')  # its default topics and types
+    assert ros.spin_until(lambda: rec.status().received >= 1)
+    summary = rec.close()
+    by_topic = {s.topic: s for s in summary.topics}
+    assert by_topic['/supervisor/config'].written == 1 and summary.dropped == 0
+    assert 'transient_local' in by_topic['/supervisor/config'].qos
 
 
 def test_round_trip_default_topics(ros: Ros, tmp_path: Path) -> None:
