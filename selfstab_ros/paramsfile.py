@@ -205,10 +205,7 @@ def read_params(path: str | os.PathLike[str], node_name: str | None = None,
 def supervisor_kinds() -> dict[str, str]:
     """Return the supervisor's parameter kinds from its schema (for ``expected``)."""
     from selfstab_ros.supervisor import params as schema
-    out: dict[str, str] = {}
-    for spec in schema.PARAMETERS:
-        out[spec.name] = spec.type  # selfstab_ros.ros.params.ParamSpec.type
-    return out
+    return schema.kinds()
 
 
 #: names a supervisor takes beyond its schema: the per-action command values, rclpy's own

@@ -442,45 +442,27 @@ def resolve_commands(lookup: Callable[[str, Any, str], Any], actions: Sequence[s
     return out
 
 
-def _flatten(prefix: str, tree: Any, out: dict[str, Any]) -> None:
-    if isinstance(tree, dict):
-        for key, value in tree.items():
-            _flatten(f'{prefix}.{key}' if prefix else str(key), value, out)
-    else:
-        out[prefix] = tree
-
-
 def read_params_file(path: str | os.PathLike[str],
                      node_name: str = 'supervisor') -> dict[str, Any]:
     """Return the flat ``{name: value}`` a ROS ``--params-file`` gives a node, without ROS.
 
-    Sections ``/**``, ``<node_name>`` and ``/<node_name>`` apply in that order; nested keys are
-    joined with dots (``commands: {N: 0}`` -> ``commands.N``), as rclpy does.
+    The file is read as rcl reads it (:func:`selfstab_ros.paramsfile.read_params`): the
+    ``/**`` section and every section naming ``node_name`` apply in file order, nested keys
+    are joined with dots (``commands: {N: 0}`` -> ``commands.N``), every value is typed as rcl
+    types it and checked against the supervisor's parameter kinds.
 
     Raises:
-        ConfigError: the file cannot be read or is not a parameter file (names the file).
+        ConfigError: the file cannot be read, is not a parameter file or holds a value the
+            node would refuse (one line naming the file and the key).
 
     """
-    import yaml
-    try:
-        with open(path, encoding='utf-8') as f:
-            doc = yaml.safe_load(f)
-    except OSError as exc:
-        raise ConfigError(f'cannot read the parameter file {path}: {exc}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path} is not YAML: {exc}') from None
-    if not isinstance(doc, dict):
-        raise ConfigError(f'{path}: not a ROS parameter file (no mapping at the top)')
-    flat: dict[str, Any] = {}
-    for key in ('/**', node_name, f'/{node_name}'):
-        section = doc.get(key)
-        if section is None:
-            continue
-        if not isinstance(section, dict) or not isinstance(section.get('ros__parameters'),
-                                                           dict):
-            raise ConfigError(f'{path}: section {key!r} has no ros__parameters mapping')
-        _flatten('', section['ros__parameters'], flat)
-    return flat
+    from selfstab_ros.paramsfile import read_params
+    return read_params(path, node_name, kinds())
+
+
+def kinds() -> dict[str, str]:
+    """Return every schema parameter's kind (``bool``, ``double``, ``string_array``, ...)."""
+    return {spec.name: spec.type for spec in PARAMETERS}
 
 
 def params_from_values(flat: dict[str, Any], source: str = 'parameters') -> SupervisorParams:

@@ -69,11 +69,11 @@ def test_weights_and_the_name_reach_d_z(tmp_path):
         return model.distance_to_safety(state)
 
     assert d_z() == pytest.approx(0.8)  # empty weights: the model file's Manhattan, all 8
-    assert d_z(metric_weights='[2.0, 0, 0, 0, 0, 0, 0, 0]') == pytest.approx(0.6)
-    assert d_z(metric_weights='[1.0, 1, 0, 0, 0, 0, 0, 0]', metric='euclidean') == \
+    assert d_z(metric_weights='[2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]') == pytest.approx(0.6)
+    assert d_z(metric_weights='[1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]', metric='euclidean') == \
         pytest.approx(math.hypot(0.3, 0.5))
     assert d_z(metric='chebyshev') == pytest.approx(0.5)
-    assert d_z(metric_weights='[1.0, 0.5, 0, 0, 0, 0, 0, 0]') == pytest.approx(0.55)
+    assert d_z(metric_weights='[1.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]') == pytest.approx(0.55)
 
 
 def test_model_metric_keeps_the_model_when_nothing_is_set():
@@ -83,10 +83,10 @@ def test_model_metric_keeps_the_model_when_nothing_is_set():
 
 
 @pytest.mark.parametrize('weights, words', [
-    ('[1.0, .nan, 0, 0, 0, 0, 0, 0]', 'finite'),
-    ('[1.0, -1.0, 0, 0, 0, 0, 0, 0]', '>= 0'),
-    ('[0.0, 0, 0, 0, 0, 0, 0, 0]', 'one > 0'),
-    ('[1.0, .inf, 0, 0, 0, 0, 0, 0]', 'finite'),
+    ('[1.0, .nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]', 'finite'),
+    ('[1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]', '>= 0'),
+    ('[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]', 'one > 0'),
+    ('[1.0, .inf, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]', 'finite'),
 ])
 def test_a_bad_weight_is_one_config_error_naming_the_parameter(tmp_path, weights, words):
     with pytest.raises(ConfigError) as info:
