@@ -157,13 +157,6 @@ def set_bool(node: Any, name: str, value: bool, response: Any) -> Any:
     return response
 
 
-#: parameters whose change rebuilds the stabilizer / the arbiter's configuration
-_STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
-                      'target_tolerance', *supervisor_params.PLAN_PARAMS)
-_ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
-                   'stamp_jump')
-
-
 def apply_parameters(node: Any, params: list[Parameter]) -> None:
     """Apply accepted parameter changes to a running supervisor (its post-set callback)."""
     changes = {p.name: p.value for p in params if p.name in supervisor_params.SPECS}
@@ -175,8 +168,6 @@ def apply_parameters(node: Any, params: list[Parameter]) -> None:
         node._timer.timer_period_ns = int(1e9 / p.rate_hz)
     if 'diagnostics_period' in changes:
         node._diag_timer.timer_period_ns = int(1e9 * p.diagnostics_period)
-    if 'enabled' in changes:
-        node.arbiter.set_enabled(p.enabled)
     if 'learning' in changes:
         if p.learning and not node._model_private and node.supervision is not None:
             # Learning writes into the model: leave the shared one, learn into a copy.
@@ -188,18 +179,11 @@ def apply_parameters(node: Any, params: list[Parameter]) -> None:
                 # would write into it: restart the recovery on the copy now.
                 node.arbiter.set_stabilizer(None)
                 node.arbiter.set_stabilizer(node.supervision.new_stabilizer())
-        node.arbiter.set_learning(p.learning and node._model_private)
     sup = node.supervision
-    if any(name in changes for name in _ARBITER_PARAMS):
-        node.arbiter.set_config(prepare.arbiter_config(
-            p, sup.stop_action if sup else None, sup.hold_action if sup else None))
+    try:
+        prepare.apply_changes(sup, node.arbiter, p, changes, learn=node._model_private)
+    except SelfStabError as exc:
+        node.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
     if sup is not None:
-        sup.params = p
         node.inputs = sup.input_reader()  # the frame ids may have changed
-        if any(name in changes for name in _STABILIZER_PARAMS):
-            try:
-                node.arbiter.set_stabilizer(sup.new_stabilizer())
-            except SelfStabError as exc:
-                node.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
     node.publish_config('parameters')
-

@@ -14,7 +14,7 @@ message package.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -227,6 +227,40 @@ class Supervision:
         else:
             value = self.commands['stop']
         return tuple(float(v) for v in value) if isinstance(value, np.ndarray) else int(value)
+
+
+#: parameters whose change rebuilds the stabilizer / the arbiter's configuration
+STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges',
+                     'block_after', 'target_tolerance', *supervisor_params.PLAN_PARAMS)
+ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
+                  'stamp_jump')
+
+
+def apply_changes(supervision: Supervision | None, arbiter: Arbiter, p: SupervisorParams,
+                  changes: Mapping[str, Any], *, learn: bool = True) -> None:
+    """Apply accepted runtime parameter changes (``p`` holds them) to a running arbiter.
+
+    What the node does after a parameter change and the what-if at a recorded one:
+    ``enabled``, ``learning`` (``learn``: whether learning may start; the node learns only
+    into a model of its own), the arbiter's timeouts and stamp limits, the stabilizer's
+    parameters (a new stabilizer, once the running recovery ends).
+
+    Raises:
+        SelfStabError: the new stabilizer parameters do not fit the model.
+
+    """
+    if 'enabled' in changes:
+        arbiter.set_enabled(p.enabled)
+    if 'learning' in changes:
+        arbiter.set_learning(p.learning and learn)
+    if any(name in changes for name in ARBITER_PARAMS):
+        arbiter.set_config(arbiter_config(
+            p, supervision.stop_action if supervision else None,
+            supervision.hold_action if supervision else None))
+    if supervision is not None:
+        supervision.params = p
+        if any(name in changes for name in STABILIZER_PARAMS):
+            arbiter.set_stabilizer(supervision.new_stabilizer())
 
 
 def build(p: SupervisorParams, model: SafetyModel, lookup: Lookup) -> Supervision:
