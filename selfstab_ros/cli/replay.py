@@ -2,28 +2,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
-from selfstab_ros.core import SelfStabError, StabilizerConfig
+from selfstab_ros.core import SelfStabError
 from selfstab_ros.recording.bag import Log, open_log
 from selfstab_ros.recording.errors import CorruptRecordingError, RecordingError
 from selfstab_ros.ros import replay as tool
-
-
-def _order_window(text: str) -> float:
-    """``--order-window``: the what-if's own rule, checked before the file is read (exit 2)."""
-    from selfstab_ros.offline.whatif import check_order_window
-    try:
-        value = float(text)
-        check_order_window(value)
-    except SelfStabError as exc:  # before ValueError: ConfigError is one too
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number of seconds: {text!r}') from None
-    return value
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -54,31 +39,9 @@ def _parser() -> argparse.ArgumentParser:
                    help='also wait for reliable subscribers to acknowledge every N messages '
                    '(bounds memory for a stalled subscriber; 0 off)')
     p.epilog = 'ROS arguments (remapping, node name) follow --ros-args, as for ros2 run.'
-    w = p.add_argument_group('what-if (offline, no ROS)')
-    w.add_argument('--what-if', metavar='MODEL', nargs='?', const='',
-                   help='SafetyModel .npz to run over the states (none: --params-file model_path)')
-    w.add_argument('--params-file', help="the supervisor node's --params-file: decide as it did")
-    w.add_argument('--node-name', default='supervisor', help='node name in the parameter file')
-    w.add_argument('--state-topic', default='state')
-    w.add_argument('--nominal-topic', default='nominal_cmd')
-    w.add_argument('--cmd-topic', default='cmd')
-    w.add_argument('--events-topic', default='supervisor_events')
-    w.add_argument('--episodes-topic', default='episodes')
-    w.add_argument('--state-fields', default='',
-                   help='comma-separated dotted fields making the state (default by type)')
-    w.add_argument('--strategy', default='greedy', help='greedy, field or lookahead')
-    w.add_argument('--nudge-period', type=int, default=1)
-    w.add_argument('--exit-hysteresis', type=int, default=1)
-    w.add_argument('--max-nudges', type=int, default=0)
-    w.add_argument('--stop-command', type=float, default=-1.0,
-                   help="the supervisor's stop command value (grid -1, lander 0)")
-    w.add_argument('--order-window', type=_order_window, default=0.01, metavar='S',
-                   help='inputs logged less than S seconds before or after a recorded cmd may '
-                   'have reached the node in another order: those orders are tried (default '
-                   '0.01; wider for a node that lagged its recorder)')
-    w.add_argument('--png', help='write the timeline PNG here (default FILE.whatif.png)')
-    w.add_argument('--no-png', action='store_true', help='do not write the PNG')
-    w.add_argument('--json', action='store_true', help='print the report as JSON')
+    p.add_argument('--what-if', metavar='MODEL', nargs='?', const='',
+                   help='no republishing: the offline what-if, exactly selfstab whatif LOG '
+                   '[--model MODEL] with the options that follow (see selfstab whatif --help)')
     return p
 
 
@@ -89,14 +52,26 @@ def _damage_gate(log: Log, allow: bool) -> bool:
     return allow or not log.report.damaged
 
 
+def what_if_arguments(raw: list[str]) -> list[str]:
+    """Return ``selfstab whatif``'s arguments for ``selfstab replay ... --what-if [MODEL] ...``."""
+    at = raw.index('--what-if')
+    rest = raw[:at] + raw[at + 1:]
+    if at + 1 < len(raw) and not raw[at + 1].startswith('-'):
+        rest = raw[:at] + raw[at + 2:] + ['--model', raw[at + 1]]
+    return rest
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``selfstab replay``; return the exit code.
 
     0 ok; 1 an error (a missing file, a bad option); 2 corrupt input: a file that is not MCAP
     or a damaged log (unless ``--allow-damaged``), each problem one line naming the file, the
-    byte offset and the record.
+    byte offset and the record. ``--what-if`` runs ``selfstab whatif`` (its exit codes).
     """
     raw = list(sys.argv[1:] if argv is None else argv)
+    if '--what-if' in raw:
+        from selfstab_ros.cli import whatif
+        return whatif.main(what_if_arguments(raw), prog='selfstab replay --what-if')
     ros_args: list[str] = []
     if '--ros-args' in raw:
         at = raw.index('--ros-args')
@@ -109,8 +84,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0 if _damage_gate(log, a.allow_damaged) else 2
         if not _damage_gate(log, a.allow_damaged):
             return 2
-        if a.what_if is not None:
-            return _what_if(a)
         return _republish(a, log, ros_args)
     except CorruptRecordingError as exc:
         print(f'selfstab replay: error: {exc}', file=sys.stderr)
@@ -118,28 +91,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (RecordingError, SelfStabError) as exc:
         print(f'selfstab replay: {exc}', file=sys.stderr)
         return 1
-
-
-def _what_if(a: argparse.Namespace) -> int:
-    from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
-    cfg = WhatIfConfig(
-        state_topic=a.state_topic, nominal_topic=a.nominal_topic, cmd_topic=a.cmd_topic,
-        events_topic=a.events_topic, episodes_topic=a.episodes_topic,
-        state_fields=tuple(f.strip() for f in a.state_fields.split(',') if f.strip()),
-        stabilizer=StabilizerConfig(strategy=a.strategy, nudge_period=a.nudge_period,
-                                    exit_hysteresis=a.exit_hysteresis,
-                                    max_nudges=a.max_nudges),
-        stop_command=a.stop_command, params_file=a.params_file, node_name=a.node_name,
-        order_window=a.order_window, allow_damaged=a.allow_damaged)
-    png = None if a.no_png else (a.png or str(Path(a.file).with_suffix('.whatif.png')))
-    result = run_what_if(a.file, a.what_if or None, cfg, png=png)
-    if a.json:
-        print(json.dumps(result.to_dict(), indent=1, sort_keys=True))
-    else:
-        print(result.to_text())
-        if png:
-            print(f'timeline: {png}')
-    return 0
 
 
 def _republish(a: argparse.Namespace, log: Log, ros_args: list[str]) -> int:

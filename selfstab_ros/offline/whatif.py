@@ -1,15 +1,26 @@
-"""Offline what-if: the supervisor's own arbiter over a recorded run, without ROS.
+"""Offline what-if: what the supervisor did or would do over a recorded log, and why.
 
-The recorded messages are fed, in log-time order and at their log times, into the very
-:class:`~selfstab_ros.supervisor.arbiter.Arbiter` the node runs, built by
-:func:`selfstab_ros.supervisor.prepare.build` from the node's ``--params-file`` (the same
-``safe_low``/``safe_high``, ``state_cell_size``, ``between_nudges``, ``trigger``, twist limits and
-state fields). Each recorded ``cmd`` is matched with the command the arbiter publishes (for the
-timer trigger, a tick at the recorded ``cmd``'s log time; for the event triggers, the command an
-input produced, or the watchdog's), and every disagreement is listed with its time, both values
-and the arbiter's reason. Without a parameter file, the node's defaults apply (``paired`` when a
-nominal topic was recorded, else ``state`` with the nominal taken as given), with the stabilizer
-settings of :class:`WhatIfConfig`. Decoding uses the schemas stored in the file.
+The log's messages are given, in the order they reached the node (:mod:`selfstab_ros.offline.
+feed`), to the node's own :class:`~selfstab_ros.supervisor.arbiter.Arbiter`, built from what
+the supervisor ran (:mod:`selfstab_ros.offline.setup`: the params files given, else the
+supervisor config recorded in the log, then ``-p`` overrides). Every state is answered by a
+command of the arbiter, with its kind and reason; so the what-if over a log with no supervisor
+in it says what one would have done, and one over a supervised log says why it did what it did.
+
+When the log holds the supervisor's ``cmd``, each recorded command is matched with the next
+one the arbiter published (the same stream: a recorded cmd answers the inputs that arrived
+before it). For the timer trigger each recorded cmd is the tick at its time; for the event
+triggers a recorded cmd the inputs before it do not explain is the watchdog's tick at its time,
+or (a recorder logs a cmd before the input it answered when that input was on another queue)
+the answer to an input arriving within ``order_window`` after it. Without a recorded cmd the
+timer runs at ``rate_hz``.
+
+Where the log cannot tell the order the node took its inputs in (``state`` trigger: a nominal
+that arrived within ``order_window`` before a state; ``timer``: inputs within the window
+before a tick; ``paired`` decides the same in either order), both orders are run, and a recorded
+cmd only the other order reproduces is reported as such, with the arbiter going on from there,
+not as a disagreement. A supervisor config recorded later in the log (a parameter change)
+is applied when it arrives, as the node applied it.
 """
 from __future__ import annotations
 
@@ -17,93 +28,117 @@ import copy
 import json
 import math
 import os
-from collections.abc import Sequence
+import re
+from collections import deque
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from selfstab_ros.core import SafetyModel, SelfStabError, StabilizerConfig
-from selfstab_ros.core.errors import ConfigError
-from selfstab_ros.recording.bag import open_log
-from selfstab_ros.recording.reader import Recording
+from selfstab_ros.core import SafetyModel
+from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.offline.feed import (
+    ArbiterFeed,
+    Arrival,
+    arrivals,
+    genuine_publish_times,
+    log_problems,
+    open_log_checked,
+)
+from selfstab_ros.offline.setup import Setup, Sources, resolve_setup
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
-from selfstab_ros.supervisor.adapters import FieldStateAdapter, stamp_ns
-from selfstab_ros.supervisor.arbiter import Arbiter, Command, Kind
-
-#: The node's ``state_type`` of each recorded message type it can subscribe to.
-STATE_TYPE_OF = {
-    'std_msgs/msg/Float64MultiArray': 'float64_multi_array',
-    'nav_msgs/msg/Odometry': 'odometry',
-    'geometry_msgs/msg/PoseStamped': 'pose_stamped',
-    'geometry_msgs/msg/Pose2D': 'pose2d',
-}
-#: Fields of recorded types the node has no ``state_type`` for (read through field paths).
-DEFAULT_STATE_FIELDS = {
-    'std_msgs/msg/Float32MultiArray': ('data',),
-    'geometry_msgs/msg/Pose': ('position.x', 'position.y'),
-    'geometry_msgs/msg/Point': ('x', 'y', 'z'),
-}
-_BAD_INPUT = (SelfStabError, AttributeError, TypeError, ValueError, OverflowError)
+from selfstab_ros.supervisor.arbiter import Command, Kind
+from selfstab_ros.supervisor.inputs import BAD_INPUT, command_value
 
 
 @dataclass(frozen=True)
 class WhatIfConfig:
-    """Which topics to read and how to run the stabilizer.
+    """What to read and how to decide (see :mod:`selfstab_ros.offline.setup`).
 
     Attributes:
-        state_topic, nominal_topic, cmd_topic, events_topic, episodes_topic: recorded topic
-            names; a relative name matches ``/name`` or a unique ``.../name``.
-        state_fields: dotted field paths that make the state vector; empty: the node's
-            default of the recorded type (the parameter file's ``state_fields`` win).
-        stabilizer: the stabilizer's parameters (without a parameter file).
-        stop_command: the Int32 stop command (without a parameter file; grid -1, lander 0).
-        reset_on_episode: forget the running recovery when an episode ends (the node does
-            not, so a what-if reproducing it does not either).
-        params_file: the node's ``--params-file``: every setting from it, as the node had it.
-        node_name: the node name whose sections of the parameter file apply.
-        order_window: inputs logged less than this many seconds before or after a recorded
-            cmd may have reached the node in another order than the recorder logged them
-            (other processes, other queues): those orders are tried, and the first one
-            reproducing the cmd is kept.
-        allow_damaged: analyse a log the reader reports damaged (else ConfigError).
+        state_topic, nominal_topic, cmd_topic, events_topic, episodes_topic: recorded topics
+            (None: the ones the recorded supervisor config names, else the node's names); a
+            name finds ``/name`` or a unique ``.../name``.
+        params_files: the node's ``--params-file`` files (none: the recorded config).
+        params_file: one more params file, applied before ``params_files``.
+        overrides: ``-p NAME:=VALUE`` items, applied last.
+        node_name: the params files' node section, and the recorded supervisor to use.
+        order_window: seconds after a recorded cmd within which an input it answered may
+            have been logged (a recorder logs topics from several queues).
+        allow_damaged: analyse a damaged log (what is readable) instead of refusing it.
+        by_publish_time: order by publish time (None: when the log's are genuine).
 
     """
 
-    state_topic: str = 'state'
-    nominal_topic: str = 'nominal_cmd'
-    cmd_topic: str = 'cmd'
-    events_topic: str = 'supervisor_events'
-    episodes_topic: str = 'episodes'
-    state_fields: tuple[str, ...] = ()
-    stabilizer: StabilizerConfig = field(default_factory=StabilizerConfig)
-    stop_command: float = -1
-    reset_on_episode: bool = False
+    state_topic: str | None = None
+    nominal_topic: str | None = None
+    cmd_topic: str | None = None
+    events_topic: str | None = None
+    episodes_topic: str | None = None
+    params_files: tuple[str, ...] = ()
     params_file: str | None = None
+    overrides: tuple[str, ...] = ()
     node_name: str = 'supervisor'
     order_window: float = 0.01
     allow_damaged: bool = False
+    by_publish_time: bool | None = None
+
+    def sources(self, model: str | os.PathLike[str] | SafetyModel | None) -> Sources:
+        """The :class:`Sources` these options name."""
+        topics = {role: name for role, name in (
+            ('state', self.state_topic), ('nominal', self.nominal_topic),
+            ('cmd', self.cmd_topic), ('events', self.events_topic),
+            ('episodes', self.episodes_topic)) if name}
+        files = ((self.params_file,) if self.params_file else ()) + tuple(self.params_files)
+        return Sources(files, tuple(self.overrides), self.node_name, model, topics)
 
 
 @dataclass(frozen=True)
 class Disagreement:
-    """One recorded ``cmd`` the arbiter does not reproduce (or one it publishes unrecorded).
+    """A recorded command the arbiter does not reproduce (or one it published unrecorded).
 
-    ``time`` is seconds since the first state; ``recorded``/``what_if`` the command values
-    (None: none); ``reason`` the arbiter's reason for its command.
+    ``time``: seconds since the first state; ``recorded`` / ``what_if``: the command values
+    (None: none); ``kind`` and ``reason``: the arbiter's for its command.
     """
 
     time: float
     recorded: Any
     what_if: Any
+    kind: str
     reason: str
+
+
+@dataclass(frozen=True)
+class ReasonCount:
+    """Steps overridden for one reason: ``kind`` of command, how many, the first time."""
+
+    kind: str
+    reason: str
+    steps: int
+    first: float
+    example: str
+
+
+def check_order_window(seconds: float) -> None:
+    """Raise ConfigError unless ``seconds`` is a finite, non-negative order window."""
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise ConfigError(f'order_window must be finite and >= 0 seconds, got {seconds!r}')
+
+
+_NUMBER = re.compile(r'-?\d+(\.\d+)?(e[-+]?\d+)?')
+
+
+def reason_key(reason: str) -> str:
+    """The reason with its numbers left out, so the same cause counts as one."""
+    return _NUMBER.sub('#', reason)
 
 
 @dataclass
 class WhatIfResult:
-    """Per-state arrays and summary statistics of a what-if run."""
+    """Per-state arrays and the summary of a what-if run (``to_text``, ``to_dict``)."""
 
     path: Path
     steps: int
@@ -113,25 +148,45 @@ class WhatIfResult:
     distance_to_safety: np.ndarray
     safe: np.ndarray
     legitimate: np.ndarray
-    mode: list[str]
+    kind: list[str]  # the kind of the command answering each state (nominal, action, hold,
+    #: stop; '' when none did: the log ended first)
+    reason: list[str]  # its reason
+    mode: list[str]  # the stabilizer's mode (safe, nudge, hold, stop, nominal; '' none)
+    #: the answering command overrides the policy's: it is no nominal passed through, and a
+    #: nominal had come (a stop before the first nominal overrides nothing)
     would_override: np.ndarray
-    recorded_override: np.ndarray  # 1 override, 0 pass-through, -1 unknown (no cmd/nominal)
-    command_agrees: np.ndarray  # 1 agrees, 0 differs, -1 unknown
     recoveries: dict[str, Any]
     recorded_events: dict[str, Any]
-    invalid_states: int = 0
-    warnings: list[str] = field(default_factory=list)
+    parameters_from: str = ''
+    model_from: str = ''
+    trigger: str = ''
+    topics: dict[str, str] = field(default_factory=dict)
+    order: str = 'log time'
+    rejected_states: int = 0
     recorded_cmds: int = 0
-    matched_cmds: int = 0
+    reproduced_cmds: int = 0
     disagreements: list[Disagreement] = field(default_factory=list)
-    reordered_cmds: int = 0  # cmds reproduced only with inputs in another order than logged
-    #: the seconds around a cmd within which other orders were tried (the config's)
+    #: reproduced by the answer to an input logged after the cmd, within the order window
+    reordered_cmds: int = 0
+    #: reproduced only with inputs within the order window taken in the other order (the
+    #: log cannot tell which order the node took them in)
+    other_order_cmds: int = 0
     order_window: float = WhatIfConfig.order_window
-    learned_model: SafetyModel | None = None  # with learning on: the model as learned here
+    warnings: list[str] = field(default_factory=list)
+    learned_model: SafetyModel | None = None
     learned: int = 0
+    state_names: tuple[str, ...] = ()
+    #: every command the arbiter published: (seconds since the first state, kind, the value
+    #: published, reason)
+    published: list[tuple[float, str, Any, str]] = field(default_factory=list)
+
+    @property
+    def matched_cmds(self) -> int:
+        """Recorded commands reproduced (the headline's K)."""
+        return self.reproduced_cmds
 
     def interventions(self) -> list[tuple[float, float, int]]:
-        """Return ``(start s, end s, steps)`` of each run of consecutive would-override steps."""
+        """Return ``(start s, end s, steps)`` of each run of consecutive overridden steps."""
         out = []
         k, n = 0, len(self.would_override)
         while k < n:
@@ -145,81 +200,97 @@ class WhatIfResult:
                 k += 1
         return out
 
-    def comparison(self) -> dict[str, Any]:
-        """Compare would-override against the recorded supervisor, step by step."""
-        known = self.recorded_override >= 0
-        w = self.would_override.astype(bool) & known
-        r = (self.recorded_override == 1) & known
-        agree = self.command_agrees[self.command_agrees >= 0]
-        return {
-            'steps_with_recorded_commands': int(known.sum()),
-            'both_override': int((w & r).sum()),
-            'only_what_if': int((w & ~r).sum()),
-            'only_recorded': int((~w & r & known).sum()),
-            'neither': int((~w & ~r & known).sum()),
-            'override_agreement': float(((w == r) & known).sum() / known.sum())
-            if known.any() else None,
-            'command_agreement': float(agree.mean()) if len(agree) else None,
-            'recorded_cmds': self.recorded_cmds,
-            'cmd_stream_agreement': self.matched_cmds / self.recorded_cmds
-            if self.recorded_cmds else None,
-            'disagreements': len(self.disagreements),
-            'reordered_cmds': self.reordered_cmds,
-            'order_window_s': self.order_window,
-        }
+    def reasons(self) -> list[ReasonCount]:
+        """The overridden steps by kind and reason (numbers left out), most first."""
+        return self._counts(np.flatnonzero(self.would_override))
+
+    def other_answers(self) -> list[ReasonCount]:
+        """The steps answered neither by an override nor by the nominal, by kind and reason.
+
+        A stop before the first nominal (nothing to override), or no answer (the log ends).
+        """
+        return self._counts([k for k in range(self.steps) if not self.would_override[k]
+                             and self.kind[k] != Kind.NOMINAL.value])
+
+    def _counts(self, steps: Any) -> list[ReasonCount]:
+        found: dict[tuple[str, str], list[Any]] = {}
+        for k in steps:
+            key = (self.kind[k], reason_key(self.reason[k]))
+            entry = found.setdefault(key, [0, float(self.time[k]), self.reason[k]])
+            entry[0] += 1
+        return sorted((ReasonCount(kind, reason, n, first, example)
+                       for (kind, reason), (n, first, example) in found.items()),
+                      key=lambda r: (-r.steps, r.first))
 
     def to_dict(self) -> dict[str, Any]:
-        """Return the summary (no per-step arrays) as JSON-serialisable values."""
+        """Return the summary and every overridden step as JSON-serialisable values."""
+        overridden = np.flatnonzero(self.would_override)
         return {
             'file': str(self.path), 'states': self.steps, 'duration_s': self.duration,
-            'invalid_states': self.invalid_states,
-            'would_override_steps': int(self.would_override.sum()),
-            'interventions': len(self.interventions()), 'recoveries': self.recoveries,
-            'recorded_events': self.recorded_events, 'comparison': self.comparison(),
+            'parameters_from': self.parameters_from, 'model': self.model_from,
+            'trigger': self.trigger, 'topics': self.topics, 'order': self.order,
+            'recorded_commands': self.recorded_cmds,
+            'recorded_commands_reproduced': self.reproduced_cmds,
+            'reproduced_with_an_input_logged_after_the_cmd': self.reordered_cmds,
+            'reproduced_in_the_other_order': self.other_order_cmds,
+            'order_window_s': self.order_window,
+            'overridden_steps': len(overridden), 'interventions': len(self.interventions()),
+            'rejected_states': self.rejected_states,
+            'reasons': [r.__dict__ for r in self.reasons()],
+            'other_answers': [r.__dict__ for r in self.other_answers()],
+            'recoveries': self.recoveries, 'recorded_events': self.recorded_events,
+            'disagreements': [d.__dict__ for d in self.disagreements],
+            'overridden': [{'time': float(self.time[k]), 'kind': self.kind[k],
+                            'reason': self.reason[k]} for k in overridden],
             'warnings': self.warnings,
-            'disagreement_list': [
-                {'time': d.time, 'recorded': d.recorded, 'what_if': d.what_if,
-                 'reason': d.reason} for d in self.disagreements[:1000]],
         }
 
     def to_text(self) -> str:
-        """Return a human-readable report."""
-        d = self.to_dict()
-        rec, cmp_, ev = d['recoveries'], d['comparison'], d['recorded_events']
-        lines = [
-            f'what-if over {self.path}: {self.steps} states, {self.duration:.2f} s',
-            f'  would intervene on {d["would_override_steps"]} steps in '
-            f'{d["interventions"]} interventions'
-            + (f'; {self.invalid_states} invalid states (stop)' if self.invalid_states else ''),
-            f'  recoveries: {rec["started"]} started, {rec["ended"]} ended, {rec["aborted"]} '
-            f'aborted; recovery time mean {_fmt(rec["mean_time"])} max {_fmt(rec["max_time"])} '
-            f'steps; extent mean {_fmt(rec["mean_extent"])}; nudges {rec["nudges"]}',
-        ]
-        for start, end, steps in self.interventions()[:10]:
-            lines.append(f'    t={start:.3f}..{end:.3f} s ({steps} steps)')
-        if len(self.interventions()) > 10:
-            lines.append(f'    ... {len(self.interventions()) - 10} more')
-        lines.append(
-            f'  recorded supervisor: {cmp_["steps_with_recorded_commands"]} steps with cmd and '
-            f'nominal; overrides both {cmp_["both_override"]}, only what-if '
-            f'{cmp_["only_what_if"]}, only recorded {cmp_["only_recorded"]}; override '
-            f'agreement {_pct(cmp_["override_agreement"])}, command agreement '
-            f'{_pct(cmp_["command_agreement"])}')
+        """Return the report: the headline, each reason's count and first time, the rest."""
+        lines = [f'what-if over {self.path}: {self.steps} states, {self.duration:.2f} s '
+                 f'(trigger {self.trigger}, inputs in {self.order} order)',
+                 f'  parameters: {self.parameters_from}', f'  model: {self.model_from}']
         if self.recorded_cmds:
-            lines.append(f'  recorded cmd stream: {self.matched_cmds} of {self.recorded_cmds} '
-                         f'reproduced ({_pct(cmp_["cmd_stream_agreement"])}); '
-                         f'{len(self.disagreements)} disagreements; {self.reordered_cmds} '
-                         'matched with inputs taken in another order than logged (within '
-                         f'{1e3 * self.order_window:g} ms)')
-            for x in self.disagreements[:20]:
-                lines.append(f'    t={x.time:.3f} s: recorded {x.recorded!r}, what-if '
-                             f'{x.what_if!r} ({x.reason})')
+            lines.append(f'  recorded commands reproduced: {self.reproduced_cmds} of '
+                         f'{self.recorded_cmds}')
+            window = f'{1e3 * self.order_window:g} ms'
+            if self.reordered_cmds:
+                lines.append(f'    {self.reordered_cmds} of them answer an input logged after '
+                             f'the cmd (within the order window, {window})')
+            if self.other_order_cmds:
+                lines.append(f'    {self.other_order_cmds} of them with inputs that arrived '
+                             f'within {window} of the decision taken in the other order: the '
+                             'log cannot tell which order the node took them in')
+            for d in self.disagreements[:20]:
+                lines.append(f'    t={d.time:.3f} s: recorded {d.recorded!r}, what-if '
+                             f'{d.what_if!r} ({d.kind}: {d.reason})')
             if len(self.disagreements) > 20:
-                lines.append(f'    ... {len(self.disagreements) - 20} more (--json lists them)')
+                lines.append(f'    ... {len(self.disagreements) - 20} more (--json lists all)')
+        else:
+            lines.append('  recorded commands: none in the log (nothing to reproduce)')
+        overridden = int(self.would_override.sum())
+        lines.append(f'  overridden steps: {overridden} of {self.steps} in '
+                     f'{len(self.interventions())} interventions')
+        for r in self.reasons():
+            lines.append(f'    {r.kind} ({r.example}): {r.steps} step'
+                         f'{"s" if r.steps != 1 else ""}, first at t={r.first:.3f} s')
+        for r in self.other_answers():
+            lines.append(f'  no override, {r.kind} ({r.example}): {r.steps} step'
+                         f'{"s" if r.steps != 1 else ""}, first at t={r.first:.3f} s')
+        if self.rejected_states:
+            lines.append(f'  rejected states: {self.rejected_states}')
+        rec = self.recoveries
+        lines.append(f'  recoveries: {rec["started"]} started, {rec["ended"]} ended, '
+                     f'{rec["aborted"]} aborted; recovery time mean {_fmt(rec["mean_time"])} '
+                     f'max {_fmt(rec["max_time"])} steps; extent mean '
+                     f'{_fmt(rec["mean_extent"])}; nudges {rec["nudges"]}')
+        ev = self.recorded_events
         if ev['messages']:
-            lines.append(f'  recorded events: {ev["kinds"]}; recorded recovery time mean '
-                         f'{_fmt(ev["mean_time"])} steps')
-        lines += [f'  warning: {x}' for x in self.warnings]
+            lines.append(f'  recorded supervisor events: {ev["kinds"]}; recorded recovery '
+                         f'time mean {_fmt(ev["mean_time"])} steps')
+        if self.learned_model is not None:
+            lines.append(f'  learned: {self.learned} transitions')
+        lines += [f'  warning: {w}' for w in self.warnings]
         return '\n'.join(lines)
 
 
@@ -227,454 +298,411 @@ def _fmt(x: float | None) -> str:
     return '-' if x is None else f'{x:.2f}'
 
 
-def _pct(x: float | None) -> str:
-    return '-' if x is None else f'{100 * x:.1f}%'
-
-
-def _open_log(path: str | os.PathLike[str]) -> Any:
-    """Open the log: one MCAP, a split set or a rosbag2 bag folder, with its damage report."""
-    return open_log(path)
-
-
-def _match_topic(rec: Recording, name: str) -> str | None:
-    topics = rec.topics
-    if name in topics:
-        return name
-    if f'/{name}' in topics:
-        return f'/{name}'
-    if not name.startswith('/'):
-        found = [t for t in topics if t.endswith(f'/{name}')]
-        if len(found) == 1:
-            return found[0]
-    return None
-
-
-def _field(msg: Any, path: str) -> Any:
-    value = msg
-    for part in path.split('.'):
-        value = getattr(value, part)
-    return value
-
-
-def state_vector(msg: Any, fields: Sequence[str]) -> list[float]:
-    """Return the state vector of a decoded message from dotted field paths."""
-    out: list[float] = []
-    for path in fields:
-        v = _field(msg, path)
-        if isinstance(v, (list, tuple, np.ndarray)):
-            out.extend(float(x) for x in v)
-        else:
-            out.append(float(v))
-    return out
-
-
-def command_value(msg: Any) -> Any:
-    """Return a comparable value of a command message (Int32 data, Twist components, ...)."""
-    if hasattr(msg, 'data'):
-        return msg.data
-    twist = getattr(msg, 'twist', msg)
-    if hasattr(twist, 'linear') and hasattr(twist, 'angular'):
-        lin, ang = twist.linear, twist.angular
-        return (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z)
-    return repr(msg)
-
-
-def _summary(values: list[float]) -> float | None:
+def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _supervision(rec: Recording, state_topic: str, model: Any, cfg: WhatIfConfig,
-                 has_nominal: bool) -> tuple[prepare.Supervision, Any]:
-    """Build what the node had: from the parameter file, or the node's defaults."""
-    recorded_type = rec.topics[state_topic].type
-    safety = model
-    if isinstance(model, (str, os.PathLike)):
-        safety = SafetyModel.load(model)
-    if cfg.params_file:
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(float(x) == float(y) for x, y in zip(a, b))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return float(a) == float(b)
+    return bool(a == b)
+
+
+class Window(NamedTuple):
+    """Inputs given within the order window before a decision the node may have taken first.
+
+    ``before``: a copy of the arbiter and its feed from before the first of them; ``inputs``
+    in the order given; ``decision``: the state deciding (``state`` trigger; None: the
+    ``timer`` trigger's tick at the cmd) and ``rows``, the states it answered.
+    """
+
+    before: ArbiterFeed
+    inputs: list[Arrival]
+    decision: Arrival | None
+    rows: list[int]  # the rows the decision answered (the state's)
+
+
+class WhatIf:
+    """One what-if run over one log: the arbiter fed, the answers and the matching kept."""
+
+    def __init__(self, setup: Setup, window_ns: int) -> None:
+        """Build the arbiter of ``setup``; ``window_ns`` is the order window."""
+        self.setup = setup
+        sup = setup.supervision
+        self.arbiter = sup.new_arbiter(active=True)
+        self.feed = ArbiterFeed(self.arbiter, sup.input_reader())
+        self.window = window_ns
+        self.has = set(setup.topics)
+        self.trigger = sup.params.trigger
+        self.values = dict(setup.values)
+        self.changes = deque(setup.changes)
+        self.t0: int | None = None
+        #: one row per state: time, vector (None: unreadable), the answering command's kind,
+        #: reason and the stabilizer's mode, whether the arbiter rejected the state, whether
+        #: the command overrides the policy's
+        self.rows: list[list[Any]] = []
+        self.waiting: list[int] = []  # states whose answering command is still to come
+        self.produced: deque[tuple[int, Command]] = deque()  # published, not yet matched
+        #: every command the arbiter published: (time ns, kind, value, reason)
+        self.published: list[tuple[int, str, Any, str]] = []
+        self.recorded = self.reproduced = self.reordered = self.other_order = 0
+        self.open: Window | None = None  # the order window around the coming decision
+        self.disagreements: list[Disagreement] = []
+        self.recovery_times: list[float] = []
+        self.extents: list[float] = []
+        self.kinds: dict[str, int] = {}
+        self.recorded_times: list[float] = []
+        self.events_seen = 0
+
+    def _seconds(self, t: int) -> float:
+        return (t - (self.t0 if self.t0 is not None else t)) / 1e9
+
+    def _tally(self, command: Command, sign: int) -> None:
+        """Count (``sign`` 1) or take back (-1) a command's recovery events."""
+        for ev in command.events:
+            for kind, value, values in (('ended', ev.steps, self.recovery_times),
+                                        ('started', ev.extent, self.extents)):
+                if ev.kind == kind and value is not None:
+                    if sign > 0:
+                        values.append(value)
+                    elif value in values:
+                        values.remove(value)
+
+    def _answer(self, rows: list[int], command: Command) -> None:
+        mode = command.decision.mode.value if command.decision is not None else ''
+        # a command overrides the policy's unless it passes it through or there is none yet
+        overrides = command.kind is not Kind.NOMINAL and command.stop_kind != 'no nominal'
+        for k in rows:
+            row = self.rows[k]
+            row[2], row[3], row[4], row[6] = command.kind.value, command.reason, mode, overrides
+
+    def took(self, t: int, command: Command | None) -> None:
+        """The arbiter published ``command`` at ``t`` (None: nothing)."""
+        if command is None:
+            return
+        self._tally(command, 1)
+        self._answer(self.waiting, command)
+        self.waiting = []
+        value = self.setup.supervision.command_value(command)
+        self.published.append((t, command.kind.value, value, command.reason))
+        if 'cmd' in self.has:
+            self.produced.append((t, command))
+
+    def give(self, a: Arrival, ahead: deque[Arrival] | None = None) -> None:
+        """Give one input arrival (a state, a nominal, a tick) to the arbiter.
+
+        ``ahead``: the arrivals after it, to see whether the log can tell its order.
+        """
+        w = self.open
+        if w is not None and w.decision is not None:
+            self.open = None  # an input between a decision and its cmd: one order only
+        elif w is not None and self.trigger == 'state' and a.role == 'state':
+            self._give(self.feed, a)
+            self.open = w._replace(decision=a, rows=[len(self.rows) - 1])
+            return
+        elif w is not None:
+            w.inputs.append(a)
+        elif ahead is not None and self._opens_window(a, ahead):
+            self.open = Window(self._copy(), [a], None, [])
+        self._give(self.feed, a)
+
+    def _give(self, feed: ArbiterFeed, a: Arrival, *, keep: bool = True) -> Command | None:
+        """Give ``a`` to ``feed``; ``keep``: it is the run's own (rows and commands kept)."""
+        t = a.time
+        command: Command | None = None
+        if a.role == 'state':
+            if 'nominal' not in self.has:  # no policy recorded: its command taken as given
+                given = feed.given_nominal(t)
+                if keep:
+                    self.took(t, given)
+            rejected = feed.arbiter.rejected
+            command, reading = feed.state(t, a.message)
+            if keep:
+                if self.t0 is None:
+                    self.t0 = t
+                self.rows.append([t, reading.state, '', 'no command answered it (the log '
+                                  'ends)', '', feed.arbiter.rejected > rejected, False])
+                self.waiting.append(len(self.rows) - 1)
+        elif a.role == 'nominal':
+            command = feed.nominal(t, a.message)[0]
+        elif a.role == 'tick':
+            command = feed.tick(t)
+        if keep:
+            self.took(t, command)
+        return command
+
+    def _opens_window(self, a: Arrival, ahead: deque[Arrival]) -> bool:
+        """Whether the next decision after input ``a`` may have been taken before it."""
+        if 'cmd' not in self.has or self.window <= 0 or a.role not in ('state', 'nominal'):
+            return False
+        # the decision, and the inputs that may come between (paired: either order decides
+        # the same pair)
+        deciding, between = {'state': ('state', ('nominal',)),
+                             'timer': ('cmd', ('state', 'nominal'))}.get(self.trigger, ('', ()))
+        if not deciding or (self.trigger == 'state' and a.role != 'nominal'):
+            return False
+        for nxt in ahead:
+            if nxt.time > a.time + self.window:
+                return False
+            if nxt.role == deciding:
+                return True
+            if nxt.role not in between and nxt.role in ('state', 'nominal', 'cmd'):
+                return False
+        return False
+
+    def _copy(self) -> ArbiterFeed:
+        """An independent copy of the arbiter and its feed (the model shared unless learning)."""
+        memo: dict[int, Any] = {}
+        stab = self.arbiter.stabilizer
+        if stab is not None and not self.arbiter.learning:
+            memo[id(stab.model)] = stab.model
+            targets = getattr(stab, '_targets', None)
+            if targets is not None:
+                memo[id(targets)] = targets
+        return copy.deepcopy(self.feed, memo)
+
+    def _other_orders(self, w: Window, t: int, recorded: Any, mine: Command) -> bool:
+        """Try the decision before the window's last inputs; adopt an order reproducing the cmd.
+
+        The fewest inputs moved first: the decision before the last one, the last two, ... all
+        of them. Returns whether one reproduced ``recorded``.
+        """
+        sup = self.setup.supervision
+        n = len(w.inputs)
+        for cut in range(n - 1, -1, -1):
+            other = copy.deepcopy(w.before, {id(sup.model): sup.model}) if cut else w.before
+            for b in w.inputs[:cut]:
+                self._give(other, b, keep=False)
+            answer = (self._give(other, w.decision, keep=False) if w.decision is not None
+                      else other.tick(t))
+            if answer is None or not _same(sup.command_value(answer), recorded):
+                continue
+            for b in w.inputs[cut:]:
+                self._give(other, b, keep=False)
+            # the window's states given after the decision wait for the next one
+            late = sum(1 for b in w.inputs[cut:] if b.role == 'state')
+            self._adopt(other, mine, answer, w.rows[:len(w.rows) - late],
+                        w.rows[len(w.rows) - late:])
+            return True
+        return False
+
+    def _adopt(self, feed: ArbiterFeed, mine: Command, answer: Command, rows: list[int],
+               later: list[int]) -> None:
+        """Go on with the arbiter that took the inputs in the other order."""
+        self.feed, self.arbiter = feed, feed.arbiter
+        self._tally(mine, -1)
+        self._tally(answer, 1)
+        self._answer(rows, answer)
+        t = self.published[-1][0]  # the decision's command was the last published
+        self.published[-1] = (t, answer.kind.value, self.setup.supervision.command_value(answer),
+                              answer.reason)
+        for k in later:  # given after the decision in that order: not answered yet
+            self.rows[k][2:5] = ['', 'no command answered it (the log ends)', '']
+            self.rows[k][6] = False
+        self.waiting = [*later, *self.waiting]
+        self.other_order += 1
+
+    def settle(self, a: Arrival, ahead: deque[Arrival]) -> None:
+        """Match a recorded cmd with the arbiter's command (see the module docstring)."""
+        self.recorded += 1
+        t = a.time
+        w, self.open = self.open, None
         try:
-            p, flat = supervisor_params.load_params_file(cfg.params_file, cfg.node_name)
-        except SelfStabError as exc:
-            raise ConfigError(str(exc)) from None
-        if cfg.state_fields:
-            p = p.replace({'state_fields': list(cfg.state_fields)})
-        if safety is None:
-            safety = SafetyModel.load(prepare.resolve_model_path(p.model_path))
-    else:
-        if safety is None:
-            raise ConfigError('give a model or a parameter file with model_path')
-        flat = {'commands.stop': int(cfg.stop_command), 'commands.hold': int(cfg.stop_command)}
-        sc = cfg.stabilizer
-        p = supervisor_params.params_from_values({
-            'trigger': 'paired' if has_nominal else 'state',
-            'strategy': sc.strategy, 'nudge_period': sc.nudge_period,
-            'exit_hysteresis': sc.exit_hysteresis, 'max_nudges': sc.max_nudges,
-            'block_after': sc.block_after, 'target_tolerance': sc.target_tolerance,
-            'state_type': STATE_TYPE_OF.get(recorded_type, 'float64_multi_array'),
-            'state_fields': list(cfg.state_fields), 'state_timeout': 3600.0,
-            'nominal_timeout': 3600.0, 'max_stamp_ahead': 3600.0, 'stamp_jump': 3600.0})
-    own_type = STATE_TYPE_OF.get(recorded_type)
-    custom = None
-    if own_type is None:
-        fields = cfg.state_fields or DEFAULT_STATE_FIELDS.get(recorded_type, ())
-        if not fields:
-            raise ConfigError(f'no default state fields for {recorded_type}; set '
-                                     '--state-fields (dotted paths, e.g. pose.position.x)')
-        custom = FieldStateAdapter(fields)
-        p = p.replace({'state_type': 'float64_multi_array', 'state_fields': []})
-    elif cfg.params_file and own_type != p.state_type:
-        raise ConfigError(f'{state_topic} holds {recorded_type}, but the parameter file '
-                                 f'says state_type {p.state_type!r}')
-    try:
-        sup = prepare.build(p, safety, lambda name, default, _: flat.get(name, default))
-    except SelfStabError as exc:
-        raise ConfigError(f'the parameters do not fit the model: {exc}') from None
-    if custom is not None:
-        if custom.dim != sup.model.dim:
-            raise ConfigError(
-                f'{state_topic} gives {custom.dim} values with fields {list(custom.fields)}; '
-                f'the model expects {sup.model.dim} ({", ".join(sup.model.state_names)})')
-        sup.state_adapter = custom
-    return sup, recorded_type
+            recorded = command_value(a.message, self.setup.supervision.params.cmd_type)
+        except BAD_INPUT as exc:
+            self.disagreements.append(Disagreement(self._seconds(t), None, None, '',
+                                                   f'unreadable recorded cmd: {exc}'))
+            return
+        sup = self.setup.supervision
+        if not self.produced:
+            if w is not None and w.decision is None:
+                w = w._replace(rows=list(self.waiting))  # the timer's tick answers these
+            self.took(t, self.feed.tick(t))
+        elif w is not None and w.decision is None:
+            w = None  # the timer trigger's window closes at its tick only
+        reordered = False
+        while not self.produced and ahead and ahead[0].role in ('state', 'nominal') \
+                and ahead[0].time <= t + self.window:
+            self.give(ahead.popleft())
+            reordered = True
+        if not self.produced:
+            self.disagreements.append(Disagreement(self._seconds(t), recorded, None, '',
+                                                   'the arbiter published nothing here'))
+            return
+        _, mine = self.produced.popleft()
+        value = sup.command_value(mine)
+        if _same(value, recorded):
+            self.reproduced += 1
+            self.reordered += reordered
+        elif w is not None and not self.produced and self._other_orders(w, t, recorded, mine):
+            self.reproduced += 1
+        else:
+            self.disagreements.append(Disagreement(self._seconds(t), recorded, value,
+                                                   mine.kind.value, mine.reason))
 
+    def apply_config(self, t: int) -> None:
+        """Apply the recorded parameter changes published before ``t``."""
+        while self.changes and self.changes[0][0] <= t:
+            _, config = self.changes.popleft()
+            new = dict(config.parameters)
+            changed = {k: v for k, v in new.items() if self.values.get(k) != v
+                       and k in supervisor_params.SPECS}
+            self.values = new
+            if not changed:
+                continue
+            self.open = None
+            sup = self.setup.supervision
+            try:
+                params = sup.params.replace(changed)
+                prepare.apply_changes(sup, self.arbiter, params, changed)
+            except SelfStabError as exc:
+                self.setup.warnings.append(f'a recorded parameter change at '
+                                           f't={self._seconds(t):.3f} s was not applied: {exc}')
+                continue
+            self.feed.inputs = sup.input_reader()
+            self.trigger = sup.params.trigger
 
-def check_order_window(seconds: float) -> None:
-    """Raise ConfigError unless ``seconds`` is a finite, non-negative order window."""
-    if not (math.isfinite(seconds) and seconds >= 0):
-        raise ConfigError(f'order_window must be finite and >= 0 seconds, got {seconds!r}')
+    def event(self, a: Arrival) -> None:
+        """A recorded supervisor event: counted for the report."""
+        self.events_seen += 1
+        try:
+            body = json.loads(a.message.data)
+        except (ValueError, AttributeError, TypeError):
+            return
+        kind = str(body.get('kind', '?')) if isinstance(body, dict) else '?'
+        self.kinds[kind] = self.kinds.get(kind, 0) + 1
+        if kind == 'ended' and isinstance(body.get('steps'), (int, float)):
+            self.recorded_times.append(float(body['steps']))
+
+    def run(self, stream: Iterator[Arrival]) -> None:
+        """Give every arrival, with the order window ahead of each read."""
+        ahead: deque[Arrival] = deque()
+        exhausted = False
+        look = 'cmd' in self.has and self.window > 0
+        while True:
+            if not ahead:
+                nxt = next(stream, None)
+                if nxt is None:
+                    break
+                ahead.append(nxt)
+            a = ahead.popleft()
+            if look:
+                while not exhausted and (not ahead or ahead[-1].time <= a.time + self.window):
+                    nxt = next(stream, None)
+                    if nxt is None:
+                        exhausted = True
+                    else:
+                        ahead.append(nxt)
+            if self.changes:
+                self.apply_config(a.time)
+            if a.role == 'cmd':
+                self.settle(a, ahead)
+            elif a.role == 'events':
+                self.event(a)
+            elif a.role in ('state', 'nominal', 'tick'):
+                self.give(a, ahead)
+        end = self.rows[-1][0] if self.rows else 0
+        sup = self.setup.supervision
+        for t, mine in self.produced:
+            self.disagreements.append(Disagreement(
+                self._seconds(t if t else end), None, sup.command_value(mine), mine.kind.value,
+                f'not recorded: {mine.reason}'))
+
+    def result(self, path: Path, order: str, warnings: list[str],
+               order_window: float) -> WhatIfResult:
+        """Return the result of the run."""
+        model = self.setup.supervision.model
+        n, dim = len(self.rows), model.dim
+        times = np.array([r[0] for r in self.rows], dtype=np.int64)
+        first = int(times[0]) if n else 0
+        states = np.full((n, dim), np.nan)
+        d_z = np.full(n, np.nan)
+        safe = np.zeros(n, bool)
+        legit = np.zeros(n, bool)
+        for k, row in enumerate(self.rows):
+            vec = row[1]
+            if vec is not None:
+                states[k] = vec
+                d_z[k] = model.distance_to_safety(vec)
+                safe[k] = model.is_safe(vec)
+                legit[k] = model.is_legitimate(vec)
+        kinds = [r[2] for r in self.rows]
+        arb = self.arbiter
+        return WhatIfResult(
+            path=path, steps=n, duration=(int(times[-1]) - first) / 1e9 if n else 0.0,
+            time=(times - first) / 1e9, states=states, distance_to_safety=d_z, safe=safe,
+            legitimate=legit, kind=kinds, reason=[r[3] for r in self.rows],
+            mode=[r[4] for r in self.rows],
+            would_override=np.array([r[6] for r in self.rows], bool),
+            recoveries={'started': arb.recoveries['started'], 'ended': arb.recoveries['ended'],
+                        'aborted': arb.recoveries['aborted'], 'nudges': arb.nudges,
+                        'mean_time': _mean(self.recovery_times),
+                        'max_time': max(self.recovery_times) if self.recovery_times else None,
+                        'mean_extent': _mean(self.extents)},
+            recorded_events={'messages': self.events_seen, 'kinds': self.kinds,
+                             'mean_time': _mean(self.recorded_times)},
+            parameters_from=self.setup.parameters_from, model_from=self.setup.model_from,
+            trigger=self.trigger, topics=dict(self.setup.topics), order=order,
+            rejected_states=sum(1 for r in self.rows if r[5]),
+            recorded_cmds=self.recorded, reproduced_cmds=self.reproduced,
+            disagreements=self.disagreements, reordered_cmds=self.reordered,
+            other_order_cmds=self.other_order,
+            order_window=order_window, warnings=warnings,
+            learned_model=(arb.stabilizer.model if arb.learning and arb.stabilizer is not None
+                           else None), learned=arb.learned,
+            state_names=tuple(model.state_names),
+            published=[((t - first) / 1e9, k, v, r) for t, k, v, r in self.published])
 
 
 def run_what_if(path: str | os.PathLike[str],
-                model: str | os.PathLike[str] | SafetyModel | None,
+                model: str | os.PathLike[str] | SafetyModel | None = None,
                 config: WhatIfConfig | None = None, *,
                 png: str | os.PathLike[str] | None = None) -> WhatIfResult:
-    """Run the what-if analysis over a recording; optionally write the PNG timeline.
+    """Run the what-if over a log; optionally write the PNG timeline.
 
-    ``model`` may be None with a parameter file naming ``model_path``.
+    ``model`` None: the parameters' ``model_path`` (e.g. the one the recorded supervisor
+    loaded).
 
     Raises:
-        RecordingError: the file cannot be read (not MCAP: CorruptRecordingError).
-        ModelFormatError: the model file is bad.
-        ConfigError: the state topic is missing or cannot be decoded, its fields do
-            not match the model's dimension, or the parameter file does not fit, or
-            ``order_window`` is negative or not finite.
+        RecordingError: the log cannot be read; DamagedLogError: it is damaged and
+            ``allow_damaged`` is off.
+        ModelFormatError: a bad model file.
+        ConfigError: no state topic, bad parameters or overrides, parameters that do not fit
+            the model, a bad ``order_window``.
 
     """
     cfg = config or WhatIfConfig()
     check_order_window(cfg.order_window)
-    rec = _open_log(path)
-    if getattr(rec.report, 'damaged', False) and not cfg.allow_damaged:
-        raise ConfigError(f'{path} is damaged ({"; ".join(rec.report.warnings[:3])}); '
-                                 'allow_damaged (--allow-damaged) analyses what is readable')
-    warnings = rec.report.warnings
-    state_topic = _match_topic(rec, cfg.state_topic)
-    if state_topic is None:
-        raise ConfigError(
-            f'state topic {cfg.state_topic!r} is not in {rec.path} (recorded: '
-            f'{", ".join(sorted(rec.topics)) or "none"}); set --state-topic')
-    decode_state = rec.decoder(state_topic)
-    if decode_state is None:
-        raise ConfigError(f'state topic {state_topic} cannot be decoded: '
-                                 + '; '.join(warnings[-1:]))
-    others: dict[str, tuple[str, Any]] = {}
-    for role, name in (('nominal', cfg.nominal_topic), ('cmd', cfg.cmd_topic),
-                       ('events', cfg.events_topic), ('episodes', cfg.episodes_topic)):
-        topic = _match_topic(rec, name)
-        if topic is None:
-            rec.report.warn(f'{role} topic {name!r} not recorded; '
-                            + ('no comparison with the recorded supervisor'
-                               if role in ('nominal', 'cmd') else f'{role} ignored'))
-            continue
-        dec = rec.decoder(topic)
-        if dec is not None:
-            others[topic] = (role, dec)
-    roles = {role for role, _ in others.values()}
-    sup, state_type = _supervision(rec, state_topic, model, cfg, 'nominal' in roles)
-    if 'cmd' not in roles and sup.params.trigger == 'timer':
-        rec.report.warn('no cmd recorded to tick at: the timer trigger is run as state')
-        sup.params = sup.params.replace({'trigger': 'state'})
-    arbiter = sup.new_arbiter(active=True)
-    safety = sup.model
-    stamped = sup.params.state_type in ('odometry', 'pose_stamped')
-    nominal_stamped = sup.params.nominal_type == 'twist_stamped'
-    times: list[int] = []
-    states: list[list[float]] = []
-    d_z: list[float] = []
-    safe: list[bool] = []
-    legit: list[bool] = []
-    modes: list[str] = []
-    would: list[bool] = []
-    nominal: list[Any] = []
-    cmd: list[Any] = []
-    what_cmd: list[Any] = []
-    waiting: list[int] = []  # states whose command is still to come
-    produced: list[Command] = []
-    disagreements: list[Disagreement] = []
-    rec_times: list[float] = []
-    extents: list[float] = []
-    kinds: dict[str, int] = {}
-    recorded_times: list[float] = []
-    events_seen = 0
-    invalid = 0
-    recorded_cmds = matched = reordered = 0
-    dim = safety.dim
-    nan_state = [math.nan] * dim
-
-    def took(command: Command | None) -> None:
-        if command is None:
-            return
-        for ev in command.events:
-            if ev.kind == 'ended' and ev.steps is not None:
-                rec_times.append(ev.steps)
-            if ev.kind == 'started' and ev.extent is not None:
-                extents.append(ev.extent)
-        mode = (command.decision.mode.value if command.decision is not None
-                else 'stop' if command.kind is Kind.STOP else 'safe')
-        value = sup.command_value(command)
-        for k in waiting:
-            modes[k] = mode
-            would[k] = command.kind is not Kind.NOMINAL
-            what_cmd[k] = value
-        waiting.clear()
-        if 'cmd' in roles:
-            produced.append(command)
-
-    topics = [state_topic, *others]
-    t0: int | None = None
-    window = int(cfg.order_window * 1e9)
-    pending: list[tuple[int, str, Any, str, int | None]] = []  # inputs not yet given
-
-    def give(target: Arbiter, item: tuple[int, str, Any, str, int | None]) -> Command | None:
-        t, role, value, error, stamp = item
-        if role == 'state':
-            if 'nominal' not in roles:  # no recorded nominal: it is taken as given
-                target.on_nominal(t, None, payload=None)
-            return target.on_state(t, value, error=error, stamp_ns=stamp, clock_ns=t)
-        action, payload = value
-        return target.on_nominal(t, action, error=error, payload=payload, stamp_ns=stamp,
-                                 clock_ns=t)
-
-    def settle(t: int, recorded: Any) -> None:
-        """Match one recorded cmd.
-
-        The inputs logged within the order window of it (the recorder's order across topics
-        is not the node's) may have reached the node after it decided, before it although
-        logged after, or in another order: try the orders (those logged before it, then fewer,
-        then some logged after; each as logged, states first, nominals first) and keep the
-        first that reproduces the cmd.
-        """
-        nonlocal arbiter, matched, reordered
-        # a file's messages are close to, not exactly in, log-time order: sort what is open
-        certain = sorted((x for x in pending if x[0] < t - window), key=lambda x: x[0])
-        ambiguous = sorted((x for x in pending if x[0] >= t - window), key=lambda x: x[0])
-        before = sum(1 for x in ambiguous if x[0] <= t)
-        for item in certain:
-            took(give(arbiter, item))
-        options: list[list[int]] = []
-        counts = [*range(before, -1, -1), *range(before + 1, len(ambiguous) + 1)]
-        for j in counts:
-            natural = list(range(j))
-            for order in (natural,
-                          sorted(natural, key=lambda i: ambiguous[i][1] != 'state'),
-                          sorted(natural, key=lambda i: ambiguous[i][1] == 'state')):
-                if order not in options:
-                    options.append(order)
-        chosen = None
-        for order in options:
-            trial = arbiter if len(options) == 1 else _checkpoint(arbiter)
-            made = [c for c in (give(trial, ambiguous[i]) for i in order) if c is not None]
-            queue = produced + made
-            ticked = trial.tick(t) if not queue else None
-            mine = queue[0] if queue else ticked
-            if len(options) == 1 or (mine is not None
-                                      and _same(sup.command_value(mine), recorded)):
-                chosen = (order, trial, made, ticked)
-                break
-        if chosen is None:  # no order reproduces it: the natural one, reported
-            order = options[0]
-            made = [c for c in (give(arbiter, ambiguous[i]) for i in order) if c is not None]
-            ticked = arbiter.tick(t) if not (produced or made) else None
-            chosen = (order, arbiter, made, ticked)
-        order, arbiter, made, ticked = chosen
-        if order != options[0]:
-            reordered += 1
-        used = set(order)
-        del pending[:]
-        pending.extend(x for i, x in enumerate(ambiguous) if i not in used)
-        for c in made:
-            took(c)
-        took(ticked)
-        if not produced:
-            disagreements.append(Disagreement((t - (t0 or t)) / 1e9, recorded, None,
-                                              'no command due offline'))
-            return
-        mine = produced.pop(0)
-        expected = sup.command_value(mine)
-        if _same(expected, recorded):
-            matched += 1
-        else:
-            disagreements.append(Disagreement((t - (t0 or t)) / 1e9, recorded, expected,
-                                              mine.reason))
-
-    waiting_cmds: list[tuple[int, Any]] = []  # settled once the window after them was read
-    for m in rec.messages(topics):
-        t = m.log_time
-        if t0 is None:
-            t0 = t
-        while waiting_cmds and waiting_cmds[0][0] + window < t:
-            settle(*waiting_cmds.pop(0))
-        if m.topic == state_topic:
-            msg = decode_state(m.data)
-            vec, error, stamp = None, '', None
-            try:
-                if stamped:
-                    frame = sup.params.state_frame_id
-                    if frame and msg.header.frame_id != frame:
-                        raise ValueError(f'state frame_id {msg.header.frame_id!r}, expected '
-                                         f'{frame!r}')
-                    stamp = stamp_ns(msg)
-                vec = sup.state_adapter.convert(msg)
-            except _BAD_INPUT as exc:
-                error = str(exc)
-                if 'values, expected' in error or 'give' in error:
-                    raise ConfigError(
-                        f'{state_topic} ({state_type}) does not fit the model: {error}; the '
-                        f'model expects {dim} values ({", ".join(safety.state_names)})'
-                    ) from None
-            times.append(t)
-            waiting.append(len(times) - 1)
-            if vec is None:
-                invalid += 1
-                states.append(nan_state)
-                d_z.append(math.nan)
-                safe.append(False)
-                legit.append(False)
-            else:
-                states.append([float(v) for v in vec])
-                d_z.append(safety.distance_to_safety(vec))
-                safe.append(safety.is_safe(vec))
-                legit.append(safety.is_legitimate(vec))
-            modes.append('stop')
-            would.append(True)
-            what_cmd.append(None)
-            nominal.append(None)
-            cmd.append(None)
-            item = (t, 'state', vec, error, stamp)
-            if 'cmd' in roles:
-                pending.append(item)
-            else:
-                took(give(arbiter, item))
-            continue
-        role, dec = others[m.topic]
-        try:
-            msg = dec(m.data)
-        except Exception as exc:  # noqa: BLE001 - one undecodable message is a warning
-            rec.report.warn(f'{m.topic}: undecodable message skipped ({exc})')
-            continue
-        if role == 'nominal':
-            value: Any = (None, None)
-            error, stamp = '', None
-            try:
-                if nominal_stamped:
-                    frame = sup.params.nominal_frame_id
-                    if frame and msg.header.frame_id != frame:
-                        raise ValueError(f'nominal frame_id {msg.header.frame_id!r}, expected '
-                                         f'{frame!r}')
-                    stamp = stamp_ns(msg)
-                value = sup.read_nominal(msg)
-            except _BAD_INPUT as exc:
-                error = str(exc)
-            pending.append((t, 'nominal', value, error, stamp))
-            if times and nominal[-1] is None:
-                nominal[-1] = command_value(msg)
-        elif role == 'cmd':
-            recorded_cmds += 1
-            recorded_value = command_value(msg)
-            if times and cmd[-1] is None:
-                cmd[-1] = recorded_value
-            waiting_cmds.append((t, recorded_value))
-        elif role == 'episodes':
-            if cfg.reset_on_episode and arbiter.stabilizer is not None:
-                arbiter.stabilizer.reset()
-        elif role == 'events':
-            events_seen += 1
-            try:
-                body = json.loads(msg.data)
-            except (ValueError, AttributeError):
-                rec.report.warn(f'{m.topic}: a message is not JSON')
-                continue
-            kind = str(body.get('kind', '?')) if isinstance(body, dict) else '?'
-            kinds[kind] = kinds.get(kind, 0) + 1
-            if kind == 'ended' and isinstance(body.get('steps'), (int, float)):
-                recorded_times.append(float(body['steps']))
-    while waiting_cmds:
-        settle(*waiting_cmds.pop(0))
-    for item in pending:
-        took(give(arbiter, item))
-    for mine in produced:
-        disagreements.append(Disagreement((times[-1] - (t0 or 0)) / 1e9 if times else 0.0,
-                                          None, sup.command_value(mine),
-                                          f'not recorded: {mine.reason}'))
-    n = len(times)
-    recorded = np.full(n, -1, dtype=np.int8)
-    agrees = np.full(n, -1, dtype=np.int8)
-    for k in range(n):
-        if nominal[k] is not None and cmd[k] is not None:
-            recorded[k] = int(not _same(cmd[k], nominal[k]))
-        if cmd[k] is not None and what_cmd[k] is not None:
-            agrees[k] = int(_same(what_cmd[k], cmd[k]))
-    first = times[0] if times else 0
-    rec_counts = arbiter.recoveries
-    result = WhatIfResult(
-        path=rec.path, steps=n, duration=(times[-1] - first) / 1e9 if n else 0.0,
-        time=(np.asarray(times, dtype=np.int64) - first) / 1e9,
-        states=np.asarray(states, dtype=np.float64).reshape(n, dim),
-        distance_to_safety=np.asarray(d_z, dtype=np.float64), safe=np.asarray(safe, bool),
-        legitimate=np.asarray(legit, bool), mode=modes, would_override=np.asarray(would, bool),
-        recorded_override=recorded, command_agrees=agrees,
-        recoveries={'started': rec_counts['started'], 'ended': rec_counts['ended'],
-                    'aborted': rec_counts['aborted'], 'nudges': arbiter.nudges,
-                    'mean_time': _summary(rec_times),
-                    'max_time': max(rec_times) if rec_times else None,
-                    'mean_extent': _summary(extents)},
-        recorded_events={'messages': events_seen, 'kinds': kinds,
-                         'mean_time': _summary(recorded_times)},
-        invalid_states=invalid, warnings=list(warnings), recorded_cmds=recorded_cmds,
-        matched_cmds=matched, disagreements=disagreements, reordered_cmds=reordered,
-        order_window=cfg.order_window,
-        learned_model=arbiter.stabilizer.model if arbiter.learning and arbiter.stabilizer
-        else None, learned=arbiter.learned)
+    log = open_log_checked(path, cfg.allow_damaged)
+    setup = resolve_setup(log, cfg.sources(model))
+    roles = {topic: role for role, topic in setup.topics.items()}
+    sup = setup.supervision
+    window = int(round(cfg.order_window * 1e9))
+    by_publish = cfg.by_publish_time
+    if by_publish is None:
+        by_publish = genuine_publish_times(log, list(roles))
+    whatif = WhatIf(setup, window)
+    ticks = sup.params.rate_hz if 'cmd' not in roles.values() else 0.0
+    stats: dict[str, int] = {}
+    whatif.run(arrivals(log, roles, by_publish_time=by_publish, tick_hz=ticks, stats=stats))
+    warnings = [*setup.warnings, *whatif.feed.warnings]
+    if stats.get('late'):
+        warnings.append(f'{stats["late"]} messages reached the recorder more than 5 s after '
+                        'they were published: taken as they came')
+    warnings += log_problems(log)
+    order = 'publish-time' if by_publish else 'log-time'
+    result = whatif.result(log.path, order, warnings, cfg.order_window)
     if png is not None:
-        write_timeline(result, png, state_names=safety.state_names)
+        write_timeline(result, png)
     return result
-
-
-def _checkpoint(arbiter: Arbiter) -> Arbiter:
-    """Return an independent copy of the arbiter to try an input order on.
-
-    The model and the target index are shared (they do not change while replaying) unless
-    learning is on, when they are copied too.
-    """
-    memo: dict[int, Any] = {}
-    stab = arbiter.stabilizer
-    if stab is not None and not arbiter.learning:
-        memo[id(stab.model)] = stab.model
-        targets = getattr(stab, '_targets', None)
-        if targets is not None:
-            memo[id(targets)] = targets
-    return copy.deepcopy(arbiter, memo)
-
-
-def _same(a: Any, b: Any) -> bool:
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-        return float(a) == float(b)
-    if isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b):
-        return all(float(x) == float(y) for x, y in zip(a, b))
-    return bool(a == b)
 
 
 def write_timeline(result: WhatIfResult, path: str | os.PathLike[str],
                    state_names: Sequence[str] = ()) -> Path:
-    """Write the PNG timeline: state, d_Z, Z and L, overrides (what-if and recorded)."""
+    """Write the PNG timeline: state, d_Z, Z and L, and the overridden steps."""
+    state_names = tuple(state_names) or result.state_names
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -695,9 +723,7 @@ def write_timeline(result: WhatIfResult, path: str | os.PathLike[str],
     axes[2].set_ylim(-0.1, 1.1)
     axes[2].legend(loc='upper right', fontsize='small')
     axes[3].step(t, result.would_override.astype(int), where='post', lw=0.8,
-                 label='what-if override')
-    rec = np.where(result.recorded_override >= 0, result.recorded_override, np.nan)
-    axes[3].step(t, rec * 0.8, where='post', lw=0.8, label='recorded override (x0.8)')
+                 label='overridden (what-if)')
     axes[3].set_ylabel('override')
     axes[3].set_ylim(-0.1, 1.1)
     axes[3].set_xlabel('time since first state [s]')
@@ -707,3 +733,7 @@ def write_timeline(result: WhatIfResult, path: str | os.PathLike[str],
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return out
+
+
+__all__ = ['Disagreement', 'ReasonCount', 'WhatIf', 'WhatIfConfig', 'WhatIfResult',
+           'check_order_window', 'reason_key', 'run_what_if', 'write_timeline']

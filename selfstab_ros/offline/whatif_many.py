@@ -1,73 +1,66 @@
-"""``selfstab whatif``: the offline what-if over many logs, fanned out on Dask, with totals.
+"""The what-if over several logs, one after the other or fanned out on Dask, with totals.
 
-    selfstab whatif LOG... --model MODEL [--params-file supervisor.yaml]
-        [--state-topic odom] [--nominal-topic cmd_vel_policy] [--cmd-topic cmd_vel]
-        [--workers N | --scheduler ADDRESS] [--json]
-
-Each log runs :func:`selfstab_ros.offline.whatif.run_what_if` (one per task), and the
-summaries reduce to totals: states, steps the supervisor would override, interventions,
-recoveries. With the params file the what-if decides as the node does (its arbiter, adapters
-and stabilizer from that file). Exit 0, or 2 for bad input.
+Each log runs :func:`selfstab_ros.offline.whatif.run_what_if` (one per task); the reports
+reduce to totals (:func:`totals`): states, overridden steps, interventions, recorded commands
+and how many were reproduced, recoveries.
 """
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
+from dataclasses import asdict
 from typing import Any
 
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.offline.whatif import WhatIfConfig, WhatIfResult, run_what_if
 
 
-def whatif_config(state_topic: str = 'state', nominal_topic: str = 'nominal_cmd',
-                  cmd_topic: str = 'cmd', params_file: str | None = None,
-                  state_fields: Sequence[str] | None = None) -> dict[str, Any]:
-    """Return the what-if options (plain values, as sent to workers).
+def totals(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Return the totals over the logs' reports (``WhatIfResult.to_dict``)."""
+    out = {'logs': len(reports), 'states': 0, 'overridden_steps': 0, 'interventions': 0,
+           'recorded_commands': 0, 'recorded_commands_reproduced': 0, 'started': 0,
+           'ended': 0, 'aborted': 0}
+    for r in reports:
+        for key in ('states', 'overridden_steps', 'interventions', 'recorded_commands',
+                    'recorded_commands_reproduced'):
+            out[key] += int(r[key])
+        for key in ('started', 'ended', 'aborted'):
+            out[key] += int(r['recoveries'][key])
+    return out
 
-    With a params file the what-if runs the node's own setup from it (arbiter, adapters,
-    stabilizer); its problems are reported first, one line each, as the node would meet them.
+
+def totals_text(t: dict[str, Any]) -> str:
+    """The totals line of several logs."""
+    cmds = (f'recorded commands reproduced: {t["recorded_commands_reproduced"]} of '
+            f'{t["recorded_commands"]}; ' if t['recorded_commands'] else '')
+    return (f'total over {t["logs"]} logs: {t["states"]} states; {cmds}overridden steps: '
+            f'{t["overridden_steps"]} in {t["interventions"]} interventions; recoveries '
+            f'{t["started"]} started, {t["ended"]} ended, {t["aborted"]} aborted')
+
+
+def config_values(config: WhatIfConfig) -> dict[str, Any]:
+    """The options as plain values (what travels to a Dask worker)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()}
+
+
+def whatif_many(logs: Sequence[str | os.PathLike[str]],
+                model: str | os.PathLike[str] | None, config: WhatIfConfig, *,
+                workers: int = 1, scheduler: str | None = None
+                ) -> tuple[list[WhatIfResult] | None, dict[str, Any]]:
+    """Run the what-if of every log; return the results (serial runs) and the summary.
+
+    The summary is ``{'logs': [report per log], 'totals': {...}}``. With ``workers > 1`` or a
+    ``scheduler`` the logs fan out on Dask and only the reports come back (results None).
+    Raises ``SelfStabError`` or ``RecordingError``.
     """
-    config: dict[str, Any] = {'state_topic': state_topic, 'nominal_topic': nominal_topic,
-                              'cmd_topic': cmd_topic}
-    if params_file:
-        from selfstab_ros.paramsfile import read_params, supervisor_kinds
-        read_params(params_file, 'supervisor', supervisor_kinds())
-        config['params_file'] = str(params_file)
-    if state_fields:
-        config['state_fields'] = list(state_fields)
-    return config
-
-
-def whatif_many(logs: Sequence[str], model_path: str, config: dict[str, Any], *,
-                workers: int = 1, scheduler: str | None = None) -> dict[str, Any]:
-    """Run the what-if of every log (on Dask with ``workers > 1`` or a ``scheduler``).
-
-    Returns ``{'logs': [summary per log], 'totals': {...}}``; raises ``SelfStabError``.
-    """
-    from selfstab_ros.offline.fanout import (
-        dask_client,
-        model_to_bytes,
-        reduce_whatif,
-        whatif_on,
-        whatif_one,
-    )
-    model = SafetyModel.load(model_path)
     if workers > 1 or scheduler:
+        from selfstab_ros.offline.fanout import dask_client, whatif_on
+        loaded = SafetyModel.load(model) if model is not None else None
         with dask_client(workers, scheduler) as client:
-            return dict(whatif_on(client, logs, model, config))
-    data = model_to_bytes(model)
-    return dict(reduce_whatif([whatif_one(str(p), data, config) for p in logs]))
+            return None, whatif_on(client, logs, loaded, config_values(config))
+    results = [run_what_if(p, model, config) for p in logs]
+    reports = [r.to_dict() for r in results]
+    return results, {'logs': reports, 'totals': totals(reports)}
 
 
-def summary_text(result: dict[str, Any]) -> str:
-    """Return the per-log lines and the totals line ``selfstab whatif`` prints."""
-    lines = []
-    for r in result['logs']:
-        rec = r['recoveries']
-        lines.append(f"{r['file']}: {r['states']} states, would override "
-                     f"{r['would_override_steps']} steps in {r['interventions']} interventions; "
-                     f"recoveries {rec['started']} started, {rec['ended']} ended, "
-                     f"{rec['aborted']} aborted")
-    t = result['totals']
-    lines.append(f"total over {t['logs']} logs: {t['states']} states, would override "
-                 f"{t['would_override_steps']} steps in {t['interventions']} interventions; "
-                 f"recoveries {t['started']} started, {t['ended']} ended, {t['aborted']} aborted")
-    return '\n'.join(lines)
+__all__ = ['config_values', 'totals', 'totals_text', 'whatif_many']

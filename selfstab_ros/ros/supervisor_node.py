@@ -371,7 +371,10 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         ``learning``: extra fields of the document's ``learning`` part (e.g. ``saved``).
         """
         try:
-            params = {name: param.value
+            specs = supervisor_params.SPECS
+            # an empty list the node could not type is NOT_SET (None): its default applies
+            params = {name: specs[name].default if param.value is None and name in specs
+                      else param.value
                       for name, param in self.get_parameters_by_prefix('').items()}
             topics = {t: self.resolve_topic_name(t) for t in supervisor_config.TOPICS}
             msg = String()

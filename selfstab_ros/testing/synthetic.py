@@ -4,8 +4,10 @@
 actions N S E W), a wandering nominal policy, random pushes out of the safe square, and a
 supervisor (the node's :class:`~selfstab_ros.supervisor.arbiter.Arbiter`, paired trigger, over
 ``grid_model``) choosing each ``cmd``; it writes the topics
-of docs/interfaces.md (state, nominal_cmd, cmd, supervisor_events, perturbations, episodes) to an
-MCAP file with our writer, serialized by rclpy exactly as the nodes publish them. Seeded.
+of docs/interfaces.md (state, nominal_cmd, cmd, supervisor_events, perturbations, episodes, and
+the supervisor's ``~/config`` saying what it runs: the node's defaults with trigger ``paired``
+and strategy ``greedy``) to an MCAP file with our writer, serialized by rclpy exactly as the
+nodes publish them. Seeded.
 """
 from __future__ import annotations
 
@@ -19,9 +21,13 @@ import numpy as np
 from selfstab_ros.core import SafetyModel, Stabilizer, StabilizerConfig
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Kind
+from selfstab_ros.supervisor.config import TOPICS, config_document
+from selfstab_ros.supervisor.params import PARAMETERS
 from selfstab_ros.worlds.maze import MOVES, maze_safety_model
 
 STOP = -1
+#: the simulated supervisor's parameters that are not the node's defaults
+SIMULATED = {'trigger': 'paired', 'strategy': 'greedy'}
 
 
 def build_grid_model() -> SafetyModel:
@@ -46,7 +52,8 @@ class GridRun:
 
     path: Path
     steps: int
-    overrides: int
+    overrides: int  # steps whose cmd differs from the nominal
+    overridden: int  # steps whose cmd is not the nominal passed through (a nudge may equal it)
     recoveries_started: int
     recoveries_ended: int
     perturbations: int
@@ -95,6 +102,7 @@ def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
     t_ev = w.add_topic('/supervisor_events', 'std_msgs/msg/String')
     t_pert = w.add_topic('/perturbations', 'std_msgs/msg/String')
     t_epi = w.add_topic('/episodes', 'std_msgs/msg/String')
+    t_config = w.add_topic('/supervisor/config', 'std_msgs/msg/String')
     seq = {'ev': 0, 'pert': 0, 'epi': 0}
 
     def emit_json(tid: int, key: str, t: int, body: dict[str, object]) -> None:
@@ -102,10 +110,15 @@ def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
         seq[key] += 1
         w.write(tid, serialize_message(String(data=json.dumps(body))), t, t)
 
+    w.write(t_config, serialize_message(String(data=config_document(
+        seq=0, stamp=start_ns / 1e9 - 1.0, why='activated', node='/supervisor',
+        parameters={**{p.name: p.default for p in PARAMETERS}, **SIMULATED}, model=None,
+        topics={t: f'/{t}' for t in TOPICS}, learning={'learning': False, 'learned': 0}))),
+        start_ns - 1_000_000_000, start_ns - 1_000_000_000)
     period = int(1e9 / rate)
     n = int(seconds * rate)
     state = (int(rng.integers(6, 16)), int(rng.integers(6, 16)))
-    episode, overrides, pushes = 0, 0, 0
+    episode, overrides, overridden, pushes = 0, 0, 0, 0
     for k in range(n):
         t = start_ns + k * period
         if k and k % episode_steps == 0:
@@ -139,10 +152,12 @@ def _simulate(path: Path, seconds: float, rate: float, seed: int, p_push: float,
         else:
             cmd = STOP
         overrides += cmd != nominal
+        overridden += command.kind is not Kind.NOMINAL
         for ev in command.events:
             if ev.kind in ('started', 'ended', 'aborted'):
                 emit_json(t_ev, 'ev', t + 1_500_000, ev.to_dict())
         w.write(t_cmd, serialize_message(Int32(data=cmd)), t + 2_000_000, t + 2_000_000)
         state = _step(state, cmd)
     w.close()
-    return GridRun(path, n, overrides, stab.recoveries_started, stab.recoveries_ended, pushes)
+    return GridRun(path, n, overrides, overridden, stab.recoveries_started,
+                   stab.recoveries_ended, pushes)

@@ -1,10 +1,12 @@
-"""A real node run recorded to MCAP, then the what-if with the same --params-file: same cmds.
+"""A real node run recorded to MCAP, then the what-if: the same cmds, from the log alone.
 
 Three robots: the grid (Int32, paired trigger, the field strategy), the lander (8-D state,
 timer trigger, safe_low/safe_high, nudge period 10 with the nominal between nudges) and an
 Odometry/Twist robot with quantized state (state trigger, twist passthrough). Each run is a
 real SupervisorNode and a real RecorderNode over DDS; the what-if then feeds the recorded
-messages to the same arbiter and matches every recorded cmd.
+messages to the same arbiter and matches every recorded cmd, once with the parameters and model
+the node recorded on its ~/config (no params file, no model given) and once with the node's
+--params-file, which then agrees with what the log says the node ran.
 """
 from __future__ import annotations
 
@@ -64,8 +66,9 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
                  'supervisor_events=std_msgs/msg/String']
         rec = ros.add(RecorderNode(context=ros.context, namespace='/agree', parameter_overrides=[
             Parameter('output', value=str(out)), Parameter('status_period', value=0.0),
-            Parameter('topics', value=['state', 'nominal_cmd', 'cmd', 'supervisor_events']),
-            Parameter('types', value=types)]))
+            Parameter('topics', value=['state', 'nominal_cmd', 'cmd', 'supervisor_events',
+                                       'supervisor/config']),
+            Parameter('types', value=[*types, 'supervisor/config=std_msgs/msg/String'])]))
         driver = ros.add(Node('driver', namespace='/agree', context=ros.context))
         state_pub = driver.create_publisher(state_cls, 'state', 10)
         nominal_pub = driver.create_publisher(nominal_cls, 'nominal_cmd', 10)
@@ -104,18 +107,31 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
     return out
 
 
+def what_if(run: Path, params: Path):
+    """The what-if from the log alone, and with the params file: the same commands."""
+    alone = run_what_if(run)
+    assert alone.parameters_from.startswith('the supervisor config recorded in the log')
+    assert not any('differs' in w or 'is not the one' in w for w in alone.warnings)
+    with_file = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    assert not any('differs from what' in w for w in with_file.warnings), with_file.warnings
+    assert with_file.published == alone.published
+    return alone
+
+
+def agreement(result) -> float:
+    return result.reproduced_cmds / max(result.recorded_cmds, 1)
+
+
 def check(result, label: str) -> None:
-    d = result.to_dict()['comparison']
-    print(f'{label}: {result.matched_cmds}/{result.recorded_cmds} recorded cmds reproduced '
-          f'({100 * d["cmd_stream_agreement"]:.2f}%), {len(result.disagreements)} '
-          f'disagreements, {result.reordered_cmds} with inputs in another order than logged; '
-          f'interventions {len(result.interventions())}, recoveries '
-          f'{result.recoveries}')
+    print(f'{label}: {result.reproduced_cmds}/{result.recorded_cmds} recorded cmds reproduced '
+          f'({100 * agreement(result):.2f}%), {len(result.disagreements)} disagreements, '
+          f'{result.other_order_cmds} with inputs within the order window in the other order; '
+          f'interventions {len(result.interventions())}, recoveries {result.recoveries}')
     for x in result.disagreements[:10]:
         print(f'  t={x.time:.3f} recorded {x.recorded} what-if {x.what_if}: {x.reason}')
     assert result.recorded_cmds > STEPS * 0.9
     assert all(x.reason for x in result.disagreements)  # each one accounted for
-    assert d['cmd_stream_agreement'] >= 0.98, result.to_text()  # measured 99.7-100%
+    assert agreement(result) >= 0.98, result.to_text()  # measured 99-100%
 
 
 def test_grid_robot_run_is_reproduced(tmp_path):
@@ -136,7 +152,7 @@ def test_grid_robot_run_is_reproduced(tmp_path):
         return (Int32(data=int(rng.integers(0, 4))),
                 Float64MultiArray(data=[float(cell[0]), float(cell[1])]))
     run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step)
-    result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    result = what_if(run, params)
     check(result, 'grid (paired)')
     assert result.recoveries['started'] > 3
 
@@ -165,12 +181,11 @@ def test_lander_run_is_reproduced(tmp_path):
         folder.mkdir()
         run = record_run(folder, params, Float64MultiArray, Int32, Int32, step,
                          follow_cmd=True)
-        result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
-        agreement = result.to_dict()['comparison']['cmd_stream_agreement']
-        if agreement >= 0.98:
+        result = what_if(run, params)
+        if agreement(result) >= 0.98:
             break
-        print(f'lander (timer), run {attempt}: {100 * agreement:.2f}% of the cmd stream '
-              'reproduced; recorded again')
+        print(f'lander (timer), run {attempt}: {100 * agreement(result):.2f}% of the cmd '
+              'stream reproduced; recorded again')
     check(result, 'lander (timer)')
     assert result.recoveries['started'] > 0
 
@@ -209,7 +224,7 @@ def test_odometry_twist_robot_with_quantized_state_is_reproduced(tmp_path):
             nominal.linear.x, nominal.angular.z = twists['NSEW'[int(rng.integers(0, 4))]]
         return nominal, odom
     run = record_run(tmp_path, params, Odometry, Twist, Twist, step)
-    result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    result = what_if(run, params)
     check(result, 'odometry/twist (state, cell 0.5 m)')
     assert not any(math.isnan(v) for v in result.distance_to_safety)
 
@@ -245,7 +260,7 @@ def test_learned_offline_equals_learned_online_from_the_same_stream(tmp_path):
     def keep(sup):
         saved['model'] = sup.model
     run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step, on_end=keep)
-    result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    result = run_what_if(run)  # learning: true, as the node's recorded config says
     live, offline = saved['model'], result.learned_model
     assert offline is not None and result.learned > 150
     print(f'learned online {int(live.omega.transitions.sum())} transitions, offline '

@@ -144,8 +144,7 @@ def test_bag_folder_problems_are_damage_or_clean_errors(tmp_path: Path) -> None:
         open_log(empty)
 
 
-def test_log_is_a_drop_in_for_the_what_if_over_a_split_bag(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_log_is_a_drop_in_for_the_what_if_over_a_split_bag(tmp_path: Path) -> None:
     """The what-if reads a split bag folder through ``open_log`` as it reads one file."""
     from selfstab_ros.offline import whatif
     from selfstab_ros.recording.schemas import MessageSchema
@@ -163,8 +162,9 @@ def test_log_is_a_drop_in_for_the_what_if_over_a_split_bag(
     for m in single.messages():
         w.write(ids[m.topic], m.data, m.log_time, m.publish_time)
     assert len(w.close().files) >= 3
-    expected = whatif.run_what_if(truth.path, model, png=None)
-    monkeypatch.setattr(whatif, 'Recording', open_log)
-    got = whatif.run_what_if(bag, model, png=None)
-    assert got.steps == expected.steps == truth.steps
-    assert got.comparison() == expected.comparison()
+    expected = whatif.run_what_if(truth.path, model, png=None).to_dict()
+    got = whatif.run_what_if(bag, model, png=None).to_dict()
+    assert got['states'] == expected['states'] == truth.steps
+    for key in ('file', 'warnings'):
+        del got[key], expected[key]
+    assert got == expected
