@@ -257,7 +257,7 @@ def run_until_finished(harness: Any, base: HolonomicBridgeNode, *, drain: float 
 
 #: the topics the example records
 STACK_TOPICS = ('odom', 'cmd_vel_policy', 'cmd_vel', 'supervisor_events', 'perturbations',
-                'episodes')
+                'episodes', 'supervisor/config')
 
 
 def holonomic_stack(harness: Any, params_file: str, *, base: dict[str, Any] | None = None,

@@ -30,7 +30,6 @@ from selfstab_ros.offline.from_logs import (
     empty_like,
     learn_log,
     merge_models,
-    supervision_for,
 )
 
 
@@ -48,12 +47,15 @@ def model_from_bytes(data: bytes) -> SafetyModel:
         return SafetyModel.load(path)
 
 
-def learn_partial(log: str, params_file: str, start: bytes,
+def learn_partial(log: str, params_file: str | None, start: bytes,
                   config: dict[str, Any]) -> tuple[bytes, dict[str, Any]]:
-    """Map: learn one log into an empty copy of the start model; return (model bytes, report)."""
+    """Map: learn one log into an empty copy of the start model; return (model bytes, report).
+
+    ``params_file`` None: the log's recorded supervisor config.
+    """
     model = empty_like(model_from_bytes(start))
-    cfg = LearnConfig(**config)
-    report = learn_log(log, supervision_for(params_file, model, cfg.node_name), cfg)
+    cfg = LearnConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.items()})
+    report = learn_log(log, model, cfg, params_file)
     return model_to_bytes(model), asdict(report)
 
 
@@ -67,11 +69,12 @@ def reduce_partials(start: SafetyModel, partials: Sequence[SafetyModel],
     return merged, total
 
 
-def learn_logs_serial(logs: Sequence[str | os.PathLike[str]], params_file: str,
+def learn_logs_serial(logs: Sequence[str | os.PathLike[str]], params_file: str | None,
                       model: SafetyModel, config: LearnConfig) -> tuple[SafetyModel, LearnReport]:
     """The serial baseline: every log through :func:`learn_partial` in-process, then reduce."""
     start = model_to_bytes(model)
-    results = [learn_partial(str(log), str(params_file), start, asdict(config))
+    results = [learn_partial(str(log), str(params_file) if params_file else None, start,
+                             asdict(config))
                for log in logs]
     return reduce_partials(model, [model_from_bytes(b) for b, _ in results],
                            [LearnReport(**r) for _, r in results])
@@ -112,7 +115,7 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]
         cluster.close()
 
 
-def learn_on(client: Any, logs: Sequence[str | os.PathLike[str]], params_file: str,
+def learn_on(client: Any, logs: Sequence[str | os.PathLike[str]], params_file: str | None,
              model: SafetyModel, config: LearnConfig) -> tuple[SafetyModel, LearnReport]:
     """Fan the logs out on ``client`` (one task per log); reduce in log order."""
     if config.as_deployed:
@@ -120,14 +123,15 @@ def learn_on(client: Any, logs: Sequence[str | os.PathLike[str]], params_file: s
                           'runs serially; drop --workers/--scheduler')
     start = model_to_bytes(model)
     futures = client.map(learn_partial, [str(p) for p in logs],
-                         params_file=str(params_file), start=start, config=asdict(config),
+                         params_file=str(params_file) if params_file else None, start=start,
+                         config=asdict(config),
                          pure=False)
     results = client.gather(futures)
     return reduce_partials(model, [model_from_bytes(b) for b, _ in results],
                            [LearnReport(**r) for _, r in results])
 
 
-def learn_distributed(logs: Sequence[str | os.PathLike[str]], params_file: str,
+def learn_distributed(logs: Sequence[str | os.PathLike[str]], params_file: str | None,
                       model: SafetyModel, config: LearnConfig, *, workers: int = 2,
                       scheduler: str | None = None) -> tuple[SafetyModel, LearnReport]:
     """Learn the logs on Dask (local processes, or ``scheduler``); see the module docstring."""
@@ -135,39 +139,29 @@ def learn_distributed(logs: Sequence[str | os.PathLike[str]], params_file: str,
         return learn_on(client, logs, params_file, model, config)
 
 
-def whatif_one(log: str, model: bytes, config: dict[str, Any]) -> dict[str, Any]:
-    """Map: the what-if summary of one log (``WhatIfResult.to_dict``)."""
-    from selfstab_ros.core.stabilizer import StabilizerConfig
+def whatif_one(log: str, model: bytes | None, config: dict[str, Any]) -> dict[str, Any]:
+    """Map: the what-if report of one log (``WhatIfResult.to_dict``).
+
+    ``model`` None: the parameters' ``model_path``.
+    """
     from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
 
-    options = dict(config)
-    if 'stabilizer' in options:
-        options['stabilizer'] = StabilizerConfig(**options['stabilizer'])
-    if 'state_fields' in options:
-        options['state_fields'] = tuple(options['state_fields'])
-    return dict(run_what_if(log, model_from_bytes(model), WhatIfConfig(**options)).to_dict())
+    options = {k: tuple(v) if isinstance(v, list) else v for k, v in config.items()}
+    loaded = model_from_bytes(model) if model is not None else None
+    return dict(run_what_if(log, loaded, WhatIfConfig(**options)).to_dict())
 
 
-def whatif_on(client: Any, logs: Sequence[str | os.PathLike[str]], model: SafetyModel,
+def whatif_on(client: Any, logs: Sequence[str | os.PathLike[str]], model: SafetyModel | None,
               config: dict[str, Any]) -> dict[str, Any]:
-    """Fan what-if runs out on ``client``; reduce to totals and the per-log summaries."""
-    futures = client.map(whatif_one, [str(p) for p in logs], model=model_to_bytes(model),
+    """Fan what-if runs out on ``client``; return the reports and their totals."""
+    from selfstab_ros.offline.whatif_many import totals
+
+    futures = client.map(whatif_one, [str(p) for p in logs],
+                         model=model_to_bytes(model) if model is not None else None,
                          config=config, pure=False)
-    return reduce_whatif(client.gather(futures))
-
-
-def reduce_whatif(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Reduce: totals over the logs' what-if summaries, with each summary kept."""
-    totals = {'logs': len(results), 'states': 0, 'would_override_steps': 0,
-              'interventions': 0, 'started': 0, 'ended': 0, 'aborted': 0}
-    for r in results:
-        totals['states'] += int(r['states'])
-        totals['would_override_steps'] += int(r['would_override_steps'])
-        totals['interventions'] += int(r['interventions'])
-        for k in ('started', 'ended', 'aborted'):
-            totals[k] += int(r['recoveries'][k])
-    return {'totals': totals, 'logs': list(results)}
+    reports = list(client.gather(futures))
+    return {'logs': reports, 'totals': totals(reports)}
 
 
 __all__ = ['dask_client', 'empty_like', 'learn_distributed', 'learn_logs_serial', 'learn_on',
-           'learn_partial', 'reduce_partials', 'reduce_whatif', 'whatif_on', 'whatif_one']
+           'learn_partial', 'reduce_partials', 'whatif_on', 'whatif_one']

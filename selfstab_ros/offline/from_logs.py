@@ -1,15 +1,18 @@
 """Learning a SafetyModel from recorded logs, exactly as the supervisor learns online.
 
-``learn_log`` replays one log's state and command messages, at their log times, into the
-supervisor's own :class:`~selfstab_ros.supervisor.arbiter.Arbiter`, built by
-:func:`selfstab_ros.supervisor.prepare.from_params_file` from the same ``--params-file`` the
-node runs with: the same adapters (field paths, quantization, twist matching), the same
-freshness rule (a gap longer than ``state_timeout`` or ``nominal_timeout`` is stale and starts
-afresh), the same control-step pairing (``trigger``), and learning on. A transition (s, a, s')
+``learn_log`` gives one log's state and command messages, in the order they reached the node
+(:mod:`selfstab_ros.offline.feed`, shared with the what-if), to the supervisor's own
+:class:`~selfstab_ros.supervisor.arbiter.Arbiter`, built from what the supervisor ran
+(:mod:`selfstab_ros.offline.setup`: the params files given, else the supervisor config recorded
+in the log, then ``-p`` overrides): the same input reading (field paths, frame check,
+quantization, twist matching), the same freshness rule (a gap longer than ``state_timeout`` or
+``nominal_timeout`` is stale and starts afresh), the same control-step pairing (``trigger``),
+and learning on. A transition (s, a, s')
 is learned when a fresh state is consumed and every command published since the previous fresh
 state was the same configured action, which is what the node's learning mode records; so a
-model learned offline equals one the node learns online from the same stream. Watchdog ticks
-are replayed at ``rate_hz`` from the first message; with ``trigger: timer`` the control steps
+model learned offline equals one the node learns online from the same stream. A damaged log
+is refused unless ``allow_damaged``. Watchdog ticks are replayed at ``rate_hz`` from the first
+message; with ``trigger: timer`` the control steps
 themselves are those ticks, so an offline run matches an online one only up to the phase of
 the node's timer (``state`` and ``paired`` are exact).
 
@@ -21,12 +24,11 @@ supervision is off (``enabled: false``) so the command passes through as the rob
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-from selfstab_ros.core.errors import ConfigError, SelfStabError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.omega import Omega
 
@@ -34,26 +36,42 @@ from selfstab_ros.core.omega import Omega
 _GAP_STOPS = ('stale state', 'stale nominal', 'no state', 'no nominal')
 #: stop kinds of an input problem: the arbiter forgets the learning step
 _INPUT_STOPS = _GAP_STOPS + ('inactive', 'bad state', 'bad nominal', 'error')
-_BAD_INPUT = (SelfStabError, AttributeError, TypeError, ValueError, OverflowError)
 
 
 @dataclass(frozen=True)
 class LearnConfig:
-    """Which recorded topics feed the arbiter.
+    """Which recorded topics feed the arbiter, and what the supervisor ran.
 
     Attributes:
-        state_topic: the state topic (the node's ``state`` after remapping, e.g. ``odom``); a
-            relative name matches ``/name`` or a unique ``.../name``.
-        nominal_topic: the command the robot executed (``nominal_cmd``, ``cmd_vel``, ...).
-        node_name: the params file section to read (``/**`` always applies).
-        as_deployed: keep ``enabled`` from the params file (default: supervision off).
+        state_topic: the state topic (the node's ``state`` after remapping, e.g. ``odom``;
+            None: the one the recorded config names, else ``state``); a name finds ``/name``
+            or a unique ``.../name``.
+        nominal_topic: the command the robot executed (``nominal_cmd``, ``cmd_vel``, ...;
+            None: as recorded, else ``nominal_cmd``).
+        node_name: the params file section to read (``/**`` always applies), and the
+            recorded supervisor to use when the log holds several.
+        as_deployed: keep ``enabled`` from the parameters (default: supervision off).
+        overrides: ``-p NAME:=VALUE`` items applied last.
+        allow_damaged: learn from what is readable of a damaged log (else refused).
+        params_files: more params files, after the one given to :func:`learn_log`.
 
     """
 
-    state_topic: str = 'state'
-    nominal_topic: str = 'nominal_cmd'
+    state_topic: str | None = None
+    nominal_topic: str | None = None
     node_name: str = 'supervisor'
     as_deployed: bool = False
+    overrides: tuple[str, ...] = ()
+    allow_damaged: bool = False
+    params_files: tuple[str, ...] = ()
+
+    def sources(self, params_file: str | os.PathLike[str] | None, model: SafetyModel) -> Any:
+        """The :class:`~selfstab_ros.offline.setup.Sources` of these options."""
+        from selfstab_ros.offline.setup import Sources
+        topics = {role: name for role, name in (('state', self.state_topic),
+                                                ('nominal', self.nominal_topic)) if name}
+        files = ((str(params_file),) if params_file else ()) + tuple(self.params_files)
+        return Sources(files, tuple(self.overrides), self.node_name, model, topics)
 
 
 @dataclass
@@ -73,6 +91,7 @@ class LearnReport:
         invalid: transitions refused by the model (e.g. a non-finite change).
         reasons: rejection reason -> count (the first words of each).
         warnings: log problems (damage, missing topics).
+        parameters_from: where each log's parameters came from, in words.
 
     """
 
@@ -87,6 +106,7 @@ class LearnReport:
     invalid: int = 0
     reasons: dict[str, int] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    parameters_from: list[str] = field(default_factory=list)
 
     def merge(self, other: LearnReport) -> LearnReport:
         """Return the sum of two reports."""
@@ -98,7 +118,8 @@ class LearnReport:
             self.nominals + other.nominals, self.steps + other.steps,
             self.learned + other.learned, self.stale_gaps + other.stale_gaps,
             self.non_action + other.non_action, self.rejected + other.rejected,
-            self.invalid + other.invalid, reasons, self.warnings + other.warnings)
+            self.invalid + other.invalid, reasons, self.warnings + other.warnings,
+            self.parameters_from + other.parameters_from)
 
     def to_text(self) -> str:
         """Return a human-readable summary."""
@@ -109,106 +130,50 @@ class LearnReport:
                  f'action, {self.rejected} rejected messages, {self.invalid} invalid transitions']
         for reason, n in sorted(self.reasons.items(), key=lambda kv: -kv[1])[:5]:
             lines.append(f'    rejected {n}x: {reason}')
+        for log, where in zip(self.logs, self.parameters_from):
+            lines.append(f'  parameters of {log}: {where}')
         lines += [f'  warning: {w}' for w in self.warnings]
         return '\n'.join(lines)
 
 
 def open_log(path: str | os.PathLike[str]) -> Any:
-    """Open a log for reading: the one place learning touches the log format.
-
-    Uses the recording package's ``open_log`` (a ``.mcap``, a split set or a rosbag2 bag
-    folder, messages in log-time order) where this build has it, else ``Recording`` (one
-    ``.mcap``). Either has ``topics``, ``decoder(topic)``, ``messages(topics)``, ``report``.
-    """
-    try:
-        from selfstab_ros.recording.bag import open_log as open_any
-    except ImportError:
-        from selfstab_ros.recording.reader import Recording
-        return Recording(path)
+    """Open a log for reading (a ``.mcap``, a split set or a rosbag2 bag folder)."""
+    from selfstab_ros.recording.bag import open_log as open_any
     return open_any(path)
 
 
-def _log_problems(log: Any) -> list[str]:
-    report = log.report
-    out = list(getattr(report, 'problems', []) or [])
-    out += [w for w in getattr(report, 'warnings', []) if w not in out]
-    return out
-
-
-def match_topic(topics: Sequence[str], name: str) -> str | None:
-    """Return the recorded topic for ``name``: exact, ``/name``, or a unique ``.../name``."""
-    if name in topics:
-        return name
-    if f'/{name}' in topics:
-        return f'/{name}'
-    found = [t for t in topics if t.endswith('/' + name.lstrip('/'))]
-    return found[0] if len(found) == 1 else None
-
-
-def _frame_and_stamp(msg: Any, frame: str, what: str) -> int:
-    header = msg.header
-    if frame and header.frame_id != frame:
-        raise ConfigError(f'{what} frame_id {header.frame_id!r}, expected {frame!r}')
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
-
-
-def _events(path: Path, config: LearnConfig, report: LearnReport,
-            progress: Callable[[int], None] | None) -> Iterator[tuple[int, str, Any]]:
-    """Yield ``(log time, role, decoded message)`` of the state and nominal topics, in order."""
-    log = open_log(path)
-    report.warnings += [f'{path}: {w}' for w in _log_problems(log)]
-    topics = sorted(log.topics)
-    chosen: dict[str, str] = {}
-    for role, name in (('state', config.state_topic), ('nominal', config.nominal_topic)):
-        topic = match_topic(topics, name)
-        if topic is None:
-            raise ConfigError(f'{path}: no {role} topic {name!r} (recorded: '
-                              f'{", ".join(topics) or "none"}); set --{role}-topic')
-        chosen[topic] = role
-    decoders = {t: log.decoder(t) for t in chosen}
-    for topic, dec in decoders.items():
-        if dec is None:
-            raise ConfigError(f'{path}: topic {topic} cannot be decoded: '
-                              + '; '.join(_log_problems(log)[-1:]))
-    for m in _in_log_time_order(log, list(chosen)):
-        if progress is not None:
-            progress(1)
-        yield m.log_time, chosen[m.topic], decoders[m.topic](m.data)
-
-
-def _in_log_time_order(log: Any, topics: list[str]) -> Iterator[Any]:
-    """Yield the messages of ``topics`` by log time (ties: file order).
-
-    A recorder writes in callback order, which may differ from the receive times it logs (an
-    executor serves one subscription before another), and the arbiter must see the receive
-    order. The recording package's ``open_log`` yields log-time order itself; a bare
-    ``Recording`` yields file order, so its messages are sorted here (held in memory).
-    """
-    if getattr(log, 'yields_log_time_order', False) or type(log).__name__ == 'Log':
-        yield from log.messages(topics)
-        return
-    yield from sorted(log.messages(topics), key=lambda m: m.log_time)
-
-
-def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfig,
+def learn_log(path: str | os.PathLike[str], model: SafetyModel, config: LearnConfig,
+              params_file: str | os.PathLike[str] | None = None,
               progress: Callable[[int], None] | None = None) -> LearnReport:
-    """Learn one log into ``supervision.model`` through a fresh arbiter; return the report.
+    """Learn one log into ``model`` through a fresh arbiter; return the report.
 
-    The pairing restarts at the start of each log (no transition spans two logs).
+    The parameters are ``params_file``'s, else the supervisor config recorded in the log,
+    then ``config.overrides``. The pairing restarts at the start of each log (no transition
+    spans two logs).
 
     Raises:
-        ConfigError: a topic is missing or cannot be decoded; RecordingError: unreadable log.
+        ConfigError: a topic is missing or cannot be decoded, bad parameters; DamagedLogError:
+            a damaged log and not ``allow_damaged``; RecordingError: an unreadable log.
 
     """
+    from selfstab_ros.offline.feed import ArbiterFeed, arrivals, log_problems, open_log_checked
+    from selfstab_ros.offline.setup import resolve_setup
+
+    log = open_log_checked(path, config.allow_damaged)
+    setup = resolve_setup(log, config.sources(params_file, model))
+    if 'nominal' not in setup.topics:
+        raise ConfigError(f'{path}: no nominal topic '
+                          f'{config.nominal_topic or "nominal_cmd"!r} (recorded: '
+                          f'{", ".join(sorted(log.topics)) or "none"}); set --nominal-topic')
+    supervision = setup.supervision
+    check_quantization(model, supervision.params, str(params_file or path))
     p = supervision.params
     arbiter = supervision.new_arbiter()
     arbiter.set_enabled(p.enabled if config.as_deployed else False)
     arbiter.set_learning(True)
-    report = LearnReport(logs=[str(path)])
-    state_stamped = p.state_type in ('odometry', 'pose_stamped')
-    nominal_stamped = p.nominal_type == 'twist_stamped'
-    period = int(1e9 / p.rate_hz)
-    next_tick: int | None = None
+    feed = ArbiterFeed(arbiter, supervision.input_reader())
+    report = LearnReport(logs=[str(path)], parameters_from=[setup.parameters_from])
+    report.warnings += [f'{path}: {w}' for w in (*setup.warnings, *log_problems(log))]
     prev_stop = ''
     seen_step = False
 
@@ -233,42 +198,27 @@ def learn_log(path: str | os.PathLike[str], supervision: Any, config: LearnConfi
             seen_step = False  # the arbiter forgot the step: the next one starts afresh
         prev_stop = command.stop_kind if command.kind.value == 'stop' else ''
 
-    for t, role, msg in _events(Path(path), config, report, progress):
-        while next_tick is not None and next_tick <= t:
-            before = arbiter.learned, arbiter.not_learned
-            account(arbiter.tick(next_tick), *before)
-            next_tick += period
-        if next_tick is None:
-            next_tick = t + period
+    roles = {setup.topics['state']: 'state', setup.topics['nominal']: 'nominal'}
+    for a in arrivals(log, roles, tick_hz=p.rate_hz):
         learned, invalid, rejected = arbiter.learned, arbiter.not_learned, arbiter.rejected
-        error, stamp = '', None
-        if role == 'state':
-            report.states += 1
-            value = None
-            try:
-                if state_stamped:
-                    stamp = _frame_and_stamp(msg, p.state_frame_id, 'state')
-                value = supervision.state_adapter.convert(msg)
-            except _BAD_INPUT as exc:
-                error = str(exc)
-            command = arbiter.on_state(t, value, error=error, stamp_ns=stamp, clock_ns=t)
+        if a.role == 'tick':
+            command = feed.tick(a.time)
         else:
-            report.nominals += 1
-            action, payload = None, None
-            try:
-                if nominal_stamped:
-                    stamp = _frame_and_stamp(msg, p.nominal_frame_id, 'nominal')
-                action, payload = supervision.read_nominal(msg)
-            except _BAD_INPUT as exc:
-                error = str(exc)
-            command = arbiter.on_nominal(t, action, error=error, payload=payload,
-                                         stamp_ns=stamp, clock_ns=t)
+            if progress is not None:
+                progress(1)
+            if a.role == 'state':
+                report.states += 1
+                command = feed.state(a.time, a.message)[0]
+            else:
+                report.nominals += 1
+                command = feed.nominal(a.time, a.message)[0]
         if arbiter.rejected > rejected:
             key = arbiter.last_rejection.split(':')[0] + ': ' + ' '.join(
                 arbiter.last_rejection.split(':', 1)[-1].split()[:6])
             report.reasons[key] = report.reasons.get(key, 0) + 1
         account(command, learned, invalid)
     report.rejected = arbiter.rejected
+    report.warnings += [f'{path}: {w}' for w in feed.warnings]
     arbiter.flush_refresh()
     return report
 
@@ -281,10 +231,8 @@ def supervision_for(params_file: str | os.PathLike[str], model: SafetyModel,
         ConfigError: the params file is malformed or does not fit the model.
 
     """
-    from selfstab_ros.paramsfile import read_params, supervisor_kinds
     from selfstab_ros.supervisor.prepare import from_params_file
 
-    read_params(params_file, node_name, supervisor_kinds())  # what rcl would refuse, refused
     supervision = from_params_file(params_file, model, node_name=node_name)
     check_quantization(model, supervision.params, str(params_file))
     return supervision
@@ -319,28 +267,27 @@ def check_quantization(model: SafetyModel, params: Any, source: str) -> None:
             f'(cell_size {size}, origin {origin}): the supervisor would see other states')
 
 
-def learn_logs(logs: Sequence[str | os.PathLike[str]], params_file: str | os.PathLike[str],
-               model: SafetyModel, config: LearnConfig | None = None,
+def learn_logs(logs: Sequence[str | os.PathLike[str]],
+               params_file: str | os.PathLike[str] | None, model: SafetyModel,
+               config: LearnConfig | None = None,
                progress: Callable[[int], None] | None = None) -> tuple[SafetyModel, LearnReport]:
     """Learn every log, in order, onto ``model``; return the learned model and the report.
 
-    Each log is learned into an empty copy of ``model`` and the copies merge onto it in log
-    order: the same arithmetic as the Dask fan-out, so both give identical models. With
-    ``as_deployed`` the decisions depend on what was learned so far, so the logs are learned
-    one after the other into ``model`` itself.
+    ``params_file`` None: each log's recorded supervisor config. Each log is learned into an
+    empty copy of ``model`` and the copies merge onto it in log order: the same arithmetic as
+    the Dask fan-out, so both give identical models. With ``as_deployed`` the decisions depend
+    on what was learned so far, so the logs are learned one after the other into ``model``.
     """
     cfg = config or LearnConfig()
     report = LearnReport()
     if cfg.as_deployed:
-        supervision = supervision_for(params_file, model, cfg.node_name)
         for path in logs:
-            report = report.merge(learn_log(path, supervision, cfg, progress))
+            report = report.merge(learn_log(path, model, cfg, params_file, progress))
         return model, report
     partials = []
     for path in logs:
         partial = empty_like(model)
-        report = report.merge(learn_log(path, supervision_for(params_file, partial,
-                                                               cfg.node_name), cfg, progress))
+        report = report.merge(learn_log(path, partial, cfg, params_file, progress))
         partials.append(partial)
     return merge_models([model, *partials]), report
 

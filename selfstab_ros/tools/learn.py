@@ -1,16 +1,17 @@
 """``selfstab learn``: learn Omega and Psi from recorded logs, as the supervisor learns online.
 
-    selfstab learn LOG... --params-file supervisor.yaml -o model.npz
+    selfstab learn LOG... -o model.npz [--params-file supervisor.yaml] [-p NAME:=VALUE]
         [--model START.npz | --spec SPEC.yaml] [--state-topic odom] [--nominal-topic cmd_vel]
         [--workers N | --scheduler ADDRESS]
 
 LOG: a ``.mcap`` (ours, or written by another tool), a split set, or a rosbag2 bag folder.
-The params file is the node's: its adapters, timeouts and trigger decide what is learned (see
+The parameters are the node's: its params file, else the supervisor config recorded in the
+log, then the ``-p`` overrides; its adapters, timeouts and trigger decide what is learned (see
 selfstab_ros/offline/from_logs.py). The model learned into is ``--model`` (e.g. from ``selfstab
-model init``), an empty one from ``--spec``, or the params file's ``model_path``. With
-``--workers N`` (local processes) or ``--scheduler`` (an existing Dask cluster) the logs fan
-out, one per task, and the partial models merge, in log order, into the same model the serial
-run gives. Exit 0 when something was learned, 1 when nothing was, 2 for bad input.
+model init``), an empty one from ``--spec``, or the parameters' ``model_path`` (the model the
+recorded supervisor loaded). With ``--workers N`` (local processes) or ``--scheduler`` (an
+existing Dask cluster) the logs fan out, one per task, and the partial models merge, in log
+order, into the same model the serial run gives.
 """
 from __future__ import annotations
 
@@ -33,24 +34,58 @@ class LearnResult:
     model: SafetyModel
     report: LearnReport
     path: Path
+    model_from: str = ''
 
 
-def start_model(params_file: str, model: str | None = None,
-                spec: str | None = None) -> SafetyModel:
-    """Return the model to learn into: ``model``, an empty one of ``spec``, or ``model_path``."""
+def start_model(params_file: str | None, model: str | None = None, spec: str | None = None,
+                logs: Sequence[str] = (), config: LearnConfig | None = None
+                ) -> tuple[SafetyModel, str]:
+    """Return the model to learn into and where it came from.
+
+    ``model``, an empty one of ``spec``, or ``model_path``: of the params file, else of the
+    supervisor config recorded in the first log (with ``config``'s overrides); a model file
+    whose digest is not the one that supervisor loaded is refused.
+    """
     if model and spec:
         raise ConfigError('give --model or --spec, not both')
     if model:
-        return SafetyModel.load(model)
+        return SafetyModel.load(model), model
     if spec:
         from selfstab_ros.core.spec import load_spec
-        return load_spec(spec).build_model()
-    from selfstab_ros.paramsfile import read_params
+        return load_spec(spec).build_model(), f'an empty model of {spec}'
+    from selfstab_ros.offline.feed import open_log_checked
+    from selfstab_ros.offline.setup import choose_config, recorded_configs
+    from selfstab_ros.paramsfile import parse_overrides
+    from selfstab_ros.supervisor import params as supervisor_params
     from selfstab_ros.supervisor.prepare import resolve_model_path
-    path = read_params(params_file, 'supervisor').get('model_path', '')
+    cfg = config or LearnConfig()
+    recorded = None
+    files = ([params_file] if params_file else []) + list(cfg.params_files)
+    if files:
+        values = {}
+        for f in files:
+            values.update(supervisor_params.read_params_file(f, cfg.node_name))
+        source = ', '.join(map(str, files))
+    elif logs:
+        log = open_log_checked(logs[0], cfg.allow_damaged)
+        docs = choose_config(recorded_configs(log), cfg.node_name, None)
+        if not docs:
+            raise ConfigError(f'{logs[0]} holds no supervisor config: give --params-file, '
+                              '--model or --spec')
+        recorded = docs[0][1]
+        values, source = dict(recorded.parameters), f'the config recorded in {logs[0]}'
+    else:
+        raise ConfigError('no params file and no log to take model_path from')
+    values.update(parse_overrides(cfg.overrides, supervisor_params.kinds(), cfg.node_name))
+    path = str(values.get('model_path', ''))
     if not path:
-        raise ConfigError(f'{params_file}: model_path is empty; give --model or --spec')
-    return SafetyModel.load(resolve_model_path(str(path)))
+        raise ConfigError(f'{source}: model_path is empty; give --model or --spec')
+    resolved = resolve_model_path(path)
+    if recorded is not None:
+        problem = recorded.model_check(resolved)
+        if problem:
+            raise ConfigError(f'{problem}; give the start model with --model')
+    return SafetyModel.load(resolved), resolved
 
 
 def _progress(total: int | None) -> Any:
@@ -67,17 +102,18 @@ def _count_messages(logs: Sequence[str]) -> int | None:
         return None
 
 
-def learn(logs: Sequence[str], params_file: str, output: str | os.PathLike[str], *,
+def learn(logs: Sequence[str], params_file: str | None, output: str | os.PathLike[str], *,
           model: str | None = None, spec: str | None = None,
           config: LearnConfig | None = None, workers: int = 1, scheduler: str | None = None,
           progress: bool = False) -> LearnResult:
     """Learn from ``logs`` into the start model (:func:`start_model`) and save it to ``output``.
 
-    ``workers > 1`` or a ``scheduler`` address fans the logs out over Dask; ``progress`` shows
-    a bar on stderr (serial runs). Raises ``SelfStabError`` or ``OSError`` for bad input.
+    ``params_file`` None: each log's recorded supervisor config. ``workers > 1`` or a
+    ``scheduler`` address fans the logs out over Dask; ``progress`` shows a bar on stderr
+    (serial runs). Raises ``SelfStabError`` or ``OSError`` for bad input.
     """
     config = config or LearnConfig()
-    learned = start_model(params_file, model, spec)
+    learned, model_from = start_model(params_file, model, spec, logs, config)
     if workers > 1 or scheduler:
         from selfstab_ros.offline.fanout import learn_distributed
         learned, report = learn_distributed(logs, params_file, learned, config,
@@ -91,7 +127,7 @@ def learn(logs: Sequence[str], params_file: str, output: str | os.PathLike[str],
             if bar is not None:
                 bar.close()
     learned.metadata['learned_from'] = [str(p) for p in logs]
-    return LearnResult(learned, report, learned.save(output))
+    return LearnResult(learned, report, learned.save(output), model_from)
 
 
 __all__ = ['LearnResult', 'learn', 'start_model']

@@ -36,10 +36,11 @@ def test_offline_learning_equals_the_nodes_online_learning(tmp_path, capsys):
         ros.close()
     out = tmp_path / 'offline.npz'
     capsys.readouterr()
-    assert learn_main([str(log), '--params-file', str(params), '--model', str(empty),
-                       '-o', str(out), '--state-topic', 'odom', '--nominal-topic',
-                       'cmd_vel_policy', '--no-progress']) == 0
+    # no params file, no model, no topics: the log's ~/config says what the node ran
+    assert learn_main([str(log), '-o', str(out), '--no-progress']) == 0
     text = capsys.readouterr().out
+    assert f'parameters of {log}: the supervisor config recorded in the log (/supervisor' in text
+    assert f'learned into: {empty}' in text
     a, b = SafetyModel.load(tmp_path / 'online.npz'), SafetyModel.load(out)
     assert learned_online == 250 and a.omega.transitions.sum() == learned_online
     assert a.omega == b.omega
