@@ -101,3 +101,60 @@ def test_supervisor_executable_exits_2_with_one_line(tmp_path):
     assert proc.stderr.strip() == (f'supervisor: {path}: actions[2] (line 3): unquoted N is '
                                    'read by ROS as the boolean false (rcl reads '
                                    "y/n/yes/no/on/off/true/false as booleans); quote it: 'N'")
+
+
+#: -p values and what rcl makes of each (checked against rclpy itself below)
+OVERRIDE_VALUES = ['10', '10.0', 'true', 'yes', 'N', "'N'", '[1, 2]', '[a, b]', '.inf', '0x1F',
+                   '010', '1e3', '"10"', 'hello world', '-5', '+3', '1_000', '~', 'null', 'on',
+                   'nan', 'yEs', '0o7', '- 1']
+
+
+def test_overrides_are_typed_exactly_as_rcl_types_p_values():
+    """The shared -p parser against rcl's own typing of the same command-line rules."""
+    import rclpy
+    from rclpy.node import Node
+
+    from selfstab_ros.paramsfile import parse_override
+    for text in OVERRIDE_VALUES:
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, args=['--ros-args', '-p', f'x:={text}'])
+        try:
+            node = Node('probe', context=ctx)
+            theirs = node._parameter_overrides['x'].value
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=ctx)
+        name, ours = parse_override(f'x:={text}')
+        assert name == 'x'
+        if isinstance(theirs, float) and theirs != theirs:
+            assert ours != ours, text
+        else:
+            assert ours == theirs and type(ours) is type(theirs), (text, ours, theirs)
+
+
+@pytest.mark.parametrize('text, message', [
+    ('stratgy:=field', "-p stratgy:=field: unknown parameter 'stratgy'"),
+    ('rate_hz:=10', '-p rate_hz:=10: 10 is an integer; the parameter is a double: write 10.0'),
+    ('actions:=[N, S]', '-p actions:=[N, S]: unquoted N is read by ROS as the boolean false'),
+    ('enabled:=maybe', "-p enabled:=maybe: 'maybe' is a string; the parameter is a bool"),
+    ('trigger', '-p trigger: expected NAME:=VALUE'),
+    ('safe_low:=[1.0, 2]', '-p safe_low:=[1.0, 2]: a list of doubles needs a decimal point'),
+    ('commands.E.linear.x:=1', '-p commands.E.linear.x:=1: 1 is an integer; the parameter is '
+                               'a double'),
+])
+def test_a_bad_override_is_one_line_naming_the_parameter(text, message):
+    from selfstab_ros.paramsfile import parse_override
+    with pytest.raises(ParamsFileError) as info:
+        parse_override(text, supervisor_kinds())
+    assert str(info.value).startswith(message) and '\n' not in str(info.value)
+
+
+def test_overrides_in_order_and_for_one_node():
+    from selfstab_ros.paramsfile import parse_overrides
+    kinds = supervisor_kinds()
+    assert parse_overrides(['strategy:=field', 'rate_hz:=2.0', 'strategy:=greedy',
+                            "actions:=['N', 'S']", 'commands.N:=3', 'use_sim_time:=true',
+                            'supervisor:nudge_period:=3', 'other:nudge_period:=9'],
+                           kinds, 'supervisor') == {
+        'strategy': 'greedy', 'rate_hz': 2.0, 'actions': ['N', 'S'], 'commands.N': 3,
+        'use_sim_time': True, 'nudge_period': 3}

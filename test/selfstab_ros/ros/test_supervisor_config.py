@@ -67,3 +67,34 @@ def test_config_is_latched_and_follows_every_change(tmp_path):
         assert docs[-1].learning['saved'] == str(saved)
     finally:
         ros.close()
+
+
+def test_every_robot_of_a_fleet_says_what_it_runs(tmp_path):
+    from selfstab_ros.ros.fleet import Fleet
+    model = maze_like_model(tmp_path / 'grid.npz')
+    ros = RosHarness()
+    fleet = None
+    try:
+        fleet = Fleet(ros.context, robots=['r0', 'r1'], robot_overrides={
+            '/r0': [Parameter('model_path', value=str(model)),
+                    Parameter('strategy', value='greedy')],
+            '/r1': [Parameter('model_path', value=str(model)),
+                    Parameter('strategy', value='field')]})
+        for node in fleet.nodes():
+            ros.add(node)
+        ros.spin_until(lambda: all(r.active for r in fleet.robots.values()), what='active')
+        probe = ros.add(Node('probe', context=ros.context))
+        docs: dict[str, SupervisorConfig] = {}
+        for ns in ('r0', 'r1'):
+            probe.create_subscription(
+                String, f'/{ns}/supervisor/config',
+                lambda m, ns=ns: docs.__setitem__(ns, SupervisorConfig.from_json(m.data)),
+                CONFIG_QOS)
+        ros.spin_until(lambda: len(docs) == 2, what='both configs')
+        assert docs['r0'].node == '/r0/supervisor' and docs['r1'].node == '/r1/supervisor'
+        assert docs['r0'].parameters['strategy'] == 'greedy'
+        assert docs['r1'].parameters['strategy'] == 'field'
+        assert docs['r0'].topics['state'] == '/r0/state'
+        assert docs['r1'].model['digest'] == file_digest(model)
+    finally:
+        ros.close()
