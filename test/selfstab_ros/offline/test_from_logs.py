@@ -156,3 +156,31 @@ def test_params_must_quantize_as_the_spec_says(tmp_path):
     good.write_text(open(PARAMS).read().replace(
         'state_type: odometry', 'state_type: odometry\n    state_cell_size: [0.25]'))
     assert supervision_for(good, model).params.state_cell_size == (0.25,)
+
+
+def test_learn_refuses_a_damaged_log_unless_allowed(tmp_path, capsys):
+    from mcap.opcode import Opcode
+
+    from selfstab_ros.recording.fuzz import record_starts
+    from selfstab_ros.testing.drives import write_drive_log
+    log = write_drive_log(tmp_path / 'd.mcap', steps=60, seed=4)
+    data = bytearray(log.read_bytes())
+    chunk = next(s for s in record_starts(bytes(data)) if data[s] == Opcode.CHUNK)
+    data[chunk] = 0
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(bytes(data))
+    args = ['--params-file', PARAMS, '--spec', 'config/holonomic_spec.yaml', '--state-topic',
+            'odom', '--nominal-topic', 'cmd_vel_policy', '--no-progress']
+    assert learn_main([str(bad), '-o', str(tmp_path / 'm.npz'), *args]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('selfstab learn: error: ') and 'DAMAGED' in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / 'm.npz').exists()
+    assert learn_main([str(log), '-o', str(tmp_path / 'm.npz'), *args]) == 0
+    capsys.readouterr()
+    # allowed: what is readable is learned, here nothing (the one chunk was the damaged one)
+    assert learn_main([str(bad), '-o', str(tmp_path / 'm2.npz'), '--allow-damaged', *args]) == 1
+    out = capsys.readouterr().out
+    assert 'learned 0 transitions' in out and 'opcode 0x00 record' in out
+    assert learn_main([str(log), '-o', str(tmp_path / 'm3.npz'), *args, '-p',
+                       'rate_hz:=10']) == 2
+    assert '-p rate_hz:=10: 10 is an integer' in capsys.readouterr().err

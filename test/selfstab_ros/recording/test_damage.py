@@ -128,8 +128,9 @@ def test_what_if_refuses_a_damaged_log_unless_allowed(tmp_path: Path, capsys: ob
     data[chunk] = 0
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(bytes(data))
-    assert replay_main([str(bad), '--what-if', str(model), '--no-png']) == 2
+    assert replay_main([str(bad), '--what-if', str(model)]) == 1  # refused: one line
     err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert len(err.strip().splitlines()) == 1
     assert 'DAMAGED' in err and f'bad.mcap: byte {chunk}: opcode 0x00 record' in err
-    assert replay_main([str(bad), '--what-if', str(model), '--no-png', '--allow-damaged']) == 0
-    assert replay_main([str(truth.path), '--what-if', str(model), '--no-png']) == 0
+    assert replay_main([str(bad), '--what-if', str(model), '--allow-damaged']) == 0
+    assert replay_main([str(truth.path), '--what-if', str(model)]) == 0
