@@ -354,3 +354,35 @@ def test_the_foreign_holonomic_log_nudges_on_the_963_states_outside_z(logs, writ
     text = r.to_text()
     assert 'overridden steps: 963 of 3000' in text
     assert 'action (stabilizing nudge): 963 steps, first at t=' in text
+
+
+def test_stamps_on_another_clock_are_said_and_an_out_of_order_one_is_rejected(logs, tmp_path):
+    """Log times of a sim clock from 100 s, wall-clock stamps: the node's clock is not in the
+    log, so the stamps' distance to it is not replayed (said once), their order is; a stamp
+    going back is rejected, counted and its reason listed."""
+    from mcap_ros2.writer import Writer
+
+    from selfstab_ros.recording.schemas import schema_text
+    robot = Robot('holonomic', 3000)
+    n, back = 300, 150
+    path = tmp_path / 'sim_clock.mcap'
+    with open(path, 'wb') as fh:
+        w = Writer(fh)
+        schemas = [w.register_msgdef(t, schema_text(t)) for t in robot.types]
+        for k in range(n):
+            t = 100_000_000_000 + k * DT  # sim time from 100 s
+            stamp = T0 + (k - 2 if k == back else k) * DT  # the wall clock; one goes back
+            w.write_message(robot.topics[0], schemas[0], robot.state_dict(k, stamp),
+                            log_time=t, publish_time=t)
+            w.write_message(robot.topics[1], schemas[1], robot.nominal_dict(k),
+                            log_time=t + NOMINAL_LAG, publish_time=t + NOMINAL_LAG)
+        w.finish()
+    model = logs['holonomic', 'model']
+    r = run_what_if(path, model, WhatIfConfig(
+        state_topic='/robot/odom', nominal_topic='/robot/cmd_vel_nominal',
+        params_file=str(robot.params(tmp_path, 'paired', model))))
+    assert r.rejected_states == 1
+    assert r.reason[back].startswith('state rejected: state out of order')
+    assert sum(1 for w in r.warnings if 'on another clock than the log' in w) == 1
+    # east at 0.01 m a step: x > 2 from state 201 on, nudged; the rejected one stopped
+    assert Counter(r.kind) == {'nominal': 200, 'action': 99, 'stop': 1}
