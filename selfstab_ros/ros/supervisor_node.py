@@ -371,21 +371,9 @@ class SupervisorNode(SupervisorReadings, LifecycleNode):
         ``learning``: extra fields of the document's ``learning`` part (e.g. ``saved``).
         """
         try:
-            specs = supervisor_params.SPECS
-            # an empty list the node could not type is NOT_SET (None): its default applies
-            params = {name: specs[name].default if param.value is None and name in specs
-                      else param.value
-                      for name, param in self.get_parameters_by_prefix('').items()}
-            topics = {t: self.resolve_topic_name(t) for t in supervisor_config.TOPICS}
-            msg = String()
-            msg.data = supervisor_config.config_document(
-                seq=self._config_seq, stamp=self.get_clock().now().nanoseconds / 1e9, why=why,
-                node=self.get_fully_qualified_name(), parameters=params, topics=topics,
-                model=self._model_identity if self.supervision is not None else None,
-                learning={'learning': self.arbiter.learning, 'learned': self.arbiter.learned,
-                          **learning})
+            self._config_pub.publish(services.config_message(self, why, self._config_seq,
+                                                             learning))
             self._config_seq += 1
-            self._config_pub.publish(msg)
         except Exception as exc:  # noqa: BLE001 -- saying what runs must not stop it running
             self.report_error('config', exc)
 

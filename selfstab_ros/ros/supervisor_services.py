@@ -14,11 +14,13 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import cdr, prepare, status
+from selfstab_ros.supervisor import config as supervisor_config
 from selfstab_ros.supervisor import params as supervisor_params
 
 #: status levels -> diagnostic_msgs levels
@@ -71,6 +73,23 @@ def diagnostic_fields(node: Any) -> cdr.DiagnosticFields:
     name = node.get_fully_qualified_name()
     return (level, f'{name}: self-stabilization', message, name,
             tuple([(k, str(v)) for k, v in values.items()]))
+
+
+def config_message(node: Any, why: str, seq: int, learning: dict[str, Any]) -> String:
+    """Return the node's ``~/config`` message (:func:`supervisor_config.config_document`)."""
+    specs = supervisor_params.SPECS
+    # an empty list the node could not type is NOT_SET (None): its default applies
+    params = {name: specs[name].default if param.value is None and name in specs
+              else param.value for name, param in node.get_parameters_by_prefix('').items()}
+    msg = String()
+    msg.data = supervisor_config.config_document(
+        seq=seq, stamp=node.get_clock().now().nanoseconds / 1e9, why=why,
+        node=node.get_fully_qualified_name(), parameters=params,
+        topics={t: node.resolve_topic_name(t) for t in supervisor_config.TOPICS},
+        model=node._model_identity if node.supervision is not None else None,
+        learning={'learning': node.arbiter.learning, 'learned': node.arbiter.learned,
+                  **learning})
+    return msg
 
 
 def failure(response: Any, reason: str) -> Any:
