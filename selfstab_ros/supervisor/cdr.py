@@ -13,6 +13,16 @@ whatever was in memory).
 Every reader checks the header, the encapsulation kind (little or big endian CDR), every
 length against the bytes there are, and raises :class:`CdrError` (an ``InvalidInputError``)
 naming what was wrong; nothing here imports rclpy.
+
+What it earns, on the benchmark it serves: ``selfstab bench fleet --robots 100 --modes fleet
+fleet_msg --seconds 10`` (the fast path against ``fast_path: disabled``, side by side in one
+run), three runs on a 2-core host shared with other work (load average 10-13.5): the fleet
+process's CPU per answered state was 32, 36 and 44 us on this path against 55, 59 and 50 us
+on the message path, 1.72x, 1.64x and 1.14x (median 1.64x; medians 36 against 55 us, 1.53x).
+That host was saturated, so the runs' latencies and missed periods say nothing. It stays held
+to the message path: ``test/selfstab_ros/supervisor/test_cdr.py`` (every reader against
+``convert`` on ``serialize_message``'s bytes, every writer against ``serialize_message``) and
+``test/selfstab_ros/ros/test_fast_path.py`` (a node on each path, the same commands).
 """
 from __future__ import annotations
 
