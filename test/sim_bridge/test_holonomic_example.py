@@ -21,4 +21,4 @@ def test_worked_example_from_spec_to_deployment(tmp_path):
     w = f['whatif']
     assert abs(w['recoveries']['started'] - sup['recoveries']['started']) <= 1
     assert abs(w['recoveries']['ended'] - sup['recoveries']['ended']) <= 1
-    assert w['comparison']['cmd_stream_agreement'] >= 0.98
+    assert w['recorded_commands_reproduced'] >= 0.98 * w['recorded_commands'] > 0
