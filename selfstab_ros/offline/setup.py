@@ -79,6 +79,7 @@ class Setup:
         model_from: the model, in words.
         topics: role -> recorded topic (roles not recorded are absent).
         warnings: mismatches and guesses, one line each.
+        overridden: the parameters set by ``-p`` (recorded changes leave them as set).
 
     """
 
@@ -90,6 +91,7 @@ class Setup:
     model_from: str
     topics: dict[str, str]
     warnings: list[str] = field(default_factory=list)
+    overridden: frozenset[str] = frozenset()
 
 
 def recorded_configs(log: Log) -> dict[str, list[tuple[int, SupervisorConfig]]]:
@@ -252,9 +254,10 @@ def resolve_setup(log: Log, sources: Sources) -> Setup:
         values, said = _inferred(log, topics)
         where = ("the node's defaults (no params file, no supervisor config in the log), "
                  f'with what the log tells: {said[0]}')
-    if sources.overrides:
-        values.update(parse_overrides(sources.overrides, supervisor_params.kinds(),
-                                      sources.node_name))
+    overridden = parse_overrides(sources.overrides, supervisor_params.kinds(),
+                                 sources.node_name)
+    if overridden:
+        values.update(overridden)
         where += ', then ' + ' '.join(f'-p {o}' for o in sources.overrides)
     try:
         params = supervisor_params.params_from_values(values, 'parameters')
@@ -273,7 +276,8 @@ def resolve_setup(log: Log, sources: Sources) -> Setup:
                                     lambda name, default, _: values.get(name, default))
     except SelfStabError as exc:
         raise ConfigError(f'the parameters do not fit the model: {exc}') from None
-    return Setup(supervision, values, where, config, docs[1:], model_from, topics, warnings)
+    return Setup(supervision, values, where, config, docs[1:], model_from, topics, warnings,
+                 frozenset(overridden))
 
 
 def _model(given: str | os.PathLike[str] | SafetyModel | None, model_path: str,

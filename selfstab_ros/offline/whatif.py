@@ -20,7 +20,7 @@ that arrived within ``order_window`` before a state; ``timer``: inputs within th
 before a tick; ``paired`` decides the same in either order), both orders are run, and a recorded
 cmd only the other order reproduces is reported as such, with the arbiter going on from there,
 not as a disagreement. A supervisor config recorded later in the log (a parameter change)
-is applied when it arrives, as the node applied it.
+is applied when it arrives, as the node applied it, except to the parameters given with ``-p``.
 """
 from __future__ import annotations
 
@@ -143,7 +143,8 @@ class WhatIf:
         self.window = window_ns
         self.has = set(setup.topics)
         self.trigger = sup.params.trigger
-        self.values = dict(setup.values)
+        #: the recorded config's parameters as of now (changes are told apart from these)
+        self.ran = dict(setup.config.parameters) if setup.config is not None else {}
         self.changes = deque(setup.changes)
         self.t0: int | None = None
         #: one row per state: time, vector (None: unreadable), the answering command's kind,
@@ -350,13 +351,13 @@ class WhatIf:
                                                    mine.kind.value, mine.reason))
 
     def apply_config(self, t: int) -> None:
-        """Apply the recorded parameter changes published before ``t``."""
+        """Apply the recorded parameter changes published before ``t`` (not the overridden)."""
         while self.changes and self.changes[0][0] <= t:
             _, config = self.changes.popleft()
             new = dict(config.parameters)
-            changed = {k: v for k, v in new.items() if self.values.get(k) != v
-                       and k in supervisor_params.SPECS}
-            self.values = new
+            changed = {k: v for k, v in new.items() if self.ran.get(k) != v
+                       and k in supervisor_params.SPECS and k not in self.setup.overridden}
+            self.ran = new
             if not changed:
                 continue
             self.open = None

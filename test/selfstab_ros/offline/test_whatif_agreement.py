@@ -50,10 +50,11 @@ def params_file(tmp_path: Path, base: str | None, **overrides) -> Path:
 
 
 def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, step,
-               on_end=None, follow_cmd: bool = False) -> Path:
+               on_end=None, follow_cmd: bool = False, at_step=None) -> Path:
     """Run the node from ``params`` with a recorder; ``step(k, last_cmd)`` gives (nominal,
     state) messages for control step k, every 20 ms, or (``follow_cmd``, a simulator stepped
-    by the supervisor's timer) right after each cmd. Returns the recording."""
+    by the supervisor's timer) right after each cmd; ``at_step[k](node)`` runs before step k.
+    Returns the recording."""
     ros = RosHarness()
     out = tmp_path / 'run.mcap'
     try:
@@ -88,6 +89,8 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
         def tick() -> None:
             if ticker['k'] >= STEPS:
                 return
+            if at_step and ticker['k'] in at_step:
+                at_step[ticker['k']](sup)
             nominal, state = step(ticker['k'], cmds[-1] if cmds else None)
             nominal_pub.publish(nominal)
             state_pub.publish(state)
@@ -227,6 +230,39 @@ def test_odometry_twist_robot_with_quantized_state_is_reproduced(tmp_path):
     result = what_if(run, params)
     check(result, 'odometry/twist (state, cell 0.5 m)')
     assert not any(math.isnan(v) for v in result.distance_to_safety)
+
+
+def test_a_parameter_changed_during_the_run_is_applied_when_the_log_says(tmp_path):
+    """~/enable off, then the greedy strategy, mid-run: the node's ~/config says so in the log,
+    and the what-if applies each change when it came; without them it would disagree."""
+    model = maze_like_model(tmp_path / 'grid.npz')
+    params = params_file(tmp_path, 'supervisor_grid.yaml', model_path=str(model),
+                         trigger='paired', state_timeout=1.0, nominal_timeout=1.0)
+    rng = np.random.default_rng(5)
+    cell = [8, 8]
+
+    def step(k, last):
+        if last is not None and last.data in GRID_MOVES:
+            dr, dc = GRID_MOVES[last.data]
+            cell[0], cell[1] = min(max(cell[0] + dr, 1), 20), min(max(cell[1] + dc, 1), 20)
+        if k % 25 == 10:  # a shove out of Z every 25 steps
+            cell[0] = min(max(cell[0] + int(rng.choice([-4, 4])), 1), 20)
+        return (Int32(data=int(rng.integers(0, 4))),
+                Float64MultiArray(data=[float(cell[0]), float(cell[1])]))
+
+    def setting(name, value):
+        return lambda node: node.set_parameters([Parameter(name, value=value)])
+    run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step, at_step={
+        70: setting('enabled', False), 130: setting('enabled', True),
+        150: setting('strategy', 'greedy')})
+    result = run_what_if(run)
+    check(result, 'grid (paired), parameters changed at steps 70, 130, 150')
+    disabled = [k for k in range(result.steps) if result.reason[k].startswith('disabled')]
+    assert 50 <= len(disabled) <= 70  # steps 70..129, as the recorded changes say
+    frozen = run_what_if(run, None, WhatIfConfig(
+        overrides=('enabled:=true', 'strategy:=field')))  # -p holds them against the changes
+    assert not any(r.startswith('disabled') for r in frozen.reason)
+    assert frozen.reproduced_cmds < frozen.recorded_cmds  # it nudges where the node did not
 
 
 @pytest.mark.parametrize('seed', [0])
