@@ -243,6 +243,9 @@ def resolve_setup(log: Log, sources: Sources) -> Setup:
     docs = choose_config(all_configs, sources.node_name, state_hint)
     config = docs[0][1] if docs else None
     topics = _topics(log, sources.topics, config, warnings)
+    if log.decoder(topics['state']) is None:
+        raise ConfigError(f'state topic {topics["state"]} cannot be decoded: '
+                          + '; '.join(log.report.warnings[-1:]))
     if sources.params_files:
         values = _params_files(sources.params_files, sources.node_name)
         where = 'the params file' + ('s ' if len(sources.params_files) > 1 else ' ') + \
