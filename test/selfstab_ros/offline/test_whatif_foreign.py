@@ -253,7 +253,7 @@ def record_from_dds(robot: Robot, path: Path) -> Path:
 
 def bare_commands(robot: Robot, log_path: Path, params: Path, model: Path,
                   by_publish_time: bool) -> list[tuple[int, str, object, str]]:
-    """The issue's hand feed: the decoded messages in arrival order, ticks at rate_hz."""
+    """The hand feed: the decoded messages in arrival order, ticks at rate_hz."""
     sup = prepare.from_params_file(params, SafetyModel.load(model))
     arbiter = sup.new_arbiter()
     log = open_log(log_path)
