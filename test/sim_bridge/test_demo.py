@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 EPISODES = 3
 NS = '/maze_ss'
 TOPICS = {f'{NS}/{t}' for t in ('state', 'nominal_cmd', 'cmd', 'episodes', 'perturbations',
-                                 'supervisor_events')} | {'/diagnostics'}
+                                 'supervisor_events', 'supervisor/config')} | {'/diagnostics'}
 STOP = -1
 
 
@@ -162,3 +162,14 @@ def test_the_summary_table_agrees_with_the_recorded_data(demo):
     assert rows['supervisor: stops after 1st state'] == str(len(after))
     assert all(e['reason'].startswith(STARTUP_STOP_REASONS) for e in before), before
     assert not any(e['reason'].startswith(STARTUP_STOP_REASONS) for e in after), after
+
+
+def test_the_what_if_from_the_recording_alone_reproduces_every_recorded_command(demo):
+    """No params file, no model: the supervisor's recorded ~/config says what it ran."""
+    from selfstab_ros.offline.whatif import run_what_if
+    _, path = demo
+    r = run_what_if(path)
+    assert r.parameters_from.startswith('the supervisor config recorded in the log '
+                                        f'({NS}/supervisor')
+    assert r.recorded_cmds > 0 and r.reproduced_cmds == r.recorded_cmds, r.to_text()
+    assert r.disagreements == [] and r.order == 'publish-time'
