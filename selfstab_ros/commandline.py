@@ -44,7 +44,7 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         default = action.default
         takes_value = action.nargs != 0
         if (takes_value and 'default' not in text and '%(default)' not in text
-                and default not in (None, '', argparse.SUPPRESS) and not action.required
+                and default not in (None, '', argparse.SUPPRESS, [], ()) and not action.required
                 and action.option_strings):
             text += f' (default: {show_default(default)})'.replace('%', '%%')
         return text

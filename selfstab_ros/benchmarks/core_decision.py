@@ -111,13 +111,14 @@ def steady_step_us(stabilizer: Stabilizer, state: np.ndarray, count: int) -> flo
     return float(np.median(batches))
 
 
-def _arbiter_stepper(stabilizer: Stabilizer, state: np.ndarray) -> Callable[[], object]:
+def _arbiter_stepper(stabilizer: Stabilizer, state: np.ndarray,
+                     shortcut: bool = True) -> Callable[[], object]:
     """One supervisor control step through the Arbiter, as the node's callbacks make it.
 
     With ``trigger: state``: ``on_nominal`` then ``on_state`` (validation, the rule, the
     stabilizer's decision, the command), 20 ms apart.
     """
-    arbiter = Arbiter(ArbiterConfig(trigger='state'), stabilizer)
+    arbiter = Arbiter(ArbiterConfig(trigger='state'), stabilizer, shortcut=shortcut)
     arbiter.set_active(True, 'active')
     clock = [0]
 
@@ -183,13 +184,16 @@ def fixed_overhead(count: int, rng: np.random.Generator) -> list[dict[str, float
             rec_stab.step(outside)
             rec_arbiter = _arbiter_stepper(Stabilizer(model, config), outside)
             rec_arbiter()
+            whole, repeat = paired_us(
+                _arbiter_stepper(Stabilizer(model, config), safe, shortcut=False),
+                _arbiter_stepper(Stabilizer(model, config), safe), count)
             row: dict[str, float | str] = dict(
                 states=kind, strategy=strategy, region_plain_us=float(np.median(plain)),
-                region_fast_us=float(np.median(fast)))
+                region_fast_us=float(np.median(fast)), rule_us=float(np.median(whole)),
+                shortcut_us=float(np.median(repeat)))
             for what, fn in (
                     ('safe_us', lambda st=safe_stab, x=safe: st.step(x)),
                     ('recovering_us', lambda st=rec_stab, x=outside: st.step(x)),
-                    ('arbiter_safe_us', _arbiter_stepper(Stabilizer(model, config), safe)),
                     ('arbiter_recovering_us', rec_arbiter)):
                 row[what] = float(np.median(batches_us(fn, count)))
             rows.append(row)
@@ -215,10 +219,12 @@ class Result:
 
 
 OVERHEAD_HEADER = (
-    "Fixed cost per decision in us, medians of batches of 100; the safe step's region test "
-    "as Region.contains and as the stabilizer's list-based test, alternating in one run:\n"
-    '| states | strategy | region test: plain -> fast | safe step | recovering (nudge) step '
-    '| safe, through the Arbiter | recovering, through the Arbiter |\n'
+    'Fixed cost per decision in us, medians of batches of 100. The safe step has two fast '
+    'paths, each timed beside what it stands in for, alternating in one run: the region '
+    "test (Region.contains -> the stabilizer's list-based test) and the safe step through "
+    'the Arbiter (the whole rule -> the safe-state shortcut):\n'
+    '| states | strategy | region test | safe step | recovering (nudge) step '
+    '| safe, through the Arbiter: rule -> shortcut | recovering, through the Arbiter |\n'
     '|---|---|---|---|---|---|---|')
 DECISION_HEADER = (
     '| states | |Psi| | KD-tree median us | KD-tree p99 us | linear median us | '
@@ -229,9 +235,11 @@ DECISION_HEADER = (
 def overhead_line(r: dict[str, float | str]) -> str:
     """Return the markdown row of one :func:`fixed_overhead` row."""
     plain, fast = float(r['region_plain_us']), float(r['region_fast_us'])
-    cells = [f'{plain:.2f} -> {fast:.2f}: {plain / fast:.1f}x']
-    cells += [f'{float(r[what]):.1f}' for what in
-              ('safe_us', 'recovering_us', 'arbiter_safe_us', 'arbiter_recovering_us')]
+    whole, repeat = float(r['rule_us']), float(r['shortcut_us'])
+    cells = [f'{plain:.2f} -> {fast:.2f}: {plain / fast:.1f}x',
+             f"{float(r['safe_us']):.1f}", f"{float(r['recovering_us']):.1f}",
+             f'{whole:.1f} -> {repeat:.1f}: {whole / repeat:.1f}x',
+             f"{float(r['arbiter_recovering_us']):.1f}"]
     return f"| {r['states']} | {r['strategy']} | {' | '.join(cells)} |"
 
 

@@ -3,8 +3,8 @@
 Writes a small recording per compression (zstd, lz4, none), makes N mutated copies of each
 (bit flips, zero-filled runs, truncations, changed record opcodes, in turn) and runs
 ``selfstab replay FILE --info`` on every copy in this process. It prints how each kind ended,
-with the exit code (``DAMAGED``: refused; ``INCOMPLETE``: read, exit 0; a clean ``error``: not
-MCAP, exit 2) and fails (exit 1) on a traceback or on a copy reported ``complete``. The suite
+with the exit code (``DAMAGED``: refused, exit 1; ``INCOMPLETE``: read, exit 0; a clean ``error``:
+not MCAP, exit 2) and fails (exit 1) on a traceback or on a copy reported ``complete``. The suite
 runs a bounded version (``test/selfstab_ros/recording/test_damage.py``). Pure: no rclpy (the
 CDR is packed by hand).
 """

@@ -6,13 +6,15 @@ values (``commands.*``) into a :class:`Supervision`: the prepared model (``safe_
 (quantization, twist limits), the command values and what the stop and hold commands amount
 to, and factories for the stabilizer and the :class:`Arbiter`. The node calls it with its
 declared parameters; the what-if and learning from logs call it with the same
-``--params-file`` (:func:`from_params_file`), so they decide alike. No rclpy here (message
-classes are imported only to check field paths).
+``--params-file`` (:func:`from_params_file`), so they decide alike; the node, the what-if and
+learning from logs read every input through its
+:class:`~selfstab_ros.supervisor.inputs.InputReader` (``input_reader()``). Pure: no rclpy, no
+message package.
 """
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,6 +30,7 @@ from selfstab_ros.core.strategies.cost import SafetyTerm
 from selfstab_ros.core.strategies.plan import PlannerConfig
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.adapters import (
+    STAMPED_STATE_TYPES,
     IndexNominalAdapter,
     Quantizer,
     StateAdapter,
@@ -36,6 +39,7 @@ from selfstab_ros.supervisor.adapters import (
     twist_limits,
 )
 from selfstab_ros.supervisor.arbiter import Arbiter, ArbiterConfig, Command, Kind
+from selfstab_ros.supervisor.inputs import InputReader
 from selfstab_ros.supervisor.params import SupervisorParams
 
 Lookup = Callable[[str, Any, str], Any]
@@ -166,6 +170,15 @@ class Supervision:
     stop_action: int | None
     hold_action: int | None
 
+    def input_reader(self) -> InputReader:
+        """Return how the supervisor reads its inputs now (header checks of ``params``)."""
+        p = self.params
+        return InputReader(
+            self.state_adapter, self.nominal_adapter,
+            state_frame_id=p.state_frame_id if p.state_type in STAMPED_STATE_TYPES else None,
+            nominal_frame_id=p.nominal_frame_id if p.nominal_type == 'twist_stamped' else None,
+            index_payload=p.nominal_type == 'int32' or p.cmd_type == 'int32')
+
     def new_stabilizer(self) -> Stabilizer:
         """Return a fresh stabilizer over the prepared model (``plan``: with ``plan.*``)."""
         config = stabilizer_config(self.params)
@@ -188,23 +201,16 @@ class Supervision:
         return arbiter
 
     def read_nominal(self, msg: Any, *, raw: bool = False) -> tuple[int | None, Any]:
-        """Return ``(action, payload)`` of a nominal message for :meth:`Arbiter.on_nominal`.
+        """Return ``(action, payload)`` of a nominal message (``raw``: its CDR bytes).
 
-        ``raw``: ``msg`` is the message's serialized bytes (the node's fast path).
-
-        ``action`` is the action the published command amounts to (None: no action's, e.g. an
-        idle twist passed through); ``payload`` is an action index to publish, or a twist
-        6-vector passed through as given.
+        See :meth:`InputReader.nominal_value`; ``input_reader().nominal(msg)`` is the reading
+        that never raises (with the header check).
 
         Raises:
             AdapterError: for a malformed, unknown or out-of-limits command.
 
         """
-        adapter = self.nominal_adapter
-        index = adapter.convert_raw(msg) if raw else adapter.convert(msg)
-        if self.params.nominal_type == 'int32' or self.params.cmd_type == 'int32':
-            return index, index
-        return adapter.last_exact, adapter.last_vector.copy()
+        return self.input_reader().nominal_value(msg, raw=raw)
 
     def command_value(self, command: Command) -> Any:
         """Return what a command publishes: the Int32 value or the twist 6-tuple."""
@@ -221,6 +227,40 @@ class Supervision:
         else:
             value = self.commands['stop']
         return tuple(float(v) for v in value) if isinstance(value, np.ndarray) else int(value)
+
+
+#: parameters whose change rebuilds the stabilizer / the arbiter's configuration
+STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges',
+                     'block_after', 'target_tolerance', *supervisor_params.PLAN_PARAMS)
+ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
+                  'stamp_jump')
+
+
+def apply_changes(supervision: Supervision | None, arbiter: Arbiter, p: SupervisorParams,
+                  changes: Mapping[str, Any], *, learn: bool = True) -> None:
+    """Apply accepted runtime parameter changes (``p`` holds them) to a running arbiter.
+
+    What the node does after a parameter change and the what-if at a recorded one:
+    ``enabled``, ``learning`` (``learn``: whether learning may start; the node learns only
+    into a model of its own), the arbiter's timeouts and stamp limits, the stabilizer's
+    parameters (a new stabilizer, once the running recovery ends).
+
+    Raises:
+        SelfStabError: the new stabilizer parameters do not fit the model.
+
+    """
+    if 'enabled' in changes:
+        arbiter.set_enabled(p.enabled)
+    if 'learning' in changes:
+        arbiter.set_learning(p.learning and learn)
+    if any(name in changes for name in ARBITER_PARAMS):
+        arbiter.set_config(arbiter_config(
+            p, supervision.stop_action if supervision else None,
+            supervision.hold_action if supervision else None))
+    if supervision is not None:
+        supervision.params = p
+        if any(name in changes for name in STABILIZER_PARAMS):
+            arbiter.set_stabilizer(supervision.new_stabilizer())
 
 
 def build(p: SupervisorParams, model: SafetyModel, lookup: Lookup) -> Supervision:

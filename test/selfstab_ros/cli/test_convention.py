@@ -33,28 +33,7 @@ HOLONOMIC_PARAMS = str(ROOT / 'config' / 'supervisor_holonomic.yaml')
 GRID_PARAMS = str(ROOT / 'config' / 'supervisor_grid.yaml')
 
 #: (command, rule) -> what is not so yet. Integration deletes an entry when the command conforms.
-NOT_YET: dict[tuple[str, str], str] = {
-    ('learn', 'help'): 'options without their default in the help',
-    ('learn', 'unknown-option'): 'the usage line printed before the error',
-    ('learn', 'missing-input'): "the error line has no 'error:'",
-    ('learn', 'allow-damaged'): 'no --allow-damaged',
-    ('learn', 'damaged-log'): 'learns from a damaged log, exit 0',
-    ('learn', 'corrupt-model'): "the error line has no 'error:'",
-    ('replay', 'help'): 'options without their default in the help',
-    ('replay', 'unknown-option'): 'the usage line printed before the error',
-    ('replay', 'missing-input'): "exits 1; the error line has no 'error:'",
-    ('replay', 'lists'): '--state-fields is a comma-separated string',
-    ('replay', 'model-option'): 'the model is --what-if [MODEL]',
-    ('replay', 'corrupt-model'): "exits 1; the error line has no 'error:'",
-    ('replay', 'bad-value'): "--rate -1 exits 1; the error line has no 'error:'",
-    ('replay', 'damaged-log'): 'a damaged log exits 2',
-    ('whatif', 'help'): 'options without help or their default in it',
-    ('whatif', 'unknown-option'): 'the usage line printed before the error',
-    ('whatif', 'missing-input'): "the error line has no 'error:'",
-    ('whatif', 'allow-damaged'): 'no --allow-damaged',
-    ('whatif', 'damaged-log'): "a damaged log exits 2, its line without 'error:'",
-    ('whatif', 'corrupt-model'): "the error line has no 'error:'",
-}
+NOT_YET: dict[tuple[str, str], str] = {}
 
 #: Arguments that satisfy each command's required arguments, with inputs that do not exist
 #: ({missing}), so that a bad option is the only usage error and a missing file the only
@@ -97,7 +76,7 @@ CORRUPT_MODEL: dict[str, list[str]] = {
     'check continuous': ['{bad}'],
     'model': ['info', '{bad}'],
     'whatif': ['{log}', '--model', '{bad}'],
-    'replay': ['{log}', '--what-if', '{bad}', '--no-png'],
+    'replay': ['{log}', '--what-if', '--model', '{bad}'],
     'learn': ['{log}', '--params-file', GRID_PARAMS, '--model', '{bad}', '-o', '{tmp}/o.npz'],
 }
 #: A value each of these commands refuses before any work, and what the line says.

@@ -40,10 +40,10 @@ def test_info_has_the_fields_of_ros2_bag_info_and_the_recorders(tmp_path: Path):
                       'Status', 'Topic information', 'Sequences']
     lines = text.splitlines()
     assert lines[0] == f'Files:             {path}'
-    assert 'Duration:          1.982000000s' in lines
+    assert 'Duration:          2.982000000s' in lines  # the supervisor's config 1 s before
     assert 'Status:            complete' in lines
     start = next(x for x in lines if x.startswith('Start:'))
-    assert start.endswith('(1700000000.000000000)') and ' 2023 ' in start
+    assert start.endswith('(1699999999.000000000)') and ' 2023 ' in start
     topic = next(x for x in lines if 'Topic: /state ' in x)
     assert topic.split(' | ')[1:4] == ['Type: std_msgs/msg/Float64MultiArray', 'Count: 100',
                                        'Serialization Format: cdr']

@@ -111,7 +111,7 @@ def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(b'garbage')
     assert replay_main([str(bad), '--info']) == 2
-    assert replay_main([str(tmp_path / 'none.mcap')]) == 1
+    assert replay_main([str(tmp_path / 'none.mcap')]) == 2  # a missing file: input error
     err = capsys.readouterr().err  # type: ignore[attr-defined]
     assert 'not an MCAP file' in err and 'does not exist' in err
     path = recorded_file(tmp_path / 'ok.mcap')
