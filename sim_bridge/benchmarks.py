@@ -39,7 +39,7 @@ def _bench_world(make: Callable[[], Any], policy: Callable[[np.ndarray, Any], in
 
 
 def _bench_env(env_id: str, kwargs: dict[str, Any], steps: int, seed: int) -> float:
-    import gymnasium
+    from selfstab_ros.extras import gymnasium
 
     import sim_bridge.envs  # noqa: F401 -- registers the ids
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium
+from selfstab_ros.extras import gymnasium
+
 import numpy as np
 from gymnasium import spaces
 

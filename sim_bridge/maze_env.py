@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
+from selfstab_ros.extras import gymnasium as gym
+
 import numpy as np
 from gymnasium import spaces
 

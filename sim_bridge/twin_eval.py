@@ -244,7 +244,7 @@ def write_csv(path: Path, rows: Sequence[dict[str, Any]]) -> None:
 
 def plot(path: Path, cells: Sequence[dict[str, Any]]) -> None:
     """Score difference to RL-only with its 95% CI, and crash %, per cell."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 

@@ -559,7 +559,7 @@ def plot(points: Sequence[Point], path: Path) -> None:
     A point where most periods were missed is drawn as an x: the processes under test could
     not keep up, so their CPU is what the machine gave them, not what the load needed.
     """
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))

@@ -79,9 +79,12 @@ PLUGINS = ('sim_bridge.envs',)
 
 
 def _load_plugins() -> None:
+    from selfstab_ros.extras import MissingExtra
     for name in PLUGINS:
         try:
             importlib.import_module(name)
+        except MissingExtra:
+            continue  # its extra is not installed, so there is no Gymnasium to register with
         except ModuleNotFoundError as exc:
             if not (exc.name and name.startswith(exc.name)):
                 raise  # the plugin is there but something it needs is not: say so
@@ -91,8 +94,12 @@ def _run(name: str, argv: list[str]) -> int:
     module_name, _ = COMMANDS[name]
     if name.startswith(('experiment ', 'train ')):
         _load_plugins()
+    from selfstab_ros.extras import MissingExtra
     try:
         module = importlib.import_module(module_name)
+    except MissingExtra as exc:  # the command's extra is not installed: one line naming it
+        print(f'selfstab {name}: {exc}', file=sys.stderr)
+        return 2
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
             print(f'selfstab: {name!r} is not available in this build ({exc})', file=sys.stderr)
@@ -101,7 +108,7 @@ def _run(name: str, argv: list[str]) -> int:
     from selfstab_ros.ros.network import DomainError
     try:
         return int(module.main(argv) or 0)
-    except DomainError as exc:  # a benchmark's SELFSTAB_*_DOMAIN_ID: one line, not a traceback
+    except (DomainError, MissingExtra) as exc:  # a benchmark's SELFSTAB_*_DOMAIN_ID, an extra
         print(f'selfstab {name}: {exc}', file=sys.stderr)
         return 2
 

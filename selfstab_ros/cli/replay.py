@@ -121,6 +121,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _what_if(a: argparse.Namespace) -> int:
+    from selfstab_ros.extras import output_or_skip
+
     from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
     cfg = WhatIfConfig(
         state_topic=a.state_topic, nominal_topic=a.nominal_topic, cmd_topic=a.cmd_topic,
@@ -131,7 +133,8 @@ def _what_if(a: argparse.Namespace) -> int:
                                     max_nudges=a.max_nudges),
         stop_command=a.stop_command, params_file=a.params_file, node_name=a.node_name,
         order_window=a.order_window, allow_damaged=a.allow_damaged)
-    png = None if a.no_png else (a.png or str(Path(a.file).with_suffix('.whatif.png')))
+    png = None if a.no_png else (a.png or output_or_skip(
+        str(Path(a.file).with_suffix('.whatif.png')), 'matplotlib', 'selfstab replay: timeline'))
     result = run_what_if(a.file, a.what_if or None, cfg, png=png)
     if a.json:
         print(json.dumps(result.to_dict(), indent=1, sort_keys=True))

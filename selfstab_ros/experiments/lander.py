@@ -280,7 +280,7 @@ def plot_fig2(path: Path, cells: list[CellStats], baseline: dict[str, float], po
     The top row shows the whole range; the bottom row zooms in around RL-only, where the
     paper's effect (+5%) would show.
     """
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
@@ -323,7 +323,7 @@ def plot_fig2(path: Path, cells: list[CellStats], baseline: dict[str, float], po
 def plot_heatmap(path: Path, cells: list[CellStats], policy: str, lambdas: Sequence[float],
                  nus: Sequence[int]) -> None:
     """Write heatmaps of the relative change vs RL-only (%), one panel per variant."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
@@ -436,7 +436,7 @@ def run(options: Options) -> str:
     Raises ``ConfigError`` for an unknown weighting or policy, or ``gusts_only`` without a
     ``gust_variant``; ``OSError`` when a model cannot be read or ``out`` written.
     """
-    from tqdm import tqdm
+    from selfstab_ros.extras import tqdm
 
     t0 = time.perf_counter()
     lambdas, nus, episodes = options.lambdas, options.nus, options.episodes

@@ -484,7 +484,7 @@ def endings_markdown(rows: list[dict[str, Any]]) -> str:
 
 def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     """Two panels per cell group: share back inside, and the score difference with its CI."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
@@ -572,7 +572,7 @@ def run(options: Options) -> str:
     Raises ``ConfigError`` for an unknown env, scenario, policy or strategy, ``OSError`` for
     unwritable output.
     """
-    from tqdm import tqdm
+    from selfstab_ros.extras import tqdm
 
     t0 = time.perf_counter()
     envs, scenarios, policies = options.envs, options.scenarios, options.policies

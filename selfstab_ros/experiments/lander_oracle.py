@@ -427,7 +427,7 @@ def found_by_markdown(excursions: list[dict[str, Any]]) -> str:
 
 def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     """Per cell and strategy: share back inside, share oracle-recoverable, back of recoverable."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
@@ -456,7 +456,7 @@ def run(options: Options) -> str:
     Raises ``ConfigError`` for an unknown env, scenario, policy or strategy, ``OSError`` for
     unwritable output.
     """
-    from tqdm import tqdm
+    from selfstab_ros.extras import tqdm
 
     for name, given, allowed in (('env', options.envs, ENV_KINDS),
                                  ('scenario', options.scenarios, le.SCENARIOS),

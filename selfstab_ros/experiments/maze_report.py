@@ -110,7 +110,7 @@ _STYLE = {'no_perturbations': ('tab:green', '-'), 'rl_only': ('tab:red', '-'),
 
 def write_figures(results: list[ScenarioResult], out: Path, shown: int = 20) -> list[Path]:
     """Write Fig. 1a (scores of ``shown`` episodes) and Fig. 1b (recovery time vs extent)."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import matplotlib.ticker

@@ -133,7 +133,7 @@ def table(summary: list[dict[str, Any]]) -> str:
 
 def plot(summary: list[dict[str, Any]], path: Path) -> None:
     """Bar chart of recovery rate per strategy and slip."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     slips = sorted({s['slip'] for s in summary})

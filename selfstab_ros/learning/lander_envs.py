@@ -43,7 +43,7 @@ def make_env(kind: str, **options: Any) -> Any:
         ConfigError: for an unknown kind, or when its simulator is not installed or registered.
 
     """
-    import gymnasium as gym
+    from selfstab_ros.extras import gymnasium as gym
     if kind not in ENV_IDS:
         raise ConfigError(f'unknown lander env {kind!r}; choose one of {list(ENV_KINDS)}')
     env_id = ENV_IDS[kind]

@@ -86,7 +86,7 @@ def dqn_config(section: dict[str, Any]) -> DqnConfig:
 def train(env_kind: str, section: dict[str, Any], seed: int, *,
           progress: bool = True) -> dict[str, Any]:
     """Train; return the policy, the SafetyModel, the episode log and validation points."""
-    from tqdm import tqdm
+    from selfstab_ros.extras import tqdm
 
     cfg = dqn_config(section)
     total = int(section['total_steps'])
@@ -147,7 +147,7 @@ def train(env_kind: str, section: dict[str, Any], seed: int, *,
 def plot_curve(path: Path, episodes: list[tuple[int, int, float]],
                validation: list[tuple[int, float]], title: str) -> None:
     """Write the learning curve: episode returns, their 100-episode mean, validation scores."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 

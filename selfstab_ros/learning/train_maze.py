@@ -90,7 +90,7 @@ def train_layout(name: str, config: QLearningConfig, out: str | Path, *,
     layout = load_layout(name)
     bar = None
     if progress:
-        from tqdm import tqdm
+        from selfstab_ros.extras import tqdm
 
         def bar(it, _name=layout.name):  # type: ignore[no-untyped-def]
             return tqdm(it, desc=f'train {_name}', unit='ep', leave=False)

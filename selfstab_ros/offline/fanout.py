@@ -82,14 +82,13 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]
     """Yield a Dask client: of an existing cluster, or of local worker processes on 127.0.0.1.
 
     Raises:
-        ConfigError: Dask is not installed, or the scheduler cannot be reached.
+        MissingExtra: Dask is not installed (the ``dask`` extra).
+        ConfigError: the scheduler cannot be reached.
 
     """
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ConfigError('dask and distributed are not installed (requirements-base.txt '
-                          'pins them)') from None
+    from selfstab_ros.extras import require
+    distributed = require('distributed', 'the Dask fan-out (--workers, --scheduler)')
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
     if scheduler:
         try:
             client = Client(scheduler, timeout='10s')

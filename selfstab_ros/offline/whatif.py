@@ -675,7 +675,7 @@ def _same(a: Any, b: Any) -> bool:
 def write_timeline(result: WhatIfResult, path: str | os.PathLike[str],
                    state_names: Sequence[str] = ()) -> Path:
     """Write the PNG timeline: state, d_Z, Z and L, overrides (what-if and recorded)."""
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 

@@ -54,7 +54,7 @@ def start_model(params_file: str, model: str | None = None,
 
 
 def _progress(total: int | None) -> Any:
-    from tqdm import tqdm
+    from selfstab_ros.extras import tqdm
     return tqdm(total=total, unit='msg', desc='learning', disable=None, leave=False,
                 file=sys.stderr)
 

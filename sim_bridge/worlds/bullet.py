@@ -37,7 +37,8 @@ def direct_client() -> Any:
     worlds (tests, benchmark, bridge) live side by side in one process.
     """
     with _quiet():
-        import pybullet
+        from selfstab_ros.extras import pybullet
+
         from pybullet_utils.bullet_client import BulletClient
 
         return BulletClient(connection_mode=pybullet.DIRECT)
