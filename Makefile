@@ -1,5 +1,6 @@
 # Two commands on a fresh machine with Python 3.11: `make demo` and `make test`.
-# Each creates .venv with the pinned dependencies when it is missing or out of date.
+# Each creates .venv with the pinned dependencies when it is missing or out of date: the
+# runtime, every optional extra (requirements-<extra>.txt) and the test tools.
 PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
@@ -12,7 +13,7 @@ TEST_WORKERS ?= 2
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements-base.txt constraints.txt scripts/bootstrap_venv.sh
+$(STAMP): $(wildcard requirements*.txt) constraints.txt scripts/bootstrap_venv.sh
 	scripts/bootstrap_venv.sh $(PYTHON) $(VENV)
 	touch $(STAMP)
 

@@ -6,7 +6,8 @@
   <description>
     Runtime safety supervision of learned robot policies by self-stabilization: a supervisor
     node that returns a perturbed robot to its safe region with stabilizing nudges learned in
-    training, a PyBullet sim bridge (grid robot, lander), and MCAP recording and replay.
+    training, MCAP recording and replay; a PyBullet sim bridge (grid robot, lander) as an
+    optional extra.
   </description>
   <maintainer email="maintainers@selfstab-ros.dev">selfstab_ros maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -23,10 +24,10 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-pybullet-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-gymnasium-pip</exec_depend>
+  <!-- The runtime only. The simulator (pybullet, gymnasium), figures and progress bars
+       (matplotlib, tqdm), Dask and the experiments are optional extras, installed with pip:
+       requirements-<extra>.txt, see selfstab_ros/extras.py. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -1,6 +1,7 @@
 """ament_python build of selfstab_ros (the supervisor, the sim bridge and their tools)."""
 import os
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
@@ -17,6 +18,23 @@ def config_files():
     return out
 
 
+HERE = Path(__file__).resolve().parent
+#: the optional extras (selfstab_ros/extras.py): each one's pins are requirements-<extra>.txt
+EXTRAS = ('sim', 'plots', 'dask', 'experiments')
+
+
+def requirements(name):
+    """Return the pinned requirements of ``requirements-<name>.txt``, its ``-r`` files included."""
+    out = []
+    for line in (HERE / f'requirements-{name}.txt').read_text(encoding='utf-8').splitlines():
+        line = line.split('#', 1)[0].strip()
+        if line.startswith('-r '):
+            out += requirements(line[3:].strip()[len('requirements-'):-len('.txt')])
+        elif line:
+            out.append(line)
+    return out
+
+
 setup(
     name=package_name,
     version='0.1.0',
@@ -28,7 +46,10 @@ setup(
         ('share/' + package_name + '/launch', glob('launch/*.py')),
     ],
     package_data={'': ['*.yaml', '*.txt']},
+    # The runtime's dependencies come from package.xml (rosdep) or requirements-base.txt;
+    # the extras are for pip (pip install '.[sim]') and name the same pins.
     install_requires=['setuptools'],
+    extras_require={name: requirements(name) for name in EXTRAS},
     zip_safe=True,
     maintainer='selfstab_ros maintainers',
     maintainer_email='maintainers@selfstab-ros.dev',

@@ -22,6 +22,17 @@ def test_package_xml_is_format_3_ament_python():
     assert {'rclpy', 'std_msgs', 'geometry_msgs', 'nav_msgs', 'diagnostic_msgs',
             'std_srvs'} <= exec_deps
     assert package.maintainers and '@' in package.maintainers[0].email
+    # The runtime's Python dependencies only (the extras come with pip): each the rosdep key of
+    # a pin of requirements-base.txt.
+    python = {d for d in exec_deps if d.startswith('python3-')}
+    assert python == set(RUNTIME_KEYS), python
+    base = (ROOT / 'requirements-base.txt').read_text().lower()
+    assert all(f'\n{pin}==' in base for pin in RUNTIME_KEYS.values())
+
+
+#: rosdep key of each Python package the runtime needs -> its pip name
+RUNTIME_KEYS = {'python3-numpy': 'numpy', 'python3-scipy': 'scipy', 'python3-yaml': 'pyyaml',
+                'python3-mcap-pip': 'mcap'}
 
 
 @pytest.fixture(scope='module')
