@@ -1,12 +1,20 @@
-"""Test configuration: DDS on loopback, a ROS domain per run, and readers of figures and tables."""
+"""Test configuration: DDS on loopback, a ROS domain per run, the tiers, shared fixtures.
+
+Fixtures: ``ros`` (a private rclpy context and executor, ``selfstab_ros.testing.RosHarness``),
+``node_processes`` (node processes that are always stopped), and readers of figures and tables.
+"""
 import os
 import struct
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from selfstab_ros.ros.network import confine
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # Set before any test imports rclpy: discovery stays on this machine, and concurrent test runs
 # (CI, a developer, a second checkout) never see each other's nodes.
@@ -97,3 +105,64 @@ def theil_sen(x: np.ndarray, y: np.ndarray) -> float:
 def trend():
     """The robust slope ``trend(x, y)`` (Theil-Sen) for timing checks on a loaded machine."""
     return theil_sen
+
+
+class NodeProcesses:
+    """The node processes of one test: ``python -m module --ros-args ...``, each logging to a
+    file of the test's ``tmp_path`` (a full pipe would block it); all are stopped (Ctrl-C, then
+    kill) when the test ends.
+
+    A child inherits this process's environment (the run's ROS domain and discovery range),
+    with ``env`` added over it.
+    """
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.tmp_path = tmp_path
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, module: str, args: list[str], name: str = 'node',
+              env: dict[str, str] | None = None, cwd: Path = ROOT) -> subprocess.Popen:
+        """Start ``module`` with ROS arguments ``args``; its output goes to ``<name>.log``."""
+        log = self.tmp_path / f'{name}.log'
+        with open(log, 'wb') as out:
+            proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args],
+                                    cwd=cwd, env={**os.environ, **(env or {})}, stdout=out,
+                                    stderr=subprocess.STDOUT)
+        proc.log = log
+        self.procs.append(proc)
+        return proc
+
+    def logs(self) -> str:
+        """The end of every log, for an assertion message."""
+        return '\n'.join(f'--- {p.log.name}\n' + p.log.read_text(errors='replace')[-3000:]
+                         for p in self.procs)
+
+    def stop(self, proc: subprocess.Popen) -> int:
+        """Interrupt ``proc`` like Ctrl-C (kill it after 15 s); return its exit code."""
+        from selfstab_ros.testing import stop_process
+        return stop_process(proc)
+
+    def stop_all(self) -> list[int]:
+        """Stop every process, last started first; return their exit codes in start order."""
+        return [self.stop(p) for p in reversed(self.procs)][::-1]
+
+
+@pytest.fixture
+def node_processes(tmp_path):
+    """Start node processes with ``node_processes.start(module, args, name)``; all stopped."""
+    procs = NodeProcesses(tmp_path)
+    try:
+        yield procs
+    finally:
+        procs.stop_all()
+
+
+@pytest.fixture
+def ros():
+    """A private rclpy context and executor (``RosHarness``); nodes added to it are destroyed."""
+    from selfstab_ros.testing import RosHarness
+    harness = RosHarness()
+    try:
+        yield harness
+    finally:
+        harness.close()
