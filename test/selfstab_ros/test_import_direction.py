@@ -1,125 +1,121 @@
-"""The import contract: one direction, layers, no cycles (docs/architecture.md).
+"""The import contract (docs/architecture.md, "Import direction"): layers, one way, no cycles.
 
-1. ``sim_bridge`` may use ``selfstab_ros``; ``selfstab_ros`` never uses ``sim_bridge``.
-2. No import cycle between ``selfstab_ros`` modules, counting module-level imports (those that
-   run when a module is loaded, and those under ``TYPE_CHECKING``: a type is a dependency too);
-   an import inside a function is lazy and not counted.
-3. Layers: the pure layers (``core``, ``worlds``, the arbiter, the recording format modules)
-   import no rclpy, no pybullet and, of this package, only pure modules (so nothing of
-   ``ros/``, ``cli/``, ``supervisor/node.py``), anywhere in the file, lazily or not; ``cli/`` is
-   the composition root, imported by nothing but itself.
+:data:`LAYERS` is the one statement of the layers of ``selfstab_ros``, bottom up. A module may
+import modules of its own layer and of the layers below it, never of one above; the layers
+without ROS import no rclpy, no ROS message package and no PyBullet. ``sim_bridge`` sits beside
+``cli/``: it may import every layer but ``cli/``, and ``selfstab_ros`` never imports it. No
+import cycle among the modules of both packages.
 
-The checks read the source with ``ast`` (nothing is imported), so they are fast and a
-violation is named by file and import; the tests at the end run them on a small synthetic
-package in ``tmp_path`` to show that each one fails on a violation.
+Every import counts: at module level, under ``TYPE_CHECKING`` and inside functions (a lazy
+import is a dependency all the same), and ``from selfstab_ros.extras import gymnasium`` is an
+import of gymnasium. The checks read the source with ``ast`` (nothing is imported), so a
+violation is named by module and import; the tests at the end run them on a small synthetic
+tree in ``tmp_path`` to show that each one fails on a violation.
 """
 from __future__ import annotations
 
 import ast
 from collections.abc import Iterable
-from fnmatch import fnmatch
 from pathlib import Path
+
+from selfstab_ros.extras import LAZY
 
 ROOT = Path(__file__).resolve().parents[2]
 
-# No exception: the PyBullet lander reaches the learning code through Gymnasium's registry
-# (sim_bridge.envs registers it; the selfstab command, the composition root, loads that plugin
-# by name, see selfstab_ros/cli/__init__.py PLUGINS).
-ALLOWED: set[tuple[str, str]] = set()
+#: The layers of ``selfstab_ros``, bottom up: (layer, its subpackages and modules, ROS and
+#: physics allowed). '' is the package's ``__init__``.
+LAYERS: tuple[tuple[str, tuple[str, ...], bool], ...] = (
+    ('core', ('core',), False),  # the paper's machinery
+    ('pure', ('', 'worlds', 'supervisor', 'recording', 'offline', 'resources', 'paramsfile',
+              'extras'), False),  # the decision and its setup, the format, the offline tools
+    ('ros', ('ros',), True),  # the nodes, their parameters, executors, selfstab call
+    ('lab', ('tools', 'learning', 'experiments', 'benchmarks', 'testing'), True),
+    ('cli', ('cli',), True),  # the composition root
+)
+#: the package beside ``cli/``: it may import every layer of ``selfstab_ros`` but ``cli``
+BESIDE = 'sim_bridge'
 
-#: modules (dotted-name patterns) that must stay pure: plain Python/numpy, no ROS, no physics
-PURE = ('selfstab_ros', 'selfstab_ros.core', 'selfstab_ros.core.*', 'selfstab_ros.worlds',
-        'selfstab_ros.worlds.*', 'selfstab_ros.supervisor.arbiter',
-        'selfstab_ros.supervisor.arbiter_parts', 'selfstab_ros.supervisor.status',
-        'selfstab_ros.supervisor.cdr', 'selfstab_ros.resources',
-        'selfstab_ros.recording.' + '{adaptive_qos,bag,bagmeta,counting,errors,fuzz,mcapfile,'
-        'playback,qos,reader,records,reindex,schemas,writer}')
-#: top-level packages no pure module may import: ROS (rclpy, messages) and physics
-IMPURE_TOPS = ('rclpy', 'rosidl_runtime_py', 'rosidl_parser', 'builtin_interfaces', 'std_msgs',
-               'std_srvs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',
-               'lifecycle_msgs', 'rcl_interfaces', 'rosgraph_msgs', 'pybullet', 'pybullet_data',
-               'sim_bridge')
-
-
-def _expand(patterns: Iterable[str]) -> list[str]:
-    out = []
-    for p in patterns:
-        if '{' in p:
-            head, rest = p.split('{', 1)
-            names, tail = rest.split('}', 1)
-            out += [head + n + tail for n in names.split(',')]
-        else:
-            out.append(p)
-    return out
+#: Violations the tree has today, each with what removes it. The test fails on any other, and
+#: on an entry that is no longer found (then delete it).
+KNOWN = {
+    # sim_bridge/demo.py, parity.py and twin_eval.py import each other lazily; the demo's
+    # owners are taking the twin's evaluation out of the demo.
+    'cycle among sim_bridge.demo, sim_bridge.parity, sim_bridge.twin_eval',
+    # The supervisor's parameter schema declares its parameters with ros/params.py's
+    # ParamSpec (and rcl_interfaces' descriptor in command_lookup): the pure spec belongs in
+    # the pure layer, the declaring in ros/.
+    'selfstab_ros.supervisor.params (pure) imports rcl_interfaces.msg (ROS)',
+    'selfstab_ros.supervisor.params (pure) imports selfstab_ros.ros.params (layer ros)',
+}
 
 
-def modules(root: Path, package: str) -> dict[str, Path]:
-    """Return every module of ``package`` under ``root``: dotted name -> file."""
+def ros_or_physics(name: str) -> bool:
+    """Return whether the top-level package of ``name`` is ROS (rclpy, messages) or physics."""
+    top = name.partition('.')[0]
+    return (top in ('rclpy', 'rpyutils', 'builtin_interfaces', 'pybullet', 'pybullet_data',
+                    'pybullet_utils')
+            or top.startswith('rosidl_') or top.endswith(('_msgs', '_srvs', '_interfaces')))
+
+
+def modules(root: Path, packages: Iterable[str]) -> dict[str, Path]:
+    """Return every module of ``packages`` under ``root``: dotted name -> file."""
     found = {}
-    for path in sorted((root / package).rglob('*.py')):
-        parts = list(path.relative_to(root).with_suffix('').parts)
-        if parts[-1] == '__init__':
-            parts.pop()
-        found['.'.join(parts)] = path
+    for package in packages:
+        for path in sorted((root / package).rglob('*.py')):
+            parts = list(path.relative_to(root).with_suffix('').parts)
+            if parts[-1] == '__init__':
+                parts.pop()
+            found['.'.join(parts)] = path
     return found
 
 
-def _load_time(body: list[ast.stmt]) -> Iterable[ast.Import | ast.ImportFrom]:
-    """Yield the module-level imports: those run on load and those under ``TYPE_CHECKING``."""
-    for node in body:
-        if isinstance(node, (ast.Import, ast.ImportFrom)):
-            yield node
-        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
-            continue
-        else:  # if/try/with/for/while/class bodies run on load
-            for field in ('body', 'orelse', 'finalbody'):
-                yield from _load_time([n for n in getattr(node, field, []) or []
-                                       if isinstance(n, ast.stmt)])
-            for handler in getattr(node, 'handlers', []) or []:
-                yield from _load_time(handler.body)
+def imports(path: Path, name: str, known: Iterable[str]) -> set[str]:
+    """Return every module ``path`` (module ``name``) imports, anywhere in the file.
 
-
-def imports(path: Path, name: str, known: Iterable[str], module_level: bool) -> set[str]:
-    """Return the modules ``path`` (module ``name``) imports, relative imports resolved.
-
-    ``from a.b import c`` counts as ``a.b.c`` when that is a module in ``known``, else ``a.b``.
+    Relative imports are resolved; ``from a.b import c`` counts as ``a.b.c`` when that is a
+    module in ``known``, else as ``a.b``; ``from <pkg>.extras import gymnasium`` as gymnasium.
     """
     known = set(known)
     tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
     package = name if path.name == '__init__.py' else name.rpartition('.')[0]
     found: set[str] = set()
-    every = (n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)))
-    for node in (_load_time(tree.body) if module_level else every):
+    for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
-            continue
-        base = node.module or ''
-        if node.level:
-            anchor = package.split('.')
-            anchor = anchor[:len(anchor) - (node.level - 1)]
-            base = '.'.join([*anchor, base] if base else anchor)
-        for alias in node.names:
-            sub = f'{base}.{alias.name}'
-            found.add(sub if sub in known else base)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ''
+            if node.level:
+                anchor = package.split('.')[:len(package.split('.')) - (node.level - 1)]
+                base = '.'.join([*anchor, base] if base else anchor)
+            for alias in node.names:
+                sub = f'{base}.{alias.name}'
+                if base.endswith('.extras') and alias.name in LAZY:
+                    found.add(alias.name)  # the optional package, imported through the guard
+                found.add(sub if sub in known else base)
     return found
 
 
-def find_cycles(root: Path, package: str) -> list[list[str]]:
-    """Return the import cycles among ``package``'s modules (module-level imports)."""
-    mods = modules(root, package)
-    graph = {m: sorted(i for i in imports(p, m, mods, True) if i in mods and i != m)
-             for m, p in mods.items()}
+def graph(root: Path, packages: Iterable[str]) -> dict[str, list[str]]:
+    """Return module -> the modules of ``packages`` it imports (itself left out)."""
+    mods = modules(root, packages)
+    return {m: sorted(i for i in imports(p, m, mods) if i in mods and i != m)
+            for m, p in mods.items()}
+
+
+def import_cycles(root: Path, packages: Iterable[str]) -> list[tuple[list[str], list[str]]]:
+    """Return (modules, one cycle a -> b -> ... -> a) per set of modules that import each other."""
+    edges = graph(root, packages)
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
     on_stack: set[str] = set()
-    cycles: list[list[str]] = []
+    components: list[list[str]] = []
 
     def visit(v: str) -> None:  # Tarjan's strongly connected components
         index[v] = low[v] = len(index)
         stack.append(v)
         on_stack.add(v)
-        for w in graph[v]:
+        for w in edges[v]:
             if w not in index:
                 visit(w)
                 low[v] = min(low[v], low[w])
@@ -134,22 +130,27 @@ def find_cycles(root: Path, package: str) -> list[list[str]]:
                 if w == v:
                     break
             if len(component) > 1:
-                cycles.append(_one_cycle(graph, sorted(component)))
+                components.append(sorted(component))
 
-    for v in sorted(graph):
+    for v in sorted(edges):
         if v not in index:
             visit(v)
-    return cycles
+    return [(c, _one_cycle(edges, c)) for c in components]
 
 
-def _one_cycle(graph: dict[str, list[str]], component: list[str]) -> list[str]:
-    """Return one cycle through the component's first module: a -> b -> ... -> a."""
+def find_cycles(root: Path, packages: Iterable[str]) -> list[list[str]]:
+    """Return one cycle (a -> b -> ... -> a) per set of modules that import each other."""
+    return [cycle for _, cycle in import_cycles(root, packages)]
+
+
+def _one_cycle(edges: dict[str, list[str]], component: list[str]) -> list[str]:
+    """Return the shortest cycle through the component's first module: a -> b -> ... -> a."""
     inside, start = set(component), component[0]
     paths = {start: [start]}
     todo = [start]
     while todo:
         v = todo.pop(0)
-        for w in graph[v]:
+        for w in edges[v]:
             if w == start:
                 return [*paths[v], start]
             if w in inside and w not in paths:
@@ -158,72 +159,94 @@ def _one_cycle(graph: dict[str, list[str]], component: list[str]) -> list[str]:
     return component
 
 
-def _matches(name: str, patterns: Iterable[str]) -> bool:
-    return any(fnmatch(name, p) for p in _expand(patterns))
+def layer_of(name: str, package: str, layers=LAYERS) -> int | None:
+    """Return the rank of the layer of module ``name`` (None: not of ``package``)."""
+    parts = name.split('.')
+    if parts[0] != package:
+        return None
+    first = parts[1] if len(parts) > 1 else ''
+    for rank, (_, members, _) in enumerate(layers):
+        if first in members:
+            return rank
+    raise AssertionError(f'{name} is in no layer of LAYERS: add {first!r} to one')
 
 
-def layer_violations(root: Path, package: str, pure: Iterable[str] = PURE,
-                     impure_tops: Iterable[str] = IMPURE_TOPS) -> list[str]:
-    """Return 'module imports name' for each import that breaks the layers (module doc, 3)."""
-    mods = modules(root, package)
-    pure = list(pure)
+def violations(root: Path, package: str, beside: str = BESIDE, layers=LAYERS) -> list[str]:
+    """Return one line per import that breaks the layers (see the module docstring)."""
+    mods = modules(root, [package, beside])
+    top = len(layers) - 1
     bad = []
-    for name, path in mods.items():
-        if name == f'{package}.cli' or name.startswith(f'{package}.cli.'):
-            continue
-        for target in sorted(imports(path, name, mods, module_level=False)):
-            if target == f'{package}.cli' or target.startswith(f'{package}.cli.'):
-                bad.append(f'{name} imports {target} (cli/ is imported by nothing but itself)')
-            elif not _matches(name, pure):
-                continue
-            elif target.split('.')[0] in impure_tops:
-                bad.append(f'{name} (pure) imports {target}')
-            elif target.split('.')[0] == package and not _matches(target, pure):
-                bad.append(f'{name} (pure) imports {target}, which is not pure')
+    for name, path in sorted(mods.items()):
+        rank = layer_of(name, package, layers)
+        for target in sorted(imports(path, name, mods)):
+            to = layer_of(target, package, layers)
+            if rank is None:  # beside: any layer but the top one
+                if to == top:
+                    bad.append(f'{name} imports {target} (layer {layers[to][0]})')
+            elif target.partition('.')[0] == beside:
+                bad.append(f'{name} imports {target} ({beside} is never imported)')
+            elif to is not None and to > rank:
+                bad.append(f'{name} ({layers[rank][0]}) imports {target} (layer {layers[to][0]})')
+            elif not layers[rank][2] and ros_or_physics(target):
+                bad.append(f'{name} ({layers[rank][0]}) imports {target} (ROS)'
+                           if not target.startswith('pybullet') else
+                           f'{name} ({layers[rank][0]}) imports {target} (physics)')
     return bad
 
 
-def foreign_imports(root: Path, package: str, foreign: str) -> set[tuple[str, str]]:
-    """Return (file, import) for every import of the package ``foreign`` in ``package``."""
-    mods = modules(root, package)
-    found = set()
-    for name, path in mods.items():
-        for target in imports(path, name, mods, module_level=False):
-            if target == foreign or target.startswith(f'{foreign}.'):
-                found.add((path.relative_to(root).as_posix(), target))
-    return found
+def found_here() -> set[str]:
+    """The violations of this repository: layer breaches and cycles, one line each."""
+    cycles = {'cycle among ' + ', '.join(modules)
+              for modules, _ in import_cycles(ROOT, ['selfstab_ros', BESIDE])}
+    return set(violations(ROOT, 'selfstab_ros')) | cycles
 
 
 # --- the contract, on this repository --------------------------------------------------------
 
-def test_selfstab_ros_never_imports_sim_bridge():
-    found = foreign_imports(ROOT, 'selfstab_ros', 'sim_bridge')
-    assert found <= ALLOWED, sorted(found - ALLOWED)
+def test_every_module_is_in_a_layer():
+    for name in modules(ROOT, ['selfstab_ros']):
+        layer_of(name, 'selfstab_ros')  # raises for a subpackage no layer lists
 
 
-def test_no_import_cycles_between_selfstab_ros_modules():
-    cycles = find_cycles(ROOT, 'selfstab_ros')
-    for cycle in cycles:
+def test_the_layers_hold_and_no_modules_import_each_other():
+    for _, cycle in import_cycles(ROOT, ['selfstab_ros', BESIDE]):
         print('import cycle: ' + ' -> '.join(cycle))
-    assert not cycles, [' -> '.join(c) for c in cycles]
+    found = found_here()
+    assert found - KNOWN == set(), sorted(found - KNOWN)
 
 
-def test_the_pure_layers_import_no_ros_no_physics_and_nobody_imports_the_cli():
-    bad = layer_violations(ROOT, 'selfstab_ros')
-    assert not bad, bad
+def test_every_known_violation_is_still_there():
+    assert KNOWN - found_here() == set(), 'gone (delete from KNOWN): ' + str(KNOWN - found_here())
 
 
-def test_sim_bridge_does_not_import_the_cli_either():
-    assert not foreign_imports(ROOT, 'sim_bridge', 'selfstab_ros.cli')
+def test_the_layer_table_names_what_exists():
+    subpackages = {p.name for p in (ROOT / 'selfstab_ros').iterdir()
+                   if (p / '__init__.py').is_file()}
+    files = {p.stem for p in (ROOT / 'selfstab_ros').glob('*.py') if p.stem != '__init__'}
+    listed = [m for _, members, _ in LAYERS for m in members]
+    assert len(listed) == len(set(listed)), 'a name in two layers'
+    assert set(listed) == subpackages | files | {''}
 
 
-def test_every_pure_pattern_names_modules_that_exist():
-    mods = modules(ROOT, 'selfstab_ros')
-    for pattern in _expand(PURE):
-        assert any(fnmatch(m, pattern) for m in mods), pattern
+# --- each check fails on a violation: a synthetic tree ---------------------------------------
 
+SYNTHETIC = (('core', ('core',), False), ('pure', ('', 'fmt', 'extras'), False),
+             ('ros', ('node',), True), ('cli', ('cli',), True))
 
-# --- each check fails on a violation: a synthetic package ------------------------------------
+CLEAN = {
+    'pkg/__init__.py': '',
+    'pkg/extras.py': '',
+    'pkg/core/__init__.py': 'from pkg.core.model import Model\n',
+    'pkg/core/model.py': 'import numpy as np\nfrom . import errors\n',
+    'pkg/core/errors.py': '',
+    'pkg/fmt.py': 'from pkg.core import Model\nimport mcap\n',
+    'pkg/node.py': 'import rclpy\nfrom pkg.core import Model\nfrom pkg import fmt\n',
+    'pkg/cli/__init__.py': 'def main():\n    from pkg.cli import check\n',
+    'pkg/cli/check.py': 'from pkg.node import rclpy\n',
+    'beside/__init__.py': '',
+    'beside/demo.py': 'from pkg.node import Node\nfrom pkg.extras import pybullet\n',
+}
+
 
 def _tree(root: Path, files: dict[str, str]) -> Path:
     for rel, text in files.items():
@@ -233,57 +256,49 @@ def _tree(root: Path, files: dict[str, str]) -> Path:
     return root
 
 
-CLEAN = {
-    'pkg/__init__.py': '',
-    'pkg/core/__init__.py': 'from pkg.core.model import Model\n',
-    'pkg/core/model.py': 'import numpy as np\nfrom . import errors\n',
-    'pkg/core/errors.py': '',
-    'pkg/node.py': 'import rclpy\nfrom pkg.core import Model\n',
-    'pkg/cli/__init__.py': 'def main():\n    from pkg.cli import check\n',
-    'pkg/cli/check.py': 'from pkg.node import rclpy\nimport pkg.cli\n',
-    'pkg/report.py': 'from pkg.core import Model\n',
-    'pkg/experiment.py': 'from pkg import report\n\ndef later():\n    import pkg.node\n',
-}
-SYNTHETIC_PURE = ('pkg', 'pkg.core', 'pkg.core.*')
-
-
-def test_the_checks_pass_a_clean_synthetic_package(tmp_path):
+def test_the_checks_pass_a_clean_synthetic_tree(tmp_path):
     root = _tree(tmp_path, CLEAN)
-    assert find_cycles(root, 'pkg') == []  # an import in a function is lazy
-    assert layer_violations(root, 'pkg', SYNTHETIC_PURE) == []
-    assert foreign_imports(root, 'pkg', 'sim_bridge') == set()
+    assert find_cycles(root, ['pkg', 'beside']) == []
+    assert violations(root, 'pkg', 'beside', SYNTHETIC) == []
 
 
-def test_a_cycle_is_found_and_printed(tmp_path, capsys):
-    root = _tree(tmp_path, {**CLEAN, 'pkg/report.py': (  # a type is a dependency too
-        'from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
-        '    from pkg.experiment import Result\n'),
-                            'pkg/core/errors.py': 'from .. import core\n'})
-    cycles = find_cycles(root, 'pkg')
-    assert sorted(map(tuple, cycles)) == [
-        ('pkg.core', 'pkg.core.model', 'pkg.core.errors', 'pkg.core'),
-        ('pkg.experiment', 'pkg.report', 'pkg.experiment')]
-    for cycle in cycles:
-        print('import cycle: ' + ' -> '.join(cycle))
-    out = capsys.readouterr().out
-    assert 'import cycle: pkg.experiment -> pkg.report -> pkg.experiment' in out
-
-
-def test_layer_violations_are_found(tmp_path):
+def test_a_cycle_is_found_through_a_lazy_import_and_across_packages(tmp_path):
     root = _tree(tmp_path, {
         **CLEAN,
-        'pkg/core/model.py': 'def f():\n    import rclpy.node\n',  # lazy: still not pure
-        'pkg/core/errors.py': 'from pkg.node import X\n',
-        'pkg/experiment.py': 'from pkg.cli.check import main\n',
-        'pkg/core/sim.py': 'import pybullet as p\n'})
-    assert sorted(layer_violations(root, 'pkg', SYNTHETIC_PURE)) == [
-        'pkg.core.errors (pure) imports pkg.node, which is not pure',
-        'pkg.core.model (pure) imports rclpy.node',
-        'pkg.core.sim (pure) imports pybullet',
-        'pkg.experiment imports pkg.cli.check (cli/ is imported by nothing but itself)']
+        'pkg/fmt.py': 'def later():\n    from pkg.core.errors import E\n',  # lazy
+        'pkg/core/errors.py': 'from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n'
+                              '    from pkg.fmt import Reader\n',  # a type is one too
+        'beside/demo.py': 'def f():\n    from beside import twin\n',
+        'beside/twin.py': 'from .demo import f\n'})
+    assert sorted(map(tuple, find_cycles(root, ['pkg', 'beside']))) == [
+        ('beside.demo', 'beside.twin', 'beside.demo'),
+        ('pkg.core.errors', 'pkg.fmt', 'pkg.core.errors')]
 
 
-def test_a_sim_bridge_import_is_found_even_inside_a_function(tmp_path):
-    root = _tree(tmp_path, {**CLEAN, 'pkg/node.py': (
-        'def f():\n    from sim_bridge.worlds import pybullet_grid\n')})
-    assert foreign_imports(root, 'pkg', 'sim_bridge') == {('pkg/node.py', 'sim_bridge.worlds')}
+def test_layer_violations_are_found_lazy_or_not(tmp_path):
+    root = _tree(tmp_path, {
+        **CLEAN,
+        'pkg/core/model.py': 'from pkg import fmt\n',  # core imports a layer above it
+        'pkg/core/errors.py': 'def f():\n    import rclpy.node\n',  # lazy: still ROS
+        'pkg/fmt.py': 'def f():\n    from std_msgs.msg import String\n'
+                      '    from pkg.extras import pybullet\n    from .node import Node\n',
+        'pkg/node.py': 'import beside.demo\n',
+        'beside/demo.py': 'from pkg.cli.check import main\n'})
+    assert sorted(violations(root, 'pkg', 'beside', SYNTHETIC)) == [
+        'beside.demo imports pkg.cli.check (layer cli)',
+        'pkg.core.errors (core) imports rclpy.node (ROS)',
+        'pkg.core.model (core) imports pkg.fmt (layer pure)',
+        'pkg.fmt (pure) imports pkg.node (layer ros)',
+        'pkg.fmt (pure) imports pybullet (physics)',
+        'pkg.fmt (pure) imports std_msgs.msg (ROS)',
+        'pkg.node imports beside.demo (beside is never imported)']
+
+
+def test_a_module_in_no_layer_is_named(tmp_path):
+    root = _tree(tmp_path, {**CLEAN, 'pkg/newthing/__init__.py': ''})
+    try:
+        violations(root, 'pkg', 'beside', SYNTHETIC)
+    except AssertionError as exc:
+        assert "pkg.newthing is in no layer of LAYERS: add 'newthing' to one" in str(exc)
+    else:
+        raise AssertionError('a module in no layer passed')
