@@ -4,7 +4,8 @@ Pure (no rclpy, no real clock): every method takes ``now`` (seconds of a monoton
 timing rules are tested without sleeping. Playing, a message logged at ``t`` is due at
 ``anchor_wall + (t - anchor_log) / rate``; pausing freezes the log time, resuming re-anchors at
 the frozen log time, and a step while paused releases the next message at once and moves the
-frozen log time to it (like ``ros2 bag play``'s ``play_next``).
+frozen log time to it (like ``ros2 bag play``'s ``play_next``). ``/clock`` shows the log time,
+but never past the message the player is about to publish (:meth:`PlaybackClock.clock_time`).
 """
 from __future__ import annotations
 
@@ -38,6 +39,15 @@ class PlaybackClock:
         if self.paused:
             return self.anchor_log
         return self.anchor_log + int((now - self.anchor_wall) * self.rate * 1e9)
+
+    def clock_time(self, now: float, next_log: int) -> int:
+        """The log time ``/clock`` shows at ``now`` while the message at ``next_log`` is due.
+
+        The playback's log time, except when the player is late (a stall, or a rate faster than
+        it publishes): then it holds at that message, so a subscriber never sees a time whose
+        messages it has not been sent, and the clock never runs past the recording's end.
+        """
+        return min(self.log_time(now), next_log)
 
     def due(self, log_time: int) -> float | None:
         """When a message logged at ``log_time`` is due; None while paused."""

@@ -192,14 +192,13 @@ class Player:
         elif timeout > 0:
             time.sleep(timeout)
 
-    def _tick_clock(self, now: float, next_clock: float) -> float:
+    def _tick_clock(self, now: float, next_clock: float, log_time: int) -> float:
+        """Publish /clock if a tick is due: the log time, held at the message ``log_time``."""
         if self.clock_pub is None or now < next_clock:
             return next_clock
         from builtin_interfaces.msg import Time
         from rosgraph_msgs.msg import Clock
-        t = self.clock.log_time(now)
-        if self.end is not None:
-            t = min(t, self.end)  # a late wake-up does not run /clock past the window
+        t = self.clock.clock_time(now, log_time)
         self.clock_pub.publish(Clock(clock=Time(sec=t // 10**9, nanosec=t % 10**9)))
         return max(next_clock + 1.0 / self.options.clock_hz, now)
 
@@ -207,7 +206,7 @@ class Player:
         """Block (serving services, ticking /clock) until the message is due or stepped."""
         while True:
             now = time.perf_counter()
-            next_clock = self._tick_clock(now, next_clock)
+            next_clock = self._tick_clock(now, next_clock, log_time)
             if self.clock.take_step(log_time):
                 return next_clock
             due = self.clock.due(log_time)

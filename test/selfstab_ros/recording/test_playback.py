@@ -53,3 +53,11 @@ def test_log_time_never_goes_back(ops: list[tuple[str, float]], rate: float) -> 
         t = c.log_time(now)
         assert t >= last
         last = t
+
+
+def test_the_clock_holds_at_the_message_the_player_is_late_for() -> None:
+    c = PlaybackClock.start(0, now=0.0, rate=2.0)
+    assert c.clock_time(1.0, next_log=3 * S) == 2 * S  # on time: the log time
+    assert c.clock_time(5.0, next_log=3 * S) == 3 * S  # late: held at the awaited message
+    c.pause(1.0)
+    assert c.clock_time(9.0, next_log=3 * S) == 2 * S  # paused: frozen

@@ -99,12 +99,42 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path, trend: Callable)
     on_line = ahead - ahead.min() < 0.03
     assert on_line.mean() >= 1 / 3, (np.round(t - t[0], 3), out)
     # /clock carries the player's log time: it runs at twice the wall clock, forwards only,
-    # within the recording (a late tick may fall just after the last message).
+    # within the recording (a late tick holds at the message the player is late for).
     ticks = np.array([v for _, v in clock])
     assert len(ticks) >= 15 and list(ticks) == sorted(ticks)
-    assert T0 <= ticks[0] and ticks[-1] <= T0 + int(N * PERIOD * 1e9) + 50_000_000
+    assert T0 <= ticks[0] and ticks[-1] <= T0 + int((N - 1) * PERIOD * 1e9)
     clock_rate = trend(np.array([x for x, _ in clock]), (ticks - T0) / 1e9)
     assert 1.8 < clock_rate < 2.2, clock_rate
+
+
+def test_a_late_player_never_runs_the_clock_past_the_recording(tmp_path: Path, ros) -> None:
+    """At rate 10000 the messages are due 5 us apart, faster than rclpy publishes them: the
+    player is late from the first messages to the last, its log time far past the message it
+    publishes next (past the recording's end after about ten). /clock holds at that message."""
+    from selfstab_ros.recording.reader import Recording
+    from selfstab_ros.ros.player import Player, PlayOptions
+    node = ros.add(Node('late_listener', context=ros.context))
+    ticks: list[int] = []
+    got: list[int] = []
+    node.create_subscription(Int32, 'replay_int', lambda m: got.append(m.data),
+                             QoSProfile(depth=100))
+    node.create_subscription(Clock, '/clock', lambda m: ticks.append(
+        m.clock.sec * 10**9 + m.clock.nanosec), QoSProfile(depth=1000))
+    player = Player(Recording(recorded_file(tmp_path / 'late.mcap')), node, PlayOptions(
+        rate=10_000.0, topics=('/replay_int',), clock_hz=10_000.0, wait_for_subscribers=15.0),
+        ros.executor)
+    ros.spin_until(lambda: player.clock_pub.get_subscription_count() > 0, what='/clock match')
+    stats = player.play()
+    assert stats.published == N and stats.max_lateness > 0
+    while True:  # take all the player sent (it does not spin while it is late)
+        n = len(ticks) + len(got)
+        ros.executor.spin_once(timeout_sec=1.0)
+        if len(ticks) + len(got) == n:
+            break
+    assert got == list(range(N))
+    end = T0 + int((N - 1) * PERIOD * 1e9)
+    assert ticks and max(ticks) <= end, (len(ticks), (max(ticks) - end) / 1e9)
+    assert max(ticks) > T0 + int(N // 2 * PERIOD * 1e9)  # the clock ran, held at messages
 
 
 def test_replay_cli_errors_are_clear(tmp_path: Path, capsys: object) -> None:
