@@ -103,7 +103,11 @@ def test_replay_timing_rate_selection_and_clock(tmp_path: Path, trend: Callable)
     ticks = np.array([v for _, v in clock])
     assert len(ticks) >= 15 and list(ticks) == sorted(ticks)
     assert T0 <= ticks[0] and ticks[-1] <= T0 + int((N - 1) * PERIOD * 1e9)
-    clock_rate = trend(np.array([x for x, _ in clock]), (ticks - T0) / 1e9)
+    # Its rate over the ticks of a player on time (a late one holds at a message's log time).
+    free = ~np.isin(ticks, [T0 + int(k * PERIOD * 1e9) for k in range(N)])
+    assert free.sum() >= 10, ticks
+    sent_at = np.array([x for x, _ in clock])
+    clock_rate = trend(sent_at[free], (ticks[free] - T0) / 1e9)
     assert 1.8 < clock_rate < 2.2, clock_rate
 
 
