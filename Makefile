@@ -9,7 +9,7 @@ ARGS ?=
 # test processes (pytest-xdist; each its own ROS domain, test/conftest.py); 0 runs in one
 TEST_WORKERS ?= 2
 
-.PHONY: venv demo test lint bench experiment-maze experiment-lander clean
+.PHONY: venv demo test test-fast lint bench experiment-maze experiment-lander clean
 
 venv: $(STAMP)
 
@@ -24,8 +24,13 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 
+# every tier (unit, process, slow: test/conftest.py), as CI runs it
 test: lint
 	scripts/with_local_ros.sh $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile $(ARGS)
+
+# the unit tier: in-process tests only, under a minute
+test-fast: $(STAMP)
+	scripts/with_local_ros.sh $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist load -m unit $(ARGS)
 
 bench: $(STAMP)
 	scripts/with_local_ros.sh $(BIN)/python -m selfstab_ros.cli bench $(ARGS)

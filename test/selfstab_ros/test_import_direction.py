@@ -15,6 +15,7 @@ tree in ``tmp_path`` to show that each one fails on a violation.
 from __future__ import annotations
 
 import ast
+import functools
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -76,10 +77,9 @@ def imports(path: Path, name: str, known: Iterable[str]) -> set[str]:
     module in ``known``, else as ``a.b``; ``from <pkg>.extras import gymnasium`` as gymnasium.
     """
     known = set(known)
-    tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
     package = name if path.name == '__init__.py' else name.rpartition('.')[0]
     found: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _import_nodes(path, path.stat().st_mtime_ns):
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -93,6 +93,13 @@ def imports(path: Path, name: str, known: Iterable[str]) -> set[str]:
                     found.add(alias.name)  # the optional package, imported through the guard
                 found.add(sub if sub in known else base)
     return found
+
+
+@functools.cache
+def _import_nodes(path: Path, mtime_ns: int) -> tuple[ast.Import | ast.ImportFrom, ...]:
+    """The import statements of a file, anywhere in it (parsed once per version of the file)."""
+    tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
+    return tuple(n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom)))
 
 
 def graph(root: Path, packages: Iterable[str]) -> dict[str, list[str]]:
