@@ -13,6 +13,36 @@ from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.testing import maze_like_model
 
 
+def cpu_in_whole_ticks(point: bench.Point) -> None:
+    """The CPU a point measured is whole clock ticks of /proc, none or more, on any host.
+
+    How many depends on the host: a 1 s point of two robots can take less than one tick
+    (10 ms) of a fast core, so zero is a measurement too; test_cpu_seconds_* shows the
+    reading counts CPU.
+    """
+    tick = os.sysconf('SC_CLK_TCK')
+    ticks = point.cpu_us_per_state * point.answered / 1e6 * tick
+    assert ticks >= 0 and abs(ticks - round(ticks)) < 1e-6, point
+
+
+def test_cpu_seconds_reads_the_cpu_a_process_used():
+    """A child that spins until its own CPU clock says 0.3 s: /proc says at least that."""
+    import subprocess
+    import sys
+    code = ('import sys, time\nwhile time.process_time() < 0.3:\n    pass\n'
+            'print("spun", flush=True)\nsys.stdin.read()\n')
+    child = subprocess.Popen([sys.executable, '-c', code], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout is not None and child.stdout.readline() == 'spun\n'
+        used = bench.cpu_seconds([child.pid])
+    finally:
+        child.communicate('')
+    tick = 1.0 / os.sysconf('SC_CLK_TCK')
+    assert 0.3 - tick <= used < 3.0, used  # the spin, and the interpreter's start
+    assert bench.cpu_seconds([child.pid]) == 0.0  # gone: nothing to read
+
+
 def test_generated_params_file_is_a_fleet_of_bench_supervisors(tmp_path):
     text = bench.fleet_yaml(tmp_path / 'grid.npz', ['f2_0', 'f2_1'], 'events')
     doc = yaml.safe_load(text)
@@ -37,8 +67,8 @@ def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path, png_size,
     assert point.sent == 100 and point.answered == 100, point
     assert point.generator_shards == 2
     assert 0 < point.p50_ms <= point.p99_ms <= point.max_ms
-    assert point.cpu_total_pct > 0 and point.cpu_per_robot_pct == point.cpu_total_pct / 2
-    assert point.cpu_us_per_state > 0
+    assert point.cpu_per_robot_pct == point.cpu_total_pct / 2
+    cpu_in_whole_ticks(point)
     bench.write_csv([point], tmp_path / 'fleet.csv')
     with open(tmp_path / 'fleet.csv', encoding='utf-8') as f:
         rows = list(csv.DictReader(f))
@@ -137,7 +167,8 @@ def test_the_cost_splitting_modes_answer_every_state(tmp_path, mode):
     args = argparse.Namespace(executor='events', robots_per_shard=2, rate=50.0, seconds=1.0)
     point = bench.measure_point(mode, 2, args, model, tmp_path)
     assert point.mode == mode and point.sent == 100 and point.answered == 100, point
-    assert point.cpu_us_per_state > 0 and point.missed_share < 0.5
+    assert point.missed_share < 0.5
+    cpu_in_whole_ticks(point)
 
 
 def _stat(pid: int | str) -> list[str]:
