@@ -258,8 +258,8 @@ class NodeProcesses:
         return stop_process(proc)
 
     def stop_all(self) -> list[int]:
-        """Stop every process, last started first; return their exit codes in start order."""
-        return [self.stop(p) for p in reversed(self.procs)][::-1]
+        """Stop every process, in the order they started; return their exit codes."""
+        return [self.stop(p) for p in self.procs]
 
 
 @pytest.fixture
@@ -281,3 +281,24 @@ def ros():
         yield harness
     finally:
         harness.close()
+
+
+def wait_until(predicate, timeout: float = 30.0, what: str = 'condition',
+               poll: float = 0.02) -> None:
+    """Return as soon as ``predicate()`` holds, asking every ``poll`` s; fail after ``timeout``.
+
+    For conditions outside an rclpy executor (a file, a process); with one, spin it instead
+    (``RosHarness.spin_until``).
+    """
+    import time
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {timeout} s waiting for {what}')
+        time.sleep(poll)
+
+
+@pytest.fixture(name='wait_until')
+def wait_until_fixture():
+    """The wait on a condition: ``wait_until(predicate, timeout, what, poll)``."""
+    return wait_until

@@ -13,7 +13,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from selfstab_ros.testing import RosHarness, start_node_process, stop_process
+from selfstab_ros.testing import RosHarness
 
 ROOT = Path(__file__).resolve().parents[2]
 GRID_YAML = ROOT / 'config' / 'supervisor_grid.yaml'
@@ -64,11 +64,6 @@ class Watcher:
                 if x['perturbed'] or not perturbed_only]
 
 
-def start_process(module: str, args: list[str], log: Path) -> subprocess.Popen:
-    """Start ``python -m module --ros-args ...`` in the checkout; output to ``log``."""
-    return start_node_process(module, args, log, cwd=ROOT)
-
-
 class Graph:
     """What a test gets from the ``graph`` fixture: the executor side and the helpers."""
 
@@ -77,10 +72,10 @@ class Graph:
     LANDER_YAML = LANDER_YAML
     SUPERVISOR_TIMEOUTS = SUPERVISOR_TIMEOUTS
 
-    def __init__(self, tmp_path: Path) -> None:
+    def __init__(self, tmp_path: Path, processes) -> None:
         self.ros: Ros | None = Ros()
         self.tmp_path = tmp_path
-        self.procs: list[subprocess.Popen] = []
+        self.processes = processes  # the node_processes fixture of test/conftest.py
         self.overrides = overrides
 
     def watcher(self, name: str = 'watcher') -> Watcher:
@@ -90,18 +85,17 @@ class Graph:
         self.ros.spin_until(predicate, timeout, what)
 
     def start(self, module: str, args: list[str], name: str) -> subprocess.Popen:
-        proc = start_process(module, args, self.tmp_path / f'{name}.log')
-        self.procs.append(proc)
-        return proc
+        return self.processes.start(module, args, name)
+
+    @property
+    def procs(self) -> list[subprocess.Popen]:
+        return self.processes.procs
 
     def logs(self) -> str:
-        return '\n'.join(f'--- {p.log.name}\n' + p.log.read_text(errors='replace')[-3000:]
-                         for p in self.procs)
+        return self.processes.logs()
 
     def stop_processes(self) -> list[int]:
-        codes = [stop_process(p) for p in self.procs]
-        self.procs = []
-        return codes
+        return self.processes.stop_all()
 
     def close(self) -> None:
         self.stop_processes()
@@ -111,8 +105,8 @@ class Graph:
 
 
 @pytest.fixture
-def graph(tmp_path):
-    g = Graph(tmp_path)
+def graph(tmp_path, node_processes):
+    g = Graph(tmp_path, node_processes)
     try:
         yield g
     finally:

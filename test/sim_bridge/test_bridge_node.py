@@ -90,7 +90,6 @@ def test_commands_before_the_state_are_discarded(graph):
     b = bridge(graph, world='maze', perturb_prob=0.0, wait_for_subscribers=1, cmd_timeout=60.0)
     stack = graph.ros.add(Stack(graph.ros.context, answer=False))
     graph.spin_until(lambda: stack.states, what='first state')
-    time.sleep(0.05)
     graph.spin_until(lambda: stack.pub.get_subscription_count() > 0, what='cmd matched')
     # Two commands answer the state at once (this thread publishes both before it spins the
     # bridge): the first steps the world, the second was published before the state it would

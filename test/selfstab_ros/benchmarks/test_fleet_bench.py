@@ -191,29 +191,32 @@ def _children(pid: int) -> list[int]:
     return [k for k, f in stats.items() if f and f[0] != 'Z' and int(f[1]) == pid]
 
 
-def test_a_killed_benchmark_leaves_no_fleet_or_shard_running():
+def test_a_killed_benchmark_leaves_no_fleet_or_shard_running(wait_until):
     """SIGKILL of ``selfstab bench fleet`` mid-point ends its children too (a left fleet would
     answer the next run's states in the same domain and load the machine)."""
     import signal
     import subprocess
     import sys
-    import time
     proc = subprocess.Popen([sys.executable, '-m', 'selfstab_ros.cli', 'bench', 'fleet',
                              '--robots', '2', '--modes', 'fleet', '--seconds', '60'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kids: list[int] = []
+
+    def started() -> bool:
+        kids[:] = _children(proc.pid)  # the fleet process and its load shard
+        return len(kids) >= 2 or proc.poll() is not None
+
     try:
-        kids: list[int] = []
-        end = time.monotonic() + 60
-        while len(kids) < 2 and time.monotonic() < end and proc.poll() is None:
-            kids = _children(proc.pid)  # the fleet process and its load shard
-            time.sleep(0.1)
+        wait_until(started, 60, 'the fleet and its shard', poll=0.1)
         assert len(kids) >= 2, kids
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    end = time.monotonic() + 15
-    while any(_running(k) for k in kids) and time.monotonic() < end:
-        time.sleep(0.1)
+    try:
+        wait_until(lambda: not any(_running(k) for k in kids), 15, 'the children ending',
+                   poll=0.1)
+    except AssertionError:
+        pass  # named below, and killed
     left = [k for k in kids if _running(k)]
     for k in left:
         os.kill(k, signal.SIGKILL)

@@ -6,7 +6,7 @@ import pytest
 from selfstab_ros.cli.call import main
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.ros.call import await_answer, service_name
-from selfstab_ros.testing import RosHarness, maze_like_model, start_node_process, stop_process
+from selfstab_ros.testing import RosHarness, maze_like_model
 
 SUPERVISOR = 'selfstab_ros.ros.supervisor_node'
 
@@ -17,29 +17,28 @@ def test_service_names():
 
 
 @pytest.fixture
-def supervisor(tmp_path):
+def supervisor(tmp_path, node_processes):
     model = maze_like_model(tmp_path / 'model.npz')
-    proc = start_node_process(SUPERVISOR, [
+    proc = node_processes.start(SUPERVISOR, [
         '-r', '__ns:=/robot1', '-p', f'model_path:={model}',
-        '-p', f'save_path:={tmp_path / "saved.npz"}'], tmp_path / 'supervisor.log')
+        '-p', f'save_path:={tmp_path / "saved.npz"}'], 'supervisor')
     yield tmp_path
-    assert stop_process(proc) in (0, -2), (tmp_path / 'supervisor.log').read_text()
+    assert node_processes.stop(proc) in (0, -2), node_processes.logs()
 
 
-def test_calls_against_a_running_supervisor(supervisor, capsys):
+def test_calls_against_a_running_supervisor(supervisor, capsys, wait_until):
     node = ['--node', '/robot1/supervisor', '--timeout', '20']
-    # The node's services answer from its first spin, and its autostart (configure, activate)
-    # is a callback like theirs: on a slow host a first get can come before it (seen once:
-    # 'unconfigured'). So ask until it is active, for at most 20 s.
-    deadline = time.monotonic() + 20
-    while True:
+
+    def state() -> str:
         assert main([*node, 'lifecycle', 'get']) == 0
         out = capsys.readouterr().out
-        if 'state: active' in out or time.monotonic() > deadline:
-            break
-        assert 'state: unconfigured' in out or 'state: inactive' in out, out
-        time.sleep(0.2)
-    assert 'state: active' in out
+        assert any(f'state: {s}' in out for s in ('unconfigured', 'inactive', 'active')), out
+        return out
+
+    # The node's services answer from its first spin, and its autostart (configure, activate)
+    # is a callback like theirs: on a slow host a first get can come before it (seen once:
+    # 'unconfigured'). So ask until it is active.
+    wait_until(lambda: 'state: active' in state(), 20, 'the supervisor active', poll=0.2)
     assert main(['enable', 'false', *node]) == 0  # the options after the command, too
     assert capsys.readouterr().out.strip() == 'enabled = False'
     assert main([*node, 'learn', 'true']) == 0

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import math
 import struct
-import time
 from pathlib import Path
 
 import pytest
@@ -207,7 +206,6 @@ def test_raw_hostile_bytes_are_rejections_with_a_stop(ros, tmp_path):
     assert sup.errors == 0
     robot.nominal(2)  # a good pair restores passthrough
     ros.spin_until(lambda: sup.arbiter.nominal_ns is not None, what='the nominal')
-    time.sleep(0.02)
     n = len(robot.cmds['fast'])
     robot.state_pub.publish(Float64MultiArray(data=[8.0, 8.0]))
     settle(ros, robot, ('fast',), n + 1)

@@ -164,7 +164,7 @@ def test_executor_under_fleet_load_answers_every_state_then_watchdogs_stop(conte
             msg = Float64MultiArray(data=[8.0, 8.0])
             start = time.monotonic()
             for k in range(count):
-                time.sleep(max(0.0, start + k * 0.02 - time.monotonic()))
+                time.sleep(max(0.0, start + k * 0.02 - time.monotonic()))  # 50 Hz, a pace
                 for n in names:
                     states[n].publish(msg)
             done.set()

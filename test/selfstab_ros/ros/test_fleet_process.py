@@ -5,7 +5,6 @@ import json
 import time
 from pathlib import Path
 
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, Int32, String
@@ -13,11 +12,8 @@ from std_srvs.srv import SetBool
 
 from selfstab_ros.ros.call import await_answer
 from selfstab_ros.testing import (
-    RosHarness,
     maze_like_model,
     spin_executor_until,
-    start_node_process,
-    stop_process,
 )
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -46,16 +42,6 @@ class Robot:
         self.state_pub.publish(Float64MultiArray(data=[float(v) for v in state]))
 
 
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    node = harness.add(Node('fleet_harness', context=harness.context))
-    try:
-        yield node, harness.executor
-    finally:
-        harness.close()
-
-
 def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
     return spin_executor_until(executor, predicate, timeout, what)
 
@@ -72,15 +58,14 @@ def answer(executor, robot: Robot, nominal: int, state, expected: int) -> None:
             return
         if time.monotonic() > deadline:
             raise AssertionError(f'{robot.ns}: cmds {robot.cmds[-10:]}, expected {expected}')
-        time.sleep(0.05)
 
 
-def test_fleet_process_supervises_each_robot_on_its_own(ros, tmp_path):
-    node, executor = ros
+def test_fleet_process_supervises_each_robot_on_its_own(ros, node_processes, tmp_path):
+    node = ros.add(Node('fleet_harness', context=ros.context))
+    executor = ros.executor
     model = maze_like_model(tmp_path / 'grid.npz')
-    proc = start_node_process('selfstab_ros.ros.fleet',
-                              ['--params-file', str(FLEET_YAML), '-p', f'model_path:={model}'],
-                              tmp_path / 'fleet.log', cwd=ROOT)
+    proc = node_processes.start('selfstab_ros.ros.fleet', [
+        '--params-file', str(FLEET_YAML), '-p', f'model_path:={model}'], 'fleet')
     try:
         robots = {ns: Robot(node, ns) for ns in ROBOTS}
         diagnostics: set[str] = set()
@@ -124,23 +109,20 @@ def test_fleet_process_supervises_each_robot_on_its_own(ros, tmp_path):
         spin_until(executor, lambda: {f'/{ns}/supervisor' for ns in ROBOTS} <= diagnostics,
                    what='diagnostics of every robot')
     finally:
-        code = stop_process(proc)
-    log = proc.log.read_text()  # type: ignore[attr-defined]
+        code = node_processes.stop(proc)
+    log = proc.log.read_text()
     assert code == 0, log
     assert 'Traceback' not in log, log
     assert '3 robots (/r0, /r1, /r2) on the events executor' in log, log
 
 
-def test_fleet_process_names_the_robot_of_a_bad_parameter(tmp_path):
+def test_fleet_process_names_the_robot_of_a_bad_parameter(node_processes, tmp_path):
     params = tmp_path / 'fleet.yaml'
     params.write_text(FLEET_YAML.read_text() + '/r1/supervisor:\n  ros__parameters:\n'
                       '    strategy: nonsense\n')
-    proc = start_node_process('selfstab_ros.ros.fleet', ['--params-file', str(params)],
-                              tmp_path / 'fleet.log', cwd=ROOT)
-    try:
-        code = proc.wait(timeout=TIMEOUT)
-    finally:
-        stop_process(proc)
-    log = proc.log.read_text()  # type: ignore[attr-defined]
+    proc = node_processes.start('selfstab_ros.ros.fleet', ['--params-file', str(params)],
+                                'fleet')
+    code = proc.wait(timeout=TIMEOUT)
+    log = proc.log.read_text()
     assert code == 2, log
     assert '/r1/supervisor' in log and 'strategy' in log and 'Traceback' not in log, log

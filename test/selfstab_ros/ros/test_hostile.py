@@ -29,7 +29,6 @@ from std_srvs.srv import SetBool, Trigger
 from selfstab_ros.testing import (
     LockStep,
     maze_like_model,
-    start_node_process,
     stop_process,
     twist_command_overrides,
     wait_until_active,
@@ -91,14 +90,13 @@ class Peer:
         rclpy.shutdown(context=self.context)
 
 
-def start(tmp_path: Path, *params: str):
+def start(node_processes, tmp_path: Path, *params: str):
     model = maze_like_model(tmp_path / 'grid.npz')
     args = ['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
             '-p', 'rate_hz:=20.0', '-r', f'__ns:={NS}']
     for p in params:
         args += ['-p', p]
-    return start_node_process('selfstab_ros.ros.supervisor_node', args, tmp_path / 'sup.log',
-                              cwd=ROOT)
+    return node_processes.start('selfstab_ros.ros.supervisor_node', args, 'sup')
 
 
 def finish(proc) -> str:
@@ -122,8 +120,9 @@ def _param(name: str, type_: int, **value) -> ParameterMsg:
     return ParameterMsg(name=name, value=ParameterValue(type=type_, **value))
 
 
-def test_no_service_parameter_or_lifecycle_request_kills_the_node(peer, tmp_path):
-    proc = start(tmp_path)
+def test_no_service_parameter_or_lifecycle_request_kills_the_node(peer, node_processes,
+                                                               tmp_path):
+    proc = start(node_processes, tmp_path)
     try:
         peer.spin_until(lambda: -1 in [c.data for c in peer.cmds], what='first stop')
         for path in ('/', '.'):
@@ -172,10 +171,10 @@ def test_no_service_parameter_or_lifecycle_request_kills_the_node(peer, tmp_path
     assert 'internal error' not in log or 'answered' in log
 
 
-def test_stamps_and_twists_of_an_odometry_robot(tmp_path):
+def test_stamps_and_twists_of_an_odometry_robot(node_processes, tmp_path):
     peer = Peer(cmd_type=Twist, state_type=Odometry, nominal_type=Twist)
     twists = twist_command_overrides()
-    proc = start(tmp_path, 'state_type:=odometry',
+    proc = start(node_processes, tmp_path, 'state_type:=odometry',
                  'state_fields:=[pose.pose.position.x, pose.pose.position.y]',
                  'state_cell_size:=[0.5]', 'nominal_type:=twist', 'cmd_type:=twist',
                  'trigger:=state', *twists)
@@ -239,9 +238,9 @@ def test_stamps_and_twists_of_an_odometry_robot(tmp_path):
     assert 'jumped back' in log
 
 
-def test_fuzz_ten_thousand_mixed_messages_and_requests(peer, tmp_path):
+def test_fuzz_ten_thousand_mixed_messages_and_requests(peer, node_processes, tmp_path):
     """About 10^4 random states, nominals and requests: 0 crashes, only configured commands."""
-    proc = start(tmp_path, 'trigger:=timer', 'rate_hz:=50.0')
+    proc = start(node_processes, tmp_path, 'trigger:=timer', 'rate_hz:=50.0')
     rng = np.random.default_rng(10)
     specials = [math.nan, math.inf, -math.inf, 1e308, -1e308, 0.0, 8.0, 2**53, 5e-324]
     sent = 0
@@ -357,13 +356,14 @@ def test_the_spin_loop_survives_a_callback_exception_and_keeps_the_stop_going(tm
         ros.close()
 
 
-def test_learning_in_a_node_process_records_only_action_steps(peer, tmp_path):
+def test_learning_in_a_node_process_records_only_action_steps(peer, node_processes,
+                                                             tmp_path):
     """Learning from an empty model in a node process: steps answered with the stop command
     (-1, no action's) or across a rejected input are not learned; the saved model says so."""
     from selfstab_ros.core import SafetyModel
     start_model = maze_like_model(tmp_path / 'empty.npz', learned=False)
     saved = tmp_path / 'learned.npz'
-    proc = start(tmp_path, f'model_path:={start_model}', f'save_path:={saved}',
+    proc = start(node_processes, tmp_path, f'model_path:={start_model}', f'save_path:={saved}',
                  'trigger:=paired', 'learning:=true', 'state_timeout:=5.0',
                  'nominal_timeout:=5.0', 'diagnostics_period:=0.1')
     try:
@@ -433,10 +433,10 @@ def _hostile_bytes(rng: np.random.Generator, good: bytes) -> bytes:
     return rng.bytes(int(rng.integers(0, 80)))
 
 
-def test_fuzz_raw_bytes_on_the_fast_path(peer, tmp_path):
+def test_fuzz_raw_bytes_on_the_fast_path(peer, node_processes, tmp_path):
     """About 3000 mangled serialized states and nominals on the fast path: 0 crashes."""
     from rclpy.serialization import serialize_message
-    proc = start(tmp_path, 'trigger:=state', 'fast_path:=auto')
+    proc = start(node_processes, tmp_path, 'trigger:=state', 'fast_path:=auto')
     rng = np.random.default_rng(15)
     try:
         peer.spin_until(lambda: len(peer.cmds) > 0, what='first cmd')

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from rclpy.node import Node
 
 TIMEOUT = 30.0
 
@@ -40,17 +41,19 @@ def test_an_output_that_cannot_be_created_exits_2_with_one_line(tmp_path: Path) 
     assert len(lines) == 1 and lines[0].startswith('recorder: ') and 'run.mcap' in lines[0]
 
 
-def test_ctrl_c_finishes_the_file_prints_the_summary_and_exits_0(tmp_path: Path) -> None:
+def test_ctrl_c_finishes_the_file_prints_the_summary_and_exits_0(tmp_path: Path, ros,
+                                                                 wait_until) -> None:
     path = tmp_path / 'run.mcap'
     proc = subprocess.Popen(recorder(f'output:={path}', 'status_period:=0.0'),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ))
+    probe = ros.add(Node('recorder_probe', context=ros.context))
     try:
-        end = time.monotonic() + TIMEOUT
-        while not path.exists():  # the writer opens the file at construction
-            assert time.monotonic() < end and proc.poll() is None, proc.stderr
-            time.sleep(0.05)
-        time.sleep(0.3)
+        # started: the file open (at construction) and the subscriptions made (after it)
+        wait_until(lambda: proc.poll() is not None or (
+            path.exists() and probe.count_subscribers('/supervisor_events') > 0), TIMEOUT,
+            'the recorder')
+        assert proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=TIMEOUT)
     finally:
@@ -64,7 +67,7 @@ def test_ctrl_c_finishes_the_file_prints_the_summary_and_exits_0(tmp_path: Path)
 
 @pytest.mark.parametrize('delay', [0.01, 0.03])
 def test_ctrl_c_while_starting_still_finishes_the_file_and_prints_the_summary(
-        tmp_path: Path, delay: float) -> None:
+        tmp_path: Path, delay: float, wait_until) -> None:
     # The file is open before the subscriptions and timers exist; a Ctrl-C in that window used
     # to end the process with exit 0, no summary and a file without its footer. (Earlier, while
     # the writer opens the file, the writer finishes it itself: test_writer_reader.py.)
@@ -74,11 +77,10 @@ def test_ctrl_c_while_starting_still_finishes_the_file_and_prints_the_summary(
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ))
     try:
-        end = time.monotonic() + TIMEOUT
-        while not path.exists():
-            assert time.monotonic() < end and proc.poll() is None, proc.stderr
-            time.sleep(0.001)
-        time.sleep(delay)
+        wait_until(lambda: path.exists() or proc.poll() is not None, TIMEOUT, 'the file',
+                   poll=0.001)
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(delay)  # the moment of the Ctrl-C after the file appeared: the case tested
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=TIMEOUT)
     finally:

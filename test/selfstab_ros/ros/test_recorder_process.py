@@ -13,10 +13,12 @@ from pathlib import Path
 import pytest
 import rclpy
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
+from selfstab_ros.recording.errors import RecordingError
 from selfstab_ros.recording.reader import Recording
 
 TIMEOUT = 20.0
@@ -41,26 +43,37 @@ def talker() -> Iterator[Node]:
     rclpy.try_shutdown(context=ctx)
 
 
-def publish(node: Node, topic: str, n: int, rate: float) -> tuple[object, int]:
+def publish(wait_until, node: Node, topic: str, n: int, rate: float,
+            first: int = 0) -> tuple[object, int]:
+    """Publish ``n`` messages at ``rate`` once the recorder subscribed; return when it has them.
+
+    The recorder's subscription is reliable, so it has every message once the publisher's
+    writer saw each acknowledged.
+    """
     pub = node.create_publisher(String, topic, QoSProfile(depth=1000))
-    end = time.monotonic() + TIMEOUT
-    while pub.get_subscription_count() < 1:
-        assert time.monotonic() < end, 'recorder never subscribed'
-        time.sleep(0.02)
-    time.sleep(0.2)
-    for i in range(n):
+    wait_until(lambda: pub.get_subscription_count() >= 1, TIMEOUT, 'the recorder subscribing')
+    for i in range(first, first + n):
         pub.publish(String(data=json.dumps({'seq': i, 'kind': 'x'})))
-        time.sleep(1.0 / rate)
+        time.sleep(1.0 / rate)  # the pace of a topic, not a wait
+    assert pub.wait_for_all_acked(Duration(seconds=TIMEOUT)), 'the recorder never took them'
     return pub, n
 
 
+def on_disk(path: Path) -> int:
+    """Messages in the complete chunks of a file being written (0 before its first chunk)."""
+    try:
+        return Recording(path).report.messages
+    except (RecordingError, OSError):
+        return 0
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signal_finishes_file(tmp_path: Path, talker: Node, sig: signal.Signals) -> None:
+def test_signal_finishes_file(tmp_path: Path, talker: Node, sig: signal.Signals,
+                              wait_until) -> None:
     path = tmp_path / 'run.mcap'
     proc = start_recorder(path, f'sig_{sig.value}')
     try:
-        publish(talker, f'sig_{sig.value}', 200, 1000.0)
-        time.sleep(0.5)
+        publish(wait_until, talker, f'sig_{sig.value}', 200, 1000.0)  # all 200 with the recorder
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=TIMEOUT)
     finally:
@@ -74,16 +87,16 @@ def test_signal_finishes_file(tmp_path: Path, talker: Node, sig: signal.Signals)
     assert rec.report.statistics_messages == 200
 
 
-def test_sigkill_keeps_complete_chunks_and_reports_loss(tmp_path: Path, talker: Node) -> None:
+def test_sigkill_keeps_complete_chunks_and_reports_loss(tmp_path: Path, talker: Node,
+                                                        wait_until) -> None:
     path = tmp_path / 'killed.mcap'
     proc = start_recorder(path, 'killme', flush=0.2)
     try:
-        _, sent = publish(talker, 'killme', 300, 500.0)  # ~0.6 s
-        time.sleep(0.6)  # > flush interval: every message is in a written chunk
-        pub2 = talker.create_publisher(String, 'killme', QoSProfile(depth=1000))
-        for i in range(300, 320):  # these sit in the open chunk when the recorder dies
-            pub2.publish(String(data=json.dumps({'seq': i})))
-        time.sleep(0.05)
+        _, sent = publish(wait_until, talker, 'killme', 300, 500.0)  # ~0.6 s
+        # every message in a written chunk (the recorder flushes every 0.2 s)
+        wait_until(lambda: on_disk(path) >= sent, TIMEOUT, 'the chunks on disk')
+        # these sit in the open chunk when the recorder dies
+        publish(wait_until, talker, 'killme', 20, 10_000.0, first=300)
         proc.kill()
         proc.wait(timeout=TIMEOUT)
     finally:
@@ -107,7 +120,7 @@ def test_sigkill_keeps_complete_chunks_and_reports_loss(tmp_path: Path, talker: 
 
 
 def test_sigkilled_bag_folder_reindexed_opens_in_mcap_ros2_and_rosbags(
-        tmp_path: Path, talker: Node) -> None:
+        tmp_path: Path, talker: Node, wait_until) -> None:
     """A recorder writing a bag folder is SIGKILLed; ``selfstab reindex`` makes it whole."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -117,8 +130,9 @@ def test_sigkilled_bag_folder_reindexed_opens_in_mcap_ros2_and_rosbags(
     bag = tmp_path / 'killedbag'  # no .mcap suffix: a rosbag2 bag folder
     proc = start_recorder(bag, 'killbag', flush=0.1)
     try:
-        publish(talker, 'killbag', 200, 500.0)
-        time.sleep(0.5)  # > flush interval: every message is in a written chunk
+        publish(wait_until, talker, 'killbag', 200, 500.0)
+        wait_until(lambda: sum(on_disk(f) for f in bag.glob('*.mcap')) >= 200, TIMEOUT,
+                   'every message in a written chunk')  # the recorder flushes every 0.1 s
         proc.kill()
         proc.wait(timeout=TIMEOUT)
     finally:

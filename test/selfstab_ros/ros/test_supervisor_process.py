@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -12,11 +11,8 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from selfstab_ros.testing import (
     GRID_MOVES,
     LockStep,
-    RosHarness,
     maze_like_model,
     spin_executor_until,
-    start_node_process,
-    stop_process,
     wait_until_active,
 )
 
@@ -27,20 +23,7 @@ STOP = -1
 TIMEOUT = 30.0
 
 
-def start(args: list[str], tmp_path: Path) -> subprocess.Popen:
-    """Start the supervisor process; its output goes to a file (a full pipe would block it)."""
-    return start_node_process('selfstab_ros.ros.supervisor_node', args,
-                              tmp_path / 'supervisor.log', cwd=ROOT)
-
-
-@pytest.fixture
-def ros():
-    harness = RosHarness()
-    node = harness.add(Node('process_harness', namespace='proc_robot', context=harness.context))
-    try:
-        yield node, harness.executor
-    finally:
-        harness.close()
+SUPERVISOR = 'selfstab_ros.ros.supervisor_node'
 
 
 def spin_until(executor, predicate, timeout=TIMEOUT, what='condition'):
@@ -57,17 +40,18 @@ def grid_state(cell) -> Float64MultiArray:
 
 
 @pytest.mark.parametrize('executor_kind', ['single_threaded', 'events'])
-def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_path,
-                                                                     executor_kind):
-    node, executor = ros
+def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, node_processes,
+                                                                     tmp_path, executor_kind):
+    node = ros.add(Node('process_harness', namespace='proc_robot', context=ros.context))
+    executor = ros.executor
     model = maze_like_model(tmp_path / 'grid.npz')
     # Timeouts of 3 s: the watchdog must not stop between two pairs of a stalled test process
     # (a stop ends the recovery); the silence at the end still ends in its stops.
-    proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
-                  '-p', f'executor:={executor_kind}',
-                  '-p', 'trigger:=paired', '-p', 'state_timeout:=3.0',
-                  '-p', 'nominal_timeout:=3.0', '-p', 'rate_hz:=20.0',
-                  '-r', '__ns:=/proc_robot'], tmp_path)
+    proc = node_processes.start(SUPERVISOR, [
+        '--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
+        '-p', f'executor:={executor_kind}', '-p', 'trigger:=paired', '-p', 'state_timeout:=3.0',
+        '-p', 'nominal_timeout:=3.0', '-p', 'rate_hz:=20.0', '-r', '__ns:=/proc_robot'],
+        'supervisor')
     try:
         state_pub = node.create_publisher(Float64MultiArray, 'state', 10)
         nominal_pub = node.create_publisher(Int32, 'nominal_cmd', 10)
@@ -116,21 +100,19 @@ def test_supervisor_process_recovers_a_point_robot_and_exits_cleanly(ros, tmp_pa
         n = len(cmds)
         spin_until(executor, lambda: cmds[n:].count(STOP) >= 3, what='watchdog stops')
     finally:
-        code = stop_process(proc)
-    log = proc.log.read_text()  # type: ignore[attr-defined]
+        code = node_processes.stop(proc)
+    log = proc.log.read_text()
     assert code == 0, log
     assert 'Traceback' not in log, log
     assert 'stop: stale state' in log or 'stale' in log, log
 
 
-def test_supervisor_process_refuses_an_out_of_range_parameter(tmp_path):
+def test_supervisor_process_refuses_an_out_of_range_parameter(node_processes, tmp_path):
     model = maze_like_model(tmp_path / 'grid.npz')
-    proc = start(['--params-file', str(GRID_YAML), '-p', f'model_path:={model}',
-                  '-p', 'nudge_period:=0'], tmp_path)
-    try:
-        code = proc.wait(timeout=TIMEOUT)
-    finally:
-        stop_process(proc)
-    log = proc.log.read_text()  # type: ignore[attr-defined]
+    proc = node_processes.start(SUPERVISOR, ['--params-file', str(GRID_YAML), '-p',
+                                             f'model_path:={model}', '-p', 'nudge_period:=0'],
+                                'supervisor')
+    code = proc.wait(timeout=TIMEOUT)
+    log = proc.log.read_text()
     assert code == 2, log
     assert 'nudge_period' in log and 'Traceback' not in log, log
