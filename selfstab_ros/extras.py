@@ -5,15 +5,15 @@ The runtime (the supervisor, fleet, recorder and player nodes; ``selfstab model`
 numpy, scipy, mcap and PyYAML (``requirements-base.txt``). Everything else is an extra, a
 ``requirements-<extra>.txt`` beside it and an ``extras_require`` entry of ``setup.py``:
 
-==============  =============================  ================================================
-extra           packages                       for
-==============  =============================  ================================================
-``sim``         pybullet, gymnasium            the PyBullet worlds, Gymnasium envs, bridge and
-                                               policy nodes, the demo
-``plots``       matplotlib, tqdm               figures (PNG) and progress bars
-``dask``        dask, distributed              ``--workers`` / ``--scheduler``: fan-out over logs
-``experiments`` sim + plots, Box2D, pygame-ce  the paper's experiments, training, benchmarks
-==============  =============================  ================================================
+===============  =============================  ===============================================
+extra            packages                       for
+===============  =============================  ===============================================
+``sim``          pybullet, gymnasium            the PyBullet worlds, Gymnasium envs, bridge and
+                                                policy nodes, the demo
+``plots``        matplotlib, tqdm               figures (PNG) and progress bars
+``dask``         dask, distributed              ``--workers`` / ``--scheduler``: many logs
+``experiments``  sim + plots, Box2D, pygame-ce  the paper's experiments, training, benchmarks
+===============  =============================  ===============================================
 
 A module that uses one of them imports it where it is used, through this module:
 ``from selfstab_ros.extras import gymnasium`` is ``import gymnasium`` that, when the package is
