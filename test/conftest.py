@@ -43,16 +43,15 @@ def _run_domain() -> int:
 os.environ['SELFSTAB_TEST_DOMAIN_ID'] = str(_run_domain())
 
 #: Each test file's tier (paths under test/): ``unit`` runs in this process only (rclpy nodes
-#: with a private context included) and quickly, the tier of ``make test-fast``; ``process``
-#: starts processes (nodes, commands, a fresh interpreter); ``slow`` takes long, whatever it
-#: starts (experiments, benchmarks, the demo, builds, load and fuzz runs). ``make test`` runs
+#: with a private context included), each test well under a second on a quiet host, the tier
+#: of ``make test-fast``; ``process`` starts processes (nodes, commands, a fresh interpreter);
+#: ``slow`` takes seconds a test, whatever it starts (experiments, benchmarks, the demo,
+#: builds, what-if and learning runs, load, fuzz and long property runs). ``make test`` runs
 #: all three. test/test_tiers.py fails when a test file is in no tier or in two.
 TIERS = {
     'unit': """
-        selfstab_ros/benchmarks/test_planner_bench.py
-        selfstab_ros/cli/test_dispatch.py selfstab_ros/cli/test_parsers_live_in_cli.py
-        selfstab_ros/core/test_excursions.py selfstab_ros/core/test_model.py
-        selfstab_ros/core/test_model_files.py selfstab_ros/core/test_model_stateful.py
+        selfstab_ros/cli/test_dispatch.py selfstab_ros/core/test_excursions.py
+        selfstab_ros/core/test_model.py selfstab_ros/core/test_model_files.py
         selfstab_ros/core/test_npzfile.py selfstab_ros/core/test_omega.py
         selfstab_ros/core/test_planner.py selfstab_ros/core/test_planner_nominal.py
         selfstab_ros/core/test_planner_nominal_rules.py
@@ -62,28 +61,24 @@ TIERS = {
         selfstab_ros/core/test_stabilizer.py selfstab_ros/core/test_stabilizer_continuous.py
         selfstab_ros/core/test_state_changes.py selfstab_ros/core/test_strategies_fast_path.py
         selfstab_ros/core/test_transitions.py selfstab_ros/core/test_visited.py
-        selfstab_ros/experiments/test_lander_oracle.py selfstab_ros/experiments/test_pushes.py
-        selfstab_ros/learning/test_lander_dqn.py selfstab_ros/learning/test_lander_omega.py
+        selfstab_ros/experiments/test_pushes.py selfstab_ros/learning/test_lander_dqn.py
         selfstab_ros/learning/test_lander_policy.py
         selfstab_ros/learning/test_lander_transitions.py selfstab_ros/learning/test_qlearning.py
-        selfstab_ros/offline/test_from_logs.py selfstab_ros/offline/test_whatif.py
         selfstab_ros/recording/test_bag.py selfstab_ros/recording/test_damage.py
         selfstab_ros/recording/test_playback.py selfstab_ros/recording/test_schemas.py
-        selfstab_ros/recording/test_writer_reader.py
-        selfstab_ros/ros/test_direct.py selfstab_ros/ros/test_executors.py
-        selfstab_ros/ros/test_fast_path.py selfstab_ros/ros/test_fleet.py
-        selfstab_ros/ros/test_node_params.py selfstab_ros/ros/test_params.py
-        selfstab_ros/ros/test_recorder_node.py selfstab_ros/ros/test_supervisor_node.py
-        selfstab_ros/supervisor/test_adapters.py selfstab_ros/supervisor/test_adapters_contract.py
-        selfstab_ros/supervisor/test_arbiter.py selfstab_ros/supervisor/test_arbiter_shortcut.py
-        selfstab_ros/supervisor/test_cdr.py selfstab_ros/supervisor/test_metric_params.py
-        selfstab_ros/supervisor/test_plan_params.py
+        selfstab_ros/recording/test_writer_reader.py selfstab_ros/ros/test_direct.py
+        selfstab_ros/ros/test_executors.py selfstab_ros/ros/test_fast_path.py
+        selfstab_ros/ros/test_fleet.py selfstab_ros/ros/test_node_params.py
+        selfstab_ros/ros/test_params.py selfstab_ros/ros/test_recorder_node.py
+        selfstab_ros/ros/test_supervisor_node.py selfstab_ros/supervisor/test_adapters.py
+        selfstab_ros/supervisor/test_adapters_contract.py selfstab_ros/supervisor/test_arbiter.py
+        selfstab_ros/supervisor/test_arbiter_shortcut.py selfstab_ros/supervisor/test_cdr.py
+        selfstab_ros/supervisor/test_metric_params.py selfstab_ros/supervisor/test_plan_params.py
         selfstab_ros/test_extras.py selfstab_ros/test_import_direction.py
-        selfstab_ros/test_paramsfile.py
-        selfstab_ros/tools/test_check.py selfstab_ros/tools/test_check_continuous.py
-        selfstab_ros/tools/test_model_tool.py selfstab_ros/worlds/test_holonomic.py
-        sim_bridge/test_bridge_node.py sim_bridge/test_demo_lander.py
-        sim_bridge/test_demo_recording_summary.py sim_bridge/test_end_to_end.py
+        selfstab_ros/test_paramsfile.py selfstab_ros/tools/test_check.py
+        selfstab_ros/tools/test_check_continuous.py selfstab_ros/tools/test_model_tool.py
+        selfstab_ros/worlds/test_holonomic.py sim_bridge/test_bridge_node.py
+        sim_bridge/test_demo_lander.py sim_bridge/test_demo_recording_summary.py
         sim_bridge/test_envs.py sim_bridge/test_holonomic_node.py sim_bridge/test_launch_files.py
         sim_bridge/test_maze.py sim_bridge/test_maze_env.py sim_bridge/test_session.py
         sim_bridge/test_start_gate.py sim_bridge/test_twin_eval_cli.py sim_bridge/test_worlds.py
@@ -91,26 +86,29 @@ TIERS = {
     """,
     'process': """
         selfstab_ros/cli/test_exit_codes.py selfstab_ros/core/test_core_is_pure.py
-        selfstab_ros/recording/test_reindex.py
-        selfstab_ros/ros/test_call.py selfstab_ros/ros/test_fleet_process.py
-        selfstab_ros/ros/test_network.py selfstab_ros/ros/test_player.py
-        selfstab_ros/ros/test_recorder_main.py selfstab_ros/ros/test_replay.py
-        selfstab_ros/ros/test_supervisor_process.py
+        selfstab_ros/recording/test_reindex.py selfstab_ros/ros/test_call.py
+        selfstab_ros/ros/test_fleet_process.py selfstab_ros/ros/test_network.py
+        selfstab_ros/ros/test_player.py selfstab_ros/ros/test_recorder_main.py
+        selfstab_ros/ros/test_replay.py selfstab_ros/ros/test_supervisor_process.py
         selfstab_ros/test_resources.py
     """,
     'slow': """
-        selfstab_ros/benchmarks/test_fleet_bench.py selfstab_ros/cli/test_bench_commands.py
+        selfstab_ros/benchmarks/test_fleet_bench.py selfstab_ros/benchmarks/test_planner_bench.py
+        selfstab_ros/cli/test_bench_commands.py selfstab_ros/cli/test_parsers_live_in_cli.py
+        selfstab_ros/core/test_model_stateful.py
         selfstab_ros/experiments/test_holonomic_experiment.py
         selfstab_ros/experiments/test_lander_eval.py
         selfstab_ros/experiments/test_lander_experiment.py
+        selfstab_ros/experiments/test_lander_oracle.py
         selfstab_ros/experiments/test_maze_experiment.py
         selfstab_ros/experiments/test_strategies_experiment.py
-        selfstab_ros/offline/test_fanout.py selfstab_ros/offline/test_whatif_agreement.py
-        selfstab_ros/ros/test_hostile.py selfstab_ros/ros/test_recorder_process.py
-        selfstab_ros/test_runtime_without_extras.py
-        sim_bridge/test_demo.py sim_bridge/test_end_to_end_processes.py
-        sim_bridge/test_holonomic_example.py sim_bridge/test_twin_parity.py
-        test_packaging.py
+        selfstab_ros/learning/test_lander_omega.py selfstab_ros/offline/test_fanout.py
+        selfstab_ros/offline/test_from_logs.py selfstab_ros/offline/test_whatif.py
+        selfstab_ros/offline/test_whatif_agreement.py selfstab_ros/ros/test_hostile.py
+        selfstab_ros/ros/test_recorder_process.py selfstab_ros/test_runtime_without_extras.py
+        sim_bridge/test_demo.py sim_bridge/test_end_to_end.py
+        sim_bridge/test_end_to_end_processes.py sim_bridge/test_holonomic_example.py
+        sim_bridge/test_twin_parity.py test_packaging.py
     """,
 }
 #: Tests in another tier than their file's (a name matches the test and its parameters).
@@ -118,7 +116,6 @@ TIER_OF_TEST = {
     'selfstab_ros/cli/test_dispatch.py::test_help_lists_every_command_and_loads_no_command_module':
         'process',
     'selfstab_ros/cli/test_dispatch.py::test_python_dash_m_runs_the_command_line': 'process',
-    'selfstab_ros/offline/test_whatif.py::test_what_if_does_not_import_rclpy': 'process',
     'selfstab_ros/ros/test_fleet.py::'
     'test_executor_under_fleet_load_answers_every_state_then_watchdogs_stop': 'slow',
     'selfstab_ros/ros/test_node_params.py::'
@@ -130,6 +127,14 @@ TIER_OF_TEST = {
     'selfstab_ros/supervisor/test_arbiter.py::test_the_arbiter_and_its_setup_load_no_rclpy':
         'process',
     'selfstab_ros/supervisor/test_arbiter.py::TestArbiterMachine': 'slow',
+    'selfstab_ros/core/test_stabilizer.py::test_field_recovers_wherever_a_path_exists': 'slow',
+    'selfstab_ros/core/test_stabilizer.py::test_open_grid_recovers_in_exactly_d_z_steps': 'slow',
+    'selfstab_ros/core/test_planner.py::test_plan_brings_the_shoved_robot_back_into_z': 'slow',
+    'selfstab_ros/core/test_model_files.py::test_any_header_value_is_a_format_error_or_a_model':
+        'slow',
+    'selfstab_ros/core/test_npzfile.py::test_every_shipped_file_loads_the_values_numpy_reads':
+        'slow',
+    'selfstab_ros/tools/test_check_continuous.py::test_exit_codes': 'slow',
     'selfstab_ros/supervisor/test_arbiter_shortcut.py::TestShortcutTwins': 'slow',
     'selfstab_ros/supervisor/test_cdr.py::test_the_cdr_module_is_pure': 'process',
     'selfstab_ros/test_paramsfile.py::test_supervisor_executable_exits_2_with_one_line':
@@ -144,6 +149,21 @@ def tier_of(nodeid: str) -> str | None:
         if nodeid == name or nodeid.startswith((f'{name}::', f'{name}[')):
             return tier
     return TIER_OF_FILE.get(nodeid.split('::')[0])
+
+
+#: the files that hold unit tests: the others are not even imported for ``-m unit``
+UNIT_FILES = ({p for p, tier in TIER_OF_FILE.items() if tier == 'unit'}
+              | {name.split('::')[0] for name, tier in TIER_OF_TEST.items() if tier == 'unit'})
+
+
+def pytest_ignore_collect(collection_path, config):
+    """Skip importing a test file without unit tests when only the unit tier is asked for."""
+    if (config.getoption('markexpr', '').strip() == 'unit' and collection_path.is_file()
+            and collection_path.name.startswith('test_')):
+        rel = collection_path.relative_to(TEST_ROOT).as_posix()
+        if rel in TIER_OF_FILE and rel not in UNIT_FILES:
+            return True
+    return None
 
 
 def pytest_collection_modifyitems(config, items):
