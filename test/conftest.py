@@ -61,7 +61,7 @@ TIERS = {
         selfstab_ros/core/test_stabilizer.py selfstab_ros/core/test_stabilizer_continuous.py
         selfstab_ros/core/test_state_changes.py selfstab_ros/core/test_strategies_fast_path.py
         selfstab_ros/core/test_transitions.py selfstab_ros/core/test_visited.py
-        selfstab_ros/experiments/test_pushes.py selfstab_ros/learning/test_lander_dqn.py
+        selfstab_ros/learning/test_lander_dqn.py
         selfstab_ros/learning/test_lander_policy.py
         selfstab_ros/learning/test_lander_transitions.py selfstab_ros/learning/test_qlearning.py
         selfstab_ros/recording/test_bag.py selfstab_ros/recording/test_damage.py
@@ -100,7 +100,7 @@ TIERS = {
         selfstab_ros/experiments/test_lander_eval.py
         selfstab_ros/experiments/test_lander_experiment.py
         selfstab_ros/experiments/test_lander_oracle.py
-        selfstab_ros/experiments/test_maze_experiment.py
+        selfstab_ros/experiments/test_maze_experiment.py selfstab_ros/experiments/test_pushes.py
         selfstab_ros/experiments/test_strategies_experiment.py
         selfstab_ros/learning/test_lander_omega.py selfstab_ros/offline/test_fanout.py
         selfstab_ros/offline/test_from_logs.py selfstab_ros/offline/test_whatif.py
@@ -135,6 +135,14 @@ TIER_OF_TEST = {
     'selfstab_ros/core/test_npzfile.py::test_every_shipped_file_loads_the_values_numpy_reads':
         'slow',
     'selfstab_ros/tools/test_check_continuous.py::test_exit_codes': 'slow',
+    'selfstab_ros/recording/test_bag.py::test_log_is_a_drop_in_for_the_what_if_over_a_split_bag':
+        'slow',
+    'selfstab_ros/recording/test_damage.py::test_fuzzed_copies_never_crash_hang_or_pass_as_complete':
+        'slow',
+    'selfstab_ros/learning/test_qlearning.py::'
+    'test_training_walls_routes_around_them_and_trained_policy_is_optimal': 'slow',
+    'sim_bridge/test_demo_lander.py::'
+    'test_demo_prints_the_strategies_on_the_twin_of_the_deployed_graph': 'slow',
     'selfstab_ros/supervisor/test_arbiter_shortcut.py::TestShortcutTwins': 'slow',
     'selfstab_ros/supervisor/test_cdr.py::test_the_cdr_module_is_pure': 'process',
     'selfstab_ros/test_paramsfile.py::test_supervisor_executable_exits_2_with_one_line':
