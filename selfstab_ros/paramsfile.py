@@ -220,12 +220,6 @@ def read_params(path: str | os.PathLike[str], node_name: str | None = None,
     return params
 
 
-def supervisor_kinds() -> dict[str, str]:
-    """Return the supervisor's parameter kinds from its schema (for ``expected``)."""
-    from selfstab_ros.supervisor import params as schema
-    return schema.kinds()
-
-
 #: names a supervisor takes beyond its schema: the per-action command values, rclpy's own
 _COMMAND_NAME = re.compile(r'^commands\.[^.\s]+(\.(linear|angular)\.[xyz])?$')
 _RCLPY_PARAMETERS = {'use_sim_time': 'bool'}
@@ -277,8 +271,8 @@ def parse_override(text: str, expected: Mapping[str, str] | None = None,
     """Return ``(name, value)`` of one ``-p NAME:=VALUE`` of an offline tool (:func:`parse_rule`).
 
     ``NODE:NAME:=VALUE`` applies to the node ``node_name`` only (else ``('', None)``).
-    ``expected`` (parameter kinds, e.g. :func:`supervisor_kinds`) also refuses an unknown name
-    (``commands.*`` and ``use_sim_time`` are always known), as a node refuses it.
+    ``expected`` (parameter kinds, e.g. the supervisor's ``params.kinds()``) also refuses an
+    unknown name (``commands.*`` and ``use_sim_time`` are always known), as a node refuses it.
 
     Raises:
         ParamsFileError: one line naming the parameter.
@@ -310,12 +304,12 @@ def params_files(argv: Sequence[str]) -> list[str]:
     return [args[i + 1] for i, a in enumerate(args[:-1]) if a == '--params-file']
 
 
-def check_command_line(argv: Sequence[str], node_name: str) -> str:
+def check_command_line(argv: Sequence[str], node_name: str,
+                       expected: Mapping[str, str] | None = None) -> str:
     """Return '' or one line saying what is wrong with a params file on the command line.
 
-    The supervisor's values are also checked against its parameter kinds.
+    ``expected``: the node's parameter kinds, to check its values' types against.
     """
-    expected = supervisor_kinds() if node_name == 'supervisor' else None
     for path in params_files(argv):
         try:
             read_params(path, node_name, expected)

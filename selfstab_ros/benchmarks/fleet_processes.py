@@ -2,9 +2,8 @@
 
 The params files of the supervisors and fleets under test, the relays (the DDS floor) and the
 fleet without its decision (``fleet_bare``), started and stopped with Linux ending them if the
-benchmark dies, and their CPU time from /proc. ``python -m selfstab_ros.benchmarks.fleet_processes
-JSON`` is how the benchmark starts a child (a load shard, the relays, the bare fleet); it is not
-a command.
+benchmark dies, and their CPU time from /proc. The children run
+:mod:`selfstab_ros.benchmarks.fleet_child`.
 """
 from __future__ import annotations
 
@@ -20,7 +19,7 @@ from typing import Any
 #: state and cmd queues: a stall delays messages rather than dropping them
 DEPTH = 1000
 #: the module the benchmark's children run (``python -m``)
-CHILDREN = 'selfstab_ros.benchmarks.fleet_processes'
+CHILDREN = 'selfstab_ros.benchmarks.fleet_child'
 
 
 def supervisor_yaml(model: Path, executor: str, fast_path: str = 'auto',
@@ -189,18 +188,3 @@ def cpu_seconds(pids: Sequence[int]) -> float:
             continue
         total += (int(parts[11]) + int(parts[12])) / tick
     return total
-
-
-def _child(spec: dict[str, Any]) -> int:
-    """Run the child process ``spec`` names: a load shard, the relays or the bare fleet."""
-    if spec['child'] == 'shard':
-        from selfstab_ros.benchmarks.fleet_load import shard_main
-        return shard_main(spec['robots'], spec['first_index'], spec['rate'], spec['seconds'],
-                          spec['phase'], bool(spec.get('cmd_best_effort', False)))
-    if spec['child'] == 'fleet_bare':
-        return bare_fleet_main(spec['params'])
-    return relay_fleet_main(spec['robots'], bool(spec.get('raw', False)))
-
-
-if __name__ == '__main__':  # the children of start_targets and measure_point, not a command
-    sys.exit(_child(json.loads(sys.argv[1])))

@@ -227,7 +227,7 @@ def write_timeline(result: WhatIfResult, path: str | os.PathLike[str],
                    state_names: Sequence[str] = ()) -> Path:
     """Write the PNG timeline: state, d_Z, Z and L, and the overridden steps."""
     state_names = tuple(state_names) or result.state_names
-    import matplotlib
+    from selfstab_ros.extras import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 

@@ -57,7 +57,8 @@ def whatif_many(logs: Sequence[str | os.PathLike[str]],
         from selfstab_ros.offline.fanout import dask_client, whatif_on
         loaded = SafetyModel.load(model) if model is not None else None
         with dask_client(workers, scheduler) as client:
-            return None, whatif_on(client, logs, loaded, config_values(config))
+            reports = whatif_on(client, logs, loaded, config_values(config))
+        return None, {'logs': reports, 'totals': totals(reports)}
     results = [run_what_if(p, model, config) for p in logs]
     reports = [r.to_dict() for r in results]
     return results, {'logs': reports, 'totals': totals(reports)}

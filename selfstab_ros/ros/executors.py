@@ -93,8 +93,9 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
         raise SystemExit(0)
     # One line naming the file and key, or the rule, where rcl would print a traceback or
     # (a rule of another type than the file's value) silently keep the file's value.
-    problem = check_command_line(argv, name) or (check(argv, executable) if executable else
-                                                 _rules_only(argv))
+    kinds = executable.kinds() if executable else None
+    problem = check_command_line(argv, name, kinds) or (
+        check(argv, executable) if executable else _rules_only(argv))
     if problem:
         print(f'{name}: {problem}', file=sys.stderr)
         raise SystemExit(2)

@@ -89,7 +89,7 @@ def start_model(params_file: str | None, model: str | None = None, spec: str | N
 
 
 def _progress(total: int | None) -> Any:
-    from tqdm import tqdm
+    from selfstab_ros.extras import tqdm
     return tqdm(total=total, unit='msg', desc='learning', disable=None, leave=False,
                 file=sys.stderr)
 

@@ -9,8 +9,8 @@ from selfstab_ros.paramsfile import (
     parse_overrides,
     read_params,
     scalar,
-    supervisor_kinds,
 )
+from selfstab_ros.supervisor import params as supervisor_params
 
 SUPERVISOR = 'selfstab_ros.ros.supervisor_node'
 
@@ -36,7 +36,7 @@ def test_reads_nested_parameters_flat(tmp_path):
                     '    commands:\n      E: {linear: {x: 0.5}}\n'
                     'other:\n  ros__parameters:\n    rate_hz: 1.0\n'
                     '/robot/supervisor:\n  ros__parameters:\n    strategy: field\n')
-    params = read_params(path, 'supervisor', supervisor_kinds())
+    params = read_params(path, 'supervisor', supervisor_params.kinds())
     assert params == {'rate_hz': 10.0, 'actions': ['N', 'S'], 'commands.E.linear.x': 0.5,
                       'strategy': 'field'}
     assert read_params(path)['rate_hz'] == 1.0
@@ -58,7 +58,7 @@ def test_reads_nested_parameters_flat(tmp_path):
 def test_mistyped_values_name_file_key_and_line(tmp_path, body, message):
     path = write(tmp_path, body)
     with pytest.raises(ParamsFileError) as err:
-        read_params(path, 'supervisor', supervisor_kinds())
+        read_params(path, 'supervisor', supervisor_params.kinds())
     assert str(err.value).startswith(f'{path}: ') and message in str(err.value)
     assert '\n' not in str(err.value)
 
@@ -82,15 +82,16 @@ def test_other_nodes_sections_are_not_typed_by_the_supervisor_schema(tmp_path):
     path = tmp_path / 'stack.yaml'
     path.write_text('sim_bridge:\n  ros__parameters:\n    rate_hz: 10\n'
                     'supervisor:\n  ros__parameters:\n    rate_hz: 10.0\n')
-    assert read_params(path, 'supervisor', supervisor_kinds()) == {'rate_hz': 10.0}
+    assert read_params(path, 'supervisor', supervisor_params.kinds()) == {'rate_hz': 10.0}
     path.write_text('sim_bridge:\n  ros__parameters:\n    actions: [E, N]\n')
     with pytest.raises(ParamsFileError, match=r'actions\[1\] \(line 3\): unquoted N'):
-        read_params(path, 'supervisor', supervisor_kinds())  # rcl refuses the whole file
+        read_params(path, 'supervisor', supervisor_params.kinds())  # rcl refuses the whole file
 
 
 def test_shipped_params_files_pass():
     for path in ('config/supervisor_grid.yaml', 'config/supervisor_lander.yaml'):
-        assert check_command_line(['--ros-args', '--params-file', path], 'supervisor') == ''
+        assert check_command_line(['--ros-args', '--params-file', path], 'supervisor',
+                                  supervisor_params.kinds()) == ''
 
 
 def test_supervisor_executable_exits_2_with_one_line(tmp_path):
@@ -137,7 +138,7 @@ def test_overrides_come_from_every_ros_args_section_and_keep_the_node_name():
 ])
 def test_a_bad_override_is_one_line_naming_the_parameter(rule, message):
     with pytest.raises(ParamsFileError) as err:
-        parse_overrides(['-p', rule], supervisor_kinds())
+        parse_overrides(['-p', rule], supervisor_params.kinds())
     assert str(err.value).startswith(message) and '\n' not in str(err.value), str(err.value)
 
 
@@ -184,13 +185,13 @@ def test_overrides_are_typed_exactly_as_rcl_types_p_values():
 def test_an_offline_override_is_one_line_naming_the_parameter(text, message):
     from selfstab_ros.paramsfile import parse_override
     with pytest.raises(ParamsFileError) as info:
-        parse_override(text, supervisor_kinds())
+        parse_override(text, supervisor_params.kinds())
     assert str(info.value).startswith(message) and '\n' not in str(info.value)
 
 
 def test_overrides_in_order_and_for_one_node():
     from selfstab_ros.paramsfile import overrides_of
-    kinds = supervisor_kinds()
+    kinds = supervisor_params.kinds()
     assert overrides_of(['strategy:=field', 'rate_hz:=2.0', 'strategy:=greedy',
                             "actions:=['N', 'S']", 'commands.N:=3', 'use_sim_time:=true',
                             'supervisor:nudge_period:=3', 'other:nudge_period:=9'],

@@ -10,9 +10,39 @@ import yaml
 from selfstab_ros.benchmarks import fleet as bench
 from selfstab_ros.benchmarks import fleet_profile, fleet_report
 from selfstab_ros.benchmarks.fleet_load import Load, measure_point
-from selfstab_ros.benchmarks.fleet_processes import DEPTH, fleet_yaml
+from selfstab_ros.benchmarks.fleet_processes import DEPTH, cpu_seconds, fleet_yaml
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.testing import maze_like_model
+
+
+def cpu_in_whole_ticks(point: bench.Point) -> None:
+    """The CPU a point measured is whole clock ticks of /proc, none or more, on any host.
+
+    How many depends on the host: a 1 s point of two robots can take less than one tick
+    (10 ms) of a fast core, so zero is a measurement too; test_cpu_seconds_* shows the
+    reading counts CPU.
+    """
+    tick = os.sysconf('SC_CLK_TCK')
+    ticks = point.cpu_us_per_state * point.answered / 1e6 * tick
+    assert ticks >= 0 and abs(ticks - round(ticks)) < 1e-6, point
+
+
+def test_cpu_seconds_reads_the_cpu_a_process_used():
+    """A child that spins until its own CPU clock says 0.3 s: /proc says at least that."""
+    import subprocess
+    import sys
+    code = ('import sys, time\nwhile time.process_time() < 0.3:\n    pass\n'
+            'print("spun", flush=True)\nsys.stdin.read()\n')
+    child = subprocess.Popen([sys.executable, '-c', code], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout is not None and child.stdout.readline() == 'spun\n'
+        used = cpu_seconds([child.pid])
+    finally:
+        child.communicate('')
+    tick = 1.0 / os.sysconf('SC_CLK_TCK')
+    assert 0.3 - tick <= used < 3.0, used  # the spin, and the interpreter's start
+    assert cpu_seconds([child.pid]) == 0.0  # gone: nothing to read
 
 
 def test_generated_params_file_is_a_fleet_of_bench_supervisors(tmp_path):
@@ -38,8 +68,8 @@ def test_a_short_fleet_point_answers_every_state_and_reports(tmp_path, png_size,
     assert point.sent == 100 and point.answered == 100, point
     assert point.generator_shards == 2
     assert 0 < point.p50_ms <= point.p99_ms <= point.max_ms
-    assert point.cpu_total_pct > 0 and point.cpu_per_robot_pct == point.cpu_total_pct / 2
-    assert point.cpu_us_per_state > 0
+    assert point.cpu_per_robot_pct == point.cpu_total_pct / 2
+    cpu_in_whole_ticks(point)
     bench.write_csv([point], tmp_path / 'fleet.csv')
     with open(tmp_path / 'fleet.csv', encoding='utf-8') as f:
         rows = list(csv.DictReader(f))
@@ -111,7 +141,8 @@ def test_the_cost_splitting_modes_answer_every_state(tmp_path, mode):
     model = maze_like_model(tmp_path / 'grid.npz')
     point = measure_point(mode, 2, Load(seconds=1.0, robots_per_shard=2), model, tmp_path)
     assert point.mode == mode and point.sent == 100 and point.answered == 100, point
-    assert point.cpu_us_per_state > 0 and point.missed_share < 0.5
+    assert point.missed_share < 0.5
+    cpu_in_whole_ticks(point)
 
 
 def _stat(pid: int | str) -> list[str]:
@@ -134,29 +165,32 @@ def _children(pid: int) -> list[int]:
     return [k for k, f in stats.items() if f and f[0] != 'Z' and int(f[1]) == pid]
 
 
-def test_a_killed_benchmark_leaves_no_fleet_or_shard_running():
+def test_a_killed_benchmark_leaves_no_fleet_or_shard_running(wait_until):
     """SIGKILL of ``selfstab bench fleet`` mid-point ends its children too (a left fleet would
     answer the next run's states in the same domain and load the machine)."""
     import signal
     import subprocess
     import sys
-    import time
     proc = subprocess.Popen([sys.executable, '-m', 'selfstab_ros.cli', 'bench', 'fleet',
                              '--robots', '2', '--modes', 'fleet', '--seconds', '60'],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kids: list[int] = []
+
+    def started() -> bool:
+        kids[:] = _children(proc.pid)  # the fleet process and its load shard
+        return len(kids) >= 2 or proc.poll() is not None
+
     try:
-        kids: list[int] = []
-        end = time.monotonic() + 60
-        while len(kids) < 2 and time.monotonic() < end and proc.poll() is None:
-            kids = _children(proc.pid)  # the fleet process and its load shard
-            time.sleep(0.1)
+        wait_until(started, 60, 'the fleet and its shard', poll=0.1)
         assert len(kids) >= 2, kids
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    end = time.monotonic() + 15
-    while any(_running(k) for k in kids) and time.monotonic() < end:
-        time.sleep(0.1)
+    try:
+        wait_until(lambda: not any(_running(k) for k in kids), 15, 'the children ending',
+                   poll=0.1)
+    except AssertionError:
+        pass  # named below, and killed
     left = [k for k in kids if _running(k)]
     for k in left:
         os.kill(k, signal.SIGKILL)

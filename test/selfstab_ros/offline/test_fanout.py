@@ -7,6 +7,7 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.spec import load_spec
 from selfstab_ros.offline.fanout import dask_client, learn_on, whatif_on
 from selfstab_ros.offline.from_logs import LearnConfig, learn_logs
+from selfstab_ros.offline.whatif_many import totals as totals_of
 from selfstab_ros.testing.drives import write_drive_log
 
 PARAMS = 'config/supervisor_holonomic.yaml'
@@ -26,7 +27,7 @@ def test_fanout_gives_the_serial_model_and_the_commands_reach_a_scheduler(tmp_pa
         assert all(a.startswith('tcp://127.0.0.1:') for a in [address, *workers])
         assert len(workers) == 2
         fanned, report = learn_on(client, logs, PARAMS, start, config)
-        totals = whatif_on(client, logs, serial, {
+        reports = whatif_on(client, logs, serial, {
             'state_topic': 'odom', 'nominal_topic': 'cmd_vel_policy', 'cmd_topic': 'cmd_vel',
             'params_file': PARAMS})
         # the commands, against that running cluster (--scheduler)
@@ -44,7 +45,9 @@ def test_fanout_gives_the_serial_model_and_the_commands_reach_a_scheduler(tmp_pa
     assert report.logs == [str(p) for p in logs]
     cli = SafetyModel.load(out)
     assert cli.omega == serial.omega and np.array_equal(cli.visited.states, serial.visited.states)
-    assert totals['totals']['logs'] == 4 and totals['totals']['states'] == 4 * 100
+    totals = {'totals': totals_of(reports)}
+    assert len(reports) == 4 and totals['totals']['logs'] == 4
+    assert totals['totals']['states'] == 4 * 100
     assert totals['totals']['started'] >= 1  # the shoved logs leave Z
     assert len(lines) == 5 and lines[-1].startswith('total over 4 logs: 400 states')
     t = totals['totals']

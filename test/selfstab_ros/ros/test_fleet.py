@@ -164,7 +164,7 @@ def test_executor_under_fleet_load_answers_every_state_then_watchdogs_stop(conte
             msg = Float64MultiArray(data=[8.0, 8.0])
             start = time.monotonic()
             for k in range(count):
-                time.sleep(max(0.0, start + k * 0.02 - time.monotonic()))
+                time.sleep(max(0.0, start + k * 0.02 - time.monotonic()))  # 50 Hz, a pace
                 for n in names:
                     states[n].publish(msg)
             done.set()
@@ -195,7 +195,9 @@ def test_a_robot_whose_model_does_not_load_stays_stopped_alone(context, tmp_path
     try:
         r0, r1 = fleet.robots['/r0'], fleet.robots['/r1']
         spin_until(executor, lambda: r0.active, what='r0 autostart')
-        executor.spin_once(timeout_sec=0.2)
+        # r1's autostart is its own: wait for its configure to have tried the model
+        spin_until(executor, lambda: 'cannot load the model' in r1.arbiter.status,
+                   what='r1 refusing its model')
         assert not r1.active and r1.model is None
         assert 'cannot load the model' in r1.arbiter.status
         assert r1.status()[0] == DiagnosticStatus.ERROR
