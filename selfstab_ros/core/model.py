@@ -22,10 +22,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros.core.dynamics import DynamicsSpec
 from selfstab_ros.core.errors import ConfigError, InvalidInputError, ModelFormatError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.npzfile import DEFAULT_MAX_BYTES, NpzReader, read_npz, short, write_npz
 from selfstab_ros.core.omega import Omega
+from selfstab_ros.core.pushes import LearningPushTest
 from selfstab_ros.core.regions import Region, region_from_dict
 from selfstab_ros.core.state_changes import StateChanges, state_changes_from_dict
 from selfstab_ros.core.transitions import DEFAULT_CAPACITY, TransitionStore
@@ -53,11 +55,14 @@ class LearnStep(NamedTuple):
     Attributes:
         labels: the state-change classes it was counted under in Omega.
         new_states: the safe states it added to Psi (each already validated).
+        push: the change was a push (no action explains it): left out of Omega and the
+            transition store (Psi still takes the states, where the robot really was).
 
     """
 
     labels: tuple[int, ...]
     new_states: tuple[FloatArray, ...]
+    push: bool = False
 
 
 @dataclass
@@ -76,7 +81,11 @@ class SafetyModel:
         metadata: free-form JSON-serialisable facts (how it was trained, seeds, ...).
         transitions: a bounded, seeded reservoir of recorded (s, a, s'); an empty store of
             the default capacity when not given.
-        spec: the model spec the model was made from (JSON-ready mapping), if any.
+        spec: the model spec the model was made from (JSON-ready mapping), if any. Its
+            ``dynamics:`` key (:class:`~selfstab_ros.core.dynamics.DynamicsSpec`) names the
+            angle attributes (their changes are wrapped) and turns on the learning step's
+            push test.
+        pushes: transitions the learning step left out as pushes.
 
     """
 
@@ -90,7 +99,13 @@ class SafetyModel:
     metadata: dict[str, Any] = field(default_factory=dict)
     transitions: TransitionStore = None  # type: ignore[assignment]
     spec: dict[str, Any] | None = None
+    pushes: int = 0
     _last_next: FloatArray | None = field(default=None, init=False, repr=False, compare=False)
+    _dynamics: DynamicsSpec = field(init=False, repr=False, compare=False)
+    _push_test: LearningPushTest | None = field(default=None, init=False, repr=False,
+                                                compare=False)
+    _angles: NDArray[np.bool_] | None = field(default=None, init=False, repr=False,
+                                              compare=False)
 
     def __post_init__(self) -> None:
         dim = self.legitimate.dim
@@ -112,6 +127,32 @@ class SafetyModel:
                 f'{self.transitions.n_actions} actions; the model {dim} and {len(self.actions)}')
         if self.spec is not None and not isinstance(self.spec, dict):
             raise ConfigError(f'the model spec must be a mapping, got {type(self.spec).__name__}')
+        self._derive_dynamics()
+
+    def _derive_dynamics(self) -> None:
+        """Read the spec's ``dynamics:``: the angles and whether learning tests for pushes."""
+        self._dynamics = DynamicsSpec.of_model(self)
+        angles = self._dynamics.angle_mask
+        self._angles = angles if angles.any() else None
+        self._push_test = (LearningPushTest(len(self.actions), self.dim, angles)
+                           if self._dynamics.declared and self.changes.multi_label else None)
+
+    @property
+    def dynamics(self) -> DynamicsSpec:
+        """What the model spec says the dynamics depend on (every attribute without it)."""
+        return self._dynamics
+
+    @property
+    def angle_mask(self) -> NDArray[np.bool_]:
+        """Per attribute: whether it is an angle (``dynamics.angles``: changes wrap)."""
+        return self._dynamics.angle_mask
+
+    def change(self, state: Any, next_state: Any) -> FloatArray:
+        """Return ``next_state - state``, angle attributes wrapped to [-pi, pi)."""
+        d = np.asarray(next_state, dtype=np.float64) - np.asarray(state, dtype=np.float64)
+        if self._angles is not None:
+            d[..., self._angles] = (d[..., self._angles] + np.pi) % (2 * np.pi) - np.pi
+        return d
 
     @classmethod
     def empty(cls, actions: Sequence[str], legitimate: Region, safe: Region, metric: Metric,
@@ -177,13 +218,22 @@ class SafetyModel:
         is safe and does not continue the previous transition (s is not the previous s'): a
         stream of transitions adds each state once, not twice, and an idle robot (s' == s)
         adds nothing more. Psi's own rules (de-duplication, cell, capacity) decide what is
-        kept.
+        kept. The change is wrapped for angle attributes; when the model spec declares its
+        ``dynamics:``, a change no action explains (:class:`LearningPushTest`) is a push: it
+        is counted in :attr:`pushes` and left out of Omega and the transition store.
         """
         s = as_state(state, self.dim)
         s2 = as_state(next_state, self.dim, what='next state')
         a = action_index(action, self.actions)
-        labels = self.omega.record(a, s2 - s)
-        self.transitions.add(s, a, s2)
+        delta = self.change(s, s2)
+        push = self._push_test is not None and self._push_test.is_push(
+            delta.tolist(), a, self.transitions)
+        if push:
+            self.pushes += 1
+            labels: tuple[int, ...] = ()
+        else:
+            labels = self.omega.record(a, delta)
+            self.transitions.add(s, a, s2)
         chain = self._last_next is not None and np.array_equal(self._last_next, s)
         new: list[FloatArray] = []
         offered: list[FloatArray] = [] if chain else [s]
@@ -193,7 +243,7 @@ class SafetyModel:
             if self.safe.contains(x) and self.visited.add(x):
                 new.append(x.copy())
         self._last_next = s2.copy()
-        return LearnStep(labels, tuple(new))
+        return LearnStep(labels, tuple(new), push)
 
     def safe_visited(self) -> VisitedStates:
         """Return the visited states that satisfy Z (the stabilization targets)."""
@@ -209,7 +259,7 @@ class SafetyModel:
         visited = self.visited if m == self.metric else self.visited.with_metric(m)
         return SafetyModel(self.actions, legitimate or self.legitimate, safe or self.safe, m,
                            self.omega, visited, self.state_names, dict(self.metadata),
-                           transitions=self.transitions, spec=self.spec)
+                           transitions=self.transitions, spec=self.spec, pushes=self.pushes)
 
     def merge(self, other: SafetyModel) -> SafetyModel:
         """Fold a partial model learned from another stream into this one, in place.
@@ -242,6 +292,8 @@ class SafetyModel:
             raise ConfigError(f'cannot merge the transition stores: {exc}') from None
         if self.spec is None:
             self.spec = other.spec
+            self._derive_dynamics()
+        self.pushes += other.pushes
         if other._last_next is not None:
             self._last_next = other._last_next.copy()
         return self
@@ -259,7 +311,7 @@ class SafetyModel:
             'metric': self.metric.to_dict(), 'changes': self.changes.to_dict(),
             'omega_unclassified': self.omega.unclassified,
             'visited': visited, 'transitions': self.transitions.header(),
-            'spec': self.spec, 'metadata': self.metadata,
+            'spec': self.spec, 'metadata': self.metadata, 'pushes': self.pushes,
         }
 
     def save(self, path: str | os.PathLike[str]) -> Path:
@@ -394,7 +446,8 @@ class _Loader:
         try:
             return SafetyModel(actions, legitimate, safe, metric, omega, visited,
                                tuple(str(n) for n in _list(header, 'state_names', [])),
-                               dict(metadata), transitions=store, spec=spec)
+                               dict(metadata), transitions=store, spec=spec,
+                               pushes=_int(header, 'pushes', 0, 0, 2**62))
         except (ConfigError, InvalidInputError) as exc:
             raise self.fail(f'inconsistent model contents: {short(exc)}') from None
 

@@ -15,6 +15,18 @@ Regions (``legitimate`` = L, ``safe`` = Z) are one of::
 
 Sigma (``changes``) is ``sign: {dead_band: ..., step: ...}`` for continuous states, or
 ``grid: unit_moves`` / ``grid: [[1, 0], [-1, 0], ...]`` for grids.
+
+``dynamics`` (optional) says what an action's effect depends on, for the learned dynamics
+(:mod:`selfstab_ros.core.dynamics`)::
+
+    dynamics:
+      depends_on: [v, w]          # not where the robot is: data inside Z informs outside it
+      angles: [yaw]               # wrapped to [-pi, pi)
+      body_frame: {position: [x, y], heading: yaw}
+      scale: {v: 0.1, w: 0.3}     # feature units
+      neighbors: 16
+      radius: 0.5
+      min_support: 4
 """
 from __future__ import annotations
 
@@ -27,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from selfstab_ros.core.dynamics import DYNAMICS_KEYS, DynamicsSpec
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -37,7 +50,8 @@ from selfstab_ros.core.validation import read_yaml
 
 SPEC_VERSION = 1
 _TOP_KEYS = ('version', 'name', 'description', 'state', 'actions', 'legitimate', 'safe',
-             'metric', 'changes', 'quantization', 'visited', 'transitions', 'metadata')
+             'metric', 'changes', 'quantization', 'visited', 'transitions', 'dynamics',
+             'metadata')
 _REQUIRED = ('state', 'actions', 'legitimate', 'safe', 'changes')
 #: layout characters: outside L, legitimate but unsafe, safe (in Z and L)
 LAYOUT_OUTSIDE = '#'
@@ -409,11 +423,55 @@ def spec_from_dict(data: Any, source: str = '<spec>',
         t = ctx.mapping(data['transitions'], 'transitions', ('capacity', 'seed'))
         t_capacity = _count(ctx, t.get('capacity', DEFAULT_CAPACITY), 'transitions.capacity')
         t_seed = _count(ctx, t.get('seed', 0), 'transitions.seed')
+    if data.get('dynamics') is not None:
+        _dynamics(ctx, data['dynamics'], names)
     if data.get('metadata') is not None and not isinstance(data['metadata'], dict):
         raise ctx.fail('metadata', f'must be a mapping, got {_show(data["metadata"])}')
     return ModelSpec(source, names, actions, legitimate, safe, metric, changes, quantization,
                      capacity, dedup, cell_size, seed, t_capacity, t_seed, name,
                      _json_ready(data))
+
+
+def _dynamics(ctx: _Ctx, value: Any, names: tuple[str, ...]) -> DynamicsSpec:
+    """Validate the ``dynamics:`` mapping, each problem naming its key."""
+    body = ctx.mapping(value, 'dynamics', DYNAMICS_KEYS)
+    for key in ('depends_on', 'angles'):
+        items = body.get(key, [])
+        if not isinstance(items, list):
+            raise ctx.fail(f'dynamics.{key}', f'must be a list of state names, got '
+                           f'{_show(items)}')
+        for i, item in enumerate(items):
+            if str(item) not in names or isinstance(item, bool):
+                raise ctx.fail(f'dynamics.{key}[{i}]', f'{_show(item)} is not a state name '
+                               f'(one of {", ".join(names)})')
+    frame = body.get('body_frame')
+    if frame is not None:
+        frame = ctx.mapping(frame, 'dynamics.body_frame', ('position', 'heading'))
+        position = frame.get('position')
+        if not isinstance(position, list) or len(position) != 2 or 'heading' not in frame:
+            raise ctx.fail('dynamics.body_frame', 'must be {position: [x, y], heading: yaw} '
+                           'with two position names and a heading name')
+        for key, item in (('position[0]', position[0]), ('position[1]', position[1]),
+                          ('heading', frame['heading'])):
+            if str(item) not in names:
+                raise ctx.fail(f'dynamics.body_frame.{key}', f'{_show(item)} is not a state '
+                               f'name (one of {", ".join(names)})')
+    if body.get('scale') is not None:
+        scale = ctx.mapping(body['scale'], 'dynamics.scale', names)
+        for key, unit in scale.items():
+            if ctx.number(unit, f'dynamics.scale.{key}') <= 0:
+                raise ctx.fail(f'dynamics.scale.{key}', f'must be > 0, got {unit!r}')
+    for key in ('neighbors', 'min_support'):
+        if key in body and (isinstance(body[key], bool) or not isinstance(body[key], int)
+                            or body[key] < 1):
+            raise ctx.fail(f'dynamics.{key}', f'must be an integer >= 1, got '
+                           f'{_show(body[key])}')
+    if 'radius' in body and ctx.number(body['radius'], 'dynamics.radius') <= 0:
+        raise ctx.fail('dynamics.radius', f'must be > 0, got {body["radius"]!r}')
+    try:
+        return DynamicsSpec.from_mapping(body, names)
+    except ConfigError as exc:
+        raise ctx.fail('dynamics', str(exc).removeprefix('dynamics: ')) from None
 
 
 def _count(ctx: _Ctx, value: Any, key: str) -> int:

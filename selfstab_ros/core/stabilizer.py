@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.core.pushes import SpreadCache, beyond
 from selfstab_ros.core.regions import Box, Region
 from selfstab_ros.core.state_changes import GridStateChanges
 from selfstab_ros.core.strategies import (
@@ -41,17 +42,11 @@ from selfstab_ros.core.strategies import (
     RecoveryStrategy,
     make_strategy,
 )
-from selfstab_ros.core.transitions import TransitionStore
 from selfstab_ros.core.validation import as_state
 from selfstab_ros.core.visited import VisitedStates
 
 FloatArray = NDArray[np.float64]
 
-#: Recorded transitions of an action needed before its changes' spread flags pushes.
-_MIN_SPREAD_EVIDENCE = 10
-#: A push deviates by more than _USUAL_MARGIN times this quantile of the recorded deviations.
-_USUAL_QUANTILE = 0.999
-_USUAL_MARGIN = 2.0
 #: float64's dtype: the arrays the control loop builds carry this very object, so an identity
 #: test answers them in a third of the time of ``dtype != np.float64`` (equality stays the rule)
 _FLOAT64 = np.dtype(np.float64)
@@ -213,43 +208,8 @@ class Decision:
             object.__setattr__(self, 'events', (self.event,))
 
 
-def _beyond(delta: list[float], mean: list[float], limit: list[float]) -> bool:
-    """Whether some attribute's change deviates from ``mean`` by more than its ``limit``."""
-    for d, m, lim in zip(delta, mean, limit):
-        if abs(d - m) > lim:
-            return True
-    return False
-
-
 #: The decision of every step that is safe outside a recovery (immutable, so shared).
 _SAFE = Decision(Mode.SAFE, None, True, True, 0.0)
-
-
-def change_spread(store: TransitionStore, n_actions: int, dim: int, jump_factor: float
-                  ) -> tuple[list[list[float]], list[list[float]]]:
-    """Per action and attribute: the mean recorded change and the push limit.
-
-    From the transition store: an action's change of attribute i counts as a push when it
-    deviates from the action's mean change of i by more than ``jump_factor`` RMS deviations
-    *and* by more than twice what 99.9% of its recorded transitions did (so rare but normal
-    jumps seen in training, like a lander's leg touching down, are no push, and one extreme
-    recorded outlier does not blind the test). Actions with too few recorded transitions get no
-    limit (inf).
-    """
-    deltas, actions = store.deltas, store.actions
-    means = np.zeros((n_actions, dim))
-    limits = np.full((n_actions, dim), np.inf)
-    for a in range(n_actions):
-        mine = deltas[actions == a]
-        if len(mine) < _MIN_SPREAD_EVIDENCE:
-            continue
-        means[a] = mine.mean(axis=0)
-        residual = np.abs(mine - means[a])
-        rms = np.sqrt(np.mean(residual * residual, axis=0))
-        usual = np.quantile(residual, _USUAL_QUANTILE, axis=0)
-        limits[a] = np.maximum(jump_factor * rms, _USUAL_MARGIN * usual)
-        limits[a] += 1e-9 * (1.0 + np.abs(means[a]))
-    return means.tolist(), limits.tolist()
 
 
 class PushTest:
@@ -261,7 +221,7 @@ class PushTest:
     the recorded transitions of that action allow (:func:`change_spread`).
     """
 
-    __slots__ = ('model', 'config', '_grid_moves', '_spread')
+    __slots__ = ('model', 'config', '_grid_moves', '_spread', '_angles')
 
     def __init__(self, model: SafetyModel, config: StabilizerConfig) -> None:
         """Test the state changes of ``model`` with ``config``'s jump settings."""
@@ -270,7 +230,9 @@ class PushTest:
         changes = model.changes
         self._grid_moves: set[tuple[int, ...]] | None = (
             set(changes.changes) if isinstance(changes, GridStateChanges) else None)
-        self._spread: tuple[int, list[list[float]], list[list[float]]] | None = None
+        angles = model.angle_mask
+        self._angles = tuple(np.flatnonzero(angles).tolist())
+        self._spread = SpreadCache(model.omega.n_actions, model.dim, config.jump_factor, angles)
 
     def jumped(self, v: list[float], prev: list[float] | None, d_z: float, prev_d_z: float,
                action: int | None) -> bool:
@@ -296,23 +258,19 @@ class PushTest:
             return False
         means, limits = self.change_spread()
         delta = [x - y for x, y in zip(v, prev)]
+        for i in self._angles:  # a turn across +-pi is a small turn, not a push
+            delta[i] = (delta[i] + math.pi) % (2.0 * math.pi) - math.pi
         if action is not None:
-            return _beyond(delta, means[action], limits[action])
+            return beyond(delta, means[action], limits[action])
         # Between nudges the action is not known: a push is a change no action explains.
-        return all(_beyond(delta, mean, limit) for mean, limit in zip(means, limits))
+        return all(beyond(delta, mean, limit) for mean, limit in zip(means, limits))
 
     def change_spread(self) -> tuple[list[list[float]], list[list[float]]]:
-        """Return :func:`change_spread` of the model's store, cached.
+        """Return :func:`~selfstab_ros.core.pushes.change_spread` of the model's store, cached.
 
         Refreshed when the store changed by an eighth of its size (at least 64 changes).
         """
-        store = self.model.transitions
-        cached = self._spread
-        if cached is None or store.version - cached[0] > max(64, len(store) // 8):
-            means, limits = change_spread(store, self.model.omega.n_actions, self.model.dim,
-                                          self.config.jump_factor)
-            self._spread = cached = (store.version, means, limits)
-        return cached[1], cached[2]
+        return self._spread.get(self.model.transitions)
 
 
 class Stabilizer:

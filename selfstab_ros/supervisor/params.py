@@ -21,7 +21,7 @@ from selfstab_ros import paramspec
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
-from selfstab_ros.core.strategies.local_model import FITS
+from selfstab_ros.core.dynamics import FITS
 from selfstab_ros.core.strategies.plan import BETWEEN as PLAN_BETWEEN
 from selfstab_ros.core.strategies.plan import NOMINAL_ROLLOUTS, PlannerConfig
 from selfstab_ros.paramspec import ParamSpec, QosDefault, QosParams, qos_specs, read_qos

@@ -77,8 +77,8 @@ def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy') -> P
     if name == 'nearest':
         return NearestTransitionPredictor(store.states, store.actions, store.next_states,
                                           model.metric, len(model.actions))
-    from selfstab_ros.core.strategies.local_model import LocalModel
-    return _LocalPredictor(LocalModel(store))
+    from selfstab_ros.core.dynamics import LearnedDynamics
+    return _LocalPredictor(LearnedDynamics.for_model(model))
 
 
 def _values(path: str | None, overrides: dict[str, Any]) -> dict[str, Any]:

@@ -4,12 +4,12 @@ Omega's mean change per action is the same everywhere in the state space, so ``l
 steer a robot whose action effects depend on where it is (a lander's engines push along its tilt).
 Two pieces here use the recorded transitions (s, a, s') of a :class:`TransitionStore` instead:
 
-* :class:`LocalModel`: the effect of each action near a state, from its ``k`` nearest recorded
-  transitions of that action (in a state space normalised per attribute by the spread of the
-  recorded states, within ``radius``), as a ridge-regularised local linear fit
-  ``s' - s = c_a + J_a (s - s0) / scale`` (``fit='linear'``) or their mean change
-  (``fit='mean'``). ``around(state)`` fits once around one state (the planner's fast path);
-  ``predict(states, actions)`` fits around every row (for checks over many states).
+* :class:`~selfstab_ros.core.dynamics.LearnedDynamics`: the effect of each action near a
+  state, from its ``k`` nearest recorded transitions of that action (in the feature space of
+  the model spec's ``dynamics:`` key, by default every attribute normalised by the spread of
+  the recorded states, within ``radius``), as a ridge-regularised local linear fit or their
+  mean change. ``around(state)`` linearises it once around one state (the planner's fast
+  path); the prediction is never clipped into the recorded range.
 * :class:`PlanStrategy` (``'plan'`` in ``make_strategy``): a short-horizon search over every
   sequence of ``horizon`` actions, each held for ``hold`` control steps (the nudge period nu),
   rolled out on the local fit around the current state with numpy over all sequences at once;
@@ -17,7 +17,9 @@ Two pieces here use the recorded transitions (s, a, s') of a :class:`TransitionS
   a penalty for leaving L, and optional per-attribute safety terms (for the lander: angle and
   vertical speed bands). It returns the first action of the cheapest sequence (model predictive
   control: it replans at every nudge) and falls back to ``lookahead`` where there is no local
-  data. Two options beyond the one local linear fit:
+  data (or, when the model spec declares its ``dynamics:``, stops: Omega's mean change
+  says nothing there), and never starts a sequence with an action the model does not know at
+  the state. Two options beyond the one local linear fit:
 
   - *minimal intervention* (``nominal_margin``): given the nominal command's action
     (``choose_with_nominal``, which the stabilizer calls when it knows it), the nominal is kept,
@@ -38,12 +40,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros.core.dynamics import DynamicsSpec, LearnedDynamics, LocalFit
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.strategies.base import Nudge
 from selfstab_ros.core.strategies.cost import PlanCost, SafetyTerm, _Accrued
 from selfstab_ros.core.strategies.geometry import nudge_for
-from selfstab_ros.core.strategies.local_model import LocalFit, LocalModel
 from selfstab_ros.core.strategies.lookahead import LookaheadStrategy
 from selfstab_ros.core.strategies.nominal_model import NominalModel
 from selfstab_ros.core.transitions import TransitionStore
@@ -64,7 +66,9 @@ class PlannerConfig:
     Attributes:
         horizon: planned decisions; every sequence of that many actions is tried.
         hold: control steps each planned action is held (set it to the nudge period nu).
-        k, radius, min_neighbors, ridge, fit, eps, trim: of the :class:`LocalModel`.
+        k, radius, min_neighbors, ridge, fit, eps, trim: of the
+            :class:`~selfstab_ros.core.dynamics.LearnedDynamics` (its ``k``, ``radius`` and
+            ``min_support``: the model spec's ``dynamics:`` values when it declares them).
         path_weight: weight of the mean predicted d_Z along the sequence; > 0 makes the
             planner prefer getting back sooner (with 0 it may put the recovery off forever).
         illegitimate_penalty: cost of a predicted state outside L (plus this times how far).
@@ -211,7 +215,8 @@ class PlanStrategy:
         self.cost = PlanCost(model, cfg.safety_terms, cfg.illegitimate_penalty)
         self._distance_to_safety = self.cost.distance_to_safety
         self._penalties = self.cost.penalties
-        self._local: LocalModel | None = None
+        self._local: LearnedDynamics | None = None
+        self._declared = DynamicsSpec.of_model(model).declared
         self._stale = False
         self.last_plan: Plan | None = None
         self.fallbacks = 0
@@ -241,7 +246,7 @@ class PlanStrategy:
         store = getattr(self.model, 'transitions', None)
         return store if isinstance(store, TransitionStore) else None
 
-    def local_model(self) -> LocalModel | None:
+    def local_model(self) -> LearnedDynamics | None:
         """Return the local model, (re)built when the store is new or grew enough."""
         store = self.transitions
         if store is None or len(store) == 0:
@@ -252,8 +257,9 @@ class PlanStrategy:
         if (local is None or stale or len(store) > local.size * self.config.rebuild_growth
                 or len(store) < local.size):
             c = self.config
-            local = LocalModel(store, k=c.k, radius=c.radius, min_neighbors=c.min_neighbors,
-                               ridge=c.ridge, fit=c.fit, eps=c.eps, trim=c.trim)
+            local = LearnedDynamics.for_model(self.model, store, k=c.k, radius=c.radius,
+                                              min_support=c.min_neighbors, ridge=c.ridge,
+                                              fit=c.fit, eps=c.eps, trim=c.trim)
             self._local = local
         self._stale = False
         return local
@@ -300,14 +306,19 @@ class PlanStrategy:
         if fit is None or not np.any(fit.local[:n_actions]):
             self.fallbacks += 1
             self.last_plan = None
+            if self._declared:  # no action known here: stop rather than trust Omega's mean
+                return None
             return self._fallback.choose(state, target)
         s = np.asarray(state, dtype=np.float64)
         if cfg.refit_depth > 0 and local is not None:
             costs, terminal, running = self._rollout_refit(local, fit, s)
         else:
             costs, terminal, running = self._rollout(fit, s)
-        best = int(np.argmin(costs))
         horizon = cfg.horizon
+        if self._declared:  # never start with an action the model does not know here
+            unknown = np.repeat(~fit.local[:n_actions], n_actions ** (horizon - 1))
+            costs = np.where(unknown, np.inf, costs)
+        best = int(np.argmin(costs))
         digits = tuple(int(best // n_actions ** (horizon - 1 - h)) % n_actions
                        for h in range(horizon))
         if nominal is None:
@@ -407,7 +418,7 @@ class PlanStrategy:
         terminal = float(self._distance_to_safety(s)[0])
         return terminal + cfg.path_weight * path / steps + running, terminal, running
 
-    def _rollout_refit(self, local: LocalModel, fit: LocalFit, state: FloatArray
+    def _rollout_refit(self, local: LearnedDynamics, fit: LocalFit, state: FloatArray
                        ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """:meth:`_rollout` with the fit redone around each node's state (``refit_depth``).
 
@@ -420,12 +431,11 @@ class PlanStrategy:
         behaviour = len(fit.offset) > n_actions  # refits carry the rows the first fit has
         gains, biases = fit._gain[None], fit._bias[None]
         node_fit = np.zeros(1, dtype=np.int64)
-        low, high = fit.low, fit.high
         states = state[None, :]
         acc = _Accrued(self.cost)
 
         def step(children: FloatArray, g: FloatArray, b: FloatArray) -> FloatArray:
-            out: FloatArray = np.clip(np.einsum('pad,pade->pae', children, g) + b, low, high)
+            out: FloatArray = np.einsum('pad,pade->pae', children, g) + b
             return out
 
         for level in range(cfg.horizon):
@@ -452,8 +462,8 @@ class PlanStrategy:
             states = children.reshape(-1, dim)
         g_all, b_all = gains[node_fit], biases[node_fit]
         for _ in range(cfg.tail):
-            states = np.clip(np.einsum('pd,pde->pe', states, g_all[:, n_actions])
-                             + b_all[:, n_actions], low, high)
+            states = (np.einsum('pd,pde->pe', states, g_all[:, n_actions])
+                      + b_all[:, n_actions])
             acc.add(states)
         return acc.result(states, cfg.path_weight, cfg.horizon * cfg.hold + cfg.tail)
 

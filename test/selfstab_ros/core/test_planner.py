@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from selfstab_ros.core.dynamics import LearnedDynamics
 from selfstab_ros.core.errors import ConfigError, InvalidInputError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -13,7 +14,6 @@ from selfstab_ros.core.stabilizer import Mode, Stabilizer, StabilizerConfig
 from selfstab_ros.core.state_changes import SignStateChanges
 from selfstab_ros.core.strategies import make_strategy
 from selfstab_ros.core.strategies.cost import SafetyTerm
-from selfstab_ros.core.strategies.local_model import LocalModel
 from selfstab_ros.core.strategies.plan import PlannerConfig, PlanStrategy
 from selfstab_ros.core.transitions import TransitionStore
 from selfstab_ros.worlds.holonomic import ACTIONS, STATE_NAMES, HolonomicWorld
@@ -37,7 +37,7 @@ def test_linear_fit_is_exact_on_linear_dynamics(seed):
     a_mat = np.eye(3) + 0.1 * rng.normal(size=(3, 3))
     b_vecs = rng.normal(size=(4, 3))
     store = linear_store(a_mat, b_vecs, seed=seed)
-    local = LocalModel(store, k=24, ridge=0.0)
+    local = LearnedDynamics(store, k=24, ridge=0.0)
     center = rng.uniform(-1, 1, 3)
     fit = local.around(center)
     probe = center + 0.3 * rng.normal(size=(8, 3))
@@ -48,26 +48,28 @@ def test_linear_fit_is_exact_on_linear_dynamics(seed):
     assert fit.local.all() and (fit.support == 24).all()
 
 
-def test_predict_falls_back_to_the_global_mean_without_neighbours():
+def test_predict_far_from_the_data_is_the_mean_change_flagged_unknown_never_clipped():
     store = linear_store(np.eye(2), [[1.0, 0.0], [0.0, 1.0]], n=400)
-    local = LocalModel(store, k=8, radius=0.5)
+    local = LearnedDynamics(store, k=8, radius=0.5)
     far = np.array([[50.0, 50.0]])
     assert local.support(far, [0]).tolist() == [0]
+    assert not local.known(far, [0]).any()
     fit = local.around(far[0])
     assert not fit.local.any()
-    # clipped to the recorded range, the mean change is what is left
-    np.testing.assert_allclose(local.predict(far, [0])[0], local.high)
-    mean_only = LocalModel(store, k=8, fit='mean')
+    # the action's mean change from where the state is: far outside the recorded range
+    np.testing.assert_allclose(local.predict(far, [0])[0], far[0] + local.mean_delta[0])
+    assert local.predict(far, [0])[0][0] > local.recorded_high[0] + 40
+    mean_only = LearnedDynamics(store, k=8, fit='mean')
     np.testing.assert_allclose(mean_only.predict([[0.0, 0.0]], [1])[0], [0.0, 1.0], atol=1e-9)
 
 
-def test_local_model_rejects_bad_parameters_and_inputs():
+def test_learned_dynamics_rejects_bad_parameters_and_inputs():
     store = linear_store(np.eye(2), [[1.0, 0.0]], n=50)
-    for kwargs in ({'k': 0}, {'radius': 0.0}, {'min_neighbors': 40, 'k': 32},
+    for kwargs in ({'k': 0}, {'radius': 0.0}, {'min_support': 40, 'k': 32},
                    {'ridge': -1.0}, {'fit': 'cubic'}, {'scale': [1.0]}):
         with pytest.raises(ConfigError):
-            LocalModel(store, **kwargs)
-    local = LocalModel(store)
+            LearnedDynamics(store, **kwargs)
+    local = LearnedDynamics(store)
     with pytest.raises(InvalidInputError):
         local.predict([[0.0, math.nan]], [0])
     with pytest.raises(InvalidInputError):
@@ -208,7 +210,7 @@ def test_vectorised_rollout_equals_simulating_each_sequence(horizon, hold, betwe
 
 def test_behaviour_pseudo_action_is_the_mean_of_all_actions_nearby():
     store = linear_store(np.eye(2), [[1.0, 0.0], [-1.0, 0.0]], n=4000)
-    local = LocalModel(store, k=200, fit='mean')
+    local = LearnedDynamics(store, k=200, fit='mean')
     # half the nearby transitions moved +1, half -1 in x: the behaviour moved about 0
     out = local.predict([[0.0, 0.0]], [local.behaviour])[0]
     assert abs(out[0]) < 0.3 and local.support([[0.0, 0.0]], [2]).tolist() == [200]
@@ -251,9 +253,9 @@ def test_trimmed_fit_ignores_pushes_inside_recorded_transitions():
     probe = rng.uniform(-1, 1, (50, 3))
     pa = rng.integers(0, 2, 50)
     expect = probe @ a_mat.T + b_vecs[pa]
-    plain = np.abs(LocalModel(store, k=32, ridge=0.0).predict(probe, pa) - expect).max()
-    robust = np.abs(LocalModel(store, k=32, ridge=0.0, trim=3.0).predict(probe, pa)
+    plain = np.abs(LearnedDynamics(store, k=32, ridge=0.0).predict(probe, pa) - expect).max()
+    robust = np.abs(LearnedDynamics(store, k=32, ridge=0.0, trim=3.0).predict(probe, pa)
                     - expect).max()
     assert robust < 1e-6 < 0.05 < plain
     with pytest.raises(ConfigError):
-        LocalModel(store, trim=-1.0)
+        LearnedDynamics(store, trim=-1.0)
