@@ -36,6 +36,8 @@ PACKAGE_COMMANDS: dict[str, tuple[str, str]] = {
                                  'lander: which excursions any controller could bring back'),
     'experiment holonomic': ('selfstab_ros.cli.experiment_holonomic',
                              'plan vs lookahead on the shoved holonomic (Twist) robot'),
+    'experiment diffdrive': ('selfstab_ros.cli.experiment_diffdrive',
+                             'the shoved differential-drive base: strategies and the check'),
     'train maze': ('selfstab_ros.cli.train_maze', 'train the maze Q-table, Omega and Psi'),
     'train lander': ('selfstab_ros.cli.train_lander', 'train the lander policy'),
     'train lander-transitions': ('selfstab_ros.cli.train_lander_transitions',

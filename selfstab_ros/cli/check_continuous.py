@@ -8,16 +8,20 @@ from selfstab_ros.commandline import FAILED, Parser, fail, positive
 
 PROG = 'selfstab check continuous'
 #: the options of the sampled check, by destination: ``selfstab check`` takes them too
-OPTIONS = ('params_file', 'predictor', 'samples', 'max_steps', 'seed', 'strategy',
+OPTIONS = ('params_file', 'param', 'predictor', 'samples', 'max_steps', 'seed', 'strategy',
            'nudge_period')
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
     """Add the sampled check's options (``selfstab check`` passes them on for such a model)."""
     from selfstab_ros.tools import check_continuous as tool
-    p.add_argument('--params-file', help="the supervisor's params file (strategy, "
-                   'nudge_period, exit_hysteresis, max_nudges, safe_low/high; default: the '
-                   "model's own Z and the strategy defaults)")
+    p.add_argument('--params-file', help="the supervisor's params file: the check builds "
+                   "the node's decision rule from it (strategy and its plan.*/value.*, "
+                   'nudge_period, exit_hysteresis, max_nudges, safe_low/high, metric, the '
+                   "stop and hold commands; default: the parameters' defaults)")
+    p.add_argument('-p', '--param', action='append', metavar='NAME:=VALUE',
+                   help='override one parameter as ros2 run does (-p strategy:=value -p '
+                   'value.hold:=5), repeated for more (default: none)')
     p.add_argument('--predictor', choices=tool.PREDICTORS, default='auto',
                    help='the one-step model the recoveries are played on (auto: what the '
                    'strategy itself believes)')
@@ -46,10 +50,13 @@ def run(args: argparse.Namespace, prog: str = PROG) -> int:
     from selfstab_ros.core.errors import SelfStabError
     from selfstab_ros.tools import check_continuous as tool
     try:
+        overrides = tool.parse_rules(args.param)
+        overrides.update({k: v for k, v in (('strategy', args.strategy),
+                                            ('nudge_period', args.nudge_period))
+                          if v is not None})
         report = tool.run(args.model, params_file=args.params_file, predictor=args.predictor,
                           samples=args.samples, max_steps=args.max_steps, seed=args.seed,
-                          overrides={'strategy': args.strategy,
-                                     'nudge_period': args.nudge_period})
+                          overrides=overrides)
     except (SelfStabError, OSError) as exc:
         return fail(prog, exc)
     print(report.to_text())

@@ -134,7 +134,9 @@ class SafetyModel:
         self._dynamics = DynamicsSpec.of_model(self)
         angles = self._dynamics.angle_mask
         self._angles = angles if angles.any() else None
-        self._push_test = (LearningPushTest(len(self.actions), self.dim, angles)
+        step = getattr(self.changes, 'step', None)
+        self._push_test = (LearningPushTest(len(self.actions), self._dynamics,
+                                            None if step is None else np.asarray(step))
                            if self._dynamics.declared and self.changes.multi_label else None)
 
     @property
@@ -227,7 +229,7 @@ class SafetyModel:
         a = action_index(action, self.actions)
         delta = self.change(s, s2)
         push = self._push_test is not None and self._push_test.is_push(
-            delta.tolist(), a, self.transitions)
+            s, delta, self.transitions)
         if push:
             self.pushes += 1
             labels: tuple[int, ...] = ()

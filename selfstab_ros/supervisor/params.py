@@ -18,18 +18,20 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros import paramspec
+from selfstab_ros.core.dynamics import FITS
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
-from selfstab_ros.core.dynamics import FITS
 from selfstab_ros.core.strategies.plan import BETWEEN as PLAN_BETWEEN
 from selfstab_ros.core.strategies.plan import NOMINAL_ROLLOUTS, PlannerConfig
+from selfstab_ros.core.strategies.value import ValueConfig
 from selfstab_ros.paramspec import ParamSpec, QosDefault, QosParams, qos_specs, read_qos
 from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
 
 _BIG = 1e9
 _CORE = StabilizerConfig()
 _PLAN = PlannerConfig()
+_VALUE = ValueConfig()
 
 
 def _plan_specs() -> list[ParamSpec]:
@@ -91,6 +93,21 @@ def _plan_specs() -> list[ParamSpec]:
     ]
 
 
+def _value_specs() -> list[ParamSpec]:
+    # The value strategy's defaults are the core's (ValueConfig).
+    c = _VALUE
+    return [
+        ParamSpec('value.hold', c.hold, 'value strategy: control steps each action is held in '
+                  'the value iteration (its macro step)', True, 1, 1000),
+        ParamSpec('value.lookahead', c.lookahead, 'value: control steps each action is rolled '
+                  'out at a decision before V is read; 0: value.hold', True, 0, 1000),
+        ParamSpec('value.grid', [], "value: the grid along an attribute, 'name:cells' or "
+                  "'name:low:high:cells' (by name or index); others: 25 nodes across L, 24 "
+                  "around an angle, 3 across the recorded range, e.g. 'w:-1.0:1.0:3'", True,
+                  array_type='string'),
+    ]
+
+
 #: ``metric`` values: ``model`` keeps the model file's p-norm, the others are Metric.named's.
 METRIC_CHOICES = ('model', 'manhattan', 'euclidean', 'chebyshev')
 
@@ -129,6 +146,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'times farther than the nearest safe visited state (faster lookups in a large '
               'continuous Psi); 0: exact', low=0.0, high=100.0),
     *_plan_specs(),
+    *_value_specs(),
     ParamSpec('between_nudges', 'hold', 'what to publish on recovery steps between nudges: '
               'the hold command or the nominal', choices=('hold', 'nominal')),
     ParamSpec('actions', [], 'action names in index order; must match the model; empty: '
@@ -190,6 +208,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 )
 SPECS = {s.name: s for s in PARAMETERS}
 PLAN_PARAMS = tuple(s.name for s in PARAMETERS if s.name.startswith('plan.'))
+VALUE_PARAMS = tuple(s.name for s in PARAMETERS if s.name.startswith('value.'))
 
 
 @dataclass(frozen=True)
@@ -218,6 +237,15 @@ class PlanParams:
     policy_capacity: int = 20_000
     policy_rebuild: int = 1000
     nominal_progress: bool = False
+
+
+@dataclass(frozen=True)
+class ValueParams:
+    """The ``value.*`` parameters (see :func:`selfstab_ros.supervisor.prepare.value_config`)."""
+
+    hold: int
+    lookahead: int
+    grid: tuple[str, ...]
 
 
 def parse_safety_term(text: Any) -> tuple[str, float, float, float]:
@@ -290,13 +318,14 @@ class SupervisorParams:
     diagnostics_period: float
     qos: dict[str, QosParams]
     plan: PlanParams
+    value: ValueParams
 
     @classmethod
     def from_values(cls, values: dict[str, Any]) -> SupervisorParams:
         """Build from a ``{parameter name: value}`` mapping holding every name of the schema."""
         kwargs: dict[str, Any] = {}
         for f in fields(cls):
-            if f.name in ('qos', 'plan'):
+            if f.name in ('qos', 'plan', 'value'):
                 continue
             v = values[f.name]
             kwargs[f.name] = tuple(v) if isinstance(v, (list, tuple)) else v
@@ -304,17 +333,21 @@ class SupervisorParams:
         plan = {n[len('plan.'):]: values[n] for n in PLAN_PARAMS}
         plan['safety'] = tuple(plan['safety'])
         kwargs['plan'] = PlanParams(**plan)
+        value = {n[len('value.'):]: values[n] for n in VALUE_PARAMS}
+        kwargs['value'] = ValueParams(value['hold'], value['lookahead'], tuple(value['grid']))
         return cls(**kwargs)
 
     def replace(self, changes: dict[str, Any]) -> SupervisorParams:
         """Return a copy with some (non-QoS) parameters changed."""
         values = {f.name: getattr(self, f.name) for f in fields(self)
-                  if f.name not in ('qos', 'plan')}
+                  if f.name not in ('qos', 'plan', 'value')}
         for t, q in self.qos.items():
             values[f'qos.{t}.reliability'], values[f'qos.{t}.depth'] = q.reliability, q.depth
             values[f'qos.{t}.durability'] = q.durability
         for n in PLAN_PARAMS:
             values[n] = getattr(self.plan, n[len('plan.'):])
+        for n in VALUE_PARAMS:
+            values[n] = getattr(self.value, n[len('value.'):])
         values.update(changes)
         return SupervisorParams.from_values(values)
 

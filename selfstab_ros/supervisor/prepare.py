@@ -26,6 +26,7 @@ from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.strategies import make_strategy
 from selfstab_ros.core.strategies.cost import SafetyTerm
 from selfstab_ros.core.strategies.plan import PlannerConfig
+from selfstab_ros.core.strategies.value import ValueConfig
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.adapters import (
     IndexNominalAdapter,
@@ -137,6 +138,22 @@ def planner_config(p: SupervisorParams, model: SafetyModel) -> PlannerConfig:
         raise ConfigError(f'plan.*: {exc}') from None
 
 
+def value_config(p: SupervisorParams, model: SafetyModel) -> ValueConfig:
+    """Return the ``value`` strategy's parameters (``value.*``) for ``model``.
+
+    Raises:
+        ConfigError: naming the ``value.*`` key of a value that does not fit.
+
+    """
+    c = p.value
+    try:
+        config = ValueConfig(grid=c.grid, hold=c.hold, lookahead=c.lookahead)
+        config.axes_for(model)
+    except ConfigError as exc:
+        raise ConfigError(f'value.*: {exc}') from None
+    return config
+
+
 def arbiter_config(p: SupervisorParams, stop_action: int | None = None,
                    hold_action: int | None = None) -> ArbiterConfig:
     """Return the arbiter's parameters."""
@@ -173,6 +190,9 @@ class Supervision:
         if config.strategy == 'plan':
             strategy = make_strategy('plan', self.model,
                                      config=planner_config(self.params, self.model))
+        elif config.strategy == 'value':
+            strategy = make_strategy('value', self.model,
+                                     config=value_config(self.params, self.model))
         return Stabilizer(self.model, config, strategy)
 
     def arbiter_config(self) -> ArbiterConfig:
@@ -239,6 +259,7 @@ def build(p: SupervisorParams, model: SafetyModel, lookup: Lookup) -> Supervisio
                           f'{list(actions)}')
     prepared = prepare(p, model)
     planner_config(p, prepared)  # plan.* must fit the model whatever the strategy now
+    value_config(p, prepared)  # and value.*
     quantizer = Quantizer.build(p.state_cell_size, p.state_origin, prepared.dim)
     state_adapter = make_state_adapter(p.state_type, prepared.dim, p.state_fields, quantizer)
     commands = supervisor_params.resolve_commands(lookup, actions, p.cmd_type)

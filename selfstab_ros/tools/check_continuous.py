@@ -1,72 +1,138 @@
 """``selfstab check continuous``: the recoverability check (paper eq. 3) for continuous models.
 
-Draws legitimate unsafe states, runs the configured strategy (the supervisor's Stabilizer, with
-the strategy, nudge period and hysteresis of ``--params-file``) on a one-step model learned
-from the data, and reports the share that reaches Z, the worst regions and example failures.
-Exit 0 when every sample recovers, 1 when some do not (eq. 3 fails on the samples), 2 for bad
-input. The grid check (``selfstab check``) searches the grid exhaustively instead.
+Draws legitimate unsafe states and runs the supervisor's own decision rule from each: the
+arbiter and stabilizer the node builds from its ``--params-file`` and ``-p name:=value``
+overrides (the same set-up, ``supervisor/prepare.py``: Z and the metric as the node prepares
+them, the strategy with its ``plan.*`` / ``value.*`` parameters, the nudge period, hysteresis
+and budget), stepped on a one-step model learned from the data. It reports the share that
+reaches Z, where data is missing, the worst regions and example failures. Exit 0 when every
+sample recovers, 1 when some do not (eq. 3 fails on the samples), 2 for bad input. The grid
+check (``selfstab check``) searches the grid exhaustively instead.
 
-Predictors (``--predictor``): ``nearest`` (the change of the nearest recorded transition under
-the same action; needs the model's recorded transitions), ``local`` (the planner's local linear
-model over those transitions), ``omega`` (Omega's mean change per action, the same everywhere).
-``auto``: what the strategy itself believes: ``omega`` for the Omega-based ``greedy`` and
-``lookahead``; for ``plan``, ``local`` (or ``nearest`` without the planner). On the onboarding
-example (hidden velocity, data only inside Z) ``nearest`` extrapolates the sideways changes
-recorded at Z's edge to states far outside and predicts 71% recovery where the deployed robot
-recovered from every shove, and ``omega`` predicts 100% (docs/onboarding.md).
+A step the model does not know (fewer than ``dynamics.min_support`` recorded transitions of
+the action within ``dynamics.radius``) counts as not recovered: the check does not guess where
+there is no data. The stop and hold commands step the model under the action they equal (a
+``brake`` action whose twist is the stop command's); when they equal none, such a step ends
+the sample unrecovered. Starts: the attributes L bounds uniformly in L outside Z, angles
+(``dynamics.angles``) in [-pi, pi), the unbounded ones (velocities) as in a recorded state.
+
+Predictors (``--predictor``): ``local`` (the model's learned dynamics: the spec's
+``dynamics:``, else the ``plan.*`` neighbours and radius, where ``plan.radius: 0`` means one
+spread of the recorded states here: the planner may extrapolate, the check does not),
+``nearest`` (the change of the nearest recorded transition under the same action), ``omega``
+(Omega's mean change per action, the same everywhere). ``auto``: ``local`` when the model
+spec declares its ``dynamics:``; otherwise what the strategy itself believes, ``omega`` for
+``greedy`` and ``lookahead``, ``local`` for ``plan`` and ``value``.
 """
 from __future__ import annotations
 
+import os
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
+from selfstab_ros.core.dynamics import LearnedDynamics
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.recoverability import (
+from selfstab_ros.core.recoverability_continuous import (
+    CommandActions,
     ContinuousReport,
+    Control,
+    DynamicsPredictor,
     NearestTransitionPredictor,
     OmegaMeanPredictor,
     Predictor,
     check_continuous,
 )
-from selfstab_ros.core.stabilizer import StabilizerConfig
 
 PREDICTORS = ('auto', 'nearest', 'local', 'omega')
-_STABILIZER_KEYS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
-                    'target_tolerance')
+#: the ``local`` predictor's support radius when neither the spec nor ``plan.radius`` gives
+#: one: one spread (std) of the recorded states, in every attribute together
+CHECK_RADIUS = 1.0
+#: strategies whose own belief is Omega's mean change (the ``auto`` predictor without a spec)
+_OMEGA_STRATEGIES = ('greedy', 'lookahead', 'field')
 
 
-class _LocalPredictor:
-    """The planner's LocalModel behind the Predictor protocol."""
+class ArbiterController:
+    """The node's arbiter as the check's controller: one lock-step control step per state.
 
-    name = 'local'
+    The trigger is lock-step (``state``: one decision per state, the rule unchanged),
+    supervision is enabled and learning off; no nominal is known outside Z.
+    """
 
-    def __init__(self, local: Any) -> None:
-        self.local = local
+    def __init__(self, supervision: Any) -> None:
+        """Build a fresh arbiter of ``supervision`` (``prepare.Supervision``)."""
+        arbiter = supervision.new_arbiter()
+        arbiter.set_config(replace(arbiter.config, trigger='state'))
+        arbiter.set_enabled(True)
+        arbiter.set_learning(False)
+        self.arbiter = arbiter
+        self.model: SafetyModel = supervision.model
+        self.strategy = str(supervision.params.strategy)
 
-    def predict(self, states: Any, actions: Any) -> Any:
-        return np.asarray(self.local.predict(states, actions), dtype=np.float64)
+    def reset(self) -> None:
+        """Forget the inputs and the running recovery."""
+        self.arbiter.reset()
+
+    def control(self, state: NDArray[np.float64]) -> Control:
+        """The arbiter's command at ``state``, as a control."""
+        command = self.arbiter.step(state, None)
+        kind = command.kind.value
+        if kind == 'action':
+            return Control('action', command.action)
+        if kind == 'nominal':
+            return Control('nominal', None, command.reason)
+        return Control('hold' if kind == 'hold' else 'stop', None, command.reason)
 
 
-def recorded_transitions(model: SafetyModel) -> Any:
-    """Return the model's TransitionStore (model format v2), or None."""
-    store = getattr(model, 'transitions', None)
-    return store if store is not None and len(store) else None
+def parse_rules(rules: list[str] | None) -> dict[str, Any]:
+    """Return ``-p name:=value`` rules as typed overrides (rcl's typing; one-line errors)."""
+    if not rules:
+        return {}
+    from selfstab_ros.paramsfile import parse_overrides, supervisor_kinds
+    args = [x for rule in rules for x in ('-p', rule)]
+    return parse_overrides(args, supervisor_kinds())
 
 
-def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy') -> Predictor:
-    """Return the named one-step predictor for ``model`` (``auto``: see the module docstring).
+def supervision_for(model: SafetyModel, params_file: str | os.PathLike[str] | None,
+                    overrides: dict[str, Any] | None = None) -> Any:
+    """The node's supervision over ``model``: its params file, ``overrides`` (-p) winning.
 
     Raises:
-        ConfigError: ``nearest``/``local`` without recorded transitions.
+        ConfigError: a bad params file or value, or parameters that do not fit the model.
 
     """
-    store = recorded_transitions(model)
+    from selfstab_ros.supervisor import params as supervisor_params
+    from selfstab_ros.supervisor.prepare import build
+    flat: dict[str, Any] = {}
+    source = 'parameters'
+    if params_file:
+        from selfstab_ros.paramsfile import read_params, supervisor_kinds
+        read_params(params_file, 'supervisor', supervisor_kinds())  # what rcl would refuse
+        flat = supervisor_params.read_params_file(params_file)
+        source = str(params_file)
+    flat.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    p = supervisor_params.params_from_values(flat, source)
+    return build(p, model, lambda name, default, _: flat.get(name, default))
+
+
+def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy',
+                   plan: Any = None) -> Predictor:
+    """Return the named one-step predictor for ``model`` (``auto``: the module docstring).
+
+    ``plan``: the ``plan.*`` parameters (``PlanParams``), the learned dynamics' neighbours,
+    radius and support when the model spec declares no ``dynamics:``.
+
+    Raises:
+        ConfigError: ``nearest``/``local`` without recorded transitions, an empty Omega.
+
+    """
+    store = model.transitions if len(model.transitions) else None
     if name == 'auto':
-        name = 'omega'
-        if strategy == 'plan' and store is not None:
-            name = 'local'
+        name = 'local' if (model.dynamics.declared or strategy not in _OMEGA_STRATEGIES) \
+            and store is not None else 'omega'
     if name == 'omega':
         if int(model.omega.transitions.sum()) == 0:
             raise ConfigError('Omega is empty: the model has learned nothing yet')
@@ -76,56 +142,33 @@ def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy') -> P
                           'learned with this version (selfstab learn); use --predictor omega')
     if name == 'nearest':
         return NearestTransitionPredictor(store.states, store.actions, store.next_states,
-                                          model.metric, len(model.actions))
-    from selfstab_ros.core.dynamics import LearnedDynamics
-    return _LocalPredictor(LearnedDynamics.for_model(model))
-
-
-def _values(path: str | None, overrides: dict[str, Any]) -> dict[str, Any]:
-    """The supervisor's values in a params file (if any), ``overrides`` (not None) winning."""
-    values: dict[str, Any] = {}
-    if path:
-        from selfstab_ros.paramsfile import read_params, supervisor_kinds
-        values = read_params(path, 'supervisor', supervisor_kinds())
-    values.update({k: v for k, v in overrides.items() if v is not None})
-    return values
-
-
-def config_from_params(path: str | None, overrides: dict[str, Any]) -> tuple[
-        StabilizerConfig, tuple[tuple[float, ...], tuple[float, ...]] | None]:
-    """Return the stabilizer parameters (and a ``safe_low/high`` Z override) of a params file.
-
-    The model itself is prepared by :func:`model_values` and the node's ``prepare_model``.
-    """
-    values = _values(path, overrides)
-    base = StabilizerConfig()
-    kwargs = {k: values.get(k, getattr(base, k)) for k in _STABILIZER_KEYS}
-    safe = None
-    if values.get('safe_low') or values.get('safe_high'):
-        safe = (tuple(values.get('safe_low', ())), tuple(values.get('safe_high', ())))
-    return StabilizerConfig(**kwargs), safe
-
-
-def model_values(path: str | None, overrides: dict[str, Any]) -> tuple[str, tuple[float, ...]]:
-    """Return the ``metric`` and ``metric_weights`` a params file (and overrides) give."""
-    values = _values(path, overrides)
-    return (str(values.get('metric', 'model')),
-            tuple(float(w) for w in values.get('metric_weights', ()) or ()))
+                                          model.metric, len(model.actions), model.angle_mask)
+    options: dict[str, Any] = {'radius': CHECK_RADIUS}
+    if plan is not None:
+        options = {'k': plan.neighbors, 'min_support': plan.min_neighbors, 'ridge': plan.ridge,
+                   'fit': plan.fit,
+                   'radius': plan.radius if plan.radius > 0 else CHECK_RADIUS}
+    return DynamicsPredictor(LearnedDynamics.for_model(model, **options), model.actions)
 
 
 def run(model_path: str, *, params_file: str | None = None, predictor: str = 'auto',
         samples: int = 500, max_steps: int = 200, seed: int = 0,
         overrides: dict[str, Any] | None = None) -> ContinuousReport:
-    """Load the model and run the check as the command does."""
-    model = SafetyModel.load(model_path)
-    config, safe = config_from_params(params_file, overrides or {})
-    low, high = safe if safe is not None else ((), ())
-    if safe is not None and (len(low) != model.dim or len(high) != model.dim):
-        raise ConfigError(f'safe_low and safe_high need {model.dim} values each')
-    # Z and the distance exactly as the node prepares its model (metric, metric_weights).
-    from selfstab_ros.supervisor.prepare import prepare_model
-    metric, weights = model_values(params_file, overrides or {})
-    model = prepare_model(model, low, high, metric, weights)
-    return check_continuous(model, make_predictor(model, predictor, config.strategy), config,
-                            samples=samples,
-                            max_steps=max_steps, seed=seed)
+    """Load the model and run the check as the command does (``overrides``: ``-p`` values)."""
+    return check_model(SafetyModel.load(model_path), params_file=params_file,
+                       predictor=predictor, samples=samples, max_steps=max_steps, seed=seed,
+                       overrides=overrides)
+
+
+def check_model(model: SafetyModel, *, params_file: str | os.PathLike[str] | None = None,
+                predictor: str = 'auto', samples: int = 500, max_steps: int = 200,
+                seed: int = 0, overrides: dict[str, Any] | None = None) -> ContinuousReport:
+    """Check a loaded model under the node's decision rule (see the module docstring)."""
+    supervision = supervision_for(model, params_file, overrides)
+    controller = ArbiterController(supervision)
+    prepared = supervision.model
+    pred = make_predictor(prepared, predictor, controller.strategy, supervision.params.plan)
+    behaviour = len(prepared.actions) if pred.name == 'local' else None
+    commands = CommandActions(supervision.stop_action, supervision.hold_action, behaviour)
+    return check_continuous(prepared, pred, controller, samples=samples, max_steps=max_steps,
+                            seed=seed, commands=commands, strategy=controller.strategy)

@@ -29,17 +29,34 @@ from selfstab_ros.core.strategies.field import FieldStrategy
 from selfstab_ros.core.strategies.greedy import GreedyStrategy
 from selfstab_ros.core.strategies.lookahead import LookaheadStrategy
 from selfstab_ros.core.strategies.plan import Plan, PlannerConfig, PlanStrategy
+from selfstab_ros.core.strategies.value import (
+    GridAxis,
+    ValueConfig,
+    ValueStrategy,
+    grid_problem,
+)
 
-STRATEGIES = ('greedy', 'field', 'lookahead', 'plan')
+STRATEGIES = ('greedy', 'field', 'lookahead', 'plan', 'value')
+#: strategies that read Omega's per-action mean change, the same in every state
+STATE_BLIND = ('greedy', 'lookahead')
 
 
-def strategy_problem(name: str, model: SafetyModel) -> str | None:
+def strategy_problem(name: str, model: SafetyModel, **options: Any) -> str | None:
     """Return why strategy ``name`` cannot serve ``model``, or None when it can.
 
-    An unknown name is a problem too. The check is cheap (no field or index is built).
+    An unknown name is a problem too. The check is cheap (no field, index or grid is built);
+    ``options`` are :func:`make_strategy`'s (``value``'s ``config`` sizes its grid).
     """
     if name not in STRATEGIES:
         return f'unknown strategy {name!r}; choose one of {list(STRATEGIES)}'
+    dynamics = model.dynamics
+    if name in STATE_BLIND and dynamics.state_dependent:
+        what = ', '.join(dynamics.depends_on) or 'the heading'
+        return (f'{name} uses one mean change per action for the whole state space, but the '
+                f'model spec says the dynamics depend on {what} (dynamics:); use plan or value')
+    if name == 'value':
+        config = options.get('config')
+        return grid_problem(model, config if isinstance(config, ValueConfig) else ValueConfig())
     if name == 'field':
         if model.changes.to_dict().get('type') != 'grid':
             return 'the field strategy needs a grid state-change set (Sigma of integer moves)'
@@ -58,14 +75,14 @@ def strategies_for(model: SafetyModel) -> tuple[str, ...]:
 
 
 def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStrategy:
-    """Build a strategy by name: ``greedy``, ``field``, ``lookahead`` or ``plan``.
+    """Build a strategy by name: ``greedy``, ``field``, ``lookahead``, ``plan`` or ``value``.
 
     Raises:
         ConfigError: for an unknown name, a strategy that cannot serve ``model`` (see
             :func:`strategy_problem`) or options the strategy does not take.
 
     """
-    problem = strategy_problem(name, model)
+    problem = strategy_problem(name, model, **options)
     if problem is not None:
         raise ConfigError(problem)
     try:
@@ -77,6 +94,8 @@ def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStra
             return LookaheadStrategy(model, **options)
         if name == 'plan':  # state-conditioned planning on recorded transitions
             return PlanStrategy(model, **options)
+        if name == 'value':  # a value function on a grid under the learned dynamics
+            return ValueStrategy(model, **options)
     except TypeError as exc:
         raise ConfigError(f'bad options for strategy {name!r}: {exc}') from None
     raise ConfigError(f'unknown strategy {name!r}; choose one of {list(STRATEGIES)}')
@@ -85,5 +104,6 @@ def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStra
 __all__ = [
     'STRATEGIES', 'FieldStrategy', 'GreedyStrategy', 'LookaheadStrategy', 'NominalAwareStrategy',
     'NominalRecorder', 'Nudge', 'Plan', 'PlanStrategy', 'PlannerConfig', 'RecoveryStrategy',
-    'make_strategy', 'strategies_for', 'strategy_problem',
+    'STATE_BLIND', 'GridAxis', 'ValueConfig', 'ValueStrategy', 'make_strategy', 'strategies_for',
+    'strategy_problem',
 ]

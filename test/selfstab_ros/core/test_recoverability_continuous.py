@@ -4,7 +4,7 @@ import pytest
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import EUCLIDEAN
 from selfstab_ros.core.model import SafetyModel
-from selfstab_ros.core.recoverability import (
+from selfstab_ros.core.recoverability_continuous import (
     NearestTransitionPredictor,
     OmegaMeanPredictor,
     check_continuous,
