@@ -76,6 +76,8 @@ SIM_BRIDGE_COMMANDS: dict[str, tuple[str, str]] = {
     'demo': ('sim_bridge.demo', 'end-to-end demo: sim bridge, policy, supervisor, recorder'),
     'example holonomic': ('sim_bridge.holonomic_example',
                           'the onboarding example end to end: spec, drive, learn, check, deploy'),
+    'example diffdrive': ('sim_bridge.diffdrive_example',
+                          'the differential-drive example: spec, drive, learn, check, deploy'),
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
 }
 #: Every command, as ``selfstab --help`` lists them.

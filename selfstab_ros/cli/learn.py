@@ -44,6 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     model = result.model
     print(result.report.to_text())
+    print(result.to_text())
     print(f'wrote {result.path}: {int(model.omega.transitions.sum())} transitions in Omega, '
           f'|Psi| {len(model.visited)} ({len(model.safe_visited())} safe)')
     return 0 if result.report.learned else 1

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros.core.coverage import UNDECLARED_RADIUS
 from selfstab_ros.core.dynamics import LearnedDynamics
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
@@ -50,7 +51,7 @@ from selfstab_ros.core.recoverability_continuous import (
 PREDICTORS = ('auto', 'nearest', 'local', 'omega')
 #: the ``local`` predictor's support radius when neither the spec nor ``plan.radius`` gives
 #: one: one spread (std) of the recorded states, in every attribute together
-CHECK_RADIUS = 1.0
+CHECK_RADIUS = UNDECLARED_RADIUS
 #: strategies whose own belief is Omega's mean change (the ``auto`` predictor without a spec)
 _OMEGA_STRATEGIES = ('greedy', 'lookahead', 'field')
 

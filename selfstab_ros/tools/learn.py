@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from selfstab_ros.core.coverage import Coverage, coverage
 from selfstab_ros.core.errors import ConfigError, SelfStabError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.offline.from_logs import LearnConfig, LearnReport, learn_logs
@@ -28,11 +29,26 @@ from selfstab_ros.offline.from_logs import LearnConfig, LearnReport, learn_logs
 
 @dataclass(frozen=True)
 class LearnResult:
-    """What :func:`learn` wrote: the learned model, the learning report and the file."""
+    """What :func:`learn` wrote: the learned model, the learning report and the file.
+
+    ``pushes``: transitions the model's learning step left out as pushes (a change no action
+    explains); ``coverage``: where the learned dynamics know each action around Z (None for a
+    model without transitions or a box L).
+    """
 
     model: SafetyModel
     report: LearnReport
     path: Path
+    pushes: int = 0
+    coverage: Coverage | None = None
+
+    def to_text(self) -> str:
+        """The pushes left out and the coverage, for the command's output."""
+        lines = [f'  left out {self.pushes} pushes (changes no action explains: shoves, '
+                 'carries, resets) from Omega and the transitions']
+        if self.coverage is not None:
+            lines.append(self.coverage.to_text())
+        return '\n'.join(lines)
 
 
 def start_model(params_file: str, model: str | None = None,
@@ -78,6 +94,7 @@ def learn(logs: Sequence[str], params_file: str, output: str | os.PathLike[str],
     """
     config = config or LearnConfig()
     learned = start_model(params_file, model, spec)
+    pushes_before = learned.pushes
     if workers > 1 or scheduler:
         from selfstab_ros.offline.fanout import learn_distributed
         learned, report = learn_distributed(logs, params_file, learned, config,
@@ -91,7 +108,9 @@ def learn(logs: Sequence[str], params_file: str, output: str | os.PathLike[str],
             if bar is not None:
                 bar.close()
     learned.metadata['learned_from'] = [str(p) for p in logs]
-    return LearnResult(learned, report, learned.save(output))
+    path = learned.save(output)
+    return LearnResult(learned, report, path, learned.pushes - pushes_before,
+                       coverage(learned) if learned.changes.multi_label else None)
 
 
 __all__ = ['LearnResult', 'learn', 'start_model']

@@ -174,11 +174,15 @@ class DiffDriveWorld:
         """Advance one control period under a discrete action."""
         return self.step(self.command(action))
 
-    def random_landing(self) -> FloatArray:
-        """Draw where a random shove lands: in the shove band, any heading and turn rate."""
+    def random_landing(self, rng: np.random.Generator | None = None) -> FloatArray:
+        """Draw where a random shove lands: in the shove band, any heading and turn rate.
+
+        ``rng``: the generator to draw from (default: the world's, which resets draw from too;
+        a generator of its own gives the same landings whatever happened in between).
+        """
         p = self.params
         low, high = p.shove_band
-        rng = self._rng
+        rng = rng if rng is not None else self._rng
         reach = rng.uniform(low, high)
         along = rng.uniform(-reach, reach)
         side = int(rng.integers(4))

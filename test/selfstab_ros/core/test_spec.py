@@ -97,6 +97,16 @@ def test_layout_file(tmp_path):
     ({'transitions': {'capacity': 1.5}}, 'transitions.capacity: must be an integer >= 0'),
     ({'quantization': {'cell_size': [0, 1]}}, 'quantization.cell_size: must be > 0'),
     ({'version': 7}, 'version: 7'),
+    ({'dynamics': {'depends_on': ['x', 'z']}}, "dynamics.depends_on[1]: 'z' is not a state"),
+    ({'dynamics': {'angles': 'x'}}, 'dynamics.angles: must be a list of state names'),
+    ({'dynamics': {'body_frame': {'position': ['x'], 'heading': 'y'}}},
+     'dynamics.body_frame: must be {position: [x, y], heading: yaw}'),
+    ({'dynamics': {'body_frame': {'position': ['x', 'y'], 'heading': 'y'}}},
+     'dynamics: dynamics.body_frame needs two position attributes and a heading'),
+    ({'dynamics': {'scale': {'x': 0}}}, 'dynamics.scale.x: must be > 0'),
+    ({'dynamics': {'neighbors': 0}}, 'dynamics.neighbors: must be an integer >= 1'),
+    ({'dynamics': {'radius': -1}}, 'dynamics.radius: must be > 0'),
+    ({'dynamics': {'speed': 1}}, 'dynamics.speed: unknown key'),
 ])
 def test_invalid_specs_name_file_and_key(changes, key):
     with pytest.raises(SpecError) as err:
@@ -134,3 +144,13 @@ def test_layout_rejects_unknown_characters():
 def test_shipped_example_spec_is_valid():
     s = load_spec('config/holonomic_spec.yaml')
     assert s.state_names == ('x', 'y') and s.actions == ('E', 'W', 'N', 'S')
+
+
+def test_the_diffdrive_spec_declares_its_dynamics_into_the_model():
+    model = load_spec('config/diffdrive_spec.yaml').build_model()
+    dyn = model.dynamics
+    assert dyn.declared and dyn.depends_on == ('v', 'w') and dyn.angles == ('yaw',)
+    assert dyn.body_frame == ('x', 'y', 'yaw') and dyn.state_dependent
+    assert model.angle_mask.tolist() == [False, False, True, False, False]
+    assert model.change([0, 0, 3.1, 0, 0], [0, 0, -3.1, 0, 0])[2] == pytest.approx(
+        2 * math.pi - 6.2)
