@@ -169,7 +169,7 @@ def run_example(workdir: str | Path, *, drive_steps: int = 6000, shoves: int = 2
     figures['check'] = {'share': report.share, 'holds': report.holds,
                         'samples': report.samples, 'missing': dict(report.missing)}
     allowed = allowed_commands(params)
-    deploy_steps = (shoves + 1) * shove_every
+    deploy_steps = (shoves + 1) * shove_every - 1  # the last shove gets its whole window
     for name, path, enabled in (('supervised', deploy, True),
                                 ('unsupervised', unsupervised, False)):
         say(f'-- deploying {deploy_steps} steps, a shove every {shove_every}, supervisor '

@@ -112,3 +112,53 @@ def action_to_sigma(model: SafetyModel) -> dict[int, int]:
     if not out:
         raise ConfigError('Omega is empty: the model has learned no action yet')
     return out
+
+
+class GridPredictor:
+    """A grid model's one-step model for the simulated check: Omega's move of each action.
+
+    An action moves the cell by the state change it most often produced (:func:`action_to_sigma`)
+    unless a wall known in advance blocks it there (``blocked``: (cell, action) pairs); an
+    action Omega never saw is unknown. Index ``n_actions`` (a passed nominal) is unknown.
+    """
+
+    name = 'omega moves'
+
+    def __init__(self, model: SafetyModel,
+                 blocked: Iterable[tuple[tuple[int, ...], int]] = ()) -> None:
+        """Read each action's move from Omega; ``blocked`` lists walls as (cell, action)."""
+        moves = np.zeros((len(model.actions) + 1, model.dim))
+        known = np.zeros(len(model.actions) + 1, dtype=np.bool_)
+        for action, sigma in action_to_sigma(model).items():
+            moves[action] = model.changes.vectors[sigma]
+            known[action] = True
+        self._moves, self._known = moves, known
+        self._blocked = {(tuple(int(v) for v in cell), int(a)) for cell, a in blocked}
+
+    def query(self, states: FloatArray, actions: NDArray[np.int64]
+              ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """The next cells (a blocked move stays) and whether each action is known."""
+        s = np.asarray(states, dtype=np.float64)
+        out = s + self._moves[actions]
+        for i, (cell, a) in enumerate(zip(s, actions)):
+            if (tuple(int(round(v)) for v in cell), int(a)) in self._blocked:
+                out[i] = cell
+        known: NDArray[np.bool_] = self._known[actions]
+        return out, known
+
+    def describe(self, state: FloatArray, action: int) -> tuple[str, str]:
+        """Only an action Omega never saw is unknown."""
+        return 'action never recorded', 'the action was never recorded'
+
+
+def legitimate_unsafe_cells(model: SafetyModel) -> FloatArray:
+    """Every legitimate cell outside Z of a grid model with a bounded L.
+
+    Raises:
+        ConfigError: the model is no grid model with a bounded L.
+
+    """
+    strategy = FieldStrategy(model)
+    cells = (np.argwhere(strategy.inside) + strategy.origin).astype(np.float64)
+    out: FloatArray = cells[~model.safe.contains_many(cells)]
+    return out

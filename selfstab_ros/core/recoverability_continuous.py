@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -291,6 +291,7 @@ class ContinuousReport:
         missing: for the samples that ended unknown: (where data is missing, count), most
             first.
         radius: the predictor's support radius (inf: every recorded action counts as known).
+        outcomes: every sample's outcome, in draw order (for calibration against the world).
 
     """
 
@@ -307,6 +308,7 @@ class ContinuousReport:
     sampling: str = ''
     missing: tuple[tuple[str, int], ...] = ()
     radius: float = math.inf
+    outcomes: tuple[SampleOutcome, ...] = field(default=(), repr=False)
 
     @property
     def share(self) -> float:
@@ -497,12 +499,14 @@ def check_continuous(model: SafetyModel, predictor: Predictor,
                      controller: Controller | StabilizerConfig, *, samples: int = 500,
                      max_steps: int = 200, seed: int = 0, data: FloatArray | None = None,
                      commands: CommandActions | None = None,
-                     strategy: str | None = None) -> ContinuousReport:
+                     strategy: str | None = None,
+                     starts: FloatArray | None = None) -> ContinuousReport:
     """Check eq. (3) on ``samples`` legitimate unsafe states under a learned predictor.
 
     ``controller``: the decision rule (a :class:`StabilizerConfig` builds a bare stabilizer on
     ``model``); ``commands``: what the stop and hold commands and a passed nominal step the
-    model under; ``strategy``: its name in the report (default: the config's).
+    model under; ``strategy``: its name in the report (default: the config's); ``starts``:
+    the start states (default: ``samples`` drawn by :func:`sample_starts`).
 
     Raises:
         ConfigError: no safe visited state, no legitimate unsafe state could be drawn, or bad
@@ -517,7 +521,10 @@ def check_continuous(model: SafetyModel, predictor: Predictor,
     if isinstance(controller, StabilizerConfig):
         strategy = strategy or controller.strategy
         controller = StabilizerController(Stabilizer(model, controller))
-    starts, how = sample_starts(model, samples, seed, data)
+    if starts is None:
+        starts, how = sample_starts(model, samples, seed, data)
+    else:
+        starts, how = np.asarray(starts, dtype=np.float64), 'every given start'
     outcomes = [simulate_recovery(controller, predictor, start, max_steps, commands)
                 for start in starts]
     return summarize(model, outcomes, predictor, strategy or '?', how)
@@ -554,4 +561,5 @@ def summarize(model: SafetyModel, outcomes: Sequence[SampleOutcome], predictor: 
         sampled_box=(tuple(float(v) for v in low), tuple(float(v) for v in high)),
         sampling=sampling,
         missing=tuple(sorted(missing.items(), key=lambda kv: (-kv[1], kv[0]))),
-        radius=float(dynamics.radius) if isinstance(dynamics, LearnedDynamics) else math.inf)
+        radius=float(dynamics.radius) if isinstance(dynamics, LearnedDynamics) else math.inf,
+        outcomes=tuple(outcomes))

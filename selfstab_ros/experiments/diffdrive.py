@@ -277,7 +277,9 @@ def run(options: Options) -> tuple[str, list[dict[str, Any]]]:
                              seed=o.check_seed, overrides={'strategy': strategy})
         starts, _ = sample_starts(sup.model, o.check_samples, o.check_seed)
         calib = deploy_from_starts(sup, starts)
-        rows.append(_row(label, strategy, dep, report, calib))
+        landed = check_model(model, params_file=_params_path(), overrides={'strategy': strategy},
+                             starts=np.array(dep.landings))
+        rows.append(_row(label, strategy, dep, report, calib, landed))
     drive = models[(True, 'drive')][1]
     inside = models[(True, 'inside')][1]
     text = _table(rows, o, drive, inside, time.perf_counter() - t_start)
@@ -296,7 +298,7 @@ def _params_path() -> Path:
 
 
 def _row(label: str, strategy: str, dep: Deployment, report: Any,
-         calib: Deployment | None) -> dict[str, Any]:
+         calib: Deployment | None, landed: Any = None) -> dict[str, Any]:
     n = len(dep.back)
     p50, p99 = (np.percentile(dep.decision_ms, [50, 99]) if dep.decision_ms
                 else (math.nan, math.nan))
@@ -310,7 +312,8 @@ def _row(label: str, strategy: str, dep: Deployment, report: Any,
             'check_verdict': ('HOLDS' if report.holds else 'FAILS') if report else '',
             'check_samples': report.samples if report is not None else 0,
             'deployed_from_check_starts': calib.share if calib is not None else math.nan,
-            '_report': report}
+            'check_from_landings': landed.share if landed is not None else math.nan,
+            '_report': report, '_landed': landed}
 
 
 def _table(rows: Sequence[dict[str, Any]], o: Options, drive: dict[str, int],
@@ -326,7 +329,7 @@ def _table(rows: Sequence[dict[str, Any]], o: Options, drive: dict[str, int],
              f'{o.check_seed}.', '',
              '| supervisor | back inside Z within 20 s | left L | bad commands | mean steps '
              "back | decision p50 / p99 ms | check predicts | deployed from the check's "
-             'starts |', '|---|---|---|---|---|---|---|---|']
+             'starts | check from the landings |', '|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         check = (f'{100 * r["check_share"]:.1f}% {r["check_verdict"]}'
                  if r['check_verdict'] else '-')
@@ -335,14 +338,17 @@ def _table(rows: Sequence[dict[str, Any]], o: Options, drive: dict[str, int],
         times = (f'{r["decision_p50_ms"]:.2f} / {r["decision_p99_ms"]:.2f}'
                  if not math.isnan(r['decision_p50_ms']) else '-')
         steps = f'{r["mean_steps_back"]:.0f}' if not math.isnan(r['mean_steps_back']) else '-'
+        landed = (f'{100 * r["check_from_landings"]:.0f}%'
+                  if not math.isnan(r['check_from_landings']) else '-')
         lines.append(f'| {r["supervisor"]} | {r["back_in_z"]}/{r["shoves"]} | '
                      f'{r["left_l"]}/{r["shoves"]} | {r["bad_commands"]} | {steps} | {times} | '
-                     f'{check} | {calib} |')
+                     f'{check} | {calib} | {landed} |')
     for r in rows:
-        report = r['_report']
-        if report is not None and report.missing:
-            lines += ['', f'-- {r["supervisor"]}: where the check found data missing',
-                      *[f'   {where}: {n}' for where, n in report.missing[:4]]]
+        for key, what in (('_report', 'its starts'), ('_landed', 'the landings')):
+            report = r[key]
+            if report is not None and report.missing:
+                lines += ['', f'-- {r["supervisor"]}: where the check from {what} found data '
+                          'missing', *[f'   {where}: {n}' for where, n in report.missing[:4]]]
     lines += ['', f'run time {seconds:.0f} s']
     return '\n'.join(lines)
 

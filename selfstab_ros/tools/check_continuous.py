@@ -163,8 +163,12 @@ def run(model_path: str, *, params_file: str | None = None, predictor: str = 'au
 
 def check_model(model: SafetyModel, *, params_file: str | os.PathLike[str] | None = None,
                 predictor: str = 'auto', samples: int = 500, max_steps: int = 200,
-                seed: int = 0, overrides: dict[str, Any] | None = None) -> ContinuousReport:
-    """Check a loaded model under the node's decision rule (see the module docstring)."""
+                seed: int = 0, overrides: dict[str, Any] | None = None,
+                starts: Any = None) -> ContinuousReport:
+    """Check a loaded model under the node's decision rule (see the module docstring).
+
+    ``starts``: the start states (default: ``samples`` drawn as the module docstring says).
+    """
     supervision = supervision_for(model, params_file, overrides)
     controller = ArbiterController(supervision)
     prepared = supervision.model
@@ -172,4 +176,5 @@ def check_model(model: SafetyModel, *, params_file: str | os.PathLike[str] | Non
     behaviour = len(prepared.actions) if pred.name == 'local' else None
     commands = CommandActions(supervision.stop_action, supervision.hold_action, behaviour)
     return check_continuous(prepared, pred, controller, samples=samples, max_steps=max_steps,
-                            seed=seed, commands=commands, strategy=controller.strategy)
+                            seed=seed, commands=commands, strategy=controller.strategy,
+                            starts=starts)

@@ -51,6 +51,8 @@ UNKNOWN_END = 500.0
 LIVE_SHARE = 0.5
 #: The largest grid (nodes) a value grid may have.
 MAX_NODES = 2_000_000
+#: Online learning: the grid is rebuilt (seconds) once the store grew by this factor.
+REBUILD_GROWTH = 1.25
 #: Cells per attribute when none are configured: bounded, angle, other.
 DEFAULT_CELLS = (25, 24, 3)
 _CHUNK = 1 << 18
@@ -460,13 +462,14 @@ class ValueStrategy:
         return self.grid.dynamics
 
     def begin(self, state: FloatArray, target: FloatArray) -> None:
-        """Rebuild the grid if the model learned since (seconds), else nothing."""
-        if self._stale and self.model.transitions.version != self.grid.version:
+        """Rebuild the grid (seconds) once the model learned a quarter more, else nothing."""
+        size, built = len(self.model.transitions), self.grid.dynamics.size
+        if self._stale and (size > built * REBUILD_GROWTH or size < built):
             self.grid = value_grid(self.model, self.config)
-        self._stale = False
+            self._stale = False
 
     def refresh(self) -> None:
-        """The model learned more: the next recovery starts on a rebuilt grid."""
+        """The model learned more: a recovery starts on a rebuilt grid once it grew enough."""
         self._stale = True
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
