@@ -77,8 +77,9 @@ ARGS: dict[str, list[str]] = {
     'bench learn': ['--spec', '{missing}'],
 }
 #: Commands whose inputs are the package's own files or generated: no missing-file case.
-NO_INPUT = {'demo', 'example holonomic', 'experiment strategies', 'experiment pushes',
-            'experiment lander-eval', 'experiment lander-oracle', 'experiment holonomic',
+NO_INPUT = {'demo', 'example holonomic', 'example diffdrive', 'experiment strategies',
+            'experiment pushes', 'experiment lander-eval', 'experiment lander-oracle',
+            'experiment holonomic', 'experiment diffdrive',
             'call', 'fuzz', 'bench core', 'bench supervisor', 'bench recorder',
             'bench fleet-calls', 'bench planner', 'bench sim'}
 #: Commands that read a recorded log, and their arguments around it ({log}).
@@ -106,6 +107,8 @@ BAD_VALUE: dict[str, tuple[list[str], str]] = {
     'experiment holonomic': (['--shove-probability', '1.5', '--out', '{tmp}/out'],
                              'shove_probability'),
     'experiment strategies': (['--slip', '2', '--out', '{tmp}/out'], 'slip'),
+    'experiment diffdrive': (['--drive-shove-every', '-1', '--out', '{tmp}/out'],
+                             'drive_shove_every'),
     'bench core': (['--queries', '0'], '--queries'),
     'call': (['enable', 'maybe'], 'maybe'),
     'demo': (['--domain-id', '150'], 'ephemeral port range'),

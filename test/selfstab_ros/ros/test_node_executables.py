@@ -22,7 +22,7 @@ from selfstab_ros.ros.fleet import FLEET_PARAMETERS, Fleet
 from selfstab_ros.ros.recorder import PARAMETERS as RECORDER_PARAMETERS
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.testing import RosHarness, start_node_process, stop_process
-from sim_bridge import bridge_params, holonomic_node, policies
+from sim_bridge import bridge_params, diffdrive_node, holonomic_node, policies
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -36,6 +36,8 @@ EXECUTABLES = {
     'sim_bridge.bridge_node': ('sim_bridge', bridge_params.PARAMETERS, 'lockstep:=maybe'),
     'sim_bridge.policy_node': ('policy', policies.PARAMETERS, 'seed:=1.0'),
     'sim_bridge.holonomic_node': ('holonomic_base', holonomic_node.BASE_PARAMETERS,
+                                  'rate_hz:=20'),
+    'sim_bridge.diffdrive_node': ('diffdrive_base', diffdrive_node.BASE_PARAMETERS,
                                   'rate_hz:=20'),
 }
 

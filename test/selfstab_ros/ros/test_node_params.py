@@ -21,7 +21,7 @@ from selfstab_ros.ros.recorder import RecorderNode
 from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.testing import RosHarness
-from sim_bridge import bridge_node, holonomic_node, policy_node
+from sim_bridge import bridge_node, diffdrive_node, holonomic_node, policy_node
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -52,6 +52,10 @@ CASES = {
                            holonomic_node.BASE_PARAMETERS, 'rate_hz', 0.0, 'odom'),
     'wander': Case(holonomic_node.WanderNode, 'wander', holonomic_node.WANDER_PARAMETERS,
                    'cruise', -1.0, 'cmd_vel'),
+    'diffdrive_base': Case(diffdrive_node.DiffDriveBaseNode, 'diffdrive_base',
+                           diffdrive_node.BASE_PARAMETERS, 'rate_hz', 0.0, 'odom'),
+    'waypoint_driver': Case(diffdrive_node.WaypointDriverNode, 'waypoint_driver',
+                            diffdrive_node.DRIVER_PARAMETERS, 'cruise', -1.0, 'cmd_vel'),
 }
 
 
@@ -155,7 +159,8 @@ def test_the_docs_tables_match_the_specs():
         ROOT / 'docs' / 'recording.md').read_text(encoding='utf-8')
     sim_doc = (ROOT / 'docs' / 'sim.md').read_text(encoding='utf-8')
     for specs in (bridge_node.PARAMETERS, policy_node.PARAMETERS,
-                  holonomic_node.BASE_PARAMETERS, holonomic_node.WANDER_PARAMETERS):
+                  holonomic_node.BASE_PARAMETERS, holonomic_node.WANDER_PARAMETERS,
+                  diffdrive_node.BASE_PARAMETERS, diffdrive_node.DRIVER_PARAMETERS):
         assert table(specs) in sim_doc
 
 

@@ -27,13 +27,31 @@ def test_exit_codes(tmp_path, capsys):
 
 
 def test_the_model_is_prepared_as_the_node_prepares_it(tmp_path, capsys):
-    """metric_weights reach the check through the node's prepare_model: a bad one is refused."""
-    from selfstab_ros.tools.check_continuous import model_values
+    """The check's model is the node's: Z, metric_weights and -p overrides through prepare."""
+    from selfstab_ros.tools.check_continuous import parse_rules, supervision_for
 
-    lander = model_values('config/supervisor_lander.yaml', {})
-    assert lander == ('model', (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    model = trained()
+    sup = supervision_for(model, None, parse_rules(['metric_weights:=[1.0, 0.0]',
+                                                    'safe_low:=[-0.5, -0.5]',
+                                                    'safe_high:=[0.5, 0.5]']))
+    assert sup.model.metric.weights == (1.0, 0.0)
+    assert sup.model.safe.low == (-0.5, -0.5) and sup.params.strategy == 'greedy'
     good = trained().save(tmp_path / 'good.npz')
     params = tmp_path / 'p.yaml'
     params.write_text('/**:\n  ros__parameters:\n    metric_weights: [1.0, 1.0, 1.0]\n')
     assert main([str(good), '--params-file', str(params), '--samples', '10']) == 2
     assert 'metric_weights' in capsys.readouterr().err
+
+
+def test_dash_p_overrides_the_params_file_as_ros2_run_does(tmp_path, capsys):
+    good = trained().save(tmp_path / 'good.npz')
+    params = tmp_path / 'p.yaml'
+    params.write_text("/**:\n  ros__parameters:\n    strategy: 'greedy'\n")
+    assert main([str(good), '--params-file', str(params), '-p', 'strategy:=lookahead',
+                 '--samples', '10']) == 0
+    assert "strategy 'lookahead'" in capsys.readouterr().out
+    assert main([str(good), '-p', 'nudge_period:=abc']) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and 'nudge_period' in err[0]
+    assert main([str(good), '-p', 'strategy']) == 2
+    assert 'name:=value' in capsys.readouterr().err
