@@ -26,5 +26,5 @@ dynamics:                      # what an action's effect depends on (the learned
   body_frame: {position: [x, y], heading: yaw}   # position changes learned in the base's frame
   scale: {v: 0.1, w: 0.3}      # one feature unit: one step's largest velocity change
   neighbors: 16
-  radius: 1.0                  # a prediction needs transitions within one such unit ...
+  radius: 2.0                  # a prediction needs transitions within two such units ...
   min_support: 4               # ... at least 4 of them, else it is unknown

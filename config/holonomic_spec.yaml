@@ -19,3 +19,5 @@ changes:                       # Sigma: per-attribute sign of the change over on
     step: 0.05
 visited:                       # Psi
   deduplicate: false
+dynamics:                      # what an action's effect depends on (the learned dynamics)
+  depends_on: []               # nothing the supervisor sees: E moves the robot east everywhere

@@ -3,8 +3,8 @@
     selfstab example diffdrive [--dir DIR] [--drive-steps 6000] [--shoves 20]
 
 spec -> ``selfstab model init`` -> a recorded drive with the supervisor in the stack,
-shadowing (``enabled: false``), the base shoved every ``--shove-every`` steps (so the log
-holds driving outside Z too) -> ``selfstab learn`` (the shoves are found and left out) ->
+shadowing (``enabled: false``), the base shoved every ``--drive-shove-every`` steps (so the
+log holds driving outside Z too, at the turn rates shoves leave) -> ``selfstab learn`` (the shoves are found and left out) ->
 ``selfstab check`` -> deploy with ``--shoves`` shoves, supervised and (the same landings)
 unsupervised, both recorded -> what-if on the supervised deploy log. Each step calls the same
 function its command runs; the figures printed are counted from the recorded logs
@@ -32,6 +32,9 @@ SPEC = str(resources.find('config/diffdrive_spec.yaml'))
 PARAMS = str(resources.find('config/supervisor_diffdrive.yaml'))
 #: control steps between shoves (20 s at 10 Hz): the window a shove is judged in
 SHOVE_EVERY = 200
+#: control steps between shoves of the recorded drive (the shadow run that covers Z's
+#: surroundings: driving at random outside Z, at kicked turn rates)
+DRIVE_SHOVE_EVERY = 100
 
 
 @dataclass(frozen=True)
@@ -130,7 +133,8 @@ def allowed_commands(params: str) -> list[tuple[float, float]]:
 
 
 def run_example(workdir: str | Path, *, drive_steps: int = 6000, shoves: int = 20,
-                shove_every: int = SHOVE_EVERY, check_samples: int = 200,
+                shove_every: int = SHOVE_EVERY, drive_shove_every: int = DRIVE_SHOVE_EVERY,
+                check_samples: int = 200,
                 params: str = PARAMS, spec: str = SPEC, seed: int = 1,
                 out: Any = None) -> dict[str, Any]:
     """Run every step of the worked example in ``workdir``; return (and print) the figures."""
@@ -151,10 +155,10 @@ def run_example(workdir: str | Path, *, drive_steps: int = 6000, shoves: int = 2
     say(f'$ selfstab model init {spec} -o {empty}')
     init_model(spec, empty)
     say(f'-- recording {drive_steps} steps of driving to {drive}, the supervisor shadowing '
-        f'(enabled: false), a shove every {shove_every} steps')
+        f'(enabled: false), a shove every {drive_shove_every} steps')
     figures['drive'] = _run(drive_steps, params, drive,
                             {'model_path': str(empty), 'enabled': False},
-                            {'shove_every': shove_every}, seed)
+                            {'shove_every': drive_shove_every}, seed)
     figures['drive']['shoves'] = shove_outcomes(drive).__dict__
     say(f'$ selfstab learn {drive} --params-file {params} --model {empty} -o {learned} '
         '--state-topic odom --nominal-topic cmd_vel_policy')
@@ -197,7 +201,9 @@ def parser() -> Parser:
                    help='steps of the recorded drive the model is learned from')
     p.add_argument('--shoves', type=positive, default=20, help='shoves of each deploy run')
     p.add_argument('--shove-every', type=positive, default=SHOVE_EVERY,
-                   help='steps between shoves, in the drive and the deploy runs')
+                   help='steps between shoves of the deploy runs (the window each is judged in)')
+    p.add_argument('--drive-shove-every', type=positive, default=DRIVE_SHOVE_EVERY,
+                   help='steps between shoves of the recorded drive')
     p.add_argument('--check-samples', type=positive, default=200,
                    help="the check's legitimate unsafe starts")
     p.add_argument('--seed', type=int, default=1, help='seed of the drive; the deploys use +1')
@@ -213,7 +219,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f'selfstab example diffdrive: loopback only, ROS_DOMAIN_ID={domain}', flush=True)
     with tempfile.TemporaryDirectory(prefix='selfstab_diffdrive_') as tmp:
         run_example(args.dir or tmp, drive_steps=args.drive_steps, shoves=args.shoves,
-                    shove_every=args.shove_every, check_samples=args.check_samples,
+                    shove_every=args.shove_every, drive_shove_every=args.drive_shove_every,
+                    check_samples=args.check_samples,
                     seed=args.seed, out=sys.stdout)
     return 0
 

@@ -230,7 +230,7 @@ class Options:
     shove_seed: int = 1000
     drive_steps: int = 6000
     drive_seed: int = 1
-    drive_shove_every: int = 200
+    drive_shove_every: int = 100
     check_samples: int = 200
     check_seed: int = 0
     out: Path = Path('out/diffdrive')

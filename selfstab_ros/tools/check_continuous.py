@@ -20,9 +20,10 @@ Predictors (``--predictor``): ``local`` (the model's learned dynamics: the spec'
 ``dynamics:``, else the ``plan.*`` neighbours and radius, where ``plan.radius: 0`` means one
 spread of the recorded states here: the planner may extrapolate, the check does not),
 ``nearest`` (the change of the nearest recorded transition under the same action), ``omega``
-(Omega's mean change per action, the same everywhere). ``auto``: ``local`` when the model
-spec declares its ``dynamics:``; otherwise what the strategy itself believes, ``omega`` for
-``greedy`` and ``lookahead``, ``local`` for ``plan`` and ``value``.
+(Omega's mean change per action, the same everywhere: it claims to know every state).
+``auto``: ``local`` for a model with recorded transitions, else ``omega``. A robot whose
+actions do the same everywhere says so in its spec (``dynamics: {depends_on: []}``): its
+``local`` model is then each action's mean change, known wherever the action was recorded.
 """
 from __future__ import annotations
 
@@ -52,8 +53,6 @@ PREDICTORS = ('auto', 'nearest', 'local', 'omega')
 #: the ``local`` predictor's support radius when neither the spec nor ``plan.radius`` gives
 #: one: one spread (std) of the recorded states, in every attribute together
 CHECK_RADIUS = UNDECLARED_RADIUS
-#: strategies whose own belief is Omega's mean change (the ``auto`` predictor without a spec)
-_OMEGA_STRATEGIES = ('greedy', 'lookahead', 'field')
 
 
 class ArbiterController:
@@ -119,8 +118,7 @@ def supervision_for(model: SafetyModel, params_file: str | os.PathLike[str] | No
     return build(p, model, lambda name, default, _: flat.get(name, default))
 
 
-def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy',
-                   plan: Any = None) -> Predictor:
+def make_predictor(model: SafetyModel, name: str, plan: Any = None) -> Predictor:
     """Return the named one-step predictor for ``model`` (``auto``: the module docstring).
 
     ``plan``: the ``plan.*`` parameters (``PlanParams``), the learned dynamics' neighbours,
@@ -132,8 +130,7 @@ def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy',
     """
     store = model.transitions if len(model.transitions) else None
     if name == 'auto':
-        name = 'local' if (model.dynamics.declared or strategy not in _OMEGA_STRATEGIES) \
-            and store is not None else 'omega'
+        name = 'local' if store is not None else 'omega'
     if name == 'omega':
         if int(model.omega.transitions.sum()) == 0:
             raise ConfigError('Omega is empty: the model has learned nothing yet')
@@ -172,7 +169,7 @@ def check_model(model: SafetyModel, *, params_file: str | os.PathLike[str] | Non
     supervision = supervision_for(model, params_file, overrides)
     controller = ArbiterController(supervision)
     prepared = supervision.model
-    pred = make_predictor(prepared, predictor, controller.strategy, supervision.params.plan)
+    pred = make_predictor(prepared, predictor, supervision.params.plan)
     behaviour = len(prepared.actions) if pred.name == 'local' else None
     commands = CommandActions(supervision.stop_action, supervision.hold_action, behaviour)
     return check_continuous(prepared, pred, controller, samples=samples, max_steps=max_steps,

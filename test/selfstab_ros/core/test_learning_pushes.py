@@ -46,7 +46,7 @@ def test_every_shove_and_restart_is_left_out_and_no_drive_step_is():
         assert np.abs(model.transitions.deltas[:, :2]).max() < 0.06
 
 
-def test_without_the_dynamics_key_shoves_are_learned_as_before():
+def test_without_the_dynamics_key_no_push_is_left_out():
     spec = load_spec(SPEC)
     data = dict(spec.data)
     data.pop('dynamics')

@@ -73,7 +73,7 @@ def test_greedy_and_lookahead_refuse_a_base_whose_moves_depend_on_its_heading(mo
         Stabilizer(model, StabilizerConfig('greedy'))
     data = dict(load_spec(SPEC).data)
     data.pop('dynamics')
-    plain = spec_from_dict(data, 'plain').build_model()  # nothing declared: as before
+    plain = spec_from_dict(data, 'plain').build_model()  # nothing declared: every strategy
     assert strategies_for(plain) == ('greedy', 'lookahead', 'plan', 'value')
 
 

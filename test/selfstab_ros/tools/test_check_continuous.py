@@ -11,9 +11,16 @@ def test_exit_codes(tmp_path, capsys):
     bad = trained(actions_seen=(0, 2, 3)).save(tmp_path / 'bad.npz')
     params = tmp_path / 'p.yaml'
     params.write_text("/**:\n  ros__parameters:\n    strategy: 'greedy'\n    nudge_period: 1\n")
-    assert main([str(good), '--params-file', str(params), '--samples', '30']) == 0
+    assert main([str(good), '--params-file', str(params), '--samples', '30',
+                 '--predictor', 'omega']) == 0
     out = capsys.readouterr().out
     assert "strategy 'greedy'" in out and "model 'omega'" in out and 'HOLDS' in out
+    # auto: the learned dynamics; the spec declares nothing, so outside the recorded states
+    # nothing is known and the check does not claim recovery there
+    assert main([str(good), '--params-file', str(params), '--samples', '30']) == 1
+    out = capsys.readouterr().out
+    assert "model 'local'" in out and 'not recovered (unknown)' in out
+    assert 'record driving there' in out
     for predictor in ('omega', 'nearest'):
         assert main([str(bad), '--samples', '40', '--predictor', predictor]) == 1
         assert 'x above Z' in capsys.readouterr().out
@@ -48,7 +55,7 @@ def test_dash_p_overrides_the_params_file_as_ros2_run_does(tmp_path, capsys):
     params = tmp_path / 'p.yaml'
     params.write_text("/**:\n  ros__parameters:\n    strategy: 'greedy'\n")
     assert main([str(good), '--params-file', str(params), '-p', 'strategy:=lookahead',
-                 '--samples', '10']) == 0
+                 '--samples', '10', '--predictor', 'omega']) == 0
     assert "strategy 'lookahead'" in capsys.readouterr().out
     assert main([str(good), '-p', 'nudge_period:=abc']) == 2
     err = capsys.readouterr().err.splitlines()
