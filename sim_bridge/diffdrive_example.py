@@ -4,13 +4,13 @@
 
 spec -> ``selfstab model init`` -> a recorded drive with the supervisor in the stack,
 shadowing (``enabled: false``), the base shoved every ``--drive-shove-every`` steps (so the
-log holds driving outside Z too, at the turn rates shoves leave) -> ``selfstab learn`` (the shoves are found and left out) ->
-``selfstab check`` -> deploy with ``--shoves`` shoves, supervised and (the same landings)
-unsupervised, both recorded -> what-if on the supervised deploy log. Each step calls the same
-function its command runs; the figures printed are counted from the recorded logs
-(``shove_outcomes``). Every node is in this process on one executor; DDS stays on loopback,
-in the domain of ``--domain-id``, else the user's ``ROS_DOMAIN_ID``, else one from the
-process id.
+log holds driving outside Z too, at the turn rates shoves leave) -> ``selfstab learn`` (the
+shoves are found and left out) -> ``selfstab check`` -> deploy with ``--shoves`` shoves,
+supervised and (the same landings) unsupervised, both recorded -> what-if on the supervised
+deploy log. Each step calls the same function its command runs; the figures printed are
+counted from the recorded logs (``shove_outcomes``). Every node is in this process on one
+executor; DDS stays on loopback, in the domain of ``--domain-id``, else the user's
+``ROS_DOMAIN_ID``, else one from the process id.
 """
 from __future__ import annotations
 
