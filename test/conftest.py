@@ -60,6 +60,8 @@ TIERS = {
         selfstab_ros/core/test_regions_metrics.py selfstab_ros/core/test_spec.py
         selfstab_ros/core/test_stabilizer.py selfstab_ros/core/test_stabilizer_continuous.py
         selfstab_ros/core/test_state_changes.py selfstab_ros/core/test_strategies_nudge.py
+        selfstab_ros/core/test_dynamics.py selfstab_ros/core/test_learning_pushes.py
+        selfstab_ros/core/test_value_strategy.py sim_bridge/test_diffdrive_node.py
         selfstab_ros/core/test_transitions.py selfstab_ros/core/test_visited.py
         selfstab_ros/learning/test_lander_dqn.py
         selfstab_ros/learning/test_lander_policy.py
@@ -113,7 +115,8 @@ TIERS = {
         sim_bridge/test_end_to_end_processes.py sim_bridge/test_holonomic_example.py
         sim_bridge/test_twin_parity.py test_packaging.py test_docs.py
         selfstab_ros/cli/test_convention.py selfstab_ros/cli/test_reference.py
-        selfstab_ros/offline/test_whatif_foreign.py
+        selfstab_ros/offline/test_whatif_foreign.py selfstab_ros/tools/test_check_calibration.py
+        sim_bridge/test_diffdrive_example.py
     """,
 }
 #: Tests in another tier than their file's (a name matches the test and its parameters).

@@ -36,6 +36,8 @@ PACKAGE_COMMANDS: dict[str, tuple[str, str]] = {
                                  'lander: which excursions any controller could bring back'),
     'experiment holonomic': ('selfstab_ros.cli.experiment_holonomic',
                              'plan vs lookahead on the shoved holonomic (Twist) robot'),
+    'experiment diffdrive': ('selfstab_ros.cli.experiment_diffdrive',
+                             'the shoved differential-drive base: strategies and the check'),
     'train maze': ('selfstab_ros.cli.train_maze', 'train the maze Q-table, Omega and Psi'),
     'train lander': ('selfstab_ros.cli.train_lander', 'train the lander policy'),
     'train lander-transitions': ('selfstab_ros.cli.train_lander_transitions',
@@ -74,6 +76,8 @@ SIM_BRIDGE_COMMANDS: dict[str, tuple[str, str]] = {
     'demo': ('sim_bridge.demo', 'end-to-end demo: sim bridge, policy, supervisor, recorder'),
     'example holonomic': ('sim_bridge.holonomic_example',
                           'the onboarding example end to end: spec, drive, learn, check, deploy'),
+    'example diffdrive': ('sim_bridge.diffdrive_example',
+                          'the differential-drive example: spec, drive, learn, check, deploy'),
     'bench sim': ('sim_bridge.benchmarks', 'simulated steps per second of each world'),
 }
 #: Every command, as ``selfstab --help`` lists them.

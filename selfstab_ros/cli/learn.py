@@ -74,11 +74,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     model = result.model
     if args.json:
         print(json.dumps({**asdict(result.report), 'output': str(result.path),
-                          'model_from': result.model_from,
+                          'model_from': result.model_from, 'pushes_left_out': result.pushes,
                           'transitions': int(model.omega.transitions.sum()),
                           'psi': len(model.visited)}, indent=1))
     else:
-        print(result.report.to_text() + f'\n  learned into: {result.model_from}\n'
+        print(result.report.to_text() + '\n' + result.to_text()
+              + f'\n  learned into: {result.model_from}\n'
               f'wrote {result.path}: {int(model.omega.transitions.sum())} transitions in '
               f'Omega, |Psi| {len(model.visited)} ({len(model.safe_visited())} safe)')
     return OK if result.report.learned else FAILED
