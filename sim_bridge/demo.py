@@ -136,7 +136,8 @@ def run_graphs(runs: Sequence[Run], settings: dict[str, GraphSetting], o: DemoOp
     """Start every run's graph, wait for their episodes, stop them; return (finished, codes).
 
     The bridges start once every supervisor is active (or 90 s have passed), so no early
-    state meets an unconfigured supervisor; ``record`` goes to the first run.
+    state meets an unconfigured supervisor, and once the recorder subscribes to the state and
+    both commands, so it misses none of them; ``record`` goes to the first run.
     """
     watch = Watch(runs)
     try:
@@ -149,6 +150,10 @@ def run_graphs(runs: Sequence[Run], settings: dict[str, GraphSetting], o: DemoOp
         if late:
             print(f'  supervisors not active after 90 s: {[r.namespace for r in late]}; '
                   'starting anyway', flush=True)
+        late = watch.wait_recording(runs, ('state', 'nominal_cmd', 'cmd'), 60.0)
+        if late:
+            print(f'  recorder of {late[0].namespace} not subscribed after 60 s; starting '
+                  'anyway', flush=True)
         for run in runs:
             start_bridge(run, settings[run.namespace], logs=o.out)
         print(f'started the {len(runs)} sim bridges; episodes:', flush=True)

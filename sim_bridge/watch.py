@@ -88,6 +88,34 @@ class Watch:
                 late.append(run)
         return late
 
+    def wait_recording(self, runs: Sequence[Run], topics: Sequence[str],
+                       timeout: float) -> list[Run]:
+        """Wait until each recorded run's recorder subscribes to ``topics`` (graph names).
+
+        Returns the recorded runs whose recorder did not get there in time. A recorder whose
+        ``cmd`` subscription appears after the first state would miss the supervisor's first
+        answers; the bridges start only once every recorder's subscriptions are in the graph.
+        """
+        from rclpy.node import NodeNameNonExistentError
+
+        deadline = time.monotonic() + timeout
+        late = []
+        for run in (r for r in runs if r.recorded):
+            ns = f'/{run.namespace}'
+            want = {f'{ns}/{t}' for t in topics}
+            while time.monotonic() < deadline:
+                try:
+                    have = {name for name, _ in
+                            self.node.get_subscriber_names_and_types_by_node('recorder', ns)}
+                except NodeNameNonExistentError:  # not in the graph yet
+                    have = set()
+                if want <= have:
+                    break
+                self.spin(0.1)
+            else:
+                late.append(run)
+        return late
+
     def spin(self, seconds: float) -> None:
         """Process callbacks for a while."""
         deadline = time.monotonic() + seconds
