@@ -5,7 +5,7 @@ with random shoves so the recording also sees the lander off course, and counts 
 transition into Omega over the sign classes Sigma (2 x 8 + 1). Psi holds every visited state.
 L is LunarLander-v3's observation box; Z is left as L, because the supervisor narrows it to the
 paper's |x| <= lambda by its ``safe_low``/``safe_high`` parameters (a lambda sweep needs no new
-model). A trained lander model (issue 7) replaces this when it ships.
+model).
 """
 from __future__ import annotations
 

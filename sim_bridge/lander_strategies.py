@@ -1,11 +1,11 @@
 """The lander supervisor's strategies as parameter overrides (one place for the demo and tools).
 
 Each entry is the ``-p`` values that, on top of ``config/supervisor_lander.yaml``, make the
-supervisor run one strategy: ``greedy`` as the demo ran it until issue 13 (nu 8, the YAML's
-hysteresis 3), ``plan`` as lander-eval's ``LANDER_PLANNER`` (the YAML's commented block),
-``plan-mi`` with lander-eval's minimal intervention (keep the nominal when it is predicted to be
-as good). ``rl-only`` is the supervisor disabled (``enabled: false``, the nominal passed through).
-Each is complete against the YAML (none relies on another's values): they replace one another.
+supervisor run one strategy: ``greedy`` at nu 8 (the YAML's hysteresis 3), ``plan`` as
+lander-eval's ``LANDER_PLANNER`` (the YAML's commented block), ``plan-mi`` with lander-eval's
+minimal intervention (keep the nominal when it is predicted to be as good). ``rl-only`` is the
+supervisor disabled (``enabled: false``, the nominal passed through). Each is complete against
+the YAML (none relies on another's values): they replace one another.
 """
 from __future__ import annotations
 

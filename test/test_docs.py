@@ -552,6 +552,22 @@ def test_no_page_or_figure_names_a_round_of_work_or_an_issue():
     assert not found, 'development history belongs in CHANGELOG.rst and git:\n' + '\n'.join(found)
 
 
+#: every text the package ships or tests with: code, comments, docstrings, help, configs
+SOURCES = sorted(f for d in ('selfstab_ros', 'sim_bridge', 'test', 'config', '.ci')
+                 for f in (ROOT / d).rglob('*')
+                 if f.is_file() and f.suffix in {'.py', '.yaml', '.txt', '.sh', ''}
+                 and f != Path(__file__).resolve() and '__pycache__' not in f.parts)
+
+
+def test_no_source_names_a_round_of_work_or_an_issue():
+    found = [f'{p.relative_to(ROOT)}:{n}: {line.strip()}' for p in SOURCES
+             for n, line in enumerate(p.read_text(encoding='utf-8', errors='replace')
+                                      .splitlines(), 1)
+             if HISTORY.search(line)]
+    assert not found, 'development history belongs in CHANGELOG.rst and git:\n' + '\n'.join(
+        found)
+
+
 def test_pages_describe_the_software_as_it_is():
     found = [f'{p.relative_to(ROOT)}:{n}: {line.strip()}' for p in PAGES
              if p.relative_to(ROOT).as_posix() in NARRATION_CHECKED

@@ -10,6 +10,7 @@ exits 2; the node is destroyed and rclpy shut down whatever happened. :func:`mak
 """
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -89,7 +90,10 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
     """
     argv = list(sys.argv if args is None else args)
     if wants_help(argv):
-        print(help_text(executable or Executable(name, '', ())))
+        try:
+            print(help_text(executable or Executable(name, '', ())), flush=True)
+        except BrokenPipeError:  # --help | head: a closed stdout ends quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         raise SystemExit(0)
     # One line naming the file and key, or the rule, where rcl would print a traceback or
     # (a rule of another type than the file's value) silently keep the file's value.

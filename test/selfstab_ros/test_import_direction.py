@@ -30,7 +30,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...], bool], ...] = (
     ('pure', ('', 'worlds', 'supervisor', 'recording', 'offline', 'resources', 'paramsfile',
               'paramspec', 'extras', 'helptext', 'commandline'), False),
     # the decision and its setup, the format, the offline analysis, the parameter spec
-    ('ros', ('ros',), True),  # the nodes, their parameters, executors, selfstab call
+    ('ros', ('ros', 'supervisor.node', 'supervisor.fleet', 'recording.node'), True),
+    # the nodes, their parameters, executors, selfstab call; the nodes' module-path aliases
     ('tools', ('tools', 'testing'), True),  # the runtime commands' work, the test support
     ('lab', ('learning', 'experiments', 'benchmarks'), True),  # the optional extras' code
     ('cli', ('cli',), True),  # the composition root
@@ -165,9 +166,11 @@ def layer_of(name: str, package: str, layers=LAYERS) -> int | None:
     if parts[0] != package:
         return None
     first = parts[1] if len(parts) > 1 else ''
-    for rank, (_, members, _) in enumerate(layers):
-        if first in members:
-            return rank
+    module = '.'.join(parts[1:3])  # a module placed in another layer than its subpackage
+    for key in (module, first):
+        for rank, (_, members, _) in enumerate(layers):
+            if key in members:
+                return rank
     raise AssertionError(f'{name} is in no layer of LAYERS: add {first!r} to one')
 
 
@@ -223,9 +226,12 @@ def test_the_layer_table_names_what_exists():
     subpackages = {p.name for p in (ROOT / 'selfstab_ros').iterdir()
                    if (p / '__init__.py').is_file()}
     files = {p.stem for p in (ROOT / 'selfstab_ros').glob('*.py') if p.stem != '__init__'}
+    placed = {p.relative_to(ROOT / 'selfstab_ros').with_suffix('').as_posix().replace('/', '.')
+              for p in (ROOT / 'selfstab_ros').glob('*/*.py')}
     listed = [m for _, members, _ in LAYERS for m in members]
     assert len(listed) == len(set(listed)), 'a name in two layers'
-    assert set(listed) == subpackages | files | {''}
+    assert {m for m in listed if '.' not in m} == subpackages | files | {''}
+    assert {m for m in listed if '.' in m} <= placed, 'a placed module that does not exist'
 
 
 # --- each check fails on a violation: a synthetic tree ---------------------------------------

@@ -1,4 +1,4 @@
-"""Issue 13, fourth round: keeping the nominal only while it is predicted to make progress."""
+"""Keeping the nominal only while it is predicted to make progress."""
 import numpy as np
 
 from selfstab_ros.core.strategies.plan import PlanStrategy

@@ -40,6 +40,11 @@ EXECUTABLES = {
     'sim_bridge.diffdrive_node': ('diffdrive_base', diffdrive_node.BASE_PARAMETERS,
                                   'rate_hz:=20'),
 }
+#: module-path aliases of the nodes: alias -> the node module it runs
+ALIASES = {'selfstab_ros.supervisor.node': 'selfstab_ros.ros.supervisor_node',
+           'selfstab_ros.supervisor.fleet': 'selfstab_ros.ros.fleet',
+           'selfstab_ros.recording.node': 'selfstab_ros.ros.recorder'}
+EXECUTABLES.update({alias: EXECUTABLES[module] for alias, module in ALIASES.items()})
 
 _PROBE = ('import os, runpy, sys\n'
           'import rclpy\n'
@@ -148,3 +153,14 @@ def test_a_correct_override_beside_a_params_file_reaches_the_running_supervisor(
         code = stop_process(proc)
     assert values == [3, 'field']  # the rule's value, and the file's where no rule is given
     assert code == 0, (tmp_path / 'supervisor.log').read_text()
+
+
+@pytest.mark.parametrize('module', ['selfstab_ros.ros.supervisor_node',
+                                    'selfstab_ros.supervisor.node'])
+def test_help_into_a_closed_pipe_ends_quietly(module):
+    reader, writer = os.pipe()
+    os.close(reader)
+    done = subprocess.run([sys.executable, '-c', _PROBE, module, '--help'], stdout=writer,
+                          stderr=subprocess.PIPE, text=True, timeout=120, cwd=ROOT)
+    os.close(writer)
+    assert done.returncode == 0 and done.stderr == '', done.stderr

@@ -237,7 +237,7 @@ def test_config_is_checked():
 
 
 class ArbiterMachine(RuleBasedStateMachine):
-    """Any interleaving of inputs, ticks, clock jumps and model events (issue 10's guarantees).
+    """Any interleaving of inputs, ticks, clock jumps and model events (the arbiter's guarantees).
 
     Invariants checked on every command: it is a configured command; stop whenever input is
     stale, bad, missing or the node inactive; nominal exactly when the input is fresh and the
