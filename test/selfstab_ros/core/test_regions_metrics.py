@@ -98,3 +98,25 @@ def test_region_from_dict_errors():
         region_from_dict({'type': 'sphere'})
     with pytest.raises(ConfigError, match='malformed'):
         region_from_dict({'type': 'box', 'low': [0]})
+
+
+def test_the_safe_steps_list_based_region_test_agrees_with_contains():
+    from selfstab_ros.core.stabilizer import membership, membership_of_both
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        dim = int(rng.integers(1, 9))
+        low = rng.uniform(-2, 0, dim)
+        high = rng.uniform(0, 2, dim)
+        low[rng.random(dim) < 0.2] = -np.inf
+        high[rng.random(dim) < 0.2] = np.inf
+        outer = Box(low - 1.0, high + 1.0)
+        box = Box(low, high)
+        inside, both = membership(box), membership_of_both(outer, box)
+        for _ in range(20):
+            s = rng.uniform(-3, 3, dim)
+            if rng.random() < 0.3:  # on a bound exactly
+                j = int(rng.integers(dim))
+                s[j] = low[j] if np.isfinite(low[j]) else high[j]
+            s = np.where(np.isfinite(s), s, 0.0)
+            assert inside(s.tolist(), s) == box.contains(s)
+            assert both(s.tolist(), s) == (outer.contains(s) and box.contains(s))
