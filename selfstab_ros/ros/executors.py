@@ -16,7 +16,6 @@ from collections.abc import Callable
 from typing import Any
 
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
@@ -105,8 +104,10 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
         raise SystemExit(2)
     try:
         rclpy.init(args=args)
-    except RCLError as exc:  # arguments rcl cannot parse: one line, not a traceback
-        print(f'{name}: ' + ' '.join(str(exc).split()), file=sys.stderr)
+    except RuntimeError as exc:  # rcl's RCLError: arguments it cannot parse, one line
+        unknown = type(exc).__name__ == 'UnknownROSArgsError'  # its text is the list alone
+        print(f'{name}: ' + ('unknown ROS arguments: ' if unknown else '')
+              + ' '.join(str(exc).split()), file=sys.stderr)
         raise SystemExit(2) from None
     node = None
     try:

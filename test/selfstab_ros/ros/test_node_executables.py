@@ -164,3 +164,10 @@ def test_help_into_a_closed_pipe_ends_quietly(module):
                           stderr=subprocess.PIPE, text=True, timeout=120, cwd=ROOT)
     os.close(writer)
     assert done.returncode == 0 and done.stderr == '', done.stderr
+
+
+def test_an_argument_rcl_does_not_know_exits_2_with_one_line():
+    done = subprocess.run([sys.executable, '-m', 'selfstab_ros.ros.recorder', '--ros-args',
+                           '--bogus-arg'], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr == "recorder: unknown ROS arguments: ['--bogus-arg']\n"
