@@ -5,10 +5,12 @@ import numpy as np
 from selfstab_ros.cli.learn import main as learn_main
 from selfstab_ros.cli.model import main as model_main
 from selfstab_ros.core.model import SafetyModel
+from selfstab_ros.offline.from_logs import open_log
+from selfstab_ros.offline.whatif import run_what_if
 from selfstab_ros.testing import RosHarness
+from sim_bridge.base_stack import run_until_finished
 from sim_bridge.diffdrive_example import run_example, shove_outcomes
 from sim_bridge.diffdrive_node import diffdrive_stack
-from sim_bridge.holonomic_node import run_until_finished
 
 PARAMS = 'config/supervisor_diffdrive.yaml'
 
@@ -56,3 +58,11 @@ def test_worked_example_from_spec_to_deployment(tmp_path):
     assert unsup['bad_commands'] == 0 and unsup['back'] + unsup['left_yard'] <= 3
     w = f['whatif']
     assert w['recorded_commands_reproduced'] >= 0.98 * w['recorded_commands'] > 0
+    # the log alone: the supervisor's recorded config gives the parameters, topics and model
+    deploy = tmp_path / 'deploy.mcap'
+    assert '/supervisor/config' in open_log(deploy).topics
+    r = run_what_if(deploy)
+    assert r.parameters_from.startswith('the supervisor config recorded in the log '
+                                        '(/supervisor'), r.parameters_from
+    assert r.recorded_cmds == w['recorded_commands']
+    assert r.reproduced_cmds >= 0.98 * r.recorded_cmds > 0, r.to_text()
