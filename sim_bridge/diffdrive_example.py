@@ -17,7 +17,6 @@ from __future__ import annotations
 import json
 import math
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +24,7 @@ from typing import Any
 
 from selfstab_ros import resources
 from selfstab_ros.commandline import Parser, positive
-from selfstab_ros.ros.network import GRAPH_DOMAIN_ENV, confine
-from sim_bridge.args import domain_arg
+from sim_bridge import base_example
 
 SPEC = str(resources.find('config/diffdrive_spec.yaml'))
 PARAMS = str(resources.find('config/supervisor_diffdrive.yaml'))
@@ -104,24 +102,10 @@ def shove_outcomes(log: str | Path, *, window: int = SHOVE_EVERY, safe_half: flo
 
 def _run(steps: int, params: str, record: Path | None, supervisor: dict[str, Any],
          base: dict[str, Any], seed: int) -> dict[str, Any]:
-    from selfstab_ros.testing import RosHarness
     from sim_bridge.diffdrive_node import diffdrive_stack
-    from sim_bridge.holonomic_node import run_until_finished
 
-    ros = RosHarness()
-    try:
-        nodes = diffdrive_stack(ros, params, record=str(record) if record else None,
-                                supervisor=supervisor, base={**base, 'max_steps': steps},
-                                seed=seed)
-        run_until_finished(ros, nodes['base'], timeout=max(120.0, steps / 10))
-        arbiter = nodes['supervisor'].arbiter
-        result = {'steps': nodes['base'].steps, 'recoveries': dict(arbiter.recoveries),
-                  'nudges': arbiter.nudges}
-        if record:
-            result['dropped'] = nodes['recorder'].close().dropped
-        return result
-    finally:
-        ros.close()
+    return base_example.run_stack(diffdrive_stack, steps, params, record, supervisor, base,
+                                  seed, timeout=max(120.0, steps / 10))
 
 
 def allowed_commands(params: str) -> list[tuple[float, float]]:
@@ -139,7 +123,6 @@ def run_example(workdir: str | Path, *, drive_steps: int = 6000, shoves: int = 2
                 out: Any = None) -> dict[str, Any]:
     """Run every step of the worked example in ``workdir``; return (and print) the figures."""
     from selfstab_ros.offline.from_logs import LearnConfig
-    from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
     from selfstab_ros.tools.check_continuous import run as check
     from selfstab_ros.tools.learn import learn
     from selfstab_ros.tools.model import init_model
@@ -183,20 +166,13 @@ def run_example(workdir: str | Path, *, drive_steps: int = 6000, shoves: int = 2
         run['shoves'] = shove_outcomes(path, window=shove_every, allowed=allowed).__dict__
         figures[name] = run
         say(json.dumps(run))
-    say(f'$ selfstab whatif {deploy} --model {learned} --params-file {params} '
-        '--state-topic odom --nominal-topic cmd_vel_policy --cmd-topic cmd_vel')
-    whatif = run_what_if(deploy, learned, WhatIfConfig(
-        state_topic='odom', nominal_topic='cmd_vel_policy', cmd_topic='cmd_vel',
-        params_file=params))
-    say(whatif.to_text())
-    figures['whatif'] = whatif.to_dict()
+    figures['whatif'] = base_example.what_if_on_deploy(deploy, learned, params, say)
     return figures
 
 
 def parser() -> Parser:
     """The options of ``selfstab example diffdrive``."""
-    p = Parser('selfstab example diffdrive', __doc__)
-    p.add_argument('--dir', help='working folder (default: a temporary one)')
+    p = base_example.example_parser('selfstab example diffdrive', __doc__)
     p.add_argument('--drive-steps', type=positive, default=6000,
                    help='steps of the recorded drive the model is learned from')
     p.add_argument('--shoves', type=positive, default=20, help='shoves of each deploy run')
@@ -206,23 +182,19 @@ def parser() -> Parser:
                    help='steps between shoves of the recorded drive')
     p.add_argument('--check-samples', type=positive, default=200,
                    help="the check's legitimate unsafe starts")
-    p.add_argument('--seed', type=int, default=1, help='seed of the drive; the deploys use +1')
-    p.add_argument('--domain-id', type=domain_arg,
-                   help='ROS domain, 0..101 (default: ROS_DOMAIN_ID, else one from the pid)')
-    return p
+    return base_example.add_run_options(p)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the example and print each step's output."""
     args = parser().parse_args(argv)
-    domain = confine(args.domain_id, env=GRAPH_DOMAIN_ENV)
-    print(f'selfstab example diffdrive: loopback only, ROS_DOMAIN_ID={domain}', flush=True)
-    with tempfile.TemporaryDirectory(prefix='selfstab_diffdrive_') as tmp:
-        run_example(args.dir or tmp, drive_steps=args.drive_steps, shoves=args.shoves,
+
+    def run(workdir: str) -> None:
+        run_example(workdir, drive_steps=args.drive_steps, shoves=args.shoves,
                     shove_every=args.shove_every, drive_shove_every=args.drive_shove_every,
-                    check_samples=args.check_samples,
-                    seed=args.seed, out=sys.stdout)
-    return 0
+                    check_samples=args.check_samples, seed=args.seed, out=sys.stdout)
+    return base_example.run_confined('selfstab example diffdrive', args.domain_id, args.dir,
+                                     'selfstab_diffdrive_', run)
 
 
 if __name__ == '__main__':

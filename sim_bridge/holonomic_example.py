@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,8 +21,7 @@ from typing import Any
 
 from selfstab_ros import resources
 from selfstab_ros.commandline import Parser, positive
-from selfstab_ros.ros.network import GRAPH_DOMAIN_ENV, confine
-from sim_bridge.args import domain_arg
+from sim_bridge import base_example
 
 SPEC = str(resources.find('config/holonomic_spec.yaml'))
 PARAMS = str(resources.find('config/supervisor_holonomic.yaml'))
@@ -80,24 +78,10 @@ def shove_outcomes(log: str | Path, safe_half: float = 1.0) -> ShoveOutcomes:
 
 def _run(steps: int, params: str, record: Path | None, supervisor: dict[str, Any],
          base: dict[str, Any], seed: int) -> dict[str, Any]:
-    from selfstab_ros.testing import RosHarness
-    from sim_bridge.holonomic_node import holonomic_stack, run_until_finished
+    from sim_bridge.holonomic_node import holonomic_stack
 
-    ros = RosHarness()
-    try:
-        nodes = holonomic_stack(ros, params, record=str(record) if record else None,
-                                supervisor=supervisor, base={**base, 'max_steps': steps},
-                                seed=seed)
-        run_until_finished(ros, nodes['base'], timeout=max(60.0, steps / 20))
-        arbiter = nodes['supervisor'].arbiter
-        result = {'steps': nodes['base'].steps, 'recoveries': dict(arbiter.recoveries),
-                  'nudges': arbiter.nudges}
-        if record:
-            summary = nodes['recorder'].close()
-            result['dropped'] = summary.dropped
-        return result
-    finally:
-        ros.close()
+    return base_example.run_stack(holonomic_stack, steps, params, record, supervisor, base,
+                                  seed, timeout=max(60.0, steps / 20))
 
 
 def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: int = 1200,
@@ -105,7 +89,6 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
                 out: Any = None) -> dict[str, Any]:
     """Run every step of the worked example in ``workdir``; return (and print) the figures."""
     from selfstab_ros.offline.from_logs import LearnConfig
-    from selfstab_ros.offline.whatif import WhatIfConfig, run_what_if
     from selfstab_ros.tools.check_continuous import run as check
     from selfstab_ros.tools.learn import learn
     from selfstab_ros.tools.model import init_model
@@ -141,40 +124,29 @@ def run_example(workdir: str | Path, *, drive_steps: int = 600, deploy_steps: in
         run['shoves'] = shove_outcomes(path).__dict__
         figures[name] = run
         say(json.dumps(run))
-    say(f'$ selfstab whatif {deploy} --model {learned} --params-file {params} '
-        '--state-topic odom --nominal-topic cmd_vel_policy --cmd-topic cmd_vel')
-    whatif = run_what_if(deploy, learned, WhatIfConfig(
-        state_topic='odom', nominal_topic='cmd_vel_policy', cmd_topic='cmd_vel',
-        params_file=params))
-    say(whatif.to_text())
-    figures['whatif'] = whatif.to_dict()
+    figures['whatif'] = base_example.what_if_on_deploy(deploy, learned, params, say)
     return figures
 
 
 def parser() -> Parser:
     """The options of ``selfstab example holonomic``."""
-    p = Parser('selfstab example holonomic', __doc__)
-    p.add_argument('--dir', help='working folder (default: a temporary one)')
+    p = base_example.example_parser('selfstab example holonomic', __doc__)
     p.add_argument('--drive-steps', type=positive, default=600,
                    help='steps of the recorded normal driving the model is learned from')
     p.add_argument('--deploy-steps', type=positive, default=1200,
                    help='steps of each deploy run (supervised, unsupervised)')
-    p.add_argument('--seed', type=int, default=1, help='seed of the drive; the deploys use +1')
-    p.add_argument('--domain-id', type=domain_arg,
-                   help='ROS domain, 0..101 (default: ROS_DOMAIN_ID, else one from the pid)')
-    return p
+    return base_example.add_run_options(p)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the example and print each step's output."""
     args = parser().parse_args(argv)
-    # A simulation: its DDS traffic stays on this machine, in the user's domain if set.
-    domain = confine(args.domain_id, env=GRAPH_DOMAIN_ENV)
-    print(f'selfstab example holonomic: loopback only, ROS_DOMAIN_ID={domain}', flush=True)
-    with tempfile.TemporaryDirectory(prefix='selfstab_onboarding_') as tmp:
-        run_example(args.dir or tmp, drive_steps=args.drive_steps,
-                    deploy_steps=args.deploy_steps, seed=args.seed, out=sys.stdout)
-    return 0
+
+    def run(workdir: str) -> None:
+        run_example(workdir, drive_steps=args.drive_steps, deploy_steps=args.deploy_steps,
+                    seed=args.seed, out=sys.stdout)
+    return base_example.run_confined('selfstab example holonomic', args.domain_id, args.dir,
+                                     'selfstab_onboarding_', run)
 
 
 if __name__ == '__main__':
