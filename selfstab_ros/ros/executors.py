@@ -10,6 +10,7 @@ exits 2; the node is destroyed and rclpy shut down whatever happened. :func:`mak
 """
 from __future__ import annotations
 
+import faulthandler
 import os
 import sys
 from collections.abc import Callable
@@ -71,6 +72,21 @@ def spin(executor: Any, context: Any, node: Any = None) -> None:
                 pass
 
 
+def shut_down(executor: Any, nodes: Any) -> None:
+    """Take ``nodes`` off ``executor`` and shut it down (the end of a node process's spin).
+
+    Called in a ``finally`` after :func:`spin`, before :func:`run_node` destroys the nodes and
+    shuts rclpy down, so the executor is not left to the garbage collector to destroy after
+    them, during interpreter exit.
+    """
+    for node in nodes:
+        try:
+            executor.remove_node(node)
+        except Exception:  # noqa: BLE001, S110 -- the context is going down
+            pass
+    executor.shutdown(timeout_sec=1.0)
+
+
 def is_events_executor(executor: Any) -> bool:
     """Whether ``executor`` is rclpy's EventsExecutor (a C++ type, no ``Executor`` subclass)."""
     return type(executor).__name__ == 'EventsExecutor'
@@ -88,6 +104,10 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
     while it started); exits 2 with one line for a bad argument, parameter or params file.
     """
     argv = list(sys.argv if args is None else args)
+    try:  # a crash in a C extension prints where it happened, on stderr
+        faulthandler.enable()
+    except (OSError, ValueError, AttributeError):  # io.UnsupportedOperation: no real stderr
+        pass
     if wants_help(argv):
         try:
             print(help_text(executable or Executable(name, '', ())), flush=True)

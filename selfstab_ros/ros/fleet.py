@@ -27,7 +27,13 @@ from rclpy.node import Node
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.paramspec import ParamSpec, QosParams
-from selfstab_ros.ros.executors import Executable, make_executor, run_node, spin
+from selfstab_ros.ros.executors import (
+    Executable,
+    make_executor,
+    run_node,
+    shut_down,
+    spin,
+)
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.ros.supervisor_node import SupervisorNode
 from selfstab_ros.supervisor import cdr
@@ -374,7 +380,10 @@ def main(args: list[str] | None = None) -> None:
     def spin_fleet(fleet: Fleet) -> None:
         executor = fleet.make_executor()
         fleet.freeze_heap()
-        spin(executor, fleet.context, fleet)
+        try:
+            spin(executor, fleet.context, fleet)
+        finally:
+            shut_down(executor, fleet.nodes())
 
     run_node('fleet', Fleet, args, spin_fleet, executable)
 

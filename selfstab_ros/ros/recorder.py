@@ -37,7 +37,7 @@ from selfstab_ros.recording.errors import RecordingError
 from selfstab_ros.recording.qos import QosProfile, dump_offered_qos, profile_from_policies
 from selfstab_ros.recording.schemas import message_schema, normalize_type_name
 from selfstab_ros.recording.writer import McapWriter, WriterConfig
-from selfstab_ros.ros.executors import Executable, run_node
+from selfstab_ros.ros.executors import Executable, run_node, shut_down
 from selfstab_ros.ros.params import declare_all, qos_profile
 
 #: docs/interfaces.md: the topics recorded by default.
@@ -553,7 +553,10 @@ class _Report:
         try:
             executor = SingleThreadedExecutor(context=node.context)
             executor.add_node(node)
-            executor.spin()
+            try:
+                executor.spin()
+            finally:
+                shut_down(executor, [node])
         finally:
             self.print()  # before the node and the context are destroyed
 

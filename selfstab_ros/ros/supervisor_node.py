@@ -42,7 +42,7 @@ from selfstab_ros.ros.commands import (
     command_message_class,
     state_message_class,
 )
-from selfstab_ros.ros.executors import Executable, make_executor, run_node, spin
+from selfstab_ros.ros.executors import Executable, make_executor, run_node, shut_down, spin
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import config as supervisor_config
 from selfstab_ros.supervisor import params as supervisor_params
@@ -440,7 +440,10 @@ def main(args: list[str] | None = None) -> None:
     def spin_on_its_executor(node: SupervisorNode) -> None:
         executor = make_executor(node.params.executor)
         executor.add_node(node)
-        spin(executor, node.context, node)
+        try:
+            spin(executor, node.context, node)
+        finally:
+            shut_down(executor, [node])
 
     run_node('supervisor', SupervisorNode, args, spin_on_its_executor, executable)
 
