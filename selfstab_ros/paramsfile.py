@@ -223,9 +223,84 @@ def read_params(path: str | os.PathLike[str], node_name: str | None = None,
 def supervisor_kinds() -> dict[str, str]:
     """Return the supervisor's parameter kinds from its schema (for ``expected``)."""
     from selfstab_ros.supervisor import params as schema
-    out: dict[str, str] = {}
-    for spec in schema.PARAMETERS:
-        out[spec.name] = spec.type  # selfstab_ros.ros.params.ParamSpec.type
+    return schema.kinds()
+
+
+#: names a supervisor takes beyond its schema: the per-action command values, rclpy's own
+_COMMAND_NAME = re.compile(r'^commands\.[^.\s]+(\.(linear|angular)\.[xyz])?$')
+_RCLPY_PARAMETERS = {'use_sim_time': 'bool'}
+
+
+def parse_rule(rule: str, expected: Mapping[str, str] | None = None,
+               shown: str = '-p') -> tuple[str, str, Any]:
+    """Return ``(node, name, value)`` of one ``NAME:=VALUE`` rule, the value typed as rcl does.
+
+    rcl reads the value as YAML with the params file's rules (:func:`scalar`): ``10`` an
+    integer, ``10.0`` a double, unquoted ``N`` the boolean false, anything quoted a string,
+    ``[a, b]`` a list of one type. ``NODE:NAME:=VALUE`` gives the node (else ``''``).
+    ``expected``: parameter kinds to check the value's type against (a name it lacks is
+    checked by the caller: see :func:`parse_override`).
+
+    Raises:
+        ParamsFileError: one line naming the parameter (``-p NAME: ...``): no ``:=``, no
+            value, a mapping or a list of mixed types, a value of another kind.
+
+    """
+    import yaml
+
+    name, sep, text = rule.partition(':=')
+    if not sep or not name.strip():
+        raise ParamsFileError(f'{shown} {rule!r}: a parameter rule is name:=value')
+    node, _, name = name.strip().rpartition(':')
+    try:
+        value_node = yaml.compose(text, Loader=yaml.SafeLoader) if text.strip() else None
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise ParamsFileError(f'{shown} {rule}: not a YAML value: {problem}') from None
+    if value_node is None or isinstance(value_node, yaml.MappingNode):
+        raise ParamsFileError(f'{shown} {rule}: the value must be a scalar or a list '
+                              '(quote a string holding ": " or "{"; write "" for an empty one)')
+    if isinstance(value_node, yaml.SequenceNode) and not value_node.value:
+        raise ParamsFileError(f'{shown} {rule}: an empty list has no type that rcl can tell; '
+                              'leave the parameter out for its default')
+    values: dict[str, Any] = {}
+    kinds: Mapping[str, str] = {}
+    if expected is not None:  # rclpy's own parameters are declared on every node
+        kinds = _RCLPY_PARAMETERS if name in _RCLPY_PARAMETERS and name not in expected \
+            else expected
+    _convert(value_node, name, shown, values, kinds, lines=False)
+    return node, name, values[name]
+
+
+def parse_override(text: str, expected: Mapping[str, str] | None = None,
+                   node_name: str | None = None) -> tuple[str, Any]:
+    """Return ``(name, value)`` of one ``-p NAME:=VALUE`` of an offline tool (:func:`parse_rule`).
+
+    ``NODE:NAME:=VALUE`` applies to the node ``node_name`` only (else ``('', None)``).
+    ``expected`` (parameter kinds, e.g. :func:`supervisor_kinds`) also refuses an unknown name
+    (``commands.*`` and ``use_sim_time`` are always known), as a node refuses it.
+
+    Raises:
+        ParamsFileError: one line naming the parameter.
+
+    """
+    node, name, value = parse_rule(text, expected)
+    if node and node_name is not None and node.rstrip('/').split('/')[-1] != node_name:
+        return '', None
+    if expected is not None and name not in expected and name not in _RCLPY_PARAMETERS \
+            and not _COMMAND_NAME.match(name):
+        raise ParamsFileError(f'-p {name}: unknown parameter {name!r}')
+    return name, value
+
+
+def overrides_of(rules: Sequence[str], expected: Mapping[str, str] | None = None,
+                 node_name: str | None = None) -> dict[str, Any]:
+    """Return ``{name: value}`` of ``-p`` rules in order (a later one wins): see above."""
+    out: dict[str, Any] = {}
+    for rule in rules:
+        name, value = parse_override(rule, expected, node_name)
+        if name:
+            out[name] = value
     return out
 
 
@@ -274,39 +349,20 @@ def parse_overrides(ros_args: Sequence[str],
     """Return the ``-p``/``--param`` rules of a command line as ``{name: value}``, typed like rcl.
 
     ``ros_args``: a whole command line (only what follows ``--ros-args`` counts, up to ``--``)
-    or ROS arguments alone. rcl reads each value as YAML: a plain scalar is typed as in a
-    params file (``abc`` a string, ``3`` an integer, ``3.0`` a double, ``yes`` a boolean), a
-    quoted one is a string, ``[a, b]`` a list of one type. A rule that names a node
+    or ROS arguments alone; each rule as :func:`parse_rule` reads it. A rule that names a node
     (``supervisor:rate_hz:=5.0``) keeps the node in its key (``'supervisor:rate_hz'``); a later
-    rule for the same key replaces an earlier one. ``expected``: parameter kinds to check the
-    values against, as :func:`read_params` does.
+    rule for the same key replaces an earlier one.
 
     Raises:
-        ParamsFileError: one line naming the rule, for a rule rcl would refuse (no ``:=``, a
-            mapping, a list of mixed types) or a value not of the ``expected`` kind.
+        ParamsFileError: one line naming the rule, for a rule rcl would refuse or a value not
+            of the ``expected`` kind.
 
     """
-    import yaml
-
     args = _ros_arguments(ros_args)
     out: dict[str, Any] = {}
     for i, arg in enumerate(args):
-        if arg not in ('-p', '--param'):
-            continue
-        rule = args[i + 1] if i + 1 < len(args) else ''
-        name, sep, text = rule.partition(':=')
-        if not sep or not name:
-            raise ParamsFileError(f'{arg} {rule!r}: a parameter rule is name:=value')
-        node, _, param = name.rpartition(':')
-        try:
-            value_node = yaml.compose(text, Loader=yaml.SafeLoader)
-        except yaml.YAMLError as exc:
-            problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
-            raise ParamsFileError(f'{arg} {rule}: not a YAML value: {problem}') from None
-        if value_node is None or isinstance(value_node, yaml.MappingNode):
-            raise ParamsFileError(f'{arg} {rule}: the value must be a scalar or a list '
-                                  '(quote a string holding ": " or "{")')
-        values: dict[str, Any] = {}
-        _convert(value_node, param, arg, values, expected or {}, lines=False)
-        out[f'{node}:{param}' if node else param] = values[param]
+        if arg in ('-p', '--param'):
+            node, name, value = parse_rule(args[i + 1] if i + 1 < len(args) else '',
+                                           expected, arg)
+            out[f'{node}:{name}' if node else name] = value
     return out

@@ -15,7 +15,7 @@ from typing import Any
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.paramspec import ParamSpec, QosParams, check_all
 
-__all__ = ['declare_all', 'declared_lookup', 'descriptor', 'qos_profile', 'validator']
+__all__ = ['declare_all', 'descriptor', 'qos_profile', 'validator']
 
 
 def descriptor(spec: ParamSpec) -> Any:
@@ -110,18 +110,3 @@ def qos_profile(q: QosParams) -> Any:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q.depth, reliability=reliability,
                       durability=durability)
 
-
-def declared_lookup(node: Any) -> Callable[[str, Any, str], Any]:
-    """Return a ``lookup(name, default, description)`` that declares (read-only) on ``node``.
-
-    The supervisor's ``commands.*`` depend on its action names, so they are declared when the
-    model is known, through this lookup (:func:`selfstab_ros.supervisor.params.resolve_commands`).
-    """
-    from rcl_interfaces.msg import ParameterDescriptor
-
-    def lookup(pname: str, default: Any, description: str) -> Any:
-        if not node.has_parameter(pname):
-            node.declare_parameter(pname, default, ParameterDescriptor(
-                description=description, read_only=True))
-        return node.get_parameter(pname).value
-    return lookup

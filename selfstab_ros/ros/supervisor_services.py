@@ -14,11 +14,13 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
+from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
 
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.ros.params import qos_profile
 from selfstab_ros.supervisor import cdr, prepare, status
+from selfstab_ros.supervisor import config as supervisor_config
 from selfstab_ros.supervisor import params as supervisor_params
 
 #: status levels -> diagnostic_msgs levels
@@ -71,6 +73,23 @@ def diagnostic_fields(node: Any) -> cdr.DiagnosticFields:
     name = node.get_fully_qualified_name()
     return (level, f'{name}: self-stabilization', message, name,
             tuple([(k, str(v)) for k, v in values.items()]))
+
+
+def config_message(node: Any, why: str, seq: int, learning: dict[str, Any]) -> String:
+    """Return the node's ``~/config`` message (:func:`supervisor_config.config_document`)."""
+    specs = supervisor_params.SPECS
+    # an empty list the node could not type is NOT_SET (None): its default applies
+    params = {name: specs[name].default if param.value is None and name in specs
+              else param.value for name, param in node.get_parameters_by_prefix('').items()}
+    msg = String()
+    msg.data = supervisor_config.config_document(
+        seq=seq, stamp=node.get_clock().now().nanoseconds / 1e9, why=why,
+        node=node.get_fully_qualified_name(), parameters=params,
+        topics={t: node.resolve_topic_name(t) for t in supervisor_config.TOPICS},
+        model=node._model_identity if node.supervision is not None else None,
+        learning={'learning': node.arbiter.learning, 'learned': node.arbiter.learned,
+                  **learning})
+    return msg
 
 
 def failure(response: Any, reason: str) -> Any:
@@ -145,6 +164,7 @@ def save_model(node: Any, response: Any) -> Any:
     response.success = True
     response.message = (f'saved {written}: |Psi| {len(model.visited)}, '
                         f'{int(model.omega.transitions.sum())} transitions')
+    node.publish_config('saved', saved=str(written))
     return response
 
 
@@ -154,13 +174,6 @@ def set_bool(node: Any, name: str, value: bool, response: Any) -> Any:
     response.success = result.successful
     response.message = f'{name} = {bool(value)}' if result.successful else result.reason
     return response
-
-
-#: parameters whose change rebuilds the stabilizer / the arbiter's configuration
-_STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges', 'block_after',
-                      'target_tolerance', *supervisor_params.PLAN_PARAMS)
-_ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
-                   'stamp_jump')
 
 
 def apply_parameters(node: Any, params: list[Parameter]) -> None:
@@ -174,8 +187,6 @@ def apply_parameters(node: Any, params: list[Parameter]) -> None:
         node._timer.timer_period_ns = int(1e9 / p.rate_hz)
     if 'diagnostics_period' in changes:
         node._diag_timer.timer_period_ns = int(1e9 * p.diagnostics_period)
-    if 'enabled' in changes:
-        node.arbiter.set_enabled(p.enabled)
     if 'learning' in changes:
         if p.learning and not node._model_private and node.supervision is not None:
             # Learning writes into the model: leave the shared one, learn into a copy.
@@ -187,16 +198,11 @@ def apply_parameters(node: Any, params: list[Parameter]) -> None:
                 # would write into it: restart the recovery on the copy now.
                 node.arbiter.set_stabilizer(None)
                 node.arbiter.set_stabilizer(node.supervision.new_stabilizer())
-        node.arbiter.set_learning(p.learning and node._model_private)
     sup = node.supervision
-    if any(name in changes for name in _ARBITER_PARAMS):
-        node.arbiter.set_config(prepare.arbiter_config(
-            p, sup.stop_action if sup else None, sup.hold_action if sup else None))
+    try:
+        prepare.apply_changes(sup, node.arbiter, p, changes, learn=node._model_private)
+    except SelfStabError as exc:
+        node.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
     if sup is not None:
-        sup.params = p
-        if any(name in changes for name in _STABILIZER_PARAMS):
-            try:
-                node.arbiter.set_stabilizer(sup.new_stabilizer())
-            except SelfStabError as exc:
-                node.get_logger().error(f'cannot apply the stabilizer parameters: {exc}')
-
+        node.inputs = sup.input_reader()  # the frame ids may have changed
+    node.publish_config('parameters')

@@ -352,6 +352,9 @@ class SafeRepeat:
     table, and would change only the latest state, the consumed pair, the learning step's start
     and, after learning, the targets' fold. The arbiter offers each plain safe step's command
     (:meth:`offer`); any other input, decision or setting drops it (``command = None``).
+    It halves the safe step through the arbiter: 2.3 against 1.1 us on the grid model, 2.6
+    against 1.3 us on the 8-D one, both timed in one run by ``selfstab bench core
+    --overhead-only``; ``test_arbiter_shortcut`` holds it to the whole rule (``shortcut=False``).
 
     Attributes:
         command: the command to repeat (None: the whole rule runs).

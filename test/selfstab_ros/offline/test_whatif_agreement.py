@@ -1,10 +1,12 @@
-"""A real node run recorded to MCAP, then the what-if with the same --params-file: same cmds.
+"""A real node run recorded to MCAP, then the what-if: the same cmds, from the log alone.
 
 Three robots: the grid (Int32, paired trigger, the field strategy), the lander (8-D state,
 timer trigger, safe_low/safe_high, nudge period 10 with the nominal between nudges) and an
 Odometry/Twist robot with quantized state (state trigger, twist passthrough). Each run is a
 real SupervisorNode and a real RecorderNode over DDS; the what-if then feeds the recorded
-messages to the same arbiter and matches every recorded cmd.
+messages to the same arbiter and matches every recorded cmd, once with the parameters and model
+the node recorded on its ~/config (no params file, no model given) and once with the node's
+--params-file, which then agrees with what the log says the node ran.
 """
 from __future__ import annotations
 
@@ -48,10 +50,11 @@ def params_file(tmp_path: Path, base: str | None, **overrides) -> Path:
 
 
 def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, step,
-               on_end=None, follow_cmd: bool = False) -> Path:
+               on_end=None, follow_cmd: bool = False, at_step=None) -> Path:
     """Run the node from ``params`` with a recorder; ``step(k, last_cmd)`` gives (nominal,
     state) messages for control step k, every 20 ms, or (``follow_cmd``, a simulator stepped
-    by the supervisor's timer) right after each cmd. Returns the recording."""
+    by the supervisor's timer) right after each cmd; ``at_step[k](node)`` runs before step k.
+    Returns the recording."""
     ros = RosHarness()
     out = tmp_path / 'run.mcap'
     try:
@@ -64,8 +67,9 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
                  'supervisor_events=std_msgs/msg/String']
         rec = ros.add(RecorderNode(context=ros.context, namespace='/agree', parameter_overrides=[
             Parameter('output', value=str(out)), Parameter('status_period', value=0.0),
-            Parameter('topics', value=['state', 'nominal_cmd', 'cmd', 'supervisor_events']),
-            Parameter('types', value=types)]))
+            Parameter('topics', value=['state', 'nominal_cmd', 'cmd', 'supervisor_events',
+                                       'supervisor/config']),
+            Parameter('types', value=[*types, 'supervisor/config=std_msgs/msg/String'])]))
         driver = ros.add(Node('driver', namespace='/agree', context=ros.context))
         state_pub = driver.create_publisher(state_cls, 'state', 10)
         nominal_pub = driver.create_publisher(nominal_cls, 'nominal_cmd', 10)
@@ -85,6 +89,8 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
         def tick() -> None:
             if ticker['k'] >= STEPS:
                 return
+            if at_step and ticker['k'] in at_step:
+                at_step[ticker['k']](sup)
             nominal, state = step(ticker['k'], cmds[-1] if cmds else None)
             nominal_pub.publish(nominal)
             state_pub.publish(state)
@@ -104,18 +110,31 @@ def record_run(tmp_path: Path, params: Path, state_cls, nominal_cls, cmd_cls, st
     return out
 
 
+def what_if(run: Path, params: Path):
+    """The what-if from the log alone, and with the params file: the same commands."""
+    alone = run_what_if(run)
+    assert alone.parameters_from.startswith('the supervisor config recorded in the log')
+    assert not any('differs' in w or 'is not the one' in w for w in alone.warnings)
+    with_file = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    assert not any('differs from what' in w for w in with_file.warnings), with_file.warnings
+    assert with_file.published == alone.published
+    return alone
+
+
+def agreement(result) -> float:
+    return result.reproduced_cmds / max(result.recorded_cmds, 1)
+
+
 def check(result, label: str) -> None:
-    d = result.to_dict()['comparison']
-    print(f'{label}: {result.matched_cmds}/{result.recorded_cmds} recorded cmds reproduced '
-          f'({100 * d["cmd_stream_agreement"]:.2f}%), {len(result.disagreements)} '
-          f'disagreements, {result.reordered_cmds} with inputs in another order than logged; '
-          f'interventions {len(result.interventions())}, recoveries '
-          f'{result.recoveries}')
+    print(f'{label}: {result.reproduced_cmds}/{result.recorded_cmds} recorded cmds reproduced '
+          f'({100 * agreement(result):.2f}%), {len(result.disagreements)} disagreements, '
+          f'{result.other_order_cmds} with inputs within the order window in the other order; '
+          f'interventions {len(result.interventions())}, recoveries {result.recoveries}')
     for x in result.disagreements[:10]:
         print(f'  t={x.time:.3f} recorded {x.recorded} what-if {x.what_if}: {x.reason}')
     assert result.recorded_cmds > STEPS * 0.9
     assert all(x.reason for x in result.disagreements)  # each one accounted for
-    assert d['cmd_stream_agreement'] >= 0.98, result.to_text()  # measured 99.7-100%
+    assert agreement(result) >= 0.98, result.to_text()  # measured 99-100%
 
 
 def test_grid_robot_run_is_reproduced(tmp_path):
@@ -136,7 +155,7 @@ def test_grid_robot_run_is_reproduced(tmp_path):
         return (Int32(data=int(rng.integers(0, 4))),
                 Float64MultiArray(data=[float(cell[0]), float(cell[1])]))
     run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step)
-    result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    result = what_if(run, params)
     check(result, 'grid (paired)')
     assert result.recoveries['started'] > 3
 
@@ -165,12 +184,11 @@ def test_lander_run_is_reproduced(tmp_path):
         folder.mkdir()
         run = record_run(folder, params, Float64MultiArray, Int32, Int32, step,
                          follow_cmd=True)
-        result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
-        agreement = result.to_dict()['comparison']['cmd_stream_agreement']
-        if agreement >= 0.98:
+        result = what_if(run, params)
+        if agreement(result) >= 0.98:
             break
-        print(f'lander (timer), run {attempt}: {100 * agreement:.2f}% of the cmd stream '
-              'reproduced; recorded again')
+        print(f'lander (timer), run {attempt}: {100 * agreement(result):.2f}% of the cmd '
+              'stream reproduced; recorded again')
     check(result, 'lander (timer)')
     assert result.recoveries['started'] > 0
 
@@ -209,9 +227,42 @@ def test_odometry_twist_robot_with_quantized_state_is_reproduced(tmp_path):
             nominal.linear.x, nominal.angular.z = twists['NSEW'[int(rng.integers(0, 4))]]
         return nominal, odom
     run = record_run(tmp_path, params, Odometry, Twist, Twist, step)
-    result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    result = what_if(run, params)
     check(result, 'odometry/twist (state, cell 0.5 m)')
     assert not any(math.isnan(v) for v in result.distance_to_safety)
+
+
+def test_a_parameter_changed_during_the_run_is_applied_when_the_log_says(tmp_path):
+    """~/enable off, then the greedy strategy, mid-run: the node's ~/config says so in the log,
+    and the what-if applies each change when it came; without them it would disagree."""
+    model = maze_like_model(tmp_path / 'grid.npz')
+    params = params_file(tmp_path, 'supervisor_grid.yaml', model_path=str(model),
+                         trigger='paired', state_timeout=1.0, nominal_timeout=1.0)
+    rng = np.random.default_rng(5)
+    cell = [8, 8]
+
+    def step(k, last):
+        if last is not None and last.data in GRID_MOVES:
+            dr, dc = GRID_MOVES[last.data]
+            cell[0], cell[1] = min(max(cell[0] + dr, 1), 20), min(max(cell[1] + dc, 1), 20)
+        if k % 25 == 10:  # a shove out of Z every 25 steps
+            cell[0] = min(max(cell[0] + int(rng.choice([-4, 4])), 1), 20)
+        return (Int32(data=int(rng.integers(0, 4))),
+                Float64MultiArray(data=[float(cell[0]), float(cell[1])]))
+
+    def setting(name, value):
+        return lambda node: node.set_parameters([Parameter(name, value=value)])
+    run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step, at_step={
+        70: setting('enabled', False), 130: setting('enabled', True),
+        150: setting('strategy', 'greedy')})
+    result = run_what_if(run)
+    check(result, 'grid (paired), parameters changed at steps 70, 130, 150')
+    disabled = [k for k in range(result.steps) if result.reason[k].startswith('disabled')]
+    assert 50 <= len(disabled) <= 70  # steps 70..129, as the recorded changes say
+    frozen = run_what_if(run, None, WhatIfConfig(
+        overrides=('enabled:=true', 'strategy:=field')))  # -p holds them against the changes
+    assert not any(r.startswith('disabled') for r in frozen.reason)
+    assert frozen.reproduced_cmds < frozen.recorded_cmds  # it nudges where the node did not
 
 
 @pytest.mark.parametrize('seed', [0])
@@ -245,7 +296,7 @@ def test_learned_offline_equals_learned_online_from_the_same_stream(tmp_path):
     def keep(sup):
         saved['model'] = sup.model
     run = record_run(tmp_path, params, Float64MultiArray, Int32, Int32, step, on_end=keep)
-    result = run_what_if(run, None, WhatIfConfig(params_file=str(params)))
+    result = run_what_if(run)  # learning: true, as the node's recorded config says
     live, offline = saved['model'], result.learned_model
     assert offline is not None and result.learned > 150
     print(f'learned online {int(live.omega.transitions.sum())} transitions, offline '

@@ -56,7 +56,7 @@ def test_fuzzed_copies_never_crash_hang_or_pass_as_complete(tmp_path: Path, caps
         # a damaged copy is never "complete"; INCOMPLETE only when cut at a record boundary
         assert status in ('DAMAGED', 'INCOMPLETE'), (label, out)
         if status == 'DAMAGED':  # refused in one line naming the file and the first problem
-            assert code == 2 and 'DAMAGED' in err and '--allow-damaged' in err, (label, err)
+            assert code == 1 and 'DAMAGED' in err and '--allow-damaged' in err, (label, err)
             (line,) = err.splitlines()
             assert line.startswith(f'selfstab replay: error: {path} is DAMAGED ('), (label, line)
         else:
@@ -112,7 +112,7 @@ def test_each_kind_of_damage_is_named(tmp_path: Path) -> None:
 def test_allow_damaged_reads_what_is_readable(tmp_path: Path, capsys: object) -> None:
     data = _base(tmp_path / 'base.mcap', 'none')
     path = _patched(tmp_path, 'key.mcap', data, b'topic_type_hash', b'topic_type_hasj')
-    assert replay_main([str(path), '--info']) == 2
+    assert replay_main([str(path), '--info']) == 1  # a damaged log: the verdict
     assert replay_main([str(path), '--info', '--allow-damaged']) == 0
     out, err = capsys.readouterr()  # type: ignore[attr-defined]
     assert 'DAMAGED' in out and 'Damage:            key.mcap: byte' in out
@@ -129,8 +129,9 @@ def test_what_if_refuses_a_damaged_log_unless_allowed(tmp_path: Path, capsys: ob
     data[chunk] = 0
     bad = tmp_path / 'bad.mcap'
     bad.write_bytes(bytes(data))
-    assert replay_main([str(bad), '--what-if', str(model), '--no-png']) == 2
+    assert replay_main([str(bad), '--what-if', str(model)]) == 1  # refused: one line
     err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert len(err.strip().splitlines()) == 1
     assert 'DAMAGED' in err and f'bad.mcap: byte {chunk}: opcode 0x00 record' in err
-    assert replay_main([str(bad), '--what-if', str(model), '--no-png', '--allow-damaged']) == 0
-    assert replay_main([str(truth.path), '--what-if', str(model), '--no-png']) == 0
+    assert replay_main([str(bad), '--what-if', str(model), '--allow-damaged']) == 0
+    assert replay_main([str(truth.path), '--what-if', str(model)]) == 0
