@@ -22,13 +22,18 @@ model spec's optional ``dynamics:`` key (:class:`DynamicsSpec`):
 
 Predictions are never clipped into the range of the recorded states. The model is
 dimension-agnostic: the lander's 8-D state works the same way as a base's 5-D one.
+
+Both fits of the machinery meet :class:`Dynamics` (``predict``, ``known``, ``support``): this
+local one, and the global one of :mod:`selfstab_ros.core.dynamics_global` (one ridge fit per
+action over the whole record in the same spec's feature space: a matrix product per
+prediction, for planners that roll out hundreds of steps per decision).
 """
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,6 +59,25 @@ _CHUNK = 4096
 #: Distance between the actions' copies of the feature space in the shared KD-tree.
 _ACTION_GAP = 1e6
 _TWO_PI = 2.0 * math.pi
+
+
+@runtime_checkable
+class Dynamics(Protocol):
+    """A learned one-step model of (state, action) rows: what the planners and checks use."""
+
+    n_actions: int
+
+    def predict(self, states: Any, actions: Any) -> FloatArray:
+        """Return the predicted next states, one row per (state, action) row."""
+        ...
+
+    def known(self, states: Any, actions: Any) -> BoolArray:
+        """Return whether the record supports each row (no data near it: False)."""
+        ...
+
+    def support(self, states: Any, actions: Any) -> IntArray:
+        """Return how many recorded transitions lie behind each row's prediction."""
+        ...
 
 
 def wrap(values: Any) -> FloatArray:
