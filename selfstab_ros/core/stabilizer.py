@@ -16,7 +16,9 @@
 The target safe state eta is chosen when a recovery starts (the nearest visited safe state) and
 kept, as in the paper's Algorithm 1, unless a push mid-recovery moves the state by a change no
 action explains: then eta is re-aimed (``retargets``). ``learn`` adds a control step's
-transition to the model and the new safe states to the targets, incrementally.
+transition to the model and the new safe states to the targets, incrementally. ``witness``
+shows a strategy that judges transitions (a fault detector: ``shield``) one applied
+transition; it returns the fault verdicts that changed.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.faults import FaultEvent
 from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.pushes import SpreadCache, beyond
 from selfstab_ros.core.regions import Box, Region
@@ -40,6 +43,7 @@ from selfstab_ros.core.strategies import (
     NominalRecorder,
     Nudge,
     RecoveryStrategy,
+    TransitionWitness,
     make_strategy,
 )
 from selfstab_ros.core.validation import as_state
@@ -292,6 +296,8 @@ class Stabilizer:
         self._record_nominal: Callable[[FloatArray, int], None] | None = (
             self.strategy.record_nominal if isinstance(self.strategy, NominalRecorder)
             and self.strategy.records_nominal else None)
+        self._witness: TransitionWitness | None = (
+            self.strategy if isinstance(self.strategy, TransitionWitness) else None)
         self._targets = self._build_targets()
         self._in_legitimate = membership(model.legitimate)
         self._in_safe = membership(model.safe)
@@ -374,8 +380,35 @@ class Stabilizer:
         self._prev_d_z = 0.0
 
     def reset(self) -> None:
-        """Forget the current recovery (e.g. at a new episode); learned knowledge stays."""
+        """Forget the current recovery (e.g. at a new episode); learned knowledge stays.
+
+        A strategy that judges transitions also forgets its fault verdicts: an action still
+        broken is noticed again within its first uses.
+        """
         self._reset_recovery()
+        if self._witness is not None:
+            self._witness.reset()
+
+    @property
+    def witnesses(self) -> bool:
+        """Whether the strategy judges applied transitions (:meth:`witness` does anything)."""
+        return self._witness is not None
+
+    def witness(self, state: FloatArray, action: int, next_state: FloatArray
+                ) -> tuple[FaultEvent, ...]:
+        """Show the strategy one applied transition; return the fault verdicts it changed.
+
+        The caller (the arbiter) validated both states; ``action`` is what the robot
+        executed between them.
+        """
+        if self._witness is None:
+            return ()
+        return self._witness.witness(state, action, next_state)
+
+    @property
+    def broken_actions(self) -> tuple[int, ...]:
+        """The actions the strategy holds broken now (in index order; none without one)."""
+        return tuple(sorted(self._witness.broken)) if self._witness is not None else ()
 
     def target_for(self, state: FloatArray) -> tuple[FloatArray, float]:
         """Return eta for a state: the nearest safe visited state, else the nearest safe point."""
@@ -389,11 +422,13 @@ class Stabilizer:
     def stays_safe(self, state: Any) -> bool:
         """Whether :meth:`step` on ``state`` would change nothing and return the SAFE decision.
 
-        True only outside a recovery, with no nominal recorded by the strategy, for a finite
-        float64 state of the model's dimension in L and Z: the arbiter's safe-state shortcut.
+        True only outside a recovery, with no nominal recorded and no transition judged by
+        the strategy, for a finite float64 state of the model's dimension in L and Z: the
+        arbiter's safe-state shortcut.
         """
         s = state
-        if (self.recovering or self._record_nominal is not None or type(s) is not np.ndarray
+        if (self.recovering or self._record_nominal is not None or self._witness is not None
+                or type(s) is not np.ndarray
                 or (s.dtype is not _FLOAT64 and s.dtype != _FLOAT64) or s.shape != self._shape):
             return False
         v = s.tolist()

@@ -11,6 +11,9 @@
 * ``lookahead``: for continuous states. One-step prediction ``s + mean Delta(a)`` from Omega's
   per-action mean change; the action whose prediction is nearest to eta.
 * ``plan``: state-conditioned planning on the recorded transitions (``plan.py``).
+* ``value``: a value function of steps to Z on a grid under the learned dynamics (``value.py``).
+* ``shield``: long-horizon model predictive shielding with closed-loop backups learned from
+  the recorded transitions, and a detector of actions that stopped working (``shield.py``).
 """
 from __future__ import annotations
 
@@ -24,11 +27,13 @@ from selfstab_ros.core.strategies.base import (
     NominalRecorder,
     Nudge,
     RecoveryStrategy,
+    TransitionWitness,
 )
 from selfstab_ros.core.strategies.field import FieldStrategy
 from selfstab_ros.core.strategies.greedy import GreedyStrategy
 from selfstab_ros.core.strategies.lookahead import LookaheadStrategy
 from selfstab_ros.core.strategies.plan import Plan, PlannerConfig, PlanStrategy
+from selfstab_ros.core.strategies.shield import ShieldConfig, ShieldStrategy
 from selfstab_ros.core.strategies.value import (
     GridAxis,
     ValueConfig,
@@ -36,7 +41,7 @@ from selfstab_ros.core.strategies.value import (
     grid_problem,
 )
 
-STRATEGIES = ('greedy', 'field', 'lookahead', 'plan', 'value')
+STRATEGIES = ('greedy', 'field', 'lookahead', 'plan', 'value', 'shield')
 #: strategies that read Omega's per-action mean change, the same in every state
 STATE_BLIND = ('greedy', 'lookahead')
 
@@ -57,6 +62,9 @@ def strategy_problem(name: str, model: SafetyModel, **options: Any) -> str | Non
     if name == 'value':
         config = options.get('config')
         return grid_problem(model, config if isinstance(config, ValueConfig) else ValueConfig())
+    if name == 'shield':
+        config = options.get('config')
+        return (config if isinstance(config, ShieldConfig) else ShieldConfig()).problem(model)
     if name == 'field':
         if model.changes.to_dict().get('type') != 'grid':
             return 'the field strategy needs a grid state-change set (Sigma of integer moves)'
@@ -75,7 +83,7 @@ def strategies_for(model: SafetyModel) -> tuple[str, ...]:
 
 
 def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStrategy:
-    """Build a strategy by name: ``greedy``, ``field``, ``lookahead``, ``plan`` or ``value``.
+    """Build a strategy by name, one of :data:`STRATEGIES`.
 
     Raises:
         ConfigError: for an unknown name, a strategy that cannot serve ``model`` (see
@@ -96,6 +104,8 @@ def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStra
             return PlanStrategy(model, **options)
         if name == 'value':  # a value function on a grid under the learned dynamics
             return ValueStrategy(model, **options)
+        if name == 'shield':  # long-horizon backups checked on the global learned model
+            return ShieldStrategy(model, **options)
     except TypeError as exc:
         raise ConfigError(f'bad options for strategy {name!r}: {exc}') from None
     raise ConfigError(f'unknown strategy {name!r}; choose one of {list(STRATEGIES)}')
@@ -104,6 +114,6 @@ def make_strategy(name: str, model: SafetyModel, **options: Any) -> RecoveryStra
 __all__ = [
     'STRATEGIES', 'FieldStrategy', 'GreedyStrategy', 'LookaheadStrategy', 'NominalAwareStrategy',
     'NominalRecorder', 'Nudge', 'Plan', 'PlanStrategy', 'PlannerConfig', 'RecoveryStrategy',
-    'STATE_BLIND', 'GridAxis', 'ValueConfig', 'ValueStrategy', 'make_strategy', 'strategies_for',
-    'strategy_problem',
+    'STATE_BLIND', 'GridAxis', 'ShieldConfig', 'ShieldStrategy', 'TransitionWitness',
+    'ValueConfig', 'ValueStrategy', 'make_strategy', 'strategies_for', 'strategy_problem',
 ]

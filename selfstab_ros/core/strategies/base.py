@@ -7,6 +7,8 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from selfstab_ros.core.faults import FaultEvent
+
 FloatArray = NDArray[np.float64]
 
 
@@ -85,3 +87,27 @@ class NominalRecorder(Protocol):
         """Record the nominal's action at ``state``."""
         ...
 
+
+
+@runtime_checkable
+class TransitionWitness(Protocol):
+    """A strategy shown every applied transition (s, a, s'), inside Z too: a fault detector.
+
+    The supervisor's arbiter calls ``witness`` through the stabilizer at each fresh state
+    when every command since the previous one was the same action (the action the robot
+    executed, nudge or nominal); ``broken`` says which actions it holds broken now.
+    """
+
+    @property
+    def broken(self) -> frozenset[int]:
+        """The actions that stopped working (their observed effect no longer matches)."""
+        ...
+
+    def witness(self, state: FloatArray, action: int, next_state: FloatArray
+                ) -> tuple[FaultEvent, ...]:
+        """Judge one applied transition; return the verdicts it changed."""
+        ...
+
+    def reset(self) -> None:
+        """A new episode or activation: forget the running plan and the verdicts."""
+        ...

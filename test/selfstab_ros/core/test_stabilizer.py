@@ -344,7 +344,9 @@ def test_config_checks_every_field_at_construction():
 def test_strategies_for_lists_only_what_can_serve_the_model():
     from selfstab_ros.core import STRATEGIES, make_strategy, strategies_for
     grid = trained_model(20, (6, 6), (15, 15))
-    assert strategies_for(grid) == STRATEGIES and 'field' in STRATEGIES
+    # every strategy but the shield (which steers a flying robot's named attributes)
+    assert strategies_for(grid) == tuple(s for s in STRATEGIES if s != 'shield')
+    assert 'field' in STRATEGIES and 'shield' in STRATEGIES
     lander = lander_like_model((1.0, 0.0))
     assert 'field' not in strategies_for(lander)
     with pytest.raises(ConfigError, match='grid state-change set'):
