@@ -44,6 +44,17 @@
     #   safety: ['angle:-0.4:0.4:5', 'vy:-0.6:inf:5', 'x:-0.9:0.9:50', 'y:-inf:1.2:10']
     #   nominal_margin: 0.2   # plan-mi: keep the nominal when as good (< 0: always override)
     #   nominal_rollout: behaviour   # plan-pm: policy (with plan.policy_k: 5)
+    # The shield (long-horizon model predictive shielding on the model's recorded
+    # transitions, docs/lander.md): the global learned model's feature space and where it
+    # applies (in flight: no leg on the ground, above the pad), and the fault detector.
+    shield:
+      horizon: 150            # control steps (3 s) each backup is rolled out
+      samples: 16             # library backups per decision besides the plain learned LQRs
+      depends_on: [vx, vy, angle, angular_velocity]
+      angles: [angle]
+      serves: ['leg1:-inf:0.5', 'leg2:-inf:0.5', 'y:0.03:inf']
+      faults: true
+      fault_response: replan
     strategy: greedy
     nudge_period: 10          # nu: every step (1-2) crashes the lander more often than no
                               # supervisor at all; 10-25 keep the score (docs/lander.md)

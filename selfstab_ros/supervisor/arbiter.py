@@ -38,6 +38,8 @@ A learning step is one control step: with learning on, the transition (state, ac
 state) is recorded when a fresh state is consumed and every command published since the
 previous fresh state was the same configured action (a nudge, a nominal that is an action, the
 hold or stop command when it equals an action); steps after an input problem are not learned.
+The same transitions reach a strategy that judges them (``shield``'s fault detector), learning
+on or off; a changed verdict is an event (``action_broken``, ``action_working``).
 """
 from __future__ import annotations
 
@@ -49,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.core.faults import FaultEvent
 from selfstab_ros.core.stabilizer import Decision, Mode, Stabilizer
 from selfstab_ros.supervisor.arbiter_parts import (
     InputStamps,
@@ -124,7 +127,8 @@ class Event:
     """Something the supervisor reports on ``supervisor_events``.
 
     ``kind``: ``stop`` (a new stop reason), ``rejected`` (an input was refused), ``clock_jump``
-    (stamps re-anchored), or a recovery event ``started`` / ``ended`` / ``aborted``.
+    (stamps re-anchored), a recovery event ``started`` / ``ended`` / ``aborted``, or a fault
+    verdict ``action_broken`` / ``action_working`` (the reason names the action).
     """
 
     kind: str
@@ -193,6 +197,18 @@ def command_for(decision: Decision, config: ArbiterConfig, inputs: LatestInputs,
                        events, payload=inputs.nominal_payload, decision=decision, step=True)
     return Command(Kind.HOLD, config.hold_action, f'recovering, {why}: hold', events,
                    decision=decision, step=True)
+
+
+def fault_event(stabilizer: Stabilizer, verdict: FaultEvent) -> Event:
+    """Return the event of a changed fault verdict, the action named."""
+    names = stabilizer.model.actions
+    name = names[verdict.action] if 0 <= verdict.action < len(names) else str(verdict.action)
+    share = f'{100 * verdict.mean_z:.0f}%'
+    if verdict.broken:
+        return Event('action_broken', f'action {name!r} broken: {share} of its learned effect '
+                     'showed in its last uses; not played until it works again')
+    return Event('action_working', f'action {name!r} works again: {share} of its learned '
+                 'effect showed in its last uses')
 
 
 class _CommandTable:
@@ -539,7 +555,8 @@ class Arbiter(ArbiterReadings):
         stabilizer = self.stabilizer
         if state is None or stabilizer is None:  # input_problem rules both out
             raise RuntimeError('a control step without a state or a stabilizer')
-        self._learning.fresh_state(stabilizer, state)
+        for verdict in self._learning.fresh_state(stabilizer, state):
+            events.append(fault_event(stabilizer, verdict))
         if not self.enabled:
             self._stop_kind = ''
             return self._nominal('disabled: nominal passed through', events, step=True)

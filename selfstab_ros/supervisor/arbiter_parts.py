@@ -4,7 +4,8 @@
   ``paired`` trigger, which state each nominal answers (docs/arbiter.md, pairing);
 * :class:`LearningStep`: the learning-step tracker: a transition (state, action, next state)
   is learned when a fresh state is consumed and every command published since the previous
-  fresh state was the same configured action;
+  fresh state was the same configured action; the same transition is shown to a stabilizer
+  whose strategy judges transitions (a fault detector), learning on or off;
 * :class:`SafeRepeat`: the safe-state shortcut, the last safe step's command while a state
   that stays safe may get it without the whole rule (docs/arbiter.md).
 
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 from selfstab_ros.core.errors import SelfStabError
 
 if TYPE_CHECKING:
+    from selfstab_ros.core.faults import FaultEvent
     from selfstab_ros.core.stabilizer import Stabilizer
 
 
@@ -135,15 +137,24 @@ class LearningStep:
             self.action = None
         self.learning = learning
 
-    def fresh_state(self, stabilizer: Stabilizer, state: Any) -> None:
-        """A fresh state is consumed: learn the step it completes; it starts the next one."""
-        if self.learning and self.prev_state is not None and self.action is not None:
-            try:
-                stabilizer.learn(self.prev_state, int(self.action), state)
-                self.learned += 1
-            except SelfStabError:
-                self.not_learned += 1
+    def fresh_state(self, stabilizer: Stabilizer, state: Any) -> tuple[FaultEvent, ...]:
+        """A fresh state is consumed: learn the step it completes; it starts the next one.
+
+        Returns the fault verdicts the completed step changed (a stabilizer that witnesses
+        transitions judges it whether learning is on or not).
+        """
+        verdicts: tuple[FaultEvent, ...] = ()
+        if self.prev_state is not None and self.action is not None:
+            if self.learning:
+                try:
+                    stabilizer.learn(self.prev_state, int(self.action), state)
+                    self.learned += 1
+                except SelfStabError:
+                    self.not_learned += 1
+            if stabilizer.witnesses:
+                verdicts = stabilizer.witness(self.prev_state, int(self.action), state)
         self.prev_state = state
+        return verdicts
 
     def published(self, action: int | None, step: bool) -> None:
         """A command was published: ``action`` its action, ``step`` whether it was a step's.

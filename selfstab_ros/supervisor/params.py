@@ -19,11 +19,13 @@ import numpy as np
 
 from selfstab_ros import paramspec
 from selfstab_ros.core.dynamics import FITS
+from selfstab_ros.core.dynamics_global import parse_bound
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.stabilizer import StabilizerConfig
 from selfstab_ros.core.strategies import STRATEGIES
 from selfstab_ros.core.strategies.plan import BETWEEN as PLAN_BETWEEN
 from selfstab_ros.core.strategies.plan import NOMINAL_ROLLOUTS, PlannerConfig
+from selfstab_ros.core.strategies.shield import FAULT_RESPONSES, ShieldConfig
 from selfstab_ros.core.strategies.value import ValueConfig
 from selfstab_ros.paramspec import ParamSpec, QosDefault, QosParams, qos_specs, read_qos
 from selfstab_ros.supervisor.adapters import COMMAND_TYPES, STATE_TYPES, TWIST_FIELDS
@@ -32,6 +34,7 @@ _BIG = 1e9
 _CORE = StabilizerConfig()
 _PLAN = PlannerConfig()
 _VALUE = ValueConfig()
+_SHIELD = ShieldConfig()
 
 
 def _plan_specs() -> list[ParamSpec]:
@@ -108,6 +111,30 @@ def _value_specs() -> list[ParamSpec]:
     ]
 
 
+def _shield_specs() -> list[ParamSpec]:
+    # The shield's defaults are the core's (ShieldConfig); its other settings are fixed there.
+    c = _SHIELD
+    return [
+        ParamSpec('shield.horizon', c.horizon, 'shield strategy: control steps each backup is '
+                  'rolled out on the learned model', low=10, high=1000),
+        ParamSpec('shield.samples', c.samples, 'shield: library backups rolled out per '
+                  'decision besides the plain learned LQRs', low=0, high=1000),
+        ParamSpec('shield.depends_on', [], 'shield: the attributes the learned global model '
+                  'depends on, when the model spec declares no dynamics:; empty: every one',
+                  array_type='string'),
+        ParamSpec('shield.angles', [], 'shield: which of those are angles (features cos, sin)',
+                  array_type='string'),
+        ParamSpec('shield.serves', [], "shield: 'attribute:low:high' bounds where the global "
+                  "model applies (e.g. 'leg1:-inf:0.5': not on the ground); empty: everywhere",
+                  array_type='string'),
+        ParamSpec('shield.faults', c.faults, 'shield: notice actions whose observed effect no '
+                  'longer matches the learned one, and stop playing them'),
+        ParamSpec('shield.fault_response', c.fault_response, 'shield: while an action is '
+                  'broken, replan without it or keep the nominal (hands_off)',
+                  choices=FAULT_RESPONSES),
+    ]
+
+
 #: ``metric`` values: ``model`` keeps the model file's p-norm, the others are Metric.named's.
 METRIC_CHOICES = ('model', 'manhattan', 'euclidean', 'chebyshev')
 
@@ -147,6 +174,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'continuous Psi); 0: exact', low=0.0, high=100.0),
     *_plan_specs(),
     *_value_specs(),
+    *_shield_specs(),
     ParamSpec('between_nudges', 'hold', 'what to publish on recovery steps between nudges: '
               'the hold command or the nominal', choices=('hold', 'nominal')),
     ParamSpec('actions', [], 'action names in index order; must match the model; empty: '
@@ -209,6 +237,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 SPECS = {s.name: s for s in PARAMETERS}
 PLAN_PARAMS = tuple(s.name for s in PARAMETERS if s.name.startswith('plan.'))
 VALUE_PARAMS = tuple(s.name for s in PARAMETERS if s.name.startswith('value.'))
+SHIELD_PARAMS = tuple(s.name for s in PARAMETERS if s.name.startswith('shield.'))
 
 
 @dataclass(frozen=True)
@@ -246,6 +275,19 @@ class ValueParams:
     hold: int
     lookahead: int
     grid: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class ShieldParams:
+    """The ``shield.*`` parameters (see :func:`selfstab_ros.supervisor.prepare.shield_config`)."""
+
+    horizon: int
+    samples: int
+    depends_on: tuple[str, ...]
+    angles: tuple[str, ...]
+    serves: tuple[str, ...]
+    faults: bool
+    fault_response: str
 
 
 def parse_safety_term(text: Any) -> tuple[str, float, float, float]:
@@ -319,13 +361,14 @@ class SupervisorParams:
     qos: dict[str, QosParams]
     plan: PlanParams
     value: ValueParams
+    shield: ShieldParams
 
     @classmethod
     def from_values(cls, values: dict[str, Any]) -> SupervisorParams:
         """Build from a ``{parameter name: value}`` mapping holding every name of the schema."""
         kwargs: dict[str, Any] = {}
         for f in fields(cls):
-            if f.name in ('qos', 'plan', 'value'):
+            if f.name in _GROUPS:
                 continue
             v = values[f.name]
             kwargs[f.name] = tuple(v) if isinstance(v, (list, tuple)) else v
@@ -335,12 +378,15 @@ class SupervisorParams:
         kwargs['plan'] = PlanParams(**plan)
         value = {n[len('value.'):]: values[n] for n in VALUE_PARAMS}
         kwargs['value'] = ValueParams(value['hold'], value['lookahead'], tuple(value['grid']))
+        shield = {n[len('shield.'):]: values[n] for n in SHIELD_PARAMS}
+        kwargs['shield'] = ShieldParams(**{k: tuple(v) if isinstance(v, (list, tuple)) else v
+                                           for k, v in shield.items()})
         return cls(**kwargs)
 
     def replace(self, changes: dict[str, Any]) -> SupervisorParams:
         """Return a copy with some (non-QoS) parameters changed."""
         values = {f.name: getattr(self, f.name) for f in fields(self)
-                  if f.name not in ('qos', 'plan', 'value')}
+                  if f.name not in _GROUPS}
         for t, q in self.qos.items():
             values[f'qos.{t}.reliability'], values[f'qos.{t}.depth'] = q.reliability, q.depth
             values[f'qos.{t}.durability'] = q.durability
@@ -348,8 +394,14 @@ class SupervisorParams:
             values[n] = getattr(self.plan, n[len('plan.'):])
         for n in VALUE_PARAMS:
             values[n] = getattr(self.value, n[len('value.'):])
+        for n in SHIELD_PARAMS:
+            values[n] = getattr(self.shield, n[len('shield.'):])
         values.update(changes)
         return SupervisorParams.from_values(values)
+
+
+#: the fields of SupervisorParams that group several parameters
+_GROUPS = ('qos', 'plan', 'value', 'shield')
 
 
 def from_declared(values: dict[str, Any]) -> SupervisorParams:
@@ -385,9 +437,19 @@ def check_metric_weights(weights: Any) -> str:
 
 
 def extra_checks(values: dict[str, Any]) -> str:
-    """The checks the descriptors cannot express: ``plan.safety`` entries, metric weights."""
+    """The checks the descriptors cannot express: ``plan.safety``, ``shield.serves``, weights."""
     return (_check_safety(values.get('plan.safety', []))
+            or _check_bounds(values.get('shield.serves', []))
             or check_metric_weights(values.get('metric_weights', [])))
+
+
+def _check_bounds(entries: Any) -> str:
+    try:
+        for entry in entries:
+            parse_bound(entry)
+    except ConfigError as exc:
+        return f'shield.serves: {exc}'
+    return ''
 
 
 def _check_safety(entries: Any) -> str:
@@ -403,6 +465,8 @@ def check(name: str, value: Any) -> str:
     """Return why ``value`` is not acceptable for parameter ``name`` ('' when it is)."""
     if name == 'plan.safety':
         return _check_safety(value)
+    if name == 'shield.serves':
+        return _check_bounds(value)
     if name == 'metric_weights':
         return check_metric_weights(value)
     return paramspec.check(SPECS, name, value)

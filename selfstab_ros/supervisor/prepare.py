@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from selfstab_ros.core.dynamics_global import parse_bound
 from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.metrics import Metric
 from selfstab_ros.core.model import SafetyModel
@@ -28,6 +29,7 @@ from selfstab_ros.core.stabilizer import Stabilizer, StabilizerConfig
 from selfstab_ros.core.strategies import make_strategy
 from selfstab_ros.core.strategies.cost import SafetyTerm
 from selfstab_ros.core.strategies.plan import PlannerConfig
+from selfstab_ros.core.strategies.shield import ShieldConfig
 from selfstab_ros.core.strategies.value import ValueConfig
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor.adapters import (
@@ -158,6 +160,35 @@ def value_config(p: SupervisorParams, model: SafetyModel) -> ValueConfig:
     return config
 
 
+def shield_config(p: SupervisorParams, model: SafetyModel) -> ShieldConfig:
+    """Return the ``shield`` strategy's parameters (``shield.*``) for ``model``.
+
+    The attributes named in ``shield.depends_on``, ``shield.angles`` and ``shield.serves``
+    must be the model's; the rest of :class:`ShieldConfig` keeps its documented defaults.
+
+    Raises:
+        ConfigError: naming the ``shield.*`` key of a value that does not fit.
+
+    """
+    c = p.shield
+    names = list(model.state_names)
+    for key, given in (('depends_on', c.depends_on), ('angles', c.angles),
+                       ('serves', tuple(parse_bound(b)[0] for b in c.serves))):
+        wrong = [n for n in given if n not in names]
+        if wrong:
+            raise ConfigError(f'shield.{key}: {wrong} are not state attributes (one of '
+                              f'{names})')
+    outside = [n for n in c.angles if n not in c.depends_on]
+    if outside:
+        raise ConfigError(f'shield.angles: {outside} must be in shield.depends_on too')
+    try:
+        return ShieldConfig(horizon=c.horizon, samples=c.samples, depends_on=c.depends_on,
+                            angles=c.angles, serves=c.serves, faults=c.faults,
+                            fault_response=c.fault_response)
+    except ConfigError as exc:
+        raise ConfigError(f'shield.*: {exc}') from None
+
+
 def arbiter_config(p: SupervisorParams, stop_action: int | None = None,
                    hold_action: int | None = None) -> ArbiterConfig:
     """Return the arbiter's parameters."""
@@ -197,7 +228,7 @@ class Supervision:
             index_payload=p.nominal_type == 'int32' or p.cmd_type == 'int32')
 
     def new_stabilizer(self) -> Stabilizer:
-        """Return a fresh stabilizer over the prepared model (``plan``: with ``plan.*``)."""
+        """Return a fresh stabilizer over the prepared model (its strategy's ``<name>.*``)."""
         config = stabilizer_config(self.params)
         strategy = None
         if config.strategy == 'plan':
@@ -206,6 +237,9 @@ class Supervision:
         elif config.strategy == 'value':
             strategy = make_strategy('value', self.model,
                                      config=value_config(self.params, self.model))
+        elif config.strategy == 'shield':
+            strategy = make_strategy('shield', self.model,
+                                     config=shield_config(self.params, self.model))
         return Stabilizer(self.model, config, strategy)
 
     def arbiter_config(self) -> ArbiterConfig:
@@ -251,7 +285,8 @@ class Supervision:
 
 #: parameters whose change rebuilds the stabilizer / the arbiter's configuration
 STABILIZER_PARAMS = ('strategy', 'nudge_period', 'exit_hysteresis', 'max_nudges',
-                     'block_after', 'target_tolerance', *supervisor_params.PLAN_PARAMS)
+                     'block_after', 'target_tolerance', *supervisor_params.PLAN_PARAMS,
+                     *supervisor_params.SHIELD_PARAMS)
 ARBITER_PARAMS = ('state_timeout', 'nominal_timeout', 'between_nudges', 'max_stamp_ahead',
                   'stamp_jump')
 
@@ -300,6 +335,7 @@ def build(p: SupervisorParams, model: SafetyModel, lookup: Lookup) -> Supervisio
     prepared = prepare(p, model)
     planner_config(p, prepared)  # plan.* must fit the model whatever the strategy now
     value_config(p, prepared)  # and value.*
+    shield_config(p, prepared)  # and shield.*
     quantizer = Quantizer.build(p.state_cell_size, p.state_origin, prepared.dim)
     state_adapter = make_state_adapter(p.state_type, prepared.dim, p.state_fields, quantizer)
     commands = supervisor_params.resolve_commands(lookup, actions, p.cmd_type)

@@ -33,6 +33,16 @@ def status(arbiter: Arbiter, active: bool) -> tuple[int, str]:
     return OK, 'safe: nominal command passed through'
 
 
+def broken_actions(arbiter: Arbiter) -> str:
+    """The actions the strategy's fault detector holds broken, by name ('' for none)."""
+    stabilizer = arbiter.stabilizer
+    broken = getattr(stabilizer, 'broken_actions', ())
+    if stabilizer is None or not broken:
+        return ''
+    names = stabilizer.model.actions
+    return ' '.join(names[a] if 0 <= a < len(names) else str(a) for a in broken)
+
+
 def diagnostic_values(arbiter: Arbiter, model: Any, *, lifecycle: str, trigger: str,
                       errors: int, model_path: str) -> dict[str, Any]:
     """Return the key values of the supervisor's diagnostic status (docs/supervisor.md)."""
@@ -62,6 +72,7 @@ def diagnostic_values(arbiter: Arbiter, model: Any, *, lifecycle: str, trigger: 
         'rejected inputs': a.rejected, 'last rejection': a.last_rejection,
         'stop reason': a.last.reason if stopped else '',
         'learned transitions': a.learned, 'clock jumps': a.clock_jumps,
+        'broken actions': broken_actions(a),
         'internal errors': errors,
         'visited states': len(model.visited) if model is not None else 0,
         'model': model_path,
