@@ -17,9 +17,9 @@ def parser() -> Parser:
     p.add_argument('--envs', nargs='+', default=list(ENV_KINDS), metavar='ENV',
                    help=f'lander simulations, of {", ".join(ENV_KINDS)} (default: all; gym '
                    'with --quick)')
-    p.add_argument('--scenarios', nargs='+', default=['shoves', 'gusts'], metavar='SCENARIO',
+    p.add_argument('--scenarios', nargs='+', metavar='SCENARIO',
                    help=f'of {", ".join(le.SCENARIOS)} (default: shoves gusts; shoves with '
-                   '--quick)')
+                   '--quick or --fault)')
     p.add_argument('--policies', nargs='+', default=list(le.POLICIES), metavar='POLICY',
                    help=f'nominal policies, of {", ".join(le.POLICIES)}')
     p.add_argument('--strategies', nargs='+', default=list(le.STRATEGIES[1:]),
@@ -47,6 +47,13 @@ def parser() -> Parser:
                    help="plan on the shipped model's transitions instead of recording")
     p.add_argument('--record-episodes', type=positive,
                    help='episodes recorded for the planner (default: 200; 20 with --quick)')
+    p.add_argument('--fault', action='store_true',
+                   help='every episode with a side engine that fires nothing for a stretch '
+                   '(left on even seeds, right on odd): the stuck-engine table')
+    p.add_argument('--fault-start', type=int, default=30,
+                   help='first step of the dead engine (default: 30)')
+    p.add_argument('--fault-length', type=positive, default=300,
+                   help='steps the engine stays dead (default: 300)')
     p.add_argument('--out', type=Path, default=Path('out/lander_eval'),
                    help='folder of the results')
     p.add_argument('--quick', action='store_true',
@@ -60,13 +67,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     from selfstab_ros.core.errors import SelfStabError
     from selfstab_ros.core.strategies.cost import SafetyTerm
     from selfstab_ros.experiments import lander_eval as le
+    from selfstab_ros.experiments.lander_fault import FaultScenario
     from selfstab_ros.supervisor.params import parse_safety_term
     args = parser().parse_args(argv)
     try:
         terms = tuple(SafetyTerm(*parse_safety_term(t)) for t in args.plan_safety)
+        scenarios = args.scenarios or (
+            ['shoves'] if args.quick or args.fault else ['shoves', 'gusts'])
+        fault = (FaultScenario(args.fault_start, args.fault_length) if args.fault else None)
         options = le.Options(
             envs=('gym',) if args.quick else tuple(args.envs),
-            scenarios=('shoves',) if args.quick else tuple(args.scenarios),
+            scenarios=tuple(scenarios), fault=fault,
             policies=tuple(args.policies), strategies=tuple(args.strategies),
             episodes=args.episodes or (3 if args.quick else 100), seed=args.seed,
             lam=args.lam, nu_baseline=args.nu_baseline, nu_plan=args.nu_plan,

@@ -4,9 +4,13 @@ For each lander (Gymnasium LunarLander-v3, our PyBullet lander), perturbation sc
 demo's shoves; the sweep's gusts) and nominal policy (the shipped DQN, an early checkpoint of
 it, the heuristic), the same episode seeds and perturbation draws are played RL-only and under
 the supervisor with ``greedy``, ``lookahead``, ``plan``, ``plan-mi`` (minimal intervention, the
-nominal predicted by the recorded behaviour) and ``plan-pm`` (the nominal predicted by a learned
-model of the nominal policy); on request also ``plan-mp`` (``plan-mi`` keeping the nominal
-only while it is predicted to make progress toward Z). Per cell: share of excursions out of Z
+nominal predicted by the recorded behaviour), ``plan-pm`` (the nominal predicted by a learned
+model of the nominal policy) and ``shield`` (long-horizon model predictive shielding: the
+node's own arbiter built by ``prepare`` from ``config/supervisor_lander.yaml`` with ``strategy:
+shield``, Z's lambda and the lock-step trigger, planning on the model's own recorded
+transitions); on request also ``plan-mp`` (``plan-mi`` keeping the nominal only while it is
+predicted to make progress toward Z). ``--fault`` plays the stuck-engine scenario instead
+(:mod:`selfstab_ros.experiments.lander_fault`). Per cell: share of excursions out of Z
 brought back inside, mean and p95 steps outside per excursion, crash %, landed %, score; and
 the paired (same seeds) 95% bootstrap CIs of each supervised cell's difference to RL-only.
 Below the table: how the excursions not brought back inside ended (left L, crash, landed
@@ -57,13 +61,16 @@ from selfstab_ros.learning.lander_rollout import run_episode
 from selfstab_ros.learning.mlp_policy import MlpPolicy
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
+from selfstab_ros.supervisor.arbiter import Arbiter
 from selfstab_ros.supervisor.params import SupervisorParams
 
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
 
 POLICIES = ('dqn', 'early', 'heuristic')
-STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm')
+STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm', 'shield')
+#: The strategies built by ``prepare`` from the shipped parameter file (the node's setup).
+FROM_PARAMS = ('shield',)
 #: Also known, not in the default run (nor the demo's): ``plan-mp``, ``plan-mi`` that keeps the
 #: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``).
 ALL_STRATEGIES = (*STRATEGIES, 'plan-mp')
@@ -181,6 +188,10 @@ LANDER_PLANNER = PlannerConfig(
 
 #: The supervisor's lander parameter file: its ``metric``/``metric_weights`` are lander-eval's.
 LANDER_PARAMS = 'config/supervisor_lander.yaml'
+#: What makes the shipped file run the shield (its ``shield.*`` block stays the file's): a
+#: decision at every control step, control handed back at the first state inside Z.
+SHIELD_SETTINGS: dict[str, Any] = {'strategy': 'shield', 'nudge_period': 1,
+                                   'exit_hysteresis': 1}
 
 
 def lander_params() -> SupervisorParams:
@@ -252,11 +263,34 @@ def record_transitions(env: Any, policies: Sequence[Policy], scenario: Scenario,
     return store
 
 
+def lander_supervision(model: SafetyModel, lam: float, **changes: Any) -> prepare.Supervision:
+    """Return the node's supervision of :data:`LANDER_PARAMS` over ``model`` for lambda ``lam``.
+
+    What ``prepare.from_params_file`` builds from the shipped file, with Z's bounds set to
+    ``|x| <= lam``, the lock-step (``paired``) trigger the episodes step with, and
+    ``changes`` (parameter name -> value, e.g. ``strategy``).
+    """
+    path = resources.find(LANDER_PARAMS)
+    params, flat = supervisor_params.load_params_file(path)
+    inf = math.inf
+    bounds = {'safe_low': (-lam, *[-inf] * (model.dim - 1)),
+              'safe_high': (lam, *[inf] * (model.dim - 1))}
+    params = params.replace({**bounds, 'trigger': 'paired', **changes})
+    return prepare.build(params, model, lambda name, default, _: flat.get(name, default))
+
+
 def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | None,
-                    cfg: EvalConfig) -> Stabilizer | None:
-    """Return the supervisor of a strategy (None for RL-only)."""
+                    cfg: EvalConfig) -> Stabilizer | Arbiter | None:
+    """Return the supervisor of a strategy (None for RL-only).
+
+    The strategies of :data:`FROM_PARAMS` come as the node's :class:`Arbiter`, built from the
+    shipped parameter file (:func:`lander_supervision`); the others as a bare stabilizer that
+    :func:`play` runs under the lander's lock-step arbiter.
+    """
     if strategy == 'rl-only':
         return None
+    if strategy in FROM_PARAMS:
+        return lander_supervision(model, cfg.lam, **SHIELD_SETTINGS).new_arbiter()
     if strategy in ('plan', 'plan-mi', 'plan-pm', 'plan-mp'):
         planner = cfg.planner
         if strategy in ('plan-mi', 'plan-mp'):
@@ -281,14 +315,18 @@ def episode_kicks(scenario: Scenario, seed: int) -> Perturber:
     return Perturber(scenario, seed + 7919)
 
 
-def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
-         seed: int, model: SafetyModel) -> dict[str, Any]:
+def play(env: Any, policy: Policy, stabilizer: Stabilizer | Arbiter | None,
+         scenario: Scenario, seed: int, model: SafetyModel) -> dict[str, Any]:
     """Play one episode; return its row (score, outcome, the core's excursions out of Z).
 
-    An excursion that a kick ends (``superseded``: the kicked state starts a new one) is
-    neither back inside nor not, as in the demo: ``excursions`` counts the others (judged).
+    ``stabilizer``: a bare stabilizer (run under the lander's lock-step arbiter), a
+    configured arbiter, or None (RL-only). An excursion that a kick ends (``superseded``: the
+    kicked state starts a new one) is neither back inside nor not, as in the demo:
+    ``excursions`` counts the others (judged).
     """
-    r = run_episode(env, policy, seed, stabilizer=stabilizer, safety=model,
+    arbiter = stabilizer if isinstance(stabilizer, Arbiter) else None
+    bare = None if isinstance(stabilizer, Arbiter) else stabilizer
+    r = run_episode(env, policy, seed, stabilizer=bare, arbiter=arbiter, safety=model,
                     gust=episode_kicks(scenario, seed))  # type: ignore[arg-type]
     log = r.excursion_log
     judged = [e for e in log if e.ended != 'superseded']
@@ -398,6 +436,7 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
                     if progress is not None:
                         progress.update(1)
                 cells[strategy] = rows
+                decisions = decision_times(stab, len(seeds))
                 if episode_rows is not None:
                     episode_rows += [{'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
                                       'strategy': strategy,
@@ -406,8 +445,26 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
                                      for r in rows]
                 out.append({'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
                             'strategy': strategy, 'transitions': len(store) if store else 0,
-                            **summarize(rows, cells['rl-only'], rng)})
+                            **summarize(rows, cells['rl-only'], rng), **decisions})
     return out
+
+
+def decision_times(supervisor: Stabilizer | Arbiter | None, episodes: int) -> dict[str, Any]:
+    """Return a shield's decision times (wall and CPU p50/p99, ms) and choices per episode.
+
+    Empty for a supervisor whose strategy keeps no such record.
+    """
+    stabilizer = supervisor.stabilizer if isinstance(supervisor, Arbiter) else supervisor
+    stats = getattr(getattr(stabilizer, 'strategy', None), 'stats', None)
+    if stats is None or not stats.wall:
+        return {}
+    wall, cpu = np.asarray(stats.wall) * 1e3, np.asarray(stats.cpu) * 1e3
+    return {'decision_p50_ms': float(np.percentile(wall, 50)),
+            'decision_p99_ms': float(np.percentile(wall, 99)),
+            'decision_cpu_p50_ms': float(np.percentile(cpu, 50)),
+            'decision_cpu_p99_ms': float(np.percentile(cpu, 99)),
+            'overrides_per_episode': stats.overrides / episodes,
+            'kept_per_episode': stats.kept / episodes}
 
 
 def goals(row: dict[str, Any], base: dict[str, Any]) -> tuple[bool, bool, bool]:
@@ -523,11 +580,12 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Write dict rows, the first row's keys as the header."""
+    """Write dict rows; the header holds every row's keys, in order of first appearance."""
     if not rows:
         return
+    names = list(dict.fromkeys(k for row in rows for k in row))
     with open(path, 'w', newline='', encoding='utf-8') as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(fh, fieldnames=names, restval='')
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (f'{v:.4f}' if isinstance(v, float) else v)
@@ -543,7 +601,8 @@ class Options:
     ``EvalConfig``'s; ``plan_progress`` sets the planner's ``nominal_progress`` for
     every plan strategy with a margin, ``plan_safety`` adds safety terms to
     ``LANDER_PLANNER``'s); the recorded episodes (or the shipped model's store); the output
-    folder.
+    folder; ``fault``: a :class:`~selfstab_ros.experiments.lander_fault.FaultScenario` to play
+    every episode under (None: no fault).
     """
 
     envs: tuple[str, ...] = ENV_KINDS
@@ -564,6 +623,31 @@ class Options:
     record_episodes: int = 200
     out: Path = Path('out/lander_eval')
     progress: bool = True
+    fault: Any = None
+
+
+def _run_fault(options: Options, cfg: EvalConfig, seeds: list[int], strategies: list[str],
+               progress: Any, t0: float) -> str:
+    """The stuck-engine scenario's cells: write its CSV and table to ``out``; return the text."""
+    from selfstab_ros.experiments import lander_fault
+
+    fault = options.fault
+    rows: list[dict[str, Any]] = []
+    for env_kind in options.envs:
+        rows += lander_fault.evaluate(env_kind, options.scenarios, options.policies,
+                                      strategies, seeds, cfg, fault,
+                                      record_episodes=options.record_episodes,
+                                      record_seed=options.seed + 500_000, progress=progress)
+    progress.close()
+    out = options.out
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / 'lander_eval_fault.csv', rows)
+    text = (f'# Lander evaluation with a stuck engine: lambda {cfg.lam}, {len(seeds)} episodes '
+            f'per cell (seeds {seeds[0]}..{seeds[-1]})\n\n'
+            f'{lander_fault.markdown(rows, fault)}\n\nrun time '
+            f'{time.perf_counter() - t0:.0f} s\n')
+    (out / 'lander_eval_fault.md').write_text(text, encoding='utf-8')
+    return text
 
 
 def run(options: Options) -> str:
@@ -602,6 +686,8 @@ def run(options: Options) -> str:
     total = len(envs) * len(scenarios) * len(policies) * len(strategies) * episodes
     progress = tqdm(total=total, disable=not options.progress, unit='ep', mininterval=10.0,
                     desc='lander-eval', file=sys.stderr)
+    if options.fault is not None:
+        return _run_fault(options, cfg, seeds, strategies, progress, t0)
     rows: list[dict[str, Any]] = []
     episode_rows: list[dict[str, Any]] = []
     for env_kind in envs:
