@@ -137,9 +137,12 @@ def _error(prog: str, message: str) -> int:
 
 
 def _load_plugins() -> None:
+    from selfstab_ros.extras import MissingExtra
     for name in PLUGINS:
         try:
             importlib.import_module(name)
+        except MissingExtra:
+            continue  # its extra is not installed, so there is no Gymnasium to register with
         except ModuleNotFoundError as exc:
             if not (exc.name and name.startswith(exc.name)):
                 raise  # the plugin is there but something it needs is not: say so
@@ -149,8 +152,12 @@ def _run(name: str, argv: list[str]) -> int:
     module_name, _ = COMMANDS[name]
     if name.startswith(('experiment ', 'train ')):
         _load_plugins()
+    from selfstab_ros.extras import MissingExtra
     try:
         module = importlib.import_module(module_name)
+    except MissingExtra as exc:  # the command's extra is not installed: one line naming it
+        print(f'selfstab {name}: {exc}', file=sys.stderr)
+        return 2
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
             return _error(f'selfstab {name}', f'not available in this build ({exc})')
@@ -158,7 +165,7 @@ def _run(name: str, argv: list[str]) -> int:
     from selfstab_ros.ros.network import DomainError
     try:
         return int(module.main(argv) or 0)
-    except DomainError as exc:  # a benchmark's SELFSTAB_*_DOMAIN_ID: one line, not a traceback
+    except (DomainError, MissingExtra) as exc:  # a benchmark's SELFSTAB_*_DOMAIN_ID, an extra
         return _error(f'selfstab {name}', str(exc))
 
 

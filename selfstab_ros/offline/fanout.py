@@ -85,14 +85,13 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[Any]
     """Yield a Dask client: of an existing cluster, or of local worker processes on 127.0.0.1.
 
     Raises:
-        ConfigError: Dask is not installed, or the scheduler cannot be reached.
+        MissingExtra: Dask is not installed (the ``dask`` extra).
+        ConfigError: the scheduler cannot be reached.
 
     """
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ConfigError('dask and distributed are not installed (requirements-base.txt '
-                          'pins them)') from None
+    from selfstab_ros.extras import require
+    distributed = require('distributed', 'the Dask fan-out (--workers, --scheduler)')
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
     if scheduler:
         try:
             client = Client(scheduler, timeout='10s')
@@ -152,15 +151,12 @@ def whatif_one(log: str, model: bytes | None, config: dict[str, Any]) -> dict[st
 
 
 def whatif_on(client: Any, logs: Sequence[str | os.PathLike[str]], model: SafetyModel | None,
-              config: dict[str, Any]) -> dict[str, Any]:
-    """Fan what-if runs out on ``client``; return the reports and their totals."""
-    from selfstab_ros.offline.whatif_many import totals
-
+              config: dict[str, Any]) -> list[dict[str, Any]]:
+    """Fan what-if runs out on ``client``; return each log's report, in order."""
     futures = client.map(whatif_one, [str(p) for p in logs],
                          model=model_to_bytes(model) if model is not None else None,
                          config=config, pure=False)
-    reports = list(client.gather(futures))
-    return {'logs': reports, 'totals': totals(reports)}
+    return list(client.gather(futures))
 
 
 __all__ = ['dask_client', 'empty_like', 'learn_distributed', 'learn_logs_serial', 'learn_on',

@@ -20,9 +20,10 @@ Predictors (``--predictor``): ``local`` (the model's learned dynamics: the spec'
 ``dynamics:``, else the ``plan.*`` neighbours and radius, where ``plan.radius: 0`` means one
 spread of the recorded states here: the planner may extrapolate, the check does not),
 ``nearest`` (the change of the nearest recorded transition under the same action), ``omega``
-(Omega's mean change per action, the same everywhere). ``auto``: ``local`` when the model
-spec declares its ``dynamics:``; otherwise what the strategy itself believes, ``omega`` for
-``greedy`` and ``lookahead``, ``local`` for ``plan`` and ``value``.
+(Omega's mean change per action, the same everywhere: it claims to know every state).
+``auto``: ``local`` for a model with recorded transitions, else ``omega``. A robot whose
+actions do the same everywhere says so in its spec (``dynamics: {depends_on: []}``): its
+``local`` model is then each action's mean change, known wherever the action was recorded.
 """
 from __future__ import annotations
 
@@ -52,8 +53,6 @@ PREDICTORS = ('auto', 'nearest', 'local', 'omega')
 #: the ``local`` predictor's support radius when neither the spec nor ``plan.radius`` gives
 #: one: one spread (std) of the recorded states, in every attribute together
 CHECK_RADIUS = UNDECLARED_RADIUS
-#: strategies whose own belief is Omega's mean change (the ``auto`` predictor without a spec)
-_OMEGA_STRATEGIES = ('greedy', 'lookahead', 'field')
 
 
 class ArbiterController:
@@ -92,9 +91,9 @@ def parse_rules(rules: list[str] | None) -> dict[str, Any]:
     """Return ``-p name:=value`` rules as typed overrides (rcl's typing; one-line errors)."""
     if not rules:
         return {}
-    from selfstab_ros.paramsfile import parse_overrides, supervisor_kinds
-    args = [x for rule in rules for x in ('-p', rule)]
-    return parse_overrides(args, supervisor_kinds())
+    from selfstab_ros.paramsfile import overrides_of
+    from selfstab_ros.supervisor import params as supervisor_params
+    return overrides_of(rules, supervisor_params.kinds(), 'supervisor')
 
 
 def supervision_for(model: SafetyModel, params_file: str | os.PathLike[str] | None,
@@ -110,8 +109,8 @@ def supervision_for(model: SafetyModel, params_file: str | os.PathLike[str] | No
     flat: dict[str, Any] = {}
     source = 'parameters'
     if params_file:
-        from selfstab_ros.paramsfile import read_params, supervisor_kinds
-        read_params(params_file, 'supervisor', supervisor_kinds())  # what rcl would refuse
+        from selfstab_ros.paramsfile import read_params
+        read_params(params_file, 'supervisor', supervisor_params.kinds())  # what rcl refuses
         flat = supervisor_params.read_params_file(params_file)
         source = str(params_file)
     flat.update({k: v for k, v in (overrides or {}).items() if v is not None})
@@ -119,8 +118,7 @@ def supervision_for(model: SafetyModel, params_file: str | os.PathLike[str] | No
     return build(p, model, lambda name, default, _: flat.get(name, default))
 
 
-def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy',
-                   plan: Any = None) -> Predictor:
+def make_predictor(model: SafetyModel, name: str, plan: Any = None) -> Predictor:
     """Return the named one-step predictor for ``model`` (``auto``: the module docstring).
 
     ``plan``: the ``plan.*`` parameters (``PlanParams``), the learned dynamics' neighbours,
@@ -132,8 +130,7 @@ def make_predictor(model: SafetyModel, name: str, strategy: str = 'greedy',
     """
     store = model.transitions if len(model.transitions) else None
     if name == 'auto':
-        name = 'local' if (model.dynamics.declared or strategy not in _OMEGA_STRATEGIES) \
-            and store is not None else 'omega'
+        name = 'local' if store is not None else 'omega'
     if name == 'omega':
         if int(model.omega.transitions.sum()) == 0:
             raise ConfigError('Omega is empty: the model has learned nothing yet')
@@ -163,13 +160,18 @@ def run(model_path: str, *, params_file: str | None = None, predictor: str = 'au
 
 def check_model(model: SafetyModel, *, params_file: str | os.PathLike[str] | None = None,
                 predictor: str = 'auto', samples: int = 500, max_steps: int = 200,
-                seed: int = 0, overrides: dict[str, Any] | None = None) -> ContinuousReport:
-    """Check a loaded model under the node's decision rule (see the module docstring)."""
+                seed: int = 0, overrides: dict[str, Any] | None = None,
+                starts: Any = None) -> ContinuousReport:
+    """Check a loaded model under the node's decision rule (see the module docstring).
+
+    ``starts``: the start states (default: ``samples`` drawn as the module docstring says).
+    """
     supervision = supervision_for(model, params_file, overrides)
     controller = ArbiterController(supervision)
     prepared = supervision.model
-    pred = make_predictor(prepared, predictor, controller.strategy, supervision.params.plan)
+    pred = make_predictor(prepared, predictor, supervision.params.plan)
     behaviour = len(prepared.actions) if pred.name == 'local' else None
     commands = CommandActions(supervision.stop_action, supervision.hold_action, behaviour)
     return check_continuous(prepared, pred, controller, samples=samples, max_steps=max_steps,
-                            seed=seed, commands=commands, strategy=controller.strategy)
+                            seed=seed, commands=commands, strategy=controller.strategy,
+                            starts=starts)
