@@ -67,14 +67,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     from selfstab_ros.core.errors import SelfStabError
     from selfstab_ros.core.strategies.cost import SafetyTerm
     from selfstab_ros.experiments import lander_eval as le
-    from selfstab_ros.experiments.lander_fault import FaultScenario
+    from selfstab_ros.experiments import lander_fault
     from selfstab_ros.supervisor.params import parse_safety_term
     args = parser().parse_args(argv)
     try:
         terms = tuple(SafetyTerm(*parse_safety_term(t)) for t in args.plan_safety)
         scenarios = args.scenarios or (
             ['shoves'] if args.quick or args.fault else ['shoves', 'gusts'])
-        fault = (FaultScenario(args.fault_start, args.fault_length) if args.fault else None)
+        fault = (lander_fault.FaultScenario(args.fault_start, args.fault_length)
+                 if args.fault else None)
         options = le.Options(
             envs=('gym',) if args.quick else tuple(args.envs),
             scenarios=tuple(scenarios), fault=fault,
@@ -86,7 +87,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             model_store=args.model_store,
             record_episodes=args.record_episodes or (20 if args.quick else 200),
             out=args.out, progress=not args.no_progress)
-        print(le.run(options))
+        print(lander_fault.run(options) if fault is not None else le.run(options))
     except (SelfStabError, OSError) as exc:
         return fail(PROG, exc)
     return 0

@@ -626,39 +626,23 @@ class Options:
     fault: Any = None
 
 
-def _run_fault(options: Options, cfg: EvalConfig, seeds: list[int], strategies: list[str],
-               progress: Any, t0: float) -> str:
-    """The stuck-engine scenario's cells: write its CSV and table to ``out``; return the text."""
-    from selfstab_ros.experiments import lander_fault
+@dataclass(frozen=True)
+class Setup:
+    """What one run plays, from its :class:`Options`: the seeds, the strategies, the settings."""
 
-    fault = options.fault
-    rows: list[dict[str, Any]] = []
-    for env_kind in options.envs:
-        rows += lander_fault.evaluate(env_kind, options.scenarios, options.policies,
-                                      strategies, seeds, cfg, fault,
-                                      record_episodes=options.record_episodes,
-                                      record_seed=options.seed + 500_000, progress=progress)
-    progress.close()
-    out = options.out
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / 'lander_eval_fault.csv', rows)
-    text = (f'# Lander evaluation with a stuck engine: lambda {cfg.lam}, {len(seeds)} episodes '
-            f'per cell (seeds {seeds[0]}..{seeds[-1]})\n\n'
-            f'{lander_fault.markdown(rows, fault)}\n\nrun time '
-            f'{time.perf_counter() - t0:.0f} s\n')
-    (out / 'lander_eval_fault.md').write_text(text, encoding='utf-8')
-    return text
+    seeds: list[int]
+    strategies: list[str]
+    cfg: EvalConfig
+    progress: Any
 
 
-def run(options: Options) -> str:
-    """Evaluate every cell, write the CSVs, figure, table and config to ``out``; return the text.
+def setup(options: Options) -> Setup:
+    """Check the options and derive the run's seeds, strategies, settings and progress bar.
 
-    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy, ``OSError`` for
-    unwritable output.
+    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy.
     """
     from selfstab_ros.extras import tqdm
 
-    t0 = time.perf_counter()
     envs, scenarios, policies = options.envs, options.scenarios, options.policies
     strategies = ['rl-only'] + [s for s in options.strategies if s != 'rl-only']
     for name, given, allowed in (('env', envs, ENV_KINDS), ('scenario', scenarios, SCENARIOS),
@@ -667,7 +651,7 @@ def run(options: Options) -> str:
         for g in given:
             if g not in allowed:
                 raise ConfigError(f'unknown {name} {g!r}; choose from {list(allowed)}')
-    episodes, record = options.episodes, options.record_episodes
+    episodes = options.episodes
     seeds = [options.seed + i for i in range(episodes)]
     cfg = EvalConfig(lam=options.lam, nu_baseline=options.nu_baseline)
     if options.plan_margin is not None:
@@ -686,8 +670,24 @@ def run(options: Options) -> str:
     total = len(envs) * len(scenarios) * len(policies) * len(strategies) * episodes
     progress = tqdm(total=total, disable=not options.progress, unit='ep', mininterval=10.0,
                     desc='lander-eval', file=sys.stderr)
+    return Setup(seeds, strategies, cfg, progress)
+
+
+def run(options: Options) -> str:
+    """Evaluate every cell, write the CSVs, figure, table and config to ``out``; return the text.
+
+    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy or for a fault
+    (played by :func:`selfstab_ros.experiments.lander_fault.run`), ``OSError`` for unwritable
+    output.
+    """
     if options.fault is not None:
-        return _run_fault(options, cfg, seeds, strategies, progress, t0)
+        raise ConfigError('a fault scenario is played by lander_fault.run')
+    t0 = time.perf_counter()
+    run_setup = setup(options)
+    seeds, strategies, cfg, progress = (run_setup.seeds, run_setup.strategies, run_setup.cfg,
+                                        run_setup.progress)
+    envs, scenarios, policies = options.envs, options.scenarios, options.policies
+    episodes, record = options.episodes, options.record_episodes
     rows: list[dict[str, Any]] = []
     episode_rows: list[dict[str, Any]] = []
     for env_kind in envs:

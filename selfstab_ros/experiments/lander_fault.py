@@ -18,6 +18,7 @@ the onset or after the stretch).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from selfstab_ros.core.errors import ConfigError
+from selfstab_ros.experiments import lander_eval as le
 from selfstab_ros.learning.lander_envs import ACTIONS, make_env
 from selfstab_ros.supervisor.arbiter import Arbiter
 
@@ -149,8 +151,6 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
              fault: FaultScenario, *, record_episodes: int, record_seed: int,
              progress: Any = None) -> list[dict[str, Any]]:
     """Run every cell of one environment under the stuck engine; one summary row per cell."""
-    from selfstab_ros.experiments import lander_eval as le
-
     env = make_env(env_kind)
     model = le.lander_model(env, env_kind, cfg.lam)
     policies = {name: le.load_policy(env, env_kind, name) for name in policy_names}
@@ -215,3 +215,35 @@ def _n(x: float) -> str:
 
 def _pct(x: float) -> str:
     return 'n/a' if math.isnan(x) else f'{100 * x:.0f}%'
+
+
+def run(options: Any) -> str:
+    """Play every cell of ``options`` (``lander_eval.Options``) under its stuck engine.
+
+    Writes ``lander_eval_fault.csv`` and ``lander_eval_fault.md`` to ``options.out`` and
+    returns the table's text.
+
+    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy or a missing fault,
+    ``OSError`` for unwritable output.
+    """
+    fault = options.fault
+    if not isinstance(fault, FaultScenario):
+        raise ConfigError('the fault run needs a FaultScenario')
+    t0 = time.perf_counter()
+    run_setup = le.setup(options)
+    seeds, cfg = run_setup.seeds, run_setup.cfg
+    rows: list[dict[str, Any]] = []
+    for env_kind in options.envs:
+        rows += evaluate(env_kind, options.scenarios, options.policies, run_setup.strategies,
+                         seeds, cfg, fault, record_episodes=options.record_episodes,
+                         record_seed=options.seed + 500_000, progress=run_setup.progress)
+    run_setup.progress.close()
+    out = options.out
+    out.mkdir(parents=True, exist_ok=True)
+    le.write_csv(out / 'lander_eval_fault.csv', rows)
+    text = (f'# Lander evaluation with a stuck engine: lambda {cfg.lam}, {len(seeds)} episodes '
+            f'per cell (seeds {seeds[0]}..{seeds[-1]})\n\n'
+            f'{markdown(rows, fault)}\n\nrun time '
+            f'{time.perf_counter() - t0:.0f} s\n')
+    (out / 'lander_eval_fault.md').write_text(text, encoding='utf-8')
+    return text
