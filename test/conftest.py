@@ -62,6 +62,8 @@ TIERS = {
         selfstab_ros/core/test_state_changes.py selfstab_ros/core/test_strategies_nudge.py
         selfstab_ros/core/test_dynamics.py selfstab_ros/core/test_learning_pushes.py
         selfstab_ros/core/test_value_strategy.py sim_bridge/test_diffdrive_node.py
+        selfstab_ros/core/test_dynamics_global.py selfstab_ros/core/test_faults.py
+        selfstab_ros/core/test_shield.py selfstab_ros/supervisor/test_shield_params.py
         selfstab_ros/core/test_transitions.py selfstab_ros/core/test_visited.py
         selfstab_ros/learning/test_lander_dqn.py
         selfstab_ros/learning/test_lander_policy.py

@@ -24,8 +24,10 @@ action at the state (``serves``: e.g. a lander on its legs) and when every primi
 predicted to fail (nothing better to offer): there the nominal is kept (a nudge with
 ``keeps_nominal``). A :class:`~selfstab_ros.core.faults.FaultDetector` judges every applied
 transition the supervisor reports (:meth:`ShieldStrategy.witness`); an action it holds broken
-is neither played nor planned (a primitive's broken prefix is the idle action), and with
-``fault_response: hands_off`` the nominal is kept while any action is broken.
+is neither played nor planned (a primitive's broken prefix is the idle action; a broken
+nominal is not kept: the best primitive plays, or the idle action where the model knows
+nothing), and with ``fault_response: hands_off`` the nominal is kept while any action is
+broken.
 """
 from __future__ import annotations
 
@@ -366,11 +368,15 @@ class ShieldStrategy:
         cpu0, wall0 = time.thread_time(), time.perf_counter()
         stats = self.stats
         stats.decisions += 1
-        keep = nominal is not None and (
-            (self.config.fault_response == 'hands_off' and bool(self.broken))
-            or not self._known_anywhere(state))
-        action = nominal
-        if not keep:
+        broken = self.broken
+        hands_off = self.config.fault_response == 'hands_off' and bool(broken)
+        # replanning, a broken nominal is never kept: it would play what the idle action does
+        keepable = nominal is not None and (hands_off or nominal not in broken)
+        known = self._known_anywhere(state)
+        keep = keepable and (hands_off or not known)
+        # where the model knows nothing, the idle action stands in for a broken nominal
+        action = nominal if keep else self.idle
+        if not keep and (known or nominal is None):
             prims = self.candidates()
             costs, first = self.rollouts(state, prims)
             ok, failed = self.cost.ok, self.cost.failed
@@ -379,7 +385,7 @@ class ShieldStrategy:
             self._since = 0
             action = int(first[best])
             # every primitive is predicted to fail: nothing better to offer than the nominal
-            keep = nominal is not None and bool(failed[best])
+            keep = keepable and bool(failed[best])
             action = nominal if keep else action
         stats.wall.append(time.perf_counter() - wall0)
         stats.cpu.append(time.thread_time() - cpu0)
