@@ -5,6 +5,13 @@ recorded transitions (s, a, s') along random-walk trajectories through [-1, 1]^8
 state-dependent linear effect per action, and queries outside Z near recorded states. Both
 strategies answer the same queries in the same process; the table gives the median and p99 of
 one ``choose`` call, and the one-off cost of building the local model's KD-tree.
+
+Then one ``shield`` decision beside ``plan``'s (:func:`lander_rows`): the shipped gym lander
+model and its recorded transitions, Z = |x| <= 0.2, queries at its recorded in-flight states
+outside Z moved a little; the shield as the node builds it from
+``config/supervisor_lander.yaml`` (every decision rolls its backups out ``shield.horizon``
+steps), ``plan`` and ``plan-mi`` with lander-eval's settings. There the build column is the
+one-off fit (global model, LQR) or the KD-tree.
 """
 from __future__ import annotations
 
@@ -126,15 +133,82 @@ def run(n: int, queries: int, horizon: int, seed: int) -> list[dict[str, Any]]:
     return rows
 
 
+def lander_rows(queries: int, seed: int, lam: float = 0.2) -> list[dict[str, Any]]:
+    """Time the shield, plan and plan-mi on the shipped gym lander model (same queries).
+
+    The shield decides as in the node (a recovery begun at the query, the nominal noop given
+    to keep or override); plan-mi is given the same nominal.
+    """
+    import dataclasses
+
+    from selfstab_ros.experiments import lander_eval as le
+    from selfstab_ros.experiments.lander import models_dir, safe_region
+
+    loaded = SafetyModel.load(models_dir() / 'lander_gym_safety.npz')
+    model = loaded.with_regions(safe=safe_region(lam, loaded.legitimate))
+    store = model.transitions
+    names = list(model.state_names)
+    x, y = names.index('x'), names.index('y')
+    legs = [names.index('leg1'), names.index('leg2')]
+    t0 = time.perf_counter()
+    shield = le.lander_supervision(model, lam, **le.SHIELD_SETTINGS).new_stabilizer().strategy
+    shield_build = time.perf_counter() - t0
+    plan = PlanStrategy(model, transitions=store, config=le.LANDER_PLANNER)
+    t0 = time.perf_counter()
+    local = plan.local_model()
+    plan_build = time.perf_counter() - t0
+    mi = PlanStrategy(model, transitions=store, config=dataclasses.replace(
+        le.LANDER_PLANNER, nominal_margin=le.EvalConfig().plan_margin,
+        nominal_rollout='behaviour'))
+    mi._local = local  # the same index
+    rng = np.random.default_rng(seed + 2)
+    s = store.states
+    flying = np.flatnonzero((np.abs(s[:, x]) > lam + 0.05) & (s[:, y] > 0.1)
+                            & np.all(s[:, legs] < 0.5, axis=1))
+    qs = s[rng.choice(flying, queries)].copy()
+    qs[:, :4] += rng.normal(0, 0.01, (queries, 4))  # x, y, vx, vy moved a little
+    idle = list(model.actions).index('noop')
+
+    def shield_decision(q: np.ndarray, t: np.ndarray) -> Any:
+        shield.begin(q, t)
+        return shield.choose_with_nominal(q, t, idle)
+
+    def mi_decision(q: np.ndarray, t: np.ndarray) -> Any:
+        return mi.choose_with_nominal(q, t, idle)
+    target = np.zeros(model.dim)
+    for q in qs[:20]:  # warm-up
+        shield_decision(q, target)
+        plan.choose(q, target)
+        mi_decision(q, target)
+    cfg = shield.config
+    backups = len(shield.plain) + 1 + cfg.samples
+    rows: list[dict[str, Any]] = []
+    for name, choose, horizon, sequences, build in (
+            (f'shield, lander ({cfg.horizon} steps)', shield_decision, cfg.horizon, backups,
+             shield_build),
+            ('plan, lander', plan.choose, plan.config.horizon,
+             N_ACTIONS ** plan.config.horizon, plan_build),
+            ('plan-mi, lander', mi_decision, plan.config.horizon,
+             N_ACTIONS ** plan.config.horizon, plan_build)):
+        wall, cpu = _time(choose, qs, target)
+        rows.append({'strategy': name, 'transitions': len(store), 'horizon': horizon,
+                     'sequences': sequences, 'p50_ms': float(np.percentile(wall, 50)),
+                     'p99_ms': float(np.percentile(wall, 99)),
+                     'cpu_p50_ms': float(np.percentile(cpu, 50)),
+                     'cpu_p99_ms': float(np.percentile(cpu, 99)), 'build_s': build})
+    return rows
+
+
 def table_lines(rows: Sequence[dict[str, Any]], n: int, queries: int) -> list[str]:
     """Return the markdown table of ``run``'s rows, with its title line."""
-    lines = [f'# plan vs lookahead: one decision, {n} recorded transitions, {DIM}-D, '
-             f'{N_ACTIONS} actions, {queries} queries outside Z',
-             '| strategy | horizon | sequences | p50 (ms) | p99 (ms) | CPU p50 (ms) '
-             '| CPU p99 (ms) | index build (s) |',
-             '|---|---|---|---|---|---|---|---|']
+    lines = [f'# plan vs lookahead: one decision, {n} recorded transitions ({DIM}-D, '
+             f"{N_ACTIONS} actions; the lander rows: the shipped gym model's), {queries} "
+             'queries outside Z',
+             '| strategy | transitions | horizon | sequences / backups | p50 (ms) | p99 (ms) '
+             '| CPU p50 (ms) | CPU p99 (ms) | build (s) |',
+             '|---|---|---|---|---|---|---|---|---|']
     for r in rows:
-        lines.append(f'| {r["strategy"]} | {r["horizon"]} | {r["sequences"]} | '
-                     f'{r["p50_ms"]:.3f} | {r["p99_ms"]:.3f} | {r["cpu_p50_ms"]:.3f} | '
-                     f'{r["cpu_p99_ms"]:.3f} | {r["build_s"]:.2f} |')
+        lines.append(f'| {r["strategy"]} | {r["transitions"]} | {r["horizon"]} | '
+                     f'{r["sequences"]} | {r["p50_ms"]:.3f} | {r["p99_ms"]:.3f} | '
+                     f'{r["cpu_p50_ms"]:.3f} | {r["cpu_p99_ms"]:.3f} | {r["build_s"]:.2f} |')
     return lines

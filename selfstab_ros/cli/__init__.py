@@ -69,7 +69,7 @@ PACKAGE_COMMANDS: dict[str, tuple[str, str]] = {
     'bench fleet-calls': ('selfstab_ros.cli.bench_fleet_calls',
                           "a fleet process's Python per safe state, robot by robot, by part"),
     'bench planner': ('selfstab_ros.cli.bench_planner',
-                      'plan decision time with 10^6 recorded transitions, beside lookahead'),
+                      'decision times: plan (10^6 transitions), lookahead, shield'),
 }
 #: command -> (module, one-line help), for the commands the sim_bridge package provides.
 SIM_BRIDGE_COMMANDS: dict[str, tuple[str, str]] = {

@@ -28,5 +28,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     n = 10_000 if args.quick else args.transitions
     queries = 100 if args.quick else args.queries
     rows = bench.run(n, queries, args.horizon, args.seed)
+    rows += bench.lander_rows(queries, args.seed)
     print('\n'.join(bench.table_lines(rows, n, queries)))
     return 0
