@@ -9,7 +9,8 @@ model of the nominal policy) and ``shield`` (long-horizon model predictive shiel
 node's own arbiter built by ``prepare`` from ``config/supervisor_lander.yaml`` with ``strategy:
 shield``, Z's lambda and the lock-step trigger, planning on the model's own recorded
 transitions); on request also ``plan-mp`` (``plan-mi`` keeping the nominal only while it is
-predicted to make progress toward Z). ``--fault`` plays the stuck-engine scenario instead
+predicted to make progress toward Z) and ``shield-hands-off`` (the shield with
+``shield.fault_response: hands_off``). ``--fault`` plays the stuck-engine scenario instead
 (:mod:`selfstab_ros.experiments.lander_fault`). Per cell: share of excursions out of Z
 brought back inside, mean and p95 steps outside per excursion, crash %, landed %, score; and
 the paired (same seeds) 95% bootstrap CIs of each supervised cell's difference to RL-only.
@@ -69,11 +70,10 @@ Policy = Callable[[FloatArray], int]
 
 POLICIES = ('dqn', 'early', 'heuristic')
 STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm', 'shield')
-#: The strategies built by ``prepare`` from the shipped parameter file (the node's setup).
-FROM_PARAMS = ('shield',)
 #: Also known, not in the default run (nor the demo's): ``plan-mp``, ``plan-mi`` that keeps the
-#: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``).
-ALL_STRATEGIES = (*STRATEGIES, 'plan-mp')
+#: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``), and
+#: ``shield-hands-off``, the shield keeping the nominal while an action is broken.
+ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-hands-off')
 #: How an excursion not brought back inside ended (:func:`endings`).
 ENDINGS = ('left', 'crash', 'landed', 'timeout')
 BOOTSTRAP = 2000
@@ -192,6 +192,11 @@ LANDER_PARAMS = 'config/supervisor_lander.yaml'
 #: decision at every control step, control handed back at the first state inside Z.
 SHIELD_SETTINGS: dict[str, Any] = {'strategy': 'shield', 'nudge_period': 1,
                                    'exit_hysteresis': 1}
+#: The strategies built by ``prepare`` from the shipped parameter file (the node's setup), with
+#: the parameters each changes.
+FROM_PARAMS: dict[str, dict[str, Any]] = {
+    'shield': SHIELD_SETTINGS,
+    'shield-hands-off': {**SHIELD_SETTINGS, 'shield.fault_response': 'hands_off'}}
 
 
 def lander_params() -> SupervisorParams:
@@ -290,7 +295,7 @@ def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | 
     if strategy == 'rl-only':
         return None
     if strategy in FROM_PARAMS:
-        return lander_supervision(model, cfg.lam, **SHIELD_SETTINGS).new_arbiter()
+        return lander_supervision(model, cfg.lam, **FROM_PARAMS[strategy]).new_arbiter()
     if strategy in ('plan', 'plan-mi', 'plan-pm', 'plan-mp'):
         planner = cfg.planner
         if strategy in ('plan-mi', 'plan-mp'):
@@ -548,7 +553,8 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     groups = sorted({(r['env'], r['scenario'], r['policy']) for r in rows})
     strategies = [s for s in ALL_STRATEGIES if any(r['strategy'] == s for r in rows)]
     colors = dict(zip(ALL_STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green',
-                                       'tab:purple', 'tab:brown', 'tab:red')))
+                                       'tab:purple', 'tab:brown', 'tab:red', 'tab:olive',
+                                       'tab:pink')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))
