@@ -492,8 +492,9 @@ def _f(x: float, digits: int = 1, pct: bool = False) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """Return the results table (one line per cell)."""
     lines = ['| env | scenario | policy | strategy | back inside | mean / p95 steps outside '
-             '| crash | landed | score | score vs RL-only (95% CI) | goals |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+             '| crash | landed | score | score vs RL-only (95% CI) | goals | decision p50 / p99 '
+             '(CPU p99) ms |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     base = {(r['env'], r['scenario'], r['policy']): r for r in rows if r['strategy'] == 'rl-only'}
     for r in rows:
         b = base[(r['env'], r['scenario'], r['policy'])]
@@ -507,12 +508,22 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             f'{r["back_inside"]}/{r["excursions"]} ({_f(r["back_inside_share"], 0, True)}) | '
             f'{_f(r["mean_steps_outside"])} / {_f(r["p95_steps_outside"], 0)} | '
             f'{_f(r["crash"], 1, True)} | {_f(r["landed"], 0, True)} | {r["score"]:.1f} | '
-            f'{diff} | {met} |')
+            f'{diff} | {met} | {_decision(r)} |')
     lines.append('')
     lines.append('goals (Y/n): >= 95% of excursions back inside; crash rate not above '
                  "RL-only's; the paired 95% CI of the score difference not below 0.")
     lines += ['', endings_markdown(rows)]
     return '\n'.join(lines)
+
+
+def _decision(row: dict[str, Any]) -> str:
+    """A cell's decision times (wall p50 / p99 and CPU p99, ms); empty when not recorded."""
+    try:
+        wall50, wall99, cpu99 = (float(row[k]) for k in (
+            'decision_p50_ms', 'decision_p99_ms', 'decision_cpu_p99_ms'))
+    except (KeyError, TypeError, ValueError):
+        return ''
+    return f'{wall50:.1f} / {wall99:.1f} ({cpu99:.1f})'
 
 
 def _part(n: int, total: int) -> str:
