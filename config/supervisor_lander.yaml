@@ -11,27 +11,24 @@
     rate_hz: 50.0             # the lander's frame rate
     state_timeout: 0.2
     nominal_timeout: 0.2
-    # greedy (the paper's Algorithm 1) is the default here; `selfstab demo` runs plan-mi on
-    # config/models/lander_bullet_safety.npz instead (sim_bridge/demo.py LANDER_STRATEGY).
-    # Measured on the twin of the demo's graph, which is step-identical to the nodes over DDS
-    # (python -m sim_bridge.twin_eval --episodes 200 --factors; docs/lander.md, "The node over
-    # DDS and the in-process evaluation"): PyBullet bridge, its shove at step 20, shoves and
-    # gusts p = 0.02, heuristic, lambda 0.4, 200 paired episodes, score vs RL-only (95% CI),
-    # under the model's own metric (Manhattan over all 8 values, before metric_weights):
-    #   shipped bullet model:  greedy nu 8 -49.7 (-69.2..-30.0), crashes 31.5% vs 20.5%;
-    #                          plan -14.1 (-31.9..+3.3); plan-mi +2.7 (-6.2..+12.3), 19.5%
-    #   10-episode recording:  greedy -95.7, plan -90.3, plan-mi +1.9 (-1.5..+7.8)
-    # Greedy's loss came from that metric (it picks the target eta): with the x-only
-    # metric_weights below, which lander-eval measures too, the shipped file gives greedy
-    # +0.2 (-13.5..+14.0), crashes 20.0% (same 200 episodes; d_Z, all plan uses, is the same
-    # under both, Z bounding x alone). No strategy beats RL-only here; plan-mi is the one
-    # never significantly worse. lander-eval's own setting (kicks, no gusts, x-only metric):
-    # greedy +0.1, plan -3.3, plan-mi -1.9, crashes 13% each. The shipped lander models carry
-    # 20 000 recorded transitions (selfstab train lander-transitions), so `strategy: plan`
-    # really plans. The lander settings (LANDER_PLANNER in
-    # selfstab_ros/experiments/lander_eval.py, sim_bridge/lander_strategies.py; plan-mi adds
-    # the two nominal_* lines): uncomment them, comment out strategy/nudge_period/
-    # exit_hysteresis below.
+    # Recovery: the shield (long-horizon model predictive shielding on the model's recorded
+    # transitions; docs/lander.md, "Long-horizon recovery: the shield"). At every control
+    # step outside Z it rolls learned backup controllers out 150 steps on a global model of
+    # those transitions and plays the best one's first action; it keeps the nominal where the
+    # model knows nothing (on the legs, at the ground) and where every backup is predicted to
+    # fail. It notices an engine whose observed effect no longer matches the learned one and
+    # neither plays nor plans it while it is broken.
+    # Measured by lander-eval (both landers, shoves and gusts, the DQN, its early checkpoint
+    # and the heuristic, lambda 0.2, 100 paired episodes per cell, score vs the nominal alone,
+    # 95% CI): shield better in 6 of 12 cells (+15.7 to +53.7), never significantly worse
+    # (lowest -16.6, -44.9..+9.4), mean +17.8; crash rate above the nominal's in 2 cells
+    # (16% vs 15%, 4% vs 3%); 89% of the excursions back inside (nominal alone 68%).
+    # plan-mi: mean +6.3, 1 cell better, none worse; greedy nu 10: mean -11.5, 4 cells
+    # significantly worse. Decision p99 1.7-10.6 ms (CPU 1.7-4.2 ms) on a shared 2-core host.
+    #   selfstab experiment lander-eval --strategies greedy plan-mi shield --episodes 100
+    # The plan settings (LANDER_PLANNER of selfstab_ros/experiments/lander_eval.py; plan-mi
+    # adds the two nominal_* lines), to run plan instead: uncomment them and comment out
+    # strategy/nudge_period/exit_hysteresis below.
     # strategy: plan
     # nudge_period: 4         # nu = plan.hold
     # exit_hysteresis: 1
@@ -44,21 +41,19 @@
     #   safety: ['angle:-0.4:0.4:5', 'vy:-0.6:inf:5', 'x:-0.9:0.9:50', 'y:-inf:1.2:10']
     #   nominal_margin: 0.2   # plan-mi: keep the nominal when as good (< 0: always override)
     #   nominal_rollout: behaviour   # plan-pm: policy (with plan.policy_k: 5)
-    # The shield (long-horizon model predictive shielding on the model's recorded
-    # transitions, docs/lander.md): the global learned model's feature space and where it
-    # applies (in flight: no leg on the ground, above the pad), and the fault detector.
+    strategy: shield
+    nudge_period: 1           # a decision at every control step of a recovery
+    exit_hysteresis: 1        # control handed back at the first state inside Z
     shield:
       horizon: 150            # control steps (3 s) each backup is rolled out
       samples: 16             # library backups per decision besides the plain learned LQRs
+      # the global model's features, and where it applies: in flight (no leg on the
+      # ground, above the pad)
       depends_on: [vx, vy, angle, angular_velocity]
       angles: [angle]
       serves: ['leg1:-inf:0.5', 'leg2:-inf:0.5', 'y:0.03:inf']
-      faults: true
-      fault_response: replan
-    strategy: greedy
-    nudge_period: 10          # nu: every step (1-2) crashes the lander more often than no
-                              # supervisor at all; 10-25 keep the score (docs/lander.md)
-    exit_hysteresis: 3        # k
+      faults: true            # notice an engine that stopped working
+      fault_response: replan  # while one is broken: plan without it (hands_off: the nominal)
     max_nudges: 0
     between_nudges: nominal
     actions: [noop, left, main, right]

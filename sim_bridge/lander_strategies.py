@@ -1,11 +1,12 @@
 """The lander supervisor's strategies as parameter overrides (one place for the demo and tools).
 
 Each entry is the ``-p`` values that, on top of ``config/supervisor_lander.yaml``, make the
-supervisor run one strategy: ``greedy`` as the demo ran it until issue 13 (nu 8, the YAML's
-hysteresis 3), ``plan`` as lander-eval's ``LANDER_PLANNER`` (the YAML's commented block),
-``plan-mi`` with lander-eval's minimal intervention (keep the nominal when it is predicted to be
-as good). ``rl-only`` is the supervisor disabled (``enabled: false``, the nominal passed through).
-Each is complete against the YAML (none relies on another's values): they replace one another.
+supervisor run one strategy: ``greedy`` with nu 8 and the YAML's hysteresis 3, ``plan`` as
+lander-eval's ``LANDER_PLANNER`` (the YAML's commented block), ``plan-mi`` with lander-eval's
+minimal intervention (keep the nominal when it is predicted to be as good), ``shield`` as the
+YAML runs it (a decision every control step, the YAML's ``shield:`` block). ``rl-only`` is the
+supervisor disabled (``enabled: false``, the nominal passed through). Each is complete against
+the YAML (none relies on another's values): they replace one another.
 """
 from __future__ import annotations
 
@@ -22,4 +23,5 @@ OVERRIDES: dict[str, dict[str, Any]] = {
     'greedy': {'strategy': 'greedy', 'nudge_period': 8, 'exit_hysteresis': 3},
     'plan': PLAN,
     'plan-mi': {**PLAN, 'plan.nominal_margin': 0.2, 'plan.nominal_rollout': 'behaviour'},
+    'shield': {'strategy': 'shield', 'nudge_period': 1, 'exit_hysteresis': 1},
 }

@@ -37,6 +37,8 @@ from sim_bridge import graph, twin
 from sim_bridge.lander_strategies import OVERRIDES
 
 STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi')
+#: what ``--strategies`` takes: also the shield (not in the default run)
+CHOICES = (*STRATEGIES, 'shield')
 
 
 def episode_row(report: dict[str, Any], counts: dict[str, int], seed: int) -> dict[str, Any]:
@@ -206,9 +208,9 @@ def parser() -> Parser:
     p.add_argument('--episodes', type=positive,
                    help='paired episodes per cell (default: 200; 20 with --quick)')
     p.add_argument('--quick', action='store_true', help='20 paired episodes per cell')
-    p.add_argument('--strategies', nargs='+', default=list(STRATEGIES), choices=STRATEGIES,
-                   metavar='STRATEGY', help=f'of {", ".join(STRATEGIES)} (RL-only is always '
-                   'played: the others are paired with it)')
+    p.add_argument('--strategies', nargs='+', default=list(STRATEGIES), choices=CHOICES,
+                   metavar='STRATEGY', help=f'of {", ".join(CHOICES)} (RL-only is always '
+                   'played: the others are paired with it; default: all but shield)')
     p.add_argument('--seed', type=int, default=0, help='first seed of the episodes')
     p.add_argument('--out', type=Path, default=Path('out/twin_eval'),
                    help='folder of the tables and the figure')

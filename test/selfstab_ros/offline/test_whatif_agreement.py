@@ -269,7 +269,8 @@ def test_a_parameter_changed_during_the_run_is_applied_when_the_log_says(tmp_pat
 def test_params_file_alone_builds_what_the_node_builds(tmp_path, seed):
     from selfstab_ros.supervisor import prepare
     lander = prepare.from_params_file(ROOT / 'config' / 'supervisor_lander.yaml')
-    assert lander.params.between_nudges == 'nominal' and lander.params.nudge_period == 10
+    assert lander.params.between_nudges == 'nominal' and lander.params.nudge_period == 1
+    assert lander.params.strategy == 'shield' and lander.params.shield.horizon == 150
     assert lander.model.safe.high[0] == 0.4  # safe_high applied
     assert lander.stop_action == 0 and lander.commands['stop'] == 0
 
