@@ -16,8 +16,8 @@
     # step outside Z it rolls learned backup controllers out 150 steps on a global model of
     # those transitions and plays the best one's first action; it keeps the nominal where the
     # model knows nothing (on the legs, at the ground) and where every backup is predicted to
-    # fail. It notices an engine whose observed effect no longer matches the learned one and
-    # neither plays nor plans it while it is broken.
+    # fail. It notices an engine whose observed effect no longer matches the learned one
+    # (the action_broken event) and then hands control back to the nominal.
     # Measured by lander-eval (both landers, shoves and gusts, the DQN, its early checkpoint
     # and the heuristic, lambda 0.2, 100 paired episodes per cell, score vs the nominal alone,
     # 95% CI): shield better in 6 of 12 cells (+15.7 to +53.7), never significantly worse
@@ -53,7 +53,10 @@
       angles: [angle]
       serves: ['leg1:-inf:0.5', 'leg2:-inf:0.5', 'y:0.03:inf']
       faults: true            # notice an engine that stopped working
-      fault_response: replan  # while one is broken: plan without it (hands_off: the nominal)
+      # While one is broken: keep the nominal. Under a stuck side engine (lander-eval --fault,
+      # 6 cells, 100 episodes each) both responses score below the nominal alone; keeping the
+      # nominal loses 19-81 points, replanning without the engine 56-163 (docs/lander.md).
+      fault_response: hands_off
     max_nudges: 0
     between_nudges: nominal
     actions: [noop, left, main, right]

@@ -9,13 +9,13 @@ model of the nominal policy) and ``shield`` (long-horizon model predictive shiel
 node's own arbiter built by ``prepare`` from ``config/supervisor_lander.yaml`` with ``strategy:
 shield``, Z's lambda and the lock-step trigger, planning on the model's own recorded
 transitions); on request also ``plan-mp`` (``plan-mi`` keeping the nominal only while it is
-predicted to make progress toward Z) and ``shield-hands-off`` (the shield with
-``shield.fault_response: hands_off``). ``--fault`` plays the stuck-engine scenario instead
-(:mod:`selfstab_ros.experiments.lander_fault`). Per cell: share of excursions out of Z
-brought back inside, mean and p95 steps outside per excursion, crash %, landed %, score; and
-the paired (same seeds) 95% bootstrap CIs of each supervised cell's difference to RL-only.
-Below the table: how the excursions not brought back inside ended (left L, crash, landed
-outside, time limit).
+predicted to make progress toward Z), ``shield-replan`` and ``shield-hands-off`` (the shield
+with ``shield.fault_response`` set to ``replan`` or ``hands_off``). ``--fault`` plays the
+stuck-engine scenario instead (:mod:`selfstab_ros.experiments.lander_fault`). Per cell: share
+of excursions out of Z brought back inside, mean and p95 steps outside per excursion, crash %,
+landed %, score; and the paired (same seeds) 95% bootstrap CIs of each supervised cell's
+difference to RL-only. Below the table: how the excursions not brought back inside ended
+(left L, crash, landed outside, time limit).
 
 ``plan`` plans on recorded transitions: a store filled by ε-greedy episodes of the nominal
 policies under the same kind of perturbations, on seeds disjoint from the evaluation's
@@ -72,8 +72,8 @@ POLICIES = ('dqn', 'early', 'heuristic')
 STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm', 'shield')
 #: Also known, not in the default run (nor the demo's): ``plan-mp``, ``plan-mi`` that keeps the
 #: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``), and
-#: ``shield-hands-off``, the shield keeping the nominal while an action is broken.
-ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-hands-off')
+#: ``shield-replan`` and ``shield-hands-off``, the shield with either fault response.
+ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-replan', 'shield-hands-off')
 #: How an excursion not brought back inside ended (:func:`endings`).
 ENDINGS = ('left', 'crash', 'landed', 'timeout')
 BOOTSTRAP = 2000
@@ -196,6 +196,7 @@ SHIELD_SETTINGS: dict[str, Any] = {'strategy': 'shield', 'nudge_period': 1,
 #: the parameters each changes.
 FROM_PARAMS: dict[str, dict[str, Any]] = {
     'shield': SHIELD_SETTINGS,
+    'shield-replan': {**SHIELD_SETTINGS, 'shield.fault_response': 'replan'},
     'shield-hands-off': {**SHIELD_SETTINGS, 'shield.fault_response': 'hands_off'}}
 
 
@@ -565,7 +566,7 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     strategies = [s for s in ALL_STRATEGIES if any(r['strategy'] == s for r in rows)]
     colors = dict(zip(ALL_STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green',
                                        'tab:purple', 'tab:brown', 'tab:red', 'tab:olive',
-                                       'tab:pink')))
+                                       'tab:pink', 'tab:cyan')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))
