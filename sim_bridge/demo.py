@@ -64,7 +64,7 @@ class DemoOptions:
 
 
 def lander_comparison(episodes: int, seed: int, model: Path) -> str:
-    """Return RL-only vs greedy vs plan vs plan-mi on the twin of the deployed lander graph.
+    """Return RL-only vs greedy, plan, plan-mi and shield on the twin of the deployed lander graph.
 
     :mod:`sim_bridge.twin`: the bridge, policy and supervisor of the run above in one process,
     from the same parameters (the bridge's perturbations, the supervisor's YAML and overrides,

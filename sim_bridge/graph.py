@@ -41,11 +41,11 @@ SUPERVISOR_YAML = {'maze': 'supervisor_grid.yaml', 'lander': 'supervisor_lander.
 # yet, and that stop would answer state 0 in place of the paired command.
 SUPERVISOR = {'trigger': 'paired', 'state_timeout': 10.0, 'nominal_timeout': 10.0,
               'rate_hz': 1.0}
-#: The lander supervisor's strategy, chosen by ``python -m sim_bridge.twin_eval`` (docs/lander.md,
-#: "The node over DDS and the in-process evaluation"): on the twin of this graph (200 paired
-#: episodes) greedy with nu 8 costs about 50 points against RL-only, significantly; plan-mi on
-#: the shipped model is the one strategy not worse (+2.7, CI -6.2..+12.3).
-LANDER_STRATEGY = 'plan-mi'
+#: The lander supervisor's strategy, chosen by ``python -m sim_bridge.twin_eval --strategies
+#: plan-mi shield`` (docs/lander.md, "The node over DDS and the in-process evaluation"): on the
+#: twin of this graph (200 paired episodes) the shield scores +1.2 (CI -16.3..+18.7) against
+#: RL-only with 18.5% crashes (RL-only 20.5%), plan-mi -11.3 (-26.2..+2.2) with 22.5%.
+LANDER_STRATEGY = 'shield'
 LANDER_SUPERVISOR = dict(OVERRIDES[LANDER_STRATEGY])
 MAZE_BRIDGE = {'perturb_max': 6}
 LANDER_BRIDGE = {'perturb_prob': 0.02, 'perturb_at_step': 20, 'demand_impulse': 20.0}

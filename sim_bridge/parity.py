@@ -1,7 +1,7 @@
 """Parity of the deployed graph over DDS and its in-process twin.
 
-``python -m sim_bridge.parity [--episodes K] [--strategy deployed|greedy|plan|plan-mi]
-[--model FILE] [--domain-id N]``
+``python -m sim_bridge.parity [--episodes K] [--strategy
+deployed|greedy|plan|plan-mi|shield] [--model FILE] [--domain-id N]``
 runs K lander episodes through the real graph, as ``make demo`` starts it (the lock-step bridge,
 the policy and the supervisor as separate processes on loopback DDS, one run supervised and one
 RL-only), and the same K episodes through :mod:`sim_bridge.twin`, then compares them: every

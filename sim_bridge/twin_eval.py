@@ -6,9 +6,10 @@ after the step, a 20 N s shove at step 20 and random shoves and gusts at p = 0.0
 heuristic; the supervisor's YAML with the demo's overrides; the shipped
 ``lander_bullet_safety.npz`` with its stored transitions), RL-only against ``greedy`` (the
 demo's nu 8), ``plan`` and ``plan-mi`` (lander-eval's LANDER_PLANNER as the YAML's commented
-block sets it). Episode j is a run of its own with bridge seed ``seed + j``, so every strategy
-meets the same start and the same perturbation draws (paired); the demo as one run, where the
-perturbation stream runs on across episodes, is the first line of the output. Then the same
+block sets it) and ``shield`` (the YAML's). Episode j is a run of its own with bridge seed
+``seed + j``, so every strategy meets the same start and the same perturbation draws (paired);
+the demo as one run, where the perturbation stream runs on across episodes, is the first line
+of the output. Then the same
 strategies in lander-eval's own setting (velocity kicks before the step on the
 Gymnasium-wrapped PyBullet lander, the shipped model with lander-eval's L and the YAML's
 x-only ``metric_weights``, as the node has them), for comparison.
@@ -36,9 +37,7 @@ from selfstab_ros.core.excursions import Excursion
 from sim_bridge import graph, twin
 from sim_bridge.lander_strategies import OVERRIDES
 
-STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi')
-#: what ``--strategies`` takes: also the shield (not in the default run)
-CHOICES = (*STRATEGIES, 'shield')
+STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi', 'shield')
 
 
 def episode_row(report: dict[str, Any], counts: dict[str, int], seed: int) -> dict[str, Any]:
@@ -208,9 +207,9 @@ def parser() -> Parser:
     p.add_argument('--episodes', type=positive,
                    help='paired episodes per cell (default: 200; 20 with --quick)')
     p.add_argument('--quick', action='store_true', help='20 paired episodes per cell')
-    p.add_argument('--strategies', nargs='+', default=list(STRATEGIES), choices=CHOICES,
-                   metavar='STRATEGY', help=f'of {", ".join(CHOICES)} (RL-only is always '
-                   'played: the others are paired with it; default: all but shield)')
+    p.add_argument('--strategies', nargs='+', default=list(STRATEGIES), choices=STRATEGIES,
+                   metavar='STRATEGY', help=f'of {", ".join(STRATEGIES)} (RL-only is always '
+                   'played: the others are paired with it)')
     p.add_argument('--seed', type=int, default=0, help='first seed of the episodes')
     p.add_argument('--out', type=Path, default=Path('out/twin_eval'),
                    help='folder of the tables and the figure')

@@ -4,17 +4,18 @@ from sim_bridge.demo import lander_comparison
 
 def test_demo_prints_the_strategies_on_the_twin_of_the_deployed_graph(table):
     text = lander_comparison(1, 0, graph.lander_model())
-    assert 'the twin of the deployed graph' in text and 'the node runs plan' in text
+    assert 'the twin of the deployed graph' in text and 'the node runs shield' in text
     rows = table(text)
-    assert [r[3] for r in rows[1:]] == ['rl-only', 'greedy', 'plan', 'plan-mi']
+    assert [r[3] for r in rows[1:]] == ['rl-only', 'greedy', 'plan', 'plan-mi', 'shield']
     assert {r[2] for r in rows[1:]} == {'heuristic/lander_bullet_safety'}
 
 
-def test_the_demo_supervises_the_lander_with_the_shipped_model_and_plan_mi():
+def test_the_demo_supervises_the_lander_with_the_shipped_model_and_the_shield():
     sup = graph.supervisor_settings('lander')
-    assert sup['strategy'] == 'plan' and sup['plan.nominal_margin'] == 0.2
+    assert sup['strategy'] == 'shield' and sup['nudge_period'] == 1
+    assert sup['shield']['fault_response'] == 'hands_off'
     assert graph.lander_model() == graph.config_dir() / 'models' / 'lander_bullet_safety.npz'
-    assert graph.LANDER_STRATEGY == 'plan-mi'
+    assert graph.LANDER_STRATEGY == 'shield'
     assert demo.parser().get_default('domain_id') is None
 
 
