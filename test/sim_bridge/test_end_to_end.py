@@ -64,7 +64,8 @@ def test_lander_pushed_outside_lambda_is_nudged_back(graph):
     # nu = 8: with nu = 2 the nudges often crash this lander before it is back (docs/sim.md).
     build(graph, 'lander', {'perturb_prob': 0.0, 'perturb_at_step': 20, 'demand_impulse': 20.0,
                             'seed': 0, 'safe_x': 0.4},
-          {'model_path': str(model), 'nudge_period': 8}, graph.LANDER_YAML)
+          {'model_path': str(model), 'strategy': 'greedy', 'nudge_period': 8,
+           'exit_hysteresis': 3}, graph.LANDER_YAML)
 
     def recovered():
         return [x for x in w.excursions(perturbed_only=False) if x['recovered']]

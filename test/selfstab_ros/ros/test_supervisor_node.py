@@ -501,7 +501,9 @@ def test_lander_yaml_box_override_and_lookahead(ros, tmp_path):
         for _ in range(5):
             model.observe(zero, a, zero + np.eye(8)[0] * dx + np.eye(8)[3] * 0.01)
     path = model.save(tmp_path / 'lander.npz')
-    sup = ros.supervisor({'model_path': str(path), 'trigger': 'state'}, yaml=LANDER_YAML)
+    # the file's box, actions and commands with greedy (its shield needs recorded flights)
+    sup = ros.supervisor({'model_path': str(path), 'trigger': 'state', 'strategy': 'greedy',
+                          'nudge_period': 10, 'exit_hysteresis': 3}, yaml=LANDER_YAML)
     h = Harness(ros)
     ros.spin_until(lambda: sup.active, what='autostart')
     assert sup.params.strategy == 'greedy' and sup.params.nudge_period == 10
