@@ -6,9 +6,10 @@ after the step, a 20 N s shove at step 20 and random shoves and gusts at p = 0.0
 heuristic; the supervisor's YAML with the demo's overrides; the shipped
 ``lander_bullet_safety.npz`` with its stored transitions), RL-only against ``greedy`` (the
 demo's nu 8), ``plan`` and ``plan-mi`` (lander-eval's LANDER_PLANNER as the YAML's commented
-block sets it). Episode j is a run of its own with bridge seed ``seed + j``, so every strategy
-meets the same start and the same perturbation draws (paired); the demo as one run, where the
-perturbation stream runs on across episodes, is the first line of the output. Then the same
+block sets it) and ``shield`` (the YAML's). Episode j is a run of its own with bridge seed
+``seed + j``, so every strategy meets the same start and the same perturbation draws (paired);
+the demo as one run, where the perturbation stream runs on across episodes, is the first line
+of the output. Then the same
 strategies in lander-eval's own setting (velocity kicks before the step on the
 Gymnasium-wrapped PyBullet lander, the shipped model with lander-eval's L and the YAML's
 x-only ``metric_weights``, as the node has them), for comparison.
@@ -36,7 +37,7 @@ from selfstab_ros.core.excursions import Excursion
 from sim_bridge import graph, twin
 from sim_bridge.lander_strategies import OVERRIDES
 
-STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi')
+STRATEGIES = ('rl-only', 'greedy', 'plan', 'plan-mi', 'shield')
 
 
 def episode_row(report: dict[str, Any], counts: dict[str, int], seed: int) -> dict[str, Any]:

@@ -4,13 +4,18 @@ For each lander (Gymnasium LunarLander-v3, our PyBullet lander), perturbation sc
 demo's shoves; the sweep's gusts) and nominal policy (the shipped DQN, an early checkpoint of
 it, the heuristic), the same episode seeds and perturbation draws are played RL-only and under
 the supervisor with ``greedy``, ``lookahead``, ``plan``, ``plan-mi`` (minimal intervention, the
-nominal predicted by the recorded behaviour) and ``plan-pm`` (the nominal predicted by a learned
-model of the nominal policy); on request also ``plan-mp`` (``plan-mi`` keeping the nominal
-only while it is predicted to make progress toward Z). Per cell: share of excursions out of Z
-brought back inside, mean and p95 steps outside per excursion, crash %, landed %, score; and
-the paired (same seeds) 95% bootstrap CIs of each supervised cell's difference to RL-only.
-Below the table: how the excursions not brought back inside ended (left L, crash, landed
-outside, time limit).
+nominal predicted by the recorded behaviour), ``plan-pm`` (the nominal predicted by a learned
+model of the nominal policy) and ``shield`` (long-horizon model predictive shielding: the
+node's own arbiter built by ``prepare`` from ``config/supervisor_lander.yaml`` with ``strategy:
+shield``, Z's lambda and the lock-step trigger, planning on the model's own recorded
+transitions); on request also ``plan-mp`` (``plan-mi`` keeping the nominal only while it is
+predicted to make progress toward Z), ``shield-replan`` and ``shield-hands-off`` (the shield
+with ``shield.fault_response`` set to ``replan`` or ``hands_off``). ``--fault`` plays the
+stuck-engine scenario instead (:mod:`selfstab_ros.experiments.lander_fault`). Per cell: share
+of excursions out of Z brought back inside, mean and p95 steps outside per excursion, crash %,
+landed %, score; and the paired (same seeds) 95% bootstrap CIs of each supervised cell's
+difference to RL-only. Below the table: how the excursions not brought back inside ended
+(left L, crash, landed outside, time limit).
 
 ``plan`` plans on recorded transitions: a store filled by ε-greedy episodes of the nominal
 policies under the same kind of perturbations, on seeds disjoint from the evaluation's
@@ -57,16 +62,18 @@ from selfstab_ros.learning.lander_rollout import run_episode
 from selfstab_ros.learning.mlp_policy import MlpPolicy
 from selfstab_ros.supervisor import params as supervisor_params
 from selfstab_ros.supervisor import prepare
+from selfstab_ros.supervisor.arbiter import Arbiter
 from selfstab_ros.supervisor.params import SupervisorParams
 
 FloatArray = NDArray[np.float64]
 Policy = Callable[[FloatArray], int]
 
 POLICIES = ('dqn', 'early', 'heuristic')
-STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm')
+STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm', 'shield')
 #: Also known, not in the default run (nor the demo's): ``plan-mp``, ``plan-mi`` that keeps the
-#: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``).
-ALL_STRATEGIES = (*STRATEGIES, 'plan-mp')
+#: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``), and
+#: ``shield-replan`` and ``shield-hands-off``, the shield with either fault response.
+ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-replan', 'shield-hands-off')
 #: How an excursion not brought back inside ended (:func:`endings`).
 ENDINGS = ('left', 'crash', 'landed', 'timeout')
 BOOTSTRAP = 2000
@@ -181,6 +188,16 @@ LANDER_PLANNER = PlannerConfig(
 
 #: The supervisor's lander parameter file: its ``metric``/``metric_weights`` are lander-eval's.
 LANDER_PARAMS = 'config/supervisor_lander.yaml'
+#: What makes the shipped file run the shield (its ``shield.*`` block stays the file's): a
+#: decision at every control step, control handed back at the first state inside Z.
+SHIELD_SETTINGS: dict[str, Any] = {'strategy': 'shield', 'nudge_period': 1,
+                                   'exit_hysteresis': 1}
+#: The strategies built by ``prepare`` from the shipped parameter file (the node's setup), with
+#: the parameters each changes.
+FROM_PARAMS: dict[str, dict[str, Any]] = {
+    'shield': SHIELD_SETTINGS,
+    'shield-replan': {**SHIELD_SETTINGS, 'shield.fault_response': 'replan'},
+    'shield-hands-off': {**SHIELD_SETTINGS, 'shield.fault_response': 'hands_off'}}
 
 
 def lander_params() -> SupervisorParams:
@@ -252,11 +269,34 @@ def record_transitions(env: Any, policies: Sequence[Policy], scenario: Scenario,
     return store
 
 
+def lander_supervision(model: SafetyModel, lam: float, **changes: Any) -> prepare.Supervision:
+    """Return the node's supervision of :data:`LANDER_PARAMS` over ``model`` for lambda ``lam``.
+
+    What ``prepare.from_params_file`` builds from the shipped file, with Z's bounds set to
+    ``|x| <= lam``, the lock-step (``paired``) trigger the episodes step with, and
+    ``changes`` (parameter name -> value, e.g. ``strategy``).
+    """
+    path = resources.find(LANDER_PARAMS)
+    params, flat = supervisor_params.load_params_file(path)
+    inf = math.inf
+    bounds = {'safe_low': (-lam, *[-inf] * (model.dim - 1)),
+              'safe_high': (lam, *[inf] * (model.dim - 1))}
+    params = params.replace({**bounds, 'trigger': 'paired', **changes})
+    return prepare.build(params, model, lambda name, default, _: flat.get(name, default))
+
+
 def make_stabilizer(strategy: str, model: SafetyModel, store: TransitionStore | None,
-                    cfg: EvalConfig) -> Stabilizer | None:
-    """Return the supervisor of a strategy (None for RL-only)."""
+                    cfg: EvalConfig) -> Stabilizer | Arbiter | None:
+    """Return the supervisor of a strategy (None for RL-only).
+
+    The strategies of :data:`FROM_PARAMS` come as the node's :class:`Arbiter`, built from the
+    shipped parameter file (:func:`lander_supervision`); the others as a bare stabilizer that
+    :func:`play` runs under the lander's lock-step arbiter.
+    """
     if strategy == 'rl-only':
         return None
+    if strategy in FROM_PARAMS:
+        return lander_supervision(model, cfg.lam, **FROM_PARAMS[strategy]).new_arbiter()
     if strategy in ('plan', 'plan-mi', 'plan-pm', 'plan-mp'):
         planner = cfg.planner
         if strategy in ('plan-mi', 'plan-mp'):
@@ -281,14 +321,18 @@ def episode_kicks(scenario: Scenario, seed: int) -> Perturber:
     return Perturber(scenario, seed + 7919)
 
 
-def play(env: Any, policy: Policy, stabilizer: Stabilizer | None, scenario: Scenario,
-         seed: int, model: SafetyModel) -> dict[str, Any]:
+def play(env: Any, policy: Policy, stabilizer: Stabilizer | Arbiter | None,
+         scenario: Scenario, seed: int, model: SafetyModel) -> dict[str, Any]:
     """Play one episode; return its row (score, outcome, the core's excursions out of Z).
 
-    An excursion that a kick ends (``superseded``: the kicked state starts a new one) is
-    neither back inside nor not, as in the demo: ``excursions`` counts the others (judged).
+    ``stabilizer``: a bare stabilizer (run under the lander's lock-step arbiter), a
+    configured arbiter, or None (RL-only). An excursion that a kick ends (``superseded``: the
+    kicked state starts a new one) is neither back inside nor not, as in the demo:
+    ``excursions`` counts the others (judged).
     """
-    r = run_episode(env, policy, seed, stabilizer=stabilizer, safety=model,
+    arbiter = stabilizer if isinstance(stabilizer, Arbiter) else None
+    bare = None if isinstance(stabilizer, Arbiter) else stabilizer
+    r = run_episode(env, policy, seed, stabilizer=bare, arbiter=arbiter, safety=model,
                     gust=episode_kicks(scenario, seed))  # type: ignore[arg-type]
     log = r.excursion_log
     judged = [e for e in log if e.ended != 'superseded']
@@ -398,6 +442,7 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
                     if progress is not None:
                         progress.update(1)
                 cells[strategy] = rows
+                decisions = decision_times(stab, len(seeds))
                 if episode_rows is not None:
                     episode_rows += [{'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
                                       'strategy': strategy,
@@ -406,8 +451,26 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
                                      for r in rows]
                 out.append({'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
                             'strategy': strategy, 'transitions': len(store) if store else 0,
-                            **summarize(rows, cells['rl-only'], rng)})
+                            **summarize(rows, cells['rl-only'], rng), **decisions})
     return out
+
+
+def decision_times(supervisor: Stabilizer | Arbiter | None, episodes: int) -> dict[str, Any]:
+    """Return a shield's decision times (wall and CPU p50/p99, ms) and choices per episode.
+
+    Empty for a supervisor whose strategy keeps no such record.
+    """
+    stabilizer = supervisor.stabilizer if isinstance(supervisor, Arbiter) else supervisor
+    stats = getattr(getattr(stabilizer, 'strategy', None), 'stats', None)
+    if stats is None or not stats.wall:
+        return {}
+    wall, cpu = np.asarray(stats.wall) * 1e3, np.asarray(stats.cpu) * 1e3
+    return {'decision_p50_ms': float(np.percentile(wall, 50)),
+            'decision_p99_ms': float(np.percentile(wall, 99)),
+            'decision_cpu_p50_ms': float(np.percentile(cpu, 50)),
+            'decision_cpu_p99_ms': float(np.percentile(cpu, 99)),
+            'overrides_per_episode': stats.overrides / episodes,
+            'kept_per_episode': stats.kept / episodes}
 
 
 def goals(row: dict[str, Any], base: dict[str, Any]) -> tuple[bool, bool, bool]:
@@ -430,8 +493,9 @@ def _f(x: float, digits: int = 1, pct: bool = False) -> str:
 def markdown(rows: list[dict[str, Any]]) -> str:
     """Return the results table (one line per cell)."""
     lines = ['| env | scenario | policy | strategy | back inside | mean / p95 steps outside '
-             '| crash | landed | score | score vs RL-only (95% CI) | goals |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+             '| crash | landed | score | score vs RL-only (95% CI) | goals | decision p50 / p99 '
+             '(CPU p99) ms |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     base = {(r['env'], r['scenario'], r['policy']): r for r in rows if r['strategy'] == 'rl-only'}
     for r in rows:
         b = base[(r['env'], r['scenario'], r['policy'])]
@@ -445,12 +509,22 @@ def markdown(rows: list[dict[str, Any]]) -> str:
             f'{r["back_inside"]}/{r["excursions"]} ({_f(r["back_inside_share"], 0, True)}) | '
             f'{_f(r["mean_steps_outside"])} / {_f(r["p95_steps_outside"], 0)} | '
             f'{_f(r["crash"], 1, True)} | {_f(r["landed"], 0, True)} | {r["score"]:.1f} | '
-            f'{diff} | {met} |')
+            f'{diff} | {met} | {_decision(r)} |')
     lines.append('')
     lines.append('goals (Y/n): >= 95% of excursions back inside; crash rate not above '
                  "RL-only's; the paired 95% CI of the score difference not below 0.")
     lines += ['', endings_markdown(rows)]
     return '\n'.join(lines)
+
+
+def _decision(row: dict[str, Any]) -> str:
+    """A cell's decision times (wall p50 / p99 and CPU p99, ms); empty when not recorded."""
+    try:
+        wall50, wall99, cpu99 = (float(row[k]) for k in (
+            'decision_p50_ms', 'decision_p99_ms', 'decision_cpu_p99_ms'))
+    except (KeyError, TypeError, ValueError):
+        return ''
+    return f'{wall50:.1f} / {wall99:.1f} ({cpu99:.1f})'
 
 
 def _part(n: int, total: int) -> str:
@@ -491,7 +565,8 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     groups = sorted({(r['env'], r['scenario'], r['policy']) for r in rows})
     strategies = [s for s in ALL_STRATEGIES if any(r['strategy'] == s for r in rows)]
     colors = dict(zip(ALL_STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green',
-                                       'tab:purple', 'tab:brown', 'tab:red')))
+                                       'tab:purple', 'tab:brown', 'tab:red', 'tab:olive',
+                                       'tab:pink', 'tab:cyan')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))
@@ -523,11 +598,12 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Write dict rows, the first row's keys as the header."""
+    """Write dict rows; the header holds every row's keys, in order of first appearance."""
     if not rows:
         return
+    names = list(dict.fromkeys(k for row in rows for k in row))
     with open(path, 'w', newline='', encoding='utf-8') as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(fh, fieldnames=names, restval='')
         writer.writeheader()
         for row in rows:
             writer.writerow({k: (f'{v:.4f}' if isinstance(v, float) else v)
@@ -543,7 +619,8 @@ class Options:
     ``EvalConfig``'s; ``plan_progress`` sets the planner's ``nominal_progress`` for
     every plan strategy with a margin, ``plan_safety`` adds safety terms to
     ``LANDER_PLANNER``'s); the recorded episodes (or the shipped model's store); the output
-    folder.
+    folder; ``fault``: a :class:`~selfstab_ros.experiments.lander_fault.FaultScenario` to play
+    every episode under (None: no fault).
     """
 
     envs: tuple[str, ...] = ENV_KINDS
@@ -564,17 +641,26 @@ class Options:
     record_episodes: int = 200
     out: Path = Path('out/lander_eval')
     progress: bool = True
+    fault: Any = None
 
 
-def run(options: Options) -> str:
-    """Evaluate every cell, write the CSVs, figure, table and config to ``out``; return the text.
+@dataclass(frozen=True)
+class Setup:
+    """What one run plays, from its :class:`Options`: the seeds, the strategies, the settings."""
 
-    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy, ``OSError`` for
-    unwritable output.
+    seeds: list[int]
+    strategies: list[str]
+    cfg: EvalConfig
+    progress: Any
+
+
+def setup(options: Options) -> Setup:
+    """Check the options and derive the run's seeds, strategies, settings and progress bar.
+
+    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy.
     """
     from selfstab_ros.extras import tqdm
 
-    t0 = time.perf_counter()
     envs, scenarios, policies = options.envs, options.scenarios, options.policies
     strategies = ['rl-only'] + [s for s in options.strategies if s != 'rl-only']
     for name, given, allowed in (('env', envs, ENV_KINDS), ('scenario', scenarios, SCENARIOS),
@@ -583,7 +669,7 @@ def run(options: Options) -> str:
         for g in given:
             if g not in allowed:
                 raise ConfigError(f'unknown {name} {g!r}; choose from {list(allowed)}')
-    episodes, record = options.episodes, options.record_episodes
+    episodes = options.episodes
     seeds = [options.seed + i for i in range(episodes)]
     cfg = EvalConfig(lam=options.lam, nu_baseline=options.nu_baseline)
     if options.plan_margin is not None:
@@ -602,6 +688,24 @@ def run(options: Options) -> str:
     total = len(envs) * len(scenarios) * len(policies) * len(strategies) * episodes
     progress = tqdm(total=total, disable=not options.progress, unit='ep', mininterval=10.0,
                     desc='lander-eval', file=sys.stderr)
+    return Setup(seeds, strategies, cfg, progress)
+
+
+def run(options: Options) -> str:
+    """Evaluate every cell, write the CSVs, figure, table and config to ``out``; return the text.
+
+    Raises ``ConfigError`` for an unknown env, scenario, policy or strategy or for a fault
+    (played by :func:`selfstab_ros.experiments.lander_fault.run`), ``OSError`` for unwritable
+    output.
+    """
+    if options.fault is not None:
+        raise ConfigError('a fault scenario is played by lander_fault.run')
+    t0 = time.perf_counter()
+    run_setup = setup(options)
+    seeds, strategies, cfg, progress = (run_setup.seeds, run_setup.strategies, run_setup.cfg,
+                                        run_setup.progress)
+    envs, scenarios, policies = options.envs, options.scenarios, options.policies
+    episodes, record = options.episodes, options.record_episodes
     rows: list[dict[str, Any]] = []
     episode_rows: list[dict[str, Any]] = []
     for env_kind in envs:
