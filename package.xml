@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>selfstab_ros</name>
-  <version>0.3.0</version>
+  <version>0.2.0</version>
   <description>
     Runtime safety supervision of learned robot policies by self-stabilization: a supervisor
     node that returns a perturbed robot to its safe region with stabilizing nudges learned in

@@ -8,4 +8,4 @@ nothing but are not thin: they convert messages, run the lifecycle, parameters, 
 services, and keep a hostile graph from killing or latching them.
 """
 
-__version__ = '0.3.0'
+__version__ = '0.2.0'
