@@ -40,9 +40,9 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from selfstab_ros.core.dynamics_spec import DYNAMICS_KEYS, DynamicsSpec, wrap
-from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.transitions import TransitionStore
-from selfstab_ros.core.validation import as_state, as_states
+from selfstab_ros.core.validation import as_action_rows, as_state, as_states
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -422,16 +422,7 @@ class LearnedDynamics:
         return self.query(states, actions).support
 
     def _actions(self, actions: Any, n: int) -> IntArray:
-        a = np.asarray(actions)
-        if a.ndim == 0:
-            a = np.full(n, int(a))
-        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
-            raise InvalidInputError(f'actions must be {n} integers, got shape {a.shape}')
-        a = a.astype(np.int64)
-        if n and (a.min() < 0 or a.max() > self.behaviour):
-            raise InvalidInputError(f'action indices outside 0..{self.n_actions - 1} (and '
-                                    f'{self.behaviour}: the recorded behaviour)')
-        return a
+        return as_action_rows(actions, n, self.behaviour + 1, extra='the recorded behaviour')
 
     # --- linearisations (the planner) --------------------------------------------------
 

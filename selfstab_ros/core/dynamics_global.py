@@ -35,9 +35,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from selfstab_ros.core.dynamics import DynamicsSpec
-from selfstab_ros.core.errors import ConfigError, InvalidInputError
+from selfstab_ros.core.errors import ConfigError
 from selfstab_ros.core.transitions import TransitionStore
-from selfstab_ros.core.validation import as_states
+from selfstab_ros.core.validation import as_action_rows, as_states
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -252,11 +252,4 @@ class GlobalDynamics:
         return out
 
     def _actions(self, actions: Any, n: int) -> IntArray:
-        a = np.asarray(actions)
-        if a.ndim == 0:
-            a = np.full(n, int(a))
-        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
-            raise InvalidInputError(f'actions must be {n} integers, got shape {a.shape}')
-        if n and (a.min() < 0 or a.max() >= self.n_actions):
-            raise InvalidInputError(f'action indices outside 0..{self.n_actions - 1}')
-        return a.astype(np.int64)
+        return as_action_rows(actions, n, self.n_actions)

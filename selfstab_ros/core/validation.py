@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from selfstab_ros.core.errors import InvalidInputError
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 
 
 def as_state(value: Any, dim: int, *, what: str = 'state') -> FloatArray:
@@ -77,6 +78,29 @@ def action_index(action: int | str | np.integer[Any], names: Sequence[str]) -> i
         raise InvalidInputError(
             f'unknown action index {index}; valid indices are 0..{len(names) - 1}')
     return index
+
+
+def as_action_rows(actions: Any, n: int, count: int, *, extra: str = '') -> IntArray:
+    """Return ``actions`` as ``n`` int64 indices in ``0..count - 1`` (a scalar: repeated).
+
+    ``extra`` names what index ``count - 1`` stands for when it is not an action of the model
+    (the learned dynamics' recorded behaviour), for the error message.
+
+    Raises:
+        InvalidInputError: not ``n`` integers, or an index out of range.
+
+    """
+    a = np.asarray(actions)
+    if a.ndim == 0:
+        a = np.full(n, int(a))
+    if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer):
+        raise InvalidInputError(f'actions must be {n} integers, got shape {a.shape}')
+    if n and (a.min() < 0 or a.max() >= count):
+        top = count - 1 if not extra else count - 2
+        raise InvalidInputError(f'action indices outside 0..{top}'
+                                + (f' (and {count - 1}: {extra})' if extra else ''))
+    out: IntArray = a.astype(np.int64)
+    return out
 
 
 def read_yaml(path: str | os.PathLike[str], what: str, *,
