@@ -88,6 +88,17 @@ def positive(text: str) -> int:
     return value
 
 
+def seconds(text: str) -> float:
+    """``argparse`` type: a finite number >= 0 (seconds, or a rate where 0 means off)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number of seconds: {text!r}') from None
+    if not 0 <= value < float('inf'):
+        raise argparse.ArgumentTypeError(f'must be finite and >= 0 seconds, got {text!r}')
+    return value
+
+
 def argv_list(argv: Sequence[str] | None) -> list[str]:
     """The arguments to parse: ``argv``, or the process's own."""
     return list(sys.argv[1:] if argv is None else argv)

@@ -5,7 +5,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from selfstab_ros.commandline import FAILED, OK, USAGE, Parser, fail
+from selfstab_ros.commandline import FAILED, OK, USAGE, Parser, fail, seconds
 from selfstab_ros.core import SelfStabError
 from selfstab_ros.recording.bag import Log, open_log
 from selfstab_ros.recording.errors import RecordingError
@@ -21,16 +21,6 @@ def _positive(text: str) -> float:
         raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
     if not 0 < value < float('inf'):
         raise argparse.ArgumentTypeError(f'must be > 0, got {text}')
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number of seconds: {text!r}') from None
-    if not 0 <= value < float('inf'):
-        raise argparse.ArgumentTypeError(f'must be >= 0 seconds, got {text}')
     return value
 
 
@@ -57,18 +47,18 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument('--loop', action='store_true', help='repeat until interrupted')
     g.add_argument('--loops', type=_count, default=1, help='repeat this many times')
     g.add_argument('--topics', nargs='+', help='only these recorded topics (default: all)')
-    g.add_argument('--clock', type=_seconds, nargs='?', const=100.0, default=0.0, metavar='HZ',
+    g.add_argument('--clock', type=seconds, nargs='?', const=100.0, default=0.0, metavar='HZ',
                    help='publish /clock from the recorded time at HZ (100 when given without '
                    'HZ; default: 0, no /clock)')
-    g.add_argument('--start-offset', type=_seconds, default=0.0, metavar='S',
+    g.add_argument('--start-offset', type=seconds, default=0.0, metavar='S',
                    help='start S seconds (of log time) after the first message')
-    g.add_argument('--duration', type=_seconds, default=0.0, metavar='S',
+    g.add_argument('--duration', type=seconds, default=0.0, metavar='S',
                    help='play only S seconds of log time (0: to the end)')
     g.add_argument('--start-paused', action='store_true',
                    help='start paused; ~/resume, ~/toggle_paused or ~/play_next go on')
-    g.add_argument('--wait-for-subscribers', type=_seconds, default=0.0, metavar='S',
+    g.add_argument('--wait-for-subscribers', type=seconds, default=0.0, metavar='S',
                    help='wait up to S seconds until every topic has a subscriber')
-    g.add_argument('--delay', type=_seconds, default=0.0, metavar='S',
+    g.add_argument('--delay', type=seconds, default=0.0, metavar='S',
                    help='sleep S seconds after creating publishers')
     g.add_argument('--ack-every', type=_count, default=0, metavar='N',
                    help='also wait for reliable subscribers to acknowledge every N messages '

@@ -5,7 +5,7 @@ import json
 from collections.abc import Sequence
 
 from selfstab_ros.cli.offline_options import add_setup_options
-from selfstab_ros.commandline import FAILED, OK, USAGE, Parser, fail
+from selfstab_ros.commandline import FAILED, OK, USAGE, Parser, fail, seconds
 
 DESCRIPTION = """\
 What the supervisor did or would do over recorded logs, and why.
@@ -38,7 +38,7 @@ def parser(prog: str = 'selfstab whatif') -> Parser:
                    "recorded, else 'cmd')")
     p.add_argument('--events-topic', help='recorded supervisor events (default: as recorded, '
                    "else 'supervisor_events')")
-    p.add_argument('--order-window', type=_seconds, default=0.01, metavar='S',
+    p.add_argument('--order-window', type=seconds, default=0.01, metavar='S',
                    help='seconds within which the log cannot tell the order of two inputs, or '
                    'of an input and the cmd it answered; both orders are tried there')
     p.add_argument('--png', metavar='FILE', help='write the timeline of the (first) log here '
@@ -49,18 +49,6 @@ def parser(prog: str = 'selfstab whatif') -> Parser:
     p.add_argument('--scheduler', help='address of an existing Dask scheduler (default: none; '
                    '--workers local processes)')
     return p
-
-
-def _seconds(text: str) -> float:
-    import argparse
-    import math
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number of seconds: {text!r}') from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f'must be finite and >= 0 seconds, got {text!r}')
-    return value
 
 
 def main(argv: Sequence[str] | None = None, prog: str = 'selfstab whatif') -> int:
