@@ -10,6 +10,7 @@ test_convention.py`` holds every command to it. Nothing here decides anything of
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import PurePath
@@ -97,6 +98,15 @@ def seconds(text: str) -> float:
     if not 0 <= value < float('inf'):
         raise argparse.ArgumentTypeError(f'must be finite and >= 0 seconds, got {text!r}')
     return value
+
+
+def silence_closed_stdout() -> None:
+    """After a ``BrokenPipeError`` on stdout (``... | head``): point it at /dev/null.
+
+    Python would otherwise print a traceback for the flush at exit too; the command then ends
+    quietly, as when it runs to the end.
+    """
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def argv_list(argv: Sequence[str] | None) -> list[str]:

@@ -15,9 +15,10 @@ runs every other command; ``test_dispatch`` checks that these tables are the onl
 from __future__ import annotations
 
 import importlib
-import os
 import sys
 from collections.abc import Sequence
+
+from selfstab_ros.commandline import silence_closed_stdout
 
 #: command -> (module, one-line help), for the commands of this package. Two-word commands are
 #: written "experiment maze".
@@ -222,9 +223,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         code = _dispatch(args)
         sys.stdout.flush()
     except BrokenPipeError:
-        # Python would print a traceback, then another for the flush at exit: point the
-        # descriptor at /dev/null so that last flush is quiet too.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        silence_closed_stdout()
         return 0
     return code

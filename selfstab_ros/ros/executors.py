@@ -11,7 +11,6 @@ exits 2; the node is destroyed and rclpy shut down whatever happened. :func:`mak
 from __future__ import annotations
 
 import faulthandler
-import os
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -21,6 +20,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.task import Future
 
+from selfstab_ros.commandline import silence_closed_stdout
 from selfstab_ros.core.errors import SelfStabError
 from selfstab_ros.paramsfile import ParamsFileError, check_command_line, parse_overrides
 from selfstab_ros.ros.node_command import Executable, check, help_text, wants_help
@@ -112,7 +112,7 @@ def run_node(name: str, make_node: Callable[[], Any], args: list[str] | None = N
         try:
             print(help_text(executable or Executable(name, '', ())), flush=True)
         except BrokenPipeError:  # --help | head: a closed stdout ends quietly
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            silence_closed_stdout()
         raise SystemExit(0)
     # One line naming the file and key, or the rule, where rcl would print a traceback or
     # (a rule of another type than the file's value) silently keep the file's value.
