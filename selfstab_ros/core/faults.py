@@ -8,9 +8,16 @@ working action gives z near 1 whatever the state, an action with no effect (a st
 z near 0. An action is **broken** when the mean z of its last ``window`` uses (at least
 ``min_uses`` of them) falls below ``broken_below``, and works again when it rises above
 ``working_above`` (hysteresis). A transition no action explains (a push: a residual beyond
-``gate`` scales from the played action's prediction *and* from the idle one's), one the model
-does not serve (``known`` false at either end) and one whose learned effect is too small to
-tell (below ``min_effect`` scales) say nothing.
+``gate`` scales from the played action's prediction *and* from the idle one's), one where the
+played action is not ``known`` or that ends where the model does not serve, and one whose
+learned effect is too small to tell (below ``min_effect`` scales) say nothing. The idle
+prediction is the reference wherever the played action is known: the idle action is seldom
+recorded where a policy fires its engines (a spinning lander), and asking for its support
+there too left most uses of a dead engine unjudged.
+
+One use of a working action shows z within about 1/|e| of 1 (|e|, the learned effect in
+scales, is about 10 for a lander's side engine), so three of the last four uses suffice: a
+verdict within a few uses, and none from noise in the lander's fault runs.
 """
 from __future__ import annotations
 
@@ -40,8 +47,8 @@ class FaultConfig:
 
     """
 
-    window: int = 10
-    min_uses: int = 6
+    window: int = 4
+    min_uses: int = 3
     broken_below: float = 0.4
     working_above: float = 0.7
     gate: float = 8.0
@@ -132,7 +139,7 @@ class FaultDetector:
             return None
         both = np.stack([s, s])
         acts = np.array([action, self.idle])
-        if not bool(dyn.known(both, acts).all()) or not bool(dyn.served(s2[None])[0]):
+        if not bool(dyn.known(s[None], acts[:1])[0]) or not bool(dyn.served(s2[None])[0]):
             self.skipped += 1
             return None
         pred = dyn.predict(both, acts)

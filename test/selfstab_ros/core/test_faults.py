@@ -38,7 +38,7 @@ def test_a_dead_action_is_broken_within_its_first_window_of_uses_and_no_other(to
     events = fly(toy_lander, detector, 400, seed=5, dead=(dead,))
     assert [(e.action, e.broken) for e, _ in events] == [(dead, True)]
     event, uses = events[0]
-    assert uses[dead] <= detector.config.window  # min_uses 6 of window 10
+    assert uses[dead] <= detector.config.window  # three of the last four uses
     assert event.mean_z < detector.config.broken_below
     assert detector.broken == {dead}
 
@@ -75,3 +75,25 @@ def test_a_push_and_the_idle_action_say_nothing(toy_lander, detector):
 def test_bad_thresholds_are_config_errors_naming_them(changes, word):
     with pytest.raises(ConfigError, match=word):
         FaultConfig(**changes)
+
+
+def test_a_dead_engine_is_judged_where_only_the_engines_were_recorded(toy_lander):
+    # the idle action recorded at small spin only (a policy fires its engines while spinning):
+    # uses at a fast spin are judged against the idle fit all the same
+    from selfstab_ros.core.transitions import TransitionStore
+
+    full = toy_lander.record()
+    calm = (full.actions != 0) | (np.abs(full.states[:, 5]) < 0.3)
+    store = TransitionStore(len(toy_lander.NAMES), len(toy_lander.ACTIONS),
+                            capacity=int(calm.sum()), seed=0)
+    for s, a, s2 in zip(full.states[calm], full.actions[calm], full.next_states[calm]):
+        store.add(s, int(a), s2)
+    spec = DynamicsSpec(toy_lander.NAMES, DEPENDS, ('angle',))
+    detector = FaultDetector(GlobalDynamics(store, spec), idle=0)
+    spinning = np.array([0.0, 0.8, 0.1, 0.0, 0.1, 0.9, 0.0, 0.0])
+    assert not detector.dynamics.known(spinning[None], [0])[0]
+    assert detector.share(spinning, 1, toy_lander.step(spinning, 1, dead=(1,))) == \
+        pytest.approx(0.0, abs=0.1)
+    for _ in range(3):
+        event = detector.observe(spinning, 1, toy_lander.step(spinning, 1, dead=(1,)))
+    assert event is not None and event.broken and event.action == 1
