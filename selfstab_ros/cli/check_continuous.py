@@ -8,8 +8,8 @@ from selfstab_ros.commandline import FAILED, Parser, fail, positive
 
 PROG = 'selfstab check continuous'
 #: the options of the sampled check, by destination: ``selfstab check`` takes them too
-OPTIONS = ('params_file', 'param', 'predictor', 'samples', 'max_steps', 'seed', 'strategy',
-           'nudge_period')
+OPTIONS = ('params_file', 'param', 'predictor', 'starts', 'samples', 'max_steps', 'seed',
+           'strategy', 'nudge_period')
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
@@ -25,8 +25,11 @@ def add_options(p: argparse.ArgumentParser) -> None:
     p.add_argument('--predictor', choices=tool.PREDICTORS, default='auto',
                    help='the one-step model the recoveries are played on (auto: what the '
                    'strategy itself believes)')
+    p.add_argument('--starts', choices=tool.STARTS, default='box',
+                   help='where recoveries start: drawn in L outside Z (box), or recorded '
+                   'states in L outside Z (recorded: where the robot has really been)')
     p.add_argument('--samples', type=positive, default=500,
-                   help='legitimate unsafe states drawn')
+                   help='legitimate unsafe states drawn (or recorded ones taken)')
     p.add_argument('--max-steps', type=positive, default=200,
                    help='control steps a recovery may take')
     p.add_argument('--seed', type=int, default=0, help='seed of the samples')
@@ -56,7 +59,7 @@ def run(args: argparse.Namespace, prog: str = PROG) -> int:
                           if v is not None})
         report = tool.run(args.model, params_file=args.params_file, predictor=args.predictor,
                           samples=args.samples, max_steps=args.max_steps, seed=args.seed,
-                          overrides=overrides)
+                          overrides=overrides, start_from=args.starts)
     except (SelfStabError, OSError) as exc:
         return fail(prog, exc)
     print(report.to_text())

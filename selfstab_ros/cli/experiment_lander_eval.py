@@ -54,6 +54,11 @@ def parser() -> Parser:
                    help='first step of the dead engine (default: 30)')
     p.add_argument('--fault-length', type=positive, default=300,
                    help='steps the engine stays dead (default: 300)')
+    p.add_argument('--check', type=int, default=0, metavar='STEPS',
+                   help="also run selfstab check from every judged excursion's first state "
+                   "of the shield cells (the node's rule on the model it plans on, recoveries "
+                   'of at most STEPS steps) and print its prediction beside the episodes '
+                   '(default: 0, no check)')
     p.add_argument('--out', type=Path, default=Path('out/lander_eval'),
                    help='folder of the results')
     p.add_argument('--quick', action='store_true',
@@ -64,7 +69,7 @@ def parser() -> Parser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the evaluation; print the table; return the exit code."""
-    from selfstab_ros.core.errors import SelfStabError
+    from selfstab_ros.core.errors import ConfigError, SelfStabError
     from selfstab_ros.core.strategies.cost import SafetyTerm
     from selfstab_ros.experiments import lander_eval as le
     from selfstab_ros.experiments import lander_fault
@@ -76,6 +81,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             ['shoves'] if args.quick or args.fault else ['shoves', 'gusts'])
         fault = (lander_fault.FaultScenario(args.fault_start, args.fault_length)
                  if args.fault else None)
+        if args.check < 0:
+            raise ConfigError(f'--check takes the steps of a recovery (>= 0), got '
+                                f'{args.check}')
+        if args.check and fault is not None:
+            raise ConfigError('--check is for the table without --fault')
         options = le.Options(
             envs=('gym',) if args.quick else tuple(args.envs),
             scenarios=tuple(scenarios), fault=fault,
@@ -86,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             plan_refit=args.plan_refit, plan_progress=args.plan_progress, plan_safety=terms,
             model_store=args.model_store,
             record_episodes=args.record_episodes or (20 if args.quick else 200),
-            out=args.out, progress=not args.no_progress)
+            out=args.out, progress=not args.no_progress, check_steps=args.check)
         print(lander_fault.run(options) if fault is not None else le.run(options))
     except (SelfStabError, OSError) as exc:
         return fail(PROG, exc)

@@ -237,6 +237,44 @@ class GlobalDynamics:
         ok: BoolArray = np.all((phi >= self.low[a]) & (phi <= self.high[a]), axis=1)
         return ok & (self.samples[a] > 0) & self.served(s)
 
+    def missing(self, state: Any, action: int, action_names: Sequence[str] = ()
+                ) -> tuple[str, str]:
+        """Say why (state, action) is unknown: (a coarse region, a sentence).
+
+        Outside a ``serves`` bound, a never-fitted action, or the feature farthest outside
+        the action's support box (an angle's cos or sin names the angle).
+        """
+        s = self.spec.normalize(as_states(np.atleast_2d(np.asarray(state, dtype=np.float64)),
+                                          self.dim))[0]
+        names = self.spec.state_names
+        name = action_names[action] if 0 <= action < len(action_names) else str(action)
+        for j, low, high in self.serves:
+            if not low <= s[j] <= high:
+                return (f'{names[j]} outside where the model applies',
+                        f'{names[j]}={s[j]:+.2f} is outside the served bound '
+                        f'{low:g}..{high:g}: the global model does not apply there')
+        if not 0 <= action < self.n_actions or self.samples[action] == 0:
+            return ('action barely recorded',
+                    f'{name!r} has too few recorded transitions for a fit')
+        phi = self.features(s[None])[0]
+        box_low, box_high = self.low[action], self.high[action]
+        off = np.maximum(box_low - phi, phi - box_high) / np.maximum(box_high - box_low, 1e-12)
+        col = int(np.argmax(off))
+        attribute = {c: j for c, j in self._lin_cols}
+        for cos_col, sin_col, j in self._ang_cols:
+            attribute[cos_col] = attribute[sin_col] = j
+        at = attribute.get(col)
+        if at is None or off[col] <= 0:
+            return ('sparse inside the recorded ranges', f'{name!r} is unknown here')
+        side = 'below' if phi[col] < box_low[col] else 'above'
+        if self.spec.angle_mask[at]:
+            return (f'{names[at]} outside the recorded range',
+                    f'{names[at]}={s[at]:+.2f} is outside the angles {name!r} was recorded '
+                    'at')
+        return (f'{names[at]} {side} the recorded range',
+                f'{names[at]}={s[at]:+.2f} is {side} the range {name!r} was recorded in '
+                f'({box_low[col]:+.2f}..{box_high[col]:+.2f} with the margin)')
+
     def support(self, states: Any, actions: Any) -> IntArray:
         """Return the transitions behind each known row's fit (0 for an unknown row)."""
         a = self._actions(actions, len(as_states(states, self.dim)))

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -187,6 +187,47 @@ class DynamicsPredictor:
                 self.dynamics.describe_missing(state, action, self.action_names))
 
 
+class GlobalPredictor:
+    """The global learned model (:class:`~selfstab_ros.core.dynamics_global.GlobalDynamics`).
+
+    The model a strategy planning on it (the ``shield``) believes: one fit per action over the
+    whole record, known inside the action's support box and the ``serves`` bounds, at both
+    ends of a step. It has no recorded behaviour: a passed nominal outside Z is unknown.
+    """
+
+    name = 'global'
+
+    def __init__(self, dynamics: Any, action_names: Sequence[str] = ()) -> None:
+        """Predict with ``dynamics``; ``action_names`` name the actions in descriptions."""
+        self.dynamics = dynamics
+        self.action_names = tuple(action_names)
+
+    def query(self, states: FloatArray, actions: IntArray) -> tuple[FloatArray, BoolArray]:
+        """The prediction; known where the action is known and the next state is served."""
+        s = np.asarray(states, dtype=np.float64)
+        a = np.asarray(actions, dtype=np.int64)
+        fitted = a < self.dynamics.n_actions
+        out = s.copy()
+        known = np.zeros(len(s), dtype=np.bool_)
+        if fitted.any():
+            rows = np.flatnonzero(fitted)
+            out[rows] = self.dynamics.predict(s[rows], a[rows])
+            known[rows] = (self.dynamics.known(s[rows], a[rows])
+                           & self.dynamics.served(out[rows]))
+        return out, known
+
+    def describe(self, state: FloatArray, action: int) -> tuple[str, str]:
+        """Why the step is unknown: at the state, or where it would end."""
+        if action >= self.dynamics.n_actions:
+            return ('nominal outside Z', 'the global model has no recorded behaviour: a '
+                    'nominal command passed outside Z has an unknown effect')
+        s = np.asarray(state, dtype=np.float64)
+        if bool(self.dynamics.known(s[None], [action])[0]):
+            nxt = self.dynamics.predict(s[None], [action])[0]
+            return self.dynamics.missing(nxt, action, self.action_names)
+        return self.dynamics.missing(s, action, self.action_names)
+
+
 @dataclass(frozen=True)
 class Control:
     """What the decision rule publishes at a step: ``kind`` and the action it amounts to.
@@ -292,6 +333,7 @@ class ContinuousReport:
             first.
         radius: the predictor's support radius (inf: every recorded action counts as known).
         outcomes: every sample's outcome, in draw order (for calibration against the world).
+        drawn: whether the starts were drawn in ``sampled_box`` (False: given, e.g. recorded).
 
     """
 
@@ -309,6 +351,7 @@ class ContinuousReport:
     missing: tuple[tuple[str, int], ...] = ()
     radius: float = math.inf
     outcomes: tuple[SampleOutcome, ...] = field(default=(), repr=False)
+    drawn: bool = True
 
     @property
     def share(self) -> float:
@@ -324,7 +367,8 @@ class ContinuousReport:
         """Return a human-readable summary."""
         low, high = self.sampled_box
         lines = [f'sampled {self.samples} legitimate unsafe states in the box '
-                 f'{[round(v, 4) for v in low]} .. {[round(v, 4) for v in high]}']
+                 f'{[round(v, 4) for v in low]} .. {[round(v, 4) for v in high]}'
+                 if self.drawn else f'started from {self.samples} legitimate unsafe states']
         if self.sampling:
             lines.append(f'  {self.sampling}')
         lines += [f'simulated strategy {self.strategy!r} on the learned one-step model '
@@ -335,10 +379,14 @@ class ContinuousReport:
                          f'{self.max_steps} steps')
         for reason, n in sorted(self.failures.items(), key=lambda kv: -kv[1]):
             lines.append(f'  not recovered ({reason}): {n}')
-        if self.missing:
+        if self.missing and self.predictor == 'global':
+            lines.append('where data is missing (outside the recorded support of the action '
+                         'or where the model does not apply; record flying there):')
+        elif self.missing:
             radius = f'{self.radius:g}' if math.isfinite(self.radius) else 'the radius'
             lines.append(f'where data is missing (no transitions within {radius} of these '
                          'states; record driving there):')
+        if self.missing:
             lines += [f'  {where}: {n}' for where, n in self.missing[:limit]]
         failing = [r for r in self.regions if r[2] < r[1]]
         if failing:
@@ -433,6 +481,31 @@ def sample_starts(model: SafetyModel, samples: int, seed: int,
     return out, '; '.join(parts)
 
 
+def recorded_starts(model: SafetyModel, samples: int, seed: int) -> tuple[FloatArray, str]:
+    """Up to ``samples`` recorded states in L outside Z, at random without repetition; say how.
+
+    The states of the model's recorded transitions (else Psi): where the robot has really
+    been outside Z.
+
+    Raises:
+        ConfigError: no recorded state lies in L outside Z.
+
+    """
+    store = model.transitions
+    pool = np.asarray(store.states if len(store) else model.visited.states, dtype=np.float64)
+    where = 'recorded transitions' if len(store) else 'visited states (Psi)'
+    keep = (model.legitimate.contains_many(pool) & ~model.safe.contains_many(pool)
+            if len(pool) else np.zeros(0, dtype=np.bool_))
+    outside = pool[keep]
+    if not len(outside):
+        raise ConfigError(f'none of the {len(pool)} {where} lies in L outside Z: nothing to '
+                          'start from (--starts box draws starts instead)')
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(outside), min(samples, len(outside)), replace=False)
+    return (outside[np.sort(pick)],
+            f'{len(pick)} of the {len(outside)} {where} in L outside Z (of {len(pool)})')
+
+
 def simulate_recovery(controller: Controller | Stabilizer, predictor: Predictor,
                       start: FloatArray, max_steps: int = 200,
                       commands: CommandActions | None = None,
@@ -500,13 +573,15 @@ def check_continuous(model: SafetyModel, predictor: Predictor,
                      max_steps: int = 200, seed: int = 0, data: FloatArray | None = None,
                      commands: CommandActions | None = None,
                      strategy: str | None = None,
-                     starts: FloatArray | None = None) -> ContinuousReport:
+                     starts: FloatArray | None = None,
+                     sampling: str | None = None) -> ContinuousReport:
     """Check eq. (3) on ``samples`` legitimate unsafe states under a learned predictor.
 
     ``controller``: the decision rule (a :class:`StabilizerConfig` builds a bare stabilizer on
     ``model``); ``commands``: what the stop and hold commands and a passed nominal step the
     model under; ``strategy``: its name in the report (default: the config's); ``starts``:
-    the start states (default: ``samples`` drawn by :func:`sample_starts`).
+    the start states (default: ``samples`` drawn by :func:`sample_starts`), ``sampling``: how
+    they were chosen, for the report.
 
     Raises:
         ConfigError: no safe visited state, no legitimate unsafe state could be drawn, or bad
@@ -521,13 +596,15 @@ def check_continuous(model: SafetyModel, predictor: Predictor,
     if isinstance(controller, StabilizerConfig):
         strategy = strategy or controller.strategy
         controller = StabilizerController(Stabilizer(model, controller))
+    given = starts
     if starts is None:
         starts, how = sample_starts(model, samples, seed, data)
     else:
-        starts, how = np.asarray(starts, dtype=np.float64), 'every given start'
+        starts, how = np.asarray(starts, dtype=np.float64), sampling or 'every given start'
     outcomes = [simulate_recovery(controller, predictor, start, max_steps, commands)
                 for start in starts]
-    return summarize(model, outcomes, predictor, strategy or '?', how)
+    report = summarize(model, outcomes, predictor, strategy or '?', how)
+    return report if given is None else replace(report, drawn=False)
 
 
 def summarize(model: SafetyModel, outcomes: Sequence[SampleOutcome], predictor: Predictor,

@@ -322,22 +322,28 @@ def episode_kicks(scenario: Scenario, seed: int) -> Perturber:
 
 
 def play(env: Any, policy: Policy, stabilizer: Stabilizer | Arbiter | None,
-         scenario: Scenario, seed: int, model: SafetyModel) -> dict[str, Any]:
+         scenario: Scenario, seed: int, model: SafetyModel,
+         starts: bool = False) -> dict[str, Any]:
     """Play one episode; return its row (score, outcome, the core's excursions out of Z).
 
     ``stabilizer``: a bare stabilizer (run under the lander's lock-step arbiter), a
     configured arbiter, or None (RL-only). An excursion that a kick ends (``superseded``: the
     kicked state starts a new one) is neither back inside nor not, as in the demo:
-    ``excursions`` counts the others (judged).
+    ``excursions`` counts the others (judged). ``starts``: the row's ``starts`` holds each
+    judged excursion's first state and whether it came back (for :func:`check_cell`).
     """
     arbiter = stabilizer if isinstance(stabilizer, Arbiter) else None
     bare = None if isinstance(stabilizer, Arbiter) else stabilizer
     r = run_episode(env, policy, seed, stabilizer=bare, arbiter=arbiter, safety=model,
-                    gust=episode_kicks(scenario, seed))  # type: ignore[arg-type]
+                    gust=episode_kicks(scenario, seed),  # type: ignore[arg-type]
+                    keep_states=starts)
     log = r.excursion_log
     judged = [e for e in log if e.ended != 'superseded']
     lost = endings(judged, r.outcome)
-    return {'seed': seed, 'score': r.score, 'steps': r.steps, 'outcome': r.outcome,
+    extra: dict[str, Any] = {}
+    if starts and r.states is not None:
+        extra['starts'] = [(r.states[e.start], e.recovered) for e in judged]
+    return {**extra, 'seed': seed, 'score': r.score, 'steps': r.steps, 'outcome': r.outcome,
             'nudges': r.nudges, 'kept': r.kept, 'stops': r.stops, 'kicks': r.gusts,
             'excursions': len(judged), 'back_inside': r.recovered,
             'superseded': len(log) - len(judged),
@@ -410,11 +416,13 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
              strategies: Sequence[str], seeds: Sequence[int], cfg: EvalConfig, *,
              record_episodes: int, record_seed: int, progress: Any = None,
              episode_rows: list[dict[str, Any]] | None = None,
-             model_store: bool = False) -> list[dict[str, Any]]:
+             model_store: bool = False, check_steps: int = 0) -> list[dict[str, Any]]:
     """Run every cell of one environment; return one summary row per cell.
 
     ``model_store``: plan on the transitions the shipped model carries (``selfstab train
-    lander-transitions``) instead of recording a store per scenario.
+    lander-transitions``) instead of recording a store per scenario; ``check_steps`` > 0:
+    check every cell of a :data:`FROM_PARAMS` strategy from its own excursions
+    (:func:`check_cell`, recoveries of at most that many steps).
     """
     env = make_env(env_kind)
     model = lander_model(env, env_kind, cfg.lam)
@@ -436,23 +444,55 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
             cells: dict[str, list[dict[str, Any]]] = {}
             for strategy in ('rl-only', *[s for s in strategies if s != 'rl-only']):
                 stab = make_stabilizer(strategy, model, store, cfg)
+                checked = check_steps > 0 and strategy in FROM_PARAMS
                 rows = []
                 for seed in seeds:
-                    rows.append(play(env, policy, stab, scenario, seed, model))
+                    rows.append(play(env, policy, stab, scenario, seed, model, checked))
                     if progress is not None:
                         progress.update(1)
                 cells[strategy] = rows
                 decisions = decision_times(stab, len(seeds))
+                if checked:
+                    decisions.update(check_cell(model, cfg.lam, strategy, rows, check_steps))
                 if episode_rows is not None:
                     episode_rows += [{'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
                                       'strategy': strategy,
-                                      **{k: v for k, v in r.items() if k != 'excursion_log'},
+                                      **{k: v for k, v in r.items()
+                                         if k not in ('excursion_log', 'starts')},
                                       'steps_outside': ' '.join(map(str, r['steps_outside']))}
                                      for r in rows]
                 out.append({'env': env_kind, 'scenario': sc_name, 'policy': pol_name,
                             'strategy': strategy, 'transitions': len(store) if store else 0,
                             **summarize(rows, cells['rl-only'], rng), **decisions})
     return out
+
+
+def check_cell(model: SafetyModel, lam: float, strategy: str, rows: list[dict[str, Any]],
+               max_steps: int) -> dict[str, Any]:
+    """What ``selfstab check`` predicts from a cell's own excursions, beside what happened.
+
+    From the first state of every judged excursion of ``rows`` (played with ``starts``), the
+    check runs the node's supervision of this strategy (:func:`lander_supervision`, the same
+    rule) on the learned model the strategy believes, at most ``max_steps`` steps per start,
+    without kicks. ``check_recovered``: the starts it predicts back in Z; ``check_unknown``:
+    those it cannot tell (no data: counted as not recovered); ``check_agree``: starts where
+    the prediction matches the episode; ``check_optimistic``: predicted back but not back.
+    """
+    from selfstab_ros.tools.check_continuous import check_supervision
+    pairs = [p for r in rows for p in r.get('starts', ())]
+    if not pairs:
+        return {'check_starts': 0, 'check_back': 0, 'check_recovered': 0,
+                'check_unknown': 0, 'check_agree': 0, 'check_optimistic': 0}
+    starts = np.asarray([p[0] for p in pairs])
+    back = np.asarray([p[1] for p in pairs], dtype=np.bool_)
+    report = check_supervision(lander_supervision(model, lam, **FROM_PARAMS[strategy]),
+                               starts=starts, samples=len(starts), max_steps=max_steps)
+    said = np.asarray([o.recovered for o in report.outcomes], dtype=np.bool_)
+    return {'check_starts': len(starts), 'check_back': int(back.sum()),
+            'check_recovered': int(said.sum()),
+            'check_unknown': sum(o.reason == 'unknown' for o in report.outcomes),
+            'check_agree': int((said == back).sum()),
+            'check_optimistic': int((said & ~back).sum())}
 
 
 def decision_times(supervisor: Stabilizer | Arbiter | None, episodes: int) -> dict[str, Any]:
@@ -514,6 +554,34 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     lines.append('goals (Y/n): >= 95% of excursions back inside; crash rate not above '
                  "RL-only's; the paired 95% CI of the score difference not below 0.")
     lines += ['', endings_markdown(rows)]
+    if any('check_starts' in r for r in rows):
+        lines += ['', check_markdown(rows)]
+    return '\n'.join(lines)
+
+
+def check_markdown(rows: list[dict[str, Any]]) -> str:
+    """Return the table of the check's predictions from each cell's own excursions."""
+    lines = ["``selfstab check`` from each judged excursion's first state (the node's rule on "
+             'the model it plans on, no kicks) beside the episodes:', '',
+             '| env | scenario | policy | strategy | excursions | back inside | check predicts '
+             '| of which unknown | agree | predicted back, not back |',
+             '|---|---|---|---|---|---|---|---|---|---|']
+    total = dict.fromkeys(('n', 'back', 'said', 'unknown', 'agree', 'opt'), 0)
+    for r in rows:
+        if 'check_starts' not in r:
+            continue
+        n = int(r['check_starts'])
+        back = int(r['check_back'])
+        parts = (n, back, int(r['check_recovered']), int(r['check_unknown']),
+                 int(r['check_agree']), int(r['check_optimistic']))
+        for key, v in zip(total, parts):
+            total[key] += v
+        lines.append(f'| {r["env"]} | {r["scenario"]} | {r["policy"]} | {r["strategy"]} | '
+                     f'{n} | {_part(back, n)} | {_part(parts[2], n)} | {parts[3]} | '
+                     f'{_part(parts[4], n)} | {parts[5]} |')
+    n = total['n']
+    lines.append(f'| all | | | | {n} | {_part(total["back"], n)} | {_part(total["said"], n)} '
+                 f'| {total["unknown"]} | {_part(total["agree"], n)} | {total["opt"]} |')
     return '\n'.join(lines)
 
 
@@ -642,6 +710,7 @@ class Options:
     out: Path = Path('out/lander_eval')
     progress: bool = True
     fault: Any = None
+    check_steps: int = 0
 
 
 @dataclass(frozen=True)
@@ -712,7 +781,7 @@ def run(options: Options) -> str:
         rows += evaluate(env_kind, scenarios, policies, strategies, seeds, cfg,
                          record_episodes=record, record_seed=options.seed + 500_000,
                          progress=progress, episode_rows=episode_rows,
-                         model_store=options.model_store)
+                         model_store=options.model_store, check_steps=options.check_steps)
     progress.close()
     out = options.out
     out.mkdir(parents=True, exist_ok=True)

@@ -55,6 +55,8 @@ class EpisodeResult:
         recovery_steps: summed recovery time of the recovered excursions.
         kept: nudge steps where the strategy kept the nominal (minimal intervention).
         excursion_log: every excursion (the core's ExcursionTracker).
+        states: every observed state, in the order the tracker saw them (an excursion's
+            ``start`` indexes it), when the episode was played with ``keep_states``.
 
     """
 
@@ -70,13 +72,14 @@ class EpisodeResult:
     recovery_steps: int = 0
     kept: int = 0
     excursion_log: tuple[Excursion, ...] = field(default=(), repr=False)
+    states: FloatArray | None = field(default=None, repr=False)
 
 
 def run_episode(env: object, policy: Policy, seed: int, *,
                 stabilizer: Stabilizer | None = None, safety: SafetyModel | None = None,
                 gust: Gust | None = None, gust_seed: int | None = None,
-                between_nudges: str = 'nominal', arbiter: Arbiter | None = None
-                ) -> EpisodeResult:
+                between_nudges: str = 'nominal', arbiter: Arbiter | None = None,
+                keep_states: bool = False) -> EpisodeResult:
     """Play one episode from ``env.reset(seed=seed)``.
 
     Args:
@@ -92,6 +95,7 @@ def run_episode(env: object, policy: Policy, seed: int, *,
             the ``hold`` command (noop), as the node's parameter.
         arbiter: a configured arbiter to decide with instead (its stabilizer is used; e.g.
             built from the node's parameter file with ``selfstab_ros.supervisor.prepare``).
+        keep_states: return every observed state (``EpisodeResult.states``).
 
     """
     if arbiter is None and stabilizer is not None:
@@ -109,10 +113,13 @@ def run_episode(env: object, policy: Policy, seed: int, *,
                else None)
     kicked = False
     outcome = 'timeout'
+    seen: list[FloatArray] = []
     while True:
         s = np.asarray(state, dtype=np.float64)
         if tracker is not None:
             tracker.observe(s, perturbed=kicked)
+        if keep_states:
+            seen.append(s)
         action = policy(s)
         if arbiter is not None:
             command = arbiter.step(s, action)
@@ -134,13 +141,16 @@ def run_episode(env: object, policy: Policy, seed: int, *,
                 outcome = 'landed' if float(reward) > 0 else 'crash'
             break
     log: tuple[Excursion, ...] = ()
+    if keep_states:
+        seen.append(np.asarray(state, dtype=np.float64))
     if tracker is not None:
         tracker.observe(np.asarray(state, dtype=np.float64), perturbed=kicked)
         tracker.finish()
         log = tuple(tracker.excursions)
     back = [e for e in log if e.recovered]
     return EpisodeResult(seed, score, steps, outcome, nudges, stops, gusts, len(log),
-                         len(back), sum(e.steps for e in back), kept, log)
+                         len(back), sum(e.steps for e in back), kept, log,
+                         np.asarray(seen) if keep_states else None)
 
 
 def evaluate(env: object, policy: Policy, seeds: list[int] | range) -> FloatArray:

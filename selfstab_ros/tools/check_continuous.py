@@ -19,9 +19,17 @@ the sample unrecovered. Starts: the attributes L bounds uniformly in L outside Z
 Predictors (``--predictor``): ``local`` (the model's learned dynamics: the spec's
 ``dynamics:``, else the ``plan.*`` neighbours and radius, where ``plan.radius: 0`` means one
 spread of the recorded states here: the planner may extrapolate, the check does not),
-``nearest`` (the change of the nearest recorded transition under the same action), ``omega``
-(Omega's mean change per action, the same everywhere: it claims to know every state).
-``auto``: ``local`` for a model with recorded transitions, else ``omega``. A robot whose
+``nearest`` (the change of the nearest recorded transition under the same action), ``global``
+(the shield's model: one fit per action over the whole record in the same feature space, its
+``shield.serves`` bounds, known inside each action's recorded support), ``omega`` (Omega's mean
+change per action, the same everywhere: it claims to know every state). ``auto``: ``global``
+for ``strategy: shield`` (what it plans on), else ``local`` for a model with recorded
+transitions, else ``omega``.
+
+Starts (``--starts``): ``box`` draws them as above; ``recorded`` takes them from the recorded
+transitions' states in L outside Z (where the robot has really been: a lander pushed off its
+course flies at speeds and tilts no uniform draw in L meets the data at), at random without
+repetition. The report names the sampling either way. A robot whose
 actions do the same everywhere says so in its spec (``dynamics: {depends_on: []}``): its
 ``local`` model is then each action's mean change, known wherever the action was recorded.
 """
@@ -47,9 +55,12 @@ from selfstab_ros.core.recoverability_continuous import (
     OmegaMeanPredictor,
     Predictor,
     check_continuous,
+    recorded_starts,
 )
 
-PREDICTORS = ('auto', 'nearest', 'local', 'omega')
+PREDICTORS = ('auto', 'nearest', 'local', 'global', 'omega')
+#: ``--starts`` values (see the module docstring)
+STARTS = ('box', 'recorded')
 #: the ``local`` predictor's support radius when neither the spec nor ``plan.radius`` gives
 #: one: one spread (std) of the recorded states, in every attribute together
 CHECK_RADIUS = UNDECLARED_RADIUS
@@ -118,11 +129,14 @@ def supervision_for(model: SafetyModel, params_file: str | os.PathLike[str] | No
     return build(p, model, lambda name, default, _: flat.get(name, default))
 
 
-def make_predictor(model: SafetyModel, name: str, plan: Any = None) -> Predictor:
+def make_predictor(model: SafetyModel, name: str, plan: Any = None,
+                   shield: Any = None) -> Predictor:
     """Return the named one-step predictor for ``model`` (``auto``: the module docstring).
 
     ``plan``: the ``plan.*`` parameters (``PlanParams``), the learned dynamics' neighbours,
-    radius and support when the model spec declares no ``dynamics:``.
+    radius and support when the model spec declares no ``dynamics:``; ``shield``: the
+    strategy's :class:`~selfstab_ros.core.strategies.shield.ShieldConfig` when it runs the
+    shield (its feature space and served bounds make the ``global`` model).
 
     Raises:
         ConfigError: ``nearest``/``local`` without recorded transitions, an empty Omega.
@@ -130,7 +144,8 @@ def make_predictor(model: SafetyModel, name: str, plan: Any = None) -> Predictor
     """
     store = model.transitions if len(model.transitions) else None
     if name == 'auto':
-        name = 'local' if store is not None else 'omega'
+        name = ('global' if store is not None and shield is not None
+                else 'local' if store is not None else 'omega')
     if name == 'omega':
         if int(model.omega.transitions.sum()) == 0:
             raise ConfigError('Omega is empty: the model has learned nothing yet')
@@ -138,6 +153,10 @@ def make_predictor(model: SafetyModel, name: str, plan: Any = None) -> Predictor
     if store is None:
         raise ConfigError(f'predictor {name!r} needs the recorded transitions of a model '
                           'learned with this version (selfstab learn); use --predictor omega')
+    if name == 'global':
+        from selfstab_ros.core.recoverability_continuous import GlobalPredictor
+        from selfstab_ros.core.strategies.shield import ShieldConfig, shield_dynamics
+        return GlobalPredictor(shield_dynamics(model, shield or ShieldConfig()), model.actions)
     if name == 'nearest':
         return NearestTransitionPredictor(store.states, store.actions, store.next_states,
                                           model.metric, len(model.actions), model.angle_mask)
@@ -151,27 +170,53 @@ def make_predictor(model: SafetyModel, name: str, plan: Any = None) -> Predictor
 
 def run(model_path: str, *, params_file: str | None = None, predictor: str = 'auto',
         samples: int = 500, max_steps: int = 200, seed: int = 0,
-        overrides: dict[str, Any] | None = None) -> ContinuousReport:
+        overrides: dict[str, Any] | None = None, start_from: str = 'box') -> ContinuousReport:
     """Load the model and run the check as the command does (``overrides``: ``-p`` values)."""
     return check_model(SafetyModel.load(model_path), params_file=params_file,
                        predictor=predictor, samples=samples, max_steps=max_steps, seed=seed,
-                       overrides=overrides)
+                       overrides=overrides, start_from=start_from)
 
 
 def check_model(model: SafetyModel, *, params_file: str | os.PathLike[str] | None = None,
                 predictor: str = 'auto', samples: int = 500, max_steps: int = 200,
                 seed: int = 0, overrides: dict[str, Any] | None = None,
-                starts: Any = None) -> ContinuousReport:
+                starts: Any = None, start_from: str = 'box') -> ContinuousReport:
     """Check a loaded model under the node's decision rule (see the module docstring).
 
-    ``starts``: the start states (default: ``samples`` drawn as the module docstring says).
+    ``starts``: the start states (default: ``samples`` drawn as ``start_from``, one of
+    :data:`STARTS`, says).
+
+    Raises:
+        ConfigError: a bad params file or value, an unknown ``start_from``, no recorded
+            state outside Z to start from.
+
     """
-    supervision = supervision_for(model, params_file, overrides)
+    if start_from not in STARTS:
+        raise ConfigError(f'starts must be one of {list(STARTS)}, got {start_from!r}')
+    return check_supervision(supervision_for(model, params_file, overrides),
+                             predictor=predictor, samples=samples, max_steps=max_steps,
+                             seed=seed, starts=starts, start_from=start_from)
+
+
+def check_supervision(supervision: Any, *, predictor: str = 'auto', samples: int = 500,
+                      max_steps: int = 200, seed: int = 0, starts: Any = None,
+                      start_from: str = 'box') -> ContinuousReport:
+    """Check the node's decision rule of ``supervision`` (``prepare.Supervision``).
+
+    What :func:`check_model` does once the supervision is built; experiments that build the
+    node's supervision themselves check with it (e.g. from the excursions they played).
+    """
+    from selfstab_ros.supervisor.prepare import shield_config
     controller = ArbiterController(supervision)
     prepared = supervision.model
-    pred = make_predictor(prepared, predictor, supervision.params.plan)
+    shield = (shield_config(supervision.params, prepared)
+              if supervision.params.strategy == 'shield' else None)
+    pred = make_predictor(prepared, predictor, supervision.params.plan, shield)
     behaviour = len(prepared.actions) if pred.name == 'local' else None
     commands = CommandActions(supervision.stop_action, supervision.hold_action, behaviour)
+    how = None
+    if starts is None and start_from == 'recorded':
+        starts, how = recorded_starts(prepared, samples, seed)
     return check_continuous(prepared, pred, controller, samples=samples, max_steps=max_steps,
                             seed=seed, commands=commands, strategy=controller.strategy,
-                            starts=starts)
+                            starts=starts, sampling=how)

@@ -101,3 +101,39 @@ def test_a_bound_of_no_attribute_and_a_negative_ridge_are_config_errors():
     with pytest.raises(ConfigError, match='ridge'):
         GlobalDynamics(store, DynamicsSpec.everything(NAMES), ridge=-1.0)
     assert parse_bound('q:-inf:0.5') == ('q', -np.inf, 0.5)
+
+
+def test_an_unknown_step_says_which_attribute_is_off_the_record_or_out_of_service():
+    weights = linear_system()
+    dyn = GlobalDynamics(store_of(weights), DynamicsSpec.everything(NAMES),
+                         serves=[Bound('q', -0.9, 0.9)])
+    region, why = dyn.missing(np.array([0.0, 0.0, 1.5]), 1, ('a', 'b', 'c'))
+    assert region == 'v above the recorded range'
+    assert why.startswith("v=+1.50 is above the range 'b' was recorded in")
+    region, why = dyn.missing(np.array([0.0, 0.95, 0.0]), 1)
+    assert region == 'q outside where the model applies' and '-0.9..0.9' in why
+
+
+def test_the_checks_global_predictor_knows_what_the_fit_knows_at_both_ends():
+    from selfstab_ros.core.recoverability_continuous import GlobalPredictor
+
+    weights = linear_system()
+    dyn = GlobalDynamics(store_of(weights), DynamicsSpec.everything(NAMES),
+                         serves=[Bound('q', -0.9, 0.9)])
+    pred = GlobalPredictor(dyn, ('a', 'b', 'c'))
+    states = np.array([[0.1, 0.2, 0.3], [0.0, 0.0, 1.5], [0.0, 0.0, 0.0]])
+    actions = np.array([0, 0, 3])  # 3: the recorded behaviour, which this model has not
+    nxt, known = pred.query(states, actions)
+    np.testing.assert_allclose(nxt[0], next_of(weights, states[:1], actions[:1])[0], atol=1e-4)
+    assert known.tolist() == [True, False, False]
+    assert pred.describe(states[1], 0)[0] == 'v above the recorded range'
+    assert pred.describe(states[2], 3)[0] == 'nominal outside Z'
+    # a step that ends outside the served bounds is unknown, and says so
+    pushes = np.zeros_like(weights)
+    pushes[:, 0, 1] = 0.3  # every action moves q up by 0.3
+    dyn = GlobalDynamics(store_of(pushes, low=-0.6, high=0.6), DynamicsSpec.everything(NAMES),
+                         serves=[Bound('q', -0.9, 0.9)])
+    edge = np.array([[0.0, 0.65, 0.0]])  # recorded, but its step ends at q = 0.95
+    _, known = GlobalPredictor(dyn).query(edge, np.array([0]))
+    assert not known[0]
+    assert GlobalPredictor(dyn).describe(edge[0], 0)[0] == 'q outside where the model applies'

@@ -184,3 +184,26 @@ def test_the_planner_options_reach_the_run(tmp_path, capsys):
     assert planner['safety_terms'][-1]['low'] == 0.3
     assert experiment_lander_eval.main(['--plan-safety', 'y:0.3', '--out', str(tmp_path)]) == 2
     assert 'plan.safety entry' in capsys.readouterr().err
+
+
+def test_the_check_runs_from_each_cells_own_excursions(tmp_path, capsys):
+    out = tmp_path / 'eval'
+    assert experiment_lander_eval.main([
+        '--quick', '--episodes', '3', '--policies', 'heuristic', '--strategies', 'shield',
+        '--check', '150', '--out', str(out), '--no-progress']) == 0
+    text = capsys.readouterr().out
+    assert "``selfstab check`` from each judged excursion's first state" in text
+    rows = {r['strategy']: r for r in csv.DictReader(open(out / 'lander_eval.csv',
+                                                          encoding='utf-8'))}
+    shield = rows['shield']
+    assert int(shield['check_starts']) == int(shield['excursions']) > 0
+    assert int(shield['check_back']) == int(shield['back_inside'])
+    said, agree = int(shield['check_recovered']), int(shield['check_agree'])
+    assert 0 <= said <= int(shield['check_starts']) and 0 <= agree <= int(shield['check_starts'])
+    assert int(shield['check_optimistic']) <= said
+    assert not rows['rl-only'].get('check_starts')  # only the node-built strategies
+    assert f'| gym | shoves | heuristic | shield | {shield["check_starts"]} |' in text
+    assert experiment_lander_eval.main(['--check', '-1', '--out', str(tmp_path)]) == 2
+    assert experiment_lander_eval.main(['--check', '10', '--fault', '--out',
+                                        str(tmp_path)]) == 2
+    assert '--check is for the table without --fault' in capsys.readouterr().err

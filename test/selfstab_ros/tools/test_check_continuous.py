@@ -1,5 +1,7 @@
 import sys
 
+import pytest
+
 from selfstab_ros.cli.check_continuous import main
 
 sys.path.insert(0, 'test/selfstab_ros/core')
@@ -62,3 +64,44 @@ def test_dash_p_overrides_the_params_file_as_ros2_run_does(tmp_path, capsys):
     assert len(err) == 1 and 'nudge_period' in err[0]
     assert main([str(good), '-p', 'strategy']) == 2
     assert 'name:=value' in capsys.readouterr().err
+
+
+def test_recorded_starts_are_recorded_states_in_l_outside_z_without_repeats():
+    import numpy as np
+
+    from selfstab_ros.core.errors import ConfigError
+    from selfstab_ros.core.recoverability_continuous import recorded_starts
+
+    model = trained()  # its policy keeps well inside Z: nothing recorded outside
+    with pytest.raises(ConfigError, match='nothing to start from'):
+        recorded_starts(model, 5, 0)
+    rng = np.random.default_rng(2)
+    for s in rng.uniform(-3.5, 3.5, size=(200, 2)):  # some outside Z, some outside L too
+        model.observe(s, 0, s + np.array([0.1, 0.0]))
+    pool = model.transitions.states
+    outside = model.legitimate.contains_many(pool) & ~model.safe.contains_many(pool)
+    starts, how = recorded_starts(model, 25, seed=3)
+    assert len(starts) == 25 and len({tuple(s) for s in starts}) == 25
+    assert all(any(np.array_equal(s, p) for p in pool[outside]) for s in starts)
+    assert how == f'25 of the {outside.sum()} recorded transitions in L outside Z (of {len(pool)})'
+    every, _ = recorded_starts(model, 10 ** 6, seed=3)  # at most what there is
+    assert len(every) == outside.sum()
+
+
+def test_the_lander_check_from_recorded_starts_plans_on_the_shields_model(capsys):
+    """The shipped lander files: the shield's global model, starts where the lander has been."""
+    from selfstab_ros import resources
+
+    model = str(resources.find('config/models/lander_gym_safety.npz'))
+    params = str(resources.find('config/supervisor_lander.yaml'))
+    code = main([model, '--params-file', params, '--starts', 'recorded', '--samples', '6',
+                 '--max-steps', '120'])
+    out = capsys.readouterr().out
+    assert code in (0, 1)
+    assert 'started from 6 legitimate unsafe states' in out
+    assert 'recorded transitions in L outside Z' in out
+    assert "strategy 'shield' on the learned one-step model 'global'" in out
+    assert 'recovered: ' in out
+    with pytest.raises(SystemExit) as exc:
+        main([model, '--params-file', params, '--starts', 'everywhere'])
+    assert exc.value.code == 2 and 'invalid choice' in capsys.readouterr().err
