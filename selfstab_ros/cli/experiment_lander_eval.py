@@ -49,7 +49,10 @@ def parser() -> Parser:
                    help='episodes recorded for the planner (default: 200; 20 with --quick)')
     p.add_argument('--fault', action='store_true',
                    help='every episode with a side engine that fires nothing for a stretch '
-                   '(left on even seeds, right on odd): the stuck-engine table')
+                   '(left on even seeds, right on odd): the stuck-engine table; its '
+                   'strategies may include shield-off-at-onset and shield-off-at-first-use, '
+                   "the shield switched off by the simulator's knowledge of the fault (what "
+                   'detection can buy)')
     p.add_argument('--fault-start', type=int, default=30,
                    help='first step of the dead engine (default: 30)')
     p.add_argument('--fault-length', type=positive, default=300,

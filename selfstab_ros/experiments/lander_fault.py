@@ -14,13 +14,18 @@ fault's onset, and from the dead engine's first commanded use after it; 50 steps
 second), the episodes where it was not noticed, and false verdicts (an action held broken
 whose last use before the verdict fired as commanded: another engine, or the dead one before
 the onset or after the stretch).
+
+Two cells bound what detection can buy: ``shield-off-at-onset`` and
+``shield-off-at-first-use`` play the shipped shield switched off by the simulator's knowledge
+of the fault (no supervisor has it), from the onset or from the dead engine's first
+commanded use (a perfect detector), until the stretch ends.
 """
 from __future__ import annotations
 
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -32,6 +37,8 @@ from selfstab_ros.supervisor.arbiter import Arbiter
 
 #: What a dead engine fires.
 IDLE = ACTIONS.index('noop')
+#: The cells that switch the shipped shield off knowing the fault: when.
+ORACLES = {'shield-off-at-onset': 'onset', 'shield-off-at-first-use': 'first_use'}
 
 
 @dataclass(frozen=True)
@@ -76,8 +83,14 @@ class StuckEngine:
     """
 
     def __init__(self, env: Any, scenario: FaultScenario,
-                 broken: Callable[[], Sequence[int]] | None = None) -> None:
-        """Wrap ``env``; kicks reach it through ``unwrapped`` as before."""
+                 broken: Callable[[], Sequence[int]] | None = None,
+                 oracle: tuple[str, Arbiter] | None = None) -> None:
+        """Wrap ``env``; kicks reach it through ``unwrapped`` as before.
+
+        ``oracle``: (``onset`` or ``first_use``, the arbiter) switches the arbiter off then
+        and on again when the stretch ends (:data:`ORACLES`).
+        """
+        self.oracle = oracle
         self.env = env
         self.unwrapped = env.unwrapped
         self.observation_space = env.observation_space
@@ -92,6 +105,8 @@ class StuckEngine:
         self.t = 0
         self.record = FaultRecord(self.scenario.engine(seed))
         self._flagged = set()
+        if self.oracle is not None:
+            self.oracle[1].set_enabled(True)
         return self.env.reset(seed=seed, **kwargs)
 
     def step(self, action: int) -> Any:
@@ -99,6 +114,12 @@ class StuckEngine:
         sc, rec = self.scenario, self.record
         commanded = int(action) == rec.engine
         dead = commanded and sc.start <= self.t < sc.stop
+        if self.oracle is not None:
+            when, arbiter = self.oracle
+            if self.t == sc.start and when == 'onset' or dead and when == 'first_use':
+                arbiter.set_enabled(False)  # from the next step on
+            if self.t == sc.stop:
+                arbiter.set_enabled(True)
         if dead:
             rec.uses.append(self.t)
         out = self.env.step(IDLE if dead else int(action))
@@ -165,8 +186,11 @@ def evaluate(env_kind: str, scenarios: Sequence[str], policy_names: Sequence[str
         for pol_name, policy in policies.items():
             base: list[dict[str, Any]] = []
             for strategy in ('rl-only', *[s for s in strategies if s != 'rl-only']):
-                stab = le.make_stabilizer(strategy, model, store, cfg)
-                wrapped = StuckEngine(env, fault, broken_of(stab))
+                stab = le.make_stabilizer('shield' if strategy in ORACLES else strategy,
+                                          model, store, cfg)
+                oracle = ((ORACLES[strategy], stab) if strategy in ORACLES
+                          and isinstance(stab, Arbiter) else None)
+                wrapped = StuckEngine(env, fault, broken_of(stab), oracle)
                 rows, records = [], []
                 for seed in seeds:
                     rows.append(le.play(wrapped, policy, stab, scenario, seed, model))
@@ -230,7 +254,14 @@ def run(options: Any) -> str:
     if not isinstance(fault, FaultScenario):
         raise ConfigError('the fault run needs a FaultScenario')
     t0 = time.perf_counter()
-    run_setup = le.setup(options)
+    oracles = [s for s in options.strategies if s in ORACLES]
+    run_setup = le.setup(replace(options, strategies=tuple(
+        s for s in options.strategies if s not in ORACLES)))
+    run_setup.strategies.extend(oracles)
+    bar = run_setup.progress
+    if oracles and getattr(bar, 'total', None) is not None:
+        bar.total += (len(options.envs) * len(options.scenarios) * len(options.policies)
+                      * len(oracles) * len(run_setup.seeds))
     seeds, cfg = run_setup.seeds, run_setup.cfg
     rows: list[dict[str, Any]] = []
     for env_kind in options.envs:
