@@ -56,7 +56,7 @@ def test_the_oracles_switch_the_arbiter_off_at_the_onset_or_the_first_dead_use()
         wrapped = lf.StuckEngine(Recorder(), fault, oracle=(when, switch))
         wrapped.reset(seed=0)
         states = []
-        for t, a in enumerate([main, main, main, main, left, main, main, main]):
+        for a in [main, main, main, main, left, main, main, main]:
             wrapped.step(a)
             states.append(switch.enabled)
         # off from the step that meets the condition until the stretch ends at step 6
