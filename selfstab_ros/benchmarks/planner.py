@@ -137,7 +137,9 @@ def lander_rows(queries: int, seed: int, lam: float = 0.2) -> list[dict[str, Any
     """Time the shield, plan and plan-mi on the shipped gym lander model (same queries).
 
     The shield decides as in the node (a recovery begun at the query, the nominal noop given
-    to keep or override); plan-mi is given the same nominal.
+    to keep or override; with ``shield.keep_nominal`` its model of the nominal holds the
+    store's recorded actions, and a decision rolls that out before the backups); plan-mi is
+    given the same nominal.
     """
     import dataclasses
 
@@ -153,6 +155,9 @@ def lander_rows(queries: int, seed: int, lam: float = 0.2) -> list[dict[str, Any
     t0 = time.perf_counter()
     shield = le.lander_supervision(model, lam, **le.SHIELD_SETTINGS).new_stabilizer().strategy
     shield_build = time.perf_counter() - t0
+    if shield.records_nominal:  # keep_nominal: the recorded actions stand in for its record
+        for state, action in zip(store.states, store.actions):
+            shield.record_nominal(state, int(action))
     plan = PlanStrategy(model, transitions=store, config=le.LANDER_PLANNER)
     t0 = time.perf_counter()
     local = plan.local_model()

@@ -73,7 +73,7 @@ STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm', 's
 #: Also known, not in the default run (nor the demo's): ``plan-mp``, ``plan-mi`` that keeps the
 #: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``), and
 #: ``shield-replan`` and ``shield-hands-off``, the shield with either fault response.
-ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-replan', 'shield-hands-off')
+ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-replan', 'shield-hands-off', 'shield-mi')
 #: How an excursion not brought back inside ended (:func:`endings`).
 ENDINGS = ('left', 'crash', 'landed', 'timeout')
 BOOTSTRAP = 2000
@@ -197,7 +197,8 @@ SHIELD_SETTINGS: dict[str, Any] = {'strategy': 'shield', 'nudge_period': 1,
 FROM_PARAMS: dict[str, dict[str, Any]] = {
     'shield': SHIELD_SETTINGS,
     'shield-replan': {**SHIELD_SETTINGS, 'shield.fault_response': 'replan'},
-    'shield-hands-off': {**SHIELD_SETTINGS, 'shield.fault_response': 'hands_off'}}
+    'shield-hands-off': {**SHIELD_SETTINGS, 'shield.fault_response': 'hands_off'},
+    'shield-mi': {**SHIELD_SETTINGS, 'shield.keep_nominal': True}}
 
 
 def lander_params() -> SupervisorParams:
@@ -553,7 +554,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
     lines.append('')
     lines.append('goals (Y/n): >= 95% of excursions back inside; crash rate not above '
                  "RL-only's; the paired 95% CI of the score difference not below 0.")
-    lines += ['', endings_markdown(rows)]
+    lines += ['', summary_markdown(rows), '', endings_markdown(rows)]
     if any('check_starts' in r for r in rows):
         lines += ['', check_markdown(rows)]
     return '\n'.join(lines)
@@ -582,6 +583,44 @@ def check_markdown(rows: list[dict[str, Any]]) -> str:
     n = total['n']
     lines.append(f'| all | | | | {n} | {_part(total["back"], n)} | {_part(total["said"], n)} '
                  f'| {total["unknown"]} | {_part(total["agree"], n)} | {total["opt"]} |')
+    return '\n'.join(lines)
+
+
+#: The policies a supervisor must not spoil (the rest are weak: the early DQN).
+STRONG = ('dqn', 'heuristic')
+
+
+def summary_markdown(rows: list[dict[str, Any]]) -> str:
+    """Return one line per strategy over the cells of ``rows`` (score differences to RL-only).
+
+    Mean score difference over all cells, the strong policies' (:data:`STRONG`) and the weak
+    ones'; cells whose paired CI lies above / below 0; cells whose crash rate is not above
+    RL-only's; cells with more excursions back inside than RL-only; cells with >= 95% back.
+    """
+    base = {(r['env'], r['scenario'], r['policy']): r for r in rows if r['strategy'] == 'rl-only'}
+    lines = ['Over the cells (score difference to RL-only):', '',
+             '| strategy | cells | mean score vs RL-only | strong policies | weak policy | '
+             "significantly better / worse | crash rate not above RL-only's | more back "
+             'inside than RL-only | >= 95% back inside |',
+             '|---|---|---|---|---|---|---|---|---|']
+
+    def mean(values: list[float]) -> str:
+        return f'{np.mean(values):+.1f}' if values else 'n/a'
+    for strat in ALL_STRATEGIES[1:]:
+        sel = [r for r in rows if r['strategy'] == strat]
+        if not sel:
+            continue
+        b = [base[(r['env'], r['scenario'], r['policy'])] for r in sel]
+        strong = [r['score_diff'] for r in sel if r['policy'] in STRONG]
+        weak = [r['score_diff'] for r in sel if r['policy'] not in STRONG]
+        better = sum(r['score_diff_ci_low'] > 0 for r in sel)
+        worse = sum(r['score_diff_ci_high'] < 0 for r in sel)
+        calm = sum(r['crash'] <= o['crash'] for r, o in zip(sel, b))
+        more = sum(r['back_inside_share'] > o['back_inside_share'] for r, o in zip(sel, b))
+        high = sum(r['back_inside_share'] >= 0.95 for r in sel)
+        lines.append(f'| {strat} | {len(sel)} | {mean([r["score_diff"] for r in sel])} | '
+                     f'{mean(strong)} | {mean(weak)} | {better} / {worse} | {calm} | {more} | '
+                     f'{high} |')
     return '\n'.join(lines)
 
 
@@ -634,7 +673,7 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
     strategies = [s for s in ALL_STRATEGIES if any(r['strategy'] == s for r in rows)]
     colors = dict(zip(ALL_STRATEGIES, ('grey', 'tab:orange', 'tab:blue', 'tab:green',
                                        'tab:purple', 'tab:brown', 'tab:red', 'tab:olive',
-                                       'tab:pink', 'tab:cyan')))
+                                       'tab:pink', 'tab:cyan', 'gold')))
     fig, axes = plt.subplots(2, 1, figsize=(max(6.0, 0.9 * len(groups) + 2), 6.4), dpi=80)
     width = 0.8 / len(strategies)
     x = np.arange(len(groups))

@@ -132,6 +132,9 @@ def _shield_specs() -> list[ParamSpec]:
         ParamSpec('shield.fault_response', c.fault_response, 'shield: while an action is '
                   'broken, replan without it or keep the nominal (hands_off)',
                   choices=FAULT_RESPONSES),
+        ParamSpec('shield.keep_nominal', c.keep_nominal, 'shield: learn the nominal from its '
+                  'recorded actions and keep it wherever that learned nominal is predicted to '
+                  'reach Z (minimal intervention)'),
     ]
 
 
@@ -288,6 +291,7 @@ class ShieldParams:
     serves: tuple[str, ...]
     faults: bool
     fault_response: str
+    keep_nominal: bool
 
 
 def parse_safety_term(text: Any) -> tuple[str, float, float, float]:

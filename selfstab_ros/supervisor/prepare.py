@@ -184,7 +184,8 @@ def shield_config(p: SupervisorParams, model: SafetyModel) -> ShieldConfig:
     try:
         return ShieldConfig(horizon=c.horizon, samples=c.samples, depends_on=c.depends_on,
                             angles=c.angles, serves=c.serves, faults=c.faults,
-                            fault_response=c.fault_response)
+                            fault_response=c.fault_response,
+                            keep_nominal=c.keep_nominal)
     except ConfigError as exc:
         raise ConfigError(f'shield.*: {exc}') from None
 

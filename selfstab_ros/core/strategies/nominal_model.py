@@ -100,13 +100,34 @@ class NominalModel:
             sc = self._tree_scale
         if due or self._tree_scale is None or not np.array_equal(sc, self._tree_scale):
             self._build(sc)
+        return self._vote(pts / sc)
+
+    def lookup(self, state: FloatArray) -> int:
+        """The predicted action at one state row on the index the last :meth:`predict` built.
+
+        The hot path of a rollout (one call of :meth:`predict` first, nothing recorded
+        between): no validation, no rebuild, the same vote.
+        """
+        if self._tree_scale is None:
+            raise InvalidInputError('nominal model: lookup before any predict')
         k = min(self.k, len(self._tree_actions))
-        _, idx = self._tree.query(pts / sc, k=k)
+        _, idx = self._tree.query(state / self._tree_scale, k=k)
+        votes = np.bincount(self._tree_actions[np.atleast_1d(idx)], weights=_weights(k),
+                            minlength=self.n_actions)
+        return int(np.argmax(votes))
+
+    def _vote(self, pts: FloatArray) -> IntArray:
+        """The majority of the k nearest pairs' actions at scaled state rows."""
+        k = min(self.k, len(self._tree_actions))
+        _, idx = self._tree.query(pts, k=k)
         idx = np.asarray(idx, dtype=np.int64).reshape(len(pts), k)
         votes = np.zeros((len(pts), self.n_actions))
-        # one vote each, plus a tie-break below one vote that favours the nearer pairs
-        weights = 1.0 + (k - np.arange(k)) / (k * (k + 1.0))
-        np.add.at(votes, (np.arange(len(pts))[:, None], self._tree_actions[idx]), weights)
+        np.add.at(votes, (np.arange(len(pts))[:, None], self._tree_actions[idx]), _weights(k))
         out: IntArray = np.argmax(votes, axis=1).astype(np.int64)
         return out
 
+
+def _weights(k: int) -> FloatArray:
+    """One vote per neighbour, plus a tie-break below one vote that favours the nearer ones."""
+    out: FloatArray = 1.0 + (k - np.arange(k)) / (k * (k + 1.0))
+    return out

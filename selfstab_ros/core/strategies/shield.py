@@ -49,6 +49,7 @@ from selfstab_ros.core.regions import Box
 from selfstab_ros.core.strategies.base import Nudge
 from selfstab_ros.core.strategies.geometry import nudge_for
 from selfstab_ros.core.strategies.lqr import LearnedLQR, closed_loop
+from selfstab_ros.core.strategies.nominal_model import NominalModel
 from selfstab_ros.core.strategies.shield_cost import (
     CostConfig,
     GroundMap,
@@ -79,6 +80,9 @@ class ShieldConfig:
         faults: detect actions that stopped working (:mod:`~selfstab_ros.core.faults`).
         fault_response: while an action is broken: ``replan`` without it, or ``hands_off``
             (keep the nominal).
+        keep_nominal: learn the nominal from its recorded actions (the ``nominal_k``
+            nearest decide) and keep it wherever that learned nominal, rolled out on the
+            model, is predicted to reach Z before any failure (judged as the backups are).
         fine, block: the first ``fine`` steps of a rollout are stepped one by one, later
             ones ``block`` at a time.
         targets: the LQR's (x, y) hover targets; a NaN x is ``near`` inside Z's edge on the
@@ -102,6 +106,8 @@ class ShieldConfig:
     serves: tuple[str, ...] = ()
     faults: bool = True
     fault_response: str = 'replan'
+    keep_nominal: bool = False
+    nominal_k: int = 5
     fine: int = 50
     block: int = 5
     targets: tuple[tuple[float, float], ...] = ((0.0, _NAN), (0.0, 0.2), (0.0, 0.5),
@@ -230,6 +236,8 @@ class ShieldStrategy:
         self.plain = [Primitive(None, 0, t) for t in range(len(cfg.targets))]
         self.plain += [Primitive(actions.index(a), k, t) for a, k, t in cfg.always_try]
         self._z_low, self._z_high = z_bounds(model)
+        self.nominal_model = (NominalModel(model.dim, len(actions), k=cfg.nominal_k)
+                              if cfg.keep_nominal else None)
         self.stats = ShieldStats()
         self.last_events: tuple[FaultEvent, ...] = ()
         self._fit()
@@ -297,6 +305,50 @@ class ShieldStrategy:
     def refresh(self) -> None:
         """The model learned more: refit at the next recovery when the store grew enough."""
         self._stale = True
+
+    @property
+    def records_nominal(self) -> bool:
+        """Whether the shield keeps a model of the nominal (``keep_nominal``)."""
+        return self.nominal_model is not None
+
+    def record_nominal(self, state: FloatArray, nominal: int) -> None:
+        """Record the nominal's action at ``state`` (the learned nominal's data)."""
+        if self.nominal_model is not None:
+            self.nominal_model.record(state, int(nominal))
+
+    def nominal_rollout(self, state: FloatArray, nominal: int) -> bool:
+        """Whether the learned nominal, rolled out from ``state``, brings the robot back.
+
+        ``nominal`` is played first; then the learned nominal's action is looked up every
+        ``block`` steps and held between (a broken action plays as the idle one), judged as
+        the backups are: True when it reaches Z before any failure.
+        """
+        cfg, dyn = self.config, self.dynamics
+        hold = cfg.block
+        blocks = max(cfg.horizon // hold, 1)
+        fine = min(cfg.fine - cfg.fine % hold, blocks * hold)
+        schedule = [1] * fine + [hold] * (blocks - fine // hold)
+        broken = self.broken
+        cur = np.asarray(state, dtype=np.float64)[None].copy()
+        pts = np.empty((1, blocks, dyn.dim))
+        acts = np.empty((1, blocks), dtype=np.int64)
+        used_at = np.zeros((1, blocks))
+        used, tau, block, a = 0.0, 0, 0, int(nominal)
+        assert self.nominal_model is not None
+        self.nominal_model.predict(cur)  # builds the index when due; lookups use it
+        for m in schedule:
+            if tau and tau % hold == 0:
+                a = self.nominal_model.lookup(cur[0])
+            played = self.idle if a in broken else a
+            cur += m * dyn.deltas_all(cur)[0, played]
+            used += m * self.fuel[played]
+            tau += m
+            if tau % hold == 0:
+                pts[0, block], acts[0, block], used_at[0, block] = cur[0], played, used
+                block += 1
+        known = dyn.known(pts.reshape(blocks, -1), acts.reshape(-1)).reshape(1, blocks)
+        self.cost(pts, used_at, known)
+        return bool(self.cost.ok[0])
 
     def observe(self, state: FloatArray, nudge: Nudge, next_state: FloatArray) -> None:
         """Outcomes reach the fault detector through :meth:`witness`."""
@@ -376,6 +428,11 @@ class ShieldStrategy:
         keep = keepable and (hands_off or not known)
         # where the model knows nothing, the idle action stands in for a broken nominal
         action = nominal if keep else self.idle
+        if (not keep and known and keepable and nominal is not None
+                and self.nominal_model is not None and self.nominal_model.ready()):
+            # the nominal is predicted to bring the robot back itself: leave it in place
+            keep = self.nominal_rollout(state, nominal)
+            action = nominal if keep else action
         if not keep and (known or nominal is None):
             prims = self.candidates()
             costs, first = self.rollouts(state, prims)

@@ -77,7 +77,8 @@ def test_the_toy_is_flown_back_into_z_without_touching_down_outside(toy_lander, 
 def test_a_dead_engine_is_found_and_never_played_again(toy_lander, shield, dead):
     states, actions = flight(toy_lander, shield, state(0.5), dead, 300, dead=(dead,))
     assert shield.broken == {dead}
-    found = next(i for i in range(len(actions)) if actions[:i + 1].count(dead) >= 6)
+    uses = shield.detector.config.min_uses
+    found = next(i for i in range(len(actions)) if actions[:i + 1].count(dead) >= uses)
     assert dead not in actions[found + 10:]  # within the detector's window of uses
     rng = np.random.default_rng(3)
     for s in toy_lander.random_states(rng, 30):  # outside Z, the broken one as the nominal
@@ -112,3 +113,42 @@ def test_a_model_without_the_roles_or_transitions_is_refused(toy_lander, toy_mod
     empty = toy_lander.model(toy_lander.record(n=0))
     with pytest.raises(ConfigError, match='transitions'):
         ShieldStrategy(empty, config())
+
+
+def test_keep_nominal_leaves_a_nominal_predicted_to_come_back_and_overrides_one_that_falls(
+        toy_lander, toy_model, shield):
+    # a nominal that flies the toy back: the shield's own flights from a few starts
+    pairs = []
+    for x in (0.4, 0.5, 0.6, -0.5):
+        states, actions = flight(toy_lander, shield, state(x), NOOP, 300)
+        pairs += list(zip(states[:-1], actions))
+    keeper = ShieldStrategy(toy_model, config(keep_nominal=True))
+    assert keeper.records_nominal
+    s, first = pairs[0]
+    assert not keeper.choose_with_nominal(s, s, first).keeps_nominal  # nothing recorded yet
+    for r, a in pairs:
+        keeper.record_nominal(r, a)
+    assert keeper.nominal_rollout(s, first)
+    nudge = keeper.choose_with_nominal(s, s, first)
+    assert nudge.keeps_nominal and nudge.action == first and keeper.stats.kept == 1
+    # a nominal that only ever idles falls to the ground outside Z: overridden
+    idle = ShieldStrategy(toy_model, config(keep_nominal=True))
+    for r, _ in pairs:
+        idle.record_nominal(r, NOOP)
+    assert not idle.nominal_rollout(s, NOOP)
+    assert not idle.choose_with_nominal(s, s, NOOP).keeps_nominal
+
+
+def test_without_keep_nominal_the_shield_records_nothing(shield):
+    assert not shield.records_nominal and shield.nominal_model is None
+
+
+def test_the_nominal_models_lookup_is_its_prediction():
+    from selfstab_ros.core.strategies.nominal_model import NominalModel
+    rng = np.random.default_rng(6)
+    m = NominalModel(3, 4, k=5)
+    for s in rng.normal(size=(500, 3)):
+        m.record(s, int(rng.integers(4)))
+    queries = rng.normal(size=(200, 3))
+    predicted = m.predict(queries)
+    assert [m.lookup(q) for q in queries] == predicted.tolist()

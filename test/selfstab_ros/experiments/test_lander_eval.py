@@ -207,3 +207,16 @@ def test_the_check_runs_from_each_cells_own_excursions(tmp_path, capsys):
     assert experiment_lander_eval.main(['--check', '10', '--fault', '--out',
                                         str(tmp_path)]) == 2
     assert '--check is for the table without --fault' in capsys.readouterr().err
+
+
+def test_the_summary_counts_each_strategys_cells_against_rl_only():
+    def row(policy, strategy, diff=0.0, low=0.0, high=0.0, crash=0.1, back=0.5):
+        return {'env': 'gym', 'scenario': 'shoves', 'policy': policy, 'strategy': strategy,
+                'score_diff': diff, 'score_diff_ci_low': low, 'score_diff_ci_high': high,
+                'crash': crash, 'back_inside_share': back}
+    rows = [row('dqn', 'rl-only'), row('early', 'rl-only', crash=0.3, back=0.6),
+            row('dqn', 'shield', 10.0, 2.0, 20.0, crash=0.1, back=0.96),
+            row('early', 'shield', -4.0, -9.0, -1.0, crash=0.4, back=0.5)]
+    text = le.summary_markdown(rows)
+    assert '| shield | 2 | +3.0 | +10.0 | -4.0 | 1 / 1 | 1 | 1 | 1 |' in text
+    assert '| rl-only |' not in text
