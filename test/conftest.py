@@ -104,7 +104,7 @@ TIERS = {
         selfstab_ros/cli/test_bench_commands.py selfstab_ros/cli/test_parsers_live_in_cli.py
         selfstab_ros/core/test_model_stateful.py
         selfstab_ros/experiments/test_holonomic_experiment.py
-        selfstab_ros/experiments/test_lander_eval.py
+        selfstab_ros/experiments/test_lander_eval.py selfstab_ros/experiments/test_lander_fault.py
         selfstab_ros/experiments/test_lander_experiment.py
         selfstab_ros/experiments/test_lander_oracle.py
         selfstab_ros/experiments/test_maze_experiment.py selfstab_ros/experiments/test_pushes.py
