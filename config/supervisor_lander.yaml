@@ -57,6 +57,9 @@
       # 6 cells, 100 episodes each) both responses score below the nominal alone; keeping the
       # nominal loses 19-81 points, replanning without the engine 56-163 (docs/lander.md).
       fault_response: hands_off
+      # Minimal intervention: learn the nominal from its commands and keep it wherever that
+      # learned nominal is predicted to bring the lander back (docs/lander.md, the shield).
+      keep_nominal: true
     max_nudges: 0
     between_nudges: nominal
     actions: [noop, left, main, right]

@@ -10,7 +10,9 @@ node's own arbiter built by ``prepare`` from ``config/supervisor_lander.yaml`` w
 shield``, Z's lambda and the lock-step trigger, planning on the model's own recorded
 transitions); on request also ``plan-mp`` (``plan-mi`` keeping the nominal only while it is
 predicted to make progress toward Z), ``shield-replan`` and ``shield-hands-off`` (the shield
-with ``shield.fault_response`` set to ``replan`` or ``hands_off``). ``--fault`` plays the
+with ``shield.fault_response`` set to ``replan`` or ``hands_off``) and ``shield-override``
+(the shield with ``shield.keep_nominal`` off: it overrides wherever a backup is predicted to
+reach Z, the learned nominal not consulted). ``--fault`` plays the
 stuck-engine scenario instead (:mod:`selfstab_ros.experiments.lander_fault`). Per cell: share
 of excursions out of Z brought back inside, mean and p95 steps outside per excursion, crash %,
 landed %, score; and the paired (same seeds) 95% bootstrap CIs of each supervised cell's
@@ -72,8 +74,10 @@ POLICIES = ('dqn', 'early', 'heuristic')
 STRATEGIES = ('rl-only', 'greedy', 'lookahead', 'plan', 'plan-mi', 'plan-pm', 'shield')
 #: Also known, not in the default run (nor the demo's): ``plan-mp``, ``plan-mi`` that keeps the
 #: nominal only while its rollout is predicted to end closer to Z (``nominal_progress``), and
-#: ``shield-replan`` and ``shield-hands-off``, the shield with either fault response.
-ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-replan', 'shield-hands-off', 'shield-mi')
+#: ``shield-replan`` and ``shield-hands-off``, the shield with either fault response, and
+#: ``shield-override``, the shield that does not keep a nominal predicted to come back.
+ALL_STRATEGIES = (*STRATEGIES, 'plan-mp', 'shield-replan', 'shield-hands-off',
+                  'shield-override')
 #: How an excursion not brought back inside ended (:func:`endings`).
 ENDINGS = ('left', 'crash', 'landed', 'timeout')
 BOOTSTRAP = 2000
@@ -198,7 +202,7 @@ FROM_PARAMS: dict[str, dict[str, Any]] = {
     'shield': SHIELD_SETTINGS,
     'shield-replan': {**SHIELD_SETTINGS, 'shield.fault_response': 'replan'},
     'shield-hands-off': {**SHIELD_SETTINGS, 'shield.fault_response': 'hands_off'},
-    'shield-mi': {**SHIELD_SETTINGS, 'shield.keep_nominal': True}}
+    'shield-override': {**SHIELD_SETTINGS, 'shield.keep_nominal': False}}
 
 
 def lander_params() -> SupervisorParams:
