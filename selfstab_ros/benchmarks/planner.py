@@ -155,9 +155,13 @@ def lander_rows(queries: int, seed: int, lam: float = 0.2) -> list[dict[str, Any
     t0 = time.perf_counter()
     shield = le.lander_supervision(model, lam, **le.SHIELD_SETTINGS).new_stabilizer().strategy
     shield_build = time.perf_counter() - t0
-    if shield.records_nominal:  # keep_nominal: the recorded actions stand in for its record
-        for state, action in zip(store.states, store.actions):
-            shield.record_nominal(state, int(action))
+    # the shipped file's shield.keep_nominal flipped: both settings in the same run
+    other = le.lander_supervision(model, lam, **le.SHIELD_SETTINGS, **{
+        'shield.keep_nominal': not shield.config.keep_nominal}).new_stabilizer().strategy
+    for strategy in (shield, other):
+        if strategy.records_nominal:  # the recorded actions stand in for the nominal's record
+            for state, action in zip(store.states, store.actions):
+                strategy.record_nominal(state, int(action))
     plan = PlanStrategy(model, transitions=store, config=le.LANDER_PLANNER)
     t0 = time.perf_counter()
     local = plan.local_model()
@@ -178,19 +182,28 @@ def lander_rows(queries: int, seed: int, lam: float = 0.2) -> list[dict[str, Any
         shield.begin(q, t)
         return shield.choose_with_nominal(q, t, idle)
 
+    def other_decision(q: np.ndarray, t: np.ndarray) -> Any:
+        other.begin(q, t)
+        return other.choose_with_nominal(q, t, idle)
+
     def mi_decision(q: np.ndarray, t: np.ndarray) -> Any:
         return mi.choose_with_nominal(q, t, idle)
     target = np.zeros(model.dim)
     for q in qs[:20]:  # warm-up
         shield_decision(q, target)
+        other_decision(q, target)
         plan.choose(q, target)
         mi_decision(q, target)
     cfg = shield.config
     backups = len(shield.plain) + 1 + cfg.samples
     rows: list[dict[str, Any]] = []
+    def label(s: Any) -> str:
+        keeps = 'keep_nominal' if s.config.keep_nominal else 'no keep_nominal'
+        shipped = ', shipped' if s is shield else ''
+        return f'shield, lander ({cfg.horizon} steps, {keeps}{shipped})'
     for name, choose, horizon, sequences, build in (
-            (f'shield, lander ({cfg.horizon} steps)', shield_decision, cfg.horizon, backups,
-             shield_build),
+            (label(shield), shield_decision, cfg.horizon, backups, shield_build),
+            (label(other), other_decision, cfg.horizon, backups, shield_build),
             ('plan, lander', plan.choose, plan.config.horizon,
              N_ACTIONS ** plan.config.horizon, plan_build),
             ('plan-mi, lander', mi_decision, plan.config.horizon,
