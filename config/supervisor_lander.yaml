@@ -14,18 +14,22 @@
     # Recovery: the shield (long-horizon model predictive shielding on the model's recorded
     # transitions; docs/lander.md, "Long-horizon recovery: the shield"). At every control
     # step outside Z it rolls learned backup controllers out 150 steps on a global model of
-    # those transitions and plays the best one's first action; it keeps the nominal where the
-    # model knows nothing (on the legs, at the ground) and where every backup is predicted to
-    # fail. It notices an engine whose observed effect no longer matches the learned one
-    # (the action_broken event) and then hands control back to the nominal.
+    # those transitions and plays the best one's first action; it keeps the nominal where a
+    # model of the nominal learned from its commands is predicted to bring the lander back
+    # (keep_nominal), where the model knows nothing (on the legs, at the ground) and where
+    # every backup is predicted to fail. It notices an engine whose observed effect no longer
+    # matches the learned one (the action_broken event) and then hands control back to the
+    # nominal.
     # Measured by lander-eval (both landers, shoves and gusts, the DQN, its early checkpoint
     # and the heuristic, lambda 0.2, 100 paired episodes per cell, score vs the nominal alone,
-    # 95% CI): shield better in 6 of 12 cells (+15.7 to +53.7), never significantly worse
-    # (lowest -16.6, -44.9..+9.4), mean +17.8; crash rate above the nominal's in 2 cells
-    # (16% vs 15%, 4% vs 3%); 89% of the excursions back inside (nominal alone 68%).
-    # plan-mi: mean +6.3, 1 cell better, none worse; greedy nu 10: mean -11.5, 4 cells
-    # significantly worse. Decision p99 1.7-10.6 ms (CPU 1.7-4.2 ms) on a shared 2-core host.
-    #   selfstab experiment lander-eval --strategies greedy plan-mi shield --episodes 100
+    # 95% CI): shield better in 7 of 12 cells (+10.4 to +70.4), never significantly worse
+    # (lowest -6.6, -19.8..+1.8), mean +23.3; crash rate above the nominal's in 1 cell (5% vs
+    # 3%); 88% of the excursions back inside (nominal alone 68%). Without keep_nominal: mean
+    # +18.6, crash rate above in 2 cells. plan-mi: mean +6.3, 1 cell better, none worse;
+    # greedy nu 10: mean -11.5, 4 cells significantly worse.
+    #   selfstab experiment lander-eval --strategies greedy plan-mi shield --check 500
+    # Decision time (selfstab bench planner): p99 12.3 ms (CPU 9.9 ms) with keep_nominal,
+    # 4.4 ms without it; set keep_nominal: false where a decision must fit in 5 ms.
     # The plan settings (LANDER_PLANNER of selfstab_ros/experiments/lander_eval.py; plan-mi
     # adds the two nominal_* lines), to run plan instead: uncomment them and comment out
     # strategy/nudge_period/exit_hysteresis below.
@@ -55,7 +59,7 @@
       faults: true            # notice an engine that stopped working
       # While one is broken: keep the nominal. Under a stuck side engine (lander-eval --fault,
       # 6 cells, 100 episodes each) both responses score below the nominal alone; keeping the
-      # nominal loses 19-81 points, replanning without the engine 56-163 (docs/lander.md).
+      # nominal loses 1.5-43.5 points, replanning without the engine 50-141 (docs/lander.md).
       fault_response: hands_off
       # Minimal intervention: learn the nominal from its commands and keep it wherever that
       # learned nominal is predicted to bring the lander back (docs/lander.md, the shield).

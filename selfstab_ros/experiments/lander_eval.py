@@ -615,8 +615,8 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
         if not sel:
             continue
         b = [base[(r['env'], r['scenario'], r['policy'])] for r in sel]
-        strong = [r['score_diff'] for r in sel if r['policy'] in STRONG]
-        weak = [r['score_diff'] for r in sel if r['policy'] not in STRONG]
+        strong = [r['score_diff'] for r in sel if _strong(r['policy'])]
+        weak = [r['score_diff'] for r in sel if not _strong(r['policy'])]
         better = sum(r['score_diff_ci_low'] > 0 for r in sel)
         worse = sum(r['score_diff_ci_high'] < 0 for r in sel)
         calm = sum(r['crash'] <= o['crash'] for r, o in zip(sel, b))
@@ -626,6 +626,11 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
                      f'{mean(strong)} | {mean(weak)} | {better} / {worse} | {calm} | {more} | '
                      f'{high} |')
     return '\n'.join(lines)
+
+
+def _strong(policy: str) -> bool:
+    """Whether a cell's policy is one of :data:`STRONG` (``heuristic/shipped``: the twin's)."""
+    return policy.split('/')[0] in STRONG
 
 
 def _decision(row: dict[str, Any]) -> str:

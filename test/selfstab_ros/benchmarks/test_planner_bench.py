@@ -9,7 +9,8 @@ def test_quick_bench_times_both_strategies_on_local_data(capsys):
     assert '| plan refit 1 (eps 1) |' in out and '| plan + nominal (eps 1) |' in out
     assert '| plan + policy model (eps 1) |' in out
     assert '| shield, lander (150 steps, keep_nominal, shipped) |' in out
-    assert '| shield, lander (150 steps, no keep_nominal) |' in out and '| plan-mi, lander |' in out
+    assert '| shield, lander (150 steps, no keep_nominal) |' in out
+    assert '| plan-mi, lander |' in out
 
 
 def test_lander_like_store_has_state_dependent_effects(capsys):

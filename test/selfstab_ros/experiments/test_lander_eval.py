@@ -220,3 +220,5 @@ def test_the_summary_counts_each_strategys_cells_against_rl_only():
     text = le.summary_markdown(rows)
     assert '| shield | 2 | +3.0 | +10.0 | -4.0 | 1 / 1 | 1 | 1 | 1 |' in text
     assert '| rl-only |' not in text
+    twin = [dict(r, policy=r['policy'].replace('dqn', 'heuristic/shipped')) for r in rows]
+    assert '| shield | 2 | +3.0 | +10.0 | -4.0 |' in le.summary_markdown(twin)
