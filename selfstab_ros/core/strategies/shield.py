@@ -20,14 +20,16 @@ controllers learned from the recorded transitions only:
   contacts, and plays the best one's first action.
 
 The rule at each decision outside Z: override, except where the model has no support for any
-action at the state (``serves``: e.g. a lander on its legs) and when every primitive is
-predicted to fail (nothing better to offer): there the nominal is kept (a nudge with
-``keeps_nominal``). A :class:`~selfstab_ros.core.faults.FaultDetector` judges every applied
-transition the supervisor reports (:meth:`ShieldStrategy.witness`); an action it holds broken
-is neither played nor planned (a primitive's broken prefix is the idle action; a broken
-nominal is not kept: the best primitive plays, or the idle action where the model knows
-nothing), and with ``fault_response: hands_off`` the nominal is kept while any action is
-broken.
+action at the state (``serves``: e.g. a lander on its legs), when every primitive is
+predicted to fail (nothing better to offer) and, with ``keep_nominal``, where the nominal
+learned from the commands the shield is shown (:meth:`ShieldStrategy.record_nominal`) is
+predicted to reach Z itself (:meth:`ShieldStrategy.nominal_rollout`, then no backup is rolled
+out): there the nominal is kept (a nudge with ``keeps_nominal``). A
+:class:`~selfstab_ros.core.faults.FaultDetector` judges every applied transition the
+supervisor reports (:meth:`ShieldStrategy.witness`); an action it holds broken is neither
+played nor planned (a primitive's broken prefix is the idle action; a broken nominal is not
+kept: the best primitive plays, or the idle action where the model knows nothing), and with
+``fault_response: hands_off`` the nominal is kept while any action is broken.
 """
 from __future__ import annotations
 
@@ -284,7 +286,10 @@ class ShieldStrategy:
         return () if event is None else (event,)
 
     def reset(self) -> None:
-        """A new episode or a new activation: no running plan and no fault verdicts."""
+        """A new episode or a new activation: no running plan and no fault verdicts.
+
+        The learned nominal is kept: it is a model of the policy, not of the episode.
+        """
         self._reset_recovery()
         if self.detector is not None:
             self.detector.reset()
@@ -334,7 +339,8 @@ class ShieldStrategy:
         acts = np.empty((1, blocks), dtype=np.int64)
         used_at = np.zeros((1, blocks))
         used, tau, block, a = 0.0, 0, 0, int(nominal)
-        assert self.nominal_model is not None
+        if self.nominal_model is None or not self.nominal_model.ready():
+            return False  # nothing learned of the nominal: no prediction
         self.nominal_model.predict(cur)  # builds the index when due; lookups use it
         for m in schedule:
             if tau and tau % hold == 0:
