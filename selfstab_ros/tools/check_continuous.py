@@ -24,14 +24,17 @@ spread of the recorded states here: the planner may extrapolate, the check does 
 ``shield.serves`` bounds, known inside each action's recorded support), ``omega`` (Omega's mean
 change per action, the same everywhere: it claims to know every state). ``auto``: ``global``
 for ``strategy: shield`` (what it plans on), else ``local`` for a model with recorded
-transitions, else ``omega``.
+transitions, else ``omega``. A robot whose actions do the same everywhere says so in its spec
+(``dynamics: {depends_on: []}``): its ``local`` model is then each action's mean change, known
+wherever the action was recorded.
 
 Starts (``--starts``): ``box`` draws them as above; ``recorded`` takes them from the recorded
 transitions' states in L outside Z (where the robot has really been: a lander pushed off its
 course flies at speeds and tilts no uniform draw in L meets the data at), at random without
-repetition. The report names the sampling either way. A robot whose
-actions do the same everywhere says so in its spec (``dynamics: {depends_on: []}``): its
-``local`` model is then each action's mean change, known wherever the action was recorded.
+repetition. The report names the sampling either way.
+
+No nominal is known outside Z: a strategy that keeps the nominal where it is predicted to
+come back (``shield.keep_nominal``) is checked on its backups alone.
 """
 from __future__ import annotations
 
