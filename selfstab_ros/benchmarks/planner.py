@@ -178,13 +178,12 @@ def lander_rows(queries: int, seed: int, lam: float = 0.2) -> list[dict[str, Any
     qs[:, :4] += rng.normal(0, 0.01, (queries, 4))  # x, y, vx, vy moved a little
     idle = list(model.actions).index('noop')
 
-    def shield_decision(q: np.ndarray, t: np.ndarray) -> Any:
-        shield.begin(q, t)
-        return shield.choose_with_nominal(q, t, idle)
-
-    def other_decision(q: np.ndarray, t: np.ndarray) -> Any:
-        other.begin(q, t)
-        return other.choose_with_nominal(q, t, idle)
+    def decider(strategy: Any) -> Any:
+        def decide(q: np.ndarray, t: np.ndarray) -> Any:
+            strategy.begin(q, t)
+            return strategy.choose_with_nominal(q, t, idle)
+        return decide
+    shield_decision, other_decision = decider(shield), decider(other)
 
     def mi_decision(q: np.ndarray, t: np.ndarray) -> Any:
         return mi.choose_with_nominal(q, t, idle)

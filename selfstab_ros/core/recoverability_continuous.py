@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -596,20 +596,19 @@ def check_continuous(model: SafetyModel, predictor: Predictor,
     if isinstance(controller, StabilizerConfig):
         strategy = strategy or controller.strategy
         controller = StabilizerController(Stabilizer(model, controller))
-    given = starts
+    drawn = starts is None
     if starts is None:
         starts, how = sample_starts(model, samples, seed, data)
     else:
         starts, how = np.asarray(starts, dtype=np.float64), sampling or 'every given start'
     outcomes = [simulate_recovery(controller, predictor, start, max_steps, commands)
                 for start in starts]
-    report = summarize(model, outcomes, predictor, strategy or '?', how)
-    return report if given is None else replace(report, drawn=False)
+    return summarize(model, outcomes, predictor, strategy or '?', how, drawn)
 
 
 def summarize(model: SafetyModel, outcomes: Sequence[SampleOutcome], predictor: Predictor,
-              strategy: str, sampling: str = '') -> ContinuousReport:
-    """The report of simulated recoveries."""
+              strategy: str, sampling: str = '', drawn: bool = True) -> ContinuousReport:
+    """The report of simulated recoveries (``drawn``: the starts were drawn, not given)."""
     regions: dict[str, list[int]] = {}
     for out in outcomes:
         label = _region_label(np.asarray(out.start), model.safe, model.state_names)
@@ -636,7 +635,7 @@ def summarize(model: SafetyModel, outcomes: Sequence[SampleOutcome], predictor: 
         max_steps=max((o.steps for o in ok), default=0), failures=failures,
         regions=tuple(ordered), examples=tuple(failed[:10]),
         sampled_box=(tuple(float(v) for v in low), tuple(float(v) for v in high)),
-        sampling=sampling,
+        sampling=sampling, drawn=drawn,
         missing=tuple(sorted(missing.items(), key=lambda kv: (-kv[1], kv[0]))),
         radius=float(dynamics.radius) if isinstance(dynamics, LearnedDynamics) else math.inf,
         outcomes=tuple(outcomes))

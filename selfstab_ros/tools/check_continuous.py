@@ -194,8 +194,6 @@ def check_model(model: SafetyModel, *, params_file: str | os.PathLike[str] | Non
             state outside Z to start from.
 
     """
-    if start_from not in STARTS:
-        raise ConfigError(f'starts must be one of {list(STARTS)}, got {start_from!r}')
     return check_supervision(supervision_for(model, params_file, overrides),
                              predictor=predictor, samples=samples, max_steps=max_steps,
                              seed=seed, starts=starts, start_from=start_from)
@@ -208,8 +206,14 @@ def check_supervision(supervision: Any, *, predictor: str = 'auto', samples: int
 
     What :func:`check_model` does once the supervision is built; experiments that build the
     node's supervision themselves check with it (e.g. from the excursions they played).
+
+    Raises:
+        ConfigError: an unknown ``start_from``, no recorded state outside Z to start from.
+
     """
     from selfstab_ros.supervisor.prepare import shield_config
+    if start_from not in STARTS:
+        raise ConfigError(f'starts must be one of {list(STARTS)}, got {start_from!r}')
     controller = ArbiterController(supervision)
     prepared = supervision.model
     shield = (shield_config(supervision.params, prepared)

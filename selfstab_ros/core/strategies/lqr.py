@@ -108,6 +108,17 @@ class Rollouts:
     first: IntArray
 
 
+def block_schedule(horizon: int, hold: int, fine: int) -> list[int]:
+    """The steps of each model step of a rollout: ``fine`` single steps, then ``hold`` each.
+
+    A rollout's block ends (every ``hold`` steps, ``horizon // hold`` of them) fall where
+    these sum to a multiple of ``hold``: the layout a rollout cost reads.
+    """
+    blocks = max(horizon // hold, 1)
+    fine = min(fine - fine % hold, blocks * hold)
+    return [1] * fine + [hold] * (blocks - fine // hold)
+
+
 def closed_loop(dynamics: GlobalDynamics, lqr: LearnedLQR, start: FloatArray,
                 prefix: IntArray, prefix_len: IntArray, targets: FloatArray, horizon: int,
                 blocked: Sequence[int], fuel: FloatArray, *, hold: int = 5,
@@ -122,8 +133,7 @@ def closed_loop(dynamics: GlobalDynamics, lqr: LearnedLQR, start: FloatArray,
     n_act = dynamics.n_actions
     cur = np.repeat(np.asarray(start, dtype=np.float64)[None], n, 0)
     blocks = max(horizon // hold, 1)
-    fine = min(fine - fine % hold, blocks * hold)
-    schedule = [1] * fine + [hold] * (blocks - fine // hold)
+    schedule = block_schedule(horizon, hold, fine)
     pts = np.empty((n, blocks, dim))
     acts = np.empty((n, blocks), dtype=np.int64)
     used_at = np.zeros((n, blocks))

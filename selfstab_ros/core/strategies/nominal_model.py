@@ -87,9 +87,18 @@ class NominalModel:
             InvalidInputError: when fewer than ``k`` pairs are recorded.
 
         """
+        sc = self.index(scale)
+        return self._vote(as_states(states, self.dim) / sc)
+
+    def index(self, scale: FloatArray | Sequence[float] | None = None) -> FloatArray:
+        """Build the KD-tree when due (or for a new ``scale``); return the scale it uses.
+
+        Raises:
+            InvalidInputError: when fewer than ``k`` pairs are recorded.
+
+        """
         if not self.ready():
             raise InvalidInputError(f'nominal model holds {self._size} pairs, needs k={self.k}')
-        pts = as_states(states, self.dim)
         due = self._tree is None or self._added_since_build >= self.rebuild_every
         if scale is not None:
             sc: FloatArray = np.asarray(scale, dtype=np.float64)
@@ -100,16 +109,16 @@ class NominalModel:
             sc = self._tree_scale
         if due or self._tree_scale is None or not np.array_equal(sc, self._tree_scale):
             self._build(sc)
-        return self._vote(pts / sc)
+        return sc
 
     def lookup(self, state: FloatArray) -> int:
-        """The predicted action at one state row on the index the last :meth:`predict` built.
+        """The predicted action at one state row on the index :meth:`index` last built.
 
-        The hot path of a rollout (one call of :meth:`predict` first, nothing recorded
-        between): no validation, no rebuild, the same vote.
+        The hot path of a rollout (:meth:`index` first, nothing recorded between): no
+        validation, no rebuild, the same vote as :meth:`predict`.
         """
         if self._tree_scale is None:
-            raise InvalidInputError('nominal model: lookup before any predict')
+            raise InvalidInputError('nominal model: lookup before the index is built')
         k = min(self.k, len(self._tree_actions))
         _, idx = self._tree.query(state / self._tree_scale, k=k)
         votes = np.bincount(self._tree_actions[np.atleast_1d(idx)], weights=_weights(k),

@@ -50,7 +50,7 @@ from selfstab_ros.core.model import SafetyModel
 from selfstab_ros.core.regions import Box
 from selfstab_ros.core.strategies.base import Nudge
 from selfstab_ros.core.strategies.geometry import nudge_for
-from selfstab_ros.core.strategies.lqr import LearnedLQR, closed_loop
+from selfstab_ros.core.strategies.lqr import LearnedLQR, block_schedule, closed_loop
 from selfstab_ros.core.strategies.nominal_model import NominalModel
 from selfstab_ros.core.strategies.shield_cost import (
     CostConfig,
@@ -331,8 +331,7 @@ class ShieldStrategy:
         cfg, dyn = self.config, self.dynamics
         hold = cfg.block
         blocks = max(cfg.horizon // hold, 1)
-        fine = min(cfg.fine - cfg.fine % hold, blocks * hold)
-        schedule = [1] * fine + [hold] * (blocks - fine // hold)
+        schedule = block_schedule(cfg.horizon, hold, cfg.fine)
         broken = self.broken
         cur = np.asarray(state, dtype=np.float64)[None].copy()
         pts = np.empty((1, blocks, dyn.dim))
@@ -341,7 +340,7 @@ class ShieldStrategy:
         used, tau, block, a = 0.0, 0, 0, int(nominal)
         if self.nominal_model is None or not self.nominal_model.ready():
             return False  # nothing learned of the nominal: no prediction
-        self.nominal_model.predict(cur)  # builds the index when due; lookups use it
+        self.nominal_model.index()  # (re)built when due; the lookups use it
         for m in schedule:
             if tau and tau % hold == 0:
                 a = self.nominal_model.lookup(cur[0])
@@ -434,8 +433,7 @@ class ShieldStrategy:
         keep = keepable and (hands_off or not known)
         # where the model knows nothing, the idle action stands in for a broken nominal
         action = nominal if keep else self.idle
-        if (not keep and known and keepable and nominal is not None
-                and self.nominal_model is not None and self.nominal_model.ready()):
+        if not keep and known and keepable and nominal is not None and self.records_nominal:
             # the nominal is predicted to bring the robot back itself: leave it in place
             keep = self.nominal_rollout(state, nominal)
             action = nominal if keep else action
