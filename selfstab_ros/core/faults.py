@@ -15,9 +15,9 @@ prediction is the reference wherever the played action is known: the idle action
 recorded where a policy fires its engines (a spinning lander), and asking for its support
 there too left most uses of a dead engine unjudged.
 
-One use of a working action shows z within about 1/|e| of 1 (|e|, the learned effect in
-scales, is about 10 for a lander's side engine), so three of the last four uses suffice: a
-verdict within a few uses, and none from noise in the lander's fault runs.
+One use of a working action shows z within about 1/|e| of 1 (|e|: the learned effect in
+scales, many of them for a lander's side engine), so three of the last four uses suffice: a
+verdict within a few uses (``lander-eval --fault`` reports the delays and false verdicts).
 """
 from __future__ import annotations
 
